@@ -1,0 +1,275 @@
+"""The protocol every step model follows.
+
+A *step model* maps a midstance state and the controls of the next step to the next midstance
+state (a Poincaré map, thesis Sec. 2.4.3), together with a vector of named constraint rows
+``g <= 0`` whose violation means a failed step.  Each model writes its equations once, generic in
+an operations namespace (:data:`NUMPY` or :data:`CASADI`), so the vectorised numeric form and the
+CasADi symbolic form used by the NLPs are the same equations by construction; only the step time
+has two independent evaluations (closed form numerically, quadrature symbolically).
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import enum
+import functools
+import math
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import casadi as ca
+import numpy as np
+from scipy import special
+
+__all__ = [
+    "NUMPY",
+    "CASADI",
+    "Box",
+    "Equations",
+    "FailureReason",
+    "Row",
+    "StepModel",
+    "StepResult",
+    "check_limit",
+]
+
+
+class FailureReason(enum.IntEnum):
+    """Base class of the per-model failure enums; each member carries a readable message.
+
+    Code 0 is reserved for "no failure" and is never a member.
+    """
+
+    def __new__(cls, code: int, message: str) -> FailureReason:
+        obj = int.__new__(cls, code)
+        obj._value_ = code
+        obj.message = message  # type: ignore[attr-defined]
+        return obj
+
+    def __str__(self) -> str:
+        return self.message  # type: ignore[attr-defined]
+
+
+@dataclasses.dataclass(frozen=True)
+class Row:
+    """One named constraint row ``g <= 0`` and the failure it signals when violated."""
+
+    name: str
+    reason: FailureReason
+
+
+@dataclasses.dataclass(frozen=True)
+class Box:
+    """An axis-aligned box ``lo <= z <= hi`` over named coordinates (bounds may be infinite)."""
+
+    names: tuple[str, ...]
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Boolean mask of the points (last axis = coordinates) inside the closed box."""
+        z = np.asarray(points, dtype=float)
+        return np.all((z >= np.asarray(self.lo)) & (z <= np.asarray(self.hi)), axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Equations:
+    """What a model's generic equations return, in either operations namespace."""
+
+    next_state: list[Any]
+    rows: list[Any]
+    step_time: Any
+    duration: Any
+
+
+@dataclasses.dataclass(frozen=True)
+class StepResult:
+    """Vectorised outcome of :meth:`StepModel.step`.
+
+    ``next_state`` has the state coordinates on its last axis and is NaN where the step failed;
+    ``failure`` holds the failure codes (0 = success) of the model's ``Failure`` enum;
+    ``step_time`` is t_st (midstance to collision, NaN where undefined) and ``duration`` the
+    midstance-to-midstance time (NaN where the step failed).
+    """
+
+    next_state: np.ndarray
+    failure: np.ndarray
+    step_time: np.ndarray
+    duration: np.ndarray
+    failure_enum: type[FailureReason]
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Mask of the successful steps."""
+        return self.failure == 0
+
+    def reasons(self) -> list[FailureReason | None]:
+        """The failure reason of each step (flattened), ``None`` for a successful one."""
+        return [None if c == 0 else self.failure_enum(int(c)) for c in self.failure.ravel()]
+
+
+class _NumpyOps:
+    """Elementwise operations on numpy arrays (the numeric form)."""
+
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+    sqrt = staticmethod(np.sqrt)
+    sinh = staticmethod(np.sinh)
+    cosh = staticmethod(np.cosh)
+    asinh = staticmethod(np.arcsinh)
+    atanh = staticmethod(np.arctanh)
+    fmax = staticmethod(np.fmax)
+    symbolic = False
+
+
+class _CasadiOps:
+    """The same operations on CasADi SX expressions (the symbolic form)."""
+
+    sin = staticmethod(ca.sin)
+    cos = staticmethod(ca.cos)
+    sqrt = staticmethod(ca.sqrt)
+    sinh = staticmethod(ca.sinh)
+    cosh = staticmethod(ca.cosh)
+    asinh = staticmethod(ca.asinh)
+    atanh = staticmethod(ca.atanh)
+    fmax = staticmethod(ca.fmax)
+    symbolic = True
+
+
+NUMPY = _NumpyOps()
+CASADI = _CasadiOps()
+
+
+def check_limit(name: str, value: float, *, low: float, strict: bool = False,
+                allow_inf: bool = True) -> float:
+    """Validate a scalar model parameter; raise ``ValueError`` naming it and its allowed range."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    bound = f"> {low:g}" if strict else f">= {low:g}"
+    allowed = f"{bound}{' (inf allowed)' if allow_inf else ' and finite'}"
+    bad = math.isnan(v) or (v <= low if strict else v < low) or (math.isinf(v) and not allow_inf)
+    if bad:
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+    return v
+
+
+class StepModel(abc.ABC):
+    """A midstance-to-midstance step map with named constraints (see module docstring).
+
+    Subclasses define the class attributes and :meth:`_equations`; everything else (vectorised
+    evaluation, failure classification, the CasADi function) is shared.
+    """
+
+    name: ClassVar[str]
+    state_names: ClassVar[tuple[str, ...]]
+    control_names: ClassVar[tuple[str, ...]]
+    Failure: ClassVar[type[FailureReason]]
+
+    def __init__(self, params: Any) -> None:
+        self.params = params
+
+    # -- what a subclass provides -------------------------------------------------------------
+    @property
+    @abc.abstractmethod
+    def state_box(self) -> Box:
+        """The 0-step viable box V_0 of midstance states."""
+
+    @property
+    @abc.abstractmethod
+    def control_box(self) -> Box:
+        """The box U of allowed controls (limits included)."""
+
+    @property
+    @abc.abstractmethod
+    def rows(self) -> tuple[Row, ...]:
+        """The constraint rows, in the order in which failures are reported."""
+
+    @abc.abstractmethod
+    def _equations(self, ops: Any, state: Sequence[Any], control: Sequence[Any]) -> Equations:
+        """The map and constraint rows, written once for both operation namespaces."""
+
+    # -- shared machinery ---------------------------------------------------------------------
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and other.params == self.params  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash((type(self), self.params))
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"params": self.params}  # CasADi functions are rebuilt lazily after unpickling
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.params = state["params"]
+
+    @property
+    def row_names(self) -> tuple[str, ...]:
+        return tuple(r.name for r in self.rows)
+
+    def _split(self, state: Any, control: Any) -> tuple[np.ndarray, np.ndarray]:
+        s = np.asarray(state, dtype=float)
+        u = np.asarray(control, dtype=float)
+        ns, nc = len(self.state_names), len(self.control_names)
+        if s.shape[-1:] != (ns,) or u.shape[-1:] != (nc,):
+            raise ValueError(
+                f"state must have {ns} coordinate(s) {self.state_names} and control {nc} "
+                f"coordinate(s) {self.control_names} on the last axis; got shapes {s.shape}, {u.shape}"
+            )
+        lead = np.broadcast_shapes(s.shape[:-1], u.shape[:-1])
+        return np.broadcast_to(s, lead + (ns,)), np.broadcast_to(u, lead + (nc,))
+
+    def _evaluate(self, state: Any, control: Any) -> tuple[Equations, np.ndarray]:
+        s, u = self._split(state, control)
+        with np.errstate(all="ignore"):
+            eq = self._equations(NUMPY, [s[..., i] for i in range(s.shape[-1])],
+                                 [u[..., j] for j in range(u.shape[-1])])
+            g = np.stack([np.broadcast_to(r, s.shape[:-1]) for r in eq.rows], axis=-1)
+        return eq, g
+
+    def constraint_values(self, state: Any, control: Any) -> np.ndarray:
+        """The constraint rows ``g`` (last axis in the order of :attr:`rows`); ``g <= 0`` is feasible."""
+        return self._evaluate(state, control)[1]
+
+    def step(self, state: Any, control: Any, *, tol: float = 0.0) -> StepResult:
+        """Evaluate steps, vectorised over the leading axes of ``state`` and ``control``.
+
+        A row counts as violated when ``g > tol`` or ``g`` is NaN; the reported failure is the
+        first violated row in the order of :attr:`rows`.
+        """
+        eq, g = self._evaluate(state, control)
+        lead = g.shape[:-1]
+        violated = ~(g <= tol)
+        failed = violated.any(axis=-1)
+        codes = np.array([int(r.reason) for r in self.rows], dtype=np.int16)
+        failure = np.where(failed, codes[np.argmax(violated, axis=-1)], 0).astype(np.int16)
+        with np.errstate(all="ignore"):
+            nxt = np.stack([np.broadcast_to(c, lead) for c in eq.next_state], axis=-1)
+            t_st = np.broadcast_to(np.asarray(eq.step_time, dtype=float), lead).copy()
+            dur = np.broadcast_to(np.asarray(eq.duration, dtype=float), lead).copy()
+        nxt = np.where(failed[..., None], np.nan, nxt)
+        dur[failed] = np.nan
+        t_st[~np.isfinite(t_st) & (t_st != np.inf)] = np.nan
+        return StepResult(nxt, failure, t_st, dur, self.Failure)
+
+    @functools.cached_property
+    def symbolic(self) -> ca.Function:
+        """CasADi function ``(state, control) -> (next_state, g, step_time, duration)``."""
+        s = ca.SX.sym("state", len(self.state_names))
+        u = ca.SX.sym("control", len(self.control_names))
+        eq = self._equations(CASADI, [s[i] for i in range(s.shape[0])],
+                             [u[j] for j in range(u.shape[0])])
+        return ca.Function(
+            f"{self.name}_step", [s, u],
+            [ca.vertcat(*eq.next_state), ca.vertcat(*eq.rows), eq.step_time, eq.duration],
+            ["state", "control"], ["next_state", "g", "step_time", "duration"],
+        )
+
+
+def carlson_rf(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Carlson's symmetric elliptic integral R_F (scipy), exposed for the step-time formulas."""
+    return special.elliprf(x, y, z)

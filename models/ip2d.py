@@ -1,0 +1,177 @@
+"""The 2D inverted pendulum (IP) with push-off and step size (thesis Ch. 3, eqs 3.1-3.15, 3.31).
+
+Non-dimensional (m = l = g = 1).  State: midstance velocity ``v0`` = θ̇ at θ = 0.  Controls: step
+size ``x`` (x_st = -2 sin θ_sw, eq. 3.3) and push-off impulse ``p`` along the stance leg just
+before heel strike.  Writing φ = asin(x/2) = -θ_sw for the stance angle at collision:
+
+* θ̇⁻ = sqrt(2 - 2cos φ + v0²)                           (3.12)
+* θ̇⁺ = θ̇⁻ cos 2φ + p sin 2φ                             (3.8 with θ_sw = -φ)
+* v1² = (θ̇⁺)² - (2 - 2cos φ)                             (3.13)
+* constraints 3.15a-d, the limits p <= p_max (3.31a), t_st >= t_min (3.31b), x <= x_max, and
+  reaching the next midstance (θ̇⁺ >= 0 and v1² >= 0).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .base import Box, Equations, FailureReason, Row, StepModel, carlson_rf, check_limit
+
+__all__ = ["IP2D", "IP2DFailure", "IP2DParams", "step_time", "GAUSS_LEGENDRE_NODES"]
+
+GAUSS_LEGENDRE_NODES = 32
+"""Nodes of the symbolic step-time quadrature; 32 reach 1e-15 down to v0 = 1e-4 (tested)."""
+
+
+class IP2DFailure(FailureReason):
+    STATE = 1, "initial velocity outside V_0: 0 <= v0 <= 1 (eq. 3.16a)"
+    STEP_SIZE_RANGE = 2, "step size outside 0 <= x <= 2 (eq. 3.16c)"
+    NEGATIVE_PUSHOFF = 3, "negative push-off: p >= 0 (eq. 3.15d)"
+    PUSHOFF_LIMIT = 4, "push-off above its limit: p <= p_max (eq. 3.31a)"
+    STEP_SIZE_LIMIT = 5, "step size above its limit: x <= x_max (eq. 6.1b)"
+    FLIGHT_BEFORE_COLLISION = 6, "flight before heel strike: stance-leg tension < 0 (eq. 3.15b)"
+    FLIGHT_AFTER_PUSHOFF = 7, "flight after push-off: ground impulse < 0 (eq. 3.15a)"
+    STEP_TIME_LIMIT = 8, "step time below its limit: t_st >= t_min (eq. 3.31b)"
+    NO_MIDSTANCE = 9, "falls back before the next midstance (v1 not real)"
+    FLIGHT_AFTER_COLLISION = 10, "flight after heel strike: new stance-leg tension < 0 (eq. 3.15c)"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class IP2DParams:
+    """Actuator limits of the IP: push-off p <= p_max, step time t_st >= t_min, step x <= x_max."""
+
+    p_max: float = math.inf
+    t_min: float = 0.0
+    x_max: float = math.inf
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p_max", check_limit("p_max", self.p_max, low=0.0))
+        object.__setattr__(self, "t_min", check_limit("t_min", self.t_min, low=0.0, allow_inf=False))
+        object.__setattr__(self, "x_max", check_limit("x_max", self.x_max, low=0.0, strict=True))
+
+
+def _half_angle(ops: Any, x: Any) -> tuple[Any, Any, Any]:
+    """cos φ, sin(φ/2), cos(φ/2) for φ = asin(x/2)."""
+    cphi = ops.sqrt(1 - x * x / 4)
+    return cphi, ops.sqrt((1 - cphi) / 2), ops.sqrt((1 + cphi) / 2)
+
+
+def step_time(ops: Any, v0: Any, x: Any) -> Any:
+    """Time t_st from midstance (θ = 0, θ̇ = v0) to the stance angle φ = asin(x/2) (eq. 3.1).
+
+    With energy conservation dt = dθ / sqrt(v0² + 4 sin²(θ/2)).  Numerically this is the
+    incomplete elliptic integral written with Carlson's R_F,
+    t_st = 2 s R_F(v0² c², v0² + 4 s², v0²) with s, c = sin, cos(φ/2), exact for all v0 >= 0
+    (infinite at v0 = 0 unless x = 0).  Symbolically the substitution sin(θ/2) = (v0/2) sinh σ
+    gives dt = dσ / sqrt(1 - (v0²/4) sinh² σ) on [0, asinh(2s/v0)], a smooth integrand
+    integrated by Gauss-Legendre quadrature (differentiable for the NLPs).
+    """
+    _, s, c = _half_angle(ops, x)
+    if not ops.symbolic:
+        v0 = np.asarray(v0, dtype=float)
+        with np.errstate(invalid="ignore"):
+            t = 2 * s * carlson_rf(v0**2 * c**2, v0**2 + 4 * s**2, v0**2)
+        return np.where(s == 0, 0.0, t)
+    nodes, weights = np.polynomial.legendre.leggauss(GAUSS_LEGENDRE_NODES)
+    upper = ops.asinh(2 * s / v0)
+    total = 0
+    for z, w in zip((nodes + 1) / 2, weights / 2):
+        total = total + w / ops.sqrt(1 - (v0 * v0 / 4) * ops.sinh(upper * z) ** 2)
+    return upper * total
+
+
+class IP2D(StepModel):
+    """The 2D IP step map (eq. 3.14) with walking constraints (3.15) and optional limits (3.31)."""
+
+    name: ClassVar[str] = "ip2d"
+    state_names: ClassVar[tuple[str, ...]] = ("v0",)
+    control_names: ClassVar[tuple[str, ...]] = ("x", "p")
+    Failure: ClassVar[type[FailureReason]] = IP2DFailure
+    params: IP2DParams
+
+    def __init__(self, params: IP2DParams | None = None, **limits: float) -> None:
+        if params is not None and limits:
+            raise ValueError("give either params or limit keywords, not both")
+        super().__init__(params if params is not None else IP2DParams(**limits))
+
+    @property
+    def state_box(self) -> Box:
+        return Box(self.state_names, (0.0,), (1.0,))
+
+    @property
+    def control_box(self) -> Box:
+        P = self.params
+        return Box(self.control_names, (0.0, 0.0), (min(2.0, P.x_max), P.p_max))
+
+    @property
+    def rows(self) -> tuple[Row, ...]:
+        F, P = IP2DFailure, self.params
+        rows = [Row("v0_min", F.STATE), Row("v0_max", F.STATE),
+                Row("x_min", F.STEP_SIZE_RANGE), Row("x_max_geometric", F.STEP_SIZE_RANGE),
+                Row("p_min", F.NEGATIVE_PUSHOFF)]
+        if math.isfinite(P.p_max):
+            rows.append(Row("p_max", F.PUSHOFF_LIMIT))
+        if math.isfinite(P.x_max):
+            rows.append(Row("x_max", F.STEP_SIZE_LIMIT))
+        rows += [Row("tension_before", F.FLIGHT_BEFORE_COLLISION),
+                 Row("flight_after_pushoff", F.FLIGHT_AFTER_PUSHOFF)]
+        if P.t_min > 0:
+            rows.append(Row("t_min", F.STEP_TIME_LIMIT))
+        rows += [Row("rebound", F.NO_MIDSTANCE), Row("midstance", F.NO_MIDSTANCE),
+                 Row("tension_after", F.FLIGHT_AFTER_COLLISION)]
+        return tuple(rows)
+
+    def _equations(self, ops: Any, state: Any, control: Any) -> Equations:
+        (v0,) = state
+        x, p = control
+        P = self.params
+        cphi, _, _ = _half_angle(ops, x)
+        sphi = x / 2
+        cos2, sin2 = 1 - 2 * sphi * sphi, 2 * sphi * cphi
+        drop = 2 - 2 * cphi                       # 2 - 2 cos θ_sw: potential energy lost to collision height
+        w_minus = ops.sqrt(drop + v0 * v0)        # 3.12
+        w_plus = w_minus * cos2 + p * sin2        # 3.8
+        v1sq = w_plus * w_plus - drop             # 3.13
+        v1 = ops.sqrt(ops.fmax(v1sq, 0))
+        t_st = step_time(ops, v0, x)
+        rows = [-v0, v0 - 1, -x, x - 2, -p]
+        if math.isfinite(P.p_max):
+            rows.append(p - P.p_max)
+        if math.isfinite(P.x_max):
+            rows.append(x - P.x_max)
+        rows += [(2 + v0 * v0) / 3 - cphi,         # 3.15b
+                 p * cos2 - sin2 * w_minus]        # 3.15a
+        if P.t_min > 0:
+            rows.append(P.t_min - t_st)            # 3.31b
+        rows += [-w_plus, -v1sq,                   # reaches the next midstance
+                 (2 + v1sq) / 3 - cphi]            # 3.15c
+        duration = t_st + step_time(ops, v1, x)    # the second half is the first half time-reversed
+        return Equations([v1], rows, t_st, duration)
+
+    # -- closed-form helpers ------------------------------------------------------------------
+    def pushoff_for(self, v0: Any, x: Any, v1: Any) -> np.ndarray:
+        """The push-off p that maps (v0, x) to v1, solving the Poincaré map 3.14 for p."""
+        v0, x, v1 = (np.asarray(a, dtype=float) for a in (v0, x, v1))
+        with np.errstate(all="ignore"):
+            cphi = np.sqrt(1 - x * x / 4)
+            sin2, cos2 = x * cphi, 1 - x * x / 2
+            drop = 2 - 2 * cphi
+            return (np.sqrt(drop + v1 * v1) - cos2 * np.sqrt(drop + v0 * v0)) / sin2
+
+    def collision_states(self, v0: Any, x: Any, p: Any) -> dict[str, np.ndarray]:
+        """Phase just before and after heel strike: θ⁻, θ̇⁻, θ⁺, θ̇⁺ (eqs 3.4, 3.8, 3.12)."""
+        v0, x, p = (np.asarray(a, dtype=float) for a in (v0, x, p))
+        phi = np.arcsin(x / 2)
+        w_minus = np.sqrt(2 - 2 * np.cos(phi) + v0 * v0)
+        w_plus = w_minus * np.cos(2 * phi) + p * np.sin(2 * phi)
+        return {"theta_minus": phi, "thetadot_minus": w_minus,
+                "theta_plus": -phi, "thetadot_plus": w_plus}
+
+    @staticmethod
+    def energy(theta: Any, thetadot: Any) -> np.ndarray:
+        """Total mechanical energy E = cos θ + θ̇²/2 (eq. 3.11)."""
+        return np.cos(theta) + 0.5 * np.asarray(thetadot) ** 2

@@ -1,0 +1,132 @@
+"""The 2D linear inverted pendulum (LIP) with step size and step time (thesis Ch. 4, eqs 4.3-4.12, 4.21).
+
+Non-dimensional (m = y_G = 1, time unit sqrt(m/k)).  State: midstance hip velocity ``v0``.
+Controls: step size ``x`` and step time ``t`` (midstance to heel strike).  With
+x⁻ = v0 sinh t (4.10), ẋ⁻ = v0 cosh t, x⁺ = x⁻ - x, ẋ⁺ = ẋ⁻ (4.5), the orbital energy (4.9) gives
+v1² = v0² + 2 v0 x sinh t - x² (4.11).  Constraints: leg length before and after heel strike
+(4.12a, b) with x_max = sqrt(l_max² - 1), stepping ahead of the hip (4.12c), v0, t, x >= 0
+(4.12d, e), reaching the next midstance (v1² >= 0), and optionally t >= t_min (4.21).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .base import Box, Equations, FailureReason, Row, StepModel, check_limit
+
+__all__ = ["LIP2D", "LIP2DFailure", "LIP2DParams"]
+
+
+class LIP2DFailure(FailureReason):
+    STATE = 1, "initial velocity outside V_0: v0 >= 0 (eq. 4.13a)"
+    STEP_SIZE_RANGE = 2, "step size outside 0 <= x <= 2 x_max (eq. 4.13b)"
+    NEGATIVE_STEP_TIME = 3, "negative step time: t >= 0 (eq. 4.12e)"
+    STEP_TIME_LIMIT = 4, "step time below its limit: t >= t_min (eq. 4.21)"
+    STANCE_LEG_TOO_LONG = 5, "stance leg longer than l_max before heel strike (eq. 4.12a)"
+    STEP_BEHIND_HIP = 6, "steps behind the hip: x >= v0 sinh t (eq. 4.12c)"
+    SWING_LEG_TOO_LONG = 7, "new stance leg longer than l_max after heel strike (eq. 4.12b)"
+    NO_MIDSTANCE = 8, "turns back before the next midstance (v1 not real, eq. 4.11)"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class LIP2DParams:
+    """Maximum leg length l_max > 1 (eq. 4.7a; thesis example 1.2, eq. 4.14) and step time t >= t_min."""
+
+    l_max: float = 1.2
+    t_min: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "l_max", check_limit("l_max", self.l_max, low=1.0, strict=True))
+        object.__setattr__(self, "t_min", check_limit("t_min", self.t_min, low=0.0, allow_inf=False))
+
+    @property
+    def x_max(self) -> float:
+        """Horizontal hip offset at full leg extension, sqrt(l_max² - 1)."""
+        return math.sqrt(self.l_max**2 - 1) if math.isfinite(self.l_max) else math.inf
+
+
+class LIP2D(StepModel):
+    """The 2D LIP step map (eq. 4.11) with constraints (4.12) and the step-time limit (4.21)."""
+
+    name: ClassVar[str] = "lip2d"
+    state_names: ClassVar[tuple[str, ...]] = ("v0",)
+    control_names: ClassVar[tuple[str, ...]] = ("x", "t")
+    Failure: ClassVar[type[FailureReason]] = LIP2DFailure
+    params: LIP2DParams
+
+    def __init__(self, params: LIP2DParams | None = None, **limits: float) -> None:
+        if params is not None and limits:
+            raise ValueError("give either params or limit keywords, not both")
+        super().__init__(params if params is not None else LIP2DParams(**limits))
+
+    @property
+    def state_box(self) -> Box:
+        return Box(self.state_names, (0.0,), (math.inf,))
+
+    @property
+    def control_box(self) -> Box:
+        return Box(self.control_names, (0.0, self.params.t_min), (2 * self.params.x_max, math.inf))
+
+    @property
+    def rows(self) -> tuple[Row, ...]:
+        F, finite = LIP2DFailure, math.isfinite(self.params.l_max)
+        rows = [Row("v0_min", F.STATE), Row("x_min", F.STEP_SIZE_RANGE)]
+        if finite:
+            rows.append(Row("x_max_geometric", F.STEP_SIZE_RANGE))
+        if self.params.t_min > 0:              # t >= t_min > 0 makes t >= 0 redundant
+            rows.append(Row("t_min", F.STEP_TIME_LIMIT))
+        else:
+            rows.append(Row("t_nonnegative", F.NEGATIVE_STEP_TIME))
+        if finite:
+            rows.append(Row("stance_leg_length", F.STANCE_LEG_TOO_LONG))
+        rows.append(Row("step_ahead", F.STEP_BEHIND_HIP))
+        if finite:
+            rows.append(Row("swing_leg_length", F.SWING_LEG_TOO_LONG))
+        rows.append(Row("midstance", F.NO_MIDSTANCE))
+        return tuple(rows)
+
+    def _equations(self, ops: Any, state: Any, control: Any) -> Equations:
+        (v0,) = state
+        x, t = control
+        P = self.params
+        xm, finite = P.x_max, math.isfinite(P.l_max)
+        x_minus = v0 * ops.sinh(t)                  # 4.10
+        xdot = v0 * ops.cosh(t)                     # 4.5b: velocity is continuous
+        x_plus = x_minus - x                        # 4.5a
+        v1sq = xdot * xdot - x_plus * x_plus        # 4.9b, i.e. 4.11
+        v1 = ops.sqrt(ops.fmax(v1sq, 0))
+        rows = [-v0, -x]
+        if finite:
+            rows.append(x - 2 * xm)                 # 4.13b
+        rows.append(P.t_min - t if P.t_min > 0 else -t)   # 4.21, else 4.12e
+        if finite:
+            rows.append(x_minus - xm)               # 4.12a
+        rows.append(x_minus - x)                    # 4.12c
+        if finite:
+            rows.append(x - xm - x_minus)           # 4.12b
+        rows.append(-v1sq)                          # real v1
+        # time from heel strike (hip at x⁺ <= 0 moving at ẋ⁺) to the next midstance, from 4.4
+        duration = t + ops.atanh(-x_plus / xdot)
+        return Equations([v1], rows, t, duration)
+
+    # -- closed-form helpers ------------------------------------------------------------------
+    def step_time_for(self, v0: Any, x: Any, v1: Any) -> np.ndarray:
+        """The step time t that maps (v0, x) to v1, solving 4.11 for t."""
+        v0, x, v1 = (np.asarray(a, dtype=float) for a in (v0, x, v1))
+        with np.errstate(all="ignore"):
+            return np.arcsinh((v1 * v1 - v0 * v0 + x * x) / (2 * v0 * x))
+
+    def collision_states(self, v0: Any, x: Any, t: Any) -> dict[str, np.ndarray]:
+        """Phase just before and after heel strike: x⁻, ẋ⁻, x⁺, ẋ⁺ (eqs 4.4, 4.5)."""
+        v0, x, t = (np.asarray(a, dtype=float) for a in (v0, x, t))
+        xm, xd = v0 * np.sinh(t), v0 * np.cosh(t)
+        return {"x_minus": xm, "xdot_minus": xd, "x_plus": xm - x, "xdot_plus": xd}
+
+    @staticmethod
+    def energy(xh: Any, xdot: Any) -> np.ndarray:
+        """Orbital energy H = ẋ²/2 - x²/2 (Sec. 4.1.2), conserved between heel strikes."""
+        return 0.5 * np.asarray(xdot) ** 2 - 0.5 * np.asarray(xh) ** 2

@@ -1,0 +1,1 @@
+"""Region sets and engines (viable, controllable, strict and extended regions)."""

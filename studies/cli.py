@@ -1,0 +1,180 @@
+"""The ``gaitsynth`` command.
+
+Every subcommand turns bad input into exit status 2 and one line on stderr naming the parameter and
+its allowed range; library ``ValueError`` messages are passed through the same way.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+__all__ = ["main"]
+
+
+class UsageError(Exception):
+    """Bad command-line input (reported as one line, exit status 2)."""
+
+    def __init__(self, message: str, prog: str = "gaitsynth") -> None:
+        super().__init__(message)
+        self.prog = prog
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message, self.prog)
+
+
+# -- argument types -----------------------------------------------------------------------------
+def _number(flag: str, *, low: float | None = None, strict: bool = False,
+            allow_inf: bool = True) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be a number, got {text!r}") from None
+        if math.isnan(v) or (math.isinf(v) and not allow_inf):
+            raise argparse.ArgumentTypeError(f"{flag} must be a finite number, got {text!r}")
+        if low is not None and (v <= low if strict else v < low):
+            op = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"{flag} must be {op} {low:g}, got {text!r}")
+        return v
+    return parse
+
+
+def _integer(flag: str, *, low: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be an integer, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"{flag} must be >= {low}, got {text!r}")
+        return v
+    return parse
+
+
+def _add_model_args(p: argparse.ArgumentParser) -> None:
+    from models import MODEL_NAMES
+    p.add_argument("--model", required=True, metavar="{" + ",".join(MODEL_NAMES) + "}",
+                   help="step model: " + ", ".join(MODEL_NAMES))
+    p.add_argument("--p-max", type=_number("--p-max", low=0), help="push-off limit p <= P (IP, Ranger)")
+    p.add_argument("--t-min", type=_number("--t-min", low=0, allow_inf=False),
+                   help="step-time limit t_st >= T")
+    p.add_argument("--x-max", type=_number("--x-max", low=0, strict=True),
+                   help="step-size limit x <= X (IP, Ranger)")
+    p.add_argument("--l-max", type=_number("--l-max", low=1, strict=True),
+                   help="maximum leg length L > 1 (LIP; default 1.2)")
+
+
+def _model_from(args: argparse.Namespace) -> Any:
+    from models import MODEL_NAMES, make_model
+    if args.model not in MODEL_NAMES:
+        raise UsageError(f"--model must be one of {', '.join(MODEL_NAMES)}; got {args.model!r}")
+    limits = {"p_max": args.p_max, "t_min": args.t_min, "x_max": args.x_max, "l_max": args.l_max}
+    try:
+        return make_model(args.model, **limits)
+    except ValueError as exc:  # a limit that does not apply to this model
+        raise UsageError(str(exc).replace("p_max", "--p-max").replace("t_min", "--t-min")
+                         .replace("x_max", "--x-max").replace("l_max", "--l-max")) from None
+
+
+def _emit_json(target: str | None, text: str) -> None:
+    from studies.io import atomic_write_text
+    if target == "-":
+        sys.stdout.write(text)
+    elif target:
+        atomic_write_text(target, text)
+
+
+# -- gaitsynth step -----------------------------------------------------------------------------
+def _add_step(sub: Any) -> None:
+    p = sub.add_parser("step", help="evaluate steps of a model (one from flags, or many from CSV)",
+                       description="Evaluate midstance-to-midstance steps.  IP and Ranger take "
+                       "v0,x,p; the LIP takes v0,x,t.  A state or control outside its box is a "
+                       "failed step with its reason, not an error.")
+    _add_model_args(p)
+    p.add_argument("--v0", type=_number("--v0"), help="midstance velocity")
+    p.add_argument("--x", type=_number("--x"), help="step size")
+    p.add_argument("--p", type=_number("--p"), help="push-off impulse (IP, Ranger)")
+    p.add_argument("--t", type=_number("--t"), help="step time (LIP)")
+    p.add_argument("--input", metavar="FILE.csv", help="CSV with header v0,x,p (IP) or v0,x,t (LIP)")
+    p.add_argument("--json", metavar="FILE|-", help="write the steps as JSON to FILE or stdout")
+    p.set_defaults(handler=_run_step)
+
+
+def _run_step(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from studies.io import dumps
+    from studies.stepping import evaluate_steps, format_table, read_steps_csv, steps_report
+
+    model = _model_from(args)
+    columns = model.state_names + model.control_names
+    second = model.control_names[1]
+    other = "t" if second == "p" else "p"
+    if getattr(args, other) is not None:
+        raise UsageError(f"--{other} does not apply to model {model.name} (it takes {','.join(columns)})")
+    flags = {"v0": args.v0, "x": args.x, second: getattr(args, second)}
+    if args.input is not None:
+        if any(v is not None for v in flags.values()):
+            raise UsageError("give either --input FILE.csv or --v0/--x/--"
+                             f"{second}, not both")
+        table = read_steps_csv(args.input, columns)
+    else:
+        missing = [f"--{k}" for k, v in flags.items() if v is None]
+        if missing:
+            raise UsageError(f"missing {', '.join(missing)} (or give --input FILE.csv with "
+                             f"columns {','.join(columns)})")
+        table = np.array([[flags[c] for c in columns]], dtype=float)
+    records = evaluate_steps(model, table)
+    if args.json:
+        _emit_json(args.json, dumps(steps_report(model, records)))
+    if not args.json:
+        print(format_table(records))
+    elif args.json != "-":
+        n_ok = sum(r["failure"] is None for r in records)
+        print(f"{len(records)} step(s), {n_ok} successful, written to {args.json}")
+    return 0
+
+
+# -- entry point --------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="gaitsynth", description="Controllability-based synthesis of robust "
+                     "walking controllers (after Zaytsev's thesis).")
+    from importlib import metadata
+    try:
+        version = metadata.version("gaitsynth")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    parser.add_argument("--version", action="version", version=f"gaitsynth {version}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for add in _COMMANDS:
+        add(sub)
+    return parser
+
+
+_COMMANDS: list[Callable[[Any], None]] = [_add_step]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.handler(args) or 0)
+    except (UsageError, ValueError, OSError) as exc:
+        lines = str(exc).splitlines() or [type(exc).__name__]
+        print(f"{getattr(exc, 'prog', 'gaitsynth')}: error: {lines[0]}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("gaitsynth: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,95 @@
+"""`gaitsynth step`: evaluate single steps of a model from flags or a CSV file."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from models import StepModel
+
+__all__ = ["read_steps_csv", "evaluate_steps", "steps_report", "format_table"]
+
+
+def read_steps_csv(path: str | Path, columns: tuple[str, ...]) -> np.ndarray:
+    """Read a CSV whose header names exactly ``columns`` (any order); return rows in that order.
+
+    Raises ``ValueError`` naming the file, the row and the column on any malformed content.
+    """
+    text = Path(path).read_text() if str(path) != "-" else __import__("sys").stdin.read()
+    reader = csv.reader(io.StringIO(text))
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise ValueError(f"{path}: empty CSV; expected a header {','.join(columns)}") from None
+    if sorted(header) != sorted(columns):
+        raise ValueError(f"{path}: CSV header must be {','.join(columns)} (any order), "
+                         f"got {','.join(header)}")
+    order = [header.index(c) for c in columns]
+    rows = [r for r in reader if r and any(f.strip() for f in r)]
+    if not rows:
+        raise ValueError(f"{path}: CSV has a header but no rows")
+    for i, r in enumerate(rows, start=2):
+        if len(r) != len(columns):
+            raise ValueError(f"{path}: row {i} has {len(r)} fields, expected {len(columns)}")
+    try:
+        table = np.array(rows, dtype=float)
+    except ValueError:
+        for i, r in enumerate(rows, start=2):
+            for name, field in zip(header, r):
+                try:
+                    float(field)
+                except ValueError:
+                    raise ValueError(f"{path}: row {i}, column {name}: {field.strip()!r} "
+                                     "is not a number") from None
+        raise
+    if np.isnan(table).any():
+        i, j = np.argwhere(np.isnan(table))[0]
+        raise ValueError(f"{path}: row {i + 2}, column {header[j]}: NaN is not a valid value")
+    return table[:, order]
+
+
+def evaluate_steps(model: StepModel, table: np.ndarray) -> list[dict[str, Any]]:
+    """Step every row ``(state..., control...)`` of ``table``; one readable record per row."""
+    ns = len(model.state_names)
+    result = model.step(table[:, :ns], table[:, ns:])
+    names = model.state_names + model.control_names
+    next_names = tuple(n.replace("0", "1") if n.endswith("0") else f"{n}_next"
+                       for n in model.state_names)
+    reasons = result.reasons()
+    records = []
+    for k in range(table.shape[0]):
+        rec: dict[str, Any] = {n: float(table[k, j]) for j, n in enumerate(names)}
+        for j, n in enumerate(next_names):
+            rec[n] = None if reasons[k] else float(result.next_state[k, j])
+        rec["failure"] = None if reasons[k] is None else reasons[k].message
+        t = float(result.step_time[k])
+        rec["step_time"] = t if np.isfinite(t) else None
+        rec["duration"] = None if reasons[k] else float(result.duration[k])
+        records.append(rec)
+    return records
+
+
+def steps_report(model: StepModel, records: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"model": model.name, "params": dataclasses.asdict(model.params), "steps": records}
+
+
+def format_table(records: list[dict[str, Any]]) -> str:
+    """A fixed-width table of the step records, failures spelled out."""
+    if not records:
+        return ""
+    keys = list(records[0])
+    cols = [k for k in keys if k != "failure"]
+
+    def cell(v: Any) -> str:
+        return "-" if v is None else f"{v:.6g}"
+
+    lines = ["  ".join(f"{k:>10}" for k in cols) + "  result"]
+    for r in records:
+        lines.append("  ".join(f"{cell(r[k]):>10}" for k in cols) + "  "
+                     + ("ok" if r["failure"] is None else f"FAIL: {r['failure']}"))
+    return "\n".join(lines)

@@ -1,0 +1,219 @@
+"""Foundations: numeric vs symbolic forms, ODE replay, failure reasons, energy, Ranger's gait."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from models import IP2D, LIP2D, IP2DParams, LIP2DParams, make_model, ranger_model, ranger_nominal
+from models.ip2d import step_time
+from models.base import NUMPY, CASADI
+from tests.conftest import feasible_steps, sample_box
+
+RTOL = dict(rtol=1e-12, atol=1e-12)
+
+
+def test_numeric_and_symbolic_agree(model):
+    rng = np.random.default_rng(1)
+    s, u = sample_box(model, 300, rng)
+    s = np.maximum(s, 1e-3)  # the symbolic step time divides by v0
+    res = model.step(s, u)
+    g_num = model.constraint_values(s, u)
+    f = model.symbolic
+    for k in range(len(s)):
+        nxt, g, t, dur = (np.asarray(o, dtype=float).ravel() for o in f(s[k], u[k]))
+        np.testing.assert_allclose(g, g_num[k], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(t[0], res.step_time[k], rtol=1e-12, atol=1e-12)
+        if res.ok[k]:
+            np.testing.assert_allclose(nxt, res.next_state[k], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(dur[0], res.duration[k], rtol=1e-12, atol=1e-12)
+
+
+def test_step_time_quadrature_matches_closed_form_down_to_tiny_velocities():
+    v0 = np.array([1e-4, 1e-3, 0.01, 0.1, 0.5, 1.0])
+    x = np.array([1.2, 1.4, 1.0, 0.5, 1.5, 0.8])
+    import casadi as ca
+    vs, xs = ca.SX.sym("v"), ca.SX.sym("x")
+    f = ca.Function("t", [vs, xs], [step_time(CASADI, vs, xs)])
+    exact = step_time(NUMPY, v0, x)
+    quad = np.array([float(f(a, b)) for a, b in zip(v0, x)])
+    np.testing.assert_allclose(quad, exact, rtol=1e-13)
+    assert step_time(NUMPY, np.array([0.0]), np.array([0.5]))[0] == math.inf
+    assert step_time(NUMPY, np.array([0.0]), np.array([0.0]))[0] == 0.0
+
+
+def _ip_replay(v0, x, p):
+    """Re-simulate one IP step: θ'' = sin θ, collision law 3.4 / 3.8, to the next midstance."""
+    phi = math.asin(x / 2)
+    rhs = lambda t, y: [y[1], math.sin(y[0])]
+    hit = lambda t, y: y[0] - phi
+    hit.terminal, hit.direction = True, 1
+    a = solve_ivp(rhs, (0, 200), [0.0, v0], events=hit, method="DOP853", **RTOL)
+    t_st, (th, thd) = a.t_events[0][0], a.y_events[0][0]
+    th_sw = -th                                             # 3.4
+    thd_plus = thd * math.cos(2 * th_sw) - p * math.sin(2 * th_sw)   # 3.8
+    mid = lambda t, y: y[0]
+    mid.terminal, mid.direction = True, 1
+    b = solve_ivp(rhs, (0, 200), [th_sw, thd_plus], events=mid, method="DOP853", **RTOL)
+    return b.y_events[0][0][1], t_st, t_st + b.t_events[0][0]
+
+
+def _lip_replay(v0, x, t):
+    """Re-simulate one LIP step: x'' = x (4.3), heel strike at time t with 4.5, to midstance."""
+    rhs = lambda _, y: [y[1], y[0]]
+    a = solve_ivp(rhs, (0, t), [0.0, v0], method="DOP853", **RTOL)
+    xh, xd = a.y[:, -1]
+    mid = lambda _, y: y[0]
+    mid.terminal, mid.direction = True, 1
+    b = solve_ivp(rhs, (0, 200), [xh - x, xd], events=mid, method="DOP853", **RTOL)
+    return b.y_events[0][0][1], t, t + b.t_events[0][0]
+
+
+@pytest.mark.parametrize("make,replay", [
+    (lambda: IP2D(), _ip_replay),
+    (lambda: IP2D(p_max=0.25, t_min=0.5), _ip_replay),
+    (lambda: LIP2D(), _lip_replay),
+    (lambda: LIP2D(t_min=0.5), _lip_replay),
+])
+def test_ode_replay_of_random_feasible_steps(make, replay):
+    model = make()
+    s, u = feasible_steps(model, 25, np.random.default_rng(7))
+    res = model.step(s, u)
+    for k in range(len(s)):
+        v1, t_st, dur = replay(s[k, 0], *u[k])
+        assert abs(v1 - res.next_state[k, 0]) < 1e-8
+        assert abs(t_st - res.step_time[k]) < 1e-8
+        assert abs(dur - res.duration[k]) < 1e-8
+
+
+ISOLATION_MODELS = {
+    "ip2d": IP2D(), "ip2d-pmax": IP2D(p_max=0.25), "ip2d-tmin": IP2D(t_min=0.5),
+    "ip2d-xmax": IP2D(x_max=1.0), "lip2d": LIP2D(), "lip2d-tmin": LIP2D(t_min=0.5),
+    "lip2d-unbounded": LIP2D(l_max=float("inf")),
+}
+# Reasons that provably cannot fail alone in a model: x < 0 is a backward step, which always
+# means flight after push-off (IP, 3.15a) or a step behind the hip (LIP, 4.12c); an IP step
+# x > 2 also exceeds x_max < 2; a LIP step x > 2 x_max cannot keep both legs within l_max
+# (4.12a and 4.12b together force x <= 2 x_max).
+IMPLIED = {"ip2d-xmax": {"STEP_SIZE_RANGE"}, "lip2d": {"STEP_SIZE_RANGE"},
+           "lip2d-tmin": {"STEP_SIZE_RANGE"}, "lip2d-unbounded": {"STEP_SIZE_RANGE"}}
+
+
+@pytest.mark.parametrize("key", sorted(ISOLATION_MODELS))
+def test_each_failure_reason_comes_from_exactly_its_constraint(key):
+    """For every reason, some step violates only its rows (others satisfied or undefined)."""
+    model = ISOLATION_MODELS[key]
+    s, u = sample_box(model, 200_000, np.random.default_rng(3), margin=0.15)
+    g = model.constraint_values(s, u)
+    res = model.step(s, u)
+    codes = np.array([int(r.reason) for r in model.rows])
+    violated = g > 0
+    reasons = {r.reason for r in model.rows if r.reason.name not in IMPLIED.get(key, ())}
+    for reason in reasons:
+        mine = codes == int(reason)
+        only = violated[:, mine].any(1) & ~violated[:, ~mine].any(1) & ~np.isnan(g[:, mine]).any(1)
+        assert only.any(), f"no step violates only {reason.name}"
+        assert np.all(res.failure[only] == int(reason))
+        assert str(reason) == reason.message
+
+
+def test_successful_steps_have_no_violated_row(model):
+    s, u = sample_box(model, 5000, np.random.default_rng(4))
+    res = model.step(s, u)
+    g = model.constraint_values(s, u)
+    assert np.all((g <= 0).all(1) == res.ok)
+    assert np.all(np.isnan(res.next_state[~res.ok]))
+    assert np.all(np.isfinite(res.next_state[res.ok]))
+
+
+def test_ip_energy_is_conserved_between_collisions():
+    model = IP2D()
+    s, u = feasible_steps(model, 200, np.random.default_rng(5))
+    v0, x, p = s[:, 0], u[:, 0], u[:, 1]
+    c = model.collision_states(v0, x, p)
+    v1 = model.step(s, u).next_state[:, 0]
+    np.testing.assert_allclose(model.energy(0.0, v0), model.energy(c["theta_minus"], c["thetadot_minus"]), atol=1e-14)
+    np.testing.assert_allclose(model.energy(c["theta_plus"], c["thetadot_plus"]), model.energy(0.0, v1), atol=1e-14)
+    # the push-off adds p²/2 before the plastic impact removes energy (D.3)
+    assert np.all(model.energy(0.0, v1) <= model.energy(0.0, v0) + 0.5 * p**2 + 1e-14)
+
+
+def test_lip_orbital_energy_is_conserved_between_collisions():
+    model = LIP2D()
+    s, u = feasible_steps(model, 200, np.random.default_rng(6))
+    c = model.collision_states(s[:, 0], u[:, 0], u[:, 1])
+    v1 = model.step(s, u).next_state[:, 0]
+    np.testing.assert_allclose(model.energy(0.0, s[:, 0]), model.energy(c["x_minus"], c["xdot_minus"]), atol=1e-14)
+    np.testing.assert_allclose(model.energy(c["x_plus"], c["xdot_plus"]), model.energy(0.0, v1), atol=1e-14)
+
+
+def test_ranger_nominal_gait_is_a_fixed_point():
+    model = ranger_model()
+    gait = ranger_nominal(model)
+    assert gait.p == pytest.approx(0.046, abs=5e-4)  # thesis eq. 6.2c
+    res = model.step([gait.v], [gait.x, gait.p])
+    assert res.ok.all()
+    assert res.next_state[0] == pytest.approx(gait.v, abs=1e-14)
+    assert res.step_time >= model.params.t_min
+
+
+def test_inverse_controls_reproduce_the_target():
+    ip, lip = IP2D(), LIP2D()
+    s, u = feasible_steps(ip, 100, np.random.default_rng(8))
+    v1 = ip.step(s, u).next_state[:, 0]
+    np.testing.assert_allclose(ip.pushoff_for(s[:, 0], u[:, 0], v1), u[:, 1], atol=1e-10)
+    s, u = feasible_steps(lip, 100, np.random.default_rng(9))
+    v1 = lip.step(s, u).next_state[:, 0]
+    np.testing.assert_allclose(lip.step_time_for(s[:, 0], u[:, 0], v1), u[:, 1], atol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [dict(p_max=-1), dict(p_max=float("nan")), dict(t_min=-0.1),
+                                 dict(t_min=float("inf")), dict(x_max=0), dict(x_max="a")])
+def test_ip_params_validate(bad):
+    name = next(iter(bad))
+    with pytest.raises(ValueError, match=name):
+        IP2DParams(**bad)
+
+
+@pytest.mark.parametrize("bad", [dict(l_max=1.0), dict(l_max=0.5), dict(l_max=float("nan")), dict(t_min=-1)])
+def test_lip_params_validate(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        LIP2DParams(**bad)
+
+
+def test_make_model_rejects_unknown_names_and_foreign_limits():
+    with pytest.raises(ValueError, match="model must be one of"):
+        make_model("ip3dd")
+    with pytest.raises(ValueError, match="l_max does not apply"):
+        make_model("ip2d", l_max=1.5)
+    assert make_model("ranger", p_max=None).params.p_max == 0.3
+
+
+def test_models_pickle_and_compare_by_parameters():
+    import pickle
+    m = IP2D(p_max=0.3)
+    m.symbolic  # build the CasADi function, which must not travel
+    m2 = pickle.loads(pickle.dumps(m))
+    assert m2 == m and hash(m2) == hash(m)
+    assert float(m2.symbolic([0.3], [0.5, 0.05])[0]) == pytest.approx(float(m.symbolic([0.3], [0.5, 0.05])[0]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(v0=st.floats(0.05, 0.95), x=st.floats(0.05, 1.2), p1=st.floats(0, 0.4), p2=st.floats(0, 0.4))
+def test_ip_map_is_increasing_in_pushoff(v0, x, p1, p2):
+    model = IP2D()
+    r = model.step([[v0], [v0]], [[x, min(p1, p2)], [x, max(p1, p2)]])
+    if r.ok.all():
+        assert r.next_state[0, 0] <= r.next_state[1, 0] + 1e-15
+
+
+@settings(max_examples=200, deadline=None)
+@given(v0=st.floats(0.05, 1.5), x=st.floats(0.05, 1.3), t1=st.floats(0, 1.5), t2=st.floats(0, 1.5))
+def test_lip_map_is_increasing_in_step_time(v0, x, t1, t2):
+    model = LIP2D()
+    r = model.step([[v0], [v0]], [[x, min(t1, t2)], [x, max(t1, t2)]])
+    if r.ok.all():
+        assert r.next_state[0, 0] <= r.next_state[1, 0] + 1e-15
