@@ -30,6 +30,7 @@ __all__ = [
     "FailureReason",
     "Row",
     "StepModel",
+    "SquaredVelocityEncoding",
     "StepResult",
     "check_limit",
 ]
@@ -75,12 +76,19 @@ class Box:
 
 @dataclasses.dataclass(frozen=True)
 class Equations:
-    """What a model's generic equations return, in either operations namespace."""
+    """What a model's generic equations return, in either operations namespace.
+
+    ``successor`` is a smooth encoding of the next state used by the NLPs for set membership
+    (``None``: the next state itself); it must be increasing in each coordinate, with
+    :meth:`StepModel.encode_state` mapping state bounds to it (e.g. v1² for a velocity v1 >= 0,
+    which avoids the square root's infinite slope at v1 = 0).
+    """
 
     next_state: list[Any]
     rows: list[Any]
     step_time: Any
     duration: Any
+    successor: list[Any] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -207,6 +215,16 @@ class StepModel(abc.ABC):
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.params = state["params"]
 
+    def encode_state(self, state: Any) -> np.ndarray:
+        """Map state values to the encoding of :attr:`Equations.successor` (identity by default)."""
+        return np.asarray(state, dtype=float)
+
+    def symbolic_parts(self, w: Any) -> Equations:
+        """The equations on a CasADi vector ``w = (state, control)``."""
+        ns = len(self.state_names)
+        return self._equations(CASADI, [w[i] for i in range(ns)],
+                               [w[ns + j] for j in range(len(self.control_names))])
+
     @property
     def row_names(self) -> tuple[str, ...]:
         return tuple(r.name for r in self.rows)
@@ -268,6 +286,15 @@ class StepModel(abc.ABC):
             [ca.vertcat(*eq.next_state), ca.vertcat(*eq.rows), eq.step_time, eq.duration],
             ["state", "control"], ["next_state", "g", "step_time", "duration"],
         )
+
+
+class SquaredVelocityEncoding:
+    """Mixin for models whose state is one velocity v >= 0: the NLPs constrain v1² (smooth)
+    instead of v1 = sqrt(v1²), whose slope is infinite at v1 = 0."""
+
+    def encode_state(self, state: Any) -> np.ndarray:
+        v = np.asarray(state, dtype=float)
+        return np.sign(v) * v * v
 
 
 def carlson_rf(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import Box, Equations, FailureReason, Row, StepModel, carlson_rf, check_limit
+from .base import Box, SquaredVelocityEncoding, Equations, FailureReason, Row, StepModel, carlson_rf, check_limit
 
 __all__ = ["IP2D", "IP2DFailure", "IP2DParams", "step_time", "GAUSS_LEGENDRE_NODES"]
 
@@ -84,7 +84,7 @@ def step_time(ops: Any, v0: Any, x: Any) -> Any:
     return upper * total
 
 
-class IP2D(StepModel):
+class IP2D(SquaredVelocityEncoding, StepModel):
     """The 2D IP step map (eq. 3.14) with walking constraints (3.15) and optional limits (3.31)."""
 
     name: ClassVar[str] = "ip2d"
@@ -150,7 +150,7 @@ class IP2D(StepModel):
         rows += [-w_plus, -v1sq,                   # reaches the next midstance
                  (2 + v1sq) / 3 - cphi]            # 3.15c
         duration = t_st + step_time(ops, v1, x)    # the second half is the first half time-reversed
-        return Equations([v1], rows, t_st, duration)
+        return Equations([v1], rows, t_st, duration, successor=[v1sq])
 
     # -- closed-form helpers ------------------------------------------------------------------
     def pushoff_for(self, v0: Any, x: Any, v1: Any) -> np.ndarray:

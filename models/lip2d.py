@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import Box, Equations, FailureReason, Row, StepModel, check_limit
+from .base import Box, SquaredVelocityEncoding, Equations, FailureReason, Row, StepModel, check_limit
 
 __all__ = ["LIP2D", "LIP2DFailure", "LIP2DParams"]
 
@@ -49,7 +49,7 @@ class LIP2DParams:
         return math.sqrt(self.l_max**2 - 1) if math.isfinite(self.l_max) else math.inf
 
 
-class LIP2D(StepModel):
+class LIP2D(SquaredVelocityEncoding, StepModel):
     """The 2D LIP step map (eq. 4.11) with constraints (4.12) and the step-time limit (4.21)."""
 
     name: ClassVar[str] = "lip2d"
@@ -111,7 +111,7 @@ class LIP2D(StepModel):
         rows.append(-v1sq)                          # real v1
         # time from heel strike (hip at x⁺ <= 0 moving at ẋ⁺) to the next midstance, from 4.4
         duration = t + ops.atanh(-x_plus / xdot)
-        return Equations([v1], rows, t, duration)
+        return Equations([v1], rows, t, duration, successor=[v1sq])
 
     # -- closed-form helpers ------------------------------------------------------------------
     def step_time_for(self, v0: Any, x: Any, v1: Any) -> np.ndarray:

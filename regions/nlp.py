@@ -1,0 +1,190 @@
+"""Parametric boundary NLPs in CasADi/IPOPT.
+
+Every boundary of a region is an instance of one problem shape: over ``w = (state, control)``
+
+    extremise  c·w   subject to   lbx <= w <= ubx,   g(w) <= 0   (the model's rows),
+                                  enc(lo) <= successor(w) <= enc(hi)
+
+where ``enc`` is the model's monotone state encoding.  Fixing the state through ``lbx = ubx``
+gives the control band of an extended region at one state sample; leaving it free and putting the
+state in ``c`` gives the end points of a projection.  The solver is built once per model and
+batch size (samples are independent, so a batch is one separable NLP: ``Function.map``) and reused
+with new bounds and parameters; every solution is replayed through the numeric model before it is
+accepted, and each solve's status is recorded.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import time
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from models import StepModel
+
+__all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points"]
+
+_OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+_INFEASIBLE = {"Infeasible_Problem_Detected"}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class NLPSettings:
+    """IPOPT tolerance, batch size, iteration cap, and the replay tolerance of accepted points."""
+
+    tol: float = 1e-10
+    batch: int = 64
+    max_iter: int = 300
+    verify_tol: float = 1e-7
+
+    def __post_init__(self) -> None:
+        if not (self.tol > 0 and self.verify_tol > 0):
+            raise ValueError("tol and verify_tol must be > 0")
+        if self.batch < 1 or self.max_iter < 1:
+            raise ValueError("batch and max_iter must be >= 1")
+
+
+@dataclasses.dataclass
+class SolverLog:
+    """Running account of the NLP work: solves, failures (kept, with where they happened)."""
+
+    nlp_solves: int = 0
+    failures: int = 0
+    infeasible: int = 0
+    seconds: float = 0.0
+    statuses: collections.Counter = dataclasses.field(default_factory=collections.Counter)
+    failed_points: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+
+    def record(self, status: str, count: int = 1) -> None:
+        self.statuses[status] += count
+
+    def summary(self) -> dict[str, Any]:
+        return {"nlp_solves": self.nlp_solves, "failures": self.failures,
+                "infeasible": self.infeasible, "seconds": round(self.seconds, 4),
+                "statuses": dict(self.statuses), "failed_points": self.failed_points[:50]}
+
+
+def verify_points(model: StepModel, w: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  tol: float) -> np.ndarray:
+    """Replay decision vectors ``w`` (rows: state, control) through the numeric model: True where
+    the step succeeds within ``tol`` and its successor lies in ``[lo, hi]`` within ``tol``."""
+    ns = len(model.state_names)
+    w = np.atleast_2d(w)
+    res = model.step(w[:, :ns], w[:, ns:], tol=tol)
+    nxt = res.next_state
+    inside = np.all((nxt >= np.atleast_2d(lo) - tol) & (nxt <= np.atleast_2d(hi) + tol), axis=1)
+    return res.ok & inside
+
+
+class BoundaryNLP:
+    """The parametric boundary problem of one model (see module docstring)."""
+
+    def __init__(self, model: StepModel, settings: NLPSettings | None = None,
+                 log: SolverLog | None = None) -> None:
+        self.model = model
+        self.settings = settings or NLPSettings()
+        self.log = log if log is not None else SolverLog()
+        ns, nc = len(model.state_names), len(model.control_names)
+        self.dim = ns + nc
+        w = ca.SX.sym("w", self.dim)
+        c = ca.SX.sym("c", self.dim)
+        eq = model.symbolic_parts(w)
+        succ = eq.successor if eq.successor is not None else eq.next_state
+        self.n_rows = len(eq.rows)
+        self._point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*eq.rows, *succ)])
+        self._solvers: dict[int, ca.Function] = {}
+
+    def _solver(self, size: int) -> ca.Function:
+        if size not in self._solvers:
+            W = ca.MX.sym("W", self.dim, size)
+            C = ca.MX.sym("c", self.dim)
+            obj, g = self._point.map(size)(W, ca.repmat(C, 1, size))
+            s = self.settings
+            self._solvers[size] = ca.nlpsol(
+                f"boundary_{self.model.name}_{size}", "ipopt",
+                {"x": ca.vec(W), "p": C, "f": ca.sum2(obj), "g": ca.vec(g)},
+                {"expand": True, "print_time": False, "error_on_fail": False,
+                 "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": s.tol,
+                 "ipopt.max_iter": s.max_iter})
+        return self._solvers[size]
+
+    def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+        enc = self.model.encode_state
+        lbg = np.c_[np.full((size, self.n_rows), -np.inf), enc(lo)]
+        ubg = np.c_[np.zeros((size, self.n_rows)), enc(hi)]
+        return lbg.ravel(), ubg.ravel()
+
+    def _run(self, size: int, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,
+             hi: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, str]:
+        solver = self._solver(size)
+        lbg, ubg = self._bounds(lo, hi, size)
+        t0 = time.perf_counter()
+        r = solver(x0=np.clip(x0, lbx, np.where(np.isfinite(ubx), ubx, np.inf)).ravel(), p=c,
+                   lbx=lbx.ravel(), ubx=ubx.ravel(), lbg=lbg, ubg=ubg)
+        self.log.seconds += time.perf_counter() - t0
+        self.log.nlp_solves += size
+        status = solver.stats()["return_status"]
+        w = np.array(r["x"]).reshape(size, self.dim)
+        return np.clip(w, lbx, ubx), status  # IPOPT may relax bounds by ~1e-8
+
+    def solve(self, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,
+              hi: np.ndarray, x0: np.ndarray, *, seeds: np.ndarray | None = None,
+              purpose: str = "", retry: bool = True, batch: bool = True
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Solve a batch of independent problems (rows of ``lbx``, ``ubx``, ``lo``, ``hi``, ``x0``)
+        sharing the objective ``c``.  Returns the solutions and a mask of the accepted ones;
+        rejected rows are NaN.  A failed chunk is retried point by point, then from ``seeds``
+        (candidate starting points, shape (S, dim)); what still fails is logged.
+
+        With ``retry=False`` (exploration) a failed chunk is not retried: its points that replay
+        as feasible are returned as accepted but may not be optimal, so callers polish them.
+        With ``batch=False`` every point is solved alone: in a batch IPOPT takes one step length
+        for all points, so a multi-start needs independent solves to reach distinct optima."""
+        lbx, ubx, x0 = (np.atleast_2d(np.asarray(a, float)) for a in (lbx, ubx, x0))
+        lo, hi = np.atleast_2d(lo), np.atleast_2d(hi)
+        n = lbx.shape[0]
+        B = self.settings.batch if batch else 1
+        out = np.full((n, self.dim), np.nan)
+        ok = np.zeros(n, bool)
+        for start in range(0, n, B):
+            idx = np.arange(start, min(start + B, n))
+            size = B if n > 1 else 1
+            if B == 1:
+                size = 1
+            pad = np.r_[idx, np.full(size - len(idx), idx[-1])]
+            w, status = self._run(size, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad])
+            self.log.record(status, len(idx))
+            good = verify_points(self.model, w[: len(idx)], lo[idx], hi[idx], self.settings.verify_tol)
+            if status in _OK and good.all():
+                out[idx], ok[idx] = w[: len(idx)], True
+                continue
+            if not retry:
+                out[idx[good]], ok[idx[good]] = w[: len(idx)][good], True
+                continue
+            for k in idx:  # retry one by one: isolate the hard or infeasible points
+                self._retry(k, c, lbx, ubx, lo, hi, x0, seeds, out, ok, purpose)
+        return out, ok
+
+    def _retry(self, k: int, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,
+               hi: np.ndarray, x0: np.ndarray, seeds: np.ndarray | None, out: np.ndarray,
+               ok: np.ndarray, purpose: str) -> None:
+        starts = [x0[k]] + ([] if seeds is None else list(seeds))
+        last = "not_run"
+        for s0 in starts:
+            w, last = self._run(1, c, lbx[k:k + 1], ubx[k:k + 1], lo[k:k + 1], hi[k:k + 1],
+                                np.asarray(s0, float)[None, :])
+            self.log.record(last)
+            if last in _OK and verify_points(self.model, w, lo[k:k + 1], hi[k:k + 1],
+                                             self.settings.verify_tol)[0]:
+                out[k], ok[k] = w[0], True
+                return
+        if last in _INFEASIBLE:
+            self.log.infeasible += 1
+        else:
+            self.log.failures += 1
+        self.log.failed_points.append({"purpose": purpose, "status": last,
+                                       "lbx": lbx[k].tolist(), "ubx": ubx[k].tolist(),
+                                       "target": [lo[k].tolist(), hi[k].tolist()]})

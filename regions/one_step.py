@@ -1,0 +1,309 @@
+"""The strict extended one-step map Ĉ̄(T) (eq. 2.11) of a target T, computed by the NLP engine.
+
+For each interval [a, b] of T: the projection hull comes from two NLPs that minimise and maximise
+the state (the step's successor constrained to [a, b]); then, at every state sample inside the
+hull, two NLPs per control give the ends of its band.  Bands of several target intervals are
+united per sample, so a union that is not convex in the control direction keeps several bands.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from models import StepModel
+
+from .nlp import BoundaryNLP
+from .sets import ExtendedRegion, IntervalSet
+
+__all__ = ["Domain", "OneStepRegion", "make_domain", "one_step", "seed_candidates",
+           "DEFAULT_CAPS"]
+
+DEFAULT_CAPS = {"v0": 2.0, "x": 2.0, "p": 1.0, "t": 3.0}
+"""Finite ends for unbounded axes: the LIP's velocity range, and the push-off and step-time
+ranges searched for starting points (the NLPs themselves keep the true, unbounded boxes)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Domain:
+    """The computational box: state samples, the state range, and the control boxes."""
+
+    samples: np.ndarray
+    state_lo: float
+    state_hi: float
+    control_lo: np.ndarray
+    control_hi: np.ndarray
+    seed_hi: np.ndarray
+
+    @property
+    def box(self) -> IntervalSet:
+        return IntervalSet([[self.state_lo, self.state_hi]])
+
+
+def make_domain(model: StepModel, resolution: int, state_max: float | None = None) -> Domain:
+    """Sample the (1-D) state box of ``model``; an unbounded box is cut at ``state_max``."""
+    if len(model.state_names) != 1:
+        raise ValueError(f"{model.name}: the interval engine needs a one-dimensional state")
+    if resolution < 3:
+        raise ValueError(f"resolution must be >= 3, got {resolution}")
+    lo, hi = model.state_box.lo[0], model.state_box.hi[0]
+    cap = DEFAULT_CAPS[model.state_names[0]] if state_max is None else float(state_max)
+    if not (cap > lo):
+        raise ValueError(f"state_max must be > {lo:g}, got {state_max}")
+    hi = min(hi, cap)
+    clo = np.array(model.control_box.lo, float)
+    chi = np.array(model.control_box.hi, float)
+    seed_hi = np.array([h if math.isfinite(h) else DEFAULT_CAPS[n]
+                        for h, n in zip(chi, model.control_names)])
+    return Domain(np.linspace(lo, hi, resolution), lo, hi, clo, chi, seed_hi)
+
+
+@dataclasses.dataclass(frozen=True)
+class OneStepRegion:
+    """Ĉ̄(T): its projection C(T) \\ ... onto the state axis and its extended regions per control."""
+
+    projection: IntervalSet
+    extended: dict[str, ExtendedRegion]
+
+
+def seed_candidates(model: StepModel, domain: Domain, lo: float, hi: float, *,
+                    points: int = 25, keep: int = 6) -> np.ndarray:
+    """Feasible steps on a coarse (state × controls) grid whose successors come nearest [lo, hi]
+    (in the model's encoding): starting points for the NLPs, best first."""
+    axes = [np.linspace(domain.state_lo, domain.state_hi, points)]
+    axes += [np.linspace(a, b, points) for a, b in zip(domain.control_lo, domain.seed_hi)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
+    res = model.step(grid[:, :1], grid[:, 1:])
+    enc = model.encode_state
+    nxt = enc(res.next_state[:, 0])
+    dist = np.maximum(enc(lo) - nxt, 0) + np.maximum(nxt - enc(hi), 0)
+    dist = np.where(res.ok, dist, np.inf)
+    order = np.argsort(dist, kind="stable")[:keep]
+    return grid[order[np.isfinite(dist[order])]]
+
+
+def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
+             controls: tuple[str, ...] | None = None) -> OneStepRegion:
+    """Compute Ĉ̄(target): the projection hull(s) and the control bands at the state samples."""
+    model = nlp.model
+    controls = model.control_names if controls is None else controls
+    dim = nlp.dim
+    samples = domain.samples
+    ext = {k: ExtendedRegion.empty(k, samples, dim) for k in controls}
+    projection = IntervalSet.empty()
+    for a, b in target.intervals:
+        lo_t, hi_t = np.array([a]), np.array([b])
+        seeds = seed_candidates(model, domain, a, b)
+        if len(seeds) == 0:
+            seeds = np.r_[[domain.state_lo], domain.control_lo][None, :]
+        box_lo = np.r_[domain.state_lo, domain.control_lo]
+        box_hi = np.r_[domain.state_hi, domain.control_hi]
+        e = np.zeros(dim)
+        e[0] = 1.0
+        w_lo, ok_lo = nlp.solve(e, box_lo, box_hi, lo_t, hi_t, seeds[0], seeds=seeds[1:],
+                                purpose=f"hull min state, target [{a:.6g}, {b:.6g}]")
+        w_hi, ok_hi = nlp.solve(-e, box_lo, box_hi, lo_t, hi_t, seeds[0], seeds=seeds[1:],
+                                purpose=f"hull max state, target [{a:.6g}, {b:.6g}]")
+        if not (ok_lo[0] and ok_hi[0]):
+            continue
+        v_lo, v_hi = float(w_lo[0, 0]), float(w_hi[0, 0])
+        inside = np.flatnonzero((samples >= v_lo) & (samples <= v_hi))
+        piece_mask = np.zeros(len(samples), bool)
+        if len(inside):
+            piece_mask = _bands_at(nlp, domain, ext, controls, inside, lo_t, hi_t,
+                                   w_lo[0], w_hi[0], seeds)
+        piece = IntervalSet.from_mask(samples, piece_mask)
+        if piece.is_empty:
+            piece = IntervalSet([[v_lo, v_hi]])
+        else:  # exact outer ends from the hull NLPs; inner gaps at the sample resolution
+            iv = piece.intervals.copy()
+            iv[0, 0], iv[-1, 1] = min(iv[0, 0], v_lo), max(iv[-1, 1], v_hi)
+            piece = IntervalSet(iv)
+        projection = projection.union(piece)
+    return OneStepRegion(projection, ext)
+
+
+def _bands_at(nlp: BoundaryNLP, domain: Domain, ext: dict[str, ExtendedRegion],
+              controls: tuple[str, ...], inside: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray,
+              w_lo: np.ndarray, w_hi: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """Band ends of every control at the samples ``inside``; unites them into ``ext`` in place.
+    Returns the mask of samples where a band was found."""
+    model, dim = nlp.model, nlp.dim
+    v = domain.samples[inside]
+    n = len(v)
+    span = max(w_hi[0] - w_lo[0], 1e-300)
+    frac = ((v - w_lo[0]) / span)[:, None]
+    guess = w_lo[None, :] * (1 - frac) + w_hi[None, :] * frac
+    guess[:, 0] = v
+    lbx = np.c_[v, np.tile(domain.control_lo, (n, 1))]
+    ubx = np.c_[v, np.tile(domain.control_hi, (n, 1))]
+    lo, hi = np.tile(lo_t, (n, 1)), np.tile(hi_t, (n, 1))
+    found = np.zeros(len(domain.samples), bool)
+    for name in controls:
+        j = 1 + model.control_names.index(name)
+        ends = []
+        for sign in (1.0, -1.0):
+            c = np.zeros(dim)
+            c[j] = sign
+            ends.append(_extremise(nlp, domain, c, v, lbx, ubx, lo, hi, guess, seeds,
+                                   f"band {'min' if sign > 0 else 'max'} {name}"))
+        (wmin, okmin), (wmax, okmax) = ends
+        both = okmin & okmax
+        bands = np.full((len(domain.samples), 1, 2), np.nan)
+        wit = np.full((len(domain.samples), 1, 2, dim), np.nan)
+        rows = inside[both]
+        bands[rows, 0, 0], bands[rows, 0, 1] = wmin[both, j], wmax[both, j]
+        wit[rows, 0, 0], wit[rows, 0, 1] = wmin[both], wmax[both]
+        ext[name] = ext[name].union(ExtendedRegion(name, domain.samples, bands, wit))
+        found[rows] = True
+    return found
+
+
+def _extremise(nlp: BoundaryNLP, domain: Domain, c: np.ndarray, v: np.ndarray, lbx: np.ndarray,
+               ubx: np.ndarray, lo: np.ndarray, hi: np.ndarray, guess: np.ndarray,
+               seeds: np.ndarray, purpose: str, *, discovery_points: int = 20,
+               starts_per_sample: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Minimise c·w at every state sample, guarding against local optima.
+
+    A first batch starts from ``guess``.  Then a multi-start at a sparse subset of samples
+    ("discovery") looks for better branches; where it finds one, its solution is carried to every
+    sample (from the nearest discovery samples on both sides, then from each sample's
+    neighbours), keeping whatever improves the objective.
+    """
+    n = len(v)
+    w, ok = nlp.solve(c, lbx, ubx, lo, hi, guess, purpose=purpose)
+    bad = np.flatnonzero(~ok)
+    if len(bad) and ok.any():  # retry failures from the nearest solved neighbour
+        good = np.flatnonzero(ok)
+        near = good[np.abs(good[None, :] - bad[:, None]).argmin(1)]
+        g2 = w[near].copy()
+        g2[:, 0] = v[bad]
+        w[bad], ok[bad] = nlp.solve(c, lbx[bad], ubx[bad], lo[bad], hi[bad], g2, seeds=seeds,
+                                    purpose=f"{purpose} retry")
+    obj = np.where(ok, w @ c, np.inf)
+
+    def improve(cand_rows: np.ndarray, starts: np.ndarray, *, alone: bool = False) -> bool:
+        g = starts.copy()
+        g[:, 0] = v[cand_rows]
+        wc, okc = nlp.solve(c, lbx[cand_rows], ubx[cand_rows], lo[cand_rows], hi[cand_rows], g,
+                            purpose=f"{purpose} branch", retry=False, batch=not alone)
+        val = np.where(okc, wc @ c, np.inf)
+        changed = False
+        for k in np.flatnonzero(val < obj[cand_rows] - 1e-10):  # rows may repeat: keep the best
+            r = cand_rows[k]
+            if val[k] < obj[r] - 1e-10:
+                w[r], ok[r], obj[r], changed = wc[k], True, val[k], True
+        return changed
+
+    # discovery: at sparse samples, start from the control-grid points whose successors come
+    # nearest the target and whose objective is most extreme
+    disc = np.unique(np.linspace(0, n - 1, min(n, discovery_points)).round().astype(int))
+    starts = _discovery_starts(nlp.model, domain, c, v[disc], lo[0], hi[0], starts_per_sample)
+    rows = np.repeat(disc, starts.shape[1])
+    starts = starts.reshape(-1, starts.shape[-1])
+    if not improve(rows, starts, alone=True):
+        return w, ok
+    before = w.copy()
+    # propagate the better branches: from the nearest discovery samples, then from neighbours
+    for side in (np.searchsorted(disc, np.arange(n), side="right") - 1,
+                 np.searchsorted(disc, np.arange(n), side="left")):
+        src = disc[np.clip(side, 0, len(disc) - 1)]
+        has = ok[src]
+        if has.any():
+            improve(np.flatnonzero(has), w[src[has]])
+    for _ in range(3):
+        changed = False
+        for shift in (1, -1):
+            src = np.clip(np.arange(n) - shift, 0, n - 1)
+            has = ok[src] & (src != np.arange(n))
+            if has.any():
+                changed |= improve(np.flatnonzero(has), w[src[has]])
+        if not changed:
+            break
+    moved = np.flatnonzero(ok & np.any(w != before, axis=1))
+    if len(moved):  # polish: exploration may accept feasible points that are not yet optimal
+        wp, okp = nlp.solve(c, lbx[moved], ubx[moved], lo[moved], hi[moved], w[moved],
+                            purpose=f"{purpose} polish")
+        keep = okp & (wp @ c <= obj[moved] + 1e-12)
+        w[moved[keep]] = wp[keep]
+    return w, ok
+
+
+def _discovery_starts(model: StepModel, domain: Domain, c: np.ndarray, v: np.ndarray,
+                      lo: np.ndarray, hi: np.ndarray, k: int, *, points: int = 41,
+                      near_fraction: float = 0.05) -> np.ndarray:
+    """For each state in ``v``, ``k`` starting points (shape (len(v), k, dim)): among the feasible
+    control-grid points, the ``near_fraction`` whose successors come nearest [lo, hi]; of those
+    the one with the lowest objective c·w and others spread over the objective's range."""
+    axes = [np.linspace(a, b, points) for a, b in zip(domain.control_lo, domain.seed_hi)]
+    ctrl = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
+    m = len(ctrl)
+    w = np.c_[np.repeat(v, m), np.tile(ctrl, (len(v), 1))]
+    res = model.step(w[:, :1], w[:, 1:])
+    enc = model.encode_state
+    nxt = enc(res.next_state[:, 0])
+    dist = np.maximum(enc(lo[0]) - nxt, 0) + np.maximum(nxt - enc(hi[0]), 0)
+    dist = np.where(res.ok, dist, np.inf).reshape(len(v), m)
+    obj = (w @ c).reshape(len(v), m)
+    out = np.repeat(w.reshape(len(v), m, -1)[:, :1], k, axis=1).copy()
+    n_near = max(k, int(near_fraction * m))
+    for i in range(len(v)):
+        finite = np.flatnonzero(np.isfinite(dist[i]))
+        if len(finite) == 0:
+            out[i, :, 1:] = ctrl[np.linspace(0, m - 1, k).astype(int)]
+            continue
+        near = finite[np.argsort(dist[i, finite], kind="stable")[:n_near]]
+        ranked = near[np.argsort(obj[i, near], kind="stable")]
+        # the best one, then quantiles of the objective: starts in different basins
+        picks = ranked[np.unique(np.r_[0, np.linspace(0, len(ranked) - 1, k - 1).round()].astype(int))]
+        picks = np.r_[picks, np.full(k - len(picks), picks[0])]
+        out[i, :, 1:] = ctrl[picks[:k]]
+    return out
+
+
+def close_gaps(nlp: BoundaryNLP, domain: Domain, region: ExtendedRegion, target: IntervalSet,
+               *, tol: float = 1e-9) -> ExtendedRegion:
+    """Check every gap between two bands of ``region`` (an extended region of ``target``): from
+    the upper band's lower-end witness minimise the control inside the gap, and from the lower
+    band's upper-end witness maximise it, with the successor in each interval of ``target``.
+    Where the solutions cross the gap it was an artifact of local optima at band ends and the
+    bands merge; otherwise the band ends move to what the solver reached.
+    """
+    model, dim = nlp.model, nlp.dim
+    j = 1 + model.control_names.index(region.control)
+    bands = region.bands.copy()
+    wit = None if region.witnesses is None else region.witnesses.copy()
+    for i in np.flatnonzero(region.n_bands > 1):
+        v = region.v0[i]
+        for k in range(region.bands.shape[1] - 1):
+            g_lo, g_hi = bands[i, k, 1], bands[i, k + 1, 0]
+            if np.isnan(g_lo) or np.isnan(g_hi) or g_hi <= g_lo:
+                continue
+            lbx = np.r_[v, domain.control_lo]
+            ubx = np.r_[v, domain.control_hi]
+            lbx[j], ubx[j] = g_lo, g_hi
+            for sign, start in ((1.0, None if wit is None else wit[i, k + 1, 0]),
+                                (-1.0, None if wit is None else wit[i, k, 1])):
+                if start is None or np.isnan(start).any():
+                    continue
+                c = np.zeros(dim)
+                c[j] = sign
+                for a, b in target.intervals:
+                    w, ok = nlp.solve(c, lbx, ubx, [a], [b], start, purpose="gap check")
+                    if not ok[0]:
+                        continue
+                    u = w[0, j]
+                    if sign > 0 and u < bands[i, k + 1, 0]:
+                        bands[i, k + 1, 0] = u
+                        if wit is not None:
+                            wit[i, k + 1, 0] = w[0]
+                    if sign < 0 and u > bands[i, k, 1]:
+                        bands[i, k, 1] = u
+                        if wit is not None:
+                            wit[i, k, 1] = w[0]
+    merged = ExtendedRegion(region.control, region.v0, bands, wit)
+    # re-normalise: overlapping or touching bands merge
+    return merged.union(ExtendedRegion.empty(region.control, region.v0,
+                                             None if wit is None else dim), gap=tol)

@@ -1,0 +1,211 @@
+"""Region sequences of thesis Sec. 2.7: controllable C_n, C̄_n (incremental rules 2.19, 2.24 with the
+projection 2.25), viable V_n, V̄_n (2.20-2.22) and strict Ĉ_n (2.6), with convergence detection.
+
+Each sequence is computed by repeated use of one map, the strict extended one-step map Ĉ̄(·),
+which is where all model knowledge enters (Sec. 2.7.5).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import Any, Literal
+
+import numpy as np
+
+from models import StepModel
+
+from .nlp import BoundaryNLP, NLPSettings, SolverLog
+from .one_step import Domain, close_gaps, make_domain, one_step
+from .sets import ExtendedRegion, IntervalSet
+
+__all__ = ["RegionSettings", "RegionSequence", "controllable_sequence", "viable_sequence",
+           "strict_sequence", "RegionEngine"]
+
+Kind = Literal["controllable", "viable", "strict"]
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RegionSettings:
+    """How far and how finely to compute: n_max steps, state samples, the convergence tolerance
+    (largest change of an end point or band end between consecutive sets), and the upper end of
+    the state range for models with an unbounded one (the LIP)."""
+
+    n_max: int = 20
+    resolution: int = 1001
+    tol: float = 1e-6
+    state_max: float | None = None
+    nlp: NLPSettings = dataclasses.field(default_factory=NLPSettings)
+
+    def __post_init__(self) -> None:
+        if self.n_max < 1:
+            raise ValueError(f"n_max must be >= 1, got {self.n_max}")
+        if self.resolution < 3:
+            raise ValueError(f"resolution must be >= 3, got {self.resolution}")
+        if not self.tol > 0:
+            raise ValueError(f"tol must be > 0, got {self.tol}")
+
+
+@dataclasses.dataclass(frozen=True)
+class RegionSequence:
+    """The sets X_0, X_1, ... of one kind, their extended regions per control, and convergence.
+
+    ``sets[n]`` is X_n; ``extended[name][n]`` the extended region of X_n (``None`` at n = 0 for
+    controllable and strict sequences, where it is not defined).  ``converged_at`` is the smallest
+    m with X_m = X_{m+1} (within ``tol``), so X_∞ = X_m; ``None`` when the sequence still changed
+    at n_max.  ``extended_converged_at`` is the same for the extended regions.
+    """
+
+    kind: Kind
+    target: IntervalSet
+    sets: list[IntervalSet]
+    extended: dict[str, list[ExtendedRegion | None]]
+    converged_at: int | None
+    extended_converged_at: int | None
+    domain: Domain
+    log: dict[str, Any]
+
+    @property
+    def n(self) -> int:
+        return len(self.sets) - 1
+
+    @property
+    def infinity(self) -> IntervalSet:
+        """X_∞: the limit set (the last computed set when the sequence did not converge)."""
+        return self.sets[-1]
+
+    def extended_infinity(self, control: str) -> ExtendedRegion:
+        return self.extended[control][-1]  # type: ignore[return-value]
+
+    def growth(self) -> list[tuple[float, float]]:
+        """The bounds of every X_n: how the sequence grows or shrinks."""
+        return [s.bounds for s in self.sets]
+
+    @property
+    def reaches_domain_edge(self) -> bool:
+        """True when the last set touches the cut of an unbounded state range (it may grow on)."""
+        hi = self.sets[-1].bounds[1]
+        return bool(np.isfinite(hi) and hi >= self.domain.state_hi - 1e-9 and
+                    np.isinf(self.domain_box_hi))
+
+    domain_box_hi: float = np.inf
+
+
+class RegionEngine:
+    """Holds one model's NLP (built once) and domain, and computes sequences with it."""
+
+    def __init__(self, model: StepModel, settings: RegionSettings | None = None) -> None:
+        self.model = model
+        self.settings = settings or RegionSettings()
+        self.log = SolverLog()
+        self.nlp = BoundaryNLP(model, self.settings.nlp, self.log)
+        self.domain = make_domain(model, self.settings.resolution, self.settings.state_max)
+
+    def check_target(self, target: IntervalSet) -> None:
+        lo, hi = self.model.state_box.lo[0], self.model.state_box.hi[0]
+        if target.is_empty:
+            raise ValueError("target must not be empty")
+        tlo, thi = target.bounds
+        if tlo < lo or thi > hi:
+            raise ValueError(f"target must lie in V_0 = [{lo:g}, {hi:g}] of {self.model.name}; "
+                             f"got [{tlo:g}, {thi:g}]")
+        if thi > self.domain.state_hi:
+            raise ValueError(f"target must lie below the computed state range end "
+                             f"{self.domain.state_hi:g} (raise state_max)")
+
+    def one_step(self, target: IntervalSet) -> Any:
+        return one_step(self.nlp, self.domain, target)
+
+    def _log(self, t0: float) -> dict[str, Any]:
+        out = self.log.summary()
+        out["wall_seconds"] = round(time.perf_counter() - t0, 4)
+        return out
+
+    def controllable(self, target: IntervalSet, progress: Callable[[int], None] | None = None
+                     ) -> RegionSequence:
+        """C_n and C̄_n for n = 1..n_max by 2.24/2.25 (with C_n = Ĉ_n ∪ C_{n-1}, eq. 2.8)."""
+        self.check_target(target)
+        t0 = time.perf_counter()
+        first = self.one_step(target)
+        sets = [target, first.projection.union(target)]
+        ext: dict[str, list[ExtendedRegion | None]] = {k: [None, v] for k, v in first.extended.items()}
+        conv = ext_conv = None
+        for n in range(2, self.settings.n_max + 1):
+            if progress:
+                progress(n)
+            new = sets[n - 1].difference(sets[n - 2])
+            if new.is_empty or sets[n - 1].hausdorff(sets[n - 2]) <= self.settings.tol:
+                step = None
+            else:
+                step = self.one_step(new)
+            nxt = sets[n - 1] if step is None else sets[n - 1].union(step.projection)
+            sets.append(nxt)
+            for k in ext:
+                prev = ext[k][-1]
+                if step is None:
+                    ext[k].append(prev)
+                else:  # C̄_n = Ĉ̄(C_{n-1}) (2.14), so gaps are checked against C_{n-1}
+                    joined = prev.union(step.extended[k])  # type: ignore[union-attr]
+                    ext[k].append(close_gaps(self.nlp, self.domain, joined, sets[n - 1]))
+            conv, ext_conv = self._convergence(sets, ext, conv, ext_conv)
+            if conv is not None and ext_conv is not None:
+                break
+        return RegionSequence("controllable", target, sets, ext, conv, ext_conv, self.domain,
+                              self._log(t0), domain_box_hi=self.model.state_box.hi[0])
+
+    def _iterate(self, kind: Kind, first: IntervalSet, progress: Callable[[int], None] | None
+                 ) -> RegionSequence:
+        """X_n = proj Ĉ̄(X_{n-1}) with X̄_n = Ĉ̄(X_{n-1}): viable (2.20-2.22) and strict (2.6)."""
+        t0 = time.perf_counter()
+        sets = [first]
+        ext: dict[str, list[ExtendedRegion | None]] = {k: [None] for k in self.model.control_names}
+        conv = ext_conv = None
+        for n in range(1, self.settings.n_max + 1):
+            if progress:
+                progress(n)
+            step = self.one_step(sets[-1]) if not sets[-1].is_empty else None
+            for k in ext:
+                ext[k].append(close_gaps(self.nlp, self.domain, step.extended[k], sets[-1]) if step
+                              else ExtendedRegion.empty(k, self.domain.samples))
+            sets.append(step.projection if step else IntervalSet.empty())
+            conv, ext_conv = self._convergence(sets, ext, conv, ext_conv)
+            if conv is not None and ext_conv is not None:
+                break
+        return RegionSequence(kind, first, sets, ext, conv, ext_conv, self.domain, self._log(t0),
+                              domain_box_hi=self.model.state_box.hi[0])
+
+    def viable(self, progress: Callable[[int], None] | None = None) -> RegionSequence:
+        """V_0 (the state box, cut at the domain end) and V_n, V̄_n by 2.21-2.22."""
+        return self._iterate("viable", self.domain.box, progress)
+
+    def strict(self, target: IntervalSet, progress: Callable[[int], None] | None = None
+               ) -> RegionSequence:
+        """Ĉ_n = Ĉ(Ĉ_{n-1}), Ĉ_0 = C_0 (eq. 2.6): reach the target in exactly n steps."""
+        self.check_target(target)
+        return self._iterate("strict", target, progress)
+
+    def _convergence(self, sets: list[IntervalSet], ext: dict[str, list[ExtendedRegion | None]],
+                     conv: int | None, ext_conv: int | None) -> tuple[int | None, int | None]:
+        n, tol = len(sets) - 1, self.settings.tol
+        if conv is None and sets[n].hausdorff(sets[n - 1]) <= tol:
+            conv = n - 1
+        if ext_conv is None and n >= 2 and all(
+                (e[n - 1] is not None and e[n] is not None and e[n].max_difference(e[n - 1]) <= tol)
+                for e in ext.values()):
+            ext_conv = n - 1
+        return conv, ext_conv
+
+
+def controllable_sequence(model: StepModel, target: IntervalSet,
+                          settings: RegionSettings | None = None) -> RegionSequence:
+    return RegionEngine(model, settings).controllable(target)
+
+
+def viable_sequence(model: StepModel, settings: RegionSettings | None = None) -> RegionSequence:
+    return RegionEngine(model, settings).viable()
+
+
+def strict_sequence(model: StepModel, target: IntervalSet,
+                    settings: RegionSettings | None = None) -> RegionSequence:
+    return RegionEngine(model, settings).strict(target)
