@@ -196,8 +196,12 @@ class StepModel(abc.ABC):
         """The constraint rows, in the order in which failures are reported."""
 
     @abc.abstractmethod
-    def _equations(self, ops: Any, state: Sequence[Any], control: Sequence[Any]) -> Equations:
-        """The map and constraint rows, written once for both operation namespaces."""
+    def _equations(self, ops: Any, state: Sequence[Any], control: Sequence[Any], *,
+                   timing: bool = True) -> Equations:
+        """The map and constraint rows, written once for both operation namespaces.
+
+        With ``timing=False`` the step time and duration may be left out (``None``) unless a
+        constraint row needs them: the grid engine asks only for successors and feasibility."""
 
     # -- shared machinery ---------------------------------------------------------------------
     def __repr__(self) -> str:
@@ -241,37 +245,40 @@ class StepModel(abc.ABC):
         lead = np.broadcast_shapes(s.shape[:-1], u.shape[:-1])
         return np.broadcast_to(s, lead + (ns,)), np.broadcast_to(u, lead + (nc,))
 
-    def _evaluate(self, state: Any, control: Any) -> tuple[Equations, np.ndarray]:
+    def _evaluate(self, state: Any, control: Any, timing: bool = True
+                  ) -> tuple[Equations, tuple[int, ...]]:
         s, u = self._split(state, control)
         with np.errstate(all="ignore"):
             eq = self._equations(NUMPY, [s[..., i] for i in range(s.shape[-1])],
-                                 [u[..., j] for j in range(u.shape[-1])])
-            g = np.stack([np.broadcast_to(r, s.shape[:-1]) for r in eq.rows], axis=-1)
-        return eq, g
+                                 [u[..., j] for j in range(u.shape[-1])], timing=timing)
+        return eq, s.shape[:-1]
 
     def constraint_values(self, state: Any, control: Any) -> np.ndarray:
         """The constraint rows ``g`` (last axis in the order of :attr:`rows`); ``g <= 0`` is feasible."""
-        return self._evaluate(state, control)[1]
+        eq, lead = self._evaluate(state, control, timing=False)
+        return np.stack([np.broadcast_to(r, lead) for r in eq.rows], axis=-1)
 
-    def step(self, state: Any, control: Any, *, tol: float = 0.0) -> StepResult:
+    def step(self, state: Any, control: Any, *, tol: float = 0.0, timing: bool = True) -> StepResult:
         """Evaluate steps, vectorised over the leading axes of ``state`` and ``control``.
 
         A row counts as violated when ``g > tol`` or ``g`` is NaN; the reported failure is the
-        first violated row in the order of :attr:`rows`.
+        first violated row in the order of :attr:`rows`.  ``timing=False`` skips the step time
+        and duration (NaN in the result) where no constraint needs them.
         """
-        eq, g = self._evaluate(state, control)
-        lead = g.shape[:-1]
-        violated = ~(g <= tol)
-        failed = violated.any(axis=-1)
-        codes = np.array([int(r.reason) for r in self.rows], dtype=np.int16)
-        failure = np.where(failed, codes[np.argmax(violated, axis=-1)], 0).astype(np.int16)
-        with np.errstate(all="ignore"):
-            nxt = np.stack([np.broadcast_to(c, lead) for c in eq.next_state], axis=-1)
-            t_st = np.broadcast_to(np.asarray(eq.step_time, dtype=float), lead).copy()
-            dur = np.broadcast_to(np.asarray(eq.duration, dtype=float), lead).copy()
+        eq, lead = self._evaluate(state, control, timing)
+        failure = np.zeros(lead, np.int16)
+        for row, g in zip(self.rows, eq.rows):
+            hit = ~(np.asarray(g) <= tol) & (failure == 0)
+            failure[np.broadcast_to(hit, lead)] = int(row.reason)
+        failed = failure != 0
+        nxt = np.stack([np.broadcast_to(c, lead) for c in eq.next_state], axis=-1)
         nxt = np.where(failed[..., None], np.nan, nxt)
+        with np.errstate(all="ignore"):
+            t_st = np.full(lead, np.nan) if eq.step_time is None else \
+                np.broadcast_to(np.asarray(eq.step_time, dtype=float), lead).copy()
+            dur = np.full(lead, np.nan) if eq.duration is None else \
+                np.broadcast_to(np.asarray(eq.duration, dtype=float), lead).copy()
         dur[failed] = np.nan
-        t_st[~np.isfinite(t_st) & (t_st != np.inf)] = np.nan
         return StepResult(nxt, failure, t_st, dur, self.Failure)
 
     @functools.cached_property

@@ -125,7 +125,7 @@ class IP2D(SquaredVelocityEncoding, StepModel):
                  Row("tension_after", F.FLIGHT_AFTER_COLLISION)]
         return tuple(rows)
 
-    def _equations(self, ops: Any, state: Any, control: Any) -> Equations:
+    def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True) -> Equations:
         (v0,) = state
         x, p = control
         P = self.params
@@ -137,7 +137,7 @@ class IP2D(SquaredVelocityEncoding, StepModel):
         w_plus = w_minus * cos2 + p * sin2        # 3.8
         v1sq = w_plus * w_plus - drop             # 3.13
         v1 = ops.sqrt(ops.fmax(v1sq, 0))
-        t_st = step_time(ops, v0, x)
+        t_st = step_time(ops, v0, x) if (timing or P.t_min > 0) else None
         rows = [-v0, v0 - 1, -x, x - 2, -p]
         if math.isfinite(P.p_max):
             rows.append(p - P.p_max)
@@ -149,7 +149,8 @@ class IP2D(SquaredVelocityEncoding, StepModel):
             rows.append(P.t_min - t_st)            # 3.31b
         rows += [-w_plus, -v1sq,                   # reaches the next midstance
                  (2 + v1sq) / 3 - cphi]            # 3.15c
-        duration = t_st + step_time(ops, v1, x)    # the second half is the first half time-reversed
+        # the second half of the step is the first half time-reversed
+        duration = t_st + step_time(ops, v1, x) if timing else None
         return Equations([v1], rows, t_st, duration, successor=[v1sq])
 
     # -- closed-form helpers ------------------------------------------------------------------

@@ -89,7 +89,7 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
         rows.append(Row("midstance", F.NO_MIDSTANCE))
         return tuple(rows)
 
-    def _equations(self, ops: Any, state: Any, control: Any) -> Equations:
+    def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True) -> Equations:
         (v0,) = state
         x, t = control
         P = self.params
@@ -110,7 +110,7 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
             rows.append(x - xm - x_minus)           # 4.12b
         rows.append(-v1sq)                          # real v1
         # time from heel strike (hip at x⁺ <= 0 moving at ẋ⁺) to the next midstance, from 4.4
-        duration = t + ops.atanh(-x_plus / xdot)
+        duration = t + ops.atanh(-x_plus / xdot) if timing else None
         return Equations([v1], rows, t, duration, successor=[v1sq])
 
     # -- closed-form helpers ------------------------------------------------------------------

@@ -73,7 +73,7 @@ def verify_points(model: StepModel, w: np.ndarray, lo: np.ndarray, hi: np.ndarra
     the step succeeds within ``tol`` and its successor lies in ``[lo, hi]`` within ``tol``."""
     ns = len(model.state_names)
     w = np.atleast_2d(w)
-    res = model.step(w[:, :ns], w[:, ns:], tol=tol)
+    res = model.step(w[:, :ns], w[:, ns:], tol=tol, timing=False)
     nxt = res.next_state
     inside = np.all((nxt >= np.atleast_2d(lo) - tol) & (nxt <= np.atleast_2d(hi) + tol), axis=1)
     return res.ok & inside
@@ -95,21 +95,42 @@ class BoundaryNLP:
         succ = eq.successor if eq.successor is not None else eq.next_state
         self.n_rows = len(eq.rows)
         self._point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*eq.rows, *succ)])
-        self._solvers: dict[int, ca.Function] = {}
+        self._solvers: dict[tuple[int, bool], ca.Function] = {}
+        self._sqp_solver: ca.Function | None = None
 
-    def _solver(self, size: int) -> ca.Function:
-        if size not in self._solvers:
+    def _sqp(self) -> ca.Function:
+        """An active-set SQP (CasADi sqpmethod + qrqp) for single points: from a start near a
+        vertex of thin feasible wedges it stays in that basin, where IPOPT's barrier may not."""
+        if self._sqp_solver is None:
+            w = ca.SX.sym("w", self.dim)
+            c = ca.SX.sym("c", self.dim)
+            f, g = self._point(w, c)
+            quiet = {"print_header": False, "print_iter": False, "print_info": False,
+                     "error_on_fail": False}
+            self._sqp_solver = ca.nlpsol(
+                f"boundary_{self.model.name}_sqp", "sqpmethod", {"x": w, "p": c, "f": f, "g": g},
+                {"qpsol": "qrqp", "qpsol_options": quiet, "print_time": False,
+                 "print_iteration": False, "print_header": False, "print_status": False,
+                 "error_on_fail": False, "max_iter": 60, "tol_pr": 1e-11, "tol_du": 1e-10})
+        return self._sqp_solver
+
+    def _solver(self, size: int, explore: bool = False) -> ca.Function:
+        """The IPOPT solver for ``size`` independent points; ``explore`` solvers stop early
+        (loose tolerance, few iterations): they only look for basins that are polished later."""
+        key = (size, explore)
+        if key not in self._solvers:
             W = ca.MX.sym("W", self.dim, size)
             C = ca.MX.sym("c", self.dim)
             obj, g = self._point.map(size)(W, ca.repmat(C, 1, size))
             s = self.settings
-            self._solvers[size] = ca.nlpsol(
-                f"boundary_{self.model.name}_{size}", "ipopt",
+            tol, iters = (1e-5, 40) if explore else (s.tol, s.max_iter)
+            self._solvers[key] = ca.nlpsol(
+                f"boundary_{self.model.name}_{size}{'_explore' if explore else ''}", "ipopt",
                 {"x": ca.vec(W), "p": C, "f": ca.sum2(obj), "g": ca.vec(g)},
                 {"expand": True, "print_time": False, "error_on_fail": False,
-                 "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": s.tol,
-                 "ipopt.max_iter": s.max_iter})
-        return self._solvers[size]
+                 "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
+                 "ipopt.acceptable_tol": max(tol, 1e-6), "ipopt.max_iter": iters})
+        return self._solvers[key]
 
     def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
         enc = self.model.encode_state
@@ -118,15 +139,17 @@ class BoundaryNLP:
         return lbg.ravel(), ubg.ravel()
 
     def _run(self, size: int, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,
-             hi: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, str]:
-        solver = self._solver(size)
+             hi: np.ndarray, x0: np.ndarray, explore: bool = False, sqp: bool = False
+             ) -> tuple[np.ndarray, str]:
+        solver = self._sqp() if sqp else self._solver(size, explore)
         lbg, ubg = self._bounds(lo, hi, size)
         t0 = time.perf_counter()
         r = solver(x0=np.clip(x0, lbx, np.where(np.isfinite(ubx), ubx, np.inf)).ravel(), p=c,
                    lbx=lbx.ravel(), ubx=ubx.ravel(), lbg=lbg, ubg=ubg)
         self.log.seconds += time.perf_counter() - t0
         self.log.nlp_solves += size
-        status = solver.stats()["return_status"]
+        st = solver.stats()
+        status = st["return_status"] if not sqp else ("Solve_Succeeded" if st["success"] else st["return_status"])
         w = np.array(r["x"]).reshape(size, self.dim)
         return np.clip(w, lbx, ubx), status  # IPOPT may relax bounds by ~1e-8
 
@@ -139,10 +162,12 @@ class BoundaryNLP:
         rejected rows are NaN.  A failed chunk is retried point by point, then from ``seeds``
         (candidate starting points, shape (S, dim)); what still fails is logged.
 
-        With ``retry=False`` (exploration) a failed chunk is not retried: its points that replay
-        as feasible are returned as accepted but may not be optimal, so callers polish them.
-        With ``batch=False`` every point is solved alone: in a batch IPOPT takes one step length
-        for all points, so a multi-start needs independent solves to reach distinct optima."""
+        With ``retry=False`` (exploration) a loosely converged solver is used and a failed chunk is
+        not retried: points that replay as feasible are returned as accepted but may not be
+        optimal, so callers polish them.
+        With ``batch=False`` every point is solved alone, by SQP (IPOPT if SQP fails): in a batch
+        IPOPT takes one step length for all points, so a multi-start needs independent solves to
+        reach distinct optima."""
         lbx, ubx, x0 = (np.atleast_2d(np.asarray(a, float)) for a in (lbx, ubx, x0))
         lo, hi = np.atleast_2d(lo), np.atleast_2d(hi)
         n = lbx.shape[0]
@@ -155,7 +180,11 @@ class BoundaryNLP:
             if B == 1:
                 size = 1
             pad = np.r_[idx, np.full(size - len(idx), idx[-1])]
-            w, status = self._run(size, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad])
+            w, status = self._run(size, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad],
+                                  explore=not retry and size > 1, sqp=size == 1 and not batch)
+            if size == 1 and not batch and status not in _OK:   # SQP failed: try IPOPT
+                w, status = self._run(1, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad],
+                                      explore=not retry)
             self.log.record(status, len(idx))
             good = verify_points(self.model, w[: len(idx)], lo[idx], hi[idx], self.settings.verify_tol)
             if status in _OK and good.all():

@@ -75,7 +75,7 @@ def seed_candidates(model: StepModel, domain: Domain, lo: float, hi: float, *,
     axes = [np.linspace(domain.state_lo, domain.state_hi, points)]
     axes += [np.linspace(a, b, points) for a, b in zip(domain.control_lo, domain.seed_hi)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
-    res = model.step(grid[:, :1], grid[:, 1:])
+    res = model.step(grid[:, :1], grid[:, 1:], timing=False)
     enc = model.encode_state
     nxt = enc(res.next_state[:, 0])
     dist = np.maximum(enc(lo) - nxt, 0) + np.maximum(nxt - enc(hi), 0)
@@ -163,7 +163,7 @@ def _bands_at(nlp: BoundaryNLP, domain: Domain, ext: dict[str, ExtendedRegion],
 
 def _extremise(nlp: BoundaryNLP, domain: Domain, c: np.ndarray, v: np.ndarray, lbx: np.ndarray,
                ubx: np.ndarray, lo: np.ndarray, hi: np.ndarray, guess: np.ndarray,
-               seeds: np.ndarray, purpose: str, *, discovery_points: int = 20,
+               seeds: np.ndarray, purpose: str, *, discovery_points: int = 8,
                starts_per_sample: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Minimise c·w at every state sample, guarding against local optima.
 
@@ -199,6 +199,8 @@ def _extremise(nlp: BoundaryNLP, domain: Domain, c: np.ndarray, v: np.ndarray, l
 
     # discovery: at sparse samples, start from the control-grid points whose successors come
     # nearest the target and whose objective is most extreme
+    if discovery_points < 1:
+        return w, ok
     disc = np.unique(np.linspace(0, n - 1, min(n, discovery_points)).round().astype(int))
     starts = _discovery_starts(nlp.model, domain, c, v[disc], lo[0], hi[0], starts_per_sample)
     rows = np.repeat(disc, starts.shape[1])
@@ -235,13 +237,13 @@ def _discovery_starts(model: StepModel, domain: Domain, c: np.ndarray, v: np.nda
                       lo: np.ndarray, hi: np.ndarray, k: int, *, points: int = 41,
                       near_fraction: float = 0.05) -> np.ndarray:
     """For each state in ``v``, ``k`` starting points (shape (len(v), k, dim)): among the feasible
-    control-grid points, the ``near_fraction`` whose successors come nearest [lo, hi]; of those
-    the one with the lowest objective c·w and others spread over the objective's range."""
+    control-grid points, the ``near_fraction`` whose successors come nearest [lo, hi], binned by a
+    control that the objective does not weigh, and the one with the lowest c·w in each bin."""
     axes = [np.linspace(a, b, points) for a, b in zip(domain.control_lo, domain.seed_hi)]
     ctrl = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
     m = len(ctrl)
     w = np.c_[np.repeat(v, m), np.tile(ctrl, (len(v), 1))]
-    res = model.step(w[:, :1], w[:, 1:])
+    res = model.step(w[:, :1], w[:, 1:], timing=False)
     enc = model.encode_state
     nxt = enc(res.next_state[:, 0])
     dist = np.maximum(enc(lo[0]) - nxt, 0) + np.maximum(nxt - enc(hi[0]), 0)
@@ -255,10 +257,17 @@ def _discovery_starts(model: StepModel, domain: Domain, c: np.ndarray, v: np.nda
             out[i, :, 1:] = ctrl[np.linspace(0, m - 1, k).astype(int)]
             continue
         near = finite[np.argsort(dist[i, finite], kind="stable")[:n_near]]
-        ranked = near[np.argsort(obj[i, near], kind="stable")]
-        # the best one, then quantiles of the objective: starts in different basins
-        picks = ranked[np.unique(np.r_[0, np.linspace(0, len(ranked) - 1, k - 1).round()].astype(int))]
-        picks = np.r_[picks, np.full(k - len(picks), picks[0])]
+        # bin the near points by a control the objective does not weigh; the best of each bin
+        # gives starts in different basins
+        free = [d for d in range(ctrl.shape[1]) if c[1 + d] == 0] or [0]
+        key = ctrl[near, free[0]]
+        edges = np.quantile(key, np.linspace(0, 1, k + 1))
+        picks = []
+        for b in range(k):
+            inbin = near[(key >= edges[b]) & (key <= edges[b + 1])]
+            if len(inbin):
+                picks.append(inbin[np.argmin(obj[i, inbin])])
+        picks = np.r_[picks, np.full(k - len(picks), near[np.argmin(obj[i, near])])].astype(int)
         out[i, :, 1:] = ctrl[picks[:k]]
     return out
 
@@ -305,5 +314,45 @@ def close_gaps(nlp: BoundaryNLP, domain: Domain, region: ExtendedRegion, target:
                             wit[i, k, 1] = w[0]
     merged = ExtendedRegion(region.control, region.v0, bands, wit)
     # re-normalise: overlapping or touching bands merge
-    return merged.union(ExtendedRegion.empty(region.control, region.v0,
-                                             None if wit is None else dim), gap=tol)
+    merged = merged.union(ExtendedRegion.empty(region.control, region.v0,
+                                               None if wit is None else dim), gap=tol)
+    return _repair_dips(nlp, domain, merged, target)
+
+
+def _repair_dips(nlp: BoundaryNLP, domain: Domain, region: ExtendedRegion, target: IntervalSet,
+                 *, passes: int = 10) -> ExtendedRegion:
+    """Outer band ends that are worse than the mean of both neighbours (a dip) are re-solved from
+    the neighbours' witnesses against the whole target; improvements are kept and passed on."""
+    if region.witnesses is None or len(region.v0) < 3:
+        return region
+    model, dim = nlp.model, nlp.dim
+    j = 1 + model.control_names.index(region.control)
+    bands, wit = region.bands.copy(), region.witnesses.copy()
+    single = region.n_bands == 1
+    for end, sign in ((0, 1.0), (1, -1.0)):      # lower ends are minimised, upper ends maximised
+        c = np.zeros(dim)
+        c[j] = sign
+        for _ in range(passes):
+            e = sign * bands[:, 0, end]
+            mid = 0.5 * (e[:-2] + e[2:])
+            dip = np.flatnonzero(single[1:-1] & single[:-2] & single[2:] & (e[1:-1] > mid + 1e-9)) + 1
+            if len(dip) == 0:
+                break
+            improved = False
+            candidates = (0.5 * (wit[dip - 1, 0, end] + wit[dip + 1, 0, end]),
+                          wit[dip - 1, 0, end], wit[dip + 1, 0, end])
+            for start_points in candidates:     # between both neighbours, then each of them
+                starts = start_points.copy()
+                starts[:, 0] = region.v0[dip]
+                lbx = np.c_[region.v0[dip], np.tile(domain.control_lo, (len(dip), 1))]
+                ubx = np.c_[region.v0[dip], np.tile(domain.control_hi, (len(dip), 1))]
+                for a, b in target.intervals:
+                    w, ok = nlp.solve(c, lbx, ubx, np.full((len(dip), 1), a), np.full((len(dip), 1), b),
+                                      starts, purpose="dip repair", batch=len(dip) > 16)
+                    better = ok & (sign * w[:, j] < sign * bands[dip, 0, end] - 1e-12)
+                    rows = dip[better]
+                    bands[rows, 0, end], wit[rows, 0, end] = w[better, j], w[better]
+                    improved |= bool(better.any())
+            if not improved:
+                break
+    return ExtendedRegion(region.control, region.v0, bands, wit)
