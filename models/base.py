@@ -131,12 +131,18 @@ class _NumpyOps:
     symbolic = False
 
 
+def _safe_sqrt(a: Any) -> Any:
+    """sqrt with a tiny floor inside (1e-30): finite derivatives where the argument reaches 0
+    (e.g. √(2 - 2cos φ + v0²) at v0 = x = 0); off by at most 1e-15 from the exact root."""
+    return ca.sqrt(ca.fmax(a, 0) + 1e-30)
+
+
 class _CasadiOps:
     """The same operations on CasADi SX expressions (the symbolic form)."""
 
     sin = staticmethod(ca.sin)
     cos = staticmethod(ca.cos)
-    sqrt = staticmethod(ca.sqrt)
+    sqrt = staticmethod(_safe_sqrt)
     sinh = staticmethod(ca.sinh)
     cosh = staticmethod(ca.cosh)
     asinh = staticmethod(ca.asinh)

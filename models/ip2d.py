@@ -26,6 +26,10 @@ __all__ = ["IP2D", "IP2DFailure", "IP2DParams", "step_time", "GAUSS_LEGENDRE_NOD
 GAUSS_LEGENDRE_NODES = 32
 """Nodes of the symbolic step-time quadrature; 32 reach 1e-15 down to v0 = 1e-4 (tested)."""
 
+SYMBOLIC_V0_FLOOR = 1e-9
+"""Below this velocity the symbolic step time is held at its value there (t_st > 20, far above
+any step-time limit); the exact numeric form has no floor."""
+
 
 class IP2DFailure(FailureReason):
     STATE = 1, "initial velocity outside V_0: 0 <= v0 <= 1 (eq. 3.16a)"
@@ -55,9 +59,11 @@ class IP2DParams:
 
 
 def _half_angle(ops: Any, x: Any) -> tuple[Any, Any, Any]:
-    """cos φ, sin(φ/2), cos(φ/2) for φ = asin(x/2)."""
+    """cos φ, sin(φ/2), cos(φ/2) for φ = asin(x/2); sin(φ/2) = sin φ / (2 cos(φ/2)) avoids a
+    root that vanishes at x = 0."""
     cphi = ops.sqrt(1 - x * x / 4)
-    return cphi, ops.sqrt((1 - cphi) / 2), ops.sqrt((1 + cphi) / 2)
+    chalf = ops.sqrt((1 + cphi) / 2)
+    return cphi, x / (4 * chalf), chalf
 
 
 def step_time(ops: Any, v0: Any, x: Any) -> Any:
@@ -77,6 +83,7 @@ def step_time(ops: Any, v0: Any, x: Any) -> Any:
             t = 2 * s * carlson_rf(v0**2 * c**2, v0**2 + 4 * s**2, v0**2)
         return np.where(s == 0, 0.0, t)
     nodes, weights = np.polynomial.legendre.leggauss(GAUSS_LEGENDRE_NODES)
+    v0 = ops.fmax(v0, SYMBOLIC_V0_FLOOR)   # t_st -> inf as v0 -> 0; keep NLP trial points finite
     upper = ops.asinh(2 * s / v0)
     total = 0
     for z, w in zip((nodes + 1) / 2, weights / 2):

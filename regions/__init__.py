@@ -1,1 +1,16 @@
-"""Region sets and engines (viable, controllable, strict and extended regions)."""
+"""Regions: set types, the parametric boundary-NLP engine, the grid engine, and the sequences of
+viable, controllable, strict and extended regions (thesis Ch. 2, Sec. 2.7)."""
+
+from .grid import GridSettings, TransitionTable, grid_sequence
+from .measures import extended_area_ratios, two_step_ratio, viable_not_controllable
+from .nlp import BoundaryNLP, NLPSettings, verify_region
+from .sequences import (RegionEngine, RegionSequence, RegionSettings, controllable_sequence,
+                        strict_sequence, viable_sequence)
+from .sets import ExtendedRegion, GridSet, IntervalSet, SurfaceRegion
+
+__all__ = [
+    "GridSettings", "TransitionTable", "grid_sequence", "extended_area_ratios", "two_step_ratio",
+    "viable_not_controllable", "BoundaryNLP", "NLPSettings", "verify_region", "RegionEngine",
+    "RegionSequence", "RegionSettings", "controllable_sequence", "strict_sequence",
+    "viable_sequence", "ExtendedRegion", "GridSet", "IntervalSet", "SurfaceRegion",
+]

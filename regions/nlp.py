@@ -25,7 +25,7 @@ import numpy as np
 
 from models import StepModel
 
-__all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points"]
+__all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points", "verify_region"]
 
 _OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 _INFEASIBLE = {"Infeasible_Problem_Detected"}
@@ -70,12 +70,15 @@ class SolverLog:
 def verify_points(model: StepModel, w: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                   tol: float) -> np.ndarray:
     """Replay decision vectors ``w`` (rows: state, control) through the numeric model: True where
-    the step succeeds within ``tol`` and its successor lies in ``[lo, hi]`` within ``tol``."""
+    the step succeeds within ``tol`` and its successor lies in ``[lo, hi]`` within ``tol`` in the
+    model's state encoding (the quantity the NLP constrains)."""
     ns = len(model.state_names)
     w = np.atleast_2d(w)
     res = model.step(w[:, :ns], w[:, ns:], tol=tol, timing=False)
-    nxt = res.next_state
-    inside = np.all((nxt >= np.atleast_2d(lo) - tol) & (nxt <= np.atleast_2d(hi) + tol), axis=1)
+    enc = model.encode_state
+    nxt = enc(res.next_state)
+    inside = np.all((nxt >= enc(np.atleast_2d(lo)) - tol) & (nxt <= enc(np.atleast_2d(hi)) + tol),
+                    axis=1)
     return res.ok & inside
 
 
@@ -110,6 +113,7 @@ class BoundaryNLP:
             self._sqp_solver = ca.nlpsol(
                 f"boundary_{self.model.name}_sqp", "sqpmethod", {"x": w, "p": c, "f": f, "g": g},
                 {"qpsol": "qrqp", "qpsol_options": quiet, "print_time": False,
+                 "show_eval_warnings": False,
                  "print_iteration": False, "print_header": False, "print_status": False,
                  "error_on_fail": False, "max_iter": 60, "tol_pr": 1e-11, "tol_du": 1e-10})
         return self._sqp_solver
@@ -128,7 +132,7 @@ class BoundaryNLP:
                 f"boundary_{self.model.name}_{size}{'_explore' if explore else ''}", "ipopt",
                 {"x": ca.vec(W), "p": C, "f": ca.sum2(obj), "g": ca.vec(g)},
                 {"expand": True, "print_time": False, "error_on_fail": False,
-                 "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
+                 "show_eval_warnings": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
                  "ipopt.acceptable_tol": max(tol, 1e-6), "ipopt.max_iter": iters})
         return self._solvers[key]
 
@@ -217,3 +221,31 @@ class BoundaryNLP:
         self.log.failed_points.append({"purpose": purpose, "status": last,
                                        "lbx": lbx[k].tolist(), "ubx": ubx[k].tolist(),
                                        "target": [lo[k].tolist(), hi[k].tolist()]})
+
+
+def verify_region(model: StepModel, region: Any, target: Any, *, tol: float = 1e-7) -> np.ndarray:
+    """Replay every band-end witness of an extended region (``regions.sets.ExtendedRegion``)
+    whose successors should lie in ``target`` (an ``IntervalSet``).  Returns a boolean array
+    of shape (N, K, 2): True where the witness exists, its step succeeds within ``tol``, its state
+    and control match the band end, and its successor lies in the target (within ``tol``)."""
+    if region.witnesses is None:
+        raise ValueError("the region carries no witnesses")
+    w = region.witnesses.reshape(-1, region.witnesses.shape[-1])
+    ok = np.zeros(len(w), bool)
+    have = ~np.isnan(w).any(axis=1)
+    if have.any():
+        ns = len(model.state_names)
+        res = model.step(w[have, :ns], w[have, ns:], tol=tol, timing=False)
+        enc = model.encode_state
+        nxt = res.next_state[:, 0]
+        in_target = np.zeros(len(nxt), bool)
+        for a, b in target.intervals:
+            e = enc(nxt)
+            in_target |= (e >= enc(a) - tol) & (e <= enc(b) + tol)
+        ok[have] = res.ok & in_target
+    ok = ok.reshape(region.witnesses.shape[:-1])
+    j = 1 + model.control_names.index(region.control)
+    ends = region.bands
+    match = np.isclose(region.witnesses[..., j], ends, atol=1e-9) & \
+        np.isclose(region.witnesses[..., 0], region.v0[:, None, None], atol=1e-12)
+    return ok & match

@@ -19,11 +19,17 @@ from .nlp import BoundaryNLP
 from .sets import ExtendedRegion, IntervalSet
 
 __all__ = ["Domain", "OneStepRegion", "make_domain", "one_step", "seed_candidates",
-           "DEFAULT_CAPS"]
+           "DEFAULT_CAPS", "NLP_CAPS"]
 
 DEFAULT_CAPS = {"v0": 2.0, "x": 2.0, "p": 1.0, "t": 3.0}
 """Finite ends for unbounded axes: the LIP's velocity range, and the push-off and step-time
-ranges searched for starting points (the NLPs themselves keep the true, unbounded boxes)."""
+ranges searched for starting points and by the grid engine."""
+
+NLP_CAPS = {"t": 12.0}
+"""Ends of unbounded control axes inside the NLPs.  The LIP's step time only grows without bound
+as v0 -> 0 (t <= asinh(x_max / v0), eq. 4.18c); capping it at 12 leaves out v0 < 1e-5 and keeps
+the hull NLPs from running off to t = inf.  Other unbounded axes (the IP's push-off) stay open:
+their constraints bound them."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,7 +60,8 @@ def make_domain(model: StepModel, resolution: int, state_max: float | None = Non
         raise ValueError(f"state_max must be > {lo:g}, got {state_max}")
     hi = min(hi, cap)
     clo = np.array(model.control_box.lo, float)
-    chi = np.array(model.control_box.hi, float)
+    chi = np.array([h if math.isfinite(h) else NLP_CAPS.get(n, h)
+                    for h, n in zip(model.control_box.hi, model.control_names)])
     seed_hi = np.array([h if math.isfinite(h) else DEFAULT_CAPS[n]
                         for h, n in zip(chi, model.control_names)])
     return Domain(np.linspace(lo, hi, resolution), lo, hi, clo, chi, seed_hi)

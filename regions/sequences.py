@@ -82,14 +82,23 @@ class RegionSequence:
         """The bounds of every X_n: how the sequence grows or shrinks."""
         return [s.bounds for s in self.sets]
 
-    @property
-    def reaches_domain_edge(self) -> bool:
-        """True when the last set touches the cut of an unbounded state range (it may grow on)."""
-        hi = self.sets[-1].bounds[1]
-        return bool(np.isfinite(hi) and hi >= self.domain.state_hi - 1e-9 and
-                    np.isinf(self.domain_box_hi))
+    truncated: bool = False
 
-    domain_box_hi: float = np.inf
+    def limit_estimate(self) -> tuple[float, float]:
+        """Aitken Δ² extrapolation of the lower and upper end of X_n (geometric convergence):
+        an estimate of X_∞'s ends when the sequence converges slowly (NaN if it cannot tell)."""
+        ends = np.array([s.bounds for s in self.sets[1:]], float)
+        out = []
+        for k in range(2):
+            e = ends[:, k]
+            if len(e) < 3 or not np.isfinite(e[-3:]).all():
+                out.append(np.nan)
+                continue
+            a, b, c = e[-3:]
+            den = (c - b) - (b - a)
+            out.append(float(c) if abs(c - b) < 1e-14 else
+                       (float(c - (c - b) ** 2 / den) if abs(den) > 1e-300 else np.nan))
+        return out[0], out[1]
 
 
 class RegionEngine:
@@ -131,6 +140,7 @@ class RegionEngine:
         sets = [target, first.projection.union(target)]
         ext: dict[str, list[ExtendedRegion | None]] = {k: [None, v] for k, v in first.extended.items()}
         conv = ext_conv = None
+        truncated = False
         for n in range(2, self.settings.n_max + 1):
             if progress:
                 progress(n)
@@ -149,10 +159,14 @@ class RegionEngine:
                     joined = prev.union(step.extended[k])  # type: ignore[union-attr]
                     ext[k].append(close_gaps(self.nlp, self.domain, joined, sets[n - 1]))
             conv, ext_conv = self._convergence(sets, ext, conv, ext_conv)
+            truncated = self._truncated(sets[-1])
+            if truncated:  # the set reached the cut of an unbounded state range: it may grow on
+                conv = ext_conv = None
+                break
             if conv is not None and ext_conv is not None:
                 break
         return RegionSequence("controllable", target, sets, ext, conv, ext_conv, self.domain,
-                              self._log(t0), domain_box_hi=self.model.state_box.hi[0])
+                              self._log(t0), truncated=truncated)
 
     def _iterate(self, kind: Kind, first: IntervalSet, progress: Callable[[int], None] | None
                  ) -> RegionSequence:
@@ -161,6 +175,7 @@ class RegionEngine:
         sets = [first]
         ext: dict[str, list[ExtendedRegion | None]] = {k: [None] for k in self.model.control_names}
         conv = ext_conv = None
+        truncated = False
         for n in range(1, self.settings.n_max + 1):
             if progress:
                 progress(n)
@@ -170,10 +185,14 @@ class RegionEngine:
                               else ExtendedRegion.empty(k, self.domain.samples))
             sets.append(step.projection if step else IntervalSet.empty())
             conv, ext_conv = self._convergence(sets, ext, conv, ext_conv)
+            truncated = kind == "strict" and self._truncated(sets[-1])
+            if truncated:
+                conv = ext_conv = None
+                break
             if conv is not None and ext_conv is not None:
                 break
         return RegionSequence(kind, first, sets, ext, conv, ext_conv, self.domain, self._log(t0),
-                              domain_box_hi=self.model.state_box.hi[0])
+                              truncated=truncated)
 
     def viable(self, progress: Callable[[int], None] | None = None) -> RegionSequence:
         """V_0 (the state box, cut at the domain end) and V_n, V̄_n by 2.21-2.22."""
@@ -184,6 +203,11 @@ class RegionEngine:
         """Ĉ_n = Ĉ(Ĉ_{n-1}), Ĉ_0 = C_0 (eq. 2.6): reach the target in exactly n steps."""
         self.check_target(target)
         return self._iterate("strict", target, progress)
+
+    def _truncated(self, current: IntervalSet) -> bool:
+        hi = current.bounds[1]
+        return bool(np.isinf(self.model.state_box.hi[0]) and np.isfinite(hi)
+                    and hi >= self.domain.state_hi - 1e-9 and len(current.intervals) > 0)
 
     def _convergence(self, sets: list[IntervalSet], ext: dict[str, list[ExtendedRegion | None]],
                      conv: int | None, ext_conv: int | None) -> tuple[int | None, int | None]:

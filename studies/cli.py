@@ -142,6 +142,47 @@ def _run_step(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- gaitsynth regions --------------------------------------------------------------------------
+def _add_regions(sub: Any) -> None:
+    p = sub.add_parser("regions", help="controllable, viable and extended regions for n = 1..inf",
+                       description="Compute C_n, C̄_n (per control), V_n, V̄_n and optionally the "
+                       "strict Ĉ_n by the parametric boundary NLPs (thesis Sec. 2.7).  Defaults: the "
+                       "thesis' example target (0.3; Ranger 0.19), n_max 20, 1001 state samples.")
+    _add_model_args(p)
+    p.add_argument("--target", action="append", metavar="V|LO:HI",
+                   help="target velocity or interval (repeat for a union)")
+    p.add_argument("--n-max", type=_integer("--n-max", low=1), default=20, help="largest n (>= 1)")
+    p.add_argument("--resolution", type=_integer("--resolution", low=3), default=1001,
+                   help="state samples (>= 3)")
+    p.add_argument("--state-max", type=_number("--state-max", low=0, strict=True, allow_inf=False),
+                   help="end of the computed velocity range for the LIP (default 2)")
+    p.add_argument("--strict", action="store_true", help="also compute the strict regions Ĉ_n")
+    p.add_argument("--json", metavar="FILE|-", help="write the regions as JSON")
+    p.add_argument("--plot", metavar="DIR", help="write figures (PNG) into DIR")
+    p.set_defaults(handler=_run_regions)
+
+
+def _run_regions(args: argparse.Namespace) -> int:
+    from regions.sequences import RegionSettings
+    from studies.io import dumps
+    from studies.regions_study import (compute_regions, parse_target, regions_figures,
+                                       regions_json, regions_summary)
+
+    model = _model_from(args)
+    target = parse_target(args.target, model.name)
+    settings = RegionSettings(n_max=args.n_max, resolution=args.resolution,
+                              state_max=args.state_max)
+    res = compute_regions(model, target, settings, strict=args.strict, progress=args.json != "-")
+    if args.json:
+        _emit_json(args.json, dumps(regions_json(res), indent=None))
+    if args.plot:
+        for path in regions_figures(res, args.plot):
+            print(f"wrote {path}", file=sys.stderr)
+    if args.json != "-":
+        print(regions_summary(res))
+    return 0
+
+
 # -- entry point --------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gaitsynth", description="Controllability-based synthesis of robust "
@@ -159,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_COMMANDS: list[Callable[[Any], None]] = [_add_step]
+_COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,64 @@
+"""Set types: interval algebra, extended-region unions, grid sets (with property tests)."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from regions.sets import ExtendedRegion, GridSet, IntervalSet
+
+
+def intervals():
+    pair = st.tuples(st.floats(0, 1), st.floats(0, 1)).map(lambda t: (min(t), max(t)))
+    return st.lists(pair, max_size=5).map(lambda l: IntervalSet(np.array(l).reshape(-1, 2)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(a=intervals(), b=intervals())
+def test_interval_algebra_measures(a, b):
+    u, i = a.union(b), a.intersection(b)
+    assert abs(u.measure + i.measure - a.measure - b.measure) < 1e-12
+    d = a.difference(b)
+    assert abs(d.measure - (a.measure - i.measure)) < 1e-12
+    assert i.measure <= min(a.measure, b.measure) + 1e-12
+    pts = np.linspace(0, 1, 101)
+    np.testing.assert_array_equal(u.contains(pts), a.contains(pts) | b.contains(pts))
+
+
+def test_interval_basics():
+    s = IntervalSet([[0.5, 0.7], [0.0, 0.2], [0.15, 0.3]])
+    assert s.to_list() == [[0.0, 0.3], [0.5, 0.7]]
+    assert abs(s.measure - 0.5) < 1e-15 and s.bounds == (0.0, 0.7)
+    assert s.contains([0.1, 0.4, 0.7]).tolist() == [True, False, True]
+    assert IntervalSet.point(0.3).measure == 0 and IntervalSet.point(0.3).contains(0.3)
+    assert np.allclose(s.distance_to_boundary([0.1, 0.6]), [0.1, 0.1])
+    assert IntervalSet.from_mask(np.arange(6), [0, 1, 1, 0, 1, 0]).to_list() == [[1, 2], [4, 4]]
+    assert IntervalSet([[0, 1]]).difference(IntervalSet([[0.2, 0.3]])).to_list() == [[0, 0.2], [0.3, 1]]
+    assert abs(IntervalSet([[0, 1]]).hausdorff(IntervalSet([[0, 0.9]])) - 0.1) < 1e-12
+
+
+def test_extended_union_keeps_separate_bands_and_witnesses():
+    v0 = np.array([0.0, 0.5, 1.0])
+    a = ExtendedRegion("x", v0, np.array([[0.0, 0.2], [0.1, 0.3], [np.nan, np.nan]])[:, None, :],
+                       np.arange(3 * 2 * 3, dtype=float).reshape(3, 1, 2, 3))
+    b = ExtendedRegion("x", v0, np.array([[0.5, 0.6], [0.25, 0.4], [0.2, 0.3]])[:, None, :],
+                       100 + np.arange(3 * 2 * 3, dtype=float).reshape(3, 1, 2, 3))
+    u = a.union(b)
+    assert u.n_bands.tolist() == [2, 1, 1]
+    assert u.bands[1, 0].tolist() == [0.1, 0.4]
+    assert u.witnesses[1, 0, 0, 0] == a.witnesses[1, 0, 0, 0]     # low end from a
+    assert u.witnesses[1, 0, 1, 0] == b.witnesses[1, 0, 1, 0]     # high end from b
+    assert a.is_subset_of(u) and b.is_subset_of(u) and not u.is_subset_of(a)
+    assert u.projection().to_list() == [[0.0, 1.0]]
+    assert u.contains([0.0, 0.0, 0.0], [0.1, 0.3, 0.55]).tolist() == [True, False, True]
+    assert abs(u.measure - np.trapezoid([0.3, 0.3, 0.1], v0)) < 1e-12
+
+
+def test_grid_set_index_and_projection():
+    g = GridSet((np.linspace(0, 1, 11), np.linspace(0, 2, 5)), np.zeros((11, 5), bool))
+    idx, inside = g.index(np.array([[0.31, 1.6], [1.06, 0.0], [-0.04, 0.0]]))
+    assert idx[0].tolist() == [3, 3] and inside.tolist() == [True, False, True]
+    m = g.mask.copy()
+    m[3, 1] = True
+    g2 = GridSet(g.axes, m)
+    assert g2.projection(0).sum() == 1 and g2.contains(np.array([[0.3, 0.5]]))[0]
+    assert abs(g2.measure - 0.1 * 0.5) < 1e-15
