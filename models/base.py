@@ -259,6 +259,12 @@ class StepModel(abc.ABC):
                                  [u[..., j] for j in range(u.shape[-1])], timing=timing)
         return eq, s.shape[:-1]
 
+    def poincare_map(self, state: Any, control: Any) -> np.ndarray:
+        """The bare map (e.g. 3.14, 4.11) without any constraint check: the next state wherever
+        the formula is defined.  For analysis of the map itself; use :meth:`step` for walking."""
+        eq, lead = self._evaluate(state, control, timing=False)
+        return np.stack([np.broadcast_to(c, lead) for c in eq.next_state], axis=-1)
+
     def constraint_values(self, state: Any, control: Any) -> np.ndarray:
         """The constraint rows ``g`` (last axis in the order of :attr:`rows`); ``g <= 0`` is feasible."""
         eq, lead = self._evaluate(state, control, timing=False)

@@ -33,7 +33,7 @@ class GridSettings:
     control_points: int | tuple[int, ...] = 201
     state_max: float | None = None
     control_max: tuple[float, ...] | None = None
-    chunk: int = 4_000_000
+    chunk: int = 1_000_000
 
     def __post_init__(self) -> None:
         cp = self.control_points if isinstance(self.control_points, tuple) else (self.control_points,)
@@ -83,6 +83,12 @@ class TransitionTable:
         for start in range(0, len(S), rows):
             blk = S[start:start + rows]
             res = model.step(blk[:, None, :], U[None, :, :], timing=False)
+            if ns == 1:  # direct nearest-node index (the common case, kept fast)
+                a = state_axes[0]
+                k = np.rint((res.next_state[..., 0] - a[0]) * ((len(a) - 1) / (a[-1] - a[0])))
+                good = res.ok & (k >= 0) & (k <= len(a) - 1)
+                succ[start:start + rows] = np.where(good, k, -1)
+                continue
             idx, inside = grid_states.index(res.next_state)
             flat = np.ravel_multi_index(tuple(np.moveaxis(idx, -1, 0)), flat_shape)
             succ[start:start + rows] = np.where(res.ok & inside, flat, -1)

@@ -133,7 +133,7 @@ def _run_step(args: argparse.Namespace) -> int:
         table = np.array([[flags[c] for c in columns]], dtype=float)
     records = evaluate_steps(model, table)
     if args.json:
-        _emit_json(args.json, dumps(steps_report(model, records)))
+        _emit_json(args.json, dumps(steps_report(model, records, args.model)))
     if not args.json:
         print(format_table(records))
     elif args.json != "-":
@@ -169,10 +169,11 @@ def _run_regions(args: argparse.Namespace) -> int:
                                        regions_json, regions_summary)
 
     model = _model_from(args)
-    target = parse_target(args.target, model.name)
+    target = parse_target(args.target, args.model)
     settings = RegionSettings(n_max=args.n_max, resolution=args.resolution,
                               state_max=args.state_max)
-    res = compute_regions(model, target, settings, strict=args.strict, progress=args.json != "-")
+    res = compute_regions(model, target, settings, strict=args.strict, progress=args.json != "-",
+                          name=args.model)
     if args.json:
         _emit_json(args.json, dumps(regions_json(res), indent=None))
     if args.plot:
@@ -181,6 +182,23 @@ def _run_regions(args: argparse.Namespace) -> int:
     if args.json != "-":
         print(regions_summary(res))
     return 0
+
+
+# -- gaitsynth reproduce ------------------------------------------------------------------------
+def _add_reproduce(sub: Any) -> None:
+    p = sub.add_parser("reproduce", help="recompute the thesis: figures, claims table, report",
+                       description="Run every study with built-in defaults and write report.md, "
+                       "report.html, claims.json, figures/ and results/ into --out.")
+    p.add_argument("--out", default="gaitsynth-out", metavar="DIR", help="output folder (default ./gaitsynth-out)")
+    p.add_argument("--quick", action="store_true", help="coarser resolutions, same code paths")
+    p.add_argument("--only", nargs="+", metavar="STUDY", help="run only these studies")
+    p.set_defaults(handler=_run_reproduce)
+
+
+def _run_reproduce(args: argparse.Namespace) -> int:
+    from studies.reproduce import reproduce
+    counts = reproduce(args.out, quick=args.quick, only=args.only)
+    return 0 if counts["reproduced"] + counts["differs"] + counts["new"] > 0 else 1
 
 
 # -- entry point --------------------------------------------------------------------------------
@@ -200,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions]
+_COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions, _add_reproduce]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

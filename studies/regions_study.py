@@ -52,6 +52,7 @@ def parse_target(texts: list[str] | None, model_name: str) -> IntervalSet:
 
 @dataclasses.dataclass(frozen=True)
 class RegionsResult:
+    name: str          # the model's command-line name (Ranger is an IP2D preset)
     model: StepModel
     target: IntervalSet
     controllable: RegionSequence
@@ -61,7 +62,8 @@ class RegionsResult:
 
 
 def compute_regions(model: StepModel, target: IntervalSet, settings: RegionSettings, *,
-                    strict: bool = False, progress: bool = True) -> RegionsResult:
+                    strict: bool = False, progress: bool = True, name: str | None = None
+                    ) -> RegionsResult:
     """All sequences with one engine (the NLP is built once)."""
     engine = RegionEngine(model, settings)
     engine.check_target(target)
@@ -77,7 +79,7 @@ def compute_regions(model: StepModel, target: IntervalSet, settings: RegionSetti
         with Progress("strict", n_max, enabled=None if progress else False) as bar:
             s = engine.strict(target, progress=bar.update)
             bar.update(n_max)
-    return RegionsResult(model, target, c, v, s, engine.log.summary())
+    return RegionsResult(name or model.name, model, target, c, v, s, engine.log.summary())
 
 
 def _sets_json(seq: RegionSequence, start: int) -> dict[str, Any]:
@@ -103,7 +105,7 @@ def regions_json(res: RegionsResult) -> dict[str, Any]:
         area[name]["inf"] = regions[-1].measure  # type: ignore[union-attr]
     lo_est, hi_est = c.limit_estimate()
     doc: dict[str, Any] = {
-        "model": res.model.name,
+        "model": res.name,
         "params": dataclasses.asdict(res.model.params),
         "target": res.target.to_list(),
         "controllable": _sets_json(c, 1),
@@ -133,7 +135,7 @@ def regions_json(res: RegionsResult) -> dict[str, Any]:
 def regions_summary(res: RegionsResult) -> str:
     """A readable account of the run for the terminal."""
     c, v = res.controllable, res.viable
-    lines = [f"model {res.model.name} {res.model.params}",
+    lines = [f"model {res.name} {res.model.params}",
              f"target C_0 = {res.target}"]
     show = sorted({1, 2, 3, c.n} & set(range(c.n + 1)))
     for n in show:
@@ -166,15 +168,15 @@ def regions_summary(res: RegionsResult) -> str:
 def regions_figures(res: RegionsResult, out_dir: str | Path, *, prefix: str = "") -> list[Path]:
     """Controllable and viable figures (thesis layout of Figs 3.4/3.5, 4.3/4.4)."""
     out = Path(out_dir)
-    label = STATE_LABEL.get(res.model.name, "state")
+    label = STATE_LABEL.get(res.name, "state")
     paths = []
     tgt = ", ".join(f"{a:g}" if a == b else f"[{a:g}, {b:g}]" for a, b in res.target.intervals)
     for kind, seq in (("controllable", res.controllable), ("viable", res.viable), ("strict", res.strict)):
         if seq is None:
             continue
-        title = f"{res.model.name}: {kind} regions" + (f", target {tgt}" if kind != "viable" else "")
+        title = f"{res.name}: {kind} regions" + (f", target {tgt}" if kind != "viable" else "")
         fig, _ = sequence_figure(seq, title=title, state_label=label)
-        p = out / f"{prefix}{res.model.name}-{kind}.png"
+        p = out / f"{prefix}{res.name}-{kind}.png"
         save_figure(fig, p)
         paths.append(p)
     return paths

@@ -74,8 +74,9 @@ def evaluate_steps(model: StepModel, table: np.ndarray) -> list[dict[str, Any]]:
     return records
 
 
-def steps_report(model: StepModel, records: list[dict[str, Any]]) -> dict[str, Any]:
-    return {"model": model.name, "params": dataclasses.asdict(model.params), "steps": records}
+def steps_report(model: StepModel, records: list[dict[str, Any]], name: str | None = None
+                 ) -> dict[str, Any]:
+    return {"model": name or model.name, "params": dataclasses.asdict(model.params), "steps": records}
 
 
 def format_table(records: list[dict[str, Any]]) -> str:

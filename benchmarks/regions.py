@@ -1,0 +1,80 @@
+"""Benchmark of the region engines; writes JSON (default benchmarks/results/regions.json).
+
+* NLP engine: the full unconstrained IP set for target 0.3 (C_n, C̄_n^x, C̄_n^p for n = 1..∞ at
+  1001 velocities), its wall time, NLP solves per second, and its boundary error against the
+  closed form 3.20 (top of C̄_∞^x).
+* Grid engine: the same set at several control resolutions, wall time (build + iterations),
+  transitions per second, and the same boundary error, so the two stand side by side by accuracy.
+
+Usage: python benchmarks/regions.py [--out FILE] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from models import IP2D  # noqa: E402
+from regions import (GridSettings, IntervalSet, RegionEngine, RegionSettings,  # noqa: E402
+                     TransitionTable, grid_sequence)
+from studies.closed_forms import ip_inf_step_size  # noqa: E402
+from studies.io import atomic_write_text, dumps  # noqa: E402
+
+
+def top_error(v0: np.ndarray, hi: np.ndarray) -> float:
+    inside = (v0 > 0.02) & (v0 < 0.98) & ~np.isnan(hi)
+    return float(np.max(np.abs(hi[inside] - ip_inf_step_size(v0[inside]))))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="benchmarks/results/regions.json")
+    ap.add_argument("--quick", action="store_true", help="401 samples, two grid resolutions")
+    args = ap.parse_args(argv)
+    res = 401 if args.quick else 1001
+    model, target = IP2D(), IntervalSet.point(0.3)
+
+    t0 = time.perf_counter()
+    eng = RegionEngine(model, RegionSettings(resolution=res))
+    seq = eng.controllable(target)
+    nlp_wall = time.perf_counter() - t0
+    log = seq.log
+    nlp = {"resolution": res, "wall_seconds": nlp_wall, "nlp_solves": log["nlp_solves"],
+           "solver_seconds": log["seconds"],
+           "solves_per_second": log["nlp_solves"] / max(log["seconds"], 1e-9),
+           "failures": log["failures"], "converged_at": seq.converged_at,
+           "top_boundary_error_3_20": top_error(eng.domain.samples, seq.extended["x"][-1].envelope()[1])}
+
+    grids = []
+    for m in ((101, 201) if args.quick else (101, 201, 401)):
+        t0 = time.perf_counter()
+        tab = TransitionTable.build(model, GridSettings(state_points=res, control_points=m))
+        g = grid_sequence(tab, "controllable", target)
+        wall = time.perf_counter() - t0
+        hi = g.extended_region("x", len(g.sets) - 1).envelope()[1]
+        grids.append({"state_points": res, "control_points": m, "transitions": tab.n_transitions,
+                      "build_seconds": tab.seconds, "wall_seconds": wall,
+                      "transitions_per_second": tab.transitions_per_second,
+                      "converged_at": g.converged_at,
+                      "top_boundary_error_3_20": top_error(tab.state_axes[0], hi)})
+    doc = {"benchmark": "regions", "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                                               "platform": platform.platform()},
+           "nlp_engine": nlp, "grid_engine": grids,
+           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    atomic_write_text(args.out, dumps(doc))
+    print(json.dumps(doc, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

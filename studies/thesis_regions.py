@@ -1,0 +1,368 @@
+"""Study "regions": the viable and controllable regions of the 2D IP, the LIP and Ranger's proxy
+(thesis Ch. 3, 4, 5.1, Sec. 6.1.3, App. C), with the thesis' figures and claims."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from models import IP2D, LIP2D, StepModel, ranger_model, ranger_nominal
+from regions import (GridSettings, IntervalSet, RegionEngine, RegionSequence, RegionSettings,
+                     TransitionTable, extended_area_ratios, two_step_ratio, viable_not_controllable)
+from regions.grid import target_mask
+
+from . import closed_forms as cf
+from .claims import Claim, StudyOutput, claim
+from .plots import CONTROL_LABELS, plot_extended, plot_sets, save_figure, sequence_figure
+
+__all__ = ["RegionsStudySettings", "run"]
+
+IP_LABEL, LIP_LABEL = r"midstance velocity $\dot\theta_0$", r"midstance velocity $v_0$"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RegionsStudySettings:
+    """State samples and n_max of every sequence; quick mode uses fewer samples."""
+
+    resolution: int = 1001
+    n_max: int = 20
+    grid_controls: int = 151
+
+    @classmethod
+    def quick(cls) -> RegionsStudySettings:
+        return cls(resolution=201, n_max=20, grid_controls=81)
+
+
+class _Runner:
+    """Computes sequences once per (model, target, kind) and reports progress."""
+
+    def __init__(self, settings: RegionsStudySettings, progress: Callable[[str], None]) -> None:
+        self.s, self.progress = settings, progress
+        self.engines: dict[Any, RegionEngine] = {}
+        self.solves = 0
+        self.failures = 0
+
+    def engine(self, model: StepModel, state_max: float | None = None) -> RegionEngine:
+        key = (model, state_max)
+        if key not in self.engines:
+            self.engines[key] = RegionEngine(model, RegionSettings(
+                resolution=self.s.resolution, n_max=self.s.n_max, state_max=state_max))
+        return self.engines[key]
+
+    def controllable(self, model: StepModel, target: float, state_max: float | None = None,
+                     n_max: int | None = None) -> RegionSequence:
+        self.progress(f"controllable {model} target {target}")
+        eng = self.engine(model, state_max)
+        if n_max is not None:
+            eng.settings = dataclasses.replace(eng.settings, n_max=n_max)
+        seq = eng.controllable(IntervalSet.point(target))
+        eng.settings = dataclasses.replace(eng.settings, n_max=self.s.n_max)
+        return seq
+
+    def viable(self, model: StepModel, state_max: float | None = None) -> RegionSequence:
+        self.progress(f"viable {model}")
+        return self.engine(model, state_max).viable()
+
+    def totals(self) -> dict[str, int]:
+        out = {"nlp_solves": 0, "failures": 0, "infeasible": 0}
+        for e in self.engines.values():
+            for k in out:
+                out[k] += getattr(e.log, k)
+        return out
+
+
+def _one_step_figure(runner: _Runner, model: StepModel, targets: list[float], label: str,
+                     title: str, n_max: int = 1) -> Any:
+    """Figs 3.2/3.3/4.1/4.2: per target a column with C_1, C̄_1^u for each control."""
+    rows = 1 + len(model.control_names)
+    fig, axes = plt.subplots(rows, len(targets), figsize=(4.4 * len(targets), 3.0 * rows),
+                             constrained_layout=True, squeeze=False)
+    for j, vt in enumerate(targets):
+        seq = runner.controllable(model, vt, n_max=n_max)
+        plot_sets(axes[0, j], seq, [0, 1], state_label=label)
+        axes[0, j].set_title(f"target {vt:g}")
+        for i, c in enumerate(model.control_names, start=1):
+            plot_extended(axes[i, j], seq, c, [1], state_label=label)
+    fig.suptitle(title)
+    return fig
+
+
+def _figure_c1(runner: _Runner, inf_p: Any) -> Any:
+    """Fig. C.1: one-step regions Ĉ(θ_t) in the (θ̇_0, p) plane and the boundary of C̄_∞^p."""
+    fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
+    for vt, col in zip((0.0, 0.3, 0.6, 0.8, 0.9), plt.cm.plasma(np.linspace(0.1, 0.85, 5))):
+        r = runner.engine(IP2D()).one_step(IntervalSet.point(vt)).extended["p"]
+        lo, hi = r.envelope()
+        ax.fill_between(r.v0, lo, hi, where=~np.isnan(lo), color=col, alpha=0.35, lw=0,
+                        label=rf"$\hat{{\bar C}}({vt:g})$")
+    lo, hi = inf_p.envelope()
+    ax.plot(inf_p.v0, hi, "k-", lw=1.5, label=r"$\bar C^p_\infty$ (NLP)")
+    v = inf_p.v0[(inf_p.v0 > 0) & (inf_p.v0 < 1)]
+    ax.plot(v, cf.ip_inf_pushoff_corner(v), "r--", lw=1, label="eq. 3.21 / C.3")
+    ax.set_xlabel(IP_LABEL)
+    ax.set_ylabel(CONTROL_LABELS["p"])
+    ax.legend(fontsize=8)
+    ax.set_title("Fig. C.1: composition of $\\bar C^p_\\infty$")
+    return fig
+
+
+def _figure_c2(settings: RegionsStudySettings) -> tuple[Any, dict[str, Any]]:
+    """Fig. C.2: the full two-control region C̄_∞^{p,x} (target in C_∞ = (0, 1)) as lower and
+    upper push-off surfaces over (θ̇_0, x_st), from the grid engine."""
+    m = settings.grid_controls
+    tab = TransitionTable.build(IP2D(), GridSettings(state_points=max(61, settings.resolution // 10),
+                                                     control_points=(m, 2 * m),
+                                                     control_max=(1.5, 1.0)))
+    axis = tab.state_axes[0]
+    target = target_mask(axis, IntervalSet([[axis[1], axis[-2]]]))
+    feas = tab.one_step(target)                      # (v0, x, p)
+    p = tab.control_axes[1]
+    has = feas.any(axis=2)
+    lower = np.where(has, p[np.argmax(feas, axis=2)], np.nan)
+    upper = np.where(has, p[len(p) - 1 - np.argmax(feas[..., ::-1], axis=2)], np.nan)
+    V, X = np.meshgrid(axis, tab.control_axes[0], indexing="ij")
+    fig = plt.figure(figsize=(11, 4.8), constrained_layout=True)
+    for k, (elev, azim, name) in enumerate(((25, -60, "front"), (25, 120, "back"))):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        ax.plot_surface(V, X, np.ma.masked_invalid(upper), cmap="viridis", alpha=0.85, lw=0)
+        ax.plot_surface(V, X, np.ma.masked_invalid(lower), cmap="magma", alpha=0.6, lw=0)
+        ax.set_xlabel(r"$\dot\theta_0$")
+        ax.set_ylabel(r"$x_{st}$")
+        ax.set_zlabel(r"$p$")
+        ax.view_init(elev, azim)
+        ax.set_title(f"({'ab'[k]}) {name} surfaces")
+    fig.suptitle(r"Fig. C.2: full extended region $\bar C^{p,x_{st}}_\infty$ of the 2D IP (grid engine)")
+    dv, dx = axis[1] - axis[0], X[0, 1] - X[0, 0]
+    volume = float(np.nansum(upper - lower) * dv * dx)
+    return fig, {"c2_volume": volume, "c2_transitions": tab.n_transitions}
+
+
+def _small_steps_figure() -> tuple[Any, dict[str, float]]:
+    """Sec. 4.3.2: v1 of the IP map 3.14 against v0 + p x (4.24), of the LIP map 4.11 against
+    v0 + sinh(t) x (4.25) and v0 + t x (4.26), for shrinking steps (the bare maps: such small
+    steps with this push-off or step time violate 3.15a or 4.12c): the errors fall as x²."""
+    ip, lip = IP2D(), LIP2D(l_max=2.0)
+    xs = np.geomspace(1e-3, 0.3, 25)
+    v0, p, t = 0.4, 0.1, 0.2
+    e_ip = np.abs(ip.poincare_map(np.full((25, 1), v0), np.c_[xs, np.full(25, p)])[:, 0] - (v0 + p * xs))
+    v1l = lip.poincare_map(np.full((25, 1), v0), np.c_[xs, np.full(25, t)])[:, 0]
+    e_l25, e_l26 = np.abs(v1l - (v0 + np.sinh(t) * xs)), np.abs(v1l - (v0 + t * xs))
+    fig, ax = plt.subplots(figsize=(6, 4.2), constrained_layout=True)
+    ax.loglog(xs, e_ip, "o-", ms=3, label=r"IP: $|\dot\theta_1 - (\dot\theta_0 + p\,x_{st})|$ (4.24)")
+    ax.loglog(xs, e_l25, "s-", ms=3, label=r"LIP: $|v_1 - (v_0 + \sinh t_{st}\,x_{st})|$ (4.25)")
+    ax.loglog(xs, e_l26, "^-", ms=3, label=r"LIP: $|v_1 - (v_0 + t_{st}\,x_{st})|$ (4.26)")
+    ax.loglog(xs, xs**2, "k:", label=r"$x_{st}^2$")
+    ax.set_xlabel(r"step size $x_{st}$")
+    ax.set_ylabel("error of the small-step law")
+    ax.legend(fontsize=8)
+    ax.set_title(f"Sec. 4.3.2: small steps (v0 = {v0}, p = {p}, t = {t})")
+    slope = lambda e: float(np.polyfit(np.log(xs[:10]), np.log(e[:10]), 1)[0])
+    return fig, {"ip_order": slope(e_ip), "lip_order_4_25": slope(e_l25),
+                 "lip_const_4_26": float(np.polyfit(xs[:10], e_l26[:10], 1)[0])}
+
+
+def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
+        progress: Callable[[str], None] = lambda s: None) -> StudyOutput:
+    s = settings or RegionsStudySettings()
+    out = Path(out_dir)
+    R = _Runner(s, progress)
+    figs: list[tuple[str, str, str]] = []
+    claims: list[Claim] = []
+
+    def save(fig: Any, fig_id: str, caption: str) -> None:
+        path = out / f"fig-{fig_id}.png"
+        save_figure(fig, path)
+        figs.append((fig_id, str(path), caption))
+
+    # ---- Ch. 3: unconstrained IP, target 0.3 ----------------------------------------------
+    ip = IP2D()
+    c03 = R.controllable(ip, 0.3)
+    v = c03.domain.samples
+    i04 = int(np.argmin(np.abs(v - 0.4)))
+    lo04, hi04 = c03.extended["x"][1].bands[i04, 0]
+    claims += [
+        claim("ip-c1x-0.4-lo", "3.2.2", "smallest one-step step size at θ̇0 = 0.4 (target 0.3)", 0.56, lo04, tol=0.005),
+        claim("ip-c1x-0.4-hi", "3.2.2", "largest one-step step size at θ̇0 = 0.4 (target 0.3)", 1.39, hi04, tol=0.005),
+        claim("ip-c1-max", "3.2.2", "largest one-step controllable velocity (target 0.3)", 0.82, c03.sets[1].bounds[1], tol=0.005),
+        claim("ip-c2-max", "5.1", "C_2 ≈ (0, 0.95] (target 0.3)", 0.95, c03.sets[2].bounds[1], tol=0.005),
+        claim("ip-cinf-max", "3.2.3", "C_∞ = (0, 1): upper end", 1.0, c03.infinity.bounds[1], tol=1e-5),
+        claim("ip-c2-ratio", "5.1", "μ(C_2)/μ(C_∞) (Claim B, target 0.3)", 0.95, two_step_ratio(c03), tol=0.01),
+        claim("ip-c2x-area", "5.1", "μ(C̄_2^x)/μ(C̄_∞^x)", 0.95, extended_area_ratios(c03, "x")["2"], tol=0.01),
+        claim("ip-c2p-area", "5.1", "μ(C̄_2^p)/μ(C̄_∞^p)", 0.97, extended_area_ratios(c03, "p")["2"], tol=0.01),
+    ]
+    inside = (v > 0.01) & (v < 0.99)
+    err320 = float(np.max(np.abs(c03.extended["x"][-1].bands[inside, 0, 1] - cf.ip_inf_step_size(v[inside]))))
+    claims.append(claim("ip-3.20", "3.2.3", "C̄_∞^x is the region under 3.20: max |NLP − 3.20| on 0.01 < θ̇0 < 0.99",
+                        0.0, err320, tol=1e-6))
+    top_p = c03.extended["p"][-1].bands[:, 0, 1]
+    gap = top_p - cf.ip_inf_pushoff_corner(v)
+    valid = (v > 0.01) & (v <= 0.8)
+    claims.append(claim("ip-3.21-valid", "3.2.3 / C.2", "top of C̄_∞^p equals 3.21 for 0.01 < θ̇0 <= 0.8: max deviation",
+                        0.0, float(np.max(np.abs(gap[valid]))), tol=1e-6))
+    first_bad = float(v[np.flatnonzero((gap > 1e-6) & (v < 0.999))[0]]) if np.any((gap > 1e-6) & (v < 0.999)) else np.nan
+    claims.append(claim(
+        "ip-3.21-range", "3.2.3 / C.2", "3.21 is the top of C̄_∞^p for all 0 < θ̇0 < 1 (largest excess of the true top over 3.21)",
+        0.0, float(np.nanmax(gap[inside])), tol=1e-6, expect_differs=True,
+        explanation=(f"Above θ̇0 ≈ {first_bad:.3f} the top of C̄_∞^p is not the corner of zero leg tension before and after heel strike (3.21): "
+                     "a smaller step with both the flight-after-push-off (3.15a) and the after-collision tension (3.15c) constraints active "
+                     "allows a harder push-off, reaching a faster but still controllable velocity.  The NLP witnesses replay through the map "
+                     "and a dense brute force over step sizes confirms them (e.g. θ̇0 = 0.944: p = 0.2799 feasible, 3.21 gives 0.2719).")))
+    fig, _ = sequence_figure(c03, title="Fig. 3.4: n-step controllability of the 2D IP (target 0.3)", state_label=IP_LABEL)
+    save(fig, "3.4", "C_n, C̄_n^x, C̄_n^p of the unconstrained IP for the target 0.3 (NLP engine)")
+    save(_one_step_figure(R, ip, [0.3], IP_LABEL, "Fig. 3.2: one-step regions of the 2D IP (target 0.3)"),
+         "3.2", "C_1, C̄_1^x, C̄_1^p for the target 0.3; boundaries 3.18a-d and 3.19a-d")
+    save(_one_step_figure(R, ip, [0.0, 0.8], IP_LABEL, "Fig. 3.3: one-step regions for targets 0 and 0.8"),
+         "3.3", "one-step regions for the targets 0 (Koolen's capture basin) and 0.8")
+    v_ip = R.viable(ip)
+    fig, _ = sequence_figure(v_ip, title="Fig. 3.5: viable regions of the 2D IP", state_label=IP_LABEL)
+    save(fig, "3.5", "V_n, V̄_n^x, V̄_n^p of the unconstrained IP: all equal V_0 (3.24)")
+    claims += [
+        claim("ip-vn-v0", "3.2.4", "V_n = V_0 for all n (3.24): n at which V_n stops changing", 0.0,
+              float(v_ip.converged_at if v_ip.converged_at is not None else np.nan), tol=0),
+        claim("ip-claim-a", "3.2.4", "μ(V_∞ \\ C_∞): viable is controllable (Claim A)", 0.0,
+              viable_not_controllable(v_ip, c03), tol=1e-4),
+    ]
+    save(_figure_c1(R, c03.extended["p"][-1]), "C.1", "one-step regions in the (θ̇0, p) plane and the top of C̄_∞^p")
+    fig, c2 = _figure_c2(s)
+    save(fig, "C.2", "the full two-control region C̄_∞^{p,x} as push-off surfaces (grid engine)")
+    claims.append(claim("ip-c2-volume", "C.3", "volume of C̄_∞^{p,x} in (θ̇0, x_st, p) (grid engine)", None, c2["c2_volume"]))
+
+    # ---- Sec. 3.2.5: limited actuation ----------------------------------------------------------
+    lim = IP2D(p_max=0.25, t_min=0.5)
+    cl = R.controllable(lim, 0.3)
+    fig, _ = sequence_figure(cl, title="Fig. 3.6: IP with p <= 0.25, t_st >= 0.5 (target 0.3)", state_label=IP_LABEL)
+    save(fig, "3.6", "controllability with limited actuation: C_2 = C_∞, C̄_3 = C̄_∞")
+    claims += [
+        claim("lim-c2-cinf", "3.2.5", "C_2 = C_∞ (3.33): n at which C_n stops changing", 2.0, float(cl.converged_at or np.nan), tol=0),
+        claim("lim-c3bar", "3.2.5", "C̄_3 = C̄_∞ (3.32): n at which C̄_n stops changing", 3.0, float(cl.extended_converged_at or np.nan), tol=0),
+        claim("lim-cinf-max", "3.2.5", "largest ∞-step controllable velocity with limits (≈ 0.84)", 0.84, cl.infinity.bounds[1], tol=0.01),
+        claim("lim-c2x-area", "5.1", "μ(C̄_2^x)/μ(C̄_∞^x) with limits", 0.82, extended_area_ratios(cl, "x")["2"], tol=0.01),
+        claim("lim-c2p-area", "5.1", "μ(C̄_2^p)/μ(C̄_∞^p) with limits", 0.90, extended_area_ratios(cl, "p")["2"], tol=0.01),
+    ]
+
+    # ---- App. C.4: large target, push-off limits ------------------------------------------------
+    c095 = R.controllable(ip, 0.95)
+    fig, _ = sequence_figure(c095, title="Fig. C.3: IP, target 0.95", state_label=IP_LABEL)
+    save(fig, "C.3", "a large target speed: two steps are far from enough")
+    claims += [
+        claim("c3-two-step", "C.4", "target 0.95: θ̇0 = 0.1 needs three or more steps (1 = outside C_2)", 1.0,
+              float(not c095.sets[2].contains(0.1)), tol=0),
+        claim("c3-ratio", "C.4", "target 0.95: μ(C̄_2^x)/μ(C̄_∞^x) (not most of it)", None, extended_area_ratios(c095, "x")["2"]),
+    ]
+    c_p25 = R.controllable(IP2D(p_max=0.25, t_min=0.5), 0.5)
+    c_p50 = R.controllable(IP2D(p_max=0.5, t_min=0.5), 0.5)
+    fig, axes = plt.subplots(3, 2, figsize=(10, 11), constrained_layout=True)
+    for col, (seq, pm) in enumerate(((c_p25, 0.25), (c_p50, 0.5))):
+        plot_sets(axes[0, col], seq, state_label=IP_LABEL)
+        axes[0, col].set_title(f"max. allowed push-off {pm}")
+        plot_extended(axes[1, col], seq, "x", state_label=IP_LABEL)
+        plot_extended(axes[2, col], seq, "p", state_label=IP_LABEL)
+    fig.suptitle("Fig. C.4: push-off limits 0.25 and 0.5 (t_st >= 0.5, target 0.5)")
+    save(fig, "C.4", "a small push-off limit needs several steps; p_max = 0.5 makes C_2 ≈ C_∞")
+    claims += [
+        claim("c4-p50", "C.4", "p_max = 0.5: C_2 ≈ C_∞ (μ(C_2)/μ(C_∞))", 1.0, two_step_ratio(c_p50), tol=0.02),
+        claim("c4-p50-ext", "C.4", "p_max = 0.5: C̄_2^x = C̄_∞^x (area ratio)", 1.0, extended_area_ratios(c_p50, "x")["2"], tol=0.01),
+        claim("c4-p25", "C.4", "p_max = 0.25: μ(C_2)/μ(C_∞), several steps needed", None, two_step_ratio(c_p25)),
+    ]
+
+    # ---- Ch. 4: LIP ------------------------------------------------------------------------------
+    lip = LIP2D(l_max=1.2)
+    xm = lip.params.x_max
+    cz = R.controllable(lip, 0.3, state_max=2.0)
+    fig, _ = sequence_figure(cz, title="Fig. 4.3: n-step controllability of the 2D LIP (target 0.3)", state_label=LIP_LABEL)
+    save(fig, "4.3", "the LIP's regions grow without bound (computed up to v0 = 2)")
+    save(_one_step_figure(R, lip, [0.3], LIP_LABEL, "Fig. 4.1: one-step regions of the 2D LIP (target 0.3)"),
+         "4.1", "C_1, C̄_1^x, C̄_1^t of the LIP; boundaries 4.15, 4.17")
+    save(_one_step_figure(R, lip, [0.0, 0.8], LIP_LABEL, "Fig. 4.2: LIP one-step regions for targets 0 and 0.8"),
+         "4.2", "one-step regions of the LIP for the targets 0 and 0.8")
+    v_lip = R.viable(lip, state_max=2.0)
+    fig, _ = sequence_figure(v_lip, title="Fig. 4.4: viable regions of the 2D LIP", state_label=LIP_LABEL)
+    save(fig, "4.4", "V_n of the LIP: all equal (4.19)")
+    inside = (cz.domain.samples > 0.02) & (cz.domain.samples < cz.sets[-2].bounds[1])
+    claims += [
+        claim("lip-c1-max", "4.2.1", "C_1 = (0, sqrt(x_max² + v_t²)] ≈ (0, 0.73]", float(np.sqrt(xm**2 + 0.09)), cz.sets[1].bounds[1], tol=1e-5),
+        claim("lip-c2-max", "4.2.2", "largest two-step controllable velocity ≈ 0.98", 0.98, cz.sets[2].bounds[1], tol=0.01),
+        claim("lip-xbound", "4.2.2", "C̄_∞^x is bounded by x_st <= 2 x_max ≈ 1.33 (largest step found)", 2 * xm,
+              float(np.nanmax(cz.extended["x"][-1].bands[inside, :, 1])), tol=1e-6),
+        claim("lip-unbounded", "4.2.2", "C_n grows without bound (1 = still growing at the end of the computed range)", 1.0,
+              float(cz.truncated), tol=0),
+    ]
+    lt = LIP2D(l_max=1.2, t_min=0.5)
+    ct = R.controllable(lt, 0.3, state_max=1.5)
+    fig, _ = sequence_figure(ct, title="Fig. 4.5: LIP with t_st >= 0.5 (target 0.3)", state_label=LIP_LABEL)
+    save(fig, "4.5", "the step-time limit bounds the LIP's regions (4.23)")
+    v_lt = R.viable(lt, state_max=1.5)
+    fig, _ = sequence_figure(v_lt, title="Fig. 4.6: viability of the LIP with t_st >= 0.5", state_label=LIP_LABEL)
+    save(fig, "4.6", "V_1 = V_∞ for the LIP with a step-time limit")
+    bound = cf.lip_velocity_bound(xm, 0.5)
+    _, hi_est = ct.limit_estimate()
+    claims += [
+        claim("lipt-bound", "4.2.4", "right end of C_∞ with t_st >= 0.5: x_max/sinh(t_min) ≈ 1.27 (Aitken limit of C_n)", 1.27, hi_est, tol=0.005),
+        claim("lipt-bound-exact", "4.2.4", "Aitken limit of C_n against eq. 4.23 exactly", bound, hi_est, tol=1e-3),
+        claim("lipt-c2-max", "4.2.4", "largest two-step controllable velocity ≈ 0.82", 0.82, ct.sets[2].bounds[1], tol=0.01),
+        claim("lipt-c2-ratio", "4.2.4", "C_2 is about 65% of C_∞", 0.65, ct.sets[2].measure / bound, tol=0.01),
+        claim("lipt-walk-range", "4.2.4", "two-step recoverable share of 0 <= v0 <= 1 (82%)", 0.82,
+              ct.sets[2].intersection(IntervalSet([[0, 1]])).measure, tol=0.01),
+        claim("lipt-v1-vinf", "4.2.4", "V_1 = V_∞ with t_st >= 0.5 (n at which V_n stops changing)", 1.0,
+              float(v_lt.converged_at if v_lt.converged_at is not None else np.nan), tol=0),
+        claim("lipt-vinf-max", "4.2.4", "largest viable velocity = 4.23", bound, v_lt.infinity.bounds[1], tol=2e-3),
+    ]
+
+    # ---- Sec. 4.3: IP vs LIP --------------------------------------------------------------------
+    ip_m = IP2D(t_min=0.5, x_max=2 * xm)
+    c_ipm = R.controllable(ip_m, 0.3)
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
+    plot_sets(axes[0], c_ipm, state_label=IP_LABEL)
+    axes[0].set_title("(a) IP")
+    plot_sets(axes[1], ct, state_label=LIP_LABEL)
+    axes[1].set_title("(b) LIP")
+    plot_extended(axes[2], c_ipm, "x", [1, c_ipm.n], state_label="midstance velocity")
+    for n, st in ((1, "--"), (ct.n, "-")):
+        lo, hi = ct.extended["x"][n].envelope()
+        axes[2].plot(ct.domain.samples, hi, "r" + st, lw=1, label=f"LIP n={n}" if n == 1 else "LIP ∞")
+        axes[2].plot(ct.domain.samples, lo, "r" + st, lw=1)
+    axes[2].legend(fontsize=7)
+    axes[2].set_title("(c) step sizes: IP filled, LIP lines")
+    fig.suptitle("Fig. 4.7: IP vs LIP with t_st >= 0.5, x_st <= 2 x_max (target 0.3)")
+    save(fig, "4.7", "IP vs LIP controllability with matched constraints")
+    claims += [
+        claim("ipvlip-ip-max", "4.3.1", "largest ∞-step controllable IP velocity with t_st >= 0.5, x_st <= 1.33 (≈ 0.84)",
+              0.84, c_ipm.infinity.bounds[1], tol=0.01),
+        claim("ipvlip-ratio", "4.3.1", "the LIP recovers from about 50% larger velocities than the IP", 1.5,
+              bound / c_ipm.infinity.bounds[1], tol=0.05),
+    ]
+    fig, ss = _small_steps_figure()
+    save(fig, "4.3.2", "small steps: push-off in the IP acts as step time in the LIP")
+    claims += [
+        claim("small-ip", "4.3.2", "IP: θ̇1 - (θ̇0 + p x_st) = O(x_st²) (fitted order)", 2.0, ss["ip_order"], tol=0.15),
+        claim("small-lip", "4.3.2", "LIP: v1 - (v0 + sinh(t) x_st) = O(x_st²) (fitted order)", 2.0, ss["lip_order_4_25"], tol=0.15),
+    ]
+
+    # ---- Sec. 6.1.3: Ranger -----------------------------------------------------------------------
+    rm = ranger_model()
+    gait = ranger_nominal(rm)
+    cr = R.controllable(rm, gait.v)
+    fig, _ = sequence_figure(cr, title="Fig. 6.2: controllability of the IP model of Ranger (target 0.19)", state_label=IP_LABEL)
+    save(fig, "6.2", "Ranger's proxy: C_2 = C_∞, C̄_2^x = C̄_∞^x, C̄_3^p = C̄_∞^p")
+    claims += [
+        claim("ranger-pstar", "6.1.3", "nominal push-off p* from the map (6.2c)", 0.046, gait.p, tol=5e-4),
+        claim("ranger-c2", "6.1.3", "C_2 = C_∞ (6.3): n at which C_n stops changing", 2.0, float(cr.converged_at or np.nan), tol=0),
+        claim("ranger-c2x", "6.1.3", "C̄_2^x = C̄_∞^x (area ratio)", 1.0, extended_area_ratios(cr, "x")["2"], tol=1e-6),
+        claim("ranger-c3p", "6.1.3", "C̄_3^p = C̄_∞^p (area ratio)", 1.0, extended_area_ratios(cr, "p")["3"], tol=1e-6),
+        claim("ranger-c2p", "6.1.3", "C̄_2^p ≈ C̄_∞^p but not equal (area ratio)", None, extended_area_ratios(cr, "p")["2"]),
+        claim("ranger-0.8", "6.1.3", "θ̇0 = 0.8 needs two steps (1 = in C_2 and not in C_1)", 1.0,
+              float(cr.sets[2].contains(0.8) and not cr.sets[1].contains(0.8)), tol=0),
+    ]
+
+    arrays = {"v0": v, "ip_cinf_x_top": c03.extended["x"][-1].bands[:, 0, 1],
+              "ip_cinf_p_top": top_p, "ranger_cinf_x_lo": cr.extended["x"][-1].envelope()[0],
+              "ranger_cinf_x_hi": cr.extended["x"][-1].envelope()[1]}
+    meta = {"settings": dataclasses.asdict(s), "solver": R.totals(), **ss, **c2}
+    summary = (f"{len(claims)} claims from {len(R.engines)} models; {meta['solver']['nlp_solves']} NLP solves, "
+               f"{meta['solver']['failures']} failures")
+    return StudyOutput("regions", "Chapters 3-5, Sec. 6.1, App. C", summary, figs, claims, arrays, meta)

@@ -1,0 +1,33 @@
+"""End to end: `gaitsynth reproduce --quick` writes the report, figures, claims and results."""
+
+import json
+
+import pytest
+
+from studies.cli import main
+
+
+@pytest.mark.slow
+def test_reproduce_quick_end_to_end(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    claims = json.loads((out / "claims.json").read_text())
+    assert len(claims) >= 30
+    for c in claims:
+        assert set(c) >= {"id", "section", "description", "thesis", "ours", "tolerance", "status"}
+        assert c["status"] in {"reproduced", "differs", "new"}
+        if c["status"] == "differs":
+            assert c["explanation"], c["id"]
+    by_id = {c["id"]: c for c in claims}
+    assert by_id["ip-3.21-range"]["status"] == "differs"       # the thesis formula's limited range
+    assert sum(c["status"] == "reproduced" for c in claims) >= len(claims) - 6
+    figures = sorted(p.name for p in (out / "figures").glob("fig-*.png"))
+    for fid in ("3.2", "3.3", "3.4", "3.5", "3.6", "4.1", "4.2", "4.3", "4.4", "4.5", "4.6", "4.7",
+                "6.2", "C.1", "C.2", "C.3", "C.4"):
+        assert f"fig-{fid}.png" in figures
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == len(figures)
+    assert (out / "report.md").exists() and (out / "results" / "regions.npz").exists()
+    meta = json.loads((out / "results" / "regions.json").read_text())
+    assert meta["version"] and meta["solver"]["nlp_solves"] > 0
+    assert not list(out.rglob("*.tmp"))                        # atomic writes leave nothing behind

@@ -1,0 +1,53 @@
+"""`gaitsynth regions`: JSON document, summary, figures, and one-line errors (exit 2)."""
+
+import json
+
+import pytest
+
+from studies.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_regions_json_keys_and_values(capsys, tmp_path):
+    target = tmp_path / "r.json"
+    code, out, err = run(capsys, "regions", "--model", "ranger", "--resolution", "41", "--n-max", "4",
+                         "--json", str(target), "--plot", str(tmp_path / "figs"))
+    assert code == 0 and "C_∞" in out
+    doc = json.loads(target.read_text())
+    for key in ("model", "params", "target", "controllable", "converged_at", "viable", "extended",
+                "area", "solver", "claims"):
+        assert key in doc
+    assert doc["target"] == [[0.19, 0.19]] and doc["params"]["p_max"] == 0.3
+    assert "inf" in doc["controllable"] and "0" in doc["viable"] and "inf" in doc["viable"]
+    assert set(doc["extended"]) == {"x", "p"} and len(doc["extended"]["x"]["v0"]) == 41
+    assert len(doc["extended"]["p"]["1"]) == 41 and "inf" in doc["area"]["x"]
+    assert set(doc["solver"]) >= {"nlp_solves", "failures", "seconds"}
+    assert doc["converged_at"] is not None and doc["converged_at"] <= 2      # C_2 = C_∞ (6.3)
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == ["ranger-controllable.png",
+                                                                      "ranger-viable.png"]
+
+
+def test_regions_json_to_stdout_is_pure_json(capsys):
+    code, out, _ = run(capsys, "regions", "--model", "lip2d", "--target", "0.2:0.3",
+                       "--resolution", "21", "--n-max", "2", "--json", "-")
+    assert code == 0 and json.loads(out)["target"] == [[0.2, 0.3]]
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--model", "ip2d", "--target", "1.5"], "target"),
+    (["--model", "ip2d", "--target", "0.5:0.2"], "LO <= HI"),
+    (["--model", "ip2d", "--target", "a:b"], "--target"),
+    (["--model", "ip2d", "--n-max", "0"], "--n-max"),
+    (["--model", "ip2d", "--resolution", "2"], "--resolution"),
+    (["--model", "lip2d", "--target", "-0.1"], "target"),
+    (["--model", "nope"], "--model"),
+])
+def test_regions_bad_input_exits_2(capsys, argv, needle):
+    code, out, err = run(capsys, "regions", *argv)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and needle in err
