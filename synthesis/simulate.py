@@ -1,0 +1,159 @@
+"""Closed-loop simulation of a controller on the numeric model with the perturbations of thesis
+Sec. 6.3 (eq. 6.15), vectorised over many runs; worst-case noise ±m with random sign; largest
+tolerable noise levels M_v, M_x, M_p by bisection; the tolerance surface of Fig. 6.8."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, Literal
+
+import numpy as np
+
+from models import IP2D, NominalGait
+
+from .controllers import Controller
+from .objectives import TCOTConstants, tcot_step
+
+__all__ = ["SimulationResult", "simulate", "threshold", "tolerance_surface", "NegativePushoff",
+           "NEGATIVE_VELOCITY"]
+
+NegativePushoff = Literal["clip", "fail"]
+NEGATIVE_VELOCITY = "perturbed midstance velocity < 0 (backwards motion, outside V_0)"
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulationResult:
+    """Per run: whether and when it failed (step index, -1 if not) and why; error statistics of
+    the perturbed velocity; energy and distance for the trajectory's TCOT; optional histories."""
+
+    failed: np.ndarray
+    fail_step: np.ndarray
+    reason: np.ndarray
+    mean_error: np.ndarray
+    max_error: np.ndarray
+    std_error: np.ndarray
+    tcot: np.ndarray
+    history: np.ndarray | None
+    steps: int
+
+    def failure_modes(self) -> dict[str, int]:
+        reason, failed = np.atleast_1d(self.reason), np.atleast_1d(self.failed)
+        vals, counts = np.unique(reason[failed].astype(str), return_counts=True)
+        return {str(v): int(c) for v, c in zip(vals, counts)}
+
+
+def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: int,
+             m_v: Any = 0.0, m_x: Any = 0.0, m_p: Any = 0.0, v_init: Any = None,
+             seed: int = 0, negative_pushoff: NegativePushoff = "clip",
+             perturb_first: bool = True, keep_history: bool = False,
+             constants: TCOTConstants | None = None) -> SimulationResult:
+    """Run the closed loop for ``steps`` steps; the noise levels broadcast to the run shape.
+
+    At every midstance (the first too unless ``perturb_first`` is False) θ̃0 = θ0 + μ_v, then
+    x = u_x(θ̃0) + μ_x and p = u_p(θ̃0) + μ_p with μ = ±m of random sign (6.15).  A noisy push-off
+    below zero is clipped to zero by default (an actuator cannot pull); ``negative_pushoff="fail"``
+    counts it as a failure instead.  Failed runs stop; their reason is the model's failure message
+    or a negative perturbed velocity.
+    """
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    if negative_pushoff not in ("clip", "fail"):
+        raise ValueError(f"negative_pushoff must be 'clip' or 'fail', got {negative_pushoff!r}")
+    m_v, m_x, m_p = np.broadcast_arrays(*(np.asarray(m, float) for m in (m_v, m_x, m_p)))
+    if v_init is not None:
+        v_init = np.asarray(v_init, float)
+        m_v, m_x, m_p, v_init = np.broadcast_arrays(m_v, m_x, m_p, v_init)
+    shape = m_v.shape
+    n = int(np.prod(shape)) if shape else 1
+    mv, mx, mp = m_v.ravel(), m_x.ravel(), m_p.ravel()
+    v = np.full(n, gait.v) if v_init is None else v_init.ravel().copy()
+    rng = np.random.default_rng(seed)
+    alive = np.ones(n, bool)
+    fail_step = np.full(n, -1)
+    reason = np.array([""] * n, dtype=object)
+    err_sum = np.zeros(n)
+    err_sq = np.zeros(n)
+    err_max = np.zeros(n)
+    count = np.zeros(n)
+    energy = np.zeros(n)
+    dist = np.zeros(n)
+    hist = np.full((steps + 1, n), np.nan) if keep_history else None
+    c = constants or TCOTConstants()
+    for k in range(steps):
+        sign = rng.choice((-1.0, 1.0), size=(3, n))
+        vt = v + (sign[0] * mv if (perturb_first or k > 0) else 0.0)
+        idx = np.flatnonzero(alive)
+        neg = alive & (vt < 0)
+        fail_step[neg], reason[neg], alive[neg] = k, NEGATIVE_VELOCITY, False
+        idx = np.flatnonzero(alive)
+        if len(idx) == 0:
+            break
+        e = np.abs(vt[idx] - gait.v)
+        err_sum[idx] += e
+        err_sq[idx] += e * e
+        err_max[idx] = np.maximum(err_max[idx], e)
+        count[idx] += 1
+        if hist is not None:
+            hist[k, idx] = vt[idx]
+        x_cmd, p_cmd = controller(vt[idx])
+        x = x_cmd + sign[1, idx] * mx[idx]
+        p = p_cmd + sign[2, idx] * mp[idx]
+        if negative_pushoff == "clip":
+            p = np.maximum(p, 0.0)
+        res = model.step(vt[idx, None], np.c_[x, p])
+        bad = ~res.ok
+        if bad.any():
+            rows = idx[bad]
+            fail_step[rows], alive[rows] = k, False
+            reason[rows] = [model.Failure(int(f)).message for f in res.failure[bad]]
+        good = idx[~bad]
+        v[good] = res.next_state[~bad, 0]
+        mgl = c.mass * c.gravity * c.leg
+        seconds = np.sqrt(c.leg / c.gravity) * res.duration[~bad]
+        energy[good] += c.foot_flip + c.overhead_power * seconds + 0.5 * mgl * p[~bad] ** 2
+        dist[good] += x[~bad]
+    if hist is not None:
+        hist[steps, alive] = v[alive]
+    with np.errstate(all="ignore"):
+        mean = err_sum / count
+        std = np.sqrt(np.maximum(err_sq / count - mean**2, 0))
+        tcot = energy / (c.mass * c.gravity * c.leg * dist)
+    r = lambda a: a.reshape(shape) if shape else a[0]
+    return SimulationResult(r(~alive), r(fail_step), r(reason), r(mean), r(err_max), r(std), r(tcot),
+                            None if hist is None else hist.reshape((steps + 1,) + shape), steps)
+
+
+def threshold(run: Callable[[np.ndarray], np.ndarray], lo: float, hi: float, *, tol: float = 1e-4,
+              shape: tuple[int, ...] = ()) -> np.ndarray:
+    """Largest level m with ``run(m)`` all-successful, by vectorised bisection: ``run`` maps an
+    array of levels to a boolean array "survived" of the same shape.  ``lo`` must survive and
+    ``hi`` fail (checked; where ``hi`` survives, ``hi`` is returned)."""
+    a = np.full(shape, float(lo))
+    b = np.full(shape, float(hi))
+    ok_hi = run(b)
+    done = ok_hi.copy()
+    while np.any((b - a > tol) & ~done):
+        m = 0.5 * (a + b)
+        ok = run(m)
+        a, b = np.where(ok, m, a), np.where(ok, b, m)
+    return np.where(ok_hi, b, a)
+
+
+def tolerance_surface(model: IP2D, controller: Controller, gait: NominalGait, m_v: np.ndarray,
+                      m_x: np.ndarray, *, steps: int, seeds: int, p_hi: float,
+                      negative_pushoff: NegativePushoff = "clip", tol: float = 2e-4) -> np.ndarray:
+    """For each (m_v, m_x) pair the largest m_p with all ``seeds`` runs of ``steps`` steps
+    surviving (Fig. 6.8); one bisection over the whole grid at once.  NaN where even m_p = 0
+    fails."""
+    MV, MX = np.meshgrid(m_v, m_x, indexing="ij")
+
+    def survive(mp: np.ndarray) -> np.ndarray:
+        shp = mp.shape
+        reps = [simulate(model, controller, gait, steps=steps, m_v=MV, m_x=MX, m_p=mp, seed=s,
+                         negative_pushoff=negative_pushoff).failed for s in range(seeds)]
+        return ~np.any(reps, axis=0).reshape(shp)
+
+    base = survive(np.zeros_like(MV))
+    surf = threshold(survive, 0.0, p_hi, tol=tol, shape=MV.shape)
+    return np.where(base, surf, np.nan)
