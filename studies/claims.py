@@ -31,14 +31,17 @@ class Claim:
 
 def claim(id: str, section: str, description: str, thesis: float | None, ours: float, *,
           tol: float | None = None, rel: bool = False, explanation: str = "",
-          expect_differs: bool = False) -> Claim:
-    """Build a claim; the status follows from the numbers (``expect_differs`` marks a thesis
-    statement we show to be wrong or of limited validity, which then needs an explanation)."""
+          expect_differs: bool = False, upper: bool = False) -> Claim:
+    """Build a claim; the status follows from the numbers: |ours - thesis| <= tol, or with
+    ``upper`` (a thesis statement "less than thesis") ours <= thesis + tol.  ``expect_differs``
+    marks a thesis statement we show to be wrong or of limited validity (it needs an
+    explanation)."""
     if thesis is None:
         return Claim(id=id, section=section, description=description, thesis=None,
                      ours=float(ours), tolerance=tol, status="new", explanation=explanation)
     bound = None if tol is None else (tol * abs(thesis) if rel else tol)
-    ok = bound is not None and math.isfinite(float(ours)) and abs(float(ours) - thesis) <= bound
+    ok = bound is not None and math.isfinite(float(ours)) and (
+        float(ours) <= thesis + bound if upper else abs(float(ours) - thesis) <= bound)
     status: Status = "reproduced" if ok and not expect_differs else "differs"
     if status == "differs" and not explanation:
         explanation = "computed value outside the tolerance of the thesis value"

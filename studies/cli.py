@@ -184,6 +184,92 @@ def _run_regions(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- gaitsynth synthesize / robustness ----------------------------------------------------------
+def _add_controller_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", default="ranger", help="model with a nominal gait (ranger)")
+    p.add_argument("--controller", default="thesis", help="controller: thesis")
+    p.add_argument("--resolution", type=_integer("--resolution", low=3), default=401,
+                   help="state samples of the regions the design uses")
+    p.add_argument("--json", metavar="FILE|-", help="write the result as JSON")
+    p.add_argument("--plot", metavar="DIR", help="write figures into DIR")
+
+
+def _controller_from(args: argparse.Namespace) -> tuple[Any, Any, float]:
+    if args.model != "ranger":
+        raise UsageError(f"--model must be ranger (the model with a nominal gait); got {args.model!r}")
+    if args.controller not in ("thesis",):
+        raise UsageError(f"--controller must be thesis; got {args.controller!r}")
+    from synthesis import design_context, fit_step_time_slope, thesis_controller
+    ctx = design_context(resolution=args.resolution)
+    alpha, _ = fit_step_time_slope(ctx)
+    return ctx, thesis_controller(ctx, alpha), alpha
+
+
+def _add_synthesize(sub: Any) -> None:
+    p = sub.add_parser("synthesize", help="derive the controller from the regions and report its metrics",
+                       description="Fit α to the minimum-step-time boundary of C̄_∞^x (6.7), build the "
+                       "controller (6.14) and report ν_x, ν_p, the margin and the nominal TCOT.")
+    _add_controller_args(p)
+    p.set_defaults(handler=_run_synthesize)
+
+
+def _run_synthesize(args: argparse.Namespace) -> int:
+    from studies.io import dumps
+    from studies.ranger_controller import _fig_6_3, _fig_6_4, synthesize_report
+    from studies.plots import save_figure
+    ctx, ctl, alpha = _controller_from(args)
+    doc = synthesize_report(ctx, ctl, alpha)
+    if args.json:
+        _emit_json(args.json, dumps(doc))
+    if args.plot:
+        fa, fb = _fig_6_3(ctx, ctl, 101)
+        for fig, name in ((fa, "fig-6.3a.png"), (fb, "fig-6.3b.png"), (_fig_6_4(ctx, ctl, 101), "fig-6.4.png")):
+            save_figure(fig, Path(args.plot) / name)
+    if args.json != "-":
+        m = doc["metrics"]
+        print(f"nominal gait v* = {ctx.gait.v:g}, x* = {ctx.gait.x:g}, p* = {ctx.gait.p:.6g}")
+        print(f"controller {doc['controller']['kind']}: " + ", ".join(f"{k} = {v:.6g}" for k, v in doc["controller"]["params"].items()))
+        print(f"nu_x max {m['nu_x_max']:.4f} at {m['nu_x_max_at']:.4f}; nu_p max {m['nu_p_max']:.4f} at "
+              f"{m['nu_p_max_at']:.4f}; nu_p small {m['nu_p_small']:.4f}")
+        print(f"margin min {m['margin_min']:.4f} at {m['margin_min_at']:.4f} (inside on {100 * m['inside_fraction']:.1f}% "
+              f"of C_∞); nominal TCOT {m['tcot_nominal']:.4f}")
+    return 0
+
+
+def _add_robustness(sub: Any) -> None:
+    p = sub.add_parser("robustness", help="largest tolerable noise M_v, M_x, M_p and the tolerance surface",
+                       description="Closed-loop runs with worst-case noise ±m of random sign (6.15): "
+                       "bisection for M_v, M_x, M_p and the surface m_p(m_v, m_x) of Fig. 6.8.")
+    _add_controller_args(p)
+    p.add_argument("--steps", type=_integer("--steps", low=1), default=10_000, help="steps per run (>= 1)")
+    p.add_argument("--seeds", type=_integer("--seeds", low=1), default=3, help="runs per level (>= 1)")
+    p.add_argument("--surface-points", type=_integer("--surface-points", low=2), default=10,
+                   help="(m_v, m_x) points per axis of the surface (>= 2)")
+    p.add_argument("--negative-pushoff", choices=("clip", "fail"), default="clip",
+                   help="a noisy push-off below zero: clip to 0 (a real actuator) or count as failure")
+    p.set_defaults(handler=_run_robustness)
+
+
+def _run_robustness(args: argparse.Namespace) -> int:
+    from studies.io import dumps
+    from studies.progress import Progress
+    from studies.ranger_controller import RobustnessSettings, robustness
+    ctx, ctl, _ = _controller_from(args)
+    s = RobustnessSettings(steps=args.steps, seeds=args.seeds, surface_points=args.surface_points,
+                           negative_pushoff=args.negative_pushoff)
+    with Progress("robustness", 4, enabled=None if args.json != "-" else False) as bar:
+        k = iter(range(1, 5))
+        res = robustness(ctx, ctl, s, lambda _: bar.update(next(k, 4)))
+    if args.json:
+        _emit_json(args.json, dumps(res))
+    if args.json != "-":
+        for kind in "vxp":
+            print(f"M_{kind} = {res[f'M_{kind}']:.4f}  (fails above by: {res['failure_modes'][kind]})")
+        print(f"surface: {len(res['surface'])} (m_v, m_x) pairs, {s.steps} steps, {s.seeds} seeds, "
+              f"negative push-offs: {s.negative_pushoff}")
+    return 0
+
+
 # -- gaitsynth reproduce ------------------------------------------------------------------------
 def _add_reproduce(sub: Any) -> None:
     p = sub.add_parser("reproduce", help="recompute the thesis: figures, claims table, report",
@@ -218,7 +304,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions, _add_reproduce]
+_COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions, _add_synthesize, _add_robustness,
+                                          _add_reproduce]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -10,7 +10,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from . import thesis_regions
+from . import ranger_controller, thesis_regions
 from .claims import StudyOutput
 from .report import save_study, write_report
 
@@ -23,8 +23,13 @@ def _regions(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOu
     return thesis_regions.run(out / "figures", settings, progress)
 
 
+def _controller(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+    return ranger_controller.run(out / "figures", quick, progress)
+
+
 STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None]], StudyOutput]] = {
     "regions": _regions,
+    "controller": _controller,
 }
 """Study name -> runner; each writes its figures into out/figures and returns its claims."""
 

@@ -1,0 +1,56 @@
+"""Benchmark of the closed-loop simulation; writes JSON (default benchmarks/results/robustness.json).
+
+Times the full Fig. 6.8 surface (10 × 10 (m_v, m_x) pairs, bisection in m_p, 10,000 steps per
+run, seeds as given) for the thesis controller, and reports the simulation throughput in steps
+per second.
+
+Usage: python benchmarks/robustness.py [--out FILE] [--seeds K] [--points N] [--steps S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from studies.io import atomic_write_text, dumps  # noqa: E402
+from synthesis import design_context, simulate, thesis_controller, tolerance_surface  # noqa: E402
+from synthesis import simulate as sim_module  # noqa: E402,F401
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="benchmarks/results/robustness.json")
+    ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--points", type=int, default=10)
+    ap.add_argument("--steps", type=int, default=10_000)
+    a = ap.parse_args(argv)
+    ctx = design_context(resolution=401)
+    ctl = thesis_controller(ctx)
+    t0 = time.perf_counter()
+    r = simulate(ctx.model, ctl, ctx.gait, steps=a.steps, m_v=np.full(100, 0.05), seed=0)
+    single = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    surf = tolerance_surface(ctx.model, ctl, ctx.gait, np.linspace(0, 0.092, a.points),
+                             np.linspace(0, 0.082, a.points), steps=a.steps, seeds=a.seeds, p_hi=0.04)
+    wall = time.perf_counter() - t0
+    doc = {"benchmark": "robustness", "cpus": os.cpu_count(), "surface_points": a.points ** 2,
+           "steps": a.steps, "seeds": a.seeds, "surface_wall_seconds": wall,
+           "surface_m_p_at_origin": float(surf[0, 0]),
+           "batch_of_100_runs_seconds": single,
+           "simulated_steps_per_second": 100 * a.steps / single,
+           "failed_in_batch": int(r.failed.sum())}
+    atomic_write_text(a.out, dumps(doc))
+    print(json.dumps(doc, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

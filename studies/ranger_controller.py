@@ -1,0 +1,316 @@
+"""Study "controller": the thesis controller for Ranger derived from the regions, its
+convergence, margins and energy (Sec. 6.2, App. D.3), and its noise robustness (Sec. 6.3):
+Figs 6.3-6.8 and D.2 with their claims.  Also the engines of `gaitsynth synthesize` and
+`gaitsynth robustness`."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from synthesis import (Controller, DesignContext, best_relative_error, controller_metrics,
+                       design_context, fit_step_time_slope, min_tcot, pushoff_interval,
+                       relative_error, simulate, thesis_controller, threshold, tolerance_surface)
+from synthesis.simulate import NEGATIVE_VELOCITY, NegativePushoff
+
+from .claims import Claim, StudyOutput, claim
+from .plots import save_figure
+
+__all__ = ["RobustnessSettings", "robustness", "synthesize_report", "run"]
+
+V_LABEL = r"midstance velocity $\dot\theta_0$"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RobustnessSettings:
+    """Simulation lengths and counts of the robustness analysis (Sec. 6.3)."""
+
+    steps: int = 10_000
+    seeds: int = 3
+    surface_points: int = 10
+    negative_pushoff: NegativePushoff = "clip"
+    tol: float = 2e-4
+
+    def __post_init__(self) -> None:
+        if self.steps < 1:
+            raise ValueError(f"steps must be >= 1, got {self.steps}")
+        if self.seeds < 1:
+            raise ValueError(f"seeds must be >= 1, got {self.seeds}")
+        if self.surface_points < 2:
+            raise ValueError(f"surface_points must be >= 2, got {self.surface_points}")
+        if self.negative_pushoff not in ("clip", "fail"):
+            raise ValueError(f"negative_pushoff must be clip or fail, got {self.negative_pushoff!r}")
+
+
+def _survives(ctx: DesignContext, ctl: Controller, s: RobustnessSettings, **levels: Any
+              ) -> Callable[[np.ndarray], np.ndarray]:
+    def run(m: np.ndarray) -> np.ndarray:
+        ok = np.ones(m.shape, bool)
+        for seed in range(s.seeds):
+            kw = {k: (m if v is None else v) for k, v in levels.items()}
+            ok &= ~simulate(ctx.model, ctl, ctx.gait, steps=s.steps, seed=seed,
+                            negative_pushoff=s.negative_pushoff, **kw).failed
+        return ok
+    return run
+
+
+def robustness(ctx: DesignContext, ctl: Controller, s: RobustnessSettings,
+               progress: Callable[[str], None] = lambda _: None) -> dict[str, Any]:
+    """Largest tolerable M_v, M_x, M_p (one noise at a time, bisection) with the failure mode just
+    above each, and the tolerance surface m_p(m_v, m_x) of Fig. 6.8."""
+    his = {"v": 0.3, "x": 0.3, "p": 0.2}
+    out: dict[str, Any] = {"failure_modes": {}}
+    for kind in "vxp":
+        progress(f"threshold M_{kind}")
+        M = float(threshold(_survives(ctx, ctl, s, **{f"m_{kind}": None}), 0.0, his[kind], tol=s.tol))
+        out[f"M_{kind}"] = M
+        above = simulate(ctx.model, ctl, ctx.gait, steps=s.steps, seed=0, negative_pushoff=s.negative_pushoff,
+                         **{f"m_{kind}": np.full(8, M + 4 * s.tol)})
+        modes = above.failure_modes()
+        out["failure_modes"][kind] = max(modes, key=modes.get) if modes else None
+    progress("tolerance surface")
+    n = s.surface_points
+    mv = np.linspace(0, out["M_v"], n)
+    mx = np.linspace(0, out["M_x"], n)
+    surf = tolerance_surface(ctx.model, ctl, ctx.gait, mv, mx, steps=s.steps, seeds=s.seeds,
+                             p_hi=1.5 * out["M_p"] + 1e-3, negative_pushoff=s.negative_pushoff, tol=s.tol)
+    MV, MX = np.meshgrid(mv, mx, indexing="ij")
+    out["surface"] = np.c_[MV.ravel(), MX.ravel(), surf.ravel()].tolist()
+    out["negative_pushoff"] = s.negative_pushoff
+    out["steps"], out["seeds"] = s.steps, s.seeds
+    return out
+
+
+def synthesize_report(ctx: DesignContext, ctl: Controller, alpha: float) -> dict[str, Any]:
+    g = ctx.gait
+    return {"nominal": {"v": g.v, "x": g.x, "p": g.p}, "alpha": alpha,
+            "controller": ctl.to_json(), "metrics": controller_metrics(ctx, ctl),
+            "c_inf": ctx.c_inf.to_list()}
+
+
+# -- figures --------------------------------------------------------------------------------------
+def _nu_x_map(ctx: DesignContext, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    region = ctx.step_region
+    lo, hi = region.envelope()
+    v = np.linspace(ctx.c_inf.bounds[0] + 1e-3, ctx.c_inf.bounds[1] - 1e-3, n)
+    x = np.linspace(0, np.nanmax(hi), n)
+    V, X = np.meshgrid(v, x, indexing="ij")
+    inside = region.contains(V, X)
+    nu = np.where(inside, best_relative_error(ctx.model, ctx.gait, V, X), np.nan)
+    return V, X, nu
+
+
+def _fig_6_3(ctx: DesignContext, ctl: Controller, n: int) -> tuple[Any, Any]:
+    V, X, nu = _nu_x_map(ctx, n)
+    figs = []
+    for panel in "ab":
+        fig, ax = plt.subplots(figsize=(6.4, 4.6), constrained_layout=True)
+        cs = ax.contourf(V, X, np.clip(nu, 0, 1), levels=np.linspace(0, 1, 11), cmap="Greys_r")
+        ax.contour(V, X, nu, levels=[0.2, 0.4, 0.6, 0.8], colors="k", linewidths=0.5)
+        fig.colorbar(cs, ax=ax, label=r"best relative error $\nu_x$ (6.6)")
+        v = V[:, 0]
+        g = ctx.gait
+        if panel == "a":
+            c1 = ctx.regions.extended["x"][1]
+            lo1, hi1 = c1.envelope()
+            ax.plot(c1.v0, lo1, "c-", lw=1, label=r"$\bar C_1^{x}$ (dead-beat steps)")
+            ax.plot(c1.v0, hi1, "c-", lw=1)
+            lin = g.x + 0.3 * (v - g.v)
+            ax.plot(v, lin, "r:", lw=1.5, label="a linear controller (slow for small θ̇0)")
+        ax.plot(v, ctl.step(v), "y-", lw=2, label=r"thesis controller $u_x$ (6.10)")
+        ax.plot([g.v], [g.x], "ro", ms=5, label="nominal gait")
+        ax.set_xlabel(V_LABEL)
+        ax.set_ylabel(r"step size $x_{st}$")
+        ax.legend(fontsize=7, loc="upper left")
+        ax.set_title(f"Fig. 6.3{panel}: step-size controllers in $\\bar C^x_\\infty$ (Ranger)")
+        figs.append(fig)
+    return figs[0], figs[1]
+
+
+def _fig_6_4(ctx: DesignContext, ctl: Controller, n: int) -> Any:
+    v = np.linspace(ctx.c_inf.bounds[0] + 1e-3, ctx.c_inf.bounds[1] - 1e-3, n)
+    x = ctl.step(v)
+    plo, phi = pushoff_interval(ctx.model, v, x)
+    p = np.linspace(0, np.nanmax(phi) if np.isfinite(phi).any() else 0.3, n)
+    V, P = np.meshgrid(v, p, indexing="ij")
+    inside = (P >= plo[:, None]) & (P <= phi[:, None])
+    nu = np.where(inside, relative_error(ctx.model, ctx.gait, V, ctl.step(V), P), np.nan)
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), constrained_layout=True)
+    cs = ax.contourf(V, P, np.clip(nu, 0, 1.5), levels=np.linspace(0, 1.5, 16), cmap="Greys_r")
+    ax.contour(V, P, nu, levels=[0.25, 0.5, 0.75, 1.0], colors="k", linewidths=0.5)
+    fig.colorbar(cs, ax=ax, label=r"relative error $\nu_p$ (6.11)")
+    ax.plot(v, ctl.push(v), "y-", lw=2, label=r"thesis push-off controller $u_p$ (6.12)")
+    ax.plot(v, plo, "b-", lw=0.8, label=r"boundary of $\bar V^p_{u_x}$")
+    ax.plot(v, phi, "b-", lw=0.8)
+    ax.plot([ctx.gait.v], [ctx.gait.p], "ro", ms=5)
+    ax.set_xlabel(V_LABEL)
+    ax.set_ylabel(r"push-off $p$")
+    ax.legend(fontsize=7)
+    ax.set_title("Fig. 6.4: push-off controller in $\\bar V^p_{u_x}$ (Ranger)")
+    return fig
+
+
+def _fig_d2(ctx: DesignContext, n: int) -> tuple[Any, float]:
+    V, X, _ = _nu_x_map(ctx, n)
+    inside = ctx.step_region.contains(V, X)
+    c = np.where(inside, min_tcot(ctx.model, ctx.gait, V, X, samples=61), np.nan)
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), constrained_layout=True)
+    cs = ax.contourf(V, X, np.clip(c, 0, 0.5), levels=np.linspace(0, 0.5, 11), cmap="viridis")
+    ax.contour(V, X, c, levels=[0.1, 0.12, 0.15, 0.2, 0.3], colors="w", linewidths=0.5)
+    fig.colorbar(cs, ax=ax, label=r"$c_1^{min}$ (TCOT of the next step, D.6)")
+    ax.plot([ctx.gait.v], [ctx.gait.x], "ro", ms=5)
+    ax.set_xlabel(V_LABEL)
+    ax.set_ylabel(r"step size $x_{st}$")
+    ax.set_title("Fig. D.2: energy cost of the next step (Ranger)")
+    return fig, float(np.nanmin(c))
+
+
+def _stats_figure(ctx: DesignContext, ctl: Controller, kind: str, levels: np.ndarray, steps: int,
+                  s: RobustnessSettings, title: str) -> Any:
+    r = simulate(ctx.model, ctl, ctx.gait, steps=steps, seed=0, negative_pushoff=s.negative_pushoff,
+                 **{f"m_{kind}": levels})
+    fig, ax = plt.subplots(figsize=(6.2, 4.2), constrained_layout=True)
+    ok = ~r.failed
+    ax.plot(levels[ok], r.mean_error[ok], "o-", ms=3, label=r"mean $|\tilde\theta_0 - \dot\theta^*|$")
+    ax.plot(levels[ok], r.max_error[ok], "s-", ms=3, label="max")
+    ax.plot(levels[ok], r.std_error[ok], "^-", ms=3, label="std")
+    if r.failed.any():
+        ax.axvline(levels[r.failed].min(), color="r", ls="--", label="first failing level")
+    ax.set_xlabel(f"noise level $m_{kind}$")
+    ax.set_ylabel("velocity error")
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    return fig
+
+
+def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
+        ) -> StudyOutput:
+    out = Path(out_dir)
+    s = RobustnessSettings(steps=2000, seeds=2, surface_points=5) if quick else RobustnessSettings()
+    n = 61 if quick else 121
+    progress("regions of Ranger")
+    ctx = design_context(resolution=201 if quick else 401)
+    alpha, _ = fit_step_time_slope(ctx)
+    ctl = thesis_controller(ctx, alpha)
+    progress("controller metrics")
+    m = controller_metrics(ctx, ctl)
+    figs: list[tuple[str, str, str]] = []
+
+    def save(fig: Any, fid: str, caption: str) -> None:
+        p = out / f"fig-{fid}.png"
+        save_figure(fig, p)
+        figs.append((fid, str(p), caption))
+
+    progress("figures 6.3, 6.4, D.2")
+    fa, fb = _fig_6_3(ctx, ctl, n)
+    save(fa, "6.3a", "ν_x over C̄_∞^x: dead-beat steps (C̄_1^x) and a slow linear controller")
+    save(fb, "6.3b", "the thesis step-size controller (6.10) with α fitted to the step-time boundary")
+    save(_fig_6_4(ctx, ctl, n), "6.4", "ν_p over the viable push-offs given u_x, with the thesis push-off controller")
+    fd, cmin = _fig_d2(ctx, n)
+    save(fd, "D.2", "smallest TCOT of the next step over push-offs that bring the velocity closer")
+
+    # noise-free recoveries (Fig. 6.5)
+    rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array([0.05, 0.5]), keep_history=True,
+                   perturb_first=False)
+    h = rec.history
+    err5 = np.abs(h[5] - ctx.gait.v) / ctx.gait.v      # relative error after five steps
+    fig, ax = plt.subplots(figsize=(6.2, 4.2), constrained_layout=True)
+    for k, v0 in enumerate((0.05, 0.5)):
+        ax.plot(range(11), h[:, k], "o-", label=f"θ̇0 = {v0}: 10-step TCOT {rec.tcot[k]:.3f}")
+    ax.axhspan(0.9 * ctx.gait.v, 1.1 * ctx.gait.v, color="g", alpha=0.15, label="±10% of θ̇*")
+    ax.set_xlabel("step")
+    ax.set_ylabel(V_LABEL)
+    ax.legend(fontsize=8)
+    ax.set_title("Fig. 6.5: recoveries without noise")
+    save(fig, "6.5", "noise-free recoveries from 0.05 and 0.5")
+
+    progress("robustness thresholds and surface")
+    rb = robustness(ctx, ctl, s, progress)
+    save(_stats_figure(ctx, ctl, "v", np.linspace(0, 0.12, 25), s.steps, s, "Fig. 6.6a: velocity noise"),
+         "6.6a", "statistics of runs with velocity noise ±m_v")
+    ex = simulate(ctx.model, ctl, ctx.gait, steps=100, m_v=0.05, keep_history=True, seed=1)
+    fig, ax = plt.subplots(figsize=(6.2, 3.8), constrained_layout=True)
+    ax.plot(ex.history, "k.-", lw=0.6, ms=3, label=r"perturbed $\tilde\theta_0$")
+    ax.axhline(ctx.gait.v, color="r", lw=0.8, label="nominal")
+    ax.set_xlabel("step")
+    ax.set_ylabel(V_LABEL)
+    ax.legend(fontsize=8)
+    ax.set_title("Fig. 6.6b: an example run with m_v = 0.05")
+    save(fig, "6.6b", "100 steps with velocity noise of magnitude 0.05")
+    save(_stats_figure(ctx, ctl, "x", np.linspace(0, 0.1, 21), s.steps, s, "Fig. 6.7a: step-size noise"),
+         "6.7a", "statistics of runs with step-size noise ±m_x")
+    save(_stats_figure(ctx, ctl, "p", np.linspace(0, 0.035, 21), s.steps, s, "Fig. 6.7b: push-off noise"),
+         "6.7b", "statistics of runs with push-off noise ±m_p")
+    surf = np.array(rb["surface"])
+    k = int(np.sqrt(len(surf)))
+    fig = plt.figure(figsize=(6.4, 5), constrained_layout=True)
+    ax = fig.add_subplot(projection="3d")
+    ax.plot_surface(surf[:, 0].reshape(k, k), surf[:, 1].reshape(k, k), np.nan_to_num(surf[:, 2].reshape(k, k)),
+                    cmap="viridis", alpha=0.9)
+    ax.set_xlabel("$m_v$")
+    ax.set_ylabel("$m_x$")
+    ax.set_zlabel("$m_p$")
+    ax.set_title("Fig. 6.8: largest tolerable disturbances")
+    save(fig, "6.8", f"tolerance surface ({k}×{k} (m_v, m_x) pairs, bisection in m_p, {s.steps} steps, {s.seeds} seeds)")
+
+    # recovery from large disturbances: K = 1000 runs of 10 steps (Sec. 6.3)
+    progress("recoveries from 0.01 and 0.7")
+    K = 200 if quick else 1000
+
+    def tolerable(v0: float, kind: str, hi: float) -> float:
+        def runf(mm: np.ndarray) -> np.ndarray:
+            res = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.full(mm.shape + (K,), v0),
+                           perturb_first=False, seed=7, negative_pushoff=s.negative_pushoff,
+                           **{f"m_{kind}": np.repeat(mm[..., None], K, axis=-1)})
+            return ~res.failed.any(axis=-1)
+        return float(threshold(runf, 0.0, hi, tol=s.tol))
+
+    mx_001, mx_07 = tolerable(0.01, "x", 0.2), tolerable(0.7, "x", 0.2)
+
+    g = ctx.gait
+    claims: list[Claim] = [
+        claim("ctl-alpha", "6.2.3", "slope α of the line fitted to the minimum-step-time boundary (6.7)", 0.82, alpha, tol=0.015,
+              explanation="least squares through the origin over the whole step-time-active lower boundary of C̄_∞^x; the thesis fitted by eye"),
+        claim("ctl-nu-x", "6.2.5", "largest ν_x along the thesis step-size controller (< 0.62)", 0.62, m["nu_x_max"], tol=0.0, upper=True),
+        claim("ctl-nu-x-tight", "6.2.5", "the bound 0.62 is tight (largest ν_x within 0.01 of it)", 0.62, m["nu_x_max"], tol=0.01),
+        claim("ctl-nu-p", "6.2.6", "largest ν_p along the thesis controller (< 0.72)", 0.72, m["nu_p_max"], tol=0.0, upper=True),
+        claim("ctl-nu-p-at", "6.2.6", "velocity where ν_p is largest (≈ 0.12)", 0.12, m["nu_p_max_at"], tol=0.01),
+        claim("ctl-nu-p-small", "6.2.6", "ν_p for small disturbances (< 0.55; |θ̇0 − θ̇*| <= 0.02)", 0.55, m["nu_p_small"], tol=0.0, upper=True),
+        claim("ctl-tcot", "D.3", "TCOT c_1* of the nominal step (≈ 0.12)", 0.12, m["tcot_nominal"], tol=0.005),
+        claim("ctl-cmin", "D.3", "lowest next-step TCOT c_1^min over C̄_∞^x", None, cmin),
+        claim("ctl-margin", "6.2.3", "smallest distance of u_x to the boundary of C̄_∞^x over C_∞ (negative: the curve leaves the region at large θ̇0)",
+              None, m["margin_min"]),
+        claim("rob-Mv", "6.3", "largest tolerable velocity noise M_v", 0.092, rb["M_v"], tol=0.002),
+        claim("rob-Mv-mode", "6.3", "failure above M_v by negative velocity (1 = yes)", 1.0,
+              float(rb["failure_modes"]["v"] == NEGATIVE_VELOCITY), tol=0),
+        claim("rob-Mx", "6.3", "largest tolerable step-size noise M_x", 0.082, rb["M_x"], tol=0.002),
+        claim("rob-Mx-mode", "6.3", "failure above M_x by flight after push-off (1 = yes)", 1.0,
+              float("3.15a" in str(rb["failure_modes"]["x"])), tol=0),
+        claim("rob-Mp", "6.3", "largest tolerable push-off noise M_p", 0.027, rb["M_p"], tol=0.001),
+        claim("rob-Mp-mode", "6.3", "failure above M_p by flight after push-off (1 = yes)", 1.0,
+              float("3.15a" in str(rb["failure_modes"]["p"])), tol=0),
+        claim("rob-Mv-rel", "6.3", "M_v relative to θ̇* (48%)", 0.48, rb["M_v"] / g.v, tol=0.015),
+        claim("rob-Mx-rel", "6.3", "M_x relative to x* (23%)", 0.23, rb["M_x"] / g.x, tol=0.01),
+        claim("rob-Mp-rel", "6.3", "M_p relative to p* (59%)", 0.59, rb["M_p"] / g.p, tol=0.03),
+        claim("rec-05-five", "6.3", "noise-free recovery from 0.5: within 10% of θ̇* after five steps (relative error)",
+              0.10, float(err5[1]), tol=0.0, upper=True),
+        claim("rec-005-five", "6.3", "noise-free recovery from 0.05: within 10% of θ̇* after five steps (relative error)",
+              0.10, float(err5[0]), tol=0.0, upper=True,
+              explanation=(f"after five steps the error is {100 * err5[0]:.1f}% (10.5% with the thesis' α = 0.82), "
+                           f"within 10% after six; the recovery from 0.5 meets the statement ({100 * err5[1]:.1f}%)")),
+        claim("rec-tcot-005", "6.3", "10-step TCOT of the recovery from 0.05", 0.131, float(rec.tcot[0]), tol=0.005),
+        claim("rec-tcot-05", "6.3", "10-step TCOT of the recovery from 0.5", 0.093, float(rec.tcot[1]), tol=0.005),
+        claim("rec-mx-001", "6.3", "tolerable step-size noise recovering from 0.01 (K runs of 10 steps)", 0.058, mx_001, tol=0.003),
+        claim("rec-mx-07", "6.3", "tolerable step-size noise recovering from 0.7 (= M_x)", 0.082, mx_07, tol=0.003),
+    ]
+    arrays = {"surface": surf}
+    meta = {"alpha": alpha, "metrics": m, "robustness": {k: v for k, v in rb.items() if k != "surface"},
+            "settings": dataclasses.asdict(s)}
+    summary = (f"α = {alpha:.4f}; ν_x ≤ {m['nu_x_max']:.3f}, ν_p ≤ {m['nu_p_max']:.3f} at {m['nu_p_max_at']:.3f}; "
+               f"M_v = {rb['M_v']:.4f}, M_x = {rb['M_x']:.4f}, M_p = {rb['M_p']:.4f}")
+    return StudyOutput("controller", "Chapter 6, App. D", summary, figs, claims, arrays, meta)

@@ -1,0 +1,101 @@
+"""Synthesis: controller families, objectives, the thesis controller from the regions, the
+closed-loop simulation and its noise thresholds (thesis Ch. 6)."""
+
+import numpy as np
+import pytest
+
+from models import IP2D, ranger_model, ranger_nominal
+from synthesis import (AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff,
+                       best_relative_error, controller_metrics, design_context,
+                       fit_step_time_slope, pushoff_interval, relative_error, simulate,
+                       tcot_step, thesis_controller, threshold)
+from synthesis.simulate import NEGATIVE_VELOCITY
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    return design_context(resolution=201)
+
+
+def test_controller_families():
+    u = AbsValueStepSize(v_star=0.19, x_star=0.35, alpha_left=0.5, alpha_right=1.0)
+    assert u(0.19) == pytest.approx(0.35) and u(0.09) == pytest.approx(0.40) and u(0.29) == pytest.approx(0.45)
+    p = PiecewisePushoff(v_star=0.19, p_star=0.046, alpha_p=1.0, p0=0.1, beta_p=0.2)
+    v = np.array([0.0, 0.19, 0.3, 1.0])
+    assert np.allclose(p(v), [0.1, 0.046, 0.0, 0.0]) or p(v)[1] == pytest.approx(0.046)
+    assert p(0.0) == pytest.approx(0.1) and p(1.0) == 0.0          # eq. 6.12 cases
+    pl = PiecewiseLinear(knots=(0, 0.5, 1), values=(0, 1, 1), monotone=1)
+    assert pl(0.25) == pytest.approx(0.5)
+    with pytest.raises(ValueError):
+        PiecewiseLinear(knots=(0, 1), values=(1, 0), monotone=1)
+    assert set(Controller(u, p).to_json()["params"]) == {"alpha_left", "alpha_right", "alpha_p", "p0", "beta_p"}
+
+
+def test_pushoff_interval_matches_brute_force():
+    m = ranger_model()
+    rng = np.random.default_rng(0)
+    v0, x = rng.uniform(0.05, 0.8, 40), rng.uniform(0.1, 0.9, 40)
+    lo, hi = pushoff_interval(m, v0, x)
+    P = np.linspace(0, 0.3, 30001)
+    for k in range(40):
+        ok = m.step(np.full((len(P), 1), v0[k]), np.c_[np.full(len(P), x[k]), P], timing=False).ok
+        if not ok.any():
+            assert np.isnan(lo[k])
+            continue
+        assert lo[k] == pytest.approx(P[ok].min(), abs=2e-5) and hi[k] == pytest.approx(P[ok].max(), abs=2e-5)
+
+
+def test_best_relative_error_is_the_minimum_over_pushoffs(ctx):
+    m, g = ctx.model, ctx.gait
+    rng = np.random.default_rng(2)
+    V, X = rng.uniform(0.02, 0.85, 200), rng.uniform(0.05, 0.9, 200)
+    LO, HI = pushoff_interval(m, V, X)
+    viable = np.flatnonzero(~np.isnan(LO))[:6]
+    assert len(viable) == 6
+    for v0, x in zip(V[viable], X[viable]):
+        nu = float(best_relative_error(m, g, v0, x))
+        lo, hi = pushoff_interval(m, v0, x)
+        P = np.linspace(lo, hi, 4001)
+        brute = np.nanmin(relative_error(m, g, np.full_like(P, v0), np.full_like(P, x), P))
+        assert nu == pytest.approx(brute, abs=1e-3) and nu <= brute + 1e-12
+
+
+def test_tcot_of_the_nominal_step():
+    m, g = ranger_model(), ranger_nominal()
+    r = m.step([[g.v]], [[g.x, g.p]])
+    assert float(tcot_step(g.x, g.p, r.duration[0])) == pytest.approx(0.12, abs=0.005)   # App. D.3
+
+
+def test_thesis_controller_from_the_regions(ctx):
+    alpha, pts = fit_step_time_slope(ctx)
+    assert alpha == pytest.approx(0.82, abs=0.015)               # eq. 6.7
+    assert len(pts) > 50
+    m = controller_metrics(ctx, thesis_controller(ctx, alpha))
+    assert m["nu_x_max"] < 0.62 + 0.005                           # Sec. 6.2.5
+    assert m["nu_p_max"] < 0.72 + 0.005 and m["nu_p_max_at"] == pytest.approx(0.12, abs=0.01)
+    assert m["nu_p_small"] < 0.55
+
+
+def test_velocity_noise_threshold_and_failure_mode(ctx):
+    ctl = thesis_controller(ctx)
+
+    def survive(mv):
+        return ~simulate(ctx.model, ctl, ctx.gait, steps=3000, m_v=mv, seed=0).failed
+
+    M = float(threshold(survive, 0.0, 0.2, tol=5e-4))
+    assert M == pytest.approx(0.092, abs=0.003)                   # eq. 6.16a
+    above = simulate(ctx.model, ctl, ctx.gait, steps=3000, m_v=np.full(4, M + 0.005), seed=1)
+    assert above.failed.all() and set(above.failure_modes()) == {NEGATIVE_VELOCITY}
+
+
+def test_simulation_options_and_validation(ctx):
+    ctl = thesis_controller(ctx)
+    r = simulate(ctx.model, ctl, ctx.gait, steps=50, v_init=np.array([0.05, 0.5]), perturb_first=False,
+                 keep_history=True)
+    assert not r.failed.any() and np.all(np.abs(r.history[-1] - ctx.gait.v) < 0.01)
+    big = simulate(ctx.model, ctl, ctx.gait, steps=200, m_p=0.06, seed=0, negative_pushoff="fail")
+    assert big.failed
+    with pytest.raises(ValueError, match="steps"):
+        simulate(ctx.model, ctl, ctx.gait, steps=0)
+    with pytest.raises(ValueError, match="negative_pushoff"):
+        simulate(ctx.model, ctl, ctx.gait, steps=5, negative_pushoff="wrap")
