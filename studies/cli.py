@@ -187,7 +187,9 @@ def _run_regions(args: argparse.Namespace) -> int:
 # -- gaitsynth synthesize / robustness ----------------------------------------------------------
 def _add_controller_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="ranger", help="model with a nominal gait (ranger)")
-    p.add_argument("--controller", default="thesis", help="controller: thesis")
+    p.add_argument("--controller", default="thesis", help="thesis (eq. 6.14) or optimal (from the Pareto front)")
+    p.add_argument("--weights", metavar="WM,WNU,WT",
+                   help="with --controller optimal: weights of margin, ν and TCOT (>= 0, not all 0)")
     p.add_argument("--resolution", type=_integer("--resolution", low=3), default=401,
                    help="state samples of the regions the design uses")
     p.add_argument("--json", metavar="FILE|-", help="write the result as JSON")
@@ -197,12 +199,19 @@ def _add_controller_args(p: argparse.ArgumentParser) -> None:
 def _controller_from(args: argparse.Namespace) -> tuple[Any, Any, float]:
     if args.model != "ranger":
         raise UsageError(f"--model must be ranger (the model with a nominal gait); got {args.model!r}")
-    if args.controller not in ("thesis",):
-        raise UsageError(f"--controller must be thesis; got {args.controller!r}")
+    if args.controller not in ("thesis", "optimal"):
+        raise UsageError(f"--controller must be thesis or optimal; got {args.controller!r}")
     from synthesis import design_context, fit_step_time_slope, thesis_controller
+    from synthesis.pareto import ParetoSettings, controller_of, pareto_front, parse_weights, select
+    weights = parse_weights(getattr(args, "weights", None))
+    if getattr(args, "weights", None) is not None and args.controller != "optimal":
+        raise UsageError("--weights applies only to --controller optimal")
     ctx = design_context(resolution=args.resolution)
     alpha, _ = fit_step_time_slope(ctx)
-    return ctx, thesis_controller(ctx, alpha), alpha
+    if args.controller == "thesis":
+        return ctx, thesis_controller(ctx, alpha), alpha
+    point = select(pareto_front(ctx, ParetoSettings(steps=2000)), weights)
+    return ctx, controller_of(ctx, point), alpha
 
 
 def _add_synthesize(sub: Any) -> None:
@@ -270,6 +279,38 @@ def _run_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_pareto(sub: Any) -> None:
+    p = sub.add_parser("pareto", help="optimised step-size controllers: the margin / ν / TCOT front",
+                       description="ε-constraint LPs (cvxpy + Clarabel) over two-slope absolute-value "
+                       "step-size controllers; every point and the thesis controller evaluated alike.")
+    _add_controller_args(p)
+    p.add_argument("--steps", type=_integer("--steps", low=1), default=4000, help="steps per threshold run")
+    p.set_defaults(handler=_run_pareto)
+
+
+def _run_pareto(args: argparse.Namespace) -> int:
+    from studies.io import dumps
+    from studies.plots import save_figure
+    from studies.ranger_controller import pareto_figure
+    from synthesis.pareto import ParetoSettings, pareto_front
+    ctx, _, _ = _controller_from(args)
+    front = pareto_front(ctx, ParetoSettings(steps=args.steps))
+    if args.json:
+        _emit_json(args.json, dumps(front))
+    if args.plot:
+        save_figure(pareto_figure(front), Path(args.plot) / "fig-pareto.png")
+    if args.json != "-":
+        t = front["thesis"]
+        print(f"{'':>8} {'alpha_L':>8} {'alpha_R':>8} {'margin':>8} {'nu_max':>8} {'TCOT':>7} {'M_v':>7} {'M_x':>7} {'M_p':>7}")
+        for q in [*front["front"], {**t, "eps": "thesis"}]:
+            pr = q["params"]
+            print(f"{str(q['eps']):>8} {pr['alpha_left']:8.4f} {pr['alpha_right']:8.4f} {q['margin_min']:8.4f} "
+                  f"{q['nu_max']:8.4f} {q['tcot']:7.4f} {q['M_v']:7.4f} {q['M_x']:7.4f} {q['M_p']:7.4f}")
+        print(f"{len(front['at_least_as_good_as_thesis'])} optimised controller(s) at least as good as the thesis "
+              "controller in worst-case margin and ν at equal nominal TCOT")
+    return 0
+
+
 # -- gaitsynth reproduce ------------------------------------------------------------------------
 def _add_reproduce(sub: Any) -> None:
     p = sub.add_parser("reproduce", help="recompute the thesis: figures, claims table, report",
@@ -305,7 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions, _add_synthesize, _add_robustness,
-                                          _add_reproduce]
+                                          _add_pareto, _add_reproduce]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -314,3 +314,64 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     summary = (f"α = {alpha:.4f}; ν_x ≤ {m['nu_x_max']:.3f}, ν_p ≤ {m['nu_p_max']:.3f} at {m['nu_p_max_at']:.3f}; "
                f"M_v = {rb['M_v']:.4f}, M_x = {rb['M_x']:.4f}, M_p = {rb['M_p']:.4f}")
     return StudyOutput("controller", "Chapter 6, App. D", summary, figs, claims, arrays, meta)
+
+
+def pareto_figure(front: dict[str, Any]) -> Any:
+    """The front in the (worst-case ν, recovery TCOT) plane, coloured by M_v, thesis marked."""
+    pts = front["all"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), constrained_layout=True)
+    nu = np.array([q["nu_max"] for q in pts])
+    tc = np.array([q["tcot"] for q in pts])
+    mv = np.array([q["M_v"] for q in pts])
+    on = np.array([any(q is r or q == r for r in front["front"]) for q in pts])
+    sc = axes[0].scatter(nu, tc, c=mv, cmap="viridis", s=np.where(on, 45, 15), edgecolors=np.where(on, "k", "none"))
+    fig.colorbar(sc, ax=axes[0], label="$M_v$")
+    t = front["thesis"]
+    axes[0].plot([t["nu_max"]], [t["tcot"]], "r*", ms=14, label="thesis controller")
+    axes[0].set_xlabel(r"worst-case relative error $\nu$ (6.5) over the design range")
+    axes[0].set_ylabel("mean 10-step recovery TCOT")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("Pareto front (ringed: non-dominated)")
+    al = np.array([q["params"]["alpha_left"] for q in pts])
+    ar = np.array([q["params"]["alpha_right"] for q in pts])
+    axes[1].plot(nu, al, "o-", label=r"$\alpha_L$ (slow side)")
+    axes[1].plot(nu, ar, "s-", label=r"$\alpha_R$ (fast side)")
+    axes[1].axhline(t["params"]["alpha_left"], color="r", ls=":", label=r"thesis $\alpha$")
+    axes[1].set_xlabel(r"worst-case $\nu$")
+    axes[1].set_ylabel("slope")
+    axes[1].legend(fontsize=8)
+    axes[1].set_title("optimised slopes")
+    fig.suptitle(f"Step-size controllers by ε-constraint LPs (worst-case margin: optimised "
+                 f"{min(q['margin_min'] for q in pts):.4f}, thesis {t['margin_min']:.4f})")
+    return fig
+
+
+def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
+               ) -> StudyOutput:
+    from synthesis.pareto import ParetoSettings, pareto_front
+    out = Path(out_dir)
+    ctx = design_context(resolution=201 if quick else 401)
+    s = ParetoSettings(steps=1000 if quick else 4000, samples=61 if quick else 121,
+                       x_points=151 if quick else 301)
+    front = pareto_front(ctx, s, progress)
+    p = out / "fig-pareto.png"
+    save_figure(pareto_figure(front), p)
+    t = front["thesis"]
+    best = min(front["at_least_as_good_as_thesis"], key=lambda q: q["nu_max"], default=None)
+    claims = [
+        claim("pareto-size", "new", "distinct non-dominated controllers on the front", None, float(len(front["front"]))),
+        claim("pareto-better", "new", "optimised controllers at least as good as the thesis one in worst-case margin and ν at equal nominal TCOT",
+              None, float(len(front["at_least_as_good_as_thesis"]))),
+        claim("pareto-thesis-margin", "6.2.3", "worst-case margin of the thesis controller over the design range", None, t["margin_min"]),
+    ]
+    if best is not None:
+        claims.append(claim("pareto-best-nu", "new", "lowest worst-case ν among them (thesis: " f"{t['nu_max']:.4f})",
+                            None, best["nu_max"],
+                            explanation=f"α_L = {best['params']['alpha_left']:.4f}, α_R = {best['params']['alpha_right']:.4f}; "
+                                        f"margin {best['margin_min']:.4f} vs {t['margin_min']:.4f}"))
+    summary = (f"{len(front['front'])} non-dominated of {len(front['all'])} LP controllers; "
+               f"{len(front['at_least_as_good_as_thesis'])} at least as good as the thesis controller")
+    return StudyOutput("pareto", "Chapter 6 (extension): optimised controllers", summary,
+                       [("pareto", str(p), "the ε-constraint front of step-size controllers, thesis controller marked")],
+                       claims, {"nu": np.array([q["nu_max"] for q in front["all"]])},
+                       {"front": front})

@@ -27,9 +27,14 @@ def _controller(out: Path, quick: bool, progress: Callable[[str], None]) -> Stud
     return ranger_controller.run(out / "figures", quick, progress)
 
 
+def _pareto(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+    return ranger_controller.run_pareto(out / "figures", quick, progress)
+
+
 STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None]], StudyOutput]] = {
     "regions": _regions,
     "controller": _controller,
+    "pareto": _pareto,
 }
 """Study name -> runner; each writes its figures into out/figures and returns its claims."""
 

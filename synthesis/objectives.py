@@ -122,13 +122,24 @@ def boundary_polyline(region: ExtendedRegion) -> np.ndarray:
     return np.r_[np.c_[v, lo[ok]], np.c_[v[::-1], hi[ok][::-1]], [[v[0], lo[ok][0]]]]
 
 
-def signed_distance(points: np.ndarray, region: ExtendedRegion, *, scale: tuple[float, float] = (1.0, 1.0)
-                    ) -> np.ndarray:
+def signed_distance(points: np.ndarray, region: ExtendedRegion, *, scale: tuple[float, float] = (1.0, 1.0),
+                    curves_only: bool = True) -> np.ndarray:
     """Distance from (v0, u) points to the boundary of ``region`` in the metric with the given
-    axis scales, positive inside, negative outside (membership by the region's bands)."""
-    poly = boundary_polyline(region) / np.asarray(scale)
+    axis scales, positive inside, negative outside (membership by the region's bands).
+
+    With ``curves_only`` (default) only the lower and upper boundary curves count, not the
+    closing segments at the ends of the state range: a controller sets the control, not the
+    state (the thesis' margin, Sec. 6.2.3)."""
+    if curves_only:
+        lo, hi = region.envelope()
+        ok = ~np.isnan(lo)
+        segs = [np.c_[region.v0[ok], lo[ok]], np.c_[region.v0[ok], hi[ok]]]
+        a = np.concatenate([q[:-1] for q in segs]) / np.asarray(scale)
+        b = np.concatenate([q[1:] for q in segs]) / np.asarray(scale)
+    else:
+        poly = boundary_polyline(region) / np.asarray(scale)
+        a, b = poly[:-1], poly[1:]
     pts = np.atleast_2d(points) / np.asarray(scale)
-    a, b = poly[:-1], poly[1:]
     ab = b - a
     L = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
     t = np.clip(((pts[:, None, :] - a) * ab).sum(-1) / L, 0, 1)

@@ -99,3 +99,17 @@ def test_simulation_options_and_validation(ctx):
         simulate(ctx.model, ctl, ctx.gait, steps=0)
     with pytest.raises(ValueError, match="negative_pushoff"):
         simulate(ctx.model, ctl, ctx.gait, steps=5, negative_pushoff="wrap")
+
+
+def test_pareto_front_beats_the_thesis_controller(ctx):
+    from synthesis.pareto import ParetoSettings, pareto_front
+    front = pareto_front(ctx, ParetoSettings(samples=41, x_points=121, steps=400))
+    assert len(front["front"]) >= 8
+    t = front["thesis"]
+    better = front["at_least_as_good_as_thesis"]
+    assert better, "no optimised controller matches the thesis one"
+    for q in better:
+        assert q["margin_min"] >= t["margin_min"] and q["nu_max"] <= t["nu_max"]
+    # every front point is feasible along the design range and non-dominated
+    for q in front["front"]:
+        assert q["nu_failures"] == 0 and q["margin_min"] > 0
