@@ -271,6 +271,9 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         return float(threshold(runf, 0.0, hi, tol=s.tol))
 
     mx_001, mx_07 = tolerable(0.01, "x", 0.2), tolerable(0.7, "x", 0.2)
+    progress("negative push-offs counted as failures")
+    s_fail = dataclasses.replace(s, negative_pushoff="fail")
+    mp_fail = float(threshold(_survives(ctx, ctl, s_fail, m_p=None), 0.0, 0.2, tol=s.tol))
 
     g = ctx.gait
     claims: list[Claim] = [
@@ -307,6 +310,11 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claim("rec-tcot-05", "6.3", "10-step TCOT of the recovery from 0.5", 0.093, float(rec.tcot[1]), tol=0.005),
         claim("rec-mx-001", "6.3", "tolerable step-size noise recovering from 0.01 (K runs of 10 steps)", 0.058, mx_001, tol=0.003),
         claim("rec-mx-07", "6.3", "tolerable step-size noise recovering from 0.7 (= M_x)", 0.082, mx_07, tol=0.003),
+        claim("rob-Mp-fail", "new", "M_p when a negative noisy push-off counts as failure instead of being clipped to 0",
+              None, mp_fail, explanation=f"clipped (a real actuator, the default): {rb['M_p']:.4f}"),
+        claim("ctl-basin", "2.5.3", "basin of attraction of the thesis controller as a fraction of μ(C_∞)", None, m["basin_fraction"]),
+        claim("ctl-invariant", "2.5.3", "invariant set of the thesis controller as a fraction of μ(C_∞)", None, m["invariant_fraction"]),
+        claim("ctl-push-margin", "6.2.6", "smallest margin of u_p inside the viable push-offs V̄^p_{u_x}", None, m["push_margin_min"]),
     ]
     arrays = {"surface": surf}
     meta = {"alpha": alpha, "metrics": m, "robustness": {k: v for k, v in rb.items() if k != "surface"},

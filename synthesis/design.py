@@ -13,7 +13,9 @@ from models import IP2D, NominalGait, ranger_model, ranger_nominal
 from regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
 
 from .controllers import AbsValueStepSize, Controller, PiecewisePushoff
-from .objectives import best_relative_error, relative_error, signed_distance, tcot_step
+from .objectives import (best_relative_error, pushoff_interval, relative_error, signed_distance,
+                         tcot_step)
+from .simulate import basin
 
 __all__ = ["THESIS_PUSHOFF_TUNING", "DesignContext", "design_context", "fit_step_time_slope",
            "thesis_controller", "controller_metrics"]
@@ -81,8 +83,10 @@ def thesis_controller(ctx: DesignContext, alpha: float | None = None) -> Control
 def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: int = 801,
                        small: float = 0.02, scale: tuple[float, float] = (1.0, 1.0)) -> dict[str, Any]:
     """ν_x along the step-size curve (6.6), ν_p along both curves (6.11), the smallest margin of
-    the step-size curve to the boundary of C̄_∞^x (axis ``scale``), and the nominal TCOT (D.6),
-    over the velocities of C_∞ (excluding the nominal one)."""
+    the step-size curve to the boundary of C̄_∞^x (axis ``scale``) and of the push-off curve
+    inside the viable push-offs V̄^p_{u_x}, the basin of attraction and invariant set as
+    fractions of μ(C_∞) (Sec. 2.5.3), and the nominal TCOT (D.6), over the velocities of C_∞
+    (excluding the nominal one)."""
     lo, hi = ctx.c_inf.bounds
     v = np.linspace(lo, hi, samples)[1:-1]
     v = v[np.abs(v - ctx.gait.v) > 1e-9]
@@ -90,7 +94,12 @@ def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: i
     nu_x = best_relative_error(ctx.model, ctx.gait, v, x)
     nu_p = relative_error(ctx.model, ctx.gait, v, x, p)
     margin = signed_distance(np.c_[v, x], ctx.step_region, scale=scale)
+    plo, phi = pushoff_interval(ctx.model, v, x)
+    push_margin = np.minimum(p - plo, phi - p)          # vertical margin inside V̄^p_{u_x}
     near = np.abs(v - ctx.gait.v) <= small
+    b = basin(ctx.model, controller, ctx.gait, np.linspace(lo, hi, 401)[1:-1])
+    mu = ctx.c_inf.measure
+    dv = (hi - lo) / 400
     nom = ctx.model.step([[ctx.gait.v]], [[ctx.gait.x, ctx.gait.p]])
     k_x, k_p = int(np.nanargmax(nu_x)), int(np.nanargmax(nu_p))
     return {
@@ -99,5 +108,8 @@ def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: i
         "nu_p_small": float(np.nanmax(nu_p[near])), "nu_failures": int(np.isnan(nu_p).sum()),
         "margin_min": float(np.min(margin)), "margin_min_at": float(v[int(np.argmin(margin))]),
         "inside_fraction": float(np.mean(margin >= 0)),
+        "push_margin_min": float(np.nanmin(push_margin)) if np.isfinite(push_margin).any() else float("nan"),
+        "basin_fraction": float(b["basin"].sum() * dv / mu) if mu > 0 else float("nan"),
+        "invariant_fraction": float(b["invariant"].sum() * dv / mu) if mu > 0 else float("nan"),
         "tcot_nominal": float(tcot_step(ctx.gait.x, ctx.gait.p, nom.duration[0])),
     }

@@ -139,10 +139,11 @@ def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) 
     margin = signed_distance(np.c_[v, x], ctx.step_region)
     nu = relative_error(ctx.model, ctx.gait, v, x, p)
     rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array(s.recovery_from), perturb_first=False)
+    cm = controller_metrics(ctx, ctl, samples=41)
     out = {"margin_min": float(np.min(margin)), "nu_max": float(np.nanmax(nu)) if np.isfinite(nu).any() else float("nan"),
            "nu_failures": int(np.isnan(nu).sum()),
            "tcot": float(np.mean(rec.tcot)) if not rec.failed.any() else float("nan"),
-           "tcot_nominal": controller_metrics(ctx, ctl, samples=41)["tcot_nominal"]}
+           **{k: cm[k] for k in ("tcot_nominal", "basin_fraction", "invariant_fraction", "push_margin_min")}}
     for kind, hi in (("v", 0.3), ("x", 0.3), ("p", 0.2)):
         def survive(mm: np.ndarray, kind: str = kind) -> np.ndarray:
             ok = np.ones(mm.shape, bool)

@@ -15,7 +15,7 @@ from models import IP2D, NominalGait
 from .controllers import Controller
 from .objectives import TCOTConstants, tcot_step
 
-__all__ = ["SimulationResult", "simulate", "threshold", "tolerance_surface", "NegativePushoff",
+__all__ = ["SimulationResult", "simulate", "threshold", "tolerance_surface", "basin", "NegativePushoff",
            "NEGATIVE_VELOCITY"]
 
 NegativePushoff = Literal["clip", "fail"]
@@ -157,3 +157,15 @@ def tolerance_surface(model: IP2D, controller: Controller, gait: NominalGait, m_
     base = survive(np.zeros_like(MV))
     surf = threshold(survive, 0.0, p_hi, tol=tol, shape=MV.shape)
     return np.where(base, surf, np.nan)
+
+
+def basin(model: IP2D, controller: Controller, gait: NominalGait, v0: np.ndarray, *,
+          steps: int = 200, tol: float = 1e-3) -> dict[str, np.ndarray]:
+    """Noise-free closed loop from each v0 (Sec. 2.5.3): the invariant set (no failure within
+    ``steps`` steps) and the basin of attraction (no failure and |v - v*| <= tol·v* at the end)."""
+    r = simulate(model, controller, gait, steps=steps, v_init=np.asarray(v0, float), perturb_first=False,
+                 keep_history=True)
+    final = r.history[-1]
+    invariant = ~r.failed
+    attracted = invariant & (np.abs(final - gait.v) <= tol * gait.v)
+    return {"v0": np.asarray(v0, float), "invariant": invariant, "basin": attracted}
