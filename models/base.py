@@ -181,9 +181,13 @@ class StepModel(abc.ABC):
     state_names: ClassVar[tuple[str, ...]]
     control_names: ClassVar[tuple[str, ...]]
     Failure: ClassVar[type[FailureReason]]
+    Params: ClassVar[type]
 
-    def __init__(self, params: Any) -> None:
-        self.params = params
+    def __init__(self, params: Any = None, **limits: float) -> None:
+        """``Model(params)`` or ``Model(limit=value, ...)`` (validated by the ``Params`` class)."""
+        if params is not None and limits:
+            raise ValueError("give either params or limit keywords, not both")
+        self.params = params if params is not None else self.Params(**limits)
 
     # -- what a subclass provides -------------------------------------------------------------
     @property

@@ -98,12 +98,9 @@ class IP2D(SquaredVelocityEncoding, StepModel):
     state_names: ClassVar[tuple[str, ...]] = ("v0",)
     control_names: ClassVar[tuple[str, ...]] = ("x", "p")
     Failure: ClassVar[type[FailureReason]] = IP2DFailure
+    Params: ClassVar[type] = IP2DParams
     params: IP2DParams
 
-    def __init__(self, params: IP2DParams | None = None, **limits: float) -> None:
-        if params is not None and limits:
-            raise ValueError("give either params or limit keywords, not both")
-        super().__init__(params if params is not None else IP2DParams(**limits))
 
     @property
     def state_box(self) -> Box:

@@ -56,12 +56,9 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
     state_names: ClassVar[tuple[str, ...]] = ("v0",)
     control_names: ClassVar[tuple[str, ...]] = ("x", "t")
     Failure: ClassVar[type[FailureReason]] = LIP2DFailure
+    Params: ClassVar[type] = LIP2DParams
     params: LIP2DParams
 
-    def __init__(self, params: LIP2DParams | None = None, **limits: float) -> None:
-        if params is not None and limits:
-            raise ValueError("give either params or limit keywords, not both")
-        super().__init__(params if params is not None else LIP2DParams(**limits))
 
     @property
     def state_box(self) -> Box:

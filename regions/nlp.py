@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import signal
 import time
 from typing import Any
 
@@ -25,10 +26,11 @@ import numpy as np
 
 from models import StepModel
 
-__all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points", "verify_region"]
+__all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points", "verify_region", "sigint_handler"]
 
 _OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 _INFEASIBLE = {"Infeasible_Problem_Detected"}
+_INTERRUPTED = {"User_Requested_Stop"}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -80,6 +82,37 @@ def verify_points(model: StepModel, w: np.ndarray, lo: np.ndarray, hi: np.ndarra
     inside = np.all((nxt >= enc(np.atleast_2d(lo)) - tol) & (nxt <= enc(np.atleast_2d(hi)) + tol),
                     axis=1)
     return res.ok & inside
+
+
+class _Interrupt:
+    """Ctrl-C that survives CasADi: a KeyboardInterrupt raised inside a solver callback is caught
+    and dropped by CasADi's IPOPT interface, so the handler also records the request, and every
+    solver call re-raises it afterwards."""
+
+    requested = False
+
+
+def sigint_handler(signum: int, frame: Any) -> None:
+    """SIGINT handler for programs that drive the engines (installed by the gaitsynth CLI)."""
+    _Interrupt.requested = True
+    raise KeyboardInterrupt
+
+
+def _check_interrupt() -> None:
+    if _Interrupt.requested:
+        _Interrupt.requested = False
+        raise KeyboardInterrupt
+
+
+def _restore_sigint(previous: Any) -> None:
+    """IPOPT installs its own Ctrl-C handler and leaves it behind; put Python's back so that an
+    interrupt between solves raises KeyboardInterrupt (a no-op outside the main thread)."""
+    if previous is None or signal.getsignal(signal.SIGINT) is previous:
+        return
+    try:
+        signal.signal(signal.SIGINT, previous)
+    except ValueError:
+        pass
 
 
 class BoundaryNLP:
@@ -148,12 +181,23 @@ class BoundaryNLP:
         solver = self._sqp() if sqp else self._solver(size, explore)
         lbg, ubg = self._bounds(lo, hi, size)
         t0 = time.perf_counter()
-        r = solver(x0=np.clip(x0, lbx, np.where(np.isfinite(ubx), ubx, np.inf)).ravel(), p=c,
-                   lbx=lbx.ravel(), ubx=ubx.ravel(), lbg=lbg, ubg=ubg)
+        previous = signal.getsignal(signal.SIGINT)
+        try:
+            r = solver(x0=np.clip(x0, lbx, np.where(np.isfinite(ubx), ubx, np.inf)).ravel(), p=c,
+                       lbx=lbx.ravel(), ubx=ubx.ravel(), lbg=lbg, ubg=ubg)
+        except RuntimeError as exc:   # CasADi wraps a Ctrl-C during a call in a RuntimeError
+            if "KeyboardInterrupt" in str(exc):
+                raise KeyboardInterrupt from None
+            raise
+        finally:
+            _restore_sigint(previous)
+        _check_interrupt()
         self.log.seconds += time.perf_counter() - t0
         self.log.nlp_solves += size
         st = solver.stats()
         status = st["return_status"] if not sqp else ("Solve_Succeeded" if st["success"] else st["return_status"])
+        if status in _INTERRUPTED or st.get("unified_return_status") == "SOLVER_RET_USER_INTERRUPT":
+            raise KeyboardInterrupt  # IPOPT catches Ctrl-C itself and stops "by user request"
         w = np.array(r["x"]).reshape(size, self.dim)
         return np.clip(w, lbx, ubx), status  # IPOPT may relax bounds by ~1e-8
 

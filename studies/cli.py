@@ -318,13 +318,22 @@ def _add_reproduce(sub: Any) -> None:
                        "report.html, claims.json, figures/ and results/ into --out.")
     p.add_argument("--out", default="gaitsynth-out", metavar="DIR", help="output folder (default ./gaitsynth-out)")
     p.add_argument("--quick", action="store_true", help="coarser resolutions, same code paths")
-    p.add_argument("--only", nargs="+", metavar="STUDY", help="run only these studies")
+    p.add_argument("--only", nargs="+", metavar="STUDY", help="run only these studies "
+                   "(models, regions, controller, pareto)")
+    p.add_argument("--executor", default="serial", choices=("serial", "process", "dask"),
+                   help="run the independent studies serially, in a process pool, or on dask")
+    p.add_argument("--workers", type=_integer("--workers", low=1), help="processes / dask workers")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default: a local cluster on loopback)")
+    p.add_argument("--no-cache", action="store_true", help="recompute studies even when cached")
     p.set_defaults(handler=_run_reproduce)
 
 
 def _run_reproduce(args: argparse.Namespace) -> int:
     from studies.reproduce import reproduce
-    counts = reproduce(args.out, quick=args.quick, only=args.only)
+    if args.scheduler and args.executor != "dask":
+        raise UsageError("--scheduler applies only to --executor dask")
+    counts = reproduce(args.out, quick=args.quick, only=args.only, executor=args.executor,
+                       workers=args.workers, scheduler=args.scheduler, use_cache=not args.no_cache)
     return 0 if counts["reproduced"] + counts["differs"] + counts["new"] > 0 else 1
 
 
@@ -350,6 +359,10 @@ _COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions, _add_synthesi
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import signal
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when SIGINT is ignored
+        from regions.nlp import sigint_handler
+        signal.signal(signal.SIGINT, sigint_handler)
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

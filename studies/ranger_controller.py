@@ -110,16 +110,19 @@ def _fig_6_3(ctx: DesignContext, ctl: Controller, n: int) -> tuple[Any, Any]:
     figs = []
     for panel in "ab":
         fig, ax = plt.subplots(figsize=(6.4, 4.6), constrained_layout=True)
-        cs = ax.contourf(V, X, np.clip(nu, 0, 1), levels=np.linspace(0, 1, 11), cmap="Greys_r")
-        ax.contour(V, X, nu, levels=[0.2, 0.4, 0.6, 0.8], colors="k", linewidths=0.5)
+        cs = ax.contourf(V, X, np.clip(nu, 0, 1), levels=np.linspace(0, 1, 11), cmap="viridis")
+        ax.contour(V, X, nu, levels=[0.2, 0.4, 0.6, 0.8], colors="w", linewidths=0.5)
         fig.colorbar(cs, ax=ax, label=r"best relative error $\nu_x$ (6.6)")
+        lo_b, hi_b = ctx.step_region.envelope()
+        ax.plot(ctx.step_region.v0, lo_b, "k-", lw=1)
+        ax.plot(ctx.step_region.v0, hi_b, "k-", lw=1, label=r"boundary of $\bar C^x_\infty$")
         v = V[:, 0]
         g = ctx.gait
         if panel == "a":
             c1 = ctx.regions.extended["x"][1]
             lo1, hi1 = c1.envelope()
-            ax.plot(c1.v0, lo1, "c-", lw=1, label=r"$\bar C_1^{x}$ (dead-beat steps)")
-            ax.plot(c1.v0, hi1, "c-", lw=1)
+            ax.plot(c1.v0, lo1, "m-", lw=1.2, label=r"$\bar C_1^{x}$ (dead-beat steps)")
+            ax.plot(c1.v0, hi1, "m-", lw=1.2)
             lin = g.x + 0.3 * (v - g.v)
             ax.plot(v, lin, "r:", lw=1.5, label="a linear controller (slow for small θ̇0)")
         ax.plot(v, ctl.step(v), "y-", lw=2, label=r"thesis controller $u_x$ (6.10)")
@@ -141,8 +144,8 @@ def _fig_6_4(ctx: DesignContext, ctl: Controller, n: int) -> Any:
     inside = (P >= plo[:, None]) & (P <= phi[:, None])
     nu = np.where(inside, relative_error(ctx.model, ctx.gait, V, ctl.step(V), P), np.nan)
     fig, ax = plt.subplots(figsize=(6.4, 4.6), constrained_layout=True)
-    cs = ax.contourf(V, P, np.clip(nu, 0, 1.5), levels=np.linspace(0, 1.5, 16), cmap="Greys_r")
-    ax.contour(V, P, nu, levels=[0.25, 0.5, 0.75, 1.0], colors="k", linewidths=0.5)
+    cs = ax.contourf(V, P, np.clip(nu, 0, 1.5), levels=np.linspace(0, 1.5, 16), cmap="viridis")
+    ax.contour(V, P, nu, levels=[0.25, 0.5, 0.75, 1.0], colors="w", linewidths=0.5)
     fig.colorbar(cs, ax=ax, label=r"relative error $\nu_p$ (6.11)")
     ax.plot(v, ctl.push(v), "y-", lw=2, label=r"thesis push-off controller $u_p$ (6.12)")
     ax.plot(v, plo, "b-", lw=0.8, label=r"boundary of $\bar V^p_{u_x}$")
@@ -271,6 +274,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         return float(threshold(runf, 0.0, hi, tol=s.tol))
 
     mx_001, mx_07 = tolerable(0.01, "x", 0.2), tolerable(0.7, "x", 0.2)
+    rec_levels = {(v0, kind): tolerable(v0, kind, 0.3) for v0 in (0.01, 0.7) for kind in ("v", "p")}
     progress("negative push-offs counted as failures")
     s_fail = dataclasses.replace(s, negative_pushoff="fail")
     mp_fail = float(threshold(_survives(ctx, ctl, s_fail, m_p=None), 0.0, 0.2, tol=s.tol))
@@ -310,6 +314,11 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claim("rec-tcot-05", "6.3", "10-step TCOT of the recovery from 0.5", 0.093, float(rec.tcot[1]), tol=0.005),
         claim("rec-mx-001", "6.3", "tolerable step-size noise recovering from 0.01 (K runs of 10 steps)", 0.058, mx_001, tol=0.003),
         claim("rec-mx-07", "6.3", "tolerable step-size noise recovering from 0.7 (= M_x)", 0.082, mx_07, tol=0.003),
+        *[claim(f"rec-m{kind}-{str(v0).replace('.', '')}", "6.3",
+                f"recovering from {v0}: largest m_{kind} with all K runs of 10 steps returning (thesis: all m_{kind} <= M_{kind})",
+                {"v": 0.092, "p": 0.027}[kind], level, tol={"v": 0.002, "p": 0.001}[kind],
+                explanation=f"our M_{kind} = {rb[f'M_{kind}']:.4f}")
+          for (v0, kind), level in rec_levels.items()],
         claim("rob-Mp-fail", "new", "M_p when a negative noisy push-off counts as failure instead of being clipped to 0",
               None, mp_fail, explanation=f"clipped (a real actuator, the default): {rb['M_p']:.4f}"),
         claim("ctl-basin", "2.5.3", "basin of attraction of the thesis controller as a fraction of μ(C_∞)", None, m["basin_fraction"]),
@@ -360,7 +369,7 @@ def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str
     out = Path(out_dir)
     ctx = design_context(resolution=201 if quick else 401)
     s = ParetoSettings(steps=1000 if quick else 4000, samples=61 if quick else 121,
-                       x_points=151 if quick else 301)
+                       x_points=301)
     front = pareto_front(ctx, s, progress)
     p = out / "fig-pareto.png"
     save_figure(pareto_figure(front), p)

@@ -1,20 +1,38 @@
-"""`gaitsynth reproduce`: run every study with its built-in defaults and write the report."""
+"""`gaitsynth reproduce`: run every study with its built-in defaults and write the report.
+
+Studies are independent jobs: they run through a ``concurrent.futures.Executor`` (serial by
+default, a process pool, or a dask.distributed cluster) and every finished study is cached under
+``out/cache`` by a hash of (study, mode, code version), written atomically, so an interrupted run
+resumes without recomputing finished studies and a second run reuses them all.
+"""
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import hashlib
+import os
+import pickle
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from . import ranger_controller, thesis_regions
+from . import models_study, ranger_controller, thesis_regions
 from .claims import StudyOutput
+from .io import atomic_write_bytes
 from .report import save_study, write_report
 
-__all__ = ["STUDIES", "reproduce"]
+__all__ = ["STUDIES", "reproduce", "code_version", "make_executor"]
+
+PACKAGES = ("models", "regions", "synthesis", "studies")
+
+
+def _models(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+    return models_study.run(out / "figures", quick, progress)
 
 
 def _regions(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
@@ -32,11 +50,23 @@ def _pareto(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOut
 
 
 STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None]], StudyOutput]] = {
+    "models": _models,
     "regions": _regions,
     "controller": _controller,
     "pareto": _pareto,
 }
 """Study name -> runner; each writes its figures into out/figures and returns its claims."""
+
+
+def code_version() -> str:
+    """A hash of the package sources: cached results are reused only by the same code."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parents[1]
+    for pkg in PACKAGES:
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _header(mode: str) -> dict[str, Any]:
@@ -49,37 +79,123 @@ def _header(mode: str) -> dict[str, Any]:
                                 text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         commit = None
-    return {"version": version, "commit": commit, "mode": mode}
+    return {"version": version, "commit": commit, "mode": mode, "code_version": code_version()}
+
+
+def _run_study(name: str, out: str, quick: bool) -> tuple[StudyOutput, float]:
+    """One study in whichever process the executor chose (single-threaded numerics)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    t0 = time.perf_counter()
+    study = STUDIES[name](Path(out), quick, lambda _: None)
+    return study, time.perf_counter() - t0
+
+
+@contextmanager
+def make_executor(kind: str = "serial", workers: int | None = None,
+                  scheduler: str | None = None) -> Iterator[cf.Executor | None]:
+    """``serial`` (None: run in this process), ``process`` (a process pool), or ``dask`` (a
+    dask.distributed cluster at ``scheduler``, or a local one on loopback)."""
+    if kind == "serial":
+        yield None
+    elif kind == "process":
+        with cf.ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as ex:
+            yield ex
+    elif kind == "dask":
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise ValueError("--executor dask needs dask: pip install 'gaitsynth[dask]'") from None
+        if scheduler:
+            client = Client(scheduler)
+            cluster = None
+        else:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count(), threads_per_worker=1,
+                                   processes=True, host="127.0.0.1", dashboard_address=None)
+            client = Client(cluster)
+        try:
+            yield client.get_executor()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    else:
+        raise ValueError(f"--executor must be serial, process or dask; got {kind!r}")
 
 
 def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
-              only: list[str] | None = None, log: Callable[[str], None] = print) -> dict[str, int]:
+              only: list[str] | None = None, executor: str = "serial", workers: int | None = None,
+              scheduler: str | None = None, use_cache: bool = True,
+              log: Callable[[str], None] = print) -> dict[str, int]:
     """Run the studies (all, or ``only``) and write the report into ``out``."""
-    names = list(STUDIES) if not only else only
+    names = list(STUDIES) if not only else list(dict.fromkeys(only))
     unknown = [n for n in names if n not in STUDIES]
     if unknown:
         raise ValueError(f"--only must name studies among {', '.join(STUDIES)}; got {', '.join(unknown)}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     header = _header("quick" if quick else "full")
     t0 = time.perf_counter()
-    outputs = []
+    results: dict[str, tuple[StudyOutput, float, bool]] = {}
+    todo = []
     for name in names:
-        ts = time.perf_counter()
-        step = _Ticker(name)
-        study = STUDIES[name](out, quick, step)
-        step.done()
-        seconds = time.perf_counter() - ts
+        cached = _load_cache(out, name, header) if use_cache else None
+        if cached is not None:
+            results[name] = (*cached, True)
+            log(f"{name}: cached ({len(cached[0].claims)} claims)")
+        else:
+            todo.append(name)
+
+    def finish(name: str, study: StudyOutput, seconds: float) -> None:
+        results[name] = (study, seconds, False)
         save_study(out, study, {**header, "seconds": round(seconds, 2)})
-        outputs.append(study)
+        _save_cache(out, name, header, study, seconds)
         n_ok = sum(c.status == "reproduced" for c in study.claims)
         log(f"{name}: {len(study.figures)} figures, {len(study.claims)} claims ({n_ok} reproduced) "
             f"in {seconds:.1f} s — {study.summary}")
+
+    with make_executor(executor, workers, scheduler) as ex:
+        if ex is None:
+            for name in todo:
+                ticker = _Ticker(name)
+                ts = time.perf_counter()
+                study = STUDIES[name](out, quick, ticker)
+                ticker.done()
+                finish(name, study, time.perf_counter() - ts)
+        else:
+            futures = {ex.submit(_run_study, name, str(out), quick): name for name in todo}
+            for fut in cf.as_completed(futures):
+                study, seconds = fut.result()
+                finish(futures[fut], study, seconds)
     header["seconds"] = time.perf_counter() - t0
+    outputs = [results[n][0] for n in names]
     counts = write_report(out, outputs, header)
     log(f"report: {out / 'report.html'} ({counts['reproduced']} reproduced, {counts['differs']} differ, "
-        f"{counts['new']} new)")
+        f"{counts['new']} new) in {header['seconds']:.1f} s")
     return counts
+
+
+def _cache_path(out: Path, name: str, header: dict[str, Any]) -> Path:
+    key = hashlib.sha256(f"{name}|{header['mode']}|{header['code_version']}".encode()).hexdigest()[:20]
+    return out / "cache" / f"{name}-{key}.pkl"
+
+
+def _load_cache(out: Path, name: str, header: dict[str, Any]) -> tuple[StudyOutput, float] | None:
+    path = _cache_path(out, name, header)
+    if not path.exists():
+        return None
+    try:
+        study, seconds = pickle.loads(path.read_bytes())
+    except Exception:  # a cache from elsewhere or damaged: recompute
+        return None
+    if not all(Path(p).exists() for _, p, _ in study.figures):
+        return None
+    return study, seconds
+
+
+def _save_cache(out: Path, name: str, header: dict[str, Any], study: StudyOutput, seconds: float) -> None:
+    atomic_write_bytes(_cache_path(out, name, header), pickle.dumps((study, seconds)))
 
 
 class _Ticker:

@@ -215,3 +215,28 @@ def _brute_force_band(model, domain, v0, name, target):
     ok = r.ok & target.contains(r.next_state[:, 0])
     vals = grid[ok, model.control_names.index(name)]
     return (vals.min(), vals.max()) if len(vals) else (np.nan, np.nan)
+
+
+@pytest.mark.parametrize("make,state_max", [(lambda: IP2D(p_max=0.25, t_min=0.5), None),
+                                            (lambda: LIP2D(l_max=1.2, t_min=0.5), 1.5)])
+def test_viable_and_strict_sequences_agree_with_the_grid(make, state_max):
+    model = make()
+    eng = RegionEngine(model, RegionSettings(resolution=101, n_max=4, state_max=state_max))
+    tab = TransitionTable.build(model, GridSettings(state_points=101, control_points=(161, 161),
+                                                    state_max=state_max))
+    h = tab.state_axes[0][1] - tab.state_axes[0][0]
+    viable = eng.viable()
+    g_viable = grid_sequence(tab, "viable", n_max=4)
+    for n in (1, 2):
+        a, b = viable.sets[n].bounds, g_viable.interval_set(min(n, len(g_viable.sets) - 1)).bounds
+        assert abs(a[1] - b[1]) <= 3 * h and abs(a[0] - b[0]) <= 3 * h
+    target = IntervalSet([[0.3, 0.4]])
+    strict = eng.strict(target)
+    g_strict = grid_sequence(tab, "strict", target, n_max=4)
+    for n in (1, 2):
+        a, b = strict.sets[n].bounds, g_strict.interval_set(min(n, len(g_strict.sets) - 1)).bounds
+        assert abs(a[1] - b[1]) <= 3 * h and abs(a[0] - b[0]) <= 3 * h
+    # strict n-step sets lie inside the n-step controllable ones (eq. 2.8)
+    c = eng.controllable(target)
+    for n in (1, 2):
+        assert strict.sets[n].difference(c.sets[n]).measure < 1e-6

@@ -1,0 +1,78 @@
+"""Study "models": the step maps against ODE replays (Sec. 3.1, 4.1) and Ranger's nominal gait
+(Sec. 6.1), with a figure of both maps."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from models import IP2D, LIP2D, ranger_model, ranger_nominal
+
+from .claims import StudyOutput, claim
+from .plots import save_figure
+
+__all__ = ["run"]
+
+
+def _ip_replay(v0: float, x: float, p: float) -> float:
+    phi = math.asin(x / 2)
+    rhs = lambda t, y: [y[1], math.sin(y[0])]
+    hit = lambda t, y: y[0] - phi
+    hit.terminal, hit.direction = True, 1
+    a = solve_ivp(rhs, (0, 200), [0.0, v0], events=hit, method="DOP853", rtol=1e-12, atol=1e-12)
+    th, thd = a.y_events[0][0]
+    mid = lambda t, y: y[0]
+    mid.terminal, mid.direction = True, 1
+    b = solve_ivp(rhs, (0, 200), [-th, thd * math.cos(2 * th) + p * math.sin(2 * th)], events=mid,
+                  method="DOP853", rtol=1e-12, atol=1e-12)
+    return float(b.y_events[0][0][1])
+
+
+def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
+        ) -> StudyOutput:
+    out = Path(out_dir)
+    ip, rm = IP2D(), ranger_model()
+    gait = ranger_nominal(rm)
+    rng = np.random.default_rng(0)
+    s = np.c_[rng.uniform(0.1, 0.9, 400)]
+    u = np.c_[rng.uniform(0.05, 1.2, 400), rng.uniform(0, 0.4, 400)]
+    res = ip.step(s, u)
+    ok = np.flatnonzero(res.ok)[: 10 if quick else 40]
+    progress("ODE replays")
+    err = max(abs(_ip_replay(s[k, 0], *u[k]) - res.next_state[k, 0]) for k in ok)
+    v = np.linspace(0.02, 0.98, 200)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for p in (0.0, 0.1, 0.2):
+        axes[0].plot(v, ip.step(v[:, None], np.c_[np.full(200, 0.5), np.full(200, p)]).next_state[:, 0],
+                     label=f"x = 0.5, p = {p}")
+    axes[0].plot(v, v, "k:", lw=0.8)
+    axes[0].set_xlabel(r"$\dot\theta_0$")
+    axes[0].set_ylabel(r"$\dot\theta_1$ (eq. 3.14)")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("IP step map (failed steps omitted)")
+    lip = LIP2D()
+    for t in (0.3, 0.6, 0.9):
+        axes[1].plot(v, lip.step(v[:, None], np.c_[np.full(200, 0.5), np.full(200, t)]).next_state[:, 0],
+                     label=f"x = 0.5, t = {t}")
+    axes[1].plot(v, v, "k:", lw=0.8)
+    axes[1].set_xlabel("$v_0$")
+    axes[1].set_ylabel("$v_1$ (eq. 4.11)")
+    axes[1].legend(fontsize=8)
+    axes[1].set_title("LIP step map")
+    path = out / "fig-maps.png"
+    save_figure(fig, path)
+    fixed = rm.step([[gait.v]], [[gait.x, gait.p]])
+    claims = [
+        claim("map-replay", "3.1", "IP map 3.14 against an ODE replay of 3.1 with the collision law 3.4/3.8 (max |Δv1|)",
+              0.0, err, tol=1e-8),
+        claim("ranger-fixed-point", "6.1.3", "Ranger's nominal gait is a fixed point of the map (|v1 − v*|)", 0.0,
+              abs(float(fixed.next_state[0, 0]) - gait.v), tol=1e-12),
+        claim("ranger-step-time", "6.1.2", "nominal step time meets t_st >= 0.4 (t_st)", None, float(fixed.step_time[0])),
+    ]
+    return StudyOutput("models", "Chapters 3-4, Sec. 6.1: the models", f"{len(ok)} ODE replays, max error {err:.2e}",
+                       [("maps", str(path), "the IP and LIP step maps")], claims, {"replay_error": np.array(err)}, {})
