@@ -311,6 +311,44 @@ def _run_pareto(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- gaitsynth passive --------------------------------------------------------------------------
+def _add_passive(sub: Any) -> None:
+    p = sub.add_parser("passive", help="the passive simplest walker: gaits, basin, comparison with the IP",
+                       description="Periodic gaits (Newton on the step map, Floquet multipliers) of the "
+                       "simplest walker on slope G, the basin of the stable gait on a K x K grid of the "
+                       "thesis' axes, and its area relative to the IP's C̄_∞^x (thesis Sec. 3.3).")
+    p.add_argument("--slope", required=True, type=_number("--slope", low=0, strict=True, allow_inf=False),
+                   help="slope γ in radians, 0 < γ < π/4")
+    p.add_argument("--resolution", type=_integer("--resolution", low=3), default=61, help="grid points per axis (>= 3)")
+    p.add_argument("--steps", type=_integer("--steps", low=1), default=40, help="steps simulated per state")
+    p.add_argument("--json", metavar="FILE|-", help="write the result as JSON")
+    p.set_defaults(handler=_run_passive)
+
+
+def _run_passive(args: argparse.Namespace) -> int:
+    import math
+    from studies.io import dumps
+    from studies.passive_walker import passive_report
+    if not args.slope < math.pi / 4:
+        raise UsageError(f"--slope must be > 0 and < π/4 (0.785), got {args.slope:g}")
+    doc = passive_report(args.slope, args.resolution, steps=args.steps)
+    doc.pop("_basin", None)
+    doc.pop("_ip", None)
+    if args.json:
+        _emit_json(args.json, dumps(doc))
+    if args.json != "-":
+        for g in doc["gaits"]:
+            mult = ", ".join(f"{complex(a, b):.4g}" for a, b in g["multipliers"])
+            print(f"{g['kind']:>13}: θ = {g['theta']:.12f}, θ' = {g['thetadot']:.12f}, period {g['period']:.6f}, "
+                  f"multipliers {mult} ({'stable' if g['stable'] else 'unstable'})")
+        if doc.get("basin_area") is None:
+            print(doc["note"])
+        else:
+            print(f"basin area {doc['basin_area']:.6g}, IP C̄_∞^x area {doc['ip_region_area']:.6g}, "
+                  f"ratio {100 * doc['area_ratio']:.3f}%")
+    return 0
+
+
 # -- gaitsynth reproduce ------------------------------------------------------------------------
 def _add_reproduce(sub: Any) -> None:
     p = sub.add_parser("reproduce", help="recompute the thesis: figures, claims table, report",
@@ -355,7 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions, _add_synthesize, _add_robustness,
-                                          _add_pareto, _add_reproduce]
+                                          _add_pareto, _add_passive, _add_reproduce]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -21,7 +21,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from . import models_study, ranger_controller, thesis_regions
+from . import models_study, passive_walker, ranger_controller, thesis_regions
 from .claims import StudyOutput
 from .io import atomic_write_bytes
 from .report import save_study, write_report
@@ -49,11 +49,16 @@ def _pareto(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOut
     return ranger_controller.run_pareto(out / "figures", quick, progress)
 
 
+def _passive(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+    return passive_walker.run(out / "figures", quick, progress)
+
+
 STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None]], StudyOutput]] = {
     "models": _models,
     "regions": _regions,
     "controller": _controller,
     "pareto": _pareto,
+    "passive": _passive,
 }
 """Study name -> runner; each writes its figures into out/figures and returns its claims."""
 

@@ -1,0 +1,75 @@
+"""The passive simplest walker: Garcia et al.'s fixed points, the two integrators, the axes
+mapping, the basin, and the `gaitsynth passive` command."""
+
+import json
+
+import numpy as np
+import pytest
+
+from models.simplest_walker import SimplestWalker, WalkerParams
+from studies.cli import main
+from studies.passive_walker import from_thesis_axes, gaits, passive_report, to_thesis_axes
+
+# Garcia, Chatterjee, Ruina, Coleman (1998), gamma = 0.009, from their published code ("to 1e-10")
+GARCIA_LONG = (0.20031090049483, -0.19983247291764)
+GARCIA_SHORT_THETA = 0.19393736960624
+
+
+@pytest.fixture(scope="module")
+def g9():
+    return {g["kind"]: g for g in gaits(0.009)}
+
+
+def test_fixed_points_match_garcia(g9):
+    lp, sp = g9["long-period"], g9["short-period"]
+    assert lp["theta"] == pytest.approx(GARCIA_LONG[0], abs=1e-6)
+    assert lp["thetadot"] == pytest.approx(GARCIA_LONG[1], abs=1e-6)
+    assert sp["theta"] == pytest.approx(GARCIA_SHORT_THETA, abs=1e-6)
+    assert lp["stable"] and not sp["stable"]
+    assert np.max(np.abs(lp["multipliers"])) == pytest.approx(0.589, abs=0.005)
+    assert np.max(np.abs(sp["multipliers"])) == pytest.approx(4.00, abs=0.01)
+
+
+def test_vectorised_integrator_agrees_with_solve_ivp():
+    w = SimplestWalker(slope=0.006)
+    rng = np.random.default_rng(0)
+    th, thd = rng.uniform(0.15, 0.22, 12), rng.uniform(-0.22, -0.15, 12)
+    many = w.step_many(th, thd, dt=0.005)
+    for k in range(12):
+        one = w.step(th[k], thd[k])
+        assert one.failure == many.failure[k]
+        if one.ok:
+            np.testing.assert_allclose(many.next_state[k], one.next_state, atol=1e-6)
+            assert many.period[k] == pytest.approx(float(one.period), abs=1e-6)
+
+
+def test_thesis_axes_round_trip():
+    v, x = np.array([0.05, 0.2, 0.4]), np.array([0.3, 0.5, 0.7])
+    th, thd = from_thesis_axes(v, x, 0.004)
+    v2, x2 = to_thesis_axes(th, thd, 0.004)
+    np.testing.assert_allclose(v2, v, atol=1e-12)
+    np.testing.assert_allclose(x2, x, atol=1e-12)
+
+
+def test_basin_is_a_small_fraction_of_the_ip_region():
+    doc = passive_report(0.004, 25, steps=25)
+    assert doc["basin_area"] > 0
+    assert 0.001 < doc["area_ratio"] < 0.03        # thesis: 0.6% (text), about 2% (caption)
+
+
+def test_slope_validation_and_no_gait_answer(capsys):
+    with pytest.raises(ValueError, match="slope"):
+        WalkerParams(slope=0.0)
+    with pytest.raises(ValueError, match="slope"):
+        WalkerParams(slope=1.0)
+    assert main(["passive", "--slope", "0.05", "--resolution", "5", "--steps", "2", "--json", "-"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["basin_area"] is None and "no stable" in doc["note"]
+
+
+@pytest.mark.parametrize("argv", [["--slope", "0"], ["--slope", "-0.1"], ["--slope", "0.8"],
+                                  ["--slope", "0.004", "--resolution", "2"]])
+def test_passive_bad_input_exits_2(capsys, argv):
+    assert main(["passive", *argv]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--" in err
