@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,7 @@ def read_steps_csv(path: str | Path, columns: tuple[str, ...]) -> np.ndarray:
 
     Raises ``ValueError`` naming the file, the row and the column on any malformed content.
     """
-    text = Path(path).read_text() if str(path) != "-" else __import__("sys").stdin.read()
+    text = Path(path).read_text() if str(path) != "-" else sys.stdin.read()
     reader = csv.reader(io.StringIO(text))
     try:
         header = [h.strip() for h in next(reader)]

@@ -24,7 +24,7 @@ import numpy as np
 
 from .controllers import AbsValueStepSize, Controller
 from .design import DesignContext, controller_metrics, thesis_controller
-from .objectives import relative_error
+from .objectives import relative_error, signed_distance
 from .simulate import simulate, threshold
 
 __all__ = ["ParetoSettings", "ParetoPoint", "nu_intervals", "max_margin_controller",
@@ -135,7 +135,6 @@ def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) 
     (exact), the mean 10-step TCOT of noise-free recoveries, and M_v, M_x, M_p."""
     v = _design_samples(ctx, s)
     x, p = ctl(v)
-    from .objectives import signed_distance
     margin = signed_distance(np.c_[v, x], ctx.step_region)
     nu = relative_error(ctx.model, ctx.gait, v, x, p)
     rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array(s.recovery_from), perturb_first=False)
