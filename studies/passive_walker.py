@@ -73,6 +73,30 @@ def gaits(slope: float) -> list[dict[str, Any]]:
     return out
 
 
+def sweep(slopes: np.ndarray) -> list[tuple[float, Any, Any]]:
+    """Both gaits along sorted slopes by one continuation pass each way from γ = 0.009:
+    rows (γ, long-period or None, short-period or None)."""
+    slopes = np.sort(np.asarray(slopes, float))
+    found: dict[float, dict[str, Any]] = {float(g): {} for g in slopes}
+    for kind, seed in SEEDS.items():
+        for part in (slopes[slopes >= 0.009], slopes[slopes < 0.009][::-1]):
+            z: tuple[float, float] | None = seed
+            last = 0.009
+            for gam in part:
+                if z is None:
+                    break
+                # small continuation steps between far-apart slopes
+                for mid in np.linspace(last, gam, max(2, int(abs(gam - last) / 0.0005) + 2))[1:]:
+                    g = find_gait(SimplestWalker(slope=float(mid)), z)
+                    z = None if g is None else (g["theta"], g["thetadot"])
+                    if z is None:
+                        break
+                last = float(gam)
+                if z is not None:
+                    found[float(gam)][kind] = g
+    return [(g, found[float(g)].get("stable"), found[float(g)].get("unstable")) for g in slopes]
+
+
 def from_thesis_axes(v_mid: np.ndarray, x_st: np.ndarray, slope: float) -> tuple[np.ndarray, np.ndarray]:
     """Post-collision (θ, θ') from the thesis' axes of Fig. 3.7: the step size x_st = 2 sin θ⁺ of
     the heel strike and the speed |θ'| at the midstance (θ = γ) before it.  Energy
@@ -177,10 +201,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     sp = next(g for g in g9 if g["kind"] == "short-period")
     progress("continuation in γ")
     slopes = np.linspace(0.001, 0.02, 12 if quick else 39)
-    rows = []
-    for gam in slopes:
-        found = {q["kind"]: q for q in gaits(float(gam))}
-        rows.append((gam, found.get("long-period"), found.get("short-period")))
+    rows = sweep(slopes)
     progress("basin at γ = 0.004")
     doc = passive_report(0.004, 41 if quick else 81, steps=30 if quick else 40)
     b, ip = doc.pop("_basin"), doc.pop("_ip")
