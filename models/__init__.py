@@ -1,4 +1,4 @@
-"""Step models: the 2D IP (with Cornell Ranger's preset) and the 2D LIP.
+"""Step models: the 2D IP (with Cornell Ranger's preset), the 2D LIP and the 3D IP.
 
 ``make_model(name, **limits)`` builds a model by its command-line name.
 """
@@ -7,19 +7,22 @@ from __future__ import annotations
 
 from .base import Box, FailureReason, Row, StepModel, StepResult
 from .ip2d import IP2D, IP2DFailure, IP2DParams
+from .ip3d import IP3D, IP3DFailure, IP3DParams
 from .lip2d import LIP2D, LIP2DFailure, LIP2DParams
 from .ranger import RANGER_LIMITS, NominalGait, ranger_model, ranger_nominal
 
 __all__ = [
     "MODEL_NAMES", "MODEL_LIMITS", "make_model", "Box", "FailureReason", "Row", "StepModel",
     "StepResult", "IP2D", "IP2DFailure", "IP2DParams", "LIP2D", "LIP2DFailure", "LIP2DParams",
-    "RANGER_LIMITS", "NominalGait", "ranger_model", "ranger_nominal",
+    "RANGER_LIMITS", "NominalGait", "ranger_model", "ranger_nominal", "IP3D", "IP3DFailure",
+    "IP3DParams",
 ]
 
 MODEL_LIMITS: dict[str, tuple[str, ...]] = {
     "ip2d": ("p_max", "t_min", "x_max"),
     "lip2d": ("l_max", "t_min"),
     "ranger": ("p_max", "t_min", "x_max"),
+    "ip3d": ("p_max", "t_min", "x_max", "z_max"),
 }
 """The limits each model accepts."""
 
@@ -43,5 +46,7 @@ def make_model(name: str, **limits: float | None) -> StepModel:
         return IP2D(**given)
     if name == "ranger":
         return ranger_model(**given)
+    if name == "ip3d":
+        return IP3D(**given)  # type: ignore[return-value]
     return LIP2D(**given)
 

@@ -69,18 +69,22 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
                    help="step-size limit x <= X (IP, Ranger)")
     p.add_argument("--l-max", type=_number("--l-max", low=1, strict=True),
                    help="maximum leg length L > 1 (LIP; default 1.2)")
+    p.add_argument("--z-max", type=_number("--z-max", low=0, strict=True),
+                   help="step-width limit |z| <= Z (3D IP; --x-max is its step-length limit)")
 
 
 def _model_from(args: argparse.Namespace) -> Any:
     from models import MODEL_NAMES, make_model
     if args.model not in MODEL_NAMES:
         raise UsageError(f"--model must be one of {', '.join(MODEL_NAMES)}; got {args.model!r}")
-    limits = {"p_max": args.p_max, "t_min": args.t_min, "x_max": args.x_max, "l_max": args.l_max}
+    limits = {"p_max": args.p_max, "t_min": args.t_min, "x_max": args.x_max, "l_max": args.l_max,
+              "z_max": getattr(args, "z_max", None)}
     try:
         return make_model(args.model, **limits)
     except ValueError as exc:  # a limit that does not apply to this model
         raise UsageError(str(exc).replace("p_max", "--p-max").replace("t_min", "--t-min")
-                         .replace("x_max", "--x-max").replace("l_max", "--l-max")) from None
+                         .replace("x_max", "--x-max").replace("l_max", "--l-max")
+                         .replace("z_max", "--z-max")) from None
 
 
 def _emit_json(target: str | None, text: str) -> None:
@@ -102,7 +106,10 @@ def _add_step(sub: Any) -> None:
     p.add_argument("--x", type=_number("--x"), help="step size")
     p.add_argument("--p", type=_number("--p"), help="push-off impulse (IP, Ranger)")
     p.add_argument("--t", type=_number("--t"), help="step time (LIP)")
-    p.add_argument("--input", metavar="FILE.csv", help="CSV with header v0,x,p (IP) or v0,x,t (LIP)")
+    p.add_argument("--gamma0", type=_number("--gamma0"), help="midstance lean (3D IP)")
+    p.add_argument("--z", type=_number("--z"), help="step width (3D IP)")
+    p.add_argument("--input", metavar="FILE.csv", help="CSV with header v0,x,p (IP), v0,x,t (LIP) "
+                   "or v0,gamma0,x,z,p (3D IP)")
     p.add_argument("--json", metavar="FILE|-", help="write the steps as JSON to FILE or stdout")
     p.set_defaults(handler=_run_step)
 
@@ -114,6 +121,11 @@ def _run_step(args: argparse.Namespace) -> int:
     from studies.stepping import evaluate_steps, format_table, read_steps_csv, steps_report
 
     model = _model_from(args)
+    if args.model == "ip3d":
+        return _run_step_3d(args, model)
+    for flag in ("gamma0", "z"):
+        if getattr(args, flag) is not None:
+            raise UsageError(f"--{flag} applies only to --model ip3d")
     columns = model.state_names + model.control_names
     second = model.control_names[1]
     other = "t" if second == "p" else "p"
@@ -142,6 +154,38 @@ def _run_step(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_step_3d(args: argparse.Namespace, model: Any) -> int:
+    import numpy as np
+
+    from studies.io import dumps
+    from studies.ip3d_study import step_records
+    from studies.stepping import format_table, read_steps_csv, steps_report
+
+    if args.t is not None:
+        raise UsageError("--t does not apply to model ip3d (it takes v0,gamma0,x,z,p)")
+    columns = ("v0", "gamma0", "x", "z", "p")
+    flags = {"v0": args.v0, "gamma0": args.gamma0, "x": args.x, "z": args.z, "p": args.p}
+    if args.input is not None:
+        if any(v is not None for v in flags.values()):
+            raise UsageError("give either --input FILE.csv or --v0/--gamma0/--x/--z/--p, not both")
+        table = read_steps_csv(args.input, columns)
+    else:
+        missing = [f"--{k}" for k, v in flags.items() if v is None and k != "gamma0"]
+        if missing:
+            raise UsageError(f"missing {', '.join(missing)} (or give --input FILE.csv with "
+                             f"columns {','.join(columns)})")
+        table = np.array([[flags[c] if flags[c] is not None else 0.0 for c in columns]], float)
+    records = step_records(model, table)
+    if args.json:
+        _emit_json(args.json, dumps(steps_report(model, records, "ip3d")))
+    if not args.json:
+        print(format_table(records))
+    elif args.json != "-":
+        n_ok = sum(r["failure"] is None for r in records)
+        print(f"{len(records)} step(s), {n_ok} successful, written to {args.json}")
+    return 0
+
+
 # -- gaitsynth regions --------------------------------------------------------------------------
 def _add_regions(sub: Any) -> None:
     p = sub.add_parser("regions", help="controllable, viable and extended regions for n = 1..inf",
@@ -151,12 +195,18 @@ def _add_regions(sub: Any) -> None:
     _add_model_args(p)
     p.add_argument("--target", action="append", metavar="V|LO:HI",
                    help="target velocity or interval (repeat for a union)")
-    p.add_argument("--n-max", type=_integer("--n-max", low=1), default=20, help="largest n (>= 1)")
-    p.add_argument("--resolution", type=_integer("--resolution", low=3), default=1001,
-                   help="state samples (>= 3)")
+    p.add_argument("--n-max", type=_integer("--n-max", low=1),
+                   help="largest n (>= 1; default 20, 3D IP 4)")
+    p.add_argument("--resolution", type=_integer("--resolution", low=3),
+                   help="state samples (>= 3; default 1001; 3D IP: samples per axis, default 13)")
     p.add_argument("--state-max", type=_number("--state-max", low=0, strict=True, allow_inf=False),
                    help="end of the computed velocity range for the LIP (default 2)")
     p.add_argument("--strict", action="store_true", help="also compute the strict regions Ĉ_n")
+    p.add_argument("--goal", choices=("upright", "still", "heading"), default="upright",
+                   help="3D IP goal: upright at the target speed (any heading), stand still, or "
+                   "upright at the target speed and --heading")
+    p.add_argument("--heading", type=_number("--heading", allow_inf=False), default=0.0,
+                   help="3D IP goal heading relative to the initial one, |φ_t| <= π (goal heading)")
     p.add_argument("--json", metavar="FILE|-", help="write the regions as JSON")
     p.add_argument("--plot", metavar="DIR", help="write figures (PNG) into DIR")
     p.set_defaults(handler=_run_regions)
@@ -169,8 +219,12 @@ def _run_regions(args: argparse.Namespace) -> int:
                                        regions_json, regions_summary)
 
     model = _model_from(args)
+    if args.model == "ip3d":
+        return _run_regions_3d(args, model)
     target = parse_target(args.target, args.model)
-    settings = RegionSettings(n_max=args.n_max, resolution=args.resolution,
+    if args.goal != "upright" or args.heading != 0.0:
+        raise UsageError("--goal and --heading apply only to --model ip3d")
+    settings = RegionSettings(n_max=args.n_max or 20, resolution=args.resolution or 1001,
                               state_max=args.state_max)
     res = compute_regions(model, target, settings, strict=args.strict, progress=args.json != "-",
                           name=args.model)
@@ -181,6 +235,142 @@ def _run_regions(args: argparse.Namespace) -> int:
             print(f"wrote {path}", file=sys.stderr)
     if args.json != "-":
         print(regions_summary(res))
+    return 0
+
+
+def _run_regions_3d(args: argparse.Namespace, model: Any) -> int:
+    import numpy as np
+
+    from regions.multistep import Goal
+    from regions.plane import membership
+    from studies.io import dumps
+    from studies.plots import save_figure
+    from studies.progress import Progress
+
+    if args.target and len(args.target) > 1 or (args.target and ":" in args.target[0]):
+        raise UsageError("--target for ip3d is one speed 0 <= V <= 0.9 (the goal's v_t)")
+    try:
+        speed = float(args.target[0]) if args.target else 0.3
+    except ValueError:
+        raise UsageError(f"--target must be a number, got {args.target[0]!r}") from None
+    if args.goal == "still":
+        speed = 0.0
+    goal = Goal(args.goal, speed, args.heading)
+    res = args.resolution or 13
+    if res > 101:
+        raise UsageError(f"--resolution for ip3d is the lean and speed samples per axis, 3..101; got {res}")
+    n_max = args.n_max or 4
+    gammas = -0.6 + (np.arange(res) + 0.5) * 1.2 / res
+    speeds = (np.arange(res) + 0.5) / res
+    with Progress("ip3d regions", res, enabled=None if args.json != "-" else False) as bar:
+        k = iter(range(1, res + 1))
+        grid = membership(model, goal, n_max, gammas, speeds, progress=lambda _: bar.update(next(k, res)))
+    n_conv = next((n for n in range(2, n_max + 1) if grid.area(n) == grid.area(n - 1)), None)
+    doc = {"model": "ip3d", "params": {k2: v for k2, v in vars(model.params).items()},
+           "goal": {"kind": goal.kind, "speed": goal.speed, "heading": goal.heading},
+           "target": [[goal.speed, goal.speed]],
+           "state_names": ["gamma0", "v0"], **grid.to_json(),
+           "controllable": {str(n): grid.mask(n).tolist() for n in range(1, n_max + 1)},
+           "converged_at": n_conv}
+    if args.json:
+        _emit_json(args.json, dumps(doc, indent=None))
+    if args.plot:
+        import matplotlib.pyplot as plt
+
+        from studies.ip3d_study import _region_panel
+        fig, ax = plt.subplots(figsize=(5, 4), constrained_layout=True)
+        _region_panel(ax, grid, goal.label())
+        ax.legend(fontsize=7)
+        path = Path(args.plot) / f"fig-ip3d-{goal.kind}-Cn.png"
+        save_figure(fig, path)
+        print(f"wrote {path}", file=sys.stderr)
+    if args.json != "-":
+        print(f"3D IP, goal {goal.label()}: " + ", ".join(
+            f"μ(C_{n}) = {grid.area(n):.4f}" for n in range(1, n_max + 1))
+            + f"; {grid.unresolved} grid state(s) left undecided by the solver")
+    return 0
+
+
+# -- gaitsynth mpc ------------------------------------------------------------------------------
+def _add_mpc(sub: Any) -> None:
+    p = sub.add_parser("mpc", help="n-step MPC of the 3D IP in closed loop: success, recovery, solve times",
+                       description="At each midstance one IPOPT NLP over the next H steps reaches the goal "
+                       "(upright at --speed and heading 0) at the end of step H; the first step is applied "
+                       "on the numeric ODE model.  Reports success over a grid of perturbed initial states "
+                       "and --trials runs with random per-step pushes.")
+    p.add_argument("--model", default="ip3d", help="ip3d (the only model with an MPC)")
+    p.add_argument("--horizon", required=True, type=_integer("--horizon", low=1), help="steps planned (>= 1)")
+    p.add_argument("--trials", type=_integer("--trials", low=1), default=24, help="noisy runs (>= 1)")
+    p.add_argument("--grid", type=_integer("--grid", low=1), default=7, help="initial states per axis (>= 1)")
+    p.add_argument("--steps", type=_integer("--steps", low=1), default=30, help="steps per run (>= 1)")
+    p.add_argument("--speed", type=_number("--speed", low=0, allow_inf=False), default=0.3,
+                   help="goal speed 0 <= v_t <= 0.9")
+    p.add_argument("--noise", type=_number("--noise", low=0, allow_inf=False), default=0.01,
+                   help="σ of the per-step pushes on lean, speed and heading")
+    p.add_argument("--seed", type=_integer("--seed", low=0), default=0, help="random seed")
+    p.add_argument("--compiled", action="store_true", help="compile the NLPs to C (cached; ~2.5x faster solves)")
+    p.add_argument("--no-compare", action="store_true", help="skip C_4 on the same grid (controllable_area)")
+    p.add_argument("--initial", metavar="GAMMA0,V0[,PHI0]", help="one run from this state instead of the evaluation")
+    p.add_argument("--json", metavar="FILE|-", help="write the evaluation as JSON")
+    p.add_argument("--plot", metavar="DIR", help="write the success map, solve-time histogram and footsteps")
+    p.set_defaults(handler=_run_mpc)
+
+
+def _run_mpc(args: argparse.Namespace) -> int:
+    if args.model != "ip3d":
+        raise UsageError(f"--model must be ip3d (the MPC is built on the 3D IP); got {args.model!r}")
+    from models import IP3D
+    from regions.multistep import Goal
+    from studies.io import dumps
+    from studies.ip3d_study import evaluate_mpc, mpc_figures
+    from studies.progress import Progress
+    from synthesis.mpc import MPC, run_closed_loop
+    model = IP3D()
+    goal = Goal("heading", args.speed, 0.0)
+    if args.initial is not None:
+        try:
+            parts = [float(t) for t in args.initial.split(",")]
+        except ValueError:
+            raise UsageError(f"--initial must be GAMMA0,V0[,PHI0] numbers, got {args.initial!r}") from None
+        if len(parts) not in (2, 3):
+            raise UsageError(f"--initial must be GAMMA0,V0[,PHI0], got {args.initial!r}")
+        g0, v0, f0 = (parts + [0.0])[:3]
+        if not model.in_v0(g0, v0):
+            raise UsageError(f"--initial state outside V_0: need v0 >= 0, |gamma0| < pi/2 and "
+                             f"cos(gamma0) - v0^2 >= 0; got gamma0 = {g0:g}, v0 = {v0:g}")
+        mpc = MPC(model, args.horizon, goal, compiled=args.compiled)
+        run = run_closed_loop(model, mpc.control, (g0, v0, f0), goal, steps=args.steps, solve_log=mpc.log)
+        doc = {"horizon": args.horizon, "initial": [g0, v0, f0], "success": run.success,
+               "failure": None if run.failure == 0 else str(model.Failure(run.failure)),
+               "recovered_at": run.recovered_at, "states": run.states.tolist(),
+               "controls": run.controls.tolist(), "footsteps": run.footsteps.tolist(),
+               "solve_ms": (run.solve_s * 1e3).tolist()}
+        if args.json:
+            _emit_json(args.json, dumps(doc))
+        if args.json != "-":
+            print(f"horizon {args.horizon} from (γ0, v0, φ0) = ({g0:g}, {v0:g}, {f0:g}): "
+                  + ("recovered at step " + str(run.recovered_at) if run.success else
+                     f"not recovered ({doc['failure'] or 'not back within 5%'})"))
+        return 0
+    with Progress(f"mpc H={args.horizon}", args.grid, enabled=None if args.json != "-" else False) as bar:
+        k = iter(range(1, args.grid + 1))
+        doc = evaluate_mpc(model, args.horizon, goal, grid=args.grid, trials=args.trials,
+                           steps=args.steps, disturbance=(args.noise,) * 3, seed=args.seed,
+                           compiled=args.compiled, compare=not args.no_compare,
+                           progress=lambda _: bar.update(next(k, args.grid)))
+    if args.plot:
+        for _, path, _ in mpc_figures([doc], Path(args.plot)):
+            print(f"wrote {path}", file=sys.stderr)
+    doc = {k2: v for k2, v in doc.items() if not k2.startswith("_")}
+    if args.json:
+        _emit_json(args.json, dumps(doc))
+    if args.json != "-":
+        ca = doc["controllable_area"]
+        print(f"horizon {doc['horizon']}: success {100 * doc['success_rate']:.1f}% "
+              f"(grid {100 * doc['grid_success_rate']:.1f}%, noisy {100 * doc['noisy_success_rate']:.1f}%), "
+              f"median {doc['steps_to_recover_median']} steps to recover; solve {doc['solve_ms_median']:.1f} ms "
+              f"median, {doc['solve_ms_p99']:.1f} ms p99; recoverable area {doc['recoverable_area']:.4f}"
+              + ("" if ca is None else f" of controllable {ca:.4f}"))
     return 0
 
 
@@ -357,7 +547,7 @@ def _add_reproduce(sub: Any) -> None:
     p.add_argument("--out", default="gaitsynth-out", metavar="DIR", help="output folder (default ./gaitsynth-out)")
     p.add_argument("--quick", action="store_true", help="coarser resolutions, same code paths")
     p.add_argument("--only", nargs="+", metavar="STUDY", help="run only these studies "
-                   "(models, regions, controller, pareto)")
+                   "(models, regions, controller, pareto, passive, ip3d)")
     p.add_argument("--executor", default="serial", choices=("serial", "process", "dask"),
                    help="run the independent studies serially, in a process pool, or on dask")
     p.add_argument("--workers", type=_integer("--workers", low=1), help="processes / dask workers")
@@ -393,7 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions, _add_synthesize, _add_robustness,
-                                          _add_pareto, _add_passive, _add_reproduce]
+                                          _add_pareto, _add_passive, _add_mpc, _add_reproduce]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -21,7 +21,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from . import models_study, passive_walker, ranger_controller, thesis_regions
+from . import ip3d_study, models_study, passive_walker, ranger_controller, thesis_regions
 from .claims import StudyOutput
 from .io import atomic_write_bytes
 from .report import save_study, write_report
@@ -53,12 +53,17 @@ def _passive(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOu
     return passive_walker.run(out / "figures", quick, progress)
 
 
+def _ip3d(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+    return ip3d_study.run(out / "figures", quick, progress)
+
+
 STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None]], StudyOutput]] = {
     "models": _models,
     "regions": _regions,
     "controller": _controller,
     "pareto": _pareto,
     "passive": _passive,
+    "ip3d": _ip3d,
 }
 """Study name -> runner; each writes its figures into out/figures and returns its claims."""
 

@@ -1,0 +1,318 @@
+"""n-step reachability of a goal by the 3D IP as one CasADi/IPOPT NLP (thesis App. E, Sec. 2.7).
+
+The decision variables are the controls (x, z, p) of each of the n steps and their event times
+(t_c, t_m); the symbolic step of :mod:`models.ip3d` chains the midstance states and accumulates
+the heading.  The goal is written on the conserved quantities of the last stance (exact, see the
+model's docstring), so the last step needs no rise time:
+
+* ``upright`` -- γ = 0 at speed v_t, any heading (m_goal = 2):  L = 0, E = 1 + v_t²/2;
+* ``still``   -- standing upright at rest, Koolen's capture (m_goal = 2):  L = 0, E = 1;
+* ``heading`` -- γ = 0, speed v_t and heading φ_t relative to the initial one (m_goal = 3):
+  the upright conditions and sin(φ - φ_t) = 0 with cos(φ - φ_t) > 0.
+
+A state is in C_n when the NLP with n steps is feasible (terminal equality) *and* the plan,
+replayed through the numeric ODE model, reaches the goal.  The same solver serves the MPC, which
+may instead minimise the terminal residual (``soft=True``) where the equality is infeasible.
+One solver per (horizon, goal kind, soft) is built once and reused with parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from models.ip3d import IP3D
+
+__all__ = ["GOAL_KINDS", "Goal", "Plan", "MultiStepNLP", "replay", "goal_residual", "compiled_library",
+           "cache_dir"]
+
+GOAL_KINDS = ("upright", "still", "heading")
+MPC_SUBSTEPS = 24
+"""RK4 substeps per stance phase in the NLPs (the replay uses the exact ODE model)."""
+T_NLP = 8.0
+"""Longest stance phase in the NLPs (fixed-step RK4 loses accuracy on longer ones)."""
+PHYSICAL_ROWS = frozenset({"reach", "force_before", "hip_height", "impulse", "force_after", "rise"})
+"""The rows that :class:`MultiStepNLP`'s ``margin`` backs off (the others are exact bounds)."""
+MIN_STEP_TIME = 0.1
+"""Shortest step time t_c in the NLPs: excludes the degenerate foot swap (the foot placed at leg
+reach, t_c -> 0), whose collision event is singular; C_n is still the union over k <= n steps."""
+REPLAY_TOL = 1e-7
+"""Constraint tolerance of the replay (the NLP's solution lies on active constraints)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Goal:
+    """A midstance goal of the 3D IP (module docstring); ``heading`` is relative to the initial one."""
+
+    kind: str = "upright"
+    speed: float = 0.3
+    heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in GOAL_KINDS:
+            raise ValueError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {self.kind!r}")
+        if not (0.0 <= self.speed <= 0.9) or math.isnan(self.speed):
+            raise ValueError(f"goal speed must be in [0, 0.9], got {self.speed!r}")
+        if not abs(self.heading) <= math.pi:
+            raise ValueError(f"goal heading must be in [-pi, pi], got {self.heading!r}")
+        if self.kind == "still" and self.speed != 0.0:
+            object.__setattr__(self, "speed", 0.0)
+
+    @property
+    def restrictions(self) -> int:
+        """m_goal of the counting rule 5.1."""
+        return 3 if self.kind == "heading" else 2
+
+    def label(self) -> str:
+        if self.kind == "still":
+            return "stand still"
+        if self.kind == "upright":
+            return f"upright at v_t = {self.speed:g}, any heading"
+        return f"upright at v_t = {self.speed:g}, heading φ_t = {self.heading:g}"
+
+
+def goal_residual(goal: Goal, energy: Any, momentum: Any, heading: Any) -> list[Any]:
+    """Terminal residuals (zero at the goal) from the last stance's E, L and absolute heading."""
+    res = [momentum, energy - (1.0 + 0.5 * goal.speed ** 2)]
+    if goal.kind == "heading":
+        res.append((np.sin if isinstance(heading, float) else ca.sin)(heading - goal.heading))
+    return res
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """A solution of :class:`MultiStepNLP`: per-step controls (n, 3) = (x, z, p) and times (n, 2)."""
+
+    controls: np.ndarray
+    times: np.ndarray
+    success: bool
+    status: str
+    residual: float
+    solve_s: float
+    iterations: int
+    v0: float = math.nan
+    """The initial speed (the free one of a boundary problem)."""
+
+    def shifted(self) -> Plan:
+        """The warm start for the next midstance: drop the first step, repeat the last."""
+        c = np.vstack([self.controls[1:], self.controls[-1:]])
+        t = np.vstack([self.times[1:], self.times[-1:]])
+        return dataclasses.replace(self, controls=c, times=t)
+
+
+class MultiStepNLP:
+    """min Σ p_k² + w Σ |f_k|² over n steps subject to all step constraints and the goal."""
+
+    def __init__(self, model: IP3D, horizon: int, goal_kind: str = "upright", *, soft: bool = False,
+                 extremise: str | None = None, substeps: int = MPC_SUBSTEPS,
+                 max_iter: int = 150, margin: float = 0.0, stage_weight: float = 0.0,
+                 compiled: bool = False) -> None:
+        """``extremise='max'|'min'`` frees the initial speed v0 and makes it the objective: the
+        boundary of the n-step region along a lean slice γ0 (the boundary problem of Sec. 2.7).
+        ``margin`` backs the physical constraint rows (leg forces, impulse, reach, rise) off by
+        that much, so that a plan from the RK4 model stays feasible on the exact model (MPC).
+        ``stage_weight`` adds the goal residual of every intermediate heel strike to the cost (an
+        MPC that would otherwise put the return off to its last step, every step).  ``compiled``
+        loads the NLP's functions as C code built by the system compiler (about 2.5x faster
+        solves; the library is cached on disk, see :func:`compiled_library`)."""
+        if int(horizon) != horizon or horizon < 1:
+            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        if goal_kind not in GOAL_KINDS:
+            raise ValueError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {goal_kind!r}")
+        if extremise not in (None, "max", "min"):
+            raise ValueError(f"extremise must be 'max', 'min' or None, got {extremise!r}")
+        self.model, self.horizon, self.goal_kind, self.soft = model, int(horizon), goal_kind, soft
+        self.extremise = extremise
+        n = self.horizon
+        step = model.symbolic_step(substeps)
+        q = model.params
+        extra = 0 if extremise is None else 1
+        w = ca.MX.sym("w", 5 * n + extra)       # per step: x, z, p, t_c, t_m; then v0 if free
+        par = ca.MX.sym("par", 4)                # gamma0, v0, goal speed, goal heading
+        state = ca.vertcat(par[0], par[1] if extremise is None else w[5 * n])
+        heading = ca.MX(0)
+        cons, lbg, ubg = [], [], []
+        cost = 0
+        n_rows = len(model.row_names)
+        for k in range(n):
+            u = w[5 * k: 5 * k + 3]
+            tt = w[5 * k + 3: 5 * k + 5]
+            out = step(state=state, control=u, times=tt)
+            last = k == n - 1
+            ev = out["events"][0] if last else out["events"]
+            g = out["g"][: n_rows - 1] if last else out["g"]
+            cons += [ev, g]
+            lbg += [0.0] * ev.numel() + [-ca.inf] * g.numel()
+            ubg += [0.0] * ev.numel() + [-margin if name in PHYSICAL_ROWS else 0.0
+                                         for name in model.row_names[: g.numel()]]
+            cost += u[2] ** 2 + 1e-3 * (u[0] ** 2 + u[1] ** 2)
+            if last:
+                goal = Goal(goal_kind)   # structure only; numbers come from par
+                res = [out["momentum"], out["energy"] - (1 + 0.5 * par[2] ** 2)]
+                if goal.kind == "heading":
+                    res.append(ca.sin(heading + out["heading_post"] - par[3]))
+                    cons.append(-ca.cos(heading + out["heading_post"] - par[3]))
+                    lbg.append(-ca.inf)
+                    ubg.append(0.0)
+                resv = ca.vertcat(*res)
+                if extremise is not None:
+                    sign = -1.0 if extremise == "max" else 1.0
+                    cost = sign * w[5 * n] + 1e-6 * cost
+                if soft:
+                    cost = 1e4 * ca.sumsqr(resv) + 1e-2 * cost
+                else:
+                    cons.append(resv)
+                    lbg += [0.0] * resv.numel()
+                    ubg += [0.0] * resv.numel()
+                self._residual = ca.Function("residual", [w, par], [resv])
+            else:
+                stage = [out["momentum"], out["energy"] - (1 + 0.5 * par[2] ** 2)]
+                if goal_kind == "heading":
+                    stage.append(ca.sin(heading + out["heading_post"] - par[3]))
+                cost += stage_weight * ca.sumsqr(ca.vertcat(*stage))
+                nxt = out["next_state"]
+                state = nxt[0:2]
+                heading = heading + nxt[2]
+        lbx, ubx = [], []
+        x_hi, z_hi = min(q.x_max, 2.0), min(q.z_max, 2.0)
+        for k in range(n):
+            lbx += [-x_hi, -z_hi, 0.0, max(q.t_min, MIN_STEP_TIME), 0.0 if k == n - 1 else 1e-3]
+            ubx += [x_hi, z_hi, min(q.p_max, 5.0), T_NLP, 0.0 if k == n - 1 else T_NLP]
+        if extremise is not None:
+            lbx.append(0.0)
+            ubx.append(1.0)
+        self.lbx, self.ubx = np.array(lbx), np.array(ubx)
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        opts = {"expand": True, "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.max_iter": max_iter, "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-7,
+                "ipopt.mu_strategy": "adaptive", "ipopt.warm_start_init_point": "yes",
+                "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
+        name = f"ip3d_{n}step_{goal_kind}{'_soft' if soft else ''}{'_max' if extremise == 'max' else ''}" \
+            f"{'_min' if extremise == 'min' else ''}"
+        problem = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*cons)}
+        self.solver = ca.nlpsol(name, "ipopt", problem, opts)
+        if compiled:
+            key = repr((name, substeps, margin, stage_weight, max_iter, model.params, ca.__version__))
+            library = compiled_library(self.solver, name, key)
+            opts.pop("expand")
+            self.solver = ca.nlpsol(name, "ipopt", str(library), opts)
+
+    def initial_guess(self, state: tuple[float, float]) -> np.ndarray:
+        """A guess by stepping the numeric model with a plain gait: the foot under the hip's
+        path, a moderate step and push-off, event times from the replay."""
+        gamma, v = float(state[0]), float(state[1])
+        w = []
+        for k in range(self.horizon):
+            u = np.array([0.35 + 0.4 * v, math.sin(gamma), 0.08])
+            r = self.model.step([gamma, v], u)
+            if r.failure == 0:
+                t = (float(r.step_time), float(r.detail["t_m"]))
+                gamma, v = float(r.next_state[0]), float(r.next_state[1])
+            else:
+                t = (0.7, 0.7)
+            w += [*u, t[0], t[1] if k < self.horizon - 1 else 0.0]
+        return np.array(w)
+
+    def solve(self, state: tuple[float, float], goal: Goal, guess: Plan | np.ndarray | None = None
+              ) -> Plan:
+        """Solve from the midstance state (γ0, v0) (heading 0 in the local frame) for ``goal``."""
+        if goal.kind != self.goal_kind:
+            raise ValueError(f"this solver is for goal kind {self.goal_kind!r}, got {goal.kind!r}")
+        if isinstance(guess, Plan):
+            x0 = np.column_stack([guess.controls, guess.times]).ravel()
+            if self.extremise is not None:
+                x0 = np.append(x0, guess.v0)
+        elif guess is None:
+            x0 = self.initial_guess(state)
+            if self.extremise is not None:
+                x0 = np.append(x0, state[1])
+        else:
+            x0 = np.asarray(guess, float)
+        x0 = np.clip(x0, self.lbx, self.ubx)
+        par = np.array([state[0], state[1], goal.speed, goal.heading])
+        t0 = time.perf_counter()
+        sol = self.solver(x0=x0, p=par, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        elapsed = time.perf_counter() - t0
+        stats = self.solver.stats()
+        wv = np.asarray(sol["x"]).ravel()
+        res = float(np.max(np.abs(np.asarray(self._residual(wv, par)))))
+        ok = bool(stats["success"]) or stats["return_status"] == "Solved_To_Acceptable_Level"
+        body = wv[: 5 * self.horizon].reshape(self.horizon, 5)
+        v0 = float(wv[-1]) if self.extremise is not None else float(state[1])
+        return Plan(body[:, :3].copy(), body[:, 3:].copy(), ok, str(stats["return_status"]), res,
+                    elapsed, int(stats.get("iter_count", -1)), v0)
+
+
+def cache_dir() -> Path:
+    """Where compiled NLP libraries live: ``$GAITSYNTH_CACHE`` or ``~/.cache/gaitsynth``."""
+    return Path(os.environ.get("GAITSYNTH_CACHE", Path.home() / ".cache" / "gaitsynth")) / "casadi"
+
+
+def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
+    """Generate C code for ``solver``'s functions and build a shared library with ``cc -O0``
+    (-O1 takes minutes on these unrolled RK4 graphs for little gain), cached under
+    :func:`cache_dir` by a hash of ``key``; written to a temporary name, then renamed."""
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    target = cache_dir() / f"{name}_{digest}.so"
+    if target.exists():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if compiler is None:
+        raise RuntimeError("compiled NLPs need a C compiler (cc or gcc, or $CC)")
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)
+            solver.generate_dependencies(f"{name}.c")
+        finally:
+            os.chdir(cwd)
+        built = Path(tmp) / f"{name}.so"
+        subprocess.run([compiler, "-shared", "-fPIC", "-O0", str(Path(tmp) / f"{name}.c"), "-o",
+                        str(built)], check=True, capture_output=True)
+        os.replace(built, target)
+    return target
+
+
+def replay(model: IP3D, state: tuple[float, float], controls: np.ndarray, goal: Goal
+           ) -> tuple[list[tuple[float, float, float]], int, float]:
+    """Step the numeric model through a plan's controls from (γ0, v0) at heading 0.
+
+    Returns the midstance states (γ, v, heading) after each completed step, the failure code of
+    the first failed step (0: none) and the goal residual (max-abs, from the last heel strike's
+    E, L and heading; NaN if a step failed).  A last step that reaches the stand-still goal has no
+    midstance in finite time (the upright rest is approached asymptotically) and counts as done.
+    """
+    gamma, v, heading = float(state[0]), float(state[1]), 0.0
+    states: list[tuple[float, float, float]] = []
+    controls = np.atleast_2d(controls)
+    for k, u in enumerate(controls):
+        r = model.step([gamma, v], u, tol=REPLAY_TOL)
+        d = {key: float(val) for key, val in r.detail.items()}
+        last = k == len(controls) - 1
+        if last and np.isfinite(d["energy"]):
+            res = float(np.max(np.abs(goal_residual(goal, d["energy"], d["momentum"],
+                                                    heading + d["heading_post"]))))
+            if r.failure == 0 or (goal.kind == "still" and r.failure == model.Failure.NO_MIDSTANCE
+                                  and res < 1e-6):
+                if r.failure == 0:
+                    states.append((float(r.next_state[0]), float(r.next_state[1]),
+                                   heading + float(r.next_state[2])))
+                return states, 0, res
+        if r.failure != 0:
+            return states, int(r.failure), math.nan
+        gamma, v = float(r.next_state[0]), float(r.next_state[1])
+        heading += float(r.next_state[2])
+        states.append((gamma, v, heading))
+    return states, 0, math.nan

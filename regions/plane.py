@@ -1,0 +1,259 @@
+"""n-step controllable regions of the 3D IP in the (γ0, v0) plane (thesis App. E, Sec. 2.7).
+
+Each region C_n is stored per lean slice γ0 as a speed interval [lo, hi] (NaN: empty) found by
+the boundary problems of :class:`regions.multistep.MultiStepNLP` (extremise v0 subject to an
+n-step plan that reaches the goal), swept outward from the middle slice with warm starts from the
+neighbour and cold restarts where that fails.  Every boundary point keeps its witness plan, which
+is replayed through the numeric ODE model before it is accepted; C_n is the union over k <= n
+(rule 2.19), so the intervals are widened by those of C_{n-1}.
+
+The second method is :func:`membership`: the feasibility NLPs at the fixed states of a grid
+(fewest steps k <= n_max per state), each success replayed; :func:`agreement` compares the two.
+The grid method also serves goals whose slices are not intervals (the heading-specific ones).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from models.ip3d import IP3D
+
+from .multistep import Goal, MultiStepNLP, Plan, replay
+
+__all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "agreement"]
+
+RESTART_SPEEDS = (0.15, 0.45, 0.75)
+"""Initial speeds of the cold restarts of a boundary problem."""
+POLISH_SUBSTEPS = 64
+"""RK4 substeps of the polishing solve: a boundary found on the coarse NLP model is re-solved on
+this finer one (a few warm iterations) so that its active constraints hold in the ODE replay."""
+RESIDUAL_TOL = 1e-5
+"""Goal residual a replayed witness must reach (E, L and heading of the last heel strike)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PlaneRegions:
+    """C_1..C_n_max of one goal: ``lo``/``hi`` (n_max, len(gammas)) speed bounds, NaN = empty;
+    ``statuses`` the IPOPT status of the accepted (or last tried) solve per bound; ``failures``
+    the slices where no witness survived its replay, as (n, γ0, bound, status)."""
+
+    goal: Goal
+    gammas: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    statuses: tuple[tuple[str, ...], ...]
+    failures: tuple[tuple[int, float, str, str], ...]
+    witnesses: tuple[tuple[Plan | None, ...], ...]
+
+    @property
+    def n_max(self) -> int:
+        return int(self.lo.shape[0])
+
+    def area(self, n: int) -> float:
+        """μ(C_n) in the (γ0, v0) plane by the trapezoid rule over the slices."""
+        width = np.nan_to_num(self.hi[n - 1] - self.lo[n - 1], nan=0.0)
+        return float(np.trapezoid(np.clip(width, 0, None), self.gammas))
+
+    def contains(self, n: int, gamma: float, v0: float) -> bool:
+        """Whether (γ0, v0) lies in C_n, interpolating the bounds between slices."""
+        lo = np.interp(gamma, self.gammas, np.nan_to_num(self.lo[n - 1], nan=np.inf))
+        hi = np.interp(gamma, self.gammas, np.nan_to_num(self.hi[n - 1], nan=-np.inf))
+        return bool(lo <= v0 <= hi)
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "goal": dataclasses.asdict(self.goal), "gammas": self.gammas.tolist(),
+            "controllable": {str(n + 1): {"lo": _nan_none(self.lo[n]), "hi": _nan_none(self.hi[n])}
+                             for n in range(self.n_max)},
+            "area": {str(n): self.area(n) for n in range(1, self.n_max + 1)},
+            "solver_failures": [list(f) for f in self.failures],
+        }
+
+
+def _nan_none(a: np.ndarray) -> list[float | None]:
+    return [None if not np.isfinite(x) else float(x) for x in a]
+
+
+def _verified(model: IP3D, goal: Goal, gamma: float, plan: Plan) -> bool:
+    if not plan.success or not np.isfinite(plan.v0):
+        return False
+    _, fail, res = replay(model, (gamma, max(plan.v0, 0.0)), plan.controls, goal)
+    return fail == 0 and res < RESIDUAL_TOL
+
+
+def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, goal: Goal, gamma: float,
+              warm: Plan | None) -> tuple[Plan | None, str]:
+    """The verified extreme speed on one slice: warm start first, then cold restarts; each
+    converged coarse solution is polished on the fine model before its replay."""
+    best: Plan | None = None
+    status = "not tried"
+    starts: list[Plan | float] = ([warm] if warm is not None else []) + list(RESTART_SPEEDS)
+    for start in starts:
+        plan = nlp.solve((gamma, start if isinstance(start, float) else start.v0), goal,
+                         start if isinstance(start, Plan) else None)
+        if plan.success:
+            plan = fine.solve((gamma, plan.v0), goal, plan)
+        status = plan.status
+        if _verified(model, goal, gamma, plan):
+            better = best is None or ((plan.v0 > best.v0) if nlp.extremise == "max"
+                                      else (plan.v0 < best.v0))
+            if better:
+                best = plan
+            if isinstance(start, Plan):
+                break   # the warm start converged to a verified point: trust the continuation
+    return best, (best.status if best is not None else status)
+
+
+def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
+                       gammas: Sequence[float] | np.ndarray | None = None,
+                       progress: Callable[[str], None] | None = None) -> PlaneRegions:
+    """C_1..C_n_max of ``goal`` on the lean slices ``gammas`` (default 24 in [-0.6, 0.6]).
+
+    An even count keeps γ0 = 0 off the grid: there v0 -> 0 is the upright equilibrium, which
+    never falls, so the lower bound is an infimum no finite plan attains."""
+    if int(n_max) != n_max or n_max < 1:
+        raise ValueError(f"n_max must be an integer >= 1, got {n_max!r}")
+    g = np.linspace(-0.6, 0.6, 24) if gammas is None else np.asarray(gammas, float)
+    if g.ndim != 1 or len(g) < 2 or np.any(np.diff(g) <= 0) or np.any(np.abs(g) >= math.pi / 2):
+        raise ValueError("gammas must be increasing lean angles in (-pi/2, pi/2), at least two")
+    lo = np.full((n_max, len(g)), np.nan)
+    hi = np.full((n_max, len(g)), np.nan)
+    statuses: list[tuple[str, ...]] = []
+    failures: list[tuple[int, float, str, str]] = []
+    witnesses: list[tuple[Plan | None, ...]] = []
+    mid = int(np.argmin(np.abs(g)))
+    order = [list(range(mid, len(g))), list(range(mid - 1, -1, -1))]
+    for n in range(1, n_max + 1):
+        row_status = ["" for _ in g]
+        row_wit: list[Plan | None] = [None for _ in g]
+        for bound, target in (("max", hi), ("min", lo)):
+            nlp = MultiStepNLP(model, n, goal.kind, extremise=bound)
+            fine = MultiStepNLP(model, n, goal.kind, extremise=bound, substeps=POLISH_SUBSTEPS)
+            seed: Plan | None = None
+            for path in order:
+                warm = seed
+                for i in path:
+                    plan, status = _boundary(model, nlp, fine, goal, float(g[i]), warm)
+                    row_status[i] = (row_status[i] + " " + status).strip()
+                    if plan is None:
+                        failures.append((n, float(g[i]), bound, status))
+                    else:
+                        target[n - 1, i] = max(plan.v0, 0.0)
+                        row_wit[i] = row_wit[i] or plan
+                    warm = plan
+                    if i == mid:
+                        seed = plan
+        if n > 1:   # C_n = C_{n-1} ∪ C_1(C_{n-1}) (2.19)
+            hi[n - 1] = np.fmax(hi[n - 1], hi[n - 2])
+            lo[n - 1] = np.fmin(lo[n - 1], lo[n - 2])
+        statuses.append(tuple(row_status))
+        witnesses.append(tuple(row_wit))
+        if progress:
+            progress(f"{goal.label()}: C_{n} area {float(np.trapezoid(np.nan_to_num(hi[n-1]-lo[n-1]), g)):.4f}")
+    return PlaneRegions(goal, g, lo, hi, tuple(statuses), tuple(failures), tuple(witnesses))
+
+
+@dataclasses.dataclass(frozen=True)
+class PlaneGrid:
+    """Membership of grid states in C_1..C_n_max: ``steps[i, j]`` is the fewest steps k <= n_max
+    of a replay-verified plan from (gammas[i], speeds[j]) to the goal, 0 where the solvers found
+    none, -1 outside V_0.  ``unresolved`` counts the points with no plan where some solve ended
+    in a failure other than a detected infeasibility (a local solver's "don't know")."""
+
+    goal: Goal
+    n_max: int
+    gammas: np.ndarray
+    speeds: np.ndarray
+    steps: np.ndarray
+    unresolved: int
+
+    @property
+    def cell(self) -> float:
+        return float(np.mean(np.diff(self.gammas)) * np.mean(np.diff(self.speeds)))
+
+    def mask(self, n: int) -> np.ndarray:
+        return (self.steps >= 1) & (self.steps <= n)
+
+    def area(self, n: int) -> float:
+        """μ(C_n) by counting cells (each grid state stands for one cell)."""
+        return float(self.mask(n).sum() * self.cell)
+
+    def to_json(self) -> dict[str, object]:
+        return {"goal": dataclasses.asdict(self.goal), "gammas": self.gammas.tolist(),
+                "speeds": self.speeds.tolist(), "steps_needed": self.steps.tolist(),
+                "area": {str(n): self.area(n) for n in range(1, self.n_max + 1)},
+                "unresolved_points": self.unresolved}
+
+
+def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float],
+               speeds: Sequence[float], progress: Callable[[str], None] | None = None
+               ) -> PlaneGrid:
+    """The grid method: for each state the feasibility NLPs with k = 1..n_max steps (warm-started
+    from the neighbouring state's plan, then cold), each success replayed through the ODE model
+    (polished on the fine RK4 model first where the coarse plan fails its replay)."""
+    if int(n_max) != n_max or n_max < 1:
+        raise ValueError(f"n_max must be an integer >= 1, got {n_max!r}")
+    g, v = np.asarray(gammas, float), np.asarray(speeds, float)
+    out = np.zeros((len(g), len(v)), int)
+    unresolved = 0
+    solvers = [MultiStepNLP(model, k, goal.kind, max_iter=80) for k in range(1, n_max + 1)]
+    fine = [MultiStepNLP(model, k, goal.kind, max_iter=40, substeps=POLISH_SUBSTEPS)
+            for k in range(1, n_max + 1)]
+    for i, gam in enumerate(g):
+        warm: list[Plan | None] = [None] * n_max
+        for j, speed in enumerate(v):
+            state = (float(gam), float(speed))
+            if not model.in_v0(gam, speed):
+                out[i, j] = -1
+                continue
+            doubtful = False
+            for k in range(n_max):
+                for guess in ([warm[k]] if warm[k] is not None else []) + [None]:
+                    plan = solvers[k].solve(state, goal, guess)
+                    if not plan.success:
+                        doubtful |= plan.status not in ("Infeasible_Problem_Detected",)
+                        continue
+                    ok = _replayed(model, goal, state, plan)
+                    if not ok:
+                        plan = fine[k].solve(state, goal, plan)
+                        ok = plan.success and _replayed(model, goal, state, plan)
+                    if ok:
+                        warm[k] = plan
+                        out[i, j] = k + 1
+                        break
+                if out[i, j]:
+                    break
+            unresolved += int(out[i, j] == 0 and doubtful)
+        if progress:
+            progress(f"{goal.label()}: lean {gam:+.3f} done")
+    return PlaneGrid(goal, int(n_max), g, v, out, unresolved)
+
+
+def _replayed(model: IP3D, goal: Goal, state: tuple[float, float], plan: Plan) -> bool:
+    _, fail, res = replay(model, state, plan.controls, goal)
+    return fail == 0 and res < RESIDUAL_TOL
+
+
+def agreement(regions: PlaneRegions, grid: PlaneGrid, n: int, margin: float = 0.02
+              ) -> dict[str, int]:
+    """Compare the grid method with the boundary intervals of C_n, ignoring points within
+    ``margin`` (in speed) of a boundary: counts of agreeing and disagreeing points."""
+    agree = disagree = skipped = 0
+    member = grid.mask(n)
+    for i, gam in enumerate(grid.gammas):
+        for j, v in enumerate(grid.speeds):
+            if grid.steps[i, j] < 0:
+                continue
+            near = any(regions.contains(n, gam, v + d) != regions.contains(n, gam, v)
+                       for d in (-margin, margin))
+            if near:
+                skipped += 1
+            elif regions.contains(n, gam, v) == bool(member[i, j]):
+                agree += 1
+            else:
+                disagree += 1
+    return {"agree": agree, "disagree": disagree, "near_boundary": skipped}
