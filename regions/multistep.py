@@ -68,6 +68,9 @@ class Goal:
             raise ValueError(f"goal heading must be in [-pi, pi], got {self.heading!r}")
         if self.kind == "still" and self.speed != 0.0:
             object.__setattr__(self, "speed", 0.0)
+        if self.kind == "heading" and self.speed == 0.0:   # at rest a heading means nothing:
+            object.__setattr__(self, "kind", "still")      # the thesis' v_t = 0 targets are (i)
+            object.__setattr__(self, "heading", 0.0)
 
     @property
     def restrictions(self) -> int:

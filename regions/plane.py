@@ -85,16 +85,25 @@ def _verified(model: IP3D, goal: Goal, gamma: float, plan: Plan) -> bool:
     return fail == 0 and res < RESIDUAL_TOL
 
 
-def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, goal: Goal, gamma: float,
-              warm: Plan | None) -> tuple[Plan | None, str]:
-    """The verified extreme speed on one slice: warm start first, then cold restarts; each
-    converged coarse solution is polished on the fine model before its replay."""
+def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, seed: MultiStepNLP, goal: Goal,
+              gamma: float, warm: Plan | None) -> tuple[Plan | None, str]:
+    """The verified extreme speed on one slice: warm start first, then cold restarts from the
+    feasible plans of interior states (speeds :data:`RESTART_SPEEDS`); each converged coarse
+    solution is polished on the fine model before its replay."""
     best: Plan | None = None
     status = "not tried"
     starts: list[Plan | float] = ([warm] if warm is not None else []) + list(RESTART_SPEEDS)
     for start in starts:
-        plan = nlp.solve((gamma, start if isinstance(start, float) else start.v0), goal,
-                         start if isinstance(start, Plan) else None)
+        if isinstance(start, float):
+            inner = seed.solve((gamma, start), goal)
+            if not inner.success:
+                status = inner.status
+                continue
+            start = dataclasses.replace(inner, v0=start)
+            cold = True
+        else:
+            cold = False
+        plan = nlp.solve((gamma, start.v0), goal, start)
         if plan.success:
             plan = fine.solve((gamma, plan.v0), goal, plan)
         status = plan.status
@@ -103,7 +112,7 @@ def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, goal: Goal, ga
                                       else (plan.v0 < best.v0))
             if better:
                 best = plan
-            if isinstance(start, Plan):
+            if not cold:
                 break   # the warm start converged to a verified point: trust the continuation
     return best, (best.status if best is not None else status)
 
@@ -133,11 +142,12 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
         for bound, target in (("max", hi), ("min", lo)):
             nlp = MultiStepNLP(model, n, goal.kind, extremise=bound)
             fine = MultiStepNLP(model, n, goal.kind, extremise=bound, substeps=POLISH_SUBSTEPS)
+            seed_nlp = MultiStepNLP(model, n, goal.kind, max_iter=80)
             seed: Plan | None = None
             for path in order:
                 warm = seed
                 for i in path:
-                    plan, status = _boundary(model, nlp, fine, goal, float(g[i]), warm)
+                    plan, status = _boundary(model, nlp, fine, seed_nlp, goal, float(g[i]), warm)
                     row_status[i] = (row_status[i] + " " + status).strip()
                     if plan is None:
                         failures.append((n, float(g[i]), bound, status))

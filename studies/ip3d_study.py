@@ -35,7 +35,9 @@ class Ip3dSettings:
     speeds: int = 12
     n_max: int = 4
     c1_targets: tuple[tuple[float, float], ...] = tuple(
-        (v, f) for v in (0.0, 0.15, 0.3) for f in (0.0, 0.6, 1.2))
+        (v, f) for v in (0.0, 0.1, 0.2, 0.3) for f in (0.0, 0.3, 0.6, 0.9, 1.2))
+    c1_leans: int = 24
+    c1_speeds: int = 20
     mpc_grid: int = 7
     mpc_trials: int = 24
     mpc_steps: int = 30
@@ -43,8 +45,17 @@ class Ip3dSettings:
 
     @classmethod
     def quick(cls) -> Ip3dSettings:
-        return cls(leans=7, speeds=6, n_max=4, c1_targets=((0.0, 0.0), (0.3, 0.6), (0.3, 1.2)),
-                   mpc_grid=4, mpc_trials=6, mpc_steps=30, boundary_slices=6)
+        return cls(leans=6, speeds=5, n_max=4,
+                   c1_targets=((0.0, 0.6), (0.15, 0.6), (0.3, 1.2), (0.2, 0.0)),
+                   c1_leans=16, c1_speeds=14, mpc_grid=3, mpc_trials=4, mpc_steps=30,
+                   boundary_slices=4)
+
+    def c1_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The finer grid of the one-step regions (thin bands for heading targets): cell
+        centres over [-0.9, 0.9] x [0, 1]."""
+        g = -0.9 + (np.arange(self.c1_leans) + 0.5) * 1.8 / self.c1_leans
+        v = (np.arange(self.c1_speeds) + 0.5) / self.c1_speeds
+        return g, v
 
     def axes(self) -> tuple[np.ndarray, np.ndarray]:
         """Cell-centred lean and speed samples over [-0.6, 0.6] x [0, 1]."""
@@ -202,13 +213,17 @@ def evaluate_mpc(model: IP3D, horizon: int, goal: Goal, *, grid: int = 7, trials
 
 # -- figures -----------------------------------------------------------------------------------
 def _region_panel(ax: Any, grid: PlaneGrid, title: str) -> None:
-    colours = plt.get_cmap("viridis", grid.n_max)
-    for n in range(grid.n_max, 0, -1):
-        ax.contourf(grid.gammas, grid.speeds, grid.mask(n).T.astype(float), levels=[0.5, 1.5],
-                    colors=[colours(n - 1)])
-        ax.plot([], [], "s", color=colours(n - 1), label=f"$C_{n}$")
-    outside = (grid.steps < 0).T
-    ax.contourf(grid.gammas, grid.speeds, outside.astype(float), levels=[0.5, 1.5], colors=["0.6"])
+    """The fewest steps to the goal per grid cell: C_n is the union of the colours up to n."""
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    colours = ["0.55", "white"] + [plt.get_cmap("viridis", grid.n_max)(k) for k in range(grid.n_max)]
+    cmap = ListedColormap(colours)
+    norm = BoundaryNorm(np.arange(-1.5, grid.n_max + 1.5), cmap.N)
+    ax.pcolormesh(grid.gammas, grid.speeds, grid.steps.T, cmap=cmap, norm=norm, shading="nearest")
+    for n in range(1, grid.n_max + 1):
+        ax.plot([], [], "s", color=colours[n + 1], label=f"$C_{n}$" + (r" \ $C_{%d}$" % (n - 1) if n > 1 else ""))
+    ax.plot([], [], "s", color="0.55", label="outside $V_0$")
+    g = np.linspace(grid.gammas[0], grid.gammas[-1], 200)
+    ax.plot(g, np.sqrt(np.cos(g)), "k--", lw=0.8)
     ax.set_xlabel(r"lean $\gamma_0$")
     ax.set_ylabel(r"speed $v_0$")
     ax.set_title(title, fontsize=9)
@@ -267,21 +282,37 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     claims = []
     # C_1 for the thesis' targets
     c1 = {}
+    c1_leans, c1_speeds = s.c1_axes()
     for v_t, f_t in s.c1_targets:
         progress(f"C_1 for v_t = {v_t}, φ_t = {f_t}")
-        c1[(v_t, f_t)] = membership(model, Goal("heading", v_t, f_t), 1, leans, speeds)
+        c1[(v_t, f_t)] = membership(model, Goal("heading", v_t, f_t), 1, c1_leans, c1_speeds)
     areas = {k: g.area(1) for k, g in c1.items()}
-    fig, axes = plt.subplots(1, len(c1), figsize=(3.2 * len(c1), 3.2), constrained_layout=True,
-                             squeeze=False)
-    for ax, ((v_t, f_t), g) in zip(axes[0], c1.items()):
+    cols = min(5, len(c1))
+    rows_ = -(-len(c1) // cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(3.0 * cols, 2.8 * rows_), constrained_layout=True,
+                             squeeze=False, sharex=True, sharey=True)
+    for ax in axes.ravel()[len(c1):]:
+        ax.set_visible(False)
+    for ax, ((v_t, f_t), g) in zip(axes.ravel(), c1.items()):
         _region_panel(ax, g, f"$v_t$ = {v_t:g}, $\\varphi_t$ = {f_t:g}: μ = {g.area(1):.3f}")
     p = out / "fig-E-C1.png"
     save_figure(fig, p)
     figs.append(("E-C1", str(p), "3D IP: C_1 in the (γ0, v0) plane for targets γ_t = 0 and several v_t, φ_t"))
-    claims.append(claim("e-c1-nontrivial", "App. E", "C_1 has non-zero area for every target γ_t = 0, "
-                        "0 <= v_t <= 0.3, 0 <= φ_t <= 1.2 (smallest area of the targets computed)",
-                        None, min(areas.values()),
-                        explanation="thesis: 'non-trivial (has a non-zero area)' for each such target"))
+    straight = [a for (v_t, f_t), a in areas.items() if v_t > 0 and f_t == 0]
+    claims.append(claim("e-c1-nontrivial", "App. E", "share of the targets γ_t = 0, 0 <= v_t <= 0.3, "
+                        "0 <= φ_t <= 1.2 whose C_1 has non-zero area (grid method)", 1.0,
+                        float(np.mean([a > 0 for a in areas.values()])), tol=0.0,
+                        explanation="the targets with φ_t = 0 and v_t > 0 have no area: L = 0 with heading 0 puts "
+                                    "the new foot straight ahead of the hip (n_z = 0), so the impact keeps v_z and "
+                                    "heading 0 needs v_z + p r_z = 0 at heel strike; from γ0 ≠ 0 the stance fall makes "
+                                    "r_z v_z > 0, so p < 0. C_1 is the line γ0 = 0 (planar walking)"))
+    if straight:
+        claims.append(claim("e-c1-straight", "App. E", "largest C_1 area of the targets φ_t = 0, v_t > 0 "
+                            "(zero by the argument of e-c1-nontrivial)", None, max(straight)))
+    claims.append(claim("e-c1-smallest", "App. E", "smallest C_1 area over those targets (a lower bound: "
+                        "replay-verified grid cells)", None, min(areas.values()),
+                        explanation="the heading-specific regions are thin bands across the (γ0, v0) plane; "
+                                    "at v_t = 0 a heading means nothing and the target is goal (i)"))
     # C_n for the three goals, with the boundary-NLP cross-check for the interval-shaped ones
     grids = {}
     for goal in GOALS:
@@ -309,10 +340,13 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                             explanation="the thesis' planar finding μ(C_2) ≈ μ(C_∞) (0.95 for the IP) "
                                         "tested on the 3D IP; grid method, cell counting"))
     up = grids["upright"]
-    mid = int(np.argmin(np.abs(leans)))
-    claims.append(claim("e-planar-c1", "3.2, App. E", "largest speed of C_1 on the lean slice nearest 0, upright "
-                        "goal v_t = 0.3 (planar IP: C_1 = (0, 0.8204])", None,
-                        float(speeds[up.mask(1)[mid]].max()) if up.mask(1)[mid].any() else math.nan))
+    progress("near-planar slices")
+    planar = controllable_plane(model, GOALS[0], 2, [-0.01, 0.01])
+    claims.append(claim("e-planar-c2", "3.2, 5.1", "3D IP, lean slices γ0 = ±0.01, upright goal v_t = 0.3: "
+                        "upper end of C_2 (thesis, planar IP: C_2 ≈ (0, 0.95])", 0.95,
+                        float(np.nanmin(planar.hi[1])), tol=0.005))
+    claims.append(claim("e-planar-c1", "3.2", "the same slices: upper end of C_1 (planar IP: 0.8204, "
+                        "our 2D regions)", None, float(np.nanmin(planar.hi[0]))))
     for kind, chk in checks.items():
         claims.append(claim(f"e-crosscheck-{kind}", "2.7", f"grid vs boundary-NLP disagreements on C_1, C_2 "
                             f"(goal {kind}, points off the boundary)", None,

@@ -24,17 +24,21 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
                 "sw-lp-theta", "sw-sp-theta", "sw-basin-ratio"):
         assert by_id[cid]["status"] == "reproduced", cid
     # every disagreement with the thesis is one we have investigated and explained in the report
-    known_differs = {"ip-3.21-range", "rec-005-five", "rec-mp-07", "sw-loses-stability"}
+    known_differs = {"ip-3.21-range", "rec-005-five", "rec-mp-07", "sw-loses-stability",
+                     "e-c1-nontrivial"}
     assert {c["id"] for c in claims if c["status"] == "differs"} <= known_differs
     figures = sorted(p.name for p in (out / "figures").glob("fig-*.png"))
     for fid in ("3.2", "3.3", "3.4", "3.5", "3.6", "4.1", "4.2", "4.3", "4.4", "4.5", "4.6", "4.7",
                 "6.2", "C.1", "C.2", "C.3", "C.4", "6.3a", "6.3b", "6.4", "6.5", "6.6a", "6.6b",
-                "6.7a", "6.7b", "6.8", "D.2", "3.7", "pareto", "passive-gaits"):
+                "6.7a", "6.7b", "6.8", "D.2", "3.7", "pareto", "passive-gaits", "E-C1", "E-Cn",
+                "ip3d-mpc-success", "ip3d-mpc-times", "ip3d-mpc-footsteps"):
         assert f"fig-{fid}.png" in figures
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(figures)
     assert (out / "report.md").exists() and (out / "results" / "regions.npz").exists()
     assert (out / "results" / "controller.json").exists()
+    assert by_id["e-mpc-2v3"]["ours"] >= 0.95              # two steps recover what three do
+    assert by_id["e-planar-c2"]["status"] == "reproduced"  # the 3D IP's planar slices are the 2D IP
     meta = json.loads((out / "results" / "regions.json").read_text())
     assert meta["version"] and meta["solver"]["nlp_solves"] > 0
     assert not list(out.rglob("*.tmp"))                        # atomic writes leave nothing behind

@@ -1,0 +1,65 @@
+"""Benchmark of the 3D IP's n-step MPC; writes JSON (default benchmarks/results/mpc.json).
+
+For each horizon: the closed-loop evaluation of ``gaitsynth mpc`` (a grid of perturbed initial
+states and noisy runs, 30 steps each, on the numeric ODE model) with the solve-time median and
+99th percentile, with the NLPs interpreted by CasADi's virtual machine and compiled to C.  The
+acceptance bar of the two-step MPC is a median <= 25 ms and p99 <= 100 ms on this machine.
+
+Usage: python benchmarks/mpc.py [--out FILE] [--horizons 1 2 3] [--grid K] [--trials N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from models import IP3D  # noqa: E402
+from regions.multistep import Goal  # noqa: E402
+from studies.io import atomic_write_text, dumps  # noqa: E402
+from studies.ip3d_study import evaluate_mpc  # noqa: E402
+from synthesis.mpc import MPC  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="benchmarks/results/mpc.json")
+    ap.add_argument("--horizons", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--grid", type=int, default=7)
+    ap.add_argument("--trials", type=int, default=24)
+    a = ap.parse_args(argv)
+    model, goal = IP3D(), Goal("heading", 0.3, 0.0)
+    rows = []
+    for compiled in (False, True):
+        for h in a.horizons:
+            t0 = time.perf_counter()
+            MPC(model, h, goal, compiled=compiled)   # build (and compile, or load the cache)
+            build = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            ev = evaluate_mpc(model, h, goal, grid=a.grid, trials=a.trials, compiled=compiled,
+                              compare=False)
+            rows.append({"horizon": h, "compiled": compiled, "build_s": build,
+                         "wall_s": time.perf_counter() - t0,
+                         **{k: v for k, v in ev.items() if not k.startswith("_")
+                            and k not in ("success_map", "leans", "speeds")}})
+            print(f"H={h} compiled={compiled}: median {ev['solve_ms_median']:.1f} ms, p99 "
+                  f"{ev['solve_ms_p99']:.1f} ms, success {100 * ev['success_rate']:.0f}%", flush=True)
+    two = [r for r in rows if r["horizon"] == 2]
+    doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                       "processor": platform.processor() or platform.machine()},
+           "bar": {"horizon": 2, "solve_ms_median": 25.0, "solve_ms_p99": 100.0},
+           "meets_bar": {str(r["compiled"]): r["solve_ms_median"] <= 25 and r["solve_ms_p99"] <= 100
+                         for r in two},
+           "runs": rows}
+    atomic_write_text(a.out, dumps(doc))
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,119 @@
+"""3D IP: n-step reachability NLP, (γ, v) regions by two methods, the MPC and the commands."""
+
+import json
+
+import numpy as np
+import pytest
+
+from models import IP3D
+from regions.multistep import Goal, MultiStepNLP, replay
+from regions.plane import agreement, controllable_plane, membership
+from studies.cli import main
+from studies.ip3d_study import family_dimensions
+from synthesis.mpc import MPC, run_closed_loop, within_target, wrap
+
+MODEL = IP3D()
+
+
+@pytest.mark.parametrize("goal", [Goal("upright", 0.3), Goal("still"), Goal("heading", 0.3, 0.4)])
+def test_plans_replay_to_the_goal_on_the_ode_model(goal):
+    n = 2 if goal.kind == "heading" else 1
+    plan = MultiStepNLP(MODEL, n, goal.kind).solve((0.1, 0.4), goal)
+    assert plan.success
+    states, fail, res = replay(MODEL, (0.1, 0.4), plan.controls, goal)
+    assert fail == 0 and res < 1e-5
+    if goal.kind != "still":   # the last midstance is upright at the goal speed
+        assert states[-1][0] == pytest.approx(0.0, abs=1e-3)
+        assert states[-1][1] == pytest.approx(goal.speed, abs=1e-4)
+    if goal.kind == "heading":
+        assert states[-1][2] == pytest.approx(goal.heading, abs=1e-4)
+
+
+def test_goal_and_solver_arguments_are_validated():
+    with pytest.raises(ValueError, match="goal kind"):
+        Goal("run")
+    with pytest.raises(ValueError, match="goal speed"):
+        Goal("upright", 1.5)
+    with pytest.raises(ValueError, match="horizon"):
+        MultiStepNLP(MODEL, 0)
+    with pytest.raises(ValueError, match="extremise"):
+        MultiStepNLP(MODEL, 1, extremise="up")
+    with pytest.raises(ValueError, match="n_max"):
+        membership(MODEL, Goal(), 0, [0.1], [0.3])
+
+
+def test_near_planar_slice_matches_the_planar_ip_regions():
+    """On lean slices next to γ0 = 0 the upright goal's C_1 and C_2 end where the planar IP's do
+    (0.8204 and 0.9504 for the target 0.3, thesis Fig. 3.4)."""
+    reg = controllable_plane(MODEL, Goal("upright", 0.3), 2, [-0.02, 0.02])
+    assert reg.hi[0] == pytest.approx([0.8204, 0.8204], abs=2e-3)
+    assert reg.hi[1] == pytest.approx([0.9504, 0.9504], abs=3e-3)
+    np.testing.assert_allclose(reg.lo[0], 0.0, atol=1e-6)
+
+
+def test_grid_and_boundary_methods_agree():
+    goal = Goal("still")
+    gammas = np.array([-0.3, 0.3])
+    reg = controllable_plane(MODEL, goal, 1, gammas)
+    grid = membership(MODEL, goal, 1, gammas, np.array([0.2, 0.5, 0.95]))
+    check = agreement(reg, grid, 1)
+    assert check["disagree"] == 0 and check["agree"] >= 4
+    assert grid.steps[:, 2].tolist() == [0, 0] and grid.area(1) > 0
+
+
+def test_counting_rule_matches_the_jacobian_ranks():
+    rows = family_dimensions(MODEL)
+    assert [r["jacobian_rank"] for r in rows] == [2, 3, 3, 5]
+    for r in rows:
+        assert r["rule_family_dimension"] == r["family_dimension"]
+
+
+def test_two_step_mpc_recovers_on_the_numeric_model():
+    goal = Goal("heading", 0.3, 0.0)
+    mpc = MPC(MODEL, 2, goal)
+    run = run_closed_loop(MODEL, mpc.control, (0.2, 0.5, 0.3), goal, steps=8, solve_log=mpc.log)
+    assert run.success and run.recovered_at is not None and run.recovered_at <= 4
+    assert run.footsteps.shape == (9, 2) and len(run.solve_s) == 8
+    assert within_target(goal, *run.states[-1])
+    assert wrap(3 * np.pi) == pytest.approx(np.pi)
+
+
+def test_step_command_for_ip3d(tmp_path, capsys):
+    csv = tmp_path / "s.csv"
+    csv.write_text("v0,gamma0,x,z,p\n0.4,0.1,0.5,0.2,0.1\n0.4,0.0,0.5,0.0,-1\n")
+    assert main(["step", "--model", "ip3d", "--input", str(csv), "--json", "-"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    a, b = doc["steps"]
+    assert a["v1"] == pytest.approx(0.37636, abs=1e-5) and a["failure"] is None
+    assert {"gamma1", "phi1", "step_time", "duration"} <= set(a)
+    assert b["v1"] is None and "push-off" in b["failure"]
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["mpc", "--horizon", "0"], "--horizon must be >= 1"),
+    (["mpc", "--horizon", "2", "--trials", "0"], "--trials must be >= 1"),
+    (["mpc", "--horizon", "2", "--initial", "0.2,1.5"], "outside V_0"),
+    (["mpc", "--horizon", "2", "--model", "ip2d"], "--model must be ip3d"),
+    (["step", "--model", "ip3d", "--v0", "0.3", "--x", "0.5", "--z", "0", "--p", "0", "--l-max", "2"],
+     "--l-max does not apply"),
+    (["regions", "--model", "ip3d", "--target", "0.1:0.2"], "one speed"),
+])
+def test_bad_ip3d_input_exits_2_with_one_line(argv, needle, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+
+
+def test_mpc_command_single_run(capsys):
+    assert main(["mpc", "--horizon", "2", "--initial", "0.1,0.45", "--steps", "6", "--json", "-"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["success"] and len(doc["footsteps"]) == 7
+
+
+def test_regions_command_for_ip3d(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["regions", "--model", "ip3d", "--goal", "still", "--resolution", "3",
+                 "--n-max", "1", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["goal"]["kind"] == "still" and len(doc["steps_needed"]) == 3
+    assert doc["area"]["1"] > 0 and "controllable" in doc
