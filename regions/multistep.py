@@ -19,6 +19,7 @@ One solver per (horizon, goal kind, soft) is built once and reused with paramete
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import math
 import os
@@ -198,6 +199,7 @@ class MultiStepNLP:
         self.lbx, self.ubx = np.array(lbx), np.array(ubx)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         opts = {"expand": True, "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "show_eval_warnings": False,
                 "ipopt.max_iter": max_iter, "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-7,
                 "ipopt.mu_strategy": "adaptive", "ipopt.warm_start_init_point": "yes",
                 "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
@@ -206,7 +208,8 @@ class MultiStepNLP:
         problem = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*cons)}
         self.solver = ca.nlpsol(name, "ipopt", problem, opts)
         if compiled:
-            key = repr((name, substeps, margin, stage_weight, max_iter, model.params, ca.__version__))
+            key = repr((name, substeps, margin, stage_weight, max_iter, model.params, ca.__version__,
+                        _source_digest()))
             library = compiled_library(self.solver, name, key)
             opts.pop("expand")
             self.solver = ca.nlpsol(name, "ipopt", str(library), opts)
@@ -255,6 +258,16 @@ class MultiStepNLP:
         v0 = float(wv[-1]) if self.extremise is not None else float(state[1])
         return Plan(body[:, :3].copy(), body[:, 3:].copy(), ok, str(stats["return_status"]), res,
                     elapsed, int(stats.get("iter_count", -1)), v0)
+
+
+@functools.lru_cache(maxsize=1)
+def _source_digest() -> str:
+    """Hash of the sources the generated NLP code depends on (a stale library is never loaded)."""
+    import models.ip3d
+    h = hashlib.sha256()
+    for mod in (models.ip3d, __import__(__name__, fromlist=["_"])):
+        h.update(Path(mod.__file__).read_bytes())
+    return h.hexdigest()[:16]
 
 
 def cache_dir() -> Path:

@@ -15,8 +15,10 @@ The grid method also serves goals whose slices are not intervals (the heading-sp
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
 
 import numpy as np
 
@@ -200,47 +202,74 @@ class PlaneGrid:
 
 
 def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float],
-               speeds: Sequence[float], progress: Callable[[str], None] | None = None
-               ) -> PlaneGrid:
+               speeds: Sequence[float], progress: Callable[[str], None] | None = None,
+               executor: Executor | None = None) -> PlaneGrid:
     """The grid method: for each state the feasibility NLPs with k = 1..n_max steps (warm-started
-    from the neighbouring state's plan, then cold), each success replayed through the ODE model
-    (polished on the fine RK4 model first where the coarse plan fails its replay)."""
+    from the neighbouring state's plan along the speed axis, then cold), each success replayed
+    through the ODE model (polished on the fine RK4 model first where the coarse plan fails its
+    replay).  Lean rows are independent jobs: ``executor`` (e.g. a process pool or a dask
+    client's executor) runs them in parallel; serial by default."""
     if int(n_max) != n_max or n_max < 1:
         raise ValueError(f"n_max must be an integer >= 1, got {n_max!r}")
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
-    out = np.zeros((len(g), len(v)), int)
+    jobs = [(model, goal, int(n_max), float(gam), v) for gam in g]
+    if executor is None:
+        rows = []
+        for job in jobs:
+            rows.append(_membership_row(*job))
+            if progress:
+                progress(f"{goal.label()}: lean {job[3]:+.3f} done")
+    else:
+        futures = [executor.submit(_membership_row, *job) for job in jobs]
+        rows = []
+        for job, fut in zip(jobs, futures):
+            rows.append(fut.result())
+            if progress:
+                progress(f"{goal.label()}: lean {job[3]:+.3f} done")
+    out = np.array([r for r, _ in rows], int).reshape(len(g), len(v))
+    return PlaneGrid(goal, int(n_max), g, v, out, int(sum(u for _, u in rows)))
+
+
+def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray
+                    ) -> tuple[list[int], int]:
+    """Fewest steps per speed on one lean row, and how many states stayed undecided."""
+    solvers, fine = _row_solvers(model, goal.kind, n_max)
+    out = [0] * len(speeds)
     unresolved = 0
-    solvers = [MultiStepNLP(model, k, goal.kind, max_iter=80) for k in range(1, n_max + 1)]
-    fine = [MultiStepNLP(model, k, goal.kind, max_iter=40, substeps=POLISH_SUBSTEPS)
-            for k in range(1, n_max + 1)]
-    for i, gam in enumerate(g):
-        warm: list[Plan | None] = [None] * n_max
-        for j, speed in enumerate(v):
-            state = (float(gam), float(speed))
-            if not model.in_v0(gam, speed):
-                out[i, j] = -1
-                continue
-            doubtful = False
-            for k in range(n_max):
-                for guess in ([warm[k]] if warm[k] is not None else []) + [None]:
-                    plan = solvers[k].solve(state, goal, guess)
-                    if not plan.success:
-                        doubtful |= plan.status not in ("Infeasible_Problem_Detected",)
-                        continue
-                    ok = _replayed(model, goal, state, plan)
-                    if not ok:
-                        plan = fine[k].solve(state, goal, plan)
-                        ok = plan.success and _replayed(model, goal, state, plan)
-                    if ok:
-                        warm[k] = plan
-                        out[i, j] = k + 1
-                        break
-                if out[i, j]:
+    warm: list[Plan | None] = [None] * n_max
+    for j, speed in enumerate(speeds):
+        state = (gam, float(speed))
+        if not model.in_v0(gam, speed):
+            out[j] = -1
+            continue
+        doubtful = False
+        for k in range(n_max):
+            for guess in ([warm[k]] if warm[k] is not None else []) + [None]:
+                plan = solvers[k].solve(state, goal, guess)
+                if not plan.success:
+                    doubtful |= plan.status != "Infeasible_Problem_Detected"
+                    continue
+                ok = _replayed(model, goal, state, plan)
+                if not ok:
+                    plan = fine[k].solve(state, goal, plan)
+                    ok = plan.success and _replayed(model, goal, state, plan)
+                if ok:
+                    warm[k] = plan
+                    out[j] = k + 1
                     break
-            unresolved += int(out[i, j] == 0 and doubtful)
-        if progress:
-            progress(f"{goal.label()}: lean {gam:+.3f} done")
-    return PlaneGrid(goal, int(n_max), g, v, out, unresolved)
+            if out[j]:
+                break
+        unresolved += int(out[j] == 0 and doubtful)
+    return out, unresolved
+
+
+@functools.lru_cache(maxsize=8)
+def _row_solvers(model: IP3D, kind: str, n_max: int
+                 ) -> tuple[list[MultiStepNLP], list[MultiStepNLP]]:
+    """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process."""
+    return ([MultiStepNLP(model, k, kind, max_iter=80) for k in range(1, n_max + 1)],
+            [MultiStepNLP(model, k, kind, max_iter=40, substeps=POLISH_SUBSTEPS)
+             for k in range(1, n_max + 1)])
 
 
 def _replayed(model: IP3D, goal: Goal, state: tuple[float, float], plan: Plan) -> bool:

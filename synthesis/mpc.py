@@ -16,12 +16,17 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from models.ip3d import IP3D
-from regions.multistep import MPC_SUBSTEPS, Goal, MultiStepNLP, Plan
+from regions.multistep import Goal, MultiStepNLP, Plan
 
 __all__ = ["MPC", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL"]
 
+CONTROL_SUBSTEPS = 16
+"""RK4 substeps per stance phase of the controller's internal model (coarser than the region
+NLPs': the closed loop runs on the ODE model and the margin covers the difference)."""
 MPC_MARGIN = 1e-3
 """Back-off of the physical constraint rows in the MPC's NLP (model mismatch RK4 vs ODE)."""
+LIBRARY_SIZE = 5000
+"""Solved plans an :class:`MPC` keeps (by state) to warm-start the first solve of a new run."""
 RECOVERY_TOL = 0.05
 """'Back within 5% of the target': |v - v_t| <= 5% of v_t, |γ| and the heading error <= 0.05 rad."""
 
@@ -49,22 +54,31 @@ class MPC:
     in :attr:`log`.
     """
 
-    def __init__(self, model: IP3D, horizon: int, goal: Goal, *, substeps: int = MPC_SUBSTEPS,
+    def __init__(self, model: IP3D, horizon: int, goal: Goal, *, substeps: int = CONTROL_SUBSTEPS,
                  margin: float = MPC_MARGIN, max_iter: int = 60, compiled: bool = False) -> None:
         self.model, self.horizon, self.goal = model, int(horizon), goal
-        kw = {"substeps": substeps, "max_iter": max_iter, "margin": margin, "stage_weight": 1.0,
-              "compiled": compiled}
-        self.hard = MultiStepNLP(model, horizon, goal.kind, **kw)
-        self.soft = MultiStepNLP(model, horizon, goal.kind, soft=True, **kw)
+        kw = {"substeps": substeps, "margin": margin, "stage_weight": 1.0, "compiled": compiled}
+        self.hard = MultiStepNLP(model, horizon, goal.kind, max_iter=max_iter, **kw)
+        self.soft = MultiStepNLP(model, horizon, goal.kind, soft=True, max_iter=max_iter, **kw)
         self.warm: Plan | None = None
         self.log: list[dict[str, object]] = []
+        self._library: list[tuple[np.ndarray, Plan]] = []
 
     def reset(self) -> None:
+        """Forget the previous plan (a new run); the library of solved plans is kept."""
         self.warm = None
+
+    def _nearest(self, key: np.ndarray) -> Plan | None:
+        """The solved plan of the nearest state seen so far (the cold-start guess of a run)."""
+        if not self._library:
+            return None
+        keys = np.array([k for k, _ in self._library])
+        return self._library[int(np.argmin(np.sum((keys - key) ** 2, axis=1)))][1]
 
     def control(self, gamma: float, v: float, heading: float = 0.0) -> np.ndarray:
         goal = dataclasses.replace(self.goal, heading=wrap(self.goal.heading - heading))
-        guess = self.warm.shifted() if self.warm is not None else None
+        key = np.array([gamma, v, goal.heading])
+        guess = self.warm.shifted() if self.warm is not None else self._nearest(key)
         plan = self.hard.solve((gamma, v), goal, guess)
         spent, mode = plan.solve_s, "terminal equality"
         if not plan.success and guess is not None:     # a stale warm start: try a fresh guess
@@ -75,6 +89,8 @@ class MPC:
             spent += plan.solve_s
             mode = "least squares"
         self.warm = plan
+        if plan.success and mode == "terminal equality" and len(self._library) < LIBRARY_SIZE:
+            self._library.append((key, plan))
         self.log.append({"solve_s": spent, "status": plan.status, "mode": mode,
                          "residual": plan.residual})
         lo, hi = self.hard.lbx[:3], self.hard.ubx[:3]

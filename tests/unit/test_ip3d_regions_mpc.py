@@ -117,3 +117,20 @@ def test_regions_command_for_ip3d(tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert doc["goal"]["kind"] == "still" and len(doc["steps_needed"]) == 3
     assert doc["area"]["1"] > 0 and "controllable" in doc
+
+
+def test_membership_through_a_process_pool_matches_serial():
+    import concurrent.futures as cf
+    goal = Goal("still")
+    args = (MODEL, goal, 1, np.array([-0.3, 0.3]), np.array([0.3, 0.95]))
+    serial = membership(*args)
+    with cf.ProcessPoolExecutor(2) as pool:
+        pooled = membership(*args, executor=pool)
+    assert np.array_equal(serial.steps, pooled.steps)
+
+
+def test_goals_depend_only_on_the_relative_heading():
+    goal = Goal("heading", 0.3, 0.0)
+    a = MPC(MODEL, 2, goal).control(0.1, 0.45, 0.0)
+    b = MPC(MODEL, 2, Goal("heading", 0.3, 0.7)).control(0.1, 0.45, 0.7)
+    np.testing.assert_allclose(a, b, atol=1e-9)
