@@ -55,7 +55,7 @@ class MPC:
     """
 
     def __init__(self, model: IP3D, horizon: int, goal: Goal, *, substeps: int = CONTROL_SUBSTEPS,
-                 margin: float = MPC_MARGIN, max_iter: int = 60, compiled: bool = False) -> None:
+                 margin: float = MPC_MARGIN, max_iter: int = 40, compiled: bool = False) -> None:
         self.model, self.horizon, self.goal = model, int(horizon), goal
         kw = {"substeps": substeps, "margin": margin, "stage_weight": 1.0, "compiled": compiled}
         self.hard = MultiStepNLP(model, horizon, goal.kind, max_iter=max_iter, **kw)
@@ -81,13 +81,18 @@ class MPC:
         guess = self.warm.shifted() if self.warm is not None else self._nearest(key)
         plan = self.hard.solve((gamma, v), goal, guess)
         spent, mode = plan.solve_s, "terminal equality"
-        if not plan.success and guess is not None:     # a stale warm start: try a fresh guess
-            plan = self.hard.solve((gamma, v), goal, None)
-            spent += plan.solve_s
         if not plan.success:
-            plan = self.soft.solve((gamma, v), goal, guess)
-            spent += plan.solve_s
-            mode = "least squares"
+            # least squares from the same guess; where it still reaches the goal (residual ~0)
+            # that is the equality solution; otherwise a fresh guess for the equality, then the
+            # better of the two least-squares answers
+            soft = self.soft.solve((gamma, v), goal, guess)
+            spent += soft.solve_s
+            plan, mode = soft, "least squares"
+            if guess is not None and not soft.residual < 1e-6:
+                fresh = self.hard.solve((gamma, v), goal, None)
+                spent += fresh.solve_s
+                if fresh.success:
+                    plan, mode = fresh, "terminal equality"
         self.warm = plan
         if plan.success and mode == "terminal equality" and len(self._library) < LIBRARY_SIZE:
             self._library.append((key, plan))
