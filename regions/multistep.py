@@ -45,6 +45,8 @@ T_NLP = 8.0
 """Longest stance phase in the NLPs (fixed-step RK4 loses accuracy on longer ones)."""
 PHYSICAL_ROWS = frozenset({"reach", "force_before", "hip_height", "impulse", "force_after", "rise"})
 """The rows that :class:`MultiStepNLP`'s ``margin`` backs off (the others are exact bounds)."""
+GUESS_GAITS = ((0.35, 1.0, 0.08), (0.2, 2.0, 0.15), (0.6, 0.0, 0.05), (0.45, 1.5, 0.25))
+"""Plain gaits of the cold initial guesses: (step length at rest, width / sin γ, push-off)."""
 MIN_STEP_TIME = 0.1
 """Shortest step time t_c in the NLPs: excludes the degenerate foot swap (the foot placed at leg
 reach, t_c -> 0), whose collision event is singular; C_n is still the union over k <= n steps."""
@@ -214,13 +216,15 @@ class MultiStepNLP:
             opts.pop("expand")
             self.solver = ca.nlpsol(name, "ipopt", str(library), opts)
 
-    def initial_guess(self, state: tuple[float, float]) -> np.ndarray:
-        """A guess by stepping the numeric model with a plain gait: the foot under the hip's
-        path, a moderate step and push-off, event times from the replay."""
+    def initial_guess(self, state: tuple[float, float], variant: int = 0) -> np.ndarray:
+        """A guess by stepping the numeric model with a plain gait, event times from the replay.
+        ``variant`` picks the gait of :data:`GUESS_GAITS` (step length, width as a multiple of
+        the lateral hip offset sin γ, push-off)."""
         gamma, v = float(state[0]), float(state[1])
+        length, width, push = GUESS_GAITS[variant % len(GUESS_GAITS)]
         w = []
         for k in range(self.horizon):
-            u = np.array([0.35 + 0.4 * v, math.sin(gamma), 0.08])
+            u = np.array([length + 0.4 * v, width * math.sin(gamma), push])
             r = self.model.step([gamma, v], u)
             if r.failure == 0:
                 t = (float(r.step_time), float(r.detail["t_m"]))
@@ -230,17 +234,18 @@ class MultiStepNLP:
             w += [*u, t[0], t[1] if k < self.horizon - 1 else 0.0]
         return np.array(w)
 
-    def solve(self, state: tuple[float, float], goal: Goal, guess: Plan | np.ndarray | None = None
-              ) -> Plan:
-        """Solve from the midstance state (γ0, v0) (heading 0 in the local frame) for ``goal``."""
+    def solve(self, state: tuple[float, float], goal: Goal,
+              guess: Plan | np.ndarray | int | None = None) -> Plan:
+        """Solve from the midstance state (γ0, v0) (heading 0 in the local frame) for ``goal``;
+        ``guess``: a plan (warm start), a vector, or the index of a cold guess gait."""
         if goal.kind != self.goal_kind:
             raise ValueError(f"this solver is for goal kind {self.goal_kind!r}, got {goal.kind!r}")
         if isinstance(guess, Plan):
             x0 = np.column_stack([guess.controls, guess.times]).ravel()
             if self.extremise is not None:
                 x0 = np.append(x0, guess.v0)
-        elif guess is None:
-            x0 = self.initial_guess(state)
+        elif guess is None or isinstance(guess, int):
+            x0 = self.initial_guess(state, guess or 0)
             if self.extremise is not None:
                 x0 = np.append(x0, state[1])
         else:

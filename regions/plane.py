@@ -24,7 +24,7 @@ import numpy as np
 
 from models.ip3d import IP3D
 
-from .multistep import Goal, MultiStepNLP, Plan, replay
+from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, replay
 
 __all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "agreement"]
 
@@ -205,7 +205,8 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float],
                speeds: Sequence[float], progress: Callable[[str], None] | None = None,
                executor: Executor | None = None) -> PlaneGrid:
     """The grid method: for each state the feasibility NLPs with k = 1..n_max steps (warm-started
-    from the neighbouring state's plan along the speed axis, then cold), each success replayed
+    from the neighbouring state's plan along the speed axis, then from each cold guess gait of
+    :data:`regions.multistep.GUESS_GAITS` until one succeeds), each success replayed
     through the ODE model (polished on the fine RK4 model first where the coarse plan fails its
     replay).  Lean rows are independent jobs: ``executor`` (e.g. a process pool or a dask
     client's executor) runs them in parallel; serial by default."""
@@ -244,7 +245,8 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
             continue
         doubtful = False
         for k in range(n_max):
-            for guess in ([warm[k]] if warm[k] is not None else []) + [None]:
+            guesses: list[Plan | int] = [warm[k]] if warm[k] is not None else []
+            for guess in guesses + list(range(len(GUESS_GAITS))):
                 plan = solvers[k].solve(state, goal, guess)
                 if not plan.success:
                     doubtful |= plan.status != "Infeasible_Problem_Detected"

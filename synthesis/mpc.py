@@ -55,8 +55,11 @@ class MPC:
     """
 
     def __init__(self, model: IP3D, horizon: int, goal: Goal, *, substeps: int = CONTROL_SUBSTEPS,
-                 margin: float = MPC_MARGIN, max_iter: int = 40, compiled: bool = False) -> None:
+                 margin: float = MPC_MARGIN, max_iter: int | None = None, compiled: bool = False
+                 ) -> None:
         self.model, self.horizon, self.goal = model, int(horizon), goal
+        if max_iter is None:     # per solve: 40 up to two steps, 20 more for each further step
+            max_iter = 40 + 20 * max(0, int(horizon) - 2)
         kw = {"substeps": substeps, "margin": margin, "stage_weight": 1.0, "compiled": compiled}
         self.hard = MultiStepNLP(model, horizon, goal.kind, max_iter=max_iter, **kw)
         self.soft = MultiStepNLP(model, horizon, goal.kind, soft=True, max_iter=max_iter, **kw)
