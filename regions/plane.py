@@ -30,7 +30,7 @@ __all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "agr
 
 RESTART_SPEEDS = (0.15, 0.45, 0.75)
 """Initial speeds of the cold restarts of a boundary problem."""
-POLISH_SUBSTEPS = 64
+POLISH_SUBSTEPS = 128
 """RK4 substeps of the polishing solve: a boundary found on the coarse NLP model is re-solved on
 this finer one (a few warm iterations) so that its active constraints hold in the ODE replay."""
 RESIDUAL_TOL = 1e-5
@@ -97,7 +97,10 @@ def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, seed: MultiSte
     starts: list[Plan | float] = ([warm] if warm is not None else []) + list(RESTART_SPEEDS)
     for start in starts:
         if isinstance(start, float):
-            inner = seed.solve((gamma, start), goal)
+            for variant in range(len(GUESS_GAITS)):
+                inner = seed.solve((gamma, start), goal, variant)
+                if inner.success:
+                    break
             if not inner.success:
                 status = inner.status
                 continue
