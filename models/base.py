@@ -27,6 +27,7 @@ __all__ = [
     "CASADI",
     "Box",
     "Equations",
+    "ParamsModel",
     "FailureReason",
     "Row",
     "StepModel",
@@ -170,7 +171,35 @@ def check_limit(name: str, value: float, *, low: float, strict: bool = False,
     return v
 
 
-class StepModel(abc.ABC):
+class ParamsModel:
+    """Identity of a model by its validated parameters: construction from ``params`` or limit
+    keywords, equality, hashing, repr and pickling (CasADi functions are rebuilt lazily)."""
+
+    Params: ClassVar[type]
+
+    def __init__(self, params: Any = None, **limits: float) -> None:
+        """``Model(params)`` or ``Model(limit=value, ...)`` (validated by the ``Params`` class)."""
+        if params is not None and limits:
+            raise ValueError("give either params or limit keywords, not both")
+        self.params = params if params is not None else self.Params(**limits)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and other.params == self.params  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash((type(self), self.params))
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"params": self.params}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.params = state["params"]
+
+
+class StepModel(ParamsModel, abc.ABC):
     """A midstance-to-midstance step map with named constraints (see module docstring).
 
     Subclasses define the class attributes and :meth:`_equations`; everything else (vectorised
@@ -183,11 +212,6 @@ class StepModel(abc.ABC):
     Failure: ClassVar[type[FailureReason]]
     Params: ClassVar[type]
 
-    def __init__(self, params: Any = None, **limits: float) -> None:
-        """``Model(params)`` or ``Model(limit=value, ...)`` (validated by the ``Params`` class)."""
-        if params is not None and limits:
-            raise ValueError("give either params or limit keywords, not both")
-        self.params = params if params is not None else self.Params(**limits)
 
     # -- what a subclass provides -------------------------------------------------------------
     @property
@@ -214,21 +238,6 @@ class StepModel(abc.ABC):
         constraint row needs them: the grid engine asks only for successors and feasibility."""
 
     # -- shared machinery ---------------------------------------------------------------------
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.params!r})"
-
-    def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and other.params == self.params  # type: ignore[attr-defined]
-
-    def __hash__(self) -> int:
-        return hash((type(self), self.params))
-
-    def __getstate__(self) -> dict[str, Any]:
-        return {"params": self.params}  # CasADi functions are rebuilt lazily after unpickling
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.params = state["params"]
-
     def encode_state(self, state: Any) -> np.ndarray:
         """Map state values to the encoding of :attr:`Equations.successor` (identity by default)."""
         return np.asarray(state, dtype=float)

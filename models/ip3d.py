@@ -41,7 +41,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .base import Box, FailureReason, StepResult, check_limit
+from .base import Box, FailureReason, ParamsModel, StepResult, check_limit
 
 __all__ = ["IP3D", "IP3DFailure", "IP3DParams", "IP3DStep", "midstance_frame", "stance_rhs"]
 
@@ -137,8 +137,9 @@ def _midstance_state(ops: Any, r: Any, v: Any) -> tuple[Any, Any, Any]:
     return (ca.atan2((v[0] * r[2] - v[2] * r[0]) / speed, r[1]), speed, ca.atan2(v[2], v[0]))
 
 
-class IP3D:
-    """The 3D IP step map (module docstring) with the common step-model surface."""
+class IP3D(ParamsModel):
+    """The 3D IP step map (module docstring) with the common step-model surface (an ODE model:
+    its numeric step and symbolic step are written separately, not from one set of equations)."""
 
     name: ClassVar[str] = "ip3d"
     state_names: ClassVar[tuple[str, ...]] = ("gamma0", "v0")
@@ -146,26 +147,6 @@ class IP3D:
     control_names: ClassVar[tuple[str, ...]] = ("x", "z", "p")
     Failure: ClassVar[type[FailureReason]] = IP3DFailure
     Params: ClassVar[type] = IP3DParams
-
-    def __init__(self, params: IP3DParams | None = None, **limits: float) -> None:
-        if params is not None and limits:
-            raise ValueError("give either params or limit keywords, not both")
-        self.params = params if params is not None else IP3DParams(**limits)
-
-    def __repr__(self) -> str:
-        return f"IP3D({self.params!r})"
-
-    def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and other.params == self.params  # type: ignore[attr-defined]
-
-    def __hash__(self) -> int:
-        return hash((type(self), self.params))
-
-    def __getstate__(self) -> dict[str, Any]:
-        return {"params": self.params}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.params = state["params"]
 
     @property
     def state_box(self) -> Box:

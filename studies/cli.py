@@ -117,8 +117,7 @@ def _add_step(sub: Any) -> None:
 def _run_step(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from studies.io import dumps
-    from studies.stepping import evaluate_steps, format_table, read_steps_csv, steps_report
+    from studies.stepping import evaluate_steps, read_steps_csv
 
     model = _model_from(args)
     if args.model == "ip3d":
@@ -143,7 +142,13 @@ def _run_step(args: argparse.Namespace) -> int:
             raise UsageError(f"missing {', '.join(missing)} (or give --input FILE.csv with "
                              f"columns {','.join(columns)})")
         table = np.array([[flags[c] for c in columns]], dtype=float)
-    records = evaluate_steps(model, table)
+    return _emit_steps(args, model, evaluate_steps(model, table))
+
+
+def _emit_steps(args: argparse.Namespace, model: Any, records: list[dict[str, Any]]) -> int:
+    """The step records as JSON (``--json``) or as a table."""
+    from studies.io import dumps
+    from studies.stepping import format_table, steps_report
     if args.json:
         _emit_json(args.json, dumps(steps_report(model, records, args.model)))
     if not args.json:
@@ -157,9 +162,8 @@ def _run_step(args: argparse.Namespace) -> int:
 def _run_step_3d(args: argparse.Namespace, model: Any) -> int:
     import numpy as np
 
-    from studies.io import dumps
     from studies.ip3d_study import step_records
-    from studies.stepping import format_table, read_steps_csv, steps_report
+    from studies.stepping import read_steps_csv
 
     if args.t is not None:
         raise UsageError("--t does not apply to model ip3d (it takes v0,gamma0,x,z,p)")
@@ -175,15 +179,7 @@ def _run_step_3d(args: argparse.Namespace, model: Any) -> int:
             raise UsageError(f"missing {', '.join(missing)} (or give --input FILE.csv with "
                              f"columns {','.join(columns)})")
         table = np.array([[flags[c] if flags[c] is not None else 0.0 for c in columns]], float)
-    records = step_records(model, table)
-    if args.json:
-        _emit_json(args.json, dumps(steps_report(model, records, "ip3d")))
-    if not args.json:
-        print(format_table(records))
-    elif args.json != "-":
-        n_ok = sum(r["failure"] is None for r in records)
-        print(f"{len(records)} step(s), {n_ok} successful, written to {args.json}")
-    return 0
+    return _emit_steps(args, model, step_records(model, table))
 
 
 # -- gaitsynth regions --------------------------------------------------------------------------
