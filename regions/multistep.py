@@ -90,9 +90,15 @@ class Goal:
 
 def goal_residual(goal: Goal, energy: Any, momentum: Any, heading: Any) -> list[Any]:
     """Terminal residuals (zero at the goal) from the last stance's E, L and absolute heading."""
-    res = [momentum, energy - (1.0 + 0.5 * goal.speed ** 2)]
-    if goal.kind == "heading":
-        res.append((np.sin if isinstance(heading, float) else ca.sin)(heading - goal.heading))
+    return _residual(goal.kind, energy, momentum, heading, goal.speed, goal.heading)
+
+
+def _residual(kind: str, energy: Any, momentum: Any, heading: Any, speed: Any, target: Any
+              ) -> list[Any]:
+    """The goal residuals of the module docstring, numeric or symbolic (speed, target free)."""
+    res = [momentum, energy - (1.0 + 0.5 * speed ** 2)]
+    if kind == "heading":
+        res.append((np.sin if isinstance(heading, float) else ca.sin)(heading - target))
     return res
 
 
@@ -163,11 +169,10 @@ class MultiStepNLP:
             ubg += [0.0] * ev.numel() + [-margin if name in PHYSICAL_ROWS else 0.0
                                          for name in model.row_names[: g.numel()]]
             cost += u[2] ** 2 + 1e-3 * (u[0] ** 2 + u[1] ** 2)
+            res = _residual(goal_kind, out["energy"], out["momentum"],
+                            heading + out["heading_post"], par[2], par[3])
             if last:
-                goal = Goal(goal_kind)   # structure only; numbers come from par
-                res = [out["momentum"], out["energy"] - (1 + 0.5 * par[2] ** 2)]
-                if goal.kind == "heading":
-                    res.append(ca.sin(heading + out["heading_post"] - par[3]))
+                if goal_kind == "heading":
                     cons.append(-ca.cos(heading + out["heading_post"] - par[3]))
                     lbg.append(-ca.inf)
                     ubg.append(0.0)
@@ -183,10 +188,8 @@ class MultiStepNLP:
                     ubg += [0.0] * resv.numel()
                 self._residual = ca.Function("residual", [w, par], [resv])
             else:
-                stage = [out["momentum"], out["energy"] - (1 + 0.5 * par[2] ** 2)]
-                if goal_kind == "heading":
-                    stage.append(ca.sin(heading + out["heading_post"] - par[3]))
-                cost += stage_weight * ca.sumsqr(ca.vertcat(*stage))
+                if stage_weight:
+                    cost += stage_weight * ca.sumsqr(ca.vertcat(*res))
                 nxt = out["next_state"]
                 state = nxt[0:2]
                 heading = heading + nxt[2]
