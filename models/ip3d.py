@@ -266,10 +266,6 @@ class IP3D(ParamsModel):
         return base | {"failure": 0, "t_m": float(sol2.t_events[0][0]), "next": (g1, v1, dphi)}
 
     # -- symbolic model -----------------------------------------------------------------------
-    def rk4_stance(self, z0: Any, t: Any, substeps: int) -> Any:
-        """Fixed-step RK4 of the stance ODE from z0 over time t (CasADi, differentiable in t)."""
-        return _rk4_function(substeps)(z0, t)
-
     def symbolic_step(self, substeps: int = SYMBOLIC_SUBSTEPS) -> ca.Function:
         """CasADi ``(state, control, times) -> (next_state, events, g, energy, momentum,
         heading_post, step_time, duration)``.

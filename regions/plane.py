@@ -81,10 +81,9 @@ def _nan_none(a: np.ndarray) -> list[float | None]:
 
 
 def _verified(model: IP3D, goal: Goal, gamma: float, plan: Plan) -> bool:
-    if not plan.success or not np.isfinite(plan.v0):
-        return False
-    _, fail, res = replay(model, (gamma, max(plan.v0, 0.0)), plan.controls, goal)
-    return fail == 0 and res < RESIDUAL_TOL
+    """A converged boundary plan whose replay from (γ0, v0) reaches the goal."""
+    return bool(plan.success and np.isfinite(plan.v0)
+                and _replayed(model, goal, (gamma, max(plan.v0, 0.0)), plan))
 
 
 def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, seed: MultiStepNLP, goal: Goal,
