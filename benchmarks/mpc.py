@@ -19,11 +19,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from models import IP3D  # noqa: E402
-from regions.multistep import Goal  # noqa: E402
-from studies.io import atomic_write_text, dumps  # noqa: E402
-from studies.ip3d_study import evaluate_mpc  # noqa: E402
-from synthesis.mpc import MPC  # noqa: E402
+from gaitsynth.models import IP3D  # noqa: E402
+from gaitsynth.regions.multistep import Goal  # noqa: E402
+from gaitsynth.io import atomic_write_text, dumps  # noqa: E402
+from gaitsynth.studies.ip3d_study import evaluate_mpc  # noqa: E402
+from gaitsynth.synthesis.mpc import MPC  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,11 +24,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from models import IP2D  # noqa: E402
-from regions import (GridSettings, IntervalSet, RegionEngine, RegionSettings,  # noqa: E402
+from gaitsynth.models import IP2D  # noqa: E402
+from gaitsynth.regions import (GridSettings, IntervalSet, RegionEngine, RegionSettings,  # noqa: E402
                      TransitionTable, grid_sequence)
-from studies.closed_forms import ip_inf_step_size  # noqa: E402
-from studies.io import atomic_write_text, dumps  # noqa: E402
+from gaitsynth.studies.closed_forms import ip_inf_step_size  # noqa: E402
+from gaitsynth.io import atomic_write_text, dumps  # noqa: E402
 
 
 def top_error(v0: np.ndarray, hi: np.ndarray) -> float:

@@ -16,7 +16,7 @@ from typing import Literal
 
 import numpy as np
 
-from models import StepModel
+from ..models import StepModel
 
 from .one_step import DEFAULT_CAPS
 from .sets import ExtendedRegion, GridSet, IntervalSet

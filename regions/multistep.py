@@ -33,7 +33,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from models.ip3d import IP3D
+from ..models.ip3d import IP3D
 
 __all__ = ["GOAL_KINDS", "Goal", "Plan", "MultiStepNLP", "replay", "goal_residual", "compiled_library",
            "cache_dir"]
@@ -271,10 +271,10 @@ class MultiStepNLP:
 @functools.lru_cache(maxsize=1)
 def _source_digest() -> str:
     """Hash of the sources the generated NLP code depends on (a stale library is never loaded)."""
-    import models.ip3d
+    from ..models import ip3d
     h = hashlib.sha256()
-    for mod in (models.ip3d, __import__(__name__, fromlist=["_"])):
-        h.update(Path(mod.__file__).read_bytes())
+    for path in (ip3d.__file__, __file__):
+        h.update(Path(path).read_bytes())
     return h.hexdigest()[:16]
 
 

@@ -24,7 +24,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from models import StepModel
+from ..models import StepModel
 
 __all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points", "verify_region", "sigint_handler"]
 

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from models import StepModel
+from ..models import StepModel
 
 from .nlp import BoundaryNLP
 from .sets import ExtendedRegion, IntervalSet

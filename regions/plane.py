@@ -22,7 +22,7 @@ from concurrent.futures import Executor
 
 import numpy as np
 
-from models.ip3d import IP3D
+from ..models.ip3d import IP3D
 
 from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, replay
 

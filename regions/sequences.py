@@ -14,7 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from models import StepModel
+from ..models import StepModel
 
 from .nlp import BoundaryNLP, NLPSettings, SolverLog
 from .one_step import Domain, close_gaps, make_domain, one_step

@@ -59,7 +59,7 @@ def _integer(flag: str, *, low: int) -> Callable[[str], int]:
 
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
-    from models import MODEL_NAMES
+    from ..models import MODEL_NAMES
     p.add_argument("--model", required=True, metavar="{" + ",".join(MODEL_NAMES) + "}",
                    help="step model: " + ", ".join(MODEL_NAMES))
     p.add_argument("--p-max", type=_number("--p-max", low=0), help="push-off limit p <= P (IP, Ranger)")
@@ -74,7 +74,7 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
 
 
 def _model_from(args: argparse.Namespace) -> Any:
-    from models import MODEL_NAMES, make_model
+    from ..models import MODEL_NAMES, make_model
     if args.model not in MODEL_NAMES:
         raise UsageError(f"--model must be one of {', '.join(MODEL_NAMES)}; got {args.model!r}")
     limits = {"p_max": args.p_max, "t_min": args.t_min, "x_max": args.x_max, "l_max": args.l_max,
@@ -88,7 +88,7 @@ def _model_from(args: argparse.Namespace) -> Any:
 
 
 def _emit_json(target: str | None, text: str) -> None:
-    from studies.io import atomic_write_text
+    from ..io import atomic_write_text
     if target == "-":
         sys.stdout.write(text)
     elif target:
@@ -117,7 +117,7 @@ def _add_step(sub: Any) -> None:
 def _run_step(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from studies.stepping import evaluate_steps, read_steps_csv
+    from .stepping import evaluate_steps, read_steps_csv
 
     model = _model_from(args)
     if args.model == "ip3d":
@@ -147,8 +147,8 @@ def _run_step(args: argparse.Namespace) -> int:
 
 def _emit_steps(args: argparse.Namespace, model: Any, records: list[dict[str, Any]]) -> int:
     """The step records as JSON (``--json``) or as a table."""
-    from studies.io import dumps
-    from studies.stepping import format_table, steps_report
+    from ..io import dumps
+    from .stepping import format_table, steps_report
     if args.json:
         _emit_json(args.json, dumps(steps_report(model, records, args.model)))
     if not args.json:
@@ -162,8 +162,8 @@ def _emit_steps(args: argparse.Namespace, model: Any, records: list[dict[str, An
 def _run_step_3d(args: argparse.Namespace, model: Any) -> int:
     import numpy as np
 
-    from studies.ip3d_study import step_records
-    from studies.stepping import read_steps_csv
+    from .ip3d_study import step_records
+    from .stepping import read_steps_csv
 
     if args.t is not None:
         raise UsageError("--t does not apply to model ip3d (it takes v0,gamma0,x,z,p)")
@@ -209,9 +209,9 @@ def _add_regions(sub: Any) -> None:
 
 
 def _run_regions(args: argparse.Namespace) -> int:
-    from regions.sequences import RegionSettings
-    from studies.io import dumps
-    from studies.regions_study import (compute_regions, parse_target, regions_figures,
+    from ..regions.sequences import RegionSettings
+    from ..io import dumps
+    from .regions_study import (compute_regions, parse_target, regions_figures,
                                        regions_json, regions_summary)
 
     model = _model_from(args)
@@ -237,11 +237,11 @@ def _run_regions(args: argparse.Namespace) -> int:
 def _run_regions_3d(args: argparse.Namespace, model: Any) -> int:
     import numpy as np
 
-    from regions.multistep import Goal
-    from regions.plane import membership
-    from studies.io import dumps
-    from studies.plots import save_figure
-    from studies.progress import Progress
+    from ..regions.multistep import Goal
+    from ..regions.plane import membership
+    from ..io import dumps
+    from .plots import save_figure
+    from .progress import Progress
 
     if args.target and len(args.target) > 1 or (args.target and ":" in args.target[0]):
         raise UsageError("--target for ip3d is one speed 0 <= V <= 0.9 (the goal's v_t)")
@@ -273,7 +273,7 @@ def _run_regions_3d(args: argparse.Namespace, model: Any) -> int:
     if args.plot:
         import matplotlib.pyplot as plt
 
-        from studies.ip3d_study import _region_panel
+        from .ip3d_study import _region_panel
         fig, ax = plt.subplots(figsize=(5, 4), constrained_layout=True)
         _region_panel(ax, grid, goal.label())
         ax.legend(fontsize=7)
@@ -315,12 +315,12 @@ def _add_mpc(sub: Any) -> None:
 def _run_mpc(args: argparse.Namespace) -> int:
     if args.model != "ip3d":
         raise UsageError(f"--model must be ip3d (the MPC is built on the 3D IP); got {args.model!r}")
-    from models import IP3D
-    from regions.multistep import Goal
-    from studies.io import dumps
-    from studies.ip3d_study import evaluate_mpc, mpc_figures
-    from studies.progress import Progress
-    from synthesis.mpc import MPC, run_closed_loop
+    from ..models import IP3D
+    from ..regions.multistep import Goal
+    from ..io import dumps
+    from .ip3d_study import evaluate_mpc, mpc_figures
+    from .progress import Progress
+    from ..synthesis.mpc import MPC, run_closed_loop
     model = IP3D()
     goal = Goal("heading", args.speed, 0.0)
     if args.initial is not None:
@@ -387,8 +387,8 @@ def _controller_from(args: argparse.Namespace) -> tuple[Any, Any, float]:
         raise UsageError(f"--model must be ranger (the model with a nominal gait); got {args.model!r}")
     if args.controller not in ("thesis", "optimal"):
         raise UsageError(f"--controller must be thesis or optimal; got {args.controller!r}")
-    from synthesis import design_context, fit_step_time_slope, thesis_controller
-    from synthesis.pareto import ParetoSettings, controller_of, pareto_front, parse_weights, select
+    from ..synthesis import design_context, fit_step_time_slope, thesis_controller
+    from ..synthesis.pareto import ParetoSettings, controller_of, pareto_front, parse_weights, select
     weights = parse_weights(getattr(args, "weights", None))
     if getattr(args, "weights", None) is not None and args.controller != "optimal":
         raise UsageError("--weights applies only to --controller optimal")
@@ -409,9 +409,9 @@ def _add_synthesize(sub: Any) -> None:
 
 
 def _run_synthesize(args: argparse.Namespace) -> int:
-    from studies.io import dumps
-    from studies.ranger_controller import _fig_6_3, _fig_6_4, synthesize_report
-    from studies.plots import save_figure
+    from ..io import dumps
+    from .ranger_controller import _fig_6_3, _fig_6_4, synthesize_report
+    from .plots import save_figure
     ctx, ctl, alpha = _controller_from(args)
     doc = synthesize_report(ctx, ctl, alpha)
     if args.json:
@@ -446,9 +446,9 @@ def _add_robustness(sub: Any) -> None:
 
 
 def _run_robustness(args: argparse.Namespace) -> int:
-    from studies.io import dumps
-    from studies.progress import Progress
-    from studies.ranger_controller import RobustnessSettings, robustness
+    from ..io import dumps
+    from .progress import Progress
+    from .ranger_controller import RobustnessSettings, robustness
     ctx, ctl, _ = _controller_from(args)
     s = RobustnessSettings(steps=args.steps, seeds=args.seeds, surface_points=args.surface_points,
                            negative_pushoff=args.negative_pushoff)
@@ -475,10 +475,10 @@ def _add_pareto(sub: Any) -> None:
 
 
 def _run_pareto(args: argparse.Namespace) -> int:
-    from studies.io import dumps
-    from studies.plots import save_figure
-    from studies.ranger_controller import pareto_figure
-    from synthesis.pareto import ParetoSettings, pareto_front
+    from ..io import dumps
+    from .plots import save_figure
+    from .ranger_controller import pareto_figure
+    from ..synthesis.pareto import ParetoSettings, pareto_front
     ctx, _, _ = _controller_from(args)
     front = pareto_front(ctx, ParetoSettings(steps=args.steps))
     if args.json:
@@ -513,8 +513,8 @@ def _add_passive(sub: Any) -> None:
 
 def _run_passive(args: argparse.Namespace) -> int:
     import math
-    from studies.io import dumps
-    from studies.passive_walker import passive_report
+    from ..io import dumps
+    from .passive_walker import passive_report
     if not args.slope < math.pi / 4:
         raise UsageError(f"--slope must be > 0 and < π/4 (0.785), got {args.slope:g}")
     doc = passive_report(args.slope, args.resolution, steps=args.steps)
@@ -553,7 +553,7 @@ def _add_reproduce(sub: Any) -> None:
 
 
 def _run_reproduce(args: argparse.Namespace) -> int:
-    from studies.reproduce import reproduce
+    from .reproduce import reproduce
     if args.scheduler and args.executor != "dask":
         raise UsageError("--scheduler applies only to --executor dask")
     counts = reproduce(args.out, quick=args.quick, only=args.only, executor=args.executor,
@@ -585,7 +585,7 @@ _COMMANDS: list[Callable[[Any], None]] = [_add_step, _add_regions, _add_synthesi
 def main(argv: Sequence[str] | None = None) -> int:
     import signal
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when SIGINT is ignored
-        from regions.nlp import sigint_handler
+        from ..regions.nlp import sigint_handler
         signal.signal(signal.SIGINT, sigint_handler)
     parser = build_parser()
     try:

@@ -12,10 +12,10 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from models.ip3d import IP3D
-from regions.multistep import Goal
-from regions.plane import PlaneGrid, agreement, controllable_plane, membership
-from synthesis.mpc import MPC, run_closed_loop
+from ..models.ip3d import IP3D
+from ..regions.multistep import Goal
+from ..regions.plane import PlaneGrid, agreement, controllable_plane, membership
+from ..synthesis.mpc import MPC, run_closed_loop
 
 from .claims import StudyOutput, claim
 from .plots import save_figure

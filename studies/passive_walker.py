@@ -12,9 +12,9 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from models import IP2D
-from models.simplest_walker import SimplestWalker, WalkerParams
-from regions import IntervalSet, RegionEngine, RegionSettings
+from ..models import IP2D
+from ..models.simplest_walker import SimplestWalker, WalkerParams
+from ..regions import IntervalSet, RegionEngine, RegionSettings
 
 from .claims import StudyOutput, claim
 from .plots import save_figure

@@ -12,8 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from regions.sequences import RegionSequence  # noqa: E402
-from regions.sets import ExtendedRegion, IntervalSet  # noqa: E402
+from ..regions.sequences import RegionSequence  # noqa: E402
+from ..regions.sets import ExtendedRegion, IntervalSet  # noqa: E402
 
 __all__ = ["plot_sets", "plot_extended", "sequence_figure", "save_figure", "CONTROL_LABELS",
            "SET_SYMBOL"]
@@ -108,7 +108,7 @@ def save_figure(fig: Any, path: Any) -> None:
     """Save through a temporary file (atomic), then close the figure."""
     import io
 
-    from studies.io import atomic_write_bytes
+    from ..io import atomic_write_bytes
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120)
     plt.close(fig)

@@ -13,10 +13,10 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from synthesis import (Controller, DesignContext, best_relative_error, controller_metrics,
+from ..synthesis import (Controller, DesignContext, best_relative_error, controller_metrics,
                        design_context, fit_step_time_slope, min_tcot, pushoff_interval,
                        relative_error, simulate, thesis_controller, threshold, tolerance_surface)
-from synthesis.simulate import NEGATIVE_VELOCITY, NegativePushoff
+from ..synthesis.simulate import NEGATIVE_VELOCITY, NegativePushoff
 
 from .claims import Claim, StudyOutput, claim
 from .plots import save_figure
@@ -365,7 +365,7 @@ def pareto_figure(front: dict[str, Any]) -> Any:
 
 def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
                ) -> StudyOutput:
-    from synthesis.pareto import ParetoSettings, pareto_front
+    from ..synthesis.pareto import ParetoSettings, pareto_front
     out = Path(out_dir)
     ctx = design_context(resolution=201 if quick else 401)
     s = ParetoSettings(steps=1000 if quick else 4000, samples=61 if quick else 121,

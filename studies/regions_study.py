@@ -9,11 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from models import StepModel
-from models.ranger import NOMINAL_VELOCITY
-from regions.measures import extended_area_ratios, two_step_ratio, viable_not_controllable
-from regions.sequences import RegionEngine, RegionSequence, RegionSettings
-from regions.sets import IntervalSet
+from ..models import StepModel
+from ..models.ranger import NOMINAL_VELOCITY
+from ..regions.measures import extended_area_ratios, two_step_ratio, viable_not_controllable
+from ..regions.sequences import RegionEngine, RegionSequence, RegionSettings
+from ..regions.sets import IntervalSet
 
 from .plots import STATE_LABEL, save_figure, sequence_figure
 from .progress import Progress

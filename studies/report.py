@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from .claims import StudyOutput
-from .io import atomic_write_bytes, atomic_write_text, dumps
+from ..io import atomic_write_bytes, atomic_write_text, dumps
 
 __all__ = ["write_report", "save_study"]
 

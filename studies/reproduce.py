@@ -23,12 +23,11 @@ from typing import Any
 
 from . import ip3d_study, models_study, passive_walker, ranger_controller, thesis_regions
 from .claims import StudyOutput
-from .io import atomic_write_bytes
+from ..io import atomic_write_bytes
 from .report import save_study, write_report
 
 __all__ = ["STUDIES", "reproduce", "code_version", "make_executor"]
 
-PACKAGES = ("models", "regions", "synthesis", "studies")
 
 
 def _models(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
@@ -70,11 +69,15 @@ STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None]], StudyOutput]] =
 
 def code_version() -> str:
     """A hash of the package sources: cached results are reused only by the same code."""
+    import gaitsynth
+    from gaitsynth import models, regions, studies, synthesis
     h = hashlib.sha256()
-    root = Path(__file__).resolve().parents[1]
-    for pkg in PACKAGES:
-        for f in sorted((root / pkg).rglob("*.py")):
-            h.update(f.relative_to(root).as_posix().encode())
+    folders = [Path(gaitsynth.__file__).parent] + [Path(p.__file__).parent
+                                                   for p in (models, regions, synthesis, studies)]
+    for root in folders:
+        files = root.glob("*.py") if root == folders[0] else root.rglob("*.py")
+        for f in sorted(files):
+            h.update(f.relative_to(root.parent).as_posix().encode())
             h.update(f.read_bytes())
     return h.hexdigest()[:16]
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from models import StepModel
+from ..models import StepModel
 
 __all__ = ["read_steps_csv", "evaluate_steps", "steps_report", "format_table"]
 

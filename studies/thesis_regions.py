@@ -11,10 +11,10 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from models import IP2D, LIP2D, StepModel, ranger_model, ranger_nominal
-from regions import (GridSettings, IntervalSet, RegionEngine, RegionSequence, RegionSettings,
+from ..models import IP2D, LIP2D, StepModel, ranger_model, ranger_nominal
+from ..regions import (GridSettings, IntervalSet, RegionEngine, RegionSequence, RegionSettings,
                      TransitionTable, extended_area_ratios, two_step_ratio, viable_not_controllable)
-from regions.grid import target_mask
+from ..regions.grid import target_mask
 
 from . import closed_forms as cf
 from .claims import Claim, StudyOutput, claim

@@ -9,8 +9,8 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
-from models import IP2D, NominalGait, ranger_model, ranger_nominal
-from regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
+from ..models import IP2D, NominalGait, ranger_model, ranger_nominal
+from ..regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
 
 from .controllers import AbsValueStepSize, Controller, PiecewisePushoff
 from .objectives import (best_relative_error, pushoff_interval, relative_error, signed_distance,

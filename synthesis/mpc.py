@@ -15,8 +15,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from models.ip3d import IP3D
-from regions.multistep import Goal, MultiStepNLP, Plan
+from ..models.ip3d import IP3D
+from ..regions.multistep import Goal, MultiStepNLP, Plan
 
 __all__ = ["MPC", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL"]
 

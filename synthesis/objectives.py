@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from models import IP2D, NominalGait
-from regions.sets import ExtendedRegion
+from ..models import IP2D, NominalGait
+from ..regions.sets import ExtendedRegion
 
 __all__ = ["pushoff_interval", "relative_error", "best_relative_error", "TCOTConstants",
            "tcot_step", "min_tcot", "signed_distance", "boundary_polyline"]

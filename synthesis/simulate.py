@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from models import IP2D, NominalGait
+from ..models import IP2D, NominalGait
 
 from .controllers import Controller
 from .objectives import TCOTConstants, tcot_step

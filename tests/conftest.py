@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from models import IP2D, LIP2D, ranger_model
+from gaitsynth.models import IP2D, LIP2D, ranger_model
 
 
 MODEL_VARIANTS = {

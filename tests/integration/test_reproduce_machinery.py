@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from studies.cli import main
-from studies.reproduce import reproduce
+from gaitsynth.studies.cli import main
+from gaitsynth.studies.reproduce import reproduce
 
 
 def _values(path):
@@ -42,7 +42,7 @@ def test_executors_give_the_same_claims(tmp_path, executor):
 def test_interrupt_then_resume(tmp_path):
     out = tmp_path / "out"
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    proc = subprocess.Popen([sys.executable, "-m", "studies.cli", "reproduce", "--quick", "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "gaitsynth.studies.cli", "reproduce", "--quick", "--out", str(out),
                              "--only", "models", "controller"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env,
                             # as from a terminal: SIGINT not ignored (background jobs inherit SIG_IGN)

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from studies.cli import main
+from gaitsynth.studies.cli import main
 
 
 def run(capsys, *argv):

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from models import IP2D, LIP2D
-from studies.cli import main
+from gaitsynth.models import IP2D, LIP2D
+from gaitsynth.studies.cli import main
 
 
 def run(capsys, *argv):
@@ -87,6 +87,6 @@ def test_missing_csv_file_exits_2(capsys, tmp_path):
 
 
 def test_console_script_runs_as_a_process():
-    r = subprocess.run([sys.executable, "-m", "studies.cli", "step", "--model", "ip2d", "--v0", "x"],
+    r = subprocess.run([sys.executable, "-m", "gaitsynth.studies.cli", "step", "--model", "ip2d", "--v0", "x"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1

@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from studies.cli import main
-from synthesis.pareto import parse_weights, select
+from gaitsynth.studies.cli import main
+from gaitsynth.synthesis.pareto import parse_weights, select
 
 
 def run(capsys, *argv):

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from models import IP2D, IP3D, IP3DFailure, make_model
-from models.ip3d import SYMBOLIC_SUBSTEPS
+from gaitsynth.models import IP2D, IP3D, IP3DFailure, make_model
+from gaitsynth.models.ip3d import SYMBOLIC_SUBSTEPS
 
 F = IP3DFailure
 

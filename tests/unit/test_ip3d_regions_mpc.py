@@ -5,12 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from models import IP3D
-from regions.multistep import Goal, MultiStepNLP, replay
-from regions.plane import agreement, controllable_plane, membership
-from studies.cli import main
-from studies.ip3d_study import family_dimensions
-from synthesis.mpc import MPC, run_closed_loop, within_target, wrap
+from gaitsynth.models import IP3D
+from gaitsynth.regions.multistep import Goal, MultiStepNLP, replay
+from gaitsynth.regions.plane import agreement, controllable_plane, membership
+from gaitsynth.studies.cli import main
+from gaitsynth.studies.ip3d_study import family_dimensions
+from gaitsynth.synthesis.mpc import MPC, run_closed_loop, within_target, wrap
 
 MODEL = IP3D()
 

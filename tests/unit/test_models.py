@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from models import IP2D, LIP2D, IP2DParams, LIP2DParams, make_model, ranger_model, ranger_nominal
-from models.ip2d import step_time
-from models.base import NUMPY, CASADI
+from gaitsynth.models import IP2D, LIP2D, IP2DParams, LIP2DParams, make_model, ranger_model, ranger_nominal
+from gaitsynth.models.ip2d import step_time
+from gaitsynth.models.base import NUMPY, CASADI
 from tests.conftest import feasible_steps, sample_box
 
 RTOL = dict(rtol=1e-12, atol=1e-12)

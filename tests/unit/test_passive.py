@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from models.simplest_walker import SimplestWalker, WalkerParams
-from studies.cli import main
-from studies.passive_walker import from_thesis_axes, gaits, passive_report, to_thesis_axes
+from gaitsynth.models.simplest_walker import SimplestWalker, WalkerParams
+from gaitsynth.studies.cli import main
+from gaitsynth.studies.passive_walker import from_thesis_axes, gaits, passive_report, to_thesis_axes
 
 # Garcia, Chatterjee, Ruina, Coleman (1998), gamma = 0.009, from their published code ("to 1e-10")
 GARCIA_LONG = (0.20031090049483, -0.19983247291764)

@@ -5,10 +5,10 @@ runs are in tests/integration)."""
 import numpy as np
 import pytest
 
-from models import IP2D, LIP2D, ranger_model
-from regions import (GridSettings, IntervalSet, RegionEngine, RegionSettings, TransitionTable,
+from gaitsynth.models import IP2D, LIP2D, ranger_model
+from gaitsynth.regions import (GridSettings, IntervalSet, RegionEngine, RegionSettings, TransitionTable,
                      extended_area_ratios, grid_sequence, two_step_ratio, verify_region)
-from studies import closed_forms as cf
+from gaitsynth.studies import closed_forms as cf
 
 RES = 201   # state samples: 0.005 apart on [0, 1], so v0 = 0.4 is a sample
 

@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from regions.sets import ExtendedRegion, GridSet, IntervalSet
+from gaitsynth.regions.sets import ExtendedRegion, GridSet, IntervalSet
 
 
 def intervals():

@@ -4,12 +4,12 @@ closed-loop simulation and its noise thresholds (thesis Ch. 6)."""
 import numpy as np
 import pytest
 
-from models import IP2D, ranger_model, ranger_nominal
-from synthesis import (AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff,
+from gaitsynth.models import IP2D, ranger_model, ranger_nominal
+from gaitsynth.synthesis import (AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff,
                        best_relative_error, controller_metrics, design_context,
                        fit_step_time_slope, pushoff_interval, relative_error, simulate,
                        tcot_step, thesis_controller, threshold)
-from synthesis.simulate import NEGATIVE_VELOCITY
+from gaitsynth.synthesis.simulate import NEGATIVE_VELOCITY
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +102,7 @@ def test_simulation_options_and_validation(ctx):
 
 
 def test_pareto_front_beats_the_thesis_controller(ctx):
-    from synthesis.pareto import ParetoSettings, pareto_front
+    from gaitsynth.synthesis.pareto import ParetoSettings, pareto_front
     front = pareto_front(ctx, ParetoSettings(samples=41, x_points=121, steps=400))
     assert len(front["front"]) >= 8
     t = front["thesis"]

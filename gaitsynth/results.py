@@ -1,0 +1,290 @@
+"""Typed results that save and load: frozen dataclasses with ``to_dict`` / ``from_dict`` and
+``save`` / ``load`` (arrays in ``<name>.npz``, everything else in ``<name>.json``).
+
+One codec serves every result: a dataclass becomes a dict tagged with its type name, a model its
+class and parameters, an enum its value, an array stays an array in memory and goes into the
+``.npz`` file on disk.  Decoding follows the field annotations, so tuples, integer dict keys,
+enums and nested results come back as they were.  :func:`same` compares two results (arrays with
+NaN compared as equal), which is what the round-trip tests check.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import enum
+import importlib
+import io
+import json
+import math
+import types
+import typing
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+
+from .errors import GaitsynthError
+from .io import atomic_write_bytes, atomic_write_text
+
+__all__ = ["Result", "ModelSpec", "register", "encode", "decode", "same", "load"]
+
+_TYPES: dict[str, type] = {}
+"""Registered dataclass names -> classes (the ``__type__`` tags of encoded dicts)."""
+
+T = TypeVar("T")
+R = TypeVar("R", bound="Result")
+
+
+def register(cls: type[T]) -> type[T]:
+    """Make a dataclass decodable by its name (results register themselves)."""
+    name = cls.__name__
+    if _TYPES.get(name, cls) is not cls:
+        raise TypeError(f"two result types are named {name}")
+    _TYPES[name] = cls
+    return cls
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelSpec:
+    """A model that could not be rebuilt on load (its class is not importable here): its class
+    path, name and parameters, kept as data."""
+
+    cls: str
+    name: str
+    params: dict[str, Any]
+
+
+register(ModelSpec)
+
+
+def _is_model(obj: Any) -> bool:
+    return hasattr(obj, "params") and hasattr(obj, "state_names") and \
+        dataclasses.is_dataclass(getattr(obj, "params", None))
+
+
+# -- encoding -------------------------------------------------------------------------------------
+def encode(obj: Any) -> Any:
+    """A tree of dicts, lists, scalars and numpy arrays that :func:`decode` turns back into
+    ``obj`` (given its type)."""
+    if isinstance(obj, np.ndarray):
+        return obj
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        return float(obj)
+    if isinstance(obj, (complex, np.complexfloating)):
+        return {"__complex__": [float(obj.real), float(obj.imag)]}
+    if _is_model(obj):
+        cls = type(obj)
+        return {"__model__": f"{cls.__module__}:{cls.__qualname__}", "name": obj.name,
+                "params": encode(obj.params)}
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out: dict[str, Any] = {"__type__": type(obj).__name__}
+        for f in dataclasses.fields(obj):
+            if f.init:
+                out[f.name] = encode(getattr(obj, f.name))
+        return out
+    if isinstance(obj, dict):
+        return {str(k.value if isinstance(k, enum.Enum) else k): encode(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [encode(v) for v in obj]
+    if obj is None or isinstance(obj, (str, int)):
+        return obj
+    raise TypeError(f"cannot encode a {type(obj).__name__} in a result")
+
+
+# -- decoding -------------------------------------------------------------------------------------
+def _hints(cls: type) -> dict[str, Any]:
+    try:
+        return typing.get_type_hints(cls)
+    except Exception:  # annotations that do not resolve here: decode by the data's own tags
+        return {}
+
+
+def _model(data: dict[str, Any]) -> Any:
+    module, _, qual = data["__model__"].partition(":")
+    try:
+        cls: Any = importlib.import_module(module)
+        for part in qual.split("."):
+            cls = getattr(cls, part)
+        params_cls = cls.Params
+        return cls(decode(data["params"], params_cls))
+    except Exception:
+        return ModelSpec(cls=data["__model__"], name=data.get("name", ""),
+                         params=decode(data["params"], dict[str, Any]))
+
+
+def decode(data: Any, hint: Any = Any) -> Any:
+    """The inverse of :func:`encode`, guided by the type ``hint`` (a field annotation)."""
+    if data is None:
+        return None
+    if isinstance(data, dict):
+        if "__type__" in data:
+            cls = _TYPES.get(data["__type__"])
+            if cls is None:
+                raise GaitsynthError(f"unknown result type {data['__type__']!r} (not registered)")
+            hints = _hints(cls)
+            kwargs = {f.name: decode(data[f.name], hints.get(f.name, Any))
+                      for f in dataclasses.fields(cls) if f.init and f.name in data}
+            return cls(**kwargs)
+        if "__model__" in data:
+            return _model(data)
+        if "__complex__" in data:
+            re, im = data["__complex__"]
+            return complex(re, im)
+        if "__float__" in data:
+            return float(data["__float__"])
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in args if a is not type(None)]
+        for a in options:    # an array field stored as a list, or a scalar of the first type
+            if a is np.ndarray or typing.get_origin(a) is np.ndarray:
+                return np.asarray(data)
+        return decode(data, options[0] if len(options) == 1 else Any)
+    if hint is np.ndarray or origin is np.ndarray:
+        return np.asarray(data)
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        return hint(data)
+    if hint is float:
+        return float(data)
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint) and isinstance(data, dict):
+        hints = _hints(hint)
+        return hint(**{k: decode(v, hints.get(k, Any)) for k, v in data.items()})
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(decode(v, args[0]) for v in data)
+        if args:
+            return tuple(decode(v, a) for v, a in zip(data, args))
+        return tuple(decode(v) for v in data)
+    if origin is list:
+        return [decode(v, args[0] if args else Any) for v in data]
+    if origin is dict or isinstance(data, dict):
+        kt, vt = args if len(args) == 2 else (str, Any)
+        key = (lambda k: int(k)) if kt is int else (lambda k: k)
+        return {key(k): decode(v, vt) for k, v in data.items()}
+    if isinstance(data, list):
+        return [decode(v) for v in data]
+    return data
+
+
+# -- files ----------------------------------------------------------------------------------------
+def _split_arrays(tree: Any, arrays: dict[str, np.ndarray]) -> Any:
+    """Replace arrays by references into ``arrays`` and non-finite floats by tags (strict JSON)."""
+    if isinstance(tree, np.ndarray):
+        key = f"a{len(arrays)}"
+        arrays[key] = tree
+        return {"__array__": key}
+    if isinstance(tree, float) and not math.isfinite(tree):
+        return {"__float__": repr(tree)}
+    if isinstance(tree, dict):
+        return {k: _split_arrays(v, arrays) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_split_arrays(v, arrays) for v in tree]
+    return tree
+
+
+def _join_arrays(tree: Any, arrays: Any) -> Any:
+    if isinstance(tree, dict):
+        if set(tree) == {"__array__"}:
+            return arrays[tree["__array__"]]
+        return {k: _join_arrays(v, arrays) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_join_arrays(v, arrays) for v in tree]
+    return tree
+
+
+def _paths(path: str | Path) -> tuple[Path, Path]:
+    p = Path(path)
+    stem = p.with_suffix("") if p.suffix in (".json", ".npz") else p
+    return stem.with_name(stem.name + ".json"), stem.with_name(stem.name + ".npz")
+
+
+def _version() -> str:
+    from . import __version__
+    return __version__
+
+
+def load(path: str | Path) -> Any:
+    """Load any saved result (``<path>.json`` and ``<path>.npz``) as its own type."""
+    jpath, npath = _paths(path)
+    if not jpath.exists():
+        raise GaitsynthError(f"no saved result at {jpath}")
+    doc = json.loads(jpath.read_text())
+    if not isinstance(doc, dict) or "data" not in doc:
+        raise GaitsynthError(f"{jpath} is not a saved gaitsynth result")
+    arrays: Any = {}
+    if npath.exists():
+        with np.load(npath, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    return decode(_join_arrays(doc["data"], arrays))
+
+
+class Result:
+    """Mixin of the typed results (frozen dataclasses): conversion to and from plain data, and
+    saving to / loading from ``.json`` + ``.npz``."""
+
+    def __init_subclass__(cls, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        register(cls)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (dicts, lists, scalars, numpy arrays) that :meth:`from_dict` reads back."""
+        return encode(self)
+
+    @classmethod
+    def from_dict(cls: type[R], data: dict[str, Any]) -> R:
+        """Rebuild a result from :meth:`to_dict` output."""
+        obj = decode(data, cls)
+        if not isinstance(obj, cls):
+            raise GaitsynthError(f"expected a saved {cls.__name__}, got {type(obj).__name__}")
+        return obj
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``<path>.json`` (metadata, scalars, the gaitsynth version) and ``<path>.npz``
+        (the arrays), each atomically; returns the JSON path."""
+        jpath, npath = _paths(path)
+        arrays: dict[str, np.ndarray] = {}
+        data = _split_arrays(self.to_dict(), arrays)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        atomic_write_bytes(npath, buf.getvalue())
+        doc = {"gaitsynth": _version(), "type": type(self).__name__,
+               "saved": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+               "arrays": npath.name, "data": data}
+        atomic_write_text(jpath, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+        return jpath
+
+    @classmethod
+    def load(cls: type[R], path: str | Path) -> R:
+        """Load a result saved by :meth:`save`."""
+        obj = load(path)
+        if not isinstance(obj, cls):
+            raise GaitsynthError(f"{path} holds a {type(obj).__name__}, not a {cls.__name__}")
+        return obj
+
+
+def same(a: Any, b: Any) -> bool:
+    """Whether two results (or any encodable values) hold the same data (NaN equals NaN)."""
+    return _same(encode(a), encode(b))
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        if a.shape != b.shape:
+            return False
+        if a.dtype.kind in "fc" or b.dtype.kind in "fc":
+            return bool(np.array_equal(a, b, equal_nan=True))
+        return bool(np.array_equal(a, b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return bool(a == b)
