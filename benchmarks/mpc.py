@@ -19,11 +19,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gaitsynth.models import IP3D  # noqa: E402
-from gaitsynth.regions.multistep import Goal  # noqa: E402
-from gaitsynth.io import atomic_write_text, dumps  # noqa: E402
-from gaitsynth.studies.ip3d_study import evaluate_mpc  # noqa: E402
-from gaitsynth.synthesis.mpc import MPC  # noqa: E402
+import gaitsynth as gs
+from gaitsynth.io import atomic_write_text, dumps
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,22 +30,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--grid", type=int, default=7)
     ap.add_argument("--trials", type=int, default=24)
     a = ap.parse_args(argv)
-    model, goal = IP3D(), Goal("heading", 0.3, 0.0)
+    model, goal = gs.IP3D(), gs.Goal("heading", 0.3, 0.0)
     rows = []
     for compiled in (False, True):
         for h in a.horizons:
             t0 = time.perf_counter()
-            MPC(model, h, goal, compiled=compiled)   # build (and compile, or load the cache)
+            settings = gs.MPCSettings(compiled=compiled)
+            gs.MPC(model, h, goal, settings)   # build (and compile, or load the cache)
             build = time.perf_counter() - t0
             t0 = time.perf_counter()
-            ev = evaluate_mpc(model, h, goal, grid=a.grid, trials=a.trials, compiled=compiled,
-                              compare=False)
+            ev = gs.evaluate_mpc(model, h, goal, gs.EvaluationSettings(grid=a.grid, trials=a.trials, compare=False),
+                                 mpc=settings)
+            doc = ev.document()
             rows.append({"horizon": h, "compiled": compiled, "build_s": build,
                          "wall_s": time.perf_counter() - t0,
-                         **{k: v for k, v in ev.items() if not k.startswith("_")
-                            and k not in ("success_map", "leans", "speeds")}})
-            print(f"H={h} compiled={compiled}: median {ev['solve_ms_median']:.1f} ms, p99 "
-                  f"{ev['solve_ms_p99']:.1f} ms, success {100 * ev['success_rate']:.0f}%", flush=True)
+                         **{k: v for k, v in doc.items() if k not in ("success_map", "leans", "speeds")}})
+            print(f"H={h} compiled={compiled}: median {ev.solve_ms_median:.1f} ms, p99 "
+                  f"{ev.solve_ms_p99:.1f} ms, success {100 * ev.success_rate:.0f}%", flush=True)
     two = [r for r in rows if r["horizon"] == 2]
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "processor": platform.processor() or platform.machine()},

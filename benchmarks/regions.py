@@ -24,11 +24,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gaitsynth.models import IP2D  # noqa: E402
-from gaitsynth.regions import (GridSettings, IntervalSet, RegionEngine, RegionSettings,  # noqa: E402
-                     TransitionTable, grid_sequence)
-from gaitsynth.studies.closed_forms import ip_inf_step_size  # noqa: E402
-from gaitsynth.io import atomic_write_text, dumps  # noqa: E402
+from gaitsynth.models import IP2D
+from gaitsynth.models.ip2d import inf_step_size_3_20 as ip_inf_step_size
+from gaitsynth.regions import GridSettings, IntervalSet, RegionEngine, RegionSettings, TransitionTable, grid_sequence
+
+from gaitsynth.io import atomic_write_text, dumps
 
 
 def top_error(v0: np.ndarray, hi: np.ndarray) -> float:

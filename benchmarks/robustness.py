@@ -20,9 +20,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gaitsynth.io import atomic_write_text, dumps  # noqa: E402
-from gaitsynth.synthesis import design_context, simulate, thesis_controller, tolerance_surface  # noqa: E402
-from gaitsynth.synthesis import simulate as sim_module  # noqa: E402,F401
+from gaitsynth.synthesis import design_context, simulate, thesis_controller, tolerance_surface
+
+from gaitsynth.io import atomic_write_text, dumps
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,6 +1,18 @@
 """gaitsynth: controllability-based synthesis of robust walking-robot controllers.
 
-``import gaitsynth as gs`` is the public interface; see the README's "Python API".
+``import gaitsynth as gs`` is the public interface (see the README's "Python API")::
+
+    ip = gs.IP2D()                                    # models, with their limits
+    c = gs.controllable(ip, 0.3)                      # C_n, C̄_n of a target (thesis Sec. 2.7)
+    ctx = gs.design_context(gs.ranger())              # regions of a model with a nominal gait
+    ctl = gs.thesis_controller(ctx)                   # the controller of eq. 6.14
+    gs.controller_metrics(ctx, ctl).nu_x_max          # ν_x, ν_p, margins, TCOT
+    c.save("regions")                                  # every result saves and loads
+    gs.load("regions")
+
+Results are frozen dataclasses with ``to_dict``/``from_dict``, ``save``/``load`` and, where a
+picture is the natural view, ``plot(ax=None)``.  Bad arguments raise :class:`GaitsynthError` (a
+``ValueError``) naming the parameter and its allowed range.
 """
 
 from __future__ import annotations
@@ -15,3 +27,107 @@ if not (_here / "models").is_dir() and (_here.parent / "models" / "__init__.py")
     __path__.append(str(_here.parent))  # noqa: F821 (the package's own search path)
 
 __version__ = "0.2.0"
+
+from .errors import GaitsynthError
+from .models import (
+    CASADI,
+    IP2D,
+    IP3D,
+    LIP2D,
+    NUMPY,
+    Box,
+    Equations,
+    FailureReason,
+    Model,
+    NominalGait,
+    Row,
+    SimplestWalker,
+    StepModel,
+    StepResult,
+    check_limit,
+    make_model,
+    ranger_nominal,
+)
+from .models.ranger import ranger_model as _ranger_model
+from .models.walker_gaits import PassiveGait
+from .models.walker_gaits import gaits as _gaits
+from .regions import ExtendedRegion, GridSettings, IntervalSet
+from .regions.api import as_target, controllable, plane_regions, strict, viable
+from .regions.multistep import Goal
+from .regions.passive_basin import PassiveBasin, passive_basin
+from .regions.plane import PlaneGrid, PlaneRegions
+from .regions.sequences import RegionSequence
+from .regions.status import SolverStatus
+from .results import Result, load, same
+from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
+from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, thesis_controller
+from .synthesis.mpc import MPC, EvaluationSettings, MPCEvaluation, MPCSettings, Run, evaluate_mpc, run_closed_loop
+from .synthesis.pareto import ParetoFront, ParetoPoint, ParetoSettings, pareto_front
+from .synthesis.robustness import Robustness, RobustnessSettings, robustness
+from .synthesis.simulate import SimulationResult, simulate
+
+
+def ranger(**overrides: float) -> IP2D:
+    """Cornell Ranger's IP proxy (thesis Sec. 6.1): the 2D IP with p <= 0.3, x <= 0.9 and
+    t_st >= 0.4 (eq. 6.1).
+
+    Parameters
+    ----------
+    **overrides : float
+        Replace individual limits (``p_max``, ``t_min``, ``x_max``).
+
+    Returns
+    -------
+    IP2D
+
+    Raises
+    ------
+    GaitsynthError
+        For a limit the IP does not have or outside its range.
+    """
+    return _ranger_model(**overrides)
+
+
+def passive_gaits(slope: float) -> list[PassiveGait]:
+    """The one-step periodic gaits of the passive simplest walker on ``slope`` (thesis Sec. 3.3):
+    the long-period and the short-period gait by Newton on the step map, continued from
+    γ = 0.009, with their Floquet multipliers.
+
+    Parameters
+    ----------
+    slope : float
+        The slope γ in radians, 0 < γ < π/4.
+
+    Returns
+    -------
+    list of PassiveGait
+        The gaits found (none where the continuation loses them).
+
+    Raises
+    ------
+    GaitsynthError
+        For a slope outside (0, π/4).
+    """
+    return _gaits(slope)
+
+
+__all__ = [
+    "__version__", "GaitsynthError", "SolverStatus",
+    # models
+    "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
+    "IP2D", "LIP2D", "IP3D", "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
+    # regions
+    "IntervalSet", "ExtendedRegion", "GridSettings", "RegionSequence", "as_target", "controllable", "viable",
+    "strict", "Goal", "plane_regions", "PlaneGrid", "PlaneRegions",
+    # controllers
+    "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller", "DesignContext", "design_context",
+    "thesis_controller", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
+    "RobustnessSettings", "Robustness", "robustness", "ParetoSettings", "ParetoPoint", "ParetoFront",
+    "pareto_front",
+    # MPC
+    "MPC", "MPCSettings", "run_closed_loop", "Run", "EvaluationSettings", "MPCEvaluation", "evaluate_mpc",
+    # passive walker
+    "passive_gaits", "PassiveGait", "passive_basin", "PassiveBasin",
+    # results
+    "Result", "load", "same",
+]

@@ -1,9 +1,9 @@
 """Typed results that save and load: frozen dataclasses with ``to_dict`` / ``from_dict`` and
 ``save`` / ``load`` (arrays in ``<name>.npz``, everything else in ``<name>.json``).
 
-One codec serves every result: a dataclass becomes a dict tagged with its type name, a model its
-class and parameters, an enum its value, an array stays an array in memory and goes into the
-``.npz`` file on disk.  Decoding follows the field annotations, so tuples, integer dict keys,
+One codec serves every result: a dataclass becomes a dict tagged with its class (``module:name``),
+a model its class and parameters, an enum its value, an array stays an array in memory and goes
+into the ``.npz`` file on disk.  Decoding follows the field annotations, so tuples, integer dict keys,
 enums and nested results come back as they were.  :func:`same` compares two results (arrays with
 NaN compared as equal), which is what the round-trip tests check.
 """
@@ -27,22 +27,22 @@ import numpy as np
 from .errors import GaitsynthError
 from .io import atomic_write_bytes, atomic_write_text
 
-__all__ = ["Result", "ModelSpec", "register", "encode", "decode", "same", "load"]
+__all__ = ["Result", "ModelSpec", "encode", "decode", "same", "load"]
 
-_TYPES: dict[str, type] = {}
-"""Registered dataclass names -> classes (the ``__type__`` tags of encoded dicts)."""
-
-T = TypeVar("T")
 R = TypeVar("R", bound="Result")
 
 
-def register(cls: type[T]) -> type[T]:
-    """Make a dataclass decodable by its name (results register themselves)."""
-    name = cls.__name__
-    if _TYPES.get(name, cls) is not cls:
-        raise TypeError(f"two result types are named {name}")
-    _TYPES[name] = cls
-    return cls
+def _path(cls: type) -> str:
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def _resolve(path: str) -> Any:
+    """The class named by ``module:qualname`` (imported)."""
+    module, _, qual = path.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in qual.split("."):
+        obj = getattr(obj, part)
+    return obj
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,9 +53,6 @@ class ModelSpec:
     cls: str
     name: str
     params: dict[str, Any]
-
-
-register(ModelSpec)
 
 
 def _is_model(obj: Any) -> bool:
@@ -79,12 +76,12 @@ def encode(obj: Any) -> Any:
         return float(obj)
     if isinstance(obj, (complex, np.complexfloating)):
         return {"__complex__": [float(obj.real), float(obj.imag)]}
+    if isinstance(obj, type):
+        return {"__class__": _path(obj)}
     if _is_model(obj):
-        cls = type(obj)
-        return {"__model__": f"{cls.__module__}:{cls.__qualname__}", "name": obj.name,
-                "params": encode(obj.params)}
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        out: dict[str, Any] = {"__type__": type(obj).__name__}
+        return {"__model__": _path(type(obj)), "name": obj.name, "params": encode(obj.params)}
+    if dataclasses.is_dataclass(obj):
+        out: dict[str, Any] = {"__type__": _path(type(obj))}
         for f in dataclasses.fields(obj):
             if f.init:
                 out[f.name] = encode(getattr(obj, f.name))
@@ -107,13 +104,9 @@ def _hints(cls: type) -> dict[str, Any]:
 
 
 def _model(data: dict[str, Any]) -> Any:
-    module, _, qual = data["__model__"].partition(":")
     try:
-        cls: Any = importlib.import_module(module)
-        for part in qual.split("."):
-            cls = getattr(cls, part)
-        params_cls = cls.Params
-        return cls(decode(data["params"], params_cls))
+        cls = _resolve(data["__model__"])
+        return cls(decode(data["params"], cls.Params))
     except Exception:
         return ModelSpec(cls=data["__model__"], name=data.get("name", ""),
                          params=decode(data["params"], dict[str, Any]))
@@ -125,15 +118,18 @@ def decode(data: Any, hint: Any = Any) -> Any:
         return None
     if isinstance(data, dict):
         if "__type__" in data:
-            cls = _TYPES.get(data["__type__"])
-            if cls is None:
-                raise GaitsynthError(f"unknown result type {data['__type__']!r} (not registered)")
+            try:
+                cls = _resolve(data["__type__"])
+            except (ImportError, AttributeError):
+                raise GaitsynthError(f"unknown result type {data['__type__']!r}") from None
             hints = _hints(cls)
             kwargs = {f.name: decode(data[f.name], hints.get(f.name, Any))
                       for f in dataclasses.fields(cls) if f.init and f.name in data}
             return cls(**kwargs)
         if "__model__" in data:
             return _model(data)
+        if "__class__" in data:
+            return _resolve(data["__class__"])
         if "__complex__" in data:
             re, im = data["__complex__"]
             return complex(re, im)
@@ -228,13 +224,14 @@ class Result:
     """Mixin of the typed results (frozen dataclasses): conversion to and from plain data, and
     saving to / loading from ``.json`` + ``.npz``."""
 
-    def __init_subclass__(cls, **kw: Any) -> None:
-        super().__init_subclass__(**kw)
-        register(cls)
-
     def to_dict(self) -> dict[str, Any]:
         """Plain data (dicts, lists, scalars, numpy arrays) that :meth:`from_dict` reads back."""
         return encode(self)
+
+    def record(self) -> dict[str, Any]:
+        """The fields as plain JSON-ready data (no type tags, arrays as lists, models as their
+        name and parameters): the form the CLI prints."""
+        return _plain(self.to_dict())
 
     @classmethod
     def from_dict(cls: type[R], data: dict[str, Any]) -> R:
@@ -254,7 +251,7 @@ class Result:
         np.savez_compressed(buf, **arrays)
         atomic_write_bytes(npath, buf.getvalue())
         doc = {"gaitsynth": _version(), "type": type(self).__name__,
-               "saved": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+               "saved": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
                "arrays": npath.name, "data": data}
         atomic_write_text(jpath, json.dumps(doc, indent=1, allow_nan=False) + "\n")
         return jpath
@@ -266,6 +263,20 @@ class Result:
         if not isinstance(obj, cls):
             raise GaitsynthError(f"{path} holds a {type(obj).__name__}, not a {cls.__name__}")
         return obj
+
+
+def _plain(tree: Any) -> Any:
+    if isinstance(tree, np.ndarray):
+        return tree.tolist()
+    if isinstance(tree, dict):
+        if "__model__" in tree:
+            return {"name": tree["name"], "params": _plain(tree["params"])}
+        if "__complex__" in tree:
+            return tree["__complex__"]
+        return {k: _plain(v) for k, v in tree.items() if k != "__type__"}
+    if isinstance(tree, list):
+        return [_plain(v) for v in tree]
+    return tree
 
 
 def same(a: Any, b: Any) -> bool:

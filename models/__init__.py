@@ -1,21 +1,22 @@
-"""Step models: the 2D IP (with Cornell Ranger's preset), the 2D LIP and the 3D IP.
-
-``make_model(name, **limits)`` builds a model by its command-line name.
-"""
+"""Models: the 2D IP (with Cornell Ranger's preset), the 2D LIP, the 3D IP and the passive simplest
+walker, on one protocol (:mod:`.base`); ``make_model(name, **limits)`` builds one by its
+command-line name."""
 
 from __future__ import annotations
 
-from .base import Box, FailureReason, Row, StepModel, StepResult
+from ..errors import GaitsynthError
+from .base import CASADI, NUMPY, Box, Equations, FailureReason, Model, Row, StepModel, StepResult, check_limit
 from .ip2d import IP2D, IP2DFailure, IP2DParams
 from .ip3d import IP3D, IP3DFailure, IP3DParams
 from .lip2d import LIP2D, LIP2DFailure, LIP2DParams
 from .ranger import RANGER_LIMITS, NominalGait, ranger_model, ranger_nominal
+from .simplest_walker import SimplestWalker, WalkerFailure, WalkerParams
 
 __all__ = [
-    "MODEL_NAMES", "MODEL_LIMITS", "make_model", "Box", "FailureReason", "Row", "StepModel",
-    "StepResult", "IP2D", "IP2DFailure", "IP2DParams", "LIP2D", "LIP2DFailure", "LIP2DParams",
-    "RANGER_LIMITS", "NominalGait", "ranger_model", "ranger_nominal", "IP3D", "IP3DFailure",
-    "IP3DParams",
+    "MODEL_NAMES", "MODEL_LIMITS", "make_model", "Box", "Equations", "FailureReason", "Model", "Row",
+    "StepModel", "StepResult", "NUMPY", "CASADI", "check_limit", "IP2D", "IP2DFailure", "IP2DParams",
+    "LIP2D", "LIP2DFailure", "LIP2DParams", "RANGER_LIMITS", "NominalGait", "ranger_model",
+    "ranger_nominal", "IP3D", "IP3DFailure", "IP3DParams", "SimplestWalker", "WalkerFailure", "WalkerParams",
 ]
 
 MODEL_LIMITS: dict[str, tuple[str, ...]] = {
@@ -29,24 +30,36 @@ MODEL_LIMITS: dict[str, tuple[str, ...]] = {
 MODEL_NAMES = tuple(MODEL_LIMITS)
 
 
-def make_model(name: str, **limits: float | None) -> StepModel:
-    """Build a model by name; ``None`` limits keep the model's default.
+def make_model(name: str, **limits: float | None) -> Model:
+    """Build a model by its command-line name; ``None`` limits keep the model's default.
 
-    Raises ``ValueError`` for an unknown model, a limit the model does not have, or a limit
-    outside its allowed range.
+    Parameters
+    ----------
+    name : {"ip2d", "lip2d", "ranger", "ip3d"}
+        The model.
+    **limits : float or None
+        The limits the model takes (see :data:`MODEL_LIMITS`).
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    GaitsynthError
+        For an unknown model, a limit the model does not have, or a limit outside its range.
     """
     if name not in MODEL_LIMITS:
-        raise ValueError(f"model must be one of {', '.join(MODEL_NAMES)}; got {name!r}")
+        raise GaitsynthError(f"model must be one of {', '.join(MODEL_NAMES)}; got {name!r}")
     given = {k: v for k, v in limits.items() if v is not None}
     unknown = sorted(set(given) - set(MODEL_LIMITS[name]))
     if unknown:
-        raise ValueError(f"{', '.join(unknown)} does not apply to model {name} "
-                         f"(it takes {', '.join(MODEL_LIMITS[name])})")
+        raise GaitsynthError(f"{', '.join(unknown)} does not apply to model {name} "
+                             f"(it takes {', '.join(MODEL_LIMITS[name])})")
     if name == "ip2d":
         return IP2D(**given)
     if name == "ranger":
         return ranger_model(**given)
     if name == "ip3d":
-        return IP3D(**given)  # type: ignore[return-value]
+        return IP3D(**given)
     return LIP2D(**given)
-

@@ -1,11 +1,15 @@
-"""The protocol every step model follows.
+"""The protocol every model follows.
 
-A *step model* maps a midstance state and the controls of the next step to the next midstance
-state (a Poincaré map, thesis Sec. 2.4.3), together with a vector of named constraint rows
-``g <= 0`` whose violation means a failed step.  Each model writes its equations once, generic in
-an operations namespace (:data:`NUMPY` or :data:`CASADI`), so the vectorised numeric form and the
-CasADi symbolic form used by the NLPs are the same equations by construction; only the step time
-has two independent evaluations (closed form numerically, quadrature symbolically).
+A *model* maps a state at a Poincaré section (midstance, apex, ...; thesis Sec. 2.4.3) and the
+controls of the next step to the next state, with a failure enum (code 0 = success, a message per
+member), named constraint rows ``g <= 0`` and a vectorised :meth:`Model.step`.
+
+A :class:`StepModel` writes its equations once, generic in an operations namespace
+(:data:`NUMPY` or :data:`CASADI`), so the vectorised numeric form and the CasADi symbolic form used
+by the region NLPs are the same equations by construction.  Quantities of a step with no closed
+form (a stance duration, an event time) are *events*: decision variables of the NLPs defined by
+residual equations, solved numerically by :meth:`StepModel.events` (see ``docs/models.md``).
+The 3D IP and the simplest walker integrate ODEs with events and follow :class:`Model` directly.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import casadi as ca
 import numpy as np
 from scipy import special
 
+from ..errors import GaitsynthError
+
 __all__ = [
     "NUMPY",
     "CASADI",
@@ -29,6 +35,7 @@ __all__ = [
     "Equations",
     "ParamsModel",
     "FailureReason",
+    "Model",
     "Row",
     "StepModel",
     "SquaredVelocityEncoding",
@@ -40,7 +47,7 @@ __all__ = [
 class FailureReason(enum.IntEnum):
     """Base class of the per-model failure enums; each member carries a readable message.
 
-    Code 0 is reserved for "no failure" and is never a member.
+    Every enum has the member ``SUCCESS = 0`` ("no failure"); the failures have codes >= 1.
     """
 
     def __new__(cls, code: int, message: str) -> FailureReason:
@@ -90,6 +97,8 @@ class Equations:
     step_time: Any
     duration: Any
     successor: list[Any] | None = None
+    residuals: list[Any] = dataclasses.field(default_factory=list)
+    """Equations that vanish at the step's events (one per event, see :attr:`StepModel.event_names`)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,6 +116,8 @@ class StepResult:
     step_time: np.ndarray
     duration: np.ndarray
     failure_enum: type[FailureReason]
+    events: np.ndarray | None = None
+    """The event values of each step (last axis in the order of ``event_names``), if any."""
 
     @property
     def ok(self) -> np.ndarray:
@@ -162,12 +173,12 @@ def check_limit(name: str, value: float, *, low: float, strict: bool = False,
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+        raise GaitsynthError(f"{name} must be a number, got {value!r}") from None
     bound = f"> {low:g}" if strict else f">= {low:g}"
     allowed = f"{bound}{' (inf allowed)' if allow_inf else ' and finite'}"
     bad = math.isnan(v) or (v <= low if strict else v < low) or (math.isinf(v) and not allow_inf)
     if bad:
-        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+        raise GaitsynthError(f"{name} must be {allowed}, got {value!r}")
     return v
 
 
@@ -180,8 +191,17 @@ class ParamsModel:
     def __init__(self, params: Any = None, **limits: float) -> None:
         """``Model(params)`` or ``Model(limit=value, ...)`` (validated by the ``Params`` class)."""
         if params is not None and limits:
-            raise ValueError("give either params or limit keywords, not both")
-        self.params = params if params is not None else self.Params(**limits)
+            raise GaitsynthError("give either params or limit keywords, not both")
+        if params is not None and not isinstance(params, self.Params):
+            raise GaitsynthError(f"params must be a {self.Params.__name__}, got {type(params).__name__}")
+        if params is None:
+            try:
+                params = self.Params(**limits)
+            except TypeError:
+                allowed = ", ".join(f.name for f in dataclasses.fields(self.Params))
+                unknown = ", ".join(sorted(set(limits) - {f.name for f in dataclasses.fields(self.Params)}))
+                raise GaitsynthError(f"{unknown} does not apply to {type(self).__name__} (it takes {allowed})") from None
+        self.params = params
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.params!r})"
@@ -199,12 +219,10 @@ class ParamsModel:
         self.params = state["params"]
 
 
-class StepModel(ParamsModel, abc.ABC):
-    """A midstance-to-midstance step map with named constraints (see module docstring).
-
-    Subclasses define the class attributes and :meth:`_equations`; everything else (vectorised
-    evaluation, failure classification, the CasADi function) is shared.
-    """
+class Model(ParamsModel, abc.ABC):
+    """What every model has: named state and control coordinates, the 0-step viable box V_0 and
+    the control box U, a failure enum (``SUCCESS = 0`` and one member per way a step fails, each
+    with a message), named constraint rows, and a vectorised :meth:`step`."""
 
     name: ClassVar[str]
     state_names: ClassVar[tuple[str, ...]]
@@ -212,12 +230,21 @@ class StepModel(ParamsModel, abc.ABC):
     Failure: ClassVar[type[FailureReason]]
     Params: ClassVar[type]
 
+    def __init_subclass__(cls, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        failure = cls.__dict__.get("Failure")
+        if failure is not None and (0 not in {int(m) for m in failure} or failure(0).name != "SUCCESS"):
+            raise TypeError(f"{cls.__name__}.Failure must have the member SUCCESS = 0")
 
-    # -- what a subclass provides -------------------------------------------------------------
+    @property
+    def next_state_names(self) -> tuple[str, ...]:
+        """Names of the next state's coordinates (``v0`` -> ``v1``; others get ``_next``)."""
+        return tuple(n[:-1] + "1" if n.endswith("0") else f"{n}_next" for n in self.state_names)
+
     @property
     @abc.abstractmethod
     def state_box(self) -> Box:
-        """The 0-step viable box V_0 of midstance states."""
+        """The 0-step viable box V_0 of states."""
 
     @property
     @abc.abstractmethod
@@ -229,13 +256,49 @@ class StepModel(ParamsModel, abc.ABC):
     def rows(self) -> tuple[Row, ...]:
         """The constraint rows, in the order in which failures are reported."""
 
+    @property
+    def row_names(self) -> tuple[str, ...]:
+        return tuple(r.name for r in self.rows)
+
+    @abc.abstractmethod
+    def step(self, state: Any, control: Any, *, tol: float = 0.0) -> StepResult:
+        """Evaluate steps, vectorised over the leading axes of ``state`` and ``control``."""
+
+
+class StepModel(Model):
+    """A model written as one set of equations (see module docstring): subclasses define the
+    class attributes, the boxes, the rows and :meth:`_equations`; the vectorised evaluation,
+    failure classification and the CasADi function are shared.  Models with events also set
+    :attr:`event_names`, :attr:`event_box` and :meth:`events`.
+    """
+
+    event_names: ClassVar[tuple[str, ...]] = ()
+    """Hidden quantities of a step that have no closed form (e.g. a stance duration), each
+    defined by one of :attr:`Equations.residuals`; extra decision variables of the NLPs."""
+    event_failure: ClassVar[int] = 0
+    """The failure code reported where :meth:`events` finds no event (NaN)."""
+
+    # -- what a subclass provides -------------------------------------------------------------
     @abc.abstractmethod
     def _equations(self, ops: Any, state: Sequence[Any], control: Sequence[Any], *,
-                   timing: bool = True) -> Equations:
+                   timing: bool = True, events: Sequence[Any] = ()) -> Equations:
         """The map and constraint rows, written once for both operation namespaces.
 
         With ``timing=False`` the step time and duration may be left out (``None``) unless a
-        constraint row needs them: the grid engine asks only for successors and feasibility."""
+        constraint row needs them: the grid engine asks only for successors and feasibility.
+        ``events`` are the values of :attr:`event_names` (numbers or CasADi symbols)."""
+
+    @property
+    def event_box(self) -> Box:
+        """Bounds of the events inside the NLPs."""
+        return Box(self.event_names, (), ())
+
+    def events(self, state: Any, control: Any) -> np.ndarray:
+        """The events of each step, solved numerically (last axis in the order of
+        :attr:`event_names`; NaN where a step has none).  Models without events return an empty
+        last axis."""
+        s, u = self._split(state, control)
+        return np.zeros(s.shape[:-1] + (0,))
 
     # -- shared machinery ---------------------------------------------------------------------
     def encode_state(self, state: Any) -> np.ndarray:
@@ -243,21 +306,17 @@ class StepModel(ParamsModel, abc.ABC):
         return np.asarray(state, dtype=float)
 
     def symbolic_parts(self, w: Any) -> Equations:
-        """The equations on a CasADi vector ``w = (state, control)``."""
-        ns = len(self.state_names)
-        return self._equations(CASADI, [w[i] for i in range(ns)],
-                               [w[ns + j] for j in range(len(self.control_names))])
-
-    @property
-    def row_names(self) -> tuple[str, ...]:
-        return tuple(r.name for r in self.rows)
+        """The equations on a CasADi vector ``w = (state, control, events)``."""
+        ns, nc = len(self.state_names), len(self.control_names)
+        return self._equations(CASADI, [w[i] for i in range(ns)], [w[ns + j] for j in range(nc)],
+                               events=[w[ns + nc + k] for k in range(len(self.event_names))])
 
     def _split(self, state: Any, control: Any) -> tuple[np.ndarray, np.ndarray]:
         s = np.asarray(state, dtype=float)
         u = np.asarray(control, dtype=float)
         ns, nc = len(self.state_names), len(self.control_names)
         if s.shape[-1:] != (ns,) or u.shape[-1:] != (nc,):
-            raise ValueError(
+            raise GaitsynthError(
                 f"state must have {ns} coordinate(s) {self.state_names} and control {nc} "
                 f"coordinate(s) {self.control_names} on the last axis; got shapes {s.shape}, {u.shape}"
             )
@@ -265,36 +324,43 @@ class StepModel(ParamsModel, abc.ABC):
         return np.broadcast_to(s, lead + (ns,)), np.broadcast_to(u, lead + (nc,))
 
     def _evaluate(self, state: Any, control: Any, timing: bool = True
-                  ) -> tuple[Equations, tuple[int, ...]]:
+                  ) -> tuple[Equations, tuple[int, ...], np.ndarray]:
         s, u = self._split(state, control)
+        ev = self.events(s, u) if self.event_names else np.zeros(s.shape[:-1] + (0,))
         with np.errstate(all="ignore"):
             eq = self._equations(NUMPY, [s[..., i] for i in range(s.shape[-1])],
-                                 [u[..., j] for j in range(u.shape[-1])], timing=timing)
-        return eq, s.shape[:-1]
+                                 [u[..., j] for j in range(u.shape[-1])], timing=timing,
+                                 events=[ev[..., k] for k in range(ev.shape[-1])])
+        return eq, s.shape[:-1], ev
 
     def poincare_map(self, state: Any, control: Any) -> np.ndarray:
         """The bare map (e.g. 3.14, 4.11) without any constraint check: the next state wherever
         the formula is defined.  For analysis of the map itself; use :meth:`step` for walking."""
-        eq, lead = self._evaluate(state, control, timing=False)
+        eq, lead, _ = self._evaluate(state, control, timing=False)
         return np.stack([np.broadcast_to(c, lead) for c in eq.next_state], axis=-1)
 
     def constraint_values(self, state: Any, control: Any) -> np.ndarray:
         """The constraint rows ``g`` (last axis in the order of :attr:`rows`); ``g <= 0`` is feasible."""
-        eq, lead = self._evaluate(state, control, timing=False)
+        eq, lead, _ = self._evaluate(state, control, timing=False)
         return np.stack([np.broadcast_to(r, lead) for r in eq.rows], axis=-1)
 
     def step(self, state: Any, control: Any, *, tol: float = 0.0, timing: bool = True) -> StepResult:
         """Evaluate steps, vectorised over the leading axes of ``state`` and ``control``.
 
         A row counts as violated when ``g > tol`` or ``g`` is NaN; the reported failure is the
-        first violated row in the order of :attr:`rows`.  ``timing=False`` skips the step time
-        and duration (NaN in the result) where no constraint needs them.
+        first violated row in the order of :attr:`rows` (a row left undefined because the step's
+        events cannot be found reports :attr:`event_failure`).  ``timing=False`` skips the step time and
+        duration (NaN in the result) where no constraint needs them.
         """
-        eq, lead = self._evaluate(state, control, timing)
+        eq, lead, ev = self._evaluate(state, control, timing)
         failure = np.zeros(lead, np.int16)
+        no_event = np.isnan(ev).any(axis=-1) if ev.shape[-1] else np.zeros(lead, bool)
         for row, g in zip(self.rows, eq.rows):
-            hit = ~(np.asarray(g) <= tol) & (failure == 0)
-            failure[np.broadcast_to(hit, lead)] = int(row.reason)
+            g = np.broadcast_to(np.asarray(g), lead)
+            hit = ~(g <= tol) & (failure == 0)
+            failure[hit] = int(row.reason)
+            failure[hit & np.isnan(g) & no_event] = self.event_failure   # undefined for want of the event
+        failure[(failure == 0) & no_event] = self.event_failure
         failed = failure != 0
         nxt = np.stack([np.broadcast_to(c, lead) for c in eq.next_state], axis=-1)
         nxt = np.where(failed[..., None], np.nan, nxt)
@@ -304,20 +370,22 @@ class StepModel(ParamsModel, abc.ABC):
             dur = np.full(lead, np.nan) if eq.duration is None else \
                 np.broadcast_to(np.asarray(eq.duration, dtype=float), lead).copy()
         dur[failed] = np.nan
-        return StepResult(nxt, failure, t_st, dur, self.Failure)
+        return StepResult(nxt, failure, t_st, dur, self.Failure, ev if ev.shape[-1] else None)
 
     @functools.cached_property
     def symbolic(self) -> ca.Function:
-        """CasADi function ``(state, control) -> (next_state, g, step_time, duration)``."""
-        s = ca.SX.sym("state", len(self.state_names))
-        u = ca.SX.sym("control", len(self.control_names))
-        eq = self._equations(CASADI, [s[i] for i in range(s.shape[0])],
-                             [u[j] for j in range(u.shape[0])])
-        return ca.Function(
-            f"{self.name}_step", [s, u],
-            [ca.vertcat(*eq.next_state), ca.vertcat(*eq.rows), eq.step_time, eq.duration],
-            ["state", "control"], ["next_state", "g", "step_time", "duration"],
-        )
+        """CasADi function ``(state, control[, events]) -> (next_state, g, step_time, duration
+        [, residuals])`` (events and residuals only for models with events)."""
+        ns, nc, ne = len(self.state_names), len(self.control_names), len(self.event_names)
+        w = ca.SX.sym("w", ns + nc + ne)
+        eq = self.symbolic_parts(w)
+        inputs, names = [w[:ns], w[ns:ns + nc]], ["state", "control"]
+        outputs = [ca.vertcat(*eq.next_state), ca.vertcat(*eq.rows), eq.step_time, eq.duration]
+        out_names = ["next_state", "g", "step_time", "duration"]
+        if ne:
+            inputs, names = inputs + [w[ns + nc:]], names + ["events"]
+            outputs, out_names = outputs + [ca.vertcat(*eq.residuals)], out_names + ["residuals"]
+        return ca.Function(f"{self.name}_step", inputs, outputs, names, out_names)
 
 
 class SquaredVelocityEncoding:

@@ -18,10 +18,12 @@ import math
 from typing import Any, ClassVar
 
 import numpy as np
+from scipy.optimize import brentq
 
-from .base import Box, SquaredVelocityEncoding, Equations, FailureReason, Row, StepModel, carlson_rf, check_limit
+from .base import Box, Equations, FailureReason, Row, SquaredVelocityEncoding, StepModel, carlson_rf, check_limit
 
-__all__ = ["IP2D", "IP2DFailure", "IP2DParams", "step_time", "GAUSS_LEGENDRE_NODES"]
+__all__ = ["IP2D", "IP2DFailure", "IP2DParams", "step_time", "GAUSS_LEGENDRE_NODES", "one_step_band_3_18",
+           "inf_step_size_3_20", "pushoff_corner_3_21"]
 
 GAUSS_LEGENDRE_NODES = 32
 """Nodes of the symbolic step-time quadrature; 32 reach 1e-15 down to v0 = 1e-4 (tested)."""
@@ -32,6 +34,7 @@ any step-time limit); the exact numeric form has no floor."""
 
 
 class IP2DFailure(FailureReason):
+    SUCCESS = 0, "no failure"
     STATE = 1, "initial velocity outside V_0: 0 <= v0 <= 1 (eq. 3.16a)"
     STEP_SIZE_RANGE = 2, "step size outside 0 <= x <= 2 (eq. 3.16c)"
     NEGATIVE_PUSHOFF = 3, "negative push-off: p >= 0 (eq. 3.15d)"
@@ -129,7 +132,8 @@ class IP2D(SquaredVelocityEncoding, StepModel):
                  Row("tension_after", F.FLIGHT_AFTER_COLLISION)]
         return tuple(rows)
 
-    def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True) -> Equations:
+    def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True,
+                   events: Any = ()) -> Equations:
         (v0,) = state
         x, p = control
         P = self.params
@@ -180,3 +184,43 @@ class IP2D(SquaredVelocityEncoding, StepModel):
     def energy(theta: Any, thetadot: Any) -> np.ndarray:
         """Total mechanical energy E = cos θ + θ̇²/2 (eq. 3.11)."""
         return np.cos(theta) + 0.5 * np.asarray(thetadot) ** 2
+
+
+# -- closed-form region boundaries (thesis 3.18-3.21), the NLP engine's cross-checks ----------
+def _phi_of_cos(c: float) -> float:
+    return float(np.arccos(np.clip(c, -1, 1)))
+
+
+def one_step_band_3_18(v0: float, vt: float) -> tuple[float, float]:
+    """Band [x_lo, x_hi] of C̄_1^x of the unconstrained IP at v0 for target vt (eqs 3.18a-d):
+    x_hi from the tension limits 3.18c, 3.18d; x_lo from 3.18b (v0 < vt, no collision impulse)
+    or 3.18a (v0 > vt, zero push-off).  NaN when v0 is not one-step controllable."""
+    phi_hi = min(_phi_of_cos((2 + v0**2) / 3), _phi_of_cos((2 + vt**2) / 3))
+
+    def rhs(phi: float) -> float:
+        c, s2, c2 = np.cos(phi), np.sin(2 * phi), np.cos(2 * phi)
+        if v0 <= vt:   # 3.18b
+            return -(2 - 2 * c) * s2**2 + vt**2 * c2**2 - v0**2
+        return ((2 - 2 * c) * s2**2 + vt**2) / c2**2 - v0**2 if c2 > 0 else np.inf  # 3.18a
+
+    if v0 == vt:
+        phi_lo = 0.0
+    else:
+        f_hi = rhs(phi_hi)
+        if (v0 < vt and f_hi > 0) or (v0 > vt and f_hi < 0):
+            return (np.nan, np.nan)
+        phi_lo = brentq(rhs, 0.0, phi_hi, xtol=1e-15)
+    return 2 * np.sin(phi_lo), 2 * np.sin(phi_hi)
+
+
+def inf_step_size_3_20(v0: np.ndarray) -> np.ndarray:
+    """Top of C̄_∞^x (eq. 3.20): x = 2 sin(acos((2 + v0²)/3)), for 0 < v0 < 1."""
+    return 2 * np.sin(np.arccos((2 + np.asarray(v0) ** 2) / 3))
+
+
+def pushoff_corner_3_21(v0: np.ndarray) -> np.ndarray:
+    """Eq. 3.21 (C.3): the push-off with zero leg tension just before and after heel strike.
+    It is the top of C̄_∞^p only where no step with 3.15a and 3.15c both active pushes harder
+    (our NLP and brute force find it so for v0 up to about 0.83; see the report)."""
+    w = 2 + np.asarray(v0) ** 2
+    return np.sqrt(3 / w - w / 3)

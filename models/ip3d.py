@@ -41,9 +41,10 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .base import Box, FailureReason, ParamsModel, StepResult, check_limit
+from ..errors import GaitsynthError
+from .base import Box, FailureReason, Model, Row, StepResult, check_limit
 
-__all__ = ["IP3D", "IP3DFailure", "IP3DParams", "IP3DStep", "midstance_frame", "stance_rhs"]
+__all__ = ["IP3D", "IP3DFailure", "IP3DParams", "IP3DStep", "midstance_frame", "stance_rhs", "next_footstep"]
 
 SYMBOLIC_SUBSTEPS = 120
 """RK4 substeps per stance phase of :attr:`IP3D.symbolic` (agrees with the ODE to < 1e-8)."""
@@ -53,6 +54,7 @@ T_CAP = 30.0
 
 
 class IP3DFailure(FailureReason):
+    SUCCESS = 0, "no failure"
     STATE = 1, "initial state outside V_0: v0 >= 0, |gamma0| < pi/2, leg force cos(gamma0) - v0^2 >= 0"
     NEGATIVE_PUSHOFF = 2, "negative push-off: p >= 0"
     PUSHOFF_LIMIT = 3, "push-off above its limit: p <= p_max"
@@ -101,6 +103,14 @@ def stance_rhs(_t: float, z: Any) -> Any:
     return ca.vertcat(v, force * r - ca.DM([0.0, 1.0, 0.0]))
 
 
+def next_footstep(foot: np.ndarray, heading: float, control: Any) -> np.ndarray:
+    """World-frame (X, Z) of the next footstep: the step (x, z) of ``control`` taken in the
+    local frame of a midstance with heading φ (x along the velocity, z across it)."""
+    ex = np.array([math.cos(heading), math.sin(heading)])
+    ez = np.array([-math.sin(heading), math.cos(heading)])
+    return np.asarray(foot, float) + control[0] * ex + control[1] * ez
+
+
 def midstance_frame(gamma: Any, v: Any, ops: Any = np) -> tuple[Any, Any]:
     """Hip position and velocity at midstance in the local frame (foot at the origin)."""
     if ops is np:
@@ -137,16 +147,37 @@ def _midstance_state(ops: Any, r: Any, v: Any) -> tuple[Any, Any, Any]:
     return (ca.atan2((v[0] * r[2] - v[2] * r[0]) / speed, r[1]), speed, ca.atan2(v[2], v[0]))
 
 
-class IP3D(ParamsModel):
-    """The 3D IP step map (module docstring) with the common step-model surface (an ODE model:
-    its numeric step and symbolic step are written separately, not from one set of equations)."""
+_ROWS = (
+    ("v0_force", IP3DFailure.STATE), ("pushoff_nonneg", IP3DFailure.NEGATIVE_PUSHOFF),
+    ("pushoff_max", IP3DFailure.PUSHOFF_LIMIT), ("step_length", IP3DFailure.STEP_LENGTH_LIMIT),
+    ("step_width", IP3DFailure.STEP_WIDTH_LIMIT), ("reach", IP3DFailure.FOOT_IN_REACH),
+    ("force_before", IP3DFailure.FLIGHT_BEFORE_COLLISION), ("hip_height", IP3DFailure.NO_COLLISION),
+    ("t_min", IP3DFailure.STEP_TIME_LIMIT), ("impulse", IP3DFailure.FLIGHT_AFTER_PUSHOFF),
+    ("force_after", IP3DFailure.FLIGHT_AFTER_COLLISION), ("rise", IP3DFailure.NO_MIDSTANCE),
+    ("approach", IP3DFailure.NO_COLLISION), ("apex_max", IP3DFailure.NO_MIDSTANCE),
+)
+"""The constraint rows ``g`` of :meth:`IP3D.symbolic_step` and the failure each one signals."""
+
+
+class IP3D(Model):
+    """The 3D IP step map (module docstring) on the common model protocol (an ODE model: its
+    numeric step and symbolic step are written separately, not from one set of equations)."""
 
     name: ClassVar[str] = "ip3d"
     state_names: ClassVar[tuple[str, ...]] = ("gamma0", "v0")
-    next_names: ClassVar[tuple[str, ...]] = ("gamma1", "v1", "dphi")
     control_names: ClassVar[tuple[str, ...]] = ("x", "z", "p")
     Failure: ClassVar[type[FailureReason]] = IP3DFailure
     Params: ClassVar[type] = IP3DParams
+    params: IP3DParams
+
+    @property
+    def next_state_names(self) -> tuple[str, ...]:
+        """(γ1, v1, φ1): the next midstance lean and speed, and the heading change."""
+        return ("gamma1", "v1", "phi1")
+
+    @property
+    def rows(self) -> tuple[Row, ...]:
+        return tuple(Row(n, r) for n, r in _ROWS)
 
     @property
     def state_box(self) -> Box:
@@ -172,7 +203,7 @@ class IP3D(ParamsModel):
         s = np.asarray(state, float)
         u = np.asarray(control, float)
         if s.shape[-1:] != (2,) or u.shape[-1:] != (3,):
-            raise ValueError("state must be (gamma0, v0) and control (x, z, p) on the last axis; "
+            raise GaitsynthError("state must be (gamma0, v0) and control (x, z, p) on the last axis; "
                              f"got shapes {s.shape}, {u.shape}")
         lead = np.broadcast_shapes(s.shape[:-1], u.shape[:-1])
         s2 = np.broadcast_to(s, lead + (2,)).reshape(-1, 2)
@@ -194,7 +225,7 @@ class IP3D(ParamsModel):
                 dur[i] = res["t_c"] + res["t_m"]
         return IP3DStep(out.reshape(lead + (3,)), fail.reshape(lead), t_st.reshape(lead),
                         dur.reshape(lead), IP3DFailure,
-                        {k: d.reshape(lead) for k, d in det.items()})
+                        detail={k: d.reshape(lead) for k, d in det.items()})
 
     def _step_one(self, s: np.ndarray, u: np.ndarray, rtol: float, tol: float) -> dict[str, Any]:
         F = IP3DFailure
@@ -281,11 +312,6 @@ class IP3D(ParamsModel):
     def symbolic(self) -> ca.Function:
         return self.symbolic_step()
 
-    row_names: ClassVar[tuple[str, ...]] = (
-        "v0_force", "pushoff_nonneg", "pushoff_max", "step_length", "step_width", "reach",
-        "force_before", "hip_height", "t_min", "impulse", "force_after", "rise",
-        "approach", "apex_max",
-    )
 
 
 @functools.lru_cache(maxsize=8)

@@ -16,12 +16,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import Box, SquaredVelocityEncoding, Equations, FailureReason, Row, StepModel, check_limit
+from .base import Box, Equations, FailureReason, Row, SquaredVelocityEncoding, StepModel, check_limit
 
-__all__ = ["LIP2D", "LIP2DFailure", "LIP2DParams"]
+__all__ = ["LIP2D", "LIP2DFailure", "LIP2DParams", "one_step_band_4_15", "inf_step_time_4_18",
+           "velocity_bound_4_23"]
 
 
 class LIP2DFailure(FailureReason):
+    SUCCESS = 0, "no failure"
     STATE = 1, "initial velocity outside V_0: v0 >= 0 (eq. 4.13a)"
     STEP_SIZE_RANGE = 2, "step size outside 0 <= x <= 2 x_max (eq. 4.13b)"
     NEGATIVE_STEP_TIME = 3, "negative step time: t >= 0 (eq. 4.12e)"
@@ -86,7 +88,8 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
         rows.append(Row("midstance", F.NO_MIDSTANCE))
         return tuple(rows)
 
-    def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True) -> Equations:
+    def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True,
+                   events: Any = ()) -> Equations:
         (v0,) = state
         x, t = control
         P = self.params
@@ -127,3 +130,35 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
     def energy(xh: Any, xdot: Any) -> np.ndarray:
         """Orbital energy H = ẋ²/2 - x²/2 (Sec. 4.1.2), conserved between heel strikes."""
         return 0.5 * np.asarray(xdot) ** 2 - 0.5 * np.asarray(xh) ** 2
+
+
+# -- closed-form region boundaries (thesis 4.15, 4.18, 4.23), the NLP engine's cross-checks ------
+def one_step_band_4_15(v0: float, vt: float, x_max: float, t_min: float = 0.0
+                            ) -> tuple[float, float]:
+    """Band of C̄_1^x of the LIP (eqs 4.15a-e from 4.11-4.12, with t >= t_min): NaN if empty."""
+    with np.errstate(invalid="ignore"):
+        a = np.sqrt(x_max**2 - vt**2 + v0**2)     # 4.12a: x in [xm - a, xm + a]
+        b = np.sqrt(x_max**2 + vt**2 - v0**2)     # 4.12b: x in [xm - b, xm + b]
+    lo = max(np.sqrt(max(vt**2 - v0**2, 0)),      # 4.12c
+             np.sqrt(max(v0**2 - vt**2, 0)),      # t >= 0 (4.12e)
+             x_max - a, x_max - b)
+    hi = min(x_max + a, x_max + b)
+    if t_min > 0:  # sinh t >= sinh t_min: x² - 2 v0 sinh(t_min) x + vt² - v0² >= 0
+        k = v0 * np.sinh(t_min)
+        disc = k**2 - vt**2 + v0**2
+        if disc > 0:
+            r = k + np.sqrt(disc)
+            lo = max(lo, r) if k - np.sqrt(disc) <= lo else lo
+    if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
+        return (np.nan, np.nan)
+    return float(lo), float(hi)
+
+
+def inf_step_time_4_18(v0: np.ndarray, x_max: float) -> np.ndarray:
+    """Top of C̄_∞^t (eq. 4.18c): t = asinh(x_max / v0)."""
+    return np.arcsinh(x_max / np.asarray(v0))
+
+
+def velocity_bound_4_23(x_max: float, t_min: float) -> float:
+    """Right end of C_∞ of the LIP with t >= t_min (eq. 4.23)."""
+    return x_max / np.sinh(t_min)

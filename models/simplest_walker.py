@@ -7,38 +7,32 @@ stance leg past the normal (θ < 0), crossing upwards; the downward crossing nea
 the swing foot scuffing and is ignored; then θ⁺ = -θ⁻, φ⁺ = -2θ⁻, θ'⁺ = cos(2θ⁻) θ'⁻, φ'⁺ = cos(2θ⁻)(1 - cos 2θ⁻) θ'⁻.
 The step map acts on the state just after heel strike (θ, θ'); there are no controls.
 
-Two integrators: `step` with scipy's solve_ivp and events (reference, one state at a time) and
-`step_many`, a vectorised fixed-step RK4 with event location by cubic Hermite interpolation, for
-basins on grids (agreement tested).
+Two integrators behind one :meth:`SimplestWalker.step`: ``method="ode"`` (scipy's solve_ivp with
+events, the reference) and ``method="rk4"``, a vectorised fixed-step RK4 with event location by
+cubic Hermite interpolation, for basins on grids (agreement tested).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from .base import check_limit
+from ..errors import GaitsynthError
+from .base import Box, FailureReason, Model, Row, StepResult, check_limit
 
 __all__ = ["SimplestWalker", "WalkerParams", "WalkerFailure", "WalkerStep"]
 
 
-class WalkerFailure(enum.IntEnum):
-    OK = 0
-    FELL_FORWARD = 1     # the hip reaches the ground: |θ - γ| >= π/2
-    FELL_BACKWARD = 2    # the stance leg turns back before heel strike
-    NO_HEEL_STRIKE = 3   # no heel strike within the time limit
-
-    @property
-    def message(self) -> str:
-        return {0: "ok", 1: "falls forward: the hip reaches the ground",
-                2: "falls backward: the stance leg turns back before heel strike",
-                3: "no heel strike within the time limit"}[int(self)]
+class WalkerFailure(FailureReason):
+    SUCCESS = 0, "no failure"
+    FELL_FORWARD = 1, "falls forward: the hip reaches the ground (|θ - γ| >= π/2)"
+    FELL_BACKWARD = 2, "falls backward: the stance leg turns back before heel strike"
+    NO_HEEL_STRIKE = 3, "no heel strike within the time limit"
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -50,24 +44,21 @@ class WalkerParams:
     def __post_init__(self) -> None:
         g = check_limit("slope", self.slope, low=0.0, strict=True, allow_inf=False)
         if g >= math.pi / 4:
-            raise ValueError(f"slope must be > 0 and < π/4, got {self.slope!r}")
+            raise GaitsynthError(f"slope must be > 0 and < π/4, got {self.slope!r}")
         object.__setattr__(self, "slope", g)
 
 
 @dataclasses.dataclass(frozen=True)
-class WalkerStep:
-    """Outcome of steps from post-collision states: the next post-collision state, failure codes,
-    step period, the pre-collision state (θ⁻, θ'⁻), and the state at midstance (θ = γ)."""
+class WalkerStep(StepResult):
+    """:class:`StepResult` of the walker (``step_time`` and ``duration`` are the step period),
+    with the pre-collision state (θ⁻, θ'⁻) and θ' at midstance (θ = γ)."""
 
-    next_state: np.ndarray
-    failure: np.ndarray
-    period: np.ndarray
-    pre_collision: np.ndarray
-    midstance_velocity: np.ndarray
+    pre_collision: np.ndarray | None = None
+    midstance_velocity: np.ndarray | None = None
 
     @property
-    def ok(self) -> np.ndarray:
-        return self.failure == 0
+    def period(self) -> np.ndarray:
+        return self.duration
 
 
 def _rhs(y: np.ndarray, g: float) -> np.ndarray:
@@ -83,19 +74,35 @@ def collision(theta: Any, thetadot: Any) -> tuple[np.ndarray, np.ndarray, np.nda
     return -th, c * thd, -2 * th, c * (1 - c) * thd
 
 
-class SimplestWalker:
-    """The step map of the simplest walker on slope γ (see module docstring)."""
+class SimplestWalker(Model):
+    """The step map of the simplest walker on slope γ (see module docstring), on the common model
+    protocol: state (θ, θ') just after heel strike, no controls."""
 
-    name = "simplest_walker"
-    state_names = ("theta", "thetadot")
-    control_names: tuple[str, ...] = ()
-
-    def __init__(self, params: WalkerParams | None = None, **kw: float) -> None:
-        self.params = params if params is not None else WalkerParams(**kw)
+    name: ClassVar[str] = "simplest_walker"
+    state_names: ClassVar[tuple[str, ...]] = ("theta", "thetadot")
+    control_names: ClassVar[tuple[str, ...]] = ()
+    Failure: ClassVar[type[FailureReason]] = WalkerFailure
+    Params: ClassVar[type] = WalkerParams
+    params: WalkerParams
 
     @property
     def slope(self) -> float:
         return self.params.slope
+
+    @property
+    def state_box(self) -> Box:
+        return Box(self.state_names, (-math.pi / 2, -math.inf), (math.pi / 2, math.inf))
+
+    @property
+    def control_box(self) -> Box:
+        return Box((), (), ())
+
+    @property
+    def rows(self) -> tuple[Row, ...]:
+        """Path conditions of the step (checked along the integration, not in closed form)."""
+        F = WalkerFailure
+        return (Row("hip_above_ground", F.FELL_FORWARD), Row("moves_forward", F.FELL_BACKWARD),
+                Row("heel_strike", F.NO_HEEL_STRIKE))
 
     @staticmethod
     def start(theta: Any, thetadot: Any) -> np.ndarray:
@@ -103,8 +110,32 @@ class SimplestWalker:
         th, thd = np.asarray(theta, float), np.asarray(thetadot, float)
         return np.array([th, thd, 2 * th, (1 - np.cos(2 * th)) * thd])
 
-    def step(self, theta: float, thetadot: float, *, t_max: float = 20.0) -> WalkerStep:
-        """One step from a post-collision state with solve_ivp (rtol = atol = 1e-12) and events."""
+    def step(self, state: Any, control: Any = None, *, tol: float = 0.0, method: str = "ode",
+             dt: float = 0.005, t_max: float | None = None) -> WalkerStep:
+        """Steps from post-collision states ``(..., 2)`` = (θ, θ'); ``control`` must be empty.
+
+        ``method="ode"``: solve_ivp (rtol = atol = 1e-12) with events, one state at a time (the
+        reference; ``t_max`` default 20).  ``method="rk4"``: all states at once by fixed-step RK4
+        with step ``dt`` (``t_max`` default 12)."""
+        s = np.asarray(state, float)
+        if s.shape[-1:] != (2,):
+            raise GaitsynthError(f"state must be (theta, thetadot) on the last axis, got shape {s.shape}")
+        if control is not None and np.size(control) != 0:
+            raise GaitsynthError("the simplest walker has no controls")
+        if method == "rk4":
+            return self._step_rk4(s[..., 0], s[..., 1], dt=dt, t_max=12.0 if t_max is None else t_max)
+        if method != "ode":
+            raise GaitsynthError(f"method must be 'ode' or 'rk4', got {method!r}")
+        flat = s.reshape(-1, 2)
+        parts = [self._step_ode(float(a), float(b), 20.0 if t_max is None else t_max) for a, b in flat]
+        lead = s.shape[:-1]
+        nxt, pre = (np.array([p[k] for p in parts]).reshape(lead + (2,)) for k in (0, 3))
+        fail, period, mid = (np.array([p[k] for p in parts]).reshape(lead) for k in (1, 2, 4))
+        return WalkerStep(nxt, fail.astype(np.int16), period, period.copy(), WalkerFailure, None, pre, mid)
+
+    def _step_ode(self, theta: float, thetadot: float, t_max: float
+                  ) -> tuple[np.ndarray, int, float, np.ndarray, float]:
+        """One step with solve_ivp: (next state, failure code, period, pre-collision, midstance θ')."""
         g = self.slope
         y0 = self.start(theta, thetadot)
         opts = dict(method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
@@ -117,10 +148,13 @@ class SimplestWalker:
         sol = solve_ivp(lambda t, y: _rhs(y, g), (0, t_max), y0, events=(past, ground, back), **opts)
         mid = self._midstance(sol, g)
         nan2 = np.full(2, np.nan)
+
+        def failed(sol: Any) -> int:
+            return int(WalkerFailure.FELL_FORWARD if sol.t_events[1].size else (
+                WalkerFailure.FELL_BACKWARD if sol.t_events[2].size else WalkerFailure.NO_HEEL_STRIKE))
+
         if not sol.t_events[0].size:
-            code = WalkerFailure.FELL_FORWARD if sol.t_events[1].size else (
-                WalkerFailure.FELL_BACKWARD if sol.t_events[2].size else WalkerFailure.NO_HEEL_STRIKE)
-            return WalkerStep(nan2, np.array(int(code)), np.array(np.nan), nan2, np.array(mid))
+            return nan2, failed(sol), math.nan, nan2, mid
         t1 = sol.t_events[0][0]
         strike = lambda t, y: y[2] - 2 * y[0]         # phase 2: heel strike, crossing upwards
         strike.terminal, strike.direction = True, 1
@@ -130,10 +164,8 @@ class SimplestWalker:
             t = sol.t_events[0][0]
             th, thd = sol.y_events[0][0][:2]
             nth, nthd, _, _ = collision(th, thd)
-            return WalkerStep(np.array([nth, nthd]), np.array(0), np.array(t), np.array([th, thd]), np.array(mid))
-        code = WalkerFailure.FELL_FORWARD if sol.t_events[1].size else (
-            WalkerFailure.FELL_BACKWARD if sol.t_events[2].size else WalkerFailure.NO_HEEL_STRIKE)
-        return WalkerStep(nan2, np.array(int(code)), np.array(np.nan), nan2, np.array(mid))
+            return np.array([nth, nthd]), 0, float(t), np.array([th, thd]), mid
+        return nan2, failed(sol), math.nan, nan2, mid
 
     @staticmethod
     def _midstance(sol: Any, g: float) -> float:
@@ -146,8 +178,7 @@ class SimplestWalker:
         tm = brentq(f, t[k[0]], t[k[0] + 1], xtol=1e-14)
         return float(sol.sol(tm)[1])
 
-    def step_many(self, theta: np.ndarray, thetadot: np.ndarray, *, dt: float = 0.005,
-                  t_max: float = 12.0) -> WalkerStep:
+    def _step_rk4(self, theta: np.ndarray, thetadot: np.ndarray, *, dt: float, t_max: float) -> WalkerStep:
         """Vectorised step: fixed-step RK4 over all states at once; heel strike located inside the
         step where φ - 2θ changes sign (past the scuffing angle) by cubic Hermite interpolation and
         bisection."""
@@ -198,8 +229,8 @@ class SimplestWalker:
             t += dt
         failure[alive] = WalkerFailure.NO_HEEL_STRIKE
         r = lambda a: a.reshape(shape)
-        return WalkerStep(np.stack([r(out[0]), r(out[1])], -1), r(failure), r(period),
-                          np.stack([r(pre[0]), r(pre[1])], -1), r(mid))
+        return WalkerStep(np.stack([r(out[0]), r(out[1])], -1), r(failure).astype(np.int16), r(period),
+                          r(period).copy(), WalkerFailure, None, np.stack([r(pre[0]), r(pre[1])], -1), r(mid))
 
 
 def _hermite(ya: np.ndarray, fa: np.ndarray, yb: np.ndarray, fb: np.ndarray, h: float,

@@ -4,8 +4,14 @@ viable, controllable, strict and extended regions (thesis Ch. 2, Sec. 2.7)."""
 from .grid import GridSettings, TransitionTable, grid_sequence
 from .measures import extended_area_ratios, two_step_ratio, viable_not_controllable
 from .nlp import BoundaryNLP, NLPSettings, verify_region
-from .sequences import (RegionEngine, RegionSequence, RegionSettings, controllable_sequence,
-                        strict_sequence, viable_sequence)
+from .sequences import (
+                        RegionEngine,
+                        RegionSequence,
+                        RegionSettings,
+                        controllable_sequence,
+                        strict_sequence,
+                        viable_sequence,
+)
 from .sets import ExtendedRegion, GridSet, IntervalSet, SurfaceRegion
 
 __all__ = [

@@ -16,8 +16,8 @@ from typing import Literal
 
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..models import StepModel
-
 from .one_step import DEFAULT_CAPS
 from .sets import ExtendedRegion, GridSet, IntervalSet
 
@@ -38,7 +38,7 @@ class GridSettings:
     def __post_init__(self) -> None:
         cp = self.control_points if isinstance(self.control_points, tuple) else (self.control_points,)
         if self.state_points < 3 or min(cp) < 2:
-            raise ValueError("state_points must be >= 3 and control_points >= 2")
+            raise GaitsynthError("state_points must be >= 3 and control_points >= 2")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,7 +64,7 @@ class TransitionTable:
     def build(cls, model: StepModel, settings: GridSettings | None = None) -> TransitionTable:
         s = settings or GridSettings()
         ns, nc = len(model.state_names), len(model.control_names)
-        cap = DEFAULT_CAPS[model.state_names[0]] if s.state_max is None else s.state_max
+        cap = DEFAULT_CAPS.get(model.state_names[0], math.inf) if s.state_max is None else s.state_max
         state_axes = tuple(
             np.linspace(lo, min(hi, cap), s.state_points)
             for lo, hi in zip(model.state_box.lo, model.state_box.hi))
@@ -164,7 +164,7 @@ def grid_sequence(table: TransitionTable, kind: Literal["controllable", "viable"
         first = np.ones(len(axis), bool)
     else:
         if target is None:
-            raise ValueError("a target is needed for controllable and strict sequences")
+            raise GaitsynthError("a target is needed for controllable and strict sequences")
         first = target_mask(axis, target)
     sets = [first]
     ext: dict[str, list[np.ndarray | None]] = {k: [None] for k in table.control_names}

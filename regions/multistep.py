@@ -33,7 +33,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..models.ip3d import IP3D
+from ..results import Result
+from .status import SolverStatus
 
 __all__ = ["GOAL_KINDS", "Goal", "Plan", "MultiStepNLP", "replay", "goal_residual", "compiled_library",
            "cache_dir"]
@@ -64,11 +67,11 @@ class Goal:
 
     def __post_init__(self) -> None:
         if self.kind not in GOAL_KINDS:
-            raise ValueError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {self.kind!r}")
+            raise GaitsynthError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {self.kind!r}")
         if not (0.0 <= self.speed <= 0.9) or math.isnan(self.speed):
-            raise ValueError(f"goal speed must be in [0, 0.9], got {self.speed!r}")
+            raise GaitsynthError(f"goal speed must be in [0, 0.9], got {self.speed!r}")
         if not abs(self.heading) <= math.pi:
-            raise ValueError(f"goal heading must be in [-pi, pi], got {self.heading!r}")
+            raise GaitsynthError(f"goal heading must be in [-pi, pi], got {self.heading!r}")
         if self.kind == "still" and self.speed != 0.0:
             object.__setattr__(self, "speed", 0.0)
         if self.kind == "heading" and self.speed == 0.0:   # at rest a heading means nothing:
@@ -103,13 +106,13 @@ def _residual(kind: str, energy: Any, momentum: Any, heading: Any, speed: Any, t
 
 
 @dataclasses.dataclass(frozen=True)
-class Plan:
+class Plan(Result):
     """A solution of :class:`MultiStepNLP`: per-step controls (n, 3) = (x, z, p) and times (n, 2)."""
 
     controls: np.ndarray
     times: np.ndarray
     success: bool
-    status: str
+    status: SolverStatus
     residual: float
     solve_s: float
     iterations: int
@@ -139,11 +142,11 @@ class MultiStepNLP:
         loads the NLP's functions as C code built by the system compiler (about 2.5x faster
         solves; the library is cached on disk, see :func:`compiled_library`)."""
         if int(horizon) != horizon or horizon < 1:
-            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+            raise GaitsynthError(f"horizon must be an integer >= 1, got {horizon!r}")
         if goal_kind not in GOAL_KINDS:
-            raise ValueError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {goal_kind!r}")
+            raise GaitsynthError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {goal_kind!r}")
         if extremise not in (None, "max", "min"):
-            raise ValueError(f"extremise must be 'max', 'min' or None, got {extremise!r}")
+            raise GaitsynthError(f"extremise must be 'max', 'min' or None, got {extremise!r}")
         self.model, self.horizon, self.goal_kind, self.soft = model, int(horizon), goal_kind, soft
         self.extremise = extremise
         n = self.horizon
@@ -242,7 +245,7 @@ class MultiStepNLP:
         """Solve from the midstance state (γ0, v0) (heading 0 in the local frame) for ``goal``;
         ``guess``: a plan (warm start), a vector, or the index of a cold guess gait."""
         if goal.kind != self.goal_kind:
-            raise ValueError(f"this solver is for goal kind {self.goal_kind!r}, got {goal.kind!r}")
+            raise GaitsynthError(f"this solver is for goal kind {self.goal_kind!r}, got {goal.kind!r}")
         if isinstance(guess, Plan):
             x0 = np.column_stack([guess.controls, guess.times]).ravel()
             if self.extremise is not None:
@@ -261,10 +264,11 @@ class MultiStepNLP:
         stats = self.solver.stats()
         wv = np.asarray(sol["x"]).ravel()
         res = float(np.max(np.abs(np.asarray(self._residual(wv, par)))))
-        ok = bool(stats["success"]) or stats["return_status"] == "Solved_To_Acceptable_Level"
+        status = SolverStatus.from_solver(str(stats["return_status"]))
+        ok = bool(stats["success"]) or status is SolverStatus.ACCEPTABLE
         body = wv[: 5 * self.horizon].reshape(self.horizon, 5)
         v0 = float(wv[-1]) if self.extremise is not None else float(state[1])
-        return Plan(body[:, :3].copy(), body[:, 3:].copy(), ok, str(stats["return_status"]), res,
+        return Plan(body[:, :3].copy(), body[:, 3:].copy(), ok, status, res,
                     elapsed, int(stats.get("iter_count", -1)), v0)
 
 

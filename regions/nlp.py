@@ -1,8 +1,10 @@
 """Parametric boundary NLPs in CasADi/IPOPT.
 
-Every boundary of a region is an instance of one problem shape: over ``w = (state, control)``
+Every boundary of a region is an instance of one problem shape: over ``w = (state, control,
+events)`` (events: a model's hidden step quantities, see :class:`gaitsynth.models.StepModel`)
 
     extremise  c·w   subject to   lbx <= w <= ubx,   g(w) <= 0   (the model's rows),
+                                  residuals(w) = 0   (the events' defining equations),
                                   enc(lo) <= successor(w) <= enc(hi)
 
 where ``enc`` is the model's monotone state encoding.  Fixing the state through ``lbx = ubx``
@@ -24,13 +26,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..models import StepModel
+from .status import SolverStatus
 
 __all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points", "verify_region", "sigint_handler"]
 
-_OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
-_INFEASIBLE = {"Infeasible_Problem_Detected"}
-_INTERRUPTED = {"User_Requested_Stop"}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -44,9 +45,9 @@ class NLPSettings:
 
     def __post_init__(self) -> None:
         if not (self.tol > 0 and self.verify_tol > 0):
-            raise ValueError("tol and verify_tol must be > 0")
+            raise GaitsynthError("tol and verify_tol must be > 0")
         if self.batch < 1 or self.max_iter < 1:
-            raise ValueError("batch and max_iter must be >= 1")
+            raise GaitsynthError("batch and max_iter must be >= 1")
 
 
 @dataclasses.dataclass
@@ -60,8 +61,8 @@ class SolverLog:
     statuses: collections.Counter = dataclasses.field(default_factory=collections.Counter)
     failed_points: list[dict[str, Any]] = dataclasses.field(default_factory=list)
 
-    def record(self, status: str, count: int = 1) -> None:
-        self.statuses[status] += count
+    def record(self, status: SolverStatus, count: int = 1) -> None:
+        self.statuses[status.value] += count
 
     def summary(self) -> dict[str, Any]:
         return {"nlp_solves": self.nlp_solves, "failures": self.failures,
@@ -74,9 +75,9 @@ def verify_points(model: StepModel, w: np.ndarray, lo: np.ndarray, hi: np.ndarra
     """Replay decision vectors ``w`` (rows: state, control) through the numeric model: True where
     the step succeeds within ``tol`` and its successor lies in ``[lo, hi]`` within ``tol`` in the
     model's state encoding (the quantity the NLP constrains)."""
-    ns = len(model.state_names)
+    ns, nc = len(model.state_names), len(model.control_names)
     w = np.atleast_2d(w)
-    res = model.step(w[:, :ns], w[:, ns:], tol=tol, timing=False)
+    res = model.step(w[:, :ns], w[:, ns:ns + nc], tol=tol, timing=False)
     enc = model.encode_state
     nxt = enc(res.next_state)
     inside = np.all((nxt >= enc(np.atleast_2d(lo)) - tol) & (nxt <= enc(np.atleast_2d(hi)) + tol),
@@ -123,14 +124,17 @@ class BoundaryNLP:
         self.model = model
         self.settings = settings or NLPSettings()
         self.log = log if log is not None else SolverLog()
-        ns, nc = len(model.state_names), len(model.control_names)
-        self.dim = ns + nc
+        ns, nc, ne = len(model.state_names), len(model.control_names), len(model.event_names)
+        self.dim = ns + nc + ne
         w = ca.SX.sym("w", self.dim)
         c = ca.SX.sym("c", self.dim)
         eq = model.symbolic_parts(w)
         succ = eq.successor if eq.successor is not None else eq.next_state
-        self.n_rows = len(eq.rows)
-        self._point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*eq.rows, *succ)])
+        if len(eq.residuals) != ne:
+            raise GaitsynthError(f"{model.name}: {ne} event(s) {model.event_names} need as many residuals, "
+                                 f"got {len(eq.residuals)}")
+        self.n_rows, self.n_residuals = len(eq.rows), ne
+        self._point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*eq.rows, *eq.residuals, *succ)])
         self._solvers: dict[tuple[int, bool], ca.Function] = {}
         self._sqp_solver: ca.Function | None = None
 
@@ -171,13 +175,14 @@ class BoundaryNLP:
 
     def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
         enc = self.model.encode_state
-        lbg = np.c_[np.full((size, self.n_rows), -np.inf), enc(lo)]
-        ubg = np.c_[np.zeros((size, self.n_rows)), enc(hi)]
+        eq = np.zeros((size, self.n_residuals))
+        lbg = np.c_[np.full((size, self.n_rows), -np.inf), eq, enc(lo)]
+        ubg = np.c_[np.zeros((size, self.n_rows)), eq, enc(hi)]
         return lbg.ravel(), ubg.ravel()
 
     def _run(self, size: int, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,
              hi: np.ndarray, x0: np.ndarray, explore: bool = False, sqp: bool = False
-             ) -> tuple[np.ndarray, str]:
+             ) -> tuple[np.ndarray, SolverStatus]:
         solver = self._sqp() if sqp else self._solver(size, explore)
         lbg, ubg = self._bounds(lo, hi, size)
         t0 = time.perf_counter()
@@ -195,8 +200,8 @@ class BoundaryNLP:
         self.log.seconds += time.perf_counter() - t0
         self.log.nlp_solves += size
         st = solver.stats()
-        status = st["return_status"] if not sqp else ("Solve_Succeeded" if st["success"] else st["return_status"])
-        if status in _INTERRUPTED or st.get("unified_return_status") == "SOLVER_RET_USER_INTERRUPT":
+        status = SolverStatus.SOLVED if (sqp and st["success"]) else SolverStatus.from_solver(st["return_status"])
+        if status is SolverStatus.INTERRUPTED or st.get("unified_return_status") == "SOLVER_RET_USER_INTERRUPT":
             raise KeyboardInterrupt  # IPOPT catches Ctrl-C itself and stops "by user request"
         w = np.array(r["x"]).reshape(size, self.dim)
         return np.clip(w, lbx, ubx), status  # IPOPT may relax bounds by ~1e-8
@@ -230,12 +235,12 @@ class BoundaryNLP:
             pad = np.r_[idx, np.full(size - len(idx), idx[-1])]
             w, status = self._run(size, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad],
                                   explore=not retry and size > 1, sqp=size == 1 and not batch)
-            if size == 1 and not batch and status not in _OK:   # SQP failed: try IPOPT
+            if size == 1 and not batch and not status.ok:   # SQP failed: try IPOPT
                 w, status = self._run(1, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad],
                                       explore=not retry)
             self.log.record(status, len(idx))
             good = verify_points(self.model, w[: len(idx)], lo[idx], hi[idx], self.settings.verify_tol)
-            if status in _OK and good.all():
+            if status.ok and good.all():
                 out[idx], ok[idx] = w[: len(idx)], True
                 continue
             if not retry:
@@ -249,20 +254,20 @@ class BoundaryNLP:
                hi: np.ndarray, x0: np.ndarray, seeds: np.ndarray | None, out: np.ndarray,
                ok: np.ndarray, purpose: str) -> None:
         starts = [x0[k]] + ([] if seeds is None else list(seeds))
-        last = "not_run"
+        last = SolverStatus.NOT_RUN
         for s0 in starts:
             w, last = self._run(1, c, lbx[k:k + 1], ubx[k:k + 1], lo[k:k + 1], hi[k:k + 1],
                                 np.asarray(s0, float)[None, :])
             self.log.record(last)
-            if last in _OK and verify_points(self.model, w, lo[k:k + 1], hi[k:k + 1],
+            if last.ok and verify_points(self.model, w, lo[k:k + 1], hi[k:k + 1],
                                              self.settings.verify_tol)[0]:
                 out[k], ok[k] = w[0], True
                 return
-        if last in _INFEASIBLE:
+        if last is SolverStatus.INFEASIBLE:
             self.log.infeasible += 1
         else:
             self.log.failures += 1
-        self.log.failed_points.append({"purpose": purpose, "status": last,
+        self.log.failed_points.append({"purpose": purpose, "status": last.value,
                                        "lbx": lbx[k].tolist(), "ubx": ubx[k].tolist(),
                                        "target": [lo[k].tolist(), hi[k].tolist()]})
 
@@ -273,20 +278,13 @@ def verify_region(model: StepModel, region: Any, target: Any, *, tol: float = 1e
     of shape (N, K, 2): True where the witness exists, its step succeeds within ``tol``, its state
     and control match the band end, and its successor lies in the target (within ``tol``)."""
     if region.witnesses is None:
-        raise ValueError("the region carries no witnesses")
+        raise GaitsynthError("the region carries no witnesses")
     w = region.witnesses.reshape(-1, region.witnesses.shape[-1])
     ok = np.zeros(len(w), bool)
     have = ~np.isnan(w).any(axis=1)
     if have.any():
-        ns = len(model.state_names)
-        res = model.step(w[have, :ns], w[have, ns:], tol=tol, timing=False)
-        enc = model.encode_state
-        nxt = res.next_state[:, 0]
-        in_target = np.zeros(len(nxt), bool)
         for a, b in target.intervals:
-            e = enc(nxt)
-            in_target |= (e >= enc(a) - tol) & (e <= enc(b) + tol)
-        ok[have] = res.ok & in_target
+            ok[have] |= verify_points(model, w[have], np.array([[a]]), np.array([[b]]), tol)
     ok = ok.reshape(region.witnesses.shape[:-1])
     j = 1 + model.control_names.index(region.control)
     ends = region.bands

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..models import StepModel
-
 from .nlp import BoundaryNLP
 from .sets import ExtendedRegion, IntervalSet
 
@@ -34,7 +35,8 @@ their constraints bound them."""
 
 @dataclasses.dataclass(frozen=True)
 class Domain:
-    """The computational box: state samples, the state range, and the control boxes."""
+    """The computational box: state samples, the state range, the control boxes, and the bounds
+    of the model's events (empty for models without events)."""
 
     samples: np.ndarray
     state_lo: float
@@ -42,29 +44,45 @@ class Domain:
     control_lo: np.ndarray
     control_hi: np.ndarray
     seed_hi: np.ndarray
+    event_lo: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    event_hi: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
 
     @property
     def box(self) -> IntervalSet:
         return IntervalSet([[self.state_lo, self.state_hi]])
 
+    def decision_bounds(self, v_lo: Any, v_hi: Any | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the decision vectors w = (state, control, events), one row per state bound
+        (``v_hi`` defaults to ``v_lo``: the state fixed)."""
+        lo = np.atleast_1d(np.asarray(v_lo, float))
+        hi = lo if v_hi is None else np.atleast_1d(np.asarray(v_hi, float))
+        n = len(lo)
+        rep = lambda a: np.tile(a, (n, 1))
+        return (np.c_[lo, rep(self.control_lo), rep(self.event_lo)],
+                np.c_[hi, rep(self.control_hi), rep(self.event_hi)])
+
 
 def make_domain(model: StepModel, resolution: int, state_max: float | None = None) -> Domain:
     """Sample the (1-D) state box of ``model``; an unbounded box is cut at ``state_max``."""
     if len(model.state_names) != 1:
-        raise ValueError(f"{model.name}: the interval engine needs a one-dimensional state")
+        raise GaitsynthError(f"{model.name}: the interval engine needs a one-dimensional state")
     if resolution < 3:
-        raise ValueError(f"resolution must be >= 3, got {resolution}")
+        raise GaitsynthError(f"resolution must be >= 3, got {resolution}")
     lo, hi = model.state_box.lo[0], model.state_box.hi[0]
-    cap = DEFAULT_CAPS[model.state_names[0]] if state_max is None else float(state_max)
+    cap = DEFAULT_CAPS.get(model.state_names[0], math.inf) if state_max is None else float(state_max)
+    if not math.isfinite(min(hi, cap)):
+        raise GaitsynthError(f"{model.name}: the state range is unbounded; give state_max")
     if not (cap > lo):
-        raise ValueError(f"state_max must be > {lo:g}, got {state_max}")
+        raise GaitsynthError(f"state_max must be > {lo:g}, got {state_max}")
     hi = min(hi, cap)
     clo = np.array(model.control_box.lo, float)
     chi = np.array([h if math.isfinite(h) else NLP_CAPS.get(n, h)
                     for h, n in zip(model.control_box.hi, model.control_names)])
-    seed_hi = np.array([h if math.isfinite(h) else DEFAULT_CAPS[n]
+    seed_hi = np.array([h if math.isfinite(h) else DEFAULT_CAPS.get(n, 1.0)
                         for h, n in zip(chi, model.control_names)])
-    return Domain(np.linspace(lo, hi, resolution), lo, hi, clo, chi, seed_hi)
+    ev = model.event_box
+    return Domain(np.linspace(lo, hi, resolution), lo, hi, clo, chi, seed_hi,
+                  np.array(ev.lo, float), np.array(ev.hi, float))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,7 +106,15 @@ def seed_candidates(model: StepModel, domain: Domain, lo: float, hi: float, *,
     dist = np.maximum(enc(lo) - nxt, 0) + np.maximum(nxt - enc(hi), 0)
     dist = np.where(res.ok, dist, np.inf)
     order = np.argsort(dist, kind="stable")[:keep]
-    return grid[order[np.isfinite(dist[order])]]
+    return _with_events(grid, res)[order[np.isfinite(dist[order])]]
+
+
+def _with_events(w: np.ndarray, res: Any) -> np.ndarray:
+    """Decision vectors (state, control) completed by the events the numeric step found."""
+    if res.events is None:
+        return w
+    ev = res.events.reshape(len(w), -1)
+    return np.c_[w, np.where(np.isnan(ev), 0.0, ev)]   # no event (failed step): any start, clipped later
 
 
 def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
@@ -104,9 +130,8 @@ def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
         lo_t, hi_t = np.array([a]), np.array([b])
         seeds = seed_candidates(model, domain, a, b)
         if len(seeds) == 0:
-            seeds = np.r_[[domain.state_lo], domain.control_lo][None, :]
-        box_lo = np.r_[domain.state_lo, domain.control_lo]
-        box_hi = np.r_[domain.state_hi, domain.control_hi]
+            seeds = np.r_[[domain.state_lo], domain.control_lo, 0.5 * (domain.event_lo + domain.event_hi)][None, :]
+        (box_lo,), (box_hi,) = domain.decision_bounds(domain.state_lo, domain.state_hi)
         e = np.zeros(dim)
         e[0] = 1.0
         w_lo, ok_lo = nlp.solve(e, box_lo, box_hi, lo_t, hi_t, seeds[0], seeds=seeds[1:],
@@ -144,8 +169,7 @@ def _bands_at(nlp: BoundaryNLP, domain: Domain, ext: dict[str, ExtendedRegion],
     frac = ((v - w_lo[0]) / span)[:, None]
     guess = w_lo[None, :] * (1 - frac) + w_hi[None, :] * frac
     guess[:, 0] = v
-    lbx = np.c_[v, np.tile(domain.control_lo, (n, 1))]
-    ubx = np.c_[v, np.tile(domain.control_hi, (n, 1))]
+    lbx, ubx = domain.decision_bounds(v)
     lo, hi = np.tile(lo_t, (n, 1)), np.tile(hi_t, (n, 1))
     found = np.zeros(len(domain.samples), bool)
     for name in controls:
@@ -251,6 +275,7 @@ def _discovery_starts(model: StepModel, domain: Domain, c: np.ndarray, v: np.nda
     m = len(ctrl)
     w = np.c_[np.repeat(v, m), np.tile(ctrl, (len(v), 1))]
     res = model.step(w[:, :1], w[:, 1:], timing=False)
+    w = _with_events(w, res)
     enc = model.encode_state
     nxt = enc(res.next_state[:, 0])
     dist = np.maximum(enc(lo[0]) - nxt, 0) + np.maximum(nxt - enc(hi[0]), 0)
@@ -261,7 +286,7 @@ def _discovery_starts(model: StepModel, domain: Domain, c: np.ndarray, v: np.nda
     for i in range(len(v)):
         finite = np.flatnonzero(np.isfinite(dist[i]))
         if len(finite) == 0:
-            out[i, :, 1:] = ctrl[np.linspace(0, m - 1, k).astype(int)]
+            out[i] = w.reshape(len(v), m, -1)[i, np.linspace(0, m - 1, k).astype(int)]
             continue
         near = finite[np.argsort(dist[i, finite], kind="stable")[:n_near]]
         # bin the near points by a control the objective does not weigh; the best of each bin
@@ -275,7 +300,7 @@ def _discovery_starts(model: StepModel, domain: Domain, c: np.ndarray, v: np.nda
             if len(inbin):
                 picks.append(inbin[np.argmin(obj[i, inbin])])
         picks = np.r_[picks, np.full(k - len(picks), near[np.argmin(obj[i, near])])].astype(int)
-        out[i, :, 1:] = ctrl[picks[:k]]
+        out[i] = w.reshape(len(v), m, -1)[i, picks[:k]]
     return out
 
 
@@ -297,8 +322,7 @@ def close_gaps(nlp: BoundaryNLP, domain: Domain, region: ExtendedRegion, target:
             g_lo, g_hi = bands[i, k, 1], bands[i, k + 1, 0]
             if np.isnan(g_lo) or np.isnan(g_hi) or g_hi <= g_lo:
                 continue
-            lbx = np.r_[v, domain.control_lo]
-            ubx = np.r_[v, domain.control_hi]
+            (lbx,), (ubx,) = domain.decision_bounds(v)
             lbx[j], ubx[j] = g_lo, g_hi
             for sign, start in ((1.0, None if wit is None else wit[i, k + 1, 0]),
                                 (-1.0, None if wit is None else wit[i, k, 1])):
@@ -351,8 +375,7 @@ def _repair_dips(nlp: BoundaryNLP, domain: Domain, region: ExtendedRegion, targe
             for start_points in candidates:     # between both neighbours, then each of them
                 starts = start_points.copy()
                 starts[:, 0] = region.v0[dip]
-                lbx = np.c_[region.v0[dip], np.tile(domain.control_lo, (len(dip), 1))]
-                ubx = np.c_[region.v0[dip], np.tile(domain.control_hi, (len(dip), 1))]
+                lbx, ubx = domain.decision_bounds(region.v0[dip])
                 for a, b in target.intervals:
                     w, ok = nlp.solve(c, lbx, ubx, np.full((len(dip), 1), a), np.full((len(dip), 1), b),
                                       starts, purpose="dip repair", batch=len(dip) > 16)

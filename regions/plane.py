@@ -19,12 +19,15 @@ import functools
 import math
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
+from typing import Any
 
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..models.ip3d import IP3D
-
+from ..results import Result
 from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, replay
+from .status import SolverStatus
 
 __all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "agreement"]
 
@@ -38,17 +41,18 @@ RESIDUAL_TOL = 1e-5
 
 
 @dataclasses.dataclass(frozen=True)
-class PlaneRegions:
+class PlaneRegions(Result):
     """C_1..C_n_max of one goal: ``lo``/``hi`` (n_max, len(gammas)) speed bounds, NaN = empty;
-    ``statuses`` the IPOPT status of the accepted (or last tried) solve per bound; ``failures``
-    the slices where no witness survived its replay, as (n, γ0, bound, status)."""
+    ``statuses[n - 1][i]`` the solver outcomes of the accepted (or last tried) solves of slice i
+    (upper bound, then lower); ``failures`` the slices where no witness survived its replay, as
+    (n, γ0, bound, status)."""
 
     goal: Goal
     gammas: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
-    statuses: tuple[tuple[str, ...], ...]
-    failures: tuple[tuple[int, float, str, str], ...]
+    statuses: tuple[tuple[tuple[SolverStatus, ...], ...], ...]
+    failures: tuple[tuple[int, float, str, SolverStatus], ...]
     witnesses: tuple[tuple[Plan | None, ...], ...]
 
     @property
@@ -72,8 +76,21 @@ class PlaneRegions:
             "controllable": {str(n + 1): {"lo": _nan_none(self.lo[n]), "hi": _nan_none(self.hi[n])}
                              for n in range(self.n_max)},
             "area": {str(n): self.area(n) for n in range(1, self.n_max + 1)},
-            "solver_failures": [list(f) for f in self.failures],
+            "solver_failures": [[n, g, b, s.value] for n, g, b, s in self.failures],
         }
+
+    def plot(self, ax: Any = None, n: int | None = None) -> Any:
+        """The speed interval of C_n per lean slice (all n by default); returns the Axes."""
+        from .plotting import axes_or_new
+        ax = axes_or_new(ax)
+        for k in ([n] if n is not None else range(self.n_max, 0, -1)):
+            ax.fill_between(self.gammas, self.lo[k - 1], self.hi[k - 1], where=np.isfinite(self.lo[k - 1]),
+                            alpha=0.5, label=f"$C_{k}$")
+        ax.set_xlabel(r"lean $\gamma_0$")
+        ax.set_ylabel(r"speed $v_0$")
+        ax.set_title(self.goal.label(), fontsize=9)
+        ax.legend(fontsize=7)
+        return ax
 
 
 def _nan_none(a: np.ndarray) -> list[float | None]:
@@ -87,12 +104,12 @@ def _verified(model: IP3D, goal: Goal, gamma: float, plan: Plan) -> bool:
 
 
 def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, seed: MultiStepNLP, goal: Goal,
-              gamma: float, warm: Plan | None) -> tuple[Plan | None, str]:
+              gamma: float, warm: Plan | None) -> tuple[Plan | None, SolverStatus]:
     """The verified extreme speed on one slice: warm start first, then cold restarts from the
     feasible plans of interior states (speeds :data:`RESTART_SPEEDS`); each converged coarse
     solution is polished on the fine model before its replay."""
     best: Plan | None = None
-    status = "not tried"
+    status = SolverStatus.NOT_RUN
     starts: list[Plan | float] = ([warm] if warm is not None else []) + list(RESTART_SPEEDS)
     for start in starts:
         if isinstance(start, float):
@@ -129,19 +146,19 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     An even count keeps γ0 = 0 off the grid: there v0 -> 0 is the upright equilibrium, which
     never falls, so the lower bound is an infimum no finite plan attains."""
     if int(n_max) != n_max or n_max < 1:
-        raise ValueError(f"n_max must be an integer >= 1, got {n_max!r}")
+        raise GaitsynthError(f"n_max must be an integer >= 1, got {n_max!r}")
     g = np.linspace(-0.6, 0.6, 24) if gammas is None else np.asarray(gammas, float)
     if g.ndim != 1 or len(g) < 2 or np.any(np.diff(g) <= 0) or np.any(np.abs(g) >= math.pi / 2):
-        raise ValueError("gammas must be increasing lean angles in (-pi/2, pi/2), at least two")
+        raise GaitsynthError("gammas must be increasing lean angles in (-pi/2, pi/2), at least two")
     lo = np.full((n_max, len(g)), np.nan)
     hi = np.full((n_max, len(g)), np.nan)
-    statuses: list[tuple[str, ...]] = []
-    failures: list[tuple[int, float, str, str]] = []
+    statuses: list[tuple[tuple[SolverStatus, ...], ...]] = []
+    failures: list[tuple[int, float, str, SolverStatus]] = []
     witnesses: list[tuple[Plan | None, ...]] = []
     mid = int(np.argmin(np.abs(g)))
     order = [list(range(mid, len(g))), list(range(mid - 1, -1, -1))]
     for n in range(1, n_max + 1):
-        row_status = ["" for _ in g]
+        row_status: list[tuple[SolverStatus, ...]] = [() for _ in g]
         row_wit: list[Plan | None] = [None for _ in g]
         for bound, target in (("max", hi), ("min", lo)):
             nlp = MultiStepNLP(model, n, goal.kind, extremise=bound)
@@ -152,7 +169,7 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
                 warm = seed
                 for i in path:
                     plan, status = _boundary(model, nlp, fine, seed_nlp, goal, float(g[i]), warm)
-                    row_status[i] = (row_status[i] + " " + status).strip()
+                    row_status[i] = row_status[i] + (status,)
                     if plan is None:
                         failures.append((n, float(g[i]), bound, status))
                     else:
@@ -172,7 +189,7 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
 
 
 @dataclasses.dataclass(frozen=True)
-class PlaneGrid:
+class PlaneGrid(Result):
     """Membership of grid states in C_1..C_n_max: ``steps[i, j]`` is the fewest steps k <= n_max
     of a replay-verified plan from (gammas[i], speeds[j]) to the goal, 0 where the solvers found
     none, -1 outside V_0.  ``unresolved`` counts the points with no plan where some solve ended
@@ -202,6 +219,28 @@ class PlaneGrid:
                 "area": {str(n): self.area(n) for n in range(1, self.n_max + 1)},
                 "unresolved_points": self.unresolved}
 
+    def plot(self, ax: Any = None) -> Any:
+        """The fewest steps to the goal per grid cell (C_n is the union of the colours up to n),
+        grey outside V_0; returns the Axes."""
+        from matplotlib.colors import BoundaryNorm, ListedColormap
+
+        from .plotting import axes_or_new
+        ax = axes_or_new(ax, (5.0, 4.0))
+        import matplotlib.pyplot as plt
+        colours = ["0.55", "white"] + [plt.get_cmap("viridis", self.n_max)(k) for k in range(self.n_max)]
+        cmap = ListedColormap(colours)
+        norm = BoundaryNorm(np.arange(-1.5, self.n_max + 1.5), cmap.N)
+        ax.pcolormesh(self.gammas, self.speeds, self.steps.T, cmap=cmap, norm=norm, shading="nearest")
+        for n in range(1, self.n_max + 1):
+            ax.plot([], [], "s", color=colours[n + 1], label=f"$C_{n}$" + (rf" \ $C_{{{n - 1}}}$" if n > 1 else ""))
+        ax.plot([], [], "s", color="0.55", label="outside $V_0$")
+        g = np.linspace(self.gammas[0], self.gammas[-1], 200)
+        ax.plot(g, np.sqrt(np.cos(g)), "k--", lw=0.8)
+        ax.set_xlabel(r"lean $\gamma_0$")
+        ax.set_ylabel(r"speed $v_0$")
+        ax.set_title(self.goal.label(), fontsize=9)
+        return ax
+
 
 def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float],
                speeds: Sequence[float], progress: Callable[[str], None] | None = None,
@@ -213,7 +252,7 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float],
     replay).  Lean rows are independent jobs: ``executor`` (e.g. a process pool or a dask
     client's executor) runs them in parallel; serial by default."""
     if int(n_max) != n_max or n_max < 1:
-        raise ValueError(f"n_max must be an integer >= 1, got {n_max!r}")
+        raise GaitsynthError(f"n_max must be an integer >= 1, got {n_max!r}")
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
     jobs = [(model, goal, int(n_max), float(gam), v) for gam in g]
     if executor is None:
@@ -251,7 +290,7 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
             for guess in guesses + list(range(len(GUESS_GAITS))):
                 plan = solvers[k].solve(state, goal, guess)
                 if not plan.success:
-                    doubtful |= plan.status != "Infeasible_Problem_Detected"
+                    doubtful |= plan.status is not SolverStatus.INFEASIBLE
                     continue
                 ok = _replayed(model, goal, state, plan)
                 if not ok:

@@ -14,14 +14,15 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..models import StepModel
-
+from ..results import Result
 from .nlp import BoundaryNLP, NLPSettings, SolverLog
 from .one_step import Domain, close_gaps, make_domain, one_step
 from .sets import ExtendedRegion, IntervalSet
 
 __all__ = ["RegionSettings", "RegionSequence", "controllable_sequence", "viable_sequence",
-           "strict_sequence", "RegionEngine"]
+           "strict_sequence", "RegionEngine", "check_target", "select_controls"]
 
 Kind = Literal["controllable", "viable", "strict"]
 
@@ -40,21 +41,23 @@ class RegionSettings:
 
     def __post_init__(self) -> None:
         if self.n_max < 1:
-            raise ValueError(f"n_max must be >= 1, got {self.n_max}")
+            raise GaitsynthError(f"n_max must be >= 1, got {self.n_max}")
         if self.resolution < 3:
-            raise ValueError(f"resolution must be >= 3, got {self.resolution}")
+            raise GaitsynthError(f"resolution must be >= 3, got {self.resolution}")
         if not self.tol > 0:
-            raise ValueError(f"tol must be > 0, got {self.tol}")
+            raise GaitsynthError(f"tol must be > 0, got {self.tol}")
 
 
 @dataclasses.dataclass(frozen=True)
-class RegionSequence:
+class RegionSequence(Result):
     """The sets X_0, X_1, ... of one kind, their extended regions per control, and convergence.
 
     ``sets[n]`` is X_n; ``extended[name][n]`` the extended region of X_n (``None`` at n = 0 for
     controllable and strict sequences, where it is not defined).  ``converged_at`` is the smallest
     m with X_m = X_{m+1} (within ``tol``), so X_∞ = X_m; ``None`` when the sequence still changed
-    at n_max.  ``extended_converged_at`` is the same for the extended regions.
+    at n_max.  ``extended_converged_at`` is the same for the extended regions.  ``truncated``:
+    the sets reached the cut of an unbounded state range (they may grow on).  ``log`` holds the
+    solver statistics; ``model``, ``settings`` and ``engine`` say how the sequence was computed.
     """
 
     kind: Kind
@@ -65,6 +68,10 @@ class RegionSequence:
     extended_converged_at: int | None
     domain: Domain
     log: dict[str, Any]
+    truncated: bool = False
+    model: Any = None
+    settings: Any = None
+    engine: str = "nlp"
 
     @property
     def n(self) -> int:
@@ -76,13 +83,14 @@ class RegionSequence:
         return self.sets[-1]
 
     def extended_infinity(self, control: str) -> ExtendedRegion:
-        return self.extended[control][-1]  # type: ignore[return-value]
+        region = self.extended[control][-1]
+        if region is None:
+            raise GaitsynthError(f"no extended region for control {control!r}")
+        return region
 
     def growth(self) -> list[tuple[float, float]]:
         """The bounds of every X_n: how the sequence grows or shrinks."""
         return [s.bounds for s in self.sets]
-
-    truncated: bool = False
 
     def limit_estimate(self) -> tuple[float, float]:
         """Aitken Δ² extrapolation of the lower and upper end of X_n (geometric convergence):
@@ -100,6 +108,68 @@ class RegionSequence:
                        (float(c - (c - b) ** 2 / den) if abs(den) > 1e-300 else np.nan))
         return out[0], out[1]
 
+    def check(self, tol: float | None = None) -> list[str]:
+        """The invariants the sequence must satisfy, as messages for those that fail (empty: all
+        hold): nestedness (C_{n-1} ⊂ C_n, V_n ⊂ V_{n-1}), the target inside every C_n, and each
+        extended region projecting into its set (up to the sample spacing)."""
+        h = float(np.max(np.diff(self.domain.samples))) if len(self.domain.samples) > 1 else 0.0
+        tol = 1e-9 if tol is None else tol
+        failed = []
+        for n in range(1, len(self.sets)):
+            inner, outer = ((self.sets[n - 1], self.sets[n]) if self.kind == "controllable"
+                            else (self.sets[n], self.sets[n - 1]))
+            if self.kind != "strict" and not _subset(inner, outer, tol):
+                failed.append(f"{self.kind} sets not nested at n = {n}: {inner} not in {outer}")
+            if self.kind == "controllable" and not _subset(self.target, self.sets[n], tol):
+                failed.append(f"target {self.target} not inside C_{n}")
+        for control, regions in self.extended.items():
+            for n, region in enumerate(regions):
+                if region is None or n >= len(self.sets):
+                    continue
+                if not _subset(region.projection(), self.sets[n], h + tol):
+                    failed.append(f"the extended region {n} of {control} projects outside set {n}")
+        return failed
+
+    def plot(self, ax: Any = None, control: str | None = None, ns: Any = None) -> Any:
+        """The sets X_n on the state axis (``control=None``) or the extended regions of one
+        control; returns the Axes."""
+        from .plotting import STATE_LABEL, axes_or_new, plot_extended, plot_sets
+        ax = axes_or_new(ax)
+        label = STATE_LABEL.get(getattr(self.model, "name", ""), "state")
+        if control is None:
+            return plot_sets(ax, self, ns, state_label=label)
+        return plot_extended(ax, self, control, ns, state_label=label)
+
+
+def _subset(a: IntervalSet, b: IntervalSet, tol: float) -> bool:
+    """Whether every interval of ``a`` lies in some interval of ``b`` (with slack ``tol``)."""
+    return all(bool(np.any((lo >= b.intervals[:, 0] - tol) & (hi <= b.intervals[:, 1] + tol)))
+               for lo, hi in a.intervals) if not a.is_empty else True
+
+
+def check_target(model: StepModel, domain: Domain, target: IntervalSet) -> None:
+    """Raise ``GaitsynthError`` unless ``target`` is a non-empty set inside V_0 and the domain."""
+    lo, hi = model.state_box.lo[0], model.state_box.hi[0]
+    if target.is_empty:
+        raise GaitsynthError("target must not be empty")
+    tlo, thi = target.bounds
+    if tlo < lo or thi > hi:
+        raise GaitsynthError(f"target must lie in V_0 = [{lo:g}, {hi:g}] of {model.name}; "
+                             f"got [{tlo:g}, {thi:g}]")
+    if thi > domain.state_hi:
+        raise GaitsynthError(f"target must lie below the computed state range end "
+                             f"{domain.state_hi:g} (raise state_max)")
+
+
+def select_controls(model: StepModel, controls: tuple[str, ...] | None) -> tuple[str, ...]:
+    """The model's controls (``None``) or the given subset, checked."""
+    names = model.control_names
+    chosen = names if controls is None else tuple(controls)
+    bad = [c for c in chosen if c not in names]
+    if bad or not chosen:
+        raise GaitsynthError(f"controls must be a non-empty subset of {names}; got {controls!r}")
+    return chosen
+
 
 class RegionEngine:
     """Holds one model's NLP (built once) and domain, and computes sequences with it."""
@@ -112,31 +182,27 @@ class RegionEngine:
         self.domain = make_domain(model, self.settings.resolution, self.settings.state_max)
 
     def check_target(self, target: IntervalSet) -> None:
-        lo, hi = self.model.state_box.lo[0], self.model.state_box.hi[0]
-        if target.is_empty:
-            raise ValueError("target must not be empty")
-        tlo, thi = target.bounds
-        if tlo < lo or thi > hi:
-            raise ValueError(f"target must lie in V_0 = [{lo:g}, {hi:g}] of {self.model.name}; "
-                             f"got [{tlo:g}, {thi:g}]")
-        if thi > self.domain.state_hi:
-            raise ValueError(f"target must lie below the computed state range end "
-                             f"{self.domain.state_hi:g} (raise state_max)")
+        check_target(self.model, self.domain, target)
 
-    def one_step(self, target: IntervalSet) -> Any:
-        return one_step(self.nlp, self.domain, target)
+    def one_step(self, target: IntervalSet, controls: tuple[str, ...] | None = None) -> Any:
+        return one_step(self.nlp, self.domain, target, controls)
 
     def _log(self, t0: float) -> dict[str, Any]:
         out = self.log.summary()
         out["wall_seconds"] = round(time.perf_counter() - t0, 4)
         return out
 
-    def controllable(self, target: IntervalSet, progress: Callable[[int], None] | None = None
-                     ) -> RegionSequence:
-        """C_n and C̄_n for n = 1..n_max by 2.24/2.25 (with C_n = Ĉ_n ∪ C_{n-1}, eq. 2.8)."""
+    def _controls(self, controls: tuple[str, ...] | None) -> tuple[str, ...]:
+        return select_controls(self.model, controls)
+
+    def controllable(self, target: IntervalSet, progress: Callable[[int], None] | None = None,
+                     controls: tuple[str, ...] | None = None) -> RegionSequence:
+        """C_n and C̄_n for n = 1..n_max by 2.24/2.25 (with C_n = Ĉ_n ∪ C_{n-1}, eq. 2.8);
+        extended regions for ``controls`` (default: all)."""
         self.check_target(target)
+        controls = self._controls(controls)
         t0 = time.perf_counter()
-        first = self.one_step(target)
+        first = self.one_step(target, controls)
         sets = [target, first.projection.union(target)]
         ext: dict[str, list[ExtendedRegion | None]] = {k: [None, v] for k, v in first.extended.items()}
         conv = ext_conv = None
@@ -148,7 +214,7 @@ class RegionEngine:
             if new.is_empty or sets[n - 1].hausdorff(sets[n - 2]) <= self.settings.tol:
                 step = None
             else:
-                step = self.one_step(new)
+                step = self.one_step(new, controls)
             nxt = sets[n - 1] if step is None else sets[n - 1].union(step.projection)
             sets.append(nxt)
             for k in ext:
@@ -166,20 +232,21 @@ class RegionEngine:
             if conv is not None and ext_conv is not None:
                 break
         return RegionSequence("controllable", target, sets, ext, conv, ext_conv, self.domain,
-                              self._log(t0), truncated=truncated)
+                              self._log(t0), truncated=truncated, model=self.model, settings=self.settings)
 
-    def _iterate(self, kind: Kind, first: IntervalSet, progress: Callable[[int], None] | None
-                 ) -> RegionSequence:
+    def _iterate(self, kind: Kind, first: IntervalSet, progress: Callable[[int], None] | None,
+                 controls: tuple[str, ...] | None = None) -> RegionSequence:
         """X_n = proj Ĉ̄(X_{n-1}) with X̄_n = Ĉ̄(X_{n-1}): viable (2.20-2.22) and strict (2.6)."""
+        controls = self._controls(controls)
         t0 = time.perf_counter()
         sets = [first]
-        ext: dict[str, list[ExtendedRegion | None]] = {k: [None] for k in self.model.control_names}
+        ext: dict[str, list[ExtendedRegion | None]] = {k: [None] for k in controls}
         conv = ext_conv = None
         truncated = False
         for n in range(1, self.settings.n_max + 1):
             if progress:
                 progress(n)
-            step = self.one_step(sets[-1]) if not sets[-1].is_empty else None
+            step = self.one_step(sets[-1], controls) if not sets[-1].is_empty else None
             for k in ext:
                 ext[k].append(close_gaps(self.nlp, self.domain, step.extended[k], sets[-1]) if step
                               else ExtendedRegion.empty(k, self.domain.samples))
@@ -192,17 +259,18 @@ class RegionEngine:
             if conv is not None and ext_conv is not None:
                 break
         return RegionSequence(kind, first, sets, ext, conv, ext_conv, self.domain, self._log(t0),
-                              truncated=truncated)
+                              truncated=truncated, model=self.model, settings=self.settings)
 
-    def viable(self, progress: Callable[[int], None] | None = None) -> RegionSequence:
+    def viable(self, progress: Callable[[int], None] | None = None,
+               controls: tuple[str, ...] | None = None) -> RegionSequence:
         """V_0 (the state box, cut at the domain end) and V_n, V̄_n by 2.21-2.22."""
-        return self._iterate("viable", self.domain.box, progress)
+        return self._iterate("viable", self.domain.box, progress, controls)
 
-    def strict(self, target: IntervalSet, progress: Callable[[int], None] | None = None
-               ) -> RegionSequence:
+    def strict(self, target: IntervalSet, progress: Callable[[int], None] | None = None,
+               controls: tuple[str, ...] | None = None) -> RegionSequence:
         """Ĉ_n = Ĉ(Ĉ_{n-1}), Ĉ_0 = C_0 (eq. 2.6): reach the target in exactly n steps."""
         self.check_target(target)
-        return self._iterate("strict", target, progress)
+        return self._iterate("strict", target, progress, controls)
 
     def _truncated(self, current: IntervalSet) -> bool:
         hi = current.bounds[1]

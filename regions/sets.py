@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import GaitsynthError
+
 __all__ = ["IntervalSet", "ExtendedRegion", "SurfaceRegion", "GridSet", "merge_intervals"]
 
 
@@ -161,7 +163,7 @@ class ExtendedRegion:
         if bands.ndim == 2:
             bands = bands[:, None, :]
         if bands.shape[0] != v0.shape[0] or bands.shape[-1] != 2:
-            raise ValueError(f"bands must have shape (N, K, 2) with N = len(v0); got {bands.shape}")
+            raise GaitsynthError(f"bands must have shape (N, K, 2) with N = len(v0); got {bands.shape}")
         object.__setattr__(self, "v0", v0)
         object.__setattr__(self, "bands", bands)
 
@@ -208,7 +210,7 @@ class ExtendedRegion:
         """Per-sample union of band lists (bands overlapping or at most ``gap`` apart merged),
         witnesses carried along."""
         if other.control != self.control or other.v0.shape != self.v0.shape or not np.allclose(other.v0, self.v0):
-            raise ValueError("extended regions must share the control axis and the state samples")
+            raise GaitsynthError("extended regions must share the control axis and the state samples")
         a, b = self.bands, other.bands
         cat = np.concatenate([a, b], axis=1)
         wit = None
@@ -309,7 +311,7 @@ class GridSet:
         axes = tuple(np.asarray(a, float) for a in self.axes)
         mask = np.asarray(self.mask, bool)
         if mask.shape != tuple(len(a) for a in axes):
-            raise ValueError(f"mask shape {mask.shape} does not match the axes")
+            raise GaitsynthError(f"mask shape {mask.shape} does not match the axes")
         object.__setattr__(self, "axes", axes)
         object.__setattr__(self, "mask", mask)
 

@@ -12,7 +12,6 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..models import IP2D, LIP2D, ranger_model, ranger_nominal
-
 from .claims import StudyOutput, claim
 from .plots import save_figure
 

@@ -13,84 +13,28 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..synthesis import (Controller, DesignContext, best_relative_error, controller_metrics,
-                       design_context, fit_step_time_slope, min_tcot, pushoff_interval,
-                       relative_error, simulate, thesis_controller, threshold, tolerance_surface)
-from ..synthesis.simulate import NEGATIVE_VELOCITY, NegativePushoff
-
+from ..synthesis import (
+    Controller,
+    DesignContext,
+    best_relative_error,
+    controller_metrics,
+    design_context,
+    fit_step_time_slope,
+    min_tcot,
+    pushoff_interval,
+    relative_error,
+    simulate,
+    thesis_controller,
+    threshold,
+)
+from ..synthesis.robustness import RobustnessSettings, robustness, survival
+from ..synthesis.simulate import NEGATIVE_VELOCITY
 from .claims import Claim, StudyOutput, claim
 from .plots import save_figure
 
-__all__ = ["RobustnessSettings", "robustness", "synthesize_report", "run"]
+__all__ = ["run", "run_pareto", "pareto_figure", "fig_6_3", "fig_6_4"]
 
 V_LABEL = r"midstance velocity $\dot\theta_0$"
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class RobustnessSettings:
-    """Simulation lengths and counts of the robustness analysis (Sec. 6.3)."""
-
-    steps: int = 10_000
-    seeds: int = 3
-    surface_points: int = 10
-    negative_pushoff: NegativePushoff = "clip"
-    tol: float = 2e-4
-
-    def __post_init__(self) -> None:
-        if self.steps < 1:
-            raise ValueError(f"steps must be >= 1, got {self.steps}")
-        if self.seeds < 1:
-            raise ValueError(f"seeds must be >= 1, got {self.seeds}")
-        if self.surface_points < 2:
-            raise ValueError(f"surface_points must be >= 2, got {self.surface_points}")
-        if self.negative_pushoff not in ("clip", "fail"):
-            raise ValueError(f"negative_pushoff must be clip or fail, got {self.negative_pushoff!r}")
-
-
-def _survives(ctx: DesignContext, ctl: Controller, s: RobustnessSettings, **levels: Any
-              ) -> Callable[[np.ndarray], np.ndarray]:
-    def run(m: np.ndarray) -> np.ndarray:
-        ok = np.ones(m.shape, bool)
-        for seed in range(s.seeds):
-            kw = {k: (m if v is None else v) for k, v in levels.items()}
-            ok &= ~simulate(ctx.model, ctl, ctx.gait, steps=s.steps, seed=seed,
-                            negative_pushoff=s.negative_pushoff, **kw).failed
-        return ok
-    return run
-
-
-def robustness(ctx: DesignContext, ctl: Controller, s: RobustnessSettings,
-               progress: Callable[[str], None] = lambda _: None) -> dict[str, Any]:
-    """Largest tolerable M_v, M_x, M_p (one noise at a time, bisection) with the failure mode just
-    above each, and the tolerance surface m_p(m_v, m_x) of Fig. 6.8."""
-    his = {"v": 0.3, "x": 0.3, "p": 0.2}
-    out: dict[str, Any] = {"failure_modes": {}}
-    for kind in "vxp":
-        progress(f"threshold M_{kind}")
-        M = float(threshold(_survives(ctx, ctl, s, **{f"m_{kind}": None}), 0.0, his[kind], tol=s.tol))
-        out[f"M_{kind}"] = M
-        above = simulate(ctx.model, ctl, ctx.gait, steps=s.steps, seed=0, negative_pushoff=s.negative_pushoff,
-                         **{f"m_{kind}": np.full(8, M + 4 * s.tol)})
-        modes = above.failure_modes()
-        out["failure_modes"][kind] = max(modes, key=modes.get) if modes else None
-    progress("tolerance surface")
-    n = s.surface_points
-    mv = np.linspace(0, out["M_v"], n)
-    mx = np.linspace(0, out["M_x"], n)
-    surf = tolerance_surface(ctx.model, ctl, ctx.gait, mv, mx, steps=s.steps, seeds=s.seeds,
-                             p_hi=1.5 * out["M_p"] + 1e-3, negative_pushoff=s.negative_pushoff, tol=s.tol)
-    MV, MX = np.meshgrid(mv, mx, indexing="ij")
-    out["surface"] = np.c_[MV.ravel(), MX.ravel(), surf.ravel()].tolist()
-    out["negative_pushoff"] = s.negative_pushoff
-    out["steps"], out["seeds"] = s.steps, s.seeds
-    return out
-
-
-def synthesize_report(ctx: DesignContext, ctl: Controller, alpha: float) -> dict[str, Any]:
-    g = ctx.gait
-    return {"nominal": {"v": g.v, "x": g.x, "p": g.p}, "alpha": alpha,
-            "controller": ctl.to_json(), "metrics": controller_metrics(ctx, ctl),
-            "c_inf": ctx.c_inf.to_list()}
 
 
 # -- figures --------------------------------------------------------------------------------------
@@ -105,7 +49,7 @@ def _nu_x_map(ctx: DesignContext, n: int) -> tuple[np.ndarray, np.ndarray, np.nd
     return V, X, nu
 
 
-def _fig_6_3(ctx: DesignContext, ctl: Controller, n: int) -> tuple[Any, Any]:
+def fig_6_3(ctx: DesignContext, ctl: Controller, n: int) -> tuple[Any, Any]:
     V, X, nu = _nu_x_map(ctx, n)
     figs = []
     for panel in "ab":
@@ -135,7 +79,7 @@ def _fig_6_3(ctx: DesignContext, ctl: Controller, n: int) -> tuple[Any, Any]:
     return figs[0], figs[1]
 
 
-def _fig_6_4(ctx: DesignContext, ctl: Controller, n: int) -> Any:
+def fig_6_4(ctx: DesignContext, ctl: Controller, n: int) -> Any:
     v = np.linspace(ctx.c_inf.bounds[0] + 1e-3, ctx.c_inf.bounds[1] - 1e-3, n)
     x = ctl.step(v)
     plo, phi = pushoff_interval(ctx.model, v, x)
@@ -210,10 +154,10 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         figs.append((fid, str(p), caption))
 
     progress("figures 6.3, 6.4, D.2")
-    fa, fb = _fig_6_3(ctx, ctl, n)
+    fa, fb = fig_6_3(ctx, ctl, n)
     save(fa, "6.3a", "ν_x over C̄_∞^x: dead-beat steps (C̄_1^x) and a slow linear controller")
     save(fb, "6.3b", "the thesis step-size controller (6.10) with α fitted to the step-time boundary")
-    save(_fig_6_4(ctx, ctl, n), "6.4", "ν_p over the viable push-offs given u_x, with the thesis push-off controller")
+    save(fig_6_4(ctx, ctl, n), "6.4", "ν_p over the viable push-offs given u_x, with the thesis push-off controller")
     fd, cmin = _fig_d2(ctx, n)
     save(fd, "D.2", "smallest TCOT of the next step over push-offs that bring the velocity closer")
 
@@ -249,7 +193,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
          "6.7a", "statistics of runs with step-size noise ±m_x")
     save(_stats_figure(ctx, ctl, "p", np.linspace(0, 0.035, 21), s.steps, s, "Fig. 6.7b: push-off noise"),
          "6.7b", "statistics of runs with push-off noise ±m_p")
-    surf = np.array(rb["surface"])
+    surf = rb.surface
     k = int(np.sqrt(len(surf)))
     fig = plt.figure(figsize=(6.4, 5), constrained_layout=True)
     ax = fig.add_subplot(projection="3d")
@@ -277,33 +221,34 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     rec_levels = {(v0, kind): tolerable(v0, kind, 0.3) for v0 in (0.01, 0.7) for kind in ("v", "p")}
     progress("negative push-offs counted as failures")
     s_fail = dataclasses.replace(s, negative_pushoff="fail")
-    mp_fail = float(threshold(_survives(ctx, ctl, s_fail, m_p=None), 0.0, 0.2, tol=s.tol))
+    mp_fail = float(threshold(survival(ctx, ctl, steps=s_fail.steps, seeds=s_fail.seeds,
+                                        negative_pushoff="fail", m_p=None), 0.0, 0.2, tol=s.tol))
 
     g = ctx.gait
     claims: list[Claim] = [
         claim("ctl-alpha", "6.2.3", "slope α of the line fitted to the minimum-step-time boundary (6.7)", 0.82, alpha, tol=0.015,
               explanation="least squares through the origin over the whole step-time-active lower boundary of C̄_∞^x; the thesis fitted by eye"),
-        claim("ctl-nu-x", "6.2.5", "largest ν_x along the thesis step-size controller (< 0.62)", 0.62, m["nu_x_max"], tol=0.0, upper=True),
-        claim("ctl-nu-x-tight", "6.2.5", "the bound 0.62 is tight (largest ν_x within 0.01 of it)", 0.62, m["nu_x_max"], tol=0.01),
-        claim("ctl-nu-p", "6.2.6", "largest ν_p along the thesis controller (< 0.72)", 0.72, m["nu_p_max"], tol=0.0, upper=True),
-        claim("ctl-nu-p-at", "6.2.6", "velocity where ν_p is largest (≈ 0.12)", 0.12, m["nu_p_max_at"], tol=0.01),
-        claim("ctl-nu-p-small", "6.2.6", "ν_p for small disturbances (< 0.55; |θ̇0 − θ̇*| <= 0.02)", 0.55, m["nu_p_small"], tol=0.0, upper=True),
-        claim("ctl-tcot", "D.3", "TCOT c_1* of the nominal step (≈ 0.12)", 0.12, m["tcot_nominal"], tol=0.005),
+        claim("ctl-nu-x", "6.2.5", "largest ν_x along the thesis step-size controller (< 0.62)", 0.62, m.nu_x_max, tol=0.0, upper=True),
+        claim("ctl-nu-x-tight", "6.2.5", "the bound 0.62 is tight (largest ν_x within 0.01 of it)", 0.62, m.nu_x_max, tol=0.01),
+        claim("ctl-nu-p", "6.2.6", "largest ν_p along the thesis controller (< 0.72)", 0.72, m.nu_p_max, tol=0.0, upper=True),
+        claim("ctl-nu-p-at", "6.2.6", "velocity where ν_p is largest (≈ 0.12)", 0.12, m.nu_p_max_at, tol=0.01),
+        claim("ctl-nu-p-small", "6.2.6", "ν_p for small disturbances (< 0.55; |θ̇0 − θ̇*| <= 0.02)", 0.55, m.nu_p_small, tol=0.0, upper=True),
+        claim("ctl-tcot", "D.3", "TCOT c_1* of the nominal step (≈ 0.12)", 0.12, m.tcot_nominal, tol=0.005),
         claim("ctl-cmin", "D.3", "lowest next-step TCOT c_1^min over C̄_∞^x", None, cmin),
         claim("ctl-margin", "6.2.3", "smallest distance of u_x to the boundary of C̄_∞^x over C_∞ (negative: the curve leaves the region at large θ̇0)",
-              None, m["margin_min"]),
-        claim("rob-Mv", "6.3", "largest tolerable velocity noise M_v", 0.092, rb["M_v"], tol=0.002),
+              None, m.margin_min),
+        claim("rob-Mv", "6.3", "largest tolerable velocity noise M_v", 0.092, rb.M_v, tol=0.002),
         claim("rob-Mv-mode", "6.3", "failure above M_v by negative velocity (1 = yes)", 1.0,
-              float(rb["failure_modes"]["v"] == NEGATIVE_VELOCITY), tol=0),
-        claim("rob-Mx", "6.3", "largest tolerable step-size noise M_x", 0.082, rb["M_x"], tol=0.002),
+              float(rb.failure_modes["v"] == NEGATIVE_VELOCITY), tol=0),
+        claim("rob-Mx", "6.3", "largest tolerable step-size noise M_x", 0.082, rb.M_x, tol=0.002),
         claim("rob-Mx-mode", "6.3", "failure above M_x by flight after push-off (1 = yes)", 1.0,
-              float("3.15a" in str(rb["failure_modes"]["x"])), tol=0),
-        claim("rob-Mp", "6.3", "largest tolerable push-off noise M_p", 0.027, rb["M_p"], tol=0.001),
+              float("3.15a" in str(rb.failure_modes["x"])), tol=0),
+        claim("rob-Mp", "6.3", "largest tolerable push-off noise M_p", 0.027, rb.M_p, tol=0.001),
         claim("rob-Mp-mode", "6.3", "failure above M_p by flight after push-off (1 = yes)", 1.0,
-              float("3.15a" in str(rb["failure_modes"]["p"])), tol=0),
-        claim("rob-Mv-rel", "6.3", "M_v relative to θ̇* (48%)", 0.48, rb["M_v"] / g.v, tol=0.015),
-        claim("rob-Mx-rel", "6.3", "M_x relative to x* (23%)", 0.23, rb["M_x"] / g.x, tol=0.01),
-        claim("rob-Mp-rel", "6.3", "M_p relative to p* (59%)", 0.59, rb["M_p"] / g.p, tol=0.03),
+              float("3.15a" in str(rb.failure_modes["p"])), tol=0),
+        claim("rob-Mv-rel", "6.3", "M_v relative to θ̇* (48%)", 0.48, rb.M_v / g.v, tol=0.015),
+        claim("rob-Mx-rel", "6.3", "M_x relative to x* (23%)", 0.23, rb.M_x / g.x, tol=0.01),
+        claim("rob-Mp-rel", "6.3", "M_p relative to p* (59%)", 0.59, rb.M_p / g.p, tol=0.03),
         claim("rec-05-five", "6.3", "noise-free recovery from 0.5: within 10% of θ̇* after five steps (relative error)",
               0.10, float(err5[1]), tol=0.0, upper=True),
         claim("rec-005-five", "6.3", "noise-free recovery from 0.05: within 10% of θ̇* after five steps (relative error)",
@@ -317,19 +262,20 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         *[claim(f"rec-m{kind}-{str(v0).replace('.', '')}", "6.3",
                 f"recovering from {v0}: largest m_{kind} with all K runs of 10 steps returning (thesis: all m_{kind} <= M_{kind})",
                 {"v": 0.092, "p": 0.027}[kind], level, tol={"v": 0.002, "p": 0.001}[kind],
-                explanation=f"our M_{kind} = {rb[f'M_{kind}']:.4f}")
+                explanation=f"our M_{kind} = {getattr(rb, f'M_{kind}'):.4f}")
           for (v0, kind), level in rec_levels.items()],
         claim("rob-Mp-fail", "new", "M_p when a negative noisy push-off counts as failure instead of being clipped to 0",
-              None, mp_fail, explanation=f"clipped (a real actuator, the default): {rb['M_p']:.4f}"),
-        claim("ctl-basin", "2.5.3", "basin of attraction of the thesis controller as a fraction of μ(C_∞)", None, m["basin_fraction"]),
-        claim("ctl-invariant", "2.5.3", "invariant set of the thesis controller as a fraction of μ(C_∞)", None, m["invariant_fraction"]),
-        claim("ctl-push-margin", "6.2.6", "smallest margin of u_p inside the viable push-offs V̄^p_{u_x}", None, m["push_margin_min"]),
+              None, mp_fail, explanation=f"clipped (a real actuator, the default): {rb.M_p:.4f}"),
+        claim("ctl-basin", "2.5.3", "basin of attraction of the thesis controller as a fraction of μ(C_∞)", None, m.basin_fraction),
+        claim("ctl-invariant", "2.5.3", "invariant set of the thesis controller as a fraction of μ(C_∞)", None, m.invariant_fraction),
+        claim("ctl-push-margin", "6.2.6", "smallest margin of u_p inside the viable push-offs V̄^p_{u_x}", None, m.push_margin_min),
     ]
     arrays = {"surface": surf}
-    meta = {"alpha": alpha, "metrics": m, "robustness": {k: v for k, v in rb.items() if k != "surface"},
+    meta = {"alpha": alpha, "metrics": m.record(),
+            "robustness": {k: v for k, v in rb.record().items() if k != "surface"},
             "settings": dataclasses.asdict(s)}
-    summary = (f"α = {alpha:.4f}; ν_x ≤ {m['nu_x_max']:.3f}, ν_p ≤ {m['nu_p_max']:.3f} at {m['nu_p_max_at']:.3f}; "
-               f"M_v = {rb['M_v']:.4f}, M_x = {rb['M_x']:.4f}, M_p = {rb['M_p']:.4f}")
+    summary = (f"α = {alpha:.4f}; ν_x ≤ {m.nu_x_max:.3f}, ν_p ≤ {m.nu_p_max:.3f} at {m.nu_p_max_at:.3f}; "
+               f"M_v = {rb.M_v:.4f}, M_x = {rb.M_x:.4f}, M_p = {rb.M_p:.4f}")
     return StudyOutput("controller", "Chapter 6, App. D", summary, figs, claims, arrays, meta)
 
 
@@ -370,7 +316,7 @@ def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str
     ctx = design_context(resolution=201 if quick else 401)
     s = ParetoSettings(steps=1000 if quick else 4000, samples=61 if quick else 121,
                        x_points=301)
-    front = pareto_front(ctx, s, progress)
+    front = pareto_front(ctx, s, progress).document()
     p = out / "fig-pareto.png"
     save_figure(pareto_figure(front), p)
     t = front["thesis"]

@@ -6,14 +6,13 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .claims import StudyOutput
 from ..io import atomic_write_bytes, atomic_write_text, dumps
+from .claims import StudyOutput
 
 __all__ = ["write_report", "save_study"]
 

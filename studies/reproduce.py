@@ -21,9 +21,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from ..errors import GaitsynthError
+from ..io import atomic_write_bytes
 from . import ip3d_study, models_study, passive_walker, ranger_controller, thesis_regions
 from .claims import StudyOutput
-from ..io import atomic_write_bytes
 from .report import save_study, write_report
 
 __all__ = ["STUDIES", "reproduce", "code_version", "make_executor"]
@@ -117,7 +118,7 @@ def make_executor(kind: str = "serial", workers: int | None = None,
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
-            raise ValueError("--executor dask needs dask: pip install 'gaitsynth[dask]'") from None
+            raise GaitsynthError("--executor dask needs dask: pip install 'gaitsynth[dask]'") from None
         if scheduler:
             client = Client(scheduler)
             cluster = None
@@ -132,7 +133,7 @@ def make_executor(kind: str = "serial", workers: int | None = None,
             if cluster is not None:
                 cluster.close()
     else:
-        raise ValueError(f"--executor must be serial, process or dask; got {kind!r}")
+        raise GaitsynthError(f"--executor must be serial, process or dask; got {kind!r}")
 
 
 def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
@@ -143,9 +144,9 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     names = list(STUDIES) if not only else list(dict.fromkeys(only))
     unknown = [n for n in names if n not in STUDIES]
     if unknown:
-        raise ValueError(f"--only must name studies among {', '.join(STUDIES)}; got {', '.join(unknown)}")
+        raise GaitsynthError(f"--only must name studies among {', '.join(STUDIES)}; got {', '.join(unknown)}")
     if workers is not None and workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
+        raise GaitsynthError(f"--workers must be >= 1, got {workers}")
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     header = _header("quick" if quick else "full")

@@ -11,12 +11,19 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..models import IP2D, LIP2D, StepModel, ranger_model, ranger_nominal
-from ..regions import (GridSettings, IntervalSet, RegionEngine, RegionSequence, RegionSettings,
-                     TransitionTable, extended_area_ratios, two_step_ratio, viable_not_controllable)
+from ..models import IP2D, LIP2D, StepModel, ip2d, lip2d, ranger_model, ranger_nominal
+from ..regions import (
+    GridSettings,
+    IntervalSet,
+    RegionEngine,
+    RegionSequence,
+    RegionSettings,
+    TransitionTable,
+    extended_area_ratios,
+    two_step_ratio,
+    viable_not_controllable,
+)
 from ..regions.grid import target_mask
-
-from . import closed_forms as cf
 from .claims import Claim, StudyOutput, claim
 from .plots import CONTROL_LABELS, plot_extended, plot_sets, save_figure, sequence_figure
 
@@ -103,7 +110,7 @@ def _figure_c1(runner: _Runner, inf_p: Any) -> Any:
     lo, hi = inf_p.envelope()
     ax.plot(inf_p.v0, hi, "k-", lw=1.5, label=r"$\bar C^p_\infty$ (NLP)")
     v = inf_p.v0[(inf_p.v0 > 0) & (inf_p.v0 < 1)]
-    ax.plot(v, cf.ip_inf_pushoff_corner(v), "r--", lw=1, label="eq. 3.21 / C.3")
+    ax.plot(v, ip2d.pushoff_corner_3_21(v), "r--", lw=1, label="eq. 3.21 / C.3")
     ax.set_xlabel(IP_LABEL)
     ax.set_ylabel(CONTROL_LABELS["p"])
     ax.legend(fontsize=8)
@@ -196,11 +203,11 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
         claim("ip-c2p-area", "5.1", "μ(C̄_2^p)/μ(C̄_∞^p)", 0.97, extended_area_ratios(c03, "p")["2"], tol=0.01),
     ]
     inside = (v > 0.01) & (v < 0.99)
-    err320 = float(np.max(np.abs(c03.extended["x"][-1].bands[inside, 0, 1] - cf.ip_inf_step_size(v[inside]))))
+    err320 = float(np.max(np.abs(c03.extended["x"][-1].bands[inside, 0, 1] - ip2d.inf_step_size_3_20(v[inside]))))
     claims.append(claim("ip-3.20", "3.2.3", "C̄_∞^x is the region under 3.20: max |NLP − 3.20| on 0.01 < θ̇0 < 0.99",
                         0.0, err320, tol=1e-6))
     top_p = c03.extended["p"][-1].bands[:, 0, 1]
-    gap = top_p - cf.ip_inf_pushoff_corner(v)
+    gap = top_p - ip2d.pushoff_corner_3_21(v)
     valid = (v > 0.01) & (v <= 0.8)
     claims.append(claim("ip-3.21-valid", "3.2.3 / C.2", "top of C̄_∞^p equals 3.21 for 0.01 < θ̇0 <= 0.8: max deviation",
                         0.0, float(np.max(np.abs(gap[valid]))), tol=1e-6))
@@ -299,7 +306,7 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
     v_lt = R.viable(lt, state_max=1.5)
     fig, _ = sequence_figure(v_lt, title="Fig. 4.6: viability of the LIP with t_st >= 0.5", state_label=LIP_LABEL)
     save(fig, "4.6", "V_1 = V_∞ for the LIP with a step-time limit")
-    bound = cf.lip_velocity_bound(xm, 0.5)
+    bound = lip2d.velocity_bound_4_23(xm, 0.5)
     _, hi_est = ct.limit_estimate()
     claims += [
         claim("lipt-bound", "4.2.4", "right end of C_∞ with t_st >= 0.5: x_max/sinh(t_min) ≈ 1.27 (Aitken limit of C_n)", 1.27, hi_est, tol=0.005),

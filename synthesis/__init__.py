@@ -2,10 +2,16 @@
 derived from the regions, and closed-loop simulation with noise thresholds (thesis Ch. 6, App. D)."""
 
 from .controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
-from .design import (DesignContext, controller_metrics, design_context, fit_step_time_slope,
-                     thesis_controller)
-from .objectives import (TCOTConstants, best_relative_error, min_tcot, pushoff_interval,
-                         relative_error, signed_distance, tcot_step)
+from .design import DesignContext, controller_metrics, design_context, fit_step_time_slope, thesis_controller
+from .objectives import (
+                     TCOTConstants,
+                     best_relative_error,
+                     min_tcot,
+                     pushoff_interval,
+                     relative_error,
+                     signed_distance,
+                     tcot_step,
+)
 from .simulate import SimulationResult, simulate, threshold, tolerance_surface
 
 __all__ = [

@@ -10,6 +10,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..errors import GaitsynthError
+
 __all__ = ["Curve", "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller"]
 
 
@@ -36,7 +38,7 @@ class AbsValueStepSize:
     def __post_init__(self) -> None:
         for name in ("alpha_left", "alpha_right"):
             if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite")
+                raise GaitsynthError(f"{name} must be finite")
 
     def __call__(self, v0: Any) -> np.ndarray:
         d = np.asarray(v0, float) - self.v_star
@@ -87,9 +89,9 @@ class PiecewiseLinear:
     def __post_init__(self) -> None:
         k, v = np.asarray(self.knots, float), np.asarray(self.values, float)
         if k.shape != v.shape or len(k) < 2 or np.any(np.diff(k) <= 0):
-            raise ValueError("knots must be increasing and match values (at least two)")
+            raise GaitsynthError("knots must be increasing and match values (at least two)")
         if self.monotone and np.any(self.monotone * np.diff(v) < -1e-15):
-            raise ValueError("values are not monotone in the required direction")
+            raise GaitsynthError("values are not monotone in the required direction")
 
     def __call__(self, v0: Any) -> np.ndarray:
         return np.interp(np.asarray(v0, float), self.knots, self.values)

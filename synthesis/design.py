@@ -9,23 +9,23 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..models import IP2D, NominalGait, ranger_model, ranger_nominal
 from ..regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
-
+from ..results import Result
 from .controllers import AbsValueStepSize, Controller, PiecewisePushoff
-from .objectives import (best_relative_error, pushoff_interval, relative_error, signed_distance,
-                         tcot_step)
+from .objectives import best_relative_error, pushoff_interval, relative_error, signed_distance, tcot_step
 from .simulate import basin
 
-__all__ = ["THESIS_PUSHOFF_TUNING", "DesignContext", "design_context", "fit_step_time_slope",
-           "thesis_controller", "controller_metrics"]
+__all__ = ["THESIS_PUSHOFF_TUNING", "DesignContext", "ControllerMetrics", "design_context",
+           "fit_step_time_slope", "thesis_controller", "controller_metrics"]
 
 THESIS_PUSHOFF_TUNING = {"alpha_p": 1.0, "p0": 0.1, "beta_p": 0.2}
 """The hand-picked push-off tuning of eq. 6.13 (design inputs that define the thesis controller)."""
 
 
 @dataclasses.dataclass(frozen=True)
-class DesignContext:
+class DesignContext(Result):
     """Model, nominal gait and the controllable regions a design is made in."""
 
     model: IP2D
@@ -42,7 +42,30 @@ class DesignContext:
 
 
 def design_context(model: IP2D | None = None, *, resolution: int = 401) -> DesignContext:
-    """Ranger's proxy (by default), its nominal gait, and C_n / C̄_n for the nominal target."""
+    """The setting of a controller design: Ranger's proxy (by default) or another limited IP, its
+    nominal gait (6.2), and C_n / C̄_n for the nominal target (Sec. 6.1.3).
+
+    Parameters
+    ----------
+    model : IP2D, optional
+        The IP with limits (default ``ranger()``); the nominal gait keeps Ranger's speed and
+        step size, with the push-off solved from the map (6.2c).
+    resolution : int
+        State samples of the regions.
+
+    Returns
+    -------
+    DesignContext
+
+    Raises
+    ------
+    GaitsynthError
+        For a model that is not an IP2D, or resolution < 3.
+    """
+    if model is not None and not isinstance(model, IP2D):
+        raise GaitsynthError("design_context needs an IP2D model (e.g. gaitsynth.ranger())")
+    if int(resolution) != resolution or resolution < 3:
+        raise GaitsynthError(f"resolution must be an integer >= 3, got {resolution!r}")
     model = model or ranger_model()
     gait = ranger_nominal(model)
     seq = RegionEngine(model, RegionSettings(resolution=resolution)).controllable(IntervalSet.point(gait.v))
@@ -56,7 +79,7 @@ def fit_step_time_slope(ctx: DesignContext) -> tuple[float, np.ndarray]:
     region = ctx.step_region
     names = ctx.model.row_names
     if "t_min" not in names:
-        raise ValueError("the model has no step-time limit: no minimum-step-time boundary to fit")
+        raise GaitsynthError("the model has no step-time limit: no minimum-step-time boundary to fit")
     w = region.witnesses[:, 0, 0]                       # lower-end witnesses
     ok = ~np.isnan(w).any(1)
     g = np.full(len(w), np.nan)
@@ -64,7 +87,7 @@ def fit_step_time_slope(ctx: DesignContext) -> tuple[float, np.ndarray]:
     active = ok & (np.abs(g) < 1e-6) & (region.v0 > 0)
     v, x = region.v0[active], region.bands[active, 0, 0]
     if len(v) < 2:
-        raise ValueError("too few points on the minimum-step-time boundary to fit")
+        raise GaitsynthError("too few points on the minimum-step-time boundary to fit")
     alpha = cp.Variable()
     cp.Problem(cp.Minimize(cp.sum_squares(x - alpha * v))).solve(solver=cp.CLARABEL)
     return float(alpha.value), np.c_[v, x]
@@ -80,13 +103,54 @@ def thesis_controller(ctx: DesignContext, alpha: float | None = None) -> Control
                       PiecewisePushoff(v_star=g.v, p_star=g.p, **THESIS_PUSHOFF_TUNING))
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ControllerMetrics(Result):
+    """How a controller does over C_∞ (Sec. 6.2, App. D.3): the largest ν_x (6.6) and ν_p (6.11)
+    and where, ν_p for small disturbances, the smallest margin of u_x to the boundary of C̄_∞^x
+    and where, the share of samples inside C̄_∞^x, the smallest margin of u_p inside the viable
+    push-offs, basin and invariant set as fractions of μ(C_∞) (Sec. 2.5.3), the nominal TCOT
+    (D.6).  ``samples`` velocities were used; ``nu_failures`` of them have a failing step with
+    the controller's own push-off (ν_p undefined there)."""
+
+    nu_x_max: float
+    nu_x_max_at: float
+    nu_p_max: float
+    nu_p_max_at: float
+    nu_p_small: float
+    nu_failures: int
+    margin_min: float
+    margin_min_at: float
+    inside_fraction: float
+    push_margin_min: float
+    basin_fraction: float
+    invariant_fraction: float
+    tcot_nominal: float
+    samples: int
+
+
 def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: int = 801,
-                       small: float = 0.02, scale: tuple[float, float] = (1.0, 1.0)) -> dict[str, Any]:
-    """ν_x along the step-size curve (6.6), ν_p along both curves (6.11), the smallest margin of
-    the step-size curve to the boundary of C̄_∞^x (axis ``scale``) and of the push-off curve
-    inside the viable push-offs V̄^p_{u_x}, the basin of attraction and invariant set as
-    fractions of μ(C_∞) (Sec. 2.5.3), and the nominal TCOT (D.6), over the velocities of C_∞
-    (excluding the nominal one)."""
+                       small: float = 0.02, scale: tuple[float, float] = (1.0, 1.0)) -> ControllerMetrics:
+    """Evaluate a controller on the velocities of C_∞ (excluding the nominal one).
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model, nominal gait and regions (:func:`design_context`).
+    controller : Controller
+        The step-size and push-off curves.
+    samples : int
+        Velocities sampled over C_∞ (the two ends are dropped).
+    small : float
+        Half-width of the neighbourhood of v* for ``nu_p_small``.
+    scale : (float, float)
+        Axis scales of the margin's metric in the (v0, x) plane.
+
+    Returns
+    -------
+    ControllerMetrics
+    """
+    if int(samples) != samples or samples < 5:
+        raise GaitsynthError(f"samples must be an integer >= 5, got {samples!r}")
     lo, hi = ctx.c_inf.bounds
     v = np.linspace(lo, hi, samples)[1:-1]
     v = v[np.abs(v - ctx.gait.v) > 1e-9]
@@ -102,14 +166,15 @@ def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: i
     dv = (hi - lo) / 400
     nom = ctx.model.step([[ctx.gait.v]], [[ctx.gait.x, ctx.gait.p]])
     k_x, k_p = int(np.nanargmax(nu_x)), int(np.nanargmax(nu_p))
-    return {
-        "nu_x_max": float(nu_x[k_x]), "nu_x_max_at": float(v[k_x]),
-        "nu_p_max": float(nu_p[k_p]), "nu_p_max_at": float(v[k_p]),
-        "nu_p_small": float(np.nanmax(nu_p[near])), "nu_failures": int(np.isnan(nu_p).sum()),
-        "margin_min": float(np.min(margin)), "margin_min_at": float(v[int(np.argmin(margin))]),
-        "inside_fraction": float(np.mean(margin >= 0)),
-        "push_margin_min": float(np.nanmin(push_margin)) if np.isfinite(push_margin).any() else float("nan"),
-        "basin_fraction": float(b["basin"].sum() * dv / mu) if mu > 0 else float("nan"),
-        "invariant_fraction": float(b["invariant"].sum() * dv / mu) if mu > 0 else float("nan"),
-        "tcot_nominal": float(tcot_step(ctx.gait.x, ctx.gait.p, nom.duration[0])),
-    }
+    return ControllerMetrics(
+        nu_x_max=float(nu_x[k_x]), nu_x_max_at=float(v[k_x]),
+        nu_p_max=float(nu_p[k_p]), nu_p_max_at=float(v[k_p]),
+        nu_p_small=float(np.nanmax(nu_p[near])), nu_failures=int(np.isnan(nu_p).sum()),
+        margin_min=float(np.min(margin)), margin_min_at=float(v[int(np.argmin(margin))]),
+        inside_fraction=float(np.mean(margin >= 0)),
+        push_margin_min=float(np.nanmin(push_margin)) if np.isfinite(push_margin).any() else float("nan"),
+        basin_fraction=float(b["basin"].sum() * dv / mu) if mu > 0 else float("nan"),
+        invariant_fraction=float(b["invariant"].sum() * dv / mu) if mu > 0 else float("nan"),
+        tcot_nominal=float(tcot_step(ctx.gait.x, ctx.gait.p, nom.duration[0])),
+        samples=int(len(v)),
+    )

@@ -1,10 +1,12 @@
 """n-step model-predictive control of the 3D IP and its closed-loop evaluation (thesis Ch. 5, App. E).
 
 At each midstance the controller solves one CasADi/IPOPT NLP over the controls and event times of
-the next n steps (:class:`regions.multistep.MultiStepNLP`, on the RK4 symbolic model) to reach
-the goal at the end of step n -- a terminal equality where feasible, a weighted least-squares
-terminal cost otherwise -- applies the first step, and warm-starts the next solve from the
-shifted plan.  The closed loop runs on the numeric ODE model, not on the controller's own model.
+the next n steps (:class:`gaitsynth.regions.multistep.MultiStepNLP`, on the RK4 symbolic model)
+to reach the goal at the end of step n -- a terminal equality where feasible, a weighted
+least-squares terminal cost otherwise -- applies the first step, and warm-starts the next solve
+from the shifted plan.  The closed loop runs on the numeric ODE model, not on the controller's own
+model.  :func:`evaluate_mpc` runs the protocol of ``gaitsynth mpc``: a grid of perturbed initial
+states and noisy runs, success, recovery steps and solve times.
 """
 
 from __future__ import annotations
@@ -12,13 +14,18 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
-from ..models.ip3d import IP3D
+from ..errors import GaitsynthError
+from ..models.ip3d import IP3D, next_footstep
 from ..regions.multistep import Goal, MultiStepNLP, Plan
+from ..regions.plane import membership
+from ..results import Result
 
-__all__ = ["MPC", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL"]
+__all__ = ["MPC", "MPCSettings", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL",
+           "EvaluationSettings", "MPCEvaluation", "evaluate_mpc"]
 
 CONTROL_SUBSTEPS = 16
 """RK4 substeps per stance phase of the controller's internal model (coarser than the region
@@ -46,21 +53,60 @@ def within_target(goal: Goal, gamma: float, v: float, heading: float, tol: float
     return bool(ok)
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class MPCSettings:
+    """The controller's NLP: RK4 substeps of its internal model, the back-off of the physical
+    rows, IPOPT iterations per solve (default 40 up to two steps, 20 more per further step),
+    the weight of the intermediate goal residuals, and C-compiled functions."""
+
+    substeps: int = CONTROL_SUBSTEPS
+    margin: float = MPC_MARGIN
+    max_iter: int | None = None
+    stage_weight: float = 1.0
+    compiled: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.substeps, int) or self.substeps < 4:
+            raise GaitsynthError(f"substeps must be an integer >= 4, got {self.substeps!r}")
+        if not (0 <= self.margin < 0.1):
+            raise GaitsynthError(f"margin must be in [0, 0.1), got {self.margin!r}")
+        if self.max_iter is not None and (not isinstance(self.max_iter, int) or self.max_iter < 1):
+            raise GaitsynthError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+        if not (self.stage_weight >= 0 and math.isfinite(self.stage_weight)):
+            raise GaitsynthError(f"stage_weight must be finite and >= 0, got {self.stage_weight!r}")
+
+
 class MPC:
     """Receding-horizon controller: ``control(γ, v, heading)`` -> controls (x, z, p) of the next step.
 
     ``goal.heading`` is absolute (the world frame of the run); each solve gets it relative to the
     current heading.  Solve times, statuses and whether the soft fallback was used are recorded
     in :attr:`log`.
+
+    Parameters
+    ----------
+    model : IP3D
+        The model the controller plans with (the closed loop runs on its numeric form).
+    horizon : int
+        Steps planned at each midstance (>= 1).
+    goal : Goal
+        What to reach at the end of the horizon.
+    settings : MPCSettings, optional
+        The NLP's settings.
     """
 
-    def __init__(self, model: IP3D, horizon: int, goal: Goal, *, substeps: int = CONTROL_SUBSTEPS,
-                 margin: float = MPC_MARGIN, max_iter: int | None = None, compiled: bool = False
-                 ) -> None:
-        self.model, self.horizon, self.goal = model, int(horizon), goal
-        if max_iter is None:     # per solve: 40 up to two steps, 20 more for each further step
-            max_iter = 40 + 20 * max(0, int(horizon) - 2)
-        kw = {"substeps": substeps, "margin": margin, "stage_weight": 1.0, "compiled": compiled}
+    def __init__(self, model: IP3D, horizon: int, goal: Goal, settings: MPCSettings | None = None, *,
+                 compiled: bool | None = None) -> None:
+        if not isinstance(model, IP3D):
+            raise GaitsynthError("the MPC needs the 3D IP (gaitsynth.IP3D)")
+        if int(horizon) != horizon or horizon < 1:
+            raise GaitsynthError(f"horizon must be an integer >= 1, got {horizon!r}")
+        s = settings or MPCSettings()
+        if compiled is not None:
+            s = dataclasses.replace(s, compiled=compiled)
+        self.model, self.horizon, self.goal, self.settings = model, int(horizon), goal, s
+        max_iter = s.max_iter if s.max_iter is not None else 40 + 20 * max(0, int(horizon) - 2)
+        kw = {"substeps": s.substeps, "margin": s.margin, "stage_weight": s.stage_weight, "compiled": s.compiled}
         self.hard = MultiStepNLP(model, horizon, goal.kind, max_iter=max_iter, **kw)
         self.soft = MultiStepNLP(model, horizon, goal.kind, soft=True, max_iter=max_iter, **kw)
         self.warm: Plan | None = None
@@ -106,7 +152,7 @@ class MPC:
 
 
 @dataclasses.dataclass(frozen=True)
-class Run:
+class Run(Result):
     """One closed-loop run: midstance states (γ, v, heading) from the initial one, the applied
     controls, the footsteps (world X, Z; the first is the initial stance foot), the failure code
     that ended it (0: none), the first step at which it was back within :data:`RECOVERY_TOL` of
@@ -146,9 +192,7 @@ def run_closed_loop(model: IP3D, controller: Callable[[float, float, float], np.
         if r.failure != 0:
             failure = int(r.failure)
             break
-        ex = np.array([math.cos(heading), math.sin(heading)])
-        ez = np.array([-math.sin(heading), math.cos(heading)])
-        foot = foot + u[0] * ex + u[1] * ez
+        foot = next_footstep(foot, heading, u)
         gamma, v = float(r.next_state[0]), float(r.next_state[1])
         heading = wrap(heading + float(r.next_state[2]))
         if any(disturbance):
@@ -164,3 +208,166 @@ def run_closed_loop(model: IP3D, controller: Callable[[float, float, float], np.
         np.zeros(0)
     return Run(np.array(states), np.array(controls).reshape(-1, 3), np.array(feet), failure,
                recovered, times)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class EvaluationSettings:
+    """The closed-loop protocol: a ``grid`` x ``grid`` set of perturbed initial states (lean in
+    [-0.45, 0.45], speed in [0.1, 0.8], cell centres), ``trials`` noisy runs from random states
+    with per-step pushes N(0, σ²) on (γ, v, φ), σ = ``disturbance``, ``steps`` steps per run, the
+    random ``seed``; ``compare`` adds C_4 of the goal on the same grid (the regions' estimate of
+    C_∞)."""
+
+    grid: int = 7
+    trials: int = 24
+    steps: int = 30
+    disturbance: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    seed: int = 0
+    compare: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("grid", "trials", "steps"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise GaitsynthError(f"{name} must be an integer >= 1, got {v!r}")
+        d = tuple(float(x) for x in self.disturbance)
+        if len(d) != 3 or not all(math.isfinite(x) and x >= 0 for x in d):
+            raise GaitsynthError(f"disturbance must be three finite numbers >= 0, got {self.disturbance!r}")
+        object.__setattr__(self, "disturbance", d)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class MPCEvaluation(Result):
+    """The closed-loop evaluation of one horizon: success rates (grid and noisy runs together, and
+    each), the median steps to recover (of the successful runs), solve times per step (median,
+    p99, all of them in ``solve_ms``), how many solves fell back to least squares, the
+    recoverable area of the grid and C_4's area on the same grid, the success map and every run."""
+
+    horizon: int
+    goal: Goal
+    settings: EvaluationSettings
+    success_rate: float
+    grid_success_rate: float
+    noisy_success_rate: float
+    steps_to_recover_median: float | None
+    solve_ms_median: float
+    solve_ms_p99: float
+    solves: int
+    least_squares_solves: int
+    recoverable_area: float
+    controllable_area: float | None
+    recovered_outside_controllable: int | None
+    leans: np.ndarray
+    speeds: np.ndarray
+    success_map: np.ndarray
+    solve_ms: np.ndarray
+    runs: tuple[Run, ...]
+
+    def document(self) -> dict[str, object]:
+        """The JSON document of ``gaitsynth mpc`` (scalars and the success map; no runs)."""
+        s = self.settings
+        doc: dict[str, object] = {
+            "horizon": self.horizon, "goal": dataclasses.asdict(self.goal), "trials": s.trials,
+            "grid_runs": s.grid * s.grid, "steps": s.steps, "disturbance": list(s.disturbance),
+            "success_rate": self.success_rate, "grid_success_rate": self.grid_success_rate,
+            "noisy_success_rate": self.noisy_success_rate,
+            "steps_to_recover_median": self.steps_to_recover_median,
+            "solve_ms_median": self.solve_ms_median, "solve_ms_p99": self.solve_ms_p99,
+            "solves": self.solves, "least_squares_solves": self.least_squares_solves,
+            "recoverable_area": self.recoverable_area, "leans": self.leans.tolist(),
+            "speeds": self.speeds.tolist(), "success_map": self.success_map.tolist(),
+            "controllable_area": self.controllable_area,
+        }
+        if self.recovered_outside_controllable is not None:
+            doc["recovered_outside_controllable"] = self.recovered_outside_controllable
+        return doc
+
+    def plot(self, ax: Any = None) -> Any:
+        """The success map over the initial (lean, speed) grid; returns the Axes."""
+        from ..regions.plotting import axes_or_new
+        ax = axes_or_new(ax, (4.0, 3.6))
+        ax.pcolormesh(self.leans, self.speeds, self.success_map.T.astype(float), cmap="RdYlGn", vmin=0, vmax=1,
+                      shading="nearest")
+        ax.set_title(f"horizon {self.horizon}: {100 * self.grid_success_rate:.0f}% recovered")
+        ax.set_xlabel(r"initial lean $\gamma_0$")
+        ax.set_ylabel(r"initial speed $v_0$")
+        return ax
+
+
+def evaluate_mpc(model: IP3D, horizon: int, goal: Goal, settings: EvaluationSettings | None = None, *,
+                 mpc: MPCSettings | None = None,
+                 progress: Callable[[str], None] | None = None) -> MPCEvaluation:
+    """Closed-loop evaluation of the ``horizon``-step MPC on the numeric model.
+
+    Parameters
+    ----------
+    model : IP3D
+        The 3D IP.
+    horizon : int
+        Steps planned per solve.
+    goal : Goal
+        The goal (its heading is the world heading of the runs).
+    settings : EvaluationSettings, optional
+        Grid, trials, steps, disturbance, seed, comparison with C_4.
+    mpc : MPCSettings, optional
+        The controller's NLP settings.
+    progress : callable, optional
+        Called with a line per lean row of the grid.
+
+    Returns
+    -------
+    MPCEvaluation
+        Success: no failure in ``steps`` steps and back within 5% of the goal
+        (:data:`RECOVERY_TOL`).
+    """
+    s = settings or EvaluationSettings()
+    if int(horizon) != horizon or horizon < 1:
+        raise GaitsynthError(f"horizon must be an integer >= 1, got {horizon!r}")
+    ctl = MPC(model, horizon, goal, mpc)
+    grid = s.grid
+    leans = -0.45 + (np.arange(grid) + 0.5) * 0.9 / grid
+    speeds = 0.1 + (np.arange(grid) + 0.5) * 0.7 / grid
+    success = np.zeros((grid, grid), bool)
+    recover_steps: list[int] = []
+    runs = []
+    for i, gam in enumerate(leans):
+        for j, v in enumerate(speeds):
+            ctl.reset()
+            r = run_closed_loop(model, ctl.control, (gam, v, goal.heading), goal, steps=s.steps, solve_log=ctl.log)
+            success[i, j] = r.success
+            if r.success:
+                recover_steps.append(int(r.recovered_at))  # type: ignore[arg-type]
+            runs.append(r)
+        if progress:
+            progress(f"MPC horizon {horizon}: lean {gam:+.2f} done")
+    rng = np.random.default_rng(s.seed)
+    noisy_ok = 0
+    for _ in range(s.trials):
+        while True:
+            s0 = (rng.uniform(-0.45, 0.45), rng.uniform(0.1, 0.8), rng.uniform(-0.3, 0.3))
+            if model.in_v0(s0[0], s0[1]):
+                break
+        ctl.reset()
+        r = run_closed_loop(model, ctl.control, s0, goal, steps=s.steps, disturbance=s.disturbance,
+                            rng=rng, solve_log=ctl.log)
+        noisy_ok += r.success
+        if r.success:
+            recover_steps.append(int(r.recovered_at))  # type: ignore[arg-type]
+    times = np.array([e["solve_s"] for e in ctl.log]) * 1e3
+    cell = 0.9 / grid * 0.7 / grid
+    controllable = outside = None
+    if s.compare:
+        region = membership(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds)
+        inside = region.mask(4)
+        controllable = float(inside.sum() * cell)
+        outside = int(np.sum(success & ~inside))
+    return MPCEvaluation(
+        horizon=int(horizon), goal=goal, settings=s,
+        success_rate=float((success.sum() + noisy_ok) / (success.size + s.trials)),
+        grid_success_rate=float(success.mean()), noisy_success_rate=float(noisy_ok / s.trials),
+        steps_to_recover_median=float(np.median(recover_steps)) if recover_steps else None,
+        solve_ms_median=float(np.median(times)), solve_ms_p99=float(np.percentile(times, 99)),
+        solves=int(len(times)), least_squares_solves=int(sum(e["mode"] == "least squares" for e in ctl.log)),
+        recoverable_area=float(success.sum() * cell), controllable_area=controllable,
+        recovered_outside_controllable=outside, leans=leans, speeds=speeds, success_map=success,
+        solve_ms=times, runs=tuple(runs))

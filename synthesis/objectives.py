@@ -9,11 +9,12 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..models import IP2D, NominalGait
 from ..regions.sets import ExtendedRegion
 
 __all__ = ["pushoff_interval", "relative_error", "best_relative_error", "TCOTConstants",
-           "tcot_step", "min_tcot", "signed_distance", "boundary_polyline"]
+           "step_energy", "tcot_step", "min_tcot", "signed_distance", "boundary_polyline"]
 
 
 def pushoff_interval(model: IP2D, v0: Any, x: Any, *, p_cap: float = 1.5, scan: int = 129,
@@ -85,15 +86,22 @@ class TCOTConstants:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             if not getattr(self, f.name) > 0:
-                raise ValueError(f"{f.name} must be > 0")
+                raise GaitsynthError(f"{f.name} must be > 0")
+
+
+def step_energy(p: Any, duration: Any, c: TCOTConstants | None = None) -> np.ndarray:
+    """Energy of one step, E_flip + P_fixed sqrt(l/g) T_st + ½ M g l p² (the numerator of D.6;
+    ``duration`` non-dimensional)."""
+    c = c or TCOTConstants()
+    mgl = c.mass * c.gravity * c.leg
+    seconds = np.sqrt(c.leg / c.gravity) * np.asarray(duration, float)
+    return c.foot_flip + c.overhead_power * seconds + 0.5 * mgl * np.asarray(p, float) ** 2
 
 
 def tcot_step(x: Any, p: Any, duration: Any, c: TCOTConstants | None = None) -> np.ndarray:
     """c_1 = (E_flip + P_fixed sqrt(l/g) T_st + ½ M g l p²) / (M g l x_st) (eq. D.6)."""
     c = c or TCOTConstants()
-    mgl = c.mass * c.gravity * c.leg
-    seconds = np.sqrt(c.leg / c.gravity) * np.asarray(duration, float)
-    return (c.foot_flip + c.overhead_power * seconds + 0.5 * mgl * np.asarray(p, float) ** 2) / (mgl * np.asarray(x, float))
+    return step_energy(p, duration, c) / (c.mass * c.gravity * c.leg * np.asarray(x, float))
 
 
 def min_tcot(model: IP2D, gait: NominalGait, v0: Any, x: Any, *, samples: int = 201,

@@ -22,13 +22,16 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
+from ..errors import GaitsynthError
+from ..results import Result
 from .controllers import AbsValueStepSize, Controller
 from .design import DesignContext, controller_metrics, thesis_controller
 from .objectives import relative_error, signed_distance
+from .robustness import NOISE_BRACKETS, survival
 from .simulate import simulate, threshold
 
-__all__ = ["ParetoSettings", "ParetoPoint", "nu_intervals", "max_margin_controller",
-           "pareto_front", "evaluate_controller"]
+__all__ = ["ParetoSettings", "ControllerEvaluation", "ParetoPoint", "ParetoFront", "nu_intervals",
+           "max_margin_controller", "pareto_front", "evaluate_controller", "parse_weights", "select"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -45,25 +48,96 @@ class ParetoSettings:
 
     def __post_init__(self) -> None:
         if not self.v_range[0] < self.v_range[1]:
-            raise ValueError("v_range must be increasing")
+            raise GaitsynthError("v_range must be increasing")
         if self.samples < 5 or self.x_points < 5:
-            raise ValueError("samples and x_points must be >= 5")
+            raise GaitsynthError("samples and x_points must be >= 5")
         if not self.eps or any(e <= 0 for e in self.eps):
-            raise ValueError("eps must be positive convergence bounds")
+            raise GaitsynthError("eps must be positive convergence bounds")
         if self.steps < 1 or self.seeds < 1:
-            raise ValueError("steps and seeds must be >= 1")
+            raise GaitsynthError("steps and seeds must be >= 1")
 
 
-@dataclasses.dataclass(frozen=True)
-class ParetoPoint:
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ControllerEvaluation(Result):
+    """The numbers every controller of a trade-off study is judged by (over the design range):
+    worst-case margin to C̄_∞^x, worst-case ν with the controller's own push-off (``nu_failures``
+    samples where that step fails are left out of it), the mean 10-step recovery TCOT, the nominal
+    TCOT, basin and invariant fractions, the push-off margin, and M_v, M_x, M_p."""
+
+    margin_min: float
+    nu_max: float
+    nu_failures: int
+    tcot: float
+    tcot_nominal: float
+    basin_fraction: float
+    invariant_fraction: float
+    push_margin_min: float
+    M_v: float
+    M_x: float
+    M_p: float
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ParetoPoint(Result):
+    """One optimised controller (``eps``: its ν bound; None: margin only, or the thesis
+    controller), the LP's linearised margin, and its evaluation."""
+
     eps: float | None
     controller: Controller
-    lp_margin: float
-    metrics: dict[str, Any]
+    lp_margin: float | None
+    evaluation: ControllerEvaluation
 
     def to_json(self) -> dict[str, Any]:
         return {"eps": self.eps, "params": self.controller.to_json()["params"],
-                "lp_margin": self.lp_margin, **self.metrics}
+                "lp_margin": self.lp_margin, **self.evaluation.record()}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ParetoFront(Result):
+    """Every LP controller (``points``), which of them are non-dominated (``front``), the thesis
+    controller evaluated alike, which points are at least as good as it (margin, ν, nominal
+    TCOT), the design range of velocities and the settings."""
+
+    points: tuple[ParetoPoint, ...]
+    front_indices: tuple[int, ...]
+    thesis: ParetoPoint
+    better_indices: tuple[int, ...]
+    design_range: tuple[float, float]
+    settings: ParetoSettings
+
+    @property
+    def front(self) -> list[ParetoPoint]:
+        return [self.points[i] for i in self.front_indices]
+
+    @property
+    def at_least_as_good_as_thesis(self) -> list[ParetoPoint]:
+        return [self.points[i] for i in self.better_indices]
+
+    def document(self) -> dict[str, Any]:
+        """The JSON document of ``gaitsynth pareto``."""
+        thesis = self.thesis.to_json()
+        thesis.pop("eps")
+        thesis.pop("lp_margin")
+        return {"front": [q.to_json() for q in self.front], "all": [q.to_json() for q in self.points],
+                "thesis": thesis, "at_least_as_good_as_thesis": [q.to_json() for q in self.at_least_as_good_as_thesis],
+                "design_range": list(self.design_range), "settings": dataclasses.asdict(self.settings)}
+
+    def plot(self, ax: Any = None) -> Any:
+        """The points in the (worst-case ν, recovery TCOT) plane coloured by M_v, the front
+        ringed and the thesis controller starred; returns the Axes."""
+        from ..regions.plotting import axes_or_new
+        ax = axes_or_new(ax)
+        ev = [q.evaluation for q in self.points]
+        on = np.isin(np.arange(len(ev)), self.front_indices)
+        sc = ax.scatter([e.nu_max for e in ev], [e.tcot for e in ev], c=[e.M_v for e in ev], cmap="viridis",
+                        s=np.where(on, 45, 15), edgecolors=np.where(on, "k", "none"))
+        ax.figure.colorbar(sc, ax=ax, label="$M_v$")
+        t = self.thesis.evaluation
+        ax.plot([t.nu_max], [t.tcot], "r*", ms=14, label="thesis controller")
+        ax.set_xlabel(r"worst-case relative error $\nu$ (6.5) over the design range")
+        ax.set_ylabel("mean 10-step recovery TCOT")
+        ax.legend(fontsize=8)
+        return ax
 
 
 def _design_samples(ctx: DesignContext, s: ParetoSettings) -> np.ndarray:
@@ -130,8 +204,8 @@ def max_margin_controller(ctx: DesignContext, v: np.ndarray, X: np.ndarray, nu: 
     return Controller(step, push), float(m.value)
 
 
-def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) -> dict[str, Any]:
-    """The same numbers for every controller: worst margin and worst ν_x over the design range
+def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) -> ControllerEvaluation:
+    """The same numbers for every controller: worst margin and worst ν over the design range
     (exact), the mean 10-step TCOT of noise-free recoveries, and M_v, M_x, M_p."""
     v = _design_samples(ctx, s)
     x, p = ctl(v)
@@ -139,31 +213,43 @@ def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) 
     nu = relative_error(ctx.model, ctx.gait, v, x, p)
     rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array(s.recovery_from), perturb_first=False)
     cm = controller_metrics(ctx, ctl, samples=41)
-    out = {"margin_min": float(np.min(margin)), "nu_max": float(np.nanmax(nu)) if np.isfinite(nu).any() else float("nan"),
-           "nu_failures": int(np.isnan(nu).sum()),
-           "tcot": float(np.mean(rec.tcot)) if not rec.failed.any() else float("nan"),
-           **{k: cm[k] for k in ("tcot_nominal", "basin_fraction", "invariant_fraction", "push_margin_min")}}
-    for kind, hi in (("v", 0.3), ("x", 0.3), ("p", 0.2)):
-        def survive(mm: np.ndarray, kind: str = kind) -> np.ndarray:
-            ok = np.ones(mm.shape, bool)
-            for seed in range(s.seeds):
-                ok &= ~simulate(ctx.model, ctl, ctx.gait, steps=s.steps, seed=seed, **{f"m_{kind}": mm}).failed
-            return ok
-        out[f"M_{kind}"] = float(threshold(survive, 0.0, hi, tol=5e-4))
-    return out
+    levels = {f"M_{kind}": float(threshold(survival(ctx, ctl, steps=s.steps, seeds=s.seeds, **{f"m_{kind}": None}),
+                                           0.0, NOISE_BRACKETS[kind], tol=5e-4)) for kind in "vxp"}
+    return ControllerEvaluation(
+        margin_min=float(np.min(margin)), nu_max=float(np.nanmax(nu)) if np.isfinite(nu).any() else float("nan"),
+        nu_failures=int(np.isnan(nu).sum()),
+        tcot=float(np.mean(rec.tcot)) if not rec.failed.any() else float("nan"),
+        tcot_nominal=cm.tcot_nominal, basin_fraction=cm.basin_fraction,
+        invariant_fraction=cm.invariant_fraction, push_margin_min=cm.push_margin_min, **levels)
 
 
-def _dominated(a: dict[str, Any], b: dict[str, Any]) -> bool:
+def _dominated(a: ControllerEvaluation, b: ControllerEvaluation) -> bool:
     """b dominates a (margin up, ν down, TCOT down; at least one strictly)."""
-    ge = b["margin_min"] >= a["margin_min"] and b["nu_max"] <= a["nu_max"] and b["tcot"] <= a["tcot"]
-    gt = b["margin_min"] > a["margin_min"] or b["nu_max"] < a["nu_max"] or b["tcot"] < a["tcot"]
+    ge = b.margin_min >= a.margin_min and b.nu_max <= a.nu_max and b.tcot <= a.tcot
+    gt = b.margin_min > a.margin_min or b.nu_max < a.nu_max or b.tcot < a.tcot
     return ge and gt
 
 
 def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
-                 progress: Callable[[str], None] = lambda _: None) -> dict[str, Any]:
-    """Sweep ε, solve the LPs, evaluate, keep the non-dominated points; evaluate the thesis
-    controller the same way."""
+                 progress: Callable[[str], None] = lambda _: None) -> ParetoFront:
+    """The trade-off between robustness margin, convergence ν and TCOT of two-slope step-size
+    controllers (with the thesis push-off curve 6.12-6.13), by the ε-constraint method.
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model, nominal gait and regions (:func:`design_context`).
+    s : ParetoSettings, optional
+        Design range, samples, the ε values and the evaluation effort.
+    progress : callable, optional
+        Called with a line per LP and evaluation.
+
+    Returns
+    -------
+    ParetoFront
+        Every LP controller evaluated exactly, the non-dominated ones, and the thesis controller
+        evaluated the same way.
+    """
     s = s or ParetoSettings()
     v = _design_samples(ctx, s)
     push = thesis_controller(ctx).push            # the push-off curve 6.12 with its tuning 6.13
@@ -180,17 +266,18 @@ def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
                            [ctl.step.alpha_left, ctl.step.alpha_right], atol=1e-6) for q in points):
             continue
         progress(f"evaluate ε = {eps}")
-        points.append(ParetoPoint(eps, ctl, lp_m, evaluate_controller(ctx, ctl, s)))
-    front = [q for q in points if not any(_dominated(q.metrics, r.metrics) for r in points if r is not q)]
+        points.append(ParetoPoint(eps=eps, controller=ctl, lp_margin=lp_m, evaluation=evaluate_controller(ctx, ctl, s)))
+    front = tuple(i for i, q in enumerate(points)
+                  if not any(_dominated(q.evaluation, r.evaluation) for r in points if r is not q))
     progress("evaluate the thesis controller")
     thesis = thesis_controller(ctx)
     tm = evaluate_controller(ctx, thesis, s)
-    better = [q for q in points if q.metrics["margin_min"] >= tm["margin_min"] and q.metrics["nu_max"] <= tm["nu_max"]
-              and q.metrics["tcot_nominal"] <= tm["tcot_nominal"] + 1e-12]
-    return {"front": [q.to_json() for q in front], "all": [q.to_json() for q in points],
-            "thesis": {"params": thesis.to_json()["params"], **tm},
-            "at_least_as_good_as_thesis": [q.to_json() for q in better],
-            "design_range": [float(v[0]), float(v[-1])], "settings": dataclasses.asdict(s)}
+    better = tuple(i for i, q in enumerate(points)
+                   if q.evaluation.margin_min >= tm.margin_min and q.evaluation.nu_max <= tm.nu_max
+                   and q.evaluation.tcot_nominal <= tm.tcot_nominal + 1e-12)
+    return ParetoFront(points=tuple(points), front_indices=front,
+                       thesis=ParetoPoint(eps=None, controller=thesis, lp_margin=None, evaluation=tm),
+                       better_indices=better, design_range=(float(v[0]), float(v[-1])), settings=s)
 
 
 def parse_weights(text: str | None) -> tuple[float, float, float]:
@@ -200,27 +287,19 @@ def parse_weights(text: str | None) -> tuple[float, float, float]:
     try:
         w = tuple(float(t) for t in text.split(","))
     except ValueError:
-        raise ValueError(f"--weights must be three numbers w_margin,w_nu,w_tcot; got {text!r}") from None
+        raise GaitsynthError(f"--weights must be three numbers w_margin,w_nu,w_tcot; got {text!r}") from None
     if len(w) != 3 or any(not np.isfinite(x) or x < 0 for x in w) or sum(w) == 0:
-        raise ValueError(f"--weights must be three numbers >= 0, not all zero (w_margin,w_nu,w_tcot); got {text!r}")
+        raise GaitsynthError(f"--weights must be three numbers >= 0, not all zero (w_margin,w_nu,w_tcot); got {text!r}")
     return w  # type: ignore[return-value]
 
 
-def select(front: dict[str, Any], weights: tuple[float, float, float]) -> dict[str, Any]:
+def select(front: ParetoFront, weights: tuple[float, float, float]) -> ParetoPoint:
     """The front point with the best weighted score: margin up, ν and TCOT down, each
     normalised to [0, 1] over the front."""
-    pts = front["front"]
+    pts = front.front
     if not pts:
-        raise ValueError("the front is empty")
-    m = np.array([[q["margin_min"], -q["nu_max"], -q["tcot"]] for q in pts])
+        raise GaitsynthError("the front is empty")
+    m = np.array([[q.evaluation.margin_min, -q.evaluation.nu_max, -q.evaluation.tcot] for q in pts])
     span = np.ptp(m, axis=0)
     z = (m - m.min(0)) / np.where(span > 0, span, 1)
     return pts[int(np.argmax(z @ np.asarray(weights)))]
-
-
-def controller_of(ctx: DesignContext, point: dict[str, Any]) -> Controller:
-    """Rebuild the controller of a front point (two slopes; the thesis push-off curve)."""
-    g = ctx.gait
-    step = AbsValueStepSize(v_star=g.v, x_star=g.x, alpha_left=point["params"]["alpha_left"],
-                            alpha_right=point["params"]["alpha_right"])
-    return Controller(step, thesis_controller(ctx).push)

@@ -10,10 +10,11 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..models import IP2D, NominalGait
-
+from ..results import Result
 from .controllers import Controller
-from .objectives import TCOTConstants, tcot_step
+from .objectives import TCOTConstants, step_energy
 
 __all__ = ["SimulationResult", "simulate", "threshold", "tolerance_surface", "basin", "NegativePushoff",
            "NEGATIVE_VELOCITY"]
@@ -23,9 +24,10 @@ NEGATIVE_VELOCITY = "perturbed midstance velocity < 0 (backwards motion, outside
 
 
 @dataclasses.dataclass(frozen=True)
-class SimulationResult:
+class SimulationResult(Result):
     """Per run: whether and when it failed (step index, -1 if not) and why; error statistics of
-    the perturbed velocity; energy and distance for the trajectory's TCOT; optional histories."""
+    the perturbed velocity over the steps walked; the trajectory's TCOT; optional histories of
+    the perturbed midstance velocity (NaN after a failure)."""
 
     failed: np.ndarray
     fail_step: np.ndarray
@@ -42,6 +44,18 @@ class SimulationResult:
         vals, counts = np.unique(reason[failed].astype(str), return_counts=True)
         return {str(v): int(c) for v, c in zip(vals, counts)}
 
+    def plot(self, ax: Any = None) -> Any:
+        """The velocity histories (``keep_history=True``) against the step; returns the Axes."""
+        from ..regions.plotting import axes_or_new
+        if self.history is None:
+            raise GaitsynthError("the simulation kept no history (run with keep_history=True)")
+        ax = axes_or_new(ax)
+        h = np.asarray(self.history).reshape(self.history.shape[0], -1)
+        ax.plot(h, ".-", lw=0.7, ms=2)
+        ax.set_xlabel("step")
+        ax.set_ylabel(r"midstance velocity $\tilde\theta_0$")
+        return ax
+
 
 def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: int,
              m_v: Any = 0.0, m_x: Any = 0.0, m_p: Any = 0.0, v_init: Any = None,
@@ -57,9 +71,9 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     or a negative perturbed velocity.
     """
     if steps < 1:
-        raise ValueError(f"steps must be >= 1, got {steps}")
+        raise GaitsynthError(f"steps must be >= 1, got {steps}")
     if negative_pushoff not in ("clip", "fail"):
-        raise ValueError(f"negative_pushoff must be 'clip' or 'fail', got {negative_pushoff!r}")
+        raise GaitsynthError(f"negative_pushoff must be 'clip' or 'fail', got {negative_pushoff!r}")
     m_v, m_x, m_p = np.broadcast_arrays(*(np.asarray(m, float) for m in (m_v, m_x, m_p)))
     if v_init is not None:
         v_init = np.asarray(v_init, float)
@@ -109,9 +123,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
             reason[rows] = [model.Failure(int(f)).message for f in res.failure[bad]]
         good = idx[~bad]
         v[good] = res.next_state[~bad, 0]
-        mgl = c.mass * c.gravity * c.leg
-        seconds = np.sqrt(c.leg / c.gravity) * res.duration[~bad]
-        energy[good] += c.foot_flip + c.overhead_power * seconds + 0.5 * mgl * p[~bad] ** 2
+        energy[good] += step_energy(p[~bad], res.duration[~bad], c)
         dist[good] += x[~bad]
     if hist is not None:
         hist[steps, alive] = v[alive]
@@ -120,7 +132,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         std = np.sqrt(np.maximum(err_sq / count - mean**2, 0))
         tcot = energy / (c.mass * c.gravity * c.leg * dist)
     r = lambda a: a.reshape(shape) if shape else a[0]
-    return SimulationResult(r(~alive), r(fail_step), r(reason), r(mean), r(err_max), r(std), r(tcot),
+    return SimulationResult(r(~alive), r(fail_step), r(reason.astype(str)), r(mean), r(err_max), r(std), r(tcot),
                             None if hist is None else hist.reshape((steps + 1,) + shape), steps)
 
 

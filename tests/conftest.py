@@ -1,8 +1,6 @@
 import numpy as np
 import pytest
-
 from gaitsynth.models import IP2D, LIP2D, ranger_model
-
 
 MODEL_VARIANTS = {
     "ip2d": lambda: IP2D(),

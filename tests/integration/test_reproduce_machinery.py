@@ -8,7 +8,6 @@ import sys
 import time
 
 import pytest
-
 from gaitsynth.studies.cli import main
 from gaitsynth.studies.reproduce import reproduce
 

@@ -3,7 +3,6 @@
 import json
 
 import pytest
-
 from gaitsynth.studies.cli import main
 
 

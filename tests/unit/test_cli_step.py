@@ -6,7 +6,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from gaitsynth.models import IP2D, LIP2D
 from gaitsynth.studies.cli import main
 

@@ -3,7 +3,6 @@
 import json
 
 import pytest
-
 from gaitsynth.studies.cli import main
 from gaitsynth.synthesis.pareto import parse_weights, select
 
@@ -51,7 +50,20 @@ def test_bad_input_exits_2(capsys, argv, needle):
 
 
 def test_weight_selection():
-    front = {"front": [{"margin_min": 0.1, "nu_max": 0.8, "tcot": 0.12},
-                       {"margin_min": 0.05, "nu_max": 0.6, "tcot": 0.12}]}
-    assert select(front, parse_weights("1,0,0"))["margin_min"] == 0.1
-    assert select(front, parse_weights("0,1,0"))["nu_max"] == 0.6
+    from gaitsynth.synthesis.pareto import ControllerEvaluation, ParetoFront, ParetoPoint
+
+    import gaitsynth as gs
+
+    def point(margin, nu):
+        ev = ControllerEvaluation(margin_min=margin, nu_max=nu, nu_failures=0, tcot=0.12, tcot_nominal=0.12,
+                                  basin_fraction=1.0, invariant_fraction=1.0, push_margin_min=0.01,
+                                  M_v=0.09, M_x=0.08, M_p=0.02)
+        step = gs.AbsValueStepSize(v_star=0.19, x_star=0.35, alpha_left=0.8, alpha_right=0.8)
+        push = gs.PiecewisePushoff(v_star=0.19, p_star=0.046, alpha_p=1.0, p0=0.1, beta_p=0.2)
+        return ParetoPoint(eps=None, controller=gs.Controller(step, push), lp_margin=margin, evaluation=ev)
+
+    pts = (point(0.1, 0.8), point(0.05, 0.6))
+    front = ParetoFront(points=pts, front_indices=(0, 1), thesis=pts[0], better_indices=(), design_range=(0.02, 0.8),
+                        settings=gs.ParetoSettings())
+    assert select(front, parse_weights("1,0,0")).evaluation.margin_min == 0.1
+    assert select(front, parse_weights("0,1,0")).evaluation.nu_max == 0.6

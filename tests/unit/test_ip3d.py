@@ -4,11 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from gaitsynth.models import IP2D, IP3D, IP3DFailure, make_model
 from gaitsynth.models.ip3d import SYMBOLIC_SUBSTEPS
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 F = IP3DFailure
 
@@ -86,7 +85,7 @@ def test_every_failure_reason_is_reachable(limits, state, control, reason):
 
 
 def test_the_cases_cover_every_reason():
-    assert {case[3] for case in CASES} == set(F)
+    assert {case[3] for case in CASES} == set(F) - {F.SUCCESS}
 
 
 @settings(max_examples=25, deadline=None)

@@ -4,12 +4,11 @@ import json
 
 import numpy as np
 import pytest
-
 from gaitsynth.models import IP3D
+from gaitsynth.regions.counting import family_dimensions
 from gaitsynth.regions.multistep import Goal, MultiStepNLP, replay
 from gaitsynth.regions.plane import agreement, controllable_plane, membership
 from gaitsynth.studies.cli import main
-from gaitsynth.studies.ip3d_study import family_dimensions
 from gaitsynth.synthesis.mpc import MPC, run_closed_loop, within_target, wrap
 
 MODEL = IP3D()
@@ -63,9 +62,9 @@ def test_grid_and_boundary_methods_agree():
 
 def test_counting_rule_matches_the_jacobian_ranks():
     rows = family_dimensions(MODEL)
-    assert [r["jacobian_rank"] for r in rows] == [2, 3, 3, 5]
+    assert [r.jacobian_rank for r in rows] == [2, 3, 3, 5]
     for r in rows:
-        assert r["rule_family_dimension"] == r["family_dimension"]
+        assert r.rule_family_dimension == r.family_dimension and r.agrees
 
 
 def test_two_step_mpc_recovers_on_the_numeric_model():
@@ -90,8 +89,8 @@ def test_step_command_for_ip3d(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["mpc", "--horizon", "0"], "--horizon must be >= 1"),
-    (["mpc", "--horizon", "2", "--trials", "0"], "--trials must be >= 1"),
+    (["mpc", "--horizon", "0"], "--horizon must be in 1..10"),
+    (["mpc", "--horizon", "2", "--trials", "0"], "--trials must be in 1..100000"),
     (["mpc", "--horizon", "2", "--initial", "0.2,1.5"], "outside V_0"),
     (["mpc", "--horizon", "2", "--model", "ip2d"], "--model must be ip3d"),
     (["step", "--model", "ip3d", "--v0", "0.3", "--x", "0.5", "--z", "0", "--p", "0", "--l-max", "2"],

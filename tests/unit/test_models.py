@@ -4,13 +4,13 @@ import math
 
 import numpy as np
 import pytest
+from gaitsynth.models import IP2D, LIP2D, IP2DParams, LIP2DParams, make_model, ranger_model, ranger_nominal
+from gaitsynth.models.base import CASADI, NUMPY
+from gaitsynth.models.ip2d import step_time
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from gaitsynth.models import IP2D, LIP2D, IP2DParams, LIP2DParams, make_model, ranger_model, ranger_nominal
-from gaitsynth.models.ip2d import step_time
-from gaitsynth.models.base import NUMPY, CASADI
 from tests.conftest import feasible_steps, sample_box
 
 RTOL = dict(rtol=1e-12, atol=1e-12)
@@ -195,7 +195,7 @@ def test_make_model_rejects_unknown_names_and_foreign_limits():
 def test_models_pickle_and_compare_by_parameters():
     import pickle
     m = IP2D(p_max=0.3)
-    m.symbolic  # build the CasADi function, which must not travel
+    _ = m.symbolic  # build the CasADi function, which must not travel
     m2 = pickle.loads(pickle.dumps(m))
     assert m2 == m and hash(m2) == hash(m)
     assert float(m2.symbolic([0.3], [0.5, 0.05])[0]) == pytest.approx(float(m.symbolic([0.3], [0.5, 0.05])[0]))

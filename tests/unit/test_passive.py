@@ -5,10 +5,12 @@ import json
 
 import numpy as np
 import pytest
-
 from gaitsynth.models.simplest_walker import SimplestWalker, WalkerParams
+from gaitsynth.models.walker_gaits import from_thesis_axes, gaits, to_thesis_axes
 from gaitsynth.studies.cli import main
-from gaitsynth.studies.passive_walker import from_thesis_axes, gaits, passive_report, to_thesis_axes
+from gaitsynth.studies.passive_walker import ip_yardstick
+
+import gaitsynth as gs
 
 # Garcia, Chatterjee, Ruina, Coleman (1998), gamma = 0.009, from their published code ("to 1e-10")
 GARCIA_LONG = (0.20031090049483, -0.19983247291764)
@@ -17,30 +19,31 @@ GARCIA_SHORT_THETA = 0.19393736960624
 
 @pytest.fixture(scope="module")
 def g9():
-    return {g["kind"]: g for g in gaits(0.009)}
+    return {g.kind: g for g in gaits(0.009)}
 
 
 def test_fixed_points_match_garcia(g9):
     lp, sp = g9["long-period"], g9["short-period"]
-    assert lp["theta"] == pytest.approx(GARCIA_LONG[0], abs=1e-6)
-    assert lp["thetadot"] == pytest.approx(GARCIA_LONG[1], abs=1e-6)
-    assert sp["theta"] == pytest.approx(GARCIA_SHORT_THETA, abs=1e-6)
-    assert lp["stable"] and not sp["stable"]
-    assert np.max(np.abs(lp["multipliers"])) == pytest.approx(0.589, abs=0.005)
-    assert np.max(np.abs(sp["multipliers"])) == pytest.approx(4.00, abs=0.01)
+    assert lp.theta == pytest.approx(GARCIA_LONG[0], abs=1e-6)
+    assert lp.thetadot == pytest.approx(GARCIA_LONG[1], abs=1e-6)
+    assert sp.theta == pytest.approx(GARCIA_SHORT_THETA, abs=1e-6)
+    assert lp.stable and not sp.stable
+    assert lp.largest_multiplier == pytest.approx(0.589, abs=0.005)
+    assert sp.largest_multiplier == pytest.approx(4.00, abs=0.01)
 
 
 def test_vectorised_integrator_agrees_with_solve_ivp():
     w = SimplestWalker(slope=0.006)
     rng = np.random.default_rng(0)
-    th, thd = rng.uniform(0.15, 0.22, 12), rng.uniform(-0.22, -0.15, 12)
-    many = w.step_many(th, thd, dt=0.005)
-    for k in range(12):
-        one = w.step(th[k], thd[k])
-        assert one.failure == many.failure[k]
-        if one.ok:
-            np.testing.assert_allclose(many.next_state[k], one.next_state, atol=1e-6)
-            assert many.period[k] == pytest.approx(float(one.period), abs=1e-6)
+    th, thd = rng.uniform(0.15, 0.22, 40), rng.uniform(-0.22, -0.15, 40)
+    states = np.c_[th, thd]
+    many = w.step(states, method="rk4", dt=0.005)
+    ode = w.step(states)
+    np.testing.assert_array_equal(ode.failure, many.failure)
+    ok = ode.ok
+    assert ok.sum() >= 5 and (~ok).sum() >= 5     # both outcomes compared
+    np.testing.assert_allclose(many.next_state[ok], ode.next_state[ok], atol=1e-6)
+    np.testing.assert_allclose(many.period[ok], ode.period[ok], atol=1e-6)
 
 
 def test_thesis_axes_round_trip():
@@ -52,9 +55,10 @@ def test_thesis_axes_round_trip():
 
 
 def test_basin_is_a_small_fraction_of_the_ip_region():
-    doc = passive_report(0.004, 25, steps=25)
-    assert doc["basin_area"] > 0
-    assert 0.001 < doc["area_ratio"] < 0.03        # thesis: 0.6% (text), about 2% (caption)
+    b = gs.passive_basin(0.004, resolution=25, steps=25)
+    ratio = b.area / ip_yardstick(b).extended_infinity("x").measure
+    assert b.area > 0
+    assert 0.001 < ratio < 0.03        # thesis: 0.6% (text), about 2% (caption)
 
 
 def test_slope_validation_and_no_gait_answer(capsys):

@@ -4,11 +4,18 @@ runs are in tests/integration)."""
 
 import numpy as np
 import pytest
-
-from gaitsynth.models import IP2D, LIP2D, ranger_model
-from gaitsynth.regions import (GridSettings, IntervalSet, RegionEngine, RegionSettings, TransitionTable,
-                     extended_area_ratios, grid_sequence, two_step_ratio, verify_region)
-from gaitsynth.studies import closed_forms as cf
+from gaitsynth.models import IP2D, LIP2D, ip2d, lip2d, ranger_model
+from gaitsynth.regions import (
+    GridSettings,
+    IntervalSet,
+    RegionEngine,
+    RegionSettings,
+    TransitionTable,
+    extended_area_ratios,
+    grid_sequence,
+    two_step_ratio,
+    verify_region,
+)
 
 RES = 201   # state samples: 0.005 apart on [0, 1], so v0 = 0.4 is a sample
 
@@ -52,7 +59,7 @@ def test_ip_one_step_band_matches_closed_forms_3_18(ip03):
     for i, v0 in enumerate(eng.domain.samples):
         if not 0.01 < v0 < 0.81:
             continue
-        lo, hi = cf.ip_one_step_step_sizes(v0, 0.3)
+        lo, hi = ip2d.one_step_band_3_18(v0, 0.3)
         assert region.bands[i, 0, 0] == pytest.approx(lo, abs=1e-6), v0
         assert region.bands[i, 0, 1] == pytest.approx(hi, abs=1e-6), v0
 
@@ -64,7 +71,7 @@ def test_ip_one_step_pushoffs_follow_from_3_18_and_the_map(ip03):
     for i, v0 in enumerate(eng.domain.samples):
         if not 0.01 < v0 < 0.81:
             continue
-        xlo, xhi = cf.ip_one_step_step_sizes(v0, 0.3)
+        xlo, xhi = ip2d.one_step_band_3_18(v0, 0.3)
         p_top = float(m.pushoff_for(v0, xhi, 0.3))
         p_bot = max(0.0, float(m.pushoff_for(v0, xlo, 0.3)))
         assert region.bands[i, 0, 1] == pytest.approx(p_top, abs=1e-6), v0
@@ -77,12 +84,12 @@ def test_ip_infinite_step_regions_3_20_and_3_21(ip03):
     xs = seq.extended["x"][-1]
     ps = seq.extended["p"][-1]
     inside = (v > 0.01) & (v < 0.99)
-    np.testing.assert_allclose(xs.bands[inside, 0, 1], cf.ip_inf_step_size(v[inside]), atol=1e-6)
+    np.testing.assert_allclose(xs.bands[inside, 0, 1], ip2d.inf_step_size_3_20(v[inside]), atol=1e-6)
     np.testing.assert_allclose(xs.bands[inside, 0, 0], 0.0, atol=1e-9)
     valid = (v > 0.01) & (v <= 0.8)     # 3.21's range of validity (see the report)
-    np.testing.assert_allclose(ps.bands[valid, 0, 1], cf.ip_inf_pushoff_corner(v[valid]), atol=1e-6)
+    np.testing.assert_allclose(ps.bands[valid, 0, 1], ip2d.pushoff_corner_3_21(v[valid]), atol=1e-6)
     beyond = (v >= 0.86) & (v < 0.99)   # there 3.15a and 3.15c together allow harder push-offs
-    assert np.all(ps.bands[beyond, 0, 1] > cf.ip_inf_pushoff_corner(v[beyond]) + 1e-4)
+    assert np.all(ps.bands[beyond, 0, 1] > ip2d.pushoff_corner_3_21(v[beyond]) + 1e-4)
 
 
 def test_every_witness_replays_through_the_numeric_model(ip03):
@@ -122,7 +129,7 @@ def test_lip_thesis_values_and_closed_forms_4_15(lip03):
     assert seq.truncated and seq.converged_at is None          # the unconstrained LIP grows on
     region = seq.extended["x"][1]
     for i, v0 in enumerate(eng.domain.samples):
-        lo, hi = cf.lip_one_step_step_sizes(v0, 0.3, xm)
+        lo, hi = lip2d.one_step_band_4_15(v0, 0.3, xm)
         if not (0.02 < v0 < 0.72) or np.isnan(lo):
             continue
         assert region.bands[i, 0, 0] == pytest.approx(lo, abs=1e-6), v0
@@ -132,13 +139,13 @@ def test_lip_thesis_values_and_closed_forms_4_15(lip03):
     assert np.all(big.bands[inside, 0, 1] <= 2 * xm + 1e-9)   # bounded by x_st <= 2 x_max (4.18b)
     t = seq.extended["t"][-1]
     mid = (eng.domain.samples > 0.05) & (eng.domain.samples < 1.0)
-    np.testing.assert_allclose(t.bands[mid, 0, 1], cf.lip_inf_step_time(eng.domain.samples[mid], xm), atol=1e-6)
+    np.testing.assert_allclose(t.bands[mid, 0, 1], lip2d.inf_step_time_4_18(eng.domain.samples[mid], xm), atol=1e-6)
 
 
 def test_lip_with_minimum_step_time_converges_to_4_23():
     m = LIP2D(l_max=1.2, t_min=0.5)
     seq = RegionEngine(m, RegionSettings(resolution=101, n_max=20)).controllable(IntervalSet.point(0.3))
-    bound = cf.lip_velocity_bound(m.params.x_max, 0.5)
+    bound = lip2d.velocity_bound_4_23(m.params.x_max, 0.5)
     assert bound == pytest.approx(1.27, abs=0.005)
     assert seq.infinity.bounds[1] <= bound + 1e-9
     assert seq.limit_estimate()[1] == pytest.approx(bound, abs=1e-3)

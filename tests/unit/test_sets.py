@@ -1,15 +1,14 @@
 """Set types: interval algebra, extended-region unions, grid sets (with property tests)."""
 
 import numpy as np
+from gaitsynth.regions.sets import ExtendedRegion, GridSet, IntervalSet
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from gaitsynth.regions.sets import ExtendedRegion, GridSet, IntervalSet
 
 
 def intervals():
     pair = st.tuples(st.floats(0, 1), st.floats(0, 1)).map(lambda t: (min(t), max(t)))
-    return st.lists(pair, max_size=5).map(lambda l: IntervalSet(np.array(l).reshape(-1, 2)))
+    return st.lists(pair, max_size=5).map(lambda pairs: IntervalSet(np.array(pairs).reshape(-1, 2)))
 
 
 @settings(max_examples=200, deadline=None)

@@ -3,12 +3,23 @@ closed-loop simulation and its noise thresholds (thesis Ch. 6)."""
 
 import numpy as np
 import pytest
-
-from gaitsynth.models import IP2D, ranger_model, ranger_nominal
-from gaitsynth.synthesis import (AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff,
-                       best_relative_error, controller_metrics, design_context,
-                       fit_step_time_slope, pushoff_interval, relative_error, simulate,
-                       tcot_step, thesis_controller, threshold)
+from gaitsynth.models import ranger_model, ranger_nominal
+from gaitsynth.synthesis import (
+    AbsValueStepSize,
+    Controller,
+    PiecewiseLinear,
+    PiecewisePushoff,
+    best_relative_error,
+    controller_metrics,
+    design_context,
+    fit_step_time_slope,
+    pushoff_interval,
+    relative_error,
+    simulate,
+    tcot_step,
+    thesis_controller,
+    threshold,
+)
 from gaitsynth.synthesis.simulate import NEGATIVE_VELOCITY
 
 
@@ -71,9 +82,9 @@ def test_thesis_controller_from_the_regions(ctx):
     assert alpha == pytest.approx(0.82, abs=0.015)               # eq. 6.7
     assert len(pts) > 50
     m = controller_metrics(ctx, thesis_controller(ctx, alpha))
-    assert m["nu_x_max"] < 0.62 + 0.005                           # Sec. 6.2.5
-    assert m["nu_p_max"] < 0.72 + 0.005 and m["nu_p_max_at"] == pytest.approx(0.12, abs=0.01)
-    assert m["nu_p_small"] < 0.55
+    assert m.nu_x_max < 0.62 + 0.005                              # Sec. 6.2.5
+    assert m.nu_p_max < 0.72 + 0.005 and m.nu_p_max_at == pytest.approx(0.12, abs=0.01)
+    assert m.nu_p_small < 0.55
 
 
 def test_velocity_noise_threshold_and_failure_mode(ctx):
@@ -104,12 +115,12 @@ def test_simulation_options_and_validation(ctx):
 def test_pareto_front_beats_the_thesis_controller(ctx):
     from gaitsynth.synthesis.pareto import ParetoSettings, pareto_front
     front = pareto_front(ctx, ParetoSettings(samples=41, x_points=121, steps=400))
-    assert len(front["front"]) >= 8
-    t = front["thesis"]
-    better = front["at_least_as_good_as_thesis"]
+    assert len(front.front) >= 8
+    t = front.thesis.evaluation
+    better = front.at_least_as_good_as_thesis
     assert better, "no optimised controller matches the thesis one"
     for q in better:
-        assert q["margin_min"] >= t["margin_min"] and q["nu_max"] <= t["nu_max"]
+        assert q.evaluation.margin_min >= t.margin_min and q.evaluation.nu_max <= t.nu_max
     # every front point is feasible along the design range and non-dominated
-    for q in front["front"]:
-        assert q["nu_failures"] == 0 and q["margin_min"] > 0
+    for q in front.front:
+        assert q.evaluation.nu_failures == 0 and q.evaluation.margin_min > 0

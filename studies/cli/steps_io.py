@@ -1,9 +1,8 @@
-"""`gaitsynth step`: evaluate single steps of a model from flags or a CSV file."""
+"""Step records for `gaitsynth step`: reading steps from CSV, evaluating them, a table."""
 
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import sys
 from pathlib import Path
@@ -11,9 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from ..models import StepModel
+from ...errors import GaitsynthError
+from ...models import Model
 
-__all__ = ["read_steps_csv", "evaluate_steps", "steps_report", "format_table"]
+__all__ = ["read_steps_csv", "evaluate_steps", "format_table"]
 
 
 def read_steps_csv(path: str | Path, columns: tuple[str, ...]) -> np.ndarray:
@@ -26,17 +26,17 @@ def read_steps_csv(path: str | Path, columns: tuple[str, ...]) -> np.ndarray:
     try:
         header = [h.strip() for h in next(reader)]
     except StopIteration:
-        raise ValueError(f"{path}: empty CSV; expected a header {','.join(columns)}") from None
+        raise GaitsynthError(f"{path}: empty CSV; expected a header {','.join(columns)}") from None
     if sorted(header) != sorted(columns):
-        raise ValueError(f"{path}: CSV header must be {','.join(columns)} (any order), "
+        raise GaitsynthError(f"{path}: CSV header must be {','.join(columns)} (any order), "
                          f"got {','.join(header)}")
     order = [header.index(c) for c in columns]
     rows = [r for r in reader if r and any(f.strip() for f in r)]
     if not rows:
-        raise ValueError(f"{path}: CSV has a header but no rows")
+        raise GaitsynthError(f"{path}: CSV has a header but no rows")
     for i, r in enumerate(rows, start=2):
         if len(r) != len(columns):
-            raise ValueError(f"{path}: row {i} has {len(r)} fields, expected {len(columns)}")
+            raise GaitsynthError(f"{path}: row {i} has {len(r)} fields, expected {len(columns)}")
     try:
         table = np.array(rows, dtype=float)
     except ValueError:
@@ -45,22 +45,23 @@ def read_steps_csv(path: str | Path, columns: tuple[str, ...]) -> np.ndarray:
                 try:
                     float(field)
                 except ValueError:
-                    raise ValueError(f"{path}: row {i}, column {name}: {field.strip()!r} "
+                    raise GaitsynthError(f"{path}: row {i}, column {name}: {field.strip()!r} "
                                      "is not a number") from None
         raise
     if np.isnan(table).any():
         i, j = np.argwhere(np.isnan(table))[0]
-        raise ValueError(f"{path}: row {i + 2}, column {header[j]}: NaN is not a valid value")
+        raise GaitsynthError(f"{path}: row {i + 2}, column {header[j]}: NaN is not a valid value")
     return table[:, order]
 
 
-def evaluate_steps(model: StepModel, table: np.ndarray) -> list[dict[str, Any]]:
-    """Step every row ``(state..., control...)`` of ``table``; one readable record per row."""
+def evaluate_steps(model: Model, table: np.ndarray) -> list[dict[str, Any]]:
+    """Step every row ``(state..., control...)`` of ``table`` (the model's order); one readable
+    record per row: the inputs, the next state (``None`` where the step failed), the failure
+    message, step time and duration."""
     ns = len(model.state_names)
     result = model.step(table[:, :ns], table[:, ns:])
     names = model.state_names + model.control_names
-    next_names = tuple(n.replace("0", "1") if n.endswith("0") else f"{n}_next"
-                       for n in model.state_names)
+    next_names = model.next_state_names
     reasons = result.reasons()
     records = []
     for k in range(table.shape[0]):
@@ -73,11 +74,6 @@ def evaluate_steps(model: StepModel, table: np.ndarray) -> list[dict[str, Any]]:
         rec["duration"] = None if reasons[k] else float(result.duration[k])
         records.append(rec)
     return records
-
-
-def steps_report(model: StepModel, records: list[dict[str, Any]], name: str | None = None
-                 ) -> dict[str, Any]:
-    return {"model": name or model.name, "params": dataclasses.asdict(model.params), "steps": records}
 
 
 def format_table(records: list[dict[str, Any]]) -> str:

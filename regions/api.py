@@ -1,0 +1,283 @@
+"""The region functions of the public API: C_n, V_n and Ĉ_n of a model with a one-dimensional
+state by either engine, and the n-step regions of the 3D IP in the (γ0, v0) plane."""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
+from typing import Any, Literal
+
+import numpy as np
+
+from ..errors import GaitsynthError
+from ..models import StepModel
+from ..models.ip3d import IP3D
+from .grid import GridSettings, TransitionTable, grid_sequence
+from .multistep import Goal
+from .one_step import Domain, make_domain
+from .plane import PlaneGrid, PlaneRegions, controllable_plane, membership
+from .sequences import Kind, RegionEngine, RegionSequence, RegionSettings, check_target, select_controls
+from .sets import IntervalSet
+
+__all__ = ["as_target", "controllable", "viable", "strict", "plane_regions"]
+
+Engine = Literal["nlp", "grid"]
+
+
+def as_target(target: Any) -> IntervalSet:
+    """A target as a set: a float ``v`` (the point {v}), a ``(lo, hi)`` pair, a list of pairs (a
+    union) or an :class:`IntervalSet`.
+
+    Raises
+    ------
+    GaitsynthError
+        For NaN, an empty set, or a pair with lo > hi.
+    """
+    if isinstance(target, IntervalSet):
+        out = target
+    else:
+        try:
+            arr = np.asarray(target, float)
+        except (TypeError, ValueError):
+            raise GaitsynthError(f"target must be a number, a (lo, hi) pair or an IntervalSet; got {target!r}") from None
+        if arr.ndim == 0:
+            arr = np.array([[arr, arr]])
+        elif arr.ndim == 1 and arr.shape == (2,):
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) == 0:
+            raise GaitsynthError(f"target must be a number, a (lo, hi) pair or a list of pairs; got {target!r}")
+        if np.isnan(arr).any():
+            raise GaitsynthError("target must not contain NaN")
+        if np.any(arr[:, 0] > arr[:, 1]):
+            raise GaitsynthError(f"target intervals must have lo <= hi; got {arr.tolist()}")
+        out = IntervalSet(arr)
+    if out.is_empty:
+        raise GaitsynthError("target must not be empty")
+    return out
+
+
+def _settings(n_max: int, resolution: int, tol: float, state_max: float | None) -> RegionSettings:
+    if not isinstance(n_max, (int, np.integer)) or n_max < 1:
+        raise GaitsynthError(f"n_max must be an integer >= 1, got {n_max!r}")
+    if not isinstance(resolution, (int, np.integer)) or resolution < 3:
+        raise GaitsynthError(f"resolution must be an integer >= 3, got {resolution!r}")
+    if state_max is not None and not (math.isfinite(state_max) and state_max > 0):
+        raise GaitsynthError(f"state_max must be a finite number > 0, got {state_max!r}")
+    return RegionSettings(n_max=int(n_max), resolution=int(resolution), tol=tol, state_max=state_max)
+
+
+def _checked(seq: RegionSequence) -> RegionSequence:
+    for message in seq.check():
+        warnings.warn(f"region invariant failed: {message}", RuntimeWarning, stacklevel=3)
+    return seq
+
+
+def _grid_sequence(model: StepModel, kind: Kind, target: IntervalSet | None, n_max: int,
+                   resolution: int, state_max: float | None, grid: GridSettings | None,
+                   controls: tuple[str, ...] | None) -> RegionSequence:
+    """A sequence by the brute-force grid engine, in the same form as the NLP engine's."""
+    gs = grid or GridSettings(state_points=resolution, state_max=state_max)
+    t0 = time.perf_counter()
+    table = TransitionTable.build(model, gs)
+    g = grid_sequence(table, kind, target, n_max=n_max)
+    axis = table.state_axes[0]
+    sets = [g.interval_set(n) for n in range(len(g.sets))]
+    if kind == "controllable" and target is not None:
+        sets[0] = target
+    names = controls or model.control_names
+    extended = {c: [None if g.extended[c][n] is None else g.extended_region(c, n)
+                    for n in range(len(g.sets))] for c in names}
+    base = make_domain(model, max(3, len(axis)), state_max)
+    domain = Domain(axis, float(axis[0]), float(axis[-1]), base.control_lo, base.control_hi,
+                    base.seed_hi, base.event_lo, base.event_hi)
+    log = {"engine": "grid", "transitions": table.n_transitions, "transitions_per_second": table.transitions_per_second,
+           "seconds": round(time.perf_counter() - t0, 4), "nlp_solves": 0, "failures": 0, "infeasible": 0}
+    return RegionSequence(kind, target if target is not None else domain.box, sets, extended, g.converged_at,
+                          g.converged_at, domain, log, model=model, settings=gs, engine="grid")
+
+
+def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: int,
+         controls: Sequence[str] | None, engine: Engine, state_max: float | None, tol: float,
+         grid: GridSettings | None, progress: Callable[[int], None] | None) -> RegionSequence:
+    if not isinstance(model, StepModel) or len(model.state_names) != 1:
+        raise GaitsynthError("model must be a StepModel with a one-dimensional state "
+                             "(for the 3D IP use gaitsynth.plane_regions)")
+    tgt = None if target is None else as_target(target)
+    ctl = None if controls is None else tuple(controls)
+    settings = _settings(n_max, resolution, tol, state_max)
+    if engine == "grid":
+        if tgt is not None:
+            check_target(model, make_domain(model, settings.resolution, state_max), tgt)
+        ctl = select_controls(model, ctl)
+        return _checked(_grid_sequence(model, kind, tgt, settings.n_max, settings.resolution, state_max, grid, ctl))
+    if engine != "nlp":
+        raise GaitsynthError(f"engine must be 'nlp' or 'grid', got {engine!r}")
+    e = RegionEngine(model, settings)
+    if kind == "controllable":
+        assert tgt is not None
+        return _checked(e.controllable(tgt, progress, ctl))
+    if kind == "strict":
+        assert tgt is not None
+        return _checked(e.strict(tgt, progress, ctl))
+    return _checked(e.viable(progress, ctl))
+
+
+def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 1001,
+                 controls: Sequence[str] | None = None, engine: Engine = "nlp",
+                 state_max: float | None = None, tol: float = 1e-6, grid: GridSettings | None = None,
+                 progress: Callable[[int], None] | None = None) -> RegionSequence:
+    """The n-step controllable regions C_1..C_n_max of ``target`` and their extended regions
+    C̄_n^u (thesis Sec. 2.7: C_n by 2.19/2.24 with the projection 2.25), until they converge.
+
+    Parameters
+    ----------
+    model : StepModel
+        A model with a one-dimensional state (:class:`IP2D`, :class:`LIP2D`, ``ranger()``, or
+        your own, see ``docs/models.md``).
+    target : float, (lo, hi) or IntervalSet
+        C_0: a target speed, a band, or a union of intervals inside V_0.
+    n_max : int
+        The largest n (the sequence stops earlier once C_n and C̄_n stop changing).
+    resolution : int
+        State samples of the extended regions (and grid nodes of the grid engine).
+    controls : sequence of str, optional
+        The controls whose extended regions are computed (default: all of the model's).
+    engine : {"nlp", "grid"}
+        Parametric boundary NLPs (exact boundaries, witnesses replayed through the model) or the
+        brute-force transition grid (boundaries to one cell; ``grid`` sets its resolution).
+    state_max : float, optional
+        End of the computed state range for models with an unbounded one (the LIP).
+    tol : float
+        Convergence tolerance on the set ends and band ends.
+    progress : callable, optional
+        Called with n before each step of the iteration.
+
+    Returns
+    -------
+    RegionSequence
+        ``sets[n]`` = C_n, ``extended[u][n]`` = C̄_n^u, ``converged_at``, the solver log; a
+        failed invariant (nestedness, projections) is reported as a ``RuntimeWarning``.
+
+    Raises
+    ------
+    GaitsynthError
+        For a target outside V_0, an unknown control or engine, or n_max < 1, resolution < 3.
+    """
+    return _run("controllable", model, target, n_max=n_max, resolution=resolution, controls=controls,
+                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress)
+
+
+def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
+           controls: Sequence[str] | None = None, engine: Engine = "nlp", state_max: float | None = None,
+           tol: float = 1e-6, grid: GridSettings | None = None,
+           progress: Callable[[int], None] | None = None) -> RegionSequence:
+    """The n-step viable regions V_0 ⊃ V_1 ⊃ ... and the extended V̄_n^u (eqs 2.20-2.22): the
+    states (and controls) from which the model avoids failing for n steps.
+
+    Parameters
+    ----------
+    model : StepModel
+        A model with a one-dimensional state.
+    n_max, resolution, controls, engine, state_max, tol, grid, progress
+        As for :func:`controllable`.
+
+    Returns
+    -------
+    RegionSequence
+        ``sets[n]`` = V_n (``sets[0]`` = V_0), ``extended[u][n]`` = V̄_n^u; V_∞ = ``infinity``.
+
+    Raises
+    ------
+    GaitsynthError
+        For an unknown control or engine, n_max < 1 or resolution < 3.
+    """
+    return _run("viable", model, None, n_max=n_max, resolution=resolution, controls=controls,
+                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress)
+
+
+def strict(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 1001,
+           controls: Sequence[str] | None = None, engine: Engine = "nlp", state_max: float | None = None,
+           tol: float = 1e-6, grid: GridSettings | None = None,
+           progress: Callable[[int], None] | None = None) -> RegionSequence:
+    """The strict regions Ĉ_n = Ĉ(Ĉ_{n-1}), Ĉ_0 = C_0 (eq. 2.6): the states that reach the
+    target in exactly n steps.
+
+    Parameters
+    ----------
+    model : StepModel
+        A model with a one-dimensional state.
+    target : float, (lo, hi) or IntervalSet
+        C_0.
+    n_max, resolution, controls, engine, state_max, tol, grid, progress
+        As for :func:`controllable`.
+
+    Returns
+    -------
+    RegionSequence
+        ``sets[n]`` = Ĉ_n.
+
+    Raises
+    ------
+    GaitsynthError
+        As for :func:`controllable`.
+    """
+    return _run("strict", model, target, n_max=n_max, resolution=resolution, controls=controls,
+                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress)
+
+
+def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: Any = None,
+                  speeds: Any = None, method: Literal["grid", "boundary"] = "grid",
+                  executor: Executor | None = None,
+                  progress: Callable[[str], None] | None = None) -> PlaneGrid | PlaneRegions:
+    """The n-step controllable regions C_1..C_n_max of the 3D IP in the (γ0, v0) plane
+    (App. E, Sec. 2.7).
+
+    Parameters
+    ----------
+    model : IP3D
+        The 3D inverted pendulum (with its limits).
+    goal : Goal or float
+        The goal (``Goal("upright", v_t)``, ``Goal("still")``, ``Goal("heading", v_t, φ_t)``); a
+        float is the upright goal at that speed, any heading.
+    n_max : int
+        The largest number of steps.
+    gammas, speeds : array_like, optional
+        Lean and speed samples (default: 13 cell centres over [-0.6, 0.6] x [0, 1]); the
+        boundary method uses ``gammas`` as its lean slices (default 24 in [-0.6, 0.6]).
+    method : {"grid", "boundary"}
+        ``grid``: the fewest steps per grid state by feasibility NLPs (any goal).  ``boundary``:
+        per lean slice the speed interval of C_n by boundary NLPs (goals whose slices are
+        intervals: upright, still).
+    executor : concurrent.futures.Executor, optional
+        Runs the lean rows of the grid method (a process pool or ``dask_client.get_executor()``).
+    progress : callable, optional
+        Called with a line per finished row or n.
+
+    Returns
+    -------
+    PlaneGrid or PlaneRegions
+        ``PlaneGrid.steps`` (fewest steps per state) or ``PlaneRegions.lo/hi`` (speed bounds per
+        slice); both have ``area(n)`` and ``plot()``; every witness was replayed through the ODE
+        model.
+
+    Raises
+    ------
+    GaitsynthError
+        For a model other than the 3D IP, a bad goal, n_max < 1 or bad samples.
+    """
+    if not isinstance(model, IP3D):
+        raise GaitsynthError("plane_regions needs the 3D IP (gaitsynth.IP3D)")
+    g = goal if isinstance(goal, Goal) else Goal("upright", float(goal))
+    if method == "boundary":
+        return controllable_plane(model, g, n_max, gammas, progress)
+    if method != "grid":
+        raise GaitsynthError(f"method must be 'grid' or 'boundary', got {method!r}")
+    leans = -0.6 + (np.arange(13) + 0.5) * 1.2 / 13 if gammas is None else np.asarray(gammas, float)
+    vs = (np.arange(13) + 0.5) / 13 if speeds is None else np.asarray(speeds, float)
+    if leans.ndim != 1 or vs.ndim != 1 or len(leans) < 1 or len(vs) < 1 or not (
+            np.isfinite(leans).all() and np.isfinite(vs).all()):
+        raise GaitsynthError("gammas and speeds must be non-empty one-dimensional arrays of finite numbers")
+    return membership(model, g, n_max, leans, vs, progress=progress, executor=executor)

@@ -1,0 +1,55 @@
+"""The ``gaitsynth`` command: one module per subcommand, each parsing its flags, calling the
+public API (``import gaitsynth as gs``) and printing.
+
+Every subcommand turns bad input into exit status 2 and one line on stderr naming the parameter and
+its allowed range (a :class:`gaitsynth.GaitsynthError` from the library is passed through the same
+way); Ctrl-C ends with status 130.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from importlib import metadata
+
+from . import mpc, pareto, passive, regions, reproduce, robustness, step, synthesize
+from .common import Parser, UsageError
+
+__all__ = ["main", "build_parser"]
+
+COMMANDS = (step, regions, synthesize, robustness, pareto, passive, mpc, reproduce)
+
+
+def build_parser() -> Parser:
+    parser = Parser(prog="gaitsynth", description="Controllability-based synthesis of robust "
+                    "walking controllers (after Zaytsev's thesis).")
+    try:
+        version = metadata.version("gaitsynth")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    parser.add_argument("--version", action="version", version=f"gaitsynth {version}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    sub.required = True
+    for command in COMMANDS:
+        command.add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import signal
+
+    from ...errors import GaitsynthError
+    from ...regions.nlp import sigint_handler
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when SIGINT is ignored
+        signal.signal(signal.SIGINT, sigint_handler)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.handler(args) or 0)
+    except (UsageError, GaitsynthError, OSError) as exc:
+        lines = str(exc).splitlines() or [type(exc).__name__]
+        print(f"{getattr(exc, 'prog', 'gaitsynth')}: error: {lines[0]}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("gaitsynth: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,104 @@
+"""What every command shares: the one-line usage error, argument types that name the flag and its
+range, the model flags, and writing JSON (the one place the CLI writes it)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable
+from typing import Any, NoReturn
+
+import gaitsynth as gs
+
+from ...io import atomic_write_text, dumps
+
+__all__ = ["UsageError", "Parser", "number", "integer", "add_model_args", "model_from", "emit_json"]
+
+
+class UsageError(Exception):
+    """Bad command-line input (reported as one line, exit status 2)."""
+
+    def __init__(self, message: str, prog: str = "gaitsynth") -> None:
+        super().__init__(message)
+        self.prog = prog
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message, self.prog)
+
+
+def number(flag: str, *, low: float | None = None, strict: bool = False,
+           allow_inf: bool = True, high: float | None = None) -> Callable[[str], float]:
+    """An argument type: a number (NaN refused), optionally >= / > ``low`` and <= ``high``."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be a number, got {text!r}") from None
+        if math.isnan(v) or (math.isinf(v) and not allow_inf):
+            raise argparse.ArgumentTypeError(f"{flag} must be a finite number, got {text!r}")
+        if low is not None and (v <= low if strict else v < low):
+            op = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"{flag} must be {op} {low:g}, got {text!r}")
+        if high is not None and v > high:
+            raise argparse.ArgumentTypeError(f"{flag} must be <= {high:g}, got {text!r}")
+        return v
+    return parse
+
+
+def integer(flag: str, *, low: int, high: int | None = None) -> Callable[[str], int]:
+    """An argument type: an integer >= ``low`` (and <= ``high``)."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be an integer, got {text!r}") from None
+        if v < low or (high is not None and v > high):
+            rng = f">= {low}" if high is None else f"in {low}..{high}"
+            raise argparse.ArgumentTypeError(f"{flag} must be {rng}, got {text!r}")
+        return v
+    return parse
+
+
+def add_model_args(p: argparse.ArgumentParser) -> None:
+    names = gs.models.MODEL_NAMES
+    p.add_argument("--model", required=True, metavar="{" + ",".join(names) + "}",
+                   help="step model: " + ", ".join(names))
+    p.add_argument("--p-max", type=number("--p-max", low=0), help="push-off limit p <= P (IP, Ranger)")
+    p.add_argument("--t-min", type=number("--t-min", low=0, allow_inf=False),
+                   help="step-time limit t_st >= T")
+    p.add_argument("--x-max", type=number("--x-max", low=0, strict=True),
+                   help="step-size limit x <= X (IP, Ranger)")
+    p.add_argument("--l-max", type=number("--l-max", low=1, strict=True),
+                   help="maximum leg length L > 1 (LIP; default 1.2)")
+    p.add_argument("--z-max", type=number("--z-max", low=0, strict=True),
+                   help="step-width limit |z| <= Z (3D IP; --x-max is its step-length limit)")
+
+
+def model_from(args: argparse.Namespace) -> Any:
+    """The model of ``--model`` and the limit flags (a limit it does not take is a usage error)."""
+    names = gs.models.MODEL_NAMES
+    if args.model not in names:
+        raise UsageError(f"--model must be one of {', '.join(names)}; got {args.model!r}")
+    limits = {"p_max": args.p_max, "t_min": args.t_min, "x_max": args.x_max, "l_max": args.l_max,
+              "z_max": getattr(args, "z_max", None)}
+    try:
+        return gs.make_model(args.model, **limits)
+    except gs.GaitsynthError as exc:  # a limit that does not apply to this model
+        text = str(exc)
+        for name in limits:
+            text = text.replace(name, "--" + name.replace("_", "-"))
+        raise UsageError(text) from None
+
+
+def emit_json(target: str | None, doc: Any, *, indent: int | None = 2) -> None:
+    """Write ``doc`` as strict JSON to ``target`` (a file, atomically, or ``-`` for stdout)."""
+    if not target:
+        return
+    text = dumps(doc, indent=indent)
+    if target == "-":
+        sys.stdout.write(text)
+    else:
+        atomic_write_text(target, text)

@@ -1,0 +1,92 @@
+"""``gaitsynth mpc``: the 3D IP's n-step MPC in closed loop: success, recovery, solve times."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import gaitsynth as gs
+
+from ..ip3d_study import mpc_figures
+from ..progress import Progress
+from .common import UsageError, emit_json, integer, number
+
+
+def add(sub: Any) -> None:
+    p = sub.add_parser("mpc", help="n-step MPC of the 3D IP in closed loop: success, recovery, solve times",
+                       description="At each midstance one IPOPT NLP over the next H steps reaches the goal "
+                       "(upright at --speed and heading 0) at the end of step H; the first step is applied "
+                       "on the numeric ODE model.  Reports success over a grid of perturbed initial states "
+                       "and --trials runs with random per-step pushes.")
+    p.add_argument("--model", default="ip3d", help="ip3d (the only model with an MPC)")
+    p.add_argument("--horizon", required=True, type=integer("--horizon", low=1, high=10), help="steps planned (1..10)")
+    p.add_argument("--trials", type=integer("--trials", low=1, high=100_000), default=24, help="noisy runs (1..1e5)")
+    p.add_argument("--grid", type=integer("--grid", low=1, high=101), default=7, help="initial states per axis (1..101)")
+    p.add_argument("--steps", type=integer("--steps", low=1, high=10_000), default=30, help="steps per run (1..10000)")
+    p.add_argument("--speed", type=number("--speed", low=0, allow_inf=False, high=0.9), default=0.3,
+                   help="goal speed 0 <= v_t <= 0.9")
+    p.add_argument("--noise", type=number("--noise", low=0, allow_inf=False, high=1.0), default=0.01,
+                   help="σ of the per-step pushes on lean, speed and heading (0..1)")
+    p.add_argument("--seed", type=integer("--seed", low=0), default=0, help="random seed")
+    p.add_argument("--compiled", action="store_true", help="compile the NLPs to C (cached; ~2.5x faster solves)")
+    p.add_argument("--no-compare", action="store_true", help="skip C_4 on the same grid (controllable_area)")
+    p.add_argument("--initial", metavar="GAMMA0,V0[,PHI0]", help="one run from this state instead of the evaluation")
+    p.add_argument("--json", metavar="FILE|-", help="write the evaluation as JSON")
+    p.add_argument("--plot", metavar="DIR", help="write the success map, solve-time histogram and footsteps")
+    p.set_defaults(handler=run)
+
+
+def _initial(text: str, model: gs.IP3D) -> tuple[float, float, float]:
+    try:
+        parts = [float(t) for t in text.split(",")]
+    except ValueError:
+        raise UsageError(f"--initial must be GAMMA0,V0[,PHI0] numbers, got {text!r}") from None
+    if len(parts) not in (2, 3) or not all(abs(p) < 1e6 for p in parts):
+        raise UsageError(f"--initial must be GAMMA0,V0[,PHI0] (finite numbers), got {text!r}")
+    g0, v0, f0 = (parts + [0.0])[:3]
+    if not model.in_v0(g0, v0):
+        raise UsageError(f"--initial state outside V_0: need v0 >= 0, |gamma0| < pi/2 and "
+                         f"cos(gamma0) - v0^2 >= 0; got gamma0 = {g0:g}, v0 = {v0:g}")
+    return g0, v0, f0
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.model != "ip3d":
+        raise UsageError(f"--model must be ip3d (the MPC is built on the 3D IP); got {args.model!r}")
+    model = gs.IP3D()
+    goal = gs.Goal("heading", args.speed, 0.0)
+    settings = gs.MPCSettings(compiled=args.compiled)
+    if args.initial is not None:
+        g0, v0, f0 = _initial(args.initial, model)
+        ctl = gs.MPC(model, args.horizon, goal, settings)
+        run = gs.run_closed_loop(model, ctl.control, (g0, v0, f0), goal, steps=args.steps, solve_log=ctl.log)
+        doc = {"horizon": args.horizon, "initial": [g0, v0, f0], "success": run.success,
+               "failure": None if run.failure == 0 else str(model.Failure(run.failure)),
+               "recovered_at": run.recovered_at, "states": run.states.tolist(),
+               "controls": run.controls.tolist(), "footsteps": run.footsteps.tolist(),
+               "solve_ms": (run.solve_s * 1e3).tolist()}
+        emit_json(args.json, doc)
+        if args.json != "-":
+            print(f"horizon {args.horizon} from (γ0, v0, φ0) = ({g0:g}, {v0:g}, {f0:g}): "
+                  + ("recovered at step " + str(run.recovered_at) if run.success else
+                     f"not recovered ({doc['failure'] or 'not back within 5%'})"))
+        return 0
+    protocol = gs.EvaluationSettings(grid=args.grid, trials=args.trials, steps=args.steps,
+                                     disturbance=(args.noise,) * 3, seed=args.seed, compare=not args.no_compare)
+    with Progress(f"mpc H={args.horizon}", args.grid, enabled=None if args.json != "-" else False) as bar:
+        k = iter(range(1, args.grid + 1))
+        ev = gs.evaluate_mpc(model, args.horizon, goal, protocol, mpc=settings,
+                             progress=lambda _: bar.update(next(k, args.grid)))
+    if args.plot:
+        for _, path, _ in mpc_figures([ev], Path(args.plot)):
+            print(f"wrote {path}", file=sys.stderr)
+    emit_json(args.json, ev.document())
+    if args.json != "-":
+        ca = ev.controllable_area
+        print(f"horizon {ev.horizon}: success {100 * ev.success_rate:.1f}% (grid {100 * ev.grid_success_rate:.1f}%, "
+              f"noisy {100 * ev.noisy_success_rate:.1f}%), median {ev.steps_to_recover_median} steps to recover; "
+              f"solve {ev.solve_ms_median:.1f} ms median, {ev.solve_ms_p99:.1f} ms p99; recoverable area "
+              f"{ev.recoverable_area:.4f}" + ("" if ca is None else f" of controllable {ca:.4f}"))
+    return 0

@@ -1,0 +1,271 @@
+"""``gaitsynth regions``: C_n, C̄_n, V_n, V̄_n (and Ĉ_n) of a 2D model, or C_n of the 3D IP in the
+(γ0, v0) plane: a terminal summary, JSON and figures."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import gaitsynth as gs
+
+from ...models.ranger import NOMINAL_VELOCITY
+from ...regions.measures import extended_area_ratios, two_step_ratio, viable_not_controllable
+from ...regions.plotting import STATE_LABEL, sequence_figure
+from ..plots import save_figure
+from ..progress import Progress
+from .common import UsageError, add_model_args, emit_json, integer, model_from, number
+
+EXAMPLE_TARGETS = {"ip2d": 0.3, "lip2d": 0.3, "ranger": NOMINAL_VELOCITY}
+"""The thesis' example targets: 0.3 (eqs 3.17, 4.16) and Ranger's nominal speed (6.2a)."""
+
+
+def add(sub: Any) -> None:
+    p = sub.add_parser("regions", help="controllable, viable and extended regions for n = 1..inf",
+                       description="Compute C_n, C̄_n (per control), V_n, V̄_n and optionally the strict Ĉ_n by "
+                       "the parametric boundary NLPs (thesis Sec. 2.7).  Defaults: the thesis' example target "
+                       "(0.3; Ranger 0.19), n_max 20, 1001 state samples.")
+    add_model_args(p)
+    p.add_argument("--target", action="append", metavar="V|LO:HI",
+                   help="target velocity or interval (repeat for a union)")
+    p.add_argument("--n-max", type=integer("--n-max", low=1, high=200), help="largest n (1..200; default 20, 3D IP 4)")
+    p.add_argument("--resolution", type=integer("--resolution", low=3, high=100_001),
+                   help="state samples (3..100001; default 1001; 3D IP: samples per axis 3..101, default 13)")
+    p.add_argument("--state-max", type=number("--state-max", low=0, strict=True, allow_inf=False),
+                   help="end of the computed velocity range for the LIP (default 2)")
+    p.add_argument("--strict", action="store_true", help="also compute the strict regions Ĉ_n")
+    p.add_argument("--goal", choices=("upright", "still", "heading"), default="upright",
+                   help="3D IP goal: upright at the target speed (any heading), stand still, or upright at the "
+                   "target speed and --heading")
+    p.add_argument("--heading", type=number("--heading", allow_inf=False), default=0.0,
+                   help="3D IP goal heading relative to the initial one, |φ_t| <= π (goal heading)")
+    p.add_argument("--json", metavar="FILE|-", help="write the regions as JSON")
+    p.add_argument("--plot", metavar="DIR", help="write figures (PNG) into DIR")
+    p.set_defaults(handler=run)
+
+
+def parse_target(texts: list[str] | None, model_name: str) -> gs.IntervalSet:
+    """``V`` or ``LO:HI`` strings -> IntervalSet (default: the thesis' example target)."""
+    if not texts:
+        return gs.IntervalSet.point(EXAMPLE_TARGETS[model_name])
+    pieces = []
+    for t in texts:
+        try:
+            vals = [float(p) for p in t.split(":")]
+        except ValueError:
+            raise UsageError(f"--target must be V or LO:HI with numbers, got {t!r}") from None
+        if len(vals) == 1:
+            vals = vals * 2
+        if len(vals) != 2 or any(np.isnan(vals)):
+            raise UsageError(f"--target must be V or LO:HI, got {t!r}")
+        if vals[0] > vals[1]:
+            raise UsageError(f"--target interval must have LO <= HI, got {t!r}")
+        pieces.append(vals)
+    return gs.IntervalSet(pieces)
+
+
+@dataclasses.dataclass(frozen=True)
+class RegionsRun:
+    name: str
+    model: Any
+    target: gs.IntervalSet
+    controllable: gs.RegionSequence
+    viable: gs.RegionSequence
+    strict: gs.RegionSequence | None
+
+    @property
+    def sequences(self) -> list[gs.RegionSequence]:
+        return [s for s in (self.controllable, self.viable, self.strict) if s is not None]
+
+    def solver(self) -> dict[str, Any]:
+        """The solver statistics of all sequences together."""
+        out: dict[str, Any] = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "seconds": 0.0, "statuses": {},
+                               "failed_points": []}
+        for seq in self.sequences:
+            log = seq.log
+            for k in ("nlp_solves", "failures", "infeasible", "seconds"):
+                out[k] += log.get(k, 0)
+            for k, v in log.get("statuses", {}).items():
+                out["statuses"][k] = out["statuses"].get(k, 0) + v
+            out["failed_points"] += log.get("failed_points", [])
+        out["seconds"] = round(out["seconds"], 4)
+        out["failed_points"] = out["failed_points"][:50]
+        return out
+
+
+def _sets_json(seq: gs.RegionSequence, start: int) -> dict[str, Any]:
+    out = {str(n): seq.sets[n].to_list() for n in range(start, len(seq.sets))}
+    out["inf"] = seq.infinity.to_list()
+    return out
+
+
+def regions_json(res: RegionsRun) -> dict[str, Any]:
+    """The JSON document of ``gaitsynth regions`` (the keys documented in the README)."""
+    c, v = res.controllable, res.viable
+    ext: dict[str, Any] = {}
+    area: dict[str, Any] = {}
+    for name in res.model.control_names:
+        regions = c.extended[name]
+        block: dict[str, Any] = {"v0": c.domain.samples.tolist()}
+        for n, r in enumerate(regions):
+            if r is not None:
+                block[str(n)] = r.to_json()
+        block["inf"] = c.extended_infinity(name).to_json()
+        ext[name] = block
+        area[name] = {str(n): r.measure for n, r in enumerate(regions) if r is not None}
+        area[name]["inf"] = c.extended_infinity(name).measure
+    lo_est, hi_est = c.limit_estimate()
+    doc: dict[str, Any] = {
+        "model": res.name,
+        "params": dataclasses.asdict(res.model.params),
+        "target": res.target.to_list(),
+        "controllable": _sets_json(c, 1),
+        "converged_at": c.converged_at,
+        "extended_converged_at": c.extended_converged_at,
+        "truncated": c.truncated,
+        "limit_estimate": {"lo": lo_est, "hi": hi_est},
+        "growth": [list(b) for b in c.growth()],
+        "viable": _sets_json(v, 0),
+        "viable_converged_at": v.converged_at,
+        "extended": ext,
+        "area": area,
+        "claims": {
+            "two_step_ratio": two_step_ratio(c),
+            "extended_area_ratio": {k: extended_area_ratios(c, k) for k in res.model.control_names},
+            "viable_not_controllable": viable_not_controllable(v, c),
+        },
+        "state_range": [c.domain.state_lo, c.domain.state_hi],
+        "solver": res.solver(),
+        "checks": [m for seq in res.sequences for m in seq.check()],
+    }
+    if res.strict is not None:
+        doc["strict"] = _sets_json(res.strict, 0)
+        doc["strict_converged_at"] = res.strict.converged_at
+    return doc
+
+
+def regions_summary(res: RegionsRun) -> str:
+    """A readable account of the run for the terminal."""
+    c, v = res.controllable, res.viable
+    lines = [f"model {res.name} {res.model.params}", f"target C_0 = {res.target}"]
+    for n in sorted({1, 2, 3, c.n} & set(range(c.n + 1))):
+        lines.append(f"  C_{n:<3} = {c.sets[n]}")
+    if c.truncated:
+        lines.append(f"  C_n reached the end of the computed state range ({c.domain.state_hi:g}) at n = {c.n}: "
+                     "not converged, it grows (upper ends: " + ", ".join(f"{b[1]:.4g}" for b in c.growth()[1:]) + ")")
+    elif c.converged_at is None:
+        lo, hi = c.limit_estimate()
+        lines.append(f"  not converged by n_max = {c.n}; Aitken estimate of the limit: [{lo:.6g}, {hi:.6g}]")
+    else:
+        lines.append(f"  C_∞ = C_{c.converged_at} = {c.infinity}  "
+                     f"(extended regions stop changing at n = {c.extended_converged_at})")
+    lines.append(f"  μ(C_2)/μ(C_∞) = {two_step_ratio(c):.4f}")
+    for k in res.model.control_names:
+        r = extended_area_ratios(c, k)
+        lines.append(f"  μ(C̄_2^{k})/μ(C̄_∞^{k}) = {r.get('2', float('nan')):.4f}   "
+                     f"area(C̄_∞^{k}) = {c.extended_infinity(k).measure:.6g}")
+    lines.append(f"  V_∞ = {v.infinity} (V_n stops changing at n = {v.converged_at});  "
+                 f"μ(V_∞ \\ C_∞) = {viable_not_controllable(v, c):.3g}")
+    if res.strict is not None:
+        lines.append(f"  Ĉ_∞ = {res.strict.infinity} (converged at {res.strict.converged_at})")
+    s = res.solver()
+    lines.append(f"solver: {s['nlp_solves']} NLP solves, {s['failures']} failures, "
+                 f"{s['infeasible']} infeasible, {s['seconds']:.2f} s in IPOPT/SQP")
+    for m in (m for seq in res.sequences for m in seq.check()):
+        lines.append(f"WARNING: {m}")
+    return "\n".join(lines)
+
+
+def regions_figures(res: RegionsRun, out_dir: str | Path) -> list[Path]:
+    """Controllable, viable (and strict) figures in the thesis layout of Figs 3.4/3.5, 4.3/4.4."""
+    out = Path(out_dir)
+    label = STATE_LABEL.get(res.name, "state")
+    paths = []
+    tgt = ", ".join(f"{a:g}" if a == b else f"[{a:g}, {b:g}]" for a, b in res.target.intervals)
+    for kind, seq in (("controllable", res.controllable), ("viable", res.viable), ("strict", res.strict)):
+        if seq is None:
+            continue
+        title = f"{res.name}: {kind} regions" + (f", target {tgt}" if kind != "viable" else "")
+        fig, _ = sequence_figure(seq, title=title, state_label=label)
+        path = out / f"{res.name}-{kind}.png"
+        save_figure(fig, path)
+        paths.append(path)
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    model = model_from(args)
+    if args.model == "ip3d":
+        return run_plane(args, model)
+    if args.goal != "upright" or args.heading != 0.0:
+        raise UsageError("--goal and --heading apply only to --model ip3d")
+    target = parse_target(args.target, args.model)
+    kw = {"n_max": args.n_max or 20, "resolution": args.resolution or 1001, "state_max": args.state_max}
+    show = None if args.json != "-" else False
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # failed invariants are reported below
+        with Progress("controllable", kw["n_max"], enabled=show) as bar:
+            c = gs.controllable(model, target, progress=bar.update, **kw)
+        with Progress("viable", kw["n_max"], enabled=show) as bar:
+            v = gs.viable(model, progress=bar.update, **kw)
+        s = None
+        if args.strict:
+            with Progress("strict", kw["n_max"], enabled=show) as bar:
+                s = gs.strict(model, target, progress=bar.update, **kw)
+    res = RegionsRun(args.model, model, target, c, v, s)
+    emit_json(args.json, regions_json(res), indent=None)
+    if args.plot:
+        for path in regions_figures(res, args.plot):
+            print(f"wrote {path}", file=sys.stderr)
+    if args.json != "-":
+        print(regions_summary(res))
+    return 0
+
+
+def run_plane(args: argparse.Namespace, model: Any) -> int:
+    """The 3D IP: C_n in the (γ0, v0) plane by the grid method."""
+    if args.target and len(args.target) > 1 or (args.target and ":" in args.target[0]):
+        raise UsageError("--target for ip3d is one speed 0 <= V <= 0.9 (the goal's v_t)")
+    try:
+        speed = float(args.target[0]) if args.target else 0.3
+    except ValueError:
+        raise UsageError(f"--target must be a number, got {args.target[0]!r}") from None
+    if args.goal == "still":
+        speed = 0.0
+    goal = gs.Goal(args.goal, speed, args.heading)
+    res = args.resolution or 13
+    if res > 101:
+        raise UsageError(f"--resolution for ip3d is the lean and speed samples per axis, 3..101; got {res}")
+    n_max = args.n_max or 4
+    if n_max > 8:
+        raise UsageError(f"--n-max for ip3d must be in 1..8 (one NLP per step count and state), got {n_max}")
+    gammas = -0.6 + (np.arange(res) + 0.5) * 1.2 / res
+    speeds = (np.arange(res) + 0.5) / res
+    with Progress("ip3d regions", res, enabled=None if args.json != "-" else False) as bar:
+        k = iter(range(1, res + 1))
+        grid = gs.plane_regions(model, goal, n_max=n_max, gammas=gammas, speeds=speeds,
+                                progress=lambda _: bar.update(next(k, res)))
+    assert isinstance(grid, gs.PlaneGrid)
+    n_conv = next((n for n in range(2, n_max + 1) if grid.area(n) == grid.area(n - 1)), None)
+    doc = {"model": "ip3d", "params": dataclasses.asdict(model.params),
+           "goal": {"kind": goal.kind, "speed": goal.speed, "heading": goal.heading},
+           "target": [[goal.speed, goal.speed]], "state_names": list(model.state_names), **grid.to_json(),
+           "controllable": {str(n): grid.mask(n).tolist() for n in range(1, n_max + 1)}, "converged_at": n_conv}
+    emit_json(args.json, doc, indent=None)
+    if args.plot:
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(5, 4), constrained_layout=True)
+        grid.plot(ax)
+        ax.legend(fontsize=7)
+        path = Path(args.plot) / f"fig-ip3d-{goal.kind}-Cn.png"
+        save_figure(fig, path)
+        print(f"wrote {path}", file=sys.stderr)
+    if args.json != "-":
+        print(f"3D IP, goal {goal.label()}: " + ", ".join(f"μ(C_{n}) = {grid.area(n):.4f}" for n in range(1, n_max + 1))
+              + f"; {grid.unresolved} grid state(s) left undecided by the solver")
+    return 0

@@ -1,0 +1,32 @@
+"""``gaitsynth reproduce``: every study, the figures, the claims table and the report."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ..reproduce import STUDIES, reproduce
+from .common import UsageError, integer
+
+
+def add(sub: Any) -> None:
+    p = sub.add_parser("reproduce", help="recompute the thesis: figures, claims table, report",
+                       description="Run every study with built-in defaults and write report.md, "
+                       "report.html, claims.json, figures/ and results/ into --out.")
+    p.add_argument("--out", default="gaitsynth-out", metavar="DIR", help="output folder (default ./gaitsynth-out)")
+    p.add_argument("--quick", action="store_true", help="coarser resolutions, same code paths")
+    p.add_argument("--only", nargs="+", metavar="STUDY", help="run only these studies (" + ", ".join(STUDIES) + ")")
+    p.add_argument("--executor", default="serial", choices=("serial", "process", "dask"),
+                   help="run the independent studies serially, in a process pool, or on dask")
+    p.add_argument("--workers", type=integer("--workers", low=1, high=1024), help="processes / dask workers")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default: a local cluster on loopback)")
+    p.add_argument("--no-cache", action="store_true", help="recompute studies even when cached")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.scheduler and args.executor != "dask":
+        raise UsageError("--scheduler applies only to --executor dask")
+    counts = reproduce(args.out, quick=args.quick, only=args.only, executor=args.executor,
+                       workers=args.workers, scheduler=args.scheduler, use_cache=not args.no_cache)
+    return 0 if counts["reproduced"] + counts["differs"] + counts["new"] > 0 else 1

@@ -1,0 +1,61 @@
+"""``gaitsynth step``: evaluate steps of a model, one from flags or many from a CSV file."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from .common import UsageError, add_model_args, emit_json, model_from, number
+from .steps_io import evaluate_steps, format_table, read_steps_csv
+
+FLAGS = ("v0", "gamma0", "x", "z", "p", "t")
+"""Every state and control flag of the models (each model takes its own subset)."""
+OPTIONAL = {"gamma0": 0.0}
+"""Flags with a default: an upright midstance of the 3D IP."""
+
+
+def add(sub: Any) -> None:
+    p = sub.add_parser("step", help="evaluate steps of a model (one from flags, or many from CSV)",
+                       description="Evaluate midstance-to-midstance steps.  IP and Ranger take v0,x,p; the LIP "
+                       "v0,x,t; the 3D IP gamma0,v0,x,z,p.  A state or control outside its box is a failed step "
+                       "with its reason, not an error.")
+    add_model_args(p)
+    p.add_argument("--v0", type=number("--v0"), help="midstance velocity")
+    p.add_argument("--x", type=number("--x"), help="step size (3D IP: step length)")
+    p.add_argument("--p", type=number("--p"), help="push-off impulse (IP, Ranger, 3D IP)")
+    p.add_argument("--t", type=number("--t"), help="step time (LIP)")
+    p.add_argument("--gamma0", type=number("--gamma0"), help="midstance lean (3D IP; default 0)")
+    p.add_argument("--z", type=number("--z"), help="step width (3D IP)")
+    p.add_argument("--input", metavar="FILE.csv", help="CSV whose header names the model's columns "
+                   "(v0,x,p for the IP, v0,x,t for the LIP, v0,gamma0,x,z,p for the 3D IP; any order)")
+    p.add_argument("--json", metavar="FILE|-", help="write the steps as JSON to FILE or stdout")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    model = model_from(args)
+    columns = model.state_names + model.control_names
+    given = {f: getattr(args, f) for f in FLAGS if getattr(args, f) is not None}
+    foreign = [f for f in given if f not in columns]
+    if foreign:
+        raise UsageError(f"--{foreign[0]} does not apply to model {args.model} (it takes {','.join(columns)})")
+    if args.input is not None:
+        if given:
+            raise UsageError(f"give either --input FILE.csv or --{'/--'.join(columns)}, not both")
+        table = read_steps_csv(args.input, columns)
+    else:
+        missing = [f"--{c}" for c in columns if c not in given and c not in OPTIONAL]
+        if missing:
+            raise UsageError(f"missing {', '.join(missing)} (or give --input FILE.csv with columns {','.join(columns)})")
+        table = np.array([[given.get(c, OPTIONAL.get(c)) for c in columns]], dtype=float)
+    records = evaluate_steps(model, table)
+    emit_json(args.json, {"model": args.model, "params": dataclasses.asdict(model.params), "steps": records})
+    if not args.json:
+        print(format_table(records))
+    elif args.json != "-":
+        n_ok = sum(r["failure"] is None for r in records)
+        print(f"{len(records)} step(s), {n_ok} successful, written to {args.json}")
+    return 0

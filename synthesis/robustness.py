@@ -1,0 +1,130 @@
+"""Noise robustness of a controller in closed loop (thesis Sec. 6.3): the largest tolerable
+worst-case noise M_v, M_x, M_p of random sign (eq. 6.15), one kind at a time, by bisection over
+vectorised runs, with the failure mode just above each, and the tolerance surface of Fig. 6.8."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..errors import GaitsynthError
+from ..results import Result
+from .controllers import Controller
+from .design import DesignContext
+from .simulate import NegativePushoff, simulate, threshold, tolerance_surface
+
+__all__ = ["NOISE_BRACKETS", "RobustnessSettings", "Robustness", "survival", "robustness"]
+
+NOISE_BRACKETS = {"v": 0.3, "x": 0.3, "p": 0.2}
+"""Upper ends of the bisection for M_v, M_x, M_p (noise levels that fail for any controller of
+Ranger's proxy; checked by :func:`gaitsynth.synthesis.simulate.threshold`)."""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RobustnessSettings:
+    """Steps per run, runs (seeds) per noise level, (m_v, m_x) points per axis of the surface,
+    the rule for a noisy push-off below zero (``clip`` to 0 or ``fail``), and the bisection
+    tolerance."""
+
+    steps: int = 10_000
+    seeds: int = 3
+    surface_points: int = 10
+    negative_pushoff: NegativePushoff = "clip"
+    tol: float = 2e-4
+
+    def __post_init__(self) -> None:
+        for name, low in (("steps", 1), ("seeds", 1), ("surface_points", 2)):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < low:
+                raise GaitsynthError(f"{name} must be an integer >= {low}, got {v!r}")
+        if self.negative_pushoff not in ("clip", "fail"):
+            raise GaitsynthError(f"negative_pushoff must be clip or fail, got {self.negative_pushoff!r}")
+        if not (self.tol > 0):
+            raise GaitsynthError(f"tol must be > 0, got {self.tol!r}")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Robustness(Result):
+    """M_v, M_x, M_p, the failure message just above each, and the surface rows
+    (m_v, m_x, largest m_p; NaN where even m_p = 0 fails) of Fig. 6.8."""
+
+    M_v: float
+    M_x: float
+    M_p: float
+    failure_modes: dict[str, str | None]
+    surface: np.ndarray
+    settings: RobustnessSettings
+
+    def plot(self, ax: Any = None) -> Any:
+        """The tolerance surface as filled contours of m_p over (m_v, m_x); returns the Axes."""
+        from ..regions.plotting import axes_or_new
+        ax = axes_or_new(ax)
+        k = int(round(np.sqrt(len(self.surface))))
+        s = self.surface.reshape(k, k, 3)
+        cs = ax.contourf(s[..., 0], s[..., 1], np.nan_to_num(s[..., 2]), levels=12, cmap="viridis")
+        ax.figure.colorbar(cs, ax=ax, label="largest tolerable $m_p$")
+        ax.set_xlabel("$m_v$")
+        ax.set_ylabel("$m_x$")
+        ax.set_title("tolerance surface (Fig. 6.8)")
+        return ax
+
+
+def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: int,
+             negative_pushoff: NegativePushoff = "clip", **levels: Any) -> Callable[[np.ndarray], np.ndarray]:
+    """The predicate "all ``seeds`` runs of ``steps`` steps survive" as a function of the noise
+    level array ``m``; ``levels`` fix the other noises (``None``: the level being searched)."""
+    def run(m: np.ndarray) -> np.ndarray:
+        ok = np.ones(m.shape, bool)
+        for seed in range(seeds):
+            kw = {k: (m if v is None else v) for k, v in levels.items()}
+            ok &= ~simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed,
+                            negative_pushoff=negative_pushoff, **kw).failed
+        return ok
+    return run
+
+
+def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessSettings | None = None,
+               progress: Callable[[str], None] = lambda _: None) -> Robustness:
+    """The largest tolerable noise of each kind and the tolerance surface.
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model, nominal gait and regions.
+    controller : Controller
+        The controller in the loop.
+    settings : RobustnessSettings, optional
+        Run lengths and counts (default: 10,000 steps, 3 seeds, 10 x 10 surface, clipped
+        push-offs).
+    progress : callable, optional
+        Called with a line per stage.
+
+    Returns
+    -------
+    Robustness
+    """
+    s = settings or RobustnessSettings()
+    out: dict[str, float] = {}
+    modes: dict[str, str | None] = {}
+    for kind in "vxp":
+        progress(f"threshold M_{kind}")
+        run = survival(ctx, controller, steps=s.steps, seeds=s.seeds, negative_pushoff=s.negative_pushoff,
+                       **{f"m_{kind}": None})
+        M = float(threshold(run, 0.0, NOISE_BRACKETS[kind], tol=s.tol))
+        out[kind] = M
+        above = simulate(ctx.model, controller, ctx.gait, steps=s.steps, seed=0, negative_pushoff=s.negative_pushoff,
+                         **{f"m_{kind}": np.full(8, M + 4 * s.tol)})
+        found = above.failure_modes()
+        modes[kind] = max(found, key=lambda k: found[k]) if found else None
+    progress("tolerance surface")
+    n = s.surface_points
+    mv = np.linspace(0, out["v"], n)
+    mx = np.linspace(0, out["x"], n)
+    surf = tolerance_surface(ctx.model, controller, ctx.gait, mv, mx, steps=s.steps, seeds=s.seeds,
+                             p_hi=1.5 * out["p"] + 1e-3, negative_pushoff=s.negative_pushoff, tol=s.tol)
+    MV, MX = np.meshgrid(mv, mx, indexing="ij")
+    return Robustness(M_v=out["v"], M_x=out["x"], M_p=out["p"], failure_modes=modes,
+                      surface=np.c_[MV.ravel(), MX.ravel(), surf.ravel()], settings=s)
