@@ -39,7 +39,7 @@ from gaitsynth.io import atomic_write_text, dumps
 ALPHA_MIN, ALPHA_MAX = math.radians(-10.0), math.radians(70.0)
 T_MAX = 3.0
 """Longest stance searched for a lift-off [s]."""
-MARCH_STEP = 0.002
+MARCH_STEP = 0.005
 """Step of the march that brackets the first lift-off [s]."""
 
 
@@ -64,7 +64,7 @@ class SLIPParams:
     gravity: float = 9.81
     apex_height: float = 0.85
     apex_speed: float = 5.5
-    substeps: int = 80
+    substeps: int = 40
 
     def __post_init__(self) -> None:
         for name in ("mass", "stiffness", "rest_length", "gravity", "apex_height"):
@@ -208,17 +208,20 @@ class SLIP(gs.StepModel):
             T[found] = self._newton(s[found], a[found], T[found])
         return T.reshape(shape + (1,))
 
-    def _newton(self, s: np.ndarray, a: np.ndarray, t: np.ndarray, iters: int = 6) -> np.ndarray:
-        """Refine lift-off times on the N-substep RK4 stance: |r_N(T)|² = L0²."""
+    def _newton(self, s: np.ndarray, a: np.ndarray, t: np.ndarray, iters: int = 8) -> np.ndarray:
+        """Refine lift-off times on the N-substep RK4 stance: |r_N(T)|² = L0² (NaN where Newton
+        does not converge to 1e-10)."""
         L2 = self.params.rest_length ** 2
+        z0 = [np.asarray(c, float) for c in self._touchdown(gs.NUMPY, s, a)[0]]
+        f = np.full(t.shape, np.inf)
         for _ in range(iters):
-            z0, _, _ = self._touchdown(gs.NUMPY, s, a)
-            x, y, vx, vy = self._stance(gs.NUMPY, [np.asarray(c, float) for c in z0], t)[-1]
+            x, y, vx, vy = self._stance(gs.NUMPY, z0, t)[-1]
             f = x * x + y * y - L2
+            if np.all(np.abs(f) < 1e-13):
+                break
             slope = 2 * (x * vx + y * vy)
             t = t - f / np.where(np.abs(slope) > 1e-12, slope, np.nan)
-        x, y, _, _ = self._stance(gs.NUMPY, [np.asarray(c, float) for c in self._touchdown(gs.NUMPY, s, a)[0]], t)[-1]
-        return np.where(np.abs(x * x + y * y - L2) < 1e-10, t, np.nan)
+        return np.where(np.abs(f) < 1e-10, t, np.nan)
 
 
 # -- the script ------------------------------------------------------------------------------------
@@ -241,18 +244,19 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Regions of the SLIP by both engines (gaitsynth, a user model).")
     ap.add_argument("--json", metavar="FILE|-", help="write the regions as JSON (the schema of gaitsynth regions)")
     ap.add_argument("--quick", action="store_true", help="coarse resolutions (a smoke test)")
-    ap.add_argument("--resolution", type=int, help="state samples (default 201, quick 41)")
+    ap.add_argument("--resolution", type=int, help="state samples (default 201, quick 21)")
     a = ap.parse_args(argv)
-    res = a.resolution or (41 if a.quick else 201)
+    res = a.resolution or (21 if a.quick else 201)
     if res < 3:
         print("slip.py: error: --resolution must be >= 3", file=sys.stderr)
         return 2
     model = SLIP()
     t0 = time.perf_counter()
-    v = gs.viable(model, resolution=res, n_max=30)
+    nlp = gs.NLPSettings(batch=1, single="ipopt")   # long stance integrations: see docs/models.md
+    v = gs.viable(model, resolution=res, n_max=30, nlp=nlp)
     v_grid = gs.viable(model, engine="grid", grid=gs.GridSettings(state_points=res, control_points=81 if a.quick else 401))
     s_target = model.params.apex_height * model.params.mass * model.params.gravity / model.params.energy
-    c = gs.controllable(model, s_target, resolution=res, n_max=30)
+    c = gs.controllable(model, s_target, resolution=res, n_max=30, nlp=nlp)
     ratio = c.sets[min(2, c.n)].measure / c.infinity.measure if c.infinity.measure > 0 else float("nan")
     seconds = time.perf_counter() - t0
     if a.json != "-":

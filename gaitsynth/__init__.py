@@ -54,6 +54,7 @@ from .models.walker_gaits import gaits as _gaits
 from .regions import ExtendedRegion, GridSettings, IntervalSet
 from .regions.api import as_target, controllable, plane_regions, strict, viable
 from .regions.multistep import Goal
+from .regions.nlp import NLPSettings
 from .regions.passive_basin import PassiveBasin, passive_basin
 from .regions.plane import PlaneGrid, PlaneRegions
 from .regions.sequences import RegionSequence
@@ -117,7 +118,7 @@ __all__ = [
     "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
     "IP2D", "LIP2D", "IP3D", "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
     # regions
-    "IntervalSet", "ExtendedRegion", "GridSettings", "RegionSequence", "as_target", "controllable", "viable",
+    "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "RegionSequence", "as_target", "controllable", "viable",
     "strict", "Goal", "plane_regions", "PlaneGrid", "PlaneRegions",
     # controllers
     "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller", "DesignContext", "design_context",

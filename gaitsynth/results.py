@@ -108,8 +108,7 @@ def _model(data: dict[str, Any]) -> Any:
         cls = _resolve(data["__model__"])
         return cls(decode(data["params"], cls.Params))
     except Exception:
-        return ModelSpec(cls=data["__model__"], name=data.get("name", ""),
-                         params=decode(data["params"], dict[str, Any]))
+        return ModelSpec(cls=data["__model__"], name=data.get("name", ""), params=_plain(data["params"]))
 
 
 def decode(data: Any, hint: Any = Any) -> Any:
@@ -206,7 +205,24 @@ def _version() -> str:
 
 
 def load(path: str | Path) -> Any:
-    """Load any saved result (``<path>.json`` and ``<path>.npz``) as its own type."""
+    """Load any saved result (``<path>.json`` and ``<path>.npz``) as its own type.
+
+    Parameters
+    ----------
+    path : str or Path
+        The path given to ``save`` (with or without the ``.json`` suffix).
+
+    Returns
+    -------
+    Result
+        The result, of the type it was saved as (a model whose class cannot be imported here
+        comes back as a :class:`ModelSpec`).
+
+    Raises
+    ------
+    GaitsynthError
+        Where no saved result is found or the file is not one.
+    """
     jpath, npath = _paths(path)
     if not jpath.exists():
         raise GaitsynthError(f"no saved result at {jpath}")
@@ -248,7 +264,7 @@ class Result:
         arrays: dict[str, np.ndarray] = {}
         data = _split_arrays(self.to_dict(), arrays)
         buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
+        np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy stub: **kwds vs allow_pickle
         atomic_write_bytes(npath, buf.getvalue())
         doc = {"gaitsynth": _version(), "type": type(self).__name__,
                "saved": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -280,7 +296,17 @@ def _plain(tree: Any) -> Any:
 
 
 def same(a: Any, b: Any) -> bool:
-    """Whether two results (or any encodable values) hold the same data (NaN equals NaN)."""
+    """Whether two results (or any encodable values) hold the same data (NaN equals NaN).
+
+    Parameters
+    ----------
+    a, b : Result or any encodable value
+        The values compared field by field (arrays elementwise, exactly).
+
+    Returns
+    -------
+    bool
+    """
     return _same(encode(a), encode(b))
 
 

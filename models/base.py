@@ -19,8 +19,8 @@ import dataclasses
 import enum
 import functools
 import math
-from collections.abc import Sequence
-from typing import Any, ClassVar
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar, cast
 
 import casadi as ca
 import numpy as np
@@ -50,14 +50,16 @@ class FailureReason(enum.IntEnum):
     Every enum has the member ``SUCCESS = 0`` ("no failure"); the failures have codes >= 1.
     """
 
+    message: str
+
     def __new__(cls, code: int, message: str) -> FailureReason:
         obj = int.__new__(cls, code)
         obj._value_ = code
-        obj.message = message  # type: ignore[attr-defined]
+        obj.message = message
         return obj
 
     def __str__(self) -> str:
-        return self.message  # type: ignore[attr-defined]
+        return self.message
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,7 +128,7 @@ class StepResult:
 
     def reasons(self) -> list[FailureReason | None]:
         """The failure reason of each step (flattened), ``None`` for a successful one."""
-        return [None if c == 0 else self.failure_enum(int(c)) for c in self.failure.ravel()]
+        return [None if c == 0 else cast(Callable[[int], FailureReason], self.failure_enum)(int(c)) for c in self.failure.ravel()]
 
 
 class _NumpyOps:
@@ -169,7 +171,32 @@ CASADI = _CasadiOps()
 
 def check_limit(name: str, value: float, *, low: float, strict: bool = False,
                 allow_inf: bool = True) -> float:
-    """Validate a scalar model parameter; raise ``ValueError`` naming it and its allowed range."""
+    """Validate a scalar parameter (for the ``__post_init__`` of a model's ``Params``).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, used in the message.
+    value : float
+        The value given.
+    low : float
+        The lower bound.
+    strict : bool
+        ``value > low`` instead of ``>=``.
+    allow_inf : bool
+        Whether +inf (no limit) is allowed.
+
+    Returns
+    -------
+    float
+        The value as a float.
+
+    Raises
+    ------
+    GaitsynthError
+        Naming the parameter and its allowed range, for a value that is not a number, NaN, below
+        the bound, or infinite where that is not allowed.
+    """
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -207,7 +234,7 @@ class ParamsModel:
         return f"{type(self).__name__}({self.params!r})"
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and other.params == self.params  # type: ignore[attr-defined]
+        return type(other) is type(self) and other.params == self.params
 
     def __hash__(self) -> int:
         return hash((type(self), self.params))

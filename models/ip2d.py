@@ -154,6 +154,7 @@ class IP2D(SquaredVelocityEncoding, StepModel):
         rows += [(2 + v0 * v0) / 3 - cphi,         # 3.15b
                  p * cos2 - sin2 * w_minus]        # 3.15a
         if P.t_min > 0:
+            assert t_st is not None                # computed above whenever t_min > 0
             rows.append(P.t_min - t_st)            # 3.31b
         rows += [-w_plus, -v1sq,                   # reaches the next midstance
                  (2 + v1sq) / 3 - cphi]            # 3.15c

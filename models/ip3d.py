@@ -166,7 +166,7 @@ class IP3D(Model):
     name: ClassVar[str] = "ip3d"
     state_names: ClassVar[tuple[str, ...]] = ("gamma0", "v0")
     control_names: ClassVar[tuple[str, ...]] = ("x", "z", "p")
-    Failure: ClassVar[type[FailureReason]] = IP3DFailure
+    Failure: ClassVar[type[IP3DFailure]] = IP3DFailure
     Params: ClassVar[type] = IP3DParams
     params: IP3DParams
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from ..errors import GaitsynthError
 from .ip2d import IP2D, IP2DParams
 
 __all__ = ["RANGER_LIMITS", "NominalGait", "ranger_model", "ranger_nominal"]
@@ -31,6 +32,27 @@ def ranger_model(**overrides: float) -> IP2D:
 
 def ranger_nominal(model: IP2D | None = None, *, v: float = NOMINAL_VELOCITY,
                    x: float = NOMINAL_STEP) -> NominalGait:
-    """Ranger's nominal gait (6.2): p* solves the Poincaré map 3.14 with v0 = v1 = v (6.2c)."""
+    """Ranger's nominal gait (6.2): p* solves the Poincaré map 3.14 with v0 = v1 = v (6.2c).
+
+    Parameters
+    ----------
+    model : IP2D, optional
+        The IP the gait is computed for (default: Ranger's proxy).
+    v, x : float
+        Midstance speed and step size (Ranger's averages, 6.2a-b).
+
+    Returns
+    -------
+    NominalGait
+        (v, x, p*) with the push-off solved from the map.
+
+    Raises
+    ------
+    GaitsynthError
+        Where no push-off makes (v, x) a fixed point of the model.
+    """
     model = model if model is not None else ranger_model()
-    return NominalGait(v=v, x=x, p=float(model.pushoff_for(v, x, v)))
+    p = float(model.pushoff_for(v, x, v))
+    if not (p >= 0 and bool(model.step([[v]], [[x, p]]).ok[0])):
+        raise GaitsynthError(f"no feasible push-off makes (v, x) = ({v:g}, {x:g}) a periodic gait of {model!r}")
+    return NominalGait(v=v, x=x, p=p)

@@ -140,11 +140,11 @@ class SimplestWalker(Model):
         y0 = self.start(theta, thetadot)
         opts = dict(method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
         ground = lambda t, y: math.cos(y[0] - g)
-        ground.terminal = True
+        ground.terminal = True  # type: ignore[attr-defined]  # solve_ivp event attribute
         back = lambda t, y: y[1]                      # θ' turns positive: falls backward
-        back.terminal, back.direction = True, 1
+        back.terminal, back.direction = True, 1  # type: ignore[attr-defined]  # solve_ivp event attributes
         past = lambda t, y: y[0]                      # phase 1: until the stance leg is past the normal
-        past.terminal, past.direction = True, -1
+        past.terminal, past.direction = True, -1  # type: ignore[attr-defined]  # solve_ivp event attributes
         sol = solve_ivp(lambda t, y: _rhs(y, g), (0, t_max), y0, events=(past, ground, back), **opts)
         mid = self._midstance(sol, g)
         nan2 = np.full(2, np.nan)
@@ -157,7 +157,7 @@ class SimplestWalker(Model):
             return nan2, failed(sol), math.nan, nan2, mid
         t1 = sol.t_events[0][0]
         strike = lambda t, y: y[2] - 2 * y[0]         # phase 2: heel strike, crossing upwards
-        strike.terminal, strike.direction = True, 1
+        strike.terminal, strike.direction = True, 1  # type: ignore[attr-defined]  # solve_ivp event attributes
         sol = solve_ivp(lambda t, y: _rhs(y, g), (t1, t_max), sol.y_events[0][0],
                         events=(strike, ground, back), **opts)
         if sol.t_events[0].size:

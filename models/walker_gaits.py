@@ -69,6 +69,7 @@ def find_gait(w: SimplestWalker, guess: tuple[float, float], *, kind: str = "gai
         return None
     J = np.column_stack([(_map(w, z + h * e) - _map(w, z - h * e)) / (2 * h) for e in np.eye(2)])
     r = w.step(z)
+    assert r.midstance_velocity is not None          # the walker's step always reports it
     return PassiveGait(kind=kind, slope=w.slope, theta=float(z[0]), thetadot=float(z[1]),
                        period=float(r.duration), multipliers=np.linalg.eigvals(J),
                        midstance_velocity=float(abs(r.midstance_velocity)))

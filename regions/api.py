@@ -17,6 +17,7 @@ from ..models import StepModel
 from ..models.ip3d import IP3D
 from .grid import GridSettings, TransitionTable, grid_sequence
 from .multistep import Goal
+from .nlp import NLPSettings
 from .one_step import Domain, make_domain
 from .plane import PlaneGrid, PlaneRegions, controllable_plane, membership
 from .sequences import Kind, RegionEngine, RegionSequence, RegionSettings, check_target, select_controls
@@ -30,6 +31,15 @@ Engine = Literal["nlp", "grid"]
 def as_target(target: Any) -> IntervalSet:
     """A target as a set: a float ``v`` (the point {v}), a ``(lo, hi)`` pair, a list of pairs (a
     union) or an :class:`IntervalSet`.
+
+    Parameters
+    ----------
+    target : float, (lo, hi), list of (lo, hi) or IntervalSet
+        The target in any of these forms.
+
+    Returns
+    -------
+    IntervalSet
 
     Raises
     ------
@@ -59,14 +69,16 @@ def as_target(target: Any) -> IntervalSet:
     return out
 
 
-def _settings(n_max: int, resolution: int, tol: float, state_max: float | None) -> RegionSettings:
+def _settings(n_max: int, resolution: int, tol: float, state_max: float | None,
+              nlp: NLPSettings | None = None) -> RegionSettings:
     if not isinstance(n_max, (int, np.integer)) or n_max < 1:
         raise GaitsynthError(f"n_max must be an integer >= 1, got {n_max!r}")
     if not isinstance(resolution, (int, np.integer)) or resolution < 3:
         raise GaitsynthError(f"resolution must be an integer >= 3, got {resolution!r}")
     if state_max is not None and not (math.isfinite(state_max) and state_max > 0):
         raise GaitsynthError(f"state_max must be a finite number > 0, got {state_max!r}")
-    return RegionSettings(n_max=int(n_max), resolution=int(resolution), tol=tol, state_max=state_max)
+    return RegionSettings(n_max=int(n_max), resolution=int(resolution), tol=tol, state_max=state_max,
+                          nlp=nlp or NLPSettings())
 
 
 def _checked(seq: RegionSequence) -> RegionSequence:
@@ -101,13 +113,14 @@ def _grid_sequence(model: StepModel, kind: Kind, target: IntervalSet | None, n_m
 
 def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: int,
          controls: Sequence[str] | None, engine: Engine, state_max: float | None, tol: float,
-         grid: GridSettings | None, progress: Callable[[int], None] | None) -> RegionSequence:
+         grid: GridSettings | None, progress: Callable[[int], None] | None,
+         nlp: NLPSettings | None) -> RegionSequence:
     if not isinstance(model, StepModel) or len(model.state_names) != 1:
         raise GaitsynthError("model must be a StepModel with a one-dimensional state "
                              "(for the 3D IP use gaitsynth.plane_regions)")
     tgt = None if target is None else as_target(target)
     ctl = None if controls is None else tuple(controls)
-    settings = _settings(n_max, resolution, tol, state_max)
+    settings = _settings(n_max, resolution, tol, state_max, nlp)
     if engine == "grid":
         if tgt is not None:
             check_target(model, make_domain(model, settings.resolution, state_max), tgt)
@@ -128,7 +141,7 @@ def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: i
 def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 1001,
                  controls: Sequence[str] | None = None, engine: Engine = "nlp",
                  state_max: float | None = None, tol: float = 1e-6, grid: GridSettings | None = None,
-                 progress: Callable[[int], None] | None = None) -> RegionSequence:
+                 nlp: NLPSettings | None = None, progress: Callable[[int], None] | None = None) -> RegionSequence:
     """The n-step controllable regions C_1..C_n_max of ``target`` and their extended regions
     C̄_n^u (thesis Sec. 2.7: C_n by 2.19/2.24 with the projection 2.25), until they converge.
 
@@ -152,6 +165,11 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
         End of the computed state range for models with an unbounded one (the LIP).
     tol : float
         Convergence tolerance on the set ends and band ends.
+    grid : GridSettings, optional
+        Nodes of the grid engine (default: ``resolution`` states, 201 controls per axis).
+    nlp : NLPSettings, optional
+        IPOPT tolerance, batch size (points solved together; 1 for models with long
+        integrations, whose batches converge slowly), iteration cap, replay tolerance.
     progress : callable, optional
         Called with n before each step of the iteration.
 
@@ -167,12 +185,12 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
         For a target outside V_0, an unknown control or engine, or n_max < 1, resolution < 3.
     """
     return _run("controllable", model, target, n_max=n_max, resolution=resolution, controls=controls,
-                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress)
+                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp)
 
 
 def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
            controls: Sequence[str] | None = None, engine: Engine = "nlp", state_max: float | None = None,
-           tol: float = 1e-6, grid: GridSettings | None = None,
+           tol: float = 1e-6, grid: GridSettings | None = None, nlp: NLPSettings | None = None,
            progress: Callable[[int], None] | None = None) -> RegionSequence:
     """The n-step viable regions V_0 ⊃ V_1 ⊃ ... and the extended V̄_n^u (eqs 2.20-2.22): the
     states (and controls) from which the model avoids failing for n steps.
@@ -181,7 +199,7 @@ def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
     ----------
     model : StepModel
         A model with a one-dimensional state.
-    n_max, resolution, controls, engine, state_max, tol, grid, progress
+    n_max, resolution, controls, engine, state_max, tol, grid, nlp, progress
         As for :func:`controllable`.
 
     Returns
@@ -195,12 +213,12 @@ def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
         For an unknown control or engine, n_max < 1 or resolution < 3.
     """
     return _run("viable", model, None, n_max=n_max, resolution=resolution, controls=controls,
-                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress)
+                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp)
 
 
 def strict(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 1001,
            controls: Sequence[str] | None = None, engine: Engine = "nlp", state_max: float | None = None,
-           tol: float = 1e-6, grid: GridSettings | None = None,
+           tol: float = 1e-6, grid: GridSettings | None = None, nlp: NLPSettings | None = None,
            progress: Callable[[int], None] | None = None) -> RegionSequence:
     """The strict regions Ĉ_n = Ĉ(Ĉ_{n-1}), Ĉ_0 = C_0 (eq. 2.6): the states that reach the
     target in exactly n steps.
@@ -211,7 +229,7 @@ def strict(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 
         A model with a one-dimensional state.
     target : float, (lo, hi) or IntervalSet
         C_0.
-    n_max, resolution, controls, engine, state_max, tol, grid, progress
+    n_max, resolution, controls, engine, state_max, tol, grid, nlp, progress
         As for :func:`controllable`.
 
     Returns
@@ -225,7 +243,7 @@ def strict(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 
         As for :func:`controllable`.
     """
     return _run("strict", model, target, n_max=n_max, resolution=resolution, controls=controls,
-                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress)
+                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp)
 
 
 def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: Any = None,

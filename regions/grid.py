@@ -107,7 +107,7 @@ class TransitionTable:
         ns = len(self.state_axes)
         k = self.control_names.index(control)
         others = tuple(ns + d for d in range(len(self.control_axes)) if d != k)
-        return feasible.any(axis=others) if others else feasible
+        return np.asarray(feasible.any(axis=others)) if others else feasible
 
 
 def target_mask(axis: np.ndarray, target: IntervalSet) -> np.ndarray:
@@ -153,6 +153,7 @@ class GridSequence:
     def extended_region(self, control: str, n: int) -> ExtendedRegion:
         k = self.table.control_names.index(control)
         m = self.extended[control][n]
+        assert m is not None, f"no extended mask at n = {n} (defined for n >= 1)"
         return bands_from_mask(self.table.state_axes[0], self.table.control_axes[k], m, control)
 
 
@@ -166,13 +167,13 @@ def grid_sequence(table: TransitionTable, kind: Literal["controllable", "viable"
         if target is None:
             raise GaitsynthError("a target is needed for controllable and strict sequences")
         first = target_mask(axis, target)
-    sets = [first]
+    sets: list[np.ndarray] = [first]
     ext: dict[str, list[np.ndarray | None]] = {k: [None] for k in table.control_names}
     conv = None
     ns_axes = tuple(range(1, table.successor.ndim))
     for _ in range(n_max):
         feas = table.one_step(sets[-1])
-        proj = feas.any(axis=ns_axes)
+        proj = np.asarray(feas.any(axis=ns_axes))       # (state,): the state axis is never reduced
         nxt = (proj | sets[0]) if kind == "controllable" else proj
         for k in ext:
             ext[k].append(table.extended_mask(feas, k))

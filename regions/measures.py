@@ -18,7 +18,7 @@ def extended_area_ratios(seq: RegionSequence, control: str) -> dict[str, float]:
     """μ(C̄_n^u) / μ(C̄_∞^u) for n = 1..N, keyed "1", "2", ... and "inf"."""
     regions = seq.extended[control]
     total = regions[-1].measure  # type: ignore[union-attr]
-    out = {str(n): (r.measure / total if total > 0 else float("nan"))  # type: ignore[union-attr]
+    out = {str(n): (r.measure / total if total > 0 else float("nan"))
            for n, r in enumerate(regions) if r is not None}
     out["inf"] = 1.0 if total > 0 else float("nan")
     return out

@@ -158,7 +158,7 @@ class MultiStepNLP:
         state = ca.vertcat(par[0], par[1] if extremise is None else w[5 * n])
         heading = ca.MX(0)
         cons, lbg, ubg = [], [], []
-        cost = 0
+        cost: Any = 0
         n_rows = len(model.row_names)
         for k in range(n):
             u = w[5 * k: 5 * k + 3]
@@ -206,7 +206,7 @@ class MultiStepNLP:
             ubx.append(1.0)
         self.lbx, self.ubx = np.array(lbx), np.array(ubx)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
-        opts = {"expand": True, "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+        opts: dict[str, Any] = {"expand": True, "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "show_eval_warnings": False,
                 "ipopt.max_iter": max_iter, "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-7,
                 "ipopt.mu_strategy": "adaptive", "ipopt.warm_start_init_point": "yes",
@@ -216,7 +216,7 @@ class MultiStepNLP:
         problem = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*cons)}
         self.solver = ca.nlpsol(name, "ipopt", problem, opts)
         if compiled:
-            key = repr((name, substeps, margin, stage_weight, max_iter, model.params, ca.__version__,
+            key = repr((name, substeps, margin, stage_weight, max_iter, model.params, ca.__version__,  # type: ignore[attr-defined]  # not in the casadi stubs
                         _source_digest()))
             library = compiled_library(self.solver, name, key)
             opts.pop("expand")

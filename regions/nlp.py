@@ -25,6 +25,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import GaitsynthError
 from ..models import StepModel
@@ -36,18 +37,24 @@ __all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points", "verify_r
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class NLPSettings:
-    """IPOPT tolerance, batch size, iteration cap, and the replay tolerance of accepted points."""
+    """IPOPT tolerance, batch size, iteration cap, the replay tolerance of accepted points, and
+    the solver of single-point solves (``"sqp"``: CasADi's active-set SQP first, which keeps to
+    the basin of its start in thin wedges; ``"ipopt"``: IPOPT only, cheaper for models with many
+    constraint rows)."""
 
     tol: float = 1e-10
     batch: int = 64
     max_iter: int = 300
     verify_tol: float = 1e-7
+    single: str = "sqp"
 
     def __post_init__(self) -> None:
         if not (self.tol > 0 and self.verify_tol > 0):
             raise GaitsynthError("tol and verify_tol must be > 0")
         if self.batch < 1 or self.max_iter < 1:
             raise GaitsynthError("batch and max_iter must be >= 1")
+        if self.single not in ("sqp", "ipopt"):
+            raise GaitsynthError(f"single must be 'sqp' or 'ipopt', got {self.single!r}")
 
 
 @dataclasses.dataclass
@@ -206,8 +213,8 @@ class BoundaryNLP:
         w = np.array(r["x"]).reshape(size, self.dim)
         return np.clip(w, lbx, ubx), status  # IPOPT may relax bounds by ~1e-8
 
-    def solve(self, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,
-              hi: np.ndarray, x0: np.ndarray, *, seeds: np.ndarray | None = None,
+    def solve(self, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: ArrayLike,
+              hi: ArrayLike, x0: np.ndarray, *, seeds: np.ndarray | None = None,
               purpose: str = "", retry: bool = True, batch: bool = True
               ) -> tuple[np.ndarray, np.ndarray]:
         """Solve a batch of independent problems (rows of ``lbx``, ``ubx``, ``lo``, ``hi``, ``x0``)
@@ -234,7 +241,8 @@ class BoundaryNLP:
                 size = 1
             pad = np.r_[idx, np.full(size - len(idx), idx[-1])]
             w, status = self._run(size, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad],
-                                  explore=not retry and size > 1, sqp=size == 1 and not batch)
+                                  explore=not retry and size > 1,
+                                  sqp=size == 1 and not batch and self.settings.single == "sqp")
             if size == 1 and not batch and not status.ok:   # SQP failed: try IPOPT
                 w, status = self._run(1, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad],
                                       explore=not retry)

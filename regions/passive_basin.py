@@ -66,6 +66,27 @@ def passive_basin(slope: float, gait: PassiveGait | None = None, *, resolution: 
     6 v* + 0.05, step size up to 2.5 x*): iterate the vectorised step map ``steps`` times; a
     state is in the basin if it never falls and ends within ``tol`` of the fixed point.
 
+    Parameters
+    ----------
+    slope : float
+        The slope γ (0 < γ < π/4).
+    gait : PassiveGait, optional
+        The gait whose basin is computed.
+    resolution : int
+        Grid points per axis.
+    steps : int
+        Steps simulated from every grid state.
+    tol : float
+        Distance to the fixed point (max-norm in (θ, θ')) that counts as attracted.
+    dt : float
+        Step of the vectorised RK4 integrator.
+    v_axis, x_axis : array_like, optional
+        The grid's axes, overriding the default ranges.
+
+    Returns
+    -------
+    PassiveBasin
+
     Raises
     ------
     GaitsynthError

@@ -242,8 +242,8 @@ class PlaneGrid(Result):
         return ax
 
 
-def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float],
-               speeds: Sequence[float], progress: Callable[[str], None] | None = None,
+def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
+               speeds: Sequence[float] | np.ndarray, progress: Callable[[str], None] | None = None,
                executor: Executor | None = None) -> PlaneGrid:
     """The grid method: for each state the feasibility NLPs with k = 1..n_max steps (warm-started
     from the neighbouring state's plan along the speed axis, then from each cold guess gait of
@@ -286,7 +286,7 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
             continue
         doubtful = False
         for k in range(n_max):
-            guesses: list[Plan | int] = [warm[k]] if warm[k] is not None else []
+            guesses: list[Plan | int] = [prev] if (prev := warm[k]) is not None else []
             for guess in guesses + list(range(len(GUESS_GAITS))):
                 plan = solvers[k].solve(state, goal, guess)
                 if not plan.success:

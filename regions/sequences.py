@@ -283,7 +283,7 @@ class RegionEngine:
         if conv is None and sets[n].hausdorff(sets[n - 1]) <= tol:
             conv = n - 1
         if ext_conv is None and n >= 2 and all(
-                (e[n - 1] is not None and e[n] is not None and e[n].max_difference(e[n - 1]) <= tol)
+                ((prev := e[n - 1]) is not None and (cur := e[n]) is not None and cur.max_difference(prev) <= tol)
                 for e in ext.values()):
             ext_conv = n - 1
         return conv, ext_conv

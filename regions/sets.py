@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import GaitsynthError
 
@@ -38,6 +39,10 @@ class IntervalSet:
     """A finite union of closed intervals on the state axis (normalised: sorted and disjoint)."""
 
     intervals: np.ndarray
+
+    if TYPE_CHECKING:
+        # the dataclass __init__ takes any (k, 2) array-like; __post_init__ normalises it to an array
+        def __init__(self, intervals: ArrayLike) -> None: ...
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "intervals", merge_intervals(np.asarray(self.intervals, float).reshape(-1, 2)))
@@ -238,7 +243,7 @@ class ExtendedRegion:
         for i, (m, mw) in enumerate(zip(merged, merged_w)):
             for k, ((lo, hi), (klo, khi)) in enumerate(zip(m, mw)):
                 bands[i, k] = (lo, hi)
-                if wit is not None:
+                if wit is not None and wit_cat is not None:  # wit is set exactly when wit_cat is
                     wit[i, k, 0], wit[i, k, 1] = wit_cat[i, klo, 0], wit_cat[i, khi, 1]
         return ExtendedRegion(self.control, self.v0, bands, wit)
 
@@ -274,7 +279,7 @@ class _quiet:
         self._cm.__enter__()
         warnings.simplefilter("ignore", RuntimeWarning)
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, *exc: Any) -> None:
         self._cm.__exit__(*exc)
 
 
@@ -349,4 +354,4 @@ class GridSet:
     def projection(self, axis: int = 0) -> np.ndarray:
         """Mask over ``axes[axis]``: nodes with any True along the other axes."""
         others = tuple(d for d in range(self.mask.ndim) if d != axis)
-        return self.mask.any(axis=others) if others else self.mask
+        return np.asarray(self.mask.any(axis=others)) if others else self.mask

@@ -7,6 +7,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -73,7 +74,7 @@ def mpc_figures(evals: list[MPCEvaluation], out: Path) -> list[tuple[str, str, s
     figs.append(("ip3d-mpc-success", str(p), "MPC success maps per horizon (green: back within 5% of the goal, no failure in 30 steps)"))
     fig, ax = plt.subplots(figsize=(6, 3.6), constrained_layout=True)
     for ev in evals:
-        ax.hist(ev.solve_ms, bins=np.geomspace(0.5, max(2000.0, float(np.max(ev.solve_ms))), 40),
+        ax.hist(ev.solve_ms, bins=np.geomspace(0.5, max(2000.0, float(np.max(ev.solve_ms))), 40),  # type: ignore[arg-type]  # mpl stub: array bins
                 histtype="step", label=f"horizon {ev.horizon} (median {ev.solve_ms_median:.1f} ms)")
     ax.set_xscale("log")
     ax.set_xlabel("solve time per step [ms]")
@@ -155,7 +156,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     p = out / "fig-E-Cn.png"
     save_figure(fig, p)
     figs.append(("E-Cn", str(p), "3D IP: C_1..C_4 for three goals (grey: outside V_0)"))
-    checks = {}
+    checks: dict[str, dict[Any, Any]] = {}
     for goal in GOALS[:2]:
         progress(f"boundary NLPs for {goal.label()}")
         bnd = controllable_plane(model, goal, 2, np.linspace(-0.55, 0.55, s.boundary_slices))

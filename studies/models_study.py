@@ -22,11 +22,11 @@ def _ip_replay(v0: float, x: float, p: float) -> float:
     phi = math.asin(x / 2)
     rhs = lambda t, y: [y[1], math.sin(y[0])]
     hit = lambda t, y: y[0] - phi
-    hit.terminal, hit.direction = True, 1
+    hit.terminal, hit.direction = True, 1  # type: ignore[attr-defined]  # solve_ivp event attributes
     a = solve_ivp(rhs, (0, 200), [0.0, v0], events=hit, method="DOP853", rtol=1e-12, atol=1e-12)
     th, thd = a.y_events[0][0]
     mid = lambda t, y: y[0]
-    mid.terminal, mid.direction = True, 1
+    mid.terminal, mid.direction = True, 1  # type: ignore[attr-defined]  # solve_ivp event attributes
     b = solve_ivp(rhs, (0, 200), [-th, thd * math.cos(2 * th) + p * math.sin(2 * th)], events=mid,
                   method="DOP853", rtol=1e-12, atol=1e-12)
     return float(b.y_events[0][0][1])

@@ -6,13 +6,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 import gaitsynth as gs
 
-from ..models.walker_gaits import from_thesis_axes, stability_limit, sweep
+from ..models.walker_gaits import PassiveGait, from_thesis_axes, stability_limit, sweep
 from .claims import StudyOutput, claim
 from .plots import save_figure
 
@@ -42,7 +43,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     figs = []
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
     for name, k, st in (("long-period", 1, "o-"), ("short-period", 2, "s-")):
-        gg = [(r[0], r[k]) for r in rows if r[k] is not None]
+        gg = [(r[0], cast(PassiveGait, r[k])) for r in rows if r[k] is not None]   # k = 1, 2: the gaits
         axes[0].plot([a for a, _ in gg], [q.theta for _, q in gg], st, ms=3, label=name)
         axes[1].plot([a for a, _ in gg], [q.largest_multiplier for _, q in gg], st, ms=3, label=name)
     axes[0].set_xlabel(r"slope $\gamma$")
@@ -59,6 +60,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     figs.append(("passive-gaits", str(p1), "θ* and the largest Floquet multiplier of both gaits against the slope"))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), constrained_layout=True)
     reg = ip.extended["x"][-1]
+    assert reg is not None                           # C̄_∞^x of a controllable sequence
     lo, hi = reg.envelope()
     axes[0].fill_between(reg.v0, lo, hi, color="0.85", label=r"IP $\bar C^{x}_\infty$")
     b.plot(axes[0])

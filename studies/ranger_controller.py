@@ -8,7 +8,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -64,6 +64,7 @@ def fig_6_3(ctx: DesignContext, ctl: Controller, n: int) -> tuple[Any, Any]:
         g = ctx.gait
         if panel == "a":
             c1 = ctx.regions.extended["x"][1]
+            assert c1 is not None                    # defined for n >= 1
             lo1, hi1 = c1.envelope()
             ax.plot(c1.v0, lo1, "m-", lw=1.2, label=r"$\bar C_1^{x}$ (dead-beat steps)")
             ax.plot(c1.v0, hi1, "m-", lw=1.2)
@@ -120,7 +121,7 @@ def _fig_d2(ctx: DesignContext, n: int) -> tuple[Any, float]:
 def _stats_figure(ctx: DesignContext, ctl: Controller, kind: str, levels: np.ndarray, steps: int,
                   s: RobustnessSettings, title: str) -> Any:
     r = simulate(ctx.model, ctl, ctx.gait, steps=steps, seed=0, negative_pushoff=s.negative_pushoff,
-                 **{f"m_{kind}": levels})
+                 **cast(dict[str, Any], {f"m_{kind}": levels}))
     fig, ax = plt.subplots(figsize=(6.2, 4.2), constrained_layout=True)
     ok = ~r.failed
     ax.plot(levels[ok], r.mean_error[ok], "o-", ms=3, label=r"mean $|\tilde\theta_0 - \dot\theta^*|$")
@@ -165,6 +166,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array([0.05, 0.5]), keep_history=True,
                    perturb_first=False)
     h = rec.history
+    assert h is not None                             # keep_history=True
     err5 = np.abs(h[5] - ctx.gait.v) / ctx.gait.v      # relative error after five steps
     fig, ax = plt.subplots(figsize=(6.2, 4.2), constrained_layout=True)
     for k, v0 in enumerate((0.05, 0.5)):
@@ -181,6 +183,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     save(_stats_figure(ctx, ctl, "v", np.linspace(0, 0.12, 25), s.steps, s, "Fig. 6.6a: velocity noise"),
          "6.6a", "statistics of runs with velocity noise ±m_v")
     ex = simulate(ctx.model, ctl, ctx.gait, steps=100, m_v=0.05, keep_history=True, seed=1)
+    assert ex.history is not None                    # keep_history=True
     fig, ax = plt.subplots(figsize=(6.2, 3.8), constrained_layout=True)
     ax.plot(ex.history, "k.-", lw=0.6, ms=3, label=r"perturbed $\tilde\theta_0$")
     ax.axhline(ctx.gait.v, color="r", lw=0.8, label="nominal")
@@ -213,8 +216,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         def runf(mm: np.ndarray) -> np.ndarray:
             res = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.full(mm.shape + (K,), v0),
                            perturb_first=False, seed=7, negative_pushoff=s.negative_pushoff,
-                           **{f"m_{kind}": np.repeat(mm[..., None], K, axis=-1)})
-            return ~res.failed.any(axis=-1)
+                           **cast(dict[str, Any], {f"m_{kind}": np.repeat(mm[..., None], K, axis=-1)}))
+            return np.asarray(~res.failed.any(axis=-1))
         return float(threshold(runf, 0.0, hi, tol=s.tol))
 
     mx_001, mx_07 = tolerable(0.01, "x", 0.2), tolerable(0.7, "x", 0.2)

@@ -28,7 +28,7 @@ def _fmt(v: Any) -> str:
 def save_study(out: Path, study: StudyOutput, meta: dict[str, Any]) -> None:
     """results/<study>.npz (arrays) and results/<study>.json (metadata and claims), atomically."""
     buf = io.BytesIO()
-    np.savez_compressed(buf, **{k: np.asarray(v) for k, v in study.arrays.items()})
+    np.savez_compressed(buf, **{k: np.asarray(v) for k, v in study.arrays.items()})  # type: ignore[arg-type]  # numpy stub: **kwds vs allow_pickle
     atomic_write_bytes(out / "results" / f"{study.name}.npz", buf.getvalue())
     doc = {"study": study.name, "chapter": study.chapter, "summary": study.summary,
            "figures": [{"id": f, "path": str(Path(p).relative_to(out)), "caption": c} for f, p, c in study.figures],

@@ -19,7 +19,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from ..errors import GaitsynthError
 from ..io import atomic_write_bytes
@@ -73,7 +73,7 @@ def code_version() -> str:
     import gaitsynth
     from gaitsynth import models, regions, studies, synthesis
     h = hashlib.sha256()
-    folders = [Path(gaitsynth.__file__).parent] + [Path(p.__file__).parent
+    folders = [Path(gaitsynth.__file__).parent] + [Path(cast(str, p.__file__)).parent
                                                    for p in (models, regions, synthesis, studies)]
     for root in folders:
         files = root.glob("*.py") if root == folders[0] else root.rglob("*.py")

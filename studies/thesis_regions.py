@@ -13,6 +13,7 @@ import numpy as np
 
 from ..models import IP2D, LIP2D, StepModel, ip2d, lip2d, ranger_model, ranger_nominal
 from ..regions import (
+    ExtendedRegion,
     GridSettings,
     IntervalSet,
     RegionEngine,
@@ -30,6 +31,13 @@ from .plots import CONTROL_LABELS, plot_extended, plot_sets, save_figure, sequen
 __all__ = ["RegionsStudySettings", "run"]
 
 IP_LABEL, LIP_LABEL = r"midstance velocity $\dot\theta_0$", r"midstance velocity $v_0$"
+
+
+def _extended(seq: RegionSequence, control: str, n: int) -> ExtendedRegion:
+    """``seq.extended[control][n]``, read here only where it is defined (n >= 1 or n = -1)."""
+    region = seq.extended[control][n]
+    assert region is not None, f"no extended region {n} of {control!r}"
+    return region
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -191,7 +199,7 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
     c03 = R.controllable(ip, 0.3)
     v = c03.domain.samples
     i04 = int(np.argmin(np.abs(v - 0.4)))
-    lo04, hi04 = c03.extended["x"][1].bands[i04, 0]
+    lo04, hi04 = _extended(c03, "x", 1).bands[i04, 0]
     claims += [
         claim("ip-c1x-0.4-lo", "3.2.2", "smallest one-step step size at θ̇0 = 0.4 (target 0.3)", 0.56, lo04, tol=0.005),
         claim("ip-c1x-0.4-hi", "3.2.2", "largest one-step step size at θ̇0 = 0.4 (target 0.3)", 1.39, hi04, tol=0.005),
@@ -203,10 +211,10 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
         claim("ip-c2p-area", "5.1", "μ(C̄_2^p)/μ(C̄_∞^p)", 0.97, extended_area_ratios(c03, "p")["2"], tol=0.01),
     ]
     inside = (v > 0.01) & (v < 0.99)
-    err320 = float(np.max(np.abs(c03.extended["x"][-1].bands[inside, 0, 1] - ip2d.inf_step_size_3_20(v[inside]))))
+    err320 = float(np.max(np.abs(_extended(c03, "x", -1).bands[inside, 0, 1] - ip2d.inf_step_size_3_20(v[inside]))))
     claims.append(claim("ip-3.20", "3.2.3", "C̄_∞^x is the region under 3.20: max |NLP − 3.20| on 0.01 < θ̇0 < 0.99",
                         0.0, err320, tol=1e-6))
-    top_p = c03.extended["p"][-1].bands[:, 0, 1]
+    top_p = _extended(c03, "p", -1).bands[:, 0, 1]
     gap = top_p - ip2d.pushoff_corner_3_21(v)
     valid = (v > 0.01) & (v <= 0.8)
     claims.append(claim("ip-3.21-valid", "3.2.3 / C.2", "top of C̄_∞^p equals 3.21 for 0.01 < θ̇0 <= 0.8: max deviation",
@@ -295,7 +303,7 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
         claim("lip-c1-max", "4.2.1", "C_1 = (0, sqrt(x_max² + v_t²)] ≈ (0, 0.73]", float(np.sqrt(xm**2 + 0.09)), cz.sets[1].bounds[1], tol=1e-5),
         claim("lip-c2-max", "4.2.2", "largest two-step controllable velocity ≈ 0.98", 0.98, cz.sets[2].bounds[1], tol=0.01),
         claim("lip-xbound", "4.2.2", "C̄_∞^x is bounded by x_st <= 2 x_max ≈ 1.33 (largest step found)", 2 * xm,
-              float(np.nanmax(cz.extended["x"][-1].bands[inside, :, 1])), tol=1e-6),
+              float(np.nanmax(_extended(cz, "x", -1).bands[inside, :, 1])), tol=1e-6),
         claim("lip-unbounded", "4.2.2", "C_n grows without bound (1 = still growing at the end of the computed range)", 1.0,
               float(cz.truncated), tol=0),
     ]
@@ -330,7 +338,7 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
     axes[1].set_title("(b) LIP")
     plot_extended(axes[2], c_ipm, "x", [1, c_ipm.n], state_label="midstance velocity")
     for n, st in ((1, "--"), (ct.n, "-")):
-        lo, hi = ct.extended["x"][n].envelope()
+        lo, hi = _extended(ct, "x", n).envelope()
         axes[2].plot(ct.domain.samples, hi, "r" + st, lw=1, label=f"LIP n={n}" if n == 1 else "LIP ∞")
         axes[2].plot(ct.domain.samples, lo, "r" + st, lw=1)
     axes[2].legend(fontsize=7)
@@ -366,9 +374,9 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
               float(cr.sets[2].contains(0.8) and not cr.sets[1].contains(0.8)), tol=0),
     ]
 
-    arrays = {"v0": v, "ip_cinf_x_top": c03.extended["x"][-1].bands[:, 0, 1],
-              "ip_cinf_p_top": top_p, "ranger_cinf_x_lo": cr.extended["x"][-1].envelope()[0],
-              "ranger_cinf_x_hi": cr.extended["x"][-1].envelope()[1]}
+    arrays = {"v0": v, "ip_cinf_x_top": _extended(c03, "x", -1).bands[:, 0, 1],
+              "ip_cinf_p_top": top_p, "ranger_cinf_x_lo": _extended(cr, "x", -1).envelope()[0],
+              "ranger_cinf_x_hi": _extended(cr, "x", -1).envelope()[1]}
     meta = {"settings": dataclasses.asdict(s), "solver": R.totals(), **ss, **c2}
     summary = (f"{len(claims)} claims from {len(R.engines)} models; {meta['solver']['nlp_solves']} NLP solves, "
                f"{meta['solver']['failures']} failures")

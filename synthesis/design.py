@@ -4,7 +4,7 @@ metrics every controller is judged by."""
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, cast
 
 import cvxpy as cp
 import numpy as np
@@ -20,7 +20,7 @@ from .simulate import basin
 __all__ = ["THESIS_PUSHOFF_TUNING", "DesignContext", "ControllerMetrics", "design_context",
            "fit_step_time_slope", "thesis_controller", "controller_metrics"]
 
-THESIS_PUSHOFF_TUNING = {"alpha_p": 1.0, "p0": 0.1, "beta_p": 0.2}
+THESIS_PUSHOFF_TUNING: dict[str, Any] = {"alpha_p": 1.0, "p0": 0.1, "beta_p": 0.2}
 """The hand-picked push-off tuning of eq. 6.13 (design inputs that define the thesis controller)."""
 
 
@@ -90,12 +90,29 @@ def fit_step_time_slope(ctx: DesignContext) -> tuple[float, np.ndarray]:
         raise GaitsynthError("too few points on the minimum-step-time boundary to fit")
     alpha = cp.Variable()
     cp.Problem(cp.Minimize(cp.sum_squares(x - alpha * v))).solve(solver=cp.CLARABEL)
-    return float(alpha.value), np.c_[v, x]
+    return float(cast(np.ndarray, alpha.value)), np.c_[v, x]
 
 
 def thesis_controller(ctx: DesignContext, alpha: float | None = None) -> Controller:
-    """Eq. 6.14: the absolute-value step size with slope α (6.7, fitted here) and the piecewise
-    push-off with the tuning 6.13."""
+    """The thesis controller (eq. 6.14): the absolute-value step size with slope α (6.7, fitted to
+    the minimum-step-time boundary of C̄_∞^x) and the piecewise push-off with the tuning 6.13.
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model, nominal gait and regions (:func:`design_context`).
+    alpha : float, optional
+        The slope α; default: fitted by :func:`fit_step_time_slope` (cvxpy + Clarabel).
+
+    Returns
+    -------
+    Controller
+
+    Raises
+    ------
+    GaitsynthError
+        If α is fitted and the model has no step-time limit or too few boundary points.
+    """
     if alpha is None:
         alpha, _ = fit_step_time_slope(ctx)
     g = ctx.gait
@@ -148,6 +165,11 @@ def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: i
     Returns
     -------
     ControllerMetrics
+
+    Raises
+    ------
+    GaitsynthError
+        For samples < 5.
     """
     if int(samples) != samples or samples < 5:
         raise GaitsynthError(f"samples must be an integer >= 5, got {samples!r}")

@@ -106,7 +106,7 @@ class MPC:
             s = dataclasses.replace(s, compiled=compiled)
         self.model, self.horizon, self.goal, self.settings = model, int(horizon), goal, s
         max_iter = s.max_iter if s.max_iter is not None else 40 + 20 * max(0, int(horizon) - 2)
-        kw = {"substeps": s.substeps, "margin": s.margin, "stage_weight": s.stage_weight, "compiled": s.compiled}
+        kw: dict[str, Any] = {"substeps": s.substeps, "margin": s.margin, "stage_weight": s.stage_weight, "compiled": s.compiled}
         self.hard = MultiStepNLP(model, horizon, goal.kind, max_iter=max_iter, **kw)
         self.soft = MultiStepNLP(model, horizon, goal.kind, soft=True, max_iter=max_iter, **kw)
         self.warm: Plan | None = None
@@ -179,6 +179,30 @@ def run_closed_loop(model: IP3D, controller: Callable[[float, float, float], np.
 
     After every step the midstance state gets a random push: N(0, σ²) on (γ, v, heading) with
     σ = ``disturbance`` (clipped to keep v >= 0).
+
+    Parameters
+    ----------
+    model : IP3D
+        The model walked on (the numeric ODE step).
+    controller : callable
+        ``controller(γ, v, heading) -> (x, z, p)``, e.g. :meth:`MPC.control`.
+    initial : (float, float, float)
+        The initial midstance state (γ0, v0, heading0).
+    goal : Goal
+        The goal that defines recovery (within :data:`RECOVERY_TOL`).
+    steps : int
+        Steps to walk.
+    disturbance : (float, float, float)
+        σ of the pushes after each step.
+    rng : numpy.random.Generator, optional
+        The source of the pushes.
+    solve_log : list, optional
+        The controller's log (e.g. ``MPC.log``), from which the solve times are taken.
+
+    Returns
+    -------
+    Run
+        States, controls, footsteps, the failure code, the recovery step and solve times.
     """
     gamma, v, heading = (float(c) for c in initial)
     foot = np.zeros(2)
@@ -319,6 +343,11 @@ def evaluate_mpc(model: IP3D, horizon: int, goal: Goal, settings: EvaluationSett
     MPCEvaluation
         Success: no failure in ``steps`` steps and back within 5% of the goal
         (:data:`RECOVERY_TOL`).
+
+    Raises
+    ------
+    GaitsynthError
+        For a horizon < 1 or a model other than the 3D IP.
     """
     s = settings or EvaluationSettings()
     if int(horizon) != horizon or horizon < 1:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import cvxpy as cp
 import numpy as np
@@ -200,8 +200,9 @@ def max_margin_controller(ctx: DesignContext, v: np.ndarray, X: np.ndarray, nu: 
     prob.solve(solver=cp.CLARABEL)
     if prob.status not in ("optimal", "optimal_inaccurate"):
         return None
-    step = AbsValueStepSize(v_star=g.v, x_star=g.x, alpha_left=float(aL.value), alpha_right=float(aR.value))
-    return Controller(step, push), float(m.value)
+    step = AbsValueStepSize(v_star=g.v, x_star=g.x, alpha_left=float(cast(np.ndarray, aL.value)),
+                            alpha_right=float(cast(np.ndarray, aR.value)))
+    return Controller(step, push), float(cast(np.ndarray, m.value))
 
 
 def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) -> ControllerEvaluation:
@@ -213,7 +214,8 @@ def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) 
     nu = relative_error(ctx.model, ctx.gait, v, x, p)
     rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array(s.recovery_from), perturb_first=False)
     cm = controller_metrics(ctx, ctl, samples=41)
-    levels = {f"M_{kind}": float(threshold(survival(ctx, ctl, steps=s.steps, seeds=s.seeds, **{f"m_{kind}": None}),
+    levels = {f"M_{kind}": float(threshold(survival(ctx, ctl, steps=s.steps, seeds=s.seeds,
+                                                              **cast(dict[str, Any], {f"m_{kind}": None})),
                                            0.0, NOISE_BRACKETS[kind], tol=5e-4)) for kind in "vxp"}
     return ControllerEvaluation(
         margin_min=float(np.min(margin)), nu_max=float(np.nanmax(nu)) if np.isfinite(nu).any() else float("nan"),
@@ -290,7 +292,7 @@ def parse_weights(text: str | None) -> tuple[float, float, float]:
         raise GaitsynthError(f"--weights must be three numbers w_margin,w_nu,w_tcot; got {text!r}") from None
     if len(w) != 3 or any(not np.isfinite(x) or x < 0 for x in w) or sum(w) == 0:
         raise GaitsynthError(f"--weights must be three numbers >= 0, not all zero (w_margin,w_nu,w_tcot); got {text!r}")
-    return w  # type: ignore[return-value]
+    return w
 
 
 def select(front: ParetoFront, weights: tuple[float, float, float]) -> ParetoPoint:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -79,7 +79,7 @@ def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: i
     def run(m: np.ndarray) -> np.ndarray:
         ok = np.ones(m.shape, bool)
         for seed in range(seeds):
-            kw = {k: (m if v is None else v) for k, v in levels.items()}
+            kw: dict[str, Any] = {k: (m if v is None else v) for k, v in levels.items()}
             ok &= ~simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed,
                             negative_pushoff=negative_pushoff, **kw).failed
         return ok
@@ -116,7 +116,7 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
         M = float(threshold(run, 0.0, NOISE_BRACKETS[kind], tol=s.tol))
         out[kind] = M
         above = simulate(ctx.model, controller, ctx.gait, steps=s.steps, seed=0, negative_pushoff=s.negative_pushoff,
-                         **{f"m_{kind}": np.full(8, M + 4 * s.tol)})
+                         **cast(dict[str, Any], {f"m_{kind}": np.full(8, M + 4 * s.tol)}))
         found = above.failure_modes()
         modes[kind] = max(found, key=lambda k: found[k]) if found else None
     progress("tolerance surface")

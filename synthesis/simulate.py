@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
 from ..errors import GaitsynthError
-from ..models import IP2D, NominalGait
+from ..models import IP2D, FailureReason, NominalGait
 from ..results import Result
 from .controllers import Controller
 from .objectives import TCOTConstants, step_energy
@@ -69,6 +69,41 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     below zero is clipped to zero by default (an actuator cannot pull); ``negative_pushoff="fail"``
     counts it as a failure instead.  Failed runs stop; their reason is the model's failure message
     or a negative perturbed velocity.
+
+    Parameters
+    ----------
+    model : IP2D
+        The model walked on (numeric step).
+    controller : Controller
+        Step size and push-off as functions of the perturbed midstance velocity.
+    gait : NominalGait
+        The nominal gait (start, and the reference of the error statistics).
+    steps : int
+        Steps per run (>= 1).
+    m_v, m_x, m_p : float or array_like
+        Noise magnitudes; their broadcast shape is the shape of the batch of runs.
+    v_init : float or array_like, optional
+        Initial velocities (default: the nominal one).
+    seed : int
+        Seed of the random signs.
+    negative_pushoff : {"clip", "fail"}
+        What a noisy push-off below zero does.
+    perturb_first : bool
+        Whether the first midstance is perturbed too.
+    keep_history : bool
+        Keep the perturbed velocity of every step (``history``, NaN after a failure).
+    constants : TCOTConstants, optional
+        The energy constants of App. D.3 (Ranger's by default).
+
+    Returns
+    -------
+    SimulationResult
+        Per run: failed, the failing step and reason, error statistics, TCOT.
+
+    Raises
+    ------
+    GaitsynthError
+        For steps < 1 or an unknown ``negative_pushoff``.
     """
     if steps < 1:
         raise GaitsynthError(f"steps must be >= 1, got {steps}")
@@ -120,7 +155,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         if bad.any():
             rows = idx[bad]
             fail_step[rows], alive[rows] = k, False
-            reason[rows] = [model.Failure(int(f)).message for f in res.failure[bad]]
+            reason[rows] = [cast(Callable[[int], FailureReason], model.Failure)(int(f)).message for f in res.failure[bad]]
         good = idx[~bad]
         v[good] = res.next_state[~bad, 0]
         energy[good] += step_energy(p[~bad], res.duration[~bad], c)
@@ -177,6 +212,7 @@ def basin(model: IP2D, controller: Controller, gait: NominalGait, v0: np.ndarray
     ``steps`` steps) and the basin of attraction (no failure and |v - v*| <= tol·v* at the end)."""
     r = simulate(model, controller, gait, steps=steps, v_init=np.asarray(v0, float), perturb_first=False,
                  keep_history=True)
+    assert r.history is not None                     # keep_history=True
     final = r.history[-1]
     invariant = ~r.failed
     attracted = invariant & (np.abs(final - gait.v) <= tol * gait.v)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gaitsynth as gs
 
@@ -63,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         ctl = gs.MPC(model, args.horizon, goal, settings)
         run = gs.run_closed_loop(model, ctl.control, (g0, v0, f0), goal, steps=args.steps, solve_log=ctl.log)
         doc = {"horizon": args.horizon, "initial": [g0, v0, f0], "success": run.success,
-               "failure": None if run.failure == 0 else str(model.Failure(run.failure)),
+               "failure": None if run.failure == 0 else str(cast(Callable[[int], gs.FailureReason], model.Failure)(run.failure)),
                "recovered_at": run.recovered_at, "states": run.states.tolist(),
                "controls": run.controls.tolist(), "footsteps": run.footsteps.tolist(),
                "solve_ms": (run.solve_s * 1e3).tolist()}

@@ -68,7 +68,7 @@ def evaluate_steps(model: Model, table: np.ndarray) -> list[dict[str, Any]]:
         rec: dict[str, Any] = {n: float(table[k, j]) for j, n in enumerate(names)}
         for j, n in enumerate(next_names):
             rec[n] = None if reasons[k] else float(result.next_state[k, j])
-        rec["failure"] = None if reasons[k] is None else reasons[k].message
+        rec["failure"] = None if (reason := reasons[k]) is None else reason.message
         t = float(result.step_time[k])
         rec["step_time"] = t if np.isfinite(t) else None
         rec["duration"] = None if reasons[k] else float(result.duration[k])

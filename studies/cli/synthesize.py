@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
     ctx, ctl, alpha = controller_from(args)
     m = gs.controller_metrics(ctx, ctl)
     g = ctx.gait
-    doc = {"nominal": {"v": g.v, "x": g.x, "p": g.p}, "alpha": alpha, "controller": ctl.to_json(),
+    doc: dict[str, Any] = {"nominal": {"v": g.v, "x": g.x, "p": g.p}, "alpha": alpha, "controller": ctl.to_json(),
            "metrics": m.record(), "c_inf": ctx.c_inf.to_list()}
     emit_json(args.json, doc)
     if args.plot:

@@ -1,0 +1,31 @@
+"""The README's and the model guide's Python blocks run as written (in a temporary folder; the
+guide's blocks share one namespace, as a reader types them)."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def blocks(name):
+    return re.findall(r"```python\n(.*?)```", (ROOT / name).read_text(), flags=re.S)
+
+
+def test_the_readme_has_python_examples():
+    assert len(blocks("README.md")) >= 2
+
+
+@pytest.mark.parametrize("k", range(len(blocks("README.md"))))
+def test_readme_python_block_runs(k, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code = blocks("README.md")[k]
+    exec(compile(code, f"README.md python block {k + 1}", "exec"), {"__name__": "__readme__"})
+
+
+def test_model_guide_blocks_run(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    namespace = {"__name__": "__guide__"}
+    for k, code in enumerate(blocks("docs/models.md")):
+        exec(compile(code, f"docs/models.md python block {k + 1}", "exec"), namespace)
