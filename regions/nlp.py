@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import signal
 import time
 from typing import Any
@@ -123,6 +124,35 @@ def _restore_sigint(previous: Any) -> None:
         pass
 
 
+@dataclasses.dataclass
+class _Problem:
+    """The CasADi functions of one model's boundary problem: the point function and the solvers
+    built from it (by batch size), shared by every :class:`BoundaryNLP` of the same model and
+    settings in a process (building an IPOPT solver costs up to a second)."""
+
+    dim: int
+    n_rows: int
+    n_residuals: int
+    point: ca.Function
+    solvers: dict[tuple[int, bool], ca.Function]
+    sqp: ca.Function | None = None
+
+
+@functools.lru_cache(maxsize=32)
+def _problem(model: StepModel, settings: NLPSettings) -> _Problem:
+    ns, nc, ne = len(model.state_names), len(model.control_names), len(model.event_names)
+    dim = ns + nc + ne
+    w = ca.SX.sym("w", dim)
+    c = ca.SX.sym("c", dim)
+    eq = model.symbolic_parts(w)
+    succ = eq.successor if eq.successor is not None else eq.next_state
+    if len(eq.residuals) != ne:
+        raise GaitsynthError(f"{model.name}: {ne} event(s) {model.event_names} need as many residuals, "
+                             f"got {len(eq.residuals)}")
+    point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*eq.rows, *eq.residuals, *succ)])
+    return _Problem(dim, len(eq.rows), ne, point, {})
+
+
 class BoundaryNLP:
     """The parametric boundary problem of one model (see module docstring)."""
 
@@ -131,36 +161,28 @@ class BoundaryNLP:
         self.model = model
         self.settings = settings or NLPSettings()
         self.log = log if log is not None else SolverLog()
-        ns, nc, ne = len(model.state_names), len(model.control_names), len(model.event_names)
-        self.dim = ns + nc + ne
-        w = ca.SX.sym("w", self.dim)
-        c = ca.SX.sym("c", self.dim)
-        eq = model.symbolic_parts(w)
-        succ = eq.successor if eq.successor is not None else eq.next_state
-        if len(eq.residuals) != ne:
-            raise GaitsynthError(f"{model.name}: {ne} event(s) {model.event_names} need as many residuals, "
-                                 f"got {len(eq.residuals)}")
-        self.n_rows, self.n_residuals = len(eq.rows), ne
-        self._point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*eq.rows, *eq.residuals, *succ)])
-        self._solvers: dict[tuple[int, bool], ca.Function] = {}
-        self._sqp_solver: ca.Function | None = None
+        self._problem = _problem(model, self.settings)
+        self.dim, self.n_rows = self._problem.dim, self._problem.n_rows
+        self.n_residuals = self._problem.n_residuals
+        self._point = self._problem.point
+        self._solvers = self._problem.solvers
 
     def _sqp(self) -> ca.Function:
         """An active-set SQP (CasADi sqpmethod + qrqp) for single points: from a start near a
         vertex of thin feasible wedges it stays in that basin, where IPOPT's barrier may not."""
-        if self._sqp_solver is None:
+        if self._problem.sqp is None:
             w = ca.SX.sym("w", self.dim)
             c = ca.SX.sym("c", self.dim)
             f, g = self._point(w, c)
             quiet = {"print_header": False, "print_iter": False, "print_info": False,
                      "error_on_fail": False}
-            self._sqp_solver = ca.nlpsol(
+            self._problem.sqp = ca.nlpsol(
                 f"boundary_{self.model.name}_sqp", "sqpmethod", {"x": w, "p": c, "f": f, "g": g},
                 {"qpsol": "qrqp", "qpsol_options": quiet, "print_time": False,
                  "show_eval_warnings": False,
                  "print_iteration": False, "print_header": False, "print_status": False,
                  "error_on_fail": False, "max_iter": 60, "tol_pr": 1e-11, "tol_du": 1e-10})
-        return self._sqp_solver
+        return self._problem.sqp
 
     def _solver(self, size: int, explore: bool = False) -> ca.Function:
         """The IPOPT solver for ``size`` independent points; ``explore`` solvers stop early
