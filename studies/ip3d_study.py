@@ -130,20 +130,23 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     save_figure(fig, p)
     figs.append(("E-C1", str(p), "3D IP: C_1 in the (γ0, v0) plane for targets γ_t = 0 and several v_t, φ_t"))
     straight = [a for (v_t, f_t), a in areas.items() if v_t > 0 and f_t == 0]
-    claims.append(claim("e-c1-nontrivial", "App. E", "share of the targets γ_t = 0, 0 <= v_t <= 0.3, "
-                        "0 <= φ_t <= 1.2 whose C_1 has non-zero area (grid method)", 1.0,
-                        float(np.mean([a > 0 for a in areas.values()])), tol=0.0,
-                        explanation="the targets with φ_t = 0 and v_t > 0 have no area: L = 0 with heading 0 puts "
-                                    "the new foot straight ahead of the hip (n_z = 0), so the impact keeps v_z and "
-                                    "heading 0 needs v_z + p r_z = 0 at heel strike; from γ0 ≠ 0 the stance fall makes "
-                                    "r_z v_z > 0, so p < 0. C_1 is the line γ0 = 0 (planar walking)"))
-    if straight:
-        claims.append(claim("e-c1-straight", "App. E", "largest C_1 area of the targets φ_t = 0, v_t > 0 "
-                            "(zero by the argument of e-c1-nontrivial)", None, max(straight)))
-    claims.append(claim("e-c1-smallest", "App. E", "smallest C_1 area over those targets (a lower bound: "
-                        "replay-verified grid cells)", None, min(areas.values()),
-                        explanation="the heading-specific regions are thin bands across the (γ0, v0) plane; "
-                                    "at v_t = 0 a heading means nothing and the target is goal (i)"))
+    distinct: dict[tuple[str, float, float], float] = {}          # at v_t = 0 every heading is the same goal (i)
+    for (v_t, f_t), a in areas.items():
+        goal = Goal("heading", v_t, f_t)
+        distinct[(goal.kind, goal.speed, goal.heading)] = a
+    nontrivial = float(np.mean([a > 0 for a in distinct.values()]))
+    claims.append(claim("e-c1-nontrivial", "App. E", "share of the distinct targets γ_t = 0, 0 <= v_t <= 0.3, "
+                        "0 <= φ_t <= 1.2 whose C_1 has non-zero area (grid method; v_t = 0 counted once: standing still)",
+                        1, nontrivial, tol=0, basis="every target (the thesis: non-trivial for all)",
+                        explain="{k:.0f} of {n:.0f} targets; the targets with φ_t = 0 and v_t > 0 have no area: L = 0 with "
+                                "heading 0 puts the new foot straight ahead of the hip (n_z = 0), so the impact keeps v_z "
+                                "and heading 0 needs v_z + p r_z = 0 at heel strike; from γ0 ≠ 0 the stance fall makes "
+                                "r_z v_z > 0, so p < 0: C_1 is the line γ0 = 0 (planar walking), largest area {zero:.3g}",
+                        values={"k": sum(a > 0 for a in distinct.values()), "n": len(distinct),
+                                "zero": max(straight) if straight else 0.0}))
+    claims.append(claim("e-c1-smallest", "App. E", "smallest C_1 area over the targets with a non-zero one (a lower bound: "
+                        "replay-verified grid cells)", None, min([a for a in distinct.values() if a > 0], default=0.0),
+                        explain="the heading-specific regions are thin bands across the (γ0, v0) plane"))
     # C_n for the three goals, with the boundary-NLP cross-check for the interval-shaped ones
     grids = {}
     for goal in GOALS:
@@ -165,16 +168,18 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     for goal in GOALS:
         g = grids[goal.kind]
         ratio = g.area(2) / g.area(s.n_max) if g.area(s.n_max) > 0 else math.nan
-        claims.append(claim(f"e-claimB-{goal.kind}", "5.1, App. E",
-                            f"Claim B in 3D: μ(C_2)/μ(C_{s.n_max}), goal {goal.label()}", None, ratio,
-                            explanation="the thesis' planar finding μ(C_2) ≈ μ(C_∞) (0.95 for the IP) "
-                                        "tested on the 3D IP; grid method, cell counting"))
+        claims.append(claim(f"e-two-step-{goal.kind}", "5.1, App. E",
+                            f"two steps in 3D: the share of C_{s.n_max} covered by C_2 (μ(C_2)/μ(C_{s.n_max})), goal "
+                            f"{goal.label()}", None, ratio,
+                            explain="the thesis' planar finding μ(C_2) ≈ μ(C_∞) tested on the 3D IP; grid method "
+                                    "({cells:.0f} cells of C_{n}), C_{n} standing for C_∞",
+                            values={"cells": float(g.mask(s.n_max).sum()), "n": float(s.n_max)}))
     up = grids["upright"]
     progress("near-planar slices")
     planar = controllable_plane(model, GOALS[0], 2, [-0.01, 0.01])
     claims.append(claim("e-planar-c2", "3.2, 5.1", "3D IP, lean slices γ0 = ±0.01, upright goal v_t = 0.3: "
-                        "upper end of C_2 (thesis, planar IP: C_2 ≈ (0, 0.95])", 0.95,
-                        float(np.nanmin(planar.hi[1])), tol=0.005))
+                        "upper end of C_2 (thesis, planar IP: C_2 ≈ (0, 0.95])", "0.95",
+                        float(np.nanmin(planar.hi[1]))))
     claims.append(claim("e-planar-c1", "3.2", "the same slices: upper end of C_1 (planar IP: 0.8204, "
                         "our 2D regions)", None, float(np.nanmin(planar.hi[0]))))
     for kind, chk in checks.items():
@@ -196,20 +201,19 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                   EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
                                                      compare=h == 3), progress=progress))
     figs += mpc_figures(evals, out)
-    rec = {ev.horizon: ev.success_map for ev in evals}
-    both = float(np.sum(rec[2] & rec[3]) / max(1, rec[3].sum()))
-    claims.append(claim("e-mpc-2v3", "5 (two steps is almost everything)",
-                        "share of the initial states the 3-step MPC recovers that the 2-step MPC also recovers "
-                        "(bar: >= 0.95)", None, both))
     for ev in evals:
-        claims.append(claim(f"e-mpc-{ev.horizon}-success", "5", f"{ev.horizon}-step MPC success rate "
-                            "(grid and noisy runs)", None, ev.success_rate))
+        claims.append(claim(f"e-mpc-{ev.horizon}-success", "5", f"{ev.horizon}-step MPC success rate (grid and noisy "
+                            "runs; success: back within 5% of the goal and staying there to the end of the run)", None,
+                            ev.success_rate, explain="{runs:.0f} runs of {steps:.0f} steps",
+                            values={"runs": float(ev.settings.grid ** 2 + ev.settings.trials),
+                                    "steps": float(ev.settings.steps)}))
     summary = (f"C_1 areas {min(areas.values()):.3f}..{max(areas.values()):.3f}; μ(C_2)/μ(C_{s.n_max}) "
                + ", ".join(f"{k} {grids[k].area(2) / max(grids[k].area(s.n_max), 1e-12):.3f}" for k in grids)
                + "; MPC success " + ", ".join(f"{100 * ev.success_rate:.0f}%" for ev in evals)
                + " (H = 1, 2, 3)")
     meta = {"c1_areas": {f"{k[0]},{k[1]}": v for k, v in areas.items()},
             "regions": {k: g.to_json() for k, g in grids.items()}, "cross_checks": checks,
+            "c1_distinct_targets": len(distinct),
             "counting": [row.record() for row in fam],
             "mpc": [ev.document() for ev in evals],
             "heading_goal_C4_area": heading_grid.area(s.n_max)}

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..models import IP2D, LIP2D, ranger_model, ranger_nominal
-from .claims import StudyOutput, claim
+from .claims import StudyOutput, check, claim
 from .plots import save_figure
 
 __all__ = ["run"]
@@ -66,12 +66,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     path = out / "fig-maps.png"
     save_figure(fig, path)
     fixed = rm.step([[gait.v]], [[gait.x, gait.p]])
+    checks = [check("map-replay", "IP map 3.14 against an ODE replay of 3.1 with the collision law 3.4/3.8 (max |Δv1|)",
+                    err, 1e-8)]
     claims = [
-        claim("map-replay", "3.1", "IP map 3.14 against an ODE replay of 3.1 with the collision law 3.4/3.8 (max |Δv1|)",
-              0.0, err, tol=1e-8),
-        claim("ranger-fixed-point", "6.1.3", "Ranger's nominal gait is a fixed point of the map (|v1 − v*|)", 0.0,
-              abs(float(fixed.next_state[0, 0]) - gait.v), tol=1e-12),
-        claim("ranger-step-time", "6.1.2", "nominal step time meets t_st >= 0.4 (t_st)", None, float(fixed.step_time[0])),
+        claim("ranger-step-time", "6.1.2", "the nominal gait meets the step-time limit t_st >= 0.4 (6.1c)", "0.4",
+              float(fixed.step_time[0]), comparison="at_least", tol=0, basis="a constraint (6.1c)"),
     ]
     return StudyOutput("models", "Chapters 3-4, Sec. 6.1: the models", f"{len(ok)} ODE replays, max error {err:.2e}",
-                       [("maps", str(path), "the IP and LIP step maps")], claims, {"replay_error": np.array(err)}, {})
+                       [("maps", str(path), "the IP and LIP step maps")], claims, {"replay_error": np.array(err)}, {},
+                       checks)

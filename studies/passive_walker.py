@@ -80,26 +80,33 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     save_figure(fig, p2)
     figs.append(("3.7", str(p2), "the simplest walker's basin (γ = 0.004) against the IP's C̄_∞^x"))
     lost = stability_limit(rows)
+    garcia = "Garcia et al. 1998 [27] (their published fixed points), as cited in Sec. 3.3"
+    g_tol, g_basis = 1e-9, "the accuracy of both computations (Garcia et al.'s digits, our 1e-12 integration)"
     claims = [
-        claim("sw-lp-theta", "3.3 [27]", "long-period gait at γ = 0.009: θ* (Garcia et al.)", 0.20031090049483, lp.theta, tol=1e-6),
-        claim("sw-lp-thetadot", "3.3 [27]", "long-period gait at γ = 0.009: θ'*", -0.19983247291764, lp.thetadot, tol=1e-6),
-        claim("sw-sp-theta", "3.3 [27]", "short-period gait at γ = 0.009: θ*", 0.19393736960624, sp.theta, tol=1e-6),
+        claim("sw-lp-theta", "3.3 [27]", "long-period gait at γ = 0.009: θ*", "0.20031090049483", lp.theta,
+              tol=g_tol, basis=g_basis, source=garcia),
+        claim("sw-lp-thetadot", "3.3 [27]", "long-period gait at γ = 0.009: θ'*", "-0.19983247291764", lp.thetadot,
+              tol=g_tol, basis=g_basis, source=garcia),
+        claim("sw-sp-theta", "3.3 [27]", "short-period gait at γ = 0.009: θ*", "0.19393736960624", sp.theta,
+              tol=g_tol, basis=g_basis, source=garcia),
         claim("sw-lp-stable", "3.3", "the long-period gait is stable at γ = 0.009 (largest |multiplier|)", None,
               lp.largest_multiplier),
-        claim("sw-loses-stability", "3.3", "slope above which the one-step (long-period) gait is unstable (thesis: stable gaits below ≈ 0.019)",
-              0.019, lost, tol=0.001, expect_differs=True,
-              explanation=(f"the one-step gait's multiplier passes -1 at γ ≈ {lost:.4f} (period doubling, as Garcia et al. "
-                           "report); the thesis' 0.019 counts the period-doubled gaits that follow, which a one-step "
-                           "Newton search does not follow")),
-        claim("sw-basin-ratio", "3.3", "basin area / area of the IP's C̄_∞^x (text 0.6%; caption ≈ 2%)", 0.006,
-              area_ratio, tol=0.004,
-              explanation="computed with the mapping: velocity at the previous midstance from energy "
-                          "conservation in stance, step size 2 sin θ⁺ of the heel strike; the thesis "
-                          "copied and rescaled the basin from [75] by hand"),
+        claim("sw-loses-stability", "3.3", "slope above which the one-step (long-period) gait is unstable: Sec. 3.3 says "
+              "stable gaits exist below γ ≈ 0.019 (citing Schwab and Wisse [75])", "0.019", lost,
+              explain="the one-step gait's multiplier passes -1 at γ ≈ {ours:.4f} (period doubling, as Garcia et al. "
+                      "report); the 0.019 of [75] counts the period-doubled gaits that follow, which a one-step Newton "
+                      "search does not follow; App. A's 0.015 agrees (sw-loses-stability-A)"),
+        claim("sw-loses-stability-A", "App. A", "the same slope as App. A states it (γ <= 0.015, Garcia et al.)", "0.015", lost),
+        claim("sw-basin-ratio", "3.3", "basin area / area of the IP's C̄_∞^x (text 0.6%; caption: about 2%)", "0.006",
+              area_ratio,
+              explain="computed with the mapping: velocity at the previous midstance from energy conservation in stance, "
+                      "step size 2 sin θ⁺ of the heel strike ({res:.0f}x{res:.0f} grid); the thesis copied and rescaled the "
+                      "basin from [75] by hand (footnote 4) and its caption says about 2%",
+              values={"res": float(len(b.v_axis))}),
         claim("sw-A-gait", "App. A", "μ(V_∞ \\ C_∞) for the target 'the stable gait' in the grid's area (finite-step viable minus basin)",
               None, b.viable_area - b.area),
-        claim("sw-A-still", "App. A", "target 'standing still': C_∞ is empty on a slope, so V_∞ \\ C_∞ is the whole basin (area)",
-              None, b.viable_area),
+        claim("sw-A-still", "App. A", "target 'standing still': C_∞ is empty on a slope, so V_∞ \\ C_∞ is the whole finite-step "
+              "viable set (area)", None, b.viable_area),
     ]
     return StudyOutput("passive", "Sec. 3.3, App. A: the passive simplest walker",
                        f"γ = 0.009 gaits to {abs(lp.theta - 0.20031090049483):.1e}; basin at γ = 0.004 is "

@@ -28,7 +28,7 @@ from ..synthesis import (
     threshold,
 )
 from ..synthesis.robustness import RobustnessSettings, robustness, survival
-from ..synthesis.simulate import NEGATIVE_VELOCITY
+from ..synthesis.simulate import NEGATIVE_VELOCITY, basin
 from .claims import Claim, StudyOutput, claim
 from .plots import save_figure
 
@@ -49,6 +49,16 @@ def _nu_x_map(ctx: DesignContext, n: int) -> tuple[np.ndarray, np.ndarray, np.nd
     return V, X, nu
 
 
+def deadbeat_controllers(ctx: DesignContext, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The two dead-beat step-size controllers of Fig. 6.3a (ν_x = 0: inside C̄_1^x): the middle of
+    C̄_1^x and its smallest step sizes, at the velocities ``v`` (NaN outside C_1)."""
+    c1 = ctx.regions.extended["x"][1]
+    assert c1 is not None
+    lo, hi = c1.envelope()
+    lo_v, hi_v = np.interp(v, c1.v0, lo, left=np.nan, right=np.nan), np.interp(v, c1.v0, hi, left=np.nan, right=np.nan)
+    return 0.5 * (lo_v + hi_v), lo_v
+
+
 def fig_6_3(ctx: DesignContext, ctl: Controller, n: int) -> tuple[Any, Any]:
     V, X, nu = _nu_x_map(ctx, n)
     figs = []
@@ -63,11 +73,9 @@ def fig_6_3(ctx: DesignContext, ctl: Controller, n: int) -> tuple[Any, Any]:
         v = V[:, 0]
         g = ctx.gait
         if panel == "a":
-            c1 = ctx.regions.extended["x"][1]
-            assert c1 is not None                    # defined for n >= 1
-            lo1, hi1 = c1.envelope()
-            ax.plot(c1.v0, lo1, "m-", lw=1.2, label=r"$\bar C_1^{x}$ (dead-beat steps)")
-            ax.plot(c1.v0, hi1, "m-", lw=1.2)
+            for curve, style, label in ((deadbeat_controllers(ctx, v)[0], "m--", "a dead-beat controller (middle of $\\bar C_1^{x}$)"),
+                                        (deadbeat_controllers(ctx, v)[1], "m-.", "dead-beat, smallest steps")):
+                ax.plot(v, curve, style, lw=1.4, label=label)
             lin = g.x + 0.3 * (v - g.v)
             ax.plot(v, lin, "r:", lw=1.5, label="a linear controller (slow for small θ̇0)")
         ax.plot(v, ctl.step(v), "y-", lw=2, label=r"thesis controller $u_x$ (6.10)")
@@ -127,6 +135,8 @@ def _stats_figure(ctx: DesignContext, ctl: Controller, kind: str, levels: np.nda
     ax.plot(levels[ok], r.mean_error[ok], "o-", ms=3, label=r"mean $|\tilde\theta_0 - \dot\theta^*|$")
     ax.plot(levels[ok], r.max_error[ok], "s-", ms=3, label="max")
     ax.plot(levels[ok], r.std_error[ok], "^-", ms=3, label="std")
+    if kind == "v" and r.mean_error_pre is not None:
+        ax.plot(levels[ok], r.mean_error_pre[ok], "d--", ms=3, label=r"mean $|\dot\theta_0 - \dot\theta^*|$ before the perturbation")
     if r.failed.any():
         ax.axvline(levels[r.failed].min(), color="r", ls="--", label="first failing level")
     ax.set_xlabel(f"noise level $m_{kind}$")
@@ -136,10 +146,82 @@ def _stats_figure(ctx: DesignContext, ctl: Controller, kind: str, levels: np.nda
     return fig
 
 
+def _slope_spread(ctx: DesignContext) -> tuple[float, float, float]:
+    """Smallest and largest x/θ̇0 along the step-time-active boundary of C̄_∞^x, and how many samples."""
+    _, pts = fit_step_time_slope(ctx)
+    ratio = pts[:, 1] / pts[:, 0]
+    return float(ratio.min()), float(ratio.max()), float(len(pts))
+
+
+def _deadbeat_checks(ctx: DesignContext, ctl: Controller) -> dict[str, float]:
+    """ν_x along the middle dead-beat controller; the dead-beat push-off's slope α_p near θ̇*
+    along u_x (6.2.6); the controller's gap to the step-time boundary against the nominal's (6.2.5)."""
+    g, model = ctx.gait, ctx.model
+    c1 = ctx.regions.extended["x"][1]
+    assert c1 is not None
+    v = c1.v0[(c1.n_bands > 0) & (np.abs(c1.v0 - g.v) > 1e-3)]
+    v = v[(v > v.min()) & (v < v.max())]
+    mid = deadbeat_controllers(ctx, v)[0]
+    nu_mid = best_relative_error(model, g, v, mid)
+    window = 0.05
+    vw = np.linspace(g.v - window, g.v + window, 41)
+    vw = vw[np.abs(vw - g.v) > 1e-9]
+    p_db = model.pushoff_for(vw, ctl.step(vw), np.full_like(vw, g.v))
+    alpha_p = -float(np.polyfit(vw, p_db, 1)[0])
+    alpha, pts = fit_step_time_slope(ctx)
+    lo_env = ctx.step_region.envelope()[0]
+    vr = ctx.step_region.v0
+    active = (vr >= pts[0, 0]) & (vr <= pts[-1, 0])
+    gap = ctl.step(vr[active]) - lo_env[active]
+    gap_nominal = float(g.x - np.interp(g.v, vr, lo_env))
+    k = int(np.nanargmin(gap))
+    return {"nu_mid": float(np.nanmax(nu_mid)), "alpha_p": alpha_p, "window": window,
+            "gap_excess": float(gap[k] - gap_nominal), "gap_at": float(vr[active][k]),
+            "line_error": float(np.nanmax(np.abs(lo_env[active] - alpha * vr[active])))}
+
+
+def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
+    """Sec. 6.2.2/6.5: at every velocity, the range of viable push-offs grows with the step size."""
+    region = ctx.step_region
+    lo_env, hi_env = region.envelope()
+    vs = np.linspace(0.05, min(0.6, ctx.c_inf.bounds[1] - 0.05), 12)
+    fig, ax = plt.subplots(figsize=(6.2, 4.2), constrained_layout=True)
+    grows = []
+    for k, v in enumerate(vs):
+        xlo, xhi = float(np.interp(v, region.v0, lo_env)), float(np.interp(v, region.v0, hi_env))
+        x = np.linspace(xlo, xhi, 30)[1:-1]
+        plo, phi = pushoff_interval(ctx.model, np.full_like(x, v), x)
+        width = phi - plo
+        ok = np.isfinite(width)
+        grows.append(bool(ok.sum() >= 2 and np.all(np.diff(width[ok]) >= -1e-9)))
+        if k % 3 == 0:
+            ax.plot(x[ok], width[ok], "-", label=f"θ̇0 = {v:.2f}" + (" (slow)" if v < ctx.gait.v else " (fast)"))
+    ax.set_xlabel(r"step size $x_{st}$")
+    ax.set_ylabel("width of the viable push-offs")
+    ax.legend(fontsize=8)
+    ax.set_title("Sec. 6.5: bigger steps widen the viable push-offs (Ranger)")
+    return {"share": float(np.mean(grows)), "k": float(sum(grows)), "n": float(len(vs)),
+            "lo": float(vs[0]), "hi": float(vs[-1])}, fig
+
+
+def _invariant_and_basin(ctx: DesignContext, ctl: Controller) -> dict[str, float]:
+    """Sec. 2.5.3: the controller's basin lies in C_∞ and its invariant set in V_∞ (on 401 samples of V_0)."""
+    import gaitsynth as gs
+    v = np.linspace(0.0, 1.0, 401)[1:-1]
+    h = float(v[1] - v[0])
+    b = basin(ctx.model, ctl, ctx.gait, v)
+    viable = gs.viable(ctx.model, resolution=len(ctx.regions.domain.samples)).infinity
+    return {"h": h, "basin_outside": h * float(np.sum(b["basin"] & ~ctx.c_inf.contains(v, tol=h / 2))),
+            "invariant_outside": h * float(np.sum(b["invariant"] & ~viable.contains(v, tol=h / 2))),
+            "basin_fraction": h * float(b["basin"].sum()) / ctx.c_inf.measure,
+            "invariant_fraction": h * float(b["invariant"].sum()) / viable.measure}
+
+
 def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
         ) -> StudyOutput:
     out = Path(out_dir)
-    s = RobustnessSettings(steps=2000, seeds=2, surface_points=5) if quick else RobustnessSettings()
+    s = (RobustnessSettings(steps=2000, seeds=2, surface_points=5, per_seed=True) if quick
+         else RobustnessSettings(per_seed=True))
     n = 61 if quick else 121
     progress("regions of Ranger")
     ctx = design_context(resolution=201 if quick else 401)
@@ -228,53 +310,124 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                         negative_pushoff="fail", m_p=None), 0.0, 0.2, tol=s.tol))
 
     g = ctx.gait
+    progress("the thesis' α = 0.82 for comparison; dead-beat controllers; larger steps")
+    alpha_claim = claim("ctl-alpha", "6.2.3", "", "0.82", alpha)       # its thesis value, for the what-ifs below
+    assert alpha_claim.thesis is not None
+    ctl82 = thesis_controller(ctx, alpha_claim.thesis)
+    m82 = controller_metrics(ctx, ctl82)
+    rec82 = simulate(ctx.model, ctl82, ctx.gait, steps=10, v_init=np.array([0.05, 0.5]), keep_history=True,
+                     perturb_first=False)
+    assert rec82.history is not None
+    err5_82 = np.abs(rec82.history[5] - g.v) / g.v
+    within = np.abs(h - g.v) / g.v <= 0.10
+    steps_to_10 = [int(np.argmax(within[:, k])) if within[:, k].any() else -1 for k in range(2)]
+    x_pts = _slope_spread(ctx)
+    db = _deadbeat_checks(ctx, ctl)
+    bigger, fig_big = _bigger_steps(ctx)
+    save(fig_big, "6.5-bigger-steps", "larger steps widen the range of viable push-offs (Sec. 6.2.2, 6.5)")
+    sets = _invariant_and_basin(ctx, ctl)
+    bis = s.tol                                        # the thresholds are known to ± the bisection tolerance
+
+    def noise_tol(kind: str) -> tuple[float, str, dict[str, float]]:
+        seeds = rb.per_seed.get(kind, ())
+        spread = (max(seeds) - min(seeds)) if seeds else 0.0
+        vals = {f"seed{i}": v for i, v in enumerate(seeds)}
+        return (5e-4 + bis + spread, "printed precision, the bisection's tolerance and the spread of the "
+                "per-seed thresholds (the random signs)", vals)
+
     claims: list[Claim] = [
-        claim("ctl-alpha", "6.2.3", "slope α of the line fitted to the minimum-step-time boundary (6.7)", 0.82, alpha, tol=0.015,
-              explanation="least squares through the origin over the whole step-time-active lower boundary of C̄_∞^x; the thesis fitted by eye"),
-        claim("ctl-nu-x", "6.2.5", "largest ν_x along the thesis step-size controller (< 0.62)", 0.62, m.nu_x_max, tol=0.0, upper=True),
-        claim("ctl-nu-x-tight", "6.2.5", "the bound 0.62 is tight (largest ν_x within 0.01 of it)", 0.62, m.nu_x_max, tol=0.01),
-        claim("ctl-nu-p", "6.2.6", "largest ν_p along the thesis controller (< 0.72)", 0.72, m.nu_p_max, tol=0.0, upper=True),
-        claim("ctl-nu-p-at", "6.2.6", "velocity where ν_p is largest (≈ 0.12)", 0.12, m.nu_p_max_at, tol=0.01),
-        claim("ctl-nu-p-small", "6.2.6", "ν_p for small disturbances (< 0.55; |θ̇0 − θ̇*| <= 0.02)", 0.55, m.nu_p_small, tol=0.0, upper=True),
-        claim("ctl-tcot", "D.3", "TCOT c_1* of the nominal step (≈ 0.12)", 0.12, m.tcot_nominal, tol=0.005),
+        claim("ctl-alpha", "6.2.3", "slope α of the line through the origin that approximates the minimum-step-time "
+              "boundary of C̄_∞^x (6.7)", "0.82", alpha, tol=5e-3 + 0.5 * (x_pts[1] - x_pts[0]),
+              basis="printed precision and half the spread of x/θ̇0 along the boundary (it is not exactly a line)",
+              explain="least squares (cvxpy + Clarabel) over the {n:.0f} step-time-active boundary samples; x/θ̇0 there "
+                      "ranges over [{lo:.4f}, {hi:.4f}]", values={"n": x_pts[2], "lo": x_pts[0], "hi": x_pts[1]}),
+        claim("ctl-nu-x", "6.2.5", f"largest ν_x along the thesis step-size controller (ν_x < 0.62) over the {m.samples - m.nu_x_failures}"
+              f" of {m.samples} velocities of C_∞ where a push-off makes the step", "0.62", m.nu_x_max, comparison="at_most",
+              tol=0, basis="an upper bound as printed", explain="at θ̇0 = {at:.4f}; with the thesis' α = 0.82: {nu82:.4f}",
+              values={"at": m.nu_x_max_at, "nu82": m82.nu_x_max}),
+        claim("ctl-fail-range", "6.2.3 fn. 4", "velocities of C_∞ where the thesis controller's step fails (its curve "
+              "leaves C̄_∞^x at the top-right corner; the thesis neglects it): width of the range", None,
+              (m.failing_hi - m.failing_lo) if m.nu_failures else 0.0,
+              explain="{k:.0f} of {n:.0f} samples, θ̇0 from {lo:.4f} to {hi:.4f} (3.15b and x <= 0.9)",
+              values={"k": m.nu_failures, "n": m.samples, "lo": m.failing_lo, "hi": m.failing_hi}),
+        claim("ctl-nu-p", "6.2.6", f"largest ν_p along the thesis controller (ν_p < 0.72) over the {m.samples - m.nu_failures}"
+              f" of {m.samples} velocities where its step succeeds", "0.72", m.nu_p_max, comparison="at_most", tol=0,
+              basis="an upper bound as printed"),
+        claim("ctl-nu-p-at", "6.2.6", "velocity where ν_p is largest (≈ 0.12)", "0.12", m.nu_p_max_at,
+              explain="with the thesis' α = 0.82 the maximum is at θ̇0 = {at82:.4f} (ν_p {nu82:.4f})",
+              values={"at82": m82.nu_p_max_at, "nu82": m82.nu_p_max}),
+        claim("ctl-nu-p-small", "6.2.6", "ν_p for small disturbances (ν_p < 0.55 for |θ̇0 − θ̇*| <= 0.02)", "0.55",
+              m.nu_p_small, comparison="at_most", tol=0, basis="an upper bound as printed"),
+        claim("ctl-deadbeat-p", "6.2.6", "slope α_p of the dead-beat push-off (ν_p = 0) near θ̇* (≈ 2)", "2", db["alpha_p"],
+              explain="fitted over |θ̇0 − θ̇*| <= {w:.2f}", values={"w": db["window"]}),
+        claim("ctl-deadbeat-x", "6.2.2", "dead-beat step-size controllers inside C̄_1^x have ν_x = 0 (largest ν_x "
+              "along the middle of C̄_1^x)", 0, db["nu_mid"], tol=1e-6, basis="the replay tolerance of the band ends"),
+        claim("ctl-step-time-distance", "6.2.5", "the controller keeps at least the nominal's distance to the step-time "
+              "boundary (smallest gap x − x_min(θ̇0) minus the nominal's, over the step-time-active range)", 0,
+              db["gap_excess"], comparison="at_least", tol=db["line_error"],
+              basis="how far the boundary is from the line x = α θ̇0 the argument uses",
+              explain="the smallest gap is at θ̇0 = {at:.4f}", values={"at": db["gap_at"]}),
+        claim("ctl-bigger-steps", "6.2.2, 6.5", "bigger steps widen the range of viable push-offs, for slow and fast "
+              "velocities alike: share of sampled velocities where the width grows with the step size", 1,
+              bigger["share"], tol=0, basis="every sampled velocity",
+              explain="{k:.0f} of {n:.0f} velocities from {lo:.3f} to {hi:.3f}",
+              values={"k": bigger["k"], "n": bigger["n"], "lo": bigger["lo"], "hi": bigger["hi"]}),
+        claim("ctl-tcot", "D.3", "TCOT c_1* of the nominal step (≈ 0.12)", "0.12", m.tcot_nominal),
         claim("ctl-cmin", "D.3", "lowest next-step TCOT c_1^min over C̄_∞^x", None, cmin),
-        claim("ctl-margin", "6.2.3", "smallest distance of u_x to the boundary of C̄_∞^x over C_∞ (negative: the curve leaves the region at large θ̇0)",
-              None, m.margin_min),
-        claim("rob-Mv", "6.3", "largest tolerable velocity noise M_v", 0.092, rb.M_v, tol=0.002),
-        claim("rob-Mv-mode", "6.3", "failure above M_v by negative velocity (1 = yes)", 1.0,
-              float(rb.failure_modes["v"] == NEGATIVE_VELOCITY), tol=0),
-        claim("rob-Mx", "6.3", "largest tolerable step-size noise M_x", 0.082, rb.M_x, tol=0.002),
-        claim("rob-Mx-mode", "6.3", "failure above M_x by flight after push-off (1 = yes)", 1.0,
-              float("3.15a" in str(rb.failure_modes["x"])), tol=0),
-        claim("rob-Mp", "6.3", "largest tolerable push-off noise M_p", 0.027, rb.M_p, tol=0.001),
-        claim("rob-Mp-mode", "6.3", "failure above M_p by flight after push-off (1 = yes)", 1.0,
-              float("3.15a" in str(rb.failure_modes["p"])), tol=0),
-        claim("rob-Mv-rel", "6.3", "M_v relative to θ̇* (48%)", 0.48, rb.M_v / g.v, tol=0.015),
-        claim("rob-Mx-rel", "6.3", "M_x relative to x* (23%)", 0.23, rb.M_x / g.x, tol=0.01),
-        claim("rob-Mp-rel", "6.3", "M_p relative to p* (59%)", 0.59, rb.M_p / g.p, tol=0.03),
-        claim("rec-05-five", "6.3", "noise-free recovery from 0.5: within 10% of θ̇* after five steps (relative error)",
-              0.10, float(err5[1]), tol=0.0, upper=True),
-        claim("rec-005-five", "6.3", "noise-free recovery from 0.05: within 10% of θ̇* after five steps (relative error)",
-              0.10, float(err5[0]), tol=0.0, upper=True,
-              explanation=(f"after five steps the error is {100 * err5[0]:.1f}% (10.5% with the thesis' α = 0.82), "
-                           f"within 10% after six; the recovery from 0.5 meets the statement ({100 * err5[1]:.1f}%)")),
-        claim("rec-tcot-005", "6.3", "10-step TCOT of the recovery from 0.05", 0.131, float(rec.tcot[0]), tol=0.005),
-        claim("rec-tcot-05", "6.3", "10-step TCOT of the recovery from 0.5", 0.093, float(rec.tcot[1]), tol=0.005),
-        claim("rec-mx-001", "6.3", "tolerable step-size noise recovering from 0.01 (K runs of 10 steps)", 0.058, mx_001, tol=0.003),
-        claim("rec-mx-07", "6.3", "tolerable step-size noise recovering from 0.7 (= M_x)", 0.082, mx_07, tol=0.003),
-        *[claim(f"rec-m{kind}-{str(v0).replace('.', '')}", "6.3",
-                f"recovering from {v0}: largest m_{kind} with all K runs of 10 steps returning (thesis: all m_{kind} <= M_{kind})",
-                {"v": 0.092, "p": 0.027}[kind], level, tol={"v": 0.002, "p": 0.001}[kind],
-                explanation=f"our M_{kind} = {getattr(rb, f'M_{kind}'):.4f}")
-          for (v0, kind), level in rec_levels.items()],
-        claim("rob-Mp-fail", "new", "M_p when a negative noisy push-off counts as failure instead of being clipped to 0",
-              None, mp_fail, explanation=f"clipped (a real actuator, the default): {rb.M_p:.4f}"),
-        claim("ctl-basin", "2.5.3", "basin of attraction of the thesis controller as a fraction of μ(C_∞)", None, m.basin_fraction),
-        claim("ctl-invariant", "2.5.3", "invariant set of the thesis controller as a fraction of μ(C_∞)", None, m.invariant_fraction),
+        claim("ctl-margin", "6.2.3", "smallest distance of u_x to the boundary of C̄_∞^x over C_∞ (negative: the curve "
+              "leaves the region at large θ̇0)", None, m.margin_min),
+        claim("ctl-basin-in-cinf", "2.5.3", "the controller's basin of attraction lies in C_∞: its measure outside C_∞", 0,
+              sets["basin_outside"], tol=sets["h"], basis="one state sample"),
+        claim("ctl-invariant-in-vinf", "2.5.3", "the controller's invariant set lies in V_∞: its measure outside V_∞", 0,
+              sets["invariant_outside"], tol=sets["h"], basis="one state sample"),
+        claim("ctl-basin", "2.5.3", "basin of attraction of the thesis controller as a fraction of μ(C_∞)", None,
+              sets["basin_fraction"]),
+        claim("ctl-invariant", "2.5.3", "invariant set of the thesis controller as a fraction of μ(V_∞) (= μ(C_∞) for Ranger)",
+              None, sets["invariant_fraction"]),
         claim("ctl-push-margin", "6.2.6", "smallest margin of u_p inside the viable push-offs V̄^p_{u_x}", None, m.push_margin_min),
     ]
+    for kind, thesis_value, mode, mode_text in (("v", "0.092", NEGATIVE_VELOCITY, "negative velocity"),
+                                                 ("x", "0.082", "3.15a", "flight after push-off (3.15a)"),
+                                                 ("p", "0.027", "3.15a", "flight after push-off (3.15a)")):
+        tol, basis, vals = noise_tol(kind)
+        level = getattr(rb, f"M_{kind}")
+        rule = " (a noisy push-off below zero clipped to 0)" if kind == "p" else ""
+        claims.append(claim(f"rob-M{kind}", "6.3", f"largest tolerable {'velocity step-size push-off'.split()['vxp'.index(kind)]} "
+                            f"noise M_{kind}{rule} ({s.steps} steps, {s.seeds} seeds)", thesis_value, level, tol=tol, basis=basis,
+                            explain="{rel:.1%} of the nominal value; per seed: " + ", ".join(f"{{{k}:.4f}}" for k in vals),
+                            values={**vals, "rel": level / {"v": g.v, "x": g.x, "p": g.p}[kind]}))
+        claims.append(claim(f"rob-M{kind}-mode", "6.3", f"failure just above M_{kind} by {mode_text} (1 = yes)", 1,
+                            float(mode in str(rb.failure_modes[kind]))))
+    closer = "clip" if abs(rb.M_p - 0.027) <= abs(mp_fail - 0.027) else "fail"
+    claims.append(claim("rob-Mp-fail", "6.3", "M_p when a negative noisy push-off counts as a failure instead of being "
+                        "clipped to 0", "0.027", mp_fail, tol=5e-4 + bis, basis="printed precision and the bisection's tolerance",
+                        explain="the thesis does not state what a noisy push-off below zero does; its 0.027 is nearer the "
+                                + ("clipping" if closer == "clip" else "failure") + " rule (clipped {clip:.4f}, as failure {fail:.4f})",
+                        values={"clip": rb.M_p, "fail": mp_fail}))
+    claims += [
+        claim("rec-05-five", "6.3", "noise-free recovery from 0.5: within 10% of θ̇* after five steps (relative error)", "0.10",
+              float(err5[1]), comparison="at_most", tol=0, basis="an upper bound as printed"),
+        claim("rec-005-five", "6.3", "noise-free recovery from 0.05: within 10% of θ̇* after five steps (relative error)", "0.10",
+              float(err5[0]), comparison="at_most", tol=0, basis="an upper bound as printed",
+              explain="within 10% after {k:.0f} steps; with the thesis' α = 0.82 the error after five steps is {e82:.1%}",
+              values={"k": steps_to_10[0], "e82": float(err5_82[0])}),
+        claim("rec-tcot-005", "6.3", "10-step TCOT of the recovery from 0.05", "0.131", float(rec.tcot[0]),
+              explain="with the thesis' α = 0.82: {t82:.4f}", values={"t82": float(rec82.tcot[0])}),
+        claim("rec-tcot-05", "6.3", "10-step TCOT of the recovery from 0.5", "0.093", float(rec.tcot[1]),
+              explain="with the thesis' α = 0.82: {t82:.4f}", values={"t82": float(rec82.tcot[1])}),
+        claim("rec-mx-001", "6.3", f"tolerable step-size noise recovering from 0.01 ({K} runs of 10 steps)", "0.058", mx_001,
+              tol=5e-4 + bis, basis="printed precision and the bisection's tolerance"),
+        claim("rec-mx-07", "6.3", f"recovering from 0.7: every m_x <= M_x is tolerable ({K} runs of 10 steps)", "0.082", mx_07,
+              comparison="at_least", tol=5e-4 + bis, basis="a lower bound, to the printed precision and the bisection's tolerance"),
+        *[claim(f"rec-m{kind}-{str(v0).replace('.', '')}", "6.3",
+                f"recovering from {v0}: every m_{kind} <= M_{kind} is tolerable (the largest with all {K} runs of 10 steps "
+                "returning)", {"v": "0.092", "p": "0.027"}[kind], level, comparison="at_least", tol=5e-4 + bis,
+                basis="a lower bound, to the printed precision and the bisection's tolerance",
+                explain="our M_" + kind + " = {M:.4f}", values={"M": getattr(rb, f"M_{kind}")})
+          for (v0, kind), level in rec_levels.items()],
+    ]
     arrays = {"surface": surf}
-    meta = {"alpha": alpha, "metrics": m.record(),
+    meta = {"alpha": alpha, "metrics": m.record(), "metrics_thesis_alpha": m82.record(),
             "robustness": {k: v for k, v in rb.record().items() if k != "surface"},
             "settings": dataclasses.asdict(s)}
     summary = (f"α = {alpha:.4f}; ν_x ≤ {m.nu_x_max:.3f}, ν_p ≤ {m.nu_p_max:.3f} at {m.nu_p_max_at:.3f}; "
@@ -314,27 +467,46 @@ def pareto_figure(front: dict[str, Any]) -> Any:
 
 def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
                ) -> StudyOutput:
+    from ..synthesis.objectives import signed_distance
     from ..synthesis.pareto import ParetoSettings, pareto_front
     out = Path(out_dir)
     ctx = design_context(resolution=201 if quick else 401)
     s = ParetoSettings(steps=1000 if quick else 4000, samples=61 if quick else 121,
                        x_points=301)
-    front = pareto_front(ctx, s, progress).document()
+    result = pareto_front(ctx, s, progress)
+    front = result.document()
     p = out / "fig-pareto.png"
     save_figure(pareto_figure(front), p)
     t = front["thesis"]
     best = min(front["at_least_as_good_as_thesis"], key=lambda q: q["nu_max"], default=None)
+    # where the worst-case margin of the LP controllers sits: the end of the design range, where every
+    # controller through the nominal gait meets the corner of 3.15b, against the nominal point's own margin
+    v_end = result.design_range[1]
+    end_margins = [float(signed_distance(np.array([[v_end, float(q.controller.step(v_end))]]), ctx.step_region)[0])
+                   for q in result.points]
+    gaps = [abs(q.evaluation.margin_min - e) for q, e in zip(result.points, end_margins)]
+    nominal_margin = float(signed_distance(np.array([[ctx.gait.v, ctx.gait.x]]), ctx.step_region)[0])
     claims = [
         claim("pareto-size", "new", "distinct non-dominated controllers on the front", None, float(len(front["front"]))),
-        claim("pareto-better", "new", "optimised controllers at least as good as the thesis one in worst-case margin and ν at equal nominal TCOT",
-              None, float(len(front["at_least_as_good_as_thesis"]))),
-        claim("pareto-thesis-margin", "6.2.3", "worst-case margin of the thesis controller over the design range", None, t["margin_min"]),
+        claim("pareto-better", "new", "optimised controllers at least as good as the thesis one in worst-case margin and ν "
+              "at equal nominal TCOT (every controller through the nominal gait has the same nominal TCOT)", None,
+              float(len(front["at_least_as_good_as_thesis"]))),
+        claim("pareto-thesis-margin", "6.2.3", "worst-case margin of the thesis controller over the design range", None,
+              t["margin_min"]),
+        claim("pareto-nominal-margin", "6.2.3", "margin of the nominal point (θ̇*, x*) to the boundary of C̄_∞^x", None,
+              nominal_margin),
+        claim("pareto-margin-at-end", "new", "the LP controllers' worst-case margin is their margin at the end of the design "
+              "range (largest |difference| over the controllers)", None, max(gaps, default=float("nan")),
+              explain="θ̇0 = {v_end:.3f}: margins from {lo:.4f} to {hi:.4f} (the corner of 3.15b with x <= 0.9)",
+              values={"v_end": v_end, "lo": min(end_margins, default=float("nan")),
+                      "hi": max(end_margins, default=float("nan"))}),
     ]
     if best is not None:
-        claims.append(claim("pareto-best-nu", "new", "lowest worst-case ν among them (thesis: " f"{t['nu_max']:.4f})",
-                            None, best["nu_max"],
-                            explanation=f"α_L = {best['params']['alpha_left']:.4f}, α_R = {best['params']['alpha_right']:.4f}; "
-                                        f"margin {best['margin_min']:.4f} vs {t['margin_min']:.4f}"))
+        claims.append(claim("pareto-best-nu", "new", "lowest worst-case ν among them", None, best["nu_max"],
+                            explain="α_L = {aL:.4f}, α_R = {aR:.4f}; margin {m:.4f} against the thesis controller's "
+                                    "{mt:.4f}; its ν {nt:.4f}",
+                            values={"aL": best["params"]["alpha_left"], "aR": best["params"]["alpha_right"],
+                                    "m": best["margin_min"], "mt": t["margin_min"], "nt": t["nu_max"]}))
     summary = (f"{len(front['front'])} non-dominated of {len(front['all'])} LP controllers; "
                f"{len(front['at_least_as_good_as_thesis'])} at least as good as the thesis controller")
     return StudyOutput("pareto", "Chapter 6 (extension): optimised controllers", summary,

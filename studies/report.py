@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..io import atomic_write_bytes, atomic_write_text, dumps
-from .claims import StudyOutput
+from .claims import Claim, StudyOutput
 
 __all__ = ["write_report", "save_study"]
 
@@ -25,6 +25,29 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+COMPARISON_SIGN = {"equal": "=", "at_most": "≤", "at_least": "≥"}
+
+
+def _cited(c: Claim) -> str:
+    """The cited value as printed, with the stated comparison (e.g. "≤ 0.62")."""
+    if c.thesis_text is None:
+        return "—"
+    sign = COMPARISON_SIGN[c.comparison]
+    return (f"{sign} {c.thesis_text}" if c.comparison != "equal" else c.thesis_text) + (
+        "" if c.source == "thesis" else " *")
+
+
+def _tolerance(c: Claim) -> str:
+    return "—" if c.tolerance is None else f"{c.tolerance:.2g} ({c.basis})"
+
+
+def _notes(c: Claim) -> str:
+    note = c.explanation
+    if c.source != "thesis":
+        note = (note + "; " if note else "") + f"* the cited value is from {c.source}"
+    return note
+
+
 def save_study(out: Path, study: StudyOutput, meta: dict[str, Any]) -> None:
     """results/<study>.npz (arrays) and results/<study>.json (metadata and claims), atomically."""
     buf = io.BytesIO()
@@ -32,32 +55,47 @@ def save_study(out: Path, study: StudyOutput, meta: dict[str, Any]) -> None:
     atomic_write_bytes(out / "results" / f"{study.name}.npz", buf.getvalue())
     doc = {"study": study.name, "chapter": study.chapter, "summary": study.summary,
            "figures": [{"id": f, "path": str(Path(p).relative_to(out)), "caption": c} for f, p, c in study.figures],
-           "claims": [c.to_json() for c in study.claims], **meta, **study.meta}
+           "claims": [c.to_json() for c in study.claims], "checks": [c.to_json() for c in study.checks],
+           **meta, **study.meta}
     atomic_write_text(out / "results" / f"{study.name}.json", dumps(doc))
 
 
 def write_report(out: Path, studies: list[StudyOutput], header: dict[str, Any]) -> dict[str, int]:
-    """Write report.md, report.html and claims.json; return the count of claims per status."""
+    """Write report.md, report.html and claims.json; return the count of claims per status.
+
+    Every status was computed from the claim's numbers and stated comparison (studies.claims);
+    ids are unique, so each statement is counted once; checks of the computation are listed apart."""
     claims = [c for s in studies for c in s.claims]
+    ids = [c.id for c in claims]
+    if len(set(ids)) != len(ids):
+        raise RuntimeError(f"claim ids counted twice: {sorted({i for i in ids if ids.count(i) > 1})}")
+    checks = [c for s in studies for c in s.checks]
     atomic_write_text(out / "claims.json", dumps([c.to_json() for c in claims]))
     counts = {k: sum(c.status == k for c in claims) for k in ("reproduced", "differs", "new")}
+    failed_checks = [c.id for c in checks if not c.passed]
     md = ["# gaitsynth reproduction report", "",
           f"Thesis: *Using controllability of simple models to generate maximally robust walking-robot "
           f"controllers* (Zaytsev).  gaitsynth {header.get('version')} (commit {header.get('commit') or 'unknown'}), "
           f"mode: {header.get('mode')}, {header.get('seconds', 0):.0f} s.", "",
-          f"**Claims: {len(claims)}** — {counts['reproduced']} reproduced, {counts['differs']} differ "
-          f"(each explained below), {counts['new']} new.", ""]
+          f"**Claims: {len(claims)} distinct** — {counts['reproduced']} reproduced, {counts['differs']} differ "
+          f"(each explained below), {counts['new']} new.  Every status follows from the numbers: equality within "
+          "the tolerance shown (by default half a unit of the last digit the thesis prints), or the bound the thesis "
+          f"states (≤, ≥).  Checks of the computation: {len(checks)}, "
+          + (f"**{len(failed_checks)} failed: {', '.join(failed_checks)}**." if failed_checks else "all passed."), ""]
     for s in studies:
         md += [f"## {s.chapter} — study `{s.name}`", "", s.summary, ""]
-        md += ["| id | section | claim | thesis | ours | tolerance | status |",
+        md += ["| id | section | claim | thesis | ours | tolerance (basis) | status |",
                "|---|---|---|---|---|---|---|"]
         for c in s.claims:
-            md.append(f"| {c.id} | {c.section} | {c.description} | {_fmt(c.thesis)} | {_fmt(c.ours)} | "
-                      f"{_fmt(c.tolerance)} | **{c.status}** |")
+            md.append(f"| {c.id} | {c.section} | {c.description} | {_cited(c)} | {_fmt(c.ours)} | "
+                      f"{_tolerance(c)} | **{c.status}** |")
         md.append("")
         for c in s.claims:
-            if c.status == "differs" or c.explanation:
-                md += [f"- **{c.id}** ({c.status}): {c.explanation}"]
+            if _notes(c):
+                md += [f"- **{c.id}** ({c.status}): {_notes(c)}"]
+        if s.checks:
+            md += ["", "Checks: " + "; ".join(f"{c.id} {c.value:.2g} (|·| <= {c.tolerance:.2g}: "
+                                              f"{'passed' if c.passed else 'FAILED'})" for c in s.checks)]
         md.append("")
         for fig_id, path, caption in s.figures:
             rel = Path(path).relative_to(out)
@@ -82,15 +120,18 @@ def _html(out: Path, studies: list[StudyOutput], counts: dict[str, int], header:
     for s in studies:
         parts.append(f"<h2>{e(s.chapter)} — study <code>{e(s.name)}</code></h2><p>{e(s.summary)}</p>")
         parts.append("<table><tr><th>id</th><th>section</th><th>claim</th><th>thesis</th><th>ours</th>"
-                     "<th>tolerance</th><th>status</th></tr>")
+                     "<th>tolerance (basis)</th><th>status</th></tr>")
         for c in s.claims:
             parts.append(f"<tr><td>{e(c.id)}</td><td>{e(c.section)}</td><td>{e(c.description)}</td>"
-                         f"<td>{e(_fmt(c.thesis))}</td><td>{e(_fmt(c.ours))}</td><td>{e(_fmt(c.tolerance))}</td>"
+                         f"<td>{e(_cited(c))}</td><td>{e(_fmt(c.ours))}</td><td>{e(_tolerance(c))}</td>"
                          f"<td class='{c.status}'>{c.status}</td></tr>")
         parts.append("</table><ul>")
         for c in s.claims:
-            if c.explanation:
-                parts.append(f"<li><b>{e(c.id)}</b> ({c.status}): {e(c.explanation)}</li>")
+            if _notes(c):
+                parts.append(f"<li><b>{e(c.id)}</b> ({c.status}): {e(_notes(c))}</li>")
+        for c in s.checks:
+            parts.append(f"<li>check <b>{e(c.id)}</b>: {e(c.description)}: {c.value:.2g} "
+                         f"({'passed' if c.passed else 'FAILED'})</li>")
         parts.append("</ul>")
         for fig_id, path, caption in s.figures:
             data = base64.b64encode(Path(path).read_bytes()).decode()

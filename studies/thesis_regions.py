@@ -24,8 +24,8 @@ from ..regions import (
     two_step_ratio,
     viable_not_controllable,
 )
-from ..regions.grid import target_mask
-from .claims import Claim, StudyOutput, claim
+from ..regions.grid import grid_sequence, target_mask
+from .claims import Check, Claim, StudyOutput, check, claim
 from .plots import CONTROL_LABELS, plot_extended, plot_sets, save_figure, sequence_figure
 
 __all__ = ["RegionsStudySettings", "run"]
@@ -154,7 +154,11 @@ def _figure_c2(settings: RegionsStudySettings) -> tuple[Any, dict[str, Any]]:
     fig.suptitle(r"Fig. C.2: full extended region $\bar C^{p,x_{st}}_\infty$ of the 2D IP (grid engine)")
     dv, dx = axis[1] - axis[0], X[0, 1] - X[0, 0]
     volume = float(np.nansum(upper - lower) * dv * dx)
-    return fig, {"c2_volume": volume, "c2_transitions": tab.n_transitions}
+    viable = grid_sequence(tab, "viable", n_max=settings.n_max)      # V_∞ on the same grid
+    feas_v = tab.one_step(viable.sets[-1])                              # V̄_∞^{p,x}
+    excess = float((feas_v & ~feas).sum() / max(int(feas.sum()), 1))
+    return fig, {"c2_volume": volume, "c2_transitions": tab.n_transitions, "viable_excess": excess,
+                 "cell_share": 2.0 / (len(axis) - 1)}
 
 
 def _small_steps_figure() -> tuple[Any, dict[str, float]]:
@@ -181,94 +185,101 @@ def _small_steps_figure() -> tuple[Any, dict[str, float]]:
                  "lip_const_4_26": float(np.polyfit(xs[:10], e_l26[:10], 1)[0])}
 
 
-def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
-        progress: Callable[[str], None] = lambda s: None) -> StudyOutput:
-    s = settings or RegionsStudySettings()
-    out = Path(out_dir)
-    R = _Runner(s, progress)
-    figs: list[tuple[str, str, str]] = []
-    claims: list[Claim] = []
+def _sample_spacing(seq: RegionSequence) -> float:
+    return float(np.max(np.diff(seq.domain.samples)))
 
-    def save(fig: Any, fig_id: str, caption: str) -> None:
-        path = out / f"fig-{fig_id}.png"
-        save_figure(fig, path)
-        figs.append((fig_id, str(path), caption))
 
-    # ---- Ch. 3: unconstrained IP, target 0.3 ----------------------------------------------
+def _chapter3(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Claim], list[Check], RegionSequence]:
+    """Ch. 3 (and App. C.1-C.3): the unconstrained IP, target 0.3; limited actuation (3.2.5)."""
     ip = IP2D()
     c03 = R.controllable(ip, 0.3)
     v = c03.domain.samples
+    h = _sample_spacing(c03)
     i04 = int(np.argmin(np.abs(v - 0.4)))
     lo04, hi04 = _extended(c03, "x", 1).bands[i04, 0]
-    claims += [
-        claim("ip-c1x-0.4-lo", "3.2.2", "smallest one-step step size at θ̇0 = 0.4 (target 0.3)", 0.56, lo04, tol=0.005),
-        claim("ip-c1x-0.4-hi", "3.2.2", "largest one-step step size at θ̇0 = 0.4 (target 0.3)", 1.39, hi04, tol=0.005),
-        claim("ip-c1-max", "3.2.2", "largest one-step controllable velocity (target 0.3)", 0.82, c03.sets[1].bounds[1], tol=0.005),
-        claim("ip-c2-max", "5.1", "C_2 ≈ (0, 0.95] (target 0.3)", 0.95, c03.sets[2].bounds[1], tol=0.005),
-        claim("ip-cinf-max", "3.2.3", "C_∞ = (0, 1): upper end", 1.0, c03.infinity.bounds[1], tol=1e-5),
-        claim("ip-c2-ratio", "5.1", "μ(C_2)/μ(C_∞) (Claim B, target 0.3)", 0.95, two_step_ratio(c03), tol=0.01),
-        claim("ip-c2x-area", "5.1", "μ(C̄_2^x)/μ(C̄_∞^x)", 0.95, extended_area_ratios(c03, "x")["2"], tol=0.01),
-        claim("ip-c2p-area", "5.1", "μ(C̄_2^p)/μ(C̄_∞^p)", 0.97, extended_area_ratios(c03, "p")["2"], tol=0.01),
-    ]
     inside = (v > 0.01) & (v < 0.99)
     err320 = float(np.max(np.abs(_extended(c03, "x", -1).bands[inside, 0, 1] - ip2d.inf_step_size_3_20(v[inside]))))
-    claims.append(claim("ip-3.20", "3.2.3", "C̄_∞^x is the region under 3.20: max |NLP − 3.20| on 0.01 < θ̇0 < 0.99",
-                        0.0, err320, tol=1e-6))
     top_p = _extended(c03, "p", -1).bands[:, 0, 1]
-    gap = top_p - ip2d.pushoff_corner_3_21(v)
+    corner = ip2d.pushoff_corner_3_21(v)
+    gap = top_p - corner
     valid = (v > 0.01) & (v <= 0.8)
-    claims.append(claim("ip-3.21-valid", "3.2.3 / C.2", "top of C̄_∞^p equals 3.21 for 0.01 < θ̇0 <= 0.8: max deviation",
-                        0.0, float(np.max(np.abs(gap[valid]))), tol=1e-6))
-    first_bad = float(v[np.flatnonzero((gap > 1e-6) & (v < 0.999))[0]]) if np.any((gap > 1e-6) & (v < 0.999)) else np.nan
-    claims.append(claim(
-        "ip-3.21-range", "3.2.3 / C.2", "3.21 is the top of C̄_∞^p for all 0 < θ̇0 < 1 (largest excess of the true top over 3.21)",
-        0.0, float(np.nanmax(gap[inside])), tol=1e-6, expect_differs=True,
-        explanation=(f"Above θ̇0 ≈ {first_bad:.3f} the top of C̄_∞^p is not the corner of zero leg tension before and after heel strike (3.21): "
-                     "a smaller step with both the flight-after-push-off (3.15a) and the after-collision tension (3.15c) constraints active "
-                     "allows a harder push-off, reaching a faster but still controllable velocity.  The NLP witnesses replay through the map "
-                     "and a dense brute force over step sizes confirms them (e.g. θ̇0 = 0.944: p = 0.2799 feasible, 3.21 gives 0.2719).")))
-    fig, _ = sequence_figure(c03, title="Fig. 3.4: n-step controllability of the 2D IP (target 0.3)", state_label=IP_LABEL)
-    save(fig, "3.4", "C_n, C̄_n^x, C̄_n^p of the unconstrained IP for the target 0.3 (NLP engine)")
+    beyond = np.flatnonzero((gap > 1e-6) & (v < 0.999))
+    first_bad = float(v[beyond[0]]) if len(beyond) else float("nan")
+    k_ex = int(beyond[np.argmax(gap[beyond])]) if len(beyond) else 0
+    claims = [
+        claim("ip-c1x-0.4-lo", "3.2.2", "smallest one-step step size at θ̇0 = 0.4 (target 0.3)", "0.56", lo04),
+        claim("ip-c1x-0.4-hi", "3.2.2", "largest one-step step size at θ̇0 = 0.4 (target 0.3)", "1.39", hi04),
+        claim("ip-c1-max", "3.2.2", "largest one-step controllable velocity (target 0.3)", "0.82", c03.sets[1].bounds[1]),
+        claim("ip-c2-max", "3.2.3, 5.1", "C_2 ≈ (0, 0.95] (target 0.3), so μ(C_2)/μ(C_∞) ≈ 0.95 (Claim B)", "0.95",
+              c03.sets[2].bounds[1], explain="μ(C_2)/μ(C_∞) = {ratio:.4f}", values={"ratio": two_step_ratio(c03)}),
+        claim("ip-cinf-lo", "3.2.3", "C_∞ = (0, 1): lower end (open in the thesis; our sets are closures)", 0,
+              c03.infinity.bounds[0], tol=h, basis="one state sample",
+              explain="our C_∞ is the closed [{ours:.6g}, {hi:.6g}]: θ̇0 = 0 is the upright equilibrium (infinite step time) "
+                      "and θ̇0 = 1 the end of V_0 (3.16a), so the open and closed sets differ by measure zero",
+              values={"hi": c03.infinity.bounds[1]}),
+        claim("ip-cinf-hi", "3.2.3", "C_∞ = (0, 1): upper end", 1, c03.infinity.bounds[1], tol=1e-6,
+              basis="the end of V_0 (3.16a), exact up to the NLP tolerance"),
+        claim("ip-c2x-area", "5.1", "μ(C̄_2^x)/μ(C̄_∞^x) (target 0.3)", "0.95", extended_area_ratios(c03, "x")["2"]),
+        claim("ip-c2p-area", "5.1", "μ(C̄_2^p)/μ(C̄_∞^p) (target 0.3)", "0.97", extended_area_ratios(c03, "p")["2"]),
+        claim("ip-3.20", "3.2.3", "the top of C̄_∞^x is 3.20: max |NLP − 3.20| on 0.01 < θ̇0 < 0.99", 0, err320, tol=1e-6,
+              basis="the NLP's boundary accuracy (convergence tolerance 1e-6)"),
+        claim("ip-3.21-valid", "3.2.3 / C.2", "the top of C̄_∞^p equals 3.21 for 0.01 < θ̇0 <= 0.8: max deviation", 0,
+              float(np.max(np.abs(gap[valid]))), tol=1e-6, basis="the NLP's boundary accuracy (convergence tolerance 1e-6)"),
+        claim("ip-3.21-range", "3.2.3 / C.2",
+              "3.21 is the top of C̄_∞^p for all 0 < θ̇0 < 1 (largest excess of the true top over 3.21)", 0,
+              float(np.nanmax(gap[inside])), tol=1e-6, basis="the NLP's boundary accuracy (convergence tolerance 1e-6)",
+              explain="above θ̇0 ≈ {first:.3f} the top of C̄_∞^p is not the corner of zero leg tension before and after heel "
+                      "strike (3.21): a smaller step with both the flight-after-push-off (3.15a) and the after-collision "
+                      "tension (3.15c) constraints active allows a harder push-off; e.g. at θ̇0 = {v_ex:.3f} the push-off "
+                      "{p_ex:.4f} (step {x_ex:.4f}) replays through the map, while 3.21 gives {p_321:.4f}",
+              values={"first": first_bad, "v_ex": float(v[k_ex]), "p_ex": float(top_p[k_ex]),
+                      "x_ex": float(_extended(c03, "p", -1).witnesses[k_ex, 0, 1, 1])
+                      if _extended(c03, "p", -1).witnesses is not None else float("nan"),
+                      "p_321": float(corner[k_ex])}),
+    ]
+    save(sequence_figure(c03, title="Fig. 3.4: n-step controllability of the 2D IP (target 0.3)", state_label=IP_LABEL)[0],
+         "3.4", "C_n, C̄_n^x, C̄_n^p of the unconstrained IP for the target 0.3 (NLP engine)")
     save(_one_step_figure(R, ip, [0.3], IP_LABEL, "Fig. 3.2: one-step regions of the 2D IP (target 0.3)"),
          "3.2", "C_1, C̄_1^x, C̄_1^p for the target 0.3; boundaries 3.18a-d and 3.19a-d")
     save(_one_step_figure(R, ip, [0.0, 0.8], IP_LABEL, "Fig. 3.3: one-step regions for targets 0 and 0.8"),
          "3.3", "one-step regions for the targets 0 (Koolen's capture basin) and 0.8")
     v_ip = R.viable(ip)
-    fig, _ = sequence_figure(v_ip, title="Fig. 3.5: viable regions of the 2D IP", state_label=IP_LABEL)
-    save(fig, "3.5", "V_n, V̄_n^x, V̄_n^p of the unconstrained IP: all equal V_0 (3.24)")
+    save(sequence_figure(v_ip, title="Fig. 3.5: viable regions of the 2D IP", state_label=IP_LABEL)[0],
+         "3.5", "V_n, V̄_n^x, V̄_n^p of the unconstrained IP: all equal V_0 (3.24)")
     claims += [
-        claim("ip-vn-v0", "3.2.4", "V_n = V_0 for all n (3.24): n at which V_n stops changing", 0.0,
-              float(v_ip.converged_at if v_ip.converged_at is not None else np.nan), tol=0),
-        claim("ip-claim-a", "3.2.4", "μ(V_∞ \\ C_∞): viable is controllable (Claim A)", 0.0,
-              viable_not_controllable(v_ip, c03), tol=1e-4),
+        claim("ip-vn-v0", "3.2.4", "V_n = V_0 for all n (3.24): n at which V_n stops changing", 0,
+              float(v_ip.converged_at if v_ip.converged_at is not None else np.nan)),
+        claim("ip-claim-a", "3.2.4", "μ(V_∞ \\ C_∞): viable is controllable (Claim A)", 0,
+              viable_not_controllable(v_ip, c03), tol=h, basis="one state sample"),
     ]
     save(_figure_c1(R, c03.extended["p"][-1]), "C.1", "one-step regions in the (θ̇0, p) plane and the top of C̄_∞^p")
-    fig, c2 = _figure_c2(s)
+    fig, c2 = _figure_c2(R.s)
     save(fig, "C.2", "the full two-control region C̄_∞^{p,x} as push-off surfaces (grid engine)")
-    claims.append(claim("ip-c2-volume", "C.3", "volume of C̄_∞^{p,x} in (θ̇0, x_st, p) (grid engine)", None, c2["c2_volume"]))
-
-    # ---- Sec. 3.2.5: limited actuation ----------------------------------------------------------
+    claims += [
+        claim("ip-c2-volume", "C.3", "volume of C̄_∞^{p,x} in (θ̇0, x_st, p) (grid engine)", None, c2["c2_volume"]),
+        claim("ip-cpx-vpx", "App. C", "C̄_∞^{p,x} = V̄_∞^{p,x}: volume of V̄_∞ \\ C̄_∞ relative to C̄_∞ (grid engine)", 0,
+              c2["viable_excess"], tol=c2["cell_share"], basis="the grid's resolution (the volume share of one (θ̇0, x_st) column)"),
+    ]
     lim = IP2D(p_max=0.25, t_min=0.5)
     cl = R.controllable(lim, 0.3)
-    fig, _ = sequence_figure(cl, title="Fig. 3.6: IP with p <= 0.25, t_st >= 0.5 (target 0.3)", state_label=IP_LABEL)
-    save(fig, "3.6", "controllability with limited actuation: C_2 = C_∞, C̄_3 = C̄_∞")
+    save(sequence_figure(cl, title="Fig. 3.6: IP with p <= 0.25, t_st >= 0.5 (target 0.3)", state_label=IP_LABEL)[0],
+         "3.6", "controllability with limited actuation: C_2 = C_∞, C̄_3 = C̄_∞")
     claims += [
-        claim("lim-c2-cinf", "3.2.5", "C_2 = C_∞ (3.33): n at which C_n stops changing", 2.0, float(cl.converged_at or np.nan), tol=0),
-        claim("lim-c3bar", "3.2.5", "C̄_3 = C̄_∞ (3.32): n at which C̄_n stops changing", 3.0, float(cl.extended_converged_at or np.nan), tol=0),
-        claim("lim-cinf-max", "3.2.5", "largest ∞-step controllable velocity with limits (≈ 0.84)", 0.84, cl.infinity.bounds[1], tol=0.01),
-        claim("lim-c2x-area", "5.1", "μ(C̄_2^x)/μ(C̄_∞^x) with limits", 0.82, extended_area_ratios(cl, "x")["2"], tol=0.01),
-        claim("lim-c2p-area", "5.1", "μ(C̄_2^p)/μ(C̄_∞^p) with limits", 0.90, extended_area_ratios(cl, "p")["2"], tol=0.01),
+        claim("lim-c2-cinf", "3.2.5", "C_2 = C_∞ (3.33): n at which C_n stops changing", 2, float(cl.converged_at or np.nan)),
+        claim("lim-c3bar", "3.2.5", "C̄_3 = C̄_∞ (3.32): n at which C̄_n stops changing", 3, float(cl.extended_converged_at or np.nan)),
+        claim("lim-cinf-max", "3.2.5", "largest ∞-step controllable velocity with limits (≈ 0.84)", "0.84", cl.infinity.bounds[1]),
+        claim("lim-c2x-area", "5.1", "μ(C̄_2^x)/μ(C̄_∞^x) with limits", "0.82", extended_area_ratios(cl, "x")["2"]),
+        claim("lim-c2p-area", "5.1", "μ(C̄_2^p)/μ(C̄_∞^p) with limits", "0.90", extended_area_ratios(cl, "p")["2"]),
     ]
+    return claims, [], c03
 
-    # ---- App. C.4: large target, push-off limits ------------------------------------------------
+
+def _appendix_c4(R: _Runner, save: Callable[[Any, str, str], None]) -> list[Claim]:
+    """App. C.4: a large target and push-off limits."""
+    ip = IP2D()
     c095 = R.controllable(ip, 0.95)
-    fig, _ = sequence_figure(c095, title="Fig. C.3: IP, target 0.95", state_label=IP_LABEL)
-    save(fig, "C.3", "a large target speed: two steps are far from enough")
-    claims += [
-        claim("c3-two-step", "C.4", "target 0.95: θ̇0 = 0.1 needs three or more steps (1 = outside C_2)", 1.0,
-              float(not c095.sets[2].contains(0.1)), tol=0),
-        claim("c3-ratio", "C.4", "target 0.95: μ(C̄_2^x)/μ(C̄_∞^x) (not most of it)", None, extended_area_ratios(c095, "x")["2"]),
-    ]
+    save(sequence_figure(c095, title="Fig. C.3: IP, target 0.95", state_label=IP_LABEL)[0],
+         "C.3", "a large target speed: two steps are far from enough")
     c_p25 = R.controllable(IP2D(p_max=0.25, t_min=0.5), 0.5)
     c_p50 = R.controllable(IP2D(p_max=0.5, t_min=0.5), 0.5)
     fig, axes = plt.subplots(3, 2, figsize=(10, 11), constrained_layout=True)
@@ -279,56 +290,67 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
         plot_extended(axes[2, col], seq, "p", state_label=IP_LABEL)
     fig.suptitle("Fig. C.4: push-off limits 0.25 and 0.5 (t_st >= 0.5, target 0.5)")
     save(fig, "C.4", "a small push-off limit needs several steps; p_max = 0.5 makes C_2 ≈ C_∞")
-    claims += [
-        claim("c4-p50", "C.4", "p_max = 0.5: C_2 ≈ C_∞ (μ(C_2)/μ(C_∞))", 1.0, two_step_ratio(c_p50), tol=0.02),
-        claim("c4-p50-ext", "C.4", "p_max = 0.5: C̄_2^x = C̄_∞^x (area ratio)", 1.0, extended_area_ratios(c_p50, "x")["2"], tol=0.01),
+    h = _sample_spacing(c_p50)
+    return [
+        claim("c3-two-step", "C.4", "target 0.95: θ̇0 = 0.1 needs three or more steps (1 = outside C_2)", 1,
+              float(not c095.sets[2].contains(0.1))),
+        claim("c3-ratio", "C.4", "target 0.95: μ(C̄_2^x)/μ(C̄_∞^x) (not most of it)", None, extended_area_ratios(c095, "x")["2"]),
+        claim("c4-p50", "C.4", "p_max = 0.5: C_2 = C_∞ (1 - μ(C_2)/μ(C_∞))", 0, 1 - two_step_ratio(c_p50),
+              tol=h / max(c_p50.infinity.measure, h), basis="one state sample of C_∞"),
+        claim("c4-p50-ext", "C.4", "p_max = 0.5: C̄_2^x = C̄_∞^x (1 - area ratio)", 0, 1 - extended_area_ratios(c_p50, "x")["2"],
+              tol=1e-3, basis="the trapezoidal area's accuracy at the sample spacing"),
         claim("c4-p25", "C.4", "p_max = 0.25: μ(C_2)/μ(C_∞), several steps needed", None, two_step_ratio(c_p25)),
     ]
 
-    # ---- Ch. 4: LIP ------------------------------------------------------------------------------
+
+def _chapter4(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Claim], list[Check], RegionSequence, float]:
+    """Ch. 4: the LIP, unconstrained and with t_st >= 0.5; Sec. 4.3: IP against LIP."""
     lip = LIP2D(l_max=1.2)
     xm = lip.params.x_max
     cz = R.controllable(lip, 0.3, state_max=2.0)
-    fig, _ = sequence_figure(cz, title="Fig. 4.3: n-step controllability of the 2D LIP (target 0.3)", state_label=LIP_LABEL)
-    save(fig, "4.3", "the LIP's regions grow without bound (computed up to v0 = 2)")
+    save(sequence_figure(cz, title="Fig. 4.3: n-step controllability of the 2D LIP (target 0.3)", state_label=LIP_LABEL)[0],
+         "4.3", "the LIP's regions grow without bound (computed up to v0 = 2)")
     save(_one_step_figure(R, lip, [0.3], LIP_LABEL, "Fig. 4.1: one-step regions of the 2D LIP (target 0.3)"),
          "4.1", "C_1, C̄_1^x, C̄_1^t of the LIP; boundaries 4.15, 4.17")
     save(_one_step_figure(R, lip, [0.0, 0.8], LIP_LABEL, "Fig. 4.2: LIP one-step regions for targets 0 and 0.8"),
          "4.2", "one-step regions of the LIP for the targets 0 and 0.8")
     v_lip = R.viable(lip, state_max=2.0)
-    fig, _ = sequence_figure(v_lip, title="Fig. 4.4: viable regions of the 2D LIP", state_label=LIP_LABEL)
-    save(fig, "4.4", "V_n of the LIP: all equal (4.19)")
+    save(sequence_figure(v_lip, title="Fig. 4.4: viable regions of the 2D LIP", state_label=LIP_LABEL)[0],
+         "4.4", "V_n of the LIP: all equal (4.19)")
     inside = (cz.domain.samples > 0.02) & (cz.domain.samples < cz.sets[-2].bounds[1])
-    claims += [
-        claim("lip-c1-max", "4.2.1", "C_1 = (0, sqrt(x_max² + v_t²)] ≈ (0, 0.73]", float(np.sqrt(xm**2 + 0.09)), cz.sets[1].bounds[1], tol=1e-5),
-        claim("lip-c2-max", "4.2.2", "largest two-step controllable velocity ≈ 0.98", 0.98, cz.sets[2].bounds[1], tol=0.01),
-        claim("lip-xbound", "4.2.2", "C̄_∞^x is bounded by x_st <= 2 x_max ≈ 1.33 (largest step found)", 2 * xm,
-              float(np.nanmax(_extended(cz, "x", -1).bands[inside, :, 1])), tol=1e-6),
-        claim("lip-unbounded", "4.2.2", "C_n grows without bound (1 = still growing at the end of the computed range)", 1.0,
-              float(cz.truncated), tol=0),
+    checks = [check("lip-c1-closed-form", "LIP C_1 end against sqrt(x_max² + v_t²) (4.15)",
+                    cz.sets[1].bounds[1] - float(np.sqrt(xm**2 + 0.09)), 1e-5)]
+    claims = [
+        claim("lip-c1-max", "4.2.1", "C_1 = (0, sqrt(x_max² + v_t²)] ≈ (0, 0.73]", "0.73", cz.sets[1].bounds[1]),
+        claim("lip-c2-max", "4.2.2", "largest two-step controllable velocity ≈ 0.98", "0.98", cz.sets[2].bounds[1]),
+        claim("lip-xbound", "4.2.2", "C̄_∞^x is bounded by x_st <= 2 x_max ≈ 1.33 (largest step found)", "1.33",
+              float(np.nanmax(_extended(cz, "x", -1).bands[inside, :, 1]))),
+        claim("lip-unbounded", "4.2.2", "C_n grows without bound (1 = still growing at the end of the computed range)", 1,
+              float(cz.truncated)),
     ]
     lt = LIP2D(l_max=1.2, t_min=0.5)
     ct = R.controllable(lt, 0.3, state_max=1.5)
-    fig, _ = sequence_figure(ct, title="Fig. 4.5: LIP with t_st >= 0.5 (target 0.3)", state_label=LIP_LABEL)
-    save(fig, "4.5", "the step-time limit bounds the LIP's regions (4.23)")
+    save(sequence_figure(ct, title="Fig. 4.5: LIP with t_st >= 0.5 (target 0.3)", state_label=LIP_LABEL)[0],
+         "4.5", "the step-time limit bounds the LIP's regions (4.23)")
     v_lt = R.viable(lt, state_max=1.5)
-    fig, _ = sequence_figure(v_lt, title="Fig. 4.6: viability of the LIP with t_st >= 0.5", state_label=LIP_LABEL)
-    save(fig, "4.6", "V_1 = V_∞ for the LIP with a step-time limit")
+    save(sequence_figure(v_lt, title="Fig. 4.6: viability of the LIP with t_st >= 0.5", state_label=LIP_LABEL)[0],
+         "4.6", "V_1 = V_∞ for the LIP with a step-time limit")
     bound = lip2d.velocity_bound_4_23(xm, 0.5)
     _, hi_est = ct.limit_estimate()
+    c_inf_measure = hi_est - ct.infinity.bounds[0]
+    checks.append(check("lipt-bound-closed-form", "Aitken limit of the LIP's C_n ends against eq. 4.23", hi_est - bound, 1e-3))
     claims += [
-        claim("lipt-bound", "4.2.4", "right end of C_∞ with t_st >= 0.5: x_max/sinh(t_min) ≈ 1.27 (Aitken limit of C_n)", 1.27, hi_est, tol=0.005),
-        claim("lipt-bound-exact", "4.2.4", "Aitken limit of C_n against eq. 4.23 exactly", bound, hi_est, tol=1e-3),
-        claim("lipt-c2-max", "4.2.4", "largest two-step controllable velocity ≈ 0.82", 0.82, ct.sets[2].bounds[1], tol=0.01),
-        claim("lipt-c2-ratio", "4.2.4", "C_2 is about 65% of C_∞", 0.65, ct.sets[2].measure / bound, tol=0.01),
-        claim("lipt-walk-range", "4.2.4", "two-step recoverable share of 0 <= v0 <= 1 (82%)", 0.82,
-              ct.sets[2].intersection(IntervalSet([[0, 1]])).measure, tol=0.01),
-        claim("lipt-v1-vinf", "4.2.4", "V_1 = V_∞ with t_st >= 0.5 (n at which V_n stops changing)", 1.0,
-              float(v_lt.converged_at if v_lt.converged_at is not None else np.nan), tol=0),
-        claim("lipt-vinf-max", "4.2.4", "largest viable velocity = 4.23", bound, v_lt.infinity.bounds[1], tol=2e-3),
+        claim("lipt-bound", "4.2.4", "right end of C_∞ with t_st >= 0.5, x_max/sinh(t_min) ≈ 1.27 (Aitken limit of C_n)",
+              "1.27", hi_est, explain="eq. 4.23 gives {exact:.6f}", values={"exact": bound}),
+        claim("lipt-c2-max", "4.2.4", "largest two-step controllable velocity ≈ 0.82: the two-step share of the walking "
+              "range 0 <= v0 <= 1 (82%)", "0.82", ct.sets[2].bounds[1],
+              explain="share of [0, 1]: {share:.4f}", values={"share": ct.sets[2].intersection(IntervalSet([[0, 1]])).measure}),
+        claim("lipt-c2-ratio", "4.2.4", "C_2 is about 65% of C_∞ (μ(C_∞) from the Aitken limit)", "0.65",
+              ct.sets[2].measure / c_inf_measure),
+        claim("lipt-v1-vinf", "4.2.4", "V_1 = V_∞ with t_st >= 0.5 (n at which V_n stops changing)", 1,
+              float(v_lt.converged_at if v_lt.converged_at is not None else np.nan)),
+        claim("lipt-vinf-max", "4.2.4", "largest viable velocity = the bound 4.23 ≈ 1.27", "1.27", v_lt.infinity.bounds[1]),
     ]
-
-    # ---- Sec. 4.3: IP vs LIP --------------------------------------------------------------------
     ip_m = IP2D(t_min=0.5, x_max=2 * xm)
     c_ipm = R.controllable(ip_m, 0.3)
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
@@ -347,37 +369,129 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
     save(fig, "4.7", "IP vs LIP controllability with matched constraints")
     claims += [
         claim("ipvlip-ip-max", "4.3.1", "largest ∞-step controllable IP velocity with t_st >= 0.5, x_st <= 1.33 (≈ 0.84)",
-              0.84, c_ipm.infinity.bounds[1], tol=0.01),
-        claim("ipvlip-ratio", "4.3.1", "the LIP recovers from about 50% larger velocities than the IP", 1.5,
-              bound / c_ipm.infinity.bounds[1], tol=0.05),
+              "0.84", c_ipm.infinity.bounds[1]),
+        claim("ipvlip-ratio", "4.3.1", "the LIP recovers from about 50% larger velocities than the IP (ratio of the C_∞ ends)",
+              "1.5", hi_est / c_ipm.infinity.bounds[1]),
     ]
     fig, ss = _small_steps_figure()
     save(fig, "4.3.2", "small steps: push-off in the IP acts as step time in the LIP")
     claims += [
-        claim("small-ip", "4.3.2", "IP: θ̇1 - (θ̇0 + p x_st) = O(x_st²) (fitted order)", 2.0, ss["ip_order"], tol=0.15),
-        claim("small-lip", "4.3.2", "LIP: v1 - (v0 + sinh(t) x_st) = O(x_st²) (fitted order)", 2.0, ss["lip_order_4_25"], tol=0.15),
+        claim("small-ip", "4.3.2", "IP: θ̇1 - (θ̇0 + p x_st) = O(x_st²) (fitted order)", 2, ss["ip_order"], tol=0.05,
+              basis="a log-log fit over x_st in [1e-3, 0.03]"),
+        claim("small-lip", "4.3.2", "LIP: v1 - (v0 + sinh(t) x_st) = O(x_st²) (fitted order)", 2, ss["lip_order_4_25"], tol=0.05,
+              basis="a log-log fit over x_st in [1e-3, 0.03]"),
     ]
+    return claims, checks, ct, hi_est
 
-    # ---- Sec. 6.1.3: Ranger -----------------------------------------------------------------------
+
+def _ranger(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Claim], list[Check], RegionSequence]:
+    """Sec. 6.1.3: Ranger's proxy: two-step controllability, the push-off limit, viable = controllable."""
     rm = ranger_model()
     gait = ranger_nominal(rm)
     cr = R.controllable(rm, gait.v)
-    fig, _ = sequence_figure(cr, title="Fig. 6.2: controllability of the IP model of Ranger (target 0.19)", state_label=IP_LABEL)
-    save(fig, "6.2", "Ranger's proxy: C_2 = C_∞, C̄_2^x = C̄_∞^x, C̄_3^p = C̄_∞^p")
-    claims += [
-        claim("ranger-pstar", "6.1.3", "nominal push-off p* from the map (6.2c)", 0.046, gait.p, tol=5e-4),
-        claim("ranger-c2", "6.1.3", "C_2 = C_∞ (6.3): n at which C_n stops changing", 2.0, float(cr.converged_at or np.nan), tol=0),
-        claim("ranger-c2x", "6.1.3", "C̄_2^x = C̄_∞^x (area ratio)", 1.0, extended_area_ratios(cr, "x")["2"], tol=1e-6),
-        claim("ranger-c3p", "6.1.3", "C̄_3^p = C̄_∞^p (area ratio)", 1.0, extended_area_ratios(cr, "p")["3"], tol=1e-6),
+    save(sequence_figure(cr, title="Fig. 6.2: controllability of the IP model of Ranger (target 0.19)", state_label=IP_LABEL)[0],
+         "6.2", "Ranger's proxy: C_2 = C_∞, C̄_2^x = C̄_∞^x, C̄_3^p = C̄_∞^p")
+    free = R.controllable(ranger_model(p_max=float("inf")), gait.v)
+    vr = R.viable(rm)
+    h = _sample_spacing(cr)
+    area_tol = 2 * h * max(float(np.nanmax(_extended(cr, "x", -1).widths)), 1e-12)
+    fixed = rm.step([[gait.v]], [[gait.x, gait.p]])
+    checks = [check("ranger-fixed-point", "the nominal gait is a fixed point of the map (|v1 − v*|)",
+                    float(fixed.next_state[0, 0]) - gait.v, 1e-12)]
+    claims = [
+        claim("ranger-pstar", "6.1.3", "nominal push-off p* from the map (6.2c)", "0.046", gait.p),
+        claim("ranger-c2", "6.1.3", "C_2 = C_∞ (6.3): n at which C_n stops changing", 2, float(cr.converged_at or np.nan)),
+        claim("ranger-c2x", "6.1.3", "C̄_2^x = C̄_∞^x (1 - area ratio)", 0, 1 - extended_area_ratios(cr, "x")["2"], tol=1e-6,
+              basis="equal regions computed twice agree to the NLP tolerance"),
+        claim("ranger-c3p", "6.1.3", "C̄_3^p = C̄_∞^p (1 - area ratio)", 0, 1 - extended_area_ratios(cr, "p")["3"], tol=1e-6,
+              basis="equal regions computed twice agree to the NLP tolerance"),
         claim("ranger-c2p", "6.1.3", "C̄_2^p ≈ C̄_∞^p but not equal (area ratio)", None, extended_area_ratios(cr, "p")["2"]),
-        claim("ranger-0.8", "6.1.3", "θ̇0 = 0.8 needs two steps (1 = in C_2 and not in C_1)", 1.0,
-              float(cr.sets[2].contains(0.8) and not cr.sets[1].contains(0.8)), tol=0),
+        claim("ranger-0.8", "6.1.3", "θ̇0 = 0.8 needs two steps (1 = in C_2 and not in C_1)", 1,
+              float(cr.sets[2].contains(0.8) and not cr.sets[1].contains(0.8))),
+        claim("ranger-pmax-none", "6.1.3", "the push-off limit has no effect on C̄_∞^x: area of C̄_∞^x without p <= 0.3 minus with",
+              0, _extended(free, "x", -1).measure - _extended(cr, "x", -1).measure, tol=area_tol,
+              basis="two state samples of the region's width"),
+        claim("ranger-v-c-x", "6.1.3", "C̄_∞^x = V̄_∞^x for Ranger: area of V̄_∞^x minus C̄_∞^x", 0,
+              _extended(vr, "x", -1).measure - _extended(cr, "x", -1).measure, tol=area_tol,
+              basis="two state samples of the region's width"),
+        claim("ranger-v-c-p", "6.1.3", "C̄_∞^p = V̄_∞^p for Ranger: area of V̄_∞^p minus C̄_∞^p", 0,
+              _extended(vr, "p", -1).measure - _extended(cr, "p", -1).measure,
+              tol=2 * h * max(float(np.nanmax(_extended(cr, "p", -1).widths)), 1e-12), basis="two state samples of the region's width"),
+    ]
+    return claims, checks, cr
+
+
+def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: RegionSequence, ct: RegionSequence,
+                   lip_end: float) -> list[Claim]:
+    """Sec. 3.2.3, 4.2.2: C_∞ is the same for every target inside V_∞; Sec. 5.1: two steps are
+    (almost) enough for targets up to 0.8, for the IP and the LIP with t_st >= 0.5."""
+    targets = (0.1, 0.4, 0.7) if R.s.resolution < 1001 else (0.1, 0.2, 0.4, 0.5, 0.6, 0.7, 0.8)
+    ip, lt = IP2D(), LIP2D(l_max=1.2, t_min=0.5)
+    ip_seqs = {0.3: c03, **{t: R.controllable(ip, t) for t in targets}}
+    lt_seqs = {0.3: ct, **{t: R.controllable(lt, t, state_max=1.5) for t in targets}}
+    ip_ratio = {t: two_step_ratio(s) for t, s in sorted(ip_seqs.items())}
+    lt_ratio = {t: s.sets[2].measure / (s.limit_estimate()[1] - s.infinity.bounds[0]) for t, s in sorted(lt_seqs.items())}
+    ip_spread = max(s.infinity.hausdorff(c03.infinity) for s in ip_seqs.values())
+    lt_spread = max(abs(s.limit_estimate()[1] - lip_end) for s in lt_seqs.values())
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    axes[0].plot(list(ip_ratio), list(ip_ratio.values()), "o-", label="IP (unconstrained)")
+    axes[0].plot(list(lt_ratio), list(lt_ratio.values()), "s-", label=r"LIP, $t_{st} \geq 0.5$")
+    axes[0].set_xlabel("target velocity")
+    axes[0].set_ylabel(r"$\mu(C_2)/\mu(C_\infty)$")
+    axes[0].set_ylim(0, 1.05)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("Sec. 5.1: two steps against the target")
+    for y, (t, s) in enumerate(sorted(ip_seqs.items())):
+        for lo, hi in s.infinity.intervals:
+            axes[1].plot([lo, hi], [y, y], "-", lw=5, color="C0")
+        axes[1].plot([t], [y], "k|", ms=12)
+    axes[1].set_yticks(range(len(ip_seqs)), [f"target {t:g}" for t in sorted(ip_seqs)])
+    axes[1].set_xlabel(IP_LABEL)
+    axes[1].set_title(r"IP: $C_\infty$ for each target (the mark: the target)")
+    save(fig, "5.1-targets", "two-step controllability and C_∞ against the target speed (IP and LIP with t_st >= 0.5)")
+    h = _sample_spacing(c03)
+    below = [t for t in ip_ratio if t <= 0.8]
+    return [
+        claim("sweep-cinf-ip", "3.2.3", "C_∞ is the same for every target inside V_∞ (IP): largest Hausdorff distance "
+              "between the C_∞ of the targets " + ", ".join(f"{t:g}" for t in sorted(ip_seqs)), 0, ip_spread,
+              tol=2 * h, basis="two state samples"),
+        claim("sweep-cinf-lip", "4.2.4", "the same for the LIP with t_st >= 0.5: largest distance between the Aitken limits "
+              "of the C_∞ ends", 0, lt_spread, tol=5e-3, basis="the Aitken estimate's accuracy (lipt-bound-closed-form)"),
+        claim("sweep-two-step-ip", "5.1", "two steps are almost everything for targets <= 0.8 (IP): the smallest "
+              "μ(C_2)/μ(C_∞) over the targets; the thesis' smallest accepted share is 0.65 (Sec. 4.2.4)", "0.65",
+              min(ip_ratio[t] for t in below), comparison="at_least", tol=0, basis="a lower bound",
+              explain="ratios " + ", ".join(f"{t:g}: {{r{k}:.3f}}" for k, t in enumerate(below)),
+              values={f"r{k}": ip_ratio[t] for k, t in enumerate(below)}),
+        claim("sweep-two-step-lip", "5.1", "the same for the LIP with t_st >= 0.5: the smallest μ(C_2)/μ(C_∞) over the targets",
+              "0.65", min(lt_ratio[t] for t in lt_ratio if t <= 0.8), comparison="at_least", tol=0, basis="a lower bound"),
     ]
 
-    arrays = {"v0": v, "ip_cinf_x_top": _extended(c03, "x", -1).bands[:, 0, 1],
-              "ip_cinf_p_top": top_p, "ranger_cinf_x_lo": _extended(cr, "x", -1).envelope()[0],
+
+def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
+        progress: Callable[[str], None] = lambda s: None) -> StudyOutput:
+    s = settings or RegionsStudySettings()
+    out = Path(out_dir)
+    R = _Runner(s, progress)
+    figs: list[tuple[str, str, str]] = []
+
+    def save(fig: Any, fig_id: str, caption: str) -> None:
+        path = out / f"fig-{fig_id}.png"
+        save_figure(fig, path)
+        figs.append((fig_id, str(path), caption))
+
+    claims, checks, c03 = _chapter3(R, save)
+    claims += _appendix_c4(R, save)
+    lip_claims, lip_checks, ct, lip_end = _chapter4(R, save)
+    claims += lip_claims
+    checks += lip_checks
+    ranger_claims, ranger_checks, cr = _ranger(R, save)
+    claims += ranger_claims
+    checks += ranger_checks
+    claims += _target_sweeps(R, save, c03, ct, lip_end)
+    arrays = {"v0": c03.domain.samples, "ip_cinf_x_top": _extended(c03, "x", -1).bands[:, 0, 1],
+              "ip_cinf_p_top": _extended(c03, "p", -1).bands[:, 0, 1], "ranger_cinf_x_lo": _extended(cr, "x", -1).envelope()[0],
               "ranger_cinf_x_hi": _extended(cr, "x", -1).envelope()[1]}
-    meta = {"settings": dataclasses.asdict(s), "solver": R.totals(), **ss, **c2}
+    meta = {"settings": dataclasses.asdict(s), "solver": R.totals()}
     summary = (f"{len(claims)} claims from {len(R.engines)} models; {meta['solver']['nlp_solves']} NLP solves, "
                f"{meta['solver']['failures']} failures")
-    return StudyOutput("regions", "Chapters 3-5, Sec. 6.1, App. C", summary, figs, claims, arrays, meta)
+    return StudyOutput("regions", "Chapters 3-5, Sec. 6.1, App. C", summary, figs, claims, arrays, meta, checks)

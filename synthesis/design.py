@@ -126,8 +126,10 @@ class ControllerMetrics(Result):
     and where, ν_p for small disturbances, the smallest margin of u_x to the boundary of C̄_∞^x
     and where, the share of samples inside C̄_∞^x, the smallest margin of u_p inside the viable
     push-offs, basin and invariant set as fractions of μ(C_∞) (Sec. 2.5.3), the nominal TCOT
-    (D.6).  ``samples`` velocities were used; ``nu_failures`` of them have a failing step with
-    the controller's own push-off (ν_p undefined there)."""
+    (D.6).  ``samples`` velocities were used; the maxima are over the samples where they are
+    defined: ``nu_failures`` samples have a failing step with the controller's own push-off (ν_p
+    undefined there; they lie between ``failing_lo`` and ``failing_hi``), ``nu_x_failures`` have
+    no viable push-off at all for the controller's step size (ν_x undefined)."""
 
     nu_x_max: float
     nu_x_max_at: float
@@ -143,6 +145,9 @@ class ControllerMetrics(Result):
     invariant_fraction: float
     tcot_nominal: float
     samples: int
+    nu_x_failures: int = 0
+    failing_lo: float = float("nan")
+    failing_hi: float = float("nan")
 
 
 def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: int = 801,
@@ -188,6 +193,7 @@ def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: i
     dv = (hi - lo) / 400
     nom = ctx.model.step([[ctx.gait.v]], [[ctx.gait.x, ctx.gait.p]])
     k_x, k_p = int(np.nanargmax(nu_x)), int(np.nanargmax(nu_p))
+    failing = v[np.isnan(nu_p)]
     return ControllerMetrics(
         nu_x_max=float(nu_x[k_x]), nu_x_max_at=float(v[k_x]),
         nu_p_max=float(nu_p[k_p]), nu_p_max_at=float(v[k_p]),
@@ -198,5 +204,7 @@ def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: i
         basin_fraction=float(b["basin"].sum() * dv / mu) if mu > 0 else float("nan"),
         invariant_fraction=float(b["invariant"].sum() * dv / mu) if mu > 0 else float("nan"),
         tcot_nominal=float(tcot_step(ctx.gait.x, ctx.gait.p, nom.duration[0])),
-        samples=int(len(v)),
+        samples=int(len(v)), nu_x_failures=int(np.isnan(nu_x).sum()),
+        failing_lo=float(failing.min()) if len(failing) else float("nan"),
+        failing_hi=float(failing.max()) if len(failing) else float("nan"),
     )

@@ -155,8 +155,8 @@ class MPC:
 class Run(Result):
     """One closed-loop run: midstance states (γ, v, heading) from the initial one, the applied
     controls, the footsteps (world X, Z; the first is the initial stance foot), the failure code
-    that ended it (0: none), the first step at which it was back within :data:`RECOVERY_TOL` of
-    the target (None: never, or it failed) and the solve times."""
+    that ended it (0: none), the first step from which it stays within :data:`RECOVERY_TOL` of the
+    target to the end of the run (None: never, or it failed) and the solve times."""
 
     states: np.ndarray
     controls: np.ndarray
@@ -226,8 +226,9 @@ def run_closed_loop(model: IP3D, controller: Callable[[float, float, float], np.
         feet.append(foot.copy())
         states.append((gamma, v, heading))
     recovered = None
-    if failure == 0:
-        recovered = next((k for k, s in enumerate(states) if within_target(goal, *s)), None)
+    if failure == 0:   # back within the band and staying there to the end of the run
+        inside = [within_target(goal, *s) for s in states]
+        recovered = next((k for k in range(len(inside)) if all(inside[k:])), None)
     times = np.array([e["solve_s"] for e in solve_log[n_log:]]) if solve_log is not None else \
         np.zeros(0)
     return Run(np.array(states), np.array(controls).reshape(-1, 3), np.array(feet), failure,

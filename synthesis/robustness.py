@@ -5,7 +5,7 @@ vectorised runs, with the failure mode just above each, and the tolerance surfac
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -34,6 +34,7 @@ class RobustnessSettings:
     surface_points: int = 10
     negative_pushoff: NegativePushoff = "clip"
     tol: float = 2e-4
+    per_seed: bool = False
 
     def __post_init__(self) -> None:
         for name, low in (("steps", 1), ("seeds", 1), ("surface_points", 2)):
@@ -57,6 +58,9 @@ class Robustness(Result):
     failure_modes: dict[str, str | None]
     surface: np.ndarray
     settings: RobustnessSettings
+    per_seed: dict[str, tuple[float, ...]] = dataclasses.field(default_factory=dict)
+    """With ``settings.per_seed``: the threshold of each seed's run alone (their spread shows how
+    much the random signs matter)."""
 
     def plot(self, ax: Any = None) -> Any:
         """The tolerance surface as filled contours of m_p over (m_v, m_x); returns the Axes."""
@@ -72,13 +76,16 @@ class Robustness(Result):
         return ax
 
 
-def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: int,
+def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: int | Sequence[int],
              negative_pushoff: NegativePushoff = "clip", **levels: Any) -> Callable[[np.ndarray], np.ndarray]:
-    """The predicate "all ``seeds`` runs of ``steps`` steps survive" as a function of the noise
-    level array ``m``; ``levels`` fix the other noises (``None``: the level being searched)."""
+    """The predicate "all runs of ``steps`` steps survive" (one run per seed: ``range(seeds)``
+    or the given seeds) as a function of the noise level array ``m``; ``levels`` fix the other
+    noises (``None``: the level being searched)."""
+    seed_list = range(seeds) if isinstance(seeds, int) else list(seeds)
+
     def run(m: np.ndarray) -> np.ndarray:
         ok = np.ones(m.shape, bool)
-        for seed in range(seeds):
+        for seed in seed_list:
             kw: dict[str, Any] = {k: (m if v is None else v) for k, v in levels.items()}
             ok &= ~simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed,
                             negative_pushoff=negative_pushoff, **kw).failed
@@ -109,6 +116,7 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
     s = settings or RobustnessSettings()
     out: dict[str, float] = {}
     modes: dict[str, str | None] = {}
+    spread: dict[str, tuple[float, ...]] = {}
     for kind in "vxp":
         progress(f"threshold M_{kind}")
         run = survival(ctx, controller, steps=s.steps, seeds=s.seeds, negative_pushoff=s.negative_pushoff,
@@ -119,6 +127,10 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
                          **cast(dict[str, Any], {f"m_{kind}": np.full(8, M + 4 * s.tol)}))
         found = above.failure_modes()
         modes[kind] = max(found, key=lambda k: found[k]) if found else None
+        if s.per_seed:
+            spread[kind] = tuple(float(threshold(survival(ctx, controller, steps=s.steps, seeds=[seed],
+                                                          negative_pushoff=s.negative_pushoff, **{f"m_{kind}": None}),
+                                                 0.0, NOISE_BRACKETS[kind], tol=s.tol)) for seed in range(s.seeds))
     progress("tolerance surface")
     n = s.surface_points
     mv = np.linspace(0, out["v"], n)
@@ -127,4 +139,4 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
                              p_hi=1.5 * out["p"] + 1e-3, negative_pushoff=s.negative_pushoff, tol=s.tol)
     MV, MX = np.meshgrid(mv, mx, indexing="ij")
     return Robustness(M_v=out["v"], M_x=out["x"], M_p=out["p"], failure_modes=modes,
-                      surface=np.c_[MV.ravel(), MX.ravel(), surf.ravel()], settings=s)
+                      surface=np.c_[MV.ravel(), MX.ravel(), surf.ravel()], settings=s, per_seed=spread)

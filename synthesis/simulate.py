@@ -26,8 +26,9 @@ NEGATIVE_VELOCITY = "perturbed midstance velocity < 0 (backwards motion, outside
 @dataclasses.dataclass(frozen=True)
 class SimulationResult(Result):
     """Per run: whether and when it failed (step index, -1 if not) and why; error statistics of
-    the perturbed velocity over the steps walked; the trajectory's TCOT; optional histories of
-    the perturbed midstance velocity (NaN after a failure)."""
+    the perturbed velocity over the steps walked (and ``mean_error_pre``, the mean error of the
+    velocity just before each perturbation, Fig. 6.6a); the trajectory's TCOT; optional
+    histories of the perturbed midstance velocity (NaN after a failure)."""
 
     failed: np.ndarray
     fail_step: np.ndarray
@@ -38,6 +39,7 @@ class SimulationResult(Result):
     tcot: np.ndarray
     history: np.ndarray | None
     steps: int
+    mean_error_pre: np.ndarray | None = None
 
     def failure_modes(self) -> dict[str, int]:
         reason, failed = np.atleast_1d(self.reason), np.atleast_1d(self.failed)
@@ -124,6 +126,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     err_sum = np.zeros(n)
     err_sq = np.zeros(n)
     err_max = np.zeros(n)
+    err_pre = np.zeros(n)
     count = np.zeros(n)
     energy = np.zeros(n)
     dist = np.zeros(n)
@@ -139,6 +142,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         if len(idx) == 0:
             break
         e = np.abs(vt[idx] - gait.v)
+        err_pre[idx] += np.abs(v[idx] - gait.v)
         err_sum[idx] += e
         err_sq[idx] += e * e
         err_max[idx] = np.maximum(err_max[idx], e)
@@ -164,11 +168,12 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         hist[steps, alive] = v[alive]
     with np.errstate(all="ignore"):
         mean = err_sum / count
+        mean_pre = err_pre / count
         std = np.sqrt(np.maximum(err_sq / count - mean**2, 0))
         tcot = energy / (c.mass * c.gravity * c.leg * dist)
     r = lambda a: a.reshape(shape) if shape else a[0]
     return SimulationResult(r(~alive), r(fail_step), r(reason.astype(str)), r(mean), r(err_max), r(std), r(tcot),
-                            None if hist is None else hist.reshape((steps + 1,) + shape), steps)
+                            None if hist is None else hist.reshape((steps + 1,) + shape), steps, r(mean_pre))
 
 
 def threshold(run: Callable[[np.ndarray], np.ndarray], lo: float, hi: float, *, tol: float = 1e-4,

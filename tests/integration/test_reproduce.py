@@ -1,9 +1,17 @@
-"""End to end: `gaitsynth reproduce --quick` writes the report, figures, claims and results."""
+"""End to end: `gaitsynth reproduce --quick` writes the report, figures, claims, checks and results;
+every status is the one its numbers give, every explanation is formatted from computed values."""
 
 import json
+import re
 
 import pytest
+
+from gaitsynth.studies.claims import status_of
 from gaitsynth.studies.cli import main
+
+# a measured number typed into an explanation template (three or more decimals, or a percentage);
+# equation and section numbers such as 3.15a or 6.2.5 have at most two decimals
+TYPED_NUMBER = re.compile(r"(?<![\w.{])\d*\.\d{3,}|\d+(\.\d+)?%")
 
 
 @pytest.mark.slow
@@ -11,35 +19,41 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     claims = json.loads((out / "claims.json").read_text())
-    assert len(claims) >= 30
+    assert len(claims) >= 60
+    ids = [c["id"] for c in claims]
+    assert len(ids) == len(set(ids)), "a claim is counted twice"
     for c in claims:
-        assert set(c) >= {"id", "section", "description", "thesis", "ours", "tolerance", "status"}
-        assert c["status"] in {"reproduced", "differs", "new"}
+        # the status is the one the numbers and the stated comparison give
+        ours = c["ours"] if c["ours"] is not None else float("nan")
+        assert c["status"] == status_of(c["thesis"], ours, c["comparison"], c["tolerance"]), c["id"]
+        if c["thesis"] is not None and c["tolerance"] is not None:
+            assert c["basis"], c["id"]
         if c["status"] == "differs":
             assert c["explanation"], c["id"]
+        # explanations are templates formatted with computed values, no number typed in
+        values = {k: (float("nan") if v is None else v) for k, v in c["values"].items()}
+        assert c["explanation"] == c["template"].format(**values), c["id"]
+        assert not TYPED_NUMBER.search(c["template"]), (c["id"], c["template"])
     by_id = {c["id"]: c for c in claims}
-    assert by_id["ip-3.21-range"]["status"] == "differs"       # the thesis formula's limited range
-    for cid in ("ranger-pstar", "ctl-alpha", "ctl-nu-x", "ctl-nu-p", "rob-Mv", "rob-Mx", "rob-Mp",
-                "sw-lp-theta", "sw-sp-theta", "sw-basin-ratio"):
-        assert by_id[cid]["status"] == "reproduced", cid
-    # every disagreement with the thesis is one we have investigated and explained in the report
-    known_differs = {"ip-3.21-range", "rec-005-five", "rec-mp-07", "sw-loses-stability",
-                     "e-c1-nontrivial"}
-    assert {c["id"] for c in claims if c["status"] == "differs"} <= known_differs
+    assert by_id["ip-3.21-range"]["status"] == "differs"      # 3.21 stops being the boundary above 0.83
+    for cid in ("ctl-nu-x", "rob-Mp", "rob-Mp-fail", "rec-mp-07", "sw-loses-stability-A", "sweep-cinf-ip"):
+        assert cid in by_id
+    assert by_id["rec-mp-07"]["comparison"] == "at_least"      # a lower bound in the thesis
+    for study in ("models", "regions", "controller", "pareto", "passive", "ip3d"):
+        doc = json.loads((out / "results" / f"{study}.json").read_text())
+        assert all(chk["passed"] for chk in doc["checks"]), (study, doc["checks"])
     figures = sorted(p.name for p in (out / "figures").glob("fig-*.png"))
     for fid in ("3.2", "3.3", "3.4", "3.5", "3.6", "4.1", "4.2", "4.3", "4.4", "4.5", "4.6", "4.7",
-                "6.2", "C.1", "C.2", "C.3", "C.4", "6.3a", "6.3b", "6.4", "6.5", "6.6a", "6.6b",
-                "6.7a", "6.7b", "6.8", "D.2", "3.7", "pareto", "passive-gaits", "E-C1", "E-Cn",
-                "ip3d-mpc-success", "ip3d-mpc-times", "ip3d-mpc-footsteps"):
+                "6.2", "C.1", "C.2", "C.3", "C.4", "6.3a", "6.3b", "6.4", "6.5", "6.5-bigger-steps", "6.6a",
+                "6.6b", "6.7a", "6.7b", "6.8", "D.2", "3.7", "5.1-targets", "pareto", "passive-gaits", "E-C1",
+                "E-Cn", "ip3d-mpc-success", "ip3d-mpc-times", "ip3d-mpc-footsteps"):
         assert f"fig-{fid}.png" in figures
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(figures)
-    assert (out / "report.md").exists() and (out / "results" / "regions.npz").exists()
-    assert (out / "results" / "controller.json").exists()
-    # two steps recover (almost) what three do; the acceptance bar 0.95 is met on the full study's
-    # 7x7 grid and in benchmarks/mpc.py -- the quick grid has only 9 states
-    assert by_id["e-mpc-2v3"]["ours"] >= 0.85
-    assert by_id["e-planar-c2"]["status"] == "reproduced"  # the 3D IP's planar slices are the 2D IP
+    report = (out / "report.md").read_text()
+    assert f"**Claims: {len(claims)} distinct**" in report
+    assert (out / "results" / "regions.npz").exists() and (out / "results" / "controller.json").exists()
+    assert by_id["e-planar-c2"]["status"] == "reproduced"     # the 3D IP's planar slices are the 2D IP
     meta = json.loads((out / "results" / "regions.json").read_text())
     assert meta["version"] and meta["solver"]["nlp_solves"] > 0
     assert not list(out.rglob("*.tmp"))                        # atomic writes leave nothing behind

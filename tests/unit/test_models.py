@@ -7,7 +7,7 @@ import pytest
 from gaitsynth.models import IP2D, LIP2D, IP2DParams, LIP2DParams, make_model, ranger_model, ranger_nominal
 from gaitsynth.models.base import CASADI, NUMPY
 from gaitsynth.models.ip2d import step_time
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -129,25 +129,34 @@ def test_successful_steps_have_no_violated_row(model):
     assert np.all(np.isfinite(res.next_state[res.ok]))
 
 
-def test_ip_energy_is_conserved_between_collisions():
+def test_ip_collision_states_match_an_ode_integration():
+    """θ̇⁻ of eq. 3.12 against an independent integration of θ'' = sin θ from midstance to the
+    collision angle; the push-off adds at most p²/2 before the plastic impact removes energy."""
+    from scipy.integrate import solve_ivp
     model = IP2D()
-    s, u = feasible_steps(model, 200, np.random.default_rng(5))
+    s, u = feasible_steps(model, 20, np.random.default_rng(5))
     v0, x, p = s[:, 0], u[:, 0], u[:, 1]
     c = model.collision_states(v0, x, p)
+    for k in range(len(v0)):
+        hit = lambda t, y, k=k: y[0] - c["theta_minus"][k]
+        hit.terminal, hit.direction = True, 1
+        sol = solve_ivp(lambda t, y: [y[1], np.sin(y[0])], (0, 100), [0.0, v0[k]], events=hit,
+                        rtol=1e-12, atol=1e-12, method="DOP853")
+        assert sol.y_events[0][0][1] == pytest.approx(c["thetadot_minus"][k], abs=1e-9)
     v1 = model.step(s, u).next_state[:, 0]
-    np.testing.assert_allclose(model.energy(0.0, v0), model.energy(c["theta_minus"], c["thetadot_minus"]), atol=1e-14)
-    np.testing.assert_allclose(model.energy(c["theta_plus"], c["thetadot_plus"]), model.energy(0.0, v1), atol=1e-14)
-    # the push-off adds p²/2 before the plastic impact removes energy (D.3)
     assert np.all(model.energy(0.0, v1) <= model.energy(0.0, v0) + 0.5 * p**2 + 1e-14)
 
 
-def test_lip_orbital_energy_is_conserved_between_collisions():
+def test_lip_collision_states_match_an_ode_integration():
+    """x⁻, ẋ⁻ of eq. 4.10 against an integration of ẍ = x from midstance for the step time."""
+    from scipy.integrate import solve_ivp
     model = LIP2D()
-    s, u = feasible_steps(model, 200, np.random.default_rng(6))
+    s, u = feasible_steps(model, 20, np.random.default_rng(6))
     c = model.collision_states(s[:, 0], u[:, 0], u[:, 1])
-    v1 = model.step(s, u).next_state[:, 0]
-    np.testing.assert_allclose(model.energy(0.0, s[:, 0]), model.energy(c["x_minus"], c["xdot_minus"]), atol=1e-14)
-    np.testing.assert_allclose(model.energy(c["x_plus"], c["xdot_plus"]), model.energy(0.0, v1), atol=1e-14)
+    for k in range(len(s)):
+        sol = solve_ivp(lambda t, y: [y[1], y[0]], (0, u[k, 1]), [0.0, s[k, 0]], rtol=1e-12, atol=1e-12,
+                        method="DOP853")
+        np.testing.assert_allclose(sol.y[:, -1], [c["x_minus"][k], c["xdot_minus"][k]], atol=1e-9)
 
 
 def test_ranger_nominal_gait_is_a_fixed_point():
@@ -202,18 +211,26 @@ def test_models_pickle_and_compare_by_parameters():
 
 
 @settings(max_examples=200, deadline=None)
-@given(v0=st.floats(0.05, 0.95), x=st.floats(0.05, 1.2), p1=st.floats(0, 0.4), p2=st.floats(0, 0.4))
-def test_ip_map_is_increasing_in_pushoff(v0, x, p1, p2):
+@given(v0=st.floats(0.05, 0.95), x=st.floats(0.05, 1.2), f1=st.floats(0, 1), f2=st.floats(0, 1))
+def test_ip_map_is_increasing_in_pushoff(v0, x, f1, f2):
+    """Two push-offs inside the viable interval at (v0, x): both steps succeed and the larger
+    push-off gives the larger successor (the map 3.14 is increasing in p)."""
+    from gaitsynth.synthesis.objectives import pushoff_interval
     model = IP2D()
-    r = model.step([[v0], [v0]], [[x, min(p1, p2)], [x, max(p1, p2)]])
-    if r.ok.all():
-        assert r.next_state[0, 0] <= r.next_state[1, 0] + 1e-15
+    lo, hi = (float(a) for a in pushoff_interval(model, v0, x))
+    assume(np.isfinite(lo) and hi - lo > 1e-6)
+    p1, p2 = lo + min(f1, f2) * (hi - lo), lo + max(f1, f2) * (hi - lo)
+    r = model.step([[v0], [v0]], [[x, p1], [x, p2]], tol=1e-9)
+    assert r.ok.all()
+    assert r.next_state[0, 0] <= r.next_state[1, 0] + 1e-15
 
 
 @settings(max_examples=200, deadline=None)
 @given(v0=st.floats(0.05, 1.5), x=st.floats(0.05, 1.3), t1=st.floats(0, 1.5), t2=st.floats(0, 1.5))
 def test_lip_map_is_increasing_in_step_time(v0, x, t1, t2):
+    """Eq. 4.11 where it is defined (v1² > 0 at both times): the later step gives the larger v1."""
     model = LIP2D()
-    r = model.step([[v0], [v0]], [[x, min(t1, t2)], [x, max(t1, t2)]])
-    if r.ok.all():
-        assert r.next_state[0, 0] <= r.next_state[1, 0] + 1e-15
+    v1 = model.poincare_map([[v0], [v0]], [[x, min(t1, t2)], [x, max(t1, t2)]])[:, 0]
+    sq = v0 ** 2 + 2 * v0 * x * np.sinh(np.array([min(t1, t2), max(t1, t2)])) - x ** 2
+    assume(np.all(sq > 1e-9))
+    assert np.all(np.isfinite(v1)) and v1[0] <= v1[1] + 1e-15

@@ -5,6 +5,7 @@ import importlib.metadata
 import json
 import subprocess
 import sys
+import sysconfig
 
 import pytest
 
@@ -26,7 +27,12 @@ def test_import_adds_no_generic_top_level_package(tmp_path):
 
 
 def test_installed_files_are_all_under_gaitsynth():
-    dist = importlib.metadata.distribution("gaitsynth")
+    # the installed distribution in site-packages (a source checkout also holds the build's egg-info)
+    purelib = sysconfig.get_paths()["purelib"]
+    dists = list(importlib.metadata.distributions(name="gaitsynth", path=[purelib]))
+    if not dists:
+        pytest.skip("gaitsynth is not installed in this environment's site-packages")
+    dist = dists[0]
     url = dist.read_text("direct_url.json")
     if url and json.loads(url).get("dir_info", {}).get("editable"):
         pytest.skip("an editable install records its finder, not the package files")

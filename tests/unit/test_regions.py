@@ -160,6 +160,20 @@ def test_limited_ip_and_ranger_are_two_step_controllable(make, vt):
     assert seq.extended_converged_at is not None and seq.extended_converged_at <= 3
 
 
+def _end_sensitivity(model, region, k, end, du=1e-6):
+    """|∂v1/∂u_k| at each band end's witness (central difference on the numeric map); tiny where
+    the successor does not depend on the control."""
+    w = region.witnesses[:, 0, end]
+    ns = len(model.state_names)
+    up, dn = w.copy(), w.copy()
+    up[:, ns + k] += du
+    dn[:, ns + k] -= du
+    f = lambda q: model.poincare_map(q[:, :ns], q[:, ns:ns + len(model.control_names)])[:, 0]
+    with np.errstate(all="ignore"):
+        sens = np.abs(f(up) - f(dn)) / (2 * du)
+    return np.where(np.isfinite(sens) & (sens > 1e-9), sens, 1e-9)
+
+
 @pytest.mark.parametrize("make,target,state_max", [
     (lambda: IP2D(), IntervalSet.point(0.3), None),
     (lambda: IP2D(), IntervalSet([[0.0, 0.05]]), None),
@@ -188,10 +202,21 @@ def test_nlp_and_grid_engines_agree(make, target, state_max):
             lo_b, hi_b = grid_r.envelope()
             both = ~np.isnan(lo_a) & ~np.isnan(lo_b)
             assert both.sum() > 10
-            # the grid rounds successors to the nearest node (half a cell of velocity), which
-            # moves band ends where they are steep; most samples agree within three control cells
-            close = (np.abs(hi_b - hi_a) <= 3 * h_u) & (np.abs(lo_b - lo_a) <= 3 * h_u)
-            assert close[both].mean() >= 0.7, (name, n, close[both].mean())
+            # the grid rounds successors to the nearest node: a band end that the target sets can
+            # move by half a state cell over the successor's sensitivity to the control, one that a
+            # constraint row sets by a control cell; every sample must agree within that bound
+            # (outward: the grid beyond the NLP's end); inward a thin wedge of the feasible controls
+            # narrower than a grid cell of the other control can be missed, so there at most a tenth
+            # of the samples may fall short by more than the bound
+            # the successor's target is C_{n-1}, which the engines know to within their distance d
+            d_prev = seq.sets[min(n - 1, seq.n)].hausdorff(grid.interval_set(min(n - 1, len(grid.sets) - 1)))
+            for end, nlp_end, grid_end in ((0, lo_a, lo_b), (1, hi_a, hi_b)):
+                # (a first-order estimate, doubled: the map is curved over such shifts)
+                tol_u = 2 * h_u + 2 * (0.5 * h_state + d_prev) / _end_sensitivity(model, nlp_r, k, end)
+                outward = (nlp_end - grid_end) if end == 0 else (grid_end - nlp_end)
+                assert not (both & (outward > tol_u)).any(), (name, n, end, nlp_r.v0[both & (outward > tol_u)][:5])
+                short = both & (-outward > tol_u)
+                assert short.sum() <= 0.1 * both.sum(), (name, n, end, short.sum(), both.sum())
             # areas where the grid's caps of unbounded axes (the LIP's t <= 3) do not bind
             v = nlp_r.v0
             keep = both & (v >= 0.1)

@@ -32,9 +32,11 @@ def test_controller_families():
     u = AbsValueStepSize(v_star=0.19, x_star=0.35, alpha_left=0.5, alpha_right=1.0)
     assert u(0.19) == pytest.approx(0.35) and u(0.09) == pytest.approx(0.40) and u(0.29) == pytest.approx(0.45)
     p = PiecewisePushoff(v_star=0.19, p_star=0.046, alpha_p=1.0, p0=0.1, beta_p=0.2)
-    v = np.array([0.0, 0.19, 0.3, 1.0])
-    assert np.allclose(p(v), [0.1, 0.046, 0.0, 0.0]) or p(v)[1] == pytest.approx(0.046)
-    assert p(0.0) == pytest.approx(0.1) and p(1.0) == 0.0          # eq. 6.12 cases
+    v = np.array([0.0, 0.1, 0.19, 0.3, 1.0])
+    # eq. 6.12 by hand: min(p* - α_p (v - v*), p0 - β_p v) clipped at 0; at 0 and 0.1 the second
+    # branch, at v* the first, and zero for large velocities
+    expected = [min(0.046 + 0.19, 0.1), min(0.046 + 0.09, 0.1 - 0.02), 0.046, 0.0, 0.0]
+    np.testing.assert_allclose(p(v), expected, atol=1e-15)
     pl = PiecewiseLinear(knots=(0, 0.5, 1), values=(0, 1, 1), monotone=1)
     assert pl(0.25) == pytest.approx(0.5)
     with pytest.raises(ValueError):
