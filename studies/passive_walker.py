@@ -94,14 +94,14 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claim("sw-loses-stability", "3.3", "slope above which the one-step (long-period) gait is unstable: Sec. 3.3 says "
               "stable gaits exist below γ ≈ 0.019 (citing Schwab and Wisse [75])", "0.019", lost,
               explain="the one-step gait's multiplier passes -1 at γ ≈ {ours:.4f} (period doubling, as Garcia et al. "
-                      "report); the 0.019 of [75] counts the period-doubled gaits that follow, which a one-step Newton "
+                      "report); the {thesis:.3f} of [75] counts the period-doubled gaits that follow, which a one-step Newton "
                       "search does not follow; App. A's 0.015 agrees (sw-loses-stability-A)"),
         claim("sw-loses-stability-A", "App. A", "the same slope as App. A states it (γ <= 0.015, Garcia et al.)", "0.015", lost),
         claim("sw-basin-ratio", "3.3", "basin area / area of the IP's C̄_∞^x (text 0.6%; caption: about 2%)", "0.006",
               area_ratio,
               explain="computed with the mapping: velocity at the previous midstance from energy conservation in stance, "
                       "step size 2 sin θ⁺ of the heel strike ({res:.0f}x{res:.0f} grid); the thesis copied and rescaled the "
-                      "basin from [75] by hand (footnote 4) and its caption says about 2%",
+                      "basin from [75] by hand (footnote 4), and its text and caption disagree",
               values={"res": float(len(b.v_axis))}),
         claim("sw-A-gait", "App. A", "μ(V_∞ \\ C_∞) for the target 'the stable gait' in the grid's area (finite-step viable minus basin)",
               None, b.viable_area - b.area),

@@ -186,7 +186,7 @@ def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
     lo_env, hi_env = region.envelope()
     vs = np.linspace(0.05, min(0.6, ctx.c_inf.bounds[1] - 0.05), 12)
     fig, ax = plt.subplots(figsize=(6.2, 4.2), constrained_layout=True)
-    grows = []
+    grows, peaks = [], []
     for k, v in enumerate(vs):
         xlo, xhi = float(np.interp(v, region.v0, lo_env)), float(np.interp(v, region.v0, hi_env))
         x = np.linspace(xlo, xhi, 30)[1:-1]
@@ -194,6 +194,8 @@ def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
         width = phi - plo
         ok = np.isfinite(width)
         grows.append(bool(ok.sum() >= 2 and np.all(np.diff(width[ok]) >= -1e-9)))
+        if ok.any():
+            peaks.append((x[ok][int(np.argmax(width[ok]))] - xlo) / max(xhi - xlo, 1e-12))
         if k % 3 == 0:
             ax.plot(x[ok], width[ok], "-", label=f"θ̇0 = {v:.2f}" + (" (slow)" if v < ctx.gait.v else " (fast)"))
     ax.set_xlabel(r"step size $x_{st}$")
@@ -201,7 +203,8 @@ def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
     ax.legend(fontsize=8)
     ax.set_title("Sec. 6.5: bigger steps widen the viable push-offs (Ranger)")
     return {"share": float(np.mean(grows)), "k": float(sum(grows)), "n": float(len(vs)),
-            "lo": float(vs[0]), "hi": float(vs[-1])}, fig
+            "lo": float(vs[0]), "hi": float(vs[-1]), "peak": float(np.median(peaks)) if peaks else float("nan"),
+            "p_max": float(ctx.model.params.p_max)}, fig
 
 
 def _invariant_and_basin(ctx: DesignContext, ctl: Controller) -> dict[str, float]:
@@ -310,7 +313,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                         negative_pushoff="fail", m_p=None), 0.0, 0.2, tol=s.tol))
 
     g = ctx.gait
-    progress("the thesis' α = 0.82 for comparison; dead-beat controllers; larger steps")
+    progress("the thesis' α for comparison; dead-beat controllers; larger steps")
     alpha_claim = claim("ctl-alpha", "6.2.3", "", "0.82", alpha)       # its thesis value, for the what-ifs below
     assert alpha_claim.thesis is not None
     ctl82 = thesis_controller(ctx, alpha_claim.thesis)
@@ -343,8 +346,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                       "ranges over [{lo:.4f}, {hi:.4f}]", values={"n": x_pts[2], "lo": x_pts[0], "hi": x_pts[1]}),
         claim("ctl-nu-x", "6.2.5", f"largest ν_x along the thesis step-size controller (ν_x < 0.62) over the {m.samples - m.nu_x_failures}"
               f" of {m.samples} velocities of C_∞ where a push-off makes the step", "0.62", m.nu_x_max, comparison="at_most",
-              tol=0, basis="an upper bound as printed", explain="at θ̇0 = {at:.4f}; with the thesis' α = 0.82: {nu82:.4f}",
-              values={"at": m.nu_x_max_at, "nu82": m82.nu_x_max}),
+              tol=0, basis="an upper bound as printed", explain="at θ̇0 = {at:.4f}; with the thesis' α = {a82:.2f}: {nu82:.4f}",
+              values={"at": m.nu_x_max_at, "nu82": m82.nu_x_max, "a82": alpha_claim.thesis}),
         claim("ctl-fail-range", "6.2.3 fn. 4", "velocities of C_∞ where the thesis controller's step fails (its curve "
               "leaves C̄_∞^x at the top-right corner; the thesis neglects it): width of the range", None,
               (m.failing_hi - m.failing_lo) if m.nu_failures else 0.0,
@@ -354,8 +357,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
               f" of {m.samples} velocities where its step succeeds", "0.72", m.nu_p_max, comparison="at_most", tol=0,
               basis="an upper bound as printed"),
         claim("ctl-nu-p-at", "6.2.6", "velocity where ν_p is largest (≈ 0.12)", "0.12", m.nu_p_max_at,
-              explain="with the thesis' α = 0.82 the maximum is at θ̇0 = {at82:.4f} (ν_p {nu82:.4f})",
-              values={"at82": m82.nu_p_max_at, "nu82": m82.nu_p_max}),
+              explain="with the thesis' α = {a82:.2f} the maximum is at θ̇0 = {at82:.4f} (ν_p {nu82:.4f})",
+              values={"at82": m82.nu_p_max_at, "nu82": m82.nu_p_max, "a82": alpha_claim.thesis}),
         claim("ctl-nu-p-small", "6.2.6", "ν_p for small disturbances (ν_p < 0.55 for |θ̇0 − θ̇*| <= 0.02)", "0.55",
               m.nu_p_small, comparison="at_most", tol=0, basis="an upper bound as printed"),
         claim("ctl-deadbeat-p", "6.2.6", "slope α_p of the dead-beat push-off (ν_p = 0) near θ̇* (≈ 2)", "2", db["alpha_p"],
@@ -370,8 +373,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claim("ctl-bigger-steps", "6.2.2, 6.5", "bigger steps widen the range of viable push-offs, for slow and fast "
               "velocities alike: share of sampled velocities where the width grows with the step size", 1,
               bigger["share"], tol=0, basis="every sampled velocity",
-              explain="{k:.0f} of {n:.0f} velocities from {lo:.3f} to {hi:.3f}",
-              values={"k": bigger["k"], "n": bigger["n"], "lo": bigger["lo"], "hi": bigger["hi"]}),
+              explain="{k:.0f} of {n:.0f} velocities from {lo:.3f} to {hi:.3f}: the width grows with the step size until "
+                      "the largest viable push-off reaches the limit p_max = {p_max:g}, then narrows as the smallest "
+                      "viable push-off rises (its peak lies at {peak:.0%} of the band of step sizes, median over the "
+                      "velocities): larger steps help up to the push-off limit",
+              values={"k": bigger["k"], "n": bigger["n"], "lo": bigger["lo"], "hi": bigger["hi"], "peak": bigger["peak"],
+                      "p_max": bigger["p_max"]}),
         claim("ctl-tcot", "D.3", "TCOT c_1* of the nominal step (≈ 0.12)", "0.12", m.tcot_nominal),
         claim("ctl-cmin", "D.3", "lowest next-step TCOT c_1^min over C̄_∞^x", None, cmin),
         claim("ctl-margin", "6.2.3", "smallest distance of u_x to the boundary of C̄_∞^x over C_∞ (negative: the curve "
@@ -398,10 +405,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                             values={**vals, "rel": level / {"v": g.v, "x": g.x, "p": g.p}[kind]}))
         claims.append(claim(f"rob-M{kind}-mode", "6.3", f"failure just above M_{kind} by {mode_text} (1 = yes)", 1,
                             float(mode in str(rb.failure_modes[kind]))))
-    closer = "clip" if abs(rb.M_p - 0.027) <= abs(mp_fail - 0.027) else "fail"
+    cited = next(c.thesis for c in claims if c.id == "rob-Mp")
+    assert cited is not None
+    closer = "clip" if abs(rb.M_p - cited) <= abs(mp_fail - cited) else "fail"
     claims.append(claim("rob-Mp-fail", "6.3", "M_p when a negative noisy push-off counts as a failure instead of being "
                         "clipped to 0", "0.027", mp_fail, tol=5e-4 + bis, basis="printed precision and the bisection's tolerance",
-                        explain="the thesis does not state what a noisy push-off below zero does; its 0.027 is nearer the "
+                        explain="the thesis does not state what a noisy push-off below zero does; its {thesis:.3f} is nearer the "
                                 + ("clipping" if closer == "clip" else "failure") + " rule (clipped {clip:.4f}, as failure {fail:.4f})",
                         values={"clip": rb.M_p, "fail": mp_fail}))
     claims += [
@@ -409,12 +418,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
               float(err5[1]), comparison="at_most", tol=0, basis="an upper bound as printed"),
         claim("rec-005-five", "6.3", "noise-free recovery from 0.05: within 10% of θ̇* after five steps (relative error)", "0.10",
               float(err5[0]), comparison="at_most", tol=0, basis="an upper bound as printed",
-              explain="within 10% after {k:.0f} steps; with the thesis' α = 0.82 the error after five steps is {e82:.1%}",
-              values={"k": steps_to_10[0], "e82": float(err5_82[0])}),
+              explain="within {thesis:.0%} after {k:.0f} steps; with the thesis' α = {a82:.2f} the error after five steps "
+                      "is {e82:.1%}", values={"k": steps_to_10[0], "e82": float(err5_82[0]), "a82": alpha_claim.thesis}),
         claim("rec-tcot-005", "6.3", "10-step TCOT of the recovery from 0.05", "0.131", float(rec.tcot[0]),
-              explain="with the thesis' α = 0.82: {t82:.4f}", values={"t82": float(rec82.tcot[0])}),
+              explain="with the thesis' α = {a82:.2f}: {t82:.4f}", values={"t82": float(rec82.tcot[0]), "a82": alpha_claim.thesis}),
         claim("rec-tcot-05", "6.3", "10-step TCOT of the recovery from 0.5", "0.093", float(rec.tcot[1]),
-              explain="with the thesis' α = 0.82: {t82:.4f}", values={"t82": float(rec82.tcot[1])}),
+              explain="with the thesis' α = {a82:.2f}: {t82:.4f}", values={"t82": float(rec82.tcot[1]), "a82": alpha_claim.thesis}),
         claim("rec-mx-001", "6.3", f"tolerable step-size noise recovering from 0.01 ({K} runs of 10 steps)", "0.058", mx_001,
               tol=5e-4 + bis, basis="printed precision and the bisection's tolerance"),
         claim("rec-mx-07", "6.3", f"recovering from 0.7: every m_x <= M_x is tolerable ({K} runs of 10 steps)", "0.082", mx_07,

@@ -129,9 +129,9 @@ def _html(out: Path, studies: list[StudyOutput], counts: dict[str, int], header:
         for c in s.claims:
             if _notes(c):
                 parts.append(f"<li><b>{e(c.id)}</b> ({c.status}): {e(_notes(c))}</li>")
-        for c in s.checks:
-            parts.append(f"<li>check <b>{e(c.id)}</b>: {e(c.description)}: {c.value:.2g} "
-                         f"({'passed' if c.passed else 'FAILED'})</li>")
+        for k in s.checks:
+            parts.append(f"<li>check <b>{e(k.id)}</b>: {e(k.description)}: {k.value:.2g} "
+                         f"({'passed' if k.passed else 'FAILED'})</li>")
         parts.append("</ul>")
         for fig_id, path, caption in s.figures:
             data = base64.b64encode(Path(path).read_bytes()).decode()

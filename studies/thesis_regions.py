@@ -206,6 +206,8 @@ def _chapter3(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
     beyond = np.flatnonzero((gap > 1e-6) & (v < 0.999))
     first_bad = float(v[beyond[0]]) if len(beyond) else float("nan")
     k_ex = int(beyond[np.argmax(gap[beyond])]) if len(beyond) else 0
+    p_witness = _extended(c03, "p", -1).witnesses
+    x_ex = float(p_witness[k_ex, 0, 1, 1]) if p_witness is not None else float("nan")
     claims = [
         claim("ip-c1x-0.4-lo", "3.2.2", "smallest one-step step size at θ̇0 = 0.4 (target 0.3)", "0.56", lo04),
         claim("ip-c1x-0.4-hi", "3.2.2", "largest one-step step size at θ̇0 = 0.4 (target 0.3)", "1.39", hi04),
@@ -233,9 +235,7 @@ def _chapter3(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
                       "tension (3.15c) constraints active allows a harder push-off; e.g. at θ̇0 = {v_ex:.3f} the push-off "
                       "{p_ex:.4f} (step {x_ex:.4f}) replays through the map, while 3.21 gives {p_321:.4f}",
               values={"first": first_bad, "v_ex": float(v[k_ex]), "p_ex": float(top_p[k_ex]),
-                      "x_ex": float(_extended(c03, "p", -1).witnesses[k_ex, 0, 1, 1])
-                      if _extended(c03, "p", -1).witnesses is not None else float("nan"),
-                      "p_321": float(corner[k_ex])}),
+                      "x_ex": x_ex, "p_321": float(corner[k_ex])}),
     ]
     save(sequence_figure(c03, title="Fig. 3.4: n-step controllability of the 2D IP (target 0.3)", state_label=IP_LABEL)[0],
          "3.4", "C_n, C̄_n^x, C̄_n^p of the unconstrained IP for the target 0.3 (NLP engine)")
@@ -425,7 +425,7 @@ def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: Regio
                    lip_end: float) -> list[Claim]:
     """Sec. 3.2.3, 4.2.2: C_∞ is the same for every target inside V_∞; Sec. 5.1: two steps are
     (almost) enough for targets up to 0.8, for the IP and the LIP with t_st >= 0.5."""
-    targets = (0.1, 0.4, 0.7) if R.s.resolution < 1001 else (0.1, 0.2, 0.4, 0.5, 0.6, 0.7, 0.8)
+    targets = (0.1, 0.7) if R.s.resolution < 1001 else (0.1, 0.2, 0.4, 0.5, 0.6, 0.7, 0.8)
     ip, lt = IP2D(), LIP2D(l_max=1.2, t_min=0.5)
     ip_seqs = {0.3: c03, **{t: R.controllable(ip, t) for t in targets}}
     lt_seqs = {0.3: ct, **{t: R.controllable(lt, t, state_max=1.5) for t in targets}}
@@ -463,7 +463,9 @@ def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: Regio
               explain="ratios " + ", ".join(f"{t:g}: {{r{k}:.3f}}" for k, t in enumerate(below)),
               values={f"r{k}": ip_ratio[t] for k, t in enumerate(below)}),
         claim("sweep-two-step-lip", "5.1", "the same for the LIP with t_st >= 0.5: the smallest μ(C_2)/μ(C_∞) over the targets",
-              "0.65", min(lt_ratio[t] for t in lt_ratio if t <= 0.8), comparison="at_least", tol=0, basis="a lower bound"),
+              "0.65", min(lt_ratio[t] for t in lt_ratio if t <= 0.8), comparison="at_least", tol=0, basis="a lower bound",
+              explain="ratios " + ", ".join(f"{t:g}: {{r{k}:.3f}}" for k, t in enumerate(lt_ratio)),
+              values={f"r{k}": r for k, r in enumerate(lt_ratio.values())}),
     ]
 
 

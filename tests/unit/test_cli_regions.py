@@ -27,6 +27,11 @@ def test_regions_json_keys_and_values(capsys, tmp_path):
     assert len(doc["extended"]["p"]["1"]) == 41 and "inf" in doc["area"]["x"]
     assert set(doc["solver"]) >= {"nlp_solves", "failures", "seconds"}
     assert doc["converged_at"] is not None and doc["converged_at"] <= 2      # C_2 = C_∞ (6.3)
+    import gaitsynth as gs  # the same sets from the library
+    lib = gs.controllable(gs.ranger(), 0.19, resolution=41, n_max=4)
+    assert doc["controllable"]["inf"] == lib.infinity.to_list()
+    assert doc["extended"]["x"]["inf"] == lib.extended_infinity("x").to_json()
+    assert doc["area"]["p"]["inf"] == pytest.approx(lib.extended_infinity("p").measure, rel=1e-12)
     assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == ["ranger-controllable.png",
                                                                       "ranger-viable.png"]
 

@@ -21,16 +21,29 @@ def test_synthesize_json(capsys, tmp_path):
     assert set(doc) >= {"nominal", "alpha", "controller", "metrics"}
     assert set(doc["metrics"]) >= {"nu_x_max", "nu_x_max_at", "nu_p_max", "nu_p_max_at", "nu_p_small",
                                    "margin_min", "tcot_nominal"}
-    assert doc["nominal"]["p"] == pytest.approx(0.046, abs=5e-4)
+    assert doc["nominal"]["p"] == pytest.approx(0.046, abs=5e-4)              # eq. 6.2c
     assert doc["controller"]["kind"] == "abs-value+piecewise-pushoff"
+    import gaitsynth as gs  # the same numbers from the library
+    from gaitsynth.io import to_jsonable
+    ctx = gs.design_context(resolution=101)
+    lib = gs.controller_metrics(ctx, gs.thesis_controller(ctx))
+    assert doc["metrics"] == to_jsonable(lib.record())
+    assert doc["alpha"] == doc["controller"]["params"]["alpha_left"] == doc["controller"]["params"]["alpha_right"]
 
 
 def test_robustness_json(capsys):
     code, out, _ = run(capsys, "robustness", "--resolution", "101", "--steps", "300", "--seeds", "1",
                        "--surface-points", "2", "--negative-pushoff", "fail", "--json", "-")
     doc = json.loads(out)
-    assert code == 0 and set(doc) >= {"M_v", "M_x", "M_p", "failure_modes", "surface"}
-    assert len(doc["surface"]) == 4 and doc["negative_pushoff"] == "fail"
+    assert code == 0 and doc["negative_pushoff"] == "fail"
+    import gaitsynth as gs  # the same numbers from the library
+    ctx = gs.design_context(resolution=101)
+    lib = gs.robustness(ctx, gs.thesis_controller(ctx), gs.RobustnessSettings(steps=300, seeds=1, surface_points=2,
+                                                                            negative_pushoff="fail"))
+    assert (doc["M_v"], doc["M_x"], doc["M_p"]) == (lib.M_v, lib.M_x, lib.M_p)
+    assert doc["failure_modes"] == lib.failure_modes
+    from gaitsynth.io import to_jsonable
+    assert doc["surface"] == to_jsonable(lib.surface)
 
 
 @pytest.mark.parametrize("argv,needle", [

@@ -83,7 +83,9 @@ def test_step_command_for_ip3d(tmp_path, capsys):
     assert main(["step", "--model", "ip3d", "--input", str(csv), "--json", "-"]) == 0
     doc = json.loads(capsys.readouterr().out)
     a, b = doc["steps"]
-    assert a["v1"] == pytest.approx(0.37636, abs=1e-5) and a["failure"] is None
+    ref = MODEL.step([0.1, 0.4], [0.5, 0.2, 0.1])                 # the library, (gamma0, v0) order
+    assert a["v1"] == pytest.approx(float(ref.next_state[1]), abs=1e-12) and a["failure"] is None
+    assert a["gamma1"] == pytest.approx(float(ref.next_state[0]), abs=1e-12)
     assert {"gamma1", "phi1", "step_time", "duration"} <= set(a)
     assert b["v1"] is None and "push-off" in b["failure"]
 

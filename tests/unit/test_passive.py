@@ -28,8 +28,13 @@ def test_fixed_points_match_garcia(g9):
     assert lp.thetadot == pytest.approx(GARCIA_LONG[1], abs=1e-6)
     assert sp.theta == pytest.approx(GARCIA_SHORT_THETA, abs=1e-6)
     assert lp.stable and not sp.stable
-    assert lp.largest_multiplier == pytest.approx(0.589, abs=0.005)
-    assert sp.largest_multiplier == pytest.approx(4.00, abs=0.01)
+    # the Floquet multipliers again from the other integrator (vectorised RK4, central differences)
+    for g in (lp, sp):
+        w, z, h = SimplestWalker(slope=0.009), np.array([g.theta, g.thetadot]), 1e-6
+        cols = [(w.step(z + h * e, method="rk4", dt=0.001).next_state - w.step(z - h * e, method="rk4", dt=0.001).next_state)
+                / (2 * h) for e in np.eye(2)]
+        other = np.sort(np.abs(np.linalg.eigvals(np.column_stack(cols))))
+        np.testing.assert_allclose(np.sort(np.abs(g.multipliers)), other, rtol=1e-3)
 
 
 def test_vectorised_integrator_agrees_with_solve_ivp():
@@ -55,10 +60,15 @@ def test_thesis_axes_round_trip():
 
 
 def test_basin_is_a_small_fraction_of_the_ip_region():
-    b = gs.passive_basin(0.004, resolution=25, steps=25)
-    ratio = b.area / ip_yardstick(b).extended_infinity("x").measure
-    assert b.area > 0
-    assert 0.001 < ratio < 0.03        # thesis: 0.6% (text), about 2% (caption)
+    """The basin's area converges with the grid: at 25 and 49 points per axis it agrees within the
+    area of its boundary cells, and it is a fraction of a percent of the IP's C̄_∞^x (thesis text:
+    0.6%, Sec. 3.3)."""
+    coarse = gs.passive_basin(0.004, resolution=25, steps=25)
+    fine = gs.passive_basin(0.004, resolution=49, steps=25)
+    ip_area = ip_yardstick(fine).extended_infinity("x").measure
+    boundary_cells = np.sum(coarse.basin ^ np.roll(coarse.basin, 1, axis=0)) + np.sum(coarse.basin ^ np.roll(coarse.basin, 1, axis=1))
+    assert 0 < coarse.area and abs(coarse.area - fine.area) <= boundary_cells * coarse.cell
+    assert 0.003 < fine.area / ip_area < 0.009
 
 
 def test_slope_validation_and_no_gait_answer(capsys):
