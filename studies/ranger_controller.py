@@ -186,7 +186,7 @@ def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
     lo_env, hi_env = region.envelope()
     vs = np.linspace(0.05, min(0.6, ctx.c_inf.bounds[1] - 0.05), 12)
     fig, ax = plt.subplots(figsize=(6.2, 4.2), constrained_layout=True)
-    grows, peaks = [], []
+    grows, peaks, faster = [], [], []
     for k, v in enumerate(vs):
         xlo, xhi = float(np.interp(v, region.v0, lo_env)), float(np.interp(v, region.v0, hi_env))
         x = np.linspace(xlo, xhi, 30)[1:-1]
@@ -196,6 +196,13 @@ def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
         grows.append(bool(ok.sum() >= 2 and np.all(np.diff(width[ok]) >= -1e-9)))
         if ok.any():
             peaks.append((x[ok][int(np.argmax(width[ok]))] - xlo) / max(xhi - xlo, 1e-12))
+        # convergence: does some step larger than the nominal one reduce the error at least as much?
+        if abs(v - ctx.gait.v) > 1e-3 and xlo <= ctx.gait.x <= xhi:
+            nu_nom = float(best_relative_error(ctx.model, ctx.gait, v, ctx.gait.x))
+            larger = x[x > ctx.gait.x]
+            nu_big = best_relative_error(ctx.model, ctx.gait, np.full_like(larger, v), larger)
+            if np.isfinite(nu_nom) and np.isfinite(nu_big).any():
+                faster.append(bool(np.nanmin(nu_big) <= nu_nom + 1e-12))
         if k % 3 == 0:
             ax.plot(x[ok], width[ok], "-", label=f"θ̇0 = {v:.2f}" + (" (slow)" if v < ctx.gait.v else " (fast)"))
     ax.set_xlabel(r"step size $x_{st}$")
@@ -204,7 +211,8 @@ def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
     ax.set_title("Sec. 6.5: bigger steps widen the viable push-offs (Ranger)")
     return {"share": float(np.mean(grows)), "k": float(sum(grows)), "n": float(len(vs)),
             "lo": float(vs[0]), "hi": float(vs[-1]), "peak": float(np.median(peaks)) if peaks else float("nan"),
-            "p_max": float(ctx.model.params.p_max)}, fig
+            "p_max": float(ctx.model.params.p_max), "faster": float(np.mean(faster)) if faster else float("nan"),
+            "n_faster": float(len(faster))}, fig
 
 
 def _invariant_and_basin(ctx: DesignContext, ctl: Controller) -> dict[str, float]:
@@ -379,6 +387,10 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                       "velocities): larger steps help up to the push-off limit",
               values={"k": bigger["k"], "n": bigger["n"], "lo": bigger["lo"], "hi": bigger["hi"], "peak": bigger["peak"],
                       "p_max": bigger["p_max"]}),
+        claim("ctl-bigger-faster", "6.2.2, 6.5", "bigger steps converge faster: share of sampled velocities where a step "
+              "larger than the nominal one reduces the error at least as much as the nominal step (best push-off)", 1,
+              bigger["faster"], tol=0, basis="every sampled velocity", explain="{n:.0f} velocities (those whose band holds x*)",
+              values={"n": bigger["n_faster"]}),
         claim("ctl-tcot", "D.3", "TCOT c_1* of the nominal step (≈ 0.12)", "0.12", m.tcot_nominal),
         claim("ctl-cmin", "D.3", "lowest next-step TCOT c_1^min over C̄_∞^x", None, cmin),
         claim("ctl-margin", "6.2.3", "smallest distance of u_x to the boundary of C̄_∞^x over C_∞ (negative: the curve "
