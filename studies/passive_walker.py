@@ -95,7 +95,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
               "stable gaits exist below γ ≈ 0.019 (citing Schwab and Wisse [75])", "0.019", lost,
               explain="the one-step gait's multiplier passes -1 at γ ≈ {ours:.4f} (period doubling, as Garcia et al. "
                       "report); the {thesis:.3f} of [75] counts the period-doubled gaits that follow, which a one-step Newton "
-                      "search does not follow; App. A's 0.015 agrees (sw-loses-stability-A)"),
+                      "search does not follow; App. A's value agrees (sw-loses-stability-A)"),
         claim("sw-loses-stability-A", "App. A", "the same slope as App. A states it (γ <= 0.015, Garcia et al.)", "0.015", lost),
         claim("sw-basin-ratio", "3.3", "basin area / area of the IP's C̄_∞^x (text 0.6%; caption: about 2%)", "0.006",
               area_ratio,

@@ -104,6 +104,18 @@ def _run_study(name: str, out: str, quick: bool) -> tuple[StudyOutput, float]:
     return study, time.perf_counter() - t0
 
 
+RELATIVE_COST = {"ip3d": 8.0, "regions": 3.0, "controller": 2.0, "pareto": 2.0, "passive": 0.5, "models": 0.1}
+"""Rough relative run times of the studies (measured here): the pool starts the longest first."""
+
+
+def resolve_executor(kind: str, jobs: int) -> str:
+    """``auto``: a process pool when this machine has more than one core and there is more than
+    one job to run, otherwise serial; other kinds unchanged."""
+    if kind != "auto":
+        return kind
+    return "process" if (os.cpu_count() or 1) > 1 and jobs > 1 else "serial"
+
+
 @contextmanager
 def make_executor(kind: str = "serial", workers: int | None = None,
                   scheduler: str | None = None) -> Iterator[cf.Executor | None]:
@@ -112,8 +124,20 @@ def make_executor(kind: str = "serial", workers: int | None = None,
     if kind == "serial":
         yield None
     elif kind == "process":
-        with cf.ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as ex:
+        ex = cf.ProcessPoolExecutor(max_workers=workers or os.cpu_count())
+        try:
             yield ex
+        except BaseException:   # Ctrl-C: stop the workers now; the caller removes their temporary files
+            procs = list(getattr(ex, "_processes", {}).values())
+            for proc in procs:
+                proc.terminate()
+            for proc in procs:
+                proc.join(timeout=5)
+                if proc.is_alive():
+                    proc.kill()
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
+        ex.shutdown(wait=True)
     elif kind == "dask":
         try:
             from dask.distributed import Client, LocalCluster
@@ -133,14 +157,16 @@ def make_executor(kind: str = "serial", workers: int | None = None,
             if cluster is not None:
                 cluster.close()
     else:
-        raise GaitsynthError(f"--executor must be serial, process or dask; got {kind!r}")
+        raise GaitsynthError(f"--executor must be auto, serial, process or dask; got {kind!r}")
 
 
 def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
-              only: list[str] | None = None, executor: str = "serial", workers: int | None = None,
+              only: list[str] | None = None, executor: str = "auto", workers: int | None = None,
               scheduler: str | None = None, use_cache: bool = True,
               log: Callable[[str], None] = print) -> dict[str, int]:
-    """Run the studies (all, or ``only``) and write the report into ``out``."""
+    """Run the studies (all, or ``only``) and write the report into ``out``.  ``executor``:
+    ``auto`` (default: a process pool on the cores this machine has, serial on one core),
+    ``serial``, ``process`` or ``dask``; the results are the same whichever runs them."""
     names = list(STUDIES) if not only else list(dict.fromkeys(only))
     unknown = [n for n in names if n not in STUDIES]
     if unknown:
@@ -169,7 +195,27 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
         log(f"{name}: {len(study.figures)} figures, {len(study.claims)} claims ({n_ok} reproduced) "
             f"in {seconds:.1f} s — {study.summary}")
 
-    with make_executor(executor, workers, scheduler) as ex:
+    kind = resolve_executor(executor, len(todo))
+    if kind == "process" and workers is None:
+        workers = min(len(todo), os.cpu_count() or 1)
+    try:
+        _run_all(todo, kind, workers, scheduler, out, quick, finish)
+    except BaseException:
+        for stray in list(out.rglob(".*.tmp")):   # half-written files of stopped workers
+            stray.unlink(missing_ok=True)
+        raise
+    header["seconds"] = time.perf_counter() - t0
+    outputs = [results[n][0] for n in names]
+    counts = write_report(out, outputs, header)
+    log(f"report: {out / 'report.html'} ({counts['reproduced']} reproduced, {counts['differs']} differ, "
+        f"{counts['new']} new) in {header['seconds']:.1f} s")
+    return counts
+
+
+def _run_all(todo: list[str], kind: str, workers: int | None, scheduler: str | None, out: Path, quick: bool,
+             finish: Callable[[str, StudyOutput, float], None]) -> None:
+    """Run the studies ``todo`` through the executor ``kind``, calling ``finish`` as each ends."""
+    with make_executor(kind, workers, scheduler) as ex:
         if ex is None:
             for name in todo:
                 ticker = _Ticker(name)
@@ -178,16 +224,11 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
                 ticker.done()
                 finish(name, study, time.perf_counter() - ts)
         else:
-            futures = {ex.submit(_run_study, name, str(out), quick): name for name in todo}
+            order = sorted(todo, key=lambda n: -RELATIVE_COST.get(n, 1.0))   # the longest first
+            futures = {ex.submit(_run_study, name, str(out), quick): name for name in order}
             for fut in cf.as_completed(futures):
                 study, seconds = fut.result()
                 finish(futures[fut], study, seconds)
-    header["seconds"] = time.perf_counter() - t0
-    outputs = [results[n][0] for n in names]
-    counts = write_report(out, outputs, header)
-    log(f"report: {out / 'report.html'} ({counts['reproduced']} reproduced, {counts['differs']} differ, "
-        f"{counts['new']} new) in {header['seconds']:.1f} s")
-    return counts
 
 
 def _cache_path(out: Path, name: str, header: dict[str, Any]) -> Path:

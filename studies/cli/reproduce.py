@@ -16,8 +16,9 @@ def add(sub: Any) -> None:
     p.add_argument("--out", default="gaitsynth-out", metavar="DIR", help="output folder (default ./gaitsynth-out)")
     p.add_argument("--quick", action="store_true", help="coarser resolutions, same code paths")
     p.add_argument("--only", nargs="+", metavar="STUDY", help="run only these studies (" + ", ".join(STUDIES) + ")")
-    p.add_argument("--executor", default="serial", choices=("serial", "process", "dask"),
-                   help="run the independent studies serially, in a process pool, or on dask")
+    p.add_argument("--executor", default="auto", choices=("auto", "serial", "process", "dask"),
+                   help="run the independent studies on the cores this machine has (auto: a process pool when "
+                   "there is more than one core), serially, in a process pool, or on dask")
     p.add_argument("--workers", type=integer("--workers", low=1, high=1024), help="processes / dask workers")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default: a local cluster on loopback)")
     p.add_argument("--no-cache", action="store_true", help="recompute studies even when cached")
