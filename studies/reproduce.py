@@ -257,8 +257,9 @@ class _Ticker:
     """A one-line progress display of the current task of a study (stderr, TTY only)."""
 
     def __init__(self, name: str) -> None:
+        from .progress import quiet
         self.name, self.k, self.t0 = name, 0, time.perf_counter()
-        self.tty = sys.stderr.isatty()
+        self.tty = sys.stderr.isatty() and not quiet()
 
     def __call__(self, what: str) -> None:
         self.k += 1

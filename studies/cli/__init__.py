@@ -8,10 +8,12 @@ way); Ctrl-C ends with status 130.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Sequence
 from importlib import metadata
 
+from ..progress import set_quiet
 from . import mpc, pareto, passive, regions, reproduce, robustness, step, synthesize
 from .common import Parser, UsageError
 
@@ -28,10 +30,14 @@ def build_parser() -> Parser:
     except metadata.PackageNotFoundError:
         version = "unknown"
     parser.add_argument("--version", action="version", version=f"gaitsynth {version}")
+    parser.add_argument("--quiet", action="store_true", help="no progress output (results and errors only)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
     for command in COMMANDS:
         command.add(sub)
+    for p in sub.choices.values():   # also after the command: gaitsynth regions ... --quiet
+        p.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS,
+                       help="no progress output (results and errors only)")
     return parser
 
 
@@ -45,7 +51,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return int(args.handler(args) or 0)
+        set_quiet(args.quiet)
+        try:
+            return int(args.handler(args) or 0)
+        finally:
+            set_quiet(False)
     except (UsageError, GaitsynthError, OSError) as exc:
         lines = str(exc).splitlines() or [type(exc).__name__]
         print(f"{getattr(exc, 'prog', 'gaitsynth')}: error: {lines[0]}", file=sys.stderr)

@@ -29,5 +29,6 @@ def run(args: argparse.Namespace) -> int:
     if args.scheduler and args.executor != "dask":
         raise UsageError("--scheduler applies only to --executor dask")
     counts = reproduce(args.out, quick=args.quick, only=args.only, executor=args.executor,
-                       workers=args.workers, scheduler=args.scheduler, use_cache=not args.no_cache)
+                       workers=args.workers, scheduler=args.scheduler, use_cache=not args.no_cache,
+                       log=(lambda _: None) if args.quiet else print)
     return 0 if counts["reproduced"] + counts["differs"] + counts["new"] > 0 else 1

@@ -55,3 +55,13 @@ def test_regions_bad_input_exits_2(capsys, argv, needle):
     code, out, err = run(capsys, "regions", *argv)
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and needle in err
+
+
+def test_progress_lines_and_quiet(capsys):
+    """Off a terminal a long command prints one line per finished stage; --quiet prints none."""
+    code, out, err = run(capsys, "regions", "--model", "lip2d", "--resolution", "21", "--n-max", "2")
+    assert code == 0 and "controllable: done in" in err and "viable: done in" in err
+    code, out, err = run(capsys, "regions", "--model", "lip2d", "--resolution", "21", "--n-max", "2", "--quiet")
+    assert code == 0 and err == "" and "C_1" in out
+    code, out, err = run(capsys, "--quiet", "regions", "--model", "lip2d", "--resolution", "21", "--n-max", "2")
+    assert code == 0 and err == ""
