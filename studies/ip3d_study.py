@@ -18,7 +18,7 @@ from ..regions.multistep import Goal
 from ..regions.plane import agreement, controllable_plane, membership
 from ..synthesis.mpc import EvaluationSettings, MPCEvaluation, evaluate_mpc
 from .claims import StudyOutput, claim
-from .plots import save_figure
+from .plots import Figures
 
 __all__ = ["Ip3dSettings", "GOALS", "mpc_figures", "run"]
 
@@ -64,14 +64,12 @@ class Ip3dSettings:
 
 
 def mpc_figures(evals: list[MPCEvaluation], out: Path) -> list[tuple[str, str, str]]:
-    figs = []
+    figs = Figures(out)
     fig, axes = plt.subplots(1, len(evals), figsize=(4 * len(evals), 3.6), constrained_layout=True,
                              squeeze=False)
     for ax, ev in zip(axes[0], evals):
         ev.plot(ax)
-    p = out / "fig-ip3d-mpc-success.png"
-    save_figure(fig, p)
-    figs.append(("ip3d-mpc-success", str(p), "MPC success maps per horizon (green: back within 5% of the goal, no failure in 30 steps)"))
+    figs.save(fig, "ip3d-mpc-success", "MPC success maps per horizon (green: back within 5% of the goal, no failure in 30 steps)")
     fig, ax = plt.subplots(figsize=(6, 3.6), constrained_layout=True)
     for ev in evals:
         ax.hist(ev.solve_ms, bins=np.geomspace(0.5, max(2000.0, float(np.max(ev.solve_ms))), 40),  # type: ignore[arg-type]  # mpl stub: array bins
@@ -80,9 +78,7 @@ def mpc_figures(evals: list[MPCEvaluation], out: Path) -> list[tuple[str, str, s
     ax.set_xlabel("solve time per step [ms]")
     ax.set_ylabel("solves")
     ax.legend(fontsize=8)
-    p = out / "fig-ip3d-mpc-times.png"
-    save_figure(fig, p)
-    figs.append(("ip3d-mpc-times", str(p), "MPC solve times per step"))
+    figs.save(fig, "ip3d-mpc-times", "MPC solve times per step")
     fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
     ev = evals[min(1, len(evals) - 1)]
     shown = [r for r in ev.runs if len(r.footsteps) > 3][:: max(1, len(ev.runs) // 6)][:6]
@@ -95,9 +91,7 @@ def mpc_figures(evals: list[MPCEvaluation], out: Path) -> list[tuple[str, str, s
     ax.set_ylabel("Z (ground)")
     ax.set_title(f"footsteps, top view: horizon-{ev.horizon} MPC from perturbed states")
     ax.legend(fontsize=7)
-    p = out / "fig-ip3d-mpc-footsteps.png"
-    save_figure(fig, p)
-    figs.append(("ip3d-mpc-footsteps", str(p), "closed-loop footsteps (top view)"))
+    figs.save(fig, "ip3d-mpc-footsteps", "closed-loop footsteps (top view)")
     return figs
 
 
@@ -108,7 +102,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     s = Ip3dSettings.quick() if quick else Ip3dSettings()
     model = IP3D()
     leans, speeds = s.axes()
-    figs: list[tuple[str, str, str]] = []
+    figs = Figures(out)
     claims = []
     # C_1 for the thesis' targets
     c1 = {}
@@ -126,9 +120,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     for ax, ((v_t, f_t), g) in zip(axes.ravel(), c1.items()):
         g.plot(ax)
         ax.set_title(f"$v_t$ = {v_t:g}, $\\varphi_t$ = {f_t:g}: μ = {g.area(1):.3f}", fontsize=9)
-    p = out / "fig-E-C1.png"
-    save_figure(fig, p)
-    figs.append(("E-C1", str(p), "3D IP: C_1 in the (γ0, v0) plane for targets γ_t = 0 and several v_t, φ_t"))
+    figs.save(fig, "E-C1", "3D IP: C_1 in the (γ0, v0) plane for targets γ_t = 0 and several v_t, φ_t")
     straight = [a for (v_t, f_t), a in areas.items() if v_t > 0 and f_t == 0]
     distinct: dict[tuple[str, float, float], float] = {}          # at v_t = 0 every heading is the same goal (i)
     for (v_t, f_t), a in areas.items():
@@ -156,9 +148,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     for ax, goal in zip(axes, GOALS):
         grids[goal.kind].plot(ax)
         ax.legend(fontsize=7, loc="upper right")
-    p = out / "fig-E-Cn.png"
-    save_figure(fig, p)
-    figs.append(("E-Cn", str(p), "3D IP: C_1..C_4 for three goals (grey: outside V_0)"))
+    figs.save(fig, "E-Cn", "3D IP: C_1..C_4 for three goals (grey: outside V_0)")
     checks: dict[str, dict[Any, Any]] = {}
     for goal in GOALS[:2]:
         progress(f"boundary NLPs for {goal.label()}")

@@ -15,7 +15,7 @@ import gaitsynth as gs
 
 from ..models.walker_gaits import PassiveGait, from_thesis_axes, stability_limit, sweep
 from .claims import StudyOutput, claim
-from .plots import save_figure
+from .plots import Figures
 
 __all__ = ["ip_yardstick", "run"]
 
@@ -40,7 +40,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     ip = ip_yardstick(b)
     ip_area = ip.extended_infinity("x").measure
     area_ratio = b.area / ip_area
-    figs = []
+    figs = Figures(out)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
     for name, k, st in (("long-period", 1, "o-"), ("short-period", 2, "s-")):
         gg = [(r[0], cast(PassiveGait, r[k])) for r in rows if r[k] is not None]   # k = 1, 2: the gaits
@@ -55,9 +55,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     axes[1].set_ylabel("largest |Floquet multiplier|")
     axes[1].legend()
     fig.suptitle("Simplest walker: one-step gaits and their stability")
-    p1 = out / "fig-passive-gaits.png"
-    save_figure(fig, p1)
-    figs.append(("passive-gaits", str(p1), "θ* and the largest Floquet multiplier of both gaits against the slope"))
+    figs.save(fig, "passive-gaits", "θ* and the largest Floquet multiplier of both gaits against the slope")
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), constrained_layout=True)
     reg = ip.extended["x"][-1]
     assert reg is not None                           # C̄_∞^x of a controllable sequence
@@ -76,9 +74,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     axes[1].set_xlabel(r"$\theta$ just after heel strike")
     axes[1].set_ylabel(r"$\dot\theta$ just after heel strike")
     axes[1].set_title("the same basin in (θ, θ')")
-    p2 = out / "fig-3.7.png"
-    save_figure(fig, p2)
-    figs.append(("3.7", str(p2), "the simplest walker's basin (γ = 0.004) against the IP's C̄_∞^x"))
+    figs.save(fig, "3.7", "the simplest walker's basin (γ = 0.004) against the IP's C̄_∞^x")
     lost = stability_limit(rows)
     garcia = "Garcia et al. 1998 [27] (their published fixed points), as cited in Sec. 3.3"
     g_tol, g_basis = 1e-9, "the accuracy of both computations (Garcia et al.'s digits, our 1e-12 integration)"

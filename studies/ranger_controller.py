@@ -30,7 +30,7 @@ from ..synthesis import (
 from ..synthesis.robustness import RobustnessSettings, robustness, survival
 from ..synthesis.simulate import NEGATIVE_VELOCITY, basin
 from .claims import Claim, StudyOutput, claim
-from .plots import save_figure
+from .plots import Figures, save_figure
 
 __all__ = ["run", "run_pareto", "pareto_figure", "fig_6_3", "fig_6_4"]
 
@@ -240,12 +240,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     ctl = thesis_controller(ctx, alpha)
     progress("controller metrics")
     m = controller_metrics(ctx, ctl)
-    figs: list[tuple[str, str, str]] = []
-
-    def save(fig: Any, fid: str, caption: str) -> None:
-        p = out / f"fig-{fid}.png"
-        save_figure(fig, p)
-        figs.append((fid, str(p), caption))
+    figs = Figures(out)
+    save = figs.save
 
     progress("figures 6.3, 6.4, D.2")
     fa, fb = fig_6_3(ctx, ctl, n)

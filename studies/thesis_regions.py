@@ -26,7 +26,7 @@ from ..regions import (
 )
 from ..regions.grid import grid_sequence, target_mask
 from .claims import Check, Claim, StudyOutput, check, claim
-from .plots import CONTROL_LABELS, plot_extended, plot_sets, save_figure, sequence_figure
+from .plots import CONTROL_LABELS, Figures, plot_extended, plot_sets, sequence_figure
 
 __all__ = ["RegionsStudySettings", "run"]
 
@@ -474,13 +474,8 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
     s = settings or RegionsStudySettings()
     out = Path(out_dir)
     R = _Runner(s, progress)
-    figs: list[tuple[str, str, str]] = []
-
-    def save(fig: Any, fig_id: str, caption: str) -> None:
-        path = out / f"fig-{fig_id}.png"
-        save_figure(fig, path)
-        figs.append((fig_id, str(path), caption))
-
+    figs = Figures(out)
+    save = figs.save
     claims, checks, c03 = _chapter3(R, save)
     claims += _appendix_c4(R, save)
     lip_claims, lip_checks, ct, lip_end = _chapter4(R, save)
