@@ -48,6 +48,7 @@ from .models import (
     make_model,
     ranger_nominal,
 )
+from .models.noise import Noise, NoisyModel
 from .models.ranger import ranger_model as _ranger_model
 from .models.walker_gaits import PassiveGait
 from .models.walker_gaits import gaits as _gaits
@@ -57,14 +58,16 @@ from .regions.multistep import Goal
 from .regions.nlp import NLPSettings
 from .regions.passive_basin import PassiveBasin, passive_basin
 from .regions.plane import PlaneGrid, PlaneRegions
+from .regions.robust import KernelAt, LimitSettings, RobustnessLimit, robustness_limit
 from .regions.sequences import RegionSequence
 from .regions.status import SolverStatus
 from .results import Result, load, same
 from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
 from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, thesis_controller
+from .synthesis.guaranteed import GuaranteedTolerance, GuaranteeSettings, closed_loop_invariant, guaranteed_tolerance
 from .synthesis.mpc import MPC, EvaluationSettings, MPCEvaluation, MPCSettings, Run, evaluate_mpc, run_closed_loop
 from .synthesis.pareto import ParetoFront, ParetoPoint, ParetoSettings, pareto_front
-from .synthesis.robustness import Robustness, RobustnessSettings, robustness
+from .synthesis.robustness import Robustness, RobustnessSettings, robustness, simulated_threshold
 from .synthesis.simulate import SimulationResult, simulate
 
 
@@ -120,11 +123,14 @@ __all__ = [
     # regions
     "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "RegionSequence", "as_target", "controllable", "viable",
     "strict", "Goal", "plane_regions", "PlaneGrid", "PlaneRegions",
+    # robustness limit (Sec. 2.2.2)
+    "Noise", "NoisyModel", "LimitSettings", "KernelAt", "RobustnessLimit", "robustness_limit",
     # controllers
     "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller", "DesignContext", "design_context",
     "thesis_controller", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
     "RobustnessSettings", "Robustness", "robustness", "ParetoSettings", "ParetoPoint", "ParetoFront",
-    "pareto_front",
+    "pareto_front", "simulated_threshold", "GuaranteeSettings", "GuaranteedTolerance", "guaranteed_tolerance",
+    "closed_loop_invariant",
     # MPC
     "MPC", "MPCSettings", "run_closed_loop", "Run", "EvaluationSettings", "MPCEvaluation", "evaluate_mpc",
     # passive walker

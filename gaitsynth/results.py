@@ -140,6 +140,8 @@ def decode(data: Any, hint: Any = Any) -> Any:
         for a in options:    # an array field stored as a list, or a scalar of the first type
             if a is np.ndarray or typing.get_origin(a) is np.ndarray:
                 return np.asarray(data)
+        if isinstance(data, list):   # a sequence: the option that is one (int | tuple[int, ...])
+            options = [a for a in options if typing.get_origin(a) in (tuple, list)] or options
         return decode(data, options[0] if len(options) == 1 else Any)
     if hint is np.ndarray or origin is np.ndarray:
         return np.asarray(data)

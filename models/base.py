@@ -260,7 +260,9 @@ class Model(ParamsModel, abc.ABC):
     def __init_subclass__(cls, **kw: Any) -> None:
         super().__init_subclass__(**kw)
         failure = cls.__dict__.get("Failure")
-        if failure is not None and (0 not in {int(m) for m in failure} or failure(0).name != "SUCCESS"):
+        members: list[Any] = list(failure.__members__.values()) if isinstance(failure, enum.EnumMeta) else []
+        codes = {int(m) for m in members}
+        if isinstance(failure, enum.EnumMeta) and (0 not in codes or failure(0).name != "SUCCESS"):
             raise TypeError(f"{cls.__name__}.Failure must have the member SUCCESS = 0")
 
     @property
@@ -359,6 +361,14 @@ class StepModel(Model):
                                  [u[..., j] for j in range(u.shape[-1])], timing=timing,
                                  events=[ev[..., k] for k in range(ev.shape[-1])])
         return eq, s.shape[:-1], ev
+
+    def outcomes(self, state: Any, control: Any, *, tol: float = 0.0, interior: int = 0
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Whether each step succeeds, and the successors a region's membership test applies to
+        (axis -2: the outcomes; a plain model has one, a noisy one one per noise scenario, see
+        :class:`~gaitsynth.models.noise.NoisyModel`; ``interior`` only matters there)."""
+        res = self.step(state, control, tol=tol, timing=False)
+        return res.ok, res.next_state[..., None, :]
 
     def poincare_map(self, state: Any, control: Any) -> np.ndarray:
         """The bare map (e.g. 3.14, 4.11) without any constraint check: the next state wherever

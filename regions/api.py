@@ -15,11 +15,13 @@ import numpy as np
 from ..errors import GaitsynthError
 from ..models import StepModel
 from ..models.ip3d import IP3D
-from .grid import GridSettings, TransitionTable, grid_sequence
+from ..models.noise import Noise
+from .grid import GridSettings, TransitionTable, bands_from_mask, grid_sequence
 from .multistep import Goal
 from .nlp import NLPSettings
 from .one_step import Domain, make_domain
 from .plane import PlaneGrid, PlaneRegions, controllable_plane, membership
+from .robust_grid import RobustTable, robust_grid_sets
 from .sequences import Kind, RegionEngine, RegionSequence, RegionSettings, check_target, select_controls
 from .sets import IntervalSet
 
@@ -89,46 +91,74 @@ def _checked(seq: RegionSequence) -> RegionSequence:
 
 def _grid_sequence(model: StepModel, kind: Kind, target: IntervalSet | None, n_max: int,
                    resolution: int, state_max: float | None, grid: GridSettings | None,
-                   controls: tuple[str, ...] | None) -> RegionSequence:
-    """A sequence by the brute-force grid engine, in the same form as the NLP engine's."""
+                   controls: tuple[str, ...] | None, noise: Noise | None = None) -> RegionSequence:
+    """A sequence by the brute-force grid engine, in the same form as the NLP engine's; robust
+    to ``noise`` through :class:`~gaitsynth.regions.robust_grid.RobustTable`."""
     gs = grid or GridSettings(state_points=resolution, state_max=state_max)
+    names = controls or model.control_names
     t0 = time.perf_counter()
-    table = TransitionTable.build(model, gs)
-    g = grid_sequence(table, kind, target, n_max=n_max)
-    axis = table.state_axes[0]
-    sets = [g.interval_set(n) for n in range(len(g.sets))]
+    if noise is None:
+        table = TransitionTable.build(model, gs)
+        g = grid_sequence(table, kind, target, n_max=n_max)
+        axis = table.state_axes[0]
+        sets = [g.interval_set(n) for n in range(len(g.sets))]
+        extended = {c: [None if g.extended[c][n] is None else g.extended_region(c, n)
+                        for n in range(len(g.sets))] for c in names}
+        conv, n_transitions, rate = g.converged_at, table.n_transitions, table.transitions_per_second
+    else:
+        if kind == "strict":
+            raise GaitsynthError("strict regions are not defined under noise (use controllable with a band)")
+        robust = RobustTable.build(model, noise, gs)
+        masks, feasible, conv = robust_grid_sets(robust, noise, kind, target, n_max=n_max)
+        axis = robust.state_axis
+        sets = [IntervalSet.from_mask(axis, m) for m in masks]
+        extended = {}
+        for c in names:
+            j = model.control_names.index(c)
+            others = tuple(1 + d for d in range(len(model.control_names)) if d != j)
+            extended[c] = [None] + [bands_from_mask(axis, robust.control_axes[j],
+                                                    np.asarray(f.any(axis=others)) if others else f, c)
+                                    for f in feasible]
+        n_transitions = int(robust.successor.size)
+        rate = n_transitions / robust.seconds if robust.seconds > 0 else math.inf
     if kind == "controllable" and target is not None:
         sets[0] = target
-    names = controls or model.control_names
-    extended = {c: [None if g.extended[c][n] is None else g.extended_region(c, n)
-                    for n in range(len(g.sets))] for c in names}
     base = make_domain(model, max(3, len(axis)), state_max)
     domain = Domain(axis, float(axis[0]), float(axis[-1]), base.control_lo, base.control_hi,
                     base.seed_hi, base.event_lo, base.event_hi)
-    log = {"engine": "grid", "transitions": table.n_transitions, "transitions_per_second": table.transitions_per_second,
+    log = {"engine": "grid", "transitions": n_transitions, "transitions_per_second": rate,
            "seconds": round(time.perf_counter() - t0, 4), "nlp_solves": 0, "failures": 0, "infeasible": 0}
-    return RegionSequence(kind, target if target is not None else domain.box, sets, extended, g.converged_at,
-                          g.converged_at, domain, log, model=model, settings=gs, engine="grid")
+    return RegionSequence(kind, target if target is not None else domain.box, sets, extended, conv,
+                          conv, domain, log, model=model, settings=gs, engine="grid", noise=noise)
 
 
 def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: int,
          controls: Sequence[str] | None, engine: Engine, state_max: float | None, tol: float,
          grid: GridSettings | None, progress: Callable[[int], None] | None,
-         nlp: NLPSettings | None) -> RegionSequence:
+         nlp: NLPSettings | None, noise: Noise | None = None) -> RegionSequence:
     if not isinstance(model, StepModel) or len(model.state_names) != 1:
         raise GaitsynthError("model must be a StepModel with a one-dimensional state "
                              "(for the 3D IP use gaitsynth.plane_regions)")
     tgt = None if target is None else as_target(target)
     ctl = None if controls is None else tuple(controls)
     settings = _settings(n_max, resolution, tol, state_max, nlp)
+    if noise is not None and not isinstance(noise, Noise):
+        raise GaitsynthError(f"noise must be a gaitsynth.Noise, got {type(noise).__name__}")
+    if noise is not None:
+        noise.check(model)
+        noise = None if noise.is_zero else noise
+        if noise is not None and tgt is not None and tgt.measure <= 0:
+            raise GaitsynthError("under noise the target must be a band (lo, hi) with lo < hi: "
+                                 "no noisy step lands on a point")
     if engine == "grid":
         if tgt is not None:
             check_target(model, make_domain(model, settings.resolution, state_max), tgt)
         ctl = select_controls(model, ctl)
-        return _checked(_grid_sequence(model, kind, tgt, settings.n_max, settings.resolution, state_max, grid, ctl))
+        return _checked(_grid_sequence(model, kind, tgt, settings.n_max, settings.resolution, state_max, grid,
+                                       ctl, noise))
     if engine != "nlp":
         raise GaitsynthError(f"engine must be 'nlp' or 'grid', got {engine!r}")
-    e = RegionEngine(model, settings)
+    e = RegionEngine(model, settings, noise)
     if kind == "controllable":
         assert tgt is not None
         return _checked(e.controllable(tgt, progress, ctl))
@@ -141,7 +171,8 @@ def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: i
 def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 1001,
                  controls: Sequence[str] | None = None, engine: Engine = "nlp",
                  state_max: float | None = None, tol: float = 1e-6, grid: GridSettings | None = None,
-                 nlp: NLPSettings | None = None, progress: Callable[[int], None] | None = None) -> RegionSequence:
+                 nlp: NLPSettings | None = None, progress: Callable[[int], None] | None = None,
+                 noise: Noise | None = None) -> RegionSequence:
     """The n-step controllable regions C_1..C_n_max of ``target`` and their extended regions
     C̄_n^u (thesis Sec. 2.7: C_n by 2.19/2.24 with the projection 2.25), until they converge.
 
@@ -172,6 +203,10 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
         integrations, whose batches converge slowly), iteration cap, replay tolerance.
     progress : callable, optional
         Called with n before each step of the iteration.
+    noise : Noise, optional
+        Bounded noise (eq. 6.15, Sec. 2.2.2) the regions are robust to: C_n holds the states
+        from which the target *band* is reached within n steps for every noise sequence, and
+        C̄_n^u the commanded controls whose whole noise box is safe.
 
     Returns
     -------
@@ -185,13 +220,14 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
         For a target outside V_0, an unknown control or engine, or n_max < 1, resolution < 3.
     """
     return _run("controllable", model, target, n_max=n_max, resolution=resolution, controls=controls,
-                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp)
+                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp,
+                noise=noise)
 
 
 def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
            controls: Sequence[str] | None = None, engine: Engine = "nlp", state_max: float | None = None,
            tol: float = 1e-6, grid: GridSettings | None = None, nlp: NLPSettings | None = None,
-           progress: Callable[[int], None] | None = None) -> RegionSequence:
+           progress: Callable[[int], None] | None = None, noise: Noise | None = None) -> RegionSequence:
     """The n-step viable regions V_0 ⊃ V_1 ⊃ ... and the extended V̄_n^u (eqs 2.20-2.22): the
     states (and controls) from which the model avoids failing for n steps.
 
@@ -201,6 +237,10 @@ def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
         A model with a one-dimensional state.
     n_max, resolution, controls, engine, state_max, tol, grid, nlp, progress
         As for :func:`controllable`.
+    noise : Noise, optional
+        Bounded noise (eq. 6.15): the sets are then the iteration K_n(m) of the robust
+        viability kernel K(m) (every noisy outcome stays in the set), the extended regions the
+        commanded controls whose whole noise box is safe.
 
     Returns
     -------
@@ -213,7 +253,8 @@ def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
         For an unknown control or engine, n_max < 1 or resolution < 3.
     """
     return _run("viable", model, None, n_max=n_max, resolution=resolution, controls=controls,
-                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp)
+                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp,
+                noise=noise)
 
 
 def strict(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 1001,

@@ -5,9 +5,10 @@ events)`` (events: a model's hidden step quantities, see :class:`gaitsynth.model
 
     extremise  c·w   subject to   lbx <= w <= ubx,   g(w) <= 0   (the model's rows),
                                   residuals(w) = 0   (the events' defining equations),
-                                  enc(lo) <= successor(w) <= enc(hi)
+                                  enc(lo) <= successor_k(w) <= enc(hi)   (every outcome k)
 
-where ``enc`` is the model's monotone state encoding.  Fixing the state through ``lbx = ubx``
+where ``enc`` is the model's monotone state encoding.  A plain model's step has one outcome; a
+model under control noise (:class:`gaitsynth.models.noise.NoisyModel`) one per noise scenario.  Fixing the state through ``lbx = ubx``
 gives the control band of an extended region at one state sample; leaving it free and putting the
 state in ``c`` gives the end points of a projection.  The solver is built once per model and
 batch size (samples are independent, so a batch is one separable NLP: ``Function.map``) and reused
@@ -81,16 +82,17 @@ class SolverLog:
 def verify_points(model: StepModel, w: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                   tol: float) -> np.ndarray:
     """Replay decision vectors ``w`` (rows: state, control) through the numeric model: True where
-    the step succeeds within ``tol`` and its successor lies in ``[lo, hi]`` within ``tol`` in the
-    model's state encoding (the quantity the NLP constrains)."""
+    the step succeeds within ``tol`` and its successor (every outcome, for a model under noise)
+    lies in ``[lo, hi]`` within ``tol`` in the model's state encoding (the quantity the NLP
+    constrains)."""
     ns, nc = len(model.state_names), len(model.control_names)
     w = np.atleast_2d(w)
-    res = model.step(w[:, :ns], w[:, ns:ns + nc], tol=tol, timing=False)
+    ok, succ = model.outcomes(w[:, :ns], w[:, ns:ns + nc], tol=tol)
     enc = model.encode_state
-    nxt = enc(res.next_state)
-    inside = np.all((nxt >= enc(np.atleast_2d(lo)) - tol) & (nxt <= enc(np.atleast_2d(hi)) + tol),
-                    axis=1)
-    return res.ok & inside
+    nxt = enc(succ)                                    # (points, outcomes, state)
+    inside = np.all((nxt >= enc(np.atleast_2d(lo))[:, None, :] - tol)
+                    & (nxt <= enc(np.atleast_2d(hi))[:, None, :] + tol), axis=(1, 2))
+    return ok & inside
 
 
 class _Interrupt:
@@ -133,6 +135,7 @@ class _Problem:
     dim: int
     n_rows: int
     n_residuals: int
+    n_outcomes: int
     point: ca.Function
     solvers: dict[tuple[int, bool], ca.Function]
     sqp: ca.Function | None = None
@@ -149,8 +152,10 @@ def _problem(model: StepModel, settings: NLPSettings) -> _Problem:
     if len(eq.residuals) != ne:
         raise GaitsynthError(f"{model.name}: {ne} event(s) {model.event_names} need as many residuals, "
                              f"got {len(eq.residuals)}")
+    if len(succ) % ns:
+        raise GaitsynthError(f"{model.name}: the successors must come in groups of {ns}, got {len(succ)}")
     point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*eq.rows, *eq.residuals, *succ)])
-    return _Problem(dim, len(eq.rows), ne, point, {})
+    return _Problem(dim, len(eq.rows), ne, len(succ) // ns, point, {})
 
 
 class BoundaryNLP:
@@ -205,8 +210,9 @@ class BoundaryNLP:
     def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
         enc = self.model.encode_state
         eq = np.zeros((size, self.n_residuals))
-        lbg = np.c_[np.full((size, self.n_rows), -np.inf), eq, enc(lo)]
-        ubg = np.c_[np.zeros((size, self.n_rows)), eq, enc(hi)]
+        k = self._problem.n_outcomes     # every outcome of the step lands in [lo, hi]
+        lbg = np.c_[np.full((size, self.n_rows), -np.inf), eq, np.tile(enc(lo), (1, k))]
+        ubg = np.c_[np.zeros((size, self.n_rows)), eq, np.tile(enc(hi), (1, k))]
         return lbg.ravel(), ubg.ravel()
 
     def _run(self, size: int, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,

@@ -16,9 +16,10 @@ import numpy as np
 
 from ..errors import GaitsynthError
 from ..models import StepModel
+from ..models.noise import Noise, NoisyModel
 from ..results import Result
 from .nlp import BoundaryNLP, NLPSettings, SolverLog
-from .one_step import Domain, close_gaps, make_domain, one_step
+from .one_step import Domain, OneStepRegion, close_gaps, make_domain, one_step
 from .sets import ExtendedRegion, IntervalSet
 
 __all__ = ["RegionSettings", "RegionSequence", "controllable_sequence", "viable_sequence",
@@ -58,6 +59,9 @@ class RegionSequence(Result):
     at n_max.  ``extended_converged_at`` is the same for the extended regions.  ``truncated``:
     the sets reached the cut of an unbounded state range (they may grow on).  ``log`` holds the
     solver statistics; ``model``, ``settings`` and ``engine`` say how the sequence was computed.
+    ``noise``: the bounded noise the sets are robust to (thesis Sec. 2.2.2; ``None``: nominal):
+    a viable sequence is then the robust viability kernel's iteration K_n(m), a controllable one
+    the states from which the target band is reached within n steps whatever the noise.
     """
 
     kind: Kind
@@ -72,6 +76,7 @@ class RegionSequence(Result):
     model: Any = None
     settings: Any = None
     engine: str = "nlp"
+    noise: Noise | None = None
 
     @property
     def n(self) -> int:
@@ -172,20 +177,46 @@ def select_controls(model: StepModel, controls: tuple[str, ...] | None) -> tuple
 
 
 class RegionEngine:
-    """Holds one model's NLP (built once) and domain, and computes sequences with it."""
+    """Holds one model's NLP (built once) and domain, and computes sequences with it.
 
-    def __init__(self, model: StepModel, settings: RegionSettings | None = None) -> None:
+    With ``noise`` the sequences are robust (Sec. 2.2.2): every step must succeed, and land in
+    the next set, for every noise within the bounds.  Control noise enters through the model of
+    the noisy step (:class:`~gaitsynth.models.noise.NoisyModel`: all scenarios' rows and
+    outcomes), state noise through the landing set (each target interval eroded by m_v).
+    Robust controllable sets are computed without the incremental rule 2.24 (the outcomes of
+    one step may straddle two pieces of C_{n-1}, so Ĉ of a union is not the union of Ĉs).
+    """
+
+    def __init__(self, model: StepModel, settings: RegionSettings | None = None,
+                 noise: Noise | None = None) -> None:
         self.model = model
         self.settings = settings or RegionSettings()
+        self.noise = None if noise is None or noise.is_zero else noise
+        if self.noise is not None:
+            self.noise.check(model)
+        self.step_model = NoisyModel(model, self.noise) if self.noise and self.noise.control else model
         self.log = SolverLog()
-        self.nlp = BoundaryNLP(model, self.settings.nlp, self.log)
-        self.domain = make_domain(model, self.settings.resolution, self.settings.state_max)
+        self.nlp = BoundaryNLP(self.step_model, self.settings.nlp, self.log)
+        self.domain = make_domain(self.step_model, self.settings.resolution, self.settings.state_max)
 
     def check_target(self, target: IntervalSet) -> None:
         check_target(self.model, self.domain, target)
+        if self.noise is not None and target.measure <= 0:
+            raise GaitsynthError("under noise the target must be a band (lo, hi) with lo < hi: "
+                                 "no noisy step lands on a point")
+
+    def landing(self, target: IntervalSet) -> IntervalSet:
+        """Where a step's (noise-free) successor must land for every noisy one to be in ``target``."""
+        if self.noise is None:
+            return target
+        cut = self.domain.state_hi if np.isinf(self.model.state_box.hi[0]) else None
+        return self.noise.landing(target, keep_hi=cut)
 
     def one_step(self, target: IntervalSet, controls: tuple[str, ...] | None = None) -> Any:
-        return one_step(self.nlp, self.domain, target, controls)
+        landing = self.landing(target)
+        if landing.is_empty:
+            return None
+        return one_step(self.nlp, self.domain, landing, controls)
 
     def _log(self, t0: float) -> dict[str, Any]:
         out = self.log.summary()
@@ -203,6 +234,8 @@ class RegionEngine:
         controls = self._controls(controls)
         t0 = time.perf_counter()
         first = self.one_step(target, controls)
+        if first is None:
+            first = OneStepRegion(IntervalSet.empty(), {k: ExtendedRegion.empty(k, self.domain.samples) for k in controls})
         sets = [target, first.projection.union(target)]
         ext: dict[str, list[ExtendedRegion | None]] = {k: [None, v] for k, v in first.extended.items()}
         conv = ext_conv = None
@@ -210,7 +243,7 @@ class RegionEngine:
         for n in range(2, self.settings.n_max + 1):
             if progress:
                 progress(n)
-            new = sets[n - 1].difference(sets[n - 2])
+            new = sets[n - 1] if self.noise is not None else sets[n - 1].difference(sets[n - 2])
             if new.is_empty or sets[n - 1].hausdorff(sets[n - 2]) <= self.settings.tol:
                 step = None
             else:
@@ -223,7 +256,7 @@ class RegionEngine:
                     ext[k].append(prev)
                 else:  # C̄_n = Ĉ̄(C_{n-1}) (2.14), so gaps are checked against C_{n-1}
                     joined = prev.union(step.extended[k])  # type: ignore[union-attr]
-                    ext[k].append(close_gaps(self.nlp, self.domain, joined, sets[n - 1]))
+                    ext[k].append(close_gaps(self.nlp, self.domain, joined, self.landing(sets[n - 1])))
             conv, ext_conv = self._convergence(sets, ext, conv, ext_conv)
             truncated = self._truncated(sets[-1])
             if truncated:  # the set reached the cut of an unbounded state range: it may grow on
@@ -232,7 +265,8 @@ class RegionEngine:
             if conv is not None and ext_conv is not None:
                 break
         return RegionSequence("controllable", target, sets, ext, conv, ext_conv, self.domain,
-                              self._log(t0), truncated=truncated, model=self.model, settings=self.settings)
+                              self._log(t0), truncated=truncated, model=self.model, settings=self.settings,
+                              noise=self.noise)
 
     def _iterate(self, kind: Kind, first: IntervalSet, progress: Callable[[int], None] | None,
                  controls: tuple[str, ...] | None = None) -> RegionSequence:
@@ -248,7 +282,7 @@ class RegionEngine:
                 progress(n)
             step = self.one_step(sets[-1], controls) if not sets[-1].is_empty else None
             for k in ext:
-                ext[k].append(close_gaps(self.nlp, self.domain, step.extended[k], sets[-1]) if step
+                ext[k].append(close_gaps(self.nlp, self.domain, step.extended[k], self.landing(sets[-1])) if step
                               else ExtendedRegion.empty(k, self.domain.samples))
             sets.append(step.projection if step else IntervalSet.empty())
             conv, ext_conv = self._convergence(sets, ext, conv, ext_conv)
@@ -259,12 +293,15 @@ class RegionEngine:
             if conv is not None and ext_conv is not None:
                 break
         return RegionSequence(kind, first, sets, ext, conv, ext_conv, self.domain, self._log(t0),
-                              truncated=truncated, model=self.model, settings=self.settings)
+                              truncated=truncated, model=self.model, settings=self.settings, noise=self.noise)
 
     def viable(self, progress: Callable[[int], None] | None = None,
-               controls: tuple[str, ...] | None = None) -> RegionSequence:
-        """V_0 (the state box, cut at the domain end) and V_n, V̄_n by 2.21-2.22."""
-        return self._iterate("viable", self.domain.box, progress, controls)
+               controls: tuple[str, ...] | None = None, start: IntervalSet | None = None) -> RegionSequence:
+        """V_0 (the state box, cut at the domain end) and V_n, V̄_n by 2.21-2.22.  ``start``
+        replaces V_0 by a set known to contain V_∞ and to contain its own one-step set (the
+        kernel of a smaller noise), from which the iteration converges to the same V_∞."""
+        first = self.domain.box if start is None else start.intersection(self.domain.box)
+        return self._iterate("viable", first, progress, controls)
 
     def strict(self, target: IntervalSet, progress: Callable[[int], None] | None = None,
                controls: tuple[str, ...] | None = None) -> RegionSequence:

@@ -23,7 +23,7 @@ from typing import Any, cast
 
 from ..errors import GaitsynthError
 from ..io import atomic_write_bytes
-from . import ip3d_study, models_study, passive_walker, ranger_controller, thesis_regions
+from . import ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
 from .claims import StudyOutput
 from .report import save_study, write_report
 
@@ -49,6 +49,10 @@ def _pareto(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOut
     return ranger_controller.run_pareto(out / "figures", quick, progress)
 
 
+def _robust(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+    return robust_study.run(out / "figures", quick, progress)
+
+
 def _passive(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
     return passive_walker.run(out / "figures", quick, progress)
 
@@ -62,6 +66,7 @@ STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None]], StudyOutput]] =
     "regions": _regions,
     "controller": _controller,
     "pareto": _pareto,
+    "robust": _robust,
     "passive": _passive,
     "ip3d": _ip3d,
 }
@@ -104,7 +109,8 @@ def _run_study(name: str, out: str, quick: bool) -> tuple[StudyOutput, float]:
     return study, time.perf_counter() - t0
 
 
-RELATIVE_COST = {"ip3d": 8.0, "regions": 3.0, "controller": 2.0, "pareto": 2.0, "passive": 0.5, "models": 0.1}
+RELATIVE_COST = {"ip3d": 8.0, "regions": 3.0, "controller": 2.0, "pareto": 2.0, "robust": 1.0, "passive": 0.5,
+                 "models": 0.1}
 """Rough relative run times of the studies (measured here): the pool starts the longest first."""
 
 

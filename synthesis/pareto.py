@@ -8,9 +8,15 @@ lower and upper boundary of C̄_∞^x is linearised by the boundary's local slop
 
     maximise m  subject to  ν-interval(ε) and margin constraints at every sample,  α >= 0
 
-is a linear program (cvxpy + Clarabel).  Sweeping ε traces the front; every front point is then
-evaluated exactly (Euclidean margin to the computed boundary, ν_x, recovery TCOT, noise
-thresholds) like the thesis controller, and dominated points are dropped.
+is a linear program (cvxpy + Clarabel).  The linearised margin does not see the corner of 3.15b
+where the boundary turns, so each LP solution is then refined on the *exact* margin, the
+Euclidean distance to the boundary curves (:func:`refine_exact_margin`): the distance to each
+boundary segment is convex in the step size, so its tangent at the current controller is a
+global under-estimate, and the LP over those tangent cuts (within a trust region that keeps the
+segments left out from becoming nearest) raises the exact margin at every iteration, until the
+cut margin and the exact one agree to ``margin_tol``.  Sweeping ε traces the front; every front
+point is then evaluated exactly (the margin it optimised, ν_x, recovery TCOT, noise thresholds,
+guaranteed tolerances) like the thesis controller, and dominated points are dropped.
 """
 
 from __future__ import annotations
@@ -23,15 +29,18 @@ import cvxpy as cp
 import numpy as np
 
 from ..errors import GaitsynthError
+from ..regions.grid import GridSettings
+from ..regions.robust import LimitSettings, robustness_limit
 from ..results import Result
 from .controllers import AbsValueStepSize, Controller
 from .design import DesignContext, controller_metrics, thesis_controller
+from .guaranteed import GuaranteeSettings, guaranteed_tolerance
 from .objectives import relative_error, signed_distance
-from .robustness import NOISE_BRACKETS, survival
-from .simulate import simulate, threshold
+from .robustness import simulated_threshold
+from .simulate import simulate
 
 __all__ = ["ParetoSettings", "ControllerEvaluation", "ParetoPoint", "ParetoFront", "nu_intervals",
-           "max_margin_controller", "pareto_front", "evaluate_controller", "parse_weights", "select"]
+           "max_margin_controller", "refine_exact_margin", "pareto_front", "evaluate_controller", "parse_weights", "select"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -45,6 +54,10 @@ class ParetoSettings:
     steps: int = 2000
     seeds: int = 1
     recovery_from: tuple[float, ...] = (0.05, 0.1, 0.3, 0.5)
+    margin_tol: float = 1e-4
+    guarantee: GuaranteeSettings | None = GuaranteeSettings(cells=2000, tol=2e-4)
+    limit: LimitSettings | None = LimitSettings(engine="grid", grid=GridSettings(state_points=301, control_points=(91, 61)),
+                                                tol=5e-4, sweep=0)
 
     def __post_init__(self) -> None:
         if not self.v_range[0] < self.v_range[1]:
@@ -55,6 +68,8 @@ class ParetoSettings:
             raise GaitsynthError("eps must be positive convergence bounds")
         if self.steps < 1 or self.seeds < 1:
             raise GaitsynthError("steps and seeds must be >= 1")
+        if not (0 < self.margin_tol < 0.1):
+            raise GaitsynthError(f"margin_tol must be in (0, 0.1), got {self.margin_tol!r}")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -75,6 +90,11 @@ class ControllerEvaluation(Result):
     M_v: float
     M_x: float
     M_p: float
+    guaranteed_v: float = float("nan")
+    guaranteed_x: float = float("nan")
+    guaranteed_p: float = float("nan")
+    """Guaranteed tolerances (closed-loop robust invariant set, :mod:`~gaitsynth.synthesis.guaranteed`;
+    NaN: not computed, or the loop does not hold the nominal gait without noise)."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -104,6 +124,10 @@ class ParetoFront(Result):
     better_indices: tuple[int, ...]
     design_range: tuple[float, float]
     settings: ParetoSettings
+    limit: dict[str, float] | None = None
+    """M* of each noise kind (the robustness limit no controller of the model beats)."""
+    limit_nominal: dict[str, float | None] | None = None
+    """The largest noise of each kind whose kernel still holds the nominal gait."""
 
     @property
     def front(self) -> list[ParetoPoint]:
@@ -118,9 +142,16 @@ class ParetoFront(Result):
         thesis = self.thesis.to_json()
         thesis.pop("eps")
         thesis.pop("lp_margin")
-        return {"front": [q.to_json() for q in self.front], "all": [q.to_json() for q in self.points],
-                "thesis": thesis, "at_least_as_good_as_thesis": [q.to_json() for q in self.at_least_as_good_as_thesis],
-                "design_range": list(self.design_range), "settings": dataclasses.asdict(self.settings)}
+        def rated(doc: dict[str, Any]) -> dict[str, Any]:   # M/M*: the fourth axis of the front
+            for k in "vxp":
+                top = (self.limit or {}).get(k)
+                doc[f"ratio_{k}"] = doc[f"guaranteed_{k}"] / top if top and np.isfinite(top) and top > 0 else None
+            return doc
+        return {"front": [rated(q.to_json()) for q in self.front], "all": [rated(q.to_json()) for q in self.points],
+                "thesis": rated(thesis),
+                "at_least_as_good_as_thesis": [rated(q.to_json()) for q in self.at_least_as_good_as_thesis],
+                "design_range": list(self.design_range), "settings": dataclasses.asdict(self.settings),
+                "limit": self.limit, "limit_nominal": self.limit_nominal}
 
     def plot(self, ax: Any = None) -> Any:
         """The points in the (worst-case ν, recovery TCOT) plane coloured by M_v, the front
@@ -179,9 +210,11 @@ def _interval_at(X: np.ndarray, nu: np.ndarray, eps: float) -> tuple[np.ndarray,
 
 
 def max_margin_controller(ctx: DesignContext, v: np.ndarray, X: np.ndarray, nu: np.ndarray,
-                          eps: float | None, push: Any) -> tuple[Controller, float] | None:
-    """The LP: largest linearised margin with ν <= ε at every sample (None: infeasible).
-    Without ε the step sizes are still kept where the push-off works (ν finite)."""
+                          eps: float | None, push: Any, margin_tol: float = 1e-4) -> tuple[Controller, float] | None:
+    """The controller of largest exact worst-case margin with ν <= ε at every sample (None:
+    infeasible): the linearised-margin LP gives the start, :func:`refine_exact_margin` the
+    exact optimum.  Without ε the step sizes are still kept where the push-off works (ν
+    finite).  Returns the controller and its cut margin (the exact one to ``margin_tol``)."""
     g = ctx.gait
     region = ctx.step_region
     lo_env, hi_env = region.envelope()
@@ -202,7 +235,73 @@ def max_margin_controller(ctx: DesignContext, v: np.ndarray, X: np.ndarray, nu: 
         return None
     step = AbsValueStepSize(v_star=g.v, x_star=g.x, alpha_left=float(cast(np.ndarray, aL.value)),
                             alpha_right=float(cast(np.ndarray, aR.value)))
-    return Controller(step, push), float(cast(np.ndarray, m.value))
+    ctl, margin, _ = refine_exact_margin(ctx, v, Controller(step, push), np.maximum(nlo, xlo), np.minimum(nhi, xhi),
+                                         tol=margin_tol)
+    return ctl, margin
+
+
+def _curve_segments(region: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The segments of the lower and upper boundary curves of C̄_∞^x (the margin's boundary)."""
+    lo, hi = region.envelope()
+    ok = ~np.isnan(lo)
+    curves = [np.c_[region.v0[ok], lo[ok]], np.c_[region.v0[ok], hi[ok]]]
+    return np.concatenate([c[:-1] for c in curves]), np.concatenate([c[1:] for c in curves])
+
+
+def _segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of each point to each segment and its derivative in the point's second coordinate."""
+    ab = b - a
+    t = np.clip(((points[:, None, :] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300), 0, 1)
+    diff = points[:, None, :] - (a + t[..., None] * ab)
+    d = np.sqrt((diff ** 2).sum(-1))
+    return d, diff[..., 1] / np.maximum(d, 1e-300)
+
+
+def refine_exact_margin(ctx: DesignContext, v: np.ndarray, ctl: Controller, x_lo: np.ndarray, x_hi: np.ndarray,
+                        *, tol: float = 1e-4, trust: float = 0.02, max_iter: int = 200
+                        ) -> tuple[Controller, float, int]:
+    """Raise the exact worst-case margin of a two-slope controller by sequential tangent-cut
+    LPs (module docstring), with its step sizes kept in [x_lo, x_hi] at the samples ``v``.
+
+    Returns the refined controller, its cut (linearised) margin, which the exact margin at it
+    meets to ``tol``, and the number of LPs solved.
+    """
+    g = ctx.gait
+    a_seg, b_seg = _curve_segments(ctx.step_region)
+    wa, wb = np.maximum(g.v - v, 0), np.maximum(v - g.v, 0)
+    theta = np.array([ctl.step.alpha_left, ctl.step.alpha_right], float)
+
+    def at(th: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        xk = g.x + th[0] * wa + th[1] * wb
+        d, dx = _segment_distances(np.c_[v, xk], a_seg, b_seg)
+        return xk, d, dx
+
+    xk, d, dx = at(theta)
+    exact = lp = float(d.min())
+    solved = 0
+    while solved < max_iter:
+        solved += 1
+        # per sample, the segments that can become nearest within the trust region
+        rows, cols = np.nonzero(d <= d.min(axis=1, keepdims=True) + 2 * trust)
+        aL, aR, m = cp.Variable(nonneg=True), cp.Variable(nonneg=True), cp.Variable()
+        x = g.x + aL * wa + aR * wb
+        cut = d[rows, cols] + cp.multiply(dx[rows, cols], (x - xk)[rows])
+        prob = cp.Problem(cp.Maximize(m), [m <= cut, cp.abs(x - xk) <= trust, x >= x_lo, x <= x_hi])
+        prob.solve(solver=cp.CLARABEL)
+        if prob.status not in ("optimal", "optimal_inaccurate"):
+            break
+        new_lp = float(cast(np.ndarray, m.value))
+        if new_lp < exact - tol:            # no ascent (solver inaccuracy): keep the current controller
+            break
+        new_theta = np.maximum([float(cast(np.ndarray, aL.value)), float(cast(np.ndarray, aR.value))], 0.0)
+        xk, d, dx = at(new_theta)
+        new_exact = float(d.min())
+        done = new_lp - exact <= tol and abs(new_exact - new_lp) <= tol
+        theta, lp, exact = new_theta, new_lp, new_exact
+        if done:
+            break
+    step = dataclasses.replace(ctl.step, alpha_left=float(theta[0]), alpha_right=float(theta[1]))
+    return Controller(step, ctl.push), lp, solved
 
 
 def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) -> ControllerEvaluation:
@@ -214,9 +313,15 @@ def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) 
     nu = relative_error(ctx.model, ctx.gait, v, x, p)
     rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array(s.recovery_from), perturb_first=False)
     cm = controller_metrics(ctx, ctl, samples=41)
-    levels = {f"M_{kind}": float(threshold(survival(ctx, ctl, steps=s.steps, seeds=s.seeds,
-                                                              **cast(dict[str, Any], {f"m_{kind}": None})),
-                                           0.0, NOISE_BRACKETS[kind], tol=5e-4)) for kind in "vxp"}
+    levels = {f"M_{kind}": simulated_threshold(ctx, ctl, kind, steps=s.steps, seeds=s.seeds, tol=5e-4)
+              for kind in "vxp"}
+    if s.guarantee is not None:
+        for kind in "vxp":
+            try:
+                levels[f"guaranteed_{kind}"] = guaranteed_tolerance(ctx.model, ctl, kind, ctx.gait.v,
+                                                                    settings=s.guarantee).m
+            except GaitsynthError:   # the closed loop loses the nominal gait without noise
+                levels[f"guaranteed_{kind}"] = float("nan")
     return ControllerEvaluation(
         margin_min=float(np.min(margin)), nu_max=float(np.nanmax(nu)) if np.isfinite(nu).any() else float("nan"),
         nu_failures=int(np.isnan(nu).sum()),
@@ -260,7 +365,7 @@ def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
     points: list[ParetoPoint] = []
     for eps in (*s.eps, None):
         progress(f"LP ε = {eps}")
-        sol = max_margin_controller(ctx, v, X, nu, eps, push)
+        sol = max_margin_controller(ctx, v, X, nu, eps, push, s.margin_tol)
         if sol is None:
             continue
         ctl, lp_m = sol
@@ -277,9 +382,17 @@ def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
     better = tuple(i for i, q in enumerate(points)
                    if q.evaluation.margin_min >= tm.margin_min and q.evaluation.nu_max <= tm.nu_max
                    and q.evaluation.tcot_nominal <= tm.tcot_nominal + 1e-12)
+    limit = limit_nominal = None
+    if s.limit is not None:
+        limit, limit_nominal = {}, {}
+        for kind in "vxp":
+            progress(f"robustness limit M*_{kind}")
+            lim = robustness_limit(ctx.model, kind, nominal=ctx.gait.v, settings=s.limit)
+            limit[kind], limit_nominal[kind] = lim.M_star, lim.M_star_nominal
     return ParetoFront(points=tuple(points), front_indices=front,
                        thesis=ParetoPoint(eps=None, controller=thesis, lp_margin=None, evaluation=tm),
-                       better_indices=better, design_range=(float(v[0]), float(v[-1])), settings=s)
+                       better_indices=better, design_range=(float(v[0]), float(v[-1])), settings=s,
+                       limit=limit, limit_nominal=limit_nominal)
 
 
 def parse_weights(text: str | None) -> tuple[float, float, float]:

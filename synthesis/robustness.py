@@ -16,7 +16,7 @@ from .controllers import Controller
 from .design import DesignContext
 from .simulate import NegativePushoff, simulate, threshold, tolerance_surface
 
-__all__ = ["NOISE_BRACKETS", "RobustnessSettings", "Robustness", "survival", "robustness"]
+__all__ = ["NOISE_BRACKETS", "RobustnessSettings", "Robustness", "survival", "simulated_threshold", "robustness"]
 
 NOISE_BRACKETS = {"v": 0.3, "x": 0.3, "p": 0.2}
 """Upper ends of the bisection for M_v, M_x, M_p (noise levels that fail for any controller of
@@ -93,6 +93,45 @@ def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: i
     return run
 
 
+def simulated_threshold(ctx: DesignContext, controller: Controller, kind: str, *, steps: int = 10_000,
+                        seeds: int | Sequence[int] = 3, negative_pushoff: NegativePushoff = "clip",
+                        tol: float = 2e-4) -> float:
+    """M_v, M_x or M_p of Sec. 6.3: the largest level m of one noise kind for which every run of
+    ``steps`` steps with noise ±m of random sign (eq. 6.15) survives, by bisection.
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model and nominal gait.
+    controller : Controller
+        The controller in the loop.
+    kind : {"v", "x", "p"}
+        The noise kind.
+    steps : int
+        Steps per run.
+    seeds : int or sequence of int
+        Runs per level (``range(seeds)`` or the given seeds).
+    negative_pushoff : {"clip", "fail"}
+        The rule for a noisy push-off below zero.
+    tol : float
+        Bisection tolerance.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    GaitsynthError
+        For an unknown noise kind.
+    """
+    if kind not in NOISE_BRACKETS:
+        raise GaitsynthError(f"kind must be one of v, x, p; got {kind!r}")
+    run = survival(ctx, controller, steps=steps, seeds=seeds, negative_pushoff=negative_pushoff,
+                   **{f"m_{kind}": None})
+    return float(threshold(run, 0.0, NOISE_BRACKETS[kind], tol=tol))
+
+
 def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessSettings | None = None,
                progress: Callable[[str], None] = lambda _: None) -> Robustness:
     """The largest tolerable noise of each kind and the tolerance surface.
@@ -119,18 +158,17 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
     spread: dict[str, tuple[float, ...]] = {}
     for kind in "vxp":
         progress(f"threshold M_{kind}")
-        run = survival(ctx, controller, steps=s.steps, seeds=s.seeds, negative_pushoff=s.negative_pushoff,
-                       **{f"m_{kind}": None})
-        M = float(threshold(run, 0.0, NOISE_BRACKETS[kind], tol=s.tol))
+        M = simulated_threshold(ctx, controller, kind, steps=s.steps, seeds=s.seeds,
+                                negative_pushoff=s.negative_pushoff, tol=s.tol)
         out[kind] = M
         above = simulate(ctx.model, controller, ctx.gait, steps=s.steps, seed=0, negative_pushoff=s.negative_pushoff,
                          **cast(dict[str, Any], {f"m_{kind}": np.full(8, M + 4 * s.tol)}))
         found = above.failure_modes()
         modes[kind] = max(found, key=lambda k: found[k]) if found else None
         if s.per_seed:
-            spread[kind] = tuple(float(threshold(survival(ctx, controller, steps=s.steps, seeds=[seed],
-                                                          negative_pushoff=s.negative_pushoff, **{f"m_{kind}": None}),
-                                                 0.0, NOISE_BRACKETS[kind], tol=s.tol)) for seed in range(s.seeds))
+            spread[kind] = tuple(simulated_threshold(ctx, controller, kind, steps=s.steps, seeds=[seed],
+                                                     negative_pushoff=s.negative_pushoff, tol=s.tol)
+                                 for seed in range(s.seeds))
     progress("tolerance surface")
     n = s.surface_points
     mv = np.linspace(0, out["v"], n)

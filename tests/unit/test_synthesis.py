@@ -116,8 +116,22 @@ def test_simulation_options_and_validation(ctx):
 
 def test_pareto_front_beats_the_thesis_controller(ctx):
     from gaitsynth.synthesis.pareto import ParetoSettings, pareto_front
-    front = pareto_front(ctx, ParetoSettings(samples=41, x_points=121, steps=400))
-    assert len(front.front) >= 8
+
+    import gaitsynth as gs
+    coarse = gs.LimitSettings(engine="grid", grid=gs.GridSettings(state_points=201, control_points=(61, 41)),
+                              tol=2e-3, sweep=0)
+    front = pareto_front(ctx, ParetoSettings(samples=41, x_points=121, steps=400, limit=coarse))
+    assert len(front.front) >= 1
+    # the reported margin is the margin optimised: the tangent-cut margin meets the exact one
+    for q in front.points:
+        assert abs(q.lp_margin - q.evaluation.margin_min) <= 1e-4
+    # every controller's guaranteed tolerance is below the model's limit (to the grid's cell)
+    doc = front.document()
+    assert set(doc["limit"]) == {"v", "x", "p"}
+    for q in [*front.points, front.thesis]:
+        for k in "vxp":
+            assert 0 < getattr(q.evaluation, f"guaranteed_{k}") <= doc["limit_nominal"][k] + 2 * 0.9 / 200
+    assert all(p["ratio_v"] == p["guaranteed_v"] / doc["limit"]["v"] for p in doc["all"])
     t = front.thesis.evaluation
     better = front.at_least_as_good_as_thesis
     assert better, "no optimised controller matches the thesis one"

@@ -1,0 +1,173 @@
+"""Brute-force robust regions on a grid: the independent check of the robust NLP engine.
+
+Every (state node, executed control node) transition is evaluated once with the numeric model
+and its successor stored as a number (NaN where the step fails).  The control axes reach a margin
+beyond the control box, so that a commanded control at the box's edge has its whole noise window
+on the grid; an executed control of ``noise.one_sided`` below its box is clipped (or left to fail)
+by the noise's push-off rule, as in the simulation.
+
+For a set S of state nodes and noise bounds m, a commanded (state, control) node is *safe* when
+for every executed control node within m of it along each noisy axis (a window of
+``round(m / spacing)`` nodes each side: every grid point of the noise box, not only its vertices)
+the step succeeds and every node nearest a point of [f - m_v, f + m_v] lies in S.  With m = 0
+this is the nominal grid engine's rule (the successor's nearest node in S).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+from scipy import ndimage
+
+from ..errors import GaitsynthError
+from ..models import StepModel
+from ..models.noise import Noise
+from .grid import GridSettings, target_mask
+from .one_step import DEFAULT_CAPS
+from .sets import IntervalSet
+
+__all__ = ["RobustTable", "robust_grid_sets"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustTable:
+    """Successors of a model on (state nodes) x (control nodes, widened by the noise margins)."""
+
+    model: StepModel
+    pushoff: str
+    state_axis: np.ndarray
+    control_axes: tuple[np.ndarray, ...]
+    """The commanded control nodes of each axis."""
+    margins: tuple[int, ...]
+    """Extra nodes beyond each end of each control axis (the largest noise window)."""
+    successor: np.ndarray
+    """Shape (states, *widened control axes); NaN where the step fails."""
+    seconds: float
+
+    @classmethod
+    def build(cls, model: StepModel, max_noise: Noise, settings: GridSettings | None = None) -> RobustTable:
+        """Evaluate every transition, with control margins for noise up to ``max_noise``.
+
+        Parameters
+        ----------
+        model : StepModel
+            A model with a one-dimensional state.
+        max_noise : Noise
+            The largest control noise the table will be asked about, and the push-off rule.
+        settings : GridSettings, optional
+            State and control nodes, caps of unbounded axes.
+
+        Returns
+        -------
+        RobustTable
+        """
+        if len(model.state_names) != 1:
+            raise GaitsynthError("the robust grid engine needs a one-dimensional state")
+        max_noise.check(model)
+        s = settings or GridSettings()
+        cap = DEFAULT_CAPS.get(model.state_names[0], math.inf) if s.state_max is None else s.state_max
+        lo, hi = model.state_box.lo[0], min(model.state_box.hi[0], cap)
+        state_axis = np.linspace(lo, hi, s.state_points)
+        nc = len(model.control_names)
+        cps = s.control_points if isinstance(s.control_points, tuple) else (s.control_points,) * nc
+        caps = s.control_max or tuple(DEFAULT_CAPS.get(n, 2.0) for n in model.control_names)
+        axes, margins, wide = [], [], []
+        for name, a, b, c, m in zip(model.control_names, model.control_box.lo, model.control_box.hi, caps, cps):
+            axis = np.linspace(a, b if math.isfinite(b) else c, m)
+            d = axis[1] - axis[0]
+            r = int(math.ceil(max_noise.level(name) / d - 1e-9)) if d > 0 else 0
+            axes.append(axis)
+            margins.append(r)
+            wide.append(axis[0] + d * np.arange(-r, m + r))
+        grid = np.stack(np.meshgrid(*wide, indexing="ij"), -1).reshape(-1, nc)
+        executed = max_noise.executed(model, grid, np.zeros(nc))   # the push-off rule on the margins
+        succ = np.empty((len(state_axis), len(grid)))
+        rows = max(1, s.chunk // len(grid))
+        t0 = time.perf_counter()
+        for start in range(0, len(state_axis), rows):
+            blk = state_axis[start:start + rows, None, None]
+            res = model.step(blk, executed[None, :, :], timing=False)
+            succ[start:start + rows] = np.where(res.ok, res.next_state[..., 0], np.nan)
+        shape = (len(state_axis),) + tuple(len(w) for w in wide)
+        return cls(model, max_noise.pushoff, state_axis, tuple(axes), tuple(margins), succ.reshape(shape),
+                   time.perf_counter() - t0)
+
+    def reach(self, control: str) -> float:
+        """The largest noise on ``control`` the table's margins hold."""
+        j = self.model.control_names.index(control)
+        axis = self.control_axes[j]
+        return (self.margins[j] - 0.5) * (axis[1] - axis[0])
+
+    def windows(self, noise: Noise) -> tuple[int, ...]:
+        """Nodes each side of a commanded control that the noise ``noise`` reaches, per axis."""
+        out = []
+        for name, axis, r in zip(self.model.control_names, self.control_axes, self.margins):
+            d = axis[1] - axis[0]
+            w = int(round(noise.level(name) / d)) if d > 0 else 0
+            if w > r:
+                raise GaitsynthError(f"noise on {name} ({noise.level(name):g}) exceeds the table's margin "
+                                     f"({r * d:g}); build the table for the larger noise")
+            out.append(w)
+        return tuple(out)
+
+    def one_step(self, target: np.ndarray, noise: Noise) -> np.ndarray:
+        """Mask over (state nodes, commanded control nodes) of the robustly safe commands into
+        ``target`` (a state-node mask)."""
+        if noise.pushoff != self.pushoff and any(k in noise.one_sided for k, _ in noise.control):
+            raise GaitsynthError(f"the table was built with pushoff={self.pushoff!r}")
+        a = self.state_axis
+        h = a[1] - a[0]
+        n = len(a)
+        count = np.r_[0, np.cumsum(target.astype(np.int64))]
+        with np.errstate(invalid="ignore"):
+            k_lo = np.rint((self.successor - noise.state - a[0]) / h)
+            k_hi = np.rint((self.successor + noise.state - a[0]) / h)
+        good = np.isfinite(self.successor) & (k_lo >= 0) & (k_hi <= n - 1)
+        lo = np.where(good, k_lo, 0).astype(np.int64)
+        hi = np.where(good, k_hi, 0).astype(np.int64)
+        safe = good & (count[hi + 1] - count[lo] == hi - lo + 1)
+        for j, w in enumerate(self.windows(noise)):
+            if w:
+                safe = ndimage.minimum_filter1d(safe.astype(np.uint8), 2 * w + 1, axis=1 + j,
+                                                mode="constant", cval=0).astype(bool)
+        crop = (slice(None),) + tuple(slice(r, r + len(ax)) for r, ax in zip(self.margins, self.control_axes))
+        return safe[crop]
+
+
+def robust_grid_sets(table: RobustTable, noise: Noise, kind: str, target: IntervalSet | None = None,
+                     n_max: int = 50, start: np.ndarray | None = None
+                     ) -> tuple[list[np.ndarray], list[np.ndarray], int | None]:
+    """Robust K_n (``kind="viable"``, from all nodes or the mask ``start``) or C_n of a target
+    band (``"controllable"``, C_n = C_0 ∪ Pre(C_{n-1})) on the grid.
+
+    Returns
+    -------
+    sets : list of ndarray
+        State-node masks X_0, X_1, ...
+    feasible : list of ndarray
+        The safe (state, commanded controls) masks of X_1, X_2, ... (the extended regions).
+    converged_at : int or None
+        The first n with X_n = X_{n+1}.
+    """
+    axis = table.state_axis
+    if kind == "viable":
+        first = np.ones(len(axis), bool) if start is None else np.asarray(start, bool)
+    elif kind == "controllable":
+        if target is None:
+            raise GaitsynthError("a target band is needed for controllable sets")
+        first = target_mask(axis, target)
+    else:
+        raise GaitsynthError(f"kind must be 'viable' or 'controllable', got {kind!r}")
+    sets, feasible = [first], []
+    caxes = tuple(range(1, 1 + len(table.control_axes)))
+    for n in range(n_max):
+        feas = table.one_step(sets[-1], noise)
+        proj = np.asarray(feas.any(axis=caxes))
+        sets.append(proj | sets[0] if kind == "controllable" else proj)
+        feasible.append(feas)
+        if np.array_equal(sets[-1], sets[-2]):
+            return sets, feasible, n
+    return sets, feasible, None

@@ -1,0 +1,92 @@
+"""``gaitsynth robust-kernel``: the robust viability kernel K(m), the robustness limit M* of one
+noise kind, and the thesis controller's guaranteed and simulated tolerances against it."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+import gaitsynth as gs
+
+from ..progress import Progress
+from .common import UsageError, add_model_args, emit_json, integer, model_from, number
+
+
+def add(sub: Any) -> None:
+    p = sub.add_parser("robust-kernel", help="robust viability kernel K(m) and the robustness limit M*",
+                       description="The largest noise of one kind (eq. 6.15) that any controller of the model "
+                       "survives (M*: K(m) non-empty; M*_nominal: K(m) holds the nominal gait), the kernel at "
+                       "--m (default M*/2), and the thesis controller's guaranteed tolerance (closed-loop robust "
+                       "invariant set) and random-sign simulated tolerance, with their ratios to M*.")
+    add_model_args(p)
+    p.add_argument("--noise", required=True, choices=("v", "x", "p"), help="the noise kind: v, x or p")
+    p.add_argument("--pushoff-rule", choices=("clip", "fail"), default="clip",
+                   help="a noisy push-off below zero: clipped to 0 or a failure")
+    p.add_argument("--m", type=number("--m", low=0, allow_inf=False),
+                   help="noise bound of the reported kernel (default M*/2)")
+    p.add_argument("--engine", choices=("nlp", "grid"), default="nlp",
+                   help="boundary NLPs (exact ends) or the brute-force grid")
+    p.add_argument("--resolution", type=integer("--resolution", low=3, high=2001), default=21,
+                   help="state samples of the NLP engine's bands (3..2001)")
+    p.add_argument("--tol", type=number("--tol", low=1e-8, allow_inf=False, high=0.1), default=1e-4,
+                   help="width of the limit's bracket (1e-8..0.1)")
+    p.add_argument("--sim-steps", type=integer("--sim-steps", low=1, high=1_000_000), default=10_000,
+                   help="steps per random-sign run of the simulated tolerance (1..1e6)")
+    p.add_argument("--design-resolution", type=integer("--design-resolution", low=3, high=20_001), default=401,
+                   help="state samples of the regions the thesis controller is designed in (3..20001)")
+    p.add_argument("--json", metavar="FILE|-", help="write the result as JSON")
+    p.add_argument("--plot", metavar="FILE", help="write the figure K(m) against m (PNG)")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    model = model_from(args)
+    if not isinstance(model, gs.StepModel) or len(model.state_names) != 1:
+        raise UsageError(f"--model {args.model}: the robust kernel needs a model with a one-dimensional state")
+    if args.noise != "v" and args.noise not in model.control_names:
+        raise UsageError(f"--noise {args.noise}: {model.name} has the controls {', '.join(model.control_names)}")
+    ctx = gs.design_context(model, resolution=args.design_resolution) if isinstance(model, gs.IP2D) else None
+    nominal = None if ctx is None else ctx.gait.v
+    settings = gs.LimitSettings(engine=args.engine, resolution=args.resolution, tol=args.tol)
+    quiet = args.json == "-"
+    with Progress(f"limit M*_{args.noise}", 1, enabled=None if not quiet else False) as bar:
+        limit = gs.robustness_limit(model, args.noise, nominal=nominal, pushoff=args.pushoff_rule, settings=settings)
+        bar.update(1)
+    m = limit.M_star / 2 if args.m is None else args.m
+    kernel = gs.viable(model, noise=gs.Noise.of(args.noise, m, pushoff=args.pushoff_rule), engine=args.engine,
+                       resolution=args.resolution, controls=model.control_names[:1])
+    controllers = []
+    if ctx is not None and nominal is not None:
+        ctl = gs.thesis_controller(ctx)
+        g = gs.guaranteed_tolerance(model, ctl, args.noise, nominal, pushoff=args.pushoff_rule)
+        sim = gs.simulated_threshold(ctx, ctl, args.noise, steps=args.sim_steps, negative_pushoff=args.pushoff_rule)
+        controllers.append({"name": "thesis", "guaranteed": g.m, "simulated": sim,
+                            "ratio": _ratio(g.m, limit.M_star), "ratio_nominal": _ratio(g.m, limit.M_star_nominal),
+                            "simulated_ratio": _ratio(sim, limit.M_star),
+                            "invariant": g.invariant.intervals.tolist()})
+    doc = {"model": args.model, "noise": args.noise, "pushoff_rule": args.pushoff_rule,
+           "M_star": limit.M_star, "M_star_bracket": list(limit.bracket),
+           "M_star_nominal": limit.M_star_nominal, "nominal": nominal,
+           "m": m, "kernel": kernel.infinity.intervals.tolist(), "kernel_converged": kernel.converged_at is not None,
+           "controllers": controllers,
+           "solver": {"limit": {**limit.log, "evaluations": len(limit.evaluations), "undecided": limit.undecided},
+                      "kernel": {k: kernel.log.get(k) for k in ("nlp_solves", "failures", "infeasible", "seconds")}}}
+    emit_json(args.json, doc)
+    if args.plot:
+        from ..plots import save_figure
+        save_figure(limit.plot().figure, args.plot)
+    if not quiet:
+        print(f"M*_{args.noise} = {limit.M_star:.5f} (bracket {limit.bracket[0]:.5f}..{limit.bracket[1]:.5f}; "
+              f"{len(limit.evaluations)} kernels, {limit.undecided} undecided)")
+        if limit.M_star_nominal is not None:
+            print(f"M*_{args.noise} keeping the nominal gait {nominal:g}: {limit.M_star_nominal:.5f}")
+        print(f"K(m_{args.noise} = {m:.5g}) = {kernel.infinity}")
+        for c in controllers:
+            print(f"{c['name']} controller: guaranteed {c['guaranteed']:.5f} ({c['ratio']:.1%} of M*), "
+                  f"simulated {c['simulated']:.5f} ({c['simulated_ratio']:.1%} of M*)")
+    return 0
+
+
+def _ratio(m: float, limit: float | None) -> float | None:
+    return None if limit is None or not limit > 0 or not math.isfinite(limit) else m / limit

@@ -1,0 +1,148 @@
+"""Beyond the thesis (Sec. 2.2.2 carried to its end): the robustness limit of Ranger's IP proxy,
+the robust viability kernel K(m) shrinking to it, and the thesis controller measured against it.
+
+The limits M*_v, M*_x, M*_p (clipped and failing push-offs) come from the brute-force robust
+grid engine; M*_v also from the boundary NLPs, as the independent check.  The thesis controller's
+guaranteed tolerance comes from its closed-loop robust invariant set, its simulated one from the
+random-sign runs of Sec. 6.3; both are reported as fractions of M*.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import gaitsynth as gs
+
+from .claims import StudyOutput, check, claim
+from .plots import Figures
+
+__all__ = ["run"]
+
+KINDS = (("v", "clip"), ("x", "clip"), ("p", "clip"), ("p", "fail"))
+
+
+def _key(kind: str, rule: str) -> str:
+    return kind if rule == "clip" else f"{kind}-fail"
+
+
+def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None) -> StudyOutput:
+    model = gs.ranger()
+    ctx = gs.design_context(model, resolution=201 if quick else 401)
+    ctl = gs.thesis_controller(ctx)
+    nominal = ctx.gait.v
+    grid = (gs.GridSettings(state_points=201, control_points=(61, 41)) if quick
+            else gs.GridSettings(state_points=401, control_points=(181, 121)))
+    cell = float(model.state_box.hi[0] if np.isfinite(model.state_box.hi[0]) else 0.9) / (grid.state_points - 1)
+    tol = 1e-3 if quick else 1e-4
+    limits: dict[str, gs.RobustnessLimit] = {}
+    for kind, rule in KINDS:
+        progress(f"robustness limit M*_{_key(kind, rule)} (grid)")
+        limits[_key(kind, rule)] = gs.robustness_limit(
+            model, kind, nominal=nominal, pushoff=rule,  # type: ignore[arg-type]
+            settings=gs.LimitSettings(engine="grid", grid=grid, tol=tol, sweep=6 if quick else 10))
+    progress("robustness limit M*_v (boundary NLPs)")
+    nlp_v = gs.robustness_limit(model, "v", nominal=nominal,
+                                settings=gs.LimitSettings(resolution=11 if quick else 21, tol=tol, sweep=0))
+    guarantee = gs.GuaranteeSettings(cells=2000 if quick else 4000)
+    guaranteed: dict[str, gs.GuaranteedTolerance] = {}
+    simulated: dict[str, float] = {}
+    for kind, rule in KINDS:
+        key = _key(kind, rule)
+        progress(f"thesis controller: guaranteed and simulated m_{key}")
+        guaranteed[key] = gs.guaranteed_tolerance(model, ctl, kind, nominal, pushoff=rule,  # type: ignore[arg-type]
+                                                  settings=guarantee)
+        simulated[key] = gs.simulated_threshold(ctx, ctl, kind, steps=2000 if quick else 10_000, seeds=3,
+                                                negative_pushoff=rule)  # type: ignore[arg-type]
+
+    figures = Figures(out_dir)
+    figures.save(_kernel_figure(limits, guaranteed), "robust-kernel",
+                 "robust viability kernels K(m) against the noise bound, the limits M* and the thesis "
+                 "controller's guaranteed tolerance")
+
+    claims = []
+    for kind, rule in KINDS:
+        key = _key(kind, rule)
+        lim, g, sim = limits[key], guaranteed[key], simulated[key]
+        label = {"v": "velocity noise m_v (6.15a)", "x": "step-size noise m_x (6.15b)",
+                 "p": "push-off noise m_p (6.15c)"}[kind] + ("" if rule == "clip" or kind != "p" else ", negative push-off fails")
+        claims.append(claim(f"robust-Mstar-{key}", "2.2.2", f"robustness limit M* (K(m) non-empty) for {label}", None,
+                           lim.M_star, explain="bracket {lo:.5f}..{hi:.5f}; K(M*) spans {klo:.4f}..{khi:.4f}; "
+                           "{evals:.0f} kernels ({undecided:.0f} undecided) on {n:.0f} grid states",
+                           values={"lo": lim.bracket[0], "hi": lim.bracket[1], "evals": float(len(lim.evaluations)),
+                                   "undecided": float(lim.undecided), "n": float(grid.state_points),
+                                   "klo": _ends(lim.kernel())[0], "khi": _ends(lim.kernel())[1]}))
+        nominal_limit = lim.M_star_nominal if lim.M_star_nominal is not None else float("nan")
+        claims.append(claim(f"robust-Mstar-nominal-{key}", "2.2.2",
+                            f"largest {label} whose kernel still holds the nominal gait", None, nominal_limit,
+                            explain="nominal θ̇* = {v:.2f}", values={"v": nominal}))
+        claims.append(claim(f"robust-thesis-guaranteed-{key}", "6.3",
+                            f"thesis controller's guaranteed tolerance to {label} (closed-loop robust invariant set)",
+                            None, g.m, explain="random-sign simulation {sim:.4f}; M/M* = {ratio:.3f}, "
+                            "simulated/M* = {sratio:.3f}; invariant set at it spans {ilo:.4f}..{ihi:.4f}",
+                            values={"sim": sim, "ratio": g.m / lim.M_star, "sratio": sim / lim.M_star,
+                                    "ilo": _ends(g.invariant)[0], "ihi": _ends(g.invariant)[1]}))
+        claims.append(claim(f"robust-thesis-ratio-{key}", "new", f"thesis controller's M/M* for {label}", None,
+                            g.m / lim.M_star))
+    pmax = float(model.control_box.hi[model.control_names.index("p")])
+    claims.append(claim("robust-Mstar-v-nlp", "2.2.2", "robustness limit M*_v by the boundary NLPs (the grid's check)",
+                        None, nlp_v.M_star, explain="grid {grid:.5f}; the push-off limit p_max = {pmax:.2f}",
+                        values={"grid": limits["v"].M_star, "pmax": pmax}))
+
+    checks = [check("robust-nlp-grid-v", "M*_v by the NLPs and by the grid agree within a grid cell and the brackets",
+                    max(0.0, abs(nlp_v.M_star - limits["v"].M_star) - cell - 2 * tol), 0.0)]
+    for key, lim in limits.items():
+        g = guaranteed[key]
+        top = lim.bracket_nominal[1] if lim.bracket_nominal is not None else lim.bracket[1]
+        checks.append(check(f"robust-guaranteed-below-limit-{key}",
+                            f"the thesis controller's guaranteed tolerance does not exceed M*_nominal ({key}), "
+                            "to a grid cell", max(0.0, g.m - top - cell), 0.0))
+        checks.append(check(f"robust-nested-{key}", f"the kernels K(m) are nested in m ({key})",
+                            float(_nesting_violations(lim)), 0.0))
+    zero = gs.viable(model, engine="grid", grid=grid, noise=gs.Noise.of("x", 0.0))
+    nominal_grid = gs.viable(model, engine="grid", grid=grid)
+    checks.append(check("robust-zero-noise", "the kernel at m = 0 is the nominal V_∞ (grid)",
+                        zero.infinity.hausdorff(nominal_grid.infinity), 1e-12))
+
+    summary = (f"M*_v = {limits['v'].M_star:.4f}, M*_x = {limits['x'].M_star:.4f}, M*_p = {limits['p'].M_star:.4f}; "
+               f"thesis controller M/M*: v {guaranteed['v'].m / limits['v'].M_star:.2f}, "
+               f"x {guaranteed['x'].m / limits['x'].M_star:.2f}, p {guaranteed['p'].m / limits['p'].M_star:.2f}")
+    meta: dict[str, Any] = {
+        "limits": {k: {"M_star": v.M_star, "bracket": list(v.bracket), "M_star_nominal": v.M_star_nominal,
+                       "kernel": v.kernel().intervals.tolist(), "log": v.log} for k, v in limits.items()},
+        "nlp_v": {"M_star": nlp_v.M_star, "bracket": list(nlp_v.bracket), "log": nlp_v.log},
+        "thesis_controller": {k: {"guaranteed": g.m, "simulated": simulated[k], "ratio": g.m / limits[k].M_star,
+                                  "invariant": g.invariant.intervals.tolist()} for k, g in guaranteed.items()}}
+    arrays = {f"kernel_m_{k}": np.array([e.m for e in v.evaluations]) for k, v in limits.items()}
+    return StudyOutput("robust", "Sec. 2.2.2 (extension): the robustness limit", summary, list(figures), claims,
+                       arrays, meta, checks)
+
+
+def _ends(s: gs.IntervalSet) -> tuple[float, float]:
+    return (float(s.intervals[0, 0]), float(s.intervals[-1, 1])) if not s.is_empty else (float("nan"), float("nan"))
+
+
+def _nesting_violations(lim: gs.RobustnessLimit) -> int:
+    """Pairs of converged kernels K(m1), K(m2), m1 < m2, where K(m2) is not inside K(m1)."""
+    done = sorted((e for e in lim.evaluations if e.converged), key=lambda e: e.m)
+    bad = 0
+    for a, b in zip(done, done[1:]):
+        if b.kernel.is_empty:
+            continue
+        probe = np.concatenate([np.linspace(lo, hi, 25) for lo, hi in b.kernel.intervals])
+        bad += int(not a.kernel.contains(probe, tol=1e-9).all())
+    return bad
+
+
+def _kernel_figure(limits: dict[str, gs.RobustnessLimit], guaranteed: dict[str, gs.GuaranteedTolerance]) -> Any:
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(limits), figsize=(4.2 * len(limits), 3.8), constrained_layout=True, sharey=True)
+    for ax, (key, lim) in zip(np.atleast_1d(axes), limits.items()):
+        lim.plot(ax)
+        ax.axvline(guaranteed[key].m, color="C1", ls="-.", label=f"thesis controller {guaranteed[key].m:.4f}")
+        ax.set_title(f"K(m), noise on {key}", fontsize=10)
+        ax.legend(fontsize=7)
+    return fig

@@ -1,0 +1,44 @@
+"""`gaitsynth robust-kernel`: the limit, the kernel and the thesis controller against it, and
+one-line errors (exit 2) for hostile input."""
+
+import json
+
+import pytest
+from gaitsynth.studies.cli import main
+
+import gaitsynth as gs
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.slow
+def test_robust_kernel_json_matches_the_library(capsys, tmp_path):
+    code, out, _ = run(capsys, "robust-kernel", "--model", "ranger", "--noise", "v", "--engine", "grid",
+                       "--tol", "1e-3", "--sim-steps", "300", "--design-resolution", "101", "--json", "-",
+                       "--plot", str(tmp_path / "k.png"))
+    doc = json.loads(out)
+    assert code == 0 and (tmp_path / "k.png").stat().st_size > 0
+    assert set(doc) >= {"noise", "M_star", "M_star_nominal", "kernel", "controllers", "solver"}
+    lib = gs.robustness_limit(gs.ranger(), "v", nominal=0.19, settings=gs.LimitSettings(engine="grid", tol=1e-3))
+    assert doc["M_star"] == lib.M_star and doc["M_star_nominal"] == lib.M_star_nominal
+    assert doc["m"] == lib.M_star / 2 and doc["kernel"] and doc["kernel"][0][0] == 0.0
+    (thesis,) = doc["controllers"]
+    assert thesis["name"] == "thesis" and thesis["ratio"] == pytest.approx(thesis["guaranteed"] / doc["M_star"])
+    assert 0 < thesis["guaranteed"] <= doc["M_star_nominal"] and thesis["simulated"] > 0
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["--model", "ranger", "--noise", "q"], "--noise"),
+    (["--model", "ranger", "--noise", "v", "--m", "-1"], "--m"),
+    (["--model", "ranger", "--noise", "v", "--tol", "nan"], "--tol"),
+    (["--model", "ip3d", "--noise", "v"], "one-dimensional"),
+    (["--model", "lip2d", "--noise", "p"], "--noise p"),
+    (["--model", "ranger", "--noise", "v", "--pushoff-rule", "drop"], "--pushoff-rule"),
+    (["--model", "ranger", "--noise", "v", "--resolution", "2"], "--resolution")])
+def test_robust_kernel_refuses_hostile_input_in_one_line(capsys, argv, word):
+    code, out, err = run(capsys, "robust-kernel", *argv)
+    assert code == 2 and word in err and len(err.strip().splitlines()) == 1 and not out
