@@ -65,6 +65,7 @@ from .results import Result, load, same
 from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
 from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, thesis_controller
 from .synthesis.guaranteed import GuaranteedTolerance, GuaranteeSettings, closed_loop_invariant, guaranteed_tolerance
+from .synthesis.most_robust import MostRobust, MostRobustSettings, most_robust_controller
 from .synthesis.mpc import MPC, EvaluationSettings, MPCEvaluation, MPCSettings, Run, evaluate_mpc, run_closed_loop
 from .synthesis.pareto import ParetoFront, ParetoPoint, ParetoSettings, pareto_front
 from .synthesis.robustness import Robustness, RobustnessSettings, robustness, simulated_threshold
@@ -130,7 +131,7 @@ __all__ = [
     "thesis_controller", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
     "RobustnessSettings", "Robustness", "robustness", "ParetoSettings", "ParetoPoint", "ParetoFront",
     "pareto_front", "simulated_threshold", "GuaranteeSettings", "GuaranteedTolerance", "guaranteed_tolerance",
-    "closed_loop_invariant",
+    "closed_loop_invariant", "MostRobustSettings", "MostRobust", "most_robust_controller",
     # MPC
     "MPC", "MPCSettings", "run_closed_loop", "Run", "EvaluationSettings", "MPCEvaluation", "evaluate_mpc",
     # passive walker

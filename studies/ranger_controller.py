@@ -458,10 +458,11 @@ def pareto_figure(front: dict[str, Any]) -> Any:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), constrained_layout=True)
     nu = np.array([q["nu_max"] for q in pts])
     tc = np.array([q["tcot"] for q in pts])
-    mv = np.array([q["M_v"] for q in pts])
+    rated = all(q.get("ratio_v") is not None for q in pts)      # M/M*: the fourth axis
+    mv = np.array([q["ratio_v"] if rated else q["M_v"] for q in pts])
     on = np.array([any(q is r or q == r for r in front["front"]) for q in pts])
     sc = axes[0].scatter(nu, tc, c=mv, cmap="viridis", s=np.where(on, 45, 15), edgecolors=np.where(on, "k", "none"))
-    fig.colorbar(sc, ax=axes[0], label="$M_v$")
+    fig.colorbar(sc, ax=axes[0], label="guaranteed $M_v / M^*_v$" if rated else "$M_v$")
     t = front["thesis"]
     axes[0].plot([t["nu_max"]], [t["tcot"]], "r*", ms=14, label="thesis controller")
     axes[0].set_xlabel(r"worst-case relative error $\nu$ (6.5) over the design range")
@@ -488,8 +489,13 @@ def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str
     from ..synthesis.pareto import ParetoSettings, pareto_front
     out = Path(out_dir)
     ctx = design_context(resolution=201 if quick else 401)
+    from ..regions.grid import GridSettings
+    from ..regions.robust import LimitSettings
+    limit = LimitSettings(engine="grid", grid=GridSettings(state_points=201, control_points=(61, 41)) if quick
+                          else GridSettings(state_points=301, control_points=(91, 61)), tol=1e-3 if quick else 5e-4,
+                          sweep=0)
     s = ParetoSettings(steps=1000 if quick else 4000, samples=61 if quick else 121,
-                       x_points=301)
+                       x_points=301, limit=limit)
     result = pareto_front(ctx, s, progress)
     front = result.document()
     p = out / "fig-pareto.png"
@@ -518,6 +524,26 @@ def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str
               values={"v_end": v_end, "lo": min(end_margins, default=float("nan")),
                       "hi": max(end_margins, default=float("nan"))}),
     ]
+    gap = max((abs(float(q.lp_margin) - q.evaluation.margin_min) for q in result.points
+               if q.lp_margin is not None), default=float("nan"))
+    claims.append(claim("pareto-margin-optimised", "new", "largest |optimised (tangent-cut) margin - reported exact "
+                        "margin| over the LP controllers", None, gap, explain="{n:.0f} controllers; exact margins "
+                        "{lo:.4f} to {hi:.4f}",
+                        values={"n": float(len(result.points)),
+                                "lo": min((q.evaluation.margin_min for q in result.points), default=float("nan")),
+                                "hi": max((q.evaluation.margin_min for q in result.points), default=float("nan"))}))
+    lim = front.get("limit") or {}
+    for kind in "vxp":
+        ratios = [q[f"ratio_{kind}"] for q in front["all"] if q.get(f"ratio_{kind}") is not None]
+        if not ratios or kind not in lim:
+            continue
+        k_best = int(np.argmax(ratios))
+        claims.append(claim(f"pareto-best-ratio-{kind}", "new", f"best guaranteed M_{kind}/M*_{kind} among the optimised "
+                            "controllers", None, ratios[k_best],
+                            explain="guaranteed {g:.4f} against M* = {m:.4f} (grid limit); thesis controller {t:.3f}",
+                            values={"g": front["all"][k_best][f"guaranteed_{kind}"], "m": lim[kind],
+                                    "t": t.get(f"ratio_{kind}") if t.get(f"ratio_{kind}") is not None
+                                    else float("nan")}))
     if best is not None:
         claims.append(claim("pareto-best-nu", "new", "lowest worst-case ν among them", None, best["nu_max"],
                             explain="α_L = {aL:.4f}, α_R = {aR:.4f}; margin {m:.4f} against the thesis controller's "

@@ -58,6 +58,16 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         simulated[key] = gs.simulated_threshold(ctx, ctl, kind, steps=2000 if quick else 10_000, seeds=3,
                                                 negative_pushoff=rule)  # type: ignore[arg-type]
 
+    search = (gs.MostRobustSettings(samples=8, starts=1, max_evaluations=60, final=guarantee) if quick
+              else gs.MostRobustSettings(final=guarantee))
+    best: dict[str, gs.MostRobust] = {}
+    best_simulated: dict[str, float] = {}
+    for kind in "vxp":
+        progress(f"most robust controller for m_{kind}")
+        best[kind] = gs.most_robust_controller(ctx, kind, settings=search)
+        best_simulated[kind] = gs.simulated_threshold(ctx, best[kind].controller, kind,
+                                                      steps=2000 if quick else 10_000, seeds=3)
+
     figures = Figures(out_dir)
     figures.save(_kernel_figure(limits, guaranteed), "robust-kernel",
                  "robust viability kernels K(m) against the noise bound, the limits M* and the thesis "
@@ -87,6 +97,23 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                     "ilo": _ends(g.invariant)[0], "ihi": _ends(g.invariant)[1]}))
         claims.append(claim(f"robust-thesis-ratio-{key}", "new", f"thesis controller's M/M* for {label}", None,
                             g.m / lim.M_star))
+    for kind in "vxp":
+        b, lim = best[kind], limits[kind]
+        params = b.controller.to_json()["params"]
+        claims.append(claim(f"robust-best-guaranteed-{kind}", "new",
+                            f"guaranteed tolerance to m_{kind} of the most robust controller of the thesis family "
+                            "(6.10 + 6.12 tuned for it)", None, b.guaranteed.m,
+                            explain="M/M* = {ratio:.3f} against the thesis controller's {tratio:.3f} ({gain:.2f} times its "
+                            "tolerance); "
+                            "random-sign simulation {sim:.4f}; α_L = {aL:.3f}, α_R = {aR:.3f}, α_p = {ap:.3f}, "
+                            "p_0 = {p0:.3f}, β_p = {bp:.3f}",
+                            values={"ratio": b.guaranteed.m / lim.M_star, "tratio": b.thesis.m / lim.M_star,
+                                    "gain": b.gain, "sim": best_simulated[kind], "aL": params["alpha_left"],
+                                    "aR": params["alpha_right"], "ap": params["alpha_p"], "p0": params["p0"],
+                                    "bp": params["beta_p"]}))
+        claims.append(claim(f"robust-best-ratio-{kind}", "new",
+                            f"M/M* of the most robust controller of the family for m_{kind}", None,
+                            b.guaranteed.m / lim.M_star))
     pmax = float(model.control_box.hi[model.control_names.index("p")])
     claims.append(claim("robust-Mstar-v-nlp", "2.2.2", "robustness limit M*_v by the boundary NLPs (the grid's check)",
                         None, nlp_v.M_star, explain="grid {grid:.5f}; the push-off limit p_max = {pmax:.2f}",
@@ -100,6 +127,13 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         checks.append(check(f"robust-guaranteed-below-limit-{key}",
                             f"the thesis controller's guaranteed tolerance does not exceed M*_nominal ({key}), "
                             "to a grid cell", max(0.0, g.m - top - cell), 0.0))
+        if key in best:
+            checks.append(check(f"robust-best-below-limit-{key}", f"the most robust controller's guaranteed "
+                                f"tolerance does not exceed M*_nominal ({key}), to a grid cell",
+                                max(0.0, best[key].guaranteed.m - top - cell), 0.0))
+            checks.append(check(f"robust-best-below-simulated-{key}", "its guaranteed tolerance does not exceed its "
+                                f"random-sign simulated one ({key}), to the bisection tolerances",
+                                max(0.0, best[key].guaranteed.m - best_simulated[key] - 5e-4), 0.0))
         checks.append(check(f"robust-nested-{key}", f"the kernels K(m) are nested in m ({key})",
                             float(_nesting_violations(lim)), 0.0))
     zero = gs.viable(model, engine="grid", grid=grid, noise=gs.Noise.of("x", 0.0))
@@ -109,13 +143,18 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
 
     summary = (f"M*_v = {limits['v'].M_star:.4f}, M*_x = {limits['x'].M_star:.4f}, M*_p = {limits['p'].M_star:.4f}; "
                f"thesis controller M/M*: v {guaranteed['v'].m / limits['v'].M_star:.2f}, "
-               f"x {guaranteed['x'].m / limits['x'].M_star:.2f}, p {guaranteed['p'].m / limits['p'].M_star:.2f}")
+               f"x {guaranteed['x'].m / limits['x'].M_star:.2f}, p {guaranteed['p'].m / limits['p'].M_star:.2f}; "
+               f"most robust of its family: v {best['v'].guaranteed.m / limits['v'].M_star:.2f}, "
+               f"x {best['x'].guaranteed.m / limits['x'].M_star:.2f}, p {best['p'].guaranteed.m / limits['p'].M_star:.2f}")
     meta: dict[str, Any] = {
         "limits": {k: {"M_star": v.M_star, "bracket": list(v.bracket), "M_star_nominal": v.M_star_nominal,
                        "kernel": v.kernel().intervals.tolist(), "log": v.log} for k, v in limits.items()},
         "nlp_v": {"M_star": nlp_v.M_star, "bracket": list(nlp_v.bracket), "log": nlp_v.log},
         "thesis_controller": {k: {"guaranteed": g.m, "simulated": simulated[k], "ratio": g.m / limits[k].M_star,
-                                  "invariant": g.invariant.intervals.tolist()} for k, g in guaranteed.items()}}
+                                  "invariant": g.invariant.intervals.tolist()} for k, g in guaranteed.items()},
+        "most_robust": {k: {"guaranteed": b.guaranteed.m, "simulated": best_simulated[k],
+                            "ratio": b.guaranteed.m / limits[k].M_star, "params": b.controller.to_json()["params"],
+                            "evaluations": b.evaluations} for k, b in best.items()}}
     arrays = {f"kernel_m_{k}": np.array([e.m for e in v.evaluations]) for k, v in limits.items()}
     return StudyOutput("robust", "Sec. 2.2.2 (extension): the robustness limit", summary, list(figures), claims,
                        arrays, meta, checks)

@@ -154,15 +154,18 @@ class ParetoFront(Result):
                 "limit": self.limit, "limit_nominal": self.limit_nominal}
 
     def plot(self, ax: Any = None) -> Any:
-        """The points in the (worst-case ν, recovery TCOT) plane coloured by M_v, the front
-        ringed and the thesis controller starred; returns the Axes."""
+        """The points in the (worst-case ν, recovery TCOT) plane coloured by the guaranteed
+        M_v/M*_v (by the simulated M_v without a limit), the front ringed and the thesis
+        controller starred; returns the Axes."""
         from ..regions.plotting import axes_or_new
         ax = axes_or_new(ax)
         ev = [q.evaluation for q in self.points]
         on = np.isin(np.arange(len(ev)), self.front_indices)
-        sc = ax.scatter([e.nu_max for e in ev], [e.tcot for e in ev], c=[e.M_v for e in ev], cmap="viridis",
+        top = (self.limit or {}).get("v")
+        colour = [e.guaranteed_v / top for e in ev] if top else [e.M_v for e in ev]
+        sc = ax.scatter([e.nu_max for e in ev], [e.tcot for e in ev], c=colour, cmap="viridis",
                         s=np.where(on, 45, 15), edgecolors=np.where(on, "k", "none"))
-        ax.figure.colorbar(sc, ax=ax, label="$M_v$")
+        ax.figure.colorbar(sc, ax=ax, label="guaranteed $M_v / M^*_v$" if top else "$M_v$")
         t = self.thesis.evaluation
         ax.plot([t.nu_max], [t.tcot], "r*", ms=14, label="thesis controller")
         ax.set_xlabel(r"worst-case relative error $\nu$ (6.5) over the design range")

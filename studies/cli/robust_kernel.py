@@ -18,7 +18,8 @@ def add(sub: Any) -> None:
                        description="The largest noise of one kind (eq. 6.15) that any controller of the model "
                        "survives (M*: K(m) non-empty; M*_nominal: K(m) holds the nominal gait), the kernel at "
                        "--m (default M*/2), and the thesis controller's guaranteed tolerance (closed-loop robust "
-                       "invariant set) and random-sign simulated tolerance, with their ratios to M*.")
+                       "invariant set) and random-sign simulated tolerance, with their ratios to M*, and the same for "
+                       "the most robust controller of the thesis family (tuned for the guaranteed tolerance).")
     add_model_args(p)
     p.add_argument("--noise", required=True, choices=("v", "x", "p"), help="the noise kind: v, x or p")
     p.add_argument("--pushoff-rule", choices=("clip", "fail"), default="clip",
@@ -60,11 +61,13 @@ def run(args: argparse.Namespace) -> int:
     if ctx is not None and nominal is not None:
         ctl = gs.thesis_controller(ctx)
         g = gs.guaranteed_tolerance(model, ctl, args.noise, nominal, pushoff=args.pushoff_rule)
-        sim = gs.simulated_threshold(ctx, ctl, args.noise, steps=args.sim_steps, negative_pushoff=args.pushoff_rule)
-        controllers.append({"name": "thesis", "guaranteed": g.m, "simulated": sim,
-                            "ratio": _ratio(g.m, limit.M_star), "ratio_nominal": _ratio(g.m, limit.M_star_nominal),
-                            "simulated_ratio": _ratio(sim, limit.M_star),
-                            "invariant": g.invariant.intervals.tolist()})
+        best = gs.most_robust_controller(ctx, args.noise, pushoff=args.pushoff_rule)
+        for name, c, tol in (("thesis", ctl, g), ("most_robust", best.controller, best.guaranteed)):
+            sim = gs.simulated_threshold(ctx, c, args.noise, steps=args.sim_steps, negative_pushoff=args.pushoff_rule)
+            controllers.append({"name": name, "params": c.to_json()["params"], "guaranteed": tol.m, "simulated": sim,
+                                "ratio": _ratio(tol.m, limit.M_star), "ratio_nominal": _ratio(tol.m, limit.M_star_nominal),
+                                "simulated_ratio": _ratio(sim, limit.M_star),
+                                "invariant": tol.invariant.intervals.tolist()})
     doc = {"model": args.model, "noise": args.noise, "pushoff_rule": args.pushoff_rule,
            "M_star": limit.M_star, "M_star_bracket": list(limit.bracket),
            "M_star_nominal": limit.M_star_nominal, "nominal": nominal,
@@ -82,9 +85,9 @@ def run(args: argparse.Namespace) -> int:
         if limit.M_star_nominal is not None:
             print(f"M*_{args.noise} keeping the nominal gait {nominal:g}: {limit.M_star_nominal:.5f}")
         print(f"K(m_{args.noise} = {m:.5g}) = {kernel.infinity}")
-        for c in controllers:
-            print(f"{c['name']} controller: guaranteed {c['guaranteed']:.5f} ({c['ratio']:.1%} of M*), "
-                  f"simulated {c['simulated']:.5f} ({c['simulated_ratio']:.1%} of M*)")
+        for row in controllers:
+            print(f"{row['name']} controller: guaranteed {row['guaranteed']:.5f} ({row['ratio']:.1%} of M*), "
+                  f"simulated {row['simulated']:.5f} ({row['simulated_ratio']:.1%} of M*)")
     return 0
 
 

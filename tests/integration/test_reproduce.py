@@ -37,14 +37,18 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     for cid in ("ctl-nu-x", "rob-Mp", "rob-Mp-fail", "rec-mp-07", "sw-loses-stability-A", "sweep-cinf-ip"):
         assert cid in by_id
     assert by_id["rec-mp-07"]["comparison"] == "at_least"      # a lower bound in the thesis
-    for study in ("models", "regions", "controller", "pareto", "passive", "ip3d"):
+    for cid in ("robust-Mstar-v", "robust-Mstar-x", "robust-Mstar-p", "robust-Mstar-p-fail", "robust-thesis-ratio-v",
+                "pareto-margin-optimised", "pareto-best-ratio-v"):
+        assert cid in by_id, cid
+    assert by_id["pareto-margin-optimised"]["ours"] <= 1e-4              # the reported margin is the optimised one
+    for study in ("models", "regions", "controller", "pareto", "robust", "passive", "ip3d"):
         doc = json.loads((out / "results" / f"{study}.json").read_text())
         assert all(chk["passed"] for chk in doc["checks"]), (study, doc["checks"])
     figures = sorted(p.name for p in (out / "figures").glob("fig-*.png"))
     for fid in ("3.2", "3.3", "3.4", "3.5", "3.6", "4.1", "4.2", "4.3", "4.4", "4.5", "4.6", "4.7",
                 "6.2", "C.1", "C.2", "C.3", "C.4", "6.3a", "6.3b", "6.4", "6.5", "6.5-bigger-steps", "6.6a",
                 "6.6b", "6.7a", "6.7b", "6.8", "D.2", "3.7", "5.1-targets", "pareto", "passive-gaits", "E-C1",
-                "E-Cn", "ip3d-mpc-success", "ip3d-mpc-times", "ip3d-mpc-footsteps"):
+                "E-Cn", "ip3d-mpc-success", "ip3d-mpc-times", "ip3d-mpc-footsteps", "robust-kernel"):
         assert f"fig-{fid}.png" in figures
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(figures)

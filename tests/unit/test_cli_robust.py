@@ -26,9 +26,10 @@ def test_robust_kernel_json_matches_the_library(capsys, tmp_path):
     lib = gs.robustness_limit(gs.ranger(), "v", nominal=0.19, settings=gs.LimitSettings(engine="grid", tol=1e-3))
     assert doc["M_star"] == lib.M_star and doc["M_star_nominal"] == lib.M_star_nominal
     assert doc["m"] == lib.M_star / 2 and doc["kernel"] and doc["kernel"][0][0] == 0.0
-    (thesis,) = doc["controllers"]
+    thesis, best = doc["controllers"]
     assert thesis["name"] == "thesis" and thesis["ratio"] == pytest.approx(thesis["guaranteed"] / doc["M_star"])
-    assert 0 < thesis["guaranteed"] <= doc["M_star_nominal"] and thesis["simulated"] > 0
+    assert best["name"] == "most_robust" and thesis["guaranteed"] <= best["guaranteed"] <= doc["M_star_nominal"]
+    assert thesis["simulated"] > 0 and set(best["params"]) == {"alpha_left", "alpha_right", "alpha_p", "p0", "beta_p"}
 
 
 @pytest.mark.parametrize("argv, word", [

@@ -269,3 +269,30 @@ def test_guaranteed_tolerance_round_trips_and_refuses_bad_input(thesis, tmp_path
         gs.guaranteed_tolerance(ctx.model, ctl, "v", 3.0)
     with pytest.raises(gs.GaitsynthError, match="cells"):
         gs.GuaranteeSettings(cells=2)
+
+
+def test_the_most_robust_controller_beats_the_thesis_one_within_the_limit(thesis, coarse_limits):
+    ctx, _ = thesis
+    best = gs.most_robust_controller(ctx, "v", settings=gs.MostRobustSettings(
+        samples=4, max_evaluations=40, search=gs.GuaranteeSettings(cells=500, tol=1e-3),
+        final=gs.GuaranteeSettings(cells=1000)))
+    assert best.guaranteed.m >= best.thesis.m and best.gain >= 1
+    assert best.guaranteed.m <= coarse_limits["v"].bracket_nominal[1] + 2 * 0.9 / 200
+    x, p = best.controller(np.array([ctx.gait.v]))                   # still through the nominal gait
+    assert x[0] == pytest.approx(ctx.gait.x) and p[0] == pytest.approx(ctx.gait.p)
+    sim = gs.simulated_threshold(ctx, best.controller, "v", steps=1000, seeds=2)
+    assert best.guaranteed.m <= sim + 5e-4          # every noise sequence survived includes random signs
+
+
+def test_combined_noise_shrinks_below_each_kind_and_the_engines_agree():
+    """All three kinds at once; the control bounds are whole numbers of grid cells (6 and 5) so
+    that the grid's noise windows are the noise box; two discretised control axes leave the grid
+    up to one and a half state cells inside the NLP boundary."""
+    both = gs.Noise(state=0.1, control={"x": 0.045, "p": 0.01875})
+    nlp = gs.viable(RANGER, resolution=11, controls=["x"], noise=both)
+    grid = gs.viable(RANGER, engine="grid", grid=FINE, noise=both)
+    assert nlp.infinity.hausdorff(grid.infinity) <= 1.5 * FINE_CELL
+    for single in (gs.Noise(state=0.1), gs.Noise(control={"x": 0.045}), gs.Noise(control={"p": 0.01875})):
+        alone = gs.viable(RANGER, engine="grid", grid=FINE, noise=single).infinity
+        probe = np.linspace(*grid.infinity.intervals[0], 100)
+        assert alone.contains(probe, tol=1e-12).all() and alone.measure >= grid.infinity.measure
