@@ -184,6 +184,9 @@ def kernel_evaluator(model: StepModel, kind: str, pushoff: PushoffRule, settings
             if not tables or (kind != "v" and m > tables[0].reach(kind)):
                 tables[:] = [RobustTable.build(model, Noise.of(kind, max(m, top), pushoff=pushoff), gsettings)]
                 totals["transitions"] += int(tables[0].successor.size)
+                # the grid resolves a noise bound to one node spacing of the noisy axis
+                axis = tables[0].state_axis if kind == "v" else tables[0].control_axes[model.control_names.index(kind)]
+                totals["noise_resolution"] = float(axis[1] - axis[0])
             return tables[0]
 
         def grid_kernel(m: float, start: IntervalSet | None) -> KernelAt:

@@ -80,10 +80,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         label = {"v": "velocity noise m_v (6.15a)", "x": "step-size noise m_x (6.15b)",
                  "p": "push-off noise m_p (6.15c)"}[kind] + ("" if rule == "clip" or kind != "p" else ", negative push-off fails")
         claims.append(claim(f"robust-Mstar-{key}", "2.2.2", f"robustness limit M* (K(m) non-empty) for {label}", None,
-                           lim.M_star, explain="bracket {lo:.5f}..{hi:.5f}; K(M*) spans {klo:.4f}..{khi:.4f}; "
-                           "{evals:.0f} kernels ({undecided:.0f} undecided) on {n:.0f} grid states",
+                           lim.M_star, explain="bracket {lo:.5f}..{hi:.5f} (the grid resolves the noise to {res:.4f}); "
+                           "K(M*) spans {klo:.4f}..{khi:.4f}; {evals:.0f} kernels ({undecided:.0f} undecided) on "
+                           "{n:.0f} grid states",
                            values={"lo": lim.bracket[0], "hi": lim.bracket[1], "evals": float(len(lim.evaluations)),
                                    "undecided": float(lim.undecided), "n": float(grid.state_points),
+                                   "res": float(lim.log.get("noise_resolution", float("nan"))),
                                    "klo": _ends(lim.kernel())[0], "khi": _ends(lim.kernel())[1]}))
         nominal_limit = lim.M_star_nominal if lim.M_star_nominal is not None else float("nan")
         claims.append(claim(f"robust-Mstar-nominal-{key}", "2.2.2",

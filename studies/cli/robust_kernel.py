@@ -27,7 +27,8 @@ def add(sub: Any) -> None:
     p.add_argument("--m", type=number("--m", low=0, allow_inf=False),
                    help="noise bound of the reported kernel (default M*/2)")
     p.add_argument("--engine", choices=("nlp", "grid"), default="nlp",
-                   help="boundary NLPs (exact ends) or the brute-force grid")
+                   help="boundary NLPs (exact ends; M*_v in about a minute, M*_x and M*_p in about 20) or the "
+                        "brute-force grid (401 states; minutes, the noise resolved to one node spacing)")
     p.add_argument("--resolution", type=integer("--resolution", low=3, high=2001), default=21,
                    help="state samples of the NLP engine's bands (3..2001)")
     p.add_argument("--tol", type=number("--tol", low=1e-8, allow_inf=False, high=0.1), default=1e-4,
@@ -51,9 +52,13 @@ def run(args: argparse.Namespace) -> int:
     nominal = None if ctx is None else ctx.gait.v
     settings = gs.LimitSettings(engine=args.engine, resolution=args.resolution, tol=args.tol)
     quiet = args.json == "-"
-    with Progress(f"limit M*_{args.noise}", 1, enabled=None if not quiet else False) as bar:
-        limit = gs.robustness_limit(model, args.noise, nominal=nominal, pushoff=args.pushoff_rule, settings=settings)
-        bar.update(1)
+    # about: the bracket's doublings, two bisections to --tol, the sweep (one bar step per kernel)
+    expected = 4 + 2 * math.ceil(math.log2(0.5 / args.tol)) + settings.sweep
+    with Progress(f"kernels K(m_{args.noise})", expected, enabled=None if not quiet else False) as bar:
+        done = iter(range(1, 10_000))
+        limit = gs.robustness_limit(model, args.noise, nominal=nominal, pushoff=args.pushoff_rule, settings=settings,
+                                    progress=lambda _: bar.update(min(next(done), expected)))
+        bar.update(expected)
     m = limit.M_star / 2 if args.m is None else args.m
     kernel = gs.viable(model, noise=gs.Noise.of(args.noise, m, pushoff=args.pushoff_rule), engine=args.engine,
                        resolution=args.resolution, controls=model.control_names[:1])

@@ -296,3 +296,21 @@ def test_combined_noise_shrinks_below_each_kind_and_the_engines_agree():
         alone = gs.viable(RANGER, engine="grid", grid=FINE, noise=single).infinity
         probe = np.linspace(*grid.infinity.intervals[0], 100)
         assert alone.contains(probe, tol=1e-12).all() and alone.measure >= grid.infinity.measure
+
+
+@pytest.mark.parametrize("noise", [gs.Noise(control={"x": 0.1}), gs.Noise(control={"p": 0.05}, pushoff="fail")],
+                         ids=lambda n: n.label())
+def test_nlp_kernel_survives_dense_noise_inside_the_box(noise):
+    """The NLPs bound the noise box by its vertices (the map is monotone in each control, 3.14);
+    replaying nine noise values per box, inside included, finds a command at every state of the
+    kernel whose every outcome succeeds and lands in the kernel."""
+    kernel = gs.viable(RANGER, resolution=11, controls=["x"], noise=noise).infinity
+    lo, hi = kernel.intervals[0]
+    states = np.linspace(lo, hi, 12)[1:-1]
+    noisy = NoisyModel(RANGER, noise)
+    X, P = np.meshgrid(np.linspace(0, 0.9, 181), np.linspace(0, 0.3, 121), indexing="ij")
+    commands = np.c_[X.ravel(), P.ravel()]
+    for v in states:
+        ok, succ = noisy.outcomes(np.full((len(commands), 1), v), commands, interior=9)
+        inside = ok & (succ[..., 0] >= lo - 1e-9).all(-1) & (succ[..., 0] <= hi + 1e-9).all(-1)
+        assert inside.any(), v
