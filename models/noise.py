@@ -110,11 +110,21 @@ class Noise:
         return self.state == 0 and not self.control
 
     def check(self, model: StepModel) -> None:
-        """Raise :class:`GaitsynthError` where a noisy control is not one of ``model``'s."""
+        """Raise :class:`GaitsynthError` where a noisy control is not one of ``model``'s, or a
+        bound exceeds the width of its box (no command survives such noise; the grid engine
+        would need margins that large)."""
         unknown = [k for k, _ in self.control if k not in model.control_names]
         if unknown:
             raise GaitsynthError(f"noise on {', '.join(unknown)}: {model.name} has the controls "
                                  f"{', '.join(model.control_names)}")
+        boxes = [("state", self.state, model.state_box.lo[0], model.state_box.hi[0])] + [
+            (f"control[{k!r}]", v, model.control_box.lo[model.control_names.index(k)],
+             model.control_box.hi[model.control_names.index(k)]) for k, v in self.control]
+        for name, level, lo, hi in boxes:
+            width = float(hi - lo)
+            if math.isfinite(width) and level > width:
+                raise GaitsynthError(f"noise bound {name} must be in [0, {width:g}] (the width of its box), "
+                                     f"got {level:g}")
 
     def offsets(self, model: StepModel) -> np.ndarray:
         """The control noise of each scenario (rows; columns in the order of the model's

@@ -204,7 +204,11 @@ class BoundaryNLP:
                 {"x": ca.vec(W), "p": C, "f": ca.sum2(obj), "g": ca.vec(g)},
                 {"expand": True, "print_time": False, "error_on_fail": False,
                  "show_eval_warnings": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
-                 "ipopt.acceptable_tol": max(tol, 1e-6), "ipopt.max_iter": iters})
+                 "ipopt.acceptable_tol": max(tol, 1e-6), "ipopt.max_iter": iters,
+                 # accepted points replay within verify_tol: ask IPOPT for constraints that close
+                 # (its defaults stop at a violation of 1e-4, and 1e-2 when "acceptable")
+                 "ipopt.constr_viol_tol": 1e-2 * s.verify_tol,
+                 "ipopt.acceptable_constr_viol_tol": 1e-2 * s.verify_tol})
         return self._solvers[key]
 
     def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:

@@ -494,8 +494,9 @@ def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str
     limit = LimitSettings(engine="grid", grid=GridSettings(state_points=201, control_points=(61, 41)) if quick
                           else GridSettings(state_points=301, control_points=(91, 61)), tol=1e-3 if quick else 5e-4,
                           sweep=0)
+    from ..synthesis.guaranteed import GuaranteeSettings
     s = ParetoSettings(steps=1000 if quick else 4000, samples=61 if quick else 121,
-                       x_points=301, limit=limit)
+                       x_points=301, limit=limit, guarantee=GuaranteeSettings(cells=1000 if quick else 2000, tol=2e-4))
     result = pareto_front(ctx, s, progress)
     front = result.document()
     p = out / "fig-pareto.png"

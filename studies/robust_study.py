@@ -55,10 +55,10 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         progress(f"thesis controller: guaranteed and simulated m_{key}")
         guaranteed[key] = gs.guaranteed_tolerance(model, ctl, kind, nominal, pushoff=rule,  # type: ignore[arg-type]
                                                   settings=guarantee)
-        simulated[key] = gs.simulated_threshold(ctx, ctl, kind, steps=2000 if quick else 10_000, seeds=3,
+        simulated[key] = gs.simulated_threshold(ctx, ctl, kind, steps=1000 if quick else 10_000, seeds=2 if quick else 3,
                                                 negative_pushoff=rule)  # type: ignore[arg-type]
 
-    search = (gs.MostRobustSettings(samples=8, starts=1, max_evaluations=60, final=guarantee) if quick
+    search = (gs.MostRobustSettings(samples=4, starts=1, max_evaluations=30, final=guarantee) if quick
               else gs.MostRobustSettings(final=guarantee))
     best: dict[str, gs.MostRobust] = {}
     best_simulated: dict[str, float] = {}
@@ -66,7 +66,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         progress(f"most robust controller for m_{kind}")
         best[kind] = gs.most_robust_controller(ctx, kind, settings=search)
         best_simulated[kind] = gs.simulated_threshold(ctx, best[kind].controller, kind,
-                                                      steps=2000 if quick else 10_000, seeds=3)
+                                                      steps=1000 if quick else 10_000, seeds=2 if quick else 3)
 
     figures = Figures(out_dir)
     figures.save(_kernel_figure(limits, guaranteed), "robust-kernel",

@@ -272,3 +272,19 @@ def test_viable_and_strict_sequences_agree_with_the_grid(make, state_max):
     c = eng.controllable(target)
     for n in (1, 2):
         assert strict.sets[n].difference(c.sets[n]).measure < 1e-6
+
+
+@pytest.mark.parametrize("l_max, target, state_max", [(1.5, 0.3, 3.0), (2.4, 0.3, 3.0), (3.0, 0.3, 2.0),
+                                                      (3.0, 0.5, 4.0), (4.0, 0.1, 5.0)])
+def test_unconstrained_lip_regions_follow_the_closed_form_at_any_leg_length(l_max, target, state_max):
+    """C_n = [0, sqrt(v_t² + n x_max²)] cut at the state range (issue #16, defect 1: at l_max >= 2.5
+    the boundary NLPs stopped at IPOPT's default constraint violation, 1e-4, their points failed
+    the 1e-7 replay and C_1 came out as the target alone)."""
+    from gaitsynth import controllable
+    model = LIP2D(l_max=l_max)
+    seq = controllable(model, target, n_max=2, resolution=11, state_max=state_max)
+    for n in (1, 2):
+        top = min(np.sqrt(target ** 2 + n * model.params.x_max ** 2), state_max)
+        assert seq.sets[n].intervals[-1, 1] == pytest.approx(top, abs=1e-6), n
+        assert seq.sets[n].intervals[0, 0] <= 1e-5
+    assert seq.log["failures"] == 0

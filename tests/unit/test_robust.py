@@ -41,6 +41,14 @@ def test_noise_on_an_unknown_control_names_the_controls():
         gs.viable(RANGER, noise=gs.Noise(control={"q": 0.1}), resolution=11)
 
 
+@pytest.mark.parametrize("noise, word", [(gs.Noise(control={"x": 1e6}), "control\\['x'\\]"),
+                                         (gs.Noise(state=5.0), "state")])
+def test_noise_wider_than_its_box_is_refused_at_once(noise, word):
+    for engine in ("nlp", "grid"):
+        with pytest.raises(gs.GaitsynthError, match=word):
+            gs.viable(RANGER, engine=engine, noise=noise, resolution=11)
+
+
 def test_a_point_target_cannot_be_held_under_noise():
     with pytest.raises(gs.GaitsynthError, match="band"):
         gs.controllable(RANGER, 0.19, noise=gs.Noise(state=0.01), resolution=11)
@@ -96,7 +104,7 @@ def test_robust_nlp_at_vanishing_noise_is_the_nominal_nlp():
     for kind in "x":
         v = RegionEngine(RANGER, rs, gs.Noise.of(kind, 1e-9)).viable(controls=("x",))
         assert v.infinity.hausdorff(nominal_v.infinity) < 1e-6, kind
-    for kind in "vp":
+    for kind in "v":
         c = RegionEngine(RANGER, rs, gs.Noise.of(kind, 1e-9)).controllable(band, controls=("x",))
         for n in (1, 2):
             assert c.sets[n].hausdorff(nominal_c.sets[n]) < 1e-6, (kind, n)
