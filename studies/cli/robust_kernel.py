@@ -29,8 +29,8 @@ def add(sub: Any) -> None:
     p.add_argument("--engine", choices=("nlp", "grid"), default="nlp",
                    help="boundary NLPs (exact ends; M*_v in about a minute, M*_x and M*_p in about 20) or the "
                         "brute-force grid (401 states; minutes, the noise resolved to one node spacing)")
-    p.add_argument("--resolution", type=integer("--resolution", low=3, high=2001), default=21,
-                   help="state samples of the NLP engine's bands (3..2001)")
+    p.add_argument("--resolution", type=integer("--resolution", low=3, high=401), default=21,
+                   help="state samples of the NLP engine's bands (3..401; each kernel's cost grows with it)")
     p.add_argument("--tol", type=number("--tol", low=1e-8, allow_inf=False, high=0.1), default=1e-4,
                    help="width of the limit's bracket (1e-8..0.1)")
     p.add_argument("--sim-steps", type=integer("--sim-steps", low=1, high=1_000_000), default=10_000,
@@ -48,6 +48,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--model {args.model}: the robust kernel needs a model with a one-dimensional state")
     if args.noise != "v" and args.noise not in model.control_names:
         raise UsageError(f"--noise {args.noise}: {model.name} has the controls {', '.join(model.control_names)}")
+    if args.m is not None:       # refused before any work (a bound wider than its box)
+        try:
+            gs.Noise.of(args.noise, args.m).check(model)
+        except gs.GaitsynthError as exc:
+            raise UsageError(f"--m: {exc}") from None
     ctx = gs.design_context(model, resolution=args.design_resolution) if isinstance(model, gs.IP2D) else None
     nominal = None if ctx is None else ctx.gait.v
     settings = gs.LimitSettings(engine=args.engine, resolution=args.resolution, tol=args.tol)

@@ -39,7 +39,9 @@ def test_robust_kernel_json_matches_the_library(capsys, tmp_path):
     (["--model", "ip3d", "--noise", "v"], "one-dimensional"),
     (["--model", "lip2d", "--noise", "p"], "--noise p"),
     (["--model", "ranger", "--noise", "v", "--pushoff-rule", "drop"], "--pushoff-rule"),
-    (["--model", "ranger", "--noise", "v", "--resolution", "2"], "--resolution")])
+    (["--model", "ranger", "--noise", "v", "--resolution", "2"], "--resolution"),
+    (["--model", "ranger", "--noise", "v", "--resolution", "5000"], "--resolution"),
+    (["--model", "ranger", "--noise", "x", "--m", "5"], "--m")])
 def test_robust_kernel_refuses_hostile_input_in_one_line(capsys, argv, word):
     code, out, err = run(capsys, "robust-kernel", *argv)
     assert code == 2 and word in err and len(err.strip().splitlines()) == 1 and not out
