@@ -279,7 +279,7 @@ def test_guaranteed_tolerance_round_trips_and_refuses_bad_input(thesis, tmp_path
         gs.GuaranteeSettings(cells=2)
 
 
-def test_the_most_robust_controller_beats_the_thesis_one_within_the_limit(thesis, coarse_limits):
+def test_the_most_robust_controller_beats_the_thesis_one_within_the_limit(thesis, coarse_limits, tmp_path):
     ctx, _ = thesis
     best = gs.most_robust_controller(ctx, "v", settings=gs.MostRobustSettings(
         samples=4, max_evaluations=40, search=gs.GuaranteeSettings(cells=500, tol=1e-3),
@@ -290,6 +290,7 @@ def test_the_most_robust_controller_beats_the_thesis_one_within_the_limit(thesis
     assert x[0] == pytest.approx(ctx.gait.x) and p[0] == pytest.approx(ctx.gait.p)
     sim = gs.simulated_threshold(ctx, best.controller, "v", steps=1000, seeds=2)
     assert best.guaranteed.m <= sim + 5e-4          # every noise sequence survived includes random signs
+    assert gs.same(gs.load(best.save(tmp_path / "best")), best)
 
 
 def test_combined_noise_shrinks_below_each_kind_and_the_engines_agree():
