@@ -23,12 +23,12 @@ def add(sub: Any) -> None:
                        "v0,x,t; the 3D IP gamma0,v0,x,z,p.  A state or control outside its box is a failed step "
                        "with its reason, not an error.")
     add_model_args(p)
-    p.add_argument("--v0", type=number("--v0"), help="midstance velocity")
-    p.add_argument("--x", type=number("--x"), help="step size (3D IP: step length)")
-    p.add_argument("--p", type=number("--p"), help="push-off impulse (IP, Ranger, 3D IP)")
-    p.add_argument("--t", type=number("--t"), help="step time (LIP)")
-    p.add_argument("--gamma0", type=number("--gamma0"), help="midstance lean (3D IP; default 0)")
-    p.add_argument("--z", type=number("--z"), help="step width (3D IP)")
+    p.add_argument("--v0", type=number("--v0", allow_inf=False), help="midstance velocity")
+    p.add_argument("--x", type=number("--x", allow_inf=False), help="step size (3D IP: step length)")
+    p.add_argument("--p", type=number("--p", allow_inf=False), help="push-off impulse (IP, Ranger, 3D IP)")
+    p.add_argument("--t", type=number("--t", allow_inf=False), help="step time (LIP)")
+    p.add_argument("--gamma0", type=number("--gamma0", allow_inf=False), help="midstance lean (3D IP; default 0)")
+    p.add_argument("--z", type=number("--z", allow_inf=False), help="step width (3D IP)")
     p.add_argument("--input", metavar="FILE.csv", help="CSV whose header names the model's columns "
                    "(v0,x,p for the IP, v0,x,t for the LIP, v0,gamma0,x,z,p for the 3D IP; any order)")
     p.add_argument("--json", metavar="FILE|-", help="write the steps as JSON to FILE or stdout")

@@ -89,3 +89,14 @@ def test_console_script_runs_as_a_process():
     r = subprocess.run([sys.executable, "-m", "gaitsynth.studies.cli", "step", "--model", "ip2d", "--v0", "x"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("flag", ["--v0", "--x", "--p"])
+@pytest.mark.parametrize("value", ["inf", "-inf", "nan"])
+def test_step_refuses_non_finite_values_in_one_line(capsys, flag, value):
+    """Issue #16, defect 6: inf was accepted where NaN is refused (and written as null)."""
+    argv = {"--v0": "0.3", "--x": "0.3", "--p": "0.1"}
+    argv[flag] = value
+    code = main(["step", "--model", "ip2d", *[f"{k}={v}" for k, v in argv.items()]])
+    out, err = capsys.readouterr()
+    assert code == 2 and flag in err and "finite" in err and len(err.strip().splitlines()) == 1 and not out
