@@ -58,6 +58,7 @@ from .regions.multistep import Goal
 from .regions.nlp import NLPSettings
 from .regions.passive_basin import PassiveBasin, passive_basin
 from .regions.plane import PlaneGrid, PlaneRegions
+from .regions.probe import ProbeSettings
 from .regions.robust import KernelAt, LimitSettings, RobustnessLimit, robustness_limit
 from .regions.sequences import RegionSequence
 from .regions.status import SolverStatus
@@ -122,7 +123,7 @@ __all__ = [
     "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
     "IP2D", "LIP2D", "IP3D", "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
     # regions
-    "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "RegionSequence", "as_target", "controllable", "viable",
+    "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "ProbeSettings", "RegionSequence", "as_target", "controllable", "viable",
     "strict", "Goal", "plane_regions", "PlaneGrid", "PlaneRegions",
     # robustness limit (Sec. 2.2.2)
     "Noise", "NoisyModel", "LimitSettings", "KernelAt", "RobustnessLimit", "robustness_limit",

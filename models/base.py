@@ -169,6 +169,12 @@ NUMPY = _NumpyOps()
 CASADI = _CasadiOps()
 
 
+MAX_LIMIT = 1e6
+"""The largest finite limit a model takes (in its non-dimensional units: a million leg lengths or
+√(g/l) time units).  Beyond it a finite limit means "no limit" in every computed range, and its
+constants (1e308 in a constraint row) break the NLPs' arithmetic: say ``inf`` instead."""
+
+
 def check_limit(name: str, value: float, *, low: float, strict: bool = False,
                 allow_inf: bool = True) -> float:
     """Validate a scalar parameter (for the ``__post_init__`` of a model's ``Params``).
@@ -195,15 +201,16 @@ def check_limit(name: str, value: float, *, low: float, strict: bool = False,
     ------
     GaitsynthError
         Naming the parameter and its allowed range, for a value that is not a number, NaN, below
-        the bound, or infinite where that is not allowed.
+        the bound, finite above :data:`MAX_LIMIT`, or infinite where that is not allowed.
     """
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise GaitsynthError(f"{name} must be a number, got {value!r}") from None
     bound = f"> {low:g}" if strict else f">= {low:g}"
-    allowed = f"{bound}{' (inf allowed)' if allow_inf else ' and finite'}"
-    bad = math.isnan(v) or (v <= low if strict else v < low) or (math.isinf(v) and not allow_inf)
+    allowed = (f"{bound} and <= {MAX_LIMIT:g}" + (", or inf for no limit" if allow_inf else ""))
+    bad = (math.isnan(v) or (v <= low if strict else v < low) or (math.isinf(v) and not allow_inf)
+           or (math.isfinite(v) and v > MAX_LIMIT))
     if bad:
         raise GaitsynthError(f"{name} must be {allowed}, got {value!r}")
     return v

@@ -48,7 +48,7 @@ class LIP2DParams:
     @property
     def x_max(self) -> float:
         """Horizontal hip offset at full leg extension, sqrt(l_max² - 1)."""
-        return math.sqrt(self.l_max**2 - 1) if math.isfinite(self.l_max) else math.inf
+        return self.l_max * math.sqrt(1 - self.l_max**-2) if math.isfinite(self.l_max) else math.inf  # no overflow
 
 
 class LIP2D(SquaredVelocityEncoding, StepModel):
@@ -69,6 +69,18 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
     @property
     def control_box(self) -> Box:
         return Box(self.control_names, (0.0, self.params.t_min), (2 * self.params.x_max, math.inf))
+
+    def nlp_control_caps(self, state_hi: float) -> dict[str, float]:
+        """A finite end of the step-size axis for the region NLPs on states [0, S], S = ``state_hi``.
+
+        Every transition v0 -> v1 inside [0, S] with t >= t_min has a witness with
+        x⁻ <= A = S·max(1, sinh t_min) (x⁻ = max(sqrt(v1² - v0²), v0 sinh t_min), eq. 4.10) and
+        |x⁺| = sqrt(x⁻² - v1² + v0²) <= sqrt(A² + S²), so x = x⁻ + |x⁺| <= 2A + S: the sets C_n,
+        V_n are exact under this cap.  It binds only for long legs (2 x_max above it, e.g.
+        l_max = inf), where the extended regions in x are cut at it.
+        """
+        a = state_hi * max(1.0, math.sinh(self.params.t_min))
+        return {"x": 2 * a + state_hi}
 
     @property
     def rows(self) -> tuple[Row, ...]:

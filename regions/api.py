@@ -21,6 +21,7 @@ from .multistep import Goal
 from .nlp import NLPSettings
 from .one_step import Domain, make_domain
 from .plane import PlaneGrid, PlaneRegions, controllable_plane, membership
+from .probe import ProbeSettings
 from .robust_grid import RobustTable, robust_grid_sets
 from .sequences import Kind, RegionEngine, RegionSequence, RegionSettings, check_target, select_controls
 from .sets import IntervalSet
@@ -72,7 +73,7 @@ def as_target(target: Any) -> IntervalSet:
 
 
 def _settings(n_max: int, resolution: int, tol: float, state_max: float | None,
-              nlp: NLPSettings | None = None) -> RegionSettings:
+              nlp: NLPSettings | None = None, probe: ProbeSettings | None = None) -> RegionSettings:
     if not isinstance(n_max, (int, np.integer)) or n_max < 1:
         raise GaitsynthError(f"n_max must be an integer >= 1, got {n_max!r}")
     if not isinstance(resolution, (int, np.integer)) or resolution < 3:
@@ -80,7 +81,7 @@ def _settings(n_max: int, resolution: int, tol: float, state_max: float | None,
     if state_max is not None and not (math.isfinite(state_max) and state_max > 0):
         raise GaitsynthError(f"state_max must be a finite number > 0, got {state_max!r}")
     return RegionSettings(n_max=int(n_max), resolution=int(resolution), tol=tol, state_max=state_max,
-                          nlp=nlp or NLPSettings())
+                          nlp=nlp or NLPSettings(), probe=probe or ProbeSettings())
 
 
 def _checked(seq: RegionSequence) -> RegionSequence:
@@ -135,13 +136,14 @@ def _grid_sequence(model: StepModel, kind: Kind, target: IntervalSet | None, n_m
 def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: int,
          controls: Sequence[str] | None, engine: Engine, state_max: float | None, tol: float,
          grid: GridSettings | None, progress: Callable[[int], None] | None,
-         nlp: NLPSettings | None, noise: Noise | None = None) -> RegionSequence:
+         nlp: NLPSettings | None, noise: Noise | None = None,
+         probe: ProbeSettings | None = None) -> RegionSequence:
     if not isinstance(model, StepModel) or len(model.state_names) != 1:
         raise GaitsynthError("model must be a StepModel with a one-dimensional state "
                              "(for the 3D IP use gaitsynth.plane_regions)")
     tgt = None if target is None else as_target(target)
     ctl = None if controls is None else tuple(controls)
-    settings = _settings(n_max, resolution, tol, state_max, nlp)
+    settings = _settings(n_max, resolution, tol, state_max, nlp, probe)
     if noise is not None and not isinstance(noise, Noise):
         raise GaitsynthError(f"noise must be a gaitsynth.Noise, got {type(noise).__name__}")
     if noise is not None:
@@ -172,7 +174,7 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
                  controls: Sequence[str] | None = None, engine: Engine = "nlp",
                  state_max: float | None = None, tol: float = 1e-6, grid: GridSettings | None = None,
                  nlp: NLPSettings | None = None, progress: Callable[[int], None] | None = None,
-                 noise: Noise | None = None) -> RegionSequence:
+                 noise: Noise | None = None, probe: ProbeSettings | None = None) -> RegionSequence:
     """The n-step controllable regions C_1..C_n_max of ``target`` and their extended regions
     C̄_n^u (thesis Sec. 2.7: C_n by 2.19/2.24 with the projection 2.25), until they converge.
 
@@ -207,6 +209,9 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
         Bounded noise (eq. 6.15, Sec. 2.2.2) the regions are robust to: C_n holds the states
         from which the target *band* is reached within n steps for every noise sequence, and
         C̄_n^u the commanded controls whose whole noise box is safe.
+    probe : ProbeSettings, optional
+        The grid probe every nominal NLP sequence is checked against (``enabled=False`` skips
+        it; its verdict is ``log["probe"]`` and part of :meth:`RegionSequence.check`).
 
     Returns
     -------
@@ -221,13 +226,14 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
     """
     return _run("controllable", model, target, n_max=n_max, resolution=resolution, controls=controls,
                 engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp,
-                noise=noise)
+                noise=noise, probe=probe)
 
 
 def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
            controls: Sequence[str] | None = None, engine: Engine = "nlp", state_max: float | None = None,
            tol: float = 1e-6, grid: GridSettings | None = None, nlp: NLPSettings | None = None,
-           progress: Callable[[int], None] | None = None, noise: Noise | None = None) -> RegionSequence:
+           progress: Callable[[int], None] | None = None, noise: Noise | None = None,
+           probe: ProbeSettings | None = None) -> RegionSequence:
     """The n-step viable regions V_0 ⊃ V_1 ⊃ ... and the extended V̄_n^u (eqs 2.20-2.22): the
     states (and controls) from which the model avoids failing for n steps.
 
@@ -235,7 +241,7 @@ def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
     ----------
     model : StepModel
         A model with a one-dimensional state.
-    n_max, resolution, controls, engine, state_max, tol, grid, nlp, progress
+    n_max, resolution, controls, engine, state_max, tol, grid, nlp, progress, probe
         As for :func:`controllable`.
     noise : Noise, optional
         Bounded noise (eq. 6.15): the sets are then the iteration K_n(m) of the robust
@@ -254,13 +260,13 @@ def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
     """
     return _run("viable", model, None, n_max=n_max, resolution=resolution, controls=controls,
                 engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp,
-                noise=noise)
+                noise=noise, probe=probe)
 
 
 def strict(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 1001,
            controls: Sequence[str] | None = None, engine: Engine = "nlp", state_max: float | None = None,
            tol: float = 1e-6, grid: GridSettings | None = None, nlp: NLPSettings | None = None,
-           progress: Callable[[int], None] | None = None) -> RegionSequence:
+           progress: Callable[[int], None] | None = None, probe: ProbeSettings | None = None) -> RegionSequence:
     """The strict regions Ĉ_n = Ĉ(Ĉ_{n-1}), Ĉ_0 = C_0 (eq. 2.6): the states that reach the
     target in exactly n steps.
 
@@ -270,7 +276,7 @@ def strict(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 
         A model with a one-dimensional state.
     target : float, (lo, hi) or IntervalSet
         C_0.
-    n_max, resolution, controls, engine, state_max, tol, grid, nlp, progress
+    n_max, resolution, controls, engine, state_max, tol, grid, nlp, progress, probe
         As for :func:`controllable`.
 
     Returns
@@ -284,7 +290,8 @@ def strict(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 
         As for :func:`controllable`.
     """
     return _run("strict", model, target, n_max=n_max, resolution=resolution, controls=controls,
-                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp)
+                engine=engine, state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp,
+                probe=probe)
 
 
 def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: Any = None,

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import GaitsynthError
 from ..models import StepModel
-from .one_step import DEFAULT_CAPS
+from .one_step import DEFAULT_CAPS, MAX_STATE_RANGE
 from .sets import ExtendedRegion, GridSet, IntervalSet
 
 __all__ = ["GridSettings", "TransitionTable", "GridSequence", "grid_sequence", "bands_from_mask",
@@ -39,6 +39,26 @@ class GridSettings:
         cp = self.control_points if isinstance(self.control_points, tuple) else (self.control_points,)
         if self.state_points < 3 or min(cp) < 2:
             raise GaitsynthError("state_points must be >= 3 and control_points >= 2")
+
+
+MAX_TRANSITIONS = 2_000_000_000
+"""The largest transition table built (int32 successors: 8 GB)."""
+
+
+def _check_axes(model: StepModel, state_axes: tuple[np.ndarray, ...],
+                control_axes: tuple[np.ndarray, ...]) -> None:
+    """Refuse an absurd state range, an empty control axis or a table beyond memory."""
+    for name, ax in zip(model.state_names, state_axes):
+        if not abs(ax[-1]) <= MAX_STATE_RANGE:
+            raise GaitsynthError(f"state_max must be <= {MAX_STATE_RANGE:g}, got {ax[-1]:g} (the {name} axis)")
+    for name, ax in zip(model.control_names, control_axes):
+        if not ax[0] <= ax[-1]:
+            raise GaitsynthError(f"{name}_min must be <= {ax[-1]:g} (the end of the grid's {name} axis), "
+                                 f"got {ax[0]:g}")
+    size = math.prod(len(a) for a in state_axes) * math.prod(len(a) for a in control_axes)
+    if size > MAX_TRANSITIONS:
+        raise GaitsynthError(f"the grid would hold {size:.3g} transitions (state_points × control_points); "
+                             f"at most {MAX_TRANSITIONS:.3g}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,6 +93,7 @@ class TransitionTable:
         control_axes = tuple(
             np.linspace(lo, hi if math.isfinite(hi) else c, m)
             for lo, hi, c, m in zip(model.control_box.lo, model.control_box.hi, caps, cps))
+        _check_axes(model, state_axes, control_axes)
         grid_states = GridSet(state_axes, np.ones([len(a) for a in state_axes], bool))
         S = np.stack(np.meshgrid(*state_axes, indexing="ij"), -1).reshape(-1, ns)
         U = np.stack(np.meshgrid(*control_axes, indexing="ij"), -1).reshape(-1, nc)

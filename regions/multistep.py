@@ -147,6 +147,9 @@ class MultiStepNLP:
             raise GaitsynthError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {goal_kind!r}")
         if extremise not in (None, "max", "min"):
             raise GaitsynthError(f"extremise must be 'max', 'min' or None, got {extremise!r}")
+        if not model.params.t_min < T_NLP:
+            raise GaitsynthError(f"t_min must be < {T_NLP:g} (the longest stance phase the 3D NLPs consider), "
+                                 f"got {model.params.t_min:g}")
         self.model, self.horizon, self.goal_kind, self.soft = model, int(horizon), goal_kind, soft
         self.extremise = extremise
         n = self.horizon

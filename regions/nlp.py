@@ -69,6 +69,9 @@ class SolverLog:
     seconds: float = 0.0
     statuses: collections.Counter = dataclasses.field(default_factory=collections.Counter)
     failed_points: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    hull_fallbacks: int = 0
+    """Projection hulls whose NLP failed and that were taken from the state samples instead
+    (exact to the sample spacing, not to the solver tolerance)."""
 
     def record(self, status: SolverStatus, count: int = 1) -> None:
         self.statuses[status.value] += count
@@ -76,7 +79,8 @@ class SolverLog:
     def summary(self) -> dict[str, Any]:
         return {"nlp_solves": self.nlp_solves, "failures": self.failures,
                 "infeasible": self.infeasible, "seconds": round(self.seconds, 4),
-                "statuses": dict(self.statuses), "failed_points": self.failed_points[:50]}
+                "statuses": dict(self.statuses), "failed_points": self.failed_points[:50],
+                "hull_fallbacks": self.hull_fallbacks}
 
 
 def verify_points(model: StepModel, w: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -158,6 +162,24 @@ def _problem(model: StepModel, settings: NLPSettings) -> _Problem:
     return _Problem(dim, len(eq.rows), ne, len(succ) // ns, point, {})
 
 
+def ipopt_options(settings: NLPSettings, tol: float, iters: int, *, fixed_control: bool = False) -> dict[str, Any]:
+    """The ``nlpsol`` options of the boundary NLPs: IPOPT quiet, its tolerance and iteration cap,
+    and constraint-violation tolerances tight enough that accepted points replay within
+    ``settings.verify_tol`` (IPOPT's defaults stop at a violation of 1e-4, and 1e-2 when
+    "acceptable", which dropped whole pieces of the LIP's regions with long legs).
+
+    ``fixed_control``: a control whose limits pin it (the IP with p_max = 0).  IPOPT's default
+    removes fixed variables from the problem, and on the IP's hull NLPs it then reported local
+    infeasibility for feasible problems (V_1 = ∅ instead of V_0); kept as an equality constraint,
+    the problems solve."""
+    extra = {"ipopt.fixed_variable_treatment": "make_constraint"} if fixed_control else {}
+    return {**extra, "expand": True, "print_time": False, "error_on_fail": False,
+            "show_eval_warnings": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
+            "ipopt.acceptable_tol": max(tol, 1e-6), "ipopt.max_iter": iters,
+            "ipopt.constr_viol_tol": 1e-2 * settings.verify_tol,
+            "ipopt.acceptable_constr_viol_tol": 1e-2 * settings.verify_tol}
+
+
 class BoundaryNLP:
     """The parametric boundary problem of one model (see module docstring)."""
 
@@ -202,13 +224,8 @@ class BoundaryNLP:
             self._solvers[key] = ca.nlpsol(
                 f"boundary_{self.model.name}_{size}{'_explore' if explore else ''}", "ipopt",
                 {"x": ca.vec(W), "p": C, "f": ca.sum2(obj), "g": ca.vec(g)},
-                {"expand": True, "print_time": False, "error_on_fail": False,
-                 "show_eval_warnings": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
-                 "ipopt.acceptable_tol": max(tol, 1e-6), "ipopt.max_iter": iters,
-                 # accepted points replay within verify_tol: ask IPOPT for constraints that close
-                 # (its defaults stop at a violation of 1e-4, and 1e-2 when "acceptable")
-                 "ipopt.constr_viol_tol": 1e-2 * s.verify_tol,
-                 "ipopt.acceptable_constr_viol_tol": 1e-2 * s.verify_tol})
+                ipopt_options(s, tol, iters, fixed_control=bool(np.any(
+                    np.asarray(self.model.control_box.lo) == np.asarray(self.model.control_box.hi)))))
         return self._solvers[key]
 
     def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:

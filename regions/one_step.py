@@ -20,14 +20,24 @@ from .nlp import BoundaryNLP
 from .sets import ExtendedRegion, IntervalSet
 
 __all__ = ["Domain", "OneStepRegion", "make_domain", "one_step", "seed_candidates",
-           "DEFAULT_CAPS", "NLP_CAPS"]
+           "DEFAULT_CAPS", "NLP_CAPS", "MAX_STATE_RANGE"]
 
 DEFAULT_CAPS = {"v0": 2.0, "x": 2.0, "p": 1.0, "t": 3.0}
 """Finite ends for unbounded axes: the LIP's velocity range, and the push-off and step-time
 ranges searched for starting points and by the grid engine."""
 
+HULL_FALLBACK = True
+"""Take a projection hull from the state samples when its NLP fails (rather than drop the piece);
+counted in the solver log as ``hull_fallbacks``."""
+
+MAX_STATE_RANGE = 1e6
+"""The largest end of a computed state range (non-dimensional speed).  Beyond it the boundary
+NLPs' absolute tolerances (1e-10) and the band areas stop meaning anything in double precision;
+the LIP's hull NLPs were measured to fail from a range of 1e7 on."""
+
 NLP_CAPS = {"t": 12.0}
-"""Ends of unbounded control axes inside the NLPs.  The LIP's step time only grows without bound
+"""Ends of unbounded control axes inside the NLPs (a model may add its own through a method
+``nlp_control_caps(state_hi)``, as the LIP does for its step size with long legs).  The LIP's step time only grows without bound
 as v0 -> 0 (t <= asinh(x_max / v0), eq. 4.18c); capping it at 12 leaves out v0 < 1e-5 and keeps
 the hull NLPs from running off to t = inf.  Other unbounded axes (the IP's push-off) stay open:
 their constraints bound them."""
@@ -72,12 +82,17 @@ def make_domain(model: StepModel, resolution: int, state_max: float | None = Non
     cap = DEFAULT_CAPS.get(model.state_names[0], math.inf) if state_max is None else float(state_max)
     if not math.isfinite(min(hi, cap)):
         raise GaitsynthError(f"{model.name}: the state range is unbounded; give state_max")
-    if not (cap > lo):
-        raise GaitsynthError(f"state_max must be > {lo:g}, got {state_max}")
+    if not (lo < cap <= MAX_STATE_RANGE):
+        raise GaitsynthError(f"state_max must be in ({lo:g}, {MAX_STATE_RANGE:g}], got {state_max}")
     hi = min(hi, cap)
     clo = np.array(model.control_box.lo, float)
-    chi = np.array([h if math.isfinite(h) else NLP_CAPS.get(n, h)
+    caps = {**NLP_CAPS, **getattr(model, "nlp_control_caps", lambda _: {})(hi)}
+    chi = np.array([min(h, caps.get(n, h)) if n in caps and (not math.isfinite(h) or n not in NLP_CAPS) else h
                     for h, n in zip(model.control_box.hi, model.control_names)])
+    for name, a, b in zip(model.control_names, clo, chi):
+        if not a <= b:
+            limit = f"{name}_min" if name in NLP_CAPS else name
+            raise GaitsynthError(f"{limit} must be <= {b:g} (the end of the computed {name} range), got {a:g}")
     seed_hi = np.array([h if math.isfinite(h) else DEFAULT_CAPS.get(n, 1.0)
                         for h, n in zip(chi, model.control_names)])
     ev = model.event_box
@@ -134,12 +149,22 @@ def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
         (box_lo,), (box_hi,) = domain.decision_bounds(domain.state_lo, domain.state_hi)
         e = np.zeros(dim)
         e[0] = 1.0
+        failures = nlp.log.failures
         w_lo, ok_lo = nlp.solve(e, box_lo, box_hi, lo_t, hi_t, seeds[0], seeds=seeds[1:],
                                 purpose=f"hull min state, target [{a:.6g}, {b:.6g}]")
         w_hi, ok_hi = nlp.solve(-e, box_lo, box_hi, lo_t, hi_t, seeds[0], seeds=seeds[1:],
                                 purpose=f"hull max state, target [{a:.6g}, {b:.6g}]")
-        if not (ok_lo[0] and ok_hi[0]):
-            continue
+        exact = bool(ok_lo[0] and ok_hi[0])
+        if not exact:
+            if nlp.log.failures == failures or not HULL_FALLBACK:   # infeasible: no state reaches it
+                continue
+            # a hull NLP failed (not infeasible): take the hull from the samples instead of
+            # dropping the piece, and say so in the log
+            nlp.log.hull_fallbacks += 1
+            if not ok_lo[0]:
+                w_lo = np.r_[domain.state_lo, seeds[0][1:]][None, :]
+            if not ok_hi[0]:
+                w_hi = np.r_[domain.state_hi, seeds[0][1:]][None, :]
         v_lo, v_hi = float(w_lo[0, 0]), float(w_hi[0, 0])
         inside = np.flatnonzero((samples >= v_lo) & (samples <= v_hi))
         piece_mask = np.zeros(len(samples), bool)
@@ -148,10 +173,13 @@ def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
                                    w_lo[0], w_hi[0], seeds)
         piece = IntervalSet.from_mask(samples, piece_mask)
         if piece.is_empty:
-            piece = IntervalSet([[v_lo, v_hi]])
+            piece = IntervalSet([[v_lo, v_hi]]) if exact else piece
         else:  # exact outer ends from the hull NLPs; inner gaps at the sample resolution
             iv = piece.intervals.copy()
-            iv[0, 0], iv[-1, 1] = min(iv[0, 0], v_lo), max(iv[-1, 1], v_hi)
+            if ok_lo[0]:
+                iv[0, 0] = min(iv[0, 0], v_lo)
+            if ok_hi[0]:
+                iv[-1, 1] = max(iv[-1, 1], v_hi)
             piece = IntervalSet(iv)
         projection = projection.union(piece)
     return OneStepRegion(projection, ext)

@@ -20,6 +20,7 @@ from ..models.noise import Noise, NoisyModel
 from ..results import Result
 from .nlp import BoundaryNLP, NLPSettings, SolverLog
 from .one_step import Domain, OneStepRegion, close_gaps, make_domain, one_step
+from .probe import ProbeSettings, grid_probe
 from .sets import ExtendedRegion, IntervalSet
 
 __all__ = ["RegionSettings", "RegionSequence", "controllable_sequence", "viable_sequence",
@@ -32,13 +33,15 @@ Kind = Literal["controllable", "viable", "strict"]
 class RegionSettings:
     """How far and how finely to compute: n_max steps, state samples, the convergence tolerance
     (largest change of an end point or band end between consecutive sets), and the upper end of
-    the state range for models with an unbounded one (the LIP)."""
+    the state range for models with an unbounded one (the LIP), the NLP settings, and the grid
+    probe every nominal sequence is checked against (:mod:`gaitsynth.regions.probe`)."""
 
     n_max: int = 20
     resolution: int = 1001
     tol: float = 1e-6
     state_max: float | None = None
     nlp: NLPSettings = dataclasses.field(default_factory=NLPSettings)
+    probe: ProbeSettings = dataclasses.field(default_factory=ProbeSettings)
 
     def __post_init__(self) -> None:
         if self.n_max < 1:
@@ -116,7 +119,8 @@ class RegionSequence(Result):
     def check(self, tol: float | None = None) -> list[str]:
         """The invariants the sequence must satisfy, as messages for those that fail (empty: all
         hold): nestedness (C_{n-1} ⊂ C_n, V_n ⊂ V_{n-1}), the target inside every C_n, and each
-        extended region projecting into its set (up to the sample spacing)."""
+        extended region projecting into its set (up to the sample spacing), and the grid probe's
+        verdict where the sequence ran one (``log["probe"]``, see :mod:`gaitsynth.regions.probe`)."""
         h = float(np.max(np.diff(self.domain.samples))) if len(self.domain.samples) > 1 else 0.0
         tol = 1e-9 if tol is None else tol
         failed = []
@@ -133,6 +137,9 @@ class RegionSequence(Result):
                     continue
                 if not _subset(region.projection(), self.sets[n], h + tol):
                     failed.append(f"the extended region {n} of {control} projects outside set {n}")
+        probe = self.log.get("probe")
+        if isinstance(probe, dict):
+            failed += list(probe.get("messages", []))
         return failed
 
     def plot(self, ax: Any = None, control: str | None = None, ns: Any = None) -> Any:
@@ -264,9 +271,9 @@ class RegionEngine:
                 break
             if conv is not None and ext_conv is not None:
                 break
-        return RegionSequence("controllable", target, sets, ext, conv, ext_conv, self.domain,
-                              self._log(t0), truncated=truncated, model=self.model, settings=self.settings,
-                              noise=self.noise)
+        return self._probed(RegionSequence("controllable", target, sets, ext, conv, ext_conv, self.domain,
+                                           self._log(t0), truncated=truncated, model=self.model,
+                                           settings=self.settings, noise=self.noise))
 
     def _iterate(self, kind: Kind, first: IntervalSet, progress: Callable[[int], None] | None,
                  controls: tuple[str, ...] | None = None) -> RegionSequence:
@@ -292,8 +299,16 @@ class RegionEngine:
                 break
             if conv is not None and ext_conv is not None:
                 break
-        return RegionSequence(kind, first, sets, ext, conv, ext_conv, self.domain, self._log(t0),
-                              truncated=truncated, model=self.model, settings=self.settings, noise=self.noise)
+        return self._probed(RegionSequence(kind, first, sets, ext, conv, ext_conv, self.domain, self._log(t0),
+                                           truncated=truncated, model=self.model, settings=self.settings,
+                                           noise=self.noise))
+
+    def _probed(self, seq: RegionSequence) -> RegionSequence:
+        """``seq`` with the grid probe's verdict in its log (nominal sequences; the robust ones
+        have no grid counterpart of the same resolution here)."""
+        if self.noise is None and self.settings.probe.enabled:
+            seq.log["probe"] = grid_probe(seq, self.settings.probe)
+        return seq
 
     def viable(self, progress: Callable[[int], None] | None = None,
                controls: tuple[str, ...] | None = None, start: IntervalSet | None = None) -> RegionSequence:

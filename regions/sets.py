@@ -19,6 +19,11 @@ from ..errors import GaitsynthError
 __all__ = ["IntervalSet", "ExtendedRegion", "SurfaceRegion", "GridSet", "merge_intervals"]
 
 
+MERGE_GAP = 1e-9
+"""Intervals closer than this are one: a narrower gap is below the boundary NLPs' tolerances (IPOPT
+1e-10, replay 1e-7), so it is solver noise (C_1 = {0.3} ∪ [0.3 + 1e-11, 0.82] is [0.3, 0.82])."""
+
+
 def merge_intervals(intervals: Iterable[Sequence[float]], *, gap: float = 0.0) -> np.ndarray:
     """Sort and merge closed intervals that overlap or are at most ``gap`` apart -> (k, 2) array."""
     arr = np.array([iv for iv in intervals if iv[0] <= iv[1]], dtype=float).reshape(-1, 2)
@@ -45,7 +50,8 @@ class IntervalSet:
         def __init__(self, intervals: ArrayLike) -> None: ...
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "intervals", merge_intervals(np.asarray(self.intervals, float).reshape(-1, 2)))
+        object.__setattr__(self, "intervals", merge_intervals(np.asarray(self.intervals, float).reshape(-1, 2),
+                                                              gap=MERGE_GAP))
 
     # -- construction ---------------------------------------------------------------------
     @classmethod

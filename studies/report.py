@@ -60,6 +60,12 @@ def save_study(out: Path, study: StudyOutput, meta: dict[str, Any]) -> None:
     atomic_write_text(out / "results" / f"{study.name}.json", dumps(doc))
 
 
+def _unchecked(study: StudyOutput) -> str:
+    """The mark every claim of a study carries when one of the study's checks failed."""
+    failed = [c.id for c in study.checks if not c.passed]
+    return f" (check failed: {', '.join(failed)})" if failed else ""
+
+
 def write_report(out: Path, studies: list[StudyOutput], header: dict[str, Any]) -> dict[str, int]:
     """Write report.md, report.html and claims.json; return the count of claims per status.
 
@@ -86,9 +92,10 @@ def write_report(out: Path, studies: list[StudyOutput], header: dict[str, Any]) 
         md += [f"## {s.chapter} — study `{s.name}`", "", s.summary, ""]
         md += ["| id | section | claim | thesis | ours | tolerance (basis) | status |",
                "|---|---|---|---|---|---|---|"]
+        mark = _unchecked(s)
         for c in s.claims:
             md.append(f"| {c.id} | {c.section} | {c.description} | {_cited(c)} | {_fmt(c.ours)} | "
-                      f"{_tolerance(c)} | **{c.status}** |")
+                      f"{_tolerance(c)} | **{c.status}**{mark} |")
         md.append("")
         for c in s.claims:
             if _notes(c):
@@ -124,7 +131,7 @@ def _html(out: Path, studies: list[StudyOutput], counts: dict[str, int], header:
         for c in s.claims:
             parts.append(f"<tr><td>{e(c.id)}</td><td>{e(c.section)}</td><td>{e(c.description)}</td>"
                          f"<td>{e(_cited(c))}</td><td>{e(_fmt(c.ours))}</td><td>{e(_tolerance(c))}</td>"
-                         f"<td class='{c.status}'>{c.status}</td></tr>")
+                         f"<td class='{c.status}'>{c.status}{e(_unchecked(s))}</td></tr>")
         parts.append("</table><ul>")
         for c in s.claims:
             if _notes(c):

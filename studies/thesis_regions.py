@@ -61,6 +61,7 @@ class _Runner:
         self.engines: dict[Any, RegionEngine] = {}
         self.solves = 0
         self.failures = 0
+        self.self_checks: list[str] = []
 
     def engine(self, model: StepModel, state_max: float | None = None) -> RegionEngine:
         key = (model, state_max)
@@ -77,14 +78,19 @@ class _Runner:
             eng.settings = dataclasses.replace(eng.settings, n_max=n_max)
         seq = eng.controllable(IntervalSet.point(target))
         eng.settings = dataclasses.replace(eng.settings, n_max=self.s.n_max)
-        return seq
+        return self.checked(seq, f"{model} controllable, target {target}")
 
     def viable(self, model: StepModel, state_max: float | None = None) -> RegionSequence:
         self.progress(f"viable {model}")
-        return self.engine(model, state_max).viable()
+        return self.checked(self.engine(model, state_max).viable(), f"{model} viable")
+
+    def checked(self, seq: RegionSequence, what: str) -> RegionSequence:
+        """Keep the failed self-checks of ``seq`` (invariants and the grid probe) for the report."""
+        self.self_checks += [f"{what}: {m}" for m in seq.check()]
+        return seq
 
     def totals(self) -> dict[str, int]:
-        out = {"nlp_solves": 0, "failures": 0, "infeasible": 0}
+        out = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "hull_fallbacks": 0}
         for e in self.engines.values():
             for k in out:
                 out[k] += getattr(e.log, k)
@@ -488,7 +494,10 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
     arrays = {"v0": c03.domain.samples, "ip_cinf_x_top": _extended(c03, "x", -1).bands[:, 0, 1],
               "ip_cinf_p_top": _extended(c03, "p", -1).bands[:, 0, 1], "ranger_cinf_x_lo": _extended(cr, "x", -1).envelope()[0],
               "ranger_cinf_x_hi": _extended(cr, "x", -1).envelope()[1]}
-    meta = {"settings": dataclasses.asdict(s), "solver": R.totals()}
-    summary = (f"{len(claims)} claims from {len(R.engines)} models; {meta['solver']['nlp_solves']} NLP solves, "
-               f"{meta['solver']['failures']} failures")
+    checks.append(check("region-self-checks", "failed invariants and grid-probe disagreements of the region "
+                        "sequences (count; each listed in the study's meta)", len(R.self_checks), 0))
+    solver = R.totals()
+    meta = {"settings": dataclasses.asdict(s), "solver": solver, "self_checks": R.self_checks[:50]}
+    summary = (f"{len(claims)} claims from {len(R.engines)} models; {solver['nlp_solves']} NLP solves, "
+               f"{solver['failures']} failures")
     return StudyOutput("regions", "Chapters 3-5, Sec. 6.1, App. C", summary, figs, claims, arrays, meta, checks)

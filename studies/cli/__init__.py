@@ -41,6 +41,16 @@ def build_parser() -> Parser:
     return parser
 
 
+LIMIT_FLAGS = {name: "--" + name.replace("_", "-") for name in ("p_max", "t_min", "x_max", "l_max", "z_max", "state_max")}
+"""The library's parameter names of the model limits and their command-line flags."""
+
+
+def flag_names(message: str) -> str:
+    """A library message with its parameter names spelled as the command's flags (``t_min`` -> ``--t-min``)."""
+    import re
+    return re.sub(r"(?<![-\w])(" + "|".join(LIMIT_FLAGS) + r")\b", lambda m: LIMIT_FLAGS[m.group(1)], message)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     import signal
 
@@ -57,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         finally:
             set_quiet(False)
     except (UsageError, GaitsynthError, OSError) as exc:
-        lines = str(exc).splitlines() or [type(exc).__name__]
+        lines = flag_names(str(exc)).splitlines() or [type(exc).__name__]
         print(f"{getattr(exc, 'prog', 'gaitsynth')}: error: {lines[0]}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -5,15 +5,19 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, NoReturn
 
 import gaitsynth as gs
 
 from ...io import atomic_write_text, dumps
 
-__all__ = ["UsageError", "Parser", "number", "integer", "add_model_args", "model_from", "emit_json"]
+__all__ = ["UsageError", "Parser", "number", "integer", "output_file", "output_dir", "add_model_args", "model_from",
+           "emit_json"]
 
 
 class UsageError(Exception):
@@ -59,6 +63,59 @@ def integer(flag: str, *, low: int, high: int | None = None) -> Callable[[str], 
             rng = f">= {low}" if high is None else f"in {low}..{high}"
             raise argparse.ArgumentTypeError(f"{flag} must be {rng}, got {text!r}")
         return v
+    return parse
+
+
+def _writable_folder(flag: str, folder: Path) -> None:
+    """Refuse ``folder`` unless a file can be created in it or in its nearest existing ancestor."""
+    probe = folder
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {probe} is a file")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".gaitsynth-probe.", dir=probe)
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {probe} refused a file"
+                                         f" ({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def output_file(flag: str, *, stdout: bool = True) -> Callable[[str], str]:
+    """An argument type: a file the command will write (or ``-`` for stdout), checked before any work.
+
+    The path must not be empty, must not be a folder, and its folder (or the nearest existing ancestor,
+    where the missing folders will be made) must accept a new file.
+    """
+    def parse(text: str) -> str:
+        if stdout and text == "-":
+            return text
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"{flag} must name a file{' (or - for stdout)' if stdout else ''}, "
+                                             "got an empty string")
+        path = Path(text).expanduser()
+        if path.is_dir():
+            raise argparse.ArgumentTypeError(f"{flag} must name a file, {text!r} is a folder")
+        if path.exists() and not os.access(path, os.W_OK):
+            raise argparse.ArgumentTypeError(f"{flag}: {text!r} is not writable")
+        _writable_folder(flag, path.parent)
+        return str(path)
+    return parse
+
+
+def output_dir(flag: str) -> Callable[[str], str]:
+    """An argument type: a folder the command will write into (made if missing), checked before any work."""
+    def parse(text: str) -> str:
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"{flag} must name a folder, got an empty string")
+        path = Path(text).expanduser()
+        if path.exists() and not path.is_dir():
+            raise argparse.ArgumentTypeError(f"{flag} must name a folder, {text!r} is a file")
+        _writable_folder(flag, path)
+        return str(path)
     return parse
 
 

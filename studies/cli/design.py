@@ -8,7 +8,7 @@ import gaitsynth as gs
 
 from ...synthesis.design import fit_step_time_slope
 from ...synthesis.pareto import parse_weights, select
-from .common import UsageError, integer
+from .common import UsageError, integer, output_dir, output_file
 
 
 def add_controller_args(p: argparse.ArgumentParser) -> None:
@@ -18,8 +18,8 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
                    help="with --controller optimal: weights of margin, ν and TCOT (>= 0, not all 0)")
     p.add_argument("--resolution", type=integer("--resolution", low=3, high=20_001), default=401,
                    help="state samples of the regions the design uses (3..20001)")
-    p.add_argument("--json", metavar="FILE|-", help="write the result as JSON")
-    p.add_argument("--plot", metavar="DIR", help="write figures into DIR")
+    p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the result as JSON")
+    p.add_argument("--plot", metavar="DIR", type=output_dir("--plot"), help="write figures into DIR")
 
 
 def controller_from(args: argparse.Namespace) -> tuple[gs.DesignContext, gs.Controller, float]:
@@ -32,7 +32,11 @@ def controller_from(args: argparse.Namespace) -> tuple[gs.DesignContext, gs.Cont
     if getattr(args, "weights", None) is not None and args.controller != "optimal":
         raise UsageError("--weights applies only to --controller optimal")
     ctx = gs.design_context(resolution=args.resolution)
-    alpha, _ = fit_step_time_slope(ctx)
+    try:
+        alpha, _ = fit_step_time_slope(ctx)
+    except gs.GaitsynthError as exc:
+        raise UsageError(f"--resolution {args.resolution} is too coarse for the design ({exc}); "
+                         "use a few dozen samples or more (default 401)") from None
     if args.controller == "thesis":
         return ctx, gs.thesis_controller(ctx, alpha), alpha
     point = select(gs.pareto_front(ctx, gs.ParetoSettings(steps=2000)), weights)

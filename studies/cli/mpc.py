@@ -12,7 +12,7 @@ import gaitsynth as gs
 
 from ..ip3d_study import mpc_figures
 from ..progress import Progress
-from .common import UsageError, emit_json, integer, number
+from .common import UsageError, emit_json, integer, number, output_dir, output_file
 
 
 def add(sub: Any) -> None:
@@ -30,12 +30,12 @@ def add(sub: Any) -> None:
                    help="goal speed 0 <= v_t <= 0.9")
     p.add_argument("--noise", type=number("--noise", low=0, allow_inf=False, high=1.0), default=0.01,
                    help="σ of the per-step pushes on lean, speed and heading (0..1)")
-    p.add_argument("--seed", type=integer("--seed", low=0), default=0, help="random seed")
+    p.add_argument("--seed", type=integer("--seed", low=0, high=2**32 - 1), default=0, help="random seed (0..2^32-1)")
     p.add_argument("--compiled", action="store_true", help="compile the NLPs to C (cached; ~2.5x faster solves)")
     p.add_argument("--no-compare", action="store_true", help="skip C_4 on the same grid (controllable_area)")
     p.add_argument("--initial", metavar="GAMMA0,V0[,PHI0]", help="one run from this state instead of the evaluation")
-    p.add_argument("--json", metavar="FILE|-", help="write the evaluation as JSON")
-    p.add_argument("--plot", metavar="DIR", help="write the success map, solve-time histogram and footsteps")
+    p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the evaluation as JSON")
+    p.add_argument("--plot", metavar="DIR", type=output_dir("--plot"), help="write the success map, solve-time histogram and footsteps")
     p.set_defaults(handler=run)
 
 

@@ -9,7 +9,7 @@ from typing import Any
 import gaitsynth as gs
 
 from ..passive_walker import ip_yardstick
-from .common import UsageError, emit_json, integer, number
+from .common import UsageError, emit_json, integer, number, output_file
 
 
 def add(sub: Any) -> None:
@@ -23,7 +23,7 @@ def add(sub: Any) -> None:
                    help="grid points per axis (3..2001)")
     p.add_argument("--steps", type=integer("--steps", low=1, high=10_000), default=40,
                    help="steps simulated per state (1..10000)")
-    p.add_argument("--json", metavar="FILE|-", help="write the result as JSON")
+    p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the result as JSON")
     p.set_defaults(handler=run)
 
 

@@ -16,10 +16,12 @@ import gaitsynth as gs
 
 from ...models.ranger import NOMINAL_VELOCITY
 from ...regions.measures import extended_area_ratios, two_step_ratio, viable_not_controllable
+from ...regions.one_step import MAX_STATE_RANGE, make_domain
 from ...regions.plotting import STATE_LABEL, sequence_figure
+from ...regions.sequences import check_target
 from ..plots import save_figure
 from ..progress import Progress
-from .common import UsageError, add_model_args, emit_json, integer, model_from, number
+from .common import UsageError, add_model_args, emit_json, integer, model_from, number, output_dir, output_file
 
 EXAMPLE_TARGETS = {"ip2d": 0.3, "lip2d": 0.3, "ranger": NOMINAL_VELOCITY}
 """The thesis' example targets: 0.3 (eqs 3.17, 4.16) and Ranger's nominal speed (6.2a)."""
@@ -36,16 +38,16 @@ def add(sub: Any) -> None:
     p.add_argument("--n-max", type=integer("--n-max", low=1, high=200), help="largest n (1..200; default 20, 3D IP 4)")
     p.add_argument("--resolution", type=integer("--resolution", low=3, high=100_001),
                    help="state samples (3..100001; default 1001; 3D IP: samples per axis 3..101, default 13)")
-    p.add_argument("--state-max", type=number("--state-max", low=0, strict=True, allow_inf=False),
-                   help="end of the computed velocity range for the LIP (default 2)")
+    p.add_argument("--state-max", type=number("--state-max", low=0, strict=True, high=MAX_STATE_RANGE),
+                   help=f"end of the computed velocity range for the LIP (default 2, at most {MAX_STATE_RANGE:g})")
     p.add_argument("--strict", action="store_true", help="also compute the strict regions Ĉ_n")
     p.add_argument("--goal", choices=("upright", "still", "heading"), default="upright",
                    help="3D IP goal: upright at the target speed (any heading), stand still, or upright at the "
                    "target speed and --heading")
     p.add_argument("--heading", type=number("--heading", allow_inf=False), default=0.0,
                    help="3D IP goal heading relative to the initial one, |φ_t| <= π (goal heading)")
-    p.add_argument("--json", metavar="FILE|-", help="write the regions as JSON")
-    p.add_argument("--plot", metavar="DIR", help="write figures (PNG) into DIR")
+    p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the regions as JSON")
+    p.add_argument("--plot", metavar="DIR", type=output_dir("--plot"), help="write figures (PNG) into DIR")
     p.set_defaults(handler=run)
 
 
@@ -69,6 +71,17 @@ def parse_target(texts: list[str] | None, model_name: str) -> gs.IntervalSet:
     return gs.IntervalSet(pieces)
 
 
+def outside_viable(target: gs.IntervalSet, viable: gs.RegionSequence, name: str) -> None:
+    """Refuse a target outside V_∞: no state walks on from it, so "controllable to it" would
+    contradict C_n ⊂ V_∞ (a usage error naming --target and V_∞)."""
+    if not viable.check() and viable.converged_at is not None:
+        h = float(np.max(np.diff(viable.domain.samples)))
+        inside = all(bool(viable.infinity.contains(np.array([lo, hi]), tol=h).all()) for lo, hi in target.intervals)
+        if not inside:
+            raise UsageError(f"--target {target} lies outside V_∞ = {viable.infinity} of {name} with these limits: "
+                             "no state walks on from it (choose a target inside V_∞)")
+
+
 @dataclasses.dataclass(frozen=True)
 class RegionsRun:
     name: str
@@ -84,11 +97,11 @@ class RegionsRun:
 
     def solver(self) -> dict[str, Any]:
         """The solver statistics of all sequences together."""
-        out: dict[str, Any] = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "seconds": 0.0, "statuses": {},
-                               "failed_points": []}
+        out: dict[str, Any] = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "hull_fallbacks": 0,
+                               "seconds": 0.0, "statuses": {}, "failed_points": []}
         for seq in self.sequences:
             log = seq.log
-            for k in ("nlp_solves", "failures", "infeasible", "seconds"):
+            for k in ("nlp_solves", "failures", "infeasible", "hull_fallbacks", "seconds"):
                 out[k] += log.get(k, 0)
             for k, v in log.get("statuses", {}).items():
                 out["statuses"][k] = out["statuses"].get(k, 0) + v
@@ -149,6 +162,11 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
     return doc
 
 
+def _ratio(value: float, denominator: str) -> str:
+    """A ratio for the terminal; 0/0 is said, not printed as nan."""
+    return f"{value:.4f}" if np.isfinite(value) else f"undefined ({denominator} = 0)"
+
+
 def regions_summary(res: RegionsRun) -> str:
     """A readable account of the run for the terminal."""
     c, v = res.controllable, res.viable
@@ -164,10 +182,10 @@ def regions_summary(res: RegionsRun) -> str:
     else:
         lines.append(f"  C_∞ = C_{c.converged_at} = {c.infinity}  "
                      f"(extended regions stop changing at n = {c.extended_converged_at})")
-    lines.append(f"  μ(C_2)/μ(C_∞) = {two_step_ratio(c):.4f}")
+    lines.append(f"  μ(C_2)/μ(C_∞) = {_ratio(two_step_ratio(c), 'μ(C_∞)')}")
     for k in res.model.control_names:
         r = extended_area_ratios(c, k)
-        lines.append(f"  μ(C̄_2^{k})/μ(C̄_∞^{k}) = {r.get('2', float('nan')):.4f}   "
+        lines.append(f"  μ(C̄_2^{k})/μ(C̄_∞^{k}) = {_ratio(r.get('2', float('nan')), f'area(C̄_∞^{k})')}   "
                      f"area(C̄_∞^{k}) = {c.extended_infinity(k).measure:.6g}")
     lines.append(f"  V_∞ = {v.infinity} (V_n stops changing at n = {v.converged_at});  "
                  f"μ(V_∞ \\ C_∞) = {viable_not_controllable(v, c):.3g}")
@@ -175,7 +193,9 @@ def regions_summary(res: RegionsRun) -> str:
         lines.append(f"  Ĉ_∞ = {res.strict.infinity} (converged at {res.strict.converged_at})")
     s = res.solver()
     lines.append(f"solver: {s['nlp_solves']} NLP solves, {s['failures']} failures, "
-                 f"{s['infeasible']} infeasible, {s['seconds']:.2f} s in IPOPT/SQP")
+                 f"{s['infeasible']} infeasible, {s['seconds']:.2f} s in IPOPT/SQP"
+                 + (f"; {s['hull_fallbacks']} hull(s) taken from the samples after a failed NLP"
+                    if s["hull_fallbacks"] else ""))
     for m in (m for seq in res.sequences for m in seq.check()):
         lines.append(f"WARNING: {m}")
     return "\n".join(lines)
@@ -201,18 +221,26 @@ def regions_figures(res: RegionsRun, out_dir: str | Path) -> list[Path]:
 def run(args: argparse.Namespace) -> int:
     model = model_from(args)
     if args.model == "ip3d":
+        for flag, given in (("--state-max", args.state_max is not None), ("--strict", args.strict)):
+            if given:
+                raise UsageError(f"{flag} does not apply to --model ip3d (its regions are grids in the (γ0, v0) plane)")
         return run_plane(args, model)
+    if args.state_max is not None and np.isfinite(model.state_box.hi[0]):
+        raise UsageError(f"--state-max applies only to models with an unbounded state range (lip2d); "
+                         f"{args.model}'s is [{model.state_box.lo[0]:g}, {model.state_box.hi[0]:g}]")
     if args.goal != "upright" or args.heading != 0.0:
         raise UsageError("--goal and --heading apply only to --model ip3d")
     target = parse_target(args.target, args.model)
     kw = {"n_max": args.n_max or 20, "resolution": args.resolution or 1001, "state_max": args.state_max}
     show = None if args.json != "-" else False
+    check_target(model, make_domain(model, kw["resolution"], kw["state_max"]), target)   # before any work
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # failed invariants are reported below
-        with Progress("controllable", kw["n_max"], enabled=show) as bar:
-            c = gs.controllable(model, target, progress=bar.update, **kw)
         with Progress("viable", kw["n_max"], enabled=show) as bar:
             v = gs.viable(model, progress=bar.update, **kw)
+        outside_viable(target, v, args.model)
+        with Progress("controllable", kw["n_max"], enabled=show) as bar:
+            c = gs.controllable(model, target, progress=bar.update, **kw)
         s = None
         if args.strict:
             with Progress("strict", kw["n_max"], enabled=show) as bar:

@@ -10,7 +10,7 @@ from typing import Any
 import gaitsynth as gs
 
 from ..progress import Progress
-from .common import UsageError, add_model_args, emit_json, integer, model_from, number
+from .common import UsageError, add_model_args, emit_json, integer, model_from, number, output_file
 
 
 def add(sub: Any) -> None:
@@ -37,8 +37,8 @@ def add(sub: Any) -> None:
                    help="steps per random-sign run of the simulated tolerance (1..1e6)")
     p.add_argument("--design-resolution", type=integer("--design-resolution", low=3, high=20_001), default=401,
                    help="state samples of the regions the thesis controller is designed in (3..20001)")
-    p.add_argument("--json", metavar="FILE|-", help="write the result as JSON")
-    p.add_argument("--plot", metavar="FILE", help="write the figure K(m) against m (PNG)")
+    p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the result as JSON")
+    p.add_argument("--plot", metavar="FILE", type=output_file("--plot", stdout=False), help="write the figure K(m) against m (PNG)")
     p.set_defaults(handler=run)
 
 

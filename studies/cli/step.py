@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .common import UsageError, add_model_args, emit_json, model_from, number
+from .common import UsageError, add_model_args, emit_json, model_from, number, output_file
 from .steps_io import evaluate_steps, format_table, read_steps_csv
 
 FLAGS = ("v0", "gamma0", "x", "z", "p", "t")
@@ -31,7 +31,7 @@ def add(sub: Any) -> None:
     p.add_argument("--z", type=number("--z", allow_inf=False), help="step width (3D IP)")
     p.add_argument("--input", metavar="FILE.csv", help="CSV whose header names the model's columns "
                    "(v0,x,p for the IP, v0,x,t for the LIP, v0,gamma0,x,z,p for the 3D IP; any order)")
-    p.add_argument("--json", metavar="FILE|-", help="write the steps as JSON to FILE or stdout")
+    p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the steps as JSON to FILE or stdout")
     p.set_defaults(handler=run)
 
 

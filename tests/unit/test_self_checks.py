@@ -1,0 +1,168 @@
+"""Never a silent wrong answer (#16): the regions check themselves against a grid probe, hostile
+limits end in one line with exit status 2, and outputs are checked before any work."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+from gaitsynth.regions import nlp as nlp_module
+from gaitsynth.regions import one_step as one_step_module
+from gaitsynth.regions.multistep import MultiStepNLP
+from gaitsynth.regions.probe import ProbeSettings, distance_outside
+from gaitsynth.regions.sequences import RegionEngine, RegionSettings
+from gaitsynth.studies.cli import flag_names, main
+
+import gaitsynth as gs
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture
+def fresh_solvers():
+    """Solvers are built once per (model, settings) and cached: build them anew under a patch,
+    and drop the patched ones afterwards."""
+    nlp_module._problem.cache_clear()
+    yield
+    nlp_module._problem.cache_clear()
+
+
+def _without_constraint_tolerances(original):
+    def options(settings, tol, iters, **kw):
+        out = original(settings, tol, iters, **kw)
+        out.pop("ipopt.constr_viol_tol")
+        out.pop("ipopt.acceptable_constr_viol_tol")
+        return out
+    return options
+
+
+def test_the_probe_catches_defect_1_with_its_fix_reverted(monkeypatch, fresh_solvers):
+    """IPOPT's default constraint tolerances and no hull fallback: the NLPs drop C_1's piece
+    (C_1 = {0.3} for the LIP with l_max 3), and the grid probe says so."""
+    monkeypatch.setattr(nlp_module, "ipopt_options", _without_constraint_tolerances(nlp_module.ipopt_options))
+    monkeypatch.setattr(one_step_module, "HULL_FALLBACK", False)
+    model = gs.LIP2D(l_max=3.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        seq = gs.controllable(model, 0.3, n_max=2, resolution=41)
+    assert seq.sets[1].measure < 1e-9                      # the wrong answer ...
+    messages = seq.check()
+    assert any("grid probe" in m and "C_1" in m for m in messages)   # ... is caught
+    assert seq.log["probe"]["outside"]["1"] > 0
+    assert any("grid probe" in str(w.message) for w in caught)
+
+
+def test_a_failed_hull_nlp_falls_back_to_the_samples(monkeypatch, fresh_solvers):
+    """With the tolerance fix reverted but the fallback on, the hull comes from the samples: the
+    answer is right (C_1 = sqrt(v_t² + x_max²) capped at the range) and the log counts it."""
+    monkeypatch.setattr(nlp_module, "ipopt_options", _without_constraint_tolerances(nlp_module.ipopt_options))
+    seq = gs.controllable(gs.LIP2D(l_max=3.0), 0.3, n_max=2, resolution=41)
+    assert seq.log["hull_fallbacks"] >= 1
+    assert seq.sets[1].bounds[1] == pytest.approx(2.0) and seq.sets[1].bounds[0] < 1e-3
+    assert not seq.check()
+
+
+def test_probe_agrees_on_correct_regions():
+    for seq in (gs.controllable(gs.IP2D(p_max=0.1, t_min=0.7), 0.3, n_max=6, resolution=61),
+                gs.viable(gs.LIP2D(t_min=0.5), n_max=6, resolution=61)):
+        probe = seq.log["probe"]
+        assert probe["messages"] == [] and probe["compared"] >= 1
+        assert probe["worst_distance"] <= probe["slack"] * probe["spacing"]
+
+
+def test_probe_can_be_switched_off():
+    eng = RegionEngine(gs.IP2D(), RegionSettings(n_max=2, resolution=21,
+                                                            probe=ProbeSettings(enabled=False)))
+    assert "probe" not in eng.viable().log
+
+
+def test_pinned_pushoff_keeps_the_ip_viable():
+    """p_max = 0 pins the push-off; IPOPT's default treatment of fixed variables reported the
+    feasible hull NLPs infeasible and gave V_1 = ∅.  Small steps lose little energy: V_∞ = V_0."""
+    v = gs.viable(gs.IP2D(p_max=0.0), n_max=3, resolution=41)
+    assert v.infinity.bounds == pytest.approx((0.0, 1.0)) and not v.check()
+    grid = gs.viable(gs.IP2D(p_max=0.0), n_max=3, resolution=41, engine="grid")
+    assert grid.infinity.bounds == pytest.approx((0.0, 1.0))
+
+
+def test_gaps_below_the_solver_tolerance_are_merged():
+    s = gs.IntervalSet([[0.3, 0.3], [0.3 + 1.4e-11, 0.82]])
+    assert s.to_list() == [[0.3, 0.82]]
+    assert len(gs.IntervalSet([[0.3, 0.3], [0.3 + 1e-6, 0.82]]).intervals) == 2
+
+
+def test_distance_outside():
+    s = gs.IntervalSet([[0, 1], [2, 3]])
+    np.testing.assert_allclose(distance_outside(np.array([-1, 0.5, 1.5, 1.9, 4]), s), [1, 0, 0.5, 0.1, 1])
+    assert np.isinf(distance_outside(np.array([0.0]), gs.IntervalSet.empty())).all()
+
+
+def test_limits_beyond_the_computed_ranges_are_refused():
+    with pytest.raises(gs.GaitsynthError, match="t_min must be <= 12"):
+        gs.controllable(gs.LIP2D(t_min=20), 0.3, n_max=2, resolution=21)
+    with pytest.raises(gs.GaitsynthError, match="state_max must be in"):
+        gs.viable(gs.LIP2D(), state_max=1e308, n_max=2, resolution=21)
+    with pytest.raises(gs.GaitsynthError, match="t_min must be < 8"):
+        MultiStepNLP(gs.IP3D(t_min=9), 1)
+
+
+def test_absurd_limits_are_refused_and_long_legs_compute():
+    """A finite limit above 1e6 is refused (its constants broke the NLPs: C_1 = {0.3} for
+    l_max = 1e308); l_max = inf (no limit) gives the unconstrained LIP's regions, C_1 = [0, S],
+    in seconds (the step size is capped inside the NLPs where it cannot change the sets)."""
+    with pytest.raises(gs.GaitsynthError, match=r"l_max must be > 1 and <= 1e\+06, or inf"):
+        gs.LIP2D(l_max=1e308)
+    assert gs.LIP2D(l_max=1e6).params.x_max == pytest.approx(1e6)
+    seq = gs.controllable(gs.LIP2D(l_max=float("inf")), 0.3, n_max=2, resolution=21)
+    assert seq.sets[1].bounds == pytest.approx((0.0, 2.0), abs=1e-4) and not seq.check()
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["regions", "--model", "lip2d", "--t-min", "20"], "--t-min must be <= 12"),
+    (["regions", "--model", "ip3d", "--t-min", "9", "--resolution", "3", "--n-max", "1"], "--t-min must be < 8"),
+    (["regions", "--model", "lip2d", "--state-max", "1e308"], "--state-max must be <="),
+    (["step", "--model", "lip2d", "--l-max", "1e308", "--v0", "0.5", "--x", "0.9", "--t", "0.7"], "--l-max must be"),
+    (["regions", "--model", "ip2d", "--state-max", "3"], "--state-max applies only"),
+    (["regions", "--model", "ip3d", "--strict"], "--strict does not apply"),
+    (["mpc", "--horizon", "2", "--seed", "99999999999"], "--seed"),
+    (["regions", "--model", "ip2d", "--json", ""], "--json must name a file"),
+    (["regions", "--model", "ip2d", "--plot", ""], "--plot must name a folder"),
+    (["reproduce", "--out", ""], "--out must name a folder"),
+    (["regions", "--model", "ip2d", "--json", "/proc/x.json"], "--json needs a folder it can write into"),
+])
+def test_hostile_flags_end_in_one_line(capsys, argv, needle):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_outputs_are_checked_before_the_work(capsys, tmp_path):
+    afile = tmp_path / "a-file"
+    afile.write_text("x")
+    code, _, err = run(capsys, "regions", "--model", "ip2d", "--plot", str(afile), "--json", str(tmp_path / "r.json"))
+    assert code == 2 and "is a file" in err and not (tmp_path / "r.json").exists()
+    code, _, err = run(capsys, "robust-kernel", "--model", "ranger", "--noise", "v", "--plot", str(tmp_path))
+    assert code == 2 and "is a folder" in err
+    code, _, err = run(capsys, "regions", "--model", "ip2d", "--json", str(afile / "x.json"))
+    assert code == 2 and "is a file" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]     # no probe files left behind
+
+
+def test_target_outside_the_viable_set_is_refused(capsys):
+    """t_min = 100 leaves the IP only its upright equilibrium (V_∞ = {0}): the target 0.3 is not
+    viable, so 'C_∞ = {0.3}' would contradict C ⊂ V."""
+    code, _, err = run(capsys, "regions", "--model", "ip2d", "--t-min", "100", "--resolution", "41", "--n-max", "3")
+    assert code == 2 and "--target" in err and "outside V_∞" in err
+
+
+def test_regions_json_reports_the_probe(capsys):
+    code, out, _ = run(capsys, "regions", "--model", "ip2d", "--resolution", "41", "--n-max", "2", "--json", "-")
+    doc = json.loads(out)
+    assert code == 0 and doc["checks"] == [] and doc["solver"]["hull_fallbacks"] == 0
+
+
+def test_flag_names_spells_the_library_parameters_as_flags():
+    assert flag_names("t_min must be < 12; state_max 3; p_maxx") == "--t-min must be < 12; --state-max 3; p_maxx"
