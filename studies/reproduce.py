@@ -1,9 +1,12 @@
 """`gaitsynth reproduce`: run every study with its built-in defaults and write the report.
 
 Studies are independent jobs: they run through a ``concurrent.futures.Executor`` (serial by
-default, a process pool, or a dask.distributed cluster) and every finished study is cached under
-``out/cache`` by a hash of (study, mode, code version), written atomically, so an interrupted run
-resumes without recomputing finished studies and a second run reuses them all.
+default, a process pool, or a dask.distributed cluster) and every finished study is cached as JSON
+in ``out/cache`` under a hash of (study, mode, code version), written atomically, so an
+interrupted run resumes without recomputing finished studies and a second run reuses them all.
+Figure paths in the cache are relative to ``out``: any spelling of the folder (absolute or
+relative, from any working directory) finds it; a cache file that does not match, or whose
+figures are gone, is ignored and the study recomputed (:mod:`gaitsynth.studies.cache`).
 """
 
 from __future__ import annotations
@@ -11,7 +14,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import hashlib
 import os
-import pickle
 import subprocess
 import sys
 import time
@@ -22,8 +24,8 @@ from pathlib import Path
 from typing import Any, cast
 
 from ..errors import GaitsynthError
-from ..io import atomic_write_bytes
 from . import ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
+from .cache import load_cached, save_cached
 from .claims import StudyOutput
 from .report import save_study, write_report
 
@@ -186,7 +188,7 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     results: dict[str, tuple[StudyOutput, float, bool]] = {}
     todo = []
     for name in names:
-        cached = _load_cache(out, name, header) if use_cache else None
+        cached = load_cached(out, name, header) if use_cache else None
         if cached is not None:
             results[name] = (*cached, True)
             log(f"{name}: cached ({len(cached[0].claims)} claims)")
@@ -196,7 +198,7 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     def finish(name: str, study: StudyOutput, seconds: float) -> None:
         results[name] = (study, seconds, False)
         save_study(out, study, {**header, "seconds": round(seconds, 2)})
-        _save_cache(out, name, header, study, seconds)
+        save_cached(out, name, header, study, seconds)
         n_ok = sum(c.status == "reproduced" for c in study.claims)
         log(f"{name}: {len(study.figures)} figures, {len(study.claims)} claims ({n_ok} reproduced) "
             f"in {seconds:.1f} s — {study.summary}")
@@ -235,28 +237,6 @@ def _run_all(todo: list[str], kind: str, workers: int | None, scheduler: str | N
             for fut in cf.as_completed(futures):
                 study, seconds = fut.result()
                 finish(futures[fut], study, seconds)
-
-
-def _cache_path(out: Path, name: str, header: dict[str, Any]) -> Path:
-    key = hashlib.sha256(f"{name}|{header['mode']}|{header['code_version']}".encode()).hexdigest()[:20]
-    return out / "cache" / f"{name}-{key}.pkl"
-
-
-def _load_cache(out: Path, name: str, header: dict[str, Any]) -> tuple[StudyOutput, float] | None:
-    path = _cache_path(out, name, header)
-    if not path.exists():
-        return None
-    try:
-        study, seconds = pickle.loads(path.read_bytes())
-    except Exception:  # a cache from elsewhere or damaged: recompute
-        return None
-    if not all(Path(p).exists() for _, p, _ in study.figures):
-        return None
-    return study, seconds
-
-
-def _save_cache(out: Path, name: str, header: dict[str, Any], study: StudyOutput, seconds: float) -> None:
-    atomic_write_bytes(_cache_path(out, name, header), pickle.dumps((study, seconds)))
 
 
 class _Ticker:

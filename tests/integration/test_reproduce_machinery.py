@@ -1,15 +1,18 @@
-"""The main job's machinery: cache reuse, identical results across executors, Ctrl-C and resume."""
+"""The main job's machinery: cache reuse (whatever the spelling of --out, a bad cache file
+recomputed), identical results across executors, Ctrl-C and resume."""
 
 import json
 import os
+import pickle
 import signal
 import subprocess
 import sys
 import time
 
 import pytest
+from gaitsynth.studies.cache import cache_path
 from gaitsynth.studies.cli import main
-from gaitsynth.studies.reproduce import reproduce
+from gaitsynth.studies.reproduce import code_version, reproduce
 
 
 def _values(path):
@@ -24,6 +27,40 @@ def test_second_run_reuses_the_cache(tmp_path):
     assert any("cached" in line for line in logs) and time.perf_counter() - t0 < 5
     reproduce(tmp_path, quick=True, only=["models"], use_cache=False, log=logs.append)
     assert sum("cached" in line for line in logs) == 1
+
+
+@pytest.mark.parametrize("first", ["absolute", "relative"])
+def test_any_spelling_of_out_reuses_the_cache(tmp_path, monkeypatch, capsys, first):
+    """#16: --out /abs/D then --out D (or the reverse) failed in the report; D from elsewhere missed."""
+    (tmp_path / "elsewhere").mkdir()
+    spellings = [str(tmp_path / "D"), "D"] if first == "absolute" else ["D", str(tmp_path / "D")]
+    runs = [(tmp_path, spellings[0]), (tmp_path, spellings[1]), (tmp_path / "elsewhere", "../D")]
+    for k, (cwd, out) in enumerate(runs):
+        monkeypatch.chdir(cwd)
+        assert main(["reproduce", "--quick", "--only", "models", "--executor", "serial", "--out", out]) == 0
+        assert ("models: cached" in capsys.readouterr().out) == (k > 0), (cwd, out)
+    assert "](figures/fig-maps.png)" in (tmp_path / "D" / "report.md").read_text()
+
+
+def _cache_file(out):
+    return cache_path(out, "models", {"mode": "quick", "code_version": code_version()})
+
+
+@pytest.mark.parametrize("leftover", ["wrong-shape JSON", "pickle left by an older gaitsynth"])
+def test_a_bad_cache_file_is_recomputed(tmp_path, leftover):
+    """#16: a valid pickle of the wrong shape in the cache gave a traceback."""
+    logs = []
+    reproduce(tmp_path, quick=True, only=["models"], executor="serial", log=logs.append)
+    path = _cache_file(tmp_path)
+    if leftover == "wrong-shape JSON":
+        path.write_text(json.dumps(["not a study", 1.0]))
+    else:                     # the old cache's name, a pickle that unpacks but holds no study
+        path.with_suffix(".pkl").write_bytes(pickle.dumps(("not a study", 1.0)))
+        path.unlink(missing_ok=True)
+    for _ in range(2):        # recomputed (and the cache rewritten), then reused
+        reproduce(tmp_path, quick=True, only=["models"], executor="serial", log=logs.append)
+    assert [line.split(" ")[1] for line in logs if line.startswith("models:")] == ["1", "1", "cached"]
+    assert _cache_file(tmp_path).read_text().startswith('{"format"')
 
 
 @pytest.mark.slow
@@ -47,7 +84,7 @@ def test_interrupt_then_resume(tmp_path):
                             # as from a terminal: SIGINT not ignored (background jobs inherit SIG_IGN)
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
-    while time.time() < deadline and not list((out / "cache").glob("models-*.pkl")):
+    while time.time() < deadline and not list((out / "cache").glob("models-*.json")):
         time.sleep(0.2)
     time.sleep(1.0)                       # now inside the controller study
     proc.send_signal(signal.SIGINT)
