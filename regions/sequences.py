@@ -116,11 +116,13 @@ class RegionSequence(Result):
                        (float(c - (c - b) ** 2 / den) if abs(den) > 1e-300 else np.nan))
         return out[0], out[1]
 
-    def check(self, tol: float | None = None) -> list[str]:
+    def check(self, tol: float | None = None, viable: RegionSequence | None = None) -> list[str]:
         """The invariants the sequence must satisfy, as messages for those that fail (empty: all
         hold): nestedness (C_{n-1} ⊂ C_n, V_n ⊂ V_{n-1}), the target inside every C_n, and each
         extended region projecting into its set (up to the sample spacing), and the grid probe's
-        verdict where the sequence ran one (``log["probe"]``, see :mod:`gaitsynth.regions.probe`)."""
+        verdict where the sequence ran one (``log["probe"]``, see :mod:`gaitsynth.regions.probe`).
+        With ``viable`` (the model's V_n) a controllable sequence of a target inside V_∞ is also
+        checked to lie in V_∞ (C_n ⊂ V_∞)."""
         h = float(np.max(np.diff(self.domain.samples))) if len(self.domain.samples) > 1 else 0.0
         tol = 1e-9 if tol is None else tol
         failed = []
@@ -140,6 +142,10 @@ class RegionSequence(Result):
         probe = self.log.get("probe")
         if isinstance(probe, dict):
             failed += list(probe.get("messages", []))
+        if viable is not None and self.kind == "controllable" and _subset(self.target, viable.infinity, h + tol):
+            for n in range(1, len(self.sets)):   # a viable target: every C_n lies in V_∞
+                if not _subset(self.sets[n], viable.infinity, h + tol):
+                    failed.append(f"C_{n} = {self.sets[n]} not inside V_∞ = {viable.infinity}")
         return failed
 
     def plot(self, ax: Any = None, control: str | None = None, ns: Any = None) -> Any:

@@ -95,6 +95,11 @@ class RegionsRun:
     def sequences(self) -> list[gs.RegionSequence]:
         return [s for s in (self.controllable, self.viable, self.strict) if s is not None]
 
+    def checks(self) -> list[str]:
+        """The failed self-checks of all sequences (C_n ⊂ V_∞ included)."""
+        return (self.controllable.check(viable=self.viable) + self.viable.check()
+                + (self.strict.check() if self.strict is not None else []))
+
     def solver(self) -> dict[str, Any]:
         """The solver statistics of all sequences together."""
         out: dict[str, Any] = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "hull_fallbacks": 0,
@@ -154,7 +159,7 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
         },
         "state_range": [c.domain.state_lo, c.domain.state_hi],
         "solver": res.solver(),
-        "checks": [m for seq in res.sequences for m in seq.check()],
+        "checks": res.checks(),
     }
     if res.strict is not None:
         doc["strict"] = _sets_json(res.strict, 0)
@@ -196,7 +201,7 @@ def regions_summary(res: RegionsRun) -> str:
                  f"{s['infeasible']} infeasible, {s['seconds']:.2f} s in IPOPT/SQP"
                  + (f"; {s['hull_fallbacks']} hull(s) taken from the samples after a failed NLP"
                     if s["hull_fallbacks"] else ""))
-    for m in (m for seq in res.sequences for m in seq.check()):
+    for m in res.checks():
         lines.append(f"WARNING: {m}")
     return "\n".join(lines)
 

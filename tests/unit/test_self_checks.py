@@ -166,3 +166,13 @@ def test_regions_json_reports_the_probe(capsys):
 
 def test_flag_names_spells_the_library_parameters_as_flags():
     assert flag_names("t_min must be < 12; state_max 3; p_maxx") == "--t-min must be < 12; --state-max 3; p_maxx"
+
+
+def test_controllable_regions_of_a_viable_target_lie_in_the_viable_set():
+    import dataclasses
+    c = gs.controllable(gs.IP2D(), 0.3, n_max=2, resolution=21)
+    v = gs.viable(gs.IP2D(), n_max=2, resolution=21)
+    assert c.check(viable=v) == []
+    shrunk = dataclasses.replace(v, sets=[v.sets[0], gs.IntervalSet([[0.2, 0.5]])], converged_at=1)
+    messages = c.check(viable=shrunk)
+    assert any("not inside V_∞" in m for m in messages)
