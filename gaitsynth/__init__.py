@@ -38,12 +38,14 @@ from .models import (
     Box,
     Equations,
     FailureReason,
+    LIPCapture,
     Model,
     NominalGait,
     Row,
     SimplestWalker,
     StepModel,
     StepResult,
+    capture_radius,
     check_limit,
     make_model,
     ranger_nominal,
@@ -121,7 +123,7 @@ __all__ = [
     "__version__", "GaitsynthError", "SolverStatus",
     # models
     "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
-    "IP2D", "LIP2D", "IP3D", "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
+    "IP2D", "LIP2D", "IP3D", "LIPCapture", "capture_radius", "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
     # regions
     "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "ProbeSettings", "RegionSequence", "as_target", "controllable", "viable",
     "strict", "Goal", "plane_regions", "PlaneGrid", "PlaneRegions",

@@ -9,6 +9,7 @@ from .base import CASADI, NUMPY, Box, Equations, FailureReason, Model, Row, Step
 from .ip2d import IP2D, IP2DFailure, IP2DParams
 from .ip3d import IP3D, IP3DFailure, IP3DParams
 from .lip2d import LIP2D, LIP2DFailure, LIP2DParams
+from .lip_capture import CaptureFailure, CaptureParams, LIPCapture, capture_radius
 from .ranger import RANGER_LIMITS, NominalGait, ranger_model, ranger_nominal
 from .simplest_walker import SimplestWalker, WalkerFailure, WalkerParams
 
@@ -17,6 +18,7 @@ __all__ = [
     "StepModel", "StepResult", "NUMPY", "CASADI", "check_limit", "IP2D", "IP2DFailure", "IP2DParams",
     "LIP2D", "LIP2DFailure", "LIP2DParams", "RANGER_LIMITS", "NominalGait", "ranger_model",
     "ranger_nominal", "IP3D", "IP3DFailure", "IP3DParams", "SimplestWalker", "WalkerFailure", "WalkerParams",
+    "LIPCapture", "CaptureFailure", "CaptureParams", "capture_radius",
 ]
 
 MODEL_LIMITS: dict[str, tuple[str, ...]] = {
@@ -24,6 +26,7 @@ MODEL_LIMITS: dict[str, tuple[str, ...]] = {
     "lip2d": ("l_max", "t_min"),
     "ranger": ("p_max", "t_min", "x_max"),
     "ip3d": ("p_max", "t_min", "x_max", "z_max"),
+    "lip-capture": ("step_max", "t_min"),
 }
 """The limits each model accepts."""
 
@@ -35,7 +38,7 @@ def make_model(name: str, **limits: float | None) -> Model:
 
     Parameters
     ----------
-    name : {"ip2d", "lip2d", "ranger", "ip3d"}
+    name : {"ip2d", "lip2d", "ranger", "ip3d", "lip-capture"}
         The model.
     **limits : float or None
         The limits the model takes (see :data:`MODEL_LIMITS`).
@@ -62,4 +65,6 @@ def make_model(name: str, **limits: float | None) -> Model:
         return ranger_model(**given)
     if name == "ip3d":
         return IP3D(**given)
+    if name == "lip-capture":
+        return LIPCapture(**given)
     return LIP2D(**given)

@@ -139,6 +139,7 @@ class _NumpyOps:
     sqrt = staticmethod(np.sqrt)
     sinh = staticmethod(np.sinh)
     cosh = staticmethod(np.cosh)
+    exp = staticmethod(np.exp)
     asinh = staticmethod(np.arcsinh)
     atanh = staticmethod(np.arctanh)
     fmax = staticmethod(np.fmax)
@@ -159,6 +160,7 @@ class _CasadiOps:
     sqrt = staticmethod(_safe_sqrt)
     sinh = staticmethod(ca.sinh)
     cosh = staticmethod(ca.cosh)
+    exp = staticmethod(ca.exp)
     asinh = staticmethod(ca.asinh)
     atanh = staticmethod(ca.atanh)
     fmax = staticmethod(ca.fmax)
@@ -429,7 +431,7 @@ class StepModel(Model):
         if ne:
             inputs, names = inputs + [w[ns + nc:]], names + ["events"]
             outputs, out_names = outputs + [ca.vertcat(*eq.residuals)], out_names + ["residuals"]
-        return ca.Function(f"{self.name}_step", inputs, outputs, names, out_names)
+        return ca.Function(f"{self.name.replace('-', '_')}_step", inputs, outputs, names, out_names)
 
 
 class SquaredVelocityEncoding:

@@ -204,7 +204,7 @@ class BoundaryNLP:
             quiet = {"print_header": False, "print_iter": False, "print_info": False,
                      "error_on_fail": False}
             self._problem.sqp = ca.nlpsol(
-                f"boundary_{self.model.name}_sqp", "sqpmethod", {"x": w, "p": c, "f": f, "g": g},
+                f"boundary_{self.model.name.replace('-', '_')}_sqp", "sqpmethod", {"x": w, "p": c, "f": f, "g": g},
                 {"qpsol": "qrqp", "qpsol_options": quiet, "print_time": False,
                  "show_eval_warnings": False,
                  "print_iteration": False, "print_header": False, "print_status": False,
@@ -222,7 +222,7 @@ class BoundaryNLP:
             s = self.settings
             tol, iters = (1e-5, 40) if explore else (s.tol, s.max_iter)
             self._solvers[key] = ca.nlpsol(
-                f"boundary_{self.model.name}_{size}{'_explore' if explore else ''}", "ipopt",
+                f"boundary_{self.model.name.replace('-', '_')}_{size}{'_explore' if explore else ''}", "ipopt",
                 {"x": ca.vec(W), "p": C, "f": ca.sum2(obj), "g": ca.vec(g)},
                 ipopt_options(s, tol, iters, fixed_control=bool(np.any(
                     np.asarray(self.model.control_box.lo) == np.asarray(self.model.control_box.hi)))))

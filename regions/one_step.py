@@ -82,7 +82,7 @@ def make_domain(model: StepModel, resolution: int, state_max: float | None = Non
     cap = DEFAULT_CAPS.get(model.state_names[0], math.inf) if state_max is None else float(state_max)
     if not math.isfinite(min(hi, cap)):
         raise GaitsynthError(f"{model.name}: the state range is unbounded; give state_max")
-    if not (lo < cap <= MAX_STATE_RANGE):
+    if not (lo < cap and min(hi, cap) <= MAX_STATE_RANGE):
         raise GaitsynthError(f"state_max must be in ({lo:g}, {MAX_STATE_RANGE:g}], got {state_max}")
     hi = min(hi, cap)
     clo = np.array(model.control_box.lo, float)

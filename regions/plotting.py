@@ -18,7 +18,7 @@ __all__ = ["axes_or_new", "plot_sets", "plot_extended", "sequence_figure", "CONT
 
 CONTROL_LABELS = {"x": r"step size $x_{st}$", "p": r"push-off $p$", "t": r"step time $t_{st}$"}
 STATE_LABEL = {"ip2d": r"midstance velocity $\dot\theta_0$", "ranger": r"midstance velocity $\dot\theta_0$",
-               "lip2d": r"midstance velocity $v_0$"}
+               "lip2d": r"midstance velocity $v_0$", "lip-capture": r"capture point $r$ (from the stance foot)"}
 SET_SYMBOL = {"controllable": "C", "viable": "V", "strict": r"\hat{C}"}
 
 

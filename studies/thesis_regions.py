@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,7 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..models import IP2D, LIP2D, StepModel, ip2d, lip2d, ranger_model, ranger_nominal
+from ..models import IP2D, LIP2D, LIPCapture, StepModel, capture_radius, ip2d, lip2d, ranger_model, ranger_nominal
 from ..regions import (
     ExtendedRegion,
     GridSettings,
@@ -427,6 +428,52 @@ def _ranger(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Cla
     return claims, checks, cr
 
 
+CAPTURE_LIMITS = {"step_max": 0.8, "t_min": 0.3}
+"""The capture study's point-foot LIP: step length <= 0.8, stance time >= 0.3 (ω = 1)."""
+
+
+def _capture(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Claim], list[Check]]:
+    """Sec. 2.6.5, Ch. 5: the goal "come to a stop" on Koolen et al.'s point-foot LIP, the N-step
+    capture regions C_N by the boundary NLPs against their closed form d_N."""
+    model = LIPCapture(**CAPTURE_LIMITS)
+    R.progress("capture regions")
+    # the ends come from the hull NLPs (exact at any resolution); 41 samples keep the bands cheap
+    engine = RegionEngine(model, RegionSettings(resolution=min(R.s.resolution, 41), n_max=10))
+    c = R.checked(engine.controllable(IntervalSet.point(0.0)), "lip-capture controllable, target 0")
+    ns = range(1, len(c.sets))
+    d = np.array([capture_radius(n, **CAPTURE_LIMITS) for n in ns])
+    ends = np.array([[c.sets[n].bounds[0], c.sets[n].bounds[1]] for n in ns])
+    err = float(np.max(np.abs(ends - np.c_[-d, d])))
+    d_inf = capture_radius(math.inf, **CAPTURE_LIMITS)
+    _, hi_est = c.limit_estimate()
+    fig, ax = plt.subplots(figsize=(6, 3.6), constrained_layout=True)
+    plot_sets(ax, c, list(ns), state_label=r"capture point $r$ (from the stance foot)")
+    rows = np.arange(len(d))          # plot_sets draws C_n on row n - 1
+    ax.plot(d, rows, "k|", ms=10, label=r"$\pm d_N$ (Koolen et al.)")
+    ax.plot(-d, rows, "k|", ms=10)
+    ax.axvline(d_inf, color="k", ls=":", lw=0.8)
+    ax.axvline(-d_inf, color="k", ls=":", lw=0.8)
+    ax.legend(fontsize=7)
+    save(fig, "capture-regions", f"N-step capture regions C_N of the point-foot LIP (step <= {CAPTURE_LIMITS['step_max']}, "
+         f"stance time >= {CAPTURE_LIMITS['t_min']}) by the boundary NLPs, with Koolen et al.'s d_N (ticks) and d_∞ "
+         f"(dotted); largest end error {err:.1e}.")
+    checks = [check("capture-closed-form", "capture regions C_1..C_10 against d_N = (d_{N-1} + l_max) e^{-Δt} "
+                    "(max end error)", err, 1e-6),
+              check("capture-limit", "Aitken limit of the C_N ends against d_∞ = l_max / (e^{Δt} - 1)",
+                    hi_est - d_inf, 1e-6)]
+    src = "Koolen et al. (IJRR 2012), point-foot LIP, as cited in Sec. 5.1"
+    claims = [
+        claim("capture-d1", "2.6.5, 5.1", "one-step capture region end d_1 (step 0.8, stance time 0.3)", None,
+              c.sets[1].bounds[1], explain="closed form {d:.9g}", values={"d": float(d[0])}, source=src),
+        claim("capture-dinf", "2.6.5, 5.1", "∞-step capture region end d_∞ (Aitken limit of the C_N ends)", None,
+              hi_est, explain="closed form {d:.9g}", values={"d": d_inf}, source=src),
+        claim("capture-two-step-ratio", "5.1", "μ(C_2)/μ(C_∞) of the 1D point-foot LIP capture regions", None,
+              c.sets[2].measure / (2 * hi_est), explain="closed form {r:.6f}",
+              values={"r": capture_radius(2, **CAPTURE_LIMITS) / d_inf}, source=src),
+    ]
+    return claims, checks
+
+
 def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: RegionSequence, ct: RegionSequence,
                    lip_end: float) -> list[Claim]:
     """Sec. 3.2.3, 4.2.2: C_∞ is the same for every target inside V_∞; Sec. 5.1: two steps are
@@ -491,6 +538,9 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
     claims += ranger_claims
     checks += ranger_checks
     claims += _target_sweeps(R, save, c03, ct, lip_end)
+    capture_claims, capture_checks = _capture(R, save)
+    claims += capture_claims
+    checks += capture_checks
     arrays = {"v0": c03.domain.samples, "ip_cinf_x_top": _extended(c03, "x", -1).bands[:, 0, 1],
               "ip_cinf_p_top": _extended(c03, "p", -1).bands[:, 0, 1], "ranger_cinf_x_lo": _extended(cr, "x", -1).envelope()[0],
               "ranger_cinf_x_hi": _extended(cr, "x", -1).envelope()[1]}

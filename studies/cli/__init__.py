@@ -41,7 +41,8 @@ def build_parser() -> Parser:
     return parser
 
 
-LIMIT_FLAGS = {name: "--" + name.replace("_", "-") for name in ("p_max", "t_min", "x_max", "l_max", "z_max", "state_max")}
+LIMIT_FLAGS = {name: "--" + name.replace("_", "-") for name in ("p_max", "t_min", "x_max", "l_max", "z_max", "state_max",
+                                                                   "step_max")}
 """The library's parameter names of the model limits and their command-line flags."""
 
 

@@ -132,6 +132,8 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
                    help="maximum leg length L > 1 (LIP; default 1.2)")
     p.add_argument("--z-max", type=number("--z-max", low=0, strict=True),
                    help="step-width limit |z| <= Z (3D IP; --x-max is its step-length limit)")
+    p.add_argument("--step-max", type=number("--step-max", low=0, strict=True, allow_inf=False),
+                   help="step-length limit |s| <= S (lip-capture, Koolen's l_max; default 0.8)")
 
 
 def model_from(args: argparse.Namespace) -> Any:
@@ -140,7 +142,7 @@ def model_from(args: argparse.Namespace) -> Any:
     if args.model not in names:
         raise UsageError(f"--model must be one of {', '.join(names)}; got {args.model!r}")
     limits = {"p_max": args.p_max, "t_min": args.t_min, "x_max": args.x_max, "l_max": args.l_max,
-              "z_max": getattr(args, "z_max", None)}
+              "z_max": getattr(args, "z_max", None), "step_max": getattr(args, "step_max", None)}
     try:
         return gs.make_model(args.model, **limits)
     except gs.GaitsynthError as exc:  # a limit that does not apply to this model

@@ -23,8 +23,9 @@ from ..plots import save_figure
 from ..progress import Progress
 from .common import UsageError, add_model_args, emit_json, integer, model_from, number, output_dir, output_file
 
-EXAMPLE_TARGETS = {"ip2d": 0.3, "lip2d": 0.3, "ranger": NOMINAL_VELOCITY}
-"""The thesis' example targets: 0.3 (eqs 3.17, 4.16) and Ranger's nominal speed (6.2a)."""
+EXAMPLE_TARGETS = {"ip2d": 0.3, "lip2d": 0.3, "ranger": NOMINAL_VELOCITY, "lip-capture": 0.0}
+"""The thesis' example targets: 0.3 (eqs 3.17, 4.16), Ranger's nominal speed (6.2a), and for the
+capture model the stop (r = 0: Koolen's N-step capture regions)."""
 
 
 def add(sub: Any) -> None:
