@@ -50,6 +50,7 @@ from .models import (
     make_model,
     ranger_nominal,
 )
+from .models.bounded import Bounded
 from .models.noise import Noise, NoisyModel
 from .models.ranger import ranger_model as _ranger_model
 from .models.walker_gaits import PassiveGait
@@ -123,7 +124,8 @@ __all__ = [
     "__version__", "GaitsynthError", "SolverStatus",
     # models
     "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
-    "IP2D", "LIP2D", "IP3D", "LIPCapture", "capture_radius", "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
+    "IP2D", "LIP2D", "IP3D", "LIPCapture", "capture_radius", "Bounded",
+    "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
     # regions
     "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "ProbeSettings", "RegionSequence", "as_target", "controllable", "viable",
     "strict", "Goal", "plane_regions", "PlaneGrid", "PlaneRegions",

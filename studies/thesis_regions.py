@@ -12,7 +12,7 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..models import IP2D, LIP2D, LIPCapture, StepModel, capture_radius, ip2d, lip2d, ranger_model, ranger_nominal
+from ..models import IP2D, LIP2D, Bounded, LIPCapture, StepModel, capture_radius, ip2d, lip2d, ranger_model, ranger_nominal
 from ..regions import (
     ExtendedRegion,
     GridSettings,
@@ -474,6 +474,50 @@ def _capture(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Cl
     return claims, checks
 
 
+def _constraint_cuts(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Claim], list[Check]]:
+    """Fig. 2.6 computed: C_∞ and C̄_∞^x of the unconstrained IP (target 0.3) and what each of
+    Ranger's limits (t_min, p_max, x_max, eq. 6.1) and a speed bound v <= 0.6 cut off, one at a
+    time and together."""
+    base = IP2D()
+    cases = [("t_min 0.4", IP2D(t_min=0.4)), ("p_max 0.3", IP2D(p_max=0.3)), ("x_max 0.9", IP2D(x_max=0.9)),
+             ("v <= 0.6", Bounded(base, v_max=0.6)), ("all four", Bounded(ranger_model(), v_max=0.6))]
+    settings = RegionSettings(resolution=min(R.s.resolution, 201), n_max=R.s.n_max)
+    seqs = {}
+    for label, model in [("none", base), *cases]:
+        R.progress(f"constraint cuts: {label}")
+        seq = RegionEngine(model, settings).controllable(IntervalSet.point(0.3))
+        seqs[label] = R.checked(seq, f"Fig. 2.6 {label}")
+    area = {k: _extended(q, "x", -1).measure for k, q in seqs.items()}
+    length = {k: q.infinity.measure for k, q in seqs.items()}
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    reg = _extended(seqs["all four"], "x", -1)
+    lo, hi = reg.envelope()
+    ax.fill_between(reg.v0, lo, hi, where=~np.isnan(lo), color="0.35", alpha=0.6, lw=0, label="all four")
+    for (label, q), col in zip(seqs.items(), ["k", "C0", "C1", "C2", "C3", "0.35"]):
+        if label == "all four":
+            continue
+        r = _extended(q, "x", -1)
+        elo, ehi = r.envelope()
+        ax.plot(r.v0, ehi, "--" if label == "none" else "-", color=col, lw=1.2,
+                label=f"{label}: removes {1 - area[label] / area['none']:.0%}" if label != "none" else "none")
+        ax.plot(r.v0, elo, "--" if label == "none" else "-", color=col, lw=1.2)
+    ax.set_xlabel(IP_LABEL)
+    ax.set_ylabel("step size x")
+    ax.legend(fontsize=7)
+    save(fig, "2.6", "Fig. 2.6 computed: C̄_∞^x of the IP for the target 0.3 without limits (dashed), with each of "
+         "Ranger's limits and a speed bound alone (lines), and with all four (shaded); the legend gives the fraction of "
+         f"the area each removes (all four: {1 - area['all four'] / area['none']:.0%}).")
+    order = sum(max(0.0, area["all four"] - area[k]) + max(0.0, area[k] - area["none"]) for k, _ in cases)
+    h = float(np.max(np.diff(seqs["none"].domain.samples)))
+    checks = [check("fig2.6-nested", "areas of C̄_∞^x ordered: all four <= each alone <= none (sum of violations)",
+                    order, 2 * h * max(float(np.nanmax(_extended(seqs["none"], "x", -1).widths)), 1e-12))]
+    claims = [claim(f"cut-{k.split()[0].replace('_', '-')}", "2.5, Fig. 2.6",
+                    f"fraction of area(C̄_∞^x) of the unconstrained IP (target 0.3) that {k} removes", None,
+                    1 - area[k] / area["none"], explain="μ(C_∞) {full:.4g} -> {cut:.4g}",
+                    values={"full": length["none"], "cut": length[k]}) for k, _ in cases]
+    return claims, checks
+
+
 def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: RegionSequence, ct: RegionSequence,
                    lip_end: float) -> list[Claim]:
     """Sec. 3.2.3, 4.2.2: C_∞ is the same for every target inside V_∞; Sec. 5.1: two steps are
@@ -538,6 +582,9 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
     claims += ranger_claims
     checks += ranger_checks
     claims += _target_sweeps(R, save, c03, ct, lip_end)
+    cut_claims, cut_checks = _constraint_cuts(R, save)
+    claims += cut_claims
+    checks += cut_checks
     capture_claims, capture_checks = _capture(R, save)
     claims += capture_claims
     checks += capture_checks

@@ -41,6 +41,10 @@ def add(sub: Any) -> None:
                    help="state samples (3..100001; default 1001; 3D IP: samples per axis 3..101, default 13)")
     p.add_argument("--state-max", type=number("--state-max", low=0, strict=True, high=MAX_STATE_RANGE),
                    help=f"end of the computed velocity range for the LIP (default 2, at most {MAX_STATE_RANGE:g})")
+    p.add_argument("--v-min", type=number("--v-min", allow_inf=False),
+                   help="speed bound: every midstance state >= V_MIN, the initial one included (2D models)")
+    p.add_argument("--v-max", type=number("--v-max", allow_inf=False),
+                   help="speed bound: every midstance state <= V_MAX, the initial one included (2D models)")
     p.add_argument("--strict", action="store_true", help="also compute the strict regions Ĉ_n")
     p.add_argument("--goal", choices=("upright", "still", "heading"), default="upright",
                    help="3D IP goal: upright at the target speed (any heading), stand still, or upright at the "
@@ -123,6 +127,13 @@ def _sets_json(seq: gs.RegionSequence, start: int) -> dict[str, Any]:
     return out
 
 
+def model_params(model: Any) -> dict[str, Any]:
+    """The model's parameters as JSON; a speed-bounded model adds its bounds to the base's."""
+    if isinstance(model, gs.Bounded):
+        return {**model_params(model.base), "v_min": model.params.v_min, "v_max": model.params.v_max}
+    return dataclasses.asdict(model.params)
+
+
 def regions_json(res: RegionsRun) -> dict[str, Any]:
     """The JSON document of ``gaitsynth regions`` (the keys documented in the README)."""
     c, v = res.controllable, res.viable
@@ -141,7 +152,7 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
     lo_est, hi_est = c.limit_estimate()
     doc: dict[str, Any] = {
         "model": res.name,
-        "params": dataclasses.asdict(res.model.params),
+        "params": model_params(res.model),
         "target": res.target.to_list(),
         "controllable": _sets_json(c, 1),
         "converged_at": c.converged_at,
@@ -227,7 +238,8 @@ def regions_figures(res: RegionsRun, out_dir: str | Path) -> list[Path]:
 def run(args: argparse.Namespace) -> int:
     model = model_from(args)
     if args.model == "ip3d":
-        for flag, given in (("--state-max", args.state_max is not None), ("--strict", args.strict)):
+        for flag, given in (("--state-max", args.state_max is not None), ("--strict", args.strict),
+                            ("--v-min", args.v_min is not None), ("--v-max", args.v_max is not None)):
             if given:
                 raise UsageError(f"{flag} does not apply to --model ip3d (its regions are grids in the (γ0, v0) plane)")
         return run_plane(args, model)
@@ -236,6 +248,11 @@ def run(args: argparse.Namespace) -> int:
                          f"{args.model}'s is [{model.state_box.lo[0]:g}, {model.state_box.hi[0]:g}]")
     if args.goal != "upright" or args.heading != 0.0:
         raise UsageError("--goal and --heading apply only to --model ip3d")
+    if args.v_min is not None or args.v_max is not None:
+        try:
+            model = gs.Bounded(model, args.v_min, args.v_max)
+        except gs.GaitsynthError as exc:
+            raise UsageError(str(exc).replace("v_min", "--v-min").replace("v_max", "--v-max")) from None
     target = parse_target(args.target, args.model)
     kw = {"n_max": args.n_max or 20, "resolution": args.resolution or 1001, "state_max": args.state_max}
     show = None if args.json != "-" else False
