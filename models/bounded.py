@@ -49,7 +49,8 @@ class Bounded(StepModel):
     def __init__(self, base: StepModel | BoundsParams, v_min: float | None = None,
                  v_max: float | None = None) -> None:
         if isinstance(base, BoundsParams):          # rebuilt from its parameters (results codec)
-            base, v_min, v_max = base.base, base.v_min, base.v_max
+            spec = base
+            base, v_min, v_max = spec.base, spec.v_min, spec.v_max
         if not isinstance(base, StepModel) or len(base.state_names) != 1:
             raise GaitsynthError("Bounded needs a StepModel with a one-dimensional state")
         if isinstance(base, Bounded):
@@ -125,7 +126,7 @@ class Bounded(StepModel):
 
     def _state_failure(self) -> FailureReason:
         F = self.base.Failure
-        return getattr(F, "STATE", None) or next(f for f in F if f.value != 0)  # type: ignore[attr-defined]
+        return getattr(F, "STATE", None) or next(f for f in F if f.value != 0)
 
     @property
     def rows(self) -> tuple[Row, ...]:
