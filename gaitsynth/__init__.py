@@ -59,6 +59,7 @@ from .regions import ExtendedRegion, GridSettings, IntervalSet
 from .regions.api import as_target, controllable, plane_regions, strict, viable
 from .regions.multistep import Goal
 from .regions.nlp import NLPSettings
+from .regions.parameters import ParameterRegions, parameter_regions
 from .regions.passive_basin import PassiveBasin, passive_basin
 from .regions.plane import PlaneGrid, PlaneRegions
 from .regions.probe import ProbeSettings
@@ -127,7 +128,8 @@ __all__ = [
     "IP2D", "LIP2D", "IP3D", "LIPCapture", "capture_radius", "Bounded",
     "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
     # regions
-    "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "ProbeSettings", "RegionSequence", "as_target", "controllable", "viable",
+    "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "ProbeSettings", "RegionSequence",
+    "ParameterRegions", "parameter_regions", "as_target", "controllable", "viable",
     "strict", "Goal", "plane_regions", "PlaneGrid", "PlaneRegions",
     # robustness limit (Sec. 2.2.2)
     "Noise", "NoisyModel", "LimitSettings", "KernelAt", "RobustnessLimit", "robustness_limit",

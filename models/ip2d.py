@@ -20,9 +20,10 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.optimize import brentq
 
+from ..errors import GaitsynthError
 from .base import Box, Equations, FailureReason, Row, SquaredVelocityEncoding, StepModel, carlson_rf, check_limit
 
-__all__ = ["IP2D", "IP2DFailure", "IP2DParams", "step_time", "GAUSS_LEGENDRE_NODES", "one_step_band_3_18",
+__all__ = ["IP2D", "IP2DFailure", "IP2DParams", "step_time", "ode_replay", "MAX_SLOPE", "GAUSS_LEGENDRE_NODES", "one_step_band_3_18",
            "inf_step_size_3_20", "pushoff_corner_3_21"]
 
 GAUSS_LEGENDRE_NODES = 32
@@ -31,6 +32,10 @@ GAUSS_LEGENDRE_NODES = 32
 SYMBOLIC_V0_FLOOR = 1e-9
 """Below this velocity the symbolic step time is held at its value there (t_st > 20, far above
 any step-time limit); the exact numeric form has no floor."""
+
+
+MAX_SLOPE = 0.5
+"""The steepest ground slope (radians) the IP takes; a steeper one leaves no walking gait."""
 
 
 class IP2DFailure(FailureReason):
@@ -54,11 +59,21 @@ class IP2DParams:
     p_max: float = math.inf
     t_min: float = 0.0
     x_max: float = math.inf
+    slope: float = 0.0
+    """Ground slope γ in radians, downhill positive (|γ| <= 0.5); 0 is the level IP of Ch. 3."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "p_max", check_limit("p_max", self.p_max, low=0.0))
         object.__setattr__(self, "t_min", check_limit("t_min", self.t_min, low=0.0, allow_inf=False))
         object.__setattr__(self, "x_max", check_limit("x_max", self.x_max, low=0.0, strict=True))
+        try:
+            g = float(self.slope)
+        except (TypeError, ValueError):
+            g = math.nan
+        if not abs(g) <= MAX_SLOPE:
+            raise GaitsynthError(f"slope must be in [-{MAX_SLOPE:g}, {MAX_SLOPE:g}] (radians, downhill positive), "
+                                 f"got {self.slope!r}")
+        object.__setattr__(self, "slope", g)
 
 
 def _half_angle(ops: Any, x: Any) -> tuple[Any, Any, Any]:
@@ -130,6 +145,9 @@ class IP2D(SquaredVelocityEncoding, StepModel):
             rows.append(Row("t_min", F.STEP_TIME_LIMIT))
         rows += [Row("rebound", F.NO_MIDSTANCE), Row("midstance", F.NO_MIDSTANCE),
                  Row("tension_after", F.FLIGHT_AFTER_COLLISION)]
+        if P.slope != 0:
+            rows += [Row("collision_after_midstance", F.STEP_SIZE_RANGE),
+                     Row("midstance_after_collision", F.NO_MIDSTANCE)]
         return tuple(rows)
 
     def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True,
@@ -140,26 +158,36 @@ class IP2D(SquaredVelocityEncoding, StepModel):
         cphi, _, _ = _half_angle(ops, x)
         sphi = x / 2
         cos2, sin2 = 1 - 2 * sphi * sphi, 2 * sphi * cphi
-        drop = 2 - 2 * cphi                       # 2 - 2 cos θ_sw: potential energy lost to collision height
+        if P.slope == 0:
+            c_hit = c_rise = cphi                 # the stance angle at heel strike is φ on either side
+            x_hit = x_rise = x
+        else:  # downhill slope γ: heel strike at θ⁻ = φ + γ, the new stance leg at θ⁺ = γ - φ
+            cg, sg = math.cos(P.slope), math.sin(P.slope)
+            c_hit, c_rise = cphi * cg - sphi * sg, cphi * cg + sphi * sg
+            s_hit, s_rise = sphi * cg + cphi * sg, sphi * cg - cphi * sg
+            x_hit, x_rise = 2 * s_hit, 2 * s_rise  # chords of the two swept angles (for step_time)
+        drop = 2 - 2 * c_hit                      # 2 - 2 cos θ⁻: height lost from midstance to heel strike
         w_minus = ops.sqrt(drop + v0 * v0)        # 3.12
-        w_plus = w_minus * cos2 + p * sin2        # 3.8
-        v1sq = w_plus * w_plus - drop             # 3.13
+        w_plus = w_minus * cos2 + p * sin2        # 3.8 (the collision sees only the inter-leg angle 2φ)
+        v1sq = w_plus * w_plus - (2 - 2 * c_rise)  # 3.13: height regained from θ⁺ to the next midstance
         v1 = ops.sqrt(ops.fmax(v1sq, 0))
-        t_st = step_time(ops, v0, x) if (timing or P.t_min > 0) else None
+        t_st = step_time(ops, v0, x_hit) if (timing or P.t_min > 0) else None
         rows = [-v0, v0 - 1, -x, x - 2, -p]
         if math.isfinite(P.p_max):
             rows.append(p - P.p_max)
         if math.isfinite(P.x_max):
             rows.append(x - P.x_max)
-        rows += [(2 + v0 * v0) / 3 - cphi,         # 3.15b
+        rows += [(2 + v0 * v0) / 3 - c_hit,        # 3.15b
                  p * cos2 - sin2 * w_minus]        # 3.15a
         if P.t_min > 0:
             assert t_st is not None                # computed above whenever t_min > 0
             rows.append(P.t_min - t_st)            # 3.31b
         rows += [-w_plus, -v1sq,                   # reaches the next midstance
-                 (2 + v1sq) / 3 - cphi]            # 3.15c
-        # the second half of the step is the first half time-reversed
-        duration = t_st + step_time(ops, v1, x) if timing else None
+                 (2 + v1sq) / 3 - c_rise]          # 3.15c
+        if P.slope != 0:
+            rows += [-x_hit, -x_rise]              # heel strike after midstance, new stance leg behind it
+        # the second half of the step is a swing from the next midstance back to θ⁺, time-reversed
+        duration = t_st + step_time(ops, v1, x_rise) if timing else None
         return Equations([v1], rows, t_st, duration, successor=[v1sq])
 
     # -- closed-form helpers ------------------------------------------------------------------
@@ -185,6 +213,39 @@ class IP2D(SquaredVelocityEncoding, StepModel):
     def energy(theta: Any, thetadot: Any) -> np.ndarray:
         """Total mechanical energy E = cos θ + θ̇²/2 (eq. 3.11)."""
         return np.cos(theta) + 0.5 * np.asarray(thetadot) ** 2
+
+
+def ode_replay(v0: float, x: float, p: float, slope: float = 0.0) -> float:
+    """The next midstance velocity by integrating the pendulum θ̈ = sin θ (eq. 3.1) with events.
+
+    From midstance (θ = 0, θ̇ = v0) to heel strike at θ⁻ = φ + γ (φ = asin(x/2), γ the slope),
+    the collision with push-off (3.4, 3.8: θ̇⁺ = θ̇⁻ cos 2φ + p sin 2φ, θ⁺ = θ⁻ - 2φ), then to
+    the next midstance θ = 0: an independent check of the closed-form map 3.14 on any slope.
+
+    Parameters
+    ----------
+    v0, x, p : float
+        Midstance velocity, step size and push-off of a feasible step.
+    slope : float
+        Ground slope in radians, downhill positive.
+
+    Returns
+    -------
+    float
+        θ̇ at the next midstance.
+    """
+    from scipy.integrate import solve_ivp
+    phi = math.asin(x / 2)
+    rhs = lambda t, y: [y[1], math.sin(y[0])]
+    hit = lambda t, y: y[0] - (phi + slope)
+    hit.terminal, hit.direction = True, 1  # type: ignore[attr-defined]  # solve_ivp event attributes
+    a = solve_ivp(rhs, (0, 200), [0.0, v0], events=hit, method="DOP853", rtol=1e-12, atol=1e-12)
+    th, thd = a.y_events[0][0]
+    mid = lambda t, y: y[0]
+    mid.terminal, mid.direction = True, 1  # type: ignore[attr-defined]  # solve_ivp event attributes
+    b = solve_ivp(rhs, (0, 200), [th - 2 * phi, thd * math.cos(2 * phi) + p * math.sin(2 * phi)], events=mid,
+                  method="DOP853", rtol=1e-12, atol=1e-12)
+    return float(b.y_events[0][0][1])
 
 
 # -- closed-form region boundaries (thesis 3.18-3.21), the NLP engine's cross-checks ----------

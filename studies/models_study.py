@@ -3,33 +3,17 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
-from scipy.integrate import solve_ivp
 
-from ..models import IP2D, LIP2D, ranger_model, ranger_nominal
+from ..models import IP2D, LIP2D, ip2d, ranger_model, ranger_nominal
 from .claims import StudyOutput, check, claim
 from .plots import save_figure
 
 __all__ = ["run"]
-
-
-def _ip_replay(v0: float, x: float, p: float) -> float:
-    phi = math.asin(x / 2)
-    rhs = lambda t, y: [y[1], math.sin(y[0])]
-    hit = lambda t, y: y[0] - phi
-    hit.terminal, hit.direction = True, 1  # type: ignore[attr-defined]  # solve_ivp event attributes
-    a = solve_ivp(rhs, (0, 200), [0.0, v0], events=hit, method="DOP853", rtol=1e-12, atol=1e-12)
-    th, thd = a.y_events[0][0]
-    mid = lambda t, y: y[0]
-    mid.terminal, mid.direction = True, 1  # type: ignore[attr-defined]  # solve_ivp event attributes
-    b = solve_ivp(rhs, (0, 200), [-th, thd * math.cos(2 * th) + p * math.sin(2 * th)], events=mid,
-                  method="DOP853", rtol=1e-12, atol=1e-12)
-    return float(b.y_events[0][0][1])
 
 
 def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
@@ -43,7 +27,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     res = ip.step(s, u)
     ok = np.flatnonzero(res.ok)[: 10 if quick else 40]
     progress("ODE replays")
-    err = max(abs(_ip_replay(s[k, 0], *u[k]) - res.next_state[k, 0]) for k in ok)
+    err = max(abs(ip2d.ode_replay(s[k, 0], *u[k]) - res.next_state[k, 0]) for k in ok)
     v = np.linspace(0.02, 0.98, 200)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     for p in (0.0, 0.1, 0.2):

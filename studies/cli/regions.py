@@ -17,6 +17,7 @@ import gaitsynth as gs
 from ...models.ranger import NOMINAL_VELOCITY
 from ...regions.measures import extended_area_ratios, two_step_ratio, viable_not_controllable
 from ...regions.one_step import MAX_STATE_RANGE, make_domain
+from ...regions.parameters import parse_axis
 from ...regions.plotting import STATE_LABEL, sequence_figure
 from ...regions.sequences import check_target
 from ..plots import save_figure
@@ -45,6 +46,10 @@ def add(sub: Any) -> None:
                    help="speed bound: every midstance state >= V_MIN, the initial one included (2D models)")
     p.add_argument("--v-max", type=number("--v-max", allow_inf=False),
                    help="speed bound: every midstance state <= V_MAX, the initial one included (2D models)")
+    p.add_argument("--param-axis", metavar="NAME:LO:HI:K",
+                   help="a model parameter as an extra state axis (Sec. 2.6.4): V_∞ and C_∞ at K values of NAME "
+                   "(e.g. slope:-0.1:0.1:41 for ip2d/ranger; each value costs one region computation, ~10-30 s at "
+                   "the default 41 samples)")
     p.add_argument("--strict", action="store_true", help="also compute the strict regions Ĉ_n")
     p.add_argument("--goal", choices=("upright", "still", "heading"), default="upright",
                    help="3D IP goal: upright at the target speed (any heading), stand still, or upright at the "
@@ -254,6 +259,8 @@ def run(args: argparse.Namespace) -> int:
         except gs.GaitsynthError as exc:
             raise UsageError(str(exc).replace("v_min", "--v-min").replace("v_max", "--v-max")) from None
     target = parse_target(args.target, args.model)
+    if args.param_axis:
+        return run_parameter_axis(args, model, target)
     kw = {"n_max": args.n_max or 20, "resolution": args.resolution or 1001, "state_max": args.state_max}
     show = None if args.json != "-" else False
     check_target(model, make_domain(model, kw["resolution"], kw["state_max"]), target)   # before any work
@@ -275,6 +282,44 @@ def run(args: argparse.Namespace) -> int:
             print(f"wrote {path}", file=sys.stderr)
     if args.json != "-":
         print(regions_summary(res))
+    return 0
+
+
+def run_parameter_axis(args: argparse.Namespace, model: Any, target: gs.IntervalSet) -> int:
+    """``--param-axis``: V_∞ and C_∞ over (state, parameter), per value of the parameter."""
+    if args.strict or args.state_max is not None:
+        raise UsageError("--param-axis takes neither --strict nor --state-max")
+    try:
+        name, values = parse_axis(args.param_axis)
+        base = model.base if isinstance(model, gs.Bounded) else model
+        if isinstance(model, gs.Bounded):
+            raise UsageError("--param-axis does not combine with --v-min/--v-max")
+        with Progress(f"{name} axis", len(values), enabled=None if args.json != "-" else False) as bar:
+            res = gs.parameter_regions(base, name, values, target, n_max=args.n_max or 20,
+                                       resolution=args.resolution or 41, progress=bar.update)
+    except gs.GaitsynthError as exc:
+        raise UsageError(str(exc).replace("param-axis", "--param-axis")) from None
+    doc = {"model": args.model, "params": model_params(model), "target": target.to_list(), **res.to_json()}
+    emit_json(args.json, doc, indent=None)
+    if args.plot:
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+        res.plot(ax)
+        ax.set_title(f"{args.model}: V_∞ (light) and C_∞ (dark) over {name}")
+        path = Path(args.plot) / f"fig-{args.model}-{name}-axis.png"
+        save_figure(fig, path)
+        print(f"wrote {path}", file=sys.stderr)
+    if args.json != "-":
+        print(f"model {args.model}, target {target}, {name} from {values[0]:g} to {values[-1]:g} ({len(values)} values)")
+        for k, g in enumerate(res.values):
+            c = res.controllable[k] if res.controllable is not None else None
+            print(f"  {name} = {g:+.4g}: V_∞ = {res.viable[k]}, C_∞ = {c}"
+                  + ("  (target held)" if res.holds_target[k] else "")
+                  + ("" if res.converged[k] else "  (not converged by --n-max)"))
+        print(f"fatal ({name} with V_∞ = ∅): {', '.join(f'{g:g}' for g in res.values[res.fatal]) or 'none'}; "
+              f"target held on {int(res.holds_target.sum())} of {len(res.values)}")
+        for m in res.checks:
+            print(f"WARNING: {m}")
     return 0
 
 
