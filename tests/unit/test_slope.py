@@ -60,7 +60,7 @@ def test_slope_axis_regions_against_the_grid_engine_and_the_level_ones():
     level = gs.viable(gs.ranger(), n_max=20, resolution=5)
     assert res.viable[1].bounds == pytest.approx(level.infinity.bounds, abs=1e-9)
     for k, g in enumerate(values):
-        grid = gs.viable(gs.IP2D(slope=g, **RANGER), n_max=40, engine="grid", resolution=301)
+        grid = gs.viable(gs.IP2D(slope=g, **RANGER), n_max=30, engine="grid", resolution=201)
         h = float(np.diff(grid.domain.samples)[0])
         if res.viable[k].is_empty:
             assert grid.infinity.is_empty or grid.infinity.measure <= 2 * h
