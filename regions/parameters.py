@@ -122,7 +122,8 @@ def parse_axis(text: str) -> tuple[str, np.ndarray]:
 
 
 def _one_value(model: StepModel, parameter: str, value: float, target: IntervalSet | None,
-               settings: RegionSettings) -> tuple[IntervalSet, IntervalSet | None, bool, bool, list[str], int]:
+               settings: RegionSettings, with_controllable: bool = True
+               ) -> tuple[IntervalSet, IntervalSet | None, bool, bool, list[str], int]:
     """V_∞, C_∞, whether the target is a gait, convergence, failed checks and NLP solves at one value."""
     m = type(model)(dataclasses.replace(model.params, **{parameter: float(value)}))
     engine = RegionEngine(m, settings)
@@ -130,8 +131,9 @@ def _one_value(model: StepModel, parameter: str, value: float, target: IntervalS
     checks = [f"{parameter} = {value:g}, viable: {s}" for s in v.check()]
     c = held = None
     if target is not None:
-        c = engine.controllable(target)
-        checks += [f"{parameter} = {value:g}, controllable: {s}" for s in c.check(viable=v)]
+        if with_controllable:
+            c = engine.controllable(target)
+            checks += [f"{parameter} = {value:g}, controllable: {s}" for s in c.check(viable=v)]
         first = engine.one_step(target)
         held = bool(first is not None and all(
             bool(first.projection.contains(np.array([lo, hi]), tol=1e-9).all()) for lo, hi in target.intervals))
@@ -141,7 +143,7 @@ def _one_value(model: StepModel, parameter: str, value: float, target: IntervalS
 
 
 def parameter_regions(model: StepModel, parameter: str, values: Any, target: Any = None, *, n_max: int = 20,
-                      resolution: int = 41, executor: Executor | None = None,
+                      resolution: int = 41, controllable: bool = True, executor: Executor | None = None,
                       progress: Callable[[int], None] | None = None) -> ParameterRegions:
     """V̄_∞ and C̄_∞ over (state, parameter): the regions of ``model`` at each value of one of its
     parameters (thesis Sec. 2.6.4, the parameter as a constant extra state).
@@ -159,6 +161,8 @@ def parameter_regions(model: StepModel, parameter: str, values: Any, target: Any
         The controllable regions' target (none: viable regions only).
     n_max, resolution : int
         As for :func:`gaitsynth.controllable`, per value.
+    controllable : bool
+        Compute C_∞ of the target too (``False``: V_∞ and whether the target is a gait only).
     executor : concurrent.futures.Executor, optional
         Runs the values (serial by default; results are identical across executors).
     progress : callable, optional
@@ -184,7 +188,7 @@ def parameter_regions(model: StepModel, parameter: str, values: Any, target: Any
         type(model)(dataclasses.replace(model.params, **{parameter: float(v)}))
     tgt = None if target is None else as_target(target)
     settings = RegionSettings(n_max=n_max, resolution=resolution)
-    args = [(model, parameter, float(v), tgt, settings) for v in vals]
+    args = [(model, parameter, float(v), tgt, settings, controllable) for v in vals]
     if executor is None:
         out = []
         for k, a in enumerate(args):
@@ -199,6 +203,7 @@ def parameter_regions(model: StepModel, parameter: str, values: Any, target: Any
             if progress:
                 progress(k + 1)
     return ParameterRegions(model, parameter, vals, [o[0] for o in out],
-                            None if tgt is None else [o[1] for o in out], tgt,  # type: ignore[misc]
+                            None if tgt is None or not controllable else [o[1] for o in out],  # type: ignore[misc]
+                            tgt,
                             np.array([o[2] for o in out]), np.array([o[3] for o in out]),
                             [c for o in out for c in o[4]], {"nlp_solves": sum(o[5] for o in out)})

@@ -26,6 +26,7 @@ from ..regions import (
     viable_not_controllable,
 )
 from ..regions.grid import grid_sequence, target_mask
+from ..regions.parameters import parameter_regions
 from .claims import Check, Claim, StudyOutput, check, claim
 from .plots import CONTROL_LABELS, Figures, plot_extended, plot_sets, sequence_figure
 
@@ -518,6 +519,45 @@ def _constraint_cuts(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple
     return claims, checks
 
 
+def _slopes(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Claim], list[Check]]:
+    """Sec. 2.6.4: the ground slope as a parameter axis of the IP, with and without Ranger's
+    limits: V_∞ and C_∞ of Ranger's nominal speed over the slope, the fatal slopes, and the
+    slopes on which the speed can be held (a gait)."""
+    values = np.linspace(-0.1, 0.1, 3 if R.s.resolution <= 201 else 9)
+    target = ranger_nominal(ranger_model()).v
+    runs = {}
+    for label, model in (("ranger", ranger_model()), ("unlimited", IP2D())):
+        R.progress(f"slope axis: {label}")
+        # the unlimited IP's C_n creep towards V_∞ = [0, 1] over many steps: its V_∞ and gaits suffice
+        runs[label] = parameter_regions(model, "slope", values, target, n_max=R.s.n_max, resolution=11,
+                                        controllable=label == "ranger")
+        R.self_checks += [f"slope axis {label}: {m}" for m in runs[label].checks]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True, sharey=True)
+    for ax, (label, res) in zip(axes, runs.items()):
+        res.plot(ax)
+        ax.set_title(f"{label}: V_∞ (light)" + (f", C_∞ of {target:.3g} (dark)" if res.controllable else ""))
+        ax.set_xlabel(IP_LABEL)
+    save(fig, "slope-axis", f"Sec. 2.6.4: the slope (radians, downhill positive) as a parameter axis of the IP; V_∞ and "
+         f"C_∞ of the speed {target:.3g} at {len(values)} slopes, with Ranger's limits (left) and V_∞ without (right); dots: "
+         "the speed is a gait there.")
+    rr, ru = runs["ranger"], runs["unlimited"]
+    uphill_fatal = values[rr.fatal & (values < 0)]
+    claims = [
+        claim("slope-fatal-ranger", "2.6.4", "steepest uphill slope computed on which Ranger's limits leave no gait "
+              "(V_∞ = ∅): the mildest fatal one", None, float(uphill_fatal.max()) if len(uphill_fatal) else math.nan,
+              explain="fatal slopes {n:.0f} of {k:.0f}", values={"n": float(rr.fatal.sum()), "k": float(len(values))}),
+        claim("slope-held-ranger", "2.6.4", f"slopes (of {len(values)}) on which Ranger holds {target:.3g} (a gait)",
+              None, float(rr.holds_target.sum())),
+        claim("slope-held-unlimited", "2.6.4", f"slopes (of {len(values)}) on which the unlimited IP holds {target:.3g}",
+              None, float(ru.holds_target.sum())),
+    ]
+    zero = int(np.argmin(np.abs(values)))
+    level = R.viable(ranger_model())
+    checks = [check("slope-zero-is-level", "V_∞ at slope 0 against the level model's V_∞ (largest end difference)",
+                    max(abs(a - b) for a, b in zip(rr.viable[zero].bounds, level.infinity.bounds)), 1e-6)]
+    return claims, checks
+
+
 def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: RegionSequence, ct: RegionSequence,
                    lip_end: float) -> list[Claim]:
     """Sec. 3.2.3, 4.2.2: C_∞ is the same for every target inside V_∞; Sec. 5.1: two steps are
@@ -585,6 +625,9 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
     cut_claims, cut_checks = _constraint_cuts(R, save)
     claims += cut_claims
     checks += cut_checks
+    slope_claims, slope_checks = _slopes(R, save)
+    claims += slope_claims
+    checks += slope_checks
     capture_claims, capture_checks = _capture(R, save)
     claims += capture_claims
     checks += capture_checks
