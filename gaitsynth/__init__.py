@@ -96,7 +96,7 @@ def ranger(**overrides: float) -> IP2D:
 def passive_gaits(slope: float) -> list[PassiveGait]:
     """The one-step periodic gaits of the passive simplest walker on ``slope`` (thesis Sec. 3.3):
     the long-period and the short-period gait by Newton on the step map, continued from
-    γ = 0.009, with their Floquet multipliers.
+    γ = 0.009 in adaptive steps (seconds at any slope), with their Floquet multipliers.
 
     Parameters
     ----------
@@ -111,7 +111,8 @@ def passive_gaits(slope: float) -> list[PassiveGait]:
     Raises
     ------
     GaitsynthError
-        For a slope outside (0, π/4).
+        For a slope outside (0, π/4), or a continuation that needs more than its budget of
+        Newton solves (the message names the slope).
     """
     return _gaits(slope)
 

@@ -1,30 +1,33 @@
-"""Small I/O helpers: atomic writes and JSON that stays valid (no NaN / Infinity literals)."""
+"""Small I/O helpers: atomic writes (at once or piece by piece) and JSON that stays valid (no NaN /
+Infinity literals), also written as it is produced."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import tempfile
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, TextIO, cast
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "to_jsonable", "dumps"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_text_writer", "to_jsonable", "dumps", "iter_dumps"]
 
 
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
-
-    A crash or Ctrl-C leaves either the old file or the new one, never a half-written one.
-    """
+@contextlib.contextmanager
+def _atomic_file(path: str | os.PathLike[str], mode: str, **kw: Any) -> Iterator[IO[Any]]:
+    """An open file that replaces ``path`` when the block ends normally: it is written as a
+    temporary file in the same folder, flushed to disk, then renamed over ``path``; on any
+    exception (Ctrl-C included) it is removed and ``path`` is left as it was."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+        with os.fdopen(fd, mode, **kw) as fh:
+            yield fh
             fh.flush()
             os.fsync(fh.fileno())
         umask = os.umask(0)
@@ -34,11 +37,37 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return path
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
+
+    A crash or Ctrl-C leaves either the old file or the new one, never a half-written one.
+    """
+    with _atomic_file(path, "wb") as fh:
+        fh.write(data)
+    return Path(path)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_text_writer(path: str | os.PathLike[str]) -> contextlib.AbstractContextManager[TextIO]:
+    """A UTF-8 text file to write ``path`` piece by piece, atomically as :func:`atomic_write_bytes`:
+    ``path`` is replaced only when the ``with`` block ends without an exception.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to write (its folder is made if missing).
+
+    Returns
+    -------
+    context manager
+        Yields the open text file.
+    """
+    return cast(contextlib.AbstractContextManager[TextIO], _atomic_file(path, "w", encoding="utf-8", newline=""))
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -61,3 +90,40 @@ def to_jsonable(obj: Any) -> Any:
 
 def dumps(obj: Any, *, indent: int | None = 2) -> str:
     return json.dumps(to_jsonable(obj), indent=indent, allow_nan=False) + "\n"
+
+
+def _nested(obj: Any, indent: int, depth: int) -> str:
+    """``obj`` as strict JSON indented as a value ``depth`` levels deep."""
+    return json.dumps(to_jsonable(obj), indent=indent, allow_nan=False).replace("\n", "\n" + " " * (indent * depth))
+
+
+def iter_dumps(head: dict[str, Any], key: str, items: Iterable[Any], *, indent: int = 2) -> Iterator[str]:
+    """The text of ``dumps({**head, key: list(items)}, indent=indent)`` piece by piece, taking
+    one item of ``items`` at a time (a long list is written without being held in memory).
+
+    Parameters
+    ----------
+    head : dict
+        The document's first members.
+    key : str
+        The name of the list member, written last.
+    items : iterable
+        The list's items, consumed lazily.
+    indent : int
+        Spaces per level (>= 1).
+
+    Yields
+    ------
+    str
+        Consecutive pieces of the document.
+    """
+    pad = " " * indent
+    yield "{\n"
+    for name, value in head.items():
+        yield f"{pad}{json.dumps(str(name))}: {_nested(value, indent, 1)},\n"
+    yield f"{pad}{json.dumps(key)}: ["
+    empty = True
+    for item in items:
+        yield ("\n" if empty else ",\n") + pad * 2 + _nested(item, indent, 2)
+        empty = False
+    yield ("]" if empty else f"\n{pad}]") + "\n}\n"

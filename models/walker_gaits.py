@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import GaitsynthError
 from ..results import Result
 from .simplest_walker import SimplestWalker
 
@@ -18,6 +19,19 @@ __all__ = ["PassiveGait", "find_gait", "gaits", "sweep", "stability_limit", "fro
 GAIT_SEEDS = {"long-period": (0.2, -0.2), "short-period": (0.194, -0.2035)}
 """Starting guesses (θ, θ') of Newton at γ = 0.009, from which the gaits are continued."""
 SEED_SLOPE = 0.009
+FIRST_STEP = 0.005
+"""The first step of a continuation in s = γ^(1/3) (from one fixed point, without a secant)."""
+MAX_STEP = 0.05
+"""The largest step of a continuation in s = γ^(1/3)."""
+MIN_STEP = FIRST_STEP / 16
+"""A continuation whose step in s = γ^(1/3) is halved below this has lost its gait."""
+MAX_CORRECTION = 0.01
+"""The largest Newton correction to the secant prediction a continuation step accepts, relative
+to the size max(|θ|, |θ'|) of the last fixed point: the two gaits are at least 3% of it apart."""
+CORRECTOR_ITERS = 8
+"""Newton iterations of a continuation step (the prediction is close: more means a bad step)."""
+MAX_SOLVES = 200
+"""The budget of Newton solves of one continuation (γ = 0.009 -> 0.785 takes about 40)."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -75,23 +89,106 @@ def find_gait(w: SimplestWalker, guess: tuple[float, float], *, kind: str = "gai
                        midstance_velocity=float(abs(r.midstance_velocity)))
 
 
+def _point(gait: PassiveGait) -> np.ndarray:
+    """The fixed point (θ*, θ'*) of ``gait``."""
+    return np.array([gait.theta, gait.thetadot])
+
+
+class _Branch:
+    """One gait followed in the slope from ``slope`` by natural-parameter continuation in
+    s = γ^(1/3), in which the gaits are close to straight lines (θ* ~ γ^(1/3) at small slopes,
+    Garcia et al. 1998): a secant predictor from the last two fixed points, Newton
+    (:func:`find_gait`) as the corrector, and a step sized by the corrector's last move (up to
+    :data:`MAX_STEP`, :meth:`_correct`).  A corrector that fails, or that moves further than
+    :data:`MAX_CORRECTION` from the prediction (towards the other gait), refuses the step; below
+    :data:`MIN_STEP` the branch is lost (it ends at a fold, or its steps fail)."""
+
+    def __init__(self, kind: str, seed: tuple[float, float], slope: float = SEED_SLOPE) -> None:
+        self.kind = kind
+        gait = find_gait(SimplestWalker(slope=slope), seed, kind=kind)
+        self.known: list[PassiveGait] = [] if gait is None else [gait]
+        self.step = FIRST_STEP
+
+    def _predict(self, slope: float) -> np.ndarray:
+        """The secant in s = γ^(1/3) through the last two fixed points, at ``slope`` (one point: itself)."""
+        last = _point(self.known[-1])
+        if len(self.known) < 2:
+            return last
+        s0, s1 = np.cbrt([k.slope for k in self.known[-2:]])
+        return last + (np.cbrt(slope) - s1) / (s1 - s0) * (last - _point(self.known[-2]))
+
+    def _correct(self, slope: float) -> tuple[PassiveGait | None, float]:
+        """The fixed point at ``slope`` from the prediction (None: refused) and the factor for the
+        next step: the secant's error grows with the step squared, so the step is scaled towards
+        80% of :data:`MAX_CORRECTION`, at most doubled, and at least halved when refused."""
+        guess = self._predict(slope)
+        gait = find_gait(SimplestWalker(slope=slope), (float(guess[0]), float(guess[1])), kind=self.kind,
+                         iters=CORRECTOR_ITERS)
+        if gait is None:
+            return None, 0.5
+        if len(self.known) < 2:                      # from one point: the first, short step
+            return gait, 2.0
+        moved = np.max(np.abs(_point(gait) - guess)) / np.max(np.abs(_point(self.known[-1])))
+        factor = 0.8 * np.sqrt(MAX_CORRECTION / max(moved, 1e-300))
+        return (gait, float(min(factor, 2.0))) if moved <= MAX_CORRECTION else (None, float(min(factor, 0.5)))
+
+    def _trial(self, slope: float) -> float:
+        """The next slope towards ``slope``: one step in s = γ^(1/3), or ``slope`` itself when closer."""
+        s0, s1 = np.cbrt(self.known[-1].slope), np.cbrt(slope)
+        return slope if abs(s1 - s0) <= self.step else float((s0 + np.sign(s1 - s0) * self.step) ** 3)
+
+    def _accept(self, gait: PassiveGait) -> None:
+        """Keep ``gait`` and the point before it for the secant; a point closer than
+        :data:`MIN_STEP` in s to the last one replaces it (such a secant would be noise)."""
+        near = abs(np.cbrt(gait.slope) - np.cbrt(self.known[-1].slope)) < MIN_STEP
+        self.known = [*self.known[-2:-1], gait] if near else [self.known[-1], gait]
+
+    def to(self, slope: float) -> PassiveGait | None:
+        """The gait at ``slope``, continued from the last point reached; None once the branch is
+        lost (and from then on).
+
+        Raises
+        ------
+        GaitsynthError
+            When the continuation needs more than :data:`MAX_SOLVES` Newton solves (names the slope).
+        """
+        for _ in range(MAX_SOLVES):
+            if not self.known:
+                return None
+            if self.known[-1].slope == slope:
+                return self.known[-1]
+            gait, factor = self._correct(self._trial(slope))
+            self.step = min(self.step * factor, MAX_STEP)
+            if gait is not None:
+                self._accept(gait)
+            elif self.step < MIN_STEP:
+                self.known = []
+        raise GaitsynthError(f"slope {slope:g}: the {self.kind} gait was not continued from γ = {SEED_SLOPE:g} "
+                             f"within {MAX_SOLVES} Newton solves")
+
+
 def gaits(slope: float) -> list[PassiveGait]:
     """The long-period (stable at small slopes) and short-period gaits at ``slope``, continued
-    from γ = 0.009 (a slope without gaits returns an empty list)."""
+    from γ = 0.009 (a slope without gaits returns an empty list).
+
+    Parameters
+    ----------
+    slope : float
+        The slope γ (0 < γ < π/4).
+
+    Returns
+    -------
+    list of PassiveGait
+        The gaits found, long-period first.
+
+    Raises
+    ------
+    GaitsynthError
+        For a slope outside (0, π/4), or when a continuation exceeds its budget of Newton solves.
+    """
     SimplestWalker(slope=slope)   # validates the slope
-    out = []
-    for kind, seed in GAIT_SEEDS.items():
-        z = seed
-        path = np.linspace(SEED_SLOPE, slope, max(2, int(abs(slope - SEED_SLOPE) / 0.0005) + 2))
-        g = None
-        for gam in path:
-            g = find_gait(SimplestWalker(slope=float(gam)), z, kind=kind)
-            if g is None:
-                break
-            z = (g.theta, g.thetadot)
-        if g is not None:
-            out.append(g)
-    return out
+    found = (_Branch(kind, seed).to(slope) for kind, seed in GAIT_SEEDS.items())
+    return [g for g in found if g is not None]
 
 
 def sweep(slopes: Any) -> list[tuple[float, PassiveGait | None, PassiveGait | None]]:
@@ -101,21 +198,12 @@ def sweep(slopes: Any) -> list[tuple[float, PassiveGait | None, PassiveGait | No
     found: dict[float, dict[str, PassiveGait]] = {float(g): {} for g in slopes}
     for kind, seed in GAIT_SEEDS.items():
         for part in (slopes[slopes >= SEED_SLOPE], slopes[slopes < SEED_SLOPE][::-1]):
-            z: tuple[float, float] | None = seed
-            last = SEED_SLOPE
+            branch = _Branch(kind, seed)
             for gam in part:
-                if z is None:
+                g = branch.to(float(gam))
+                if g is None:
                     break
-                g = None
-                # small continuation steps between far-apart slopes
-                for mid in np.linspace(last, gam, max(2, int(abs(gam - last) / 0.0005) + 2))[1:]:
-                    g = find_gait(SimplestWalker(slope=float(mid)), z, kind=kind)
-                    z = None if g is None else (g.theta, g.thetadot)
-                    if z is None:
-                        break
-                last = float(gam)
-                if z is not None and g is not None:
-                    found[float(gam)][kind] = g
+                found[float(gam)][kind] = g
     return [(float(g), found[float(g)].get("long-period"), found[float(g)].get("short-period"))
             for g in slopes]
 

@@ -36,16 +36,17 @@ from .controllers import AbsValueStepSize, Controller
 from .design import DesignContext, controller_metrics, thesis_controller
 from .guaranteed import GuaranteeSettings, guaranteed_tolerance
 from .objectives import relative_error, signed_distance
-from .robustness import simulated_threshold
+from .robustness import simulated_thresholds
 from .simulate import simulate
 
 __all__ = ["ParetoSettings", "ControllerEvaluation", "ParetoPoint", "ParetoFront", "nu_intervals",
-           "max_margin_controller", "refine_exact_margin", "pareto_front", "evaluate_controller", "parse_weights", "select"]
+           "max_margin_controller", "refine_exact_margin", "pareto_front", "evaluate_controller", "optimal_controller", "parse_weights", "select"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ParetoSettings:
-    """Design range of velocities, samples, the ε values swept, and the evaluation effort."""
+    """Design range of velocities, samples, the ε values swept, and the evaluation effort
+    (``guarantee`` / ``limit`` None and ``thresholds`` False leave those numbers out)."""
 
     v_range: tuple[float, float] = (0.02, 0.8)
     samples: int = 121
@@ -58,6 +59,9 @@ class ParetoSettings:
     guarantee: GuaranteeSettings | None = GuaranteeSettings(cells=2000, tol=2e-4)
     limit: LimitSettings | None = LimitSettings(engine="grid", grid=GridSettings(state_points=301, control_points=(91, 61)),
                                                 tol=5e-4, sweep=0)
+    thresholds: bool = True
+    """Simulate M_v, M_x, M_p of every point (False: NaN; the front and :func:`select` need only
+    the margin, ν and TCOT)."""
 
     def __post_init__(self) -> None:
         if not self.v_range[0] < self.v_range[1]:
@@ -309,15 +313,16 @@ def refine_exact_margin(ctx: DesignContext, v: np.ndarray, ctl: Controller, x_lo
 
 def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) -> ControllerEvaluation:
     """The same numbers for every controller: worst margin and worst ν over the design range
-    (exact), the mean 10-step TCOT of noise-free recoveries, and M_v, M_x, M_p."""
+    (exact), the mean 10-step TCOT of noise-free recoveries, and M_v, M_x, M_p (NaN unless
+    ``s.thresholds``) and the guaranteed tolerances (with ``s.guarantee``)."""
     v = _design_samples(ctx, s)
     x, p = ctl(v)
     margin = signed_distance(np.c_[v, x], ctx.step_region)
     nu = relative_error(ctx.model, ctx.gait, v, x, p)
     rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array(s.recovery_from), perturb_first=False)
     cm = controller_metrics(ctx, ctl, samples=41)
-    levels = {f"M_{kind}": simulated_threshold(ctx, ctl, kind, steps=s.steps, seeds=s.seeds, tol=5e-4)
-              for kind in "vxp"}
+    found = simulated_thresholds(ctx, ctl, steps=s.steps, seeds=s.seeds, tol=5e-4) if s.thresholds else {}
+    levels = {f"M_{kind}": found.get(kind, float("nan")) for kind in "vxp"}
     if s.guarantee is not None:
         for kind in "vxp":
             try:
@@ -409,6 +414,33 @@ def parse_weights(text: str | None) -> tuple[float, float, float]:
     if len(w) != 3 or any(not np.isfinite(x) or x < 0 for x in w) or sum(w) == 0:
         raise GaitsynthError(f"--weights must be three numbers >= 0, not all zero (w_margin,w_nu,w_tcot); got {text!r}")
     return w
+
+
+def optimal_controller(ctx: DesignContext, weights: tuple[float, float, float] = (1.0, 1.0, 1.0),
+                       s: ParetoSettings | None = None,
+                       progress: Callable[[str], None] = lambda _: None) -> ParetoPoint:
+    """The front point :func:`select` picks with ``weights``, from a front evaluated only in what
+    the choice depends on: the margin, ν and TCOT (no thresholds, guaranteed tolerances or
+    robustness limits, which make up nearly all the time of :func:`pareto_front`).
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model, nominal gait and regions.
+    weights : tuple of float
+        Weights of margin, ν and TCOT (:func:`parse_weights`).
+    s : ParetoSettings, optional
+        Design range, samples and ε values (its evaluation effort is not used).
+    progress : callable, optional
+        Called with a line per LP and evaluation.
+
+    Returns
+    -------
+    ParetoPoint
+        The chosen point; its M_v, M_x, M_p and guaranteed tolerances are NaN.
+    """
+    quick = dataclasses.replace(s or ParetoSettings(), thresholds=False, guarantee=None, limit=None)
+    return select(pareto_front(ctx, quick, progress), weights)
 
 
 def select(front: ParetoFront, weights: tuple[float, float, float]) -> ParetoPoint:

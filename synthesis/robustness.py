@@ -16,7 +16,8 @@ from .controllers import Controller
 from .design import DesignContext
 from .simulate import NegativePushoff, simulate, threshold, tolerance_surface
 
-__all__ = ["NOISE_BRACKETS", "RobustnessSettings", "Robustness", "survival", "simulated_threshold", "robustness"]
+__all__ = ["NOISE_BRACKETS", "RobustnessSettings", "Robustness", "survival", "simulated_threshold",
+           "simulated_thresholds", "robustness"]
 
 NOISE_BRACKETS = {"v": 0.3, "x": 0.3, "p": 0.2}
 """Upper ends of the bisection for M_v, M_x, M_p (noise levels that fail for any controller of
@@ -79,17 +80,16 @@ class Robustness(Result):
 def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: int | Sequence[int],
              negative_pushoff: NegativePushoff = "clip", **levels: Any) -> Callable[[np.ndarray], np.ndarray]:
     """The predicate "all runs of ``steps`` steps survive" (one run per seed: ``range(seeds)``
-    or the given seeds) as a function of the noise level array ``m``; ``levels`` fix the other
-    noises (``None``: the level being searched)."""
+    or the given seeds, simulated together) as a function of the noise level array ``m``;
+    ``levels`` fix the other noises (``None``: the level being searched)."""
     seed_list = range(seeds) if isinstance(seeds, int) else list(seeds)
 
     def run(m: np.ndarray) -> np.ndarray:
-        ok = np.ones(m.shape, bool)
-        for seed in seed_list:
-            kw: dict[str, Any] = {k: (m if v is None else v) for k, v in levels.items()}
-            ok &= ~simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed,
-                            negative_pushoff=negative_pushoff, **kw).failed
-        return ok
+        m = np.asarray(m, float)
+        kw: dict[str, Any] = {k: (m if v is None else np.asarray(v, float))[None] for k, v in levels.items()}
+        failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed_list,
+                          negative_pushoff=negative_pushoff, **kw).failed
+        return ~np.any(failed, axis=0).reshape(m.shape)
     return run
 
 
@@ -127,9 +127,47 @@ def simulated_threshold(ctx: DesignContext, controller: Controller, kind: str, *
     """
     if kind not in NOISE_BRACKETS:
         raise GaitsynthError(f"kind must be one of v, x, p; got {kind!r}")
-    run = survival(ctx, controller, steps=steps, seeds=seeds, negative_pushoff=negative_pushoff,
-                   **{f"m_{kind}": None})
-    return float(threshold(run, 0.0, NOISE_BRACKETS[kind], tol=tol))
+    return simulated_thresholds(ctx, controller, (kind,), steps=steps, seeds=seeds, negative_pushoff=negative_pushoff,
+                                tol=tol)[kind]
+
+
+def simulated_thresholds(ctx: DesignContext, controller: Controller, kinds: Sequence[str] = tuple(NOISE_BRACKETS), *,
+                         steps: int = 10_000, seeds: int | Sequence[int] = 3, negative_pushoff: NegativePushoff = "clip",
+                         tol: float = 2e-4) -> dict[str, float]:
+    """:func:`simulated_threshold` of several noise kinds by one bisection: every level of the
+    search runs all kinds and seeds in one vectorised batch, each run drawing the signs of its
+    seed alone, so the values are those of :func:`simulated_threshold` kind by kind.
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model and nominal gait.
+    controller : Controller
+        The controller in the loop.
+    kinds : sequence of {"v", "x", "p"}
+        The noise kinds (default all three).
+    steps, seeds, negative_pushoff, tol
+        As for :func:`simulated_threshold`.
+
+    Returns
+    -------
+    dict
+        M of each kind.
+    """
+    unknown = [k for k in kinds if k not in NOISE_BRACKETS]
+    if unknown or not kinds:
+        raise GaitsynthError(f"kinds must be some of v, x, p; got {list(kinds)!r}")
+    seed_list = list(range(seeds) if isinstance(seeds, int) else seeds)
+    on = np.eye(len(NOISE_BRACKETS))[[list(NOISE_BRACKETS).index(k) for k in kinds]]   # (kinds, 3)
+
+    def run(m: np.ndarray) -> np.ndarray:
+        levels = np.repeat(on * m[:, None], len(seed_list), axis=0)               # (kinds x seeds, 3)
+        failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed_list * len(kinds),
+                          negative_pushoff=negative_pushoff, m_v=levels[:, 0], m_x=levels[:, 1], m_p=levels[:, 2]).failed
+        return np.asarray(~failed.reshape(len(kinds), len(seed_list)).any(axis=1))
+
+    M = threshold(run, 0.0, np.array([NOISE_BRACKETS[k] for k in kinds]), tol=tol, shape=(len(kinds),))
+    return {k: float(v) for k, v in zip(kinds, M)}
 
 
 def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessSettings | None = None,
@@ -153,22 +191,20 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
     Robustness
     """
     s = settings or RobustnessSettings()
-    out: dict[str, float] = {}
     modes: dict[str, str | None] = {}
     spread: dict[str, tuple[float, ...]] = {}
-    for kind in "vxp":
-        progress(f"threshold M_{kind}")
-        M = simulated_threshold(ctx, controller, kind, steps=s.steps, seeds=s.seeds,
-                                negative_pushoff=s.negative_pushoff, tol=s.tol)
-        out[kind] = M
+    progress("thresholds M_v, M_x, M_p")
+    out = simulated_thresholds(ctx, controller, steps=s.steps, seeds=s.seeds, negative_pushoff=s.negative_pushoff,
+                               tol=s.tol)
+    for kind, M in out.items():
         above = simulate(ctx.model, controller, ctx.gait, steps=s.steps, seed=0, negative_pushoff=s.negative_pushoff,
                          **cast(dict[str, Any], {f"m_{kind}": np.full(8, M + 4 * s.tol)}))
         found = above.failure_modes()
         modes[kind] = max(found, key=lambda k: found[k]) if found else None
-        if s.per_seed:
-            spread[kind] = tuple(simulated_threshold(ctx, controller, kind, steps=s.steps, seeds=[seed],
-                                                     negative_pushoff=s.negative_pushoff, tol=s.tol)
-                                 for seed in range(s.seeds))
+    if s.per_seed:
+        alone = [simulated_thresholds(ctx, controller, steps=s.steps, seeds=[seed], negative_pushoff=s.negative_pushoff,
+                                      tol=s.tol) for seed in range(s.seeds)]
+        spread = {kind: tuple(a[kind] for a in alone) for kind in out}
     progress("tolerance surface")
     n = s.surface_points
     mv = np.linspace(0, out["v"], n)

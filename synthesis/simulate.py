@@ -5,7 +5,7 @@ tolerable noise levels M_v, M_x, M_p by bisection; the tolerance surface of Fig.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Literal, cast
 
 import numpy as np
@@ -61,7 +61,7 @@ class SimulationResult(Result):
 
 def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: int,
              m_v: Any = 0.0, m_x: Any = 0.0, m_p: Any = 0.0, v_init: Any = None,
-             seed: int = 0, negative_pushoff: NegativePushoff = "clip",
+             seed: int | Sequence[int] = 0, negative_pushoff: NegativePushoff = "clip",
              perturb_first: bool = True, keep_history: bool = False,
              constants: TCOTConstants | None = None) -> SimulationResult:
     """Run the closed loop for ``steps`` steps; the noise levels broadcast to the run shape.
@@ -86,8 +86,10 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         Noise magnitudes; their broadcast shape is the shape of the batch of runs.
     v_init : float or array_like, optional
         Initial velocities (default: the nominal one).
-    seed : int
-        Seed of the random signs.
+    seed : int or sequence of int
+        Seed of the random signs.  With a sequence of k seeds the batch's leading axis is the
+        seeds' (the levels' broadcast shape must lead with k or 1): the runs of block j draw
+        their signs from seed j exactly as they would in a call with ``seed`` j alone.
     negative_pushoff : {"clip", "fail"}
         What a noisy push-off below zero does.
     perturb_first : bool
@@ -105,21 +107,19 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     Raises
     ------
     GaitsynthError
-        For steps < 1 or an unknown ``negative_pushoff``.
+        For steps < 1, an unknown ``negative_pushoff``, no seeds, or levels whose leading axis
+        does not match the seeds.
     """
     if steps < 1:
         raise GaitsynthError(f"steps must be >= 1, got {steps}")
     if negative_pushoff not in ("clip", "fail"):
         raise GaitsynthError(f"negative_pushoff must be 'clip' or 'fail', got {negative_pushoff!r}")
-    m_v, m_x, m_p = np.broadcast_arrays(*(np.asarray(m, float) for m in (m_v, m_x, m_p)))
-    if v_init is not None:
-        v_init = np.asarray(v_init, float)
-        m_v, m_x, m_p, v_init = np.broadcast_arrays(m_v, m_x, m_p, v_init)
-    shape = m_v.shape
+    given = [np.asarray(m, float) for m in (m_v, m_x, m_p)] + ([] if v_init is None else [np.asarray(v_init, float)])
+    rngs, given = _seed_streams(seed, given)
+    shape = given[0].shape
     n = int(np.prod(shape)) if shape else 1
-    mv, mx, mp = m_v.ravel(), m_x.ravel(), m_p.ravel()
-    v = np.full(n, gait.v) if v_init is None else v_init.ravel().copy()
-    rng = np.random.default_rng(seed)
+    mv, mx, mp = (a.ravel() for a in given[:3])
+    v = np.full(n, gait.v) if v_init is None else given[3].ravel().copy()
     alive = np.ones(n, bool)
     fail_step = np.full(n, -1)
     reason = np.array([""] * n, dtype=object)
@@ -133,7 +133,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     hist = np.full((steps + 1, n), np.nan) if keep_history else None
     c = constants or TCOTConstants()
     for k in range(steps):
-        sign = rng.choice((-1.0, 1.0), size=(3, n))
+        sign = _signs(rngs, n)
         vt = v + (sign[0] * mv if (perturb_first or k > 0) else 0.0)
         idx = np.flatnonzero(alive)
         neg = alive & (vt < 0)
@@ -176,19 +176,43 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
                             None if hist is None else hist.reshape((steps + 1,) + shape), steps, r(mean_pre))
 
 
-def threshold(run: Callable[[np.ndarray], np.ndarray], lo: float, hi: float, *, tol: float = 1e-4,
+def _seed_streams(seed: int | Sequence[int], levels: list[np.ndarray]
+                  ) -> tuple[list[np.random.Generator], list[np.ndarray]]:
+    """The sign generators of :func:`simulate` and its levels broadcast to the batch shape: one
+    generator for an int seed; for k seeds one each, the batch's leading axis being the seeds'."""
+    shape = np.broadcast_shapes(*(a.shape for a in levels))
+    if isinstance(seed, (int, np.integer)):
+        return [np.random.default_rng(seed)], [np.broadcast_to(a, shape) for a in levels]
+    seeds = [int(s) for s in seed]
+    if not seeds or (shape and shape[0] not in (1, len(seeds))):
+        raise GaitsynthError(f"seed: {len(seeds)} seeds need levels whose leading axis has length {len(seeds)} "
+                             f"or 1, got the shape {shape}")
+    full = (len(seeds),) + shape[1:]
+    return [np.random.default_rng(s) for s in seeds], [np.broadcast_to(a, full) for a in levels]
+
+
+def _signs(rngs: list[np.random.Generator], n: int) -> np.ndarray:
+    """The random signs (3, n) of one step: each generator draws its block of n / len(rngs) runs."""
+    if len(rngs) == 1:
+        return rngs[0].choice((-1.0, 1.0), size=(3, n))
+    return np.concatenate([r.choice((-1.0, 1.0), size=(3, n // len(rngs))) for r in rngs], axis=1)
+
+
+def threshold(run: Callable[[np.ndarray], np.ndarray], lo: float, hi: float | np.ndarray, *, tol: float = 1e-4,
               shape: tuple[int, ...] = ()) -> np.ndarray:
     """Largest level m with ``run(m)`` all-successful, by vectorised bisection: ``run`` maps an
     array of levels to a boolean array "survived" of the same shape.  ``lo`` must survive and
-    ``hi`` fail (checked; where ``hi`` survives, ``hi`` is returned)."""
+    ``hi`` (one for all, or one per element) fail (checked; where ``hi`` survives, ``hi`` is
+    returned).  An element whose bracket is narrower than ``tol`` keeps it (each element is
+    bisected as if alone)."""
     a = np.full(shape, float(lo))
-    b = np.full(shape, float(hi))
+    b = np.array(np.broadcast_to(np.asarray(hi, float), shape))
     ok_hi = run(b)
     done = ok_hi.copy()
-    while np.any((b - a > tol) & ~done):
+    while np.any(active := (b - a > tol) & ~done):
         m = 0.5 * (a + b)
         ok = run(m)
-        a, b = np.where(ok, m, a), np.where(ok, b, m)
+        a, b = np.where(active & ok, m, a), np.where(active & ~ok, m, b)
     return np.where(ok_hi, b, a)
 
 
@@ -201,10 +225,9 @@ def tolerance_surface(model: IP2D, controller: Controller, gait: NominalGait, m_
     MV, MX = np.meshgrid(m_v, m_x, indexing="ij")
 
     def survive(mp: np.ndarray) -> np.ndarray:
-        shp = mp.shape
-        reps = [simulate(model, controller, gait, steps=steps, m_v=MV, m_x=MX, m_p=mp, seed=s,
-                         negative_pushoff=negative_pushoff).failed for s in range(seeds)]
-        return ~np.any(reps, axis=0).reshape(shp)
+        failed = simulate(model, controller, gait, steps=steps, m_v=MV[None], m_x=MX[None], m_p=mp[None],
+                          seed=range(seeds), negative_pushoff=negative_pushoff).failed
+        return ~np.any(failed, axis=0).reshape(mp.shape)
 
     base = survive(np.zeros_like(MV))
     surf = threshold(survive, 0.0, p_hi, tol=tol, shape=MV.shape)

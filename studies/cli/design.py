@@ -7,7 +7,7 @@ import argparse
 import gaitsynth as gs
 
 from ...synthesis.design import fit_step_time_slope
-from ...synthesis.pareto import parse_weights, select
+from ...synthesis.pareto import optimal_controller, parse_weights
 from .common import UsageError, integer
 
 
@@ -35,7 +35,6 @@ def controller_from(args: argparse.Namespace) -> tuple[gs.DesignContext, gs.Cont
     alpha, _ = fit_step_time_slope(ctx)
     if args.controller == "thesis":
         return ctx, gs.thesis_controller(ctx, alpha), alpha
-    point = select(gs.pareto_front(ctx, gs.ParetoSettings(steps=2000)), weights)
-    return ctx, point.controller, alpha
+    return ctx, optimal_controller(ctx, weights).controller, alpha
 
 

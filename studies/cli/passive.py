@@ -11,6 +11,13 @@ import gaitsynth as gs
 from ..passive_walker import ip_yardstick
 from .common import UsageError, emit_json, integer, number
 
+MAX_RESOLUTION = 401
+MAX_STEPS = 2000
+MAX_WORK = 401 * 401 * 40
+"""The caps of --resolution, --steps and of resolution² x steps: the default basin (61 x 61, 40
+steps) takes seconds, the largest allowed ones (401 x 401 x 40, 61 x 61 x 1728) about a minute
+on two cores."""
+
 
 def add(sub: Any) -> None:
     p = sub.add_parser("passive", help="the passive simplest walker: gaits, basin, comparison with the IP",
@@ -18,11 +25,12 @@ def add(sub: Any) -> None:
                        "walker on slope G, the basin of the stable gait on a K x K grid of the thesis' axes, and its "
                        "area relative to the IP's C̄_∞^x (thesis Sec. 3.3).")
     p.add_argument("--slope", required=True, type=number("--slope", low=0, strict=True, allow_inf=False),
-                   help="slope γ in radians, 0 < γ < π/4")
-    p.add_argument("--resolution", type=integer("--resolution", low=3, high=2001), default=61,
-                   help="grid points per axis (3..2001)")
-    p.add_argument("--steps", type=integer("--steps", low=1, high=10_000), default=40,
-                   help="steps simulated per state (1..10000)")
+                   help="slope γ in radians, 0 < γ < π/4 (the gaits in seconds at any of them)")
+    p.add_argument("--resolution", type=integer("--resolution", low=3, high=MAX_RESOLUTION), default=61,
+                   help=f"grid points per axis (3..{MAX_RESOLUTION})")
+    p.add_argument("--steps", type=integer("--steps", low=1, high=MAX_STEPS), default=40,
+                   help=f"steps simulated per state (1..{MAX_STEPS}; --resolution² x --steps <= {MAX_WORK}, "
+                   "about a minute)")
     p.add_argument("--json", metavar="FILE|-", help="write the result as JSON")
     p.set_defaults(handler=run)
 
@@ -30,7 +38,13 @@ def add(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.slope < math.pi / 4:
         raise UsageError(f"--slope must be > 0 and < π/4 (0.785), got {args.slope:g}")
-    found = gs.passive_gaits(args.slope)
+    if args.resolution**2 * args.steps > MAX_WORK:
+        raise UsageError(f"--resolution² x --steps must be <= {MAX_WORK} (401² x 40), "
+                         f"got {args.resolution}² x {args.steps}")
+    try:
+        found = gs.passive_gaits(args.slope)
+    except gs.GaitsynthError as exc:    # the continuation's budget: names the slope
+        raise UsageError(str(exc).replace("slope", "--slope", 1)) from None
     doc: dict[str, Any] = {"slope": args.slope, "gaits": [
         {"kind": g.kind, "theta": g.theta, "thetadot": g.thetadot, "period": g.period,
          "multipliers": [[float(m.real), float(m.imag)] for m in g.multipliers], "stable": g.stable,

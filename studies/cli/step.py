@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from .common import UsageError, add_model_args, emit_json, model_from, number
-from .steps_io import evaluate_steps, format_table, read_steps_csv
+from .common import UsageError, add_model_args, model_from, number
+from .steps_io import iter_step_records, read_steps_csv, table_lines, write_steps_json
 
 FLAGS = ("v0", "gamma0", "x", "z", "p", "t")
 """Every state and control flag of the models (each model takes its own subset)."""
@@ -29,8 +29,9 @@ def add(sub: Any) -> None:
     p.add_argument("--t", type=number("--t", allow_inf=False), help="step time (LIP)")
     p.add_argument("--gamma0", type=number("--gamma0", allow_inf=False), help="midstance lean (3D IP; default 0)")
     p.add_argument("--z", type=number("--z", allow_inf=False), help="step width (3D IP)")
-    p.add_argument("--input", metavar="FILE.csv", help="CSV whose header names the model's columns "
-                   "(v0,x,p for the IP, v0,x,t for the LIP, v0,gamma0,x,z,p for the 3D IP; any order)")
+    p.add_argument("--input", metavar="FILE.csv", help="CSV (UTF-8, a BOM allowed; - for stdin) whose header names "
+                   "the model's columns (v0,x,p for the IP, v0,x,t for the LIP, v0,gamma0,x,z,p for the 3D IP; any "
+                   "order); every field a finite number")
     p.add_argument("--json", metavar="FILE|-", help="write the steps as JSON to FILE or stdout")
     p.set_defaults(handler=run)
 
@@ -51,11 +52,12 @@ def run(args: argparse.Namespace) -> int:
         if missing:
             raise UsageError(f"missing {', '.join(missing)} (or give --input FILE.csv with columns {','.join(columns)})")
         table = np.array([[given.get(c, OPTIONAL.get(c)) for c in columns]], dtype=float)
-    records = evaluate_steps(model, table)
-    emit_json(args.json, {"model": args.model, "params": dataclasses.asdict(model.params), "steps": records})
+    records = iter_step_records(model, table)
     if not args.json:
-        print(format_table(records))
-    elif args.json != "-":
-        n_ok = sum(r["failure"] is None for r in records)
-        print(f"{len(records)} step(s), {n_ok} successful, written to {args.json}")
+        for line in table_lines(records):
+            print(line)
+        return 0
+    n, n_ok = write_steps_json(args.json, {"model": args.model, "params": dataclasses.asdict(model.params)}, records)
+    if args.json != "-":
+        print(f"{n} step(s), {n_ok} successful, written to {args.json}")
     return 0

@@ -1,57 +1,130 @@
-"""Step records for `gaitsynth step`: reading steps from CSV, evaluating them, a table."""
+"""Step records for `gaitsynth step`: reading steps from CSV, evaluating them, a table, and the
+JSON document, all a block of rows at a time (a CSV of millions of rows is held as one float
+array, never as text or records)."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
-import io
 import sys
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
 from ...errors import GaitsynthError
+from ...io import atomic_text_writer, iter_dumps
 from ...models import Model
 
-__all__ = ["read_steps_csv", "evaluate_steps", "format_table"]
+__all__ = ["BLOCK_ROWS", "read_steps_csv", "evaluate_steps", "iter_step_records", "format_table", "table_lines",
+           "write_steps_json"]
+
+BLOCK_ROWS = 10_000
+"""Rows parsed, stepped and written at a time."""
 
 
-def read_steps_csv(path: str | Path, columns: tuple[str, ...]) -> np.ndarray:
-    """Read a CSV whose header names exactly ``columns`` (any order); return rows in that order.
+@contextlib.contextmanager
+def _open_csv(path: str | Path) -> Iterator[TextIO]:
+    """The CSV as text: a file decoded as UTF-8 with or without a byte-order mark, or stdin for ``-``."""
+    if str(path) == "-":
+        yield sys.stdin
+        return
+    with open(path, encoding="utf-8-sig", newline="") as fh:
+        yield fh
 
-    Raises ``ValueError`` naming the file, the row and the column on any malformed content.
-    """
-    text = Path(path).read_text() if str(path) != "-" else sys.stdin.read()
-    reader = csv.reader(io.StringIO(text))
+
+def _header(reader: Any, path: str | Path, columns: tuple[str, ...]) -> list[str]:
+    """The header row (a byte-order mark left by stdin dropped), checked against ``columns``."""
     try:
         header = [h.strip() for h in next(reader)]
     except StopIteration:
         raise GaitsynthError(f"{path}: empty CSV; expected a header {','.join(columns)}") from None
+    if header:
+        header[0] = header[0].lstrip("\ufeff").strip()
     if sorted(header) != sorted(columns):
         raise GaitsynthError(f"{path}: CSV header must be {','.join(columns)} (any order), "
-                         f"got {','.join(header)}")
-    order = [header.index(c) for c in columns]
-    rows = [r for r in reader if r and any(f.strip() for f in r)]
-    if not rows:
-        raise GaitsynthError(f"{path}: CSV has a header but no rows")
-    for i, r in enumerate(rows, start=2):
-        if len(r) != len(columns):
-            raise GaitsynthError(f"{path}: row {i} has {len(r)} fields, expected {len(columns)}")
+                             f"got {','.join(header)}")
+    return header
+
+
+def _parse_block(rows: list[list[str]], lines: list[int], path: str | Path, header: list[str]) -> np.ndarray:
+    """The rows as floats in the header's order; a wrong field count, a field that is not a number
+    or one that is not finite raises, naming the row (its line in the file) and the column."""
+    for r, line in zip(rows, lines):
+        if len(r) != len(header):
+            raise GaitsynthError(f"{path}: row {line} has {len(r)} fields, expected {len(header)}")
     try:
         table = np.array(rows, dtype=float)
     except ValueError:
-        for i, r in enumerate(rows, start=2):
+        for r, line in zip(rows, lines):
             for name, field in zip(header, r):
                 try:
                     float(field)
                 except ValueError:
-                    raise GaitsynthError(f"{path}: row {i}, column {name}: {field.strip()!r} "
-                                     "is not a number") from None
+                    raise GaitsynthError(f"{path}: row {line}, column {name}: {field.strip()!r} "
+                                         "is not a number") from None
         raise
-    if np.isnan(table).any():
-        i, j = np.argwhere(np.isnan(table))[0]
-        raise GaitsynthError(f"{path}: row {i + 2}, column {header[j]}: NaN is not a valid value")
-    return table[:, order]
+    bad = ~np.isfinite(table)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise GaitsynthError(f"{path}: row {lines[i]}, column {header[j]}: {rows[i][j].strip()!r} is not a finite "
+                             "number (NaN and infinities are not valid values)")
+    return table
+
+
+def _blocks(reader: Any, path: str | Path, header: list[str], block_rows: int) -> Iterator[np.ndarray]:
+    """The non-blank rows after the header, parsed ``block_rows`` at a time."""
+    rows: list[list[str]] = []
+    lines: list[int] = []
+    for r in reader:
+        if r and any(f.strip() for f in r):
+            rows.append(r)
+            lines.append(reader.line_num)
+        if len(rows) == block_rows:
+            yield _parse_block(rows, lines, path, header)
+            rows, lines = [], []
+    if rows:
+        yield _parse_block(rows, lines, path, header)
+
+
+def read_steps_csv(path: str | Path, columns: tuple[str, ...], *, block_rows: int = BLOCK_ROWS) -> np.ndarray:
+    """Read a CSV whose header names exactly ``columns`` (any order); return rows in that order.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file (UTF-8, a byte-order mark allowed), or ``-`` for stdin.
+    columns : tuple of str
+        The column names, in the order of the result's columns.
+    block_rows : int
+        Rows parsed at a time (the text is never held whole).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(rows, len(columns))`` floats, all finite.
+
+    Raises
+    ------
+    GaitsynthError
+        On any malformed content, naming the file, the row (its line in the file) and the column:
+        a wrong header, no rows, a wrong field count, a field that is not a number or not finite
+        (NaN, inf), text that is not UTF-8.
+    """
+    try:
+        with _open_csv(path) as fh:
+            reader = csv.reader(fh)
+            header = _header(reader, path, columns)
+            order = [header.index(c) for c in columns]
+            blocks = [block[:, order] for block in _blocks(reader, path, header, block_rows)]
+    except UnicodeDecodeError as exc:
+        raise GaitsynthError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+    except csv.Error as exc:
+        raise GaitsynthError(f"{path}: malformed CSV: {exc}") from None
+    if not blocks:
+        raise GaitsynthError(f"{path}: CSV has a header but no rows")
+    return np.concatenate(blocks)
 
 
 def evaluate_steps(model: Model, table: np.ndarray) -> list[dict[str, Any]]:
@@ -76,18 +149,62 @@ def evaluate_steps(model: Model, table: np.ndarray) -> list[dict[str, Any]]:
     return records
 
 
-def format_table(records: list[dict[str, Any]]) -> str:
-    """A fixed-width table of the step records, failures spelled out."""
-    if not records:
-        return ""
-    keys = list(records[0])
-    cols = [k for k in keys if k != "failure"]
+def iter_step_records(model: Model, table: np.ndarray, *, block_rows: int = BLOCK_ROWS) -> Iterator[dict[str, Any]]:
+    """The records of :func:`evaluate_steps`, stepped ``block_rows`` rows at a time."""
+    for start in range(0, table.shape[0], block_rows):
+        yield from evaluate_steps(model, table[start:start + block_rows])
+
+
+def table_lines(records: Iterable[dict[str, Any]]) -> Iterator[str]:
+    """The lines of :func:`format_table`, one record at a time (none for no records)."""
+    cols: list[str] | None = None
 
     def cell(v: Any) -> str:
         return "-" if v is None else f"{v:.6g}"
 
-    lines = ["  ".join(f"{k:>10}" for k in cols) + "  result"]
     for r in records:
-        lines.append("  ".join(f"{cell(r[k]):>10}" for k in cols) + "  "
-                     + ("ok" if r["failure"] is None else f"FAIL: {r['failure']}"))
-    return "\n".join(lines)
+        if cols is None:
+            cols = [k for k in r if k != "failure"]
+            yield "  ".join(f"{k:>10}" for k in cols) + "  result"
+        yield ("  ".join(f"{cell(r[k]):>10}" for k in cols) + "  "
+               + ("ok" if r["failure"] is None else f"FAIL: {r['failure']}"))
+
+
+def format_table(records: list[dict[str, Any]]) -> str:
+    """A fixed-width table of the step records, failures spelled out."""
+    return "\n".join(table_lines(records))
+
+
+def write_steps_json(target: str, head: dict[str, Any], records: Iterable[dict[str, Any]]) -> tuple[int, int]:
+    """Write ``{**head, "steps": [records...]}`` as strict JSON (indent 2) record by record, to
+    stdout for ``-`` or atomically to the file ``target`` (replaced only once complete).
+
+    Parameters
+    ----------
+    target : str
+        A file, or ``-`` for stdout.
+    head : dict
+        The members before ``"steps"``.
+    records : iterable of dict
+        The step records, consumed lazily.
+
+    Returns
+    -------
+    tuple of int
+        The number of records and of successful steps among them.
+    """
+    counts = [0, 0]
+
+    def counted() -> Iterator[dict[str, Any]]:
+        for rec in records:
+            counts[0] += 1
+            counts[1] += rec["failure"] is None
+            yield rec
+
+    pieces = iter_dumps(head, "steps", counted())
+    if target == "-":
+        sys.stdout.writelines(pieces)
+    else:
+        with atomic_text_writer(target) as fh:
+            fh.writelines(pieces)
+    return counts[0], counts[1]

@@ -100,3 +100,81 @@ def test_step_refuses_non_finite_values_in_one_line(capsys, flag, value):
     code = main(["step", "--model", "ip2d", *[f"{k}={v}" for k, v in argv.items()]])
     out, err = capsys.readouterr()
     assert code == 2 and flag in err and "finite" in err and len(err.strip().splitlines()) == 1 and not out
+
+
+def test_csv_with_a_byte_order_mark_is_read(capsys, tmp_path, monkeypatch):
+    """Issue #16: a UTF-8 BOM (as spreadsheets write it) made the header 'not v0,x,p'."""
+    import io
+    f = tmp_path / "bom.csv"
+    f.write_bytes("\ufeffv0,x,p\n0.3,0.5,0.05\n".encode())
+    code, out, err = run(capsys, "step", "--model", "ip2d", "--input", str(f), "--json", "-")
+    assert code == 0 and err == "" and json.loads(out)["steps"][0]["v0"] == 0.3
+    monkeypatch.setattr(sys, "stdin", io.StringIO("\ufeffp,v0,x\n0.05,0.3,0.5\n"))
+    code, out, err = run(capsys, "step", "--model", "ip2d", "--input", "-", "--json", "-")
+    assert code == 0 and err == "" and json.loads(out)["steps"][0]["x"] == 0.5
+
+
+@pytest.mark.parametrize("value", ["inf", "-inf", "Infinity", "nan", "NaN"])
+def test_csv_refuses_non_finite_fields_naming_row_and_column(capsys, tmp_path, value):
+    """Issue #16: inf in a CSV row was accepted (and its input written as null); the row named is
+    the line in the file, blank lines counted."""
+    f = tmp_path / "bad.csv"
+    f.write_text(f"v0,x,p\n0.3,0.5,0.05\n\n0.3,0.5,{value}\n")
+    code, out, err = run(capsys, "step", "--model", "ip2d", "--input", str(f), "--json", "-")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert "row 4, column p" in err and "finite" in err
+
+
+def test_large_csv_is_streamed_to_the_same_json(capsys, tmp_path):
+    """Rows are stepped and written a block at a time; the file is byte for byte the document
+    written at once (three blocks here)."""
+    from gaitsynth.studies.cli.steps_io import BLOCK_ROWS, evaluate_steps
+
+    from gaitsynth.io import dumps
+
+    n = 2 * BLOCK_ROWS + 7
+    rows = np.c_[np.linspace(0.05, 1.2, n), np.linspace(1.4, 0.1, n), np.linspace(0, 0.4, n)]
+    f, target = tmp_path / "in.csv", tmp_path / "out.json"
+    f.write_text("v0,x,p\n" + "\n".join(",".join(map(repr, r)) for r in rows.tolist()) + "\n")
+    code, out, _ = run(capsys, "step", "--model", "ip2d", "--input", str(f), "--json", str(target))
+    assert code == 0 and f"{n} step(s)" in out
+    whole = {"model": "ip2d", "params": {"p_max": None, "t_min": 0.0, "x_max": None},
+             "steps": evaluate_steps(IP2D(), rows)}
+    assert target.read_text() == dumps(whole)
+
+
+def test_streamed_json_holds_one_block_in_memory(capsys, tmp_path):
+    """The old writer held every record and the whole text (about 2.3 GB for 1e6 rows)."""
+    import tracemalloc
+    n = 60_000
+    f, target = tmp_path / "in.csv", tmp_path / "out.json"
+    f.write_text("v0,x,p\n" + "0.3,0.5,0.05\n" * n)
+    tracemalloc.start()
+    try:
+        code = main(["step", "--model", "ip2d", "--input", str(f), "--json", str(target)])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    capsys.readouterr()
+    assert code == 0 and len(json.loads(target.read_text())["steps"]) == n
+    assert peak < 25e6, f"peak {peak / 1e6:.0f} MB"
+
+
+def test_interrupted_stream_leaves_the_old_file(capsys, tmp_path, monkeypatch):
+    import gaitsynth.studies.cli.steps_io as steps_io
+    f, target = tmp_path / "in.csv", tmp_path / "out.json"
+    f.write_text("v0,x,p\n" + "0.3,0.5,0.05\n" * 25_000)
+    target.write_text("old")
+    evaluate = steps_io.evaluate_steps
+    blocks = []
+
+    def second_block_fails(model, table):
+        blocks.append(len(table))
+        if len(blocks) == 2:
+            raise KeyboardInterrupt
+        return evaluate(model, table)
+
+    monkeypatch.setattr(steps_io, "evaluate_steps", second_block_fails)
+    assert main(["step", "--model", "ip2d", "--input", str(f), "--json", str(target)]) == 130
+    capsys.readouterr()
+    assert target.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["in.csv", "out.json"]

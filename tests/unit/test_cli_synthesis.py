@@ -56,6 +56,11 @@ def test_robustness_json(capsys):
     (["robustness", "--steps", "0"], "--steps"),
     (["robustness", "--seeds", "0"], "--seeds"),
     (["robustness", "--negative-pushoff", "wrap"], "--negative-pushoff"),
+    # caps that bound the run (issue #16: 1e7 steps x 1000 seeds x 200² surface points ran for years)
+    (["robustness", "--steps", "20001"], "--steps"),
+    (["robustness", "--seeds", "101"], "--seeds"),
+    (["robustness", "--surface-points", "21"], "--surface-points"),
+    (["robustness", "--steps", "20000", "--seeds", "6"], "--steps x --seeds"),
 ])
 def test_bad_input_exits_2(capsys, argv, needle):
     code, out, err = run(capsys, *argv)
@@ -80,3 +85,32 @@ def test_weight_selection():
                         settings=gs.ParetoSettings())
     assert select(front, parse_weights("1,0,0")).evaluation.margin_min == 0.1
     assert select(front, parse_weights("0,1,0")).evaluation.nu_max == 0.6
+
+
+def test_optimal_controller_is_chosen_without_the_robustness_evaluation(capsys, monkeypatch):
+    """Issue #16: `robustness --controller optimal` evaluated the whole Pareto front (thresholds,
+    guaranteed tolerances, robustness limits: minutes) only to choose by margin, ν and TCOT."""
+    import gaitsynth.synthesis.pareto as pareto
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the choice of the optimal controller evaluated robustness")
+
+    for name in ("simulated_thresholds", "guaranteed_tolerance", "robustness_limit"):
+        monkeypatch.setattr(pareto, name, forbidden)
+    code, out, _ = run(capsys, "robustness", "--controller", "optimal", "--resolution", "101", "--steps", "50",
+                       "--seeds", "1", "--surface-points", "2", "--json", "-")
+    assert code == 0 and json.loads(out)["steps"] == 50
+
+
+def test_optimal_controller_is_the_full_fronts_choice():
+    from gaitsynth.synthesis.pareto import optimal_controller, pareto_front
+
+    import gaitsynth as gs
+
+    ctx = gs.design_context(resolution=101)
+    s = gs.ParetoSettings(eps=(0.7, 0.8, 0.9), steps=60, guarantee=None, limit=None)
+    for weights in ((1.0, 1.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.2)):
+        full = select(pareto_front(ctx, s), weights)
+        quick = optimal_controller(ctx, weights, s)
+        assert quick.controller == full.controller and quick.eps == full.eps
+        assert full.evaluation.M_v > 0 and quick.evaluation.M_v != quick.evaluation.M_v   # NaN: not evaluated

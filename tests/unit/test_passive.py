@@ -87,3 +87,65 @@ def test_passive_bad_input_exits_2(capsys, argv):
     assert main(["passive", *argv]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "--" in err
+
+
+@pytest.fixture
+def newton_budget(monkeypatch):
+    """Count the Newton solves of the continuation, failing fast past ``limit`` (the old fixed
+    0.0005 steps needed about 1400 per gait to reach γ = 0.7 and ran for minutes)."""
+    import gaitsynth.models.walker_gaits as wg
+
+    calls, limit, solve = [], 150, wg.find_gait
+
+    def counted(*args, **kwargs):
+        calls.append(args[0].slope)
+        assert len(calls) <= limit, f"more than {limit} Newton solves"
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(wg, "find_gait", counted)
+    return calls
+
+
+def test_passive_at_a_steep_slope_ends_in_seconds(capsys, newton_budget):
+    """Issue #16: `gaitsynth passive --slope 0.7` ran forever (1400 continuation steps per gait)."""
+    assert main(["passive", "--slope", "0.7", "--resolution", "5", "--steps", "2", "--json", "-"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [g["kind"] for g in doc["gaits"]] == ["long-period", "short-period"] and doc["basin_area"] is None
+    w = SimplestWalker(slope=0.7)
+    for g in doc["gaits"]:                      # true fixed points of the step map, not budget leftovers
+        z = np.array([g["theta"], g["thetadot"]])
+        np.testing.assert_allclose(w.step(z).next_state, z, atol=1e-9)
+    assert len(newton_budget) < 150
+
+
+@pytest.mark.parametrize("slope,expected", [
+    # the same branches continued in fixed small steps in γ (0.002 up to 0.369; the old 0.0005 down to 0.0001)
+    (0.369, {"long-period": (0.6369405240590376, -0.28341309113820884),
+             "short-period": (0.58204941811502, -0.3835797733893454)}),
+    (0.0001, {"long-period": (0.045049148, -0.0469792271), "short-period": (0.0437890075, -0.0476579903)}),
+])
+def test_adaptive_continuation_stays_on_its_branch(slope, expected, newton_budget):
+    found = {g.kind: (g.theta, g.thetadot) for g in gaits(slope)}
+    for kind, z in expected.items():
+        assert found[kind] == pytest.approx(z, abs=1e-9)
+
+
+def test_continuation_budget_ends_with_a_slope_error(capsys, monkeypatch):
+    import gaitsynth.models.walker_gaits as wg
+    monkeypatch.setattr(wg, "MAX_SOLVES", 3)
+    with pytest.raises(gs.GaitsynthError, match="slope 0.3"):
+        gaits(0.3)
+    assert main(["passive", "--slope", "0.3"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--slope 0.3" in err
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--resolution", "402"], "--resolution"), (["--steps", "2001"], "--steps"),
+    (["--resolution", "401", "--steps", "41"], "--resolution² x --steps"),
+])
+def test_passive_caps_bound_the_basin_work(capsys, argv, needle):
+    """The basin's cost grows as resolution² x steps: 2001² x 10000 (allowed before) took days."""
+    assert main(["passive", "--slope", "0.004", *argv]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and needle in err

@@ -140,3 +140,41 @@ def test_pareto_front_beats_the_thesis_controller(ctx):
     # every front point is feasible along the design range and non-dominated
     for q in front.front:
         assert q.evaluation.nu_failures == 0 and q.evaluation.margin_min > 0
+
+
+def test_simulate_with_several_seeds_is_each_seed_alone(ctx):
+    """One batch of k seeds (leading axis) gives every run exactly its seed's signs."""
+    ctl = thesis_controller(ctx)
+    levels = np.array([[0.03, 0.08, 0.2]])
+    both = simulate(ctx.model, ctl, ctx.gait, steps=300, m_v=levels, m_x=0.01, seed=[4, 9], keep_history=True)
+    for j, seed in enumerate((4, 9)):
+        alone = simulate(ctx.model, ctl, ctx.gait, steps=300, m_v=levels[0], m_x=0.01, seed=seed, keep_history=True)
+        np.testing.assert_array_equal(both.failed[j], alone.failed)
+        np.testing.assert_array_equal(both.history[:, j], alone.history)
+        np.testing.assert_array_equal(both.tcot[j], alone.tcot)
+    with pytest.raises(ValueError, match="seed"):
+        simulate(ctx.model, ctl, ctx.gait, steps=5, m_v=np.zeros(3), seed=[1, 2])
+
+
+def test_joint_thresholds_are_the_kind_by_kind_bisections(ctx):
+    """M_v, M_x, M_p from one batched bisection equal one bisection per kind over one scalar run
+    per seed (the algorithm before the batching)."""
+    from gaitsynth.synthesis.robustness import NOISE_BRACKETS, simulated_thresholds
+
+    ctl = thesis_controller(ctx)
+
+    def alone(kind):
+        def survive(m):
+            return all(not simulate(ctx.model, ctl, ctx.gait, steps=150, seed=s, **{f"m_{kind}": m}).failed
+                       for s in range(2))
+        return float(threshold(lambda m: np.asarray(survive(float(m))), 0.0, NOISE_BRACKETS[kind], tol=1e-3))
+
+    assert simulated_thresholds(ctx, ctl, steps=150, seeds=2, tol=1e-3) == {k: alone(k) for k in "vxp"}
+
+
+def test_threshold_bisects_each_element_in_its_own_bracket():
+    limits = np.array([0.013, 0.05, 0.5])
+    joint = threshold(lambda m: m <= limits, 0.0, np.array([0.3, 0.3, 0.2]), tol=1e-3, shape=(3,))
+    alone = [float(threshold(lambda m, c=c: np.asarray(m <= c), 0.0, hi, tol=1e-3)) for c, hi in zip(limits, (0.3, 0.3, 0.2))]
+    np.testing.assert_array_equal(joint, alone)
+    assert joint[2] == 0.2                                  # hi survives: hi
