@@ -19,8 +19,9 @@ def add(sub: Any) -> None:
                        description="ε-constraint LPs (cvxpy + Clarabel) over two-slope absolute-value "
                        "step-size controllers; every point and the thesis controller evaluated alike.")
     add_controller_args(p)
-    p.add_argument("--steps", type=integer("--steps", low=1, high=10_000_000), default=4000,
-                   help="steps per threshold run (1..1e7)")
+    p.add_argument("--steps", type=integer("--steps", low=1, high=20_000), default=4000,
+                   help="steps per threshold run (1..20000; the default front takes a few minutes, the cost grows "
+                   "linearly with it)")
     p.set_defaults(handler=run)
 
 
