@@ -138,7 +138,7 @@ def test_large_csv_is_streamed_to_the_same_json(capsys, tmp_path):
     f.write_text("v0,x,p\n" + "\n".join(",".join(map(repr, r)) for r in rows.tolist()) + "\n")
     code, out, _ = run(capsys, "step", "--model", "ip2d", "--input", str(f), "--json", str(target))
     assert code == 0 and f"{n} step(s)" in out
-    whole = {"model": "ip2d", "params": {"p_max": None, "t_min": 0.0, "x_max": None},
+    whole = {"model": "ip2d", "params": {"p_max": None, "t_min": 0.0, "x_max": None, "slope": 0.0},
              "steps": evaluate_steps(IP2D(), rows)}
     assert target.read_text() == dumps(whole)
 
