@@ -102,7 +102,8 @@ class RegionSequence(Result):
 
     def limit_estimate(self) -> tuple[float, float]:
         """Aitken Δ² extrapolation of the lower and upper end of X_n (geometric convergence):
-        an estimate of X_∞'s ends when the sequence converges slowly (NaN if it cannot tell)."""
+        an estimate of X_∞'s ends when the sequence converges slowly, kept outside the last set
+        (C_n grow, V_n shrink) and inside the computed state range (NaN with fewer than three sets)."""
         ends = np.array([s.bounds for s in self.sets[1:]], float)
         out = []
         for k in range(2):
@@ -112,8 +113,13 @@ class RegionSequence(Result):
                 continue
             a, b, c = e[-3:]
             den = (c - b) - (b - a)
-            out.append(float(c) if abs(c - b) < 1e-14 else
-                       (float(c - (c - b) ** 2 / den) if abs(den) > 1e-300 else np.nan))
+            est = (float(c) if abs(c - b) < 1e-14 else
+                   (float(c - (c - b) ** 2 / den) if abs(den) > 1e-300 else np.nan))
+            # the limit contains the last set and lies in the computed range (a non-geometric
+            # tail can extrapolate past either)
+            grows_down = (self.kind == "controllable") == (k == 0)
+            est = min(est, float(c)) if grows_down else max(est, float(c))
+            out.append(float(np.clip(est, self.domain.state_lo, self.domain.state_hi)))
         return out[0], out[1]
 
     def check(self, tol: float | None = None, viable: RegionSequence | None = None) -> list[str]:

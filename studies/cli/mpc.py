@@ -60,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
     goal = gs.Goal("heading", args.speed, 0.0)
     settings = gs.MPCSettings(compiled=args.compiled)
     if args.initial is not None:
+        if args.plot:
+            raise UsageError("--plot applies to the evaluation over a grid, not to one run from --initial")
         g0, v0, f0 = _initial(args.initial, model)
         ctl = gs.MPC(model, args.horizon, goal, settings)
         run = gs.run_closed_loop(model, ctl.control, (g0, v0, f0), goal, steps=args.steps, solve_log=ctl.log)

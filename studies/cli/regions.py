@@ -200,7 +200,9 @@ def regions_summary(res: RegionsRun) -> str:
                      "not converged, it grows (upper ends: " + ", ".join(f"{b[1]:.4g}" for b in c.growth()[1:]) + ")")
     elif c.converged_at is None:
         lo, hi = c.limit_estimate()
-        lines.append(f"  not converged by n_max = {c.n}; Aitken estimate of the limit: [{lo:.6g}, {hi:.6g}]")
+        estimate = (f"Aitken estimate of the limit: [{lo:.6g}, {hi:.6g}]" if np.isfinite([lo, hi]).all()
+                    else "no limit estimate (it needs three sets: --n-max >= 3)")
+        lines.append(f"  not converged by n_max = {c.n}; {estimate}")
     else:
         lines.append(f"  C_∞ = C_{c.converged_at} = {c.infinity}  "
                      f"(extended regions stop changing at n = {c.extended_converged_at})")
@@ -212,7 +214,9 @@ def regions_summary(res: RegionsRun) -> str:
     lines.append(f"  V_∞ = {v.infinity} (V_n stops changing at n = {v.converged_at});  "
                  f"μ(V_∞ \\ C_∞) = {viable_not_controllable(v, c):.3g}")
     if res.strict is not None:
-        lines.append(f"  Ĉ_∞ = {res.strict.infinity} (converged at {res.strict.converged_at})")
+        conv = res.strict.converged_at
+        lines.append(f"  Ĉ_∞ = {res.strict.infinity} " + (f"(converged at {conv})" if conv is not None
+                                                           else f"(not converged by n_max = {res.strict.n})"))
     s = res.solver()
     lines.append(f"solver: {s['nlp_solves']} NLP solves, {s['failures']} failures, "
                  f"{s['infeasible']} infeasible, {s['seconds']:.2f} s in IPOPT/SQP"
@@ -331,7 +335,11 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
         speed = float(args.target[0]) if args.target else 0.3
     except ValueError:
         raise UsageError(f"--target must be a number, got {args.target[0]!r}") from None
+    if args.heading != 0.0 and args.goal != "heading":
+        raise UsageError(f"--heading applies only to --goal heading (got --goal {args.goal})")
     if args.goal == "still":
+        if args.target:
+            raise UsageError("--target does not apply to --goal still (the goal is speed 0)")
         speed = 0.0
     goal = gs.Goal(args.goal, speed, args.heading)
     res = args.resolution or 13
@@ -347,7 +355,8 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
         grid = gs.plane_regions(model, goal, n_max=n_max, gammas=gammas, speeds=speeds,
                                 progress=lambda _: bar.update(next(k, res)))
     assert isinstance(grid, gs.PlaneGrid)
-    n_conv = next((n for n in range(2, n_max + 1) if grid.area(n) == grid.area(n - 1)), None)
+    # converged_at: the smallest m with C_m = C_{m+1} (as for the 2D models)
+    n_conv = next((n - 1 for n in range(2, n_max + 1) if np.array_equal(grid.mask(n), grid.mask(n - 1))), None)
     doc = {"model": "ip3d", "params": dataclasses.asdict(model.params),
            "goal": {"kind": goal.kind, "speed": goal.speed, "heading": goal.heading},
            "target": [[goal.speed, goal.speed]], "state_names": list(model.state_names), **grid.to_json(),

@@ -55,6 +55,13 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--m: {exc}") from None
     ctx = gs.design_context(model, resolution=args.design_resolution) if isinstance(model, gs.IP2D) else None
     nominal = None if ctx is None else ctx.gait.v
+    skipped = None if ctx is not None else f"{args.model} has no thesis controller (no nominal gait)"
+    ctl = None
+    if ctx is not None:
+        try:   # before any kernel: the design needs the step-time boundary (eq. 6.7)
+            ctl = gs.thesis_controller(ctx)
+        except gs.GaitsynthError as exc:
+            skipped = f"no thesis controller for these limits ({exc}; it needs --t-min > 0)"
     settings = gs.LimitSettings(engine=args.engine, resolution=args.resolution, tol=args.tol)
     quiet = args.json == "-"
     # about: the bracket's doublings, two bisections to --tol, the sweep (one bar step per kernel)
@@ -68,21 +75,26 @@ def run(args: argparse.Namespace) -> int:
     kernel = gs.viable(model, noise=gs.Noise.of(args.noise, m, pushoff=args.pushoff_rule), engine=args.engine,
                        resolution=args.resolution, controls=model.control_names[:1])
     controllers = []
-    if ctx is not None and nominal is not None:
-        ctl = gs.thesis_controller(ctx)
-        g = gs.guaranteed_tolerance(model, ctl, args.noise, nominal, pushoff=args.pushoff_rule)
-        best = gs.most_robust_controller(ctx, args.noise, pushoff=args.pushoff_rule)
-        for name, c, tol in (("thesis", ctl, g), ("most_robust", best.controller, best.guaranteed)):
-            sim = gs.simulated_threshold(ctx, c, args.noise, steps=args.sim_steps, negative_pushoff=args.pushoff_rule)
-            controllers.append({"name": name, "params": c.to_json()["params"], "guaranteed": tol.m, "simulated": sim,
-                                "ratio": _ratio(tol.m, limit.M_star), "ratio_nominal": _ratio(tol.m, limit.M_star_nominal),
-                                "simulated_ratio": _ratio(sim, limit.M_star),
-                                "invariant": tol.invariant.intervals.tolist()})
+    if ctx is not None and nominal is not None and ctl is not None:
+        try:
+            g = gs.guaranteed_tolerance(model, ctl, args.noise, nominal, pushoff=args.pushoff_rule)
+            best = gs.most_robust_controller(ctx, args.noise, pushoff=args.pushoff_rule)
+        except gs.GaitsynthError as exc:   # M* stands on its own; say why the controllers are missing
+            skipped = f"the controllers' tolerances are not defined here: {exc}"
+        else:
+            for name, c, tol in (("thesis", ctl, g), ("most_robust", best.controller, best.guaranteed)):
+                sim = gs.simulated_threshold(ctx, c, args.noise, steps=args.sim_steps,
+                                             negative_pushoff=args.pushoff_rule)
+                controllers.append({"name": name, "params": c.to_json()["params"], "guaranteed": tol.m,
+                                    "simulated": sim, "ratio": _ratio(tol.m, limit.M_star),
+                                    "ratio_nominal": _ratio(tol.m, limit.M_star_nominal),
+                                    "simulated_ratio": _ratio(sim, limit.M_star),
+                                    "invariant": tol.invariant.intervals.tolist()})
     doc = {"model": args.model, "noise": args.noise, "pushoff_rule": args.pushoff_rule,
            "M_star": limit.M_star, "M_star_bracket": list(limit.bracket),
            "M_star_nominal": limit.M_star_nominal, "nominal": nominal,
            "m": m, "kernel": kernel.infinity.intervals.tolist(), "kernel_converged": kernel.converged_at is not None,
-           "controllers": controllers,
+           "controllers": controllers, "controllers_skipped": skipped,
            "solver": {"limit": {**limit.log, "evaluations": len(limit.evaluations), "undecided": limit.undecided},
                       "kernel": {k: kernel.log.get(k) for k in ("nlp_solves", "failures", "infeasible", "seconds")}}}
     emit_json(args.json, doc)
@@ -95,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
         if limit.M_star_nominal is not None:
             print(f"M*_{args.noise} keeping the nominal gait {nominal:g}: {limit.M_star_nominal:.5f}")
         print(f"K(m_{args.noise} = {m:.5g}) = {kernel.infinity}")
+        if skipped:
+            print(f"controllers: none ({skipped})")
         for row in controllers:
             print(f"{row['name']} controller: guaranteed {row['guaranteed']:.5f} ({row['ratio']:.1%} of M*), "
                   f"simulated {row['simulated']:.5f} ({row['simulated_ratio']:.1%} of M*)")
