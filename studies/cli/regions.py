@@ -155,6 +155,7 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
         area[name] = {str(n): r.measure for n, r in enumerate(regions) if r is not None}
         area[name]["inf"] = c.extended_infinity(name).measure
     lo_est, hi_est = c.limit_estimate()
+    resolved = areas_resolved(c)
     doc: dict[str, Any] = {
         "model": res.name,
         "params": model_params(res.model),
@@ -169,6 +170,7 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
         "viable_converged_at": v.converged_at,
         "extended": ext,
         "area": area,
+        "area_resolved": resolved,
         "claims": {
             "two_step_ratio": two_step_ratio(c),
             "extended_area_ratio": {k: extended_area_ratios(c, k) for k in res.model.control_names},
@@ -182,6 +184,15 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
         doc["strict"] = _sets_json(res.strict, 0)
         doc["strict_converged_at"] = res.strict.converged_at
     return doc
+
+
+def areas_resolved(seq: gs.RegionSequence) -> bool:
+    """Whether the state samples resolve the sets: every non-degenerate piece of C_1..C_n spans
+    at least two sample spacings (otherwise the trapezoidal areas of the extended regions are
+    dominated by the spacing, not by the regions)."""
+    h = float(np.max(np.diff(seq.domain.samples)))
+    widths = [hi - lo for s in seq.sets[1:] for lo, hi in s.intervals if hi - lo > 1e-9]
+    return not widths or min(widths) >= 2 * h
 
 
 def _ratio(value: float, denominator: str) -> str:
@@ -207,6 +218,9 @@ def regions_summary(res: RegionsRun) -> str:
         lines.append(f"  C_∞ = C_{c.converged_at} = {c.infinity}  "
                      f"(extended regions stop changing at n = {c.extended_converged_at})")
     lines.append(f"  μ(C_2)/μ(C_∞) = {_ratio(two_step_ratio(c), 'μ(C_∞)')}")
+    if not areas_resolved(c):
+        lines.append(f"  note: the {len(c.domain.samples)} state samples do not resolve the sets (a piece narrower than "
+                     "two spacings): the extended areas below are rough; raise --resolution")
     for k in res.model.control_names:
         r = extended_area_ratios(c, k)
         lines.append(f"  μ(C̄_2^{k})/μ(C̄_∞^{k}) = {_ratio(r.get('2', float('nan')), f'area(C̄_∞^{k})')}   "

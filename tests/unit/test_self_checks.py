@@ -129,6 +129,10 @@ def test_absurd_limits_are_refused_and_long_legs_compute():
     (["regions", "--model", "ip2d", "--state-max", "3"], "--state-max applies only"),
     (["regions", "--model", "ip3d", "--strict"], "--strict does not apply"),
     (["mpc", "--horizon", "2", "--seed", "99999999999"], "--seed"),
+    (["regions", "--model", "ip3d", "--goal", "still", "--heading", "-3.14"], "--heading applies only"),
+    (["regions", "--model", "ip3d", "--goal", "still", "--target", "0.3"], "--target does not apply"),
+    (["pareto", "--controller", "optimal"], "do not apply to pareto"),
+    (["mpc", "--horizon", "1", "--initial", "0,0,0", "--plot", "figs"], "--plot applies to the evaluation"),
     (["regions", "--model", "ip2d", "--json", ""], "--json must name a file"),
     (["regions", "--model", "ip2d", "--plot", ""], "--plot must name a folder"),
     (["reproduce", "--out", ""], "--out must name a folder"),
@@ -176,3 +180,11 @@ def test_controllable_regions_of_a_viable_target_lie_in_the_viable_set():
     shrunk = dataclasses.replace(v, sets=[v.sets[0], gs.IntervalSet([[0.2, 0.5]])], converged_at=1)
     messages = c.check(viable=shrunk)
     assert any("not inside V_∞" in m for m in messages)
+
+
+def test_limit_estimate_contains_the_last_set_and_stays_in_range():
+    c = gs.controllable(gs.IP2D(), 0.99, n_max=3, resolution=11)
+    lo, hi = c.limit_estimate()
+    assert lo <= c.sets[3].bounds[0] and c.sets[3].bounds[1] <= hi <= 1.0
+    short = gs.controllable(gs.IP2D(), 0.3, n_max=1, resolution=5)
+    assert np.isnan(short.limit_estimate()).all()
