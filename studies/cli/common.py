@@ -66,6 +66,14 @@ def integer(flag: str, *, low: int, high: int | None = None) -> Callable[[str], 
     return parse
 
 
+def _expanded(flag: str, text: str) -> Path:
+    """``text`` as a path with ``~`` expanded (an unknown ``~user`` is a usage error)."""
+    try:
+        return Path(text).expanduser()
+    except RuntimeError:
+        raise argparse.ArgumentTypeError(f"{flag}: cannot expand {text!r} (no such user's home)") from None
+
+
 def _writable_folder(flag: str, folder: Path) -> None:
     """Refuse ``folder`` unless a file can be created in it or in its nearest existing ancestor."""
     probe = folder
@@ -96,7 +104,7 @@ def output_file(flag: str, *, stdout: bool = True) -> Callable[[str], str]:
         if not text.strip():
             raise argparse.ArgumentTypeError(f"{flag} must name a file{' (or - for stdout)' if stdout else ''}, "
                                              "got an empty string")
-        path = Path(text).expanduser()
+        path = _expanded(flag, text)
         if path.is_dir():
             raise argparse.ArgumentTypeError(f"{flag} must name a file, {text!r} is a folder")
         if path.exists() and not os.access(path, os.W_OK):
@@ -111,7 +119,7 @@ def output_dir(flag: str) -> Callable[[str], str]:
     def parse(text: str) -> str:
         if not text.strip():
             raise argparse.ArgumentTypeError(f"{flag} must name a folder, got an empty string")
-        path = Path(text).expanduser()
+        path = _expanded(flag, text)
         if path.exists() and not path.is_dir():
             raise argparse.ArgumentTypeError(f"{flag} must name a folder, {text!r} is a file")
         _writable_folder(flag, path)

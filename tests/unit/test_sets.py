@@ -1,7 +1,7 @@
 """Set types: interval algebra, extended-region unions, grid sets (with property tests)."""
 
 import numpy as np
-from gaitsynth.regions.sets import ExtendedRegion, GridSet, IntervalSet
+from gaitsynth.regions.sets import MERGE_GAP, ExtendedRegion, GridSet, IntervalSet
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -14,11 +14,13 @@ def intervals():
 @settings(max_examples=200, deadline=None)
 @given(a=intervals(), b=intervals())
 def test_interval_algebra_measures(a, b):
+    # gaps narrower than MERGE_GAP close (solver noise), so each identity holds to that per gap
+    slack = 1e-12 + 20 * MERGE_GAP
     u, i = a.union(b), a.intersection(b)
-    assert abs(u.measure + i.measure - a.measure - b.measure) < 1e-12
+    assert abs(u.measure + i.measure - a.measure - b.measure) < slack
     d = a.difference(b)
-    assert abs(d.measure - (a.measure - i.measure)) < 1e-12
-    assert i.measure <= min(a.measure, b.measure) + 1e-12
+    assert abs(d.measure - (a.measure - i.measure)) < slack
+    assert i.measure <= min(a.measure, b.measure) + slack
     pts = np.linspace(0, 1, 101)
     np.testing.assert_array_equal(u.contains(pts), a.contains(pts) | b.contains(pts))
 
