@@ -1,6 +1,13 @@
 import numpy as np
 import pytest
 from gaitsynth.models import IP2D, LIP2D, ranger_model
+from hypothesis import settings as hypothesis_settings
+
+# property tests draw the same examples on every run (CI must not pass or fail by chance); explore
+# further with `pytest --hypothesis-seed=N` or by loading the "explore" profile
+hypothesis_settings.register_profile("gaitsynth", derandomize=True)
+hypothesis_settings.register_profile("explore", derandomize=False)
+hypothesis_settings.load_profile("gaitsynth")
 
 MODEL_VARIANTS = {
     "ip2d": lambda: IP2D(),

@@ -67,7 +67,9 @@ def integer(flag: str, *, low: int, high: int | None = None) -> Callable[[str], 
 
 
 def _expanded(flag: str, text: str) -> Path:
-    """``text`` as a path with ``~`` expanded (an unknown ``~user`` is a usage error)."""
+    """``text`` as a path with ``~`` expanded (an unknown ``~user`` or a NUL byte is a usage error)."""
+    if "\x00" in text:
+        raise argparse.ArgumentTypeError(f"{flag}: a path cannot contain a NUL byte")
     try:
         return Path(text).expanduser()
     except RuntimeError:

@@ -17,7 +17,7 @@ import gaitsynth as gs
 
 HOSTILE = ["nan", "NaN", "inf", "-inf", "+inf", "1e309", "-1e309", "1e308", "-1", "-0", "0", "",
            " ", "1e-320", "9" * 40, "0x10", "1_000", "½", "١٢", "🦶", "None", "--", "-", "1,2", "1:2:3",
-           "~0", "~nosuchuser/x"]
+           "~0", "~nosuchuser/x", "~\x00", "a\x00b"]
 """Values a hostile user types; most are invalid for every flag, some are valid for a few."""
 
 QUICK = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
