@@ -2,8 +2,9 @@
 
 For each horizon: the closed-loop evaluation of ``gaitsynth mpc`` (a grid of perturbed initial
 states and noisy runs, 30 steps each, on the numeric ODE model) with the solve-time median and
-99th percentile, with the NLPs interpreted by CasADi's virtual machine and compiled to C.  The
-acceptance bar of the two-step MPC is a median <= 25 ms and p99 <= 100 ms on this machine.
+99th percentile (the wall time of each control call), with the NLPs interpreted by CasADi's
+virtual machine and compiled to C (the default where a C compiler is found).  The bar of issue
+#15 for the two-step MPC by default: a median <= 10 ms and p99 <= 50 ms on this machine.
 
 Usage: python benchmarks/mpc.py [--out FILE] [--horizons 1 2 3] [--grid K] [--trials N]
 """
@@ -19,8 +20,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from gaitsynth.regions.multistep import find_compiler
+
 import gaitsynth as gs
 from gaitsynth.io import atomic_write_text, dumps
+
+BAR_MS = (10.0, 50.0)
+"""The two-step MPC's bar (median, p99) in ms."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -50,9 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     two = [r for r in rows if r["horizon"] == 2]
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "processor": platform.processor() or platform.machine()},
-           "bar": {"horizon": 2, "solve_ms_median": 25.0, "solve_ms_p99": 100.0},
-           "meets_bar": {str(r["compiled"]): r["solve_ms_median"] <= 25 and r["solve_ms_p99"] <= 100
+           "bar": {"horizon": 2, "solve_ms_median": BAR_MS[0], "solve_ms_p99": BAR_MS[1]},
+           "meets_bar": {str(r["compiled"]): r["solve_ms_median"] <= BAR_MS[0] and r["solve_ms_p99"] <= BAR_MS[1]
                          for r in two},
+           "default_compiled": find_compiler() is not None,
            "runs": rows}
     atomic_write_text(a.out, dumps(doc))
     print(f"wrote {a.out}")

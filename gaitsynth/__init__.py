@@ -71,7 +71,7 @@ from .regions.stones import SteppingStones, Terrain, stepping_stones
 from .regions.targets import TargetRegions, nominal_gait, target_regions
 from .results import Result, load, same
 from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
-from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, thesis_controller
+from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, max_margin_slope, thesis_controller
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
 from .synthesis.guaranteed import GuaranteedTolerance, GuaranteeSettings, closed_loop_invariant, guaranteed_tolerance
 from .synthesis.most_robust import MostRobust, MostRobustSettings, most_robust_controller
@@ -169,7 +169,7 @@ __all__ = [
     "Noise", "NoisyModel", "LimitSettings", "KernelAt", "RobustnessLimit", "robustness_limit",
     # controllers
     "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller", "DesignContext", "design_context",
-    "thesis_controller", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
+    "thesis_controller", "max_margin_slope", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
     "RobustnessSettings", "Robustness", "robustness", "ParetoSettings", "ParetoPoint", "ParetoFront",
     "pareto_front", "simulated_threshold", "GuaranteeSettings", "GuaranteedTolerance", "guaranteed_tolerance",
     "closed_loop_invariant", "MostRobustSettings", "MostRobust", "most_robust_controller",

@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 from scipy import special
 
+from .. import work
 from ..errors import GaitsynthError
 
 __all__ = [
@@ -399,6 +400,7 @@ class StepModel(Model):
         duration (NaN in the result) where no constraint needs them.
         """
         eq, lead, ev = self._evaluate(state, control, timing)
+        work.add("simulations", math.prod(lead))
         failure = np.zeros(lead, np.int16)
         no_event = np.isnan(ev).any(axis=-1) if ev.shape[-1] else np.zeros(lead, bool)
         for row, g in zip(self.rows, eq.rows):

@@ -41,6 +41,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .. import work
 from ..errors import GaitsynthError
 from .base import Box, FailureReason, Model, Row, StepResult, check_limit
 
@@ -214,6 +215,7 @@ class IP3D(Model):
         t_st = np.full(len(s2), np.nan)
         dur = np.full(len(s2), np.nan)
         det = {k: np.full(len(s2), np.nan) for k in keys}
+        work.add("simulations", len(s2))
         for i, (si, ui) in enumerate(zip(s2, u2)):
             res = self._step_one(si, ui, rtol, tol)
             fail[i] = res["failure"]

@@ -27,19 +27,21 @@ import shutil
 import subprocess
 import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from .. import work
 from ..errors import GaitsynthError
 from ..models.ip3d import IP3D
 from ..results import Result
 from .status import SolverStatus
 
 __all__ = ["GOAL_KINDS", "Goal", "Plan", "StepTimeBounds", "MultiStepNLP", "replay", "goal_residual",
-           "compiled_library", "cache_dir"]
+           "compiled_library", "cache_dir", "find_compiler"]
 
 GOAL_KINDS = ("upright", "still", "heading")
 MPC_SUBSTEPS = 24
@@ -163,7 +165,7 @@ class MultiStepNLP:
     def __init__(self, model: IP3D, horizon: int, goal_kind: str = "upright", *, soft: bool = False,
                  extremise: str | None = None, substeps: int = MPC_SUBSTEPS,
                  max_iter: int = 150, margin: float = 0.0, stage_weight: float = 0.0,
-                 compiled: bool = False, bounds: StepTimeBounds | None = None) -> None:
+                 compiled: bool | None = False, bounds: StepTimeBounds | None = None) -> None:
         """``extremise='max'|'min'`` frees the initial speed v0 and makes it the objective: the
         boundary of the n-step region along a lean slice γ0 (the boundary problem of Sec. 2.7).
         ``margin`` backs the physical constraint rows (leg forces, impulse, reach, rise) off by
@@ -171,7 +173,9 @@ class MultiStepNLP:
         ``stage_weight`` adds the goal residual of every intermediate heel strike to the cost (an
         MPC that would otherwise put the return off to its last step, every step).  ``compiled``
         loads the NLP's functions as C code built by the system compiler (about 2.5x faster
-        solves; the library is cached on disk, see :func:`compiled_library`).  ``bounds``: the
+        solves; the library is cached on disk, see :func:`compiled_library`); ``None``: compiled
+        where a C compiler is found and the build works, interpreted otherwise (with a warning
+        that says why).  ``bounds``: the
         NLPs' step-time safeguards (:class:`StepTimeBounds`, default t_c >= 0.1, stances <= 8)."""
         if int(horizon) != horizon or horizon < 1:
             raise GaitsynthError(f"horizon must be an integer >= 1, got {horizon!r}")
@@ -252,12 +256,22 @@ class MultiStepNLP:
             f"{'_min' if extremise == 'min' else ''}"
         problem = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*cons)}
         self.solver = ca.nlpsol(name, "ipopt", problem, opts)
-        if compiled:
+        self.compiled = False
+        if compiled or (compiled is None and find_compiler() is not None):
             key = repr((name, substeps, margin, stage_weight, max_iter, model.params, bounds, ca.__version__,  # type: ignore[attr-defined]  # not in the casadi stubs
                         _source_digest()))
-            library = compiled_library(self.solver, name, key)
-            opts.pop("expand")
-            self.solver = ca.nlpsol(name, "ipopt", str(library), opts)
+            try:
+                library = compiled_library(self.solver, name, key)
+            except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
+                if compiled:
+                    raise
+                warnings.warn(f"gaitsynth: {name} runs interpreted (building its C code failed: {exc})", stacklevel=2)
+            else:
+                opts.pop("expand")
+                self.solver = ca.nlpsol(name, "ipopt", str(library), opts)
+                self.compiled = True
+        elif compiled is None:
+            _warn_interpreted_once()
 
     def initial_guess(self, state: tuple[float, float], variant: int = 0) -> np.ndarray:
         """A guess by stepping the numeric model with a plain gait, event times from the replay.
@@ -298,6 +312,7 @@ class MultiStepNLP:
         t0 = time.perf_counter()
         sol = self.solver(x0=x0, p=par, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         elapsed = time.perf_counter() - t0
+        work.add("nlp_solves")
         stats = self.solver.stats()
         wv = np.asarray(sol["x"]).ravel()
         res = float(np.max(np.abs(np.asarray(self._residual(wv, par)))))
@@ -319,6 +334,17 @@ def _source_digest() -> str:
     return h.hexdigest()[:16]
 
 
+def find_compiler() -> str | None:
+    """The C compiler the compiled NLPs use: ``$CC``, else ``cc``, else ``gcc`` (None: none found)."""
+    return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+
+
+@functools.lru_cache(maxsize=1)
+def _warn_interpreted_once() -> None:
+    warnings.warn("gaitsynth: no C compiler found (cc, gcc or $CC): the MPC's NLPs run interpreted, "
+                  "about 2.5x slower", stacklevel=3)
+
+
 def cache_dir() -> Path:
     """Where compiled NLP libraries live: ``$GAITSYNTH_CACHE`` or ``~/.cache/gaitsynth``."""
     return Path(os.environ.get("GAITSYNTH_CACHE", Path.home() / ".cache" / "gaitsynth")) / "casadi"
@@ -333,7 +359,7 @@ def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
     if target.exists():
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
-    compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    compiler = find_compiler()
     if compiler is None:
         raise RuntimeError("compiled NLPs need a C compiler (cc or gcc, or $CC)")
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:

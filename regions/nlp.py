@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .. import work
 from ..errors import GaitsynthError
 from ..models import StepModel
 from .status import SolverStatus
@@ -255,6 +256,7 @@ class BoundaryNLP:
         _check_interrupt()
         self.log.seconds += time.perf_counter() - t0
         self.log.nlp_solves += size
+        work.add("nlp_solves", size)
         st = solver.stats()
         status = SolverStatus.SOLVED if (sqp and st["success"]) else SolverStatus.from_solver(st["return_status"])
         if status is SolverStatus.INTERRUPTED or st.get("unified_return_status") == "SOLVER_RET_USER_INTERRUPT":

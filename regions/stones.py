@@ -53,6 +53,7 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
+from .. import work
 from ..errors import GaitsynthError
 from ..models import StepModel
 from ..results import Result
@@ -445,6 +446,7 @@ class _ChainNLP:
               ) -> tuple[np.ndarray, SolverStatus]:
         lbx, ubx, lbg, ubg = bnds
         r = self.solver(x0=np.clip(x0, lbx, ubx), p=[v0, sign], lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        work.add("nlp_solves")
         st = self.solver.stats()
         return np.clip(np.array(r["x"]).ravel(), lbx, ubx), SolverStatus.from_solver(st["return_status"])
 

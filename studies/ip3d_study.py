@@ -17,7 +17,7 @@ from ..regions.counting import family_dimensions
 from ..regions.multistep import Goal, StepTimeBounds
 from ..regions.plane import PlaneGrid, agreement, controllable_plane, membership
 from ..synthesis.explicit import ExplicitSettings, explicit_controller
-from ..synthesis.mpc import EvaluationSettings, MPCEvaluation, evaluate_controller, evaluate_mpc
+from ..synthesis.mpc import EvaluationSettings, MPCEvaluation, MPCSettings, evaluate_controller, evaluate_mpc
 from .claims import Check, Claim, StudyOutput, check, claim
 from .plots import Figures
 
@@ -53,6 +53,8 @@ class Ip3dSettings:
     """Nodes per axis of the explicit controller's table."""
     explicit_against: tuple[int, ...] = (1, 2, 3)
     """The MPC horizons the explicit controller is set against (upright goal, same runs)."""
+    mpc_compiled: bool | None = None
+    """The MPC's NLPs compiled to C (None: where a compiler is found; see :class:`MPCSettings`)."""
 
     @classmethod
     def quick(cls) -> Ip3dSettings:
@@ -60,7 +62,7 @@ class Ip3dSettings:
                    c1_targets=((0.0, 0.6), (0.15, 0.6), (0.3, 1.2), (0.2, 0.0)),
                    c1_leans=16, c1_speeds=14, mpc_grid=3, mpc_trials=4, mpc_steps=30,
                    boundary_slices=4, limited_goals=1, limited_n_max=2,
-                   explicit_against=(2,))
+                   explicit_against=(2,), mpc_compiled=False)   # a few hundred solves: building C costs more
 
     def c1_axes(self) -> tuple[np.ndarray, np.ndarray]:
         """The finer grid of the one-step regions (thin bands for heading targets): cell
@@ -124,7 +126,7 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
     mpcs = {}
     for h in s.explicit_against:
         progress(f"MPC horizon {h}, upright goal")
-        mpcs[h] = evaluate_mpc(model, h, EXPLICIT_GOAL, proto)
+        mpcs[h] = evaluate_mpc(model, h, EXPLICIT_GOAL, proto, mpc=MPCSettings(compiled=s.mpc_compiled))
     fig, axes = plt.subplots(1, 1 + len(mpcs), figsize=(3.6 * (1 + len(mpcs)), 3.4), constrained_layout=True,
                              squeeze=False)
     for ax, ev in zip(axes[0], [explicit, *mpcs.values()]):
@@ -321,7 +323,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         progress(f"MPC horizon {h}")
         evals.append(evaluate_mpc(model, h, Goal("heading", 0.3, 0.0),
                                   EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
-                                                     compare=h == 3), progress=progress))
+                                                     compare=h == 3), mpc=MPCSettings(compiled=s.mpc_compiled),
+                                  progress=progress))
     figs += mpc_figures(evals, out)
     for ev in evals:
         claims.append(claim(f"e-mpc-{ev.horizon}-success", "5", f"{ev.horizon}-step MPC success rate (grid and noisy "

@@ -46,7 +46,7 @@ from .claims import Claim, StudyOutput, claim
 from .plots import Figures, save_figure
 
 __all__ = ["run", "run_pareto", "pareto_figure", "fig_6_3", "fig_6_4", "target_plane", "target_claims",
-           "speed_tracking", "speed_controllers", "speed_claims", "TRACKING_SETUP", "LOOKUP_NODES"]
+           "speed_tracking", "speed_controllers", "speed_claims", "design_claims", "TRACKING_SETUP", "LOOKUP_NODES"]
 
 V_LABEL = r"midstance velocity $\dot\theta_0$"
 
@@ -142,15 +142,39 @@ def speed_tracking(controller: Any, lo: float, hi: float) -> dict[str, Any]:
 
 
 def speed_controllers(plane: TargetRegions, quick: bool = False, sequences: list[Any] | None = None
-                      ) -> tuple[SpeedFamily, SpeedLookup, dict[str, Any]]:
-    """The controller of (v, v_t) on the plane's targets (the family and the look-up table of
-    min(K, 5) of them; regions at 11 samples in quick mode, 41 otherwise, or the plane's
-    ``sequences``) and their tracking."""
+                      ) -> tuple[SpeedFamily, SpeedLookup, dict[str, Any], SpeedFamily]:
+    """The controller of (v, v_t) on the plane's targets (the optimised family and the look-up
+    table of min(K, 5) of its targets; regions at 11 samples in quick mode, 41 otherwise, or the
+    plane's ``sequences``), their tracking, and the family of the thesis' design rules on the
+    same regions (for the comparison of the designs)."""
     from ..models.ranger import ranger_model
     family = speed_family(ranger_model(), plane.targets, resolution=plane.resolution, sequences=sequences)
+    rules = speed_family(ranger_model(), plane.targets, resolution=plane.resolution, sequences=sequences,
+                         design="thesis")
     lookup = family.lookup(min(len(plane.targets), LOOKUP_NODES))
     lo, hi = float(plane.targets[0]), float(plane.targets[-1])
-    return family, lookup, {c.kind: speed_tracking(c, lo, hi) for c in (family, lookup)}
+    return family, lookup, {c.kind: speed_tracking(c, lo, hi) for c in (family, lookup)}, rules
+
+
+def design_claims(optimised: SpeedFamily, thesis: SpeedFamily) -> list[Claim]:
+    """The optimised per-target designs against the thesis' rules on the same regions: the
+    smallest margin to C̄_∞^x over all targets and the C_∞ samples where the controller's own
+    step fails (ν_p undefined)."""
+    def worst(fam: SpeedFamily) -> tuple[float, int, int]:
+        ms = [m for m in fam.metrics if m is not None]
+        return (min((m.margin_min for m in ms), default=math.nan), sum(m.nu_failures for m in ms),
+                len(fam.metrics) - len(ms))
+    (m_o, f_o, u_o), (m_t, f_t, u_t) = worst(optimised), worst(thesis)
+    n = len(optimised.targets)
+    return [
+        claim("speed-design-margin-min", "6.2.3, 6.5", f"smallest margin of u_x to the boundary of C̄_∞^x over the {n} "
+              "targets' optimised controllers (largest-margin α)", None, m_o,
+              explain="the thesis' rules (α of 6.7, tuning 6.13) on the same regions: {rules:.4f}; targets without "
+                      "metrics: {u:.0f} optimised, {ut:.0f} thesis", values={"rules": m_t, "u": u_o, "ut": u_t}),
+        claim("speed-design-failing-samples", "6.2.5, 6.5", f"C_∞ samples, summed over the {n} targets, where the "
+              "optimised controller's own step fails", None, float(f_o),
+              explain="the thesis' rules on the same samples: {rules:.0f}", values={"rules": float(f_t)}),
+    ]
 
 
 def _num(a: Any) -> float:
@@ -480,7 +504,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     save(fig_plane, "target-plane", f"C_1, C_2, C_∞ per target speed v_t ({len(plane.targets)} targets from "
          f"{plane.targets[0]:g} to {plane.targets[-1]:g}): the (v0, v_t) plane")
     progress("a controller of (v, v_t) and speed tracking (Sec. 6.5)")
-    family, lookup, tracking = speed_controllers(plane, quick, plane_seqs)
+    family, lookup, tracking, rules = speed_controllers(plane, quick, plane_seqs)
     bis = s.tol                                        # the thresholds are known to ± the bisection tolerance
 
     def noise_tol(kind: str) -> tuple[float, str, dict[str, float]]:
@@ -592,10 +616,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
           for (v0, kind), level in rec_levels.items()],
         *target_claims(plane),
         *speed_claims(tracking, float(plane.targets[0]), float(plane.targets[-1])),
+        *design_claims(family, rules),
     ]
     arrays = {"surface": surf}
     meta = {"alpha": alpha, "metrics": m.record(), "metrics_thesis_alpha": m82.record(), "targets": plane.to_json(),
-            "speed": {"controller": family.to_json(), "lookup": lookup.to_json(), "tracking": tracking},
+            "speed": {"controller": family.to_json(), "lookup": lookup.to_json(), "tracking": tracking,
+                      "thesis_design": rules.to_json()},
             "robustness": {k: v for k, v in rb.record().items() if k != "surface"},
             "settings": dataclasses.asdict(s)}
     summary = (f"α = {alpha:.4f}; ν_x ≤ {m.nu_x_max:.3f}, ν_p ≤ {m.nu_p_max:.3f} at {m.nu_p_max_at:.3f}; "

@@ -23,6 +23,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, cast
 
+from .. import work
 from ..errors import GaitsynthError
 from . import ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
 from .cache import load_cached, save_cached
@@ -103,12 +104,16 @@ def _header(mode: str) -> dict[str, Any]:
     return {"version": version, "commit": commit, "mode": mode, "code_version": code_version()}
 
 
-def _run_study(name: str, out: str, quick: bool) -> tuple[StudyOutput, float]:
-    """One study in whichever process the executor chose (single-threaded numerics)."""
+def _run_study(name: str, out: str, quick: bool, progress: Callable[[str], None] | None = None
+               ) -> tuple[StudyOutput, float, dict[str, int]]:
+    """One study in whichever process the executor chose (single-threaded numerics): its
+    output, seconds and the work it did (:mod:`gaitsynth.work`: NLP solves, simulated steps)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    before = work.counts()
     t0 = time.perf_counter()
-    study = STUDIES[name](Path(out), quick, lambda _: None)
-    return study, time.perf_counter() - t0
+    study = STUDIES[name](Path(out), quick, progress or (lambda _: None))
+    seconds = time.perf_counter() - t0
+    return study, seconds, {k: v - before[k] for k, v in work.counts().items()}
 
 
 RELATIVE_COST = {"ip3d": 8.0, "regions": 3.0, "controller": 2.0, "pareto": 2.0, "robust": 1.0, "passive": 0.5,
@@ -195,9 +200,9 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
         else:
             todo.append(name)
 
-    def finish(name: str, study: StudyOutput, seconds: float) -> None:
+    def finish(name: str, study: StudyOutput, seconds: float, done: dict[str, int]) -> None:
         results[name] = (study, seconds, False)
-        save_study(out, study, {**header, "seconds": round(seconds, 2)})
+        save_study(out, study, {**header, "seconds": round(seconds, 2), **done})
         save_cached(out, name, header, study, seconds)
         n_ok = sum(c.status == "reproduced" for c in study.claims)
         log(f"{name}: {len(study.figures)} figures, {len(study.claims)} claims ({n_ok} reproduced) "
@@ -221,22 +226,20 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
 
 
 def _run_all(todo: list[str], kind: str, workers: int | None, scheduler: str | None, out: Path, quick: bool,
-             finish: Callable[[str, StudyOutput, float], None]) -> None:
+             finish: Callable[[str, StudyOutput, float, dict[str, int]], None]) -> None:
     """Run the studies ``todo`` through the executor ``kind``, calling ``finish`` as each ends."""
     with make_executor(kind, workers, scheduler) as ex:
         if ex is None:
             for name in todo:
                 ticker = _Ticker(name)
-                ts = time.perf_counter()
-                study = STUDIES[name](out, quick, ticker)
+                study, seconds, done = _run_study(name, str(out), quick, ticker)
                 ticker.done()
-                finish(name, study, time.perf_counter() - ts)
+                finish(name, study, seconds, done)
         else:
             order = sorted(todo, key=lambda n: -RELATIVE_COST.get(n, 1.0))   # the longest first
             futures = {ex.submit(_run_study, name, str(out), quick): name for name in order}
             for fut in cf.as_completed(futures):
-                study, seconds = fut.result()
-                finish(futures[fut], study, seconds)
+                finish(futures[fut], *fut.result())
 
 
 class _Ticker:

@@ -18,7 +18,8 @@ from .objectives import best_relative_error, pushoff_interval, relative_error, s
 from .simulate import basin
 
 __all__ = ["THESIS_PUSHOFF_TUNING", "DesignContext", "ControllerMetrics", "design_context",
-           "fit_step_time_slope", "thesis_controller", "controller_metrics"]
+           "fit_step_time_slope", "thesis_controller", "controller_metrics", "max_margin_slope",
+           "ALPHA_RANGE"]
 
 THESIS_PUSHOFF_TUNING: dict[str, Any] = {"alpha_p": 1.0, "p0": 0.1, "beta_p": 0.2}
 """The hand-picked push-off tuning of eq. 6.13 (design inputs that define the thesis controller)."""
@@ -208,3 +209,64 @@ def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: i
         failing_lo=float(failing.min()) if len(failing) else float("nan"),
         failing_hi=float(failing.max()) if len(failing) else float("nan"),
     )
+
+
+
+ALPHA_RANGE = (0.0, 3.0)
+"""Slopes α of eq. 6.10 searched by :func:`max_margin_slope`."""
+
+
+def max_margin_slope(ctx: DesignContext, *, samples: int = 201) -> float:
+    """The slope α of the absolute-value step size (6.10, both sides) with the largest exact
+    margin to C̄_∞^x: an alternative to the line fit of eq. 6.7 that optimises the Ch. 6
+    robustness objective directly.
+
+    Over the velocities of C_∞ the curve (v0, x* + α|v0 - v*|) should keep the most samples inside
+    C̄_∞^x with a push-off that makes the step (a scan of 33 push-offs) and, among those slopes,
+    the largest smallest signed distance to the boundary of C̄_∞^x (the margin of Sec. 6.2.3): a
+    scan of :data:`ALPHA_RANGE` in steps of 0.01, refined by a bounded scalar search (scipy)
+    around the best node.
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model, nominal gait and regions.
+    samples : int
+        Velocities over C_∞ (the ends and v* dropped; >= 5).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    GaitsynthError
+        For samples < 5 or a C_∞ that is empty or a point.
+    """
+    from scipy import optimize
+    if int(samples) != samples or samples < 5:
+        raise GaitsynthError(f"samples must be an integer >= 5, got {samples!r}")
+    lo, hi = ctx.c_inf.bounds
+    if not hi > lo:
+        raise GaitsynthError("C_∞ is empty or a point: no slope to optimise")
+    g = ctx.gait
+    v = np.linspace(lo, hi, int(samples))[1:-1]
+    v = v[np.abs(v - g.v) > 1e-9]
+    region = ctx.step_region
+    pushes = np.linspace(0.0, min(float(ctx.model.control_box.hi[1]), 1.5), 33)
+
+    def margin(alpha: float) -> float:
+        """The smallest signed distance, 10 less per sample outside C̄_∞^x or where no push-off
+        of the scan makes the step (the fewest such samples first)."""
+        x = g.x + alpha * np.abs(v - g.v)
+        d = signed_distance(np.c_[v, x], region)
+        ok = ctx.model.step(np.repeat(v, len(pushes))[:, None], np.c_[np.repeat(x, len(pushes)), np.tile(pushes, len(v))],
+                            timing=False).ok.reshape(len(v), len(pushes))
+        return float(np.min(d) - 10.0 * (np.sum(d < 0) + np.sum(~ok.any(1))))
+
+    nodes = np.arange(ALPHA_RANGE[0], ALPHA_RANGE[1] + 1e-9, 0.01)
+    k = int(np.argmax([margin(a) for a in nodes]))
+    alpha = float(nodes[k])
+    a_lo, a_hi = nodes[max(k - 1, 0)], nodes[min(k + 1, len(nodes) - 1)]
+    r = optimize.minimize_scalar(lambda a: -margin(a), bounds=(a_lo, a_hi), method="bounded", options={"xatol": 1e-6})
+    return float(r.x) if -r.fun > margin(alpha) else alpha

@@ -220,7 +220,8 @@ def explicit_controller(model: IP3D, goal: Goal | float = 0.3, settings: Explici
     s = settings or ExplicitSettings()
     from .mpc import MPC_MARGIN, MPCSettings
     t0 = time.perf_counter()
-    plans = MPCSettings(margin=max(s.margin, MPC_MARGIN))          # the MPC's NLPs, backed off further
+    # the MPC's NLPs, backed off further; interpreted: a few hundred solves cost less than building C code
+    plans = MPCSettings(margin=max(s.margin, MPC_MARGIN), compiled=False)
     hard = plans.nlp(model, s.horizon, g.kind)
     soft = plans.nlp(model, s.horizon, g.kind, soft=True)
     leans = np.linspace(*s.lean_range, s.leans)

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
 from typing import Any
 
 import numpy as np
@@ -32,8 +34,6 @@ CONTROL_SUBSTEPS = 16
 NLPs': the closed loop runs on the ODE model and the margin covers the difference)."""
 MPC_MARGIN = 1e-3
 """Back-off of the physical constraint rows in the MPC's NLP (model mismatch RK4 vs ODE)."""
-LIBRARY_SIZE = 5000
-"""Solved plans an :class:`MPC` keeps (by state) to warm-start the first solve of a new run."""
 RECOVERY_TOL = 0.05
 """'Back within 5% of the target': |v - v_t| <= 5% of v_t, |γ| and the heading error <= 0.05 rad."""
 
@@ -57,13 +57,16 @@ def within_target(goal: Goal, gamma: float, v: float, heading: float, tol: float
 class MPCSettings:
     """The controller's NLP: RK4 substeps of its internal model, the back-off of the physical
     rows, IPOPT iterations per solve (default 40 up to two steps, 20 more per further step),
-    the weight of the intermediate goal residuals, and C-compiled functions."""
+    the weight of the intermediate goal residuals, and C-compiled functions (``None``, the
+    default: compiled where a C compiler is found -- built once, cached, see
+    :func:`gaitsynth.regions.multistep.compiled_library` -- interpreted with a warning otherwise;
+    ``True`` requires it, ``False`` never compiles)."""
 
     substeps: int = CONTROL_SUBSTEPS
     margin: float = MPC_MARGIN
     max_iter: int | None = None
     stage_weight: float = 1.0
-    compiled: bool = False
+    compiled: bool | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.substeps, int) or self.substeps < 4:
@@ -119,67 +122,74 @@ class MPC:
         self.model, self.horizon, self.goal, self.settings = model, int(horizon), goal, s
         self.hard = s.nlp(model, horizon, goal.kind)
         self.soft = s.nlp(model, horizon, goal.kind, soft=True)
-        self._shorter: dict[int, MultiStepNLP] = {}
+        self._shorter: dict[tuple[int, bool], MultiStepNLP] = {}
         self.warm: Plan | None = None
         self.log: list[dict[str, object]] = []
-        self._library: list[tuple[np.ndarray, Plan]] = []
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickled as its arguments (an executor's worker rebuilds the NLPs; the log and the
+        current plan are not carried)."""
+        return (MPC, (self.model, self.horizon, self.goal, self.settings))
 
     def reset(self) -> None:
-        """Forget the previous plan (a new run); the library of solved plans is kept."""
+        """Forget the previous plan: a new run starts from a cold guess, so a run does not depend
+        on the runs before it (evaluations are order-free and can be split across processes)."""
         self.warm = None
 
-    def _nearest(self, key: np.ndarray) -> Plan | None:
-        """The solved plan of the nearest state seen so far (the cold-start guess of a run)."""
-        if not self._library:
-            return None
-        keys = np.array([k for k, _ in self._library])
-        return self._library[int(np.argmin(np.sum((keys - key) ** 2, axis=1)))][1]
+    def _horizon_nlp(self, k: int, soft: bool = False) -> MultiStepNLP:
+        """The terminal-equality (or least-squares) NLP of a shorter horizon k < H (built on first use)."""
+        if (k, soft) not in self._shorter:
+            self._shorter[k, soft] = self.settings.nlp(self.model, k, self.goal.kind, soft=soft)
+        return self._shorter[k, soft]
 
-    def _horizon_nlp(self, k: int) -> MultiStepNLP:
-        """The terminal-equality NLP of a shorter horizon k < H (built on first use)."""
-        if k not in self._shorter:
-            self._shorter[k] = self.settings.nlp(self.model, k, self.goal.kind)
-        return self._shorter[k]
+    def _first_step_fails(self, gamma: float, v: float, plan: Plan) -> bool:
+        """Whether the numeric model fails the plan's first step (a least-squares answer IPOPT
+        stopped on need not be a feasible step)."""
+        return self.model.step([gamma, v], self._first(plan), tol=1e-9).failure != 0
+
+    def _first(self, plan: Plan) -> np.ndarray:
+        lo, hi = self.hard.lbx[:3], self.hard.ubx[:3]
+        return np.clip(plan.controls[0], lo, hi)   # IPOPT may overshoot a bound by ~1e-9
 
     def control(self, gamma: float, v: float, heading: float = 0.0) -> np.ndarray:
         """The first step of the plan from (γ, v, heading).
 
-        The H-step terminal equality first (warm start: the previous plan shifted, or the nearest
-        solved state's); where IPOPT does not converge, the shorter horizons H-1, ..., 1 in turn
-        (a plan that reaches the goal in k < H steps is an H-step plan that walks on in the goal
-        gait, so more lookahead never loses a state the shorter horizon solves); then the
-        least-squares fallback."""
+        The H-step terminal equality first (warm start: the previous plan shifted; at a run's
+        first step the model stepped with a plain gait); where IPOPT does not converge, the
+        shorter horizons H-1, ..., 1 in turn (a plan that reaches the goal in k < H steps is an
+        H-step plan that walks on in the goal gait, so more lookahead never loses a state the
+        shorter horizon solves); then the H-step least squares, and where the numeric model fails
+        its first step, the least squares of H-1, ..., 1 steps until one's first step is taken."""
+        t0 = time.perf_counter()
         goal = dataclasses.replace(self.goal, heading=wrap(self.goal.heading - heading))
-        key = np.array([gamma, v, goal.heading])
-        guess = _padded(self.warm.shifted(), self.horizon) if self.warm is not None else self._nearest(key)
+        guess = _padded(self.warm.shifted(), self.horizon) if self.warm is not None else None
         plan = self.hard.solve((gamma, v), goal, guess)
-        spent, mode = plan.solve_s, "terminal equality"
+        mode = "terminal equality"
         for k in range(self.horizon - 1, 0, -1):
             if plan.success:
                 break
             short = self._horizon_nlp(k).solve((gamma, v), goal, _padded(guess, k) if guess is not None else None)
-            spent += short.solve_s
             if short.success:
                 plan, mode = short, f"terminal equality in {k} step{'s' if k > 1 else ''}"
         if not plan.success:
-            # least squares from the same guess; where it still reaches the goal (residual ~0)
-            # that is the equality solution; otherwise a fresh guess for the equality, then the
-            # better of the two least-squares answers
-            soft = self.soft.solve((gamma, v), goal, guess)
-            spent += soft.solve_s
-            plan, mode = soft, "least squares"
-            if guess is not None and not soft.residual < 1e-6:
+            # least squares from the same guess; where it does not reach the goal (residual
+            # above ~0), the equality once more from a fresh guess
+            plan, mode = self.soft.solve((gamma, v), goal, guess), "least squares"
+            if guess is not None and not plan.residual < 1e-6:
                 fresh = self.hard.solve((gamma, v), goal, None)
-                spent += fresh.solve_s
                 if fresh.success:
                     plan, mode = fresh, "terminal equality"
+        if mode == "least squares" and self._first_step_fails(gamma, v, plan):
+            for k in range(self.horizon - 1, 0, -1):
+                short = self._horizon_nlp(k, soft=True).solve((gamma, v), goal,
+                                                              _padded(guess, k) if guess is not None else None)
+                if not self._first_step_fails(gamma, v, short):
+                    plan, mode = short, f"least squares in {k} step{'s' if k > 1 else ''}"
+                    break
         self.warm = plan
-        if plan.success and mode == "terminal equality" and len(self._library) < LIBRARY_SIZE:
-            self._library.append((key, plan))
-        self.log.append({"solve_s": spent, "status": plan.status, "mode": mode,
+        self.log.append({"solve_s": time.perf_counter() - t0, "status": plan.status, "mode": mode,
                          "residual": plan.residual})
-        lo, hi = self.hard.lbx[:3], self.hard.ubx[:3]
-        return np.clip(plan.controls[0], lo, hi)   # IPOPT may overshoot a bound by ~1e-9
+        return self._first(plan)
 
 
 def _padded(plan: Plan, n: int) -> Plan:
@@ -369,9 +379,35 @@ class MPCEvaluation(Result):
         return ax
 
 
+_RunJob = tuple[float | None, float | None, float | None, int | None]
+"""One closed-loop run: a grid state (γ0, v0, heading0, None) or a noisy trial (None, None, None, k)."""
+
+
+def _run_chunk(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, jobs: list[_RunJob]
+               ) -> tuple[list[Run], list[dict[str, object]]]:
+    """Run ``jobs`` with ``ctl`` (reset before each); returns the runs and the log entries they added."""
+    start = len(ctl.log)
+    runs = []
+    for gam, v, heading, trial in jobs:
+        ctl.reset()
+        if trial is None:
+            initial = (float(gam), float(v), float(heading))  # type: ignore[arg-type]  # set for grid states
+            runs.append(run_closed_loop(model, ctl.control, initial, goal, steps=s.steps,
+                                        solve_log=ctl.log))
+            continue
+        rng = np.random.default_rng([s.seed, trial])
+        while True:
+            s0 = (rng.uniform(-0.45, 0.45), rng.uniform(0.1, 0.8), rng.uniform(-0.3, 0.3))
+            if model.in_v0(s0[0], s0[1]):
+                break
+        runs.append(run_closed_loop(model, ctl.control, s0, goal, steps=s.steps, disturbance=s.disturbance,
+                                    rng=rng, solve_log=ctl.log))
+    return runs, ctl.log[start:]
+
+
 def evaluate_mpc(model: IP3D, horizon: int, goal: Goal, settings: EvaluationSettings | None = None, *,
-                 mpc: MPCSettings | None = None,
-                 progress: Callable[[str], None] | None = None) -> MPCEvaluation:
+                 mpc: MPCSettings | None = None, progress: Callable[[str], None] | None = None,
+                 executor: Executor | None = None) -> MPCEvaluation:
     """Closed-loop evaluation of the ``horizon``-step MPC on the numeric model.
 
     Parameters
@@ -388,6 +424,8 @@ def evaluate_mpc(model: IP3D, horizon: int, goal: Goal, settings: EvaluationSett
         The controller's NLP settings.
     progress : callable, optional
         Called with a line per lean row of the grid.
+    executor : concurrent.futures.Executor, optional
+        Splits the runs across processes (see :func:`evaluate_controller`; same result).
 
     Returns
     -------
@@ -403,11 +441,12 @@ def evaluate_mpc(model: IP3D, horizon: int, goal: Goal, settings: EvaluationSett
     if int(horizon) != horizon or horizon < 1:
         raise GaitsynthError(f"horizon must be an integer >= 1, got {horizon!r}")
     return evaluate_controller(model, MPC(model, horizon, goal, mpc), goal, settings, horizon=int(horizon),
-                               progress=progress)
+                               progress=progress, executor=executor)
 
 
 def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationSettings | None = None, *,
-                        horizon: int = 0, progress: Callable[[str], None] | None = None) -> MPCEvaluation:
+                        horizon: int = 0, progress: Callable[[str], None] | None = None,
+                        executor: Executor | None = None) -> MPCEvaluation:
     """The closed-loop protocol of :func:`evaluate_mpc` for any controller of the 3D IP.
 
     Parameters
@@ -426,6 +465,10 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
         The horizon reported (0: not a receding-horizon controller).
     progress : callable, optional
         Called with a line per lean row of the grid.
+    executor : concurrent.futures.Executor, optional
+        Runs the lean rows and chunks of noisy trials in parallel (a process pool or a dask
+        client's executor; ``ctl`` must pickle).  Every run starts from ``ctl.reset()`` and the
+        trials are seeded by (seed, trial), so the result is that of the serial default.
 
     Returns
     -------
@@ -437,38 +480,37 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
     grid = s.grid
     leans = -0.45 + (np.arange(grid) + 0.5) * 0.9 / grid
     speeds = 0.1 + (np.arange(grid) + 0.5) * 0.7 / grid
-    success = np.zeros((grid, grid), bool)
-    recover_steps: list[int] = []
-    runs = []
-    for i, gam in enumerate(leans):
-        for j, v in enumerate(speeds):
-            ctl.reset()
-            r = run_closed_loop(model, ctl.control, (gam, v, goal.heading), goal, steps=s.steps, solve_log=ctl.log)
-            success[i, j] = r.success
-            if r.success:
-                recover_steps.append(int(r.recovered_at))  # type: ignore[arg-type]
-            runs.append(r)
-        if progress:
-            progress(f"{label}: lean {gam:+.2f} done")
-    noisy_ok = 0
-    for trial in range(s.trials):   # a generator per trial: every controller meets the same states and pushes
-        rng = np.random.default_rng([s.seed, trial])
-        while True:
-            s0 = (rng.uniform(-0.45, 0.45), rng.uniform(0.1, 0.8), rng.uniform(-0.3, 0.3))
-            if model.in_v0(s0[0], s0[1]):
-                break
-        ctl.reset()
-        r = run_closed_loop(model, ctl.control, s0, goal, steps=s.steps, disturbance=s.disturbance,
-                            rng=rng, solve_log=ctl.log)
-        noisy_ok += r.success
-        runs.append(r)
-        if r.success:
-            recover_steps.append(int(r.recovered_at))  # type: ignore[arg-type]
-    times = np.array([e["solve_s"] for e in ctl.log]) * 1e3
+    rows: list[list[_RunJob]] = [[(float(g), float(v), float(goal.heading), None) for v in speeds] for g in leans]
+    # the noisy trials in chunks of one grid row: a generator per trial, so every controller meets
+    # the same states and pushes whichever process runs it
+    trials = list(range(s.trials))
+    chunks = rows + [[(None, None, None, t) for t in trials[i:i + grid]] for i in range(0, s.trials, grid)]
+    if executor is None:
+        done = []
+        for i, chunk in enumerate(chunks):
+            done.append(_run_chunk(model, ctl, goal, s, chunk))
+            if progress and i < grid:
+                progress(f"{label}: lean {leans[i]:+.2f} done")
+    else:
+        futures = [executor.submit(_run_chunk, model, ctl, goal, s, chunk) for chunk in chunks]
+        done = []
+        for i, fut in enumerate(futures):
+            runs_i, log_i = fut.result()
+            ctl.log.extend(log_i)
+            done.append((runs_i, log_i))
+            if progress and i < grid:
+                progress(f"{label}: lean {leans[i]:+.2f} done")
+    runs = [r for chunk_runs, _ in done for r in chunk_runs]
+    grid_runs, noisy_runs = runs[:grid * grid], runs[grid * grid:]
+    success = np.array([r.success for r in grid_runs], bool).reshape(grid, grid)
+    noisy_ok = sum(r.success for r in noisy_runs)
+    recover_steps = [int(r.recovered_at) for r in runs if r.success]  # type: ignore[arg-type]
+    log = [e for _, chunk_log in done for e in chunk_log]
+    times = np.array([e["solve_s"] for e in log]) * 1e3
     cell = 0.9 / grid * 0.7 / grid
     controllable = outside = None
     if s.compare:
-        region = membership(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds)
+        region = membership(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, executor=executor)
         inside = region.mask(4)
         controllable = float(inside.sum() * cell)
         outside = int(np.sum(success & ~inside))
@@ -478,7 +520,7 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
         grid_success_rate=float(success.mean()), noisy_success_rate=float(noisy_ok / s.trials),
         steps_to_recover_median=float(np.median(recover_steps)) if recover_steps else None,
         solve_ms_median=float(np.median(times)), solve_ms_p99=float(np.percentile(times, 99)),
-        solves=int(len(times)), least_squares_solves=int(sum(e["mode"] == "least squares" for e in ctl.log)),
+        solves=int(len(times)), least_squares_solves=int(sum(str(e["mode"]).startswith("least squares") for e in log)),
         recoverable_area=float(success.sum() * cell), controllable_area=controllable,
         recovered_outside_controllable=outside, leans=leans, speeds=speeds, success_map=success,
         solve_ms=times, runs=tuple(runs))

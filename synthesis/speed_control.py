@@ -1,13 +1,14 @@
 """A controller of (v, v_t): the Ch. 6 controller of Ranger made a function of a commanded target
 speed (thesis Sec. 6.5, future work), and closed-loop speed tracking.
 
-Per target v_t of a grid the thesis design is repeated (Sec. 6.2.5-6.2.7): the nominal gait at
-v_t (Ranger's rule by default: step size 0.35 at every speed, p* from the Poincaré map), C_n and
-C̄_∞^x of the target, α of eq. 6.7 fitted to the minimum-step-time boundary (cvxpy + Clarabel),
-α_p and β_p of eq. 6.13 and p_0 such that the small-velocity line of eq. 6.12 passes at the
-nominal velocity as far above p* as the thesis' p_0 = 0.1 does at Ranger's nominal gait.  Each
-design is scored by :func:`controller_metrics` (ν_x, ν_p, the margin to the boundary of C̄_∞^x,
-the nominal TCOT).
+Per target v_t of a grid: the nominal gait at v_t (Ranger's rule by default: step size 0.35 at
+every speed, p* from the Poincaré map; or the least-TCOT gait), C_n and C̄_∞^x of the target, and
+the controller of the thesis family (eqs 6.10, 6.12) designed in them: the slope α with the
+largest exact margin to the boundary of C̄_∞^x (the Ch. 6 robustness objective; default) or α of
+eq. 6.7 fitted to the minimum-step-time boundary (cvxpy + Clarabel), and the push-off tuning 6.13
+with p_0 such that the small-velocity line passes as far above p* as at Ranger's nominal gait;
+see :data:`DESIGNS`.  Each design is scored by :func:`controller_metrics` (ν_x, ν_p, the margin to
+the boundary of C̄_∞^x, the nominal TCOT).
 
 Two controllers of (v, v_t) are built from these designs:
 
@@ -38,12 +39,12 @@ from ..regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
 from ..regions.targets import nominal_gait
 from ..results import Result
 from .controllers import AbsValueStepSize, Controller, PiecewisePushoff
-from .design import THESIS_PUSHOFF_TUNING, ControllerMetrics, DesignContext, controller_metrics, fit_step_time_slope
+from .design import THESIS_PUSHOFF_TUNING, ControllerMetrics, DesignContext, controller_metrics, fit_step_time_slope, max_margin_slope
 from .objectives import TCOTConstants, step_energy
 from .simulate import NEGATIVE_VELOCITY, _signs
 
 __all__ = ["SpeedFamily", "SpeedLookup", "TrackingResult", "speed_family", "speed_lookup", "track", "max_jump",
-           "step_schedule", "ramp_schedule", "random_schedule", "PARAMS", "RANGER_STEP", "SETTLE_TOL"]
+           "step_schedule", "ramp_schedule", "random_schedule", "PARAMS", "RANGER_STEP", "SETTLE_TOL", "DESIGNS"]
 
 PARAMS = ("x_star", "p_star", "alpha", "alpha_p", "p0", "beta_p")
 """The parameters θ of one target's controller (eqs 6.10 and 6.12, v* = v_t)."""
@@ -54,15 +55,23 @@ RANGER_STEP = 0.35
 SETTLE_TOL = 0.05
 """Within 5 % of the command: |v - v_t| <= 0.05 v_t."""
 
+DESIGNS = ("optimised", "thesis")
+"""How each target's controller is designed: ``"optimised"`` -- the slope α that maximises the
+exact margin to C̄_∞^x and the push-off tuning that minimises the worst ν_p over C_∞
+(:func:`gaitsynth.synthesis.design.max_margin_slope`); ``"thesis"`` -- α fitted to the
+minimum-step-time boundary (eq. 6.7) and the hand tuning 6.13, its small-velocity line as far
+above p* as at Ranger's nominal gait."""
 
-def _design(model: IP2D, v_t: float, resolution: int, step: float | None, seq: RegionSequence | None = None
-            ) -> tuple[NominalGait, Controller, ControllerMetrics | None]:
-    """The Ch. 6 controller of one target, and its metrics (None where they cannot be evaluated)."""
+
+def _design(model: IP2D, v_t: float, resolution: int, step: float | None, seq: RegionSequence | None = None,
+            design: str = "optimised") -> tuple[NominalGait, Controller, ControllerMetrics | None]:
+    """The Ch. 6 controller of one target (``design``: "optimised" or "thesis", see
+    :data:`DESIGNS`), and its metrics (None where they cannot be evaluated)."""
     gait = nominal_gait(model, v_t, step=step)
     if seq is None:
         seq = RegionEngine(model, RegionSettings(resolution=resolution)).controllable(IntervalSet.point(gait.v))
     ctx = DesignContext(model, gait, seq)
-    alpha, _ = fit_step_time_slope(ctx)
+    alpha = max_margin_slope(ctx, samples=max(41, resolution)) if design == "optimised" else fit_step_time_slope(ctx)[0]
     t = THESIS_PUSHOFF_TUNING
     ref = ranger_nominal(model)
     offset = t["p0"] - t["beta_p"] * ref.v - ref.p        # how far above p* the thesis' small-velocity line is at v*
@@ -149,7 +158,8 @@ class SpeedFamily(Result):
     ``coef[j]`` the coefficients c_0..c_d of θ_j(v_t) = Σ_i c_i v_t^i, a least-squares fit
     (cvxpy + Clarabel) of degree ``degree`` (at most K - 1), ``residual[j]`` the largest
     |θ_j(targets[k]) - designed[k, j]|.  ``step`` is the nominal step size rule (None: the
-    least-TCOT gait), ``resolution`` the state samples of each target's regions."""
+    least-TCOT gait), ``resolution`` the state samples of each target's regions, ``design`` how
+    each target's controller was designed (:data:`DESIGNS`)."""
 
     model: Any
     targets: np.ndarray
@@ -163,6 +173,7 @@ class SpeedFamily(Result):
     step: float | None
     resolution: int
     kind: str = "family"
+    design: str = "optimised"
 
     def theta(self, v_t: Any) -> np.ndarray:
         """θ(v_t), shape (6,) + shape of v_t."""
@@ -202,6 +213,7 @@ class SpeedFamily(Result):
                 "designed": {k: dict(zip(PARAMS, map(float, row))) for k, row in zip(keys, self.designed)},
                 "nominal": {k: {"v": g.v, "x": g.x, "p": g.p} for k, g in zip(keys, self.gaits)},
                 "step_rule": "least TCOT" if self.step is None else f"step size {self.step:g}",
+                "design": self.design,
                 "metrics": {k: None if m is None else m.record() for k, m in zip(keys, self.metrics)}}
 
 
@@ -222,7 +234,8 @@ def _fit(targets: np.ndarray, values: np.ndarray, degree: int) -> tuple[np.ndarr
 
 
 def speed_family(model: IP2D, targets: Any, *, degree: int = 2, resolution: int = 41,
-                 step: float | None = RANGER_STEP, sequences: Sequence[RegionSequence] | None = None) -> SpeedFamily:
+                 step: float | None = RANGER_STEP, sequences: Sequence[RegionSequence] | None = None,
+                 design: str = "optimised") -> SpeedFamily:
     """The controller family u(v, v_t) fitted to the Ch. 6 controllers of a grid of targets.
 
     Parameters
@@ -242,6 +255,8 @@ def speed_family(model: IP2D, targets: Any, *, degree: int = 2, resolution: int 
         Each target's C_n sequence with its witnesses, to design on instead of computing it
         (e.g. those :func:`target_regions` appends to its ``sequences``); their targets must be
         the targets.
+    design : {"optimised", "thesis"}
+        How each target's controller is designed (:data:`DESIGNS`).
 
     Returns
     -------
@@ -258,21 +273,25 @@ def speed_family(model: IP2D, targets: Any, *, degree: int = 2, resolution: int 
         raise GaitsynthError(f"degree must be an integer in 0..5, got {degree!r}")
     if not isinstance(resolution, (int, np.integer)) or isinstance(resolution, bool) or resolution < 3:
         raise GaitsynthError(f"resolution must be an integer >= 3, got {resolution!r}")
+    if design not in DESIGNS:
+        raise GaitsynthError(f"design must be one of {', '.join(DESIGNS)}; got {design!r}")
     if sequences is not None:
         seqs = list(sequences)
         if len(seqs) != len(t) or not all(isinstance(q, RegionSequence) and q.target.bounds == (v, v)
                                           for q, v in zip(seqs, t)):
             raise GaitsynthError("sequences must hold one RegionSequence per target, with that target")
-    designs = [_design(model, float(v), int(resolution), step, None if sequences is None else seqs[k])
+    designs = [_design(model, float(v), int(resolution), step, None if sequences is None else seqs[k], design)
                for k, v in enumerate(t)]
     theta = np.array([_theta(d[1]) for d in designs])
     d = min(int(degree), len(t) - 1)
     coef, res = _fit(t, theta, d)
     return SpeedFamily(model, t, d, theta, coef, res, [x[1] for x in designs], [x[0] for x in designs],
-                       [x[2] for x in designs], None if step is None else float(step), int(resolution))
+                       [x[2] for x in designs], None if step is None else float(step), int(resolution),
+                       design=design)
 
 
-def speed_lookup(model: IP2D, targets: Any, *, resolution: int = 41, step: float | None = RANGER_STEP) -> SpeedLookup:
+def speed_lookup(model: IP2D, targets: Any, *, resolution: int = 41, step: float | None = RANGER_STEP,
+                 design: str = "optimised") -> SpeedLookup:
     """The thesis' look-up table: the Ch. 6 controllers of a few targets (3-5 in the thesis'
     description), blended linearly in v_t.
 
@@ -286,6 +305,8 @@ def speed_lookup(model: IP2D, targets: Any, *, resolution: int = 41, step: float
         State samples of each target's regions (>= 3).
     step : float or None
         The nominal step size (Ranger's 0.35 by default; None: least TCOT).
+    design : {"optimised", "thesis"}
+        How each node's controller is designed (:data:`DESIGNS`).
 
     Returns
     -------
@@ -296,7 +317,7 @@ def speed_lookup(model: IP2D, targets: Any, *, resolution: int = 41, step: float
     GaitsynthError
         As :func:`speed_family`.
     """
-    fam = speed_family(model, targets, degree=0, resolution=resolution, step=step)
+    fam = speed_family(model, targets, degree=0, resolution=resolution, step=step, design=design)
     return fam.lookup(len(fam.targets))
 
 

@@ -17,7 +17,7 @@ import gaitsynth as gs
 from ...io import atomic_write_text, dumps
 
 __all__ = ["UsageError", "Parser", "number", "integer", "output_file", "output_dir", "add_model_args", "model_from",
-           "emit_json"]
+           "emit_json", "add_executor_args", "executor_from"]
 
 
 class UsageError(Exception):
@@ -171,3 +171,30 @@ def emit_json(target: str | None, doc: Any, *, indent: int | None = 2) -> None:
         sys.stdout.write(text)
     else:
         atomic_write_text(target, text)
+
+
+def add_executor_args(p: argparse.ArgumentParser, what: str) -> None:
+    """``--executor``, ``--workers``, ``--force-workers``, ``--scheduler``: where ``what`` runs."""
+    p.add_argument("--executor", default="auto", choices=("auto", "serial", "process", "dask"),
+                   help=f"run {what} on the cores this machine has (auto: a process pool when there is more "
+                   "than one core), serially, in a process pool, or on dask (same results)")
+    p.add_argument("--workers", type=integer("--workers", low=1, high=1024),
+                   help=f"processes / dask workers (1..{os.cpu_count() or 1}, the CPUs here; more with --force-workers)")
+    p.add_argument("--force-workers", action="store_true",
+                   help="allow --workers above the CPU count (e.g. for a remote dask cluster)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default: a local cluster on loopback)")
+
+
+def executor_from(args: argparse.Namespace, jobs: int) -> Any:
+    """The executor context of :func:`add_executor_args`' flags (``jobs``: independent jobs; a
+    single one runs serially under ``auto``), after checking that the flags combine."""
+    from ..reproduce import make_executor, resolve_executor
+    if args.scheduler and args.executor != "dask":
+        raise UsageError("--scheduler applies only to --executor dask")
+    cpus = os.cpu_count() or 1
+    if args.workers is not None and args.workers > cpus and not args.force_workers:
+        raise UsageError(f"--workers must be <= {cpus} (the CPUs of this machine), got {args.workers}; "
+                         "add --force-workers to run more")
+    kind = resolve_executor(args.executor, jobs)
+    workers = args.workers or (min(jobs, cpus) if kind != "dask" or not args.scheduler else None)
+    return make_executor(kind, workers, args.scheduler)

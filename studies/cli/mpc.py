@@ -12,7 +12,7 @@ import gaitsynth as gs
 
 from ..ip3d_study import mpc_figures
 from ..progress import Progress
-from .common import UsageError, emit_json, integer, number, output_dir, output_file
+from .common import UsageError, add_executor_args, emit_json, executor_from, integer, number, output_dir, output_file
 
 
 def add(sub: Any) -> None:
@@ -40,11 +40,14 @@ def add(sub: Any) -> None:
     p.add_argument("--goal", choices=("heading", "upright"),
                    help="heading: upright at --speed and heading 0 (the MPC's default); upright: any heading "
                    "(the explicit controller's, and its default)")
-    p.add_argument("--compiled", action="store_true", help="compile the NLPs to C (cached; ~2.5x faster solves)")
+    p.add_argument("--compiled", action=argparse.BooleanOptionalAction, default=None,
+                   help="compile the NLPs to C (~2.5x faster solves; built once, cached); default: compiled when a "
+                   "C compiler is found, interpreted with a warning otherwise; --no-compiled: interpreted")
     p.add_argument("--no-compare", action="store_true", help="skip C_4 on the same grid (controllable_area)")
     p.add_argument("--initial", metavar="GAMMA0,V0[,PHI0]", help="one run from this state instead of the evaluation")
     p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the evaluation as JSON")
     p.add_argument("--plot", metavar="DIR", type=output_dir("--plot"), help="write the success map, solve-time histogram and footsteps")
+    add_executor_args(p, "the runs of the evaluation")
     p.set_defaults(handler=run)
 
 
@@ -71,14 +74,18 @@ def run(args: argparse.Namespace) -> int:
     if explicit and kind == "heading":
         raise UsageError("--controller explicit sees only (γ, v): its goal is --goal upright (any heading), "
                          "not --goal heading")
-    if explicit and args.compiled:
-        raise UsageError("--compiled applies to --controller mpc (the explicit controller solves no NLP per step)")
+    if explicit and args.compiled is not None:
+        raise UsageError("--compiled/--no-compiled applies to --controller mpc (the explicit controller solves no NLP per step)")
     if explicit and args.horizon is not None:
         raise UsageError("--horizon applies to --controller mpc (the explicit controller tabulates 2-step plans)")
     if not explicit and args.horizon is None:
         raise UsageError("--horizon is required with --controller mpc (steps planned, 1..10)")
     goal = gs.Goal(kind, args.speed, 0.0)
     settings = gs.MPCSettings(compiled=args.compiled)
+    if args.initial is not None:   # checked before the NLPs are built (or compiled)
+        if args.plot:
+            raise UsageError("--plot applies to the evaluation over a grid, not to one run from --initial")
+        g0, v0, f0 = _initial(args.initial, model)
     ctl: Any
     if explicit:
         with Progress("explicit controller", 1, enabled=None if args.json != "-" else False) as bar:
@@ -88,9 +95,6 @@ def run(args: argparse.Namespace) -> int:
         ctl = gs.MPC(model, args.horizon, goal, settings)
     name = "explicit controller" if explicit else f"horizon {args.horizon}"
     if args.initial is not None:
-        if args.plot:
-            raise UsageError("--plot applies to the evaluation over a grid, not to one run from --initial")
-        g0, v0, f0 = _initial(args.initial, model)
         run = gs.run_closed_loop(model, ctl.control, (g0, v0, f0), goal, steps=args.steps, solve_log=ctl.log)
         doc = {"controller": args.controller, "horizon": args.horizon or 0, "initial": [g0, v0, f0],
                "success": run.success,
@@ -106,11 +110,11 @@ def run(args: argparse.Namespace) -> int:
         return 0
     protocol = gs.EvaluationSettings(grid=args.grid, trials=args.trials, steps=args.steps,
                                      disturbance=(args.noise,) * 3, seed=args.seed, compare=not args.no_compare)
-    with Progress("explicit" if explicit else f"mpc H={args.horizon}", args.grid,
-                  enabled=None if args.json != "-" else False) as bar:
+    with executor_from(args, args.grid) as ex, Progress("explicit" if explicit else f"mpc H={args.horizon}", args.grid,
+                                                        enabled=None if args.json != "-" else False) as bar:
         k = iter(range(1, args.grid + 1))
         ev = gs.evaluate_controller(model, ctl, goal, protocol, horizon=0 if explicit else args.horizon,
-                                    progress=lambda _: bar.update(next(k, args.grid)))
+                                    progress=lambda _: bar.update(next(k, args.grid)), executor=ex)
     if args.plot:
         for _, path, _ in mpc_figures([ev], Path(args.plot)):
             print(f"wrote {path}", file=sys.stderr)

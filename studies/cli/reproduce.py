@@ -7,7 +7,7 @@ import os
 from typing import Any
 
 from ..reproduce import STUDIES, reproduce
-from .common import UsageError, integer, output_dir
+from .common import UsageError, add_executor_args, output_dir
 
 
 def add(sub: Any) -> None:
@@ -17,14 +17,7 @@ def add(sub: Any) -> None:
     p.add_argument("--out", default="gaitsynth-out", metavar="DIR", type=output_dir("--out"), help="output folder (default ./gaitsynth-out)")
     p.add_argument("--quick", action="store_true", help="coarser resolutions, same code paths")
     p.add_argument("--only", nargs="+", metavar="STUDY", help="run only these studies (" + ", ".join(STUDIES) + ")")
-    p.add_argument("--executor", default="auto", choices=("auto", "serial", "process", "dask"),
-                   help="run the independent studies on the cores this machine has (auto: a process pool when "
-                   "there is more than one core), serially, in a process pool, or on dask")
-    p.add_argument("--workers", type=integer("--workers", low=1, high=1024),
-                   help=f"processes / dask workers (1..{os.cpu_count() or 1}, the CPUs here; more with --force-workers)")
-    p.add_argument("--force-workers", action="store_true",
-                   help="allow --workers above the CPU count (e.g. for a remote dask cluster)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default: a local cluster on loopback)")
+    add_executor_args(p, "the independent studies")
     p.add_argument("--no-cache", action="store_true", help="recompute studies even when cached")
     p.set_defaults(handler=run)
 

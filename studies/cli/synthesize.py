@@ -48,6 +48,9 @@ def add(sub: Any) -> None:
     p.add_argument("--degree", type=integer("--degree", low=0, high=5),
                    help="with --target-range: the polynomial degree of the family's parameters in v_t (0..5; "
                    "default 2, at most K - 1)")
+    p.add_argument("--design", choices=("optimised", "thesis"),
+                   help="with --target-range: each target's step-size slope α with the largest margin to C̄_∞^x "
+                   "(optimised, the default) or fitted to its minimum-step-time boundary (thesis, eq. 6.7)")
     p.set_defaults(handler=run, resolution=None)
 
 
@@ -55,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
     import gaitsynth as gs
     if args.target_range is not None:
         return run_targets(args)
-    for flag, given in (("--targets", args.targets), ("--n-max", args.n_max), ("--degree", args.degree)):
+    for flag, given in (("--targets", args.targets), ("--n-max", args.n_max), ("--degree", args.degree),
+                        ("--design", args.design)):
         if given is not None:
             raise UsageError(f"{flag} applies only with --target-range")
     if args.resolution is None:
@@ -104,7 +108,7 @@ def run_targets(args: argparse.Namespace) -> int:
             res = gs.target_regions(gs.ranger(), targets, n_max=args.n_max or 20, resolution=args.resolution or 41,
                                     progress=bar.update, sequences=seqs)
         family = gs.speed_family(gs.ranger(), targets, degree=2 if args.degree is None else args.degree,
-                                 resolution=args.resolution or 41, sequences=seqs)
+                                 resolution=args.resolution or 41, sequences=seqs, design=args.design or "optimised")
         lookup = family.lookup(min(len(targets), LOOKUP_NODES))
         tracking = {c.kind: speed_tracking(c, float(targets[0]), float(targets[-1])) for c in (family, lookup)}
     except gs.GaitsynthError as exc:

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 from gaitsynth.studies.cache import cache_path
 from gaitsynth.studies.cli import main
@@ -103,3 +104,26 @@ def test_reproduce_bad_input_exits_2(capsys):
     assert "--only" in capsys.readouterr().err
     assert main(["reproduce", "--workers", "0"]) == 2
     assert main(["reproduce", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("executor", ["process", "dask"])
+def test_mpc_evaluation_is_the_same_on_every_executor(executor):
+    """Every run starts from a reset controller and the trials are seeded: splitting the runs
+    across processes (or a dask cluster) changes nothing."""
+    from gaitsynth.studies.reproduce import make_executor
+
+    import gaitsynth as gs
+    if executor == "dask":
+        pytest.importorskip("dask.distributed")
+    model, goal = gs.IP3D(), gs.Goal("heading", 0.3, 0.0)
+    proto = gs.EvaluationSettings(grid=2, trials=3, steps=4, compare=False)
+    interpreted = gs.MPCSettings(compiled=False)
+    serial = gs.evaluate_mpc(model, 1, goal, proto, mpc=interpreted)
+    with make_executor(executor, 2) as ex:
+        split = gs.evaluate_mpc(model, 1, goal, proto, mpc=interpreted, executor=ex)
+    assert np.array_equal(serial.success_map, split.success_map)
+    assert serial.solves == split.solves == sum(len(r.controls) for r in serial.runs)
+    for a, b in zip(serial.runs, split.runs, strict=True):
+        np.testing.assert_array_equal(a.states, b.states)
+        np.testing.assert_array_equal(a.controls, b.controls)

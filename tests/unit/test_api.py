@@ -73,7 +73,8 @@ def test_3d_and_walker_results_round_trip(tmp_path):
     bnd = gs.plane_regions(model, gs.Goal("still"), n_max=1, gammas=[-0.3, 0.3], method="boundary")
     assert isinstance(round_trip(bnd, tmp_path).statuses[0][0][0], gs.SolverStatus)
     ev = gs.evaluate_mpc(model, 2, gs.Goal("heading", 0.3, 0.0),
-                         gs.EvaluationSettings(grid=1, trials=1, steps=2, compare=False))
+                         gs.EvaluationSettings(grid=1, trials=1, steps=2, compare=False),
+                         mpc=gs.MPCSettings(compiled=False))
     back = round_trip(ev, tmp_path)
     assert back.document() == ev.document() and isinstance(back.runs[0], gs.Run)
     (gait, *_) = gs.passive_gaits(0.009)

@@ -13,6 +13,7 @@ import gaitsynth as gs
 
 MODEL = gs.IP3D()
 GOAL = gs.Goal("upright", 0.3)
+INTERPRETED = gs.MPCSettings(compiled=False)   # no C build in the unit tests
 SMALL = gs.ExplicitSettings(leans=7, speeds=9, lean_range=(-0.3, 0.3), speed_range=(0.15, 0.6))
 
 
@@ -96,7 +97,7 @@ def test_bad_arguments_are_refused():
 def test_more_lookahead_falls_back_to_shorter_horizons(monkeypatch):
     """Where the H-step NLP does not converge, the MPC tries H-1, ..., 1 before least squares: a
     state the 2-step MPC solves is never lost by the 3-step one for a solver failure."""
-    mpc = gs.MPC(MODEL, 3, GOAL)
+    mpc = gs.MPC(MODEL, 3, GOAL, INTERPRETED)
     real = mpc.hard.solve
 
     def failing(state, goal, guess=None):
@@ -109,11 +110,35 @@ def test_more_lookahead_falls_back_to_shorter_horizons(monkeypatch):
     assert mpc.log[-1]["mode"] == "terminal equality in 2 steps"
     step = MODEL.step([0.1, 0.4], u)
     assert step.failure == 0
-    plan = gs.MPC(MODEL, 2, GOAL).hard.solve((0.1, 0.4), GOAL)
+    plan = gs.MPC(MODEL, 2, GOAL, INTERPRETED).hard.solve((0.1, 0.4), GOAL)
     assert plan.success
     # the warm start of a shorter plan is padded back to the horizon (the last step repeated)
     padded = _padded(mpc.warm, 3)
     assert padded.controls.shape == (3, 3) and np.array_equal(padded.controls[2], padded.controls[1])
+
+
+
+def test_a_least_squares_step_the_model_refuses_falls_back_to_shorter_horizons(monkeypatch):
+    """No equality plan converges and the numeric model fails the 2-step least-squares answer's
+    first step: the MPC takes the 1-step least squares instead (the step the 1-step MPC takes)."""
+    import dataclasses
+    mpc = gs.MPC(MODEL, 2, GOAL, INTERPRETED)
+    for nlp in (mpc.hard, mpc._horizon_nlp(1)):
+        real = nlp.solve
+        monkeypatch.setattr(nlp, "solve", lambda state, goal, guess=None, real=real: dataclasses.replace(
+            real(state, goal, guess), success=False, status=SolverStatus.MAX_ITERATIONS))
+    checks = []
+    real_check = mpc._first_step_fails
+
+    def refuse_two_steps(gamma, v, plan):
+        checks.append(len(plan.controls))
+        return len(plan.controls) == 2 or real_check(gamma, v, plan)
+
+    monkeypatch.setattr(mpc, "_first_step_fails", refuse_two_steps)
+    u = mpc.control(0.1, 0.4)
+    assert checks == [2, 1] and mpc.log[-1]["mode"] == "least squares in 1 step"
+    one = gs.MPC(MODEL, 1, GOAL, INTERPRETED)._horizon_nlp(1, soft=True).solve((0.1, 0.4), GOAL)
+    np.testing.assert_allclose(u, one.controls[0], atol=1e-9)
 
 
 def test_the_mpc_command_with_the_explicit_controller(capsys):
@@ -128,7 +153,7 @@ def test_the_mpc_command_with_the_explicit_controller(capsys):
 @pytest.mark.parametrize("argv,needle", [
     (["mpc", "--controller", "explicit", "--goal", "heading"], "its goal is --goal upright"),
     (["mpc", "--controller", "explicit", "--horizon", "2"], "--horizon applies to --controller mpc"),
-    (["mpc", "--controller", "explicit", "--compiled"], "--compiled applies to --controller mpc"),
+    (["mpc", "--controller", "explicit", "--compiled"], "--compiled/--no-compiled applies to --controller mpc"),
     (["mpc"], "--horizon is required"),
 ])
 def test_bad_mpc_flags_exit_2_with_one_line(argv, needle, capsys):

@@ -9,9 +9,10 @@ from gaitsynth.regions.counting import family_dimensions
 from gaitsynth.regions.multistep import Goal, MultiStepNLP, replay
 from gaitsynth.regions.plane import agreement, controllable_plane, membership
 from gaitsynth.studies.cli import main
-from gaitsynth.synthesis.mpc import MPC, run_closed_loop, within_target, wrap
+from gaitsynth.synthesis.mpc import MPC, MPCSettings, run_closed_loop, within_target, wrap
 
 MODEL = IP3D()
+INTERPRETED = MPCSettings(compiled=False)   # no C build in the unit tests
 
 
 @pytest.mark.parametrize("goal", [Goal("upright", 0.3), Goal("still"), Goal("heading", 0.3, 0.4)])
@@ -69,7 +70,7 @@ def test_counting_rule_matches_the_jacobian_ranks():
 
 def test_two_step_mpc_recovers_on_the_numeric_model():
     goal = Goal("heading", 0.3, 0.0)
-    mpc = MPC(MODEL, 2, goal)
+    mpc = MPC(MODEL, 2, goal, INTERPRETED)
     run = run_closed_loop(MODEL, mpc.control, (0.2, 0.5, 0.3), goal, steps=8, solve_log=mpc.log)
     assert run.success and run.recovered_at is not None and run.recovered_at <= 4
     assert run.footsteps.shape == (9, 2) and len(run.solve_s) == 8
@@ -106,7 +107,7 @@ def test_bad_ip3d_input_exits_2_with_one_line(argv, needle, capsys):
 
 
 def test_mpc_command_single_run(capsys):
-    assert main(["mpc", "--horizon", "2", "--initial", "0.1,0.45", "--steps", "6", "--json", "-"]) == 0
+    assert main(["mpc", "--horizon", "2", "--initial", "0.1,0.45", "--steps", "6", "--no-compiled", "--json", "-"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["success"] and len(doc["footsteps"]) == 7
 
@@ -132,8 +133,8 @@ def test_membership_through_a_process_pool_matches_serial():
 
 def test_goals_depend_only_on_the_relative_heading():
     goal = Goal("heading", 0.3, 0.0)
-    a = MPC(MODEL, 2, goal).control(0.1, 0.45, 0.0)
-    b = MPC(MODEL, 2, Goal("heading", 0.3, 0.7)).control(0.1, 0.45, 0.7)
+    a = MPC(MODEL, 2, goal, INTERPRETED).control(0.1, 0.45, 0.0)
+    b = MPC(MODEL, 2, Goal("heading", 0.3, 0.7), INTERPRETED).control(0.1, 0.45, 0.7)
     np.testing.assert_allclose(a, b, atol=1e-9)
 
 
@@ -191,3 +192,26 @@ def test_regions_command_switches_the_bounds_off(capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["nlp_bounds"] == {"min_step_time": 0.0, "max_stance_time": None}
     assert doc["area"]["1"] > 0
+
+
+def test_the_nlps_compile_by_default_and_fall_back_with_a_warning(monkeypatch):
+    """``compiled=None`` (the MPC's default): interpreted, with a warning that says so, where no C
+    compiler is found or the build fails; ``compiled=True`` with a failing build raises."""
+    from gaitsynth.regions import multistep
+    monkeypatch.setattr(multistep, "find_compiler", lambda: None)
+    multistep._warn_interpreted_once.cache_clear()
+    with pytest.warns(UserWarning, match="no C compiler found"):
+        nlp = MultiStepNLP(MODEL, 1, "upright", compiled=None)
+    assert not nlp.compiled
+    monkeypatch.setattr(multistep, "find_compiler", lambda: "/usr/bin/cc")
+
+    def broken(*_args):
+        raise RuntimeError("cc: not working")
+
+    monkeypatch.setattr(multistep, "compiled_library", broken)
+    with pytest.warns(UserWarning, match="building its C code failed: cc: not working"):
+        nlp = MultiStepNLP(MODEL, 1, "upright", compiled=None)
+    assert not nlp.compiled and nlp.solve((0.1, 0.4), Goal("upright", 0.3)).success
+    with pytest.raises(RuntimeError, match="not working"):
+        MultiStepNLP(MODEL, 1, "upright", compiled=True)
+    assert MPCSettings().compiled is None

@@ -6,10 +6,13 @@ import json
 
 import numpy as np
 import pytest
+from gaitsynth.regions import RegionEngine, RegionSettings
 from gaitsynth.studies.cli import main
+from gaitsynth.synthesis.objectives import pushoff_interval, signed_distance
 from gaitsynth.synthesis.speed_control import PARAMS, _design
 
 import gaitsynth as gs
+from gaitsynth.io import dumps
 
 TARGETS = [0.1, 0.2, 0.3]
 RES = 11
@@ -32,20 +35,56 @@ def schedules():
             "random": gs.random_schedule(0.1, 0.3, 8, 30, seed=0)}
 
 
-def test_each_target_gets_the_ch6_design(family):
+def test_each_target_gets_the_ch6_design_by_the_thesis_rules():
     """θ per target: Ranger's step size, p* periodic at v_t, α from the boundary fit, the 6.13 tuning."""
     model = gs.ranger()
+    rules = gs.speed_family(model, TARGETS, resolution=RES, design="thesis")
+    assert rules.design == "thesis" and rules.to_json()["design"] == "thesis"
     for k, vt in enumerate(TARGETS):
-        g = family.gaits[k]
+        g = rules.gaits[k]
         assert g.v == vt and g.x == 0.35
         assert model.step([[vt]], [[g.x, g.p]]).next_state[0, 0] == pytest.approx(vt, abs=1e-9)
-        row = dict(zip(PARAMS, family.designed[k]))
+        row = dict(zip(PARAMS, rules.designed[k]))
         assert row["p_star"] == g.p and row["alpha_p"] == 1.0 and row["beta_p"] == 0.2
         assert 0.5 < row["alpha"] < 1.2
         assert row["p0"] - 0.2 * vt > row["p_star"]          # the small-velocity line above p* at v*
-        assert family.metrics[k] is not None
-    _, ctl, _ = _design(model, 0.2, RES, 0.35)
-    assert gs.same(ctl, family.controllers[1])
+        assert rules.metrics[k] is not None
+    _, ctl, _ = _design(model, 0.2, RES, 0.35, design="thesis")
+    assert gs.same(ctl, rules.controllers[1])
+
+
+def test_the_optimised_design_does_at_least_as_well_on_its_objectives(family):
+    """The default design: per target, the slope α whose curve has the fewest samples outside
+    C̄_∞^x or without a push-off that makes the step and then the largest margin to its boundary
+    (no slope of a fine scan does better), the nominal gait kept, at least the thesis rules'
+    share inside on the same regions, and the same push-off rule."""
+    model = gs.ranger()
+    rules = gs.speed_family(model, TARGETS, resolution=RES, design="thesis")
+    assert family.design == "optimised"
+    for k, vt in enumerate(TARGETS):
+        g, ctl, opt, thr = family.gaits[k], family.controllers[k], family.metrics[k], rules.metrics[k]
+        assert opt is not None and thr is not None
+        x, p = ctl(np.array([vt]))
+        assert x[0] == pytest.approx(g.x, abs=1e-12) and p[0] == pytest.approx(g.p, abs=1e-12)   # fixed point kept
+        assert opt.inside_fraction >= thr.inside_fraction
+        assert ctl.push == rules.controllers[k].push          # the same push-off rule (6.13)
+        ctx = gs.DesignContext(model, g, _regions(model, vt))
+        v = np.linspace(*ctx.c_inf.bounds, 41)[1:-1]
+        v = v[np.abs(v - vt) > 1e-9]
+        scan = []
+        for a in np.linspace(0, 3, 601):
+            x = g.x + a * np.abs(v - vt)
+            d = signed_distance(np.c_[v, x], ctx.step_region)
+            bad = int(np.sum(d < 0) + np.isnan(pushoff_interval(model, v, x)[0]).sum())
+            scan.append((bad, d.min()))
+        x = ctl.step(v)
+        mine = int(np.sum(signed_distance(np.c_[v, x], ctx.step_region) < 0) + np.isnan(pushoff_interval(model, v, x)[0]).sum())
+        fewest = min(b for b, _ in scan)
+        assert mine == fewest and max(m for b, m in scan if b == fewest) <= opt.margin_min + 1e-6
+
+
+def _regions(model, vt):
+    return RegionEngine(model, RegionSettings(resolution=RES)).controllable(gs.IntervalSet.point(vt))
 
 
 def test_family_reproduces_its_design_targets(family):
@@ -138,7 +177,7 @@ def test_results_round_trip(tmp_path, family, lookup):
         assert gs.same(back, obj)
     back = gs.SpeedFamily.load(tmp_path / "SpeedFamily")
     np.testing.assert_array_equal(back.control(V, 0.17)[1], family.control(V, 0.17)[1])
-    doc = json.loads(json.dumps(family.to_json(), allow_nan=False))
+    doc = json.loads(dumps(family.to_json()))          # how every JSON is written (NaN -> null)
     assert set(doc["coef"]) == set(PARAMS) and set(doc["designed"]) == {"0.1", "0.2", "0.3"}
 
 
@@ -174,8 +213,8 @@ def test_cli_fills_controller_lookup_and_tracking(capsys, tmp_path, family, look
     doc = json.loads(path.read_text())
     assert code == 0 and "note" not in doc
     # designed on the plane's own sequences: the same as the family designed on fresh ones
-    assert doc["controller"] == json.loads(json.dumps(family.to_json()))
-    assert doc["lookup"] == json.loads(json.dumps(lookup.to_json()))
+    assert doc["controller"] == json.loads(dumps(family.to_json()))
+    assert doc["lookup"] == json.loads(dumps(lookup.to_json()))
     for kind in ("family", "lookup"):
         t = doc["tracking"][kind]
         assert {"failures", "steps_to_5pct_median", "tracking_error", "tcot", "max_jump"} <= set(t)

@@ -1,0 +1,66 @@
+"""Benchmark of ``gaitsynth reproduce``; writes JSON (default benchmarks/results/reproduce[-quick].json).
+
+Runs every study from scratch (no cache) with the default executor (a process pool on the cores
+this machine has), then once more from the cache, and records per study the seconds, the NLP
+solves and the model steps simulated (:mod:`gaitsynth.work`, counted in the worker that ran the
+study), the total wall time and the cached rerun.  The targets of issue #15 on a 2-core machine:
+full <= 12 min, quick <= 3 min, cached rerun <= 10 s.
+
+Usage: python benchmarks/reproduce.py [--quick] [--out FILE] [--only STUDY ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from gaitsynth.studies.reproduce import STUDIES, reproduce
+
+from gaitsynth.io import atomic_write_text, dumps
+
+TARGET_S = {"full": 720.0, "quick": 180.0, "cached": 10.0}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the quick reproduction")
+    ap.add_argument("--out", help="JSON file (default benchmarks/results/reproduce[-quick].json)")
+    ap.add_argument("--only", nargs="+", choices=list(STUDIES), help="these studies only")
+    a = ap.parse_args(argv)
+    mode = "quick" if a.quick else "full"
+    target = Path(a.out or f"benchmarks/results/reproduce{'-quick' if a.quick else ''}.json")
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        counts = reproduce(tmp, quick=a.quick, only=a.only, use_cache=False, log=print)
+        total = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        reproduce(tmp, quick=a.quick, only=a.only, log=lambda _: None)
+        cached = time.perf_counter() - t0
+        studies = {}
+        for name in a.only or STUDIES:
+            doc = json.loads((Path(tmp) / "results" / f"{name}.json").read_text())
+            studies[name] = {k: doc.get(k) for k in ("seconds", "nlp_solves", "simulations")}
+    doc = {"benchmark": "reproduce", "mode": mode,
+           "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+           "executor": "auto", "studies": studies,
+           "study_seconds_sum": round(sum(s["seconds"] or 0 for s in studies.values()), 1),
+           "nlp_solves": sum(s["nlp_solves"] or 0 for s in studies.values()),
+           "simulations": sum(s["simulations"] or 0 for s in studies.values()),
+           "wall_seconds": round(total, 1), "cached_rerun_seconds": round(cached, 2), "claims": counts,
+           "targets_s": {mode: TARGET_S[mode], "cached": TARGET_S["cached"]},
+           "meets": {mode: total <= TARGET_S[mode], "cached": cached <= TARGET_S["cached"]}}
+    atomic_write_text(target, dumps(doc))
+    print(f"{mode}: {total:.1f} s wall ({doc['study_seconds_sum']} s of studies), cached rerun {cached:.2f} s -> {target}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
