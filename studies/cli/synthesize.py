@@ -12,7 +12,7 @@ from typing import Any
 from ..plots import save_figure
 from ..progress import Progress
 from ..ranger_controller import LOOKUP_NODES, TRACKING_SETUP, fig_6_3, fig_6_4, speed_tracking
-from .common import UsageError, emit_json, integer
+from .common import UsageError, add_executor_args, emit_json, executor_from, integer
 from .design import add_controller_args, controller_from
 
 
@@ -51,6 +51,7 @@ def add(sub: Any) -> None:
     p.add_argument("--design", choices=("optimised", "thesis"),
                    help="with --target-range: each target's step-size slope α with the largest margin to C̄_∞^x "
                    "(optimised, the default) or fitted to its minimum-step-time boundary (thesis, eq. 6.7)")
+    add_executor_args(p, "the targets of --target-range")
     p.set_defaults(handler=run, resolution=None)
 
 
@@ -59,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
     if args.target_range is not None:
         return run_targets(args)
     for flag, given in (("--targets", args.targets), ("--n-max", args.n_max), ("--degree", args.degree),
-                        ("--design", args.design)):
+                        ("--design", args.design), ("--executor", None if args.executor == "auto" else args.executor),
+                        ("--workers", args.workers), ("--scheduler", args.scheduler)):
         if given is not None:
             raise UsageError(f"{flag} applies only with --target-range")
     if args.resolution is None:
@@ -103,10 +105,11 @@ def run_targets(args: argparse.Namespace) -> int:
     except gs.GaitsynthError as exc:
         raise UsageError(f"--{exc}") from None
     try:
-        with Progress("targets", len(targets), enabled=None if args.json != "-" else False) as bar:
+        with executor_from(args, len(targets)) as ex, \
+                Progress("targets", len(targets), enabled=None if args.json != "-" else False) as bar:
             seqs: list[Any] = []
             res = gs.target_regions(gs.ranger(), targets, n_max=args.n_max or 20, resolution=args.resolution or 41,
-                                    progress=bar.update, sequences=seqs)
+                                    progress=bar.update, sequences=seqs, executor=ex)
         family = gs.speed_family(gs.ranger(), targets, degree=2 if args.degree is None else args.degree,
                                  resolution=args.resolution or 41, sequences=seqs, design=args.design or "optimised")
         lookup = family.lookup(min(len(targets), LOOKUP_NODES))

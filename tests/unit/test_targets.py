@@ -167,7 +167,9 @@ def test_cli_target_range(capsys, tmp_path, plane):
     (["--target-range", "0.2:0.2", "--targets", "3"], "--targets"),
     (["--target-range", "0.1:1.5", "--targets", "2"], "--target-range"),
     (["--target-range", "0.1:0.3", "--n-max", "1"], "--n-max"),
-    (["--targets", "3"], "--targets"), (["--n-max", "3"], "--n-max"),
+    (["--targets", "3"], "--targets"), (["--n-max", "3"], "--n-max"), (["--design", "thesis"], "--design"),
+    (["--executor", "serial"], "--executor"), (["--workers", "1"], "--workers"),
+    (["--target-range", "0.1:0.3", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler applies only to --executor dask"),
     (["--target-range", "0.1:0.3", "--controller", "optimal"], "--target-range"),
 ])
 def test_cli_bad_flags_exit_2_in_one_line(capsys, argv, flag):
