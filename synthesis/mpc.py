@@ -34,6 +34,10 @@ CONTROL_SUBSTEPS = 16
 NLPs': the closed loop runs on the ODE model and the margin covers the difference)."""
 MPC_MARGIN = 1e-3
 """Back-off of the physical constraint rows in the MPC's NLP (model mismatch RK4 vs ODE)."""
+AUTO_COMPILE_HORIZON = 3
+"""The longest horizon whose NLPs are compiled by default (building C code takes ~3, ~11 and
+~28 s for 1, 2 and 3 steps here, growing with the horizon; longer ones run interpreted unless
+``compiled=True``)."""
 RECOVERY_TOL = 0.05
 """'Back within 5% of the target': |v - v_t| <= 5% of v_t, |γ| and the heading error <= 0.05 rad."""
 
@@ -58,9 +62,10 @@ class MPCSettings:
     """The controller's NLP: RK4 substeps of its internal model, the back-off of the physical
     rows, IPOPT iterations per solve (default 40 up to two steps, 20 more per further step),
     the weight of the intermediate goal residuals, and C-compiled functions (``None``, the
-    default: compiled where a C compiler is found -- built once, cached, see
-    :func:`gaitsynth.regions.multistep.compiled_library` -- interpreted with a warning otherwise;
-    ``True`` requires it, ``False`` never compiles)."""
+    default: compiled where a C compiler is found and the horizon is at most
+    :data:`AUTO_COMPILE_HORIZON` -- built once, cached, see
+    :func:`gaitsynth.regions.multistep.compiled_library` -- interpreted with a warning where no
+    compiler is found; ``True`` requires it, ``False`` never compiles)."""
 
     substeps: int = CONTROL_SUBSTEPS
     margin: float = MPC_MARGIN
@@ -86,9 +91,10 @@ class MPCSettings:
     def nlp(self, model: IP3D, horizon: int, kind: str, *, soft: bool = False) -> MultiStepNLP:
         """The controller's NLP of one horizon and goal kind (terminal equality, or least squares
         with ``soft``)."""
+        compiled = self.compiled if self.compiled is not None or horizon <= AUTO_COMPILE_HORIZON else False
         return MultiStepNLP(model, horizon, kind, soft=soft, max_iter=self.iterations(horizon),
                             substeps=self.substeps, margin=self.margin, stage_weight=self.stage_weight,
-                            compiled=self.compiled)
+                            compiled=compiled)
 
 
 class MPC:

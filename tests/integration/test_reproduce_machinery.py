@@ -123,7 +123,7 @@ def test_mpc_evaluation_is_the_same_on_every_executor(executor):
     with make_executor(executor, 2) as ex:
         split = gs.evaluate_mpc(model, 1, goal, proto, mpc=interpreted, executor=ex)
     assert np.array_equal(serial.success_map, split.success_map)
-    assert serial.solves == split.solves == sum(len(r.controls) for r in serial.runs)
+    assert serial.solves == split.solves == sum(len(r.solve_s) for r in serial.runs)   # a failing step is solved too
     for a, b in zip(serial.runs, split.runs, strict=True):
         np.testing.assert_array_equal(a.states, b.states)
         np.testing.assert_array_equal(a.controls, b.controls)

@@ -215,3 +215,14 @@ def test_the_nlps_compile_by_default_and_fall_back_with_a_warning(monkeypatch):
     with pytest.raises(RuntimeError, match="not working"):
         MultiStepNLP(MODEL, 1, "upright", compiled=True)
     assert MPCSettings().compiled is None
+
+
+def test_long_horizons_are_not_compiled_by_default(monkeypatch):
+    from gaitsynth.regions import multistep
+    from gaitsynth.synthesis.mpc import AUTO_COMPILE_HORIZON
+    seen = []
+    monkeypatch.setattr(multistep.MultiStepNLP, "__init__", lambda self, *a, **k: seen.append(k["compiled"]))
+    MPCSettings().nlp(MODEL, AUTO_COMPILE_HORIZON, "upright")
+    MPCSettings().nlp(MODEL, AUTO_COMPILE_HORIZON + 1, "upright")
+    MPCSettings(compiled=True).nlp(MODEL, AUTO_COMPILE_HORIZON + 1, "upright")
+    assert seen == [None, False, True]
