@@ -40,7 +40,7 @@ from ..models.ip3d import IP3D
 from ..results import Result
 from .status import SolverStatus
 
-__all__ = ["GOAL_KINDS", "Goal", "Plan", "StepTimeBounds", "MultiStepNLP", "replay", "goal_residual",
+__all__ = ["GOAL_KINDS", "Goal", "Plan", "StepTimeBounds", "MultiStepNLP", "multistep_nlp", "replay", "goal_residual",
            "compiled_library", "cache_dir", "find_compiler"]
 
 GOAL_KINDS = ("upright", "still", "heading")
@@ -322,6 +322,19 @@ class MultiStepNLP:
         v0 = float(wv[-1]) if self.extremise is not None else float(state[1])
         return Plan(body[:, :3].copy(), body[:, 3:].copy(), ok, status, res,
                     elapsed, int(stats.get("iter_count", -1)), v0)
+
+
+@functools.lru_cache(maxsize=64)
+def multistep_nlp(model: IP3D, horizon: int, goal_kind: str = "upright", *, soft: bool = False,
+                  extremise: str | None = None, substeps: int = MPC_SUBSTEPS, max_iter: int = 150,
+                  margin: float = 0.0, stage_weight: float = 0.0, compiled: bool | None = False,
+                  bounds: StepTimeBounds | None = None) -> MultiStepNLP:
+    """:class:`MultiStepNLP` built once per process and arguments (building one takes about a
+    second, its C code longer; a solver keeps no state between solves, so every user of the same
+    problem can share it: the region grids, the boundary slices, each MPC and its fallbacks)."""
+    return MultiStepNLP(model, horizon, goal_kind, soft=soft, extremise=extremise, substeps=substeps,
+                        max_iter=max_iter, margin=margin, stage_weight=stage_weight, compiled=compiled,
+                        bounds=bounds)
 
 
 @functools.lru_cache(maxsize=1)

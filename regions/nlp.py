@@ -34,6 +34,8 @@ from ..errors import GaitsynthError
 from ..models import StepModel
 from .status import SolverStatus
 
+QP_MAX_ITER = 200
+
 __all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points", "verify_region", "sigint_handler"]
 
 
@@ -206,7 +208,7 @@ class BoundaryNLP:
                      "error_on_fail": False}
             self._problem.sqp = ca.nlpsol(
                 f"boundary_{self.model.name.replace('-', '_')}_sqp", "sqpmethod", {"x": w, "p": c, "f": f, "g": g},
-                {"qpsol": "qrqp", "qpsol_options": quiet, "print_time": False,
+                {"qpsol": "qrqp", "qpsol_options": {**quiet, "max_iter": QP_MAX_ITER}, "print_time": False,
                  "show_eval_warnings": False,
                  "print_iteration": False, "print_header": False, "print_status": False,
                  "error_on_fail": False, "max_iter": 60, "tol_pr": 1e-11, "tol_du": 1e-10})

@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import GaitsynthError
 from ..models.ip3d import IP3D
 from ..results import Result
-from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, StepTimeBounds, replay
+from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
 from .status import SolverStatus
 
 __all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "agreement"]
@@ -163,9 +163,9 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
         row_status: list[tuple[SolverStatus, ...]] = [() for _ in g]
         row_wit: list[Plan | None] = [None for _ in g]
         for bound, target in (("max", hi), ("min", lo)):
-            nlp = MultiStepNLP(model, n, goal.kind, extremise=bound, bounds=bounds)
-            fine = MultiStepNLP(model, n, goal.kind, extremise=bound, substeps=POLISH_SUBSTEPS, bounds=bounds)
-            seed_nlp = MultiStepNLP(model, n, goal.kind, max_iter=80, bounds=bounds)
+            nlp = multistep_nlp(model, n, goal.kind, extremise=bound, bounds=bounds)
+            fine = multistep_nlp(model, n, goal.kind, extremise=bound, substeps=POLISH_SUBSTEPS, bounds=bounds)
+            seed_nlp = multistep_nlp(model, n, goal.kind, max_iter=80, bounds=bounds)
             seed: Plan | None = None
             for path in order:
                 warm = seed
@@ -313,8 +313,8 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
 def _row_solvers(model: IP3D, kind: str, n_max: int, bounds: StepTimeBounds
                  ) -> tuple[list[MultiStepNLP], list[MultiStepNLP]]:
     """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process."""
-    return ([MultiStepNLP(model, k, kind, max_iter=80, bounds=bounds) for k in range(1, n_max + 1)],
-            [MultiStepNLP(model, k, kind, max_iter=40, substeps=POLISH_SUBSTEPS, bounds=bounds)
+    return ([multistep_nlp(model, k, kind, max_iter=80, bounds=bounds) for k in range(1, n_max + 1)],
+            [multistep_nlp(model, k, kind, max_iter=40, substeps=POLISH_SUBSTEPS, bounds=bounds)
              for k in range(1, n_max + 1)])
 
 

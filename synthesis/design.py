@@ -151,6 +151,17 @@ class ControllerMetrics(Result):
     failing_hi: float = float("nan")
 
 
+def _c_inf_samples(ctx: DesignContext, samples: Any) -> np.ndarray:
+    """``samples`` velocities spread over C_∞, its two ends and the nominal v* dropped: where
+    :func:`controller_metrics` and :func:`max_margin_slope` evaluate a controller."""
+    if not (isinstance(samples, (int, np.integer)) or (isinstance(samples, float) and samples.is_integer())) \
+            or samples < 5:
+        raise GaitsynthError(f"samples must be an integer >= 5, got {samples!r}")
+    lo, hi = ctx.c_inf.bounds
+    v = np.linspace(lo, hi, int(samples))[1:-1]
+    return v[np.abs(v - ctx.gait.v) > 1e-9]
+
+
 def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: int = 801,
                        small: float = 0.02, scale: tuple[float, float] = (1.0, 1.0)) -> ControllerMetrics:
     """Evaluate a controller on the velocities of C_∞ (excluding the nominal one).
@@ -177,11 +188,8 @@ def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: i
     GaitsynthError
         For samples < 5.
     """
-    if int(samples) != samples or samples < 5:
-        raise GaitsynthError(f"samples must be an integer >= 5, got {samples!r}")
+    v = _c_inf_samples(ctx, samples)
     lo, hi = ctx.c_inf.bounds
-    v = np.linspace(lo, hi, samples)[1:-1]
-    v = v[np.abs(v - ctx.gait.v) > 1e-9]
     x, p = controller(v)
     nu_x = best_relative_error(ctx.model, ctx.gait, v, x)
     nu_p = relative_error(ctx.model, ctx.gait, v, x, p)
@@ -244,14 +252,11 @@ def max_margin_slope(ctx: DesignContext, *, samples: int = 201) -> float:
         For samples < 5 or a C_∞ that is empty or a point.
     """
     from scipy import optimize
-    if int(samples) != samples or samples < 5:
-        raise GaitsynthError(f"samples must be an integer >= 5, got {samples!r}")
     lo, hi = ctx.c_inf.bounds
     if not hi > lo:
         raise GaitsynthError("C_∞ is empty or a point: no slope to optimise")
     g = ctx.gait
-    v = np.linspace(lo, hi, int(samples))[1:-1]
-    v = v[np.abs(v - g.v) > 1e-9]
+    v = _c_inf_samples(ctx, samples)
     region = ctx.step_region
     pushes = np.linspace(0.0, min(float(ctx.model.control_box.hi[1]), 1.5), 33)
 
@@ -265,8 +270,10 @@ def max_margin_slope(ctx: DesignContext, *, samples: int = 201) -> float:
         return float(np.min(d) - 10.0 * (np.sum(d < 0) + np.sum(~ok.any(1))))
 
     nodes = np.arange(ALPHA_RANGE[0], ALPHA_RANGE[1] + 1e-9, 0.01)
-    k = int(np.argmax([margin(a) for a in nodes]))
+    margins = [margin(a) for a in nodes]
+    k = int(np.argmax(margins))
     alpha = float(nodes[k])
     a_lo, a_hi = nodes[max(k - 1, 0)], nodes[min(k + 1, len(nodes) - 1)]
+    best = margins[k]
     r = optimize.minimize_scalar(lambda a: -margin(a), bounds=(a_lo, a_hi), method="bounded", options={"xatol": 1e-6})
-    return float(r.x) if -r.fun > margin(alpha) else alpha
+    return float(r.x) if -r.fun > best else alpha

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import GaitsynthError
 from ..models.ip3d import IP3D, next_footstep
-from ..regions.multistep import Goal, MultiStepNLP, Plan
+from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
 from ..regions.plane import membership
 from ..results import Result
 
@@ -92,7 +92,7 @@ class MPCSettings:
         """The controller's NLP of one horizon and goal kind (terminal equality, or least squares
         with ``soft``)."""
         compiled = self.compiled if self.compiled is not None or horizon <= AUTO_COMPILE_HORIZON else False
-        return MultiStepNLP(model, horizon, kind, soft=soft, max_iter=self.iterations(horizon),
+        return multistep_nlp(model, horizon, kind, soft=soft, max_iter=self.iterations(horizon),
                             substeps=self.substeps, margin=self.margin, stage_weight=self.stage_weight,
                             compiled=compiled)
 
@@ -385,8 +385,17 @@ class MPCEvaluation(Result):
         return ax
 
 
-_RunJob = tuple[float | None, float | None, float | None, int | None]
-"""One closed-loop run: a grid state (γ0, v0, heading0, None) or a noisy trial (None, None, None, k)."""
+@dataclasses.dataclass(frozen=True)
+class _RunJob:
+    """One closed-loop run of an evaluation: from a grid state (γ0, v0, heading0), or the noisy
+    trial ``trial`` (its initial state and pushes drawn from the seed and the trial number)."""
+
+    initial: tuple[float, float, float] | None = None
+    trial: int | None = None
+
+    def __post_init__(self) -> None:
+        if (self.initial is None) == (self.trial is None):
+            raise ValueError("a run starts from a grid state or is a noisy trial, not both or neither")
 
 
 def _run_chunk(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, jobs: list[_RunJob]
@@ -394,14 +403,13 @@ def _run_chunk(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, jobs: l
     """Run ``jobs`` with ``ctl`` (reset before each); returns the runs and the log entries they added."""
     start = len(ctl.log)
     runs = []
-    for gam, v, heading, trial in jobs:
+    for job in jobs:
         ctl.reset()
-        if trial is None:
-            initial = (float(gam), float(v), float(heading))  # type: ignore[arg-type]  # set for grid states
-            runs.append(run_closed_loop(model, ctl.control, initial, goal, steps=s.steps,
+        if job.initial is not None:
+            runs.append(run_closed_loop(model, ctl.control, job.initial, goal, steps=s.steps,
                                         solve_log=ctl.log))
             continue
-        rng = np.random.default_rng([s.seed, trial])
+        rng = np.random.default_rng([s.seed, int(job.trial or 0)])
         while True:
             s0 = (rng.uniform(-0.45, 0.45), rng.uniform(0.1, 0.8), rng.uniform(-0.3, 0.3))
             if model.in_v0(s0[0], s0[1]):
@@ -486,11 +494,11 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
     grid = s.grid
     leans = -0.45 + (np.arange(grid) + 0.5) * 0.9 / grid
     speeds = 0.1 + (np.arange(grid) + 0.5) * 0.7 / grid
-    rows: list[list[_RunJob]] = [[(float(g), float(v), float(goal.heading), None) for v in speeds] for g in leans]
+    rows = [[_RunJob(initial=(float(g), float(v), float(goal.heading))) for v in speeds] for g in leans]
     # the noisy trials in chunks of one grid row: a generator per trial, so every controller meets
     # the same states and pushes whichever process runs it
     trials = list(range(s.trials))
-    chunks = rows + [[(None, None, None, t) for t in trials[i:i + grid]] for i in range(0, s.trials, grid)]
+    chunks = rows + [[_RunJob(trial=t) for t in trials[i:i + grid]] for i in range(0, s.trials, grid)]
     if executor is None:
         done = []
         for i, chunk in enumerate(chunks):

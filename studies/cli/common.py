@@ -185,16 +185,23 @@ def add_executor_args(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (default: a local cluster on loopback)")
 
 
-def executor_from(args: argparse.Namespace, jobs: int) -> Any:
-    """The executor context of :func:`add_executor_args`' flags (``jobs``: independent jobs; a
-    single one runs serially under ``auto``), after checking that the flags combine."""
-    from ..reproduce import make_executor, resolve_executor
+def check_executor_args(args: argparse.Namespace) -> None:
+    """Raise :class:`UsageError` unless :func:`add_executor_args`' flags combine: ``--scheduler``
+    only with dask, ``--workers`` at most the CPUs unless ``--force-workers``."""
     if args.scheduler and args.executor != "dask":
         raise UsageError("--scheduler applies only to --executor dask")
     cpus = os.cpu_count() or 1
     if args.workers is not None and args.workers > cpus and not args.force_workers:
         raise UsageError(f"--workers must be <= {cpus} (the CPUs of this machine), got {args.workers}; "
                          "add --force-workers to run more")
+
+
+def executor_from(args: argparse.Namespace, jobs: int) -> Any:
+    """The executor context of :func:`add_executor_args`' flags (``jobs``: independent jobs; a
+    single one runs serially under ``auto``), after checking that the flags combine."""
+    from ..reproduce import make_executor, resolve_executor
+    check_executor_args(args)
+    cpus = os.cpu_count() or 1
     kind = resolve_executor(args.executor, jobs)
     workers = args.workers or (min(jobs, cpus) if kind != "dask" or not args.scheduler else None)
     return make_executor(kind, workers, args.scheduler)

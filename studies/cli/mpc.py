@@ -91,8 +91,10 @@ def run(args: argparse.Namespace) -> int:
         with Progress("explicit controller", 1, enabled=None if args.json != "-" else False) as bar:
             ctl = gs.explicit_controller(model, goal)
             bar.update(1)
-    else:
-        ctl = gs.MPC(model, args.horizon, goal, settings)
+    else:   # building the NLPs (and their C code, once per cache) takes seconds: say so
+        with Progress(f"mpc H={args.horizon} NLPs", 1, enabled=None if args.json != "-" else False) as bar:
+            ctl = gs.MPC(model, args.horizon, goal, settings)
+            bar.update(1)
     name = "explicit controller" if explicit else f"horizon {args.horizon}"
     if args.initial is not None:
         run = gs.run_closed_loop(model, ctl.control, (g0, v0, f0), goal, steps=args.steps, solve_log=ctl.log)

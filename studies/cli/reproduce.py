@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import os
 from typing import Any
 
 from ..reproduce import STUDIES, reproduce
-from .common import UsageError, add_executor_args, output_dir
+from .common import add_executor_args, check_executor_args, output_dir
 
 
 def add(sub: Any) -> None:
@@ -23,12 +22,7 @@ def add(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.scheduler and args.executor != "dask":
-        raise UsageError("--scheduler applies only to --executor dask")
-    cpus = os.cpu_count() or 1
-    if args.workers is not None and args.workers > cpus and not args.force_workers:
-        raise UsageError(f"--workers must be <= {cpus} (the CPUs of this machine), got {args.workers}; "
-                         "add --force-workers to run more")
+    check_executor_args(args)
     counts = reproduce(args.out, quick=args.quick, only=args.only, executor=args.executor,
                        workers=args.workers, scheduler=args.scheduler, use_cache=not args.no_cache,
                        log=(lambda _: None) if args.quiet else print)

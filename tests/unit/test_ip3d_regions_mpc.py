@@ -222,7 +222,11 @@ def test_long_horizons_are_not_compiled_by_default(monkeypatch):
     from gaitsynth.synthesis.mpc import AUTO_COMPILE_HORIZON
     seen = []
     monkeypatch.setattr(multistep.MultiStepNLP, "__init__", lambda self, *a, **k: seen.append(k["compiled"]))
-    MPCSettings().nlp(MODEL, AUTO_COMPILE_HORIZON, "upright")
-    MPCSettings().nlp(MODEL, AUTO_COMPILE_HORIZON + 1, "upright")
-    MPCSettings(compiled=True).nlp(MODEL, AUTO_COMPILE_HORIZON + 1, "upright")
+    multistep.multistep_nlp.cache_clear()   # built NLPs are shared per process: build these afresh
+    try:
+        MPCSettings().nlp(MODEL, AUTO_COMPILE_HORIZON, "upright")
+        MPCSettings().nlp(MODEL, AUTO_COMPILE_HORIZON + 1, "upright")
+        MPCSettings(compiled=True).nlp(MODEL, AUTO_COMPILE_HORIZON + 1, "upright")
+    finally:
+        multistep.multistep_nlp.cache_clear()   # the stand-ins built here must not be shared
     assert seen == [None, False, True]
