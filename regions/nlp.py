@@ -287,35 +287,44 @@ class BoundaryNLP:
         B = self.settings.batch if batch else 1
         out = np.full((n, self.dim), np.nan)
         ok = np.zeros(n, bool)
+        args = (c, lbx, ubx, lo, hi, x0, seeds, out, ok, purpose)
         for start in range(0, n, B):
-            idx = np.arange(start, min(start + B, n))
-            size = B if n > 1 else 1
-            if B == 1:
-                size = 1
-            pad = np.r_[idx, np.full(size - len(idx), idx[-1])]
-            w, status = self._run(size, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad],
-                                  explore=not retry and size > 1,
-                                  sqp=size == 1 and not batch and self.settings.single == "sqp")
-            if size == 1 and not batch and not status.ok:   # SQP failed: try IPOPT
-                w, status = self._run(1, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad],
-                                      explore=not retry)
-            self.log.record(status, len(idx))
-            good = verify_points(self.model, w[: len(idx)], lo[idx], hi[idx], self.settings.verify_tol)
-            if status.ok and good.all():
-                out[idx], ok[idx] = w[: len(idx)], True
-                continue
-            if not retry:
-                out[idx[good]], ok[idx[good]] = w[: len(idx)][good], True
-                continue
-            for k in idx:  # retry one by one: isolate the hard or infeasible points
-                self._retry(k, c, lbx, ubx, lo, hi, x0, seeds, out, ok, purpose)
+            self._chunk(np.arange(start, min(start + B, n)), args, retry=retry, batch=batch,
+                        explore=not retry and batch and n > 1)
         return out, ok
+
+    def _chunk(self, idx: np.ndarray, args: tuple[Any, ...], *, retry: bool, batch: bool,
+               explore: bool) -> None:
+        """Solve the rows ``idx`` as one NLP (padded to a power of two up to the batch size, so
+        that few solver sizes are built and a short chunk costs little); a failed chunk is split
+        in halves and solved again, down to single points, which are retried from the seeds."""
+        c, lbx, ubx, lo, hi, x0, seeds, out, ok, purpose = args
+        size = 1 if len(idx) == 1 else min(self.settings.batch, 1 << (len(idx) - 1).bit_length())
+        pad = np.r_[idx, np.full(size - len(idx), idx[-1])]
+        w, status = self._run(size, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad], explore=explore,
+                              sqp=size == 1 and not batch and self.settings.single == "sqp")
+        if size == 1 and not batch and not status.ok:   # SQP failed: try IPOPT
+            w, status = self._run(1, c, lbx[pad], ubx[pad], lo[pad], hi[pad], x0[pad], explore=not retry)
+        self.log.record(status, len(idx))
+        good = verify_points(self.model, w[: len(idx)], lo[idx], hi[idx], self.settings.verify_tol)
+        if status.ok and good.all():
+            out[idx], ok[idx] = w[: len(idx)], True
+        elif not retry:
+            out[idx[good]], ok[idx[good]] = w[: len(idx)][good], True
+        elif len(idx) > 1:   # isolate the hard or infeasible points: halves, then single points
+            half = len(idx) // 2
+            for part in (idx[:half], idx[half:]):
+                self._chunk(part, args, retry=retry, batch=batch, explore=explore)
+        else:                # a single point failed from x0 (IPOPT at full tolerance): the seeds
+            self._retry(int(idx[0]), c, lbx, ubx, lo, hi, x0, seeds, out, ok, purpose, tried_x0=status)
 
     def _retry(self, k: int, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,
                hi: np.ndarray, x0: np.ndarray, seeds: np.ndarray | None, out: np.ndarray,
-               ok: np.ndarray, purpose: str) -> None:
-        starts = [x0[k]] + ([] if seeds is None else list(seeds))
-        last = SolverStatus.NOT_RUN
+               ok: np.ndarray, purpose: str, *, tried_x0: SolverStatus | None = None) -> None:
+        """Point ``k`` alone from x0 (unless ``tried_x0``, the status it got from there), then
+        from each seed; logged as infeasible or failed when nothing is accepted."""
+        starts = ([] if tried_x0 is not None else [x0[k]]) + ([] if seeds is None else list(seeds))
+        last = SolverStatus.NOT_RUN if tried_x0 is None else tried_x0
         for s0 in starts:
             w, last = self._run(1, c, lbx[k:k + 1], ubx[k:k + 1], lo[k:k + 1], hi[k:k + 1],
                                 np.asarray(s0, float)[None, :])

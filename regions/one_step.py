@@ -243,17 +243,18 @@ def _extremise(nlp: BoundaryNLP, domain: Domain, c: np.ndarray, v: np.ndarray, l
                                     purpose=f"{purpose} retry")
     obj = np.where(ok, w @ c, np.inf)
 
-    def improve(cand_rows: np.ndarray, starts: np.ndarray, *, alone: bool = False) -> bool:
+    def improve(cand_rows: np.ndarray, starts: np.ndarray, *, alone: bool = False) -> np.ndarray:
+        """Solve the rows ``cand_rows`` from ``starts``; keep what improves; the mask of rows changed."""
         g = starts.copy()
         g[:, 0] = v[cand_rows]
         wc, okc = nlp.solve(c, lbx[cand_rows], ubx[cand_rows], lo[cand_rows], hi[cand_rows], g,
                             purpose=f"{purpose} branch", retry=False, batch=not alone)
         val = np.where(okc, wc @ c, np.inf)
-        changed = False
+        changed = np.zeros(n, bool)
         for k in np.flatnonzero(val < obj[cand_rows] - 1e-10):  # rows may repeat: keep the best
             r = cand_rows[k]
             if val[k] < obj[r] - 1e-10:
-                w[r], ok[r], obj[r], changed = wc[k], True, val[k], True
+                w[r], ok[r], obj[r], changed[r] = wc[k], True, val[k], True
         return changed
 
     # discovery: at sparse samples, start from the control-grid points whose successors come
@@ -264,7 +265,10 @@ def _extremise(nlp: BoundaryNLP, domain: Domain, c: np.ndarray, v: np.ndarray, l
     starts = _discovery_starts(nlp.model, domain, c, v[disc], lo[0], hi[0], starts_per_sample)
     rows = np.repeat(disc, starts.shape[1])
     starts = starts.reshape(-1, starts.shape[-1])
-    if not improve(rows, starts, alone=True):
+    # a sample's bins may pick the same grid point twice: solve each distinct start once
+    first = np.sort(np.unique(np.c_[rows, starts], axis=0, return_index=True)[1])
+    rows, starts = rows[first], starts[first]
+    if not improve(rows, starts, alone=True).any():
         return w, ok
     before = w.copy()
     # propagate the better branches: from the nearest discovery samples, then from neighbours
@@ -274,14 +278,21 @@ def _extremise(nlp: BoundaryNLP, domain: Domain, c: np.ndarray, v: np.ndarray, l
         has = ok[src]
         if has.any():
             improve(np.flatnonzero(has), w[src[has]])
+    # neighbour rounds: the first tries every row from each neighbour; later ones only the rows
+    # whose neighbour changed since (the others would start where they started before)
+    moved_since = {1: np.ones(n, bool), -1: np.ones(n, bool)}
     for _ in range(3):
-        changed = False
+        changed = np.zeros(n, bool)
         for shift in (1, -1):
             src = np.clip(np.arange(n) - shift, 0, n - 1)
-            has = ok[src] & (src != np.arange(n))
+            has = ok[src] & (src != np.arange(n)) & moved_since[shift][src]
+            moved_since[shift] = np.zeros(n, bool)
             if has.any():
-                changed |= improve(np.flatnonzero(has), w[src[has]])
-        if not changed:
+                step = improve(np.flatnonzero(has), w[src[has]])
+                changed |= step
+                for s in moved_since.values():
+                    s |= step
+        if not changed.any():
             break
     moved = np.flatnonzero(ok & np.any(w != before, axis=1))
     if len(moved):  # polish: exploration may accept feasible points that are not yet optimal

@@ -26,6 +26,11 @@ def family():
 
 
 @pytest.fixture(scope="module")
+def thesis_family():
+    return gs.speed_family(gs.ranger(), TARGETS, resolution=RES, design="thesis")
+
+
+@pytest.fixture(scope="module")
 def lookup(family):
     return family.lookup(3)
 
@@ -35,10 +40,9 @@ def schedules():
             "random": gs.random_schedule(0.1, 0.3, 8, 30, seed=0)}
 
 
-def test_each_target_gets_the_ch6_design_by_the_thesis_rules():
+def test_each_target_gets_the_ch6_design_by_the_thesis_rules(thesis_family):
     """θ per target: Ranger's step size, p* periodic at v_t, α from the boundary fit, the 6.13 tuning."""
-    model = gs.ranger()
-    rules = gs.speed_family(model, TARGETS, resolution=RES, design="thesis")
+    model, rules = gs.ranger(), thesis_family
     assert rules.design == "thesis" and rules.to_json()["design"] == "thesis"
     for k, vt in enumerate(TARGETS):
         g = rules.gaits[k]
@@ -53,13 +57,12 @@ def test_each_target_gets_the_ch6_design_by_the_thesis_rules():
     assert gs.same(ctl, rules.controllers[1])
 
 
-def test_the_optimised_design_does_at_least_as_well_on_its_objectives(family):
+def test_the_optimised_design_does_at_least_as_well_on_its_objectives(family, thesis_family):
     """The default design: per target, the slope α whose curve has the fewest samples outside
     C̄_∞^x or without a push-off that makes the step and then the largest margin to its boundary
     (no slope of a fine scan does better), the nominal gait kept, at least the thesis rules'
     share inside on the same regions, and the same push-off rule."""
-    model = gs.ranger()
-    rules = gs.speed_family(model, TARGETS, resolution=RES, design="thesis")
+    model, rules = gs.ranger(), thesis_family
     assert family.design == "optimised"
     for k, vt in enumerate(TARGETS):
         g, ctl, opt, thr = family.gaits[k], family.controllers[k], family.metrics[k], rules.metrics[k]
@@ -71,12 +74,12 @@ def test_the_optimised_design_does_at_least_as_well_on_its_objectives(family):
         ctx = gs.DesignContext(model, g, _regions(model, vt))
         v = np.linspace(*ctx.c_inf.bounds, 41)[1:-1]
         v = v[np.abs(v - vt) > 1e-9]
-        scan = []
-        for a in np.linspace(0, 3, 601):
-            x = g.x + a * np.abs(v - vt)
-            d = signed_distance(np.c_[v, x], ctx.step_region)
-            bad = int(np.sum(d < 0) + np.isnan(pushoff_interval(model, v, x)[0]).sum())
-            scan.append((bad, d.min()))
+        slopes = np.linspace(0, 3, 601)[:, None]          # every slope's curve in one vectorised call
+        xs = g.x + slopes * np.abs(v - vt)
+        vs = np.broadcast_to(v, xs.shape)
+        d = signed_distance(np.c_[vs.ravel(), xs.ravel()], ctx.step_region).reshape(xs.shape)
+        no_push = np.isnan(pushoff_interval(model, vs, xs)[0])
+        scan = list(zip((np.sum(d < 0, axis=1) + no_push.sum(axis=1)).tolist(), d.min(axis=1).tolist()))
         x = ctl.step(v)
         mine = int(np.sum(signed_distance(np.c_[v, x], ctx.step_region) < 0) + np.isnan(pushoff_interval(model, v, x)[0]).sum())
         fewest = min(b for b, _ in scan)
