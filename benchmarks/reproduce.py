@@ -6,12 +6,13 @@ solves and the model steps simulated (:mod:`gaitsynth.work`, counted in the work
 study), the total wall time and the cached rerun.  The targets of issue #15 on a 2-core machine:
 full <= 12 min, quick <= 3 min, cached rerun <= 10 s.
 
-Usage: python benchmarks/reproduce.py [--quick] [--out FILE] [--only STUDY ...]
+Usage: python benchmarks/reproduce.py [--quick] [--out FILE] [--only STUDY ...] [--keep DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -34,10 +35,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="the quick reproduction")
     ap.add_argument("--out", help="JSON file (default benchmarks/results/reproduce[-quick].json)")
     ap.add_argument("--only", nargs="+", choices=list(STUDIES), help="these studies only")
+    ap.add_argument("--keep", metavar="DIR", help="write the reproduction into DIR (default: a temporary folder)")
     a = ap.parse_args(argv)
     mode = "quick" if a.quick else "full"
     target = Path(a.out or f"benchmarks/results/reproduce{'-quick' if a.quick else ''}.json")
-    with tempfile.TemporaryDirectory() as tmp:
+    with (contextlib.nullcontext(a.keep) if a.keep else tempfile.TemporaryDirectory()) as tmp:
         t0 = time.perf_counter()
         counts = reproduce(tmp, quick=a.quick, only=a.only, use_cache=False, log=print)
         total = time.perf_counter() - t0

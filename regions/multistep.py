@@ -277,19 +277,11 @@ class MultiStepNLP:
         """A guess by stepping the numeric model with a plain gait, event times from the replay.
         ``variant`` picks the gait of :data:`GUESS_GAITS` (step length, width as a multiple of
         the lateral hip offset sin γ, push-off)."""
-        gamma, v = float(state[0]), float(state[1])
-        length, width, push = GUESS_GAITS[variant % len(GUESS_GAITS)]
-        w = []
-        for k in range(self.horizon):
-            u = np.array([length + 0.4 * v, width * math.sin(gamma), push])
-            r = self.model.step([gamma, v], u)
-            if r.failure == 0:
-                t = (float(r.step_time), float(r.detail["t_m"]))
-                gamma, v = float(r.next_state[0]), float(r.next_state[1])
-            else:
-                t = (0.7, 0.7)
-            w += [*u, t[0], t[1] if k < self.horizon - 1 else 0.0]
-        return np.array(w)
+        rows, _ = _guess_rollout(self.model, float(state[0]), float(state[1]), variant % len(GUESS_GAITS),
+                                 self.horizon)
+        w = np.array(rows, float).ravel()
+        w[-1] = 0.0            # the last step ends at its heel strike: no next midstance
+        return w
 
     def solve(self, state: tuple[float, float], goal: Goal,
               guess: Plan | np.ndarray | int | None = None) -> Plan:
@@ -322,6 +314,27 @@ class MultiStepNLP:
         v0 = float(wv[-1]) if self.extremise is not None else float(state[1])
         return Plan(body[:, :3].copy(), body[:, 3:].copy(), ok, status, res,
                     elapsed, int(stats.get("iter_count", -1)), v0)
+
+
+@functools.lru_cache(maxsize=4096)
+def _guess_rollout(model: IP3D, gamma: float, v: float, variant: int, steps: int
+                   ) -> tuple[tuple[tuple[float, ...], ...], tuple[float, float]]:
+    """The first ``steps`` steps of the guess gait ``variant`` stepped on the numeric model from
+    (γ, v): rows (x, z, p, t_c, t_m) and the midstance state reached.  A longer horizon's guess
+    extends a shorter one's, so each step is simulated once per state (the region grids try
+    horizons 1..n from every state); a failed step keeps the state and guesses t = 0.7."""
+    if steps == 0:
+        return (), (gamma, v)
+    rows, (g, s) = _guess_rollout(model, gamma, v, variant, steps - 1)
+    length, width, push = GUESS_GAITS[variant]
+    u = np.array([length + 0.4 * s, width * math.sin(g), push])
+    r = model.step([g, s], u)
+    if r.failure == 0:
+        t = (float(r.step_time), float(r.detail["t_m"]))
+        g, s = float(r.next_state[0]), float(r.next_state[1])
+    else:
+        t = (0.7, 0.7)
+    return rows + ((*u.tolist(), *t),), (g, s)
 
 
 @functools.lru_cache(maxsize=64)
