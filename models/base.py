@@ -401,16 +401,18 @@ class StepModel(Model):
         """
         eq, lead, ev = self._evaluate(state, control, timing)
         work.add("simulations", math.prod(lead))
-        failure = np.zeros(lead, np.int16)
         no_event = np.isnan(ev).any(axis=-1) if ev.shape[-1] else np.zeros(lead, bool)
-        for row, g in zip(self.rows, eq.rows):
-            g = np.broadcast_to(np.asarray(g), lead)
-            hit = ~(g <= tol) & (failure == 0)
-            failure[hit] = int(row.reason)
-            failure[hit & np.isnan(g) & no_event] = self.event_failure   # undefined for want of the event
+        # the first violated row (g > tol or NaN) of every step names its failure, all rows at once
+        g = np.stack([_full(r, lead) for r in eq.rows], axis=-1)
+        violated = ~(g <= tol)
+        first = violated.argmax(axis=-1)
+        hit = violated.any(axis=-1)
+        failure = np.where(hit, self._row_reasons[first], 0).astype(np.int16)
+        g_first = np.take_along_axis(g, first[..., None], axis=-1)[..., 0]
+        failure[hit & np.isnan(g_first) & no_event] = self.event_failure   # undefined for want of the event
         failure[(failure == 0) & no_event] = self.event_failure
         failed = failure != 0
-        nxt = np.stack([np.broadcast_to(c, lead) for c in eq.next_state], axis=-1)
+        nxt = np.stack([_full(c, lead) for c in eq.next_state], axis=-1)
         nxt = np.where(failed[..., None], np.nan, nxt)
         with np.errstate(all="ignore"):
             t_st = np.full(lead, np.nan) if eq.step_time is None else \
@@ -419,6 +421,11 @@ class StepModel(Model):
                 np.broadcast_to(np.asarray(eq.duration, dtype=float), lead).copy()
         dur[failed] = np.nan
         return StepResult(nxt, failure, t_st, dur, self.Failure, ev if ev.shape[-1] else None)
+
+    @functools.cached_property
+    def _row_reasons(self) -> np.ndarray:
+        """The failure code of each constraint row (order of :attr:`rows`)."""
+        return np.array([int(r.reason) for r in self.rows], np.int16)
 
     @functools.cached_property
     def symbolic(self) -> ca.Function:
@@ -434,6 +441,12 @@ class StepModel(Model):
             inputs, names = inputs + [w[ns + nc:]], names + ["events"]
             outputs, out_names = outputs + [ca.vertcat(*eq.residuals)], out_names + ["residuals"]
         return ca.Function(f"{self.name.replace('-', '_')}_step", inputs, outputs, names, out_names)
+
+
+def _full(a: Any, lead: tuple[int, ...]) -> np.ndarray:
+    """``a`` as a float array of shape ``lead`` (broadcast only where it is not one already)."""
+    a = np.asarray(a, dtype=float)
+    return a if a.shape == lead else np.broadcast_to(a, lead)
 
 
 class SquaredVelocityEncoding:
