@@ -402,15 +402,16 @@ class StepModel(Model):
         eq, lead, ev = self._evaluate(state, control, timing)
         work.add("simulations", math.prod(lead))
         no_event = np.isnan(ev).any(axis=-1) if ev.shape[-1] else np.zeros(lead, bool)
-        # the first violated row (g > tol or NaN) of every step names its failure, all rows at once
-        g = np.stack([_full(r, lead) for r in eq.rows], axis=-1)
-        violated = ~(g <= tol)
-        first = violated.argmax(axis=-1)
-        hit = violated.any(axis=-1)
-        failure = np.where(hit, self._row_reasons[first], 0).astype(np.int16)
-        g_first = np.take_along_axis(g, first[..., None], axis=-1)[..., 0]
-        failure[hit & np.isnan(g_first) & no_event] = self.event_failure   # undefined for want of the event
-        failure[(failure == 0) & no_event] = self.event_failure
+        # the first violated row (g > tol or NaN) names the failure: rows taken from the last to
+        # the first, each violated one overwrites (two array operations per row)
+        failure = np.zeros(lead, np.int16)
+        event_code = np.int16(self.event_failure)
+        for reason, g in zip(self._row_reasons[::-1], eq.rows[::-1]):
+            if ev.shape[-1]:     # a row left undefined (NaN) for want of the event says so
+                reason = np.where(np.isnan(g) & no_event, event_code, reason)
+            failure = np.where(np.asarray(g) <= tol, failure, reason)
+        failure = np.asarray(failure, np.int16)
+        failure[(failure == 0) & no_event] = event_code
         failed = failure != 0
         nxt = np.stack([_full(c, lead) for c in eq.next_state], axis=-1)
         nxt = np.where(failed[..., None], np.nan, nxt)
