@@ -1,0 +1,41 @@
+"""The boundary NLP's batches: a chunk that fails is split until the bad point is alone, the other
+points keep batch solutions equal to solving them one by one, short chunks are padded only to the
+next power of two, and every failure is logged once."""
+
+import numpy as np
+from gaitsynth.models import IP2D
+from gaitsynth.regions.nlp import BoundaryNLP
+from gaitsynth.regions.one_step import make_domain
+
+
+def _band_problem(nlp, v, target):
+    lbx, ubx = make_domain(nlp.model, 11).decision_bounds(v)
+    c = np.zeros(nlp.dim)
+    c[1] = 1.0                                   # the smallest step size x at each v0
+    lo = np.asarray(target, float).reshape(-1, 1)
+    x0 = np.c_[v, np.full(len(v), 0.6), np.full(len(v), 0.1)]
+    return c, lbx, ubx, lo, lo.copy(), x0
+
+
+def test_a_failing_chunk_is_split_down_to_its_bad_point():
+    nlp = BoundaryNLP(IP2D())
+    v = np.linspace(0.2, 0.6, 9)
+    target = np.full(9, 0.3)
+    target[4] = 1.0                              # v1 = 1 from v0 = 0.4: no step reaches it
+    c, lbx, ubx, lo, hi, x0 = _band_problem(nlp, v, target)
+    w, ok = nlp.solve(c, lbx, ubx, lo, hi, x0)
+    assert ok.tolist() == [True] * 4 + [False] + [True] * 4
+    assert np.isnan(w[4]).all()
+    assert nlp.log.failures + nlp.log.infeasible == 1 and len(nlp.log.failed_points) == 1
+    # the others are the optima of their own problems, solved alone
+    for k in np.flatnonzero(ok):
+        wk, okk = BoundaryNLP(IP2D()).solve(c, lbx[k:k + 1], ubx[k:k + 1], lo[k:k + 1], hi[k:k + 1], x0[k:k + 1])
+        assert okk[0] and abs(wk[0, 1] - w[k, 1]) < 1e-8
+
+
+def test_short_chunks_are_padded_to_the_next_power_of_two():
+    nlp = BoundaryNLP(IP2D())
+    v = np.linspace(0.25, 0.5, 5)
+    c, lbx, ubx, lo, hi, x0 = _band_problem(nlp, v, np.full(5, 0.3))
+    _, ok = nlp.solve(c, lbx, ubx, lo, hi, x0)
+    assert ok.all() and nlp.log.nlp_solves == 8   # one NLP of 8 points (5 and 3 repeats), not 64
