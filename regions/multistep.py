@@ -337,14 +337,16 @@ def _guess_rollout(model: IP3D, gamma: float, v: float, variant: int, steps: int
     return rows + ((*u.tolist(), *t),), (g, s)
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=32)
 def multistep_nlp(model: IP3D, horizon: int, goal_kind: str = "upright", *, soft: bool = False,
                   extremise: str | None = None, substeps: int = MPC_SUBSTEPS, max_iter: int = 150,
                   margin: float = 0.0, stage_weight: float = 0.0, compiled: bool | None = False,
                   bounds: StepTimeBounds | None = None) -> MultiStepNLP:
     """:class:`MultiStepNLP` built once per process and arguments (building one takes about a
     second, its C code longer; a solver keeps no state between solves, so every user of the same
-    problem can share it: the region grids, the boundary slices, each MPC and its fallbacks)."""
+    problem can share it: the region grids and the boundary slices' seeds, each MPC and its
+    fallbacks).  For the RK4 models of the MPC (tens of MB each); the fine polishing models of
+    long horizons take hundreds of MB and are not kept here."""
     return MultiStepNLP(model, horizon, goal_kind, soft=soft, extremise=extremise, substeps=substeps,
                         max_iter=max_iter, margin=margin, stage_weight=stage_weight, compiled=compiled,
                         bounds=bounds)

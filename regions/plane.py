@@ -163,8 +163,8 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
         row_status: list[tuple[SolverStatus, ...]] = [() for _ in g]
         row_wit: list[Plan | None] = [None for _ in g]
         for bound, target in (("max", hi), ("min", lo)):
-            nlp = multistep_nlp(model, n, goal.kind, extremise=bound, bounds=bounds)
-            fine = multistep_nlp(model, n, goal.kind, extremise=bound, substeps=POLISH_SUBSTEPS, bounds=bounds)
+            nlp = MultiStepNLP(model, n, goal.kind, extremise=bound, bounds=bounds)
+            fine = MultiStepNLP(model, n, goal.kind, extremise=bound, substeps=POLISH_SUBSTEPS, bounds=bounds)
             seed_nlp = multistep_nlp(model, n, goal.kind, max_iter=80, bounds=bounds)
             seed: Plan | None = None
             for path in order:
@@ -312,9 +312,11 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
 @functools.lru_cache(maxsize=8)
 def _row_solvers(model: IP3D, kind: str, n_max: int, bounds: StepTimeBounds
                  ) -> tuple[list[MultiStepNLP], list[MultiStepNLP]]:
-    """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process."""
+    """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process (the
+    coarse ones shared with the boundary slices' seeds through :func:`multistep_nlp`; the fine
+    ones, hundreds of MB each for long horizons, only here, where this cache lets them go)."""
     return ([multistep_nlp(model, k, kind, max_iter=80, bounds=bounds) for k in range(1, n_max + 1)],
-            [multistep_nlp(model, k, kind, max_iter=40, substeps=POLISH_SUBSTEPS, bounds=bounds)
+            [MultiStepNLP(model, k, kind, max_iter=40, substeps=POLISH_SUBSTEPS, bounds=bounds)
              for k in range(1, n_max + 1)])
 
 
