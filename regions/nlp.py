@@ -272,8 +272,9 @@ class BoundaryNLP:
               ) -> tuple[np.ndarray, np.ndarray]:
         """Solve a batch of independent problems (rows of ``lbx``, ``ubx``, ``lo``, ``hi``, ``x0``)
         sharing the objective ``c``.  Returns the solutions and a mask of the accepted ones;
-        rejected rows are NaN.  A failed chunk is retried point by point, then from ``seeds``
-        (candidate starting points, shape (S, dim)); what still fails is logged.
+        rejected rows are NaN.  A failed chunk is split in halves and solved again, down to single
+        points, which are retried from ``seeds`` (candidate starting points, shape (S, dim));
+        what still fails is logged.
 
         With ``retry=False`` (exploration) a loosely converged solver is used and a failed chunk is
         not retried: points that replay as feasible are returned as accepted but may not be
