@@ -35,6 +35,9 @@ from ..models import StepModel
 from .status import SolverStatus
 
 QP_MAX_ITER = 200
+"""Iteration cap of the single-point SQP's QP solver (qrqp; its default, 1000, let cycling QPs
+take ~2 ms each, a quarter of the discovery solves on the IP).  A cap of 50 lost a branch of the
+IP's V̄_2^p; at 200 the bands are bit-identical to the uncapped ones on the IP and LIP sets."""
 
 __all__ = ["NLPSettings", "SolverLog", "BoundaryNLP", "verify_points", "verify_region", "sigint_handler"]
 
