@@ -31,7 +31,7 @@ from ..synthesis import (
     threshold,
 )
 from ..synthesis.robustness import RobustnessSettings, robustness, survival
-from ..synthesis.simulate import NEGATIVE_VELOCITY, basin
+from ..synthesis.simulate import NEGATIVE_VELOCITY, THRESHOLD_DEPTH, basin
 from ..synthesis.speed_control import (
     SpeedFamily,
     SpeedLookup,
@@ -467,19 +467,19 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     K = 200 if quick else 1000
 
     def tolerable(v0: float, kind: str, hi: float) -> float:
-        def runf(mm: np.ndarray) -> np.ndarray:
-            res = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.full(mm.shape + (K,), v0),
-                           perturb_first=False, seed=7, negative_pushoff=s.negative_pushoff,
-                           **cast(dict[str, Any], {f"m_{kind}": np.repeat(mm[..., None], K, axis=-1)}))
-            return np.asarray(~res.failed.any(axis=-1))
-        return float(threshold(runf, 0.0, hi, tol=s.tol))
+        def runf(mm: np.ndarray) -> np.ndarray:              # mm: (candidates,), the K runs each
+            res = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.full((K,) + mm.shape, v0),
+                           perturb_first=False, seed=7, negative_pushoff=s.negative_pushoff, repeats=mm.shape[-1],
+                           **cast(dict[str, Any], {f"m_{kind}": np.broadcast_to(mm, (K,) + mm.shape)}))
+            return np.asarray(~res.failed.any(axis=0))
+        return float(threshold(runf, 0.0, hi, tol=s.tol, depth=THRESHOLD_DEPTH))
 
     mx_001, mx_07 = tolerable(0.01, "x", 0.2), tolerable(0.7, "x", 0.2)
     rec_levels = {(v0, kind): tolerable(v0, kind, 0.3) for v0 in (0.01, 0.7) for kind in ("v", "p")}
     progress("negative push-offs counted as failures")
     s_fail = dataclasses.replace(s, negative_pushoff="fail")
-    mp_fail = float(threshold(survival(ctx, ctl, steps=s_fail.steps, seeds=s_fail.seeds,
-                                        negative_pushoff="fail", m_p=None), 0.0, 0.2, tol=s.tol))
+    mp_fail = float(threshold(survival(ctx, ctl, steps=s_fail.steps, seeds=s_fail.seeds, negative_pushoff="fail",
+                                        candidates=True, m_p=None), 0.0, 0.2, tol=s.tol, depth=THRESHOLD_DEPTH))
 
     g = ctx.gait
     progress("the thesis' α for comparison; dead-beat controllers; larger steps")

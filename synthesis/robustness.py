@@ -14,7 +14,7 @@ from ..errors import GaitsynthError
 from ..results import Result
 from .controllers import Controller
 from .design import DesignContext
-from .simulate import NegativePushoff, simulate, threshold, tolerance_surface
+from .simulate import THRESHOLD_DEPTH, NegativePushoff, simulate, threshold, tolerance_surface
 
 __all__ = ["NOISE_BRACKETS", "RobustnessSettings", "Robustness", "survival", "simulated_threshold",
            "simulated_thresholds", "robustness"]
@@ -78,17 +78,21 @@ class Robustness(Result):
 
 
 def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: int | Sequence[int],
-             negative_pushoff: NegativePushoff = "clip", **levels: Any) -> Callable[[np.ndarray], np.ndarray]:
+             negative_pushoff: NegativePushoff = "clip", candidates: bool = False, **levels: Any
+             ) -> Callable[[np.ndarray], np.ndarray]:
     """The predicate "all runs of ``steps`` steps survive" (one run per seed: ``range(seeds)``
     or the given seeds, simulated together) as a function of the noise level array ``m``;
-    ``levels`` fix the other noises (``None``: the level being searched)."""
+    ``levels`` fix the other noises (``None``: the level being searched).  ``candidates``: the
+    last axis of ``m`` holds candidate levels of the same runs (for ``threshold(depth > 1)``;
+    the fixed levels must then broadcast against ``m`` without it)."""
     seed_list = range(seeds) if isinstance(seeds, int) else list(seeds)
 
     def run(m: np.ndarray) -> np.ndarray:
         m = np.asarray(m, float)
-        kw: dict[str, Any] = {k: (m if v is None else np.asarray(v, float))[None] for k, v in levels.items()}
+        fixed = (lambda v: np.asarray(v, float)[..., None]) if candidates else (lambda v: np.asarray(v, float))
+        kw: dict[str, Any] = {k: (m if v is None else fixed(v))[None] for k, v in levels.items()}
         failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed_list,
-                          negative_pushoff=negative_pushoff, **kw).failed
+                          negative_pushoff=negative_pushoff, repeats=m.shape[-1] if candidates else 1, **kw).failed
         return ~np.any(failed, axis=0).reshape(m.shape)
     return run
 
@@ -160,13 +164,17 @@ def simulated_thresholds(ctx: DesignContext, controller: Controller, kinds: Sequ
     seed_list = list(range(seeds) if isinstance(seeds, int) else seeds)
     on = np.eye(len(NOISE_BRACKETS))[[list(NOISE_BRACKETS).index(k) for k in kinds]]   # (kinds, 3)
 
-    def run(m: np.ndarray) -> np.ndarray:
-        levels = np.repeat(on * m[:, None], len(seed_list), axis=0)               # (kinds x seeds, 3)
-        failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed_list * len(kinds),
-                          negative_pushoff=negative_pushoff, m_v=levels[:, 0], m_x=levels[:, 1], m_p=levels[:, 2]).failed
-        return np.asarray(~failed.reshape(len(kinds), len(seed_list)).any(axis=1))
+    def run(m: np.ndarray) -> np.ndarray:                                        # m: (kinds, candidates)
+        n_kinds, reps = m.shape
+        levels = on[:, None, None, :] * m[:, None, :, None]                      # (kinds, 1, candidates, 3)
+        levels = np.broadcast_to(levels, (n_kinds, len(seed_list), reps, 3)).reshape(-1, reps, 3)
+        failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed_list * n_kinds,
+                          negative_pushoff=negative_pushoff, m_v=levels[..., 0], m_x=levels[..., 1],
+                          m_p=levels[..., 2], repeats=reps).failed
+        return np.asarray(~failed.reshape(n_kinds, len(seed_list), reps).any(axis=1))
 
-    M = threshold(run, 0.0, np.array([NOISE_BRACKETS[k] for k in kinds]), tol=tol, shape=(len(kinds),))
+    M = threshold(run, 0.0, np.array([NOISE_BRACKETS[k] for k in kinds]), tol=tol, shape=(len(kinds),),
+                  depth=THRESHOLD_DEPTH)
     return {k: float(v) for k, v in zip(kinds, M)}
 
 

@@ -17,9 +17,12 @@ from .controllers import Controller
 from .objectives import TCOTConstants, step_energy
 
 __all__ = ["SimulationResult", "simulate", "threshold", "tolerance_surface", "basin", "NegativePushoff",
-           "NEGATIVE_VELOCITY"]
+           "NEGATIVE_VELOCITY", "THRESHOLD_DEPTH"]
 
 NegativePushoff = Literal["clip", "fail"]
+THRESHOLD_DEPTH = 3
+"""Bisection rounds per batch of closed-loop runs in the noise thresholds (:func:`threshold`'s
+``depth``: 7 levels per batch, a third of the batches of plain bisection, the same result)."""
 NEGATIVE_VELOCITY = "perturbed midstance velocity < 0 (backwards motion, outside V_0)"
 
 
@@ -63,7 +66,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
              m_v: Any = 0.0, m_x: Any = 0.0, m_p: Any = 0.0, v_init: Any = None,
              seed: int | Sequence[int] = 0, negative_pushoff: NegativePushoff = "clip",
              perturb_first: bool = True, keep_history: bool = False,
-             constants: TCOTConstants | None = None) -> SimulationResult:
+             constants: TCOTConstants | None = None, repeats: int = 1) -> SimulationResult:
     """Run the closed loop for ``steps`` steps; the noise levels broadcast to the run shape.
 
     At every midstance (the first too unless ``perturb_first`` is False) θ̃0 = θ0 + μ_v, then
@@ -98,6 +101,11 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         Keep the perturbed velocity of every step (``history``, NaN after a failure).
     constants : TCOTConstants, optional
         The energy constants of App. D.3 (Ranger's by default).
+    repeats : int
+        Copies of each run along the batch's last axis (its length) that share the run's random
+        signs: a run with levels of shape ``(..., repeats)`` gives copy j the signs the run would
+        get alone, with ``repeats=1`` and the batch ``(...)`` (the candidate levels of one
+        :func:`threshold` round, simulated together).
 
     Returns
     -------
@@ -107,16 +115,20 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     Raises
     ------
     GaitsynthError
-        For steps < 1, an unknown ``negative_pushoff``, no seeds, or levels whose leading axis
-        does not match the seeds.
+        For steps < 1, an unknown ``negative_pushoff``, no seeds, levels whose leading axis
+        does not match the seeds, or a last axis that is not ``repeats`` long.
     """
     if steps < 1:
         raise GaitsynthError(f"steps must be >= 1, got {steps}")
+    if not isinstance(repeats, (int, np.integer)) or repeats < 1:
+        raise GaitsynthError(f"repeats must be an integer >= 1, got {repeats!r}")
     if negative_pushoff not in ("clip", "fail"):
         raise GaitsynthError(f"negative_pushoff must be 'clip' or 'fail', got {negative_pushoff!r}")
     given = [np.asarray(m, float) for m in (m_v, m_x, m_p)] + ([] if v_init is None else [np.asarray(v_init, float)])
     rngs, given = _seed_streams(seed, given)
     shape = given[0].shape
+    if repeats > 1 and (not shape or shape[-1] != repeats):
+        raise GaitsynthError(f"repeats: the levels' last axis must have length {repeats}, got the shape {shape}")
     n = int(np.prod(shape)) if shape else 1
     mv, mx, mp = (a.ravel() for a in given[:3])
     v = np.full(n, gait.v) if v_init is None else given[3].ravel().copy()
@@ -133,7 +145,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     hist = np.full((steps + 1, n), np.nan) if keep_history else None
     c = constants or TCOTConstants()
     for k in range(steps):
-        sign = _signs(rngs, n)
+        sign = _signs(rngs, n, repeats)
         vt = v + (sign[0] * mv if (perturb_first or k > 0) else 0.0)
         idx = np.flatnonzero(alive)
         neg = alive & (vt < 0)
@@ -191,29 +203,79 @@ def _seed_streams(seed: int | Sequence[int], levels: list[np.ndarray]
     return [np.random.default_rng(s) for s in seeds], [np.broadcast_to(a, full) for a in levels]
 
 
-def _signs(rngs: list[np.random.Generator], n: int) -> np.ndarray:
-    """The random signs (3, n) of one step: each generator draws its block of n / len(rngs) runs."""
-    if len(rngs) == 1:
-        return rngs[0].choice((-1.0, 1.0), size=(3, n))
-    return np.concatenate([r.choice((-1.0, 1.0), size=(3, n // len(rngs))) for r in rngs], axis=1)
+_SIGNS = np.array([-1.0, 1.0])
+
+
+def _signs(rngs: list[np.random.Generator], n: int, repeats: int = 1) -> np.ndarray:
+    """The random signs (3, n) of one step: each generator draws its block of n / len(rngs) runs,
+    each sign repeated ``repeats`` times in a row (copies of a run share its signs).  The draws
+    are those of ``rng.choice((-1.0, 1.0), size=(3, k))`` (which picks by ``rng.integers(0, 2)``;
+    checked in the tests) at half its overhead."""
+    k = n // len(rngs) // repeats
+    draws = [_SIGNS[r.integers(0, 2, size=(3, k))] for r in rngs]
+    sign = draws[0] if len(draws) == 1 else np.concatenate(draws, axis=1)
+    return sign if repeats == 1 else np.repeat(sign, repeats, axis=1)
 
 
 def threshold(run: Callable[[np.ndarray], np.ndarray], lo: float, hi: float | np.ndarray, *, tol: float = 1e-4,
-              shape: tuple[int, ...] = ()) -> np.ndarray:
+              shape: tuple[int, ...] = (), depth: int = 1) -> np.ndarray:
     """Largest level m with ``run(m)`` all-successful, by vectorised bisection: ``run`` maps an
     array of levels to a boolean array "survived" of the same shape.  ``lo`` must survive and
     ``hi`` (one for all, or one per element) fail (checked; where ``hi`` survives, ``hi`` is
     returned).  An element whose bracket is narrower than ``tol`` keeps it (each element is
-    bisected as if alone)."""
+    bisected as if alone).
+
+    With ``depth`` d > 1 each call of ``run`` gets the levels of d bisection rounds at once: the
+    2^d - 1 midpoints the next d rounds could visit, along a new last axis (shape
+    ``shape + (2^d - 1,)``), computed as the rounds would compute them; the rounds are then
+    replayed from the answers; the check of ``hi`` gets a last axis of length 1.  So ``run``
+    must treat the last axis as copies of its runs at other levels (for closed-loop runs:
+    ``simulate(..., repeats=m.shape[-1])`` with that axis last, so each copy draws the signs the
+    run would draw alone).  The result is then that of ``depth=1`` exactly, in about 1/d of the
+    calls, each 2^d - 1 times as large: worth it where a call's cost is mostly per-call
+    overhead, as in the closed-loop runs of :func:`simulate`."""
+    if not isinstance(depth, (int, np.integer)) or depth < 1:
+        raise GaitsynthError(f"depth must be an integer >= 1, got {depth!r}")
     a = np.full(shape, float(lo))
     b = np.array(np.broadcast_to(np.asarray(hi, float), shape))
-    ok_hi = run(b)
+    ok_hi = np.asarray(run(b) if depth == 1 else run(b[..., None])[..., 0], bool)
     done = ok_hi.copy()
-    while np.any(active := (b - a > tol) & ~done):
-        m = 0.5 * (a + b)
-        ok = run(m)
-        a, b = np.where(active & ok, m, a), np.where(active & ~ok, m, b)
+    while np.any((b - a > tol) & ~done):
+        if depth == 1:
+            active = (b - a > tol) & ~done
+            m = 0.5 * (a + b)
+            ok = run(m)
+            a, b = np.where(active & ok, m, a), np.where(active & ~ok, m, b)
+            continue
+        mids = _midpoint_tree(a, b, int(depth))
+        ok_tree = np.asarray(run(mids), bool)
+        node = np.zeros(shape, int)                  # heap order: the children of i are 2i+1, 2i+2
+        for _ in range(int(depth)):
+            active = (b - a > tol) & ~done
+            if not active.any():
+                break
+            m = np.take_along_axis(mids, node[..., None], axis=-1)[..., 0]
+            ok = np.take_along_axis(ok_tree, node[..., None], axis=-1)[..., 0]
+            a, b = np.where(active & ok, m, a), np.where(active & ~ok, m, b)
+            node = np.minimum(2 * node + np.where(ok, 2, 1), mids.shape[-1] - 1)
     return np.where(ok_hi, b, a)
+
+
+def _midpoint_tree(a: np.ndarray, b: np.ndarray, depth: int) -> np.ndarray:
+    """The midpoints of ``depth`` bisection rounds of [a, b] in heap order (root first; the
+    children of node i, 2i+1 and 2i+2, halve its lower and upper half), each computed as
+    0.5 * (lower + upper) of its bracket, as a bisection round computes it."""
+    lows, highs = [a], [b]
+    mids: list[np.ndarray] = []
+    for _ in range(depth):
+        level_lo, level_hi = [], []
+        for lo_i, hi_i in zip(lows, highs):
+            m = 0.5 * (lo_i + hi_i)
+            mids.append(m)
+            level_lo += [lo_i, m]
+            level_hi += [m, hi_i]
+        lows, highs = level_lo, level_hi
+    return np.stack(mids, axis=-1)
 
 
 def tolerance_surface(model: IP2D, controller: Controller, gait: NominalGait, m_v: np.ndarray,
@@ -224,13 +286,14 @@ def tolerance_surface(model: IP2D, controller: Controller, gait: NominalGait, m_
     fails."""
     MV, MX = np.meshgrid(m_v, m_x, indexing="ij")
 
-    def survive(mp: np.ndarray) -> np.ndarray:
-        failed = simulate(model, controller, gait, steps=steps, m_v=MV[None], m_x=MX[None], m_p=mp[None],
-                          seed=range(seeds), negative_pushoff=negative_pushoff).failed
+    def survive(mp: np.ndarray) -> np.ndarray:          # mp: (m_v, m_x, candidates)
+        failed = simulate(model, controller, gait, steps=steps, m_v=MV[None, ..., None], m_x=MX[None, ..., None],
+                          m_p=mp[None], seed=range(seeds), negative_pushoff=negative_pushoff,
+                          repeats=mp.shape[-1]).failed
         return ~np.any(failed, axis=0).reshape(mp.shape)
 
-    base = survive(np.zeros_like(MV))
-    surf = threshold(survive, 0.0, p_hi, tol=tol, shape=MV.shape)
+    base = survive(np.zeros(MV.shape + (1,)))[..., 0]
+    surf = threshold(survive, 0.0, p_hi, tol=tol, shape=MV.shape, depth=THRESHOLD_DEPTH)
     return np.where(base, surf, np.nan)
 
 

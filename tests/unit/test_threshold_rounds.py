@@ -1,0 +1,88 @@
+"""Noise thresholds in fewer, larger batches: several bisection rounds per call of the survival
+predicate (``threshold(depth=d)``), closed-loop copies that share their random signs
+(``simulate(repeats=k)``), and the cheaper sign draws -- each exactly the plain algorithm."""
+
+import numpy as np
+import pytest
+from gaitsynth.synthesis import design_context, simulate, thesis_controller, threshold
+from gaitsynth.synthesis.robustness import survival
+from gaitsynth.synthesis.simulate import _signs
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gaitsynth.errors import GaitsynthError
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    return design_context(resolution=201)
+
+
+def _predicate(seed: int, shape: tuple[int, ...]):
+    """A survival predicate that is not monotone in the level (a fixed random answer per level
+    and element): the replayed rounds must pick exactly the brackets plain bisection picks."""
+    salt = np.random.default_rng(seed).integers(0, 2**31, size=shape or (1,))
+
+    def run(m: np.ndarray) -> np.ndarray:
+        m = np.asarray(m, float)
+        bits = np.floor(m * 1e6).astype(np.int64)
+        s = salt.reshape(shape + (1,) * (m.ndim - len(shape)))
+        return ((bits * 2654435761 + s) % 7) < 4                  # survives for ~4 of 7 levels
+    return run
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), depth=st.integers(2, 5), n=st.integers(0, 4),
+       tol=st.sampled_from([1e-1, 1e-3, 2e-4, 1e-6]))
+def test_rounds_per_call_give_the_plain_bisection(seed, depth, n, tol):
+    shape = (n,) if n else ()
+    run = _predicate(seed, shape)
+    hi = np.linspace(0.1, 0.4, n) if n else 0.3
+    plain = threshold(run, 0.0, hi, tol=tol, shape=shape)
+    calls = []
+
+    def batched(m):
+        calls.append(m.shape)
+        return run(m)
+    fast = threshold(batched, 0.0, hi, tol=tol, shape=shape, depth=depth)
+    np.testing.assert_array_equal(fast, plain)
+    assert all(c[:-1] == shape and c[-1] in (1, 2**depth - 1) for c in calls)
+
+
+def test_copies_share_the_signs_of_their_run(ctx):
+    ctl = thesis_controller(ctx)
+    levels = np.array([0.0, 0.01, 0.03, 0.06])
+    for seed in (3, [0, 1]):
+        lead = 2 if isinstance(seed, list) else 1
+        together = simulate(ctx.model, ctl, ctx.gait, steps=300, m_v=np.broadcast_to(levels, (lead, 4)),
+                            seed=seed, repeats=4)
+        for j, m in enumerate(levels):
+            alone = simulate(ctx.model, ctl, ctx.gait, steps=300, m_v=np.full(lead, m), seed=seed)
+            np.testing.assert_array_equal(together.failed[:, j], alone.failed)
+            np.testing.assert_array_equal(together.mean_error[:, j], alone.mean_error)
+
+
+def test_survival_with_candidates_is_the_plain_predicate(ctx):
+    ctl = thesis_controller(ctx)
+    fixed = np.array([0.0, 0.02])
+    plain = survival(ctx, ctl, steps=200, seeds=2, m_v=fixed, m_p=None)
+    both = survival(ctx, ctl, steps=200, seeds=2, m_v=fixed, m_p=None, candidates=True)
+    np.testing.assert_array_equal(threshold(plain, 0.0, 0.2, tol=1e-3, shape=(2,)),
+                                  threshold(both, 0.0, 0.2, tol=1e-3, shape=(2,), depth=3))
+
+
+def test_signs_are_the_draws_of_choice():
+    for seed in range(20):
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        for k in (1, 3, 1, 8, 2):
+            np.testing.assert_array_equal(_signs([a], k), b.choice((-1.0, 1.0), size=(3, k)))
+
+
+def test_bad_depth_and_repeats_say_which(ctx):
+    with pytest.raises(GaitsynthError, match="depth must be an integer >= 1"):
+        threshold(lambda m: m < 0.1, 0.0, 0.3, depth=0)
+    ctl = thesis_controller(ctx)
+    with pytest.raises(GaitsynthError, match="last axis must have length 3"):
+        simulate(ctx.model, ctl, ctx.gait, steps=5, m_v=np.zeros(4), repeats=3)
+    with pytest.raises(GaitsynthError, match="repeats must be an integer >= 1"):
+        simulate(ctx.model, ctl, ctx.gait, steps=5, repeats=0)
