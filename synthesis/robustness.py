@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -162,20 +162,30 @@ def simulated_thresholds(ctx: DesignContext, controller: Controller, kinds: Sequ
     if unknown or not kinds:
         raise GaitsynthError(f"kinds must be some of v, x, p; got {list(kinds)!r}")
     seed_list = list(range(seeds) if isinstance(seeds, int) else seeds)
+    M = _thresholds(ctx, controller, kinds, [seed_list], steps=steps, negative_pushoff=negative_pushoff, tol=tol)
+    return {k: float(v) for k, v in zip(kinds, M[:, 0])}
+
+
+def _thresholds(ctx: DesignContext, controller: Controller, kinds: Sequence[str], groups: Sequence[Sequence[int]], *,
+                steps: int, negative_pushoff: NegativePushoff, tol: float) -> np.ndarray:
+    """M of each kind (rows) for each group of seeds (columns: the largest level at which all
+    of the group's runs survive), all in one bisection: every batch runs every kind, group and
+    candidate level, each run drawing the signs of its seed alone."""
     on = np.eye(len(NOISE_BRACKETS))[[list(NOISE_BRACKETS).index(k) for k in kinds]]   # (kinds, 3)
+    seeds = [int(seed) for group in groups for seed in group]
+    owner = np.repeat(np.arange(len(groups)), [len(group) for group in groups])      # the group of each run
 
-    def run(m: np.ndarray) -> np.ndarray:                                        # m: (kinds, candidates)
-        n_kinds, reps = m.shape
-        levels = on[:, None, None, :] * m[:, None, :, None]                      # (kinds, 1, candidates, 3)
-        levels = np.broadcast_to(levels, (n_kinds, len(seed_list), reps, 3)).reshape(-1, reps, 3)
-        failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed_list * n_kinds,
-                          negative_pushoff=negative_pushoff, m_v=levels[..., 0], m_x=levels[..., 1],
-                          m_p=levels[..., 2], repeats=reps).failed
-        return np.asarray(~failed.reshape(n_kinds, len(seed_list), reps).any(axis=1))
+    def run(m: np.ndarray) -> np.ndarray:                           # m: (kinds, groups, candidates)
+        n_kinds, n_groups, reps = m.shape
+        levels = on[:, None, None, :] * m[:, owner, :, None]       # (kinds, runs, candidates, 3)
+        failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seeds * n_kinds,
+                          negative_pushoff=negative_pushoff, m_v=levels[..., 0].reshape(-1, reps),
+                          m_x=levels[..., 1].reshape(-1, reps), m_p=levels[..., 2].reshape(-1, reps),
+                          repeats=reps).failed.reshape(n_kinds, len(seeds), reps)
+        return np.stack([~failed[:, owner == g].any(axis=1) for g in range(n_groups)], axis=1)
 
-    M = threshold(run, 0.0, np.array([NOISE_BRACKETS[k] for k in kinds]), tol=tol, shape=(len(kinds),),
-                  depth=THRESHOLD_DEPTH)
-    return {k: float(v) for k, v in zip(kinds, M)}
+    hi = np.repeat(np.array([NOISE_BRACKETS[k] for k in kinds])[:, None], len(groups), axis=1)
+    return threshold(run, 0.0, hi, tol=tol, shape=hi.shape, depth=THRESHOLD_DEPTH)
 
 
 def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessSettings | None = None,
@@ -202,17 +212,21 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
     modes: dict[str, str | None] = {}
     spread: dict[str, tuple[float, ...]] = {}
     progress("thresholds M_v, M_x, M_p")
-    out = simulated_thresholds(ctx, controller, steps=s.steps, seeds=s.seeds, negative_pushoff=s.negative_pushoff,
-                               tol=s.tol)
-    for kind, M in out.items():
-        above = simulate(ctx.model, controller, ctx.gait, steps=s.steps, seed=0, negative_pushoff=s.negative_pushoff,
-                         **cast(dict[str, Any], {f"m_{kind}": np.full(8, M + 4 * s.tol)}))
-        found = above.failure_modes()
-        modes[kind] = max(found, key=lambda k: found[k]) if found else None
+    kinds = tuple(NOISE_BRACKETS)
+    seed_list = list(range(s.seeds))
+    groups = [seed_list] + ([[seed] for seed in seed_list] if s.per_seed else [])
+    M = _thresholds(ctx, controller, kinds, groups, steps=s.steps, negative_pushoff=s.negative_pushoff, tol=s.tol)
+    out = {kind: float(M[i, 0]) for i, kind in enumerate(kinds)}
     if s.per_seed:
-        alone = [simulated_thresholds(ctx, controller, steps=s.steps, seeds=[seed], negative_pushoff=s.negative_pushoff,
-                                      tol=s.tol) for seed in range(s.seeds)]
-        spread = {kind: tuple(a[kind] for a in alone) for kind in out}
+        spread = {kind: tuple(float(x) for x in M[i, 1:]) for i, kind in enumerate(kinds)}
+    # just above each threshold: 8 runs of seed 0 per kind (one generator each, as alone)
+    above = np.eye(len(kinds))[:, :, None] * (M[:, 0] + 4 * s.tol)[:, None, None]     # (kinds, 3, 1)
+    runs = simulate(ctx.model, controller, ctx.gait, steps=s.steps, seed=[0] * len(kinds),
+                    negative_pushoff=s.negative_pushoff,
+                    **{f"m_{k}": np.broadcast_to(above[:, j], (len(kinds), 8)) for j, k in enumerate(kinds)})
+    for i, kind in enumerate(kinds):
+        found, counts = np.unique(runs.reason[i][runs.failed[i]].astype(str), return_counts=True)
+        modes[kind] = str(found[np.argmax(counts)]) if len(found) else None
     progress("tolerance surface")
     n = s.surface_points
     mv = np.linspace(0, out["v"], n)

@@ -86,3 +86,21 @@ def test_bad_depth_and_repeats_say_which(ctx):
         simulate(ctx.model, ctl, ctx.gait, steps=5, m_v=np.zeros(4), repeats=3)
     with pytest.raises(GaitsynthError, match="repeats must be an integer >= 1"):
         simulate(ctx.model, ctl, ctx.gait, steps=5, repeats=0)
+
+
+def test_robustness_in_one_bisection_is_each_threshold_alone(ctx):
+    """The joint thresholds, the per-seed ones and the failure modes just above each, from one
+    batched bisection, equal separate searches (the seeds' runs do not see each other)."""
+    from gaitsynth.synthesis.robustness import RobustnessSettings, robustness, simulated_thresholds
+
+    ctl = thesis_controller(ctx)
+    s = RobustnessSettings(steps=150, seeds=2, surface_points=2, per_seed=True, tol=1e-3)
+    rb = robustness(ctx, ctl, s)
+    joint = simulated_thresholds(ctx, ctl, steps=150, seeds=2, tol=1e-3)
+    alone = [simulated_thresholds(ctx, ctl, steps=150, seeds=[seed], tol=1e-3) for seed in (0, 1)]
+    assert (rb.M_v, rb.M_x, rb.M_p) == (joint["v"], joint["x"], joint["p"])
+    assert rb.per_seed == {k: (alone[0][k], alone[1][k]) for k in "vxp"}
+    for kind in "vxp":
+        above = simulate(ctx.model, ctl, ctx.gait, steps=150, seed=0, **{f"m_{kind}": np.full(8, joint[kind] + 4e-3)})
+        found = above.failure_modes()
+        assert rb.failure_modes[kind] == (max(found, key=lambda k: found[k]) if found else None)
