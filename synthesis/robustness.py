@@ -220,10 +220,9 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
     if s.per_seed:
         spread = {kind: tuple(float(x) for x in M[i, 1:]) for i, kind in enumerate(kinds)}
     # just above each threshold: 8 runs of seed 0 per kind (one generator each, as alone)
-    above = np.eye(len(kinds))[:, :, None] * (M[:, 0] + 4 * s.tol)[:, None, None]     # (kinds, 3, 1)
+    above = np.broadcast_to((np.eye(len(kinds)) * (M[:, 0] + 4 * s.tol)[:, None])[:, :, None], (len(kinds), 3, 8))
     runs = simulate(ctx.model, controller, ctx.gait, steps=s.steps, seed=[0] * len(kinds),
-                    negative_pushoff=s.negative_pushoff,
-                    **{f"m_{k}": np.broadcast_to(above[:, j], (len(kinds), 8)) for j, k in enumerate(kinds)})
+                    negative_pushoff=s.negative_pushoff, m_v=above[:, 0], m_x=above[:, 1], m_p=above[:, 2])
     for i, kind in enumerate(kinds):
         found, counts = np.unique(runs.reason[i][runs.failed[i]].astype(str), return_counts=True)
         modes[kind] = str(found[np.argmax(counts)]) if len(found) else None
