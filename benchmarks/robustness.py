@@ -1,8 +1,12 @@
 """Benchmark of the closed-loop simulation; writes JSON (default benchmarks/results/robustness.json).
 
-Times the full Fig. 6.8 surface (10 × 10 (m_v, m_x) pairs, bisection in m_p, 10,000 steps per
-run, seeds as given) for the thesis controller, and reports the simulation throughput in steps
-per second.
+Times, for the thesis controller: the full Fig. 6.8 surface alone (10 × 10 (m_v, m_x) pairs,
+bisection in m_p, 10,000 steps per run, seeds as given); ``gaitsynth robustness`` on its
+defaults (:func:`gaitsynth.robustness`: the thresholds M_v, M_x, M_p with their failure modes and
+the surface, 10,000 steps, 3 seeds) and one Pareto point's evaluation
+(:func:`gaitsynth.synthesis.pareto.evaluate_controller` on the default ParetoSettings) against
+the bars of issue #15 (30 s together, 2 s per point); and the simulation throughput in steps per
+second.
 
 Usage: python benchmarks/robustness.py [--out FILE] [--seeds K] [--points N] [--steps S]
 """
@@ -21,6 +25,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gaitsynth.synthesis import design_context, simulate, thesis_controller, tolerance_surface
+from gaitsynth.synthesis.pareto import ParetoSettings, evaluate_controller
+from gaitsynth.synthesis.robustness import RobustnessSettings, robustness
 
 from gaitsynth.io import atomic_write_text, dumps
 
@@ -41,12 +47,22 @@ def main(argv: list[str] | None = None) -> int:
     surf = tolerance_surface(ctx.model, ctl, ctx.gait, np.linspace(0, 0.092, a.points),
                              np.linspace(0, 0.082, a.points), steps=a.steps, seeds=a.seeds, p_hi=0.04)
     wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    rb = robustness(ctx, ctl, RobustnessSettings())
+    defaults = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    point = evaluate_controller(ctx, ctl, ParetoSettings())
+    per_point = time.perf_counter() - t0
     doc = {"benchmark": "robustness", "cpus": os.cpu_count(), "surface_points": a.points ** 2,
            "steps": a.steps, "seeds": a.seeds, "surface_wall_seconds": wall,
            "surface_m_p_at_origin": float(surf[0, 0]),
            "batch_of_100_runs_seconds": single,
            "simulated_steps_per_second": 100 * a.steps / single,
-           "failed_in_batch": int(r.failed.sum())}
+           "failed_in_batch": int(r.failed.sum()),
+           "robustness_defaults_seconds": defaults, "robustness_bar_seconds": 30.0,
+           "robustness_M": {"v": rb.M_v, "x": rb.M_x, "p": rb.M_p},
+           "pareto_point_seconds": per_point, "pareto_point_bar_seconds": 2.0,
+           "pareto_point_M": {"v": point.M_v, "x": point.M_x, "p": point.M_p}}
     atomic_write_text(a.out, dumps(doc))
     print(json.dumps(doc, indent=2))
     return 0
