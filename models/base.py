@@ -402,15 +402,15 @@ class StepModel(Model):
         eq, lead, ev = self._evaluate(state, control, timing)
         work.add("simulations", math.prod(lead))
         no_event = np.isnan(ev).any(axis=-1) if ev.shape[-1] else np.zeros(lead, bool)
-        # the first violated row (g > tol or NaN) names the failure: rows taken from the last to
-        # the first, each violated one overwrites (two array operations per row)
-        failure = np.zeros(lead, np.int16)
+        # the first violated row (g > tol or NaN) names the failure
+        g = np.stack([_full(r, lead) for r in eq.rows])
+        violated = ~(g <= tol)
+        first = violated.argmax(axis=0)
+        failure = np.where(violated.any(axis=0), self._row_reasons[first], 0).astype(np.int16)
         event_code = np.int16(self.event_failure)
-        for reason, g in zip(self._row_reasons[::-1], eq.rows[::-1]):
-            if ev.shape[-1]:     # a row left undefined (NaN) for want of the event says so
-                reason = np.where(np.isnan(g) & no_event, event_code, reason)
-            failure = np.where(np.asarray(g) <= tol, failure, reason)
-        failure = np.asarray(failure, np.int16)
+        if ev.shape[-1]:         # a row left undefined (NaN) for want of the event says so
+            undefined = np.isnan(np.take_along_axis(g, first[None], axis=0)[0]) & no_event
+            failure[undefined] = event_code
         failure[(failure == 0) & no_event] = event_code
         failed = failure != 0
         nxt = np.stack([_full(c, lead) for c in eq.next_state], axis=-1)

@@ -470,6 +470,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         def runf(mm: np.ndarray) -> np.ndarray:              # mm: (candidates,), the K runs each
             res = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.full((K,) + mm.shape, v0),
                            perturb_first=False, seed=7, negative_pushoff=s.negative_pushoff, repeats=mm.shape[-1],
+                           tcot=False,
                            **cast(dict[str, Any], {f"m_{kind}": np.broadcast_to(mm, (K,) + mm.shape)}))
             return np.asarray(~res.failed.any(axis=0))
         return float(threshold(runf, 0.0, hi, tol=s.tol, depth=THRESHOLD_DEPTH))

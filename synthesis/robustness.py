@@ -92,7 +92,8 @@ def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: i
         fixed = (lambda v: np.asarray(v, float)[..., None]) if candidates else (lambda v: np.asarray(v, float))
         kw: dict[str, Any] = {k: (m if v is None else fixed(v))[None] for k, v in levels.items()}
         failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed_list,
-                          negative_pushoff=negative_pushoff, repeats=m.shape[-1] if candidates else 1, **kw).failed
+                          negative_pushoff=negative_pushoff, repeats=m.shape[-1] if candidates else 1,
+                          tcot=False, **kw).failed
         return ~np.any(failed, axis=0).reshape(m.shape)
     return run
 
@@ -181,7 +182,7 @@ def _thresholds(ctx: DesignContext, controller: Controller, kinds: Sequence[str]
         failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seeds * n_kinds,
                           negative_pushoff=negative_pushoff, m_v=levels[..., 0].reshape(-1, reps),
                           m_x=levels[..., 1].reshape(-1, reps), m_p=levels[..., 2].reshape(-1, reps),
-                          repeats=reps).failed.reshape(n_kinds, len(seeds), reps)
+                          repeats=reps, tcot=False).failed.reshape(n_kinds, len(seeds), reps)
         return np.stack([~failed[:, owner == g].any(axis=1) for g in range(n_groups)], axis=1)
 
     hi = np.repeat(np.array([NOISE_BRACKETS[k] for k in kinds])[:, None], len(groups), axis=1)
@@ -222,7 +223,8 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
     # just above each threshold: 8 runs of seed 0 per kind (one generator each, as alone)
     above = np.broadcast_to((np.eye(len(kinds)) * (M[:, 0] + 4 * s.tol)[:, None])[:, :, None], (len(kinds), 3, 8))
     runs = simulate(ctx.model, controller, ctx.gait, steps=s.steps, seed=[0] * len(kinds),
-                    negative_pushoff=s.negative_pushoff, m_v=above[:, 0], m_x=above[:, 1], m_p=above[:, 2])
+                    negative_pushoff=s.negative_pushoff, m_v=above[:, 0], m_x=above[:, 1], m_p=above[:, 2],
+                    tcot=False)
     for i, kind in enumerate(kinds):
         found, counts = np.unique(runs.reason[i][runs.failed[i]].astype(str), return_counts=True)
         modes[kind] = str(found[np.argmax(counts)]) if len(found) else None

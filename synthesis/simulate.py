@@ -66,7 +66,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
              m_v: Any = 0.0, m_x: Any = 0.0, m_p: Any = 0.0, v_init: Any = None,
              seed: int | Sequence[int] = 0, negative_pushoff: NegativePushoff = "clip",
              perturb_first: bool = True, keep_history: bool = False,
-             constants: TCOTConstants | None = None, repeats: int = 1) -> SimulationResult:
+             constants: TCOTConstants | None = None, repeats: int = 1, tcot: bool = True) -> SimulationResult:
     """Run the closed loop for ``steps`` steps; the noise levels broadcast to the run shape.
 
     At every midstance (the first too unless ``perturb_first`` is False) θ̃0 = θ0 + μ_v, then
@@ -106,6 +106,11 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         signs: a run with levels of shape ``(..., repeats)`` gives copy j the signs the run would
         get alone, with ``repeats=1`` and the batch ``(...)`` (the candidate levels of one
         :func:`threshold` round, simulated together).
+    tcot : bool
+        Account the energy of every step (the trajectory's TCOT, which needs the step times).
+        ``False`` skips the step times (a model whose constraints need them still computes them)
+        and returns NaN TCOTs: for runs where only survival counts, as in the noise thresholds,
+        about a quarter faster on the IP; failures and errors are the same.
 
     Returns
     -------
@@ -144,8 +149,9 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     dist = np.zeros(n)
     hist = np.full((steps + 1, n), np.nan) if keep_history else None
     c = constants or TCOTConstants()
+    signs = _SignStream(rngs, n, repeats, steps)
     for k in range(steps):
-        sign = _signs(rngs, n, repeats)
+        sign = signs()
         vt = v + (sign[0] * mv if (perturb_first or k > 0) else 0.0)
         idx = np.flatnonzero(alive)
         neg = alive & (vt < 0)
@@ -166,7 +172,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         p = p_cmd + sign[2, idx] * mp[idx]
         if negative_pushoff == "clip":
             p = np.maximum(p, 0.0)
-        res = model.step(vt[idx, None], np.c_[x, p])
+        res = model.step(vt[idx, None], np.c_[x, p], timing=tcot)
         bad = ~res.ok
         if bad.any():
             rows = idx[bad]
@@ -174,7 +180,8 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
             reason[rows] = [cast(Callable[[int], FailureReason], model.Failure)(int(f)).message for f in res.failure[bad]]
         good = idx[~bad]
         v[good] = res.next_state[~bad, 0]
-        energy[good] += step_energy(p[~bad], res.duration[~bad], c)
+        if tcot:
+            energy[good] += step_energy(p[~bad], res.duration[~bad], c)
         dist[good] += x[~bad]
     if hist is not None:
         hist[steps, alive] = v[alive]
@@ -182,9 +189,9 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         mean = err_sum / count
         mean_pre = err_pre / count
         std = np.sqrt(np.maximum(err_sq / count - mean**2, 0))
-        tcot = energy / (c.mass * c.gravity * c.leg * dist)
+        cost = energy / (c.mass * c.gravity * c.leg * dist) if tcot else np.full(n, np.nan)
     r = lambda a: a.reshape(shape) if shape else a[0]
-    return SimulationResult(r(~alive), r(fail_step), r(reason.astype(str)), r(mean), r(err_max), r(std), r(tcot),
+    return SimulationResult(r(~alive), r(fail_step), r(reason.astype(str)), r(mean), r(err_max), r(std), r(cost),
                             None if hist is None else hist.reshape((steps + 1,) + shape), steps, r(mean_pre))
 
 
@@ -205,16 +212,38 @@ def _seed_streams(seed: int | Sequence[int], levels: list[np.ndarray]
 
 _SIGNS = np.array([-1.0, 1.0])
 
+SIGN_BLOCK_VALUES = 1 << 20
+"""Signs drawn ahead per block of steps in :func:`simulate` (at most; at least one step's)."""
 
-def _signs(rngs: list[np.random.Generator], n: int, repeats: int = 1) -> np.ndarray:
-    """The random signs (3, n) of one step: each generator draws its block of n / len(rngs) runs,
-    each sign repeated ``repeats`` times in a row (copies of a run share its signs).  The draws
-    are those of ``rng.choice((-1.0, 1.0), size=(3, k))`` (which picks by ``rng.integers(0, 2)``;
-    checked in the tests) at half its overhead."""
-    k = n // len(rngs) // repeats
-    draws = [_SIGNS[r.integers(0, 2, size=(3, k))] for r in rngs]
-    sign = draws[0] if len(draws) == 1 else np.concatenate(draws, axis=1)
-    return sign if repeats == 1 else np.repeat(sign, repeats, axis=1)
+
+class _SignStream:
+    """The random signs (3, n) of successive steps of :func:`simulate`: each generator draws its
+    block of n / len(rngs) runs, each sign repeated ``repeats`` times in a row (copies of a run
+    share its signs).  The signs of a step are those of ``rng.choice((-1.0, 1.0), size=(3, k))``
+    called once per step (which picks by ``rng.integers(0, 2)``), drawn for many steps per call
+    to ``integers``: its values come from the generator's words one after another whatever the
+    call sizes, so a long call holds the steps' draws in order (both checked in the tests)."""
+
+    def __init__(self, rngs: list[np.random.Generator], n: int, repeats: int = 1, steps: int | None = None) -> None:
+        self.rngs, self.repeats = rngs, repeats
+        self.k = n // len(rngs) // repeats
+        self.block = max(1, SIGN_BLOCK_VALUES // max(1, 3 * n))
+        self.left = steps          # steps still to be drawn (None: no end), so no block overshoots them
+        self._signs = np.zeros((0, 3, n))
+        self._next = 0
+
+    def __call__(self) -> np.ndarray:
+        if self._next == len(self._signs):
+            B, k = self.block if self.left is None else max(1, min(self.block, self.left)), self.k
+            if self.left is not None:
+                self.left -= B
+            draws = [r.integers(0, 2, size=(B, 3, k)) for r in self.rngs]
+            idx = draws[0] if len(draws) == 1 else np.concatenate(draws, axis=2)
+            signs = _SIGNS[idx]
+            self._signs = signs if self.repeats == 1 else np.repeat(signs, self.repeats, axis=2)
+            self._next = 0
+        self._next += 1
+        return self._signs[self._next - 1]
 
 
 def threshold(run: Callable[[np.ndarray], np.ndarray], lo: float, hi: float | np.ndarray, *, tol: float = 1e-4,
@@ -289,7 +318,7 @@ def tolerance_surface(model: IP2D, controller: Controller, gait: NominalGait, m_
     def survive(mp: np.ndarray) -> np.ndarray:          # mp: (m_v, m_x, candidates)
         failed = simulate(model, controller, gait, steps=steps, m_v=MV[None, ..., None], m_x=MX[None, ..., None],
                           m_p=mp[None], seed=range(seeds), negative_pushoff=negative_pushoff,
-                          repeats=mp.shape[-1]).failed
+                          repeats=mp.shape[-1], tcot=False).failed
         return ~np.any(failed, axis=0).reshape(mp.shape)
 
     base = survive(np.zeros(MV.shape + (1,)))[..., 0]

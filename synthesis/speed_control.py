@@ -41,7 +41,7 @@ from ..results import Result
 from .controllers import AbsValueStepSize, Controller, PiecewisePushoff
 from .design import THESIS_PUSHOFF_TUNING, ControllerMetrics, DesignContext, controller_metrics, fit_step_time_slope, max_margin_slope
 from .objectives import TCOTConstants, step_energy
-from .simulate import NEGATIVE_VELOCITY, _signs
+from .simulate import NEGATIVE_VELOCITY, _SignStream
 
 __all__ = ["SpeedFamily", "SpeedLookup", "TrackingResult", "speed_family", "speed_lookup", "track", "max_jump",
            "step_schedule", "ramp_schedule", "random_schedule", "PARAMS", "RANGER_STEP", "SETTLE_TOL", "DESIGNS"]
@@ -437,8 +437,9 @@ def _walk(model: IP2D, control: Control, sched: np.ndarray, v0: np.ndarray, nois
     reason = np.array([""] * n, dtype=object)
     energy, dist = np.zeros(n), np.zeros(n)
     mv, mx, mp = noise
+    signs = _SignStream([rng], n, steps=N) if rng is not None else (lambda: np.zeros((3, n)))
     for k in range(N):
-        sign = _signs([rng], n) if rng is not None else np.zeros((3, n))
+        sign = signs()
         vt = v + sign[0] * mv
         neg = alive & (vt < 0)
         fail[neg], reason[neg], alive[neg] = k, NEGATIVE_VELOCITY, False

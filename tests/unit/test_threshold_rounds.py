@@ -2,15 +2,19 @@
 predicate (``threshold(depth=d)``), closed-loop copies that share their random signs
 (``simulate(repeats=k)``), and the cheaper sign draws -- each exactly the plain algorithm."""
 
+import importlib
+
 import numpy as np
 import pytest
 from gaitsynth.synthesis import design_context, simulate, thesis_controller, threshold
 from gaitsynth.synthesis.robustness import survival
-from gaitsynth.synthesis.simulate import _signs
+from gaitsynth.synthesis.simulate import _SignStream
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gaitsynth.errors import GaitsynthError
+
+simulate_module = importlib.import_module("gaitsynth.synthesis.simulate")   # the package exports the function
 
 
 @pytest.fixture(scope="module")
@@ -71,11 +75,23 @@ def test_survival_with_candidates_is_the_plain_predicate(ctx):
                                   threshold(both, 0.0, 0.2, tol=1e-3, shape=(2,), depth=3))
 
 
-def test_signs_are_the_draws_of_choice():
-    for seed in range(20):
-        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
-        for k in (1, 3, 1, 8, 2):
-            np.testing.assert_array_equal(_signs([a], k), b.choice((-1.0, 1.0), size=(3, k)))
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 9), gens=st.integers(1, 3), repeats=st.integers(1, 3),
+       block=st.sampled_from([1, 7, 64, 1 << 20]))
+def test_signs_are_the_draws_of_choice_step_by_step(seed, k, gens, repeats, block):
+    """The signs drawn ahead in blocks are, step by step, those of one rng.choice per step and
+    generator, for odd and even draw counts and blocks that end mid-run."""
+    old = simulate_module.SIGN_BLOCK_VALUES
+    simulate_module.SIGN_BLOCK_VALUES = block
+    try:
+        stream = _SignStream([np.random.default_rng(seed + g) for g in range(gens)], gens * k * repeats, repeats,
+                             steps=None if block == 7 else 23)
+        refs = [np.random.default_rng(seed + g) for g in range(gens)]
+        for _ in range(23):
+            want = np.concatenate([r.choice((-1.0, 1.0), size=(3, k)) for r in refs], axis=1)
+            np.testing.assert_array_equal(stream(), np.repeat(want, repeats, axis=1))
+    finally:
+        simulate_module.SIGN_BLOCK_VALUES = old
 
 
 def test_bad_depth_and_repeats_say_which(ctx):
