@@ -237,28 +237,33 @@ class ExtendedRegion:
             wit_cat = np.concatenate([self.witnesses, other.witnesses], axis=1)
         else:
             wit_cat = None
-        merged, merged_w = [], []
-        for i in range(cat.shape[0]):
-            rows = [(k, lo, hi) for k, (lo, hi) in enumerate(cat[i]) if not np.isnan(lo)]
-            rows.sort(key=lambda r: r[1])
-            out: list[list[Any]] = []
-            for k, lo, hi in rows:
-                if out and lo <= out[-1][2] + gap:
-                    if hi > out[-1][2]:
-                        out[-1][2], out[-1][4] = hi, k
-                else:
-                    out.append([k, lo, hi, k, k])  # index of lo witness, lo, hi, -, index of hi witness
-            merged.append([(r[1], r[2]) for r in out])
-            merged_w.append([(r[0], r[4]) for r in out])
-        K = max(1, max(len(m) for m in merged))
-        bands = np.full((cat.shape[0], K, 2), np.nan)
+        n, m = cat.shape[:2]
+        lo, hi = cat[..., 0], cat[..., 1]
+        order = np.argsort(np.where(np.isnan(lo), np.inf, lo), axis=1, kind="stable")   # by lower end, empty last
+        rows = np.arange(n)
+        # one sweep over the (few) band slots for all samples at once: a band overlapping the
+        # last merged one (within ``gap``) extends it, any other starts a new one
+        out_lo, out_hi = np.full((n, m), np.nan), np.full((n, m), np.nan)
+        k_lo, k_hi = np.zeros((n, m), int), np.zeros((n, m), int)
+        count = np.zeros(n, int)
+        for j in range(m):
+            k = order[:, j]
+            a, b = lo[rows, k], hi[rows, k]
+            last = np.maximum(count - 1, 0)
+            merge = ~np.isnan(a) & (count > 0) & (a <= out_hi[rows, last] + gap)
+            grow = merge & (b > out_hi[rows, last])
+            out_hi[rows[grow], last[grow]], k_hi[rows[grow], last[grow]] = b[grow], k[grow]
+            new = ~np.isnan(a) & ~merge
+            r, c = rows[new], count[new]
+            out_lo[r, c], out_hi[r, c], k_lo[r, c], k_hi[r, c] = a[new], b[new], k[new], k[new]
+            count += new
+        K = max(1, int(count.max()) if n else 1)
+        bands = np.stack([out_lo[:, :K], out_hi[:, :K]], axis=-1)
         if wit_cat is not None:
-            wit = np.full((cat.shape[0], K, 2, wit_cat.shape[-1]), np.nan)
-        for i, (m, mw) in enumerate(zip(merged, merged_w)):
-            for k, ((lo, hi), (klo, khi)) in enumerate(zip(m, mw)):
-                bands[i, k] = (lo, hi)
-                if wit is not None and wit_cat is not None:  # wit is set exactly when wit_cat is
-                    wit[i, k, 0], wit[i, k, 1] = wit_cat[i, klo, 0], wit_cat[i, khi, 1]
+            lo_w = np.take_along_axis(wit_cat[:, :, 0], k_lo[:, :K, None], axis=1)
+            hi_w = np.take_along_axis(wit_cat[:, :, 1], k_hi[:, :K, None], axis=1)
+            wit = np.stack([lo_w, hi_w], axis=2)
+            wit[count[:, None] <= np.arange(K)] = np.nan          # empty slots carry no witness
         return ExtendedRegion(self.control, self.v0, bands, wit)
 
     def is_subset_of(self, other: ExtendedRegion, *, tol: float = 1e-7) -> bool:

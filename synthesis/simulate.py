@@ -121,7 +121,8 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     ------
     GaitsynthError
         For steps < 1, an unknown ``negative_pushoff``, no seeds, levels whose leading axis
-        does not match the seeds, or a last axis that is not ``repeats`` long.
+        does not match the seeds, or a last axis that is not ``repeats`` long (with several
+        seeds and ``repeats`` > 1 the levels need both axes).
     """
     if steps < 1:
         raise GaitsynthError(f"steps must be >= 1, got {steps}")
@@ -135,6 +136,9 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     if repeats > 1 and (not shape or shape[-1] != repeats):
         raise GaitsynthError(f"repeats: the levels' last axis must have length {repeats}, got the shape {shape}")
     n = int(np.prod(shape)) if shape else 1
+    if repeats > 1 and len(rngs) > 1 and len(shape) < 2:
+        raise GaitsynthError(f"repeats: with {len(rngs)} seeds the levels need the shape ({len(rngs)}, ..., {repeats}) "
+                             f"(the seeds' axis first, the copies' last), got {shape}")
     mv, mx, mp = (a.ravel() for a in given[:3])
     v = np.full(n, gait.v) if v_init is None else given[3].ravel().copy()
     alive = np.ones(n, bool)

@@ -73,3 +73,49 @@ def test_issubset_needs_each_interval_inside_one_interval():
     assert a.issubset(IntervalSet([[0.0, 0.3], [0.4, 0.55]]), tol=0.05)
     # both ends inside the set is not enough: [0.1, 0.6] spans the gap (0.2, 0.5) of a
     assert not IntervalSet([[0.1, 0.6]]).issubset(a) and bool(a.contains([0.1, 0.6]).all())
+
+
+def _union_one_sample_at_a_time(a, b, gap):
+    """The per-sample union written plainly (sort the bands by lower end; each band overlapping
+    the last merged one within ``gap`` extends it, any other starts a new one): the reference of
+    the vectorised ExtendedRegion.union."""
+    cat = np.concatenate([a.bands, b.bands], axis=1)
+    wcat = np.concatenate([a.witnesses, b.witnesses], axis=1)
+    merged = []
+    for i in range(cat.shape[0]):
+        rows = sorted(((k, lo, hi) for k, (lo, hi) in enumerate(cat[i]) if not np.isnan(lo)), key=lambda r: r[1])
+        out = []
+        for k, lo, hi in rows:
+            if out and lo <= out[-1][2] + gap:
+                if hi > out[-1][2]:
+                    out[-1][2], out[-1][3] = hi, k
+            else:
+                out.append([k, lo, hi, k])
+        merged.append(out)
+    K = max(1, max(len(m) for m in merged))
+    bands = np.full((cat.shape[0], K, 2), np.nan)
+    wit = np.full((cat.shape[0], K, 2, wcat.shape[-1]), np.nan)
+    for i, out in enumerate(merged):
+        for k, (klo, lo, hi, khi) in enumerate(out):
+            bands[i, k] = lo, hi
+            wit[i, k, 0], wit[i, k, 1] = wcat[i, klo, 0], wcat[i, khi, 1]
+    return bands, wit
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 6), ka=st.integers(1, 3), kb=st.integers(1, 3),
+       gap=st.sampled_from([0.0, 0.05]))
+def test_extended_union_is_the_per_sample_union(seed, n, ka, kb, gap):
+    rng = np.random.default_rng(seed)
+
+    def region(k):
+        lo = rng.choice([np.nan, 0.0, 0.1, 0.2, 0.3, 0.5], size=(n, k))   # touching, nested, equal ends
+        bands = np.stack([lo, lo + rng.choice([0.0, 0.05, 0.1, 0.3], size=(n, k))], axis=-1)
+        return ExtendedRegion("x", np.arange(n, dtype=float), bands, rng.normal(size=(n, k, 2, 3)))
+    a, b = region(ka), region(kb)
+    bands, wit = _union_one_sample_at_a_time(a, b, gap)
+    u = a.union(b, gap=gap)
+    np.testing.assert_array_equal(u.bands, bands)
+    np.testing.assert_array_equal(u.witnesses, wit)
+    np.testing.assert_array_equal(ExtendedRegion("x", a.v0, a.bands).union(ExtendedRegion("x", b.v0, b.bands),
+                                                                            gap=gap).bands, bands)

@@ -100,6 +100,8 @@ def test_bad_depth_and_repeats_say_which(ctx):
     ctl = thesis_controller(ctx)
     with pytest.raises(GaitsynthError, match="last axis must have length 3"):
         simulate(ctx.model, ctl, ctx.gait, steps=5, m_v=np.zeros(4), repeats=3)
+    with pytest.raises(GaitsynthError, match=r"with 3 seeds the levels need the shape \(3, \.\.\., 3\)"):
+        simulate(ctx.model, ctl, ctx.gait, steps=5, m_v=np.zeros(3), seed=[0, 1, 2], repeats=3)
     with pytest.raises(GaitsynthError, match="repeats must be an integer >= 1"):
         simulate(ctx.model, ctl, ctx.gait, steps=5, repeats=0)
 
