@@ -14,6 +14,12 @@ state in ``c`` gives the end points of a projection.  The solver is built once p
 batch size (samples are independent, so a batch is one separable NLP: ``Function.map``) and reused
 with new bounds and parameters; every solution is replayed through the numeric model before it is
 accepted, and each solve's status is recorded.
+
+Rows that only bound one variable (``a w_j + b <= 0`` with a constant ``a``: the IP's
+``-x <= 0`` or ``p - p_max <= 0``) are left out of a solve whose decision bounds already imply
+them: the same feasible set with fewer constraint rows (IPOPT keeps variable bounds without
+slack variables; the unconstrained IP keeps 5 of its 10 rows, and its region set solves about
+a quarter faster).  The replay still checks every row.
 """
 
 from __future__ import annotations
@@ -140,15 +146,39 @@ def _restore_sigint(previous: Any) -> None:
 class _Problem:
     """The CasADi functions of one model's boundary problem: the point function and the solvers
     built from it (by batch size), shared by every :class:`BoundaryNLP` of the same model and
-    settings in a process (building an IPOPT solver costs up to a second)."""
+    settings in a process (building an IPOPT solver costs up to a second).
+
+    ``lean`` is the point function without the rows that bound one variable alone; those rows
+    are ``w[bound_var] <= bound_val`` where ``bound_upper``, else ``>=``.  Solvers and SQP are
+    kept per (size, explore, lean) and per lean."""
 
     dim: int
     n_rows: int
     n_residuals: int
     n_outcomes: int
     point: ca.Function
-    solvers: dict[tuple[int, bool], ca.Function]
-    sqp: ca.Function | None = None
+    lean: ca.Function
+    n_lean_rows: int
+    bound_var: np.ndarray
+    bound_val: np.ndarray
+    bound_upper: np.ndarray
+    solvers: dict[tuple[int, bool, bool], ca.Function]
+    sqp: dict[bool, ca.Function]
+
+
+def _single_bound(w: ca.SX, row: ca.SX) -> tuple[int, float, bool] | None:
+    """``(j, b, upper)`` when ``row <= 0`` says ``w_j <= b`` (upper) or ``w_j >= b``: an affine
+    row in one variable; None for any other row."""
+    jac = ca.jacobian(row, w)
+    if ca.depends_on(jac, w):
+        return None
+    a = np.array(ca.evalf(jac), float).ravel()
+    nonzero = np.flatnonzero(a)
+    if len(nonzero) != 1:
+        return None
+    j = int(nonzero[0])
+    offset = float(ca.evalf(ca.substitute(row, w, ca.DM.zeros(w.shape[0]))))
+    return j, -offset / a[j], bool(a[j] > 0)
 
 
 @functools.lru_cache(maxsize=32)
@@ -164,8 +194,15 @@ def _problem(model: StepModel, settings: NLPSettings) -> _Problem:
                              f"got {len(eq.residuals)}")
     if len(succ) % ns:
         raise GaitsynthError(f"{model.name}: the successors must come in groups of {ns}, got {len(succ)}")
-    point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*eq.rows, *eq.residuals, *succ)])
-    return _Problem(dim, len(eq.rows), ne, len(succ) // ns, point, {})
+    rows = [ca.SX(r) for r in eq.rows]
+    bounds = [_single_bound(w, r) for r in rows]
+    kept = [r for r, b in zip(rows, bounds) if b is None]
+    simple = [b for b in bounds if b is not None]
+    point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*rows, *eq.residuals, *succ)])
+    lean = ca.Function("lean", [w, c], [ca.dot(c, w), ca.vertcat(*kept, *eq.residuals, *succ)])
+    return _Problem(dim, len(rows), ne, len(succ) // ns, point, lean, len(kept),
+                    np.array([b[0] for b in simple], int), np.array([b[1] for b in simple], float),
+                    np.array([b[2] for b in simple], bool), {}, {})
 
 
 def ipopt_options(settings: NLPSettings, tol: float, iters: int, *, fixed_control: bool = False) -> dict[str, Any]:
@@ -200,53 +237,67 @@ class BoundaryNLP:
         self._point = self._problem.point
         self._solvers = self._problem.solvers
 
-    def _sqp(self) -> ca.Function:
+    def _sqp(self, lean: bool = False) -> ca.Function:
         """An active-set SQP (CasADi sqpmethod + qrqp) for single points: from a start near a
         vertex of thin feasible wedges it stays in that basin, where IPOPT's barrier may not."""
-        if self._problem.sqp is None:
+        if lean not in self._problem.sqp:
             w = ca.SX.sym("w", self.dim)
             c = ca.SX.sym("c", self.dim)
-            f, g = self._point(w, c)
+            f, g = (self._problem.lean if lean else self._point)(w, c)
             quiet = {"print_header": False, "print_iter": False, "print_info": False,
                      "error_on_fail": False}
-            self._problem.sqp = ca.nlpsol(
-                f"boundary_{self.model.name.replace('-', '_')}_sqp", "sqpmethod", {"x": w, "p": c, "f": f, "g": g},
+            self._problem.sqp[lean] = ca.nlpsol(
+                f"boundary_{self.model.name.replace('-', '_')}_sqp{'_lean' if lean else ''}", "sqpmethod",
+                {"x": w, "p": c, "f": f, "g": g},
                 {"qpsol": "qrqp", "qpsol_options": {**quiet, "max_iter": QP_MAX_ITER}, "print_time": False,
                  "show_eval_warnings": False,
                  "print_iteration": False, "print_header": False, "print_status": False,
                  "error_on_fail": False, "max_iter": 60, "tol_pr": 1e-11, "tol_du": 1e-10})
-        return self._problem.sqp
+        return self._problem.sqp[lean]
 
-    def _solver(self, size: int, explore: bool = False) -> ca.Function:
+    def _solver(self, size: int, explore: bool = False, lean: bool = False) -> ca.Function:
         """The IPOPT solver for ``size`` independent points; ``explore`` solvers stop early
-        (loose tolerance, few iterations): they only look for basins that are polished later."""
-        key = (size, explore)
+        (loose tolerance, few iterations): they only look for basins that are polished later;
+        ``lean`` ones leave out the rows that bound one variable alone."""
+        key = (size, explore, lean)
         if key not in self._solvers:
             W = ca.MX.sym("W", self.dim, size)
             C = ca.MX.sym("c", self.dim)
-            obj, g = self._point.map(size)(W, ca.repmat(C, 1, size))
+            obj, g = (self._problem.lean if lean else self._point).map(size)(W, ca.repmat(C, 1, size))
             s = self.settings
             tol, iters = (1e-5, 40) if explore else (s.tol, s.max_iter)
             self._solvers[key] = ca.nlpsol(
-                f"boundary_{self.model.name.replace('-', '_')}_{size}{'_explore' if explore else ''}", "ipopt",
+                f"boundary_{self.model.name.replace('-', '_')}_{size}{'_explore' if explore else ''}"
+                f"{'_lean' if lean else ''}", "ipopt",
                 {"x": ca.vec(W), "p": C, "f": ca.sum2(obj), "g": ca.vec(g)},
                 ipopt_options(s, tol, iters, fixed_control=bool(np.any(
                     np.asarray(self.model.control_box.lo) == np.asarray(self.model.control_box.hi)))))
         return self._solvers[key]
 
-    def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    def _implied(self, lbx: np.ndarray, ubx: np.ndarray) -> bool:
+        """Whether the decision bounds (rows: points) imply every row that bounds one variable."""
+        p = self._problem
+        if len(p.bound_var) == 0:
+            return False
+        up = p.bound_upper
+        return bool(np.all(ubx[:, p.bound_var[up]] <= p.bound_val[up])
+                    and np.all(lbx[:, p.bound_var[~up]] >= p.bound_val[~up]))
+
+    def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int, lean: bool = False) -> tuple[np.ndarray, np.ndarray]:
         enc = self.model.encode_state
         eq = np.zeros((size, self.n_residuals))
         k = self._problem.n_outcomes     # every outcome of the step lands in [lo, hi]
-        lbg = np.c_[np.full((size, self.n_rows), -np.inf), eq, np.tile(enc(lo), (1, k))]
-        ubg = np.c_[np.zeros((size, self.n_rows)), eq, np.tile(enc(hi), (1, k))]
+        rows = self._problem.n_lean_rows if lean else self.n_rows
+        lbg = np.c_[np.full((size, rows), -np.inf), eq, np.tile(enc(lo), (1, k))]
+        ubg = np.c_[np.zeros((size, rows)), eq, np.tile(enc(hi), (1, k))]
         return lbg.ravel(), ubg.ravel()
 
     def _run(self, size: int, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,
              hi: np.ndarray, x0: np.ndarray, explore: bool = False, sqp: bool = False
              ) -> tuple[np.ndarray, SolverStatus]:
-        solver = self._sqp() if sqp else self._solver(size, explore)
-        lbg, ubg = self._bounds(lo, hi, size)
+        lean = self._implied(lbx, ubx)
+        solver = self._sqp(lean) if sqp else self._solver(size, explore, lean)
+        lbg, ubg = self._bounds(lo, hi, size, lean)
         t0 = time.perf_counter()
         previous = signal.getsignal(signal.SIGINT)
         try:

@@ -39,3 +39,28 @@ def test_short_chunks_are_padded_to_the_next_power_of_two():
     c, lbx, ubx, lo, hi, x0 = _band_problem(nlp, v, np.full(5, 0.3))
     _, ok = nlp.solve(c, lbx, ubx, lo, hi, x0)
     assert ok.all() and nlp.log.nlp_solves == 8   # one NLP of 8 points (5 and 3 repeats), not 64
+
+
+def test_rows_that_bound_one_variable_leave_the_nlp_only_where_the_bounds_imply_them():
+    # 12 rows: the v0, x, p ranges and the two limits bound one variable each; 5 rows remain
+    nlp = BoundaryNLP(IP2D(x_max=0.9, p_max=0.4))
+    p = nlp._problem
+    assert (p.n_rows, p.n_lean_rows) == (12, 5)
+    assert sorted(zip(p.bound_var.tolist(), p.bound_val.tolist(), p.bound_upper.tolist())) == [
+        (0, 0.0, False), (0, 1.0, True), (1, 0.0, False), (1, 0.9, True), (1, 2.0, True),
+        (2, 0.0, False), (2, 0.4, True)]
+    v = np.linspace(0.3, 0.5, 3)
+    lbx, ubx = make_domain(nlp.model, 11).decision_bounds(v)
+    assert nlp._implied(lbx, ubx)
+    wide = ubx.copy()
+    wide[:, 1] = 1.5                                  # the step-size limit is not implied by these bounds
+    assert not nlp._implied(lbx, wide)
+    c = np.zeros(nlp.dim)
+    c[1] = -1.0                                       # the largest step size
+    lo = np.full((3, 1), 0.3)
+    x0 = np.c_[v, np.full(3, 0.6), np.full(3, 0.1)]
+    w_lean, ok_lean = nlp.solve(c, lbx, ubx, lo, lo, x0)
+    w_full, ok_full = nlp.solve(c, lbx, wide, lo, lo, x0)   # the row x <= 0.9 stays in this NLP
+    assert ok_lean.all() and ok_full.all()
+    assert np.all(w_full[:, 1] <= 0.9 + 1e-9)
+    np.testing.assert_allclose(w_lean, w_full, atol=1e-8)
