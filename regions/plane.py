@@ -278,7 +278,7 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,
                     bounds: StepTimeBounds) -> tuple[list[int], int]:
     """Fewest steps per speed on one lean row, and how many states stayed undecided."""
-    solvers, fine = _row_solvers(model, goal.kind, n_max, bounds)
+    solvers, fine = _row_solvers(model, goal.kind, bounds)
     out = [0] * len(speeds)
     unresolved = 0
     warm: list[Plan | None] = [None] * n_max
@@ -309,15 +309,29 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
     return out, unresolved
 
 
+class _OnDemand:
+    """The k-step solvers of a grid, each built on first use (``self[k - 1]``): a grid whose
+    states all need one step never builds the longer horizons, and one whose coarse plans all
+    replay never builds a fine solver (the fine four-step one takes ~14 s to build)."""
+
+    def __init__(self, build: Callable[[int], MultiStepNLP]) -> None:
+        self._build = build
+        self._built: dict[int, MultiStepNLP] = {}
+
+    def __getitem__(self, k: int) -> MultiStepNLP:
+        if k not in self._built:
+            self._built[k] = self._build(k + 1)
+        return self._built[k]
+
+
 @functools.lru_cache(maxsize=8)
-def _row_solvers(model: IP3D, kind: str, n_max: int, bounds: StepTimeBounds
-                 ) -> tuple[list[MultiStepNLP], list[MultiStepNLP]]:
-    """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process (the
-    coarse ones shared with the boundary slices' seeds through :func:`multistep_nlp`; the fine
-    ones, hundreds of MB each for long horizons, only here, where this cache lets them go)."""
-    return ([multistep_nlp(model, k, kind, max_iter=80, bounds=bounds) for k in range(1, n_max + 1)],
-            [MultiStepNLP(model, k, kind, max_iter=40, substeps=POLISH_SUBSTEPS, bounds=bounds)
-             for k in range(1, n_max + 1)])
+def _row_solvers(model: IP3D, kind: str, bounds: StepTimeBounds) -> tuple[_OnDemand, _OnDemand]:
+    """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process and
+    only when first needed (the coarse ones shared with the boundary slices' seeds through
+    :func:`multistep_nlp`; the fine ones, hundreds of MB each for long horizons, only here,
+    where this cache lets them go)."""
+    return (_OnDemand(lambda k: multistep_nlp(model, k, kind, max_iter=80, bounds=bounds)),
+            _OnDemand(lambda k: MultiStepNLP(model, k, kind, max_iter=40, substeps=POLISH_SUBSTEPS, bounds=bounds)))
 
 
 def _replayed(model: IP3D, goal: Goal, state: tuple[float, float], plan: Plan) -> bool:

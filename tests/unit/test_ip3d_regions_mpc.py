@@ -230,3 +230,16 @@ def test_long_horizons_are_not_compiled_by_default(monkeypatch):
     finally:
         multistep.multistep_nlp.cache_clear()   # the stand-ins built here must not be shared
     assert seen == [None, False, True]
+
+
+def test_grid_solvers_are_built_only_when_a_state_needs_them():
+    # states in C_1 whose coarse plans replay: no longer horizon and no fine solver is built
+    # (the fine four-step one alone takes seconds to build)
+    import importlib
+    plane = importlib.import_module("gaitsynth.regions.plane")
+    from gaitsynth.regions.multistep import StepTimeBounds
+    model = IP3D(p_max=3.0)                                 # a model of its own: a fresh solver cache
+    grid = membership(model, Goal("upright", 0.3), 4, [0.05], [0.3, 0.35])
+    assert grid.steps.tolist() == [[1, 1]]
+    coarse, fine = plane._row_solvers(model, "upright", StepTimeBounds())
+    assert sorted(coarse._built) == [0] and sorted(fine._built) == []
