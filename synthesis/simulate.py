@@ -109,8 +109,8 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     tcot : bool
         Account the energy of every step (the trajectory's TCOT, which needs the step times).
         ``False`` skips the step times (a model whose constraints need them still computes them)
-        and returns NaN TCOTs: for runs where only survival counts, as in the noise thresholds,
-        about a quarter faster on the IP; failures and errors are the same.
+        and returns NaN TCOTs: for runs where only survival counts, as in the noise thresholds;
+        failures and errors are the same.
 
     Returns
     -------
