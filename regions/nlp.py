@@ -237,13 +237,17 @@ class BoundaryNLP:
         self._point = self._problem.point
         self._solvers = self._problem.solvers
 
+    def _function(self, lean: bool) -> ca.Function:
+        """The point function with every row, or ``lean``: without the rows that bound one variable."""
+        return self._problem.lean if lean else self._point
+
     def _sqp(self, lean: bool = False) -> ca.Function:
         """An active-set SQP (CasADi sqpmethod + qrqp) for single points: from a start near a
         vertex of thin feasible wedges it stays in that basin, where IPOPT's barrier may not."""
         if lean not in self._problem.sqp:
             w = ca.SX.sym("w", self.dim)
             c = ca.SX.sym("c", self.dim)
-            f, g = (self._problem.lean if lean else self._point)(w, c)
+            f, g = self._function(lean)(w, c)
             quiet = {"print_header": False, "print_iter": False, "print_info": False,
                      "error_on_fail": False}
             self._problem.sqp[lean] = ca.nlpsol(
@@ -263,7 +267,7 @@ class BoundaryNLP:
         if key not in self._solvers:
             W = ca.MX.sym("W", self.dim, size)
             C = ca.MX.sym("c", self.dim)
-            obj, g = (self._problem.lean if lean else self._point).map(size)(W, ca.repmat(C, 1, size))
+            obj, g = self._function(lean).map(size)(W, ca.repmat(C, 1, size))
             s = self.settings
             tol, iters = (1e-5, 40) if explore else (s.tol, s.max_iter)
             self._solvers[key] = ca.nlpsol(

@@ -257,7 +257,7 @@ class ExtendedRegion:
             r, c = rows[new], count[new]
             out_lo[r, c], out_hi[r, c], k_lo[r, c], k_hi[r, c] = a[new], b[new], k[new], k[new]
             count += new
-        K = max(1, int(count.max()) if n else 1)
+        K = max(1, int(count.max(initial=0)))
         bands = np.stack([out_lo[:, :K], out_hi[:, :K]], axis=-1)
         if wit_cat is not None:
             lo_w = np.take_along_axis(wit_cat[:, :, 0], k_lo[:, :K, None], axis=1)
