@@ -4,12 +4,19 @@ The benchmarks report these next to the seconds (a faster run that does less wor
 claim from a faster solver).  Counted where the work happens: every IPOPT/SQP call of the
 boundary, multi-step and stepping-stone NLPs (one per point of a batched solve) and every step
 evaluated by a model's ``step`` (one per state-control pair).  Per process: an executor's workers
-count their own.
+count their own, and a job sent to one as ``counted(job)`` brings its counts back to the
+process that reads its result with :func:`collect`.
 """
 
 from __future__ import annotations
 
-__all__ = ["add", "counts"]
+import os
+from collections.abc import Callable
+from typing import TypeVar
+
+__all__ = ["add", "counts", "counted", "collect"]
+
+T = TypeVar("T")
 
 _COUNTS = {"nlp_solves": 0, "simulations": 0}
 
@@ -22,3 +29,21 @@ def add(kind: str, n: int = 1) -> None:
 def counts() -> dict[str, int]:
     """The counts so far in this process (a copy)."""
     return dict(_COUNTS)
+
+
+def counted(job: Callable[[], T]) -> tuple[T, dict[str, int], int]:
+    """Run ``job()`` (in an executor's worker; e.g. a ``functools.partial``) and return its result with the work it did
+    and the id of the process that did it: :func:`collect` adds the work where it is read."""
+    before = counts()
+    result = job()
+    return result, {k: v - before[k] for k, v in counts().items()}, os.getpid()
+
+
+def collect(packed: tuple[T, dict[str, int], int]) -> T:
+    """The result of a :func:`counted` job, its work added to this process's counts (unless this
+    process did it: a thread pool's jobs are counted already)."""
+    result, done, pid = packed
+    if pid != os.getpid():
+        for kind, n in done.items():
+            add(kind, n)
+    return result

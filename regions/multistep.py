@@ -18,6 +18,7 @@ One solver per (horizon, goal kind, soft) is built once and reused with paramete
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import hashlib
@@ -195,7 +196,7 @@ class MultiStepNLP:
         q = model.params
         extra = 0 if extremise is None else 1
         w = ca.MX.sym("w", 5 * n + extra)       # per step: x, z, p, t_c, t_m; then v0 if free
-        par = ca.MX.sym("par", 4)                # gamma0, v0, goal speed, goal heading
+        par = ca.MX.sym("par", 4 + extra)        # gamma0, v0, goal speed, goal heading; the sign of v0
         state = ca.vertcat(par[0], par[1] if extremise is None else w[5 * n])
         heading = ca.MX(0)
         cons, lbg, ubg = [], [], []
@@ -221,9 +222,8 @@ class MultiStepNLP:
                     lbg.append(-ca.inf)
                     ubg.append(0.0)
                 resv = ca.vertcat(*res)
-                if extremise is not None:
-                    sign = -1.0 if extremise == "max" else 1.0
-                    cost = sign * w[5 * n] + 1e-6 * cost
+                if extremise is not None:   # min ±v0: the sign is a parameter, max and min share the solver
+                    cost = par[4] * w[5 * n] + 1e-6 * cost
                 if soft:
                     cost = 1e4 * ca.sumsqr(resv) + 1e-2 * cost
                 else:
@@ -252,8 +252,7 @@ class MultiStepNLP:
                 "ipopt.max_iter": max_iter, "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-7,
                 "ipopt.mu_strategy": "adaptive", "ipopt.warm_start_init_point": "yes",
                 "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
-        name = f"ip3d_{n}step_{goal_kind}{'_soft' if soft else ''}{'_max' if extremise == 'max' else ''}" \
-            f"{'_min' if extremise == 'min' else ''}"
+        name = f"ip3d_{n}step_{goal_kind}{'_soft' if soft else ''}{'_extremise' if extremise else ''}"
         problem = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*cons)}
         self.solver = ca.nlpsol(name, "ipopt", problem, opts)
         self.compiled = False
@@ -272,6 +271,15 @@ class MultiStepNLP:
                 self.compiled = True
         elif compiled is None:
             _warn_interpreted_once()
+
+    def flipped(self) -> MultiStepNLP:
+        """The boundary problem of the other end (``extremise`` 'max' <-> 'min') on the same solver
+        (the objective's sign is a parameter of the NLP: building the fine models takes seconds)."""
+        if self.extremise is None:
+            raise GaitsynthError("flipped() is for boundary problems (extremise='max' or 'min')")
+        other = copy.copy(self)
+        other.extremise = "min" if self.extremise == "max" else "max"
+        return other
 
     def initial_guess(self, state: tuple[float, float], variant: int = 0) -> np.ndarray:
         """A guess by stepping the numeric model with a plain gait, event times from the replay.
@@ -300,7 +308,8 @@ class MultiStepNLP:
         else:
             x0 = np.asarray(guess, float)
         x0 = np.clip(x0, self.lbx, self.ubx)
-        par = np.array([state[0], state[1], goal.speed, goal.heading])
+        par = np.array([state[0], state[1], goal.speed, goal.heading]
+                       + ([] if self.extremise is None else [-1.0 if self.extremise == "max" else 1.0]))
         t0 = time.perf_counter()
         sol = self.solver(x0=x0, p=par, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         elapsed = time.perf_counter() - t0

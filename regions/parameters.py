@@ -8,6 +8,7 @@ parameters), with each value's regions self-checked as usual.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -15,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import work
 from ..errors import GaitsynthError
 from ..models import StepModel
 from ..results import Result
@@ -196,10 +198,10 @@ def parameter_regions(model: StepModel, parameter: str, values: Any, target: Any
             if progress:
                 progress(k + 1)
     else:
-        futures = [executor.submit(_one_value, *a) for a in args]
+        futures = [executor.submit(work.counted, functools.partial(_one_value, *a)) for a in args]
         out = []
         for k, f in enumerate(futures):
-            out.append(f.result())
+            out.append(work.collect(f.result()))
             if progress:
                 progress(k + 1)
     return ParameterRegions(model, parameter, vals, [o[0] for o in out],

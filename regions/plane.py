@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import work
 from ..errors import GaitsynthError
 from ..models.ip3d import IP3D
 from ..results import Result
@@ -162,10 +163,11 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     for n in range(1, n_max + 1):
         row_status: list[tuple[SolverStatus, ...]] = [() for _ in g]
         row_wit: list[Plan | None] = [None for _ in g]
-        for bound, target in (("max", hi), ("min", lo)):
-            nlp = MultiStepNLP(model, n, goal.kind, extremise=bound, bounds=bounds)
-            fine = MultiStepNLP(model, n, goal.kind, extremise=bound, substeps=POLISH_SUBSTEPS, bounds=bounds)
-            seed_nlp = multistep_nlp(model, n, goal.kind, max_iter=80, bounds=bounds)
+        upper = MultiStepNLP(model, n, goal.kind, extremise="max", bounds=bounds)
+        upper_fine = MultiStepNLP(model, n, goal.kind, extremise="max", substeps=POLISH_SUBSTEPS, bounds=bounds)
+        seed_nlp = multistep_nlp(model, n, goal.kind, max_iter=80, bounds=bounds)
+        for bound, nlp, fine, target in (("max", upper, upper_fine, hi),
+                                         ("min", upper.flipped(), upper_fine.flipped(), lo)):
             seed: Plan | None = None
             for path in order:
                 warm = seed
@@ -265,10 +267,10 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
             if progress:
                 progress(f"{goal.label()}: lean {job[3]:+.3f} done")
     else:
-        futures = [executor.submit(_membership_row, *job) for job in jobs]
+        futures = [executor.submit(work.counted, functools.partial(_membership_row, *job)) for job in jobs]
         rows = []
         for job, fut in zip(jobs, futures):
-            rows.append(fut.result())
+            rows.append(work.collect(fut.result()))
             if progress:
                 progress(f"{goal.label()}: lean {job[3]:+.3f} done")
     out = np.array([r for r, _ in rows], int).reshape(len(g), len(v))

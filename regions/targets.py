@@ -16,6 +16,7 @@ picks that step size instead (Ranger's own rule: x = 0.35 whatever the speed).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -24,6 +25,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from .. import work
 from ..errors import GaitsynthError
 from ..models import IP2D, NominalGait, StepModel
 from ..results import Result
@@ -323,9 +325,9 @@ def target_regions(model: IP2D, targets: Any, *, n_max: int = 20, resolution: in
             if progress:
                 progress(k + 1)
     else:
-        futures = [executor.submit(_one_target, *a) for a in args]
+        futures = [executor.submit(work.counted, functools.partial(_one_target, *a)) for a in args]
         for k, f in enumerate(futures):
-            out.append(f.result())
+            out.append(work.collect(f.result()))
             if progress:
                 progress(k + 1)
     if sequences is not None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
 
@@ -115,10 +116,12 @@ EXPLICIT_GOAL = Goal("upright", 0.3)
 
 
 def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEvaluation], figs: Figures,
-                         progress: Callable[[str], None]) -> tuple[list[Claim], dict[str, Any]]:
+                         progress: Callable[[str], None], executor: Executor | None = None
+                         ) -> tuple[list[Claim], dict[str, Any]]:
     """Sec. 6.5's explicit 3D controller against the MPC on the same closed-loop runs (upright
     goal), and the lookahead check on the heading goal: runs the 2-step MPC recovers and the
-    3-step one does not."""
+    3-step one does not.  The MPC's runs go through ``executor``; the explicit controller's stay
+    in this process (its evaluation time per step is a claim)."""
     progress("explicit controller")
     ctl = explicit_controller(model, EXPLICIT_GOAL, ExplicitSettings(leans=s.explicit_nodes, speeds=s.explicit_nodes))
     proto = EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps, compare=False)
@@ -126,7 +129,8 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
     mpcs = {}
     for h in s.explicit_against:
         progress(f"MPC horizon {h}, upright goal")
-        mpcs[h] = evaluate_mpc(model, h, EXPLICIT_GOAL, proto, mpc=MPCSettings(compiled=s.mpc_compiled))
+        mpcs[h] = evaluate_mpc(model, h, EXPLICIT_GOAL, proto, mpc=MPCSettings(compiled=s.mpc_compiled),
+                               executor=executor)
     fig, axes = plt.subplots(1, 1 + len(mpcs), figsize=(3.6 * (1 + len(mpcs)), 3.4), constrained_layout=True,
                              squeeze=False)
     for ax, ev in zip(axes[0], [explicit, *mpcs.values()]):
@@ -179,7 +183,8 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
 
 
 def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figures,
-                      progress: Callable[[str], None]) -> tuple[list[Claim], list[Check], dict[str, Any]]:
+                      progress: Callable[[str], None], executor: Executor | None = None
+                      ) -> tuple[list[Claim], list[Check], dict[str, Any]]:
     """C_1..C_m (m = ``s.limited_n_max``) of the first ``s.limited_goals`` goals with the limits :data:`LIMITS`, on
     the grid of the unlimited ones (``grids``), against them: a figure, claims of the share each
     limited region keeps, and the check that no state is controllable with limits but not
@@ -189,7 +194,8 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
     limited: dict[str, PlaneGrid] = {}
     for goal in GOALS[: s.limited_goals]:
         progress(f"C_1..C_{top} with p_max {LIMITS['p_max']}, t_min {LIMITS['t_min']} for {goal.label()}")
-        limited[goal.kind] = membership(model, goal, top, grids[goal.kind].gammas, grids[goal.kind].speeds)
+        limited[goal.kind] = membership(model, goal, top, grids[goal.kind].gammas, grids[goal.kind].speeds,
+                                        executor=executor)
     fig, axes = plt.subplots(1, len(limited), figsize=(4 * len(limited), 3.8), constrained_layout=True,
                              squeeze=False)
     for ax, (kind, lim) in zip(axes[0], limited.items()):
@@ -228,8 +234,11 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
 
 
 # -- the study ---------------------------------------------------------------------------------
-def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
-        ) -> StudyOutput:
+def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None,
+        executor: Executor | None = None) -> StudyOutput:
+    """The study's figures (into ``out_dir``), claims and checks.  ``executor``: where the region
+    grids' lean rows and the MPC's closed-loop runs go (e.g. a process pool; serial by default;
+    the results are the same)."""
     out = Path(out_dir)
     s = Ip3dSettings.quick() if quick else Ip3dSettings()
     model = IP3D()
@@ -239,9 +248,13 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     # C_1 for the thesis' targets
     c1 = {}
     c1_leans, c1_speeds = s.c1_axes()
+    by_goal: dict[Goal, PlaneGrid] = {}   # at v_t = 0 every heading is the goal "stand still": one grid
     for v_t, f_t in s.c1_targets:
-        progress(f"C_1 for v_t = {v_t}, φ_t = {f_t}")
-        c1[(v_t, f_t)] = membership(model, Goal("heading", v_t, f_t), 1, c1_leans, c1_speeds)
+        goal = Goal("heading", v_t, f_t)
+        if goal not in by_goal:
+            progress(f"C_1 for v_t = {v_t}, φ_t = {f_t}")
+            by_goal[goal] = membership(model, goal, 1, c1_leans, c1_speeds, executor=executor)
+        c1[(v_t, f_t)] = by_goal[goal]
     areas = {k: g.area(1) for k, g in c1.items()}
     cols = min(5, len(c1))
     rows_ = -(-len(c1) // cols)
@@ -275,7 +288,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     grids = {}
     for goal in GOALS:
         progress(f"C_1..C_{s.n_max} for {goal.label()}")
-        grids[goal.kind] = membership(model, goal, s.n_max, leans, speeds)
+        grids[goal.kind] = membership(model, goal, s.n_max, leans, speeds, executor=executor)
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), constrained_layout=True)
     for ax, goal in zip(axes, GOALS):
         grids[goal.kind].plot(ax)
@@ -296,7 +309,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                             explain="the thesis' planar finding μ(C_2) ≈ μ(C_∞) tested on the 3D IP; grid method "
                                     "({cells:.0f} cells of C_{n}), C_{n} standing for C_∞",
                             values={"cells": float(g.mask(s.n_max).sum()), "n": float(s.n_max)}))
-    limited_claims, study_checks, limited_meta = limited_actuation(grids, s, figs, progress)
+    limited_claims, study_checks, limited_meta = limited_actuation(grids, s, figs, progress, executor)
     claims += limited_claims
     up = grids["upright"]
     progress("near-planar slices")
@@ -324,7 +337,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         evals.append(evaluate_mpc(model, h, Goal("heading", 0.3, 0.0),
                                   EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
                                                      compare=h == 3), mpc=MPCSettings(compiled=s.mpc_compiled),
-                                  progress=progress))
+                                  progress=progress, executor=executor))
     figs += mpc_figures(evals, out)
     for ev in evals:
         claims.append(claim(f"e-mpc-{ev.horizon}-success", "5", f"{ev.horizon}-step MPC success rate (grid and noisy "
@@ -332,7 +345,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                             ev.success_rate, explain="{runs:.0f} runs of {steps:.0f} steps",
                             values={"runs": float(ev.settings.grid ** 2 + ev.settings.trials),
                                     "steps": float(ev.settings.steps)}))
-    explicit_claims, explicit_meta = explicit_against_mpc(model, s, evals, figs, progress)
+    explicit_claims, explicit_meta = explicit_against_mpc(model, s, evals, figs, progress, executor)
     claims += explicit_claims
     summary = (f"C_1 areas {min(areas.values()):.3f}..{max(areas.values()):.3f}; μ(C_2)/μ(C_{s.n_max}) "
                + ", ".join(f"{k} {grids[k].area(2) / max(grids[k].area(s.n_max), 1e-12):.3f}" for k in grids)

@@ -14,8 +14,10 @@ from __future__ import annotations
 import concurrent.futures as cf
 import hashlib
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -34,37 +36,44 @@ __all__ = ["STUDIES", "reproduce", "code_version", "make_executor"]
 
 
 
-def _models(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+def _models(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
+            ) -> StudyOutput:
     return models_study.run(out / "figures", quick, progress)
 
 
-def _regions(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+def _regions(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
+             ) -> StudyOutput:
     settings = (thesis_regions.RegionsStudySettings.quick() if quick
                 else thesis_regions.RegionsStudySettings())
     return thesis_regions.run(out / "figures", settings, progress)
 
 
-def _controller(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+def _controller(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
+                ) -> StudyOutput:
     return ranger_controller.run(out / "figures", quick, progress)
 
 
-def _pareto(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+def _pareto(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
+            ) -> StudyOutput:
     return ranger_controller.run_pareto(out / "figures", quick, progress)
 
 
-def _robust(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+def _robust(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
+            ) -> StudyOutput:
     return robust_study.run(out / "figures", quick, progress)
 
 
-def _passive(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
+def _passive(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
+             ) -> StudyOutput:
     return passive_walker.run(out / "figures", quick, progress)
 
 
-def _ip3d(out: Path, quick: bool, progress: Callable[[str], None]) -> StudyOutput:
-    return ip3d_study.run(out / "figures", quick, progress)
+def _ip3d(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
+          ) -> StudyOutput:
+    return ip3d_study.run(out / "figures", quick, progress, executor)
 
 
-STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None]], StudyOutput]] = {
+STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None], cf.Executor | None], StudyOutput]] = {
     "models": _models,
     "regions": _regions,
     "controller": _controller,
@@ -73,7 +82,9 @@ STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None]], StudyOutput]] =
     "passive": _passive,
     "ip3d": _ip3d,
 }
-"""Study name -> runner; each writes its figures into out/figures and returns its claims."""
+"""Study name -> runner; each writes its figures into out/figures and returns its claims.  A study
+with independent sweeps sends them to the executor it is given (the 3D study: its region grids'
+lean rows and the MPC's closed-loop runs); the others run in their own process."""
 
 
 def code_version() -> str:
@@ -104,16 +115,31 @@ def _header(mode: str) -> dict[str, Any]:
     return {"version": version, "commit": commit, "mode": mode, "code_version": code_version()}
 
 
-def _run_study(name: str, out: str, quick: bool, progress: Callable[[str], None] | None = None
-               ) -> tuple[StudyOutput, float, dict[str, int]]:
+def _run_study(name: str, out: str, quick: bool, progress: Callable[[str], None] | None = None,
+               inner: str = "serial") -> tuple[StudyOutput, float, dict[str, int]]:
     """One study in whichever process the executor chose (single-threaded numerics): its
-    output, seconds and the work it did (:mod:`gaitsynth.work`: NLP solves, simulated steps)."""
+    output, seconds and the work it did (:mod:`gaitsynth.work`: NLP solves, simulated steps).
+    ``inner``: the executor kind of the study's own sweeps (``process``: a pool of this machine's
+    cores, so a long study uses the cores the others leave free once they are done)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    handler = None
+    if inner == "process" and threading.current_thread() is threading.main_thread():
+        # a terminated worker stops its own pool too (make_executor's clean-up on an exception)
+        handler = signal.signal(signal.SIGTERM, _interrupted)
     before = work.counts()
     t0 = time.perf_counter()
-    study = STUDIES[name](Path(out), quick, progress or (lambda _: None))
+    try:
+        with make_executor(inner) as executor:
+            study = STUDIES[name](Path(out), quick, progress or (lambda _: None), executor)
+    finally:
+        if handler is not None:
+            signal.signal(signal.SIGTERM, handler)
     seconds = time.perf_counter() - t0
     return study, seconds, {k: v - before[k] for k, v in work.counts().items()}
+
+
+def _interrupted(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 RELATIVE_COST = {"ip3d": 8.0, "regions": 3.0, "controller": 2.0, "pareto": 2.0, "robust": 1.0, "passive": 0.5,
@@ -127,6 +153,13 @@ def resolve_executor(kind: str, jobs: int) -> str:
     if kind != "auto":
         return kind
     return "process" if (os.cpu_count() or 1) > 1 and jobs > 1 else "serial"
+
+
+def inner_executor(kind: str) -> str:
+    """The executor kind of a study's own sweeps when the studies run through ``kind``: a process
+    pool of this machine's cores for ``auto`` and ``process`` (more than one core), serial for
+    ``serial`` and ``dask`` (a cluster's workers run one study each)."""
+    return "process" if kind in ("auto", "process") and (os.cpu_count() or 1) > 1 else "serial"
 
 
 @contextmanager
@@ -212,7 +245,7 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     if kind == "process" and workers is None:
         workers = min(len(todo), os.cpu_count() or 1)
     try:
-        _run_all(todo, kind, workers, scheduler, out, quick, finish)
+        _run_all(todo, kind, workers, scheduler, out, quick, finish, inner_executor(executor))
     except BaseException:
         for stray in list(out.rglob(".*.tmp")):   # half-written files of stopped workers
             stray.unlink(missing_ok=True)
@@ -226,18 +259,19 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
 
 
 def _run_all(todo: list[str], kind: str, workers: int | None, scheduler: str | None, out: Path, quick: bool,
-             finish: Callable[[str, StudyOutput, float, dict[str, int]], None]) -> None:
-    """Run the studies ``todo`` through the executor ``kind``, calling ``finish`` as each ends."""
+             finish: Callable[[str, StudyOutput, float, dict[str, int]], None], inner: str = "serial") -> None:
+    """Run the studies ``todo`` through the executor ``kind``, calling ``finish`` as each ends;
+    ``inner``: the executor kind of each study's own sweeps."""
     with make_executor(kind, workers, scheduler) as ex:
         if ex is None:
             for name in todo:
                 ticker = _Ticker(name)
-                study, seconds, done = _run_study(name, str(out), quick, ticker)
+                study, seconds, done = _run_study(name, str(out), quick, ticker, inner)
                 ticker.done()
                 finish(name, study, seconds, done)
         else:
             order = sorted(todo, key=lambda n: -RELATIVE_COST.get(n, 1.0))   # the longest first
-            futures = {ex.submit(_run_study, name, str(out), quick): name for name in order}
+            futures = {ex.submit(_run_study, name, str(out), quick, None, inner): name for name in order}
             for fut in cf.as_completed(futures):
                 finish(futures[fut], *fut.result())
 

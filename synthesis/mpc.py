@@ -12,6 +12,7 @@ states and noisy runs, success, recovery steps and solve times.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import work
 from ..errors import GaitsynthError
 from ..models.ip3d import IP3D, next_footstep
 from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
@@ -506,10 +508,10 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
             if progress and i < grid:
                 progress(f"{label}: lean {leans[i]:+.2f} done")
     else:
-        futures = [executor.submit(_run_chunk, model, ctl, goal, s, chunk) for chunk in chunks]
+        futures = [executor.submit(work.counted, functools.partial(_run_chunk, model, ctl, goal, s, chunk)) for chunk in chunks]
         done = []
         for i, fut in enumerate(futures):
-            runs_i, log_i = fut.result()
+            runs_i, log_i = work.collect(fut.result())
             ctl.log.extend(log_i)
             done.append((runs_i, log_i))
             if progress and i < grid:

@@ -42,6 +42,20 @@ def test_goal_and_solver_arguments_are_validated():
         membership(MODEL, Goal(), 0, [0.1], [0.3])
 
 
+def test_the_two_boundary_problems_share_one_solver():
+    """max and min v0 differ only in the objective's sign, a parameter of the one NLP: the flipped
+    problem reuses the solver and finds the other end of the slice's C_1."""
+    upper = MultiStepNLP(MODEL, 1, "upright", extremise="max")
+    lower = upper.flipped()
+    assert lower.solver is upper.solver and (lower.extremise, upper.extremise) == ("min", "max")
+    assert lower.flipped().extremise == "max"
+    goal, seed = Goal("upright", 0.3), MultiStepNLP(MODEL, 1, "upright").solve((0.1, 0.5), Goal("upright", 0.3))
+    hi, lo = upper.solve((0.1, 0.5), goal, seed), lower.solve((0.1, 0.5), goal, seed)
+    assert hi.success and lo.success and lo.v0 < 0.5 < hi.v0
+    with pytest.raises(ValueError, match="boundary problems"):
+        MultiStepNLP(MODEL, 1).flipped()
+
+
 def test_near_planar_slice_matches_the_planar_ip_regions():
     """On lean slices next to γ0 = 0 the upright goal's C_1 and C_2 end where the planar IP's do
     (0.8204 and 0.9504 for the target 0.3, thesis Fig. 3.4)."""
@@ -125,10 +139,18 @@ def test_membership_through_a_process_pool_matches_serial():
     import concurrent.futures as cf
     goal = Goal("still")
     args = (MODEL, goal, 1, np.array([-0.3, 0.3]), np.array([0.3, 0.95]))
+    from gaitsynth import work
+    before = work.counts()
     serial = membership(*args)
+    middle = work.counts()
     with cf.ProcessPoolExecutor(2) as pool:
         pooled = membership(*args, executor=pool)
+    after = work.counts()
     assert np.array_equal(serial.steps, pooled.steps)
+    # the workers' NLP solves are counted here, as the serial ones are (their replayed steps too;
+    # fewer of them: forked workers inherit the guess rollouts the serial run cached)
+    assert after["nlp_solves"] - middle["nlp_solves"] == middle["nlp_solves"] - before["nlp_solves"] > 0
+    assert after["simulations"] > middle["simulations"]
 
 
 def test_goals_depend_only_on_the_relative_heading():

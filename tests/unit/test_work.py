@@ -1,0 +1,33 @@
+"""Work counts of jobs run in an executor's workers come back to the process that reads them."""
+
+import concurrent.futures as cf
+import functools
+
+from gaitsynth import work
+
+
+def _job(n: int) -> int:
+    work.add("nlp_solves", n)
+    work.add("simulations", 2 * n)
+    return n * n
+
+
+def test_a_worker_process_brings_its_counts_back():
+    before = work.counts()
+    with cf.ProcessPoolExecutor(2) as pool:
+        futures = [pool.submit(work.counted, functools.partial(_job, n)) for n in (1, 2, 3)]
+        results = [work.collect(f.result()) for f in futures]
+    after = work.counts()
+    assert results == [1, 4, 9]
+    assert after["nlp_solves"] - before["nlp_solves"] == 6
+    assert after["simulations"] - before["simulations"] == 12
+
+
+def test_jobs_of_this_process_are_not_counted_twice():
+    before = work.counts()
+    with cf.ThreadPoolExecutor(2) as pool:
+        results = [work.collect(pool.submit(work.counted, functools.partial(_job, n)).result()) for n in (1, 2)]
+    assert results == [1, 4]
+    assert work.counts()["nlp_solves"] - before["nlp_solves"] == 3
+    assert work.collect(work.counted(functools.partial(_job, 4))) == 16
+    assert work.counts()["nlp_solves"] - before["nlp_solves"] == 7
