@@ -45,7 +45,7 @@ def _regions(out: Path, quick: bool, progress: Callable[[str], None], executor: 
              ) -> StudyOutput:
     settings = (thesis_regions.RegionsStudySettings.quick() if quick
                 else thesis_regions.RegionsStudySettings())
-    return thesis_regions.run(out / "figures", settings, progress)
+    return thesis_regions.run(out / "figures", settings, progress, executor)
 
 
 def _controller(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
@@ -83,8 +83,9 @@ STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None], cf.Executor | No
     "ip3d": _ip3d,
 }
 """Study name -> runner; each writes its figures into out/figures and returns its claims.  A study
-with independent sweeps sends them to the executor it is given (the 3D study: its region grids'
-lean rows and the MPC's closed-loop runs); the others run in their own process."""
+with independent sweeps sends them to the executor it is given (the regions study its sequences
+and parameter sweeps, the 3D study its grids' lean rows and the MPC's closed-loop runs); the
+others run in their own process."""
 
 
 def code_version() -> str:

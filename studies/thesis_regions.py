@@ -4,14 +4,17 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
+from concurrent.futures import Executor, Future
 from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .. import work
 from ..models import IP2D, LIP2D, Bounded, LIPCapture, StepModel, capture_radius, ip2d, lip2d, ranger_model, ranger_nominal
 from ..regions import (
     ExtendedRegion,
@@ -27,6 +30,7 @@ from ..regions import (
 )
 from ..regions.capture3d import capture_areas_grid, capture_regions_3d
 from ..regions.grid import grid_sequence, target_mask
+from ..regions.nlp import SolverLog
 from ..regions.parameters import parameter_regions
 from ..regions.stones import Terrain, stepping_stones
 from .claims import Check, Claim, StudyOutput, check, claim
@@ -57,17 +61,81 @@ class RegionsStudySettings:
         return cls(resolution=201, n_max=20, grid_controls=81)
 
 
-class _Runner:
-    """Computes sequences once per (model, target, kind) and reports progress."""
+@dataclasses.dataclass(frozen=True)
+class _Request:
+    """One region sequence the study needs: its kind, model, target (controllable), state cut,
+    n_max and resolution (None: the study's)."""
 
-    def __init__(self, settings: RegionsStudySettings, progress: Callable[[str], None]) -> None:
-        self.s, self.progress = settings, progress
+    kind: str
+    model: StepModel
+    target: float | None = None
+    state_max: float | None = None
+    n_max: int | None = None
+    resolution: int | None = None
+
+    def label(self) -> str:
+        extra = [f"{k} {v}" for k, v in (("state_max", self.state_max), ("n_max", self.n_max),
+                                          ("resolution", self.resolution)) if v is not None]
+        return (f"{self.kind} {self.model}" + (f" target {self.target}" if self.kind == "controllable" else "")
+                + (f" ({', '.join(extra)})" if extra else ""))
+
+
+def _compute(request: _Request, settings: RegionSettings) -> tuple[RegionSequence, SolverLog]:
+    """A sequence on an engine of its own (in whichever process runs it) and that engine's log."""
+    engine = RegionEngine(request.model, settings)
+    if request.kind == "controllable":
+        seq = engine.controllable(IntervalSet.point(float(request.target)))  # type: ignore[arg-type]
+    else:
+        seq = engine.viable()
+    return seq, engine.log
+
+
+class _Runner:
+    """Computes each sequence the study needs once (the same request twice is one computation)
+    and reports progress.  With an executor, the study's :func:`_plan` is sent to it up front,
+    the longest first, and the sections collect the results as they need them; a request that is
+    not in the plan is computed here and listed in :attr:`unplanned` (a plan out of step with the
+    sections)."""
+
+    def __init__(self, settings: RegionsStudySettings, progress: Callable[[str], None],
+                 executor: Executor | None = None) -> None:
+        self.s, self.progress, self.executor = settings, progress, executor
         self.engines: dict[Any, RegionEngine] = {}
-        self.solves = 0
-        self.failures = 0
         self.self_checks: list[str] = []
+        self.logs: list[SolverLog] = []
+        self.unplanned: list[str] = []
+        self._planned: set[_Request] = set()
+        self._futures: dict[_Request, Future[Any]] = {}
+        self._done: dict[_Request, RegionSequence] = {}
+
+    def settings(self, request: _Request) -> RegionSettings:
+        return RegionSettings(resolution=request.resolution or self.s.resolution,
+                              n_max=request.n_max or self.s.n_max, state_max=request.state_max)
+
+    def plan(self, requests: list[_Request]) -> None:
+        """The sequences the sections will ask for (sent to the executor, if any, in this order)."""
+        for request in requests:
+            if request in self._planned:
+                continue
+            self._planned.add(request)
+            if self.executor is not None:
+                self._futures[request] = self.executor.submit(
+                    work.counted, functools.partial(_compute, request, self.settings(request)))
+
+    def sequence(self, request: _Request) -> RegionSequence:
+        if request in self._done:
+            return self._done[request]
+        self.progress(request.label())
+        if request not in self._planned:
+            self.unplanned.append(request.label())
+        future = self._futures.pop(request, None)
+        seq, log = work.collect(future.result()) if future is not None else _compute(request, self.settings(request))
+        self.logs.append(log)
+        self._done[request] = self.checked(seq, request.label())
+        return seq
 
     def engine(self, model: StepModel, state_max: float | None = None) -> RegionEngine:
+        """An engine for computations other than whole sequences (kept for the solver totals)."""
         key = (model, state_max)
         if key not in self.engines:
             self.engines[key] = RegionEngine(model, RegionSettings(
@@ -75,30 +143,70 @@ class _Runner:
         return self.engines[key]
 
     def controllable(self, model: StepModel, target: float, state_max: float | None = None,
-                     n_max: int | None = None) -> RegionSequence:
-        self.progress(f"controllable {model} target {target}")
-        eng = self.engine(model, state_max)
-        if n_max is not None:
-            eng.settings = dataclasses.replace(eng.settings, n_max=n_max)
-        seq = eng.controllable(IntervalSet.point(target))
-        eng.settings = dataclasses.replace(eng.settings, n_max=self.s.n_max)
-        return self.checked(seq, f"{model} controllable, target {target}")
+                     n_max: int | None = None, resolution: int | None = None) -> RegionSequence:
+        return self.sequence(_Request("controllable", model, target, state_max, n_max, resolution))
 
     def viable(self, model: StepModel, state_max: float | None = None) -> RegionSequence:
-        self.progress(f"viable {model}")
-        return self.checked(self.engine(model, state_max).viable(), f"{model} viable")
+        return self.sequence(_Request("viable", model, None, state_max))
 
     def checked(self, seq: RegionSequence, what: str) -> RegionSequence:
         """Keep the failed self-checks of ``seq`` (invariants and the grid probe) for the report."""
         self.self_checks += [f"{what}: {m}" for m in seq.check()]
         return seq
 
+    def models(self) -> int:
+        """How many distinct models the study computed regions of."""
+        return len({r.model for r in self._done} | {model for model, _ in self.engines})
+
     def totals(self) -> dict[str, int]:
         out = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "hull_fallbacks": 0}
-        for e in self.engines.values():
+        for log in [*self.logs, *(e.log for e in self.engines.values())]:
             for k in out:
-                out[k] += getattr(e.log, k)
+                out[k] += getattr(log, k)
         return out
+
+
+LIP = LIP2D(l_max=1.2)
+"""The study's LIP (Ch. 4) and the one with t_st >= 0.5."""
+LIP_T = LIP2D(l_max=1.2, t_min=0.5)
+IP_LIMITED = IP2D(p_max=0.25, t_min=0.5)
+"""The IP with limited actuation of Sec. 3.2.5 (Fig. 3.6)."""
+CUT_RESOLUTION = 201
+"""State samples of the constraint cuts (Fig. 2.6)."""
+
+
+def _cut_cases() -> list[tuple[str, StepModel]]:
+    """Fig. 2.6: the unconstrained IP, each of Ranger's limits and a speed bound alone, all four."""
+    base = IP2D()
+    return [("none", base), ("t_min 0.4", IP2D(t_min=0.4)), ("p_max 0.3", IP2D(p_max=0.3)),
+            ("x_max 0.9", IP2D(x_max=0.9)), ("v <= 0.6", Bounded(base, v_max=0.6)),
+            ("all four", Bounded(ranger_model(), v_max=0.6))]
+
+
+def _sweep_targets(s: RegionsStudySettings) -> tuple[float, ...]:
+    """The targets of Sec. 3.2.3 / 5.1's sweep besides 0.3."""
+    return (0.1, 0.7) if s.resolution < 1001 else (0.1, 0.2, 0.4, 0.5, 0.6, 0.7, 0.8)
+
+
+def _plan(s: RegionsStudySettings) -> list[_Request]:
+    """Every sequence the sections ask the runner for, the longest first (as measured in quick
+    mode), so that a pool's workers finish together."""
+    ip, rm = IP2D(), ranger_model()
+    vr = ranger_nominal(rm).v
+    C, V = "controllable", "viable"
+    sweep = _sweep_targets(s)
+    cuts = [_Request(C, m, 0.3, resolution=min(s.resolution, CUT_RESOLUTION)) for _, m in _cut_cases()]
+    return [
+        _Request(C, rm, vr), *[_Request(C, ip, t) for t in sweep if t < 0.3],
+        _Request(C, ranger_model(p_max=float("inf")), vr), _Request(V, LIP_T, state_max=1.5),
+        _Request(V, rm), _Request(C, LIP, 0.3, 2.0), _Request(C, ip, 0.95),
+        _Request(C, IP2D(p_max=0.5, t_min=0.5), 0.5), *[_Request(C, LIP_T, t, 1.5) for t in sweep],
+        *cuts, _Request(C, IP2D(p_max=0.25, t_min=0.5), 0.5), _Request(C, IP_LIMITED, 0.3),
+        *[_Request(C, ip, t) for t in sweep if t > 0.3], _Request(C, ip, 0.3),
+        _Request(C, IP2D(t_min=0.5, x_max=2 * LIP.params.x_max), 0.3), _Request(C, LIP_T, 0.3, 1.5),
+        *[_Request(C, LIP, t, n_max=1) for t in (0.3, 0.0, 0.8)], _Request(V, LIP, state_max=2.0),
+        *[_Request(C, ip, t, n_max=1) for t in (0.3, 0.0, 0.8)], _Request(V, ip),
+    ]
 
 
 def _one_step_figure(runner: _Runner, model: StepModel, targets: list[float], label: str,
@@ -270,8 +378,7 @@ def _chapter3(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
         claim("ip-cpx-vpx", "App. C", "C̄_∞^{p,x} = V̄_∞^{p,x}: volume of V̄_∞ \\ C̄_∞ relative to C̄_∞ (grid engine)", 0,
               c2["viable_excess"], tol=c2["cell_share"], basis="the grid's resolution (the volume share of one (θ̇0, x_st) column)"),
     ]
-    lim = IP2D(p_max=0.25, t_min=0.5)
-    cl = R.controllable(lim, 0.3)
+    cl = R.controllable(IP_LIMITED, 0.3)
     save(sequence_figure(cl, title="Fig. 3.6: IP with p <= 0.25, t_st >= 0.5 (target 0.3)", state_label=IP_LABEL)[0],
          "3.6", "controllability with limited actuation: C_2 = C_∞, C̄_3 = C̄_∞")
     claims += [
@@ -315,7 +422,7 @@ def _appendix_c4(R: _Runner, save: Callable[[Any, str, str], None]) -> list[Clai
 
 def _chapter4(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Claim], list[Check], RegionSequence, float]:
     """Ch. 4: the LIP, unconstrained and with t_st >= 0.5; Sec. 4.3: IP against LIP."""
-    lip = LIP2D(l_max=1.2)
+    lip = LIP
     xm = lip.params.x_max
     cz = R.controllable(lip, 0.3, state_max=2.0)
     save(sequence_figure(cz, title="Fig. 4.3: n-step controllability of the 2D LIP (target 0.3)", state_label=LIP_LABEL)[0],
@@ -338,7 +445,7 @@ def _chapter4(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
         claim("lip-unbounded", "4.2.2", "C_n grows without bound (1 = still growing at the end of the computed range)", 1,
               float(cz.truncated)),
     ]
-    lt = LIP2D(l_max=1.2, t_min=0.5)
+    lt = LIP_T
     ct = R.controllable(lt, 0.3, state_max=1.5)
     save(sequence_figure(ct, title="Fig. 4.5: LIP with t_st >= 0.5 (target 0.3)", state_label=LIP_LABEL)[0],
          "4.5", "the step-time limit bounds the LIP's regions (4.23)")
@@ -553,15 +660,9 @@ def _constraint_cuts(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple
     """Fig. 2.6 computed: C_∞ and C̄_∞^x of the unconstrained IP (target 0.3) and what each of
     Ranger's limits (t_min, p_max, x_max, eq. 6.1) and a speed bound v <= 0.6 cut off, one at a
     time and together."""
-    base = IP2D()
-    cases = [("t_min 0.4", IP2D(t_min=0.4)), ("p_max 0.3", IP2D(p_max=0.3)), ("x_max 0.9", IP2D(x_max=0.9)),
-             ("v <= 0.6", Bounded(base, v_max=0.6)), ("all four", Bounded(ranger_model(), v_max=0.6))]
-    settings = RegionSettings(resolution=min(R.s.resolution, 201), n_max=R.s.n_max)
-    seqs = {}
-    for label, model in [("none", base), *cases]:
-        R.progress(f"constraint cuts: {label}")
-        seq = RegionEngine(model, settings).controllable(IntervalSet.point(0.3))
-        seqs[label] = R.checked(seq, f"Fig. 2.6 {label}")
+    every = _cut_cases()
+    cases = every[1:]
+    seqs = {label: R.controllable(model, 0.3, resolution=min(R.s.resolution, CUT_RESOLUTION)) for label, model in every}
     area = {k: _extended(q, "x", -1).measure for k, q in seqs.items()}
     length = {k: q.infinity.measure for k, q in seqs.items()}
     fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
@@ -604,7 +705,7 @@ def _slopes(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Cla
         R.progress(f"slope axis: {label}")
         # the unlimited IP's C_n creep towards V_∞ = [0, 1] over many steps: its V_∞ and gaits suffice
         runs[label] = parameter_regions(model, "slope", values, target, n_max=R.s.n_max, resolution=11,
-                                        controllable=label == "ranger")
+                                        controllable=label == "ranger", executor=R.executor)
         R.self_checks += [f"slope axis {label}: {m}" for m in runs[label].checks]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True, sharey=True)
     for ax, (label, res) in zip(axes, runs.items()):
@@ -636,8 +737,8 @@ def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: Regio
                    lip_end: float) -> list[Claim]:
     """Sec. 3.2.3, 4.2.2: C_∞ is the same for every target inside V_∞; Sec. 5.1: two steps are
     (almost) enough for targets up to 0.8, for the IP and the LIP with t_st >= 0.5."""
-    targets = (0.1, 0.7) if R.s.resolution < 1001 else (0.1, 0.2, 0.4, 0.5, 0.6, 0.7, 0.8)
-    ip, lt = IP2D(), LIP2D(l_max=1.2, t_min=0.5)
+    targets = _sweep_targets(R.s)
+    ip, lt = IP2D(), LIP_T
     ip_seqs = {0.3: c03, **{t: R.controllable(ip, t) for t in targets}}
     lt_seqs = {0.3: ct, **{t: R.controllable(lt, t, state_max=1.5) for t in targets}}
     ip_ratio = {t: two_step_ratio(s) for t, s in sorted(ip_seqs.items())}
@@ -726,10 +827,14 @@ def _stones(R: _Runner, save: Callable[[Any, str, str], None], flat: RegionSeque
 
 
 def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
-        progress: Callable[[str], None] = lambda s: None) -> StudyOutput:
+        progress: Callable[[str], None] = lambda s: None, executor: Executor | None = None) -> StudyOutput:
+    """The study's figures (into ``out_dir``), claims and checks.  ``executor``: where its region
+    sequences and parameter sweeps are computed (e.g. a process pool; serial by default; the
+    results are the same)."""
     s = settings or RegionsStudySettings()
     out = Path(out_dir)
-    R = _Runner(s, progress)
+    R = _Runner(s, progress, executor)
+    R.plan(_plan(s))
     figs = Figures(out)
     save = figs.save
     claims, checks, c03 = _chapter3(R, save)
@@ -760,7 +865,7 @@ def run(out_dir: str | Path, settings: RegionsStudySettings | None = None,
                         "sequences (count; each listed in the study's meta)", len(R.self_checks), 0))
     solver = R.totals()
     meta = {"settings": dataclasses.asdict(s), "solver": solver, "self_checks": R.self_checks[:50],
-            "capture_3d": capture_meta}
-    summary = (f"{len(claims)} claims from {len(R.engines)} models; {solver['nlp_solves']} NLP solves, "
+            "capture_3d": capture_meta, "unplanned_sequences": R.unplanned}
+    summary = (f"{len(claims)} claims from {R.models()} models; {solver['nlp_solves']} NLP solves, "
                f"{solver['failures']} failures")
     return StudyOutput("regions", "Chapters 3-5, Sec. 6.1, App. C", summary, figs, claims, arrays, meta, checks)

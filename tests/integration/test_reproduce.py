@@ -47,6 +47,8 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     for study in ("models", "regions", "controller", "pareto", "robust", "passive", "ip3d"):
         doc = json.loads((out / "results" / f"{study}.json").read_text())
         assert all(chk["passed"] for chk in doc["checks"]), (study, doc["checks"])
+    # the regions study's plan (sent to the pool up front) names every sequence its sections use
+    assert json.loads((out / "results" / "regions.json").read_text())["unplanned_sequences"] == []
     figures = sorted(p.name for p in (out / "figures").glob("fig-*.png"))
     for fid in ("3.2", "3.3", "3.4", "3.5", "3.6", "4.1", "4.2", "4.3", "4.4", "4.5", "4.6", "4.7",
                 "6.2", "C.1", "C.2", "C.3", "C.4", "6.3a", "6.3b", "6.4", "6.5", "6.5-bigger-steps", "6.6a",
