@@ -112,9 +112,14 @@ class _Runner:
         return RegionSettings(resolution=request.resolution or self.s.resolution,
                               n_max=request.n_max or self.s.n_max, state_max=request.state_max)
 
+    def _normal(self, request: _Request) -> _Request:
+        """The request with the study's n_max and resolution spelt as None (the same computation)."""
+        return dataclasses.replace(request, n_max=None if request.n_max == self.s.n_max else request.n_max,
+                                   resolution=None if request.resolution == self.s.resolution else request.resolution)
+
     def plan(self, requests: list[_Request]) -> None:
         """The sequences the sections will ask for (sent to the executor, if any, in this order)."""
-        for request in requests:
+        for request in map(self._normal, requests):
             if request in self._planned:
                 continue
             self._planned.add(request)
@@ -123,6 +128,7 @@ class _Runner:
                     work.counted, functools.partial(_compute, request, self.settings(request)))
 
     def sequence(self, request: _Request) -> RegionSequence:
+        request = self._normal(request)
         if request in self._done:
             return self._done[request]
         self.progress(request.label())

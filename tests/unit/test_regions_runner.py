@@ -19,7 +19,7 @@ def test_a_request_is_computed_once_and_unplanned_ones_are_listed():
     runner = _Runner(SETTINGS, seen.append)
     runner.plan([_Request("controllable", IP2D(), 0.3)])
     a = runner.controllable(IP2D(), 0.3)
-    b = runner.controllable(IP2D(), 0.3)
+    b = runner.controllable(IP2D(), 0.3, resolution=SETTINGS.resolution, n_max=SETTINGS.n_max)  # the same
     assert a is b and len(runner.logs) == 1 and runner.unplanned == []
     runner.controllable(IP2D(), 0.3, n_max=1)
     assert runner.unplanned == [_Request("controllable", IP2D(), 0.3, n_max=1).label()]
