@@ -243,10 +243,11 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
             f"in {seconds:.1f} s — {study.summary}")
 
     kind = resolve_executor(executor, len(todo))
+    inner = inner_executor(executor)
     if kind == "process" and workers is None:
         workers = min(len(todo), os.cpu_count() or 1)
     try:
-        _run_all(todo, kind, workers, scheduler, out, quick, finish, inner_executor(executor))
+        _run_all(todo, kind, workers, scheduler, out, quick, finish, inner)
     except BaseException:
         for stray in list(out.rglob(".*.tmp")):   # half-written files of stopped workers
             stray.unlink(missing_ok=True)
