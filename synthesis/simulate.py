@@ -120,12 +120,15 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     Raises
     ------
     GaitsynthError
-        For steps < 1, an unknown ``negative_pushoff``, no seeds, levels whose leading axis
+        For steps that is not an integer >= 1, a flag that is not a bool, an unknown ``negative_pushoff``, no seeds, levels whose leading axis
         does not match the seeds, or a last axis that is not ``repeats`` long (with several
         seeds and ``repeats`` > 1 the levels need both axes).
     """
-    if steps < 1:
-        raise GaitsynthError(f"steps must be >= 1, got {steps}")
+    if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise GaitsynthError(f"steps must be an integer >= 1, got {steps!r}")
+    for name, flag in (("perturb_first", perturb_first), ("keep_history", keep_history), ("tcot", tcot)):
+        if not isinstance(flag, (bool, np.bool_)):   # a string or a number would be truthy
+            raise GaitsynthError(f"{name} must be True or False, got {flag!r}")
     if not isinstance(repeats, (int, np.integer)) or repeats < 1:
         raise GaitsynthError(f"repeats must be an integer >= 1, got {repeats!r}")
     if negative_pushoff not in ("clip", "fail"):

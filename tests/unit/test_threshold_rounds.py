@@ -102,6 +102,12 @@ def test_bad_depth_and_repeats_say_which(ctx):
         simulate(ctx.model, ctl, ctx.gait, steps=5, m_v=np.zeros(4), repeats=3)
     with pytest.raises(GaitsynthError, match=r"with 3 seeds the levels need the shape \(3, \.\.\., 3\)"):
         simulate(ctx.model, ctl, ctx.gait, steps=5, m_v=np.zeros(3), seed=[0, 1, 2], repeats=3)
+    for flag in ("tcot", "keep_history", "perturb_first"):
+        with pytest.raises(GaitsynthError, match=f"{flag} must be True or False, got 'no'"):
+            simulate(ctx.model, ctl, ctx.gait, steps=5, **{flag: "no"})
+    for steps in (2.5, True, 0):
+        with pytest.raises(GaitsynthError, match="steps must be an integer >= 1"):
+            simulate(ctx.model, ctl, ctx.gait, steps=steps)
     with pytest.raises(GaitsynthError, match="repeats must be an integer >= 1"):
         simulate(ctx.model, ctl, ctx.gait, steps=5, repeats=0)
 
