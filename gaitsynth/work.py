@@ -11,10 +11,11 @@ process that reads its result with :func:`collect`.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
 from typing import TypeVar
 
-__all__ = ["add", "counts", "counted", "collect"]
+__all__ = ["add", "counts", "counted", "collect", "run_jobs"]
 
 T = TypeVar("T")
 
@@ -47,3 +48,24 @@ def collect(packed: tuple[T, dict[str, int], int]) -> T:
         for kind, n in done.items():
             add(kind, n)
     return result
+
+
+def run_jobs(executor: Executor | None, jobs: Sequence[Callable[[], T]],
+             progress: Callable[[int], None] | None = None) -> list[T]:
+    """Results of independent ``jobs`` (picklable callables, e.g. ``functools.partial`` of
+    module-level functions), in order: here one after the other (``executor`` None), or all sent
+    to ``executor`` at once with their work counted here.  ``progress(k)`` after the k-th result."""
+    if executor is None:
+        out = []
+        for k, job in enumerate(jobs):
+            out.append(job())
+            if progress:
+                progress(k + 1)
+        return out
+    futures = [executor.submit(counted, job) for job in jobs]
+    out = []
+    for k, fut in enumerate(futures):
+        out.append(collect(fut.result()))
+        if progress:
+            progress(k + 1)
+    return out

@@ -60,7 +60,7 @@ def _pareto(out: Path, quick: bool, progress: Callable[[str], None], executor: c
 
 def _robust(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
             ) -> StudyOutput:
-    return robust_study.run(out / "figures", quick, progress)
+    return robust_study.run(out / "figures", quick, progress, executor)
 
 
 def _passive(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
@@ -84,8 +84,8 @@ STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None], cf.Executor | No
 }
 """Study name -> runner; each writes its figures into out/figures and returns its claims.  A study
 with independent sweeps sends them to the executor it is given (the regions study its sequences
-and parameter sweeps, the 3D study its grids' lean rows and the MPC's closed-loop runs); the
-others run in their own process."""
+and parameter sweeps, the robust study its limits, tolerances and searches per noise kind, the 3D
+study its grids' lean rows and the MPC's closed-loop runs); the others run in their own process."""
 
 
 def code_version() -> str:

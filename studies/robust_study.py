@@ -9,7 +9,9 @@ random-sign runs of Sec. 6.3; both are reported as fractions of M*.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
+from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
 
@@ -17,19 +19,32 @@ import numpy as np
 
 import gaitsynth as gs
 
+from .. import work
+from ..regions.robust import PushoffRule
 from .claims import StudyOutput, check, claim
 from .plots import Figures
 
 __all__ = ["run"]
 
-KINDS = (("v", "clip"), ("x", "clip"), ("p", "clip"), ("p", "fail"))
+KINDS: tuple[tuple[str, PushoffRule], ...] = (("v", "clip"), ("x", "clip"), ("p", "clip"), ("p", "fail"))
 
 
 def _key(kind: str, rule: str) -> str:
     return kind if rule == "clip" else f"{kind}-fail"
 
 
-def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None) -> StudyOutput:
+def _most_robust(ctx: gs.DesignContext, kind: str, search: gs.MostRobustSettings, steps: int, seeds: int
+                 ) -> tuple[gs.MostRobust, float]:
+    """The most robust controller of the thesis family for one noise kind and its simulated threshold."""
+    best = gs.most_robust_controller(ctx, kind, settings=search)
+    return best, gs.simulated_threshold(ctx, best.controller, kind, steps=steps, seeds=seeds)
+
+
+def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None,
+        executor: Executor | None = None) -> StudyOutput:
+    """The study's figures (into ``out_dir``), claims and checks.  ``executor``: where its
+    independent computations (limits, tolerances, searches per noise kind) run (serial by
+    default; the results are the same)."""
     model = gs.ranger()
     ctx = gs.design_context(model, resolution=201 if quick else 401)
     ctl = gs.thesis_controller(ctx)
@@ -38,35 +53,39 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
             else gs.GridSettings(state_points=401, control_points=(181, 121)))
     cell = float(model.state_box.hi[0] if np.isfinite(model.state_box.hi[0]) else 0.9) / (grid.state_points - 1)
     tol = 1e-3 if quick else 1e-4
-    limits: dict[str, gs.RobustnessLimit] = {}
-    for kind, rule in KINDS:
-        progress(f"robustness limit M*_{_key(kind, rule)} (grid)")
-        limits[_key(kind, rule)] = gs.robustness_limit(
-            model, kind, nominal=nominal, pushoff=rule,  # type: ignore[arg-type]
-            settings=gs.LimitSettings(engine="grid", grid=grid, tol=tol, sweep=6 if quick else 10))
-    progress("robustness limit M*_v (boundary NLPs)")
-    nlp_v = gs.robustness_limit(model, "v", nominal=nominal,
-                                settings=gs.LimitSettings(resolution=11 if quick else 21, tol=tol, sweep=0))
     guarantee = gs.GuaranteeSettings(cells=2000 if quick else 4000)
-    guaranteed: dict[str, gs.GuaranteedTolerance] = {}
-    simulated: dict[str, float] = {}
-    for kind, rule in KINDS:
-        key = _key(kind, rule)
-        progress(f"thesis controller: guaranteed and simulated m_{key}")
-        guaranteed[key] = gs.guaranteed_tolerance(model, ctl, kind, nominal, pushoff=rule,  # type: ignore[arg-type]
-                                                  settings=guarantee)
-        simulated[key] = gs.simulated_threshold(ctx, ctl, kind, steps=1000 if quick else 10_000, seeds=2 if quick else 3,
-                                                negative_pushoff=rule)  # type: ignore[arg-type]
-
     search = (gs.MostRobustSettings(samples=4, starts=1, max_evaluations=30, final=guarantee) if quick
               else gs.MostRobustSettings(final=guarantee))
+    steps, seeds = (1000, 2) if quick else (10_000, 3)
+    # independent jobs (through ``executor`` if given), the longest first
+    jobs: list[tuple[str, Callable[[], Any]]] = [
+        (f"most robust controller for m_{kind}", functools.partial(_most_robust, ctx, kind, search, steps, seeds))
+        for kind in "vxp"]
+    jobs += [(f"robustness limit M*_{_key(kind, rule)} (grid)", functools.partial(
+        gs.robustness_limit, model, kind, nominal=nominal, pushoff=rule,
+        settings=gs.LimitSettings(engine="grid", grid=grid, tol=tol, sweep=6 if quick else 10))) for kind, rule in KINDS]
+    jobs.append(("robustness limit M*_v (boundary NLPs)", functools.partial(
+        gs.robustness_limit, model, "v", nominal=nominal,
+        settings=gs.LimitSettings(resolution=11 if quick else 21, tol=tol, sweep=0))))
+    for kind, rule in KINDS:
+        jobs.append((f"thesis controller: guaranteed m_{_key(kind, rule)}", functools.partial(
+            gs.guaranteed_tolerance, model, ctl, kind, nominal, pushoff=rule, settings=guarantee)))
+        jobs.append((f"thesis controller: simulated m_{_key(kind, rule)}", functools.partial(
+            gs.simulated_threshold, ctx, ctl, kind, negative_pushoff=rule, steps=steps, seeds=seeds)))
+    results = dict(zip([label for label, _ in jobs],
+                       work.run_jobs(executor, [job for _, job in jobs],
+                                     lambda k: progress(f"{jobs[k - 1][0]}: done")), strict=True))
+    limits: dict[str, gs.RobustnessLimit] = {
+        _key(kind, rule): results[f"robustness limit M*_{_key(kind, rule)} (grid)"] for kind, rule in KINDS}
+    nlp_v = results["robustness limit M*_v (boundary NLPs)"]
+    guaranteed: dict[str, gs.GuaranteedTolerance] = {
+        _key(kind, rule): results[f"thesis controller: guaranteed m_{_key(kind, rule)}"] for kind, rule in KINDS}
+    simulated: dict[str, float] = {
+        _key(kind, rule): results[f"thesis controller: simulated m_{_key(kind, rule)}"] for kind, rule in KINDS}
     best: dict[str, gs.MostRobust] = {}
     best_simulated: dict[str, float] = {}
     for kind in "vxp":
-        progress(f"most robust controller for m_{kind}")
-        best[kind] = gs.most_robust_controller(ctx, kind, settings=search)
-        best_simulated[kind] = gs.simulated_threshold(ctx, best[kind].controller, kind,
-                                                      steps=1000 if quick else 10_000, seeds=2 if quick else 3)
+        best[kind], best_simulated[kind] = results[f"most robust controller for m_{kind}"]
 
     figures = Figures(out_dir)
     figures.save(_kernel_figure(limits, guaranteed), "robust-kernel",

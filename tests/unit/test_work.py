@@ -31,3 +31,13 @@ def test_jobs_of_this_process_are_not_counted_twice():
     assert work.counts()["nlp_solves"] - before["nlp_solves"] == 3
     assert work.collect(work.counted(functools.partial(_job, 4))) == 16
     assert work.counts()["nlp_solves"] - before["nlp_solves"] == 7
+
+
+def test_run_jobs_gives_the_same_results_here_and_in_a_pool():
+    jobs = [functools.partial(_job, n) for n in (3, 1, 2)]
+    seen = []
+    before = work.counts()["nlp_solves"]
+    assert work.run_jobs(None, jobs, seen.append) == [9, 1, 4] and seen == [1, 2, 3]
+    with cf.ProcessPoolExecutor(2) as pool:
+        assert work.run_jobs(pool, jobs) == [9, 1, 4]
+    assert work.counts()["nlp_solves"] - before == 12
