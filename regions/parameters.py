@@ -191,19 +191,7 @@ def parameter_regions(model: StepModel, parameter: str, values: Any, target: Any
     tgt = None if target is None else as_target(target)
     settings = RegionSettings(n_max=n_max, resolution=resolution)
     args = [(model, parameter, float(v), tgt, settings, controllable) for v in vals]
-    if executor is None:
-        out = []
-        for k, a in enumerate(args):
-            out.append(_one_value(*a))
-            if progress:
-                progress(k + 1)
-    else:
-        futures = [executor.submit(work.counted, functools.partial(_one_value, *a)) for a in args]
-        out = []
-        for k, f in enumerate(futures):
-            out.append(work.collect(f.result()))
-            if progress:
-                progress(k + 1)
+    out = work.run_jobs(executor, [functools.partial(_one_value, *a) for a in args], progress)
     return ParameterRegions(model, parameter, vals, [o[0] for o in out],
                             None if tgt is None or not controllable else [o[1] for o in out],  # type: ignore[misc]
                             tgt,

@@ -260,19 +260,8 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
         raise GaitsynthError(f"n_max must be an integer >= 1, got {n_max!r}")
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
     jobs = [(model, goal, int(n_max), float(gam), v, bounds or StepTimeBounds()) for gam in g]
-    if executor is None:
-        rows = []
-        for job in jobs:
-            rows.append(_membership_row(*job))
-            if progress:
-                progress(f"{goal.label()}: lean {job[3]:+.3f} done")
-    else:
-        futures = [executor.submit(work.counted, functools.partial(_membership_row, *job)) for job in jobs]
-        rows = []
-        for job, fut in zip(jobs, futures):
-            rows.append(work.collect(fut.result()))
-            if progress:
-                progress(f"{goal.label()}: lean {job[3]:+.3f} done")
+    rows = work.run_jobs(executor, [functools.partial(_membership_row, *job) for job in jobs],
+                         None if progress is None else lambda k: progress(f"{goal.label()}: lean {g[k - 1]:+.3f} done"))
     out = np.array([r for r, _ in rows], int).reshape(len(g), len(v))
     return PlaneGrid(goal, int(n_max), g, v, out, int(sum(u for _, u in rows)))
 

@@ -318,18 +318,7 @@ def target_regions(model: IP2D, targets: Any, *, n_max: int = 20, resolution: in
     viable = engine.viable()
     checks = [f"viable: {m}" for m in viable.check()]
     args = [(model, float(v), settings, viable) for v in vals]
-    out = []
-    if executor is None:
-        for k, a in enumerate(args):
-            out.append(_one_target(*a))
-            if progress:
-                progress(k + 1)
-    else:
-        futures = [executor.submit(work.counted, functools.partial(_one_target, *a)) for a in args]
-        for k, f in enumerate(futures):
-            out.append(work.collect(f.result()))
-            if progress:
-                progress(k + 1)
+    out = work.run_jobs(executor, [functools.partial(_one_target, *a) for a in args], progress)
     if sequences is not None:
         sequences.extend(o[7] for o in out)
     return TargetRegions(model, vals, MIN_TCOT_RULE if step is None else f"step={float(step):g}",

@@ -501,21 +501,12 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
     # the same states and pushes whichever process runs it
     trials = list(range(s.trials))
     chunks = rows + [[_RunJob(trial=t) for t in trials[i:i + grid]] for i in range(0, s.trials, grid)]
-    if executor is None:
-        done = []
-        for i, chunk in enumerate(chunks):
-            done.append(_run_chunk(model, ctl, goal, s, chunk))
-            if progress and i < grid:
-                progress(f"{label}: lean {leans[i]:+.2f} done")
-    else:
-        futures = [executor.submit(work.counted, functools.partial(_run_chunk, model, ctl, goal, s, chunk)) for chunk in chunks]
-        done = []
-        for i, fut in enumerate(futures):
-            runs_i, log_i = work.collect(fut.result())
-            ctl.log.extend(log_i)
-            done.append((runs_i, log_i))
-            if progress and i < grid:
-                progress(f"{label}: lean {leans[i]:+.2f} done")
+    done = work.run_jobs(executor, [functools.partial(_run_chunk, model, ctl, goal, s, chunk) for chunk in chunks],
+                         None if progress is None else
+                         lambda k: progress(f"{label}: lean {leans[k - 1]:+.2f} done") if k <= grid else None)
+    if executor is not None:   # the workers' controllers logged their solves: this one's log gets them
+        for _, chunk_log in done:
+            ctl.log.extend(chunk_log)
     runs = [r for chunk_runs, _ in done for r in chunk_runs]
     grid_runs, noisy_runs = runs[:grid * grid], runs[grid * grid:]
     success = np.array([r.success for r in grid_runs], bool).reshape(grid, grid)
