@@ -15,7 +15,9 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from typing import TypeVar
 
-__all__ = ["add", "counts", "counted", "collect", "run_jobs"]
+from .errors import GaitsynthError
+
+__all__ = ["add", "counts", "counted", "collect", "check_executor", "run_jobs"]
 
 T = TypeVar("T")
 
@@ -50,11 +52,21 @@ def collect(packed: tuple[T, dict[str, int], int]) -> T:
     return result
 
 
+def check_executor(executor: object, name: str = "executor") -> None:
+    """Raise :class:`~gaitsynth.errors.GaitsynthError` (a ``ValueError``) naming ``name`` unless
+    ``executor`` is None or has a callable ``submit`` (a ``concurrent.futures.Executor``, a dask
+    client or its ``get_executor()``)."""
+    if executor is not None and not callable(getattr(executor, "submit", None)):
+        raise GaitsynthError(f"{name} must be None or a concurrent.futures.Executor (or a dask.distributed "
+                             f"Client); got {type(executor).__name__}")
+
+
 def run_jobs(executor: Executor | None, jobs: Sequence[Callable[[], T]],
              progress: Callable[[int], None] | None = None) -> list[T]:
     """Results of independent ``jobs`` (picklable callables, e.g. ``functools.partial`` of
     module-level functions), in order: here one after the other (``executor`` None), or all sent
     to ``executor`` at once with their work counted here.  ``progress(k)`` after the k-th result."""
+    check_executor(executor)
     if executor is None:
         out = []
         for k, job in enumerate(jobs):

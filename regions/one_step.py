@@ -200,14 +200,16 @@ def _bands_at(nlp: BoundaryNLP, domain: Domain, ext: dict[str, ExtendedRegion],
     lbx, ubx = domain.decision_bounds(v)
     lo, hi = np.tile(lo_t, (n, 1)), np.tile(hi_t, (n, 1))
     found = np.zeros(len(domain.samples), bool)
+    disc = _discovery_rows(n)
+    cand = _candidates(model, domain, v[disc], lo_t, hi_t)   # shared by every control and sign
     for name in controls:
         j = 1 + model.control_names.index(name)
         ends = []
         for sign in (1.0, -1.0):
             c = np.zeros(dim)
             c[j] = sign
-            ends.append(_extremise(nlp, domain, c, v, lbx, ubx, lo, hi, guess, seeds,
-                                   f"band {'min' if sign > 0 else 'max'} {name}"))
+            ends.append(_extremise(nlp, c, v, lbx, ubx, lo, hi, guess, seeds,
+                                   f"band {'min' if sign > 0 else 'max'} {name}", disc, cand))
         (wmin, okmin), (wmax, okmax) = ends
         both = okmin & okmax
         bands = np.full((len(domain.samples), 1, 2), np.nan)
@@ -220,16 +222,17 @@ def _bands_at(nlp: BoundaryNLP, domain: Domain, ext: dict[str, ExtendedRegion],
     return found
 
 
-def _extremise(nlp: BoundaryNLP, domain: Domain, c: np.ndarray, v: np.ndarray, lbx: np.ndarray,
+def _extremise(nlp: BoundaryNLP, c: np.ndarray, v: np.ndarray, lbx: np.ndarray,
                ubx: np.ndarray, lo: np.ndarray, hi: np.ndarray, guess: np.ndarray,
-               seeds: np.ndarray, purpose: str, *, discovery_points: int = 8,
+               seeds: np.ndarray, purpose: str, disc: np.ndarray, cand: _Candidates, *,
                starts_per_sample: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Minimise c·w at every state sample, guarding against local optima.
 
-    A first batch starts from ``guess``.  Then a multi-start at a sparse subset of samples
-    ("discovery") looks for better branches; where it finds one, its solution is carried to every
-    sample (from the nearest discovery samples on both sides, then from each sample's
-    neighbours), keeping whatever improves the objective.
+    A first batch starts from ``guess``.  Then a multi-start at the sparse subset ``disc`` of the
+    samples ("discovery", from the control-grid steps ``cand`` at those samples) looks for better
+    branches; where it finds one, its solution is carried to every sample (from the nearest
+    discovery samples on both sides, then from each sample's neighbours), keeping whatever
+    improves the objective.
     """
     n = len(v)
     w, ok = nlp.solve(c, lbx, ubx, lo, hi, guess, purpose=purpose)
@@ -259,10 +262,9 @@ def _extremise(nlp: BoundaryNLP, domain: Domain, c: np.ndarray, v: np.ndarray, l
 
     # discovery: at sparse samples, start from the control-grid points whose successors come
     # nearest the target and whose objective is most extreme
-    if discovery_points < 1:
+    if len(disc) == 0:
         return w, ok
-    disc = np.unique(np.linspace(0, n - 1, min(n, discovery_points)).round().astype(int))
-    starts = _discovery_starts(nlp.model, domain, c, v[disc], lo[0], hi[0], starts_per_sample)
+    starts = _discovery_starts(cand, c, starts_per_sample)
     rows = np.repeat(disc, starts.shape[1])
     starts = starts.reshape(-1, starts.shape[-1])
     # a sample's bins may pick the same grid point twice: solve each distinct start once
@@ -303,12 +305,30 @@ def _extremise(nlp: BoundaryNLP, domain: Domain, c: np.ndarray, v: np.ndarray, l
     return w, ok
 
 
-def _discovery_starts(model: StepModel, domain: Domain, c: np.ndarray, v: np.ndarray,
-                      lo: np.ndarray, hi: np.ndarray, k: int, *, points: int = 41,
-                      near_fraction: float = 0.05) -> np.ndarray:
-    """For each state in ``v``, ``k`` starting points (shape (len(v), k, dim)): among the feasible
-    control-grid points, the ``near_fraction`` whose successors come nearest [lo, hi], binned by a
-    control that the objective does not weigh, and the one with the lowest c·w in each bin."""
+DISCOVERY_POINTS = 8
+"""Samples of a band at which the extremisations look for other branches (evenly spread)."""
+
+
+def _discovery_rows(n: int, points: int = DISCOVERY_POINTS) -> np.ndarray:
+    """The discovery samples among ``n``: ``points`` evenly spread indices (fewer if n is small)."""
+    return np.unique(np.linspace(0, n - 1, min(n, points)).round().astype(int)) if n else np.zeros(0, int)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Candidates:
+    """Steps from the discovery samples' states over a grid of the controls, shared by every
+    objective of a band: their decision vectors ``w`` (samples, grid, dim; with the events), the
+    grid ``ctrl`` and the distance ``dist`` of their successors from the target (inf where the
+    step fails)."""
+
+    w: np.ndarray
+    ctrl: np.ndarray
+    dist: np.ndarray
+
+
+def _candidates(model: StepModel, domain: Domain, v: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                *, points: int = 41) -> _Candidates:
+    """The control-grid steps from the states ``v`` and their successors' distance from [lo, hi]."""
     axes = [np.linspace(a, b, points) for a, b in zip(domain.control_lo, domain.seed_hi)]
     ctrl = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
     m = len(ctrl)
@@ -317,15 +337,26 @@ def _discovery_starts(model: StepModel, domain: Domain, c: np.ndarray, v: np.nda
     w = _with_events(w, res)
     enc = model.encode_state
     nxt = enc(res.next_state[:, 0])
-    dist = np.maximum(enc(lo[0]) - nxt, 0) + np.maximum(nxt - enc(hi[0]), 0)
+    lo, hi = np.ravel(lo), np.ravel(hi)
+    dist = np.maximum(enc(lo) - nxt, 0) + np.maximum(nxt - enc(hi), 0)
     dist = np.where(res.ok, dist, np.inf).reshape(len(v), m)
-    obj = (w @ c).reshape(len(v), m)
-    out = np.repeat(w.reshape(len(v), m, -1)[:, :1], k, axis=1).copy()
+    return _Candidates(w.reshape(len(v), m, -1), ctrl, dist)
+
+
+def _discovery_starts(cand: _Candidates, c: np.ndarray, k: int, *,
+                      near_fraction: float = 0.05) -> np.ndarray:
+    """For each discovery sample, ``k`` starting points (shape (samples, k, dim)): among the
+    feasible control-grid points, the ``near_fraction`` whose successors come nearest the target,
+    binned by a control that the objective does not weigh, and the one with the lowest c·w in each bin."""
+    ctrl, dist = cand.ctrl, cand.dist
+    n_v, m = dist.shape
+    obj = (cand.w.reshape(n_v * m, -1) @ c).reshape(n_v, m)   # as one flat product (bit-stable)
+    out = np.repeat(cand.w[:, :1], k, axis=1).copy()
     n_near = max(k, int(near_fraction * m))
-    for i in range(len(v)):
+    for i in range(n_v):
         finite = np.flatnonzero(np.isfinite(dist[i]))
         if len(finite) == 0:
-            out[i] = w.reshape(len(v), m, -1)[i, np.linspace(0, m - 1, k).astype(int)]
+            out[i] = cand.w[i, np.linspace(0, m - 1, k).astype(int)]
             continue
         near = finite[np.argsort(dist[i, finite], kind="stable")[:n_near]]
         # bin the near points by a control the objective does not weigh; the best of each bin
@@ -339,7 +370,7 @@ def _discovery_starts(model: StepModel, domain: Domain, c: np.ndarray, v: np.nda
             if len(inbin):
                 picks.append(inbin[np.argmin(obj[i, inbin])])
         picks = np.r_[picks, np.full(k - len(picks), near[np.argmin(obj[i, near])])].astype(int)
-        out[i] = w.reshape(len(v), m, -1)[i, picks[:k]]
+        out[i] = cand.w[i, picks[:k]]
     return out
 
 

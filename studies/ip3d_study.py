@@ -13,6 +13,7 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .. import work
 from ..models.ip3d import IP3D
 from ..regions.counting import family_dimensions
 from ..regions.multistep import Goal, StepTimeBounds
@@ -239,6 +240,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     """The study's figures (into ``out_dir``), claims and checks.  ``executor``: where the region
     grids' lean rows and the MPC's closed-loop runs go (e.g. a process pool; serial by default;
     the results are the same)."""
+    work.check_executor(executor)
     out = Path(out_dir)
     s = Ip3dSettings.quick() if quick else Ip3dSettings()
     model = IP3D()

@@ -45,6 +45,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     """The study's figures (into ``out_dir``), claims and checks.  ``executor``: where its
     independent computations (limits, tolerances, searches per noise kind) run (serial by
     default; the results are the same)."""
+    work.check_executor(executor)
     model = gs.ranger()
     ctx = gs.design_context(model, resolution=201 if quick else 401)
     ctl = gs.thesis_controller(ctx)

@@ -99,6 +99,7 @@ class _Runner:
 
     def __init__(self, settings: RegionsStudySettings, progress: Callable[[str], None],
                  executor: Executor | None = None) -> None:
+        work.check_executor(executor)
         self.s, self.progress, self.executor = settings, progress, executor
         self.engines: dict[Any, RegionEngine] = {}
         self.self_checks: list[str] = []

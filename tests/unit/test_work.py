@@ -3,7 +3,10 @@
 import concurrent.futures as cf
 import functools
 
+import pytest
+
 from gaitsynth import work
+from gaitsynth.errors import GaitsynthError
 
 
 def _job(n: int) -> int:
@@ -41,3 +44,19 @@ def test_run_jobs_gives_the_same_results_here_and_in_a_pool():
     with cf.ProcessPoolExecutor(2) as pool:
         assert work.run_jobs(pool, jobs) == [9, 1, 4]
     assert work.counts()["nlp_solves"] - before == 12
+
+
+@pytest.mark.parametrize("bad", ["process", 2, object()])
+def test_an_executor_that_cannot_submit_is_refused_by_name(bad):
+    with pytest.raises(GaitsynthError, match="executor must be None or a concurrent.futures.Executor"):
+        work.run_jobs(bad, [functools.partial(int, "3")])
+
+
+@pytest.mark.parametrize("study", ["thesis_regions", "ip3d_study", "robust_study"])
+def test_the_studies_refuse_a_bad_executor_before_any_work(tmp_path, study):
+    import importlib
+    mod = importlib.import_module(f"gaitsynth.studies.{study}")
+    kwargs = ({"settings": mod.RegionsStudySettings.quick()} if study == "thesis_regions" else {"quick": True})
+    with pytest.raises(GaitsynthError, match="executor must be None"):
+        mod.run(tmp_path, executor="process", **kwargs)
+    assert not any(tmp_path.iterdir())
