@@ -123,6 +123,48 @@ def ranger(**overrides: float) -> IP2D:
     return _ranger_model(**overrides)
 
 
+def reproduce(out: str | _Path = "gaitsynth-out", *, quick: bool = False, only: list[str] | None = None,
+              executor: str = "auto", workers: int | None = None, scheduler: str | None = None,
+              use_cache: bool = True, quiet: bool = False) -> dict[str, int]:
+    """Run the thesis studies and write their report (``report.md``, ``report.html``,
+    ``claims.json``, ``figures/``, ``results/``) into ``out``: what ``gaitsynth reproduce`` does.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output folder (created; a finished study is cached in ``out/cache`` and reused).
+    quick : bool
+        Coarser resolutions, same code paths.
+    only : list of str, optional
+        The studies to run, among ``models``, ``regions``, ``controller``, ``pareto``,
+        ``robust``, ``passive``, ``ip3d`` (default: all).
+    executor : str
+        ``"auto"`` (a process pool on this machine's cores, serial on one), ``"serial"``,
+        ``"process"`` or ``"dask"``; the results are the same.
+    workers : int, optional
+        Processes or dask workers (default: the cores, at most one per study).
+    scheduler : str, optional
+        A dask scheduler address (``tcp://HOST:8786``; default a local cluster).
+    use_cache : bool
+        Reuse studies cached in ``out`` by the same code (False recomputes them).
+    quiet : bool
+        No progress lines.
+
+    Returns
+    -------
+    dict
+        The claims by status: ``reproduced``, ``differs``, ``new``.
+
+    Raises
+    ------
+    GaitsynthError
+        For an unknown study, executor or a workers count < 1.
+    """
+    from .studies.reproduce import reproduce as _reproduce
+    return _reproduce(out, quick=quick, only=only, executor=executor, workers=workers, scheduler=scheduler,
+                      use_cache=use_cache, log=(lambda _: None) if quiet else print)
+
+
 def passive_gaits(slope: float) -> list[PassiveGait]:
     """The one-step periodic gaits of the passive simplest walker on ``slope`` (thesis Sec. 3.3):
     the long-period and the short-period gait by Newton on the step map, continued from
@@ -180,4 +222,6 @@ __all__ = [
     "passive_gaits", "PassiveGait", "passive_basin", "PassiveBasin",
     # results
     "Result", "load", "same",
+    # the thesis studies (what ``gaitsynth reproduce`` runs)
+    "reproduce",
 ]

@@ -148,6 +148,10 @@ RELATIVE_COST = {"ip3d": 8.0, "regions": 3.0, "controller": 2.0, "pareto": 2.0, 
 """Rough relative run times of the studies (measured here): the pool starts the longest first."""
 
 
+EXECUTORS = ("auto", "serial", "process", "dask")
+"""The executor kinds of :func:`reproduce` (``--executor``)."""
+
+
 def resolve_executor(kind: str, jobs: int) -> str:
     """``auto``: a process pool when this machine has more than one core and there is more than
     one job to run, otherwise serial; other kinds unchanged."""
@@ -214,6 +218,13 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     """Run the studies (all, or ``only``) and write the report into ``out``.  ``executor``:
     ``auto`` (default: a process pool on the cores this machine has, serial on one core),
     ``serial``, ``process`` or ``dask``; the results are the same whichever runs them."""
+    if executor not in EXECUTORS:
+        raise GaitsynthError(f"executor must be one of {', '.join(EXECUTORS)}; got {executor!r}")
+    for flag, value in (("quick", quick), ("use_cache", use_cache)):
+        if not isinstance(value, bool):
+            raise GaitsynthError(f"{flag} must be True or False, got {value!r}")
+    if isinstance(only, str):
+        raise GaitsynthError(f"only must be a list of study names, got the string {only!r}")
     names = list(STUDIES) if not only else list(dict.fromkeys(only))
     unknown = [n for n in names if n not in STUDIES]
     if unknown:
