@@ -131,6 +131,9 @@ class MPC:
         self.hard = s.nlp(model, horizon, goal.kind)
         self.soft = s.nlp(model, horizon, goal.kind, soft=True)
         self._shorter: dict[tuple[int, bool], MultiStepNLP] = {}
+        for k in range(self.horizon - 1, 0, -1):   # the fallbacks, built now: no build inside control()
+            for soft in (False, True):
+                self._horizon_nlp(k, soft)
         self.warm: Plan | None = None
         self.log: list[dict[str, object]] = []
 
@@ -145,7 +148,9 @@ class MPC:
         self.warm = None
 
     def _horizon_nlp(self, k: int, soft: bool = False) -> MultiStepNLP:
-        """The terminal-equality (or least-squares) NLP of a shorter horizon k < H (built on first use)."""
+        """The terminal-equality (or least-squares) NLP of a shorter horizon k < H (those of every
+        k < H are built with the MPC: a build on first use landed inside a control call, seconds
+        of one step's solve time; the NLPs are shared per process with the MPCs of horizon k)."""
         if (k, soft) not in self._shorter:
             self._shorter[k, soft] = self.settings.nlp(self.model, k, self.goal.kind, soft=soft)
         return self._shorter[k, soft]

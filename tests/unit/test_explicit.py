@@ -118,6 +118,22 @@ def test_more_lookahead_falls_back_to_shorter_horizons(monkeypatch):
 
 
 
+def test_the_fallback_horizons_are_built_with_the_mpc_not_inside_a_control_call(monkeypatch):
+    """A build on first use landed in one step's solve time (seconds): every shorter horizon's
+    terminal-equality and least-squares NLP exists once the MPC does."""
+    import dataclasses
+    mpc = gs.MPC(MODEL, 2, GOAL, INTERPRETED)
+    assert sorted(mpc._shorter) == [(1, False), (1, True)]
+    builds = []
+    real_nlp = gs.MPCSettings.nlp
+    monkeypatch.setattr(gs.MPCSettings, "nlp", lambda self, *a, **k: builds.append(a) or real_nlp(self, *a, **k))
+    real = mpc.hard.solve
+    monkeypatch.setattr(mpc.hard, "solve", lambda state, goal, guess=None: dataclasses.replace(
+        real(state, goal, guess), success=False, status=SolverStatus.MAX_ITERATIONS))
+    mpc.control(0.1, 0.4)
+    assert mpc.log[-1]["mode"] == "terminal equality in 1 step" and builds == []
+
+
 def test_a_least_squares_step_the_model_refuses_falls_back_to_shorter_horizons(monkeypatch):
     """No equality plan converges and the numeric model fails the 2-step least-squares answer's
     first step: the MPC takes the 1-step least squares instead (the step the 1-step MPC takes)."""
