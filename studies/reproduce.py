@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import hashlib
+import numbers
 import os
 import signal
 import subprocess
@@ -26,7 +27,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_flags
 from . import ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
 from .cache import load_cached, save_cached
 from .claims import StudyOutput
@@ -220,17 +221,15 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     ``serial``, ``process`` or ``dask``; the results are the same whichever runs them."""
     if executor not in EXECUTORS:
         raise GaitsynthError(f"executor must be one of {', '.join(EXECUTORS)}; got {executor!r}")
-    for flag, value in (("quick", quick), ("use_cache", use_cache)):
-        if not isinstance(value, bool):
-            raise GaitsynthError(f"{flag} must be True or False, got {value!r}")
+    check_flags(quick=quick, use_cache=use_cache)
     if isinstance(only, str):
         raise GaitsynthError(f"only must be a list of study names, got the string {only!r}")
     names = list(STUDIES) if not only else list(dict.fromkeys(only))
-    unknown = [n for n in names if n not in STUDIES]
+    unknown = [str(n) for n in names if n not in STUDIES]
     if unknown:
         raise GaitsynthError(f"--only must name studies among {', '.join(STUDIES)}; got {', '.join(unknown)}")
-    if workers is not None and workers < 1:
-        raise GaitsynthError(f"--workers must be >= 1, got {workers}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1):
+        raise GaitsynthError(f"--workers must be an integer >= 1, got {workers!r}")
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     header = _header("quick" if quick else "full")

@@ -10,7 +10,7 @@ from typing import Any, Literal, cast
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_flags
 from ..models import IP2D, FailureReason, NominalGait
 from ..results import Result
 from .controllers import Controller
@@ -126,9 +126,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     """
     if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise GaitsynthError(f"steps must be an integer >= 1, got {steps!r}")
-    for name, flag in (("perturb_first", perturb_first), ("keep_history", keep_history), ("tcot", tcot)):
-        if not isinstance(flag, (bool, np.bool_)):   # a string or a number would be truthy
-            raise GaitsynthError(f"{name} must be True or False, got {flag!r}")
+    check_flags(perturb_first=perturb_first, keep_history=keep_history, tcot=tcot)
     if not isinstance(repeats, (int, np.integer)) or repeats < 1:
         raise GaitsynthError(f"repeats must be an integer >= 1, got {repeats!r}")
     if negative_pushoff not in ("clip", "fail"):

@@ -22,7 +22,10 @@ def test_a_script_reproduces_a_study_and_reads_its_claims(tmp_path):
     ({"use_cache": 1}, "use_cache must be True or False"),
     ({"only": "models"}, "only must be a list of study names"),
     ({"only": ["model"]}, "--only must name studies among"),
-    ({"workers": 0}, "--workers must be >= 1"),
+    ({"workers": 0}, "--workers must be an integer >= 1"),
+    ({"workers": float("nan")}, "--workers must be an integer >= 1"),
+    ({"workers": 2.5}, "--workers must be an integer >= 1"),
+    ({"only": ["models", 3]}, "--only must name studies among .*; got 3"),
 ])
 def test_bad_arguments_name_the_parameter_before_any_work(tmp_path, kwargs, message):
     with pytest.raises(gs.GaitsynthError, match=message):
