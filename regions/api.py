@@ -12,7 +12,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models import StepModel
 from ..models.ip3d import IP3D
 from ..models.noise import Noise
@@ -74,10 +74,7 @@ def as_target(target: Any) -> IntervalSet:
 
 def _settings(n_max: int, resolution: int, tol: float, state_max: float | None,
               nlp: NLPSettings | None = None, probe: ProbeSettings | None = None) -> RegionSettings:
-    if not isinstance(n_max, (int, np.integer)) or n_max < 1:
-        raise GaitsynthError(f"n_max must be an integer >= 1, got {n_max!r}")
-    if not isinstance(resolution, (int, np.integer)) or resolution < 3:
-        raise GaitsynthError(f"resolution must be an integer >= 3, got {resolution!r}")
+    n_max, resolution = check_int("n_max", n_max, 1), check_int("resolution", resolution, 3)
     if state_max is not None and not (math.isfinite(state_max) and state_max > 0):
         raise GaitsynthError(f"state_max must be a finite number > 0, got {state_max!r}")
     return RegionSettings(n_max=int(n_max), resolution=int(resolution), tol=tol, state_max=state_max,

@@ -45,13 +45,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import operator
 import time
 from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models.base import check_limit
 from ..results import Result
 
@@ -64,15 +63,7 @@ def _validate(r0: float, step_max: float, t_min: float, n_max: int) -> tuple[flo
     r0 = check_limit("r0", r0, low=0.0, allow_inf=False)
     step_max = check_limit("step_max", step_max, low=0.0, strict=True, allow_inf=False)
     t_min = check_limit("t_min", t_min, low=0.0, strict=True, allow_inf=False)
-    if isinstance(n_max, bool):
-        raise GaitsynthError(f"n_max must be an integer in 1..{N_MAX_LIMIT}, got {n_max!r}")
-    try:
-        n = operator.index(n_max)
-    except TypeError:
-        raise GaitsynthError(f"n_max must be an integer in 1..{N_MAX_LIMIT}, got {n_max!r}") from None
-    if not 1 <= n <= N_MAX_LIMIT:
-        raise GaitsynthError(f"n_max must be an integer in 1..{N_MAX_LIMIT}, got {n_max!r}")
-    return r0, step_max, t_min, n
+    return r0, step_max, t_min, check_int("n_max", n_max, 1, N_MAX_LIMIT)
 
 
 def _radii(n_max: int, step_max: float, t_min: float) -> tuple[np.ndarray, float]:

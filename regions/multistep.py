@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models.ip3d import IP3D
 from ..results import Result
 from .status import SolverStatus
@@ -178,8 +178,7 @@ class MultiStepNLP:
         where a C compiler is found and the build works, interpreted otherwise (with a warning
         that says why).  ``bounds``: the
         NLPs' step-time safeguards (:class:`StepTimeBounds`, default t_c >= 0.1, stances <= 8)."""
-        if int(horizon) != horizon or horizon < 1:
-            raise GaitsynthError(f"horizon must be an integer >= 1, got {horizon!r}")
+        horizon = check_int("horizon", horizon, 1)
         if goal_kind not in GOAL_KINDS:
             raise GaitsynthError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {goal_kind!r}")
         if extremise not in (None, "max", "min"):

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models.simplest_walker import SimplestWalker
 from ..models.walker_gaits import PassiveGait, from_thesis_axes, gaits
 from ..results import Result
@@ -93,10 +93,7 @@ def passive_basin(slope: float, gait: PassiveGait | None = None, *, resolution: 
         For a bad slope, resolution < 3, steps < 1, or a slope without a stable gait when no
         ``gait`` is given.
     """
-    if int(resolution) != resolution or resolution < 3:
-        raise GaitsynthError(f"resolution must be an integer >= 3, got {resolution!r}")
-    if int(steps) != steps or steps < 1:
-        raise GaitsynthError(f"steps must be an integer >= 1, got {steps!r}")
+    resolution, steps = check_int("resolution", resolution, 3), check_int("steps", steps, 1)
     w = SimplestWalker(slope=slope)
     if gait is None:
         stable = [g for g in gaits(slope) if g.stable]

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models.ip3d import IP3D
 from ..results import Result
 from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
@@ -148,8 +148,7 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
 
     An even count keeps γ0 = 0 off the grid: there v0 -> 0 is the upright equilibrium, which
     never falls, so the lower bound is an infimum no finite plan attains."""
-    if int(n_max) != n_max or n_max < 1:
-        raise GaitsynthError(f"n_max must be an integer >= 1, got {n_max!r}")
+    n_max = check_int("n_max", n_max, 1)
     g = np.linspace(-0.6, 0.6, 24) if gammas is None else np.asarray(gammas, float)
     if g.ndim != 1 or len(g) < 2 or np.any(np.diff(g) <= 0) or np.any(np.abs(g) >= math.pi / 2):
         raise GaitsynthError("gammas must be increasing lean angles in (-pi/2, pi/2), at least two")
@@ -256,8 +255,7 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     replay).  Lean rows are independent jobs: ``executor`` (e.g. a process pool or a dask
     client's executor) runs them in parallel; serial by default.  ``bounds``: the NLPs'
     step-time safeguards (:class:`regions.multistep.StepTimeBounds`)."""
-    if int(n_max) != n_max or n_max < 1:
-        raise GaitsynthError(f"n_max must be an integer >= 1, got {n_max!r}")
+    n_max = check_int("n_max", n_max, 1)
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
     jobs = [(model, goal, int(n_max), float(gam), v, bounds or StepTimeBounds()) for gam in g]
     rows = work.run_jobs(executor, [functools.partial(_membership_row, *job) for job in jobs],

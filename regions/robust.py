@@ -27,7 +27,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models import StepModel
 from ..models.noise import Noise, PushoffRule
 from ..results import Result
@@ -81,14 +81,11 @@ class LimitSettings:
     sweep: int = 8
 
     def __post_init__(self) -> None:
-        if not isinstance(self.sweep, (int, np.integer)) or self.sweep < 0:
-            raise GaitsynthError(f"sweep must be an integer >= 0, got {self.sweep!r}")
+        object.__setattr__(self, "sweep", check_int("sweep", self.sweep, 0))
         if self.engine not in ("nlp", "grid"):
             raise GaitsynthError(f"engine must be 'nlp' or 'grid', got {self.engine!r}")
-        if not isinstance(self.resolution, (int, np.integer)) or self.resolution < 3:
-            raise GaitsynthError(f"resolution must be an integer >= 3, got {self.resolution!r}")
-        if not isinstance(self.n_max, (int, np.integer)) or self.n_max < 1:
-            raise GaitsynthError(f"n_max must be an integer >= 1, got {self.n_max!r}")
+        object.__setattr__(self, "resolution", check_int("resolution", self.resolution, 3))
+        object.__setattr__(self, "n_max", check_int("n_max", self.n_max, 1))
         if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol) and self.tol > 0):
             raise GaitsynthError(f"tol must be a finite number > 0, got {self.tol!r}")
         if self.bracket is not None and not (math.isfinite(self.bracket) and self.bracket > 0):

@@ -54,7 +54,7 @@ import casadi as ca
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models import StepModel
 from ..results import Result
 from .grid import GridSettings, TransitionTable, target_mask
@@ -859,15 +859,12 @@ def stepping_stones(model: StepModel, terrain: Terrain | str, goal_stone: int | 
     terr = terrain if isinstance(terrain, Terrain) else Terrain.parse(terrain)
     if goal_stone is None:
         goal_stone = terr.n_stones - 1
-    if not isinstance(goal_stone, (int, np.integer)) or isinstance(goal_stone, bool) or not 0 <= goal_stone < terr.n_stones:
-        raise GaitsynthError(f"goal_stone must be an integer in 0..{terr.n_stones - 1} (the terrain has "
-                             f"{terr.n_stones} stones, numbered from 0), got {goal_stone!r}")
-    if not isinstance(n_max, (int, np.integer)) or isinstance(n_max, bool) or not 1 <= n_max <= 12:
-        raise GaitsynthError(f"n_max must be an integer in 1..12, got {n_max!r}")
+    goal_stone = check_int("goal_stone", goal_stone, 0, terr.n_stones - 1,
+                           note=f" (the terrain has {terr.n_stones} stones, numbered from 0)")
+    n_max = check_int("n_max", n_max, 1, 12)
     if engine not in ("nlp", "grid"):
         raise GaitsynthError(f"engine must be 'nlp' or 'grid', got {engine!r}")
-    if not isinstance(s_points, (int, np.integer)) or not 3 <= s_points <= 100_001:
-        raise GaitsynthError(f"s_points must be an integer in 3..100001, got {s_points!r}")
+    s_points = check_int("s_points", s_points, 3, 100_001)
     domain = make_domain(model, 3, state_max)
     xi = model.control_names.index("x")
     if s_range is None:

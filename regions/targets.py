@@ -26,7 +26,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models import IP2D, NominalGait, StepModel
 from ..results import Result
 from .sequences import RegionEngine, RegionSequence, RegionSettings
@@ -299,10 +299,8 @@ def target_regions(model: IP2D, targets: Any, *, n_max: int = 20, resolution: in
     """
     if not isinstance(model, IP2D):
         raise GaitsynthError(f"target_regions needs the 2D IP (gs.IP2D, gs.ranger()); got {type(model).__name__}")
-    if not isinstance(n_max, (int, np.integer)) or isinstance(n_max, bool) or not 2 <= n_max <= 200:
-        raise GaitsynthError(f"n_max must be an integer in 2..200 (C_2 is part of the result), got {n_max!r}")
-    if not isinstance(resolution, (int, np.integer)) or isinstance(resolution, bool) or resolution < 3:
-        raise GaitsynthError(f"resolution must be an integer >= 3, got {resolution!r}")
+    n_max = check_int("n_max", n_max, 2, 200, note=" (C_2 is part of the result)")
+    resolution = check_int("resolution", resolution, 3)
     try:
         raw = np.asarray(targets, float).ravel()
     except (TypeError, ValueError):

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import hashlib
-import numbers
 import os
 import signal
 import subprocess
@@ -27,7 +26,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from .. import work
-from ..errors import GaitsynthError, check_flags
+from ..errors import GaitsynthError, check_flags, check_int
 from . import ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
 from .cache import load_cached, save_cached
 from .claims import StudyOutput
@@ -228,8 +227,8 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     unknown = [str(n) for n in names if n not in STUDIES]
     if unknown:
         raise GaitsynthError(f"--only must name studies among {', '.join(STUDIES)}; got {', '.join(unknown)}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1):
-        raise GaitsynthError(f"--workers must be an integer >= 1, got {workers!r}")
+    if workers is not None:
+        workers = check_int("--workers", workers, 1)
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     header = _header("quick" if quick else "full")

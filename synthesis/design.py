@@ -9,7 +9,7 @@ from typing import Any, cast
 import cvxpy as cp
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models import IP2D, NominalGait, ranger_model, ranger_nominal
 from ..regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
 from ..results import Result
@@ -65,8 +65,7 @@ def design_context(model: IP2D | None = None, *, resolution: int = 401) -> Desig
     """
     if model is not None and not isinstance(model, IP2D):
         raise GaitsynthError("design_context needs an IP2D model (e.g. gaitsynth.ranger())")
-    if int(resolution) != resolution or resolution < 3:
-        raise GaitsynthError(f"resolution must be an integer >= 3, got {resolution!r}")
+    resolution = check_int("resolution", resolution, 3)
     model = model or ranger_model()
     gait = ranger_nominal(model)
     seq = RegionEngine(model, RegionSettings(resolution=resolution)).controllable(IntervalSet.point(gait.v))
@@ -154,9 +153,7 @@ class ControllerMetrics(Result):
 def _c_inf_samples(ctx: DesignContext, samples: Any) -> np.ndarray:
     """``samples`` velocities spread over C_∞, its two ends and the nominal v* dropped: where
     :func:`controller_metrics` and :func:`max_margin_slope` evaluate a controller."""
-    if not (isinstance(samples, (int, np.integer)) or (isinstance(samples, float) and samples.is_integer())) \
-            or samples < 5:
-        raise GaitsynthError(f"samples must be an integer >= 5, got {samples!r}")
+    samples = check_int("samples", samples, 5)
     lo, hi = ctx.c_inf.bounds
     v = np.linspace(lo, hi, int(samples))[1:-1]
     return v[np.abs(v - ctx.gait.v) > 1e-9]

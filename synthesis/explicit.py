@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models.ip3d import IP3D
 from ..regions.multistep import Goal, Plan
 from ..results import Result
@@ -57,9 +57,7 @@ class ExplicitSettings:
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("leans", 3, 201), ("speeds", 3, 201), ("horizon", 1, 4)):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or not lo <= v <= hi:
-                raise GaitsynthError(f"{name} must be an integer in {lo}..{hi}, got {v!r}")
+            object.__setattr__(self, name, check_int(name, getattr(self, name), lo, hi))
         (g0, g1), (v0, v1) = self.lean_range, self.speed_range
         if not (-1.2 <= g0 < g1 <= 1.2):
             raise GaitsynthError(f"lean_range must be (lo, hi) with -1.2 <= lo < hi <= 1.2, got {self.lean_range!r}")

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models import StepModel
 from ..models.noise import Noise, PushoffRule
 from ..regions.one_step import DEFAULT_CAPS
@@ -73,9 +73,7 @@ class GuaranteeSettings:
 
     def __post_init__(self) -> None:
         for name, low in (("cells", 10), ("samples", 2), ("noise_points", 2), ("n_max", 1)):
-            value = getattr(self, name)
-            if not isinstance(value, (int, np.integer)) or value < low:
-                raise GaitsynthError(f"{name} must be an integer >= {low}, got {value!r}")
+            object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol) and self.tol > 0):
             raise GaitsynthError(f"tol must be a finite number > 0, got {self.tol!r}")
         for name in ("bracket", "state_max"):

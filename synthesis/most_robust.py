@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from scipy import optimize, stats
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models.noise import PushoffRule
 from ..results import Result
 from .controllers import Controller
@@ -61,9 +61,7 @@ class MostRobustSettings:
 
     def __post_init__(self) -> None:
         for name, low in (("samples", 0), ("starts", 0), ("max_evaluations", 1)):
-            value = getattr(self, name)
-            if not isinstance(value, (int, np.integer)) or value < low:
-                raise GaitsynthError(f"{name} must be an integer >= {low}, got {value!r}")
+            object.__setattr__(self, name, check_int(name, getattr(self, name), low))
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

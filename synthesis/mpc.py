@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models.ip3d import IP3D, next_footstep
 from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
 from ..regions.plane import membership
@@ -122,8 +122,7 @@ class MPC:
                  compiled: bool | None = None) -> None:
         if not isinstance(model, IP3D):
             raise GaitsynthError("the MPC needs the 3D IP (gaitsynth.IP3D)")
-        if int(horizon) != horizon or horizon < 1:
-            raise GaitsynthError(f"horizon must be an integer >= 1, got {horizon!r}")
+        horizon = check_int("horizon", horizon, 1)
         s = settings or MPCSettings()
         if compiled is not None:
             s = dataclasses.replace(s, compiled=compiled)
@@ -315,9 +314,7 @@ class EvaluationSettings:
 
     def __post_init__(self) -> None:
         for name in ("grid", "trials", "steps"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or v < 1:
-                raise GaitsynthError(f"{name} must be an integer >= 1, got {v!r}")
+            object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
         d = tuple(float(x) for x in self.disturbance)
         if len(d) != 3 or not all(math.isfinite(x) and x >= 0 for x in d):
             raise GaitsynthError(f"disturbance must be three finite numbers >= 0, got {self.disturbance!r}")
@@ -459,8 +456,7 @@ def evaluate_mpc(model: IP3D, horizon: int, goal: Goal, settings: EvaluationSett
     GaitsynthError
         For a horizon < 1 or a model other than the 3D IP.
     """
-    if int(horizon) != horizon or horizon < 1:
-        raise GaitsynthError(f"horizon must be an integer >= 1, got {horizon!r}")
+    horizon = check_int("horizon", horizon, 1)
     return evaluate_controller(model, MPC(model, horizon, goal, mpc), goal, settings, horizon=int(horizon),
                                progress=progress, executor=executor)
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..results import Result
 from .controllers import Controller
 from .design import DesignContext
@@ -39,9 +39,7 @@ class RobustnessSettings:
 
     def __post_init__(self) -> None:
         for name, low in (("steps", 1), ("seeds", 1), ("surface_points", 2)):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or v < low:
-                raise GaitsynthError(f"{name} must be an integer >= {low}, got {v!r}")
+            object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if self.negative_pushoff not in ("clip", "fail"):
             raise GaitsynthError(f"negative_pushoff must be clip or fail, got {self.negative_pushoff!r}")
         if not (self.tol > 0):

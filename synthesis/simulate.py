@@ -10,7 +10,7 @@ from typing import Any, Literal, cast
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_flags
+from ..errors import GaitsynthError, check_flags, check_int
 from ..models import IP2D, FailureReason, NominalGait
 from ..results import Result
 from .controllers import Controller
@@ -124,11 +124,9 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         does not match the seeds, or a last axis that is not ``repeats`` long (with several
         seeds and ``repeats`` > 1 the levels need both axes).
     """
-    if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise GaitsynthError(f"steps must be an integer >= 1, got {steps!r}")
+    steps = check_int("steps", steps, 1)
     check_flags(perturb_first=perturb_first, keep_history=keep_history, tcot=tcot)
-    if not isinstance(repeats, (int, np.integer)) or repeats < 1:
-        raise GaitsynthError(f"repeats must be an integer >= 1, got {repeats!r}")
+    repeats = check_int("repeats", repeats, 1)
     if negative_pushoff not in ("clip", "fail"):
         raise GaitsynthError(f"negative_pushoff must be 'clip' or 'fail', got {negative_pushoff!r}")
     given = [np.asarray(m, float) for m in (m_v, m_x, m_p)] + ([] if v_init is None else [np.asarray(v_init, float)])
@@ -268,8 +266,7 @@ def threshold(run: Callable[[np.ndarray], np.ndarray], lo: float, hi: float | np
     run would draw alone).  The result is then that of ``depth=1`` exactly, in about 1/d of the
     calls, each 2^d - 1 times as large: worth it where a call's cost is mostly per-call
     overhead, as in the closed-loop runs of :func:`simulate`."""
-    if not isinstance(depth, (int, np.integer)) or depth < 1:
-        raise GaitsynthError(f"depth must be an integer >= 1, got {depth!r}")
+    depth = check_int("depth", depth, 1)
     a = np.full(shape, float(lo))
     b = np.array(np.broadcast_to(np.asarray(hi, float), shape))
     ok_hi = np.asarray(run(b) if depth == 1 else run(b[..., None])[..., 0], bool)

@@ -33,7 +33,7 @@ from typing import Any, cast
 import cvxpy as cp
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_int
 from ..models import IP2D, FailureReason, NominalGait, ranger_nominal
 from ..regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
 from ..regions.targets import nominal_gait
@@ -195,9 +195,8 @@ class SpeedFamily(Result):
     def lookup(self, nodes: int = 5) -> SpeedLookup:
         """The look-up table on ``nodes`` (1..K) of the family's targets, both ends included
         (the designs are reused, nothing is recomputed)."""
-        if not isinstance(nodes, (int, np.integer)) or not 1 <= nodes <= len(self.targets):
-            raise GaitsynthError(f"nodes must be an integer in 1..{len(self.targets)}, got {nodes!r}")
-        idx = np.unique(np.round(np.linspace(0, len(self.targets) - 1, int(nodes))).astype(int))
+        nodes = check_int("nodes", nodes, 1, len(self.targets))
+        idx = np.unique(np.round(np.linspace(0, len(self.targets) - 1, nodes)).astype(int))
         return SpeedLookup(self.model, self.targets[idx], [self.controllers[i] for i in idx],
                            [self.metrics[i] for i in idx])
 
@@ -269,10 +268,7 @@ def speed_family(model: IP2D, targets: Any, *, degree: int = 2, resolution: int 
         without a periodic gait or step-time boundary to fit α to.
     """
     t = _targets(model, targets)
-    if not isinstance(degree, (int, np.integer)) or isinstance(degree, bool) or not 0 <= degree <= 5:
-        raise GaitsynthError(f"degree must be an integer in 0..5, got {degree!r}")
-    if not isinstance(resolution, (int, np.integer)) or isinstance(resolution, bool) or resolution < 3:
-        raise GaitsynthError(f"resolution must be an integer >= 3, got {resolution!r}")
+    degree, resolution = check_int("degree", degree, 0, 5), check_int("resolution", resolution, 3)
     if design not in DESIGNS:
         raise GaitsynthError(f"design must be one of {', '.join(DESIGNS)}; got {design!r}")
     if sequences is not None:
@@ -329,9 +325,7 @@ def _speeds(*vals: Any) -> None:
 
 
 def _count(name: str, n: Any, low: int = 1) -> int:
-    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or not low <= n <= 100_000:
-        raise GaitsynthError(f"{name} must be an integer in {low}..100000, got {n!r}")
-    return int(n)
+    return check_int(name, n, low, 100_000)
 
 
 def step_schedule(levels: Sequence[float], hold: int = 40) -> np.ndarray:

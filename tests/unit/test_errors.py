@@ -1,0 +1,52 @@
+"""The shared argument checks (gaitsynth.errors) and the entry points that use them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import gaitsynth as gs
+from gaitsynth.errors import GaitsynthError, check_flags, check_int
+
+
+@given(st.integers(-10**6, 10**6), st.integers(-100, 100), st.one_of(st.none(), st.integers(-100, 100)))
+def test_check_int_is_the_range_test_on_whole_numbers(value, low, high):
+    inside = value >= low and (high is None or value <= high)
+    for given_as in (value, np.int64(value), float(value)):
+        if inside:
+            out = check_int("k", given_as, low, high)
+            assert out == value and type(out) is int
+        else:
+            with pytest.raises(GaitsynthError, match="^k must be an integer "):
+                check_int("k", given_as, low, high)
+
+
+@pytest.mark.parametrize("bad", [2.5, math.nan, math.inf, -math.inf, True, np.bool_(True), "3", None, [3], 3 + 0j])
+def test_check_int_refuses_what_is_not_a_whole_number(bad):
+    with pytest.raises(GaitsynthError, match=r"^n_max must be an integer in 1\.\.9 \(why\), got "):
+        check_int("n_max", bad, 1, 9, note=" (why)")
+
+
+def test_check_flags_names_the_flag():
+    check_flags(a=True, b=np.bool_(False))
+    with pytest.raises(GaitsynthError, match="b must be True or False, got 1"):
+        check_flags(a=True, b=1)
+
+
+@pytest.mark.parametrize("call, name", [
+    (lambda v: gs.MPC(gs.IP3D(), v, gs.Goal("upright", 0.3, 0.0)), "horizon"),
+    (lambda v: gs.plane_regions(gs.IP3D(), 0.3, n_max=v, gammas=[0.1], speeds=[0.5]), "n_max"),
+    (lambda v: gs.plane_regions(gs.IP3D(), 0.3, n_max=v, method="boundary"), "n_max"),
+    (lambda v: gs.passive_basin(0.0, resolution=v), "resolution"),
+    (lambda v: gs.capture_regions_3d(n_max=v), "n_max"),
+])
+@pytest.mark.parametrize("bad", [None, math.nan, "2", 0.5])
+def test_entry_points_name_a_bad_count(call, name, bad):
+    """Where ``int(n) != n`` was the test, None gave a TypeError and NaN a ValueError that named
+    nothing; every count now goes through check_int."""
+    with pytest.raises(GaitsynthError, match=f"^{name} must be an integer"):
+        call(bad)
