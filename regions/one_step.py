@@ -232,7 +232,9 @@ def _extremise(nlp: BoundaryNLP, c: np.ndarray, v: np.ndarray, lbx: np.ndarray,
     samples ("discovery", from the control-grid steps ``cand`` at those samples) looks for better
     branches; where it finds one, its solution is carried to every sample (from the nearest
     discovery samples on both sides, then from each sample's neighbours), keeping whatever
-    improves the objective.
+    improves the objective.  Where it only solves samples the first batch left unsolved, those
+    solutions go to their neighbours alone (a full sweep there found nothing in the IP, LIP and
+    Ranger sets: bit-identical bands, a fifth of the solves saved).
     """
     n = len(v)
     w, ok = nlp.solve(c, lbx, ubx, lo, hi, guess, purpose=purpose)
@@ -270,19 +272,28 @@ def _extremise(nlp: BoundaryNLP, c: np.ndarray, v: np.ndarray, lbx: np.ndarray,
     # a sample's bins may pick the same grid point twice: solve each distinct start once
     first = np.sort(np.unique(np.c_[rows, starts], axis=0, return_index=True)[1])
     rows, starts = rows[first], starts[first]
-    if not improve(rows, starts, alone=True).any():
+    unsolved = ~np.isfinite(obj)
+    found = improve(rows, starts, alone=True)
+    if not found.any():
         return w, ok
     before = w.copy()
-    # propagate the better branches: from the nearest discovery samples, then from neighbours
-    for side in (np.searchsorted(disc, np.arange(n), side="right") - 1,
-                 np.searchsorted(disc, np.arange(n), side="left")):
-        src = disc[np.clip(side, 0, len(disc) - 1)]
-        has = ok[src]
-        if has.any():
-            improve(np.flatnonzero(has), w[src[has]])
-    # neighbour rounds: the first tries every row from each neighbour; later ones only the rows
-    # whose neighbour changed since (the others would start where they started before)
-    moved_since = {1: np.ones(n, bool), -1: np.ones(n, bool)}
+    if (found & ~unsolved).any():
+        # a better branch: carry it to every sample from the nearest discovery samples, then
+        # from neighbours (the first round tries every row from each neighbour)
+        for side in (np.searchsorted(disc, np.arange(n), side="right") - 1,
+                     np.searchsorted(disc, np.arange(n), side="left")):
+            src = disc[np.clip(side, 0, len(disc) - 1)]
+            has = ok[src]
+            if has.any():
+                improve(np.flatnonzero(has), w[src[has]])
+        sources = np.ones(n, bool)
+    else:
+        # discovery beat no solved sample (no better branch in sight); it only solved samples
+        # that the first batch left unsolved (the IP's v0 = 0): their neighbours try them
+        sources = found
+    # neighbour rounds: each tries the rows whose neighbour changed since the last one (the
+    # others would start where they started before)
+    moved_since = {1: sources.copy(), -1: sources.copy()}
     for _ in range(3):
         changed = np.zeros(n, bool)
         for shift in (1, -1):
