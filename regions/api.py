@@ -77,7 +77,7 @@ def _settings(n_max: int, resolution: int, tol: float, state_max: float | None,
     n_max, resolution = check_int("n_max", n_max, 1), check_int("resolution", resolution, 3)
     if state_max is not None and not (math.isfinite(state_max) and state_max > 0):
         raise GaitsynthError(f"state_max must be a finite number > 0, got {state_max!r}")
-    return RegionSettings(n_max=int(n_max), resolution=int(resolution), tol=tol, state_max=state_max,
+    return RegionSettings(n_max=n_max, resolution=resolution, tol=tol, state_max=state_max,
                           nlp=nlp or NLPSettings(), probe=probe or ProbeSettings())
 
 

@@ -188,7 +188,7 @@ class MultiStepNLP:
         if not model.params.t_min < t_hi:
             raise GaitsynthError(f"t_min must be < {t_hi:g} (the longest stance phase the 3D NLPs consider), "
                                  f"got {model.params.t_min:g}")
-        self.model, self.horizon, self.goal_kind, self.soft = model, int(horizon), goal_kind, soft
+        self.model, self.horizon, self.goal_kind, self.soft = model, horizon, goal_kind, soft
         self.extremise = extremise
         n = self.horizon
         step = model.symbolic_step(substeps)

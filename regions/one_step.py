@@ -234,7 +234,7 @@ def _extremise(nlp: BoundaryNLP, c: np.ndarray, v: np.ndarray, lbx: np.ndarray,
     discovery samples on both sides, then from each sample's neighbours), keeping whatever
     improves the objective.  Where it only solves samples the first batch left unsolved, those
     solutions go to their neighbours alone (a full sweep there found nothing in the IP, LIP and
-    Ranger sets: bit-identical bands, a fifth of the solves saved).
+    Ranger sets: bit-identical bands; a fifth fewer solves in the IP set).
     """
     n = len(v)
     w, ok = nlp.solve(c, lbx, ubx, lo, hi, guess, purpose=purpose)

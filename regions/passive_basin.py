@@ -107,7 +107,7 @@ def passive_basin(slope: float, gait: PassiveGait | None = None, *, resolution: 
     th, thd = from_thesis_axes(V, X, slope)
     z = np.stack([th.ravel(), thd.ravel()])
     alive = np.isfinite(z).all(0)
-    for _ in range(int(steps)):
+    for _ in range(steps):
         idx = np.flatnonzero(alive)
         if len(idx) == 0:
             break
@@ -117,5 +117,5 @@ def passive_basin(slope: float, gait: PassiveGait | None = None, *, resolution: 
     z_star = np.array([gait.theta, gait.thetadot])
     near = alive & (np.max(np.abs(z - z_star[:, None]), axis=0) < tol)
     return PassiveBasin(slope=float(slope), gait=gait, v_axis=v_axis, x_axis=x_axis,
-                        basin=near.reshape(V.shape), survives=alive.reshape(V.shape), steps=int(steps),
+                        basin=near.reshape(V.shape), survives=alive.reshape(V.shape), steps=steps,
                         tol=float(tol), dt=float(dt))

@@ -257,11 +257,11 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     step-time safeguards (:class:`regions.multistep.StepTimeBounds`)."""
     n_max = check_int("n_max", n_max, 1)
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
-    jobs = [(model, goal, int(n_max), float(gam), v, bounds or StepTimeBounds()) for gam in g]
+    jobs = [(model, goal, n_max, float(gam), v, bounds or StepTimeBounds()) for gam in g]
     rows = work.run_jobs(executor, [functools.partial(_membership_row, *job) for job in jobs],
                          None if progress is None else lambda k: progress(f"{goal.label()}: lean {g[k - 1]:+.3f} done"))
     out = np.array([r for r, _ in rows], int).reshape(len(g), len(v))
-    return PlaneGrid(goal, int(n_max), g, v, out, int(sum(u for _, u in rows)))
+    return PlaneGrid(goal, n_max, g, v, out, int(sum(u for _, u in rows)))
 
 
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,

@@ -885,10 +885,10 @@ def stepping_stones(model: StepModel, terrain: Terrain | str, goal_stone: int | 
     check_target(model, domain, tgt)
     gs_ = grid or GridSettings(state_points=101, control_points=tuple(101 if c == "x" else 41 for c in model.control_names))
     if engine == "grid":
-        s_axis, vaxis, steps, log = _grid_engine(model, terr, int(goal_stone), tgt, int(n_max), rng, state_max, gs_)
+        s_axis, vaxis, steps, log = _grid_engine(model, terr, goal_stone, tgt, n_max, rng, state_max, gs_)
         sets = [[IntervalSet.from_mask(s_axis, (steps[:, j] >= 1) & (steps[:, j] <= n)) for j in range(len(vaxis))]
                 for n in range(1, n_max + 1)]
-        res = SteppingStones(model, terr, int(goal_stone), tgt, given, "grid", int(n_max), vaxis, rng, s_axis, steps,
+        res = SteppingStones(model, terr, goal_stone, tgt, given, "grid", n_max, vaxis, rng, s_axis, steps,
                              _pack(sets), (), log, None)
     else:
         lo, hi = domain.state_lo, domain.state_hi
@@ -898,17 +898,17 @@ def stepping_stones(model: StepModel, terrain: Terrain | str, goal_stone: int | 
                 or vs[0] < lo or vs[-1] > hi or len(vs) > 10_001:
             raise GaitsynthError(f"speeds must be increasing finite speeds in [{lo:g}, {hi:g}] (at most 10001)")
         settings = nlp or NLPSettings()
-        sets, failures, log = _nlp_engine(model, terr, int(goal_stone), tgt, int(n_max), vs, rng, state_max,
+        sets, failures, log = _nlp_engine(model, terr, goal_stone, tgt, n_max, vs, rng, state_max,
                                           settings, progress)
         s_axis = np.linspace(rng[0], rng[1], int(s_points))
         steps = _steps_from_sets(sets, terr, s_axis)
-        res = SteppingStones(model, terr, int(goal_stone), tgt, given, "nlp", int(n_max), vs, rng, s_axis, steps,
+        res = SteppingStones(model, terr, goal_stone, tgt, given, "nlp", n_max, vs, rng, s_axis, steps,
                              _pack(sets), tuple(failures), log, None)
         if cross_check:
-            g_axis, g_v, g_steps, g_log = _grid_engine(model, terr, int(goal_stone), tgt, int(n_max), rng, state_max, gs_)
+            g_axis, g_v, g_steps, g_log = _grid_engine(model, terr, goal_stone, tgt, n_max, rng, state_max, gs_)
             g_sets = [[IntervalSet.from_mask(g_axis, (g_steps[:, j] >= 1) & (g_steps[:, j] <= n))
                        for j in range(len(g_v))] for n in range(1, n_max + 1)]
-            g = SteppingStones(model, terr, int(goal_stone), tgt, given, "grid", int(n_max), g_v, rng, g_axis, g_steps,
+            g = SteppingStones(model, terr, goal_stone, tgt, given, "grid", n_max, g_v, rng, g_axis, g_steps,
                                _pack(g_sets), (), g_log, None)
             counts = {"agree": 0, "grid_only": 0, "nlp_only": 0, "near_boundary": 0}
             for n in range(1, n_max + 1):

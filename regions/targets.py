@@ -311,7 +311,7 @@ def target_regions(model: IP2D, targets: Any, *, n_max: int = 20, resolution: in
     if len(np.unique(vals)) != len(vals):
         raise GaitsynthError("targets must be distinct")
     gaits = [_gait(model, float(v), step) for v in vals]   # every target's gait before any region work
-    settings = RegionSettings(n_max=int(n_max), resolution=int(resolution))
+    settings = RegionSettings(n_max=n_max, resolution=resolution)
     engine = RegionEngine(model, settings)
     viable = engine.viable()
     checks = [f"viable: {m}" for m in viable.check()]
@@ -323,6 +323,6 @@ def target_regions(model: IP2D, targets: Any, *, n_max: int = 20, resolution: in
                          [g[0] for g in gaits], np.array([g[1] for g in gaits]),
                          np.array([[g[2], g[3]] for g in gaits]).reshape(len(vals), 2),
                          [o[0] for o in out], [o[1] for o in out], [o[2] for o in out], [o[3] for o in out],
-                         np.array([o[4] for o in out], int), viable.infinity, int(n_max), int(resolution),
+                         np.array([o[4] for o in out], int), viable.infinity, n_max, resolution,
                          checks + [c for o in out for c in o[5]],
                          {"nlp_solves": int(engine.log.nlp_solves) + sum(o[6] for o in out)})

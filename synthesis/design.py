@@ -155,7 +155,7 @@ def _c_inf_samples(ctx: DesignContext, samples: Any) -> np.ndarray:
     :func:`controller_metrics` and :func:`max_margin_slope` evaluate a controller."""
     samples = check_int("samples", samples, 5)
     lo, hi = ctx.c_inf.bounds
-    v = np.linspace(lo, hi, int(samples))[1:-1]
+    v = np.linspace(lo, hi, samples)[1:-1]
     return v[np.abs(v - ctx.gait.v) > 1e-9]
 
 

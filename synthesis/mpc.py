@@ -126,7 +126,7 @@ class MPC:
         s = settings or MPCSettings()
         if compiled is not None:
             s = dataclasses.replace(s, compiled=compiled)
-        self.model, self.horizon, self.goal, self.settings = model, int(horizon), goal, s
+        self.model, self.horizon, self.goal, self.settings = model, horizon, goal, s
         self.hard = s.nlp(model, horizon, goal.kind)
         self.soft = s.nlp(model, horizon, goal.kind, soft=True)
         self._shorter: dict[tuple[int, bool], MultiStepNLP] = {}
@@ -457,7 +457,7 @@ def evaluate_mpc(model: IP3D, horizon: int, goal: Goal, settings: EvaluationSett
         For a horizon < 1 or a model other than the 3D IP.
     """
     horizon = check_int("horizon", horizon, 1)
-    return evaluate_controller(model, MPC(model, horizon, goal, mpc), goal, settings, horizon=int(horizon),
+    return evaluate_controller(model, MPC(model, horizon, goal, mpc), goal, settings, horizon=horizon,
                                progress=progress, executor=executor)
 
 

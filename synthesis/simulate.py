@@ -278,10 +278,10 @@ def threshold(run: Callable[[np.ndarray], np.ndarray], lo: float, hi: float | np
             ok = run(m)
             a, b = np.where(active & ok, m, a), np.where(active & ~ok, m, b)
             continue
-        mids = _midpoint_tree(a, b, int(depth))
+        mids = _midpoint_tree(a, b, depth)
         ok_tree = np.asarray(run(mids), bool)
         node = np.zeros(shape, int)                  # heap order: the children of i are 2i+1, 2i+2
-        for _ in range(int(depth)):
+        for _ in range(depth):
             active = (b - a > tol) & ~done
             if not active.any():
                 break

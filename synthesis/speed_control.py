@@ -276,13 +276,13 @@ def speed_family(model: IP2D, targets: Any, *, degree: int = 2, resolution: int 
         if len(seqs) != len(t) or not all(isinstance(q, RegionSequence) and q.target.bounds == (v, v)
                                           for q, v in zip(seqs, t)):
             raise GaitsynthError("sequences must hold one RegionSequence per target, with that target")
-    designs = [_design(model, float(v), int(resolution), step, None if sequences is None else seqs[k], design)
+    designs = [_design(model, float(v), resolution, step, None if sequences is None else seqs[k], design)
                for k, v in enumerate(t)]
     theta = np.array([_theta(d[1]) for d in designs])
-    d = min(int(degree), len(t) - 1)
+    d = min(degree, len(t) - 1)
     coef, res = _fit(t, theta, d)
     return SpeedFamily(model, t, d, theta, coef, res, [x[1] for x in designs], [x[0] for x in designs],
-                       [x[2] for x in designs], None if step is None else float(step), int(resolution),
+                       [x[2] for x in designs], None if step is None else float(step), resolution,
                        design=design)
 
 
