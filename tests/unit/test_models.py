@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from gaitsynth.models import IP2D, LIP2D, IP2DParams, LIP2DParams, make_model, ranger_model, ranger_nominal
 from gaitsynth.models.base import CASADI, NUMPY
-from gaitsynth.models.ip2d import step_time
+from gaitsynth.models.ip2d import GAUSS_LEGENDRE_NODES, limit_row_nodes, step_time
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -43,6 +43,41 @@ def test_step_time_quadrature_matches_closed_form_down_to_tiny_velocities():
     np.testing.assert_allclose(quad, exact, rtol=1e-13)
     assert step_time(NUMPY, np.array([0.0]), np.array([0.5]))[0] == math.inf
     assert step_time(NUMPY, np.array([0.0]), np.array([0.0]))[0] == 0.0
+
+
+@pytest.mark.parametrize("t_min", [0.1, 0.25, 0.4, 0.5, 0.8, 1.0, 1.5, 3.0])
+def test_step_time_limit_row_keeps_the_exact_feasible_set(t_min):
+    """The t_min row's quadrature (limit_row_nodes) is exact to 1e-14 wherever the row can be
+    active (quadrature interval U < t_min) and >= t_min wherever U >= t_min, as the exact t_st."""
+    import casadi as ca
+    nodes = limit_row_nodes(t_min)
+    assert 2 <= nodes <= GAUSS_LEGENDRE_NODES
+    vs, xs = ca.SX.sym("v"), ca.SX.sym("x")
+    V, X = (a.ravel() for a in np.meshgrid(np.geomspace(1e-4, 1.0, 300), np.linspace(1e-4, 1.9999, 300)))
+    quad = np.asarray(ca.Function("t", [vs, xs], [step_time(CASADI, vs, xs, nodes=nodes)]).map(len(V))(V, X)).ravel()
+    exact = step_time(NUMPY, V, X)
+    c = np.sqrt(1 - X * X / 4)
+    upper = np.arcsinh(2 * (X / (4 * np.sqrt((1 + c) / 2))) / V)
+    short = upper < t_min
+    assert short.any()
+    np.testing.assert_allclose(quad[short], exact[short], rtol=1e-14)
+    assert np.all(quad[~short] >= t_min) and np.all(exact[~short] >= t_min)
+
+
+def test_limited_ip_rows_agree_with_the_numeric_model_near_the_limit():
+    """Symbolic and numeric t_min rows of the limited IP agree where the limit is close to active."""
+    model = IP2D(p_max=0.25, t_min=0.5, x_max=1.0)
+    f = model.symbolic
+    row = [r.name for r in model.rows].index("t_min")
+    v0 = np.linspace(0.05, 1.0, 40)
+    for x in (0.2, 0.5, 0.9):
+        u = np.c_[np.full_like(v0, x), np.full_like(v0, 0.1)]
+        g_num = model.constraint_values(v0[:, None], u)[:, row]
+        g_sym = np.array([float(np.asarray(f([a], b)[1])[row, 0]) for a, b in zip(v0, u)])
+        near = np.abs(g_num) < 0.3
+        assert near.any()
+        np.testing.assert_allclose(g_sym[near], g_num[near], rtol=0, atol=1e-13)
+        assert np.all((g_sym <= 0) == (g_num <= 0))
 
 
 def _ip_replay(v0, x, p):
