@@ -328,6 +328,52 @@ class StepModel(Model):
         ``events`` are the values of :attr:`event_names` (numbers or CasADi symbols)."""
 
     @property
+    def fixed_state_rows(self) -> tuple[tuple[str, int], ...]:
+        """Rows that, at a fixed state, depend on one control alone and monotonically, as
+        ``(row name, control index)``: at a fixed state such a row is a bound on that control
+        (:meth:`fixed_state_bounds`), which the NLP engine imposes instead of the row where it
+        solves at fixed states (the IP's step-time limit 3.31b, whose symbolic form is a
+        quadrature).  None by default."""
+        return ()
+
+    def fixed_state_bounds(self, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The control box at each state (rows of ``state``) tightened by the rows of
+        :attr:`fixed_state_rows`: (lo, hi), each (states, controls), lo > hi where such a row
+        holds for no value of its control.  Each row's end is found by bisection on the numeric
+        rows (64 halvings of the control range) and taken on the feasible side, so the bound
+        implies the row to rounding; a control range without a finite end is left alone."""
+        s = np.atleast_2d(np.asarray(state, float))
+        box = self.control_box
+        lo = np.tile(np.asarray(box.lo, float), (len(s), 1))
+        hi = np.tile(np.asarray(box.hi, float), (len(s), 1))
+        base = np.where(np.isfinite(lo[0]), lo[0], np.where(np.isfinite(hi[0]), hi[0], 0.0))
+        names = self.row_names
+        for name, j in self.fixed_state_rows:
+            a, b = float(box.lo[j]), float(box.hi[j])
+            if not (math.isfinite(a) and math.isfinite(b)):
+                continue
+            r = names.index(name)
+
+            def violated(x: np.ndarray, r: int = r, j: int = j) -> np.ndarray:
+                u = np.tile(base, (len(s), 1))
+                u[:, j] = x
+                return ~(self.constraint_values(s, u)[:, r] <= 0)      # NaN counts as violated
+
+            at_a, at_b = violated(np.full(len(s), a)), violated(np.full(len(s), b))
+            left, right = np.full(len(s), a), np.full(len(s), b)       # at_a: feasible side right
+            for _ in range(64):
+                mid = 0.5 * (left + right)
+                bad = violated(mid)
+                go_right = np.where(at_a, bad, ~bad)
+                left, right = np.where(go_right, mid, left), np.where(go_right, right, mid)
+            lower = at_a & ~at_b
+            upper = ~at_a & at_b
+            lo[lower, j] = np.maximum(lo[lower, j], right[lower])
+            hi[upper, j] = np.minimum(hi[upper, j], left[upper])
+            lo[at_a & at_b, j], hi[at_a & at_b, j] = np.inf, -np.inf
+        return lo, hi
+
+    @property
     def event_box(self) -> Box:
         """Bounds of the events inside the NLPs."""
         return Box(self.event_names, (), ())

@@ -133,6 +133,10 @@ class Bounded(StepModel):
         reason = self._state_failure()
         return tuple(Row(name, reason) for name, _ in self._bounds()) + self.base.rows
 
+    @property
+    def fixed_state_rows(self) -> tuple[tuple[str, int], ...]:
+        return self.base.fixed_state_rows
+
     def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True,
                    events: Any = ()) -> Equations:
         eq = self.base._equations(ops, state, control, timing=timing, events=events)

@@ -97,7 +97,8 @@ def limit_row_nodes(t_min: float) -> int:
     ρ = ξ + sqrt(ξ² - 1), ξ = 2σ*/t_min - 1.  This returns the N of a 1e-16 bound plus four
     (measured: 8 nodes reach the rounding floor, ~1e-15 relative, at t_min = 0.5, 14 at 1.0;
     ``tests/unit/test_models.py``), and all :data:`GAUSS_LEGENDRE_NODES` where ρ <= 1.5.
-    Ranger's t_min = 0.4 gets 12 nodes instead of 32, its region NLPs ~1.4x faster.
+    Ranger's t_min = 0.4 gets 12 nodes instead of 32.  (Where the state is fixed, the region
+    NLPs impose the row as a step-size bound instead: :attr:`IP2D.fixed_state_rows`.)
     """
     xi = 2.0 * math.asinh(2.0) / t_min - 1.0
     rho = xi + math.sqrt(xi * xi - 1.0) if xi > 1.0 else 0.0
@@ -172,6 +173,12 @@ class IP2D(SquaredVelocityEncoding, StepModel):
             rows += [Row("collision_after_midstance", F.STEP_SIZE_RANGE),
                      Row("midstance_after_collision", F.NO_MIDSTANCE)]
         return tuple(rows)
+
+    @property
+    def fixed_state_rows(self) -> tuple[tuple[str, int], ...]:
+        """The step-time limit 3.31b: at a fixed v0, t_st grows with the step size x alone, so
+        t_st >= t_min is a lower bound on x."""
+        return (("t_min", 0),) if self.params.t_min > 0 else ()
 
     def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True,
                    events: Any = ()) -> Equations:

@@ -19,7 +19,10 @@ Rows that only bound one variable (``a w_j + b <= 0`` with a constant ``a``: the
 ``-x <= 0`` or ``p - p_max <= 0``) are left out of a solve whose decision bounds already imply
 them: the same feasible set with fewer constraint rows (IPOPT keeps variable bounds without
 slack variables; the unconstrained IP keeps 5 of its 10 rows, and its region set solves about
-a quarter faster).  The replay still checks every row.
+a quarter faster).  Rows that, at a fixed state, bound one control alone and monotonically
+(:attr:`~gaitsynth.models.StepModel.fixed_state_rows`: the IP's step-time limit 3.31b, a
+quadrature symbolically) are likewise replaced by that control's bound, found on the exact
+numeric row, wherever the state is fixed (every band sample).  The replay still checks every row.
 """
 
 from __future__ import annotations
@@ -149,8 +152,10 @@ class _Problem:
     settings in a process (building an IPOPT solver costs up to a second).
 
     ``lean`` is the point function without the rows that bound one variable alone; those rows
-    are ``w[bound_var] <= bound_val`` where ``bound_upper``, else ``>=``.  Solvers and SQP are
-    kept per (size, explore, lean) and per lean."""
+    are ``w[bound_var] <= bound_val`` where ``bound_upper``, else ``>=``.  ``fixed`` leaves out
+    the model's :attr:`~gaitsynth.models.StepModel.fixed_state_rows` too (solves at fixed states
+    impose them as control bounds).  Solvers and SQP are kept per (size, explore, lean, fixed)
+    and per (lean, fixed)."""
 
     dim: int
     n_rows: int
@@ -162,8 +167,13 @@ class _Problem:
     bound_var: np.ndarray
     bound_val: np.ndarray
     bound_upper: np.ndarray
-    solvers: dict[tuple[int, bool, bool], ca.Function]
-    sqp: dict[bool, ca.Function]
+    solvers: dict[tuple[int, bool, bool, bool], ca.Function]
+    sqp: dict[tuple[bool, bool], ca.Function]
+    fixed: dict[bool, tuple[ca.Function, int]] = dataclasses.field(default_factory=dict)
+    """The point function (and its row count) without the model's fixed-state rows, plain and
+    lean (empty for a model without such rows)."""
+    fixed_cache: dict[float, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    """The fixed-state control bounds per state value (computed once per state and process)."""
 
 
 def _single_bound(w: ca.SX, row: ca.SX) -> tuple[int, float, bool] | None:
@@ -196,13 +206,23 @@ def _problem(model: StepModel, settings: NLPSettings) -> _Problem:
         raise GaitsynthError(f"{model.name}: the successors must come in groups of {ns}, got {len(succ)}")
     rows = [ca.SX(r) for r in eq.rows]
     bounds = [_single_bound(w, r) for r in rows]
-    kept = [r for r, b in zip(rows, bounds) if b is None]
     simple = [b for b in bounds if b is not None]
-    point = ca.Function("point", [w, c], [ca.dot(c, w), ca.vertcat(*rows, *eq.residuals, *succ)])
-    lean = ca.Function("lean", [w, c], [ca.dot(c, w), ca.vertcat(*kept, *eq.residuals, *succ)])
-    return _Problem(dim, len(rows), ne, len(succ) // ns, point, lean, len(kept),
+    by_fixed = {name for name, _ in model.fixed_state_rows}
+    fixed_row = [name in by_fixed for name in model.row_names]
+
+    def function(name: str, keep: list[bool]) -> tuple[ca.Function, int]:
+        kept = [r for r, k in zip(rows, keep) if k]
+        return ca.Function(name, [w, c], [ca.dot(c, w), ca.vertcat(*kept, *eq.residuals, *succ)]), len(kept)
+
+    point, _ = function("point", [True] * len(rows))
+    lean, n_lean = function("lean", [b is None for b in bounds])
+    fixed = {} if not any(fixed_row) else {
+        is_lean: function(f"fixed{'_lean' if is_lean else ''}",
+                          [not (f or (is_lean and b is not None)) for f, b in zip(fixed_row, bounds)])
+        for is_lean in (False, True)}
+    return _Problem(dim, len(rows), ne, len(succ) // ns, point, lean, n_lean,
                     np.array([b[0] for b in simple], int), np.array([b[1] for b in simple], float),
-                    np.array([b[2] for b in simple], bool), {}, {})
+                    np.array([b[2] for b in simple], bool), {}, {}, fixed)
 
 
 def ipopt_options(settings: NLPSettings, tol: float, iters: int, *, fixed_control: bool = False) -> dict[str, Any]:
@@ -237,42 +257,47 @@ class BoundaryNLP:
         self._point = self._problem.point
         self._solvers = self._problem.solvers
 
-    def _function(self, lean: bool) -> ca.Function:
-        """The point function with every row, or ``lean``: without the rows that bound one variable."""
+    def _function(self, lean: bool, fixed: bool = False) -> ca.Function:
+        """The point function with every row, or ``lean``: without the rows that bound one
+        variable; ``fixed``: without the fixed-state rows (imposed as control bounds)."""
+        if fixed:
+            return self._problem.fixed[lean][0]
         return self._problem.lean if lean else self._point
 
-    def _sqp(self, lean: bool = False) -> ca.Function:
+    def _sqp(self, lean: bool = False, fixed: bool = False) -> ca.Function:
         """An active-set SQP (CasADi sqpmethod + qrqp) for single points: from a start near a
         vertex of thin feasible wedges it stays in that basin, where IPOPT's barrier may not."""
-        if lean not in self._problem.sqp:
+        if (lean, fixed) not in self._problem.sqp:
             w = ca.SX.sym("w", self.dim)
             c = ca.SX.sym("c", self.dim)
-            f, g = self._function(lean)(w, c)
+            f, g = self._function(lean, fixed)(w, c)
             quiet = {"print_header": False, "print_iter": False, "print_info": False,
                      "error_on_fail": False}
-            self._problem.sqp[lean] = ca.nlpsol(
-                f"boundary_{self.model.name.replace('-', '_')}_sqp{'_lean' if lean else ''}", "sqpmethod",
+            self._problem.sqp[lean, fixed] = ca.nlpsol(
+                f"boundary_{self.model.name.replace('-', '_')}_sqp{'_lean' if lean else ''}"
+                f"{'_fixed' if fixed else ''}", "sqpmethod",
                 {"x": w, "p": c, "f": f, "g": g},
                 {"qpsol": "qrqp", "qpsol_options": {**quiet, "max_iter": QP_MAX_ITER}, "print_time": False,
                  "show_eval_warnings": False,
                  "print_iteration": False, "print_header": False, "print_status": False,
                  "error_on_fail": False, "max_iter": 60, "tol_pr": 1e-11, "tol_du": 1e-10})
-        return self._problem.sqp[lean]
+        return self._problem.sqp[lean, fixed]
 
-    def _solver(self, size: int, explore: bool = False, lean: bool = False) -> ca.Function:
+    def _solver(self, size: int, explore: bool = False, lean: bool = False, fixed: bool = False) -> ca.Function:
         """The IPOPT solver for ``size`` independent points; ``explore`` solvers stop early
         (loose tolerance, few iterations): they only look for basins that are polished later;
-        ``lean`` ones leave out the rows that bound one variable alone."""
-        key = (size, explore, lean)
+        ``lean`` ones leave out the rows that bound one variable alone, ``fixed`` ones the
+        fixed-state rows."""
+        key = (size, explore, lean, fixed)
         if key not in self._solvers:
             W = ca.MX.sym("W", self.dim, size)
             C = ca.MX.sym("c", self.dim)
-            obj, g = self._function(lean).map(size)(W, ca.repmat(C, 1, size))
+            obj, g = self._function(lean, fixed).map(size)(W, ca.repmat(C, 1, size))
             s = self.settings
             tol, iters = (1e-5, 40) if explore else (s.tol, s.max_iter)
             self._solvers[key] = ca.nlpsol(
                 f"boundary_{self.model.name.replace('-', '_')}_{size}{'_explore' if explore else ''}"
-                f"{'_lean' if lean else ''}", "ipopt",
+                f"{'_lean' if lean else ''}{'_fixed' if fixed else ''}", "ipopt",
                 {"x": ca.vec(W), "p": C, "f": ca.sum2(obj), "g": ca.vec(g)},
                 ipopt_options(s, tol, iters, fixed_control=bool(np.any(
                     np.asarray(self.model.control_box.lo) == np.asarray(self.model.control_box.hi)))))
@@ -287,11 +312,39 @@ class BoundaryNLP:
         return bool(np.all(ubx[:, p.bound_var[up]] <= p.bound_val[up])
                     and np.all(lbx[:, p.bound_var[~up]] >= p.bound_val[~up]))
 
-    def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int, lean: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def _fixed_state(self, lbx: np.ndarray, ubx: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """For solves at fixed states (``lbx = ubx`` on the state) of a model with fixed-state rows:
+        the decision bounds with those rows' control bounds imposed (rows: points), or None where
+        the fixed-state NLP does not apply (a free state, no such rows, or a point where a row
+        holds nowhere in the control range: that NLP keeps the row and reports it)."""
+        p = self._problem
+        ns = len(self.model.state_names)
+        if not p.fixed or ns != 1 or not np.array_equal(lbx[:, :ns], ubx[:, :ns]):
+            return None
+        states = lbx[:, 0]
+        new = [v for v in dict.fromkeys(states.tolist()) if v not in p.fixed_cache]
+        if new:
+            lo, hi = self.model.fixed_state_bounds(np.array(new)[:, None])
+            p.fixed_cache.update((v, (lo[k], hi[k])) for k, v in enumerate(new))
+        clo = np.array([p.fixed_cache[v][0] for v in states.tolist()])
+        chi = np.array([p.fixed_cache[v][1] for v in states.tolist()])
+        nc = clo.shape[1]
+        lo, hi = lbx.copy(), ubx.copy()
+        lo[:, ns:ns + nc] = np.maximum(lo[:, ns:ns + nc], clo)
+        hi[:, ns:ns + nc] = np.minimum(hi[:, ns:ns + nc], chi)
+        if np.any(lo > hi):
+            return None
+        return lo, hi
+
+    def _bounds(self, lo: np.ndarray, hi: np.ndarray, size: int, lean: bool = False,
+                fixed: bool = False) -> tuple[np.ndarray, np.ndarray]:
         enc = self.model.encode_state
         eq = np.zeros((size, self.n_residuals))
         k = self._problem.n_outcomes     # every outcome of the step lands in [lo, hi]
-        rows = self._problem.n_lean_rows if lean else self.n_rows
+        if fixed:
+            rows = self._problem.fixed[lean][1]
+        else:
+            rows = self._problem.n_lean_rows if lean else self.n_rows
         lbg = np.c_[np.full((size, rows), -np.inf), eq, np.tile(enc(lo), (1, k))]
         ubg = np.c_[np.zeros((size, rows)), eq, np.tile(enc(hi), (1, k))]
         return lbg.ravel(), ubg.ravel()
@@ -299,9 +352,13 @@ class BoundaryNLP:
     def _run(self, size: int, c: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lo: np.ndarray,
              hi: np.ndarray, x0: np.ndarray, explore: bool = False, sqp: bool = False
              ) -> tuple[np.ndarray, SolverStatus]:
+        tightened = self._fixed_state(lbx, ubx)
+        fixed = tightened is not None
+        if tightened is not None:
+            lbx, ubx = tightened
         lean = self._implied(lbx, ubx)
-        solver = self._sqp(lean) if sqp else self._solver(size, explore, lean)
-        lbg, ubg = self._bounds(lo, hi, size, lean)
+        solver = self._sqp(lean, fixed) if sqp else self._solver(size, explore, lean, fixed)
+        lbg, ubg = self._bounds(lo, hi, size, lean, fixed)
         t0 = time.perf_counter()
         previous = signal.getsignal(signal.SIGINT)
         try:

@@ -64,3 +64,38 @@ def test_rows_that_bound_one_variable_leave_the_nlp_only_where_the_bounds_imply_
     assert ok_lean.all() and ok_full.all()
     assert np.all(w_full[:, 1] <= 0.9 + 1e-9)
     np.testing.assert_allclose(w_lean, w_full, atol=1e-8)
+
+
+class _RowLimitedIP(IP2D):
+    """The limited IP with its step-time limit kept as an NLP row at fixed states too."""
+
+    @property
+    def fixed_state_rows(self):
+        return ()
+
+
+def test_the_step_time_limit_is_a_step_size_bound_at_fixed_states():
+    model = IP2D(t_min=0.5, p_max=0.4)
+    v = np.array([0.0, 1e-3, 0.2, 0.5, 0.9])
+    lo, hi = model.fixed_state_bounds(v[:, None])
+    row = model.row_names.index("t_min")
+    g = lambda x: model.constraint_values(v[:, None], np.c_[x, np.zeros(len(v))])[:, row]
+    assert np.all(g(lo[:, 0]) <= 0) and np.all(g(lo[:, 0] * (1 - 1e-9))[1:] > 0)   # the bound is the row's root
+    assert lo[0, 0] < 1e-15                           # at rest any step lasts forever
+    np.testing.assert_array_equal(hi, np.tile([2.0, 0.4], (len(v), 1)))
+    assert IP2D().fixed_state_rows == () and IP2D().fixed_state_bounds(v[:, None])[0].shape == (5, 2)
+
+
+def test_fixed_state_solves_impose_the_limit_as_a_bound_with_the_same_band_ends():
+    v = np.linspace(0.35, 0.6, 6)
+    ends = []
+    for model in (IP2D(t_min=0.5), _RowLimitedIP(t_min=0.5)):
+        nlp = BoundaryNLP(model)
+        c, lbx, ubx, lo, hi, x0 = _band_problem(nlp, v, np.full(len(v), 0.5))
+        w, ok = nlp.solve(c, lbx, ubx, lo, hi, x0)
+        assert ok.all()
+        ends.append(w[:, 1])
+        assert any(key[3] for key in nlp._problem.solvers) == (model.fixed_state_rows != ())
+    np.testing.assert_allclose(ends[0], ends[1], atol=1e-9)
+    # the limit is active on these band ends: the smallest step whose stance lasts t_min
+    assert np.sum(np.isclose(ends[0], IP2D(t_min=0.5).fixed_state_bounds(v[:, None])[0][:, 0], atol=1e-12)) >= 3
