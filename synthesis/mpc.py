@@ -76,12 +76,11 @@ class MPCSettings:
     compiled: bool | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.substeps, int) or self.substeps < 4:
-            raise GaitsynthError(f"substeps must be an integer >= 4, got {self.substeps!r}")
+        object.__setattr__(self, "substeps", check_int("substeps", self.substeps, 4))
         if not (0 <= self.margin < 0.1):
             raise GaitsynthError(f"margin must be in [0, 0.1), got {self.margin!r}")
-        if self.max_iter is not None and (not isinstance(self.max_iter, int) or self.max_iter < 1):
-            raise GaitsynthError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+        if self.max_iter is not None:
+            object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1))
         if not (self.stage_weight >= 0 and math.isfinite(self.stage_weight)):
             raise GaitsynthError(f"stage_weight must be finite and >= 0, got {self.stage_weight!r}")
 

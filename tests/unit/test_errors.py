@@ -43,6 +43,8 @@ def test_check_flags_names_the_flag():
     (lambda v: gs.plane_regions(gs.IP3D(), 0.3, n_max=v, method="boundary"), "n_max"),
     (lambda v: gs.passive_basin(0.0, resolution=v), "resolution"),
     (lambda v: gs.capture_regions_3d(n_max=v), "n_max"),
+    (lambda v: gs.MPCSettings(max_iter=v if v is not None else True), "max_iter"),
+    (lambda v: gs.MPCSettings(substeps=v), "substeps"),
 ])
 @pytest.mark.parametrize("bad", [None, math.nan, "2", 0.5])
 def test_entry_points_name_a_bad_count(call, name, bad):
