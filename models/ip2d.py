@@ -100,6 +100,8 @@ def limit_row_nodes(t_min: float) -> int:
     Ranger's t_min = 0.4 gets 12 nodes instead of 32.  (Where the state is fixed, the region
     NLPs impose the row as a step-size bound instead: :attr:`IP2D.fixed_state_rows`.)
     """
+    if not (t_min > 0 and math.isfinite(t_min)):
+        raise GaitsynthError(f"t_min must be finite and > 0, got {t_min!r}")
     xi = 2.0 * math.asinh(2.0) / t_min - 1.0
     rho = xi + math.sqrt(xi * xi - 1.0) if xi > 1.0 else 0.0
     if rho <= 1.5:

@@ -151,29 +151,37 @@ class _Problem:
     built from it (by batch size), shared by every :class:`BoundaryNLP` of the same model and
     settings in a process (building an IPOPT solver costs up to a second).
 
-    ``lean`` is the point function without the rows that bound one variable alone; those rows
-    are ``w[bound_var] <= bound_val`` where ``bound_upper``, else ``>=``.  ``fixed`` leaves out
-    the model's :attr:`~gaitsynth.models.StepModel.fixed_state_rows` too (solves at fixed states
-    impose them as control bounds).  Solvers and SQP are kept per (size, explore, lean, fixed)
-    and per (lean, fixed)."""
+    ``functions[lean, fixed]`` is the point function and its number of rows: with every row, or
+    ``lean``: without the rows that bound one variable alone (those rows are
+    ``w[bound_var] <= bound_val`` where ``bound_upper``, else ``>=``), ``fixed``: without the
+    model's :attr:`~gaitsynth.models.StepModel.fixed_state_rows` (solves at fixed states impose
+    them as control bounds; only for models that have such rows).  Solvers and SQP are kept per
+    (size, explore, lean, fixed) and per (lean, fixed)."""
 
     dim: int
-    n_rows: int
     n_residuals: int
     n_outcomes: int
-    point: ca.Function
-    lean: ca.Function
-    n_lean_rows: int
+    functions: dict[tuple[bool, bool], tuple[ca.Function, int]]
     bound_var: np.ndarray
     bound_val: np.ndarray
     bound_upper: np.ndarray
-    solvers: dict[tuple[int, bool, bool, bool], ca.Function]
-    sqp: dict[tuple[bool, bool], ca.Function]
-    fixed: dict[bool, tuple[ca.Function, int]] = dataclasses.field(default_factory=dict)
-    """The point function (and its row count) without the model's fixed-state rows, plain and
-    lean (empty for a model without such rows)."""
+    solvers: dict[tuple[int, bool, bool, bool], ca.Function] = dataclasses.field(default_factory=dict)
+    sqp: dict[tuple[bool, bool], ca.Function] = dataclasses.field(default_factory=dict)
     fixed_cache: dict[float, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
     """The fixed-state control bounds per state value (computed once per state and process)."""
+
+    @property
+    def n_rows(self) -> int:
+        return self.functions[False, False][1]
+
+    @property
+    def n_lean_rows(self) -> int:
+        return self.functions[True, False][1]
+
+    @property
+    def has_fixed(self) -> bool:
+        """Whether the model has fixed-state rows (and the ``fixed`` functions exist)."""
+        return (False, True) in self.functions
 
 
 def _single_bound(w: ca.SX, row: ca.SX) -> tuple[int, float, bool] | None:
@@ -214,15 +222,13 @@ def _problem(model: StepModel, settings: NLPSettings) -> _Problem:
         kept = [r for r, k in zip(rows, keep) if k]
         return ca.Function(name, [w, c], [ca.dot(c, w), ca.vertcat(*kept, *eq.residuals, *succ)]), len(kept)
 
-    point, _ = function("point", [True] * len(rows))
-    lean, n_lean = function("lean", [b is None for b in bounds])
-    fixed = {} if not any(fixed_row) else {
-        is_lean: function(f"fixed{'_lean' if is_lean else ''}",
-                          [not (f or (is_lean and b is not None)) for f, b in zip(fixed_row, bounds)])
-        for is_lean in (False, True)}
-    return _Problem(dim, len(rows), ne, len(succ) // ns, point, lean, n_lean,
+    functions = {(lean, fixed): function(("lean" if lean else "point") + ("_fixed" if fixed else ""),
+                                         [not ((lean and b is not None) or (fixed and f))
+                                          for f, b in zip(fixed_row, bounds)])
+                 for lean in (False, True) for fixed in ((False, True) if any(fixed_row) else (False,))}
+    return _Problem(dim, ne, len(succ) // ns, functions,
                     np.array([b[0] for b in simple], int), np.array([b[1] for b in simple], float),
-                    np.array([b[2] for b in simple], bool), {}, {}, fixed)
+                    np.array([b[2] for b in simple], bool))
 
 
 def ipopt_options(settings: NLPSettings, tol: float, iters: int, *, fixed_control: bool = False) -> dict[str, Any]:
@@ -254,15 +260,12 @@ class BoundaryNLP:
         self._problem = _problem(model, self.settings)
         self.dim, self.n_rows = self._problem.dim, self._problem.n_rows
         self.n_residuals = self._problem.n_residuals
-        self._point = self._problem.point
         self._solvers = self._problem.solvers
 
     def _function(self, lean: bool, fixed: bool = False) -> ca.Function:
         """The point function with every row, or ``lean``: without the rows that bound one
         variable; ``fixed``: without the fixed-state rows (imposed as control bounds)."""
-        if fixed:
-            return self._problem.fixed[lean][0]
-        return self._problem.lean if lean else self._point
+        return self._problem.functions[lean, fixed][0]
 
     def _sqp(self, lean: bool = False, fixed: bool = False) -> ca.Function:
         """An active-set SQP (CasADi sqpmethod + qrqp) for single points: from a start near a
@@ -319,7 +322,7 @@ class BoundaryNLP:
         holds nowhere in the control range: that NLP keeps the row and reports it)."""
         p = self._problem
         ns = len(self.model.state_names)
-        if not p.fixed or ns != 1 or not np.array_equal(lbx[:, :ns], ubx[:, :ns]):
+        if not p.has_fixed or ns != 1 or not np.array_equal(lbx[:, :ns], ubx[:, :ns]):
             return None
         states = lbx[:, 0]
         new = [v for v in dict.fromkeys(states.tolist()) if v not in p.fixed_cache]
@@ -341,10 +344,7 @@ class BoundaryNLP:
         enc = self.model.encode_state
         eq = np.zeros((size, self.n_residuals))
         k = self._problem.n_outcomes     # every outcome of the step lands in [lo, hi]
-        if fixed:
-            rows = self._problem.fixed[lean][1]
-        else:
-            rows = self._problem.n_lean_rows if lean else self.n_rows
+        rows = self._problem.functions[lean, fixed][1]
         lbg = np.c_[np.full((size, rows), -np.inf), eq, np.tile(enc(lo), (1, k))]
         ubg = np.c_[np.zeros((size, rows)), eq, np.tile(enc(hi), (1, k))]
         return lbg.ravel(), ubg.ravel()

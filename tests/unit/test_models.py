@@ -64,6 +64,13 @@ def test_step_time_limit_row_keeps_the_exact_feasible_set(t_min):
     assert np.all(quad[~short] >= t_min) and np.all(exact[~short] >= t_min)
 
 
+@pytest.mark.parametrize("bad", [0.0, -0.4, math.nan, math.inf])
+def test_limit_row_nodes_refuses_a_limit_that_is_not_one(bad):
+    from gaitsynth.errors import GaitsynthError
+    with pytest.raises(GaitsynthError, match="^t_min must be finite and > 0"):
+        limit_row_nodes(bad)
+
+
 def test_limited_ip_rows_agree_with_the_numeric_model_near_the_limit():
     """Symbolic and numeric t_min rows of the limited IP agree where the limit is close to active."""
     model = IP2D(p_max=0.25, t_min=0.5, x_max=1.0)
