@@ -343,6 +343,9 @@ class StepModel(Model):
         rows (64 halvings of the control range) and taken on the feasible side, so the bound
         implies the row to rounding; a control range without a finite end is left alone."""
         s = np.atleast_2d(np.asarray(state, float))
+        if s.shape[-1:] != (len(self.state_names),) or not np.all(np.isfinite(s)):
+            raise GaitsynthError(f"state must be finite, with {len(self.state_names)} coordinate(s) "
+                                 f"{self.state_names} per row; got shape {s.shape}")
         box = self.control_box
         lo = np.tile(np.asarray(box.lo, float), (len(s), 1))
         hi = np.tile(np.asarray(box.hi, float), (len(s), 1))

@@ -2,10 +2,15 @@
 points keep batch solutions equal to solving them one by one, short chunks are padded only to the
 next power of two, and every failure is logged once."""
 
+import math
+
 import numpy as np
+import pytest
 from gaitsynth.models import IP2D
 from gaitsynth.regions.nlp import BoundaryNLP
 from gaitsynth.regions.one_step import make_domain
+
+from gaitsynth.errors import GaitsynthError
 
 
 def _band_problem(nlp, v, target):
@@ -84,6 +89,9 @@ def test_the_step_time_limit_is_a_step_size_bound_at_fixed_states():
     assert lo[0, 0] < 1e-15                           # at rest any step lasts forever
     np.testing.assert_array_equal(hi, np.tile([2.0, 0.4], (len(v), 1)))
     assert IP2D().fixed_state_rows == () and IP2D().fixed_state_bounds(v[:, None])[0].shape == (5, 2)
+    for bad in ([[math.nan]], [[math.inf]], [[0.3, 0.1]]):
+        with pytest.raises(GaitsynthError, match="^state must be finite"):
+            model.fixed_state_bounds(bad)
 
 
 def test_fixed_state_solves_impose_the_limit_as_a_bound_with_the_same_band_ends():
