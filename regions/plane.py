@@ -104,20 +104,33 @@ def _verified(model: IP3D, goal: Goal, gamma: float, plan: Plan) -> bool:
                 and _replayed(model, goal, (gamma, max(plan.v0, 0.0)), plan))
 
 
+def _seed(seed: MultiStepNLP, goal: Goal, gamma: float, speed: float,
+          seeds: dict[tuple[float, float], Plan]) -> Plan:
+    """The feasible plan of the interior state (γ0, speed) a cold restart starts from (each cold
+    guess gait in turn until one converges), solved once per state: the upper and lower boundary
+    problems of a slice restart from the same states, and the solves are deterministic."""
+    key = (gamma, speed)
+    if key not in seeds:
+        for variant in range(len(GUESS_GAITS)):
+            inner = seed.solve((gamma, speed), goal, variant)
+            if inner.success:
+                break
+        seeds[key] = inner
+    return seeds[key]
+
+
 def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, seed: MultiStepNLP, goal: Goal,
-              gamma: float, warm: Plan | None) -> tuple[Plan | None, SolverStatus]:
+              gamma: float, warm: Plan | None, seeds: dict[tuple[float, float], Plan]
+              ) -> tuple[Plan | None, SolverStatus]:
     """The verified extreme speed on one slice: warm start first, then cold restarts from the
-    feasible plans of interior states (speeds :data:`RESTART_SPEEDS`); each converged coarse
-    solution is polished on the fine model before its replay."""
+    feasible plans of interior states (speeds :data:`RESTART_SPEEDS`, see :func:`_seed`); each
+    converged coarse solution is polished on the fine model before its replay."""
     best: Plan | None = None
     status = SolverStatus.NOT_RUN
     starts: list[Plan | float] = ([warm] if warm is not None else []) + list(RESTART_SPEEDS)
     for start in starts:
         if isinstance(start, float):
-            for variant in range(len(GUESS_GAITS)):
-                inner = seed.solve((gamma, start), goal, variant)
-                if inner.success:
-                    break
+            inner = _seed(seed, goal, gamma, start, seeds)
             if not inner.success:
                 status = inner.status
                 continue
@@ -142,9 +155,12 @@ def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, seed: MultiSte
 def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
                        gammas: Sequence[float] | np.ndarray | None = None,
                        progress: Callable[[str], None] | None = None,
-                       bounds: StepTimeBounds | None = None) -> PlaneRegions:
+                       bounds: StepTimeBounds | None = None,
+                       ends: Sequence[str] = ("max", "min")) -> PlaneRegions:
     """C_1..C_n_max of ``goal`` on the lean slices ``gammas`` (default 24 in [-0.6, 0.6]);
-    ``bounds``: the NLPs' step-time safeguards (:class:`regions.multistep.StepTimeBounds`).
+    ``bounds``: the NLPs' step-time safeguards (:class:`regions.multistep.StepTimeBounds`);
+    ``ends``: the boundary problems solved, ``"max"`` (upper speed bound ``hi``) and/or
+    ``"min"`` (``lo``); an end not asked for stays NaN (and so does the area).
 
     An even count keeps γ0 = 0 off the grid: there v0 -> 0 is the upright equilibrium, which
     never falls, so the lower bound is an infimum no finite plan attains."""
@@ -152,6 +168,8 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     g = np.linspace(-0.6, 0.6, 24) if gammas is None else np.asarray(gammas, float)
     if g.ndim != 1 or len(g) < 2 or np.any(np.diff(g) <= 0) or np.any(np.abs(g) >= math.pi / 2):
         raise GaitsynthError("gammas must be increasing lean angles in (-pi/2, pi/2), at least two")
+    if isinstance(ends, str) or not ends or any(e not in ("max", "min") for e in ends) or len(set(ends)) < len(ends):
+        raise GaitsynthError(f"ends must be 'max' and/or 'min' (a sequence, each once), got {ends!r}")
     lo = np.full((n_max, len(g)), np.nan)
     hi = np.full((n_max, len(g)), np.nan)
     statuses: list[tuple[tuple[SolverStatus, ...], ...]] = []
@@ -165,13 +183,17 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
         upper = MultiStepNLP(model, n, goal.kind, extremise="max", bounds=bounds)
         upper_fine = MultiStepNLP(model, n, goal.kind, extremise="max", substeps=POLISH_SUBSTEPS, bounds=bounds)
         seed_nlp = multistep_nlp(model, n, goal.kind, max_iter=80, bounds=bounds)
-        for bound, nlp, fine, target in (("max", upper, upper_fine, hi),
-                                         ("min", upper.flipped(), upper_fine.flipped(), lo)):
+        seeds: dict[tuple[float, float], Plan] = {}
+        problems = {"max": (upper, upper_fine, hi), "min": (upper.flipped(), upper_fine.flipped(), lo)}
+        for bound in ("max", "min"):
+            if bound not in ends:
+                continue
+            nlp, fine, target = problems[bound]
             seed: Plan | None = None
             for path in order:
                 warm = seed
                 for i in path:
-                    plan, status = _boundary(model, nlp, fine, seed_nlp, goal, float(g[i]), warm)
+                    plan, status = _boundary(model, nlp, fine, seed_nlp, goal, float(g[i]), warm, seeds)
                     row_status[i] = row_status[i] + (status,)
                     if plan is None:
                         failures.append((n, float(g[i]), bound, status))

@@ -315,7 +315,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     claims += limited_claims
     up = grids["upright"]
     progress("near-planar slices")
-    planar = controllable_plane(model, GOALS[0], 2, [-0.01, 0.01])
+    planar = controllable_plane(model, GOALS[0], 2, [-0.01, 0.01], ends=("max",))   # only hi is used
     claims.append(claim("e-planar-c2", "3.2, 5.1", "3D IP, lean slices γ0 = ±0.01, upright goal v_t = 0.3: "
                         "upper end of C_2 (thesis, planar IP: C_2 ≈ (0, 0.95])", "0.95",
                         float(np.nanmin(planar.hi[1]))))

@@ -65,6 +65,42 @@ def test_near_planar_slice_matches_the_planar_ip_regions():
     np.testing.assert_allclose(reg.lo[0], 0.0, atol=1e-6)
 
 
+def test_one_end_of_the_boundary_problems_is_the_same_end_of_both():
+    """``ends=("max",)`` solves the upper bounds only: the same hi as both ends (the lower
+    pass's seeds are shared, not repeated), lo left NaN; a bad ``ends`` names the parameter."""
+    gammas = [-0.3, 0.3]
+    both = controllable_plane(MODEL, Goal("still"), 1, gammas)
+    upper = controllable_plane(MODEL, Goal("still"), 1, gammas, ends=("max",))
+    np.testing.assert_array_equal(upper.hi, both.hi)
+    assert np.isnan(upper.lo).all() and np.isfinite(both.lo).all()
+    assert [len(s) for s in upper.statuses[0]] == [1, 1] and [len(s) for s in both.statuses[0]] == [2, 2]
+    for bad in ("max", (), ("max", "max"), ("upper",)):
+        with pytest.raises(ValueError, match="ends must be"):
+            controllable_plane(MODEL, Goal("still"), 1, gammas, ends=bad)
+
+
+def test_a_cold_restart_state_is_solved_once():
+    """The boundary problems' seed plans are cached per (γ0, speed): the second request for the
+    same state returns the first plan without solving again."""
+    from gaitsynth.regions.plane import _seed
+
+    class Counting:
+        def __init__(self):
+            self.nlp, self.calls = MultiStepNLP(MODEL, 1, "still", max_iter=80), 0
+
+        def solve(self, state, goal, guess=None):
+            self.calls += 1
+            return self.nlp.solve(state, goal, guess)
+
+    seed, seeds = Counting(), {}
+    first = _seed(seed, Goal("still"), 0.3, 0.45, seeds)
+    calls = seed.calls
+    assert first.success and calls >= 1
+    assert _seed(seed, Goal("still"), 0.3, 0.45, seeds) is first and seed.calls == calls
+    _seed(seed, Goal("still"), -0.3, 0.45, seeds)
+    assert seed.calls > calls
+
+
 def test_grid_and_boundary_methods_agree():
     goal = Goal("still")
     gammas = np.array([-0.3, 0.3])
