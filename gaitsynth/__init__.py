@@ -86,7 +86,7 @@ from .synthesis.mpc import (
     run_closed_loop,
 )
 from .synthesis.pareto import ParetoFront, ParetoPoint, ParetoSettings, pareto_front
-from .synthesis.robustness import Robustness, RobustnessSettings, robustness, simulated_threshold
+from .synthesis.robustness import Robustness, RobustnessSettings, robustness, simulated_threshold, simulated_thresholds, simulated_thresholds_of
 from .synthesis.simulate import SimulationResult, simulate
 from .synthesis.speed_control import (
     SpeedFamily,
@@ -213,7 +213,8 @@ __all__ = [
     "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller", "DesignContext", "design_context",
     "thesis_controller", "max_margin_slope", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
     "RobustnessSettings", "Robustness", "robustness", "ParetoSettings", "ParetoPoint", "ParetoFront",
-    "pareto_front", "simulated_threshold", "GuaranteeSettings", "GuaranteedTolerance", "guaranteed_tolerance",
+    "pareto_front", "simulated_threshold", "simulated_thresholds", "simulated_thresholds_of", "GuaranteeSettings",
+    "GuaranteedTolerance", "guaranteed_tolerance",
     "closed_loop_invariant", "MostRobustSettings", "MostRobust", "most_robust_controller",
     # MPC
     "MPC", "MPCSettings", "run_closed_loop", "Run", "EvaluationSettings", "MPCEvaluation", "evaluate_mpc",

@@ -71,8 +71,11 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     for kind, rule in KINDS:
         jobs.append((f"thesis controller: guaranteed m_{_key(kind, rule)}", functools.partial(
             gs.guaranteed_tolerance, model, ctl, kind, nominal, pushoff=rule, settings=guarantee)))
-        jobs.append((f"thesis controller: simulated m_{_key(kind, rule)}", functools.partial(
-            gs.simulated_threshold, ctx, ctl, kind, negative_pushoff=rule, steps=steps, seeds=seeds)))
+    simulated_job: dict[PushoffRule, str] = {r: f"thesis controller: simulated thresholds ({r})" for r in ("clip", "fail")}
+    for each_rule, label in simulated_job.items():   # the kinds of one rule in one bisection (each kind's value alone)
+        kinds = tuple(kind for kind, r in KINDS if r == each_rule)
+        jobs.append((label, functools.partial(gs.simulated_thresholds, ctx, ctl, kinds, negative_pushoff=each_rule,
+                                              steps=steps, seeds=seeds)))
     results = dict(zip([label for label, _ in jobs],
                        work.run_jobs(executor, [job for _, job in jobs],
                                      lambda k: progress(f"{jobs[k - 1][0]}: done")), strict=True))
@@ -81,8 +84,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     nlp_v = results["robustness limit M*_v (boundary NLPs)"]
     guaranteed: dict[str, gs.GuaranteedTolerance] = {
         _key(kind, rule): results[f"thesis controller: guaranteed m_{_key(kind, rule)}"] for kind, rule in KINDS}
-    simulated: dict[str, float] = {
-        _key(kind, rule): results[f"thesis controller: simulated m_{_key(kind, rule)}"] for kind, rule in KINDS}
+    simulated: dict[str, float] = {_key(kind, rule): results[simulated_job[rule]][kind] for kind, rule in KINDS}
     best: dict[str, gs.MostRobust] = {}
     best_simulated: dict[str, float] = {}
     for kind in "vxp":

@@ -36,11 +36,14 @@ from .controllers import AbsValueStepSize, Controller
 from .design import DesignContext, controller_metrics, thesis_controller
 from .guaranteed import GuaranteeSettings, guaranteed_tolerance
 from .objectives import relative_error, signed_distance
-from .robustness import simulated_thresholds
+from .robustness import simulated_thresholds, simulated_thresholds_of
 from .simulate import simulate
 
 __all__ = ["ParetoSettings", "ControllerEvaluation", "ParetoPoint", "ParetoFront", "nu_intervals",
            "max_margin_controller", "refine_exact_margin", "pareto_front", "evaluate_controller", "optimal_controller", "parse_weights", "select"]
+
+THRESHOLD_TOL = 5e-4
+"""Bisection tolerance of the controllers' noise thresholds M_v, M_x, M_p in the evaluations."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -311,17 +314,25 @@ def refine_exact_margin(ctx: DesignContext, v: np.ndarray, ctl: Controller, x_lo
     return Controller(step, ctl.push), lp, solved
 
 
-def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings) -> ControllerEvaluation:
+def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings,
+                        thresholds: dict[str, float] | None = None) -> ControllerEvaluation:
     """The same numbers for every controller: worst margin and worst ν over the design range
     (exact), the mean 10-step TCOT of noise-free recoveries, and M_v, M_x, M_p (NaN unless
-    ``s.thresholds``) and the guaranteed tolerances (with ``s.guarantee``)."""
+    ``s.thresholds``; ``thresholds``: those already found, e.g. by
+    :func:`~gaitsynth.synthesis.robustness.simulated_thresholds_of` for several controllers at
+    once) and the guaranteed tolerances (with ``s.guarantee``)."""
     v = _design_samples(ctx, s)
     x, p = ctl(v)
     margin = signed_distance(np.c_[v, x], ctx.step_region)
     nu = relative_error(ctx.model, ctx.gait, v, x, p)
     rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array(s.recovery_from), perturb_first=False)
     cm = controller_metrics(ctx, ctl, samples=41)
-    found = simulated_thresholds(ctx, ctl, steps=s.steps, seeds=s.seeds, tol=5e-4) if s.thresholds else {}
+    if not s.thresholds:
+        found: dict[str, float] = {}
+    elif thresholds is not None:
+        found = thresholds
+    else:
+        found = simulated_thresholds(ctx, ctl, steps=s.steps, seeds=s.seeds, tol=THRESHOLD_TOL)
     levels = {f"M_{kind}": found.get(kind, float("nan")) for kind in "vxp"}
     if s.guarantee is not None:
         for kind in "vxp":
@@ -370,23 +381,32 @@ def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
     push = thesis_controller(ctx).push            # the push-off curve 6.12 with its tuning 6.13
     progress("ν map")
     X, nu = nu_intervals(ctx, v, s, push)
-    points: list[ParetoPoint] = []
+    found: list[tuple[float | None, Controller, float]] = []
     for eps in (*s.eps, None):
         progress(f"LP ε = {eps}")
         sol = max_margin_controller(ctx, v, X, nu, eps, push, s.margin_tol)
         if sol is None:
             continue
         ctl, lp_m = sol
-        if any(np.allclose([q.controller.step.alpha_left, q.controller.step.alpha_right],
-                           [ctl.step.alpha_left, ctl.step.alpha_right], atol=1e-6) for q in points):
+        if any(np.allclose([q.step.alpha_left, q.step.alpha_right],
+                           [ctl.step.alpha_left, ctl.step.alpha_right], atol=1e-6) for _, q, _ in found):
             continue
+        found.append((eps, ctl, lp_m))
+    thesis = thesis_controller(ctx)
+    controllers = [ctl for _, ctl, _ in found] + [thesis]
+    levels: list[dict[str, float] | None] = [None] * len(controllers)
+    if s.thresholds:     # every controller's noise thresholds in one bisection (the values each gets alone)
+        progress(f"noise thresholds of {len(controllers)} controllers")
+        levels = list(simulated_thresholds_of(ctx, controllers, steps=s.steps, seeds=s.seeds, tol=THRESHOLD_TOL))
+    points: list[ParetoPoint] = []
+    for (eps, ctl, lp_m), lv in zip(found, levels):
         progress(f"evaluate ε = {eps}")
-        points.append(ParetoPoint(eps=eps, controller=ctl, lp_margin=lp_m, evaluation=evaluate_controller(ctx, ctl, s)))
+        points.append(ParetoPoint(eps=eps, controller=ctl, lp_margin=lp_m,
+                                  evaluation=evaluate_controller(ctx, ctl, s, lv)))
     front = tuple(i for i, q in enumerate(points)
                   if not any(_dominated(q.evaluation, r.evaluation) for r in points if r is not q))
     progress("evaluate the thesis controller")
-    thesis = thesis_controller(ctx)
-    tm = evaluate_controller(ctx, thesis, s)
+    tm = evaluate_controller(ctx, thesis, s, levels[-1])
     better = tuple(i for i, q in enumerate(points)
                    if q.evaluation.margin_min >= tm.margin_min and q.evaluation.nu_max <= tm.nu_max
                    and q.evaluation.tcot_nominal <= tm.tcot_nominal + 1e-12)

@@ -17,7 +17,7 @@ from .design import DesignContext
 from .simulate import THRESHOLD_DEPTH, NegativePushoff, simulate, threshold, tolerance_surface
 
 __all__ = ["NOISE_BRACKETS", "RobustnessSettings", "Robustness", "survival", "simulated_threshold",
-           "simulated_thresholds", "robustness"]
+           "simulated_thresholds", "simulated_thresholds_of", "robustness"]
 
 NOISE_BRACKETS = {"v": 0.3, "x": 0.3, "p": 0.2}
 """Upper ends of the bisection for M_v, M_x, M_p (noise levels that fail for any controller of
@@ -157,33 +157,65 @@ def simulated_thresholds(ctx: DesignContext, controller: Controller, kinds: Sequ
     dict
         M of each kind.
     """
+    return simulated_thresholds_of(ctx, [controller], kinds, steps=steps, seeds=seeds,
+                                   negative_pushoff=negative_pushoff, tol=tol)[0]
+
+
+def simulated_thresholds_of(ctx: DesignContext, controllers: Sequence[Controller],
+                            kinds: Sequence[str] = tuple(NOISE_BRACKETS), *, steps: int = 10_000,
+                            seeds: int | Sequence[int] = 3, negative_pushoff: NegativePushoff = "clip",
+                            tol: float = 2e-4) -> list[dict[str, float]]:
+    """:func:`simulated_thresholds` of several controllers by one bisection (their runs in the
+    same batches: a few large simulations instead of many small ones, whose cost is mostly
+    per-step overhead); each controller's values are those it gets alone.
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model and nominal gait.
+    controllers : sequence of Controller
+        The controllers (at least one).
+    kinds, steps, seeds, negative_pushoff, tol
+        As for :func:`simulated_thresholds`.
+
+    Returns
+    -------
+    list of dict
+        M of each kind, per controller in order.
+    """
     unknown = [k for k in kinds if k not in NOISE_BRACKETS]
     if unknown or not kinds:
         raise GaitsynthError(f"kinds must be some of v, x, p; got {list(kinds)!r}")
+    if not controllers:
+        raise GaitsynthError("controllers: at least one")
     seed_list = list(range(seeds) if isinstance(seeds, int) else seeds)
-    M = _thresholds(ctx, controller, kinds, [seed_list], steps=steps, negative_pushoff=negative_pushoff, tol=tol)
-    return {k: float(v) for k, v in zip(kinds, M[:, 0])}
+    M = _thresholds(ctx, controllers, kinds, [seed_list], steps=steps, negative_pushoff=negative_pushoff, tol=tol)
+    return [{k: float(v) for k, v in zip(kinds, Mc[:, 0])} for Mc in M]
 
 
-def _thresholds(ctx: DesignContext, controller: Controller, kinds: Sequence[str], groups: Sequence[Sequence[int]], *,
-                steps: int, negative_pushoff: NegativePushoff, tol: float) -> np.ndarray:
-    """M of each kind (rows) for each group of seeds (columns: the largest level at which all
-    of the group's runs survive), all in one bisection: every batch runs every kind, group and
-    candidate level, each run drawing the signs of its seed alone."""
+def _thresholds(ctx: DesignContext, controllers: Sequence[Controller], kinds: Sequence[str],
+                groups: Sequence[Sequence[int]], *, steps: int, negative_pushoff: NegativePushoff,
+                tol: float) -> np.ndarray:
+    """M of each controller, kind and group of seeds (axes in that order; the largest level at
+    which all of the group's runs survive), all in one bisection: every batch runs every
+    controller, kind, group and candidate level, each run drawing the signs of its seed alone."""
     on = np.eye(len(NOISE_BRACKETS))[[list(NOISE_BRACKETS).index(k) for k in kinds]]   # (kinds, 3)
     seeds = [int(seed) for group in groups for seed in group]
     owner = np.repeat(np.arange(len(groups)), [len(group) for group in groups])      # the group of each run
+    n_ctl = len(controllers)
 
-    def run(m: np.ndarray) -> np.ndarray:                           # m: (kinds, groups, candidates)
-        n_kinds, n_groups, reps = m.shape
-        levels = on[:, None, None, :] * m[:, owner, :, None]       # (kinds, runs, candidates, 3)
-        failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seeds * n_kinds,
-                          negative_pushoff=negative_pushoff, m_v=levels[..., 0].reshape(-1, reps),
-                          m_x=levels[..., 1].reshape(-1, reps), m_p=levels[..., 2].reshape(-1, reps),
-                          repeats=reps, tcot=False).failed.reshape(n_kinds, len(seeds), reps)
-        return np.stack([~failed[:, owner == g].any(axis=1) for g in range(n_groups)], axis=1)
+    def run(m: np.ndarray) -> np.ndarray:                           # m: (controllers, kinds, groups, candidates)
+        _, n_kinds, n_groups, reps = m.shape
+        levels = on[None, :, None, None, :] * m[:, :, owner, :, None]   # (controllers, kinds, runs, candidates, 3)
+        assign = np.repeat(np.arange(n_ctl), n_kinds * len(seeds))[:, None]
+        failed = simulate(ctx.model, list(controllers) if n_ctl > 1 else controllers[0], ctx.gait, steps=steps,
+                          seed=seeds * (n_kinds * n_ctl), negative_pushoff=negative_pushoff,
+                          m_v=levels[..., 0].reshape(-1, reps), m_x=levels[..., 1].reshape(-1, reps),
+                          m_p=levels[..., 2].reshape(-1, reps), repeats=reps, tcot=False,
+                          assign=assign if n_ctl > 1 else None).failed.reshape(n_ctl, n_kinds, len(seeds), reps)
+        return np.stack([~failed[:, :, owner == g].any(axis=2) for g in range(n_groups)], axis=2)
 
-    hi = np.repeat(np.array([NOISE_BRACKETS[k] for k in kinds])[:, None], len(groups), axis=1)
+    hi = np.broadcast_to(np.array([NOISE_BRACKETS[k] for k in kinds])[None, :, None], (n_ctl, len(kinds), len(groups)))
     return threshold(run, 0.0, hi, tol=tol, shape=hi.shape, depth=THRESHOLD_DEPTH)
 
 
@@ -214,7 +246,7 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
     kinds = tuple(NOISE_BRACKETS)
     seed_list = list(range(s.seeds))
     groups = [seed_list] + ([[seed] for seed in seed_list] if s.per_seed else [])
-    M = _thresholds(ctx, controller, kinds, groups, steps=s.steps, negative_pushoff=s.negative_pushoff, tol=s.tol)
+    M = _thresholds(ctx, [controller], kinds, groups, steps=s.steps, negative_pushoff=s.negative_pushoff, tol=s.tol)[0]
     out = {kind: float(M[i, 0]) for i, kind in enumerate(kinds)}
     if s.per_seed:
         spread = {kind: tuple(float(x) for x in M[i, 1:]) for i, kind in enumerate(kinds)}

@@ -62,11 +62,12 @@ class SimulationResult(Result):
         return ax
 
 
-def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: int,
+def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: NominalGait, *, steps: int,
              m_v: Any = 0.0, m_x: Any = 0.0, m_p: Any = 0.0, v_init: Any = None,
              seed: int | Sequence[int] = 0, negative_pushoff: NegativePushoff = "clip",
              perturb_first: bool = True, keep_history: bool = False,
-             constants: TCOTConstants | None = None, repeats: int = 1, tcot: bool = True) -> SimulationResult:
+             constants: TCOTConstants | None = None, repeats: int = 1, tcot: bool = True,
+             assign: Any = None) -> SimulationResult:
     """Run the closed loop for ``steps`` steps; the noise levels broadcast to the run shape.
 
     At every midstance (the first too unless ``perturb_first`` is False) θ̃0 = θ0 + μ_v, then
@@ -79,8 +80,10 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     ----------
     model : IP2D
         The model walked on (numeric step).
-    controller : Controller
-        Step size and push-off as functions of the perturbed midstance velocity.
+    controller : Controller or sequence of Controller
+        Step size and push-off as functions of the perturbed midstance velocity; with a
+        sequence, ``assign`` names each run's controller (several controllers' runs in one
+        batch: each run's numbers are those it would have in a batch of its controller alone).
     gait : NominalGait
         The nominal gait (start, and the reference of the error statistics).
     steps : int
@@ -122,7 +125,8 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     GaitsynthError
         For steps that is not an integer >= 1, a flag that is not a bool, an unknown ``negative_pushoff``, no seeds, levels whose leading axis
         does not match the seeds, or a last axis that is not ``repeats`` long (with several
-        seeds and ``repeats`` > 1 the levels need both axes).
+        seeds and ``repeats`` > 1 the levels need both axes); a sequence of controllers without
+        ``assign`` (or ``assign`` without one), or an index out of its range.
     """
     steps = check_int("steps", steps, 1)
     check_flags(perturb_first=perturb_first, keep_history=keep_history, tcot=tcot)
@@ -139,6 +143,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         raise GaitsynthError(f"repeats: with {len(rngs)} seeds the levels need the shape ({len(rngs)}, ..., {repeats}) "
                              f"(the seeds' axis first, the copies' last), got {shape}")
     mv, mx, mp = (a.ravel() for a in given[:3])
+    commands = _commands(controller, assign, shape)
     v = np.full(n, gait.v) if v_init is None else given[3].ravel().copy()
     alive = np.ones(n, bool)
     fail_step = np.full(n, -1)
@@ -170,7 +175,7 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
         count[idx] += 1
         if hist is not None:
             hist[k, idx] = vt[idx]
-        x_cmd, p_cmd = controller(vt[idx])
+        x_cmd, p_cmd = commands(vt, idx)
         x = x_cmd + sign[1, idx] * mx[idx]
         p = p_cmd + sign[2, idx] * mp[idx]
         if negative_pushoff == "clip":
@@ -196,6 +201,36 @@ def simulate(model: IP2D, controller: Controller, gait: NominalGait, *, steps: i
     r = lambda a: a.reshape(shape) if shape else a[0]
     return SimulationResult(r(~alive), r(fail_step), r(reason.astype(str)), r(mean), r(err_max), r(std), r(cost),
                             None if hist is None else hist.reshape((steps + 1,) + shape), steps, r(mean_pre))
+
+
+def _commands(controller: Controller | Sequence[Controller], assign: Any, shape: tuple[int, ...]
+              ) -> Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """``commands(v, idx)``: the step sizes and push-offs of the runs ``idx`` at velocities
+    ``v[idx]``, from one controller or from each run's own (``assign``, see :func:`simulate`)."""
+    if callable(controller) and not isinstance(controller, (list, tuple)):
+        if assign is not None:
+            raise GaitsynthError("assign is for a sequence of controllers")
+        one = controller
+        return lambda v, idx: one(v[idx])
+    controllers = list(controller)
+    if assign is None or not controllers:
+        raise GaitsynthError("a sequence of controllers needs assign (each run's controller index)")
+    try:
+        owner = np.broadcast_to(np.asarray(assign), shape).ravel()
+    except ValueError:
+        raise GaitsynthError(f"assign must broadcast to the batch shape {shape}") from None
+    if owner.dtype.kind not in "iu" or owner.min(initial=0) < 0 or owner.max(initial=0) >= len(controllers):
+        raise GaitsynthError(f"assign must be controller indices in 0..{len(controllers) - 1}")
+
+    def commands(v: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x, p = np.empty(len(idx)), np.empty(len(idx))
+        who = owner[idx]
+        for j, ctl in enumerate(controllers):
+            sel = np.flatnonzero(who == j)
+            if len(sel):
+                x[sel], p[sel] = ctl(v[idx[sel]])
+        return x, p
+    return commands
 
 
 def _seed_streams(seed: int | Sequence[int], levels: list[np.ndarray]

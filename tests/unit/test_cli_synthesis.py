@@ -95,7 +95,7 @@ def test_optimal_controller_is_chosen_without_the_robustness_evaluation(capsys, 
     def forbidden(*args, **kwargs):
         raise AssertionError("the choice of the optimal controller evaluated robustness")
 
-    for name in ("simulated_thresholds", "guaranteed_tolerance", "robustness_limit"):
+    for name in ("simulated_thresholds", "simulated_thresholds_of", "guaranteed_tolerance", "robustness_limit"):
         monkeypatch.setattr(pareto, name, forbidden)
     code, out, _ = run(capsys, "robustness", "--controller", "optimal", "--resolution", "101", "--steps", "50",
                        "--seeds", "1", "--surface-points", "2", "--json", "-")

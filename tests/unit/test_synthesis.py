@@ -1,6 +1,8 @@
 """Synthesis: controller families, objectives, the thesis controller from the regions, the
 closed-loop simulation and its noise thresholds (thesis Ch. 6)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from gaitsynth.models import ranger_model, ranger_nominal
@@ -170,6 +172,38 @@ def test_joint_thresholds_are_the_kind_by_kind_bisections(ctx):
         return float(threshold(lambda m: np.asarray(survive(float(m))), 0.0, NOISE_BRACKETS[kind], tol=1e-3))
 
     assert simulated_thresholds(ctx, ctl, steps=150, seeds=2, tol=1e-3) == {k: alone(k) for k in "vxp"}
+
+
+def test_several_controllers_in_one_batch_are_each_alone(ctx):
+    """simulate with a sequence of controllers (``assign``: each run's) gives each run what a
+    batch of its controller alone gives it, and the thresholds of several controllers from one
+    bisection are each controller's own; assign is checked."""
+    from gaitsynth.synthesis.robustness import simulated_thresholds, simulated_thresholds_of
+
+    thesis = thesis_controller(ctx)
+    wide = dataclasses.replace(thesis, step=dataclasses.replace(thesis.step, alpha_left=0.5 * thesis.step.alpha_left,
+                                                                alpha_right=2.0 * thesis.step.alpha_right))
+    ctls = [thesis, wide]
+    m_v = np.array([[0.0, 0.02, 0.08], [0.01, 0.05, 0.2]])                 # (controller, runs)
+    both = simulate(ctx.model, ctls, ctx.gait, steps=200, m_v=m_v, m_x=0.01, seed=3, keep_history=True,
+                    assign=np.array([[0], [1]]))
+    for j, ctl in enumerate(ctls):     # the same batch (the same signs) walked by one controller
+        same = simulate(ctx.model, ctl, ctx.gait, steps=200, m_v=m_v, m_x=0.01, seed=3, keep_history=True)
+        np.testing.assert_array_equal(both.failed[j], same.failed[j])
+        np.testing.assert_array_equal(both.history[:, j], same.history[:, j])
+        np.testing.assert_array_equal(both.tcot[j], same.tcot[j])
+    assert not np.array_equal(both.history[:, 0], both.history[:, 1], equal_nan=True)   # two different loops
+    joint = simulated_thresholds_of(ctx, ctls, steps=150, seeds=2, tol=1e-3)
+    assert joint == [simulated_thresholds(ctx, c, steps=150, seeds=2, tol=1e-3) for c in ctls]
+    assert joint[0] != joint[1]
+    for bad, match in ((dict(assign=None), "needs assign"), (dict(assign=np.array([0, 2, 0])), "indices in 0..1"),
+                       (dict(assign=np.array([0.0, 1.0, 0.0])), "indices"), (dict(assign=np.zeros(4, int)), "broadcast")):
+        with pytest.raises(ValueError, match=match):
+            simulate(ctx.model, ctls, ctx.gait, steps=5, m_v=np.zeros(3), **bad)
+    with pytest.raises(ValueError, match="assign is for a sequence"):
+        simulate(ctx.model, thesis, ctx.gait, steps=5, m_v=np.zeros(3), assign=np.zeros(3, int))
+    with pytest.raises(ValueError, match="at least one"):
+        simulated_thresholds_of(ctx, [], steps=5)
 
 
 def test_threshold_bisects_each_element_in_its_own_bracket():
