@@ -186,8 +186,8 @@ def simulated_thresholds_of(ctx: DesignContext, controllers: Sequence[Controller
     unknown = [k for k in kinds if k not in NOISE_BRACKETS]
     if unknown or not kinds:
         raise GaitsynthError(f"kinds must be some of v, x, p; got {list(kinds)!r}")
-    if not controllers:
-        raise GaitsynthError("controllers: at least one")
+    if callable(controllers) or not isinstance(controllers, Sequence) or not controllers:
+        raise GaitsynthError("controllers must be a sequence of at least one controller")
     seed_list = list(range(seeds) if isinstance(seeds, int) else seeds)
     M = _thresholds(ctx, controllers, kinds, [seed_list], steps=steps, negative_pushoff=negative_pushoff, tol=tol)
     return [{k: float(v) for k, v in zip(kinds, Mc[:, 0])} for Mc in M]

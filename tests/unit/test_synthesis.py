@@ -202,8 +202,9 @@ def test_several_controllers_in_one_batch_are_each_alone(ctx):
             simulate(ctx.model, ctls, ctx.gait, steps=5, m_v=np.zeros(3), **bad)
     with pytest.raises(ValueError, match="assign is for a sequence"):
         simulate(ctx.model, thesis, ctx.gait, steps=5, m_v=np.zeros(3), assign=np.zeros(3, int))
-    with pytest.raises(ValueError, match="at least one"):
-        simulated_thresholds_of(ctx, [], steps=5)
+    for bad in ([], thesis):
+        with pytest.raises(ValueError, match="sequence of at least one controller"):
+            simulated_thresholds_of(ctx, bad, steps=5)
 
 
 def test_threshold_bisects_each_element_in_its_own_bracket():
