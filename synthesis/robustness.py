@@ -182,6 +182,11 @@ def simulated_thresholds_of(ctx: DesignContext, controllers: Sequence[Controller
     -------
     list of dict
         M of each kind, per controller in order.
+
+    Raises
+    ------
+    GaitsynthError
+        For an unknown noise kind, or ``controllers`` that is not a sequence of at least one.
     """
     unknown = [k for k in kinds if k not in NOISE_BRACKETS]
     if unknown or not kinds:
