@@ -408,6 +408,8 @@ class StepModel(Model):
                 f"state must have {ns} coordinate(s) {self.state_names} and control {nc} "
                 f"coordinate(s) {self.control_names} on the last axis; got shapes {s.shape}, {u.shape}"
             )
+        if s.shape[:-1] == u.shape[:-1]:      # nothing to broadcast (the closed loop's every step)
+            return s, u
         lead = np.broadcast_shapes(s.shape[:-1], u.shape[:-1])
         return np.broadcast_to(s, lead + (ns,)), np.broadcast_to(u, lead + (nc,))
 
@@ -450,25 +452,24 @@ class StepModel(Model):
         """
         eq, lead, ev = self._evaluate(state, control, timing)
         work.add("simulations", math.prod(lead))
-        no_event = np.isnan(ev).any(axis=-1) if ev.shape[-1] else np.zeros(lead, bool)
         # the first violated row (g > tol or NaN) names the failure
         g = np.stack([_full(r, lead) for r in eq.rows])
         violated = ~(g <= tol)
         first = violated.argmax(axis=0)
         failure = np.where(violated.any(axis=0), self._row_reasons[first], 0).astype(np.int16)
-        event_code = np.int16(self.event_failure)
-        if ev.shape[-1]:         # a row left undefined (NaN) for want of the event says so
+        if ev.shape[-1]:         # a row left undefined (NaN) for want of the event says so, as does a
+            no_event = np.isnan(ev).any(axis=-1)           # feasible-looking step without its event
+            event_code = np.int16(self.event_failure)
             undefined = np.isnan(np.take_along_axis(g, first[None], axis=0)[0]) & no_event
             failure[undefined] = event_code
-        failure[(failure == 0) & no_event] = event_code
+            failure[(failure == 0) & no_event] = event_code
         failed = failure != 0
         nxt = np.stack([_full(c, lead) for c in eq.next_state], axis=-1)
         nxt = np.where(failed[..., None], np.nan, nxt)
-        with np.errstate(all="ignore"):
-            t_st = np.full(lead, np.nan) if eq.step_time is None else \
-                np.broadcast_to(np.asarray(eq.step_time, dtype=float), lead).copy()
-            dur = np.full(lead, np.nan) if eq.duration is None else \
-                np.broadcast_to(np.asarray(eq.duration, dtype=float), lead).copy()
+        t_st = np.full(lead, np.nan) if eq.step_time is None else \
+            np.array(np.broadcast_to(np.asarray(eq.step_time, dtype=float), lead))
+        dur = np.full(lead, np.nan) if eq.duration is None else \
+            np.array(np.broadcast_to(np.asarray(eq.duration, dtype=float), lead))
         dur[failed] = np.nan
         return StepResult(nxt, failure, t_st, dur, self.Failure, ev if ev.shape[-1] else None)
 

@@ -180,7 +180,7 @@ def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: N
         p = p_cmd + sign[2, idx] * mp[idx]
         if negative_pushoff == "clip":
             p = np.maximum(p, 0.0)
-        res = model.step(vt[idx, None], np.c_[x, p], timing=tcot)
+        res = model.step(vt[idx, None], np.column_stack((x, p)), timing=tcot)
         bad = ~res.ok
         if bad.any():
             rows = idx[bad]
