@@ -20,7 +20,7 @@ from .grid import GridSettings, TransitionTable, bands_from_mask, grid_sequence
 from .multistep import Goal, StepTimeBounds
 from .nlp import NLPSettings
 from .one_step import Domain, make_domain
-from .plane import PlaneGrid, PlaneRegions, controllable_plane, membership
+from .plane import PlaneGrid, PlaneRegions, checked_ends, controllable_plane, membership
 from .probe import ProbeSettings
 from .robust_grid import RobustTable, robust_grid_sets
 from .sequences import Kind, RegionEngine, RegionSequence, RegionSettings, check_target, select_controls
@@ -295,7 +295,8 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
                   speeds: Any = None, method: Literal["grid", "boundary"] = "grid",
                   executor: Executor | None = None,
                   progress: Callable[[str], None] | None = None,
-                  bounds: StepTimeBounds | None = None) -> PlaneGrid | PlaneRegions:
+                  bounds: StepTimeBounds | None = None,
+                  ends: Sequence[str] = ("max", "min")) -> PlaneGrid | PlaneRegions:
     """The n-step controllable regions C_1..C_n_max of the 3D IP in the (γ0, v0) plane
     (App. E, Sec. 2.7).
 
@@ -323,6 +324,9 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
         The two safeguards the NLPs add to the model's constraints (default: step time
         t_c >= 0.1, every stance phase <= 8); ``StepTimeBounds(min_step_time=0,
         max_stance_time=math.inf)`` switches both off.
+    ends : sequence of {"max", "min"}
+        The boundary method's ends of each speed interval to solve (an end not asked for stays
+        NaN, and so does the area); the grid method takes the default only.
 
     Returns
     -------
@@ -340,9 +344,11 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
         raise GaitsynthError("plane_regions needs the 3D IP (gaitsynth.IP3D)")
     g = goal if isinstance(goal, Goal) else Goal("upright", float(goal))
     if method == "boundary":
-        return controllable_plane(model, g, n_max, gammas, progress, bounds)
+        return controllable_plane(model, g, n_max, gammas, progress, bounds, ends)
     if method != "grid":
         raise GaitsynthError(f"method must be 'grid' or 'boundary', got {method!r}")
+    if len(checked_ends(ends)) < 2:
+        raise GaitsynthError(f"ends is for method='boundary' (the grid method has no interval ends), got {ends!r}")
     leans = -0.6 + (np.arange(13) + 0.5) * 1.2 / 13 if gammas is None else np.asarray(gammas, float)
     vs = (np.arange(13) + 0.5) / 13 if speeds is None else np.asarray(speeds, float)
     if leans.ndim != 1 or vs.ndim != 1 or len(leans) < 1 or len(vs) < 1 or not (

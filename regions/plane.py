@@ -152,6 +152,17 @@ def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, seed: MultiSte
     return best, (best.status if best is not None else status)
 
 
+def checked_ends(ends: Any) -> tuple[str, ...]:
+    """``ends`` of :func:`controllable_plane` as a tuple, or an error naming it."""
+    try:
+        out = tuple(ends) if not isinstance(ends, str) else ()
+    except TypeError:
+        out = ()
+    if not out or any(e not in ("max", "min") for e in out) or len(set(out)) < len(out):
+        raise GaitsynthError(f"ends must be 'max' and/or 'min' (a sequence, each once), got {ends!r}")
+    return out
+
+
 def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
                        gammas: Sequence[float] | np.ndarray | None = None,
                        progress: Callable[[str], None] | None = None,
@@ -168,8 +179,7 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     g = np.linspace(-0.6, 0.6, 24) if gammas is None else np.asarray(gammas, float)
     if g.ndim != 1 or len(g) < 2 or np.any(np.diff(g) <= 0) or np.any(np.abs(g) >= math.pi / 2):
         raise GaitsynthError("gammas must be increasing lean angles in (-pi/2, pi/2), at least two")
-    if isinstance(ends, str) or not ends or any(e not in ("max", "min") for e in ends) or len(set(ends)) < len(ends):
-        raise GaitsynthError(f"ends must be 'max' and/or 'min' (a sequence, each once), got {ends!r}")
+    ends = checked_ends(ends)
     lo = np.full((n_max, len(g)), np.nan)
     hi = np.full((n_max, len(g)), np.nan)
     statuses: list[tuple[tuple[SolverStatus, ...], ...]] = []

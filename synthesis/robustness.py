@@ -212,12 +212,12 @@ def _thresholds(ctx: DesignContext, controllers: Sequence[Controller], kinds: Se
     def run(m: np.ndarray) -> np.ndarray:                           # m: (controllers, kinds, groups, candidates)
         _, n_kinds, n_groups, reps = m.shape
         levels = on[None, :, None, None, :] * m[:, :, owner, :, None]   # (controllers, kinds, runs, candidates, 3)
-        assign = np.repeat(np.arange(n_ctl), n_kinds * len(seeds))[:, None]
-        failed = simulate(ctx.model, list(controllers) if n_ctl > 1 else controllers[0], ctx.gait, steps=steps,
+        assign = np.repeat(np.arange(n_ctl), n_kinds * len(seeds))[:, None]   # each run's controller
+        failed = simulate(ctx.model, list(controllers), ctx.gait, steps=steps,
                           seed=seeds * (n_kinds * n_ctl), negative_pushoff=negative_pushoff,
                           m_v=levels[..., 0].reshape(-1, reps), m_x=levels[..., 1].reshape(-1, reps),
                           m_p=levels[..., 2].reshape(-1, reps), repeats=reps, tcot=False,
-                          assign=assign if n_ctl > 1 else None).failed.reshape(n_ctl, n_kinds, len(seeds), reps)
+                          assign=assign).failed.reshape(n_ctl, n_kinds, len(seeds), reps)
         return np.stack([~failed[:, :, owner == g].any(axis=2) for g in range(n_groups)], axis=2)
 
     hi = np.broadcast_to(np.array([NOISE_BRACKETS[k] for k in kinds])[None, :, None], (n_ctl, len(kinds), len(groups)))

@@ -221,6 +221,8 @@ def _commands(controller: Controller | Sequence[Controller], assign: Any, shape:
         raise GaitsynthError(f"assign must broadcast to the batch shape {shape}") from None
     if owner.dtype.kind not in "iu" or owner.min(initial=0) < 0 or owner.max(initial=0) >= len(controllers):
         raise GaitsynthError(f"assign must be controller indices in 0..{len(controllers) - 1}")
+    if len(controllers) == 1:          # every run has the one controller: no dispatch per step
+        return _commands(controllers[0], None, shape)
 
     def commands(v: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x, p = np.empty(len(idx)), np.empty(len(idx))

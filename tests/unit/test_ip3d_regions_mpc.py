@@ -74,9 +74,16 @@ def test_one_end_of_the_boundary_problems_is_the_same_end_of_both():
     np.testing.assert_array_equal(upper.hi, both.hi)
     assert np.isnan(upper.lo).all() and np.isfinite(both.lo).all()
     assert [len(s) for s in upper.statuses[0]] == [1, 1] and [len(s) for s in both.statuses[0]] == [2, 2]
-    for bad in ("max", (), ("max", "max"), ("upper",)):
+    for bad in ("max", (), ("max", "max"), ("upper",), None, 5, [["max"]]):
         with pytest.raises(ValueError, match="ends must be"):
             controllable_plane(MODEL, Goal("still"), 1, gammas, ends=bad)
+    import gaitsynth as gs
+    facade = gs.plane_regions(MODEL, Goal("still"), n_max=1, gammas=gammas, method="boundary", ends=("max",))
+    np.testing.assert_array_equal(facade.hi, both.hi)
+    with pytest.raises(ValueError, match="ends is for method='boundary'"):
+        gs.plane_regions(MODEL, Goal("still"), n_max=1, gammas=gammas, speeds=[0.5], ends=("max",))
+    with pytest.raises(ValueError, match="ends must be"):
+        gs.plane_regions(MODEL, Goal("still"), n_max=1, gammas=gammas, speeds=[0.5], ends=None)
 
 
 def test_a_cold_restart_state_is_solved_once():
