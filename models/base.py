@@ -327,6 +327,19 @@ class StepModel(Model):
         constraint row needs them: the grid engine asks only for successors and feasibility.
         ``events`` are the values of :attr:`event_names` (numbers or CasADi symbols)."""
 
+    interval_control: ClassVar[str | None] = None
+    """A control whose feasible values at a fixed state and fixed other controls form one
+    interval, given in closed form by :meth:`control_interval` (None: no such control).  The
+    NLP engine then finds band ends at fixed states by a sweep of the other control
+    (``regions.sweep``) instead of NLPs."""
+
+    def control_interval(self, state: Any, others: Any, lo: Any, hi: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The values [u_lo, u_hi] of :attr:`interval_control` with which the step from ``state``
+        (..., states) with the other controls ``others`` (..., controls - 1) meets every row and
+        lands in [lo, hi] (u_lo > u_hi where none does).  Only for models that set
+        :attr:`interval_control`."""
+        raise NotImplementedError(f"{self.name} has no interval control")
+
     @property
     def fixed_state_rows(self) -> tuple[tuple[str, int], ...]:
         """Rows that, at a fixed state, depend on one control alone and monotonically, as

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..errors import GaitsynthError
-from .base import Box, Equations, FailureReason, Row, SquaredVelocityEncoding, StepModel, carlson_rf, check_limit
+from .base import NUMPY, Box, Equations, FailureReason, Row, SquaredVelocityEncoding, StepModel, carlson_rf, check_limit
 
 __all__ = ["IP2D", "IP2DFailure", "IP2DParams", "step_time", "limit_row_nodes", "ode_replay", "MAX_SLOPE", "GAUSS_LEGENDRE_NODES",
            "one_step_band_3_18", "inf_step_size_3_20", "pushoff_corner_3_21"]
@@ -135,6 +135,20 @@ def step_time(ops: Any, v0: Any, x: Any, nodes: int = GAUSS_LEGENDRE_NODES) -> A
     return upper * total
 
 
+@dataclasses.dataclass(frozen=True)
+class _Collision:
+    """Heel-strike geometry: cosines of the stance angles at heel strike (θ⁻) and after it
+    (θ⁺), the chords they sweep, cos and sin of the inter-leg angle 2φ, and θ̇⁻ (3.12)."""
+
+    c_hit: Any
+    c_rise: Any
+    x_hit: Any
+    x_rise: Any
+    cos2: Any
+    sin2: Any
+    w_minus: Any
+
+
 class IP2D(SquaredVelocityEncoding, StepModel):
     """The 2D IP step map (eq. 3.14) with walking constraints (3.15) and optional limits (3.31)."""
 
@@ -182,24 +196,78 @@ class IP2D(SquaredVelocityEncoding, StepModel):
         t_st >= t_min is a lower bound on x."""
         return (("t_min", 0),) if self.params.t_min > 0 else ()
 
+    def _collision(self, ops: Any, v0: Any, x: Any) -> _Collision:
+        """The heel-strike geometry of a step of size ``x`` from midstance speed ``v0``, shared by
+        the step map and :meth:`pushoff_interval`."""
+        cphi, _, _ = _half_angle(ops, x)
+        sphi = x / 2
+        cos2, sin2 = 1 - 2 * sphi * sphi, 2 * sphi * cphi
+        if self.params.slope == 0:
+            c_hit = c_rise = cphi                 # the stance angle at heel strike is φ on either side
+            x_hit = x_rise = x
+        else:  # downhill slope γ: heel strike at θ⁻ = φ + γ, the new stance leg at θ⁺ = γ - φ
+            cg, sg = math.cos(self.params.slope), math.sin(self.params.slope)
+            c_hit, c_rise = cphi * cg - sphi * sg, cphi * cg + sphi * sg
+            s_hit, s_rise = sphi * cg + cphi * sg, sphi * cg - cphi * sg
+            x_hit, x_rise = 2 * s_hit, 2 * s_rise  # chords of the two swept angles (for step_time)
+        drop = 2 - 2 * c_hit                      # 2 - 2 cos θ⁻: height lost from midstance to heel strike
+        return _Collision(c_hit, c_rise, x_hit, x_rise, cos2, sin2, ops.sqrt(drop + v0 * v0))  # 3.12
+
+    interval_control: ClassVar[str | None] = "p"
+    """At a fixed v0 and step size the feasible push-offs form an interval
+    (:meth:`pushoff_interval`): every row and the successor are monotone in p where θ̇⁺ >= 0."""
+
+    def control_interval(self, state: Any, others: Any, lo: Any, hi: Any) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`pushoff_interval` in the engine's terms: ``state`` (..., 1), ``others`` the step
+        sizes (..., 1), the successor in [lo, hi]."""
+        return self.pushoff_interval(np.asarray(state, float)[..., 0], np.asarray(others, float)[..., 0], lo, hi)
+
+    def pushoff_interval(self, v0: Any, x: Any, v1_lo: Any, v1_hi: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The push-offs p with which the step of size ``x`` from midstance speed ``v0`` meets every
+        row (3.15a-d, 3.31a-b, x <= x_max, the next midstance reached) and lands at a midstance
+        speed in [v1_lo, v1_hi]: the interval [p_lo, p_hi], with p_lo > p_hi where there is none.
+
+        Closed form (arrays broadcast).  With s = sin 2φ > 0, θ̇⁺ = θ̇⁻ cos 2φ + p s (3.8) grows
+        with p, and v1² = θ̇⁺² - (2 - 2 cos θ⁺) (3.13) with it where θ̇⁺ >= 0, so each row is a
+        bound on p: p >= 0, p <= p_max, p cos 2φ <= θ̇⁻ sin 2φ (3.15a), θ̇⁺ >= 0, and
+        v1² in [max(v1_lo², 0), min(v1_hi², 3 cos θ⁺ - 2)] (the target and 3.15c).  At x = 0
+        (s = 0) p = 0 is the only push-off (3.15a) and v1 = v0.  The rows in v0 and x alone
+        (3.15b, the ranges, x <= x_max, t_st >= t_min with the exact step time) empty the
+        interval where they fail."""
+        P = self.params
+        v0, x, a, b = (np.asarray(z, float) for z in (v0, x, v1_lo, v1_hi))   # broadcast as they go
+        with np.errstate(all="ignore"):
+            g = self._collision(NUMPY, v0, x)
+            c2, s2, wm = g.cos2, g.sin2, g.w_minus
+            top = np.minimum(np.sign(b) * b * b, 3 * g.c_rise - 2)     # v1² <= v1_hi², 3.15c
+            bottom = np.maximum(np.sign(a) * a * a, 0.0)              # v1² >= v1_lo², v1² >= 0
+            rise = 2 - 2 * g.c_rise
+            lo = np.maximum((np.sqrt(bottom + rise) - wm * c2) / s2, 0.0)
+            hi = np.minimum((np.sqrt(top + rise) - wm * c2) / s2, P.p_max)
+            hi = np.where(c2 > 0, np.minimum(hi, s2 * wm / c2), hi)   # 3.15a
+            hi = np.where(top >= bottom, hi, -np.inf)
+            flat = s2 == 0                          # x = 0: p = 0 and v1 = v0
+            at_rest = (v0 >= a) & (v0 <= b) & (v0 * v0 <= top)
+            lo = np.where(flat, 0.0, lo)
+            hi = np.where(flat, np.where(at_rest, 0.0, -np.inf), hi)
+            ok = (v0 >= 0) & (v0 <= 1) & (x >= 0) & (x <= 2) & (x <= P.x_max) \
+                & ((2 + v0 * v0) / 3 - g.c_hit <= 0)
+            if P.slope != 0:
+                ok &= (g.x_hit >= 0) & (g.x_rise >= 0)
+            if P.t_min > 0:
+                ok &= step_time(NUMPY, v0, g.x_hit) >= P.t_min
+            hi = np.where(ok & ~np.isnan(lo) & ~np.isnan(hi), hi, -np.inf)
+        lo, hi = np.broadcast_arrays(lo, hi)
+        return lo, hi
+
     def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True,
                    events: Any = ()) -> Equations:
         (v0,) = state
         x, p = control
         P = self.params
-        cphi, _, _ = _half_angle(ops, x)
-        sphi = x / 2
-        cos2, sin2 = 1 - 2 * sphi * sphi, 2 * sphi * cphi
-        if P.slope == 0:
-            c_hit = c_rise = cphi                 # the stance angle at heel strike is φ on either side
-            x_hit = x_rise = x
-        else:  # downhill slope γ: heel strike at θ⁻ = φ + γ, the new stance leg at θ⁺ = γ - φ
-            cg, sg = math.cos(P.slope), math.sin(P.slope)
-            c_hit, c_rise = cphi * cg - sphi * sg, cphi * cg + sphi * sg
-            s_hit, s_rise = sphi * cg + cphi * sg, sphi * cg - cphi * sg
-            x_hit, x_rise = 2 * s_hit, 2 * s_rise  # chords of the two swept angles (for step_time)
-        drop = 2 - 2 * c_hit                      # 2 - 2 cos θ⁻: height lost from midstance to heel strike
-        w_minus = ops.sqrt(drop + v0 * v0)        # 3.12
+        g = self._collision(ops, v0, x)
+        c_hit, c_rise, x_hit, x_rise, cos2, sin2, w_minus = \
+            g.c_hit, g.c_rise, g.x_hit, g.x_rise, g.cos2, g.sin2, g.w_minus
         w_plus = w_minus * cos2 + p * sin2        # 3.8 (the collision sees only the inter-leg angle 2φ)
         v1sq = w_plus * w_plus - (2 - 2 * c_rise)  # 3.13: height regained from θ⁺ to the next midstance
         v1 = ops.sqrt(ops.fmax(v1sq, 0))

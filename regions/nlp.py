@@ -57,13 +57,16 @@ class NLPSettings:
     """IPOPT tolerance, batch size, iteration cap, the replay tolerance of accepted points, and
     the solver of single-point solves (``"sqp"``: CasADi's active-set SQP first, which keeps to
     the basin of its start in thin wedges; ``"ipopt"``: IPOPT only, cheaper for models with many
-    constraint rows)."""
+    constraint rows), and how band ends at fixed states are found (``bands``: ``"sweep"``, the
+    sweep of ``regions.sweep`` where the model has an interval control, NLPs elsewhere and where
+    the sweep finds nothing; ``"nlp"``: NLPs only)."""
 
     tol: float = 1e-10
     batch: int = 64
     max_iter: int = 300
     verify_tol: float = 1e-7
     single: str = "sqp"
+    bands: str = "sweep"
 
     def __post_init__(self) -> None:
         if not (self.tol > 0 and self.verify_tol > 0):
@@ -72,6 +75,8 @@ class NLPSettings:
             raise GaitsynthError("batch and max_iter must be >= 1")
         if self.single not in ("sqp", "ipopt"):
             raise GaitsynthError(f"single must be 'sqp' or 'ipopt', got {self.single!r}")
+        if self.bands not in ("sweep", "nlp"):
+            raise GaitsynthError(f"bands must be 'sweep' or 'nlp', got {self.bands!r}")
 
 
 @dataclasses.dataclass
@@ -87,6 +92,10 @@ class SolverLog:
     hull_fallbacks: int = 0
     """Projection hulls whose NLP failed and that were taken from the state samples instead
     (exact to the sample spacing, not to the solver tolerance)."""
+    swept: int = 0
+    """Band ends computed by the sweep of ``regions.sweep`` (models with an interval control)."""
+    sweep_fallbacks: int = 0
+    """Of those, the ends the sweep did not find or whose witness did not replay, solved by NLP."""
 
     def record(self, status: SolverStatus, count: int = 1) -> None:
         self.statuses[status.value] += count
@@ -95,7 +104,8 @@ class SolverLog:
         return {"nlp_solves": self.nlp_solves, "failures": self.failures,
                 "infeasible": self.infeasible, "seconds": round(self.seconds, 4),
                 "statuses": dict(self.statuses), "failed_points": self.failed_points[:50],
-                "hull_fallbacks": self.hull_fallbacks}
+                "hull_fallbacks": self.hull_fallbacks, "swept": self.swept,
+                "sweep_fallbacks": self.sweep_fallbacks}
 
 
 def verify_points(model: StepModel, w: np.ndarray, lo: np.ndarray, hi: np.ndarray,

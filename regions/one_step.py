@@ -16,8 +16,9 @@ import numpy as np
 
 from ..errors import GaitsynthError
 from ..models import StepModel
-from .nlp import BoundaryNLP
+from .nlp import BoundaryNLP, verify_points
 from .sets import ExtendedRegion, IntervalSet
+from .sweep import POINTS, SweptBands, sweepable, swept_bands
 
 __all__ = ["Domain", "OneStepRegion", "make_domain", "one_step", "seed_candidates",
            "DEFAULT_CAPS", "NLP_CAPS", "MAX_STATE_RANGE"]
@@ -150,9 +151,15 @@ def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
         e = np.zeros(dim)
         e[0] = 1.0
         failures = nlp.log.failures
-        w_lo, ok_lo = nlp.solve(e, box_lo, box_hi, lo_t, hi_t, seeds[0], seeds=seeds[1:],
+        swept = _sweep(nlp, domain, a, b, controls)
+        (start_lo, start_hi), retry = (seeds[0], seeds[0]), seeds[1:]
+        if swept is not None and swept.found.any():   # the hull NLPs start from the outermost bands
+            hit = np.flatnonzero(swept.found)
+            first = swept.ends[controls[0]][0]
+            (start_lo, start_hi), retry = (first[hit[0]], first[hit[-1]]), seeds
+        w_lo, ok_lo = nlp.solve(e, box_lo, box_hi, lo_t, hi_t, start_lo, seeds=retry,
                                 purpose=f"hull min state, target [{a:.6g}, {b:.6g}]")
-        w_hi, ok_hi = nlp.solve(-e, box_lo, box_hi, lo_t, hi_t, seeds[0], seeds=seeds[1:],
+        w_hi, ok_hi = nlp.solve(-e, box_lo, box_hi, lo_t, hi_t, start_hi, seeds=retry,
                                 purpose=f"hull max state, target [{a:.6g}, {b:.6g}]")
         exact = bool(ok_lo[0] and ok_hi[0])
         if not exact:
@@ -166,11 +173,19 @@ def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
             if not ok_hi[0]:
                 w_hi = np.r_[domain.state_hi, seeds[0][1:]][None, :]
         v_lo, v_hi = float(w_lo[0, 0]), float(w_hi[0, 0])
-        inside = np.flatnonzero((samples >= v_lo) & (samples <= v_hi))
+        inside_hull = (samples >= v_lo) & (samples <= v_hi)
+        if swept is not None:
+            inside_hull |= swept.found   # a replayed band outside the hull: the hull NLP stopped short
+            thin = np.flatnonzero(inside_hull & ~swept.found)
+            if len(thin):   # bands thinner than the grid spacing (at the hull's ends): a finer sweep
+                dense = _sweep(nlp, domain, a, b, controls, thin, points=DENSE * POINTS)
+                assert dense is not None
+                swept = swept.replaced(thin, dense)
+        inside = np.flatnonzero(inside_hull)
         piece_mask = np.zeros(len(samples), bool)
         if len(inside):
             piece_mask = _bands_at(nlp, domain, ext, controls, inside, lo_t, hi_t,
-                                   w_lo[0], w_hi[0], seeds)
+                                   w_lo[0], w_hi[0], seeds, None if swept is None else swept.take(inside))
         piece = IntervalSet.from_mask(samples, piece_mask)
         if piece.is_empty:
             piece = IntervalSet([[v_lo, v_hi]]) if exact else piece
@@ -185,11 +200,45 @@ def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
     return OneStepRegion(projection, ext)
 
 
+def _swept(nlp: BoundaryNLP, domain: Domain) -> bool:
+    """Whether the bands of ``nlp``'s model come from the sweep: the settings ask for it, the
+    model has the structure, and the interval control is not pinned (p_max = 0: with a point
+    target a band is a point in u, which no grid meets)."""
+    return (nlp.settings.bands == "sweep" and sweepable(nlp.model)
+            and bool(domain.control_lo[1] < domain.control_hi[1]))
+
+
+DENSE = 16
+"""Samples inside a projection hull where the sweep found no band are swept again on a grid
+this many times finer (bands thinner than the grid spacing, near the hull's ends)."""
+
+
+def _sweep(nlp: BoundaryNLP, domain: Domain, a: float, b: float, controls: tuple[str, ...],
+           rows: np.ndarray | None = None, points: int = POINTS) -> SweptBands | None:
+    """The sweep's bands at the samples ``rows`` (default: all) for the target [a, b]
+    (``regions.sweep``, ``points`` grid points), their witnesses replayed (an end whose witness
+    does not replay counts as not found); None where the settings or the model leave the bands
+    to the NLPs."""
+    model = nlp.model
+    if not _swept(nlp, domain):
+        return None
+    v = domain.samples if rows is None else domain.samples[rows]
+    swept = swept_bands(model, v, a, b, float(domain.control_lo[0]), float(domain.control_hi[0]),
+                        controls, points=points)
+    for w_min, ok_min, w_max, ok_max in swept.ends.values():
+        for w, ok in ((w_min, ok_min), (w_max, ok_max)):
+            ok[ok] = verify_points(model, w[ok], np.array([[a]]), np.array([[b]]), nlp.settings.verify_tol)
+            w[~ok] = np.nan
+    return swept
+
+
 def _bands_at(nlp: BoundaryNLP, domain: Domain, ext: dict[str, ExtendedRegion],
               controls: tuple[str, ...], inside: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray,
-              w_lo: np.ndarray, w_hi: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+              w_lo: np.ndarray, w_hi: np.ndarray, seeds: np.ndarray,
+              swept: SweptBands | None = None) -> np.ndarray:
     """Band ends of every control at the samples ``inside``; unites them into ``ext`` in place.
-    Returns the mask of samples where a band was found."""
+    Ends the sweep ``swept`` (at the same samples) found are taken as they are; the others are
+    solved by NLP.  Returns the mask of samples where a band was found."""
     model, dim = nlp.model, nlp.dim
     v = domain.samples[inside]
     n = len(v)
@@ -200,16 +249,35 @@ def _bands_at(nlp: BoundaryNLP, domain: Domain, ext: dict[str, ExtendedRegion],
     lbx, ubx = domain.decision_bounds(v)
     lo, hi = np.tile(lo_t, (n, 1)), np.tile(hi_t, (n, 1))
     found = np.zeros(len(domain.samples), bool)
-    disc = _discovery_rows(n)
-    cand = _candidates(model, domain, v[disc], lo_t, hi_t)   # shared by every control and sign
+    searched: dict[tuple[int, ...], Any] = {}
+
+    def extremise(rows: np.ndarray, c: np.ndarray, purpose: str) -> tuple[np.ndarray, np.ndarray]:
+        """The NLPs at the samples ``rows`` (discovery samples among them, computed once)."""
+        key = tuple(rows) if swept is not None else ()
+        if key not in searched:
+            disc = _discovery_rows(len(rows))
+            searched[key] = disc, _candidates(model, domain, v[rows][disc], lo_t, hi_t)
+        disc, cand = searched[key]
+        return _extremise(nlp, c, v[rows], lbx[rows], ubx[rows], lo[rows], hi[rows], guess[rows], seeds,
+                          purpose, disc, cand)
+
     for name in controls:
         j = 1 + model.control_names.index(name)
         ends = []
         for sign in (1.0, -1.0):
             c = np.zeros(dim)
             c[j] = sign
-            ends.append(_extremise(nlp, c, v, lbx, ubx, lo, hi, guess, seeds,
-                                   f"band {'min' if sign > 0 else 'max'} {name}", disc, cand))
+            purpose = f"band {'min' if sign > 0 else 'max'} {name}"
+            if swept is None:
+                ends.append(extremise(np.arange(n), c, purpose))
+                continue
+            w, ok = (a.copy() for a in (swept.ends[name][:2] if sign > 0 else swept.ends[name][2:]))
+            nlp.log.swept += int(ok.sum())
+            rest = np.flatnonzero(~ok)
+            if len(rest):   # not on the sweep's grid, or its witness does not replay: the NLPs
+                nlp.log.sweep_fallbacks += len(rest)
+                w[rest], ok[rest] = extremise(rest, c, purpose)
+            ends.append((w, ok))
         (wmin, okmin), (wmax, okmax) = ends
         both = okmin & okmax
         bands = np.full((len(domain.samples), 1, 2), np.nan)
@@ -428,6 +496,10 @@ def close_gaps(nlp: BoundaryNLP, domain: Domain, region: ExtendedRegion, target:
     # re-normalise: overlapping or touching bands merge
     merged = merged.union(ExtendedRegion.empty(region.control, region.v0,
                                                None if wit is None else dim), gap=tol)
+    if _swept(nlp, domain):
+        # the sweep's ends are global on its grid and exact: a dip there is the band's shape,
+        # and an NLP from a neighbour only "improves" it within the constraint tolerance
+        return merged
     return _repair_dips(nlp, domain, merged, target)
 
 

@@ -1,0 +1,123 @@
+"""The sweep of regions.sweep: the IP's closed-form push-off interval against the numeric step,
+the sweep's band ends against the boundary NLPs and dense scans, and its place in the engine
+(witnesses replay, fallbacks counted, the NLP path kept)."""
+
+import math
+
+import numpy as np
+import pytest
+from gaitsynth.models import IP2D, LIP2D, IP2DParams
+from gaitsynth.models.ip2d import inf_step_size_3_20
+from gaitsynth.regions import IntervalSet, NLPSettings, RegionEngine, RegionSettings, verify_region
+from gaitsynth.regions.sweep import sweepable, swept_bands
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+LIMITS = [IP2DParams(), IP2DParams(p_max=0.3, t_min=0.4, x_max=0.8), IP2DParams(slope=0.1),
+          IP2DParams(slope=-0.2, p_max=0.5)]
+
+
+@settings(max_examples=60, deadline=None)
+@given(k=st.integers(0, len(LIMITS) - 1), seed=st.integers(0, 2**31 - 1))
+def test_pushoff_interval_is_exactly_the_feasible_pushoffs(k, seed):
+    """A push-off clearly inside [p_lo, p_hi] makes a feasible step landing in the target, one
+    clearly outside does not (every row of 3.15, 3.31, x <= x_max, the slope's rows)."""
+    model = IP2D(LIMITS[k])
+    rng = np.random.default_rng(seed)
+    n = 4000
+    v0, x = rng.uniform(0, 1, n), rng.uniform(0, 2, n)
+    a = rng.uniform(0, 1, n)
+    b = a + rng.uniform(0, 0.3, n)
+    lo, hi = model.pushoff_interval(v0, x, a, b)
+    p = np.where(rng.random(n) < 0.5, rng.uniform(-0.1, 2, n),
+                 np.where(np.isfinite(lo), lo, 0) + rng.normal(0, 1e-3, n))
+    r = model.step(v0[:, None], np.c_[x, p], timing=False)
+    v1 = r.next_state[:, 0]
+    feasible = r.ok & (v1 >= a - 1e-12) & (v1 <= b + 1e-12)
+    tol = 1e-9
+    inside = (p >= lo + tol) & (p <= hi - tol)
+    outside = (p < lo - tol) | (p > hi + tol) | (lo > hi)
+    assert not (inside & ~feasible).any()
+    assert not (outside & feasible).any()
+
+
+def test_pushoff_interval_at_zero_step_size_is_no_pushoff():
+    """x = 0: p = 0 and v1 = v0, inside the target or not."""
+    lo, hi = IP2D().pushoff_interval(np.array([0.3, 0.3]), np.zeros(2), np.array([0.2, 0.4]), np.array([0.35, 0.5]))
+    assert lo[0] == hi[0] == 0.0 and hi[1] < lo[1]
+
+
+def test_which_models_are_swept():
+    assert sweepable(IP2D()) and sweepable(IP2D(p_max=0.2, t_min=0.5, slope=0.05))
+    assert not sweepable(LIP2D())
+    with pytest.raises(ValueError, match="bands"):
+        NLPSettings(bands="grid")
+
+
+def test_several_local_optima_are_told_apart_after_refinement():
+    """At v0 = 0.8275, target [0, 1], the largest push-off has two local maxima whose grid values
+    differ by less than the grid resolves (x ~ 0.494 and x ~ 0.8925, the edge of 3.15b); the
+    sweep refines both and keeps the larger, the value of a 1e-7 dense scan."""
+    model = IP2D()
+    out = swept_bands(model, np.array([0.8275]), 0.0, 1.0, 0.0, 2.0, ("p",))
+    w_max = out.ends["p"][2][0]
+    xs = np.linspace(0.89, 0.895, 50001)
+    lo, hi = model.pushoff_interval(0.8275, xs, 0.0, 1.0)
+    dense = np.max(np.where(lo <= hi, hi, -np.inf))
+    assert w_max[2] >= dense - 1e-12 and w_max[2] - dense <= 1e-6
+    assert abs(w_max[1] - 0.8925) < 1e-3
+
+
+@pytest.fixture(scope="module")
+def both_ways():
+    """The IP's controllable set of 0.3 and the limited IP's of [0.4, 0.5], swept and by NLP."""
+    out = {}
+    for key, model, target in (("ip", IP2D(), IntervalSet.point(0.3)),
+                               ("limited", IP2D(p_max=0.25, t_min=0.5), IntervalSet([[0.4, 0.5]]))):
+        for bands in ("sweep", "nlp"):
+            eng = RegionEngine(model, RegionSettings(resolution=101, n_max=8, nlp=NLPSettings(bands=bands)))
+            out[key, bands] = eng.controllable(target)
+    return out
+
+
+@pytest.mark.parametrize("key", ["ip", "limited"])
+def test_sweep_and_boundary_nlps_agree(both_ways, key):
+    """Two independent methods on one set: the same C_n, band ends within 1e-6 wherever both
+    have a band (the NLPs' ends sit within their constraint tolerance), witnesses that replay."""
+    swept, nlp = both_ways[key, "sweep"], both_ways[key, "nlp"]
+    assert swept.log["swept"] > 0 and nlp.log["swept"] == 0
+    assert swept.log["nlp_solves"] < nlp.log["nlp_solves"] / 5
+    assert len(swept.sets) == len(nlp.sets)
+    for a, b in zip(swept.sets, nlp.sets):
+        assert a.hausdorff(b) <= 1e-9
+    for name in ("x", "p"):
+        for n in range(1, len(swept.sets)):
+            ra, rb = swept.extended[name][n], nlp.extended[name][n]
+            assert ra.bands.shape == rb.bands.shape
+            assert (np.isnan(ra.bands) == np.isnan(rb.bands)).all()
+            assert np.nanmax(np.abs(ra.bands - rb.bands)) <= 1e-6, (name, n)
+            assert verify_region(swept.model, ra, swept.sets[n - 1])[~np.isnan(ra.bands)].all()
+
+
+def test_swept_top_of_the_infinite_step_region_is_the_closed_form_3_20(both_ways):
+    seq = both_ways["ip", "sweep"]
+    v = seq.domain.samples
+    hi = seq.extended["x"][-1].envelope()[1]
+    inside = (v > 0.02) & (v < 0.98) & ~np.isnan(hi)
+    assert inside.sum() > 80
+    assert np.max(np.abs(hi[inside] - inf_step_size_3_20(v[inside]))) <= 1e-12
+
+
+def test_the_sweep_finds_states_a_hull_nlp_missed():
+    """Uphill (γ = -0.1, p_max = 0.5) the hull NLP of the target {0.3} stops at v0 ~ 0.35, yet
+    from v0 = 0.22 the step x = 0.85 with the push-off that lands at 0.3 is feasible: the swept
+    C_1 holds it, with a witness that replays."""
+    model = IP2D(slope=-0.1, p_max=0.5)
+    p = float(model.pushoff_interval(0.22, 0.85, 0.3, 0.3)[0])
+    r = model.step(np.array([[0.22]]), np.array([[0.85, p]]))
+    assert r.ok[0] and math.isclose(r.next_state[0, 0], 0.3, abs_tol=1e-12)
+    seq = RegionEngine(model, RegionSettings(resolution=201, n_max=2)).controllable(IntervalSet.point(0.3))
+    assert seq.sets[1].contains(np.array([0.22]))[0]
+    region = seq.extended["x"][1]
+    assert verify_region(model, region, seq.sets[0])[~np.isnan(region.bands)].all()
+    assert not np.isnan(region.bands[np.argmin(np.abs(region.v0 - 0.22))]).any()
