@@ -125,6 +125,50 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
         duration = t + ops.atanh(-x_plus / xdot) if timing else None
         return Equations([v1], rows, t, duration, successor=[v1sq])
 
+    interval_control: ClassVar[str | None] = "t"
+    """At a fixed v0 and step size the feasible step times form an interval
+    (:meth:`step_time_interval`): v1² = v0² + 2 x v0 sinh t - x² (4.11) and every row is monotone
+    in sinh t."""
+
+    def control_interval(self, state: Any, others: Any, lo: Any, hi: Any) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step_time_interval` in the engine's terms: ``state`` (..., 1), ``others`` the step
+        sizes (..., 1), the successor in [lo, hi]."""
+        return self.step_time_interval(np.asarray(state, float)[..., 0], np.asarray(others, float)[..., 0], lo, hi)
+
+    def step_time_interval(self, v0: Any, x: Any, v1_lo: Any, v1_hi: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The step times t with which the step of size ``x`` from midstance speed ``v0`` meets
+        every row (4.12, 4.13b, t >= t_min of 4.21) and lands at a midstance speed in
+        [v1_lo, v1_hi]: the interval [t_lo, t_hi], t_lo > t_hi where there is none.
+
+        Closed form (arrays broadcast): with s = sinh t, x⁻ = v0 s (4.10) and
+        v1² = v0² + 2 x v0 s - x² (4.11), so each row is a bound on s: x⁻ <= x_max (4.12a),
+        x⁻ <= x (4.12c), x - x_max <= x⁻ (4.12b), and v1² in [max(v1_lo², 0), v1_hi²].  Where
+        v0 = 0 or x = 0 the rows and v1 do not depend on t: the interval is every t >= t_min or
+        none."""
+        P = self.params
+        v0, x, a, b = (np.asarray(z, float) for z in (v0, x, v1_lo, v1_hi))
+        xm, finite = P.x_max, math.isfinite(P.l_max)
+        with np.errstate(all="ignore"):
+            bottom = np.maximum(np.sign(a) * a * a, 0.0)
+            top = np.sign(b) * b * b
+            d = 2 * x * v0
+            s_lo = np.full(np.broadcast_shapes(v0.shape, x.shape, a.shape, b.shape), math.sinh(P.t_min))
+            s_hi = np.full_like(s_lo, np.inf)
+            s_hi = np.where(v0 > 0, np.minimum(s_hi, x / v0), s_hi)              # 4.12c
+            if finite:
+                s_hi = np.where(v0 > 0, np.minimum(s_hi, xm / v0), s_hi)         # 4.12a
+                s_lo = np.where(v0 > 0, np.maximum(s_lo, (x - xm) / v0), s_lo)   # 4.12b
+            s_lo = np.where(d > 0, np.maximum(s_lo, (bottom - v0 * v0 + x * x) / d), s_lo)
+            s_hi = np.where(d > 0, np.minimum(s_hi, (top - v0 * v0 + x * x) / d), s_hi)
+            still = v0 * v0 - x * x                  # v1² where it does not depend on t
+            ok = (v0 >= 0) & (x >= 0) & ((d > 0) | ((still >= bottom) & (still <= top)))
+            if finite:
+                ok &= (x <= 2 * xm) & ((v0 > 0) | (x <= xm))
+            t_lo, t_hi = np.arcsinh(s_lo), np.arcsinh(s_hi)
+            t_hi = np.where(ok & ~np.isnan(t_lo) & ~np.isnan(t_hi), t_hi, -np.inf)
+        t_lo, t_hi = np.broadcast_arrays(t_lo, t_hi)
+        return t_lo, t_hi
+
     # -- closed-form helpers ------------------------------------------------------------------
     def step_time_for(self, v0: Any, x: Any, v1: Any) -> np.ndarray:
         """The step time t that maps (v0, x) to v1, solving 4.11 for t."""

@@ -224,7 +224,8 @@ def _sweep(nlp: BoundaryNLP, domain: Domain, a: float, b: float, controls: tuple
         return None
     v = domain.samples if rows is None else domain.samples[rows]
     swept = swept_bands(model, v, a, b, float(domain.control_lo[0]), float(domain.control_hi[0]),
-                        controls, points=points)
+                        controls, q_box=(float(domain.control_lo[1]), float(domain.control_hi[1])),
+                        points=points)
     for w_min, ok_min, w_max, ok_max in swept.ends.values():
         for w, ok in ((w_min, ok_min), (w_max, ok_max)):
             ok[ok] = verify_points(model, w[ok], np.array([[a]]), np.array([[b]]), nlp.settings.verify_tol)

@@ -112,24 +112,30 @@ def _local_minima(val: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def swept_bands(model: StepModel, v: np.ndarray, lo: float, hi: float, u_lo: float, u_hi: float,
-                controls: tuple[str, ...], *, points: int = POINTS, levels: int = LEVELS,
-                fine: int = FINE, candidates: int = CANDIDATES) -> SweptBands:
+                controls: tuple[str, ...], *, q_box: tuple[float, float] = (-np.inf, np.inf),
+                points: int = POINTS, levels: int = LEVELS, fine: int = FINE,
+                candidates: int = CANDIDATES) -> SweptBands:
     """The band ends of ``controls`` at the states ``v`` for the target [lo, hi], the swept
-    control (the first) in [u_lo, u_hi] (see module docstring)."""
+    control (the first) in [u_lo, u_hi], the interval control in ``q_box`` (the NLPs' box of it,
+    e.g. the LIP's step time capped at 12; see module docstring)."""
     v = np.asarray(v, float)
     n = len(v)
     names = model.control_names
 
+    def interval(state: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q_lo, q_hi = model.control_interval(state, u, lo, hi)
+        return np.maximum(q_lo, q_box[0]), np.minimum(q_hi, q_box[1])
+
     def values(j: int, sign: float, u: np.ndarray, state: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        q_lo, q_hi = model.control_interval(state[:, None, None], u[..., None], lo, hi)
+        q_lo, q_hi = interval(state[:, None, None], u[..., None])
         val = sign * u if j == 0 else (q_lo if sign > 0 else -q_hi)
         return np.where(q_lo <= q_hi, val, np.inf), q_lo, q_hi
 
     grid = np.linspace(u_lo, u_hi, points)
     step0 = (u_hi - u_lo) / (points - 1)
     offsets = np.linspace(-1.0, 1.0, 2 * fine + 1)
-    q_lo0, q_hi0 = model.control_interval(v[:, None, None], grid[None, :, None], lo, hi)
+    q_lo0, q_hi0 = interval(v[:, None, None], grid[None, :, None])
     feasible0 = q_lo0 <= q_hi0
     ends: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
     for name in controls:
