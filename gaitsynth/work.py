@@ -13,13 +13,14 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
-from typing import TypeVar
+from typing import Any, Generic, TypeVar
 
 from .errors import GaitsynthError
 
-__all__ = ["add", "counts", "counted", "collect", "check_executor", "run_jobs"]
+__all__ = ["add", "counts", "counted", "collect", "check_executor", "run_jobs", "start_jobs", "Pending", "Later"]
 
 T = TypeVar("T")
+R = TypeVar("R")
 
 _COUNTS = {"nlp_solves": 0, "simulations": 0}
 
@@ -81,3 +82,42 @@ def run_jobs(executor: Executor | None, jobs: Sequence[Callable[[], T]],
         if progress:
             progress(k + 1)
     return out
+
+
+class Pending(Generic[T]):
+    """Independent jobs started by :func:`start_jobs`, their results read later by :meth:`results`."""
+
+    def __init__(self, executor: Executor | None, jobs: Sequence[Callable[[], T]]) -> None:
+        self._jobs = list(jobs)
+        self._futures = None if executor is None else [executor.submit(counted, job) for job in self._jobs]
+        self._results: list[T] | None = None
+
+    def results(self) -> list[T]:
+        """The jobs' results in order (waiting for them; serially they run now, once)."""
+        if self._results is None:
+            self._results = ([job() for job in self._jobs] if self._futures is None
+                             else [collect(fut.result()) for fut in self._futures])
+        return self._results
+
+
+def start_jobs(executor: Executor | None, jobs: Sequence[Callable[[], T]]) -> Pending[T]:
+    """Send independent ``jobs`` to ``executor`` now and read their results later
+    (:meth:`Pending.results`), so that they run beside the caller's later work; with no executor
+    they run when their results are first read, where :func:`run_jobs` would run them."""
+    check_executor(executor)
+    return Pending(executor, jobs)
+
+
+class Later(Generic[R]):
+    """A result made from started jobs: ``finish(results)`` of a :class:`Pending`, computed when
+    first asked for (:meth:`result`)."""
+
+    def __init__(self, pending: Pending[Any], finish: Callable[[list[Any]], R]) -> None:
+        self._pending, self._finish = pending, finish
+        self._done = False
+        self._value: R | None = None
+
+    def result(self) -> R:
+        if not self._done:
+            self._value, self._done = self._finish(self._pending.results()), True
+        return self._value  # type: ignore[return-value]

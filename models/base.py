@@ -340,6 +340,15 @@ class StepModel(Model):
         :attr:`interval_control`."""
         raise NotImplementedError(f"{self.name} has no interval control")
 
+    def has_interval_control(self) -> bool:
+        """Whether :meth:`control_interval` applies to this model: it declares an
+        :attr:`interval_control`, and the class that writes the interval also writes the
+        equations (a subclass with equations of its own does not inherit the interval)."""
+        if self.interval_control is None:
+            return False
+        mro = type(self).__mro__
+        return next(c for c in mro if "control_interval" in vars(c)) is next(c for c in mro if "_equations" in vars(c))
+
     @property
     def fixed_state_rows(self) -> tuple[tuple[str, int], ...]:
         """Rows that, at a fixed state, depend on one control alone and monotonically, as

@@ -137,6 +137,21 @@ class Bounded(StepModel):
     def fixed_state_rows(self) -> tuple[tuple[str, int], ...]:
         return self.base.fixed_state_rows
 
+    @property
+    def interval_control(self) -> str | None:  # type: ignore[override]
+        return self.base.interval_control
+
+    def has_interval_control(self) -> bool:
+        return self.base.has_interval_control()
+
+    def control_interval(self, state: Any, others: Any, lo: Any, hi: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The base model's interval, empty where the state is outside [v_min, v_max] (the only
+        rows this model adds)."""
+        q_lo, q_hi = self.base.control_interval(state, others, lo, hi)
+        v = np.asarray(state, float)[..., 0]
+        inside = (v >= self.params.v_min) & (v <= self.params.v_max)
+        return q_lo, np.where(inside, q_hi, -np.inf)
+
     def _equations(self, ops: Any, state: Any, control: Any, *, timing: bool = True,
                    events: Any = ()) -> Equations:
         eq = self.base._equations(ops, state, control, timing=timing, events=events)

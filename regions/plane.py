@@ -30,7 +30,7 @@ from ..results import Result
 from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
 from .status import SolverStatus
 
-__all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "agreement"]
+__all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "agreement"]
 
 RESTART_SPEEDS = (0.15, 0.45, 0.75)
 """Initial speeds of the cold restarts of a boundary problem."""
@@ -287,13 +287,35 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     replay).  Lean rows are independent jobs: ``executor`` (e.g. a process pool or a dask
     client's executor) runs them in parallel; serial by default.  ``bounds``: the NLPs'
     step-time safeguards (:class:`regions.multistep.StepTimeBounds`)."""
+    jobs, finish = _membership_jobs(model, goal, n_max, gammas, speeds, bounds)
+    g = np.asarray(gammas, float)
+    return finish(work.run_jobs(executor, jobs, None if progress is None else
+                                lambda k: progress(f"{goal.label()}: lean {g[k - 1]:+.3f} done")))
+
+
+def start_membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
+                     speeds: Sequence[float] | np.ndarray, executor: Executor | None = None,
+                     bounds: StepTimeBounds | None = None) -> work.Later[PlaneGrid]:
+    """:func:`membership` started now (its lean rows sent to ``executor`` at once) and read
+    later (``.result()``): a caller with other work lets the rows run beside it.  The same grid."""
+    jobs, finish = _membership_jobs(model, goal, n_max, gammas, speeds, bounds)
+    return work.Later(work.start_jobs(executor, jobs), finish)
+
+
+def _membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
+                     speeds: Sequence[float] | np.ndarray, bounds: StepTimeBounds | None
+                     ) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
+    """The lean-row jobs of a membership grid and the function that assembles their results."""
     n_max = check_int("n_max", n_max, 1)
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
-    jobs = [(model, goal, n_max, float(gam), v, bounds or StepTimeBounds()) for gam in g]
-    rows = work.run_jobs(executor, [functools.partial(_membership_row, *job) for job in jobs],
-                         None if progress is None else lambda k: progress(f"{goal.label()}: lean {g[k - 1]:+.3f} done"))
-    out = np.array([r for r, _ in rows], int).reshape(len(g), len(v))
-    return PlaneGrid(goal, n_max, g, v, out, int(sum(u for _, u in rows)))
+    jobs: list[Callable[[], tuple[list[int], int]]] = [
+        functools.partial(_membership_row, model, goal, n_max, float(gam), v, bounds or StepTimeBounds()) for gam in g]
+
+    def finish(rows: list[Any]) -> PlaneGrid:
+        out = np.array([r for r, _ in rows], int).reshape(len(g), len(v))
+        return PlaneGrid(goal, n_max, g, v, out, int(sum(u for _, u in rows)))
+
+    return jobs, finish
 
 
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,

@@ -77,8 +77,8 @@ class SweptBands:
 
 def sweepable(model: StepModel) -> bool:
     """Whether ``model`` has the structure the sweep needs: one state, two controls, no events,
-    and an interval control (the second control)."""
-    return (getattr(model, "interval_control", None) is not None and len(model.state_names) == 1
+    and an interval control, the second control (:meth:`StepModel.has_interval_control`)."""
+    return (model.has_interval_control() and len(model.state_names) == 1
             and len(model.control_names) == 2 and not model.event_names
             and model.control_names[1] == model.interval_control)
 

@@ -4,6 +4,7 @@ the counting rule 5.1, and the n-step MPC in closed loop on the numeric model.""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -17,9 +18,9 @@ from .. import work
 from ..models.ip3d import IP3D
 from ..regions.counting import family_dimensions
 from ..regions.multistep import Goal, StepTimeBounds
-from ..regions.plane import PlaneGrid, agreement, controllable_plane, membership
+from ..regions.plane import PlaneGrid, agreement, controllable_plane, start_membership
 from ..synthesis.explicit import ExplicitSettings, explicit_controller
-from ..synthesis.mpc import EvaluationSettings, MPCEvaluation, MPCSettings, evaluate_controller, evaluate_mpc
+from ..synthesis.mpc import MPC, EvaluationSettings, MPCEvaluation, MPCSettings, evaluate_controller, start_evaluation
 from .claims import Check, Claim, StudyOutput, check, claim
 from .plots import Figures
 
@@ -116,22 +117,41 @@ EXPLICIT_GOAL = Goal("upright", 0.3)
 """The explicit controller's goal (heading-free: it sees only (γ, v))."""
 
 
+def start_explicit_against_mpc(model: IP3D, s: Ip3dSettings, executor: Executor | None = None
+                               ) -> tuple[work.Later[Any], dict[int, work.Later[MPCEvaluation]]]:
+    """The work of :func:`explicit_against_mpc` that needs nothing else, started: the explicit
+    controller's table (one job) and the MPC's runs on the upright goal per horizon."""
+    table = work.Later(work.start_jobs(executor, [functools.partial(
+        explicit_controller, model, EXPLICIT_GOAL, ExplicitSettings(leans=s.explicit_nodes, speeds=s.explicit_nodes))]),
+        lambda done: done[0])
+    proto = _explicit_protocol(s)
+    mpcs = {h: start_evaluation(model, MPC(model, h, EXPLICIT_GOAL, MPCSettings(compiled=s.mpc_compiled)),
+                                EXPLICIT_GOAL, proto, horizon=h, executor=executor) for h in s.explicit_against}
+    return table, mpcs
+
+
+def _explicit_protocol(s: Ip3dSettings) -> EvaluationSettings:
+    return EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps, compare=False)
+
+
 def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEvaluation], figs: Figures,
-                         progress: Callable[[str], None], executor: Executor | None = None
+                         progress: Callable[[str], None], executor: Executor | None = None,
+                         started: tuple[work.Later[Any], dict[int, work.Later[MPCEvaluation]]] | None = None
                          ) -> tuple[list[Claim], dict[str, Any]]:
     """Sec. 6.5's explicit 3D controller against the MPC on the same closed-loop runs (upright
     goal), and the lookahead check on the heading goal: runs the 2-step MPC recovers and the
-    3-step one does not.  The MPC's runs go through ``executor``; the explicit controller's stay
-    in this process (its evaluation time per step is a claim)."""
+    3-step one does not.  The table and the MPC's runs go through ``executor`` (``started``: as
+    :func:`start_explicit_against_mpc` started them); the explicit controller's runs stay in this
+    process (its evaluation time per step is a claim)."""
+    table, pending = started or start_explicit_against_mpc(model, s, executor)
     progress("explicit controller")
-    ctl = explicit_controller(model, EXPLICIT_GOAL, ExplicitSettings(leans=s.explicit_nodes, speeds=s.explicit_nodes))
-    proto = EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps, compare=False)
+    ctl = table.result()
+    proto = _explicit_protocol(s)
     explicit = evaluate_controller(model, ctl, EXPLICIT_GOAL, proto)
     mpcs = {}
     for h in s.explicit_against:
         progress(f"MPC horizon {h}, upright goal")
-        mpcs[h] = evaluate_mpc(model, h, EXPLICIT_GOAL, proto, mpc=MPCSettings(compiled=s.mpc_compiled),
-                               executor=executor)
+        mpcs[h] = pending[h].result()
     fig, axes = plt.subplots(1, 1 + len(mpcs), figsize=(3.6 * (1 + len(mpcs)), 3.4), constrained_layout=True,
                              squeeze=False)
     for ax, ev in zip(axes[0], [explicit, *mpcs.values()]):
@@ -183,20 +203,30 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
     return claims, meta
 
 
-def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figures,
-                      progress: Callable[[str], None], executor: Executor | None = None
-                      ) -> tuple[list[Claim], list[Check], dict[str, Any]]:
-    """C_1..C_m (m = ``s.limited_n_max``) of the first ``s.limited_goals`` goals with the limits :data:`LIMITS`, on
-    the grid of the unlimited ones (``grids``), against them: a figure, claims of the share each
-    limited region keeps, and the check that no state is controllable with limits but not
-    without (limits only remove plans, so C_n^lim ⊂ C_n)."""
+def start_limited(s: Ip3dSettings, executor: Executor | None = None) -> dict[str, work.Later[PlaneGrid]]:
+    """The limited-actuation grids of :func:`limited_actuation`, started (on the study's grid)."""
     model = IP3D(**LIMITS)
     top = min(s.limited_n_max, s.n_max)
+    leans, speeds = s.axes()
+    return {goal.kind: start_membership(model, goal, top, leans, speeds, executor)
+            for goal in GOALS[: s.limited_goals]}
+
+
+def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figures,
+                      progress: Callable[[str], None], executor: Executor | None = None,
+                      started: dict[str, work.Later[PlaneGrid]] | None = None
+                      ) -> tuple[list[Claim], list[Check], dict[str, Any]]:
+    """C_1..C_m (m = ``s.limited_n_max``) of the first ``s.limited_goals`` goals with the limits :data:`LIMITS`, on
+    the grid of the unlimited ones (``grids``, the study's grid), against them: a figure, claims of the share each
+    limited region keeps, and the check that no state is controllable with limits but not
+    without (limits only remove plans, so C_n^lim ⊂ C_n).  ``started``: the grids as
+    :func:`start_limited` started them."""
+    top = min(s.limited_n_max, s.n_max)
+    pending = started or start_limited(s, executor)
     limited: dict[str, PlaneGrid] = {}
     for goal in GOALS[: s.limited_goals]:
         progress(f"C_1..C_{top} with p_max {LIMITS['p_max']}, t_min {LIMITS['t_min']} for {goal.label()}")
-        limited[goal.kind] = membership(model, goal, top, grids[goal.kind].gammas, grids[goal.kind].speeds,
-                                        executor=executor)
+        limited[goal.kind] = pending[goal.kind].result()
     fig, axes = plt.subplots(1, len(limited), figsize=(4 * len(limited), 3.8), constrained_layout=True,
                              squeeze=False)
     for ax, (kind, lim) in zip(axes[0], limited.items()):
@@ -245,17 +275,35 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     s = Ip3dSettings.quick() if quick else Ip3dSettings()
     model = IP3D()
     leans, speeds = s.axes()
+    # Every piece that needs nothing computed here is started now, the longest first: with an
+    # executor they all run beside the figures and claims made below (the pool never waits on
+    # one stage to finish before the next); serially each runs when first read, as before.
+    # The boundary NLPs of two goals and the near-planar slices:
+    planes = work.start_jobs(executor, [
+        *(functools.partial(controllable_plane, model, goal, 2, np.linspace(-0.55, 0.55, s.boundary_slices))
+          for goal in GOALS[:2]),
+        functools.partial(controllable_plane, model, GOALS[0], 2, [-0.01, 0.01], ends=("max",))])  # only hi is used
+    started_grids = {goal.kind: start_membership(model, goal, s.n_max, leans, speeds, executor) for goal in GOALS}
+    started_limited = start_limited(s, executor)
+    started_explicit = start_explicit_against_mpc(model, s, executor)
+    c1_leans, c1_speeds = s.c1_axes()
+    c1_goals = list(dict.fromkeys(Goal("heading", v_t, f_t) for v_t, f_t in s.c1_targets))
+    started_c1 = {goal: start_membership(model, goal, 1, c1_leans, c1_speeds, executor) for goal in c1_goals}
+    mpc_goal = Goal("heading", 0.3, 0.0)
+    started_mpc = {h: start_evaluation(model, MPC(model, h, mpc_goal, MPCSettings(compiled=s.mpc_compiled)), mpc_goal,
+                                       EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
+                                                          compare=h == 3), horizon=h, executor=executor)
+                   for h in (1, 2, 3)}
     figs = Figures(out)
     claims = []
     # C_1 for the thesis' targets
     c1 = {}
-    c1_leans, c1_speeds = s.c1_axes()
     by_goal: dict[Goal, PlaneGrid] = {}   # at v_t = 0 every heading is the goal "stand still": one grid
     for v_t, f_t in s.c1_targets:
         goal = Goal("heading", v_t, f_t)
         if goal not in by_goal:
             progress(f"C_1 for v_t = {v_t}, φ_t = {f_t}")
-            by_goal[goal] = membership(model, goal, 1, c1_leans, c1_speeds, executor=executor)
+            by_goal[goal] = started_c1[goal].result()
         c1[(v_t, f_t)] = by_goal[goal]
     areas = {k: g.area(1) for k, g in c1.items()}
     cols = min(5, len(c1))
@@ -290,16 +338,16 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     grids = {}
     for goal in GOALS:
         progress(f"C_1..C_{s.n_max} for {goal.label()}")
-        grids[goal.kind] = membership(model, goal, s.n_max, leans, speeds, executor=executor)
+        grids[goal.kind] = started_grids[goal.kind].result()
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), constrained_layout=True)
     for ax, goal in zip(axes, GOALS):
         grids[goal.kind].plot(ax)
         ax.legend(fontsize=7, loc="upper right")
     figs.save(fig, "E-Cn", "3D IP: C_1..C_4 for three goals (grey: outside V_0)")
     checks: dict[str, dict[Any, Any]] = {}
-    for goal in GOALS[:2]:
+    *boundaries, planar = planes.results()
+    for goal, bnd in zip(GOALS[:2], boundaries):
         progress(f"boundary NLPs for {goal.label()}")
-        bnd = controllable_plane(model, goal, 2, np.linspace(-0.55, 0.55, s.boundary_slices))
         checks[goal.kind] = {n: agreement(bnd, grids[goal.kind], n) for n in (1, 2)}
         checks[goal.kind]["areas"] = {n: bnd.area(n) for n in (1, 2)}
     for goal in GOALS:
@@ -311,11 +359,11 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                             explain="the thesis' planar finding μ(C_2) ≈ μ(C_∞) tested on the 3D IP; grid method "
                                     "({cells:.0f} cells of C_{n}), C_{n} standing for C_∞",
                             values={"cells": float(g.mask(s.n_max).sum()), "n": float(s.n_max)}))
-    limited_claims, study_checks, limited_meta = limited_actuation(grids, s, figs, progress, executor)
+    limited_claims, study_checks, limited_meta = limited_actuation(grids, s, figs, progress, executor,
+                                                                   started=started_limited)
     claims += limited_claims
     up = grids["upright"]
     progress("near-planar slices")
-    planar = controllable_plane(model, GOALS[0], 2, [-0.01, 0.01], ends=("max",))   # only hi is used
     claims.append(claim("e-planar-c2", "3.2, 5.1", "3D IP, lean slices γ0 = ±0.01, upright goal v_t = 0.3: "
                         "upper end of C_2 (thesis, planar IP: C_2 ≈ (0, 0.95])", "0.95",
                         float(np.nanmin(planar.hi[1]))))
@@ -336,10 +384,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     heading_grid = grids["heading"]
     for h in (1, 2, 3):
         progress(f"MPC horizon {h}")
-        evals.append(evaluate_mpc(model, h, Goal("heading", 0.3, 0.0),
-                                  EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
-                                                     compare=h == 3), mpc=MPCSettings(compiled=s.mpc_compiled),
-                                  progress=progress, executor=executor))
+        evals.append(started_mpc[h].result())
     figs += mpc_figures(evals, out)
     for ev in evals:
         claims.append(claim(f"e-mpc-{ev.horizon}-success", "5", f"{ev.horizon}-step MPC success rate (grid and noisy "
@@ -347,7 +392,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                             ev.success_rate, explain="{runs:.0f} runs of {steps:.0f} steps",
                             values={"runs": float(ev.settings.grid ** 2 + ev.settings.trials),
                                     "steps": float(ev.settings.steps)}))
-    explicit_claims, explicit_meta = explicit_against_mpc(model, s, evals, figs, progress, executor)
+    explicit_claims, explicit_meta = explicit_against_mpc(model, s, evals, figs, progress, executor,
+                                                          started=started_explicit)
     claims += explicit_claims
     summary = (f"C_1 areas {min(areas.values()):.3f}..{max(areas.values()):.3f}; μ(C_2)/μ(C_{s.n_max}) "
                + ", ".join(f"{k} {grids[k].area(2) / max(grids[k].area(s.n_max), 1e-12):.3f}" for k in grids)

@@ -29,7 +29,7 @@ from ..regions.plane import membership
 from ..results import Result
 
 __all__ = ["MPC", "MPCSettings", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL",
-           "EvaluationSettings", "MPCEvaluation", "evaluate_mpc", "evaluate_controller"]
+           "EvaluationSettings", "MPCEvaluation", "evaluate_mpc", "evaluate_controller", "start_evaluation"]
 
 CONTROL_SUBSTEPS = 16
 """RK4 substeps per stance phase of the controller's internal model (coarser than the region
@@ -493,17 +493,46 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
     """
     s = settings or EvaluationSettings()
     label = f"horizon {horizon}" if horizon else "explicit controller"
+    jobs, finish = _evaluation_jobs(model, ctl, goal, s, horizon, executor)
+    leans = _evaluation_axes(s.grid)[0]
+    return finish(work.run_jobs(executor, jobs, None if progress is None else
+                                lambda k: progress(f"{label}: lean {leans[k - 1]:+.2f} done") if k <= s.grid else None))
+
+
+def start_evaluation(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationSettings | None = None, *,
+                     horizon: int = 0, executor: Executor | None = None) -> work.Later[MPCEvaluation]:
+    """:func:`evaluate_controller` started now (its runs sent to ``executor`` at once) and read
+    later (``.result()``), so that the runs go on beside the caller's other work; the same
+    evaluation.  For an MPC, pass ``MPC(model, horizon, goal, settings)`` and its horizon."""
+    jobs, finish = _evaluation_jobs(model, ctl, goal, settings or EvaluationSettings(), horizon, executor)
+    return work.Later(work.start_jobs(executor, jobs), finish)
+
+
+def _evaluation_axes(grid: int) -> tuple[np.ndarray, np.ndarray]:
+    """The initial leans and speeds of an evaluation's grid runs."""
+    return (-0.45 + (np.arange(grid) + 0.5) * 0.9 / grid, 0.1 + (np.arange(grid) + 0.5) * 0.7 / grid)
+
+
+def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int,
+                     executor: Executor | None) -> tuple[list[Callable[[], Any]], Callable[[list[Any]], MPCEvaluation]]:
+    """The run chunks of an evaluation (one per grid row, then the noisy trials a row's count at a
+    time) and the function that makes the evaluation of their results."""
     grid = s.grid
-    leans = -0.45 + (np.arange(grid) + 0.5) * 0.9 / grid
-    speeds = 0.1 + (np.arange(grid) + 0.5) * 0.7 / grid
+    leans, speeds = _evaluation_axes(grid)
     rows = [[_RunJob(initial=(float(g), float(v), float(goal.heading))) for v in speeds] for g in leans]
     # the noisy trials in chunks of one grid row: a generator per trial, so every controller meets
     # the same states and pushes whichever process runs it
     trials = list(range(s.trials))
     chunks = rows + [[_RunJob(trial=t) for t in trials[i:i + grid]] for i in range(0, s.trials, grid)]
-    done = work.run_jobs(executor, [functools.partial(_run_chunk, model, ctl, goal, s, chunk) for chunk in chunks],
-                         None if progress is None else
-                         lambda k: progress(f"{label}: lean {leans[k - 1]:+.2f} done") if k <= grid else None)
+    jobs: list[Callable[[], Any]] = [functools.partial(_run_chunk, model, ctl, goal, s, chunk) for chunk in chunks]
+    return jobs, functools.partial(_evaluation, model, ctl, goal, s, horizon, executor)
+
+
+def _evaluation(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int,
+                executor: Executor | None, done: list[Any]) -> MPCEvaluation:
+    """The evaluation of the chunks' results ``done`` (see :func:`evaluate_controller`)."""
+    grid = s.grid
+    leans, speeds = _evaluation_axes(grid)
     if executor is not None:   # the workers' controllers logged their solves: this one's log gets them
         for _, chunk_log in done:
             ctl.log.extend(chunk_log)
@@ -511,7 +540,7 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
     grid_runs, noisy_runs = runs[:grid * grid], runs[grid * grid:]
     success = np.array([r.success for r in grid_runs], bool).reshape(grid, grid)
     noisy_ok = sum(r.success for r in noisy_runs)
-    recover_steps = [int(r.recovered_at) for r in runs if r.success]  # type: ignore[arg-type]
+    recover_steps = [int(r.recovered_at) for r in runs if r.success]
     log = [e for _, chunk_log in done for e in chunk_log]
     times = np.array([e["solve_s"] for e in log]) * 1e3
     cell = 0.9 / grid * 0.7 / grid

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from gaitsynth.models import IP2D, LIP2D, IP2DParams
+from gaitsynth.models import IP2D, LIP2D, Bounded, IP2DParams
 from gaitsynth.models.ip2d import inf_step_size_3_20
 from gaitsynth.regions import IntervalSet, NLPSettings, RegionEngine, RegionSettings, verify_region
 from gaitsynth.regions.sweep import sweepable, swept_bands
@@ -76,6 +76,13 @@ def test_pushoff_interval_at_zero_step_size_is_no_pushoff():
 def test_which_models_are_swept():
     assert sweepable(IP2D()) and sweepable(IP2D(p_max=0.2, t_min=0.5, slope=0.05))
     assert sweepable(LIP2D()) and sweepable(LIP2D(l_max=1.2, t_min=0.5))
+
+    class Steeper(IP2D):   # equations of its own: the IP's push-off interval no longer applies
+        def _equations(self, ops, state, control, **kw):
+            return super()._equations(ops, state, control, **kw)
+
+    assert not sweepable(Steeper())
+    assert sweepable(Bounded(IP2D(), v_min=0.1)) and not sweepable(Bounded(Steeper(), v_max=0.9))
     with pytest.raises(ValueError, match="bands"):
         NLPSettings(bands="grid")
 
@@ -102,7 +109,8 @@ def both_ways():
     for key, model, target, state_max in (
             ("ip", IP2D(), IntervalSet.point(0.3), None),
             ("limited", IP2D(p_max=0.25, t_min=0.5), IntervalSet([[0.4, 0.5]]), None),
-            ("lip", LIP2D(l_max=1.2, t_min=0.5), IntervalSet.point(0.3), 1.4)):
+            ("lip", LIP2D(l_max=1.2, t_min=0.5), IntervalSet.point(0.3), 1.4),
+            ("bounded", Bounded(IP2D(), v_min=0.15, v_max=0.9), IntervalSet.point(0.3), None)):
         for bands in ("sweep", "nlp"):
             eng = RegionEngine(model, RegionSettings(resolution=101, n_max=8, state_max=state_max,
                                                      nlp=NLPSettings(bands=bands)))
@@ -110,7 +118,7 @@ def both_ways():
     return out
 
 
-@pytest.mark.parametrize("key", ["ip", "limited", "lip"])
+@pytest.mark.parametrize("key", ["ip", "limited", "lip", "bounded"])
 def test_sweep_and_boundary_nlps_agree(both_ways, key):
     """Two independent methods on one set: the same C_n, band ends within 1e-6 wherever both
     have a band (the NLPs' ends sit within their constraint tolerance), witnesses that replay.

@@ -60,3 +60,26 @@ def test_the_studies_refuse_a_bad_executor_before_any_work(tmp_path, study):
     with pytest.raises(GaitsynthError, match="executor must be None"):
         mod.run(tmp_path, executor="process", **kwargs)
     assert not any(tmp_path.iterdir())
+
+
+def test_started_jobs_run_beside_later_work_and_give_their_results_once():
+    """start_jobs: in a pool the jobs start at once; serially they run when first read (once),
+    and the counts come back either way."""
+    ran: list[int] = []
+
+    def job(n: int) -> int:
+        ran.append(n)
+        return _job(n)
+
+    pending = work.start_jobs(None, [functools.partial(job, n) for n in (2, 3)])
+    assert ran == []
+    before = work.counts()
+    assert pending.results() == [4, 9] and pending.results() == [4, 9]
+    assert ran == [2, 3] and work.counts()["nlp_solves"] - before["nlp_solves"] == 5
+    with cf.ProcessPoolExecutor(2) as pool:
+        started = work.start_jobs(pool, [functools.partial(_job, n) for n in (1, 2, 3)])
+        before = work.counts()
+        assert started.results() == [1, 4, 9]
+    assert work.counts()["nlp_solves"] - before["nlp_solves"] == 6
+    with pytest.raises(GaitsynthError, match="executor"):
+        work.start_jobs(object(), [])
