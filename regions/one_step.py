@@ -152,18 +152,25 @@ def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
         e[0] = 1.0
         failures = nlp.log.failures
         swept = _sweep(nlp, domain, a, b, controls)
-        (start_lo, start_hi), retry = (seeds[0], seeds[0]), seeds[1:]
-        if swept is not None and swept.found.any():   # the hull NLPs start from the outermost bands
+        w_lo, ok_lo = nlp.solve(e, box_lo, box_hi, lo_t, hi_t, seeds[0], seeds=seeds[1:],
+                                purpose=f"hull min state, target [{a:.6g}, {b:.6g}]")
+        w_hi, ok_hi = nlp.solve(-e, box_lo, box_hi, lo_t, hi_t, seeds[0], seeds=seeds[1:],
+                                purpose=f"hull max state, target [{a:.6g}, {b:.6g}]")
+        hull_failed = nlp.log.failures != failures
+        if swept is not None and swept.found.any():
+            # the outermost swept bands start a second pair (a hull NLP from the seeds can stop
+            # short of states the sweep reached); the more extreme end is kept
             hit = np.flatnonzero(swept.found)
             first = swept.ends[controls[0]][0]
-            (start_lo, start_hi), retry = (first[hit[0]], first[hit[-1]]), seeds
-        w_lo, ok_lo = nlp.solve(e, box_lo, box_hi, lo_t, hi_t, start_lo, seeds=retry,
-                                purpose=f"hull min state, target [{a:.6g}, {b:.6g}]")
-        w_hi, ok_hi = nlp.solve(-e, box_lo, box_hi, lo_t, hi_t, start_hi, seeds=retry,
-                                purpose=f"hull max state, target [{a:.6g}, {b:.6g}]")
+            for sign, start, best in ((1.0, first[hit[0]], (w_lo, ok_lo)), (-1.0, first[hit[-1]], (w_hi, ok_hi))):
+                w2, ok2 = nlp.solve(sign * e, box_lo, box_hi, lo_t, hi_t, start,
+                                    purpose=f"hull {'min' if sign > 0 else 'max'} state from the sweep, "
+                                            f"target [{a:.6g}, {b:.6g}]")
+                if ok2[0] and (not best[1][0] or sign * w2[0, 0] < sign * best[0][0, 0]):
+                    best[0][:], best[1][:] = w2, ok2
         exact = bool(ok_lo[0] and ok_hi[0])
         if not exact:
-            if nlp.log.failures == failures or not HULL_FALLBACK:   # infeasible: no state reaches it
+            if not hull_failed or not HULL_FALLBACK:   # infeasible: no state reaches it
                 continue
             # a hull NLP failed (not infeasible): take the hull from the samples instead of
             # dropping the piece, and say so in the log

@@ -135,10 +135,12 @@ class RegionsRun:
     def solver(self) -> dict[str, Any]:
         """The solver statistics of all sequences together."""
         out: dict[str, Any] = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "hull_fallbacks": 0,
-                               "seconds": 0.0, "statuses": {}, "failed_points": []}
+                               "swept": 0, "sweep_fallbacks": 0, "seconds": 0.0, "statuses": {},
+                               "failed_points": []}
         for seq in self.sequences:
             log = seq.log
-            for k in ("nlp_solves", "failures", "infeasible", "hull_fallbacks", "seconds"):
+            for k in ("nlp_solves", "failures", "infeasible", "hull_fallbacks", "swept", "sweep_fallbacks",
+                      "seconds"):
                 out[k] += log.get(k, 0)
             for k, v in log.get("statuses", {}).items():
                 out["statuses"][k] = out["statuses"].get(k, 0) + v
@@ -257,7 +259,9 @@ def regions_summary(res: RegionsRun) -> str:
     lines.append(f"solver: {s['nlp_solves']} NLP solves, {s['failures']} failures, "
                  f"{s['infeasible']} infeasible, {s['seconds']:.2f} s in IPOPT/SQP"
                  + (f"; {s['hull_fallbacks']} hull(s) taken from the samples after a failed NLP"
-                    if s["hull_fallbacks"] else ""))
+                    if s["hull_fallbacks"] else "")
+                 + (f"; band ends: {s['swept']} by the sweep, {s['sweep_fallbacks']} by NLP where it found none"
+                    if s["swept"] or s["sweep_fallbacks"] else ""))
     for m in res.checks():
         lines.append(f"WARNING: {m}")
     return "\n".join(lines)

@@ -18,28 +18,31 @@ LIMITS = [IP2DParams(), IP2DParams(p_max=0.3, t_min=0.4, x_max=0.8), IP2DParams(
           IP2DParams(slope=-0.2, p_max=0.5)]
 
 
-@settings(max_examples=60, deadline=None)
-@given(k=st.integers(0, len(LIMITS) - 1), seed=st.integers(0, 2**31 - 1))
-def test_pushoff_interval_is_exactly_the_feasible_pushoffs(k, seed):
-    """A push-off clearly inside [p_lo, p_hi] makes a feasible step landing in the target, one
-    clearly outside does not (every row of 3.15, 3.31, x <= x_max, the slope's rows)."""
-    model = IP2D(LIMITS[k])
-    rng = np.random.default_rng(seed)
-    n = 4000
-    v0, x = rng.uniform(0, 1, n), rng.uniform(0, 2, n)
-    a = rng.uniform(0, 1, n)
-    b = a + rng.uniform(0, 0.3, n)
-    lo, hi = model.pushoff_interval(v0, x, a, b)
-    p = np.where(rng.random(n) < 0.5, rng.uniform(-0.1, 2, n),
-                 np.where(np.isfinite(lo), lo, 0) + rng.normal(0, 1e-3, n))
-    r = model.step(v0[:, None], np.c_[x, p], timing=False)
+def _interval_is_exact(model, rng, v0, x, a, b, q_range):
+    """The model's control_interval against its numeric step: a value of the interval control
+    clearly inside [q_lo, q_hi] makes a feasible step landing in [a, b], one clearly outside
+    does not.  Half the values are drawn over ``q_range``, half within 1e-3 of q_lo."""
+    n = len(v0)
+    lo, hi = model.control_interval(v0[:, None], x[:, None], a, b)
+    q = np.where(rng.random(n) < 0.5, rng.uniform(*q_range, n), np.where(np.isfinite(lo), lo, 0) + rng.normal(0, 1e-3, n))
+    r = model.step(v0[:, None], np.c_[x, q], timing=False)
     v1 = r.next_state[:, 0]
     feasible = r.ok & (v1 >= a - 1e-12) & (v1 <= b + 1e-12)
     tol = 1e-9
-    inside = (p >= lo + tol) & (p <= hi - tol)
-    outside = (p < lo - tol) | (p > hi + tol) | (lo > hi)
-    assert not (inside & ~feasible).any()
-    assert not (outside & feasible).any()
+    assert feasible.any()   # not vacuous (the narrowest limits leave ~0.5% of the points feasible)
+    assert not (((q >= lo + tol) & (q <= hi - tol)) & ~feasible).any()
+    assert not (((q < lo - tol) | (q > hi + tol) | (lo > hi)) & feasible).any()
+
+
+@settings(max_examples=60, deadline=None)
+@given(k=st.integers(0, len(LIMITS) - 1), seed=st.integers(0, 2**31 - 1))
+def test_pushoff_interval_is_exactly_the_feasible_pushoffs(k, seed):
+    """Every row of 3.15, 3.31, x <= x_max and the slope's rows (IP2D.pushoff_interval)."""
+    rng = np.random.default_rng(seed)
+    n = 4000
+    a = rng.uniform(0, 1, n)
+    _interval_is_exact(IP2D(LIMITS[k]), rng, rng.uniform(0, 1, n), rng.uniform(0, 2, n), a,
+                       a + rng.uniform(0, 0.3, n), (-0.1, 2.0))
 
 
 LIP_LIMITS = [{}, {"l_max": 1.2}, {"l_max": 1.2, "t_min": 0.5}, {"t_min": 0.3}, {"l_max": 1.05, "t_min": 0.2}]
@@ -49,22 +52,12 @@ LIP_LIMITS = [{}, {"l_max": 1.2}, {"l_max": 1.2, "t_min": 0.5}, {"t_min": 0.3}, 
 @given(k=st.integers(0, len(LIP_LIMITS) - 1), seed=st.integers(0, 2**31 - 1))
 def test_lip_step_time_interval_is_exactly_the_feasible_step_times(k, seed):
     """The same for the LIP's step time (4.10-4.12, 4.21), v0 = 0 and x = 0 among the points."""
-    model = LIP2D(**LIP_LIMITS[k])
     rng = np.random.default_rng(seed)
     n = 4000
     v0, x = rng.uniform(0, 2, n), rng.uniform(0, 3, n)
     v0[:100], x[100:200] = 0.0, 0.0
     a = rng.uniform(0, 2, n)
-    b = a + rng.uniform(0, 0.5, n)
-    lo, hi = model.step_time_interval(v0, x, a, b)
-    t = np.where(rng.random(n) < 0.5, rng.uniform(-0.1, 3, n),
-                 np.where(np.isfinite(lo), lo, 0) + rng.normal(0, 1e-3, n))
-    r = model.step(v0[:, None], np.c_[x, t], timing=False)
-    v1 = r.next_state[:, 0]
-    feasible = r.ok & (v1 >= a - 1e-12) & (v1 <= b + 1e-12)
-    tol = 1e-9
-    assert not (((t >= lo + tol) & (t <= hi - tol)) & ~feasible).any()
-    assert not (((t < lo - tol) | (t > hi + tol) | (lo > hi)) & feasible).any()
+    _interval_is_exact(LIP2D(**LIP_LIMITS[k]), rng, v0, x, a, a + rng.uniform(0, 0.5, n), (-0.1, 3.0))
 
 
 def test_pushoff_interval_at_zero_step_size_is_no_pushoff():
@@ -163,3 +156,15 @@ def test_the_sweep_finds_states_a_hull_nlp_missed():
     region = seq.extended["x"][1]
     assert verify_region(model, region, seq.sets[0])[~np.isnan(region.bands)].all()
     assert not np.isnan(region.bands[np.argmin(np.abs(region.v0 - 0.22))]).any()
+
+
+def test_the_sweep_never_narrows_a_projection_hull():
+    """The hull NLPs still start from the seed candidates; the outermost swept bands only add a
+    second start.  Uphill Ranger (γ = -0.1) at 11 samples: V_1 = [0.2247, 0.8931] either way (a
+    hull NLP started from the outermost swept sample alone stopped at 0.2585, which the grid
+    probe flagged)."""
+    from gaitsynth.models import ranger_model
+    sets = [RegionEngine(ranger_model(slope=-0.1), RegionSettings(resolution=11, nlp=NLPSettings(bands=bands)))
+            .viable().sets[1] for bands in ("sweep", "nlp")]
+    assert sets[0].hausdorff(sets[1]) <= 1e-9
+    assert sets[0].bounds[0] < 0.235
