@@ -96,6 +96,9 @@ class SolverLog:
     """Band ends computed by the sweep of ``regions.sweep`` (models with an interval control)."""
     sweep_fallbacks: int = 0
     """Of those, the ends the sweep did not find or whose witness did not replay, solved by NLP."""
+    second_start_failures: int = 0
+    """Hull NLPs started a second time, from the outermost swept band, that failed: the first
+    start's answer stands, so they are counted here and not in ``failures``."""
 
     def record(self, status: SolverStatus, count: int = 1) -> None:
         self.statuses[status.value] += count
@@ -105,7 +108,7 @@ class SolverLog:
                 "infeasible": self.infeasible, "seconds": round(self.seconds, 4),
                 "statuses": dict(self.statuses), "failed_points": self.failed_points[:50],
                 "hull_fallbacks": self.hull_fallbacks, "swept": self.swept,
-                "sweep_fallbacks": self.sweep_fallbacks}
+                "sweep_fallbacks": self.sweep_fallbacks, "second_start_failures": self.second_start_failures}
 
 
 def verify_points(model: StepModel, w: np.ndarray, lo: np.ndarray, hi: np.ndarray,

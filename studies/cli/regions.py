@@ -135,12 +135,13 @@ class RegionsRun:
     def solver(self) -> dict[str, Any]:
         """The solver statistics of all sequences together."""
         out: dict[str, Any] = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "hull_fallbacks": 0,
-                               "swept": 0, "sweep_fallbacks": 0, "seconds": 0.0, "statuses": {},
+                               "swept": 0, "sweep_fallbacks": 0, "second_start_failures": 0, "seconds": 0.0,
+                               "statuses": {},
                                "failed_points": []}
         for seq in self.sequences:
             log = seq.log
             for k in ("nlp_solves", "failures", "infeasible", "hull_fallbacks", "swept", "sweep_fallbacks",
-                      "seconds"):
+                      "second_start_failures", "seconds"):
                 out[k] += log.get(k, 0)
             for k, v in log.get("statuses", {}).items():
                 out["statuses"][k] = out["statuses"].get(k, 0) + v

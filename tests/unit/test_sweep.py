@@ -168,3 +168,13 @@ def test_the_sweep_never_narrows_a_projection_hull():
             .viable().sets[1] for bands in ("sweep", "nlp")]
     assert sets[0].hausdorff(sets[1]) <= 1e-9
     assert sets[0].bounds[0] < 0.235
+
+
+def test_a_failed_second_hull_start_is_counted_apart():
+    """The unconstrained LIP (l_max = 4, target 0.1, 11 samples): the hull NLP restarted from the
+    outermost swept band hits its iteration cap, the first start's hull stands, and the log
+    counts it under second_start_failures, not failures."""
+    from gaitsynth import controllable
+    seq = controllable(LIP2D(l_max=4.0), 0.1, n_max=2, resolution=11, state_max=5.0)
+    assert seq.log["failures"] == 0 and seq.log["failed_points"] == []
+    assert seq.log["second_start_failures"] >= 1
