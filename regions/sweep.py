@@ -1,16 +1,18 @@
 """Band ends at fixed states by a sweep of one control, for models with an interval control.
 
 For a model with one state, two controls (u, q) and no events whose feasible q at a fixed state
-and u form one interval [q_lo(u), q_hi(u)] in closed form (``StepModel.interval_control``,
-the IP's push-off), the four band ends of Ĉ̄(T) at a state v (eq. 2.11, one target interval
+and u form one interval [q_lo(u), q_hi(u)] in closed form (``StepModel.interval_control``:
+the IP's push-off, the LIP's step time), the four band ends of Ĉ̄(T) at a state v (eq. 2.11, one target interval
 [a, b]) are one-dimensional problems in u:
 
 * the u band: min and max of u over the feasible set {u : q_lo(u) <= q_hi(u)};
 * the q band: min of q_lo(u) and max of q_hi(u) over the same set.
 
 Each is searched on a grid of u (the global part: every branch the grid resolves), then the
-``CANDIDATES`` best local minima of the grid values are refined by nested grids, each ``FINE``
-times finer than the last, down to the rounding of u, and the best refined one is kept.  The
+best local minima of the grid values (up to ``CANDIDATES``, those that refinement could still
+make the best; for the u band the first or last feasible point) are refined by nested grids,
+each ``FINE`` times finer than the last, down to the rounding of u, and the best refined one is
+kept.  The
 best point so far is always on the next grid, so a value never gets worse, and the nested grids
 converge to a kink, a smooth extremum or the edge of the feasible set alike.  Two local optima
 whose values differ by less than the grid's resolution are told apart only after refinement,
@@ -19,7 +21,8 @@ which is why several are refined.
 The boundary NLPs solve the same problems locally from starts; the tests hold both methods to
 each other.  Witnesses carry the control the interval gives (its middle for u ends, the extreme
 for q ends); the caller replays them, and solves by NLP the samples the sweep did not find (a
-feasible set thinner than the grid spacing) or whose witness does not replay.
+feasible set thinner than the grid spacing, after a finer sweep) or whose witness does not
+replay.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ FINE = 4
 """Each nested grid spans two spacings of the last with 2 * FINE + 1 points."""
 
 LEVELS = 20
-"""Nested grids: the spacing falls by FINE**LEVELS (2e-3 -> 2e-15 for the IP)."""
+"""Nested grids: the spacing falls by FINE**LEVELS (4e-3 -> 4e-15 for the IP)."""
 
 CANDIDATES = 4
 """Local minima of the grid values refined per sample and objective (the best ones)."""
