@@ -84,6 +84,7 @@ from .synthesis.mpc import (
     evaluate_controller,
     evaluate_mpc,
     run_closed_loop,
+    start_evaluation,
 )
 from .synthesis.pareto import ParetoFront, ParetoPoint, ParetoSettings, pareto_front
 from .synthesis.robustness import Robustness, RobustnessSettings, robustness, simulated_threshold, simulated_thresholds, simulated_thresholds_of
@@ -218,7 +219,7 @@ __all__ = [
     "closed_loop_invariant", "MostRobustSettings", "MostRobust", "most_robust_controller",
     # MPC
     "MPC", "MPCSettings", "run_closed_loop", "Run", "EvaluationSettings", "MPCEvaluation", "evaluate_mpc",
-    "evaluate_controller", "explicit_controller", "ExplicitController", "ExplicitSettings",
+    "evaluate_controller", "start_evaluation", "explicit_controller", "ExplicitController", "ExplicitSettings",
     # passive walker
     "passive_gaits", "PassiveGait", "passive_basin", "PassiveBasin",
     # results

@@ -233,7 +233,7 @@ class IP2D(SquaredVelocityEncoding, StepModel):
         v1² in [max(v1_lo², 0), min(v1_hi², 3 cos θ⁺ - 2)] (the target and 3.15c).  At x = 0
         (s = 0) p = 0 is the only push-off (3.15a) and v1 = v0.  The rows in v0 and x alone
         (3.15b, the ranges, x <= x_max, t_st >= t_min with the exact step time) empty the
-        interval where they fail."""
+        interval where they fail; so does a NaN input (p_lo <= p_hi is then false)."""
         P = self.params
         v0, x, a, b = (np.asarray(z, float) for z in (v0, x, v1_lo, v1_hi))   # broadcast as they go
         with np.errstate(all="ignore"):

@@ -144,7 +144,7 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
         v1² = v0² + 2 x v0 s - x² (4.11), so each row is a bound on s: x⁻ <= x_max (4.12a),
         x⁻ <= x (4.12c), x - x_max <= x⁻ (4.12b), and v1² in [max(v1_lo², 0), v1_hi²].  Where
         v0 = 0 or x = 0 the rows and v1 do not depend on t: the interval is every t >= t_min or
-        none."""
+        none.  A NaN input gives no interval (t_lo <= t_hi is then false)."""
         P = self.params
         v0, x, a, b = (np.asarray(z, float) for z in (v0, x, v1_lo, v1_hi))
         xm, finite = P.x_max, math.isfinite(P.l_max)

@@ -28,10 +28,12 @@ numeric row, wherever the state is fixed (every band sample).  The replay still 
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import functools
 import signal
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import casadi as ca
@@ -102,6 +104,19 @@ class SolverLog:
 
     def record(self, status: SolverStatus, count: int = 1) -> None:
         self.statuses[status.value] += count
+
+    @contextlib.contextmanager
+    def second_start(self) -> Iterator[None]:
+        """Solves inside this block are a second start of a problem whose first answer stands:
+        their failures and infeasible ends move to :attr:`second_start_failures` (the solves and
+        their seconds are still counted)."""
+        failures, infeasible, points = self.failures, self.infeasible, len(self.failed_points)
+        try:
+            yield
+        finally:
+            self.second_start_failures += self.failures - failures + self.infeasible - infeasible
+            self.failures, self.infeasible = failures, infeasible
+            del self.failed_points[points:]
 
     def summary(self) -> dict[str, Any]:
         return {"nlp_solves": self.nlp_solves, "failures": self.failures,

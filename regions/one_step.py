@@ -163,16 +163,13 @@ def one_step(nlp: BoundaryNLP, domain: Domain, target: IntervalSet,
             hit = np.flatnonzero(swept.found)
             first = swept.ends[controls[0]][0]
             for sign, start, best in ((1.0, first[hit[0]], (w_lo, ok_lo)), (-1.0, first[hit[-1]], (w_hi, ok_hi))):
-                log = nlp.log
-                before = (log.failures, log.infeasible, len(log.failed_points))
-                w2, ok2 = nlp.solve(sign * e, box_lo, box_hi, lo_t, hi_t, start,
-                                    purpose=f"hull {'min' if sign > 0 else 'max'} state from the sweep, "
-                                            f"target [{a:.6g}, {b:.6g}]")
-                if not ok2[0]:   # the first start's answer stands: counted apart, not as a failure
-                    log.second_start_failures += log.failures - before[0] + log.infeasible - before[1]
-                    log.failures, log.infeasible = before[:2]
-                    del log.failed_points[before[2]:]
-                elif not best[1][0] or sign * w2[0, 0] < sign * best[0][0, 0]:
+                with nlp.log.second_start():
+                    w2, ok2 = nlp.solve(sign * e, box_lo, box_hi, lo_t, hi_t, start,
+                                        purpose=f"hull {'min' if sign > 0 else 'max'} state from the sweep, "
+                                                f"target [{a:.6g}, {b:.6g}]")
+                if not ok2[0]:   # the first start's answer stands
+                    continue
+                if not best[1][0] or sign * w2[0, 0] < sign * best[0][0, 0]:
                     best[0][:], best[1][:] = w2, ok2
         exact = bool(ok_lo[0] and ok_hi[0])
         if not exact:
@@ -263,11 +260,11 @@ def _bands_at(nlp: BoundaryNLP, domain: Domain, ext: dict[str, ExtendedRegion],
     lbx, ubx = domain.decision_bounds(v)
     lo, hi = np.tile(lo_t, (n, 1)), np.tile(hi_t, (n, 1))
     found = np.zeros(len(domain.samples), bool)
-    searched: dict[tuple[int, ...], Any] = {}
+    searched: dict[bytes, tuple[np.ndarray, _Candidates]] = {}   # per row set: discovery rows, candidates
 
     def extremise(rows: np.ndarray, c: np.ndarray, purpose: str) -> tuple[np.ndarray, np.ndarray]:
-        """The NLPs at the samples ``rows`` (discovery samples among them, computed once)."""
-        key = tuple(rows) if swept is not None else ()
+        """The NLPs at the samples ``rows`` (discovery samples among them, computed once per row set)."""
+        key = rows.tobytes()
         if key not in searched:
             disc = _discovery_rows(len(rows))
             searched[key] = disc, _candidates(model, domain, v[rows][disc], lo_t, hi_t)

@@ -129,11 +129,16 @@ def swept_bands(model: StepModel, v: np.ndarray, lo: float, hi: float, u_lo: flo
         q_lo, q_hi = model.control_interval(state, u, lo, hi)
         return np.maximum(q_lo, q_box[0]), np.minimum(q_hi, q_box[1])
 
+    def objective(j: int, sign: float, u: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray) -> np.ndarray:
+        """What the sweep minimises for the end ``sign`` of control ``j``: ±u (j = 0), q_lo or
+        -q_hi; +inf where no interval control is feasible."""
+        val = sign * u if j == 0 else (q_lo if sign > 0 else -q_hi)
+        return np.where(q_lo <= q_hi, val, np.inf)
+
     def values(j: int, sign: float, u: np.ndarray, state: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         q_lo, q_hi = interval(state[:, None, None], u[..., None])
-        val = sign * u if j == 0 else (q_lo if sign > 0 else -q_hi)
-        return np.where(q_lo <= q_hi, val, np.inf), q_lo, q_hi
+        return objective(j, sign, u, q_lo, q_hi), q_lo, q_hi
 
     grid = np.linspace(u_lo, u_hi, points)
     step0 = (u_hi - u_lo) / (points - 1)
@@ -150,8 +155,7 @@ def swept_bands(model: StepModel, v: np.ndarray, lo: float, hi: float, u_lo: flo
                 start = feasible0[owner].argmax(axis=1) if sign > 0 else \
                     points - 1 - feasible0[owner, ::-1].argmax(axis=1)
             else:
-                owner, start = _local_minima(np.where(feasible0, q_lo0 if sign > 0 else -q_hi0, np.inf),
-                                             candidates)
+                owner, start = _local_minima(objective(j, sign, grid[None, :], q_lo0, q_hi0), candidates)
             w = np.full((n, 3), np.nan)
             ok = np.zeros(n, bool)
             if len(owner) == 0:

@@ -502,8 +502,20 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
 def start_evaluation(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationSettings | None = None, *,
                      horizon: int = 0, executor: Executor | None = None) -> work.Later[MPCEvaluation]:
     """:func:`evaluate_controller` started now (its runs sent to ``executor`` at once) and read
-    later (``.result()``), so that the runs go on beside the caller's other work; the same
-    evaluation.  For an MPC, pass ``MPC(model, horizon, goal, settings)`` and its horizon."""
+    later (``.result()``), so that the runs go on beside the caller's other work.
+
+    Parameters
+    ----------
+    model, ctl, goal, settings, horizon, executor
+        As for :func:`evaluate_controller` (for an MPC, ``MPC(model, horizon, goal, settings)``
+        and its horizon).  Serially (``executor`` None) the runs wait for ``.result()``.
+
+    Returns
+    -------
+    gaitsynth.work.Later
+        ``.result()`` is the :class:`MPCEvaluation` that :func:`evaluate_controller` returns
+        with the same arguments.
+    """
     jobs, finish = _evaluation_jobs(model, ctl, goal, settings or EvaluationSettings(), horizon, executor)
     return work.Later(work.start_jobs(executor, jobs), finish)
 

@@ -196,6 +196,28 @@ def test_membership_through_a_process_pool_matches_serial():
     assert after["simulations"] > middle["simulations"]
 
 
+def test_started_work_is_the_work_run_at_once():
+    """start_membership / start_evaluation through a pool give what membership /
+    evaluate_controller give serially."""
+    import concurrent.futures as cf
+    from gaitsynth.regions.plane import start_membership
+    from gaitsynth.synthesis.mpc import EvaluationSettings, evaluate_controller, start_evaluation
+    goal = Goal("upright", 0.3)
+    args = (MODEL, goal, 1, np.array([-0.2, 0.2]), np.array([0.3, 0.5]))
+    protocol = EvaluationSettings(grid=2, trials=1, steps=3, compare=False)
+    serial = membership(*args)
+    run = evaluate_controller(MODEL, MPC(MODEL, 1, goal, MPCSettings(compiled=False)), goal, protocol, horizon=1)
+    with cf.ProcessPoolExecutor(2) as pool:
+        grid = start_membership(*args, executor=pool)
+        later = start_evaluation(MODEL, MPC(MODEL, 1, goal, MPCSettings(compiled=False)), goal, protocol,
+                                 horizon=1, executor=pool)
+        pooled, ev = grid.result(), later.result()
+    assert np.array_equal(serial.steps, pooled.steps)
+    assert np.array_equal(run.recovered(), ev.recovered()) and run.solves == ev.solves == 15
+    for a, b in zip(run.runs, ev.runs):
+        np.testing.assert_allclose(a.states, b.states, atol=1e-12)
+
+
 def test_goals_depend_only_on_the_relative_heading():
     goal = Goal("heading", 0.3, 0.0)
     a = MPC(MODEL, 2, goal, INTERPRETED).control(0.1, 0.45, 0.0)

@@ -66,6 +66,15 @@ def test_pushoff_interval_at_zero_step_size_is_no_pushoff():
     assert lo[0] == hi[0] == 0.0 and hi[1] < lo[1]
 
 
+@pytest.mark.parametrize("at", range(4))
+def test_a_nan_input_gives_no_interval(at):
+    """A NaN state, step size or target end: no feasible control (lo <= hi is false)."""
+    args = [0.3, 0.5, 0.2, 0.35]
+    args[at] = math.nan
+    for lo, hi in (IP2D().pushoff_interval(*args), LIP2D().step_time_interval(*args)):
+        assert not lo <= hi
+
+
 def test_which_models_are_swept():
     assert sweepable(IP2D()) and sweepable(IP2D(p_max=0.2, t_min=0.5, slope=0.05))
     assert sweepable(LIP2D()) and sweepable(LIP2D(l_max=1.2, t_min=0.5))
@@ -178,3 +187,17 @@ def test_a_failed_second_hull_start_is_counted_apart():
     seq = controllable(LIP2D(l_max=4.0), 0.1, n_max=2, resolution=11, state_max=5.0)
     assert seq.log["failures"] == 0 and seq.log["failed_points"] == []
     assert seq.log["second_start_failures"] >= 1
+
+
+def test_a_second_start_moves_its_failures_apart():
+    """SolverLog.second_start: failures and infeasible ends inside the block are counted under
+    second_start_failures, the failed points they added are dropped, the solves stay counted."""
+    from gaitsynth.regions.nlp import SolverLog
+    log = SolverLog(nlp_solves=3, failures=1, infeasible=2, failed_points=[{"at": 0}])
+    with log.second_start():
+        log.nlp_solves += 2
+        log.failures += 1
+        log.infeasible += 1
+        log.failed_points.append({"at": 1})
+    assert (log.nlp_solves, log.failures, log.infeasible, log.second_start_failures) == (5, 1, 2, 2)
+    assert log.failed_points == [{"at": 0}]
