@@ -4,7 +4,10 @@ For each horizon: the closed-loop evaluation of ``gaitsynth mpc`` (a grid of per
 states and noisy runs, 30 steps each, on the numeric ODE model) with the solve-time median and
 99th percentile (the wall time of each control call), with the NLPs interpreted by CasADi's
 virtual machine and compiled to C (the default where a C compiler is found).  The bar of issue
-#15 for the two-step MPC by default: a median <= 10 ms and p99 <= 50 ms on this machine.
+#15 for the two-step MPC by default: a median <= 10 ms and p99 <= 50 ms on this machine.  Each
+run also reports how many control calls solved more than one NLP (``fallback_calls``: the H-step
+equality failed and the shorter horizons, least squares or a fresh start followed) and the p99
+of the calls that solved one (``one_solve_ms_p99``): where the tail comes from.
 
 Usage: python benchmarks/mpc.py [--out FILE] [--horizons 1 2 3] [--grid K] [--trials N]
 """
@@ -52,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
                          "wall_s": time.perf_counter() - t0,
                          **{k: v for k, v in doc.items() if k not in ("success_map", "leans", "speeds")}})
             print(f"H={h} compiled={compiled}: median {ev.solve_ms_median:.1f} ms, p99 "
-                  f"{ev.solve_ms_p99:.1f} ms, success {100 * ev.success_rate:.0f}%", flush=True)
+                  f"{ev.solve_ms_p99:.1f} ms ({ev.fallback_calls} of {ev.solves} calls beyond one NLP; the "
+                  f"others' p99 {ev.one_solve_ms_p99:.1f} ms), success {100 * ev.success_rate:.0f}%", flush=True)
     two = [r for r in rows if r["horizon"] == 2]
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "processor": platform.processor() or platform.machine()},

@@ -172,6 +172,7 @@ class MPC:
         shorter horizon solves); then the H-step least squares, and where the numeric model fails
         its first step, the least squares of H-1, ..., 1 steps until one's first step is taken."""
         t0 = time.perf_counter()
+        solves0 = work.counts()["nlp_solves"]
         goal = dataclasses.replace(self.goal, heading=wrap(self.goal.heading - heading))
         guess = _padded(self.warm.shifted(), self.horizon) if self.warm is not None else None
         plan = self.hard.solve((gamma, v), goal, guess)
@@ -199,7 +200,7 @@ class MPC:
                     break
         self.warm = plan
         self.log.append({"solve_s": time.perf_counter() - t0, "status": plan.status, "mode": mode,
-                         "residual": plan.residual})
+                         "residual": plan.residual, "nlp_solves": work.counts()["nlp_solves"] - solves0})
         return self._first(plan)
 
 
@@ -346,6 +347,12 @@ class MPCEvaluation(Result):
     success_map: np.ndarray
     solve_ms: np.ndarray
     runs: tuple[Run, ...]
+    fallback_calls: int | None = None
+    """Control calls that solved more than one NLP (the H-step equality failed: shorter horizons,
+    least squares, a fresh start); None for a controller that solves none."""
+    one_solve_ms_p99: float | None = None
+    """The 99th percentile of the solve time over the calls that solved one NLP (the tail
+    without the fallbacks)."""
 
     def document(self) -> dict[str, object]:
         """The JSON document of ``gaitsynth mpc`` (scalars and the success map; no runs)."""
@@ -362,6 +369,8 @@ class MPCEvaluation(Result):
             "speeds": self.speeds.tolist(), "success_map": self.success_map.tolist(),
             "controllable_area": self.controllable_area,
         }
+        if self.fallback_calls is not None:
+            doc.update(fallback_calls=self.fallback_calls, one_solve_ms_p99=self.one_solve_ms_p99)
         if self.recovered_outside_controllable is not None:
             doc["recovered_outside_controllable"] = self.recovered_outside_controllable
         if self.horizon == 0:     # an explicit controller: its times are evaluations, not solves
@@ -555,6 +564,8 @@ def _evaluation(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, horizo
     recover_steps = [int(r.recovered_at) for r in runs if r.success]
     log = [e for _, chunk_log in done for e in chunk_log]
     times = np.array([e["solve_s"] for e in log]) * 1e3
+    per_call = np.array([int(e.get("nlp_solves", -1)) for e in log])
+    counted = len(log) > 0 and bool(np.all(per_call >= 0))
     cell = 0.9 / grid * 0.7 / grid
     controllable = outside = None
     if s.compare:
@@ -571,4 +582,6 @@ def _evaluation(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, horizo
         solves=int(len(times)), least_squares_solves=int(sum(str(e["mode"]).startswith("least squares") for e in log)),
         recoverable_area=float(success.sum() * cell), controllable_area=controllable,
         recovered_outside_controllable=outside, leans=leans, speeds=speeds, success_map=success,
-        solve_ms=times, runs=tuple(runs))
+        solve_ms=times, runs=tuple(runs),
+        fallback_calls=int(np.sum(per_call > 1)) if counted else None,
+        one_solve_ms_p99=float(np.percentile(times[per_call == 1], 99)) if counted and np.any(per_call == 1) else None)

@@ -129,6 +129,9 @@ def run(args: argparse.Namespace) -> int:
         what = "eval" if explicit else "solve"
         print(f"{name}: success {100 * ev.success_rate:.1f}% (grid {100 * ev.grid_success_rate:.1f}%, "
               f"noisy {100 * ev.noisy_success_rate:.1f}%), median {ev.steps_to_recover_median} steps to recover; "
-              f"{what} {ev.solve_ms_median:.3g} ms median, {ev.solve_ms_p99:.3g} ms p99; recoverable area "
-              f"{ev.recoverable_area:.4f}" + ("" if ca is None else f" of controllable {ca:.4f}"))
+              f"{what} {ev.solve_ms_median:.3g} ms median, {ev.solve_ms_p99:.3g} ms p99"
+              + ("" if ev.fallback_calls is None else
+                 f" ({ev.fallback_calls} of {ev.solves} calls fell back beyond the first NLP; the others' p99 "
+                 f"{ev.one_solve_ms_p99:.3g} ms)")
+              + f"; recoverable area {ev.recoverable_area:.4f}" + ("" if ca is None else f" of controllable {ca:.4f}"))
     return 0

@@ -200,6 +200,7 @@ def test_started_work_is_the_work_run_at_once():
     """start_membership / start_evaluation through a pool give what membership /
     evaluate_controller give serially."""
     import concurrent.futures as cf
+
     from gaitsynth.regions.plane import start_membership
     from gaitsynth.synthesis.mpc import EvaluationSettings, evaluate_controller, start_evaluation
     goal = Goal("upright", 0.3)
@@ -216,6 +217,9 @@ def test_started_work_is_the_work_run_at_once():
     assert np.array_equal(run.recovered(), ev.recovered()) and run.solves == ev.solves == 15
     for a, b in zip(run.runs, ev.runs):
         np.testing.assert_allclose(a.states, b.states, atol=1e-12)
+    # every call solved at least one NLP; the calls beyond one are counted, the same either way
+    assert run.fallback_calls == ev.fallback_calls is not None and 0 <= ev.fallback_calls <= ev.solves
+    assert run.one_solve_ms_p99 is not None and run.one_solve_ms_p99 <= run.solve_ms.max()
 
 
 def test_goals_depend_only_on_the_relative_heading():
