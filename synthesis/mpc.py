@@ -25,7 +25,7 @@ from .. import work
 from ..errors import GaitsynthError, check_int
 from ..models.ip3d import IP3D, next_footstep
 from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
-from ..regions.plane import membership
+from ..regions.plane import PlaneGrid, _membership_jobs
 from ..results import Result
 
 __all__ = ["MPC", "MPCSettings", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL",
@@ -546,15 +546,22 @@ def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, h
     trials = list(range(s.trials))
     chunks = rows + [[_RunJob(trial=t) for t in trials[i:i + grid]] for i in range(0, s.trials, grid)]
     jobs: list[Callable[[], Any]] = [functools.partial(_run_chunk, model, ctl, goal, s, chunk) for chunk in chunks]
-    return jobs, functools.partial(_evaluation, model, ctl, goal, s, horizon, executor)
+    compare = None
+    if s.compare:   # C_4 of the goal on the same grid: its lean rows go with the runs
+        region_jobs, compare = _membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None)
+        jobs += region_jobs
+    return jobs, functools.partial(_evaluation, ctl, goal, s, horizon, executor is not None, len(chunks), compare)
 
 
-def _evaluation(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int,
-                executor: Executor | None, done: list[Any]) -> MPCEvaluation:
-    """The evaluation of the chunks' results ``done`` (see :func:`evaluate_controller`)."""
+def _evaluation(ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int, pooled: bool, n_chunks: int,
+                compare: Callable[[list[Any]], PlaneGrid] | None, results: list[Any]) -> MPCEvaluation:
+    """The evaluation of the jobs' ``results`` (see :func:`evaluate_controller`): the run chunks'
+    (``n_chunks``; ``pooled``: they ran in other processes) and C_4's rows, assembled by
+    ``compare``."""
+    done = results[:n_chunks]
     grid = s.grid
     leans, speeds = _evaluation_axes(grid)
-    if executor is not None:   # the workers' controllers logged their solves: this one's log gets them
+    if pooled:   # the workers' controllers logged their solves: this one's log gets them
         for _, chunk_log in done:
             ctl.log.extend(chunk_log)
     runs = [r for chunk_runs, _ in done for r in chunk_runs]
@@ -568,9 +575,8 @@ def _evaluation(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, horizo
     counted = len(log) > 0 and bool(np.all(per_call >= 0))
     cell = 0.9 / grid * 0.7 / grid
     controllable = outside = None
-    if s.compare:
-        region = membership(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, executor=executor)
-        inside = region.mask(4)
+    if compare is not None:
+        inside = compare(results[n_chunks:]).mask(4)
         controllable = float(inside.sum() * cell)
         outside = int(np.sum(success & ~inside))
     return MPCEvaluation(

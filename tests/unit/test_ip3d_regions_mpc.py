@@ -205,7 +205,7 @@ def test_started_work_is_the_work_run_at_once():
     from gaitsynth.synthesis.mpc import EvaluationSettings, evaluate_controller, start_evaluation
     goal = Goal("upright", 0.3)
     args = (MODEL, goal, 1, np.array([-0.2, 0.2]), np.array([0.3, 0.5]))
-    protocol = EvaluationSettings(grid=2, trials=1, steps=3, compare=False)
+    protocol = EvaluationSettings(grid=2, trials=1, steps=3)   # C_4 on the runs' grid too
     serial = membership(*args)
     run = evaluate_controller(MODEL, MPC(MODEL, 1, goal, MPCSettings(compiled=False)), goal, protocol, horizon=1)
     with cf.ProcessPoolExecutor(2) as pool:
@@ -220,6 +220,10 @@ def test_started_work_is_the_work_run_at_once():
     # every call solved at least one NLP; the calls beyond one are counted, the same either way
     assert run.fallback_calls == ev.fallback_calls is not None and 0 <= ev.fallback_calls <= ev.solves
     assert run.one_solve_ms_p99 is not None and run.one_solve_ms_p99 <= run.solve_ms.max()
+    c4 = membership(MODEL, goal, 4, run.leans, run.speeds).mask(4)
+    assert run.controllable_area == ev.controllable_area == pytest.approx(c4.sum() * 0.45 * 0.35, abs=1e-15)
+    assert run.recovered_outside_controllable == ev.recovered_outside_controllable == \
+        int(np.sum(run.success_map & ~c4))
 
 
 def test_goals_depend_only_on_the_relative_heading():
