@@ -46,6 +46,9 @@ class RobustTable:
     successor: np.ndarray
     """Shape (states, *widened control axes); NaN where the step fails."""
     seconds: float
+    _landing: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = dataclasses.field(
+        default_factory=dict, init=False, repr=False, compare=False)
+    """The last :meth:`landing` by state noise (a limit's bisection asks for one bound many times)."""
 
     @classmethod
     def build(cls, model: StepModel, max_noise: Noise, settings: GridSettings | None = None) -> RobustTable:
@@ -113,22 +116,34 @@ class RobustTable:
             out.append(w)
         return tuple(out)
 
+    def landing(self, state_noise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The state nodes every transition's successor interval [f - m_v, f + m_v] covers:
+        whether it lies on the axis (the step succeeded, the interval inside the state range),
+        its first node, one past its last node, and the node count (int32 arrays of the
+        successor's shape).  Independent of the target, so computed once per state noise
+        (control noise alone: once per table) and kept."""
+        m = float(state_noise)
+        if m not in self._landing:
+            a = self.state_axis
+            h = a[1] - a[0]
+            with np.errstate(invalid="ignore"):
+                k_lo = np.rint((self.successor - m - a[0]) / h)
+                k_hi = np.rint((self.successor + m - a[0]) / h)
+            good = np.isfinite(self.successor) & (k_lo >= 0) & (k_hi <= len(a) - 1)
+            lo = np.where(good, k_lo, 0).astype(np.int32)
+            end = np.where(good, k_hi + 1, 1).astype(np.int32)
+            self._landing.clear()   # one at a time: each is several times the table's size
+            self._landing[m] = (good, lo, end, end - lo)
+        return self._landing[m]
+
     def one_step(self, target: np.ndarray, noise: Noise) -> np.ndarray:
         """Mask over (state nodes, commanded control nodes) of the robustly safe commands into
         ``target`` (a state-node mask)."""
         if noise.pushoff != self.pushoff and any(k in noise.one_sided for k, _ in noise.control):
             raise GaitsynthError(f"the table was built with pushoff={self.pushoff!r}")
-        a = self.state_axis
-        h = a[1] - a[0]
-        n = len(a)
-        count = np.r_[0, np.cumsum(target.astype(np.int64))]
-        with np.errstate(invalid="ignore"):
-            k_lo = np.rint((self.successor - noise.state - a[0]) / h)
-            k_hi = np.rint((self.successor + noise.state - a[0]) / h)
-        good = np.isfinite(self.successor) & (k_lo >= 0) & (k_hi <= n - 1)
-        lo = np.where(good, k_lo, 0).astype(np.int64)
-        hi = np.where(good, k_hi, 0).astype(np.int64)
-        safe = good & (count[hi + 1] - count[lo] == hi - lo + 1)
+        good, lo, end, nodes = self.landing(noise.state)
+        count = np.r_[0, np.cumsum(target.astype(np.int32))].astype(np.int32)
+        safe = good & (count[end] - count[lo] == nodes)
         for j, w in enumerate(self.windows(noise)):
             if w:
                 safe = ndimage.minimum_filter1d(safe.astype(np.uint8), 2 * w + 1, axis=1 + j,

@@ -93,6 +93,25 @@ def test_robust_grid_at_zero_noise_is_the_nominal_grid():
         assert gs.same(gs.IntervalSet.from_mask(table.state_axis, masks[min(n, len(masks) - 1)]), nominal.sets[n])
 
 
+def test_a_kept_landing_is_the_landing_of_a_fresh_table():
+    """RobustTable.landing keeps the node ranges of the last state noise: asking for other noises
+    in turn gives what a fresh table gives, and the safe mask is the rule of the module
+    docstring (every node of [f - m_v, f + m_v] in the target, nearest node rounding)."""
+    kept = RobustTable.build(RANGER, gs.Noise.of("x", 0.05), COARSE)
+    rng = np.random.default_rng(3)
+    a = kept.state_axis
+    h = a[1] - a[0]
+    for noise in (gs.Noise.of("v", 0.02), gs.Noise.of("x", 0.03), gs.Noise.of("v", 0.02), gs.Noise.of("v", 0.005)):
+        target = rng.random(len(a)) < 0.9
+        fresh = RobustTable.build(RANGER, gs.Noise.of("x", 0.05), COARSE)
+        assert np.array_equal(kept.one_step(target, noise), fresh.one_step(target, noise))
+        good, lo, end, nodes = kept.landing(noise.state)
+        f = kept.successor[good]
+        assert np.array_equal(lo[good], np.rint((f - noise.state - a[0]) / h))
+        assert np.array_equal(end[good] - 1, np.rint((f + noise.state - a[0]) / h)) and np.all(nodes[good] >= 1)
+        assert not np.any(good & ~np.isfinite(kept.successor))
+
+
 @pytest.mark.slow
 def test_robust_nlp_at_vanishing_noise_is_the_nominal_nlp():
     """1e-9 noise on each kind goes through the scenario rows / the eroded target, and gives the
