@@ -248,6 +248,35 @@ class PlaneGrid(Result):
         """μ(C_n) by counting cells (each grid state stands for one cell)."""
         return float(self.mask(n).sum() * self.cell)
 
+    def united(self, other: PlaneGrid) -> tuple[PlaneGrid, int]:
+        """This grid with the plans of ``other`` taken in: per state the fewest steps of either.
+
+        For an ``other`` whose every plan is a plan here: the same goal and states with a model
+        of tighter limits (limits only remove plans, so a plan replay-verified within them is
+        one without them).  The grid method gives lower bounds on C_n, and so does the union.
+
+        Parameters
+        ----------
+        other : PlaneGrid
+            The grid of the same goal on the same states, ``n_max`` at most this one's.
+
+        Returns
+        -------
+        (PlaneGrid, int)
+            The united grid and how many states it changed (plans this grid's solvers missed).
+
+        Raises
+        ------
+        GaitsynthError
+            For grids of another goal, other states or a longer horizon.
+        """
+        if (other.goal != self.goal or other.n_max > self.n_max or not np.array_equal(other.gammas, self.gammas)
+                or not np.array_equal(other.speeds, self.speeds)):
+            raise GaitsynthError("united() takes a grid of the same goal on the same states, n_max at most "
+                                 f"{self.n_max}")
+        better = (other.steps >= 1) & (self.steps != -1) & ((self.steps == 0) | (other.steps < self.steps))
+        return dataclasses.replace(self, steps=np.where(better, other.steps, self.steps)), int(better.sum())
+
     def to_json(self) -> dict[str, object]:
         return {"goal": dataclasses.asdict(self.goal), "gammas": self.gammas.tolist(),
                 "speeds": self.speeds.tolist(), "steps_needed": self.steps.tolist(),

@@ -214,13 +214,16 @@ def start_limited(s: Ip3dSettings, executor: Executor | None = None) -> dict[str
 
 def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figures,
                       progress: Callable[[str], None], executor: Executor | None = None,
-                      started: dict[str, work.Later[PlaneGrid]] | None = None
+                      started: dict[str, work.Later[PlaneGrid]] | None = None,
+                      missed: dict[str, int] | None = None
                       ) -> tuple[list[Claim], list[Check], dict[str, Any]]:
     """C_1..C_m (m = ``s.limited_n_max``) of the first ``s.limited_goals`` goals with the limits :data:`LIMITS`, on
     the grid of the unlimited ones (``grids``, the study's grid), against them: a figure, claims of the share each
     limited region keeps, and the check that no state is controllable with limits but not
     without (limits only remove plans, so C_n^lim ⊂ C_n).  ``started``: the grids as
-    :func:`start_limited` started them."""
+    :func:`start_limited` started them.  ``missed``: per goal kind, the states the unlimited grid
+    took from the limited one's plans (:meth:`PlaneGrid.united`, done by the caller): the check
+    then guards the union, and the claim ``e-limited-missed`` says how many states needed it."""
     top = min(s.limited_n_max, s.n_max)
     pending = started or start_limited(s, executor)
     limited: dict[str, PlaneGrid] = {}
@@ -259,7 +262,14 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
                                 f"two steps with limited actuation: μ(C_2)/μ(C_{top}), goal {lim.goal.label()} "
                                 "(the planar IP with these limits: C_2 = C_∞)", None, two))
     checks = [check("e-limited-inside", "states in a limited C_n but not in the unlimited C_n (limits only "
-                    "remove plans; a count above 0 means a solver missed an unlimited plan)", wrong, 0)]
+                    "remove plans; a count above 0 means a solver missed an unlimited plan that the grids "
+                    "were not united with)", wrong, 0)]
+    if missed is not None:   # how many states the union needed
+        claims.append(claim("e-limited-missed", "App. E.2", "grid states the unlimited solvers missed and the limited "
+                            "grid's plans supplied (a plan within the limits is a plan without them)", None,
+                            float(sum(missed.values())),
+                            explain="per goal: " + ", ".join(f"{k} {{{k}:.0f}}" for k in missed),
+                            values={k: float(n) for k, n in missed.items()}))
     meta = {"limits": LIMITS, "regions": {k: g.to_json() for k, g in limited.items()}}
     return claims, checks, meta
 
@@ -339,6 +349,10 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     for goal in GOALS:
         progress(f"C_1..C_{s.n_max} for {goal.label()}")
         grids[goal.kind] = started_grids[goal.kind].result()
+    # a plan within the limits is a plan without them: the unlimited grids take in the limited ones' plans
+    missed = {}
+    for kind, later in started_limited.items():
+        grids[kind], missed[kind] = grids[kind].united(later.result())
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), constrained_layout=True)
     for ax, goal in zip(axes, GOALS):
         grids[goal.kind].plot(ax)
@@ -360,7 +374,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                     "({cells:.0f} cells of C_{n}), C_{n} standing for C_∞",
                             values={"cells": float(g.mask(s.n_max).sum()), "n": float(s.n_max)}))
     limited_claims, study_checks, limited_meta = limited_actuation(grids, s, figs, progress, executor,
-                                                                   started=started_limited)
+                                                                   started=started_limited, missed=missed)
     claims += limited_claims
     up = grids["upright"]
     progress("near-planar slices")

@@ -226,6 +226,24 @@ def test_started_work_is_the_work_run_at_once():
         int(np.sum(run.success_map & ~c4))
 
 
+def test_a_grid_takes_in_the_plans_of_a_tighter_one():
+    """PlaneGrid.united: per state the fewest steps of either (outside V_0 stays outside), the
+    count of states it changed, and grids of another goal, other states or a longer horizon refused."""
+    from gaitsynth.regions.plane import PlaneGrid
+
+    from gaitsynth.errors import GaitsynthError
+    goal, g, v = Goal("upright", 0.3), np.array([-0.1, 0.1]), np.array([0.2, 0.4, 0.6])
+    free = PlaneGrid(goal, 4, g, v, np.array([[0, 2, -1], [3, 0, 1]]), 1)
+    tight = PlaneGrid(goal, 3, g, v, np.array([[1, 3, -1], [2, 0, 1]]), 0)
+    both, changed = free.united(tight)
+    assert both.steps.tolist() == [[1, 2, -1], [2, 0, 1]] and changed == 2
+    assert both.area(4) >= max(free.area(4), tight.area(3)) and both.n_max == 4
+    for bad in (PlaneGrid(Goal("still"), 3, g, v, tight.steps, 0), PlaneGrid(goal, 5, g, v, tight.steps, 0),
+                PlaneGrid(goal, 3, g + 0.01, v, tight.steps, 0)):
+        with pytest.raises(GaitsynthError, match="same goal on the same states"):
+            free.united(bad)
+
+
 def test_goals_depend_only_on_the_relative_heading():
     goal = Goal("heading", 0.3, 0.0)
     a = MPC(MODEL, 2, goal, INTERPRETED).control(0.1, 0.45, 0.0)
