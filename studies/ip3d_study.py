@@ -288,6 +288,13 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     # Every piece that needs nothing computed here is started now, the longest first: with an
     # executor they all run beside the figures and claims made below (the pool never waits on
     # one stage to finish before the next); serially each runs when first read, as before.
+    # The MPC's closed-loop runs first (the longest jobs: the pool's queue is first in, first out,
+    # and a long job started last leaves the other worker idle at the end), the longest horizon first:
+    mpc_goal = Goal("heading", 0.3, 0.0)
+    started_mpc = {h: start_evaluation(model, MPC(model, h, mpc_goal, MPCSettings(compiled=s.mpc_compiled)), mpc_goal,
+                                       EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
+                                                          compare=h == 3), horizon=h, executor=executor)
+                   for h in (3, 2, 1)}
     # The boundary NLPs of two goals and the near-planar slices:
     planes = work.start_jobs(executor, [
         *(functools.partial(controllable_plane, model, goal, 2, np.linspace(-0.55, 0.55, s.boundary_slices))
@@ -299,11 +306,6 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     c1_leans, c1_speeds = s.c1_axes()
     c1_goals = list(dict.fromkeys(Goal("heading", v_t, f_t) for v_t, f_t in s.c1_targets))
     started_c1 = {goal: start_membership(model, goal, 1, c1_leans, c1_speeds, executor) for goal in c1_goals}
-    mpc_goal = Goal("heading", 0.3, 0.0)
-    started_mpc = {h: start_evaluation(model, MPC(model, h, mpc_goal, MPCSettings(compiled=s.mpc_compiled)), mpc_goal,
-                                       EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
-                                                          compare=h == 3), horizon=h, executor=executor)
-                   for h in (1, 2, 3)}
     figs = Figures(out)
     claims = []
     # C_1 for the thesis' targets
