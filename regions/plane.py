@@ -30,7 +30,7 @@ from ..results import Result
 from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
 from .status import SolverStatus
 
-__all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "agreement"]
+__all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "membership_jobs", "agreement"]
 
 RESTART_SPEEDS = (0.15, 0.45, 0.75)
 """Initial speeds of the cold restarts of a boundary problem."""
@@ -316,7 +316,7 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     replay).  Lean rows are independent jobs: ``executor`` (e.g. a process pool or a dask
     client's executor) runs them in parallel; serial by default.  ``bounds``: the NLPs'
     step-time safeguards (:class:`regions.multistep.StepTimeBounds`)."""
-    jobs, finish = _membership_jobs(model, goal, n_max, gammas, speeds, bounds)
+    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds)
     g = np.asarray(gammas, float)
     return finish(work.run_jobs(executor, jobs, None if progress is None else
                                 lambda k: progress(f"{goal.label()}: lean {g[k - 1]:+.3f} done")))
@@ -327,14 +327,15 @@ def start_membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float
                      bounds: StepTimeBounds | None = None) -> work.Later[PlaneGrid]:
     """:func:`membership` started now (its lean rows sent to ``executor`` at once) and read
     later (``.result()``): a caller with other work lets the rows run beside it.  The same grid."""
-    jobs, finish = _membership_jobs(model, goal, n_max, gammas, speeds, bounds)
+    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds)
     return work.Later(work.start_jobs(executor, jobs), finish)
 
 
-def _membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
-                     speeds: Sequence[float] | np.ndarray, bounds: StepTimeBounds | None
-                     ) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
-    """The lean-row jobs of a membership grid and the function that assembles their results."""
+def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
+                    speeds: Sequence[float] | np.ndarray, bounds: StepTimeBounds | None
+                    ) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
+    """The lean-row jobs of a membership grid and the function that assembles their results
+    (for a caller that sends them with jobs of its own, e.g. an MPC evaluation's C_4 comparison)."""
     n_max = check_int("n_max", n_max, 1)
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
     jobs: list[Callable[[], tuple[list[int], int]]] = [

@@ -132,7 +132,7 @@ class RobustTable:
             good = np.isfinite(self.successor) & (k_lo >= 0) & (k_hi <= len(a) - 1)
             lo = np.where(good, k_lo, 0).astype(np.int32)
             end = np.where(good, k_hi + 1, 1).astype(np.int32)
-            self._landing.clear()   # one at a time: each is several times the table's size
+            self._landing.clear()   # one at a time: each takes 1.6 times the table's memory
             self._landing[m] = (good, lo, end, end - lo)
         return self._landing[m]
 

@@ -25,7 +25,7 @@ from .. import work
 from ..errors import GaitsynthError, check_int
 from ..models.ip3d import IP3D, next_footstep
 from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
-from ..regions.plane import PlaneGrid, _membership_jobs
+from ..regions.plane import PlaneGrid, membership_jobs
 from ..results import Result
 
 __all__ = ["MPC", "MPCSettings", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL",
@@ -548,7 +548,7 @@ def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, h
     jobs: list[Callable[[], Any]] = [functools.partial(_run_chunk, model, ctl, goal, s, chunk) for chunk in chunks]
     compare = None
     if s.compare:   # C_4 of the goal on the same grid: its lean rows go with the runs
-        region_jobs, compare = _membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None)
+        region_jobs, compare = membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None)
         jobs += region_jobs
     return jobs, functools.partial(_evaluation, ctl, goal, s, horizon, executor is not None, len(chunks), compare)
 
