@@ -7,7 +7,10 @@ virtual machine and compiled to C (the default where a C compiler is found).  Th
 #15 for the two-step MPC by default: a median <= 10 ms and p99 <= 50 ms on this machine.  Each
 run also reports how many control calls solved more than one NLP (``fallback_calls``: the H-step
 equality failed and the shorter horizons, least squares or a fresh start followed) and the p99
-of the calls that solved one (``one_solve_ms_p99``): where the tail comes from.
+of the calls that solved one (``one_solve_ms_p99``): where the tail comes from; and the median
+and p99 of a single NLP solve over every NLP the calls solved (``nlp_solve_ms_median``,
+``nlp_solve_ms_p99``).  ``meets_bar`` judges the bar per control call (every NLP a call solves
+counts in its time); ``meets_bar_per_nlp_solve`` per NLP solve.
 
 Usage: python benchmarks/mpc.py [--out FILE] [--horizons 1 2 3] [--grid K] [--trials N]
 """
@@ -56,13 +59,16 @@ def main(argv: list[str] | None = None) -> int:
                          **{k: v for k, v in doc.items() if k not in ("success_map", "leans", "speeds")}})
             print(f"H={h} compiled={compiled}: median {ev.solve_ms_median:.1f} ms, p99 "
                   f"{ev.solve_ms_p99:.1f} ms ({ev.fallback_calls} of {ev.solves} calls beyond one NLP; the "
-                  f"others' p99 {ev.one_solve_ms_p99:.1f} ms), success {100 * ev.success_rate:.0f}%", flush=True)
+                  f"others' p99 {ev.one_solve_ms_p99:.1f} ms; one NLP solve: median {ev.nlp_solve_ms_median:.1f} ms, "
+                  f"p99 {ev.nlp_solve_ms_p99:.1f} ms), success {100 * ev.success_rate:.0f}%", flush=True)
     two = [r for r in rows if r["horizon"] == 2]
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "processor": platform.processor() or platform.machine()},
            "bar": {"horizon": 2, "solve_ms_median": BAR_MS[0], "solve_ms_p99": BAR_MS[1]},
            "meets_bar": {str(r["compiled"]): r["solve_ms_median"] <= BAR_MS[0] and r["solve_ms_p99"] <= BAR_MS[1]
                          for r in two},
+           "meets_bar_per_nlp_solve": {str(r["compiled"]): r["nlp_solve_ms_median"] <= BAR_MS[0]
+                                       and r["nlp_solve_ms_p99"] <= BAR_MS[1] for r in two},
            "default_compiled": find_compiler() is not None,
            "runs": rows}
     atomic_write_text(a.out, dumps(doc))

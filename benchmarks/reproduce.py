@@ -4,9 +4,12 @@ Runs every study from scratch (no cache) with the default executor (a process po
 this machine has), then once more from the cache, and records per study the seconds, the NLP
 solves and the model steps simulated (:mod:`gaitsynth.work`, counted in the worker that ran the
 study), the total wall time and the cached rerun.  The targets of issue #15 on a 2-core machine:
-full <= 12 min, quick <= 3 min, cached rerun <= 10 s.
+full <= 12 min, quick <= 3 min, cached rerun <= 10 s.  The compiled NLPs' libraries
+(:func:`gaitsynth.regions.multistep.cache_dir`) are built on first use and kept: the JSON says how
+many this run built (``libraries_built``, 0 on a warm cache); ``--cold`` builds every one afresh
+in a temporary cache (a new machine's first run).
 
-Usage: python benchmarks/reproduce.py [--quick] [--out FILE] [--only STUDY ...] [--keep DIR]
+Usage: python benchmarks/reproduce.py [--quick] [--cold] [--out FILE] [--only STUDY ...] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from gaitsynth.regions.multistep import cache_dir
 from gaitsynth.studies.reproduce import STUDIES, reproduce
 
 from gaitsynth.io import atomic_write_text, dumps
@@ -36,13 +40,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="JSON file (default benchmarks/results/reproduce[-quick].json)")
     ap.add_argument("--only", nargs="+", choices=list(STUDIES), help="these studies only")
     ap.add_argument("--keep", metavar="DIR", help="write the reproduction into DIR (default: a temporary folder)")
+    ap.add_argument("--cold", action="store_true", help="build the compiled NLPs afresh (an empty temporary cache)")
     a = ap.parse_args(argv)
+    with (tempfile.TemporaryDirectory() if a.cold else contextlib.nullcontext(None)) as cold:
+        if cold is not None:
+            os.environ["GAITSYNTH_CACHE"] = cold
+        return _run(a)
+
+
+def _libraries() -> int:
+    return len(list(cache_dir().glob("*.so"))) if cache_dir().is_dir() else 0
+
+
+def _run(a: argparse.Namespace) -> int:
     mode = "quick" if a.quick else "full"
     target = Path(a.out or f"benchmarks/results/reproduce{'-quick' if a.quick else ''}.json")
     with (contextlib.nullcontext(a.keep) if a.keep else tempfile.TemporaryDirectory()) as tmp:
+        before = _libraries()
         t0 = time.perf_counter()
         counts = reproduce(tmp, quick=a.quick, only=a.only, use_cache=False, log=print)
         total = time.perf_counter() - t0
+        built = _libraries() - before
         t0 = time.perf_counter()
         reproduce(tmp, quick=a.quick, only=a.only, log=lambda _: None)
         cached = time.perf_counter() - t0
@@ -52,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
             studies[name] = {k: doc.get(k) for k in ("seconds", "nlp_solves", "simulations")}
     doc = {"benchmark": "reproduce", "mode": mode,
            "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
-           "executor": "auto", "studies": studies,
+           "executor": "auto", "compiled_cache": "cold" if a.cold else "kept", "libraries_built": built,
+           "studies": studies,
            "study_seconds_sum": round(sum(s["seconds"] or 0 for s in studies.values()), 1),
            "nlp_solves": sum(s["nlp_solves"] or 0 for s in studies.values()),
            "simulations": sum(s["simulations"] or 0 for s in studies.values()),

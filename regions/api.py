@@ -296,7 +296,8 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
                   executor: Executor | None = None,
                   progress: Callable[[str], None] | None = None,
                   bounds: StepTimeBounds | None = None,
-                  ends: Sequence[str] = ("max", "min")) -> PlaneGrid | PlaneRegions:
+                  ends: Sequence[str] = ("max", "min"),
+                  compiled: bool | None = False) -> PlaneGrid | PlaneRegions:
     """The n-step controllable regions C_1..C_n_max of the 3D IP in the (γ0, v0) plane
     (App. E, Sec. 2.7).
 
@@ -327,6 +328,11 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
     ends : sequence of {"max", "min"}
         The boundary method's ends of each speed interval to solve (an end not asked for stays
         NaN, and so does the area); the grid method takes the default only.
+    compiled : bool or None
+        The grid method's coarse feasibility NLPs as C code, built once and cached (the same
+        plans, faster): ``False`` (default) never, ``True`` every horizon, ``None`` the one-step
+        NLPs where a C compiler is found (:data:`regions.plane.GRID_COMPILE_HORIZON`: longer
+        ones take longer to build than a grid saves).
 
     Returns
     -------
@@ -344,6 +350,8 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
         raise GaitsynthError("plane_regions needs the 3D IP (gaitsynth.IP3D)")
     g = goal if isinstance(goal, Goal) else Goal("upright", float(goal))
     if method == "boundary":
+        if compiled is not False:
+            raise GaitsynthError(f"compiled is for method='grid' (the boundary NLPs run interpreted), got {compiled!r}")
         return controllable_plane(model, g, n_max, gammas, progress, bounds, ends)
     if method != "grid":
         raise GaitsynthError(f"method must be 'grid' or 'boundary', got {method!r}")
@@ -354,4 +362,5 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
     if leans.ndim != 1 or vs.ndim != 1 or len(leans) < 1 or len(vs) < 1 or not (
             np.isfinite(leans).all() and np.isfinite(vs).all()):
         raise GaitsynthError("gammas and speeds must be non-empty one-dimensional arrays of finite numbers")
-    return membership(model, g, n_max, leans, vs, progress=progress, executor=executor, bounds=bounds)
+    return membership(model, g, n_max, leans, vs, progress=progress, executor=executor, bounds=bounds,
+                      compiled=compiled)

@@ -18,6 +18,7 @@ One solver per (horizon, goal kind, soft) is built once and reused with paramete
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import functools
@@ -29,6 +30,7 @@ import subprocess
 import tempfile
 import time
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -377,8 +379,8 @@ def find_compiler() -> str | None:
 
 @functools.lru_cache(maxsize=1)
 def _warn_interpreted_once() -> None:
-    warnings.warn("gaitsynth: no C compiler found (cc, gcc or $CC): the MPC's NLPs run interpreted, "
-                  "about 2.5x slower", stacklevel=3)
+    warnings.warn("gaitsynth: no C compiler found (cc, gcc or $CC): the NLPs that would be compiled (the MPC's, "
+                  "the one-step region grids') run interpreted, 1.6-2.5x slower", stacklevel=3)
 
 
 def cache_dir() -> Path:
@@ -398,6 +400,30 @@ def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
     compiler = find_compiler()
     if compiler is None:
         raise RuntimeError("compiled NLPs need a C compiler (cc or gcc, or $CC)")
+    with _build_lock(target):   # the workers of a pool that need the same library build it once
+        if not target.exists():
+            _build(solver, name, compiler, target)
+    return target
+
+
+@contextlib.contextmanager
+def _build_lock(target: Path) -> Iterator[None]:
+    """An exclusive lock on ``target``'s lock file (POSIX ``flock``; none where there is none)."""
+    try:
+        import fcntl
+    except ImportError:   # pragma: no cover - not POSIX
+        yield
+        return
+    with open(f"{target}.lock", "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _build(solver: ca.Function, name: str, compiler: str, target: Path) -> None:
+    """Generate ``solver``'s C code in a temporary folder, compile it and rename it to ``target``."""
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         cwd = os.getcwd()
         try:
@@ -409,7 +435,6 @@ def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
         subprocess.run([compiler, "-shared", "-fPIC", "-O0", str(Path(tmp) / f"{name}.c"), "-o",
                         str(built)], check=True, capture_output=True)
         os.replace(built, target)
-    return target
 
 
 def replay(model: IP3D, state: tuple[float, float], controls: np.ndarray, goal: Goal

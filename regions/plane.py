@@ -39,6 +39,13 @@ POLISH_SUBSTEPS = 128
 this finer one (a few warm iterations) so that its active constraints hold in the ODE replay."""
 RESIDUAL_TOL = 1e-5
 """Goal residual a replayed witness must reach (E, L and heading of the last heel strike)."""
+GRID_COMPILE_HORIZON = 1
+"""The longest horizon whose coarse feasibility NLPs a membership grid with ``compiled=None``
+compiles to C.  The one-step NLP builds in ~4 s and makes a one-step grid ~1.6x faster with
+identical plans (the C code runs the same operations as CasADi's virtual machine); two, three
+and four steps take ~25, ~50 and ~90 s to build here, more than a reproduction's grids save,
+and every limit of the actuation is a model of its own (the parameters are constants of the
+code)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -308,15 +315,19 @@ class PlaneGrid(Result):
 
 def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                speeds: Sequence[float] | np.ndarray, progress: Callable[[str], None] | None = None,
-               executor: Executor | None = None, bounds: StepTimeBounds | None = None) -> PlaneGrid:
+               executor: Executor | None = None, bounds: StepTimeBounds | None = None, *,
+               compiled: bool | None = False) -> PlaneGrid:
     """The grid method: for each state the feasibility NLPs with k = 1..n_max steps (warm-started
     from the neighbouring state's plan along the speed axis, then from each cold guess gait of
     :data:`regions.multistep.GUESS_GAITS` until one succeeds), each success replayed
     through the ODE model (polished on the fine RK4 model first where the coarse plan fails its
     replay).  Lean rows are independent jobs: ``executor`` (e.g. a process pool or a dask
     client's executor) runs them in parallel; serial by default.  ``bounds``: the NLPs'
-    step-time safeguards (:class:`regions.multistep.StepTimeBounds`)."""
-    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds)
+    step-time safeguards (:class:`regions.multistep.StepTimeBounds`).  ``compiled``: the
+    coarse NLPs as C code (the same plans, faster; see :class:`regions.multistep.MultiStepNLP`):
+    ``False`` (the default) never, ``True`` every horizon, ``None`` the horizons up to
+    :data:`GRID_COMPILE_HORIZON` where a C compiler is found."""
+    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled)
     g = np.asarray(gammas, float)
     return finish(work.run_jobs(executor, jobs, None if progress is None else
                                 lambda k: progress(f"{goal.label()}: lean {g[k - 1]:+.3f} done")))
@@ -324,22 +335,27 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
 
 def start_membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                      speeds: Sequence[float] | np.ndarray, executor: Executor | None = None,
-                     bounds: StepTimeBounds | None = None) -> work.Later[PlaneGrid]:
+                     bounds: StepTimeBounds | None = None, *, compiled: bool | None = False
+                     ) -> work.Later[PlaneGrid]:
     """:func:`membership` started now (its lean rows sent to ``executor`` at once) and read
     later (``.result()``): a caller with other work lets the rows run beside it.  The same grid."""
-    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds)
+    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled)
     return work.Later(work.start_jobs(executor, jobs), finish)
 
 
 def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
-                    speeds: Sequence[float] | np.ndarray, bounds: StepTimeBounds | None
+                    speeds: Sequence[float] | np.ndarray, bounds: StepTimeBounds | None, *,
+                    compiled: bool | None = False
                     ) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
     """The lean-row jobs of a membership grid and the function that assembles their results
     (for a caller that sends them with jobs of its own, e.g. an MPC evaluation's C_4 comparison)."""
     n_max = check_int("n_max", n_max, 1)
+    if compiled not in (True, False, None):
+        raise GaitsynthError(f"compiled must be True, False or None, got {compiled!r}")
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
     jobs: list[Callable[[], tuple[list[int], int]]] = [
-        functools.partial(_membership_row, model, goal, n_max, float(gam), v, bounds or StepTimeBounds()) for gam in g]
+        functools.partial(_membership_row, model, goal, n_max, float(gam), v, bounds or StepTimeBounds(), compiled)
+        for gam in g]
 
     def finish(rows: list[Any]) -> PlaneGrid:
         out = np.array([r for r, _ in rows], int).reshape(len(g), len(v))
@@ -349,9 +365,9 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
 
 
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,
-                    bounds: StepTimeBounds) -> tuple[list[int], int]:
+                    bounds: StepTimeBounds, compiled: bool | None = False) -> tuple[list[int], int]:
     """Fewest steps per speed on one lean row, and how many states stayed undecided."""
-    solvers, fine = _row_solvers(model, goal.kind, bounds)
+    solvers, fine = _row_solvers(model, goal.kind, bounds, compiled)
     out = [0] * len(speeds)
     unresolved = 0
     warm: list[Plan | None] = [None] * n_max
@@ -398,12 +414,17 @@ class _OnDemand:
 
 
 @functools.lru_cache(maxsize=8)
-def _row_solvers(model: IP3D, kind: str, bounds: StepTimeBounds) -> tuple[_OnDemand, _OnDemand]:
+def _row_solvers(model: IP3D, kind: str, bounds: StepTimeBounds, compiled: bool | None = False
+                 ) -> tuple[_OnDemand, _OnDemand]:
     """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process and
     only when first needed (the coarse ones shared with the boundary slices' seeds through
     :func:`multistep_nlp`; the fine ones, hundreds of MB each for long horizons, only here,
-    where this cache lets them go)."""
-    return (_OnDemand(lambda k: multistep_nlp(model, k, kind, max_iter=80, bounds=bounds)),
+    where this cache lets them go).  ``compiled`` as in :func:`membership`: only coarse ones."""
+    def coarse(k: int) -> MultiStepNLP:
+        c = compiled if compiled is not None else (None if k <= GRID_COMPILE_HORIZON else False)
+        return multistep_nlp(model, k, kind, max_iter=80, bounds=bounds, compiled=c)
+
+    return (_OnDemand(coarse),
             _OnDemand(lambda k: MultiStepNLP(model, k, kind, max_iter=40, substeps=POLISH_SUBSTEPS, bounds=bounds)))
 
 

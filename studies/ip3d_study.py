@@ -58,6 +58,9 @@ class Ip3dSettings:
     """The MPC horizons the explicit controller is set against (upright goal, same runs)."""
     mpc_compiled: bool | None = None
     """The MPC's NLPs compiled to C (None: where a compiler is found; see :class:`MPCSettings`)."""
+    grids_compiled: bool | None = None
+    """The region grids' coarse NLPs compiled to C (None: the one-step ones where a compiler is
+    found, see :data:`regions.plane.GRID_COMPILE_HORIZON`; the same plans, faster)."""
 
     @classmethod
     def quick(cls) -> Ip3dSettings:
@@ -208,7 +211,7 @@ def start_limited(s: Ip3dSettings, executor: Executor | None = None) -> dict[str
     model = IP3D(**LIMITS)
     top = min(s.limited_n_max, s.n_max)
     leans, speeds = s.axes()
-    return {goal.kind: start_membership(model, goal, top, leans, speeds, executor)
+    return {goal.kind: start_membership(model, goal, top, leans, speeds, executor, compiled=s.grids_compiled)
             for goal in GOALS[: s.limited_goals]}
 
 
@@ -300,12 +303,14 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         *(functools.partial(controllable_plane, model, goal, 2, np.linspace(-0.55, 0.55, s.boundary_slices))
           for goal in GOALS[:2]),
         functools.partial(controllable_plane, model, GOALS[0], 2, [-0.01, 0.01], ends=("max",))])  # only hi is used
-    started_grids = {goal.kind: start_membership(model, goal, s.n_max, leans, speeds, executor) for goal in GOALS}
+    started_grids = {goal.kind: start_membership(model, goal, s.n_max, leans, speeds, executor, compiled=s.grids_compiled)
+                     for goal in GOALS}
     started_limited = start_limited(s, executor)
     started_explicit = start_explicit_against_mpc(model, s, executor)
     c1_leans, c1_speeds = s.c1_axes()
     c1_goals = list(dict.fromkeys(Goal("heading", v_t, f_t) for v_t, f_t in s.c1_targets))
-    started_c1 = {goal: start_membership(model, goal, 1, c1_leans, c1_speeds, executor) for goal in c1_goals}
+    started_c1 = {goal: start_membership(model, goal, 1, c1_leans, c1_speeds, executor, compiled=s.grids_compiled)
+                  for goal in c1_goals}
     figs = Figures(out)
     claims = []
     # C_1 for the thesis' targets

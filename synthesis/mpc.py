@@ -102,8 +102,9 @@ class MPC:
     """Receding-horizon controller: ``control(γ, v, heading)`` -> controls (x, z, p) of the next step.
 
     ``goal.heading`` is absolute (the world frame of the run); each solve gets it relative to the
-    current heading.  Solve times, statuses and whether the soft fallback was used are recorded
-    in :attr:`log`.
+    current heading.  Each control call's time, status, mode (terminal equality or least
+    squares, and in how many steps), residual, and the NLPs it solved with each one's solve
+    time (``nlp_solves``, ``nlp_solve_s``) are recorded in :attr:`log`.
 
     Parameters
     ----------
@@ -172,35 +173,40 @@ class MPC:
         shorter horizon solves); then the H-step least squares, and where the numeric model fails
         its first step, the least squares of H-1, ..., 1 steps until one's first step is taken."""
         t0 = time.perf_counter()
-        solves0 = work.counts()["nlp_solves"]
         goal = dataclasses.replace(self.goal, heading=wrap(self.goal.heading - heading))
         guess = _padded(self.warm.shifted(), self.horizon) if self.warm is not None else None
-        plan = self.hard.solve((gamma, v), goal, guess)
+        solved: list[float] = []    # each NLP's solve time
+
+        def solve(nlp: MultiStepNLP, start: Plan | None) -> Plan:
+            plan = nlp.solve((gamma, v), goal, start)
+            solved.append(plan.solve_s)
+            return plan
+
+        plan = solve(self.hard, guess)
         mode = "terminal equality"
         for k in range(self.horizon - 1, 0, -1):
             if plan.success:
                 break
-            short = self._horizon_nlp(k).solve((gamma, v), goal, _padded(guess, k) if guess is not None else None)
+            short = solve(self._horizon_nlp(k), _padded(guess, k) if guess is not None else None)
             if short.success:
                 plan, mode = short, f"terminal equality in {k} step{'s' if k > 1 else ''}"
         if not plan.success:
             # least squares from the same guess; where it does not reach the goal (residual
             # above ~0), the equality once more from a fresh guess
-            plan, mode = self.soft.solve((gamma, v), goal, guess), "least squares"
+            plan, mode = solve(self.soft, guess), "least squares"
             if guess is not None and not plan.residual < 1e-6:
-                fresh = self.hard.solve((gamma, v), goal, None)
+                fresh = solve(self.hard, None)
                 if fresh.success:
                     plan, mode = fresh, "terminal equality"
         if mode == "least squares" and self._first_step_fails(gamma, v, plan):
             for k in range(self.horizon - 1, 0, -1):
-                short = self._horizon_nlp(k, soft=True).solve((gamma, v), goal,
-                                                              _padded(guess, k) if guess is not None else None)
+                short = solve(self._horizon_nlp(k, soft=True), _padded(guess, k) if guess is not None else None)
                 if not self._first_step_fails(gamma, v, short):
                     plan, mode = short, f"least squares in {k} step{'s' if k > 1 else ''}"
                     break
         self.warm = plan
         self.log.append({"solve_s": time.perf_counter() - t0, "status": plan.status, "mode": mode,
-                         "residual": plan.residual, "nlp_solves": work.counts()["nlp_solves"] - solves0})
+                         "residual": plan.residual, "nlp_solves": len(solved), "nlp_solve_s": solved})
         return self._first(plan)
 
 
@@ -353,6 +359,11 @@ class MPCEvaluation(Result):
     one_solve_ms_p99: float | None = None
     """The 99th percentile of the solve time over the calls that solved one NLP (the tail
     without the fallbacks)."""
+    nlp_solve_ms_median: float | None = None
+    """The median time of one NLP solve, over every NLP the calls solved (the equalities, the
+    shorter horizons, the least squares: a call with fallbacks counts each of its solves)."""
+    nlp_solve_ms_p99: float | None = None
+    """The 99th percentile of one NLP solve's time, over every NLP the calls solved."""
 
     def document(self) -> dict[str, object]:
         """The JSON document of ``gaitsynth mpc`` (scalars and the success map; no runs)."""
@@ -371,6 +382,8 @@ class MPCEvaluation(Result):
         }
         if self.fallback_calls is not None:
             doc.update(fallback_calls=self.fallback_calls, one_solve_ms_p99=self.one_solve_ms_p99)
+        if self.nlp_solve_ms_p99 is not None:
+            doc.update(nlp_solve_ms_median=self.nlp_solve_ms_median, nlp_solve_ms_p99=self.nlp_solve_ms_p99)
         if self.recovered_outside_controllable is not None:
             doc["recovered_outside_controllable"] = self.recovered_outside_controllable
         if self.horizon == 0:     # an explicit controller: its times are evaluations, not solves
@@ -573,6 +586,8 @@ def _evaluation(ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int, poole
     times = np.array([e["solve_s"] for e in log]) * 1e3
     per_call = np.array([int(e.get("nlp_solves", -1)) for e in log])
     counted = len(log) > 0 and bool(np.all(per_call >= 0))
+    each = np.array([t for e in log for t in e.get("nlp_solve_s", ())], float) * 1e3
+    timed = counted and all("nlp_solve_s" in e for e in log) and each.size > 0
     cell = 0.9 / grid * 0.7 / grid
     controllable = outside = None
     if compare is not None:
@@ -590,4 +605,6 @@ def _evaluation(ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int, poole
         recovered_outside_controllable=outside, leans=leans, speeds=speeds, success_map=success,
         solve_ms=times, runs=tuple(runs),
         fallback_calls=int(np.sum(per_call > 1)) if counted else None,
-        one_solve_ms_p99=float(np.percentile(times[per_call == 1], 99)) if counted and np.any(per_call == 1) else None)
+        one_solve_ms_p99=float(np.percentile(times[per_call == 1], 99)) if counted and np.any(per_call == 1) else None,
+        nlp_solve_ms_median=float(np.median(each)) if timed else None,
+        nlp_solve_ms_p99=float(np.percentile(each, 99)) if timed else None)

@@ -133,5 +133,7 @@ def run(args: argparse.Namespace) -> int:
               + ("" if ev.fallback_calls is None else
                  f" ({ev.fallback_calls} of {ev.solves} calls fell back beyond the first NLP; the others' p99 "
                  f"{ev.one_solve_ms_p99:.3g} ms)")
+              + ("" if ev.nlp_solve_ms_p99 is None else
+                 f"; one NLP solve {ev.nlp_solve_ms_median:.3g} ms median, {ev.nlp_solve_ms_p99:.3g} ms p99")
               + f"; recoverable area {ev.recoverable_area:.4f}" + ("" if ca is None else f" of controllable {ca:.4f}"))
     return 0

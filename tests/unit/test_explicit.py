@@ -163,7 +163,7 @@ def test_the_mpc_command_with_the_explicit_controller(capsys):
     assert main(argv) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["controller"] == "explicit" and "eval_ms_p99" in doc and doc["goal"]["kind"] == "upright"
-    assert "fallback_calls" not in doc   # an explicit controller solves no NLP
+    assert "fallback_calls" not in doc and "nlp_solve_ms_p99" not in doc   # an explicit controller solves no NLP
     assert doc["explicit"]["kind"] == "explicit" and len(doc["explicit"]["gammas"]) == 21
 
 

@@ -207,7 +207,8 @@ def test_started_work_is_the_work_run_at_once():
     args = (MODEL, goal, 1, np.array([-0.2, 0.2]), np.array([0.3, 0.5]))
     protocol = EvaluationSettings(grid=2, trials=1, steps=3)   # C_4 on the runs' grid too
     serial = membership(*args)
-    run = evaluate_controller(MODEL, MPC(MODEL, 1, goal, MPCSettings(compiled=False)), goal, protocol, horizon=1)
+    ctl = MPC(MODEL, 1, goal, MPCSettings(compiled=False))
+    run = evaluate_controller(MODEL, ctl, goal, protocol, horizon=1)
     with cf.ProcessPoolExecutor(2) as pool:
         grid = start_membership(*args, executor=pool)
         later = start_evaluation(MODEL, MPC(MODEL, 1, goal, MPCSettings(compiled=False)), goal, protocol,
@@ -220,6 +221,14 @@ def test_started_work_is_the_work_run_at_once():
     # every call solved at least one NLP; the calls beyond one are counted, the same either way
     assert run.fallback_calls == ev.fallback_calls is not None and 0 <= ev.fallback_calls <= ev.solves
     assert run.one_solve_ms_p99 is not None and run.one_solve_ms_p99 <= run.solve_ms.max()
+    # each call's NLP solve times: as many as it solved, together within the call's time
+    assert len(ctl.log) == run.solves
+    for e in ctl.log:
+        assert len(e["nlp_solve_s"]) == e["nlp_solves"] >= 1 and sum(e["nlp_solve_s"]) <= e["solve_s"]
+    each = np.array([t for e in ctl.log for t in e["nlp_solve_s"]]) * 1e3
+    assert run.nlp_solve_ms_median == pytest.approx(np.median(each), rel=1e-12)
+    assert run.nlp_solve_ms_p99 == pytest.approx(np.percentile(each, 99), rel=1e-12) and ev.nlp_solve_ms_p99 is not None
+    assert {"nlp_solve_ms_median", "nlp_solve_ms_p99"} <= set(ev.document())
     c4 = membership(MODEL, goal, 4, run.leans, run.speeds).mask(4)
     assert run.controllable_area == ev.controllable_area == pytest.approx(c4.sum() * 0.45 * 0.35, abs=1e-15)
     assert run.recovered_outside_controllable == ev.recovered_outside_controllable == \
@@ -356,3 +365,33 @@ def test_grid_solvers_are_built_only_when_a_state_needs_them():
     assert grid.steps.tolist() == [[1, 1]]
     coarse, fine = plane._row_solvers(model, "upright", StepTimeBounds())
     assert sorted(coarse._built) == [0] and sorted(fine._built) == []
+
+
+def test_a_compiled_grid_is_the_interpreted_grid(monkeypatch, tmp_path):
+    """The one-step NLP as C code (built once into a fresh cache) gives the same grid, state for
+    state, as CasADi's virtual machine: the C code runs the same operations in the same order."""
+    from gaitsynth.regions import multistep
+    if multistep.find_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
+    model = IP3D(p_max=2.9)                                 # a model of its own: fresh solver caches
+    goal, leans, speeds = Goal("heading", 0.3, 0.3), [-0.2, 0.05, 0.3], [0.25, 0.35, 0.6]
+    interpreted = membership(model, goal, 1, leans, speeds)
+    compiled = membership(model, goal, 1, leans, speeds, compiled=True)
+    assert np.array_equal(interpreted.steps, compiled.steps) and interpreted.unresolved == compiled.unresolved
+    assert 0 < compiled.area(1) and len(list((tmp_path / "casadi").glob("*.so"))) == 1
+    with pytest.raises(Exception, match="compiled must be True, False or None"):
+        membership(model, goal, 1, leans, speeds, compiled="yes")  # type: ignore[arg-type]
+
+
+def test_a_grid_compiles_its_one_step_nlps_only_by_default(monkeypatch):
+    """``compiled=None``: the horizons up to GRID_COMPILE_HORIZON where a compiler is found (None
+    passed on), the longer ones interpreted (False)."""
+    from gaitsynth.regions import plane
+    from gaitsynth.regions.multistep import StepTimeBounds
+    seen = []
+    monkeypatch.setattr(plane, "multistep_nlp", lambda model, k, kind, **kw: seen.append((k, kw["compiled"])))
+    coarse, _ = plane._row_solvers.__wrapped__(MODEL, "upright", StepTimeBounds(), None)
+    for k in range(3):
+        coarse[k]
+    assert plane.GRID_COMPILE_HORIZON == 1 and seen == [(1, None), (2, False), (3, False)]
