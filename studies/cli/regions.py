@@ -63,6 +63,10 @@ def add(sub: Any) -> None:
     p.add_argument("--max-stance-time", type=number("--max-stance-time", low=0, strict=True),
                    help="3D IP: the NLPs' longest stance phase (default 8, where their fixed-step RK4 stays "
                    "accurate; inf switches it off)")
+    p.add_argument("--compiled", action=argparse.BooleanOptionalAction, default=None,
+                   help="3D IP: the grid's NLPs as C code (built once, cached; the same grid): default the one-step "
+                   "NLPs where a C compiler is found (~1.6x faster); --compiled every horizon (longer builds); "
+                   "--no-compiled: interpreted")
     p.add_argument("--terrain", metavar="LO:HI,...", type=terrain_arg,
                    help="stepping stones (2D models): allowed foothold intervals, sorted and disjoint, numbered from 0, "
                    "e.g. 0:0.6,0.9:1.4,1.8:inf; the regions are then C_n in the (stance foot s, speed v) plane by "
@@ -290,6 +294,8 @@ def run(args: argparse.Namespace) -> int:
     for flag, value in (("--min-step-time", args.min_step_time), ("--max-stance-time", args.max_stance_time)):
         if value is not None and (args.model != "ip3d" or args.terrain is not None):
             raise UsageError(f"{flag} applies only to --model ip3d (a safeguard of its multi-step NLPs)")
+    if args.compiled is not None and (args.model != "ip3d" or args.terrain is not None):
+        raise UsageError("--compiled/--no-compiled applies only to --model ip3d (its grid's multi-step NLPs)")
     if args.terrain is not None or args.goal_stone is not None:
         return run_stones(args, model)
     if args.model == "ip3d":
@@ -414,7 +420,7 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
     with Progress("ip3d regions", res, enabled=None if args.json != "-" else False) as bar:
         k = iter(range(1, res + 1))
         grid = gs.plane_regions(model, goal, n_max=n_max, gammas=gammas, speeds=speeds,
-                                progress=lambda _: bar.update(next(k, res)), bounds=bounds)
+                                progress=lambda _: bar.update(next(k, res)), bounds=bounds, compiled=args.compiled)
     assert isinstance(grid, gs.PlaneGrid)
     # converged_at: the smallest m with C_m = C_{m+1} (as for the 2D models)
     n_conv = next((n - 1 for n in range(2, n_max + 1) if np.array_equal(grid.mask(n), grid.mask(n - 1))), None)

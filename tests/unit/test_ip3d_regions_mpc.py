@@ -295,6 +295,7 @@ def test_limited_actuation_regions_lie_inside_the_unlimited_ones():
 @pytest.mark.parametrize("argv,needle", [
     (["regions", "--model", "ip2d", "--min-step-time", "0.2"], "--min-step-time applies only to --model ip3d"),
     (["regions", "--model", "lip2d", "--max-stance-time", "3"], "--max-stance-time applies only"),
+    (["regions", "--model", "ip2d", "--compiled"], "--compiled/--no-compiled applies only to --model ip3d"),
     (["regions", "--model", "ip3d", "--min-step-time", "-1"], "--min-step-time must be >= 0"),
     (["regions", "--model", "ip3d", "--min-step-time", "2", "--max-stance-time", "1", "--resolution", "3"],
      "--max-stance-time must be > --min-step-time"),
@@ -314,6 +315,15 @@ def test_regions_command_switches_the_bounds_off(capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["nlp_bounds"] == {"min_step_time": 0.0, "max_stance_time": None}
     assert doc["area"]["1"] > 0
+
+
+def test_the_regions_command_gives_the_same_grid_compiled_or_not(capsys):
+    argv = ["regions", "--model", "ip3d", "--resolution", "3", "--n-max", "1", "--goal", "still", "--json", "-"]
+    docs = []
+    for flag in ("--no-compiled", "--compiled"):
+        assert main([*argv, flag]) == 0
+        docs.append(json.loads(capsys.readouterr().out))
+    assert docs[0]["steps_needed"] == docs[1]["steps_needed"] and docs[0]["area"]["1"] > 0
 
 
 def test_the_nlps_compile_by_default_and_fall_back_with_a_warning(monkeypatch):
@@ -363,7 +373,7 @@ def test_grid_solvers_are_built_only_when_a_state_needs_them():
     model = IP3D(p_max=3.0)                                 # a model of its own: a fresh solver cache
     grid = membership(model, Goal("upright", 0.3), 4, [0.05], [0.3, 0.35])
     assert grid.steps.tolist() == [[1, 1]]
-    coarse, fine = plane._row_solvers(model, "upright", StepTimeBounds())
+    coarse, fine = plane._row_solvers(model, "upright", StepTimeBounds(), False)   # the grid's (interpreted)
     assert sorted(coarse._built) == [0] and sorted(fine._built) == []
 
 
@@ -382,6 +392,9 @@ def test_a_compiled_grid_is_the_interpreted_grid(monkeypatch, tmp_path):
     assert 0 < compiled.area(1) and len(list((tmp_path / "casadi").glob("*.so"))) == 1
     with pytest.raises(Exception, match="compiled must be True, False or None"):
         membership(model, goal, 1, leans, speeds, compiled="yes")  # type: ignore[arg-type]
+    import gaitsynth as gs
+    with pytest.raises(gs.GaitsynthError, match="compiled is for method='grid'"):
+        gs.plane_regions(model, 0.3, method="boundary", compiled=True)
 
 
 def test_a_grid_compiles_its_one_step_nlps_only_by_default(monkeypatch):
