@@ -16,7 +16,7 @@ import gaitsynth as gs
 
 from ...io import atomic_write_text, dumps
 
-__all__ = ["UsageError", "Parser", "number", "integer", "output_file", "output_dir", "add_model_args", "model_from",
+__all__ = ["UsageError", "check_compiled", "Parser", "number", "integer", "output_file", "output_dir", "add_model_args", "model_from",
            "emit_json", "add_executor_args", "executor_from"]
 
 
@@ -26,6 +26,14 @@ class UsageError(Exception):
     def __init__(self, message: str, prog: str = "gaitsynth") -> None:
         super().__init__(message)
         self.prog = prog
+
+
+def check_compiled(compiled: bool | None) -> None:
+    """Refuse ``--compiled`` where no C compiler is found (it requires the build)."""
+    from ...regions.multistep import find_compiler
+    if compiled is True and find_compiler() is None:
+        raise UsageError("--compiled needs a C compiler (cc, gcc or $CC) and none was found; "
+                         "--no-compiled runs the NLPs interpreted")
 
 
 class Parser(argparse.ArgumentParser):

@@ -12,7 +12,7 @@ import gaitsynth as gs
 
 from ..ip3d_study import mpc_figures
 from ..progress import Progress
-from .common import UsageError, add_executor_args, emit_json, executor_from, integer, number, output_dir, output_file
+from .common import UsageError, add_executor_args, check_compiled, emit_json, executor_from, integer, number, output_dir, output_file
 
 
 def add(sub: Any) -> None:
@@ -80,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--horizon applies to --controller mpc (the explicit controller tabulates 2-step plans)")
     if not explicit and args.horizon is None:
         raise UsageError("--horizon is required with --controller mpc (steps planned, 1..10)")
+    check_compiled(args.compiled)
     goal = gs.Goal(kind, args.speed, 0.0)
     settings = gs.MPCSettings(compiled=args.compiled)
     if args.initial is not None:   # checked before the NLPs are built (or compiled)

@@ -23,7 +23,7 @@ from ...regions.sequences import check_target
 from ...regions.stones import MAX_STONES
 from ..plots import save_figure
 from ..progress import Progress
-from .common import UsageError, add_model_args, emit_json, integer, model_from, number, output_dir, output_file
+from .common import UsageError, add_model_args, check_compiled, emit_json, integer, model_from, number, output_dir, output_file
 
 EXAMPLE_TARGETS = {"ip2d": 0.3, "lip2d": 0.3, "ranger": NOMINAL_VELOCITY, "lip-capture": 0.0}
 """The thesis' example targets: 0.3 (eqs 3.17, 4.16), Ranger's nominal speed (6.2a), and for the
@@ -296,6 +296,7 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"{flag} applies only to --model ip3d (a safeguard of its multi-step NLPs)")
     if args.compiled is not None and (args.model != "ip3d" or args.terrain is not None):
         raise UsageError("--compiled/--no-compiled applies only to --model ip3d (its grid's multi-step NLPs)")
+    check_compiled(args.compiled)
     if args.terrain is not None or args.goal_stone is not None:
         return run_stones(args, model)
     if args.model == "ip3d":

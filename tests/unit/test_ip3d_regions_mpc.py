@@ -317,7 +317,22 @@ def test_regions_command_switches_the_bounds_off(capsys):
     assert doc["area"]["1"] > 0
 
 
+@pytest.mark.parametrize("argv", [
+    ["regions", "--model", "ip3d", "--resolution", "3", "--n-max", "1", "--compiled"],
+    ["mpc", "--horizon", "1", "--grid", "2", "--trials", "1", "--compiled"],
+])
+def test_compiled_without_a_compiler_is_a_usage_error(argv, monkeypatch, capsys):
+    from gaitsynth.regions import multistep
+    monkeypatch.setattr(multistep, "find_compiler", lambda: None)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--compiled needs a C compiler" in err and len(err.splitlines()) == 1
+
+
 def test_the_regions_command_gives_the_same_grid_compiled_or_not(capsys):
+    from gaitsynth.regions import multistep
+    if multistep.find_compiler() is None:
+        pytest.skip("no C compiler")
     argv = ["regions", "--model", "ip3d", "--resolution", "3", "--n-max", "1", "--goal", "still", "--json", "-"]
     docs = []
     for flag in ("--no-compiled", "--compiled"):
