@@ -584,10 +584,11 @@ def _evaluation(ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int, poole
     recover_steps = [int(r.recovered_at) for r in runs if r.success]
     log = [e for _, chunk_log in done for e in chunk_log]
     times = np.array([e["solve_s"] for e in log]) * 1e3
-    per_call = np.array([int(e.get("nlp_solves", -1)) for e in log])
-    counted = len(log) > 0 and bool(np.all(per_call >= 0))
-    each = np.array([t for e in log for t in e.get("nlp_solve_s", ())], float) * 1e3
-    timed = counted and all("nlp_solve_s" in e for e in log) and each.size > 0
+    # an MPC's calls log each NLP's solve time; an explicit controller's log none
+    counted = len(log) > 0 and all("nlp_solve_s" in e for e in log)
+    solve_times = [list(e["nlp_solve_s"]) for e in log] if counted else []
+    per_call = np.array([len(t) for t in solve_times])
+    each = np.array([t for ts in solve_times for t in ts], float) * 1e3
     cell = 0.9 / grid * 0.7 / grid
     controllable = outside = None
     if compare is not None:
@@ -606,5 +607,5 @@ def _evaluation(ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int, poole
         solve_ms=times, runs=tuple(runs),
         fallback_calls=int(np.sum(per_call > 1)) if counted else None,
         one_solve_ms_p99=float(np.percentile(times[per_call == 1], 99)) if counted and np.any(per_call == 1) else None,
-        nlp_solve_ms_median=float(np.median(each)) if timed else None,
-        nlp_solve_ms_p99=float(np.percentile(each, 99)) if timed else None)
+        nlp_solve_ms_median=float(np.median(each)) if each.size else None,
+        nlp_solve_ms_p99=float(np.percentile(each, 99)) if each.size else None)
