@@ -2,8 +2,10 @@
 
 Runs every study from scratch (no cache) with the default executor (a process pool on the cores
 this machine has), then once more from the cache, and records per study the seconds, the NLP
-solves and the model steps simulated (:mod:`gaitsynth.work`, counted in the worker that ran the
-study), the total wall time and the cached rerun.  The targets of issue #15 on a 2-core machine:
+solves, the model steps simulated (:mod:`gaitsynth.work`, counted in the worker that ran the
+study) and the CPU seconds of the study's jobs by kind (``job_cpu_s``, :func:`gaitsynth.work.job_cpu`:
+where a study's time goes while its sweeps run beside one another), the total wall time and the
+cached rerun (``cpu_seconds_by_job``: the largest kinds of job over all studies).  The targets of issue #15 on a 2-core machine:
 full <= 12 min, quick <= 3 min, cached rerun <= 10 s.  The compiled NLPs' libraries
 (:func:`gaitsynth.regions.multistep.cache_dir`) are built on first use and kept: the JSON says how
 many this run built (``libraries_built``, 0 on a warm cache); ``--cold`` builds every one afresh
@@ -67,7 +69,11 @@ def _run(a: argparse.Namespace) -> int:
         studies = {}
         for name in a.only or STUDIES:
             doc = json.loads((Path(tmp) / "results" / f"{name}.json").read_text())
-            studies[name] = {k: doc.get(k) for k in ("seconds", "nlp_solves", "simulations")}
+            studies[name] = {k: doc.get(k) for k in ("seconds", "nlp_solves", "simulations", "job_cpu_s")}
+    by_job: dict[str, float] = {}
+    for name, s in studies.items():
+        for job, sec in (s["job_cpu_s"] or {}).items():
+            by_job[f"{name}: {job}"] = round(sec, 1)
     doc = {"benchmark": "reproduce", "mode": mode,
            "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
            "executor": "auto", "compiled_cache": "cold" if a.cold else "kept", "libraries_built": built,
@@ -75,6 +81,8 @@ def _run(a: argparse.Namespace) -> int:
            "study_seconds_sum": round(sum(s["seconds"] or 0 for s in studies.values()), 1),
            "nlp_solves": sum(s["nlp_solves"] or 0 for s in studies.values()),
            "simulations": sum(s["simulations"] or 0 for s in studies.values()),
+           "cpu_seconds": round(sum(by_job.values()), 1),
+           "cpu_seconds_by_job": dict(sorted(by_job.items(), key=lambda kv: -kv[1])[:12]),
            "wall_seconds": round(total, 1), "cached_rerun_seconds": round(cached, 2), "claims": counts,
            "targets_s": {mode: TARGET_S[mode], "cached": TARGET_S["cached"]},
            "meets": {mode: total <= TARGET_S[mode], "cached": cached <= TARGET_S["cached"]}}

@@ -1,4 +1,4 @@
-"""How much work this process has done: NLP solves and model steps simulated.
+"""How much work this process has done: NLP solves, model steps simulated and CPU seconds per kind of job.
 
 The benchmarks report these next to the seconds (a faster run that does less work is a different
 claim from a faster solver).  Counted where the work happens: every IPOPT/SQP call of the
@@ -6,23 +6,36 @@ boundary, multi-step and stepping-stone NLPs (one per point of a batched solve) 
 evaluated by a model's ``step`` (one per state-control pair).  Per process: an executor's workers
 count their own, and a job sent to one as ``counted(job)`` brings its counts back to the
 process that reads its result with :func:`collect`.
+
+The jobs of :func:`run_jobs` and :func:`start_jobs` are timed too: :func:`job_cpu` gives the CPU
+seconds spent in them by label (:func:`label`: a :class:`Labelled` job's own, else its function's
+name), each job's own time (a job that runs jobs here is not charged for theirs).  It says where a
+long run's time goes when its sweeps run beside one another in a pool, where wall-clock stages
+cannot.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import os
+import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from typing import Any, Generic, TypeVar
 
 from .errors import GaitsynthError
 
-__all__ = ["add", "counts", "counted", "collect", "check_executor", "run_jobs", "start_jobs", "Pending", "Later"]
+__all__ = ["add", "counts", "job_cpu", "label", "Labelled", "counted", "collect", "check_executor", "run_jobs",
+           "start_jobs", "Pending", "Later"]
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 _COUNTS = {"nlp_solves": 0, "simulations": 0}
+_JOB_CPU: dict[str, float] = {}
+_NESTED = threading.local()   # per thread: the CPU seconds of the timed jobs running inside each open one
 
 
 def add(kind: str, n: int = 1) -> None:
@@ -35,21 +48,69 @@ def counts() -> dict[str, int]:
     return dict(_COUNTS)
 
 
-def counted(job: Callable[[], T]) -> tuple[T, dict[str, int], int]:
-    """Run ``job()`` (in an executor's worker; e.g. a ``functools.partial``) and return its result with the work it did
-    and the id of the process that did it: :func:`collect` adds the work where it is read."""
+def job_cpu() -> dict[str, float]:
+    """CPU seconds spent so far in this process's timed jobs and the workers' jobs read here, by
+    :func:`label` (a copy)."""
+    return dict(_JOB_CPU)
+
+
+@dataclasses.dataclass(frozen=True)
+class Labelled(Generic[T]):
+    """A job with the label :func:`job_cpu` files its time under (e.g. which grid its rows belong
+    to); calling it runs ``job()``.  Picklable where ``job`` is."""
+
+    label: str
+    job: Callable[[], T]
+
+    def __call__(self) -> T:
+        return self.job()
+
+
+def label(job: Callable[[], Any]) -> str:
+    """What :func:`job_cpu` calls ``job``: a :class:`Labelled` job's label, else the name of its
+    function (through ``functools.partial``)."""
+    if isinstance(job, Labelled):
+        return job.label
+    while isinstance(job, functools.partial):
+        job = job.func
+    return str(getattr(job, "__qualname__", type(job).__name__))
+
+
+def _timed(job: Callable[[], T]) -> tuple[T, str, float]:
+    """``job()``, its label and its own CPU seconds (this thread's, less those of the timed jobs it
+    ran here), added to this process's :func:`job_cpu`."""
+    nested = _NESTED.__dict__.setdefault("levels", [])
+    nested.append(0.0)
+    t0 = time.thread_time()
+    try:
+        result = job()
+    finally:
+        total = time.thread_time() - t0
+        own = total - nested.pop()
+        if nested:
+            nested[-1] += total
+        name = label(job)
+        _JOB_CPU[name] = _JOB_CPU.get(name, 0.0) + own
+    return result, name, own
+
+
+def counted(job: Callable[[], T]) -> tuple[T, dict[str, int], int, dict[str, float]]:
+    """Run ``job()`` (in an executor's worker; e.g. a ``functools.partial``) and return its result with the work it did,
+    the id of the process that did it and its CPU seconds by label: :func:`collect` adds the work where it is read."""
     before = counts()
-    result = job()
-    return result, {k: v - before[k] for k, v in counts().items()}, os.getpid()
+    result, name, cpu = _timed(job)
+    return result, {k: v - before[k] for k, v in counts().items()}, os.getpid(), {name: cpu}
 
 
-def collect(packed: tuple[T, dict[str, int], int]) -> T:
+def collect(packed: tuple[T, dict[str, int], int, dict[str, float]]) -> T:
     """The result of a :func:`counted` job, its work added to this process's counts (unless this
     process did it: a thread pool's jobs are counted already)."""
-    result, done, pid = packed
+    result, done, pid, cpu = packed
     if pid != os.getpid():
         for kind, n in done.items():
             add(kind, n)
+        for name, sec in cpu.items():
+            _JOB_CPU[name] = _JOB_CPU.get(name, 0.0) + sec
     return result
 
 
@@ -71,7 +132,7 @@ def run_jobs(executor: Executor | None, jobs: Sequence[Callable[[], T]],
     if executor is None:
         out = []
         for k, job in enumerate(jobs):
-            out.append(job())
+            out.append(_timed(job)[0])
             if progress:
                 progress(k + 1)
         return out
@@ -95,7 +156,7 @@ class Pending(Generic[T]):
     def results(self) -> list[T]:
         """The jobs' results in order (waiting for them; serially they run now, once)."""
         if self._results is None:
-            self._results = ([job() for job in self._jobs] if self._futures is None
+            self._results = ([_timed(job)[0] for job in self._jobs] if self._futures is None
                              else [collect(fut.result()) for fut in self._futures])
         return self._results
 

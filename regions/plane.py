@@ -353,8 +353,12 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     if compiled not in (True, False, None):
         raise GaitsynthError(f"compiled must be True, False or None, got {compiled!r}")
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
+    limits = ", ".join(f"{f.name} {getattr(model.params, f.name):g}" for f in dataclasses.fields(model.params)
+                       if getattr(model.params, f.name) != f.default)
+    name = f"membership grid rows: {goal.kind}, n <= {n_max}" + (f", {limits}" if limits else "")
     jobs: list[Callable[[], tuple[list[int], int]]] = [
-        functools.partial(_membership_row, model, goal, n_max, float(gam), v, bounds or StepTimeBounds(), compiled)
+        work.Labelled(name, functools.partial(_membership_row, model, goal, n_max, float(gam), v,
+                                              bounds or StepTimeBounds(), compiled))
         for gam in g]
 
     def finish(rows: list[Any]) -> PlaneGrid:

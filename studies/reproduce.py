@@ -12,6 +12,7 @@ figures are gone, is ignored and the study recomputed (:mod:`gaitsynth.studies.c
 from __future__ import annotations
 
 import concurrent.futures as cf
+import functools
 import hashlib
 import os
 import signal
@@ -117,9 +118,10 @@ def _header(mode: str) -> dict[str, Any]:
 
 
 def _run_study(name: str, out: str, quick: bool, progress: Callable[[str], None] | None = None,
-               inner: str = "serial") -> tuple[StudyOutput, float, dict[str, int]]:
+               inner: str = "serial") -> tuple[StudyOutput, float, dict[str, Any]]:
     """One study in whichever process the executor chose (single-threaded numerics): its
-    output, seconds and the work it did (:mod:`gaitsynth.work`: NLP solves, simulated steps).
+    output, seconds and the work it did (:mod:`gaitsynth.work`: NLP solves, simulated steps, and
+    ``job_cpu_s``: the CPU seconds of its jobs by label, its own work outside them included).
     ``inner``: the executor kind of the study's own sweeps (``process``: a pool of this machine's
     cores, so a long study uses the cores the others leave free once they are done)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -127,16 +129,20 @@ def _run_study(name: str, out: str, quick: bool, progress: Callable[[str], None]
     if inner == "process" and threading.current_thread() is threading.main_thread():
         # a terminated worker stops its own pool too (make_executor's clean-up on an exception)
         handler = signal.signal(signal.SIGTERM, _interrupted)
-    before = work.counts()
+    before, cpu_before = work.counts(), work.job_cpu()
     t0 = time.perf_counter()
     try:
         with make_executor(inner) as executor:
-            study = STUDIES[name](Path(out), quick, progress or (lambda _: None), executor)
+            own = work.Labelled(f"{name} (outside its jobs)", functools.partial(
+                STUDIES[name], Path(out), quick, progress or (lambda _: None), executor))
+            study = work.run_jobs(None, [own])[0]
     finally:
         if handler is not None:
             signal.signal(signal.SIGTERM, handler)
     seconds = time.perf_counter() - t0
-    return study, seconds, {k: v - before[k] for k, v in work.counts().items()}
+    cpu = {k: round(v - cpu_before.get(k, 0.0), 2) for k, v in work.job_cpu().items() if v > cpu_before.get(k, 0.0)}
+    return study, seconds, {**{k: v - before[k] for k, v in work.counts().items()},
+                            "job_cpu_s": dict(sorted(cpu.items(), key=lambda kv: -kv[1]))}
 
 
 def _interrupted(signum: int, frame: Any) -> None:
@@ -243,7 +249,7 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
         else:
             todo.append(name)
 
-    def finish(name: str, study: StudyOutput, seconds: float, done: dict[str, int]) -> None:
+    def finish(name: str, study: StudyOutput, seconds: float, done: dict[str, Any]) -> None:
         results[name] = (study, seconds, False)
         save_study(out, study, {**header, "seconds": round(seconds, 2), **done})
         save_cached(out, name, header, study, seconds)
@@ -270,7 +276,7 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
 
 
 def _run_all(todo: list[str], kind: str, workers: int | None, scheduler: str | None, out: Path, quick: bool,
-             finish: Callable[[str, StudyOutput, float, dict[str, int]], None], inner: str = "serial") -> None:
+             finish: Callable[[str, StudyOutput, float, dict[str, Any]], None], inner: str = "serial") -> None:
     """Run the studies ``todo`` through the executor ``kind``, calling ``finish`` as each ends;
     ``inner``: the executor kind of each study's own sweeps."""
     with make_executor(kind, workers, scheduler) as ex:

@@ -558,7 +558,9 @@ def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, h
     # the same states and pushes whichever process runs it
     trials = list(range(s.trials))
     chunks = rows + [[_RunJob(trial=t) for t in trials[i:i + grid]] for i in range(0, s.trials, grid)]
-    jobs: list[Callable[[], Any]] = [functools.partial(_run_chunk, model, ctl, goal, s, chunk) for chunk in chunks]
+    name = f"closed-loop runs: {type(ctl).__name__}" + (f", horizon {horizon}" if horizon else "")
+    jobs: list[Callable[[], Any]] = [work.Labelled(name, functools.partial(_run_chunk, model, ctl, goal, s, chunk))
+                                     for chunk in chunks]
     compare = None
     if s.compare:   # C_4 of the goal on the same grid: its lean rows go with the runs
         region_jobs, compare = membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None)

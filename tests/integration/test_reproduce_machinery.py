@@ -30,6 +30,14 @@ def test_second_run_reuses_the_cache(tmp_path):
     assert sum("cached" in line for line in logs) == 1
 
 
+def test_a_study_says_where_its_cpu_time_went(tmp_path):
+    reproduce(tmp_path, quick=True, only=["models"], executor="serial", log=lambda _: None)
+    doc = json.loads((tmp_path / "results" / "models.json").read_text())
+    cpu = doc["job_cpu_s"]
+    assert cpu["models (outside its jobs)"] > 0 and all(v >= 0 for v in cpu.values())
+    assert sum(cpu.values()) <= doc["seconds"] + 0.05     # single-threaded here: CPU within wall time
+
+
 @pytest.mark.parametrize("first", ["absolute", "relative"])
 def test_any_spelling_of_out_reuses_the_cache(tmp_path, monkeypatch, capsys, first):
     """#16: --out /abs/D then --out D (or the reverse) failed in the report; D from elsewhere missed."""

@@ -83,3 +83,40 @@ def test_started_jobs_run_beside_later_work_and_give_their_results_once():
     assert work.counts()["nlp_solves"] - before["nlp_solves"] == 6
     with pytest.raises(GaitsynthError, match="executor"):
         work.start_jobs(object(), [])
+
+
+def _spin(n: int) -> int:
+    total = 0
+    for k in range(n):
+        total += k % 7
+    return total
+
+
+def _outer(n: int) -> int:
+    inner = work.run_jobs(None, [work.Labelled("test inner", functools.partial(_spin, n))])[0]
+    return inner + _spin(n)
+
+
+def _delta(before: dict[str, float], name: str) -> float:
+    return work.job_cpu().get(name, 0.0) - before.get(name, 0.0)
+
+
+def test_a_job_is_named_by_its_label_or_its_function():
+    assert work.label(work.Labelled("grid rows", functools.partial(_spin, 3))) == "grid rows"
+    assert work.label(functools.partial(functools.partial(_spin), 3)) == "_spin"
+    assert work.label(_job) == "_job"
+
+
+def test_job_cpu_charges_each_job_its_own_time_only():
+    import time
+    before = work.job_cpu()
+    t0 = time.thread_time()
+    assert work.run_jobs(None, [work.Labelled("test outer", functools.partial(_outer, 300_000))]) == [2 * _spin(300_000)]
+    spent = time.thread_time() - t0
+    inner, outer = _delta(before, "test inner"), _delta(before, "test outer")
+    assert inner > 0 and outer > 0
+    assert inner + outer <= spent + 1e-3          # the inner job's time is not charged to the outer one too
+    with cf.ProcessPoolExecutor(2) as pool:       # a worker's job time comes back where it is read
+        assert work.run_jobs(pool, [work.Labelled("test pooled", functools.partial(_spin, 200_000))] * 2) == [
+            _spin(200_000)] * 2
+    assert _delta(before, "test pooled") > 0
