@@ -369,7 +369,7 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
 
 
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,
-                    bounds: StepTimeBounds, compiled: bool | None = False) -> tuple[list[int], int]:
+                    bounds: StepTimeBounds, compiled: bool | None) -> tuple[list[int], int]:
     """Fewest steps per speed on one lean row, and how many states stayed undecided."""
     solvers, fine = _row_solvers(model, goal.kind, bounds, compiled)
     out = [0] * len(speeds)
@@ -418,7 +418,7 @@ class _OnDemand:
 
 
 @functools.lru_cache(maxsize=8)
-def _row_solvers(model: IP3D, kind: str, bounds: StepTimeBounds, compiled: bool | None = False
+def _row_solvers(model: IP3D, kind: str, bounds: StepTimeBounds, compiled: bool | None
                  ) -> tuple[_OnDemand, _OnDemand]:
     """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process and
     only when first needed (the coarse ones shared with the boundary slices' seeds through

@@ -174,7 +174,7 @@ class MPC:
         its first step, the least squares of H-1, ..., 1 steps until one's first step is taken."""
         t0 = time.perf_counter()
         goal = dataclasses.replace(self.goal, heading=wrap(self.goal.heading - heading))
-        guess = _padded(self.warm.shifted(), self.horizon) if self.warm is not None else None
+        guess = _padded(self.warm.shifted() if self.warm is not None else None, self.horizon)
         solved: list[float] = []    # each NLP's solve time
 
         def solve(nlp: MultiStepNLP, start: Plan | None) -> Plan:
@@ -187,7 +187,7 @@ class MPC:
         for k in range(self.horizon - 1, 0, -1):
             if plan.success:
                 break
-            short = solve(self._horizon_nlp(k), _padded(guess, k) if guess is not None else None)
+            short = solve(self._horizon_nlp(k), _padded(guess, k))
             if short.success:
                 plan, mode = short, f"terminal equality in {k} step{'s' if k > 1 else ''}"
         if not plan.success:
@@ -200,7 +200,7 @@ class MPC:
                     plan, mode = fresh, "terminal equality"
         if mode == "least squares" and self._first_step_fails(gamma, v, plan):
             for k in range(self.horizon - 1, 0, -1):
-                short = solve(self._horizon_nlp(k, soft=True), _padded(guess, k) if guess is not None else None)
+                short = solve(self._horizon_nlp(k, soft=True), _padded(guess, k))
                 if not self._first_step_fails(gamma, v, short):
                     plan, mode = short, f"least squares in {k} step{'s' if k > 1 else ''}"
                     break
@@ -210,8 +210,11 @@ class MPC:
         return self._first(plan)
 
 
-def _padded(plan: Plan, n: int) -> Plan:
-    """A plan cut or extended to n steps (the last step repeated: the goal gait walks on)."""
+def _padded(plan: Plan | None, n: int) -> Plan | None:
+    """A plan cut or extended to n steps (the last step repeated: the goal gait walks on); no
+    plan, none."""
+    if plan is None:
+        return None
     k = len(plan.controls)
     if k == n:
         return plan
