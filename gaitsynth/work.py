@@ -62,6 +62,12 @@ class Labelled(Generic[T]):
     label: str
     job: Callable[[], T]
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.label, str) or not self.label.strip():
+            raise GaitsynthError(f"a job's label must be a non-empty string, got {self.label!r}")
+        if not callable(self.job):
+            raise GaitsynthError(f"a labelled job must be callable with no arguments, got {type(self.job).__name__}")
+
     def __call__(self) -> T:
         return self.job()
 
@@ -79,7 +85,8 @@ def label(job: Callable[[], Any]) -> str:
 def _timed(job: Callable[[], T]) -> tuple[T, str, float]:
     """``job()``, its label and its own CPU seconds (this thread's, less those of the timed jobs it
     ran here), added to this process's :func:`job_cpu`."""
-    nested = _NESTED.__dict__.setdefault("levels", [])
+    nested: list[float] = getattr(_NESTED, "levels", None) or []
+    _NESTED.levels = nested
     nested.append(0.0)
     t0 = time.thread_time()
     try:

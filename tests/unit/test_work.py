@@ -107,6 +107,12 @@ def test_a_job_is_named_by_its_label_or_its_function():
     assert work.label(_job) == "_job"
 
 
+@pytest.mark.parametrize("bad", [("", _job), ("  ", _job), (None, _job), (float("nan"), _job), ("rows", 3)])
+def test_a_bad_label_or_job_is_refused_by_name(bad):
+    with pytest.raises(GaitsynthError, match="label must be a non-empty string|labelled job must be callable"):
+        work.Labelled(*bad)
+
+
 def test_job_cpu_charges_each_job_its_own_time_only():
     import time
     before = work.job_cpu()
