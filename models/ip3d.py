@@ -170,6 +170,12 @@ class IP3D(Model):
     Failure: ClassVar[type[IP3DFailure]] = IP3DFailure
     Params: ClassVar[type] = IP3DParams
     params: IP3DParams
+    mirror_symmetric: ClassVar[bool] = True
+    """Whether the step map commutes with the mirror of the sagittal plane: from (-γ0, v0) the
+    control (x, -z, p) gives (-γ1, v1, -Δφ) where (γ0, v0) and (x, z, p) give (γ1, v1, Δφ), with
+    the same failures (the stance ODE and the impact are symmetric in the lateral axis and the
+    limits bound |z|; tested).  The region methods solve one of each mirrored pair of lean
+    slices; a subclass whose dynamics break the symmetry sets False."""
 
     @property
     def next_state_names(self) -> tuple[str, ...]:

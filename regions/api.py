@@ -297,7 +297,7 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
                   progress: Callable[[str], None] | None = None,
                   bounds: StepTimeBounds | None = None,
                   ends: Sequence[str] = ("max", "min"),
-                  compiled: bool | None = False) -> PlaneGrid | PlaneRegions:
+                  compiled: bool | None = False, mirror: bool = True) -> PlaneGrid | PlaneRegions:
     """The n-step controllable regions C_1..C_n_max of the 3D IP in the (γ0, v0) plane
     (App. E, Sec. 2.7).
 
@@ -333,6 +333,11 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
         plans, faster): ``False`` (default) never, ``True`` every horizon, ``None`` the one-step
         NLPs where a C compiler is found (:data:`regions.plane.GRID_COMPILE_HORIZON`: longer
         ones take longer to build than a grid saves).
+    mirror : bool
+        Where the goal is its own mirror image (upright, still, heading φ_t = 0), the lean slices
+        -γ0 whose partner γ0 is sampled too are read from it, not solved (the 3D IP is symmetric
+        under (γ, z, φ) -> (-γ, -z, -φ); :func:`regions.plane.mirror_partners`): half the work
+        on a symmetric grid, the same regions.  ``False`` solves every slice (a cross-check).
 
     Returns
     -------
@@ -352,7 +357,7 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
     if method == "boundary":
         if compiled is not False:
             raise GaitsynthError(f"compiled is for method='grid' (the boundary NLPs run interpreted), got {compiled!r}")
-        return controllable_plane(model, g, n_max, gammas, progress, bounds, ends)
+        return controllable_plane(model, g, n_max, gammas, progress, bounds, ends, mirror=mirror)
     if method != "grid":
         raise GaitsynthError(f"method must be 'grid' or 'boundary', got {method!r}")
     if len(checked_ends(ends)) < 2:
@@ -363,4 +368,4 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
             np.isfinite(leans).all() and np.isfinite(vs).all()):
         raise GaitsynthError("gammas and speeds must be non-empty one-dimensional arrays of finite numbers")
     return membership(model, g, n_max, leans, vs, progress=progress, executor=executor, bounds=bounds,
-                      compiled=compiled)
+                      compiled=compiled, mirror=mirror)

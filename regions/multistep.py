@@ -114,6 +114,11 @@ class Goal:
             object.__setattr__(self, "kind", "still")      # the thesis' v_t = 0 targets are (i)
             object.__setattr__(self, "heading", 0.0)
 
+    def mirrored(self) -> Goal:
+        """The goal seen in the mirror of the sagittal plane, (γ, z, φ) -> (-γ, -z, -φ): the target
+        heading -φ_t (the other kinds are their own mirror image)."""
+        return dataclasses.replace(self, heading=-self.heading) if self.kind == "heading" else self
+
     @property
     def restrictions(self) -> int:
         """m_goal of the counting rule 5.1."""
@@ -154,6 +159,11 @@ class Plan(Result):
     iterations: int
     v0: float = math.nan
     """The initial speed (the free one of a boundary problem)."""
+
+    def mirrored(self) -> Plan:
+        """The plan from the mirrored state (-γ0, v0): every step width z negated (see
+        :meth:`Goal.mirrored`)."""
+        return dataclasses.replace(self, controls=self.controls * np.array([1.0, -1.0, 1.0]))
 
     def shifted(self) -> Plan:
         """The warm start for the next midstance: drop the first step, repeat the last."""

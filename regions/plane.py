@@ -30,7 +30,8 @@ from ..results import Result
 from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
 from .status import SolverStatus
 
-__all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "membership_jobs", "agreement"]
+__all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "membership_jobs", "agreement",
+           "mirror_partners"]
 
 RESTART_SPEEDS = (0.15, 0.45, 0.75)
 """Initial speeds of the cold restarts of a boundary problem."""
@@ -174,11 +175,14 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
                        gammas: Sequence[float] | np.ndarray | None = None,
                        progress: Callable[[str], None] | None = None,
                        bounds: StepTimeBounds | None = None,
-                       ends: Sequence[str] = ("max", "min")) -> PlaneRegions:
+                       ends: Sequence[str] = ("max", "min"), *, mirror: bool = True) -> PlaneRegions:
     """C_1..C_n_max of ``goal`` on the lean slices ``gammas`` (default 24 in [-0.6, 0.6]);
     ``bounds``: the NLPs' step-time safeguards (:class:`regions.multistep.StepTimeBounds`);
     ``ends``: the boundary problems solved, ``"max"`` (upper speed bound ``hi``) and/or
-    ``"min"`` (``lo``); an end not asked for stays NaN (and so does the area).
+    ``"min"`` (``lo``); an end not asked for stays NaN (and so does the area).  ``mirror``: where
+    the model and the goal are mirror-symmetric, a slice whose mirror image -γ0 was solved
+    takes its bounds, statuses and mirrored witness (:func:`mirror_partners`); ``False`` solves
+    every slice.
 
     An even count keeps γ0 = 0 off the grid: there v0 -> 0 is the upright equilibrium, which
     never falls, so the lower bound is an infimum no finite plan attains."""
@@ -194,6 +198,7 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     witnesses: list[tuple[Plan | None, ...]] = []
     mid = int(np.argmin(np.abs(g)))
     order = [list(range(mid, len(g))), list(range(mid - 1, -1, -1))]
+    partner = mirror_partners(model, goal, g) if mirror else np.full(len(g), -1)
     for n in range(1, n_max + 1):
         row_status: list[tuple[SolverStatus, ...]] = [() for _ in g]
         row_wit: list[Plan | None] = [None for _ in g]
@@ -207,10 +212,16 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
                 continue
             nlp, fine, target = problems[bound]
             seed: Plan | None = None
+            done: dict[int, tuple[Plan | None, SolverStatus]] = {}
             for path in order:
                 warm = seed
                 for i in path:
-                    plan, status = _boundary(model, nlp, fine, seed_nlp, goal, float(g[i]), warm, seeds)
+                    if (j := int(partner[i])) in done and j != i:   # the mirror image of a solved slice
+                        plan, status = done[j]
+                        plan = plan.mirrored() if plan is not None else None
+                    else:
+                        plan, status = _boundary(model, nlp, fine, seed_nlp, goal, float(g[i]), warm, seeds)
+                    done[i] = plan, status
                     row_status[i] = row_status[i] + (status,)
                     if plan is None:
                         failures.append((n, float(g[i]), bound, status))
@@ -235,7 +246,9 @@ class PlaneGrid(Result):
     """Membership of grid states in C_1..C_n_max: ``steps[i, j]`` is the fewest steps k <= n_max
     of a replay-verified plan from (gammas[i], speeds[j]) to the goal, 0 where the solvers found
     none, -1 outside V_0.  ``unresolved`` counts the points with no plan where some solve ended
-    in a failure other than a detected infeasibility (a local solver's "don't know")."""
+    in a failure other than a detected infeasibility (a local solver's "don't know");
+    ``mirrored_rows`` the lean rows read from their mirror image instead of solved
+    (:func:`mirror_partners`; their unresolved points are counted again)."""
 
     goal: Goal
     n_max: int
@@ -243,6 +256,7 @@ class PlaneGrid(Result):
     speeds: np.ndarray
     steps: np.ndarray
     unresolved: int
+    mirrored_rows: int = 0
 
     @property
     def cell(self) -> float:
@@ -288,7 +302,7 @@ class PlaneGrid(Result):
         return {"goal": dataclasses.asdict(self.goal), "gammas": self.gammas.tolist(),
                 "speeds": self.speeds.tolist(), "steps_needed": self.steps.tolist(),
                 "area": {str(n): self.area(n) for n in range(1, self.n_max + 1)},
-                "unresolved_points": self.unresolved}
+                "unresolved_points": self.unresolved, "mirrored_rows": self.mirrored_rows}
 
     def plot(self, ax: Any = None) -> Any:
         """The fewest steps to the goal per grid cell (C_n is the union of the colours up to n),
@@ -316,7 +330,7 @@ class PlaneGrid(Result):
 def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                speeds: Sequence[float] | np.ndarray, progress: Callable[[str], None] | None = None,
                executor: Executor | None = None, bounds: StepTimeBounds | None = None, *,
-               compiled: bool | None = False) -> PlaneGrid:
+               compiled: bool | None = False, mirror: bool = True) -> PlaneGrid:
     """The grid method: for each state the feasibility NLPs with k = 1..n_max steps (warm-started
     from the neighbouring state's plan along the speed axis, then from each cold guess gait of
     :data:`regions.multistep.GUESS_GAITS` until one succeeds), each success replayed
@@ -326,29 +340,35 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     step-time safeguards (:class:`regions.multistep.StepTimeBounds`).  ``compiled``: the
     coarse NLPs as C code (the same plans, faster; see :class:`regions.multistep.MultiStepNLP`):
     ``False`` (the default) never, ``True`` every horizon, ``None`` the horizons up to
-    :data:`GRID_COMPILE_HORIZON` where a C compiler is found."""
-    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled)
+    :data:`GRID_COMPILE_HORIZON` where a C compiler is found.  ``mirror``: where the model and the
+    goal are mirror-symmetric (:func:`mirror_partners`), the row of a lean -γ0 < 0 whose partner
+    γ0 is on the grid is that row's mirror image, not solved (half the work on a symmetric grid;
+    :attr:`PlaneGrid.mirrored_rows` says how many); ``False`` solves every row."""
+    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror)
     g = np.asarray(gammas, float)
+    partner = mirror_partners(model, goal, g) if mirror else np.full(len(g), -1)
+    solved = [i for i in range(len(g)) if not 0 <= partner[i] < i]
     return finish(work.run_jobs(executor, jobs, None if progress is None else
-                                lambda k: progress(f"{goal.label()}: lean {g[k - 1]:+.3f} done")))
+                                lambda k: progress(f"{goal.label()}: lean {g[solved[k - 1]]:+.3f} done")))
 
 
 def start_membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                      speeds: Sequence[float] | np.ndarray, executor: Executor | None = None,
-                     bounds: StepTimeBounds | None = None, *, compiled: bool | None = False
-                     ) -> work.Later[PlaneGrid]:
+                     bounds: StepTimeBounds | None = None, *, compiled: bool | None = False,
+                     mirror: bool = True) -> work.Later[PlaneGrid]:
     """:func:`membership` started now (its lean rows sent to ``executor`` at once) and read
     later (``.result()``): a caller with other work lets the rows run beside it.  The same grid."""
-    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled)
+    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror)
     return work.Later(work.start_jobs(executor, jobs), finish)
 
 
 def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                     speeds: Sequence[float] | np.ndarray, bounds: StepTimeBounds | None, *,
-                    compiled: bool | None = False
+                    compiled: bool | None = False, mirror: bool = True
                     ) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
     """The lean-row jobs of a membership grid and the function that assembles their results
-    (for a caller that sends them with jobs of its own, e.g. an MPC evaluation's C_4 comparison)."""
+    (for a caller that sends them with jobs of its own, e.g. an MPC evaluation's C_4 comparison);
+    ``mirror`` as in :func:`membership` (a row read from its mirror image has no job)."""
     n_max = check_int("n_max", n_max, 1)
     if compiled not in (True, False, None):
         raise GaitsynthError(f"compiled must be True, False or None, got {compiled!r}")
@@ -356,16 +376,40 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     limits = ", ".join(f"{f.name} {getattr(model.params, f.name):g}" for f in dataclasses.fields(model.params)
                        if getattr(model.params, f.name) != f.default)
     name = f"membership grid rows: {goal.kind}, n <= {n_max}" + (f", {limits}" if limits else "")
+    partner = mirror_partners(model, goal, g) if mirror else np.full(len(g), -1)
+    solved = [i for i in range(len(g)) if not 0 <= partner[i] < i]   # a mirror image is read, not solved
     jobs: list[Callable[[], tuple[list[int], int]]] = [
-        work.Labelled(name, functools.partial(_membership_row, model, goal, n_max, float(gam), v,
+        work.Labelled(name, functools.partial(_membership_row, model, goal, n_max, float(g[i]), v,
                                               bounds or StepTimeBounds(), compiled))
-        for gam in g]
+        for i in solved]
 
     def finish(rows: list[Any]) -> PlaneGrid:
-        out = np.array([r for r, _ in rows], int).reshape(len(g), len(v))
-        return PlaneGrid(goal, n_max, g, v, out, int(sum(u for _, u in rows)))
+        by_lean = dict(zip(solved, rows))
+        each = [by_lean[i if i in by_lean else int(partner[i])] for i in range(len(g))]
+        out = np.array([r for r, _ in each], int).reshape(len(g), len(v))
+        return PlaneGrid(goal, n_max, g, v, out, int(sum(u for _, u in each)), len(g) - len(solved))
 
     return jobs, finish
+
+
+def mirror_partners(model: IP3D, goal: Goal, gammas: np.ndarray) -> np.ndarray:
+    """For each lean γ0 of ``gammas`` the index of the lean -γ0 among them (itself at γ0 = 0), or -1.
+
+    The 3D IP's equations commute with the mirror of the sagittal plane, (γ, z, φ) -> (-γ, -z,
+    -φ) (:attr:`gaitsynth.models.ip3d.IP3D.mirror_symmetric`): a plan from (γ0, v0) mirrored is a
+    plan from (-γ0, v0) to the mirrored goal (:meth:`regions.multistep.Goal.mirrored`), so for a
+    goal that is its own mirror image (any heading, standing still, heading φ_t = 0) the two
+    slices have the same membership and boundaries.  No partner where the model or the goal is
+    not symmetric, or where -γ0 is not on the grid (to 1e-12)."""
+    g = np.asarray(gammas, float)
+    out = np.full(len(g), -1)
+    if not (model.mirror_symmetric and goal.mirrored() == goal):
+        return out
+    for i, gam in enumerate(g):
+        near = np.flatnonzero(np.abs(g + gam) <= 1e-12)
+        if near.size:
+            out[i] = int(near[0])
+    return out
 
 
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,

@@ -18,6 +18,7 @@ from ...models.ranger import NOMINAL_VELOCITY
 from ...regions.measures import extended_area_ratios, two_step_ratio, viable_not_controllable
 from ...regions.one_step import MAX_STATE_RANGE, make_domain
 from ...regions.parameters import parse_axis
+from ...regions.plane import mirror_partners
 from ...regions.plotting import STATE_LABEL, sequence_figure
 from ...regions.sequences import check_target
 from ...regions.stones import MAX_STONES
@@ -67,6 +68,10 @@ def add(sub: Any) -> None:
                    help="3D IP: the grid's NLPs as C code (built once, cached; the same grid): default the one-step "
                    "NLPs where a C compiler is found (~1.6x faster); --compiled every horizon (longer builds); "
                    "--no-compiled: interpreted")
+    p.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=None,
+                   help="3D IP: read the lean rows -γ0 of a mirror-symmetric goal (upright, still, heading 0) from "
+                   "the rows γ0 (the model is symmetric; the same grid, half the solves; the default); --no-mirror "
+                   "solves every row")
     p.add_argument("--terrain", metavar="LO:HI,...", type=terrain_arg,
                    help="stepping stones (2D models): allowed foothold intervals, sorted and disjoint, numbered from 0, "
                    "e.g. 0:0.6,0.9:1.4,1.8:inf; the regions are then C_n in the (stance foot s, speed v) plane by "
@@ -296,6 +301,8 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"{flag} applies only to --model ip3d (a safeguard of its multi-step NLPs)")
     if args.compiled is not None and (args.model != "ip3d" or args.terrain is not None):
         raise UsageError("--compiled/--no-compiled applies only to --model ip3d (its grid's multi-step NLPs)")
+    if args.mirror is not None and (args.model != "ip3d" or args.terrain is not None):
+        raise UsageError("--mirror/--no-mirror applies only to --model ip3d (the lean rows of its grid)")
     check_compiled(args.compiled)
     if args.terrain is not None or args.goal_stone is not None:
         return run_stones(args, model)
@@ -418,10 +425,14 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
                          .replace("max_stance_time", "--max-stance-time")) from None
     gammas = -0.6 + (np.arange(res) + 0.5) * 1.2 / res
     speeds = (np.arange(res) + 0.5) / res
-    with Progress("ip3d regions", res, enabled=None if args.json != "-" else False) as bar:
-        k = iter(range(1, res + 1))
+    mirror = args.mirror is not False
+    partner = mirror_partners(model, goal, gammas) if mirror else np.full(res, -1)
+    rows = sum(not 0 <= j < i for i, j in enumerate(partner))   # the rows solved
+    with Progress("ip3d regions", rows, enabled=None if args.json != "-" else False) as bar:
+        k = iter(range(1, rows + 1))
         grid = gs.plane_regions(model, goal, n_max=n_max, gammas=gammas, speeds=speeds,
-                                progress=lambda _: bar.update(next(k, res)), bounds=bounds, compiled=args.compiled)
+                                progress=lambda _: bar.update(next(k, rows)), bounds=bounds, compiled=args.compiled,
+                                mirror=mirror)
     assert isinstance(grid, gs.PlaneGrid)
     # converged_at: the smallest m with C_m = C_{m+1} (as for the 2D models)
     n_conv = next((n - 1 for n in range(2, n_max + 1) if np.array_equal(grid.mask(n), grid.mask(n - 1))), None)

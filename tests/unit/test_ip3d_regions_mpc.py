@@ -296,6 +296,7 @@ def test_limited_actuation_regions_lie_inside_the_unlimited_ones():
     (["regions", "--model", "ip2d", "--min-step-time", "0.2"], "--min-step-time applies only to --model ip3d"),
     (["regions", "--model", "lip2d", "--max-stance-time", "3"], "--max-stance-time applies only"),
     (["regions", "--model", "ip2d", "--compiled"], "--compiled/--no-compiled applies only to --model ip3d"),
+    (["regions", "--model", "lip2d", "--no-mirror"], "--mirror/--no-mirror applies only to --model ip3d"),
     (["regions", "--model", "ip3d", "--min-step-time", "-1"], "--min-step-time must be >= 0"),
     (["regions", "--model", "ip3d", "--min-step-time", "2", "--max-stance-time", "1", "--resolution", "3"],
      "--max-stance-time must be > --min-step-time"),
@@ -423,3 +424,60 @@ def test_a_grid_compiles_its_one_step_nlps_only_by_default(monkeypatch):
     for k in range(3):
         coarse[k]
     assert plane.GRID_COMPILE_HORIZON == 1 and seen == [(1, None), (2, False), (3, False)]
+
+
+def test_mirror_partners_pair_the_leans_of_a_symmetric_goal_only():
+    from gaitsynth.regions.plane import mirror_partners
+    leans = np.array([-0.4, -0.1, 0.0, 0.1, 0.25])
+    assert mirror_partners(MODEL, Goal("upright", 0.3), leans).tolist() == [-1, 3, 2, 1, -1]
+    assert mirror_partners(MODEL, Goal("heading", 0.3, 0.0), leans).tolist() == [-1, 3, 2, 1, -1]
+    assert mirror_partners(MODEL, Goal("heading", 0.3, 0.6), leans).tolist() == [-1] * 5   # its image is -0.6
+    assert Goal("heading", 0.3, 0.6).mirrored() == Goal("heading", 0.3, -0.6)
+    assert Goal("still").mirrored() == Goal("still")
+
+    class Lopsided(IP3D):
+        mirror_symmetric = False
+    assert mirror_partners(Lopsided(), Goal("still"), leans).tolist() == [-1] * 5
+
+
+def test_a_mirrored_grid_is_the_solved_grid():
+    """The rows of -γ0 read from their mirror image are the rows solved (the 3D IP is symmetric,
+    test_ip3d.test_mirror_symmetry), with the undecided points of both counted."""
+    from gaitsynth import work
+    goal, leans, speeds = Goal("upright", 0.3), np.array([-0.3, 0.0, 0.3]), np.array([0.3, 0.95])
+    before = work.counts()["nlp_solves"]
+    solved = membership(MODEL, goal, 1, leans, speeds, mirror=False)
+    middle = work.counts()["nlp_solves"]
+    mirrored = membership(MODEL, goal, 1, leans, speeds)
+    after = work.counts()["nlp_solves"]
+    assert np.array_equal(mirrored.steps, solved.steps) and mirrored.unresolved == solved.unresolved
+    assert (mirrored.mirrored_rows, solved.mirrored_rows) == (1, 0)
+    assert 0 < after - middle < middle - before
+    assert mirrored.to_json()["mirrored_rows"] == 1
+    lines: list[str] = []
+    membership(MODEL, goal, 1, leans, speeds, progress=lines.append)
+    assert lines == ["upright at v_t = 0.3, any heading: lean -0.300 done",
+                     "upright at v_t = 0.3, any heading: lean +0.000 done"]
+
+
+def test_mirrored_boundary_slices_are_the_solved_ones():
+    goal, leans = Goal("still"), np.array([-0.3, 0.3])
+    solved = controllable_plane(MODEL, goal, 1, leans, mirror=False)
+    mirrored = controllable_plane(MODEL, goal, 1, leans)
+    np.testing.assert_allclose(mirrored.hi, solved.hi, atol=1e-6)
+    np.testing.assert_allclose(mirrored.lo, solved.lo, atol=1e-6)
+    assert mirrored.statuses == solved.statuses
+    left, right = mirrored.witnesses[0]
+    assert left is not None and right is not None
+    np.testing.assert_array_equal(right.controls, left.controls * [1, -1, 1])   # the image of the plan
+    assert replay(MODEL, (0.3, right.v0), right.controls, goal)[1] == 0         # and a plan there
+
+
+def test_the_regions_command_mirrors_the_rows_of_a_symmetric_goal(capsys):
+    argv = ["regions", "--model", "ip3d", "--resolution", "4", "--n-max", "1", "--goal", "still", "--json", "-"]
+    docs = []
+    for extra in ([], ["--no-mirror"]):
+        assert main(argv + extra) == 0
+        docs.append(json.loads(capsys.readouterr().out))
+    assert docs[0]["steps_needed"] == docs[1]["steps_needed"]
+    assert (docs[0]["mirrored_rows"], docs[1]["mirrored_rows"]) == (2, 0)
