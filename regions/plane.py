@@ -24,14 +24,14 @@ from typing import Any
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError, check_int
+from ..errors import GaitsynthError, check_flags, check_int
 from ..models.ip3d import IP3D
 from ..results import Result
 from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
 from .status import SolverStatus
 
 __all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "membership_jobs", "agreement",
-           "mirror_partners"]
+           "mirror_partners", "solved_rows"]
 
 RESTART_SPEEDS = (0.15, 0.45, 0.75)
 """Initial speeds of the cold restarts of a boundary problem."""
@@ -191,6 +191,7 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     if g.ndim != 1 or len(g) < 2 or np.any(np.diff(g) <= 0) or np.any(np.abs(g) >= math.pi / 2):
         raise GaitsynthError("gammas must be increasing lean angles in (-pi/2, pi/2), at least two")
     ends = checked_ends(ends)
+    check_flags(mirror=mirror)
     lo = np.full((n_max, len(g)), np.nan)
     hi = np.full((n_max, len(g)), np.nan)
     statuses: list[tuple[tuple[SolverStatus, ...], ...]] = []
@@ -341,13 +342,12 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     coarse NLPs as C code (the same plans, faster; see :class:`regions.multistep.MultiStepNLP`):
     ``False`` (the default) never, ``True`` every horizon, ``None`` the horizons up to
     :data:`GRID_COMPILE_HORIZON` where a C compiler is found.  ``mirror``: where the model and the
-    goal are mirror-symmetric (:func:`mirror_partners`), the row of a lean -γ0 < 0 whose partner
-    γ0 is on the grid is that row's mirror image, not solved (half the work on a symmetric grid;
-    :attr:`PlaneGrid.mirrored_rows` says how many); ``False`` solves every row."""
+    goal are mirror-symmetric (:func:`mirror_partners`), of two leans ±γ0 on the grid the row of
+    the later one is the earlier one's mirror image, not solved (half the work on a symmetric
+    grid; :attr:`PlaneGrid.mirrored_rows` says how many); ``False`` solves every row."""
     jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror)
     g = np.asarray(gammas, float)
-    partner = mirror_partners(model, goal, g) if mirror else np.full(len(g), -1)
-    solved = [i for i in range(len(g)) if not 0 <= partner[i] < i]
+    solved = solved_rows(model, goal, g, mirror)
     return finish(work.run_jobs(executor, jobs, None if progress is None else
                                 lambda k: progress(f"{goal.label()}: lean {g[solved[k - 1]]:+.3f} done")))
 
@@ -370,6 +370,7 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     (for a caller that sends them with jobs of its own, e.g. an MPC evaluation's C_4 comparison);
     ``mirror`` as in :func:`membership` (a row read from its mirror image has no job)."""
     n_max = check_int("n_max", n_max, 1)
+    check_flags(mirror=mirror)
     if compiled not in (True, False, None):
         raise GaitsynthError(f"compiled must be True, False or None, got {compiled!r}")
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
@@ -377,7 +378,7 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
                        if getattr(model.params, f.name) != f.default)
     name = f"membership grid rows: {goal.kind}, n <= {n_max}" + (f", {limits}" if limits else "")
     partner = mirror_partners(model, goal, g) if mirror else np.full(len(g), -1)
-    solved = [i for i in range(len(g)) if not 0 <= partner[i] < i]   # a mirror image is read, not solved
+    solved = solved_rows(model, goal, g, mirror)
     jobs: list[Callable[[], tuple[list[int], int]]] = [
         work.Labelled(name, functools.partial(_membership_row, model, goal, n_max, float(g[i]), v,
                                               bounds or StepTimeBounds(), compiled))
@@ -390,6 +391,13 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
         return PlaneGrid(goal, n_max, g, v, out, int(sum(u for _, u in each)), len(g) - len(solved))
 
     return jobs, finish
+
+
+def solved_rows(model: IP3D, goal: Goal, gammas: np.ndarray, mirror: bool = True) -> list[int]:
+    """The indices of the lean rows a grid solves: all, or with ``mirror`` the first of each pair
+    of :func:`mirror_partners` (the other is its mirror image)."""
+    partner = mirror_partners(model, goal, gammas) if mirror else np.full(len(gammas), -1)
+    return [i for i in range(len(gammas)) if not 0 <= partner[i] < i]
 
 
 def mirror_partners(model: IP3D, goal: Goal, gammas: np.ndarray) -> np.ndarray:

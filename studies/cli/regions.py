@@ -18,7 +18,7 @@ from ...models.ranger import NOMINAL_VELOCITY
 from ...regions.measures import extended_area_ratios, two_step_ratio, viable_not_controllable
 from ...regions.one_step import MAX_STATE_RANGE, make_domain
 from ...regions.parameters import parse_axis
-from ...regions.plane import mirror_partners
+from ...regions.plane import solved_rows
 from ...regions.plotting import STATE_LABEL, sequence_figure
 from ...regions.sequences import check_target
 from ...regions.stones import MAX_STONES
@@ -426,8 +426,7 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
     gammas = -0.6 + (np.arange(res) + 0.5) * 1.2 / res
     speeds = (np.arange(res) + 0.5) / res
     mirror = args.mirror is not False
-    partner = mirror_partners(model, goal, gammas) if mirror else np.full(res, -1)
-    rows = sum(not 0 <= j < i for i, j in enumerate(partner))   # the rows solved
+    rows = len(solved_rows(model, goal, gammas, mirror))
     with Progress("ip3d regions", rows, enabled=None if args.json != "-" else False) as bar:
         k = iter(range(1, rows + 1))
         grid = gs.plane_regions(model, goal, n_max=n_max, gammas=gammas, speeds=speeds,

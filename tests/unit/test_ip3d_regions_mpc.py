@@ -438,6 +438,9 @@ def test_mirror_partners_pair_the_leans_of_a_symmetric_goal_only():
     class Lopsided(IP3D):
         mirror_symmetric = False
     assert mirror_partners(Lopsided(), Goal("still"), leans).tolist() == [-1] * 5
+    for call in (membership, controllable_plane):
+        with pytest.raises(ValueError, match="mirror must be True or False"):
+            call(MODEL, Goal("still"), 1, [0.1, 0.2], *([[0.3]] if call is membership else []), mirror="no")
 
 
 def test_a_mirrored_grid_is_the_solved_grid():
