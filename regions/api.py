@@ -334,10 +334,12 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
         NLPs where a C compiler is found (:data:`regions.plane.GRID_COMPILE_HORIZON`: longer
         ones take longer to build than a grid saves).
     mirror : bool
-        Where the goal is its own mirror image (upright, still, heading φ_t = 0), the lean slices
-        -γ0 whose partner γ0 is sampled too are read from it, not solved (the 3D IP is symmetric
-        under (γ, z, φ) -> (-γ, -z, -φ); :func:`regions.plane.mirror_partners`): half the work
-        on a symmetric grid, the same regions.  ``False`` solves every slice (a cross-check).
+        Where the goal is its own mirror image (upright, still, heading φ_t = 0), of two sampled
+        leans ±γ0 one is solved and the other read from it (the 3D IP is symmetric under
+        (γ, z, φ) -> (-γ, -z, -φ); :func:`regions.plane.mirror_partners`; the grid solves the
+        earlier of the two, the boundary method the one its sweep reaches first and replays the
+        mirrored witness): half the work on a symmetric grid, the same regions.  ``False``
+        solves every slice (a cross-check).
 
     Returns
     -------

@@ -54,7 +54,8 @@ class PlaneRegions(Result):
     """C_1..C_n_max of one goal: ``lo``/``hi`` (n_max, len(gammas)) speed bounds, NaN = empty;
     ``statuses[n - 1][i]`` the solver outcomes of the accepted (or last tried) solves of slice i
     (upper bound, then lower); ``failures`` the slices where no witness survived its replay, as
-    (n, γ0, bound, status)."""
+    (n, γ0, bound, status); ``mirrored_slices`` the slices whose first boundary (n = 1, the first
+    end solved) was read from their mirror image (:func:`mirror_partners`) instead of solved."""
 
     goal: Goal
     gammas: np.ndarray
@@ -63,6 +64,7 @@ class PlaneRegions(Result):
     statuses: tuple[tuple[tuple[SolverStatus, ...], ...], ...]
     failures: tuple[tuple[int, float, str, SolverStatus], ...]
     witnesses: tuple[tuple[Plan | None, ...], ...]
+    mirrored_slices: int = 0
 
     @property
     def n_max(self) -> int:
@@ -86,6 +88,7 @@ class PlaneRegions(Result):
                              for n in range(self.n_max)},
             "area": {str(n): self.area(n) for n in range(1, self.n_max + 1)},
             "solver_failures": [[n, g, b, s.value] for n, g, b, s in self.failures],
+            "mirrored_slices": self.mirrored_slices,
         }
 
     def plot(self, ax: Any = None, n: int | None = None) -> Any:
@@ -160,6 +163,21 @@ def _boundary(model: IP3D, nlp: MultiStepNLP, fine: MultiStepNLP, seed: MultiSte
     return best, (best.status if best is not None else status)
 
 
+def _image(model: IP3D, goal: Goal, gamma: float, solved: tuple[Plan | None, SolverStatus] | None
+           ) -> tuple[Plan | None, SolverStatus] | None:
+    """The boundary of slice ``gamma`` as the mirror image of its partner's (``solved``: the
+    partner's plan and status, None where it has none yet): the mirrored witness where it
+    passes the replay every witness passes, the partner's failure where it has no witness;
+    None (solve the slice) otherwise."""
+    if solved is None:
+        return None
+    plan, status = solved
+    if plan is None:
+        return None, status
+    image = plan.mirrored()
+    return (image, status) if _verified(model, goal, gamma, image) else None
+
+
 def checked_ends(ends: Any) -> tuple[str, ...]:
     """``ends`` of :func:`controllable_plane` as a tuple, or an error naming it."""
     try:
@@ -180,9 +198,10 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     ``bounds``: the NLPs' step-time safeguards (:class:`regions.multistep.StepTimeBounds`);
     ``ends``: the boundary problems solved, ``"max"`` (upper speed bound ``hi``) and/or
     ``"min"`` (``lo``); an end not asked for stays NaN (and so does the area).  ``mirror``: where
-    the model and the goal are mirror-symmetric, a slice whose mirror image -γ0 was solved
-    takes its bounds, statuses and mirrored witness (:func:`mirror_partners`); ``False`` solves
-    every slice.
+    the model and the goal are mirror-symmetric (:func:`mirror_partners`), a slice whose mirror
+    image -γ0 the sweep (from the middle slice outward, the upper side first) solved already
+    takes its bounds, statuses and mirrored witness, which is replayed like every witness (and
+    the slice solved where the replay fails); ``False`` solves every slice.
 
     An even count keeps γ0 = 0 off the grid: there v0 -> 0 is the upright equilibrium, which
     never falls, so the lower bound is an infimum no finite plan attains."""
@@ -200,6 +219,7 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     mid = int(np.argmin(np.abs(g)))
     order = [list(range(mid, len(g))), list(range(mid - 1, -1, -1))]
     partner = mirror_partners(model, goal, g) if mirror else np.full(len(g), -1)
+    mirrored, first = 0, next(b for b in ("max", "min") if b in ends)
     for n in range(1, n_max + 1):
         row_status: list[tuple[SolverStatus, ...]] = [() for _ in g]
         row_wit: list[Plan | None] = [None for _ in g]
@@ -217,9 +237,10 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
             for path in order:
                 warm = seed
                 for i in path:
-                    if (j := int(partner[i])) in done and j != i:   # the mirror image of a solved slice
-                        plan, status = done[j]
-                        plan = plan.mirrored() if plan is not None else None
+                    image = _image(model, goal, float(g[i]), done.get(int(partner[i])) if partner[i] != i else None)
+                    if image is not None:    # the mirror image of a slice solved already
+                        plan, status = image
+                        mirrored += n == 1 and bound == first
                     else:
                         plan, status = _boundary(model, nlp, fine, seed_nlp, goal, float(g[i]), warm, seeds)
                     done[i] = plan, status
@@ -239,7 +260,7 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
         witnesses.append(tuple(row_wit))
         if progress:
             progress(f"{goal.label()}: C_{n} area {float(np.trapezoid(np.nan_to_num(hi[n-1]-lo[n-1]), g)):.4f}")
-    return PlaneRegions(goal, g, lo, hi, tuple(statuses), tuple(failures), tuple(witnesses))
+    return PlaneRegions(goal, g, lo, hi, tuple(statuses), tuple(failures), tuple(witnesses), int(mirrored))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -386,29 +407,67 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
 
     def finish(rows: list[Any]) -> PlaneGrid:
         by_lean = dict(zip(solved, rows))
-        each = [by_lean[i if i in by_lean else int(partner[i])] for i in range(len(g))]
+        each = [by_lean[_solved_partner(i, partner, by_lean)] for i in range(len(g))]
         out = np.array([r for r, _ in each], int).reshape(len(g), len(v))
         return PlaneGrid(goal, n_max, g, v, out, int(sum(u for _, u in each)), len(g) - len(solved))
 
     return jobs, finish
 
 
-def solved_rows(model: IP3D, goal: Goal, gammas: np.ndarray, mirror: bool = True) -> list[int]:
-    """The indices of the lean rows a grid solves: all, or with ``mirror`` the first of each pair
-    of :func:`mirror_partners` (the other is its mirror image)."""
+def _solved_partner(i: int, partner: np.ndarray, solved: Any) -> int:
+    """The solved row whose result row ``i`` takes: itself, or along its partners (a repeated
+    lean's partner may be a copy itself; each step goes to a smaller index)."""
+    while i not in solved:
+        i = int(partner[i])
+    return i
+
+
+def solved_rows(model: IP3D, goal: Goal, gammas: Sequence[float] | np.ndarray, mirror: bool = True) -> list[int]:
+    """The indices of the lean rows a membership grid solves.
+
+    Parameters
+    ----------
+    model, goal
+        As for :func:`membership`.
+    gammas : array_like
+        The grid's leans, in its order.
+    mirror : bool
+        Whether mirror images are read instead of solved.
+
+    Returns
+    -------
+    list of int
+        All indices, or with ``mirror`` those without a partner earlier in the order
+        (:func:`mirror_partners`): of two leans ±γ0 the earlier is solved, the later is its image.
+    """
     partner = mirror_partners(model, goal, gammas) if mirror else np.full(len(gammas), -1)
-    return [i for i in range(len(gammas)) if not 0 <= partner[i] < i]
+    return [i for i in range(len(partner)) if not 0 <= partner[i] < i]
 
 
-def mirror_partners(model: IP3D, goal: Goal, gammas: np.ndarray) -> np.ndarray:
-    """For each lean γ0 of ``gammas`` the index of the lean -γ0 among them (itself at γ0 = 0), or -1.
+def mirror_partners(model: IP3D, goal: Goal, gammas: Sequence[float] | np.ndarray) -> np.ndarray:
+    """For each lean γ0 of ``gammas`` the index of the lean -γ0 among them (the first such; itself
+    at γ0 = 0), or -1.
 
     The 3D IP's equations commute with the mirror of the sagittal plane, (γ, z, φ) -> (-γ, -z,
     -φ) (:attr:`gaitsynth.models.ip3d.IP3D.mirror_symmetric`): a plan from (γ0, v0) mirrored is a
     plan from (-γ0, v0) to the mirrored goal (:meth:`regions.multistep.Goal.mirrored`), so for a
-    goal that is its own mirror image (any heading, standing still, heading φ_t = 0) the two
-    slices have the same membership and boundaries.  No partner where the model or the goal is
-    not symmetric, or where -γ0 is not on the grid (to 1e-12)."""
+    goal that is its own mirror image (upright at any heading, still, heading φ_t = 0) the two
+    slices have the same membership and boundaries.
+
+    Parameters
+    ----------
+    model : IP3D
+        The model (no partners where ``model.mirror_symmetric`` is False).
+    goal : Goal
+        The goal (no partners where ``goal.mirrored() != goal``).
+    gammas : array_like
+        The leans.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        The partner index per lean, -1 where -γ0 is not among the leans (to 1e-12).
+    """
     g = np.asarray(gammas, float)
     out = np.full(len(g), -1)
     if not (model.mirror_symmetric and goal.mirrored() == goal):

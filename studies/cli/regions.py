@@ -69,9 +69,9 @@ def add(sub: Any) -> None:
                    "NLPs where a C compiler is found (~1.6x faster); --compiled every horizon (longer builds); "
                    "--no-compiled: interpreted")
     p.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=None,
-                   help="3D IP: read the lean rows -γ0 of a mirror-symmetric goal (upright, still, heading 0) from "
-                   "the rows γ0 (the model is symmetric; the same grid, half the solves; the default); --no-mirror "
-                   "solves every row")
+                   help="3D IP: of two lean rows ±γ0 of a mirror-symmetric goal (upright, still, heading 0) solve the "
+                   "first and read the second as its mirror image (the model is symmetric; the same grid, half the "
+                   "solves; the default); --no-mirror solves every row")
     p.add_argument("--terrain", metavar="LO:HI,...", type=terrain_arg,
                    help="stepping stones (2D models): allowed foothold intervals, sorted and disjoint, numbered from 0, "
                    "e.g. 0:0.6,0.9:1.4,1.8:inf; the regions are then C_n in the (stance foot s, speed v) plane by "

@@ -184,10 +184,10 @@ def test_membership_through_a_process_pool_matches_serial():
     args = (MODEL, goal, 1, np.array([-0.3, 0.3]), np.array([0.3, 0.95]))
     from gaitsynth import work
     before = work.counts()
-    serial = membership(*args)
+    serial = membership(*args, mirror=False)          # two rows, two jobs (not one and its image)
     middle = work.counts()
     with cf.ProcessPoolExecutor(2) as pool:
-        pooled = membership(*args, executor=pool)
+        pooled = membership(*args, executor=pool, mirror=False)
     after = work.counts()
     assert np.array_equal(serial.steps, pooled.steps)
     # the workers' NLP solves are counted here, as the serial ones are (their replayed steps too;
@@ -470,6 +470,8 @@ def test_mirrored_boundary_slices_are_the_solved_ones():
     np.testing.assert_allclose(mirrored.hi, solved.hi, atol=1e-6)
     np.testing.assert_allclose(mirrored.lo, solved.lo, atol=1e-6)
     assert mirrored.statuses == solved.statuses
+    assert (mirrored.mirrored_slices, solved.mirrored_slices) == (1, 0)
+    assert mirrored.to_json()["mirrored_slices"] == 1
     left, right = mirrored.witnesses[0]
     assert left is not None and right is not None
     np.testing.assert_array_equal(right.controls, left.controls * [1, -1, 1])   # the image of the plan
@@ -484,3 +486,26 @@ def test_the_regions_command_mirrors_the_rows_of_a_symmetric_goal(capsys):
         docs.append(json.loads(capsys.readouterr().out))
     assert docs[0]["steps_needed"] == docs[1]["steps_needed"]
     assert (docs[0]["mirrored_rows"], docs[1]["mirrored_rows"]) == (2, 0)
+
+
+def test_a_mirrored_witness_is_replayed_and_a_repeated_lean_is_read_once():
+    """A model that claims the symmetry but fails every step leaning right: the image of the left
+    slice's witness fails its replay, so that slice is solved (and fails) instead of copied; a
+    grid whose leans repeat reads each repeat from the row solved."""
+    import dataclasses
+
+    from gaitsynth.models import IP3DFailure
+    bad = next(f for f in IP3DFailure if f not in (IP3DFailure.SUCCESS, IP3DFailure.NO_MIDSTANCE))
+
+    class Lying(IP3D):
+        def step(self, state, control, **kw):
+            r = super().step(state, control, **kw)
+            right = np.asarray(state, float)[..., 0] > 0
+            return dataclasses.replace(r, failure=np.where(right, int(bad), r.failure).astype(r.failure.dtype))
+
+    goal = Goal("still")
+    reg = controllable_plane(Lying(), goal, 1, [-0.3, 0.3], ends=("max",))
+    assert np.isfinite(reg.hi[0, 0]) and np.isnan(reg.hi[0, 1]) and reg.mirrored_slices == 0
+    assert [f[:3] for f in reg.failures] == [(1, 0.3, "max")]
+    grid = membership(MODEL, goal, 1, [0.3, -0.3, 0.3], [0.5])
+    assert grid.steps.tolist() == [[1], [1], [1]] and grid.mirrored_rows == 2
