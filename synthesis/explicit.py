@@ -12,7 +12,8 @@ first steps bilinearly between the nodes -- a piecewise-bilinear explicit law, a
 stores its piecewise-affine one.  (Global polynomial fits were tried and rejected: the plans have
 kinks where the push-off reaches 0, and a degree-6 fit missed them by up to 0.1 and failed in
 closed loop.)  The 3D IP is symmetric under the mirror z -> -z (γ -> -γ, the step width changes
-sign), so only the rows γ >= 0 are solved and the others mirrored: x and p even, z odd in γ
+sign), so only the rows γ >= 0 are solved and the rows γ < 0 whose lean -γ is a node too are
+mirrored (:func:`gaitsynth.regions.plane.mirror_partners`; any other row is solved): x and p even, z odd in γ
 (solving both halves let the warm starts follow different branches on either side).  The closed loop
 (:func:`gaitsynth.synthesis.mpc.evaluate_controller`) is the judge.
 
@@ -32,6 +33,7 @@ import numpy as np
 from ..errors import GaitsynthError, check_int
 from ..models.ip3d import IP3D
 from ..regions.multistep import Goal, Plan
+from ..regions.plane import mirror_partners
 from ..results import Result
 
 __all__ = ["ExplicitSettings", "ExplicitController", "explicit_controller"]
@@ -86,8 +88,9 @@ class ExplicitController(Result):
 
     Call it as ``ctl.control(γ, v, heading)`` (the closed-loop signature; the heading is not
     used) or on arrays with :meth:`evaluate`.  ``table[i, j]`` holds the controls at
-    (``gammas[i]``, ``speeds[j]``), the rows γ < 0 the mirror images of γ > 0 (x, p even and z
-    odd in γ); ``mode[i, j]`` how that node was solved (1: terminal equality, 2: least squares, 0:
+    (``gammas[i]``, ``speeds[j]``), the rows γ < 0 whose lean -γ is a node too the mirror images
+    of those rows (x, p even and z odd in γ; :func:`gaitsynth.regions.plane.mirror_partners`),
+    the other rows solved; ``mode[i, j]`` how that node was solved (1: terminal equality, 2: least squares, 0:
     outside V_0, filled from the nearest solved node of its lean row); ``log`` collects the
     evaluation times of the closed loop (``solve_s`` per call).
     """
@@ -153,17 +156,22 @@ class ExplicitController(Result):
         return ax
 
 
-def _mirrored(table: np.ndarray, mode: np.ndarray, leans: np.ndarray) -> None:
-    """Fill the rows γ < 0 from their mirror rows -γ (x, p even, z odd), in place, and the nodes
-    outside V_0 from the nearest solved node of their row."""
-    for row in np.flatnonzero(leans < 0):
-        k = int(np.argmin(np.abs(leans + leans[row])))
-        table[row] = table[k] * np.array([1.0, -1.0, 1.0])
-        mode[row] = mode[k]
+def _mirrored(table: np.ndarray, mode: np.ndarray, leans: np.ndarray, partner: np.ndarray) -> None:
+    """Fill the rows γ < 0 that have a partner -γ (``partner``, :func:`regions.plane.mirror_partners`)
+    as its mirror image (x, p even, z odd), in place, and the nodes outside V_0 from the nearest
+    solved node of their row."""
+    for row in _images(leans, partner):
+        table[row] = table[partner[row]] * np.array([1.0, -1.0, 1.0])
+        mode[row] = mode[partner[row]]
     for i in range(len(leans)):
         solved = np.flatnonzero(mode[i] > 0)
         for j in np.flatnonzero(mode[i] == 0) if len(solved) else ():
             table[i, j] = table[i, solved[np.argmin(np.abs(solved - j))]]
+
+
+def _images(leans: np.ndarray, partner: np.ndarray) -> np.ndarray:
+    """The rows read as mirror images: γ < 0 with a partner (the rows γ >= 0 are solved)."""
+    return np.flatnonzero((leans < 0) & (partner >= 0))
 
 
 def _speed_nodes(s: ExplicitSettings, target: float) -> np.ndarray:
@@ -227,7 +235,8 @@ def explicit_controller(model: IP3D, goal: Goal | float = 0.3, settings: Explici
     table = np.zeros((len(leans), len(speeds), 3))
     mode = np.zeros((len(leans), len(speeds)), int)
     above: list[Plan | None] = [None] * len(speeds)
-    for i in np.flatnonzero(leans >= 0):          # the rows γ < 0 are their mirror images
+    partner = mirror_partners(model, g, leans)
+    for i in np.setdiff1d(np.arange(len(leans)), _images(leans, partner)):   # the others are mirror images
         gam = leans[i]
         order = range(len(speeds)) if i % 2 == 0 else range(len(speeds) - 1, -1, -1)   # serpentine
         prev: Plan | None = None
@@ -250,7 +259,7 @@ def explicit_controller(model: IP3D, goal: Goal | float = 0.3, settings: Explici
             progress(f"explicit controller: lean {gam:+.3f} sampled")
     if not mode.any():
         raise GaitsynthError("no node of the (γ, v) grid lies in V_0: widen lean_range or speed_range")
-    _mirrored(table, mode, leans)
+    _mirrored(table, mode, leans, partner)
     q = model.params
     lower = np.array([-min(q.x_max, 2.0), -min(q.z_max, 2.0), 0.0])
     upper = np.array([min(q.x_max, 2.0), min(q.z_max, 2.0), min(q.p_max, 5.0)])

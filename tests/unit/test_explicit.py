@@ -177,3 +177,13 @@ def test_bad_mpc_flags_exit_2_with_one_line(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1
+
+
+def test_a_lean_row_without_a_mirror_partner_is_solved_not_borrowed():
+    """Leans -0.4, -0.2, 0, 0.2: only -0.2 is the image of a node (0.2); -0.4 has no partner and is
+    solved (it used to take the nearest row to +0.4, the controls of 0.2)."""
+    s = gs.ExplicitSettings(leans=4, speeds=3, lean_range=(-0.4, 0.2), speed_range=(0.2, 0.4))
+    lop = gs.explicit_controller(MODEL, GOAL, s)
+    assert np.allclose(lop.gammas, [-0.4, -0.2, 0.0, 0.2])
+    np.testing.assert_array_equal(lop.table[1], lop.table[3] * [1, -1, 1])
+    assert (lop.mode[0] > 0).any() and not np.allclose(lop.table[0], lop.table[3] * [1, -1, 1])
