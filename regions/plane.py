@@ -218,7 +218,7 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     witnesses: list[tuple[Plan | None, ...]] = []
     mid = int(np.argmin(np.abs(g)))
     order = [list(range(mid, len(g))), list(range(mid - 1, -1, -1))]
-    partner = mirror_partners(model, goal, g) if mirror else np.full(len(g), -1)
+    partner = _partners(model, goal, g, mirror)
     mirrored, first = 0, next(b for b in ("max", "min") if b in ends)
     for n in range(1, n_max + 1):
         row_status: list[tuple[SolverStatus, ...]] = [() for _ in g]
@@ -398,8 +398,8 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     limits = ", ".join(f"{f.name} {getattr(model.params, f.name):g}" for f in dataclasses.fields(model.params)
                        if getattr(model.params, f.name) != f.default)
     name = f"membership grid rows: {goal.kind}, n <= {n_max}" + (f", {limits}" if limits else "")
-    partner = mirror_partners(model, goal, g) if mirror else np.full(len(g), -1)
-    solved = solved_rows(model, goal, g, mirror)
+    partner = _partners(model, goal, g, mirror)
+    solved = _first_of_pairs(partner)
     jobs: list[Callable[[], tuple[list[int], int]]] = [
         work.Labelled(name, functools.partial(_membership_row, model, goal, n_max, float(g[i]), v,
                                               bounds or StepTimeBounds(), compiled))
@@ -440,7 +440,16 @@ def solved_rows(model: IP3D, goal: Goal, gammas: Sequence[float] | np.ndarray, m
         All indices, or with ``mirror`` those without a partner earlier in the order
         (:func:`mirror_partners`): of two leans ±γ0 the earlier is solved, the later is its image.
     """
-    partner = mirror_partners(model, goal, gammas) if mirror else np.full(len(gammas), -1)
+    return _first_of_pairs(_partners(model, goal, np.asarray(gammas, float), mirror))
+
+
+def _partners(model: IP3D, goal: Goal, gammas: np.ndarray, mirror: bool) -> np.ndarray:
+    """:func:`mirror_partners`, or none at all (-1 each) without ``mirror``."""
+    return mirror_partners(model, goal, gammas) if mirror else np.full(len(gammas), -1)
+
+
+def _first_of_pairs(partner: np.ndarray) -> list[int]:
+    """The indices without a partner earlier in the order (the rows solved)."""
     return [i for i in range(len(partner)) if not 0 <= partner[i] < i]
 
 
@@ -473,7 +482,8 @@ def mirror_partners(model: IP3D, goal: Goal, gammas: Sequence[float] | np.ndarra
     if not (model.mirror_symmetric and goal.mirrored() == goal):
         return out
     for i, gam in enumerate(g):
-        near = np.flatnonzero(np.abs(g + gam) <= 1e-12)
+        with np.errstate(invalid="ignore"):   # a NaN or infinite lean has no partner
+            near = np.flatnonzero(np.abs(g + gam) <= 1e-12)
         if near.size:
             out[i] = int(near[0])
     return out
