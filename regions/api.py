@@ -20,7 +20,7 @@ from .grid import GridSettings, TransitionTable, bands_from_mask, grid_sequence
 from .multistep import Goal, StepTimeBounds
 from .nlp import NLPSettings
 from .one_step import Domain, make_domain
-from .plane import PlaneGrid, PlaneRegions, checked_ends, controllable_plane, membership
+from .plane import GRID_COMPILE_HORIZON, PlaneGrid, PlaneRegions, checked_ends, controllable_plane, membership
 from .probe import ProbeSettings
 from .robust_grid import RobustTable, robust_grid_sets
 from .sequences import Kind, RegionEngine, RegionSequence, RegionSettings, check_target, select_controls
@@ -297,7 +297,8 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
                   progress: Callable[[str], None] | None = None,
                   bounds: StepTimeBounds | None = None,
                   ends: Sequence[str] = ("max", "min"),
-                  compiled: bool | None = False, mirror: bool = True) -> PlaneGrid | PlaneRegions:
+                  compiled: bool | None = False, mirror: bool = True,
+                  compile_horizon: int = GRID_COMPILE_HORIZON) -> PlaneGrid | PlaneRegions:
     """The n-step controllable regions C_1..C_n_max of the 3D IP in the (γ0, v0) plane
     (App. E, Sec. 2.7).
 
@@ -330,9 +331,13 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
         NaN, and so does the area); the grid method takes the default only.
     compiled : bool or None
         The grid method's coarse feasibility NLPs as C code, built once and cached (the same
-        plans, faster): ``False`` (default) never, ``True`` every horizon, ``None`` the one-step
-        NLPs where a C compiler is found (:data:`regions.plane.GRID_COMPILE_HORIZON`: longer
-        ones take longer to build than a grid saves).
+        plans, faster): ``False`` (default) never, ``True`` every horizon, ``None`` the
+        horizons up to ``compile_horizon`` where a C compiler is found.
+    compile_horizon : int
+        With ``compiled=None``, the longest horizon compiled (default
+        :data:`regions.plane.GRID_COMPILE_HORIZON`, the one-step NLPs).  A longer horizon takes
+        ~25-90 s to build per goal kind and limits and then solves ~2.8x faster: worth it for a
+        large grid or one run again (the build is cached).
     mirror : bool
         Where the goal is its own mirror image (upright, still, heading φ_t = 0), of two sampled
         leans ±γ0 one is solved and the other read from it (the 3D IP is symmetric under
@@ -370,4 +375,4 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
             np.isfinite(leans).all() and np.isfinite(vs).all()):
         raise GaitsynthError("gammas and speeds must be non-empty one-dimensional arrays of finite numbers")
     return membership(model, g, n_max, leans, vs, progress=progress, executor=executor, bounds=bounds,
-                      compiled=compiled, mirror=mirror)
+                      compiled=compiled, mirror=mirror, compile_horizon=compile_horizon)

@@ -42,11 +42,13 @@ RESIDUAL_TOL = 1e-5
 """Goal residual a replayed witness must reach (E, L and heading of the last heel strike)."""
 GRID_COMPILE_HORIZON = 1
 """The longest horizon whose coarse feasibility NLPs a membership grid with ``compiled=None``
-compiles to C.  The one-step NLP builds in ~4 s and makes a one-step grid ~1.6x faster with
-identical plans (the C code runs the same operations as CasADi's virtual machine); two, three
-and four steps take ~25, ~50 and ~90 s to build here, more than a reproduction's grids save,
-and every limit of the actuation is a model of its own (the parameters are constants of the
-code)."""
+compiles to C unless ``compile_horizon`` says otherwise.  The one-step NLP builds in ~4 s and
+makes a one-step grid ~1.6x faster with identical plans (the C code runs the same operations as
+CasADi's virtual machine); two, three and four steps take ~25, ~50 and ~90 s to build here (per
+goal kind and limits of the actuation: the parameters are constants of the code) and solve
+~2.8x faster (measured on the two-step heading NLP: the same statuses, iterations and plans):
+worth it for a large grid or one run again (the libraries are cached), not for a small one-off
+grid."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -352,7 +354,8 @@ class PlaneGrid(Result):
 def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                speeds: Sequence[float] | np.ndarray, progress: Callable[[str], None] | None = None,
                executor: Executor | None = None, bounds: StepTimeBounds | None = None, *,
-               compiled: bool | None = False, mirror: bool = True) -> PlaneGrid:
+               compiled: bool | None = False, mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON
+               ) -> PlaneGrid:
     """The grid method: for each state the feasibility NLPs with k = 1..n_max steps (warm-started
     from the neighbouring state's plan along the speed axis, then from each cold guess gait of
     :data:`regions.multistep.GUESS_GAITS` until one succeeds), each success replayed
@@ -362,11 +365,12 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     step-time safeguards (:class:`regions.multistep.StepTimeBounds`).  ``compiled``: the
     coarse NLPs as C code (the same plans, faster; see :class:`regions.multistep.MultiStepNLP`):
     ``False`` (the default) never, ``True`` every horizon, ``None`` the horizons up to
-    :data:`GRID_COMPILE_HORIZON` where a C compiler is found.  ``mirror``: where the model and the
+    ``compile_horizon`` (default :data:`GRID_COMPILE_HORIZON`) where a C compiler is found.  ``mirror``: where the model and the
     goal are mirror-symmetric (:func:`mirror_partners`), of two leans ±γ0 on the grid the row of
     the later one is the earlier one's mirror image, not solved (half the work on a symmetric
     grid; :attr:`PlaneGrid.mirrored_rows` says how many); ``False`` solves every row."""
-    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror)
+    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror,
+                                   compile_horizon=compile_horizon)
     g = np.asarray(gammas, float)
     solved = solved_rows(model, goal, g, mirror)
     return finish(work.run_jobs(executor, jobs, None if progress is None else
@@ -376,21 +380,24 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
 def start_membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                      speeds: Sequence[float] | np.ndarray, executor: Executor | None = None,
                      bounds: StepTimeBounds | None = None, *, compiled: bool | None = False,
-                     mirror: bool = True) -> work.Later[PlaneGrid]:
+                     mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON) -> work.Later[PlaneGrid]:
     """:func:`membership` started now (its lean rows sent to ``executor`` at once) and read
     later (``.result()``): a caller with other work lets the rows run beside it.  The same grid."""
-    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror)
+    jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror,
+                                   compile_horizon=compile_horizon)
     return work.Later(work.start_jobs(executor, jobs), finish)
 
 
 def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                     speeds: Sequence[float] | np.ndarray, bounds: StepTimeBounds | None, *,
-                    compiled: bool | None = False, mirror: bool = True
+                    compiled: bool | None = False, mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON
                     ) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
     """The lean-row jobs of a membership grid and the function that assembles their results
     (for a caller that sends them with jobs of its own, e.g. an MPC evaluation's C_4 comparison);
-    ``mirror`` as in :func:`membership` (a row read from its mirror image has no job)."""
+    ``mirror``, ``compiled`` and ``compile_horizon`` as in :func:`membership` (a row read from its
+    mirror image has no job)."""
     n_max = check_int("n_max", n_max, 1)
+    compile_horizon = check_int("compile_horizon", compile_horizon, 0)
     check_flags(mirror=mirror)
     if compiled not in (True, False, None):
         raise GaitsynthError(f"compiled must be True, False or None, got {compiled!r}")
@@ -402,7 +409,7 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     solved = _first_of_pairs(partner)
     jobs: list[Callable[[], tuple[list[int], int]]] = [
         work.Labelled(name, functools.partial(_membership_row, model, goal, n_max, float(g[i]), v,
-                                              bounds or StepTimeBounds(), compiled))
+                                              bounds or StepTimeBounds(), compiled, compile_horizon))
         for i in solved]
 
     def finish(rows: list[Any]) -> PlaneGrid:
@@ -490,9 +497,9 @@ def mirror_partners(model: IP3D, goal: Goal, gammas: Sequence[float] | np.ndarra
 
 
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,
-                    bounds: StepTimeBounds, compiled: bool | None) -> tuple[list[int], int]:
+                    bounds: StepTimeBounds, compiled: bool | None, compile_horizon: int) -> tuple[list[int], int]:
     """Fewest steps per speed on one lean row, and how many states stayed undecided."""
-    solvers, fine = _row_solvers(model, goal.kind, bounds, compiled)
+    solvers, fine = _row_solvers(model, goal.kind, bounds, compiled, compile_horizon)
     out = [0] * len(speeds)
     unresolved = 0
     warm: list[Plan | None] = [None] * n_max
@@ -539,14 +546,15 @@ class _OnDemand:
 
 
 @functools.lru_cache(maxsize=8)
-def _row_solvers(model: IP3D, kind: str, bounds: StepTimeBounds, compiled: bool | None
+def _row_solvers(model: IP3D, kind: str, bounds: StepTimeBounds, compiled: bool | None, compile_horizon: int
                  ) -> tuple[_OnDemand, _OnDemand]:
     """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process and
     only when first needed (the coarse ones shared with the boundary slices' seeds through
     :func:`multistep_nlp`; the fine ones, hundreds of MB each for long horizons, only here,
-    where this cache lets them go).  ``compiled`` as in :func:`membership`: only coarse ones."""
+    where this cache lets them go).  ``compiled`` and ``compile_horizon`` as in
+    :func:`membership`: only coarse ones."""
     def coarse(k: int) -> MultiStepNLP:
-        c = compiled if compiled is not None else (None if k <= GRID_COMPILE_HORIZON else False)
+        c = compiled if compiled is not None else (None if k <= compile_horizon else False)
         return multistep_nlp(model, k, kind, max_iter=80, bounds=bounds, compiled=c)
 
     return (_OnDemand(coarse),

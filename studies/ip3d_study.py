@@ -59,8 +59,13 @@ class Ip3dSettings:
     mpc_compiled: bool | None = None
     """The MPC's NLPs compiled to C (None: where a compiler is found; see :class:`MPCSettings`)."""
     grids_compiled: bool | None = None
-    """The region grids' coarse NLPs compiled to C (None: the one-step ones where a compiler is
-    found, see :data:`regions.plane.GRID_COMPILE_HORIZON`; the same plans, faster)."""
+    """The region grids' coarse NLPs compiled to C (None: those up to ``grids_compile_horizon``
+    steps where a compiler is found; the same plans, faster)."""
+    grids_compile_horizon: int = 4
+    """The longest horizon the grids compile with ``grids_compiled=None``: every one of the
+    study (~1.6x faster one-step and ~2.8x faster multi-step solves; the first run builds the
+    libraries, ~165 s per goal kind and limits, cached for every run after; see
+    :data:`regions.plane.GRID_COMPILE_HORIZON`)."""
 
     @classmethod
     def quick(cls) -> Ip3dSettings:
@@ -68,7 +73,8 @@ class Ip3dSettings:
                    c1_targets=((0.0, 0.6), (0.15, 0.6), (0.3, 1.2), (0.2, 0.0)),
                    c1_leans=16, c1_speeds=14, mpc_grid=3, mpc_trials=4, mpc_steps=30,
                    boundary_slices=4, limited_goals=1, limited_n_max=2,
-                   explicit_against=(2,), mpc_compiled=False)   # a few hundred solves: building C costs more
+                   explicit_against=(2,), mpc_compiled=False,   # a few hundred solves: building C costs more
+                   grids_compile_horizon=1)
 
     def c1_axes(self) -> tuple[np.ndarray, np.ndarray]:
         """The finer grid of the one-step regions (thin bands for heading targets): cell
@@ -211,7 +217,8 @@ def start_limited(s: Ip3dSettings, executor: Executor | None = None) -> dict[str
     model = IP3D(**LIMITS)
     top = min(s.limited_n_max, s.n_max)
     leans, speeds = s.axes()
-    return {goal.kind: start_membership(model, goal, top, leans, speeds, executor, compiled=s.grids_compiled)
+    return {goal.kind: start_membership(model, goal, top, leans, speeds, executor, compiled=s.grids_compiled,
+                                compile_horizon=s.grids_compile_horizon)
             for goal in GOALS[: s.limited_goals]}
 
 
@@ -296,20 +303,23 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     mpc_goal = Goal("heading", 0.3, 0.0)
     started_mpc = {h: start_evaluation(model, MPC(model, h, mpc_goal, MPCSettings(compiled=s.mpc_compiled)), mpc_goal,
                                        EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
-                                                          compare=h == 3), horizon=h, executor=executor)
+                                                          compare=h == 3, compare_compile_horizon=s.grids_compile_horizon),
+                                       horizon=h, executor=executor)
                    for h in (3, 2, 1)}
     # The boundary NLPs of two goals and the near-planar slices:
     planes = work.start_jobs(executor, [
         *(functools.partial(controllable_plane, model, goal, 2, np.linspace(-0.55, 0.55, s.boundary_slices))
           for goal in GOALS[:2]),
         functools.partial(controllable_plane, model, GOALS[0], 2, [-0.01, 0.01], ends=("max",))])  # only hi is used
-    started_grids = {goal.kind: start_membership(model, goal, s.n_max, leans, speeds, executor, compiled=s.grids_compiled)
+    started_grids = {goal.kind: start_membership(model, goal, s.n_max, leans, speeds, executor, compiled=s.grids_compiled,
+                                compile_horizon=s.grids_compile_horizon)
                      for goal in GOALS}
     started_limited = start_limited(s, executor)
     started_explicit = start_explicit_against_mpc(model, s, executor)
     c1_leans, c1_speeds = s.c1_axes()
     c1_goals = list(dict.fromkeys(Goal("heading", v_t, f_t) for v_t, f_t in s.c1_targets))
-    started_c1 = {goal: start_membership(model, goal, 1, c1_leans, c1_speeds, executor, compiled=s.grids_compiled)
+    started_c1 = {goal: start_membership(model, goal, 1, c1_leans, c1_speeds, executor, compiled=s.grids_compiled,
+                                compile_horizon=s.grids_compile_horizon)
                   for goal in c1_goals}
     figs = Figures(out)
     claims = []

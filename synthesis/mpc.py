@@ -25,7 +25,7 @@ from .. import work
 from ..errors import GaitsynthError, check_int
 from ..models.ip3d import IP3D, next_footstep
 from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
-from ..regions.plane import PlaneGrid, membership_jobs
+from ..regions.plane import GRID_COMPILE_HORIZON, PlaneGrid, membership_jobs
 from ..results import Result
 
 __all__ = ["MPC", "MPCSettings", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL",
@@ -312,7 +312,8 @@ class EvaluationSettings:
     [-0.45, 0.45], speed in [0.1, 0.8], cell centres), ``trials`` noisy runs from random states
     with per-step pushes N(0, σ²) on (γ, v, φ), σ = ``disturbance``, ``steps`` steps per run, the
     random ``seed``; ``compare`` adds C_4 of the goal on the same grid (the regions' estimate of
-    C_∞)."""
+    C_∞), its NLPs up to ``compare_compile_horizon`` steps compiled where a C compiler is found
+    (:func:`gaitsynth.regions.plane.membership`'s ``compile_horizon``; the same grid, faster)."""
 
     grid: int = 7
     trials: int = 24
@@ -320,10 +321,13 @@ class EvaluationSettings:
     disturbance: tuple[float, float, float] = (0.01, 0.01, 0.01)
     seed: int = 0
     compare: bool = True
+    compare_compile_horizon: int = GRID_COMPILE_HORIZON
 
     def __post_init__(self) -> None:
         for name in ("grid", "trials", "steps"):
             object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
+        object.__setattr__(self, "compare_compile_horizon", check_int("compare_compile_horizon",
+                                                                      self.compare_compile_horizon, 0))
         d = tuple(float(x) for x in self.disturbance)
         if len(d) != 3 or not all(math.isfinite(x) and x >= 0 for x in d):
             raise GaitsynthError(f"disturbance must be three finite numbers >= 0, got {self.disturbance!r}")
@@ -566,7 +570,8 @@ def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, h
                                      for chunk in chunks]
     compare = None
     if s.compare:   # C_4 of the goal on the same grid: its lean rows go with the runs
-        region_jobs, compare = membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None)
+        region_jobs, compare = membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None,
+                                               compiled=None, compile_horizon=s.compare_compile_horizon)
         jobs += region_jobs
     return jobs, functools.partial(_evaluation, ctl, goal, s, horizon, executor is not None, len(chunks), compare)
 

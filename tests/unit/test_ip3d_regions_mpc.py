@@ -389,7 +389,8 @@ def test_grid_solvers_are_built_only_when_a_state_needs_them():
     model = IP3D(p_max=3.0)                                 # a model of its own: a fresh solver cache
     grid = membership(model, Goal("upright", 0.3), 4, [0.05], [0.3, 0.35])
     assert grid.steps.tolist() == [[1, 1]]
-    coarse, fine = plane._row_solvers(model, "upright", StepTimeBounds(), False)   # the grid's (interpreted)
+    coarse, fine = plane._row_solvers(model, "upright", StepTimeBounds(), False,   # the grid's (interpreted)
+                                      plane.GRID_COMPILE_HORIZON)
     assert sorted(coarse._built) == [0] and sorted(fine._built) == []
 
 
@@ -420,10 +421,30 @@ def test_a_grid_compiles_its_one_step_nlps_only_by_default(monkeypatch):
     from gaitsynth.regions.multistep import StepTimeBounds
     seen = []
     monkeypatch.setattr(plane, "multistep_nlp", lambda model, k, kind, **kw: seen.append((k, kw["compiled"])))
-    coarse, _ = plane._row_solvers.__wrapped__(MODEL, "upright", StepTimeBounds(), None)
+    coarse, _ = plane._row_solvers.__wrapped__(MODEL, "upright", StepTimeBounds(), None, plane.GRID_COMPILE_HORIZON)
     for k in range(3):
         coarse[k]
     assert plane.GRID_COMPILE_HORIZON == 1 and seen == [(1, None), (2, False), (3, False)]
+    seen.clear()   # compile_horizon moves the cut; compiled=True/False overrides it
+    for compiled, horizon, expected in ((None, 2, [None, None, False]), (None, 0, [False] * 3),
+                                        (False, 3, [False] * 3), (True, 0, [True] * 3)):
+        coarse, _ = plane._row_solvers.__wrapped__(MODEL, "upright", StepTimeBounds(), compiled, horizon)
+        for k in range(3):
+            coarse[k]
+        assert [c for _, c in seen] == expected
+        seen.clear()
+
+
+def test_compile_horizon_is_checked_and_reaches_the_row_jobs():
+    from gaitsynth.regions import plane
+
+    from gaitsynth.errors import GaitsynthError
+    leans, speeds = [0.1], [0.5]
+    with pytest.raises(GaitsynthError, match="compile_horizon"):
+        plane.membership_jobs(MODEL, Goal("upright", 0.3), 2, leans, speeds, None, compile_horizon=-1)
+    jobs, _ = plane.membership_jobs(MODEL, Goal("upright", 0.3), 2, leans, speeds, None, compiled=None,
+                                    compile_horizon=2)
+    assert jobs[0].job.args[-2:] == (None, 2)
 
 
 def test_mirror_partners_pair_the_leans_of_a_symmetric_goal_only():
