@@ -17,7 +17,7 @@ from ..models import StepModel
 from ..models.ip3d import IP3D
 from ..models.noise import Noise
 from .grid import GridSettings, TransitionTable, bands_from_mask, grid_sequence
-from .multistep import Goal, StepTimeBounds
+from .multistep import GUESS_GAITS, Goal, StepTimeBounds
 from .nlp import NLPSettings
 from .one_step import Domain, make_domain
 from .plane import GRID_COMPILE_HORIZON, PlaneGrid, PlaneRegions, checked_ends, controllable_plane, membership
@@ -298,7 +298,8 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
                   bounds: StepTimeBounds | None = None,
                   ends: Sequence[str] = ("max", "min"),
                   compiled: bool | None = False, mirror: bool = True,
-                  compile_horizon: int = GRID_COMPILE_HORIZON) -> PlaneGrid | PlaneRegions:
+                  compile_horizon: int = GRID_COMPILE_HORIZON, cold_guesses: int = len(GUESS_GAITS)
+                  ) -> PlaneGrid | PlaneRegions:
     """The n-step controllable regions C_1..C_n_max of the 3D IP in the (γ0, v0) plane
     (App. E, Sec. 2.7).
 
@@ -338,6 +339,11 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
         :data:`regions.plane.GRID_COMPILE_HORIZON`, the one-step NLPs).  A longer horizon takes
         ~25-90 s to build per goal kind and limits and then solves ~2.8x faster: worth it for a
         large grid or one run again (the build is cached).
+    cold_guesses : int
+        The grid method's cold guess gaits per state and horizon, tried after the neighbour's
+        plan until one succeeds (1 to ``len(regions.multistep.GUESS_GAITS)``, default all): fewer
+        is faster on grids mostly outside the region, at the risk of missing a plan only a
+        later gait finds.
     mirror : bool
         Where the goal is its own mirror image (upright, still, heading φ_t = 0), of two sampled
         leans ±γ0 one is solved and the other read from it (the 3D IP is symmetric under
@@ -375,4 +381,4 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
             np.isfinite(leans).all() and np.isfinite(vs).all()):
         raise GaitsynthError("gammas and speeds must be non-empty one-dimensional arrays of finite numbers")
     return membership(model, g, n_max, leans, vs, progress=progress, executor=executor, bounds=bounds,
-                      compiled=compiled, mirror=mirror, compile_horizon=compile_horizon)
+                      compiled=compiled, mirror=mirror, compile_horizon=compile_horizon, cold_guesses=cold_guesses)

@@ -354,8 +354,8 @@ class PlaneGrid(Result):
 def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                speeds: Sequence[float] | np.ndarray, progress: Callable[[str], None] | None = None,
                executor: Executor | None = None, bounds: StepTimeBounds | None = None, *,
-               compiled: bool | None = False, mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON
-               ) -> PlaneGrid:
+               compiled: bool | None = False, mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON,
+               cold_guesses: int = len(GUESS_GAITS)) -> PlaneGrid:
     """The grid method: for each state the feasibility NLPs with k = 1..n_max steps (warm-started
     from the neighbouring state's plan along the speed axis, then from each cold guess gait of
     :data:`regions.multistep.GUESS_GAITS` until one succeeds), each success replayed
@@ -365,12 +365,16 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     step-time safeguards (:class:`regions.multistep.StepTimeBounds`).  ``compiled``: the
     coarse NLPs as C code (the same plans, faster; see :class:`regions.multistep.MultiStepNLP`):
     ``False`` (the default) never, ``True`` every horizon, ``None`` the horizons up to
-    ``compile_horizon`` (default :data:`GRID_COMPILE_HORIZON`) where a C compiler is found.  ``mirror``: where the model and the
+    ``compile_horizon`` (default :data:`GRID_COMPILE_HORIZON`) where a C compiler is found.
+    ``cold_guesses``: how many of the cold guess gaits a state tries per horizon (1 to
+    ``len(GUESS_GAITS)``, default all; fewer is faster where states outside dominate and the
+    later gaits find nothing the first misses, e.g. the one-step heading grids of the 3D
+    study: see :class:`studies.ip3d_study.Ip3dSettings`).  ``mirror``: where the model and the
     goal are mirror-symmetric (:func:`mirror_partners`), of two leans ±γ0 on the grid the row of
     the later one is the earlier one's mirror image, not solved (half the work on a symmetric
     grid; :attr:`PlaneGrid.mirrored_rows` says how many); ``False`` solves every row."""
     jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror,
-                                   compile_horizon=compile_horizon)
+                                   compile_horizon=compile_horizon, cold_guesses=cold_guesses)
     g = np.asarray(gammas, float)
     solved = solved_rows(model, goal, g, mirror)
     return finish(work.run_jobs(executor, jobs, None if progress is None else
@@ -380,24 +384,26 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
 def start_membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                      speeds: Sequence[float] | np.ndarray, executor: Executor | None = None,
                      bounds: StepTimeBounds | None = None, *, compiled: bool | None = False,
-                     mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON) -> work.Later[PlaneGrid]:
+                     mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON,
+                     cold_guesses: int = len(GUESS_GAITS)) -> work.Later[PlaneGrid]:
     """:func:`membership` started now (its lean rows sent to ``executor`` at once) and read
     later (``.result()``): a caller with other work lets the rows run beside it.  The same grid."""
     jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror,
-                                   compile_horizon=compile_horizon)
+                                   compile_horizon=compile_horizon, cold_guesses=cold_guesses)
     return work.Later(work.start_jobs(executor, jobs), finish)
 
 
 def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                     speeds: Sequence[float] | np.ndarray, bounds: StepTimeBounds | None, *,
-                    compiled: bool | None = False, mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON
-                    ) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
+                    compiled: bool | None = False, mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON,
+                    cold_guesses: int = len(GUESS_GAITS)) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
     """The lean-row jobs of a membership grid and the function that assembles their results
     (for a caller that sends them with jobs of its own, e.g. an MPC evaluation's C_4 comparison);
-    ``mirror``, ``compiled`` and ``compile_horizon`` as in :func:`membership` (a row read from its
-    mirror image has no job)."""
+    ``mirror``, ``compiled``, ``compile_horizon`` and ``cold_guesses`` as in :func:`membership` (a
+    row read from its mirror image has no job)."""
     n_max = check_int("n_max", n_max, 1)
     compile_horizon = check_int("compile_horizon", compile_horizon, 0)
+    cold_guesses = check_int("cold_guesses", cold_guesses, 1, len(GUESS_GAITS), note=" (the guess gaits)")
     check_flags(mirror=mirror)
     if compiled not in (True, False, None):
         raise GaitsynthError(f"compiled must be True, False or None, got {compiled!r}")
@@ -409,7 +415,7 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     solved = _first_of_pairs(partner)
     jobs: list[Callable[[], tuple[list[int], int]]] = [
         work.Labelled(name, functools.partial(_membership_row, model, goal, n_max, float(g[i]), v,
-                                              bounds or StepTimeBounds(), compiled, compile_horizon))
+                                              bounds or StepTimeBounds(), compiled, compile_horizon, cold_guesses))
         for i in solved]
 
     def finish(rows: list[Any]) -> PlaneGrid:
@@ -497,7 +503,8 @@ def mirror_partners(model: IP3D, goal: Goal, gammas: Sequence[float] | np.ndarra
 
 
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,
-                    bounds: StepTimeBounds, compiled: bool | None, compile_horizon: int) -> tuple[list[int], int]:
+                    bounds: StepTimeBounds, compiled: bool | None, compile_horizon: int, cold_guesses: int
+                    ) -> tuple[list[int], int]:
     """Fewest steps per speed on one lean row, and how many states stayed undecided."""
     solvers, fine = _row_solvers(model, goal.kind, bounds, compiled, compile_horizon)
     out = [0] * len(speeds)
@@ -511,7 +518,7 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
         doubtful = False
         for k in range(n_max):
             guesses: list[Plan | int] = [prev] if (prev := warm[k]) is not None else []
-            for guess in guesses + list(range(len(GUESS_GAITS))):
+            for guess in guesses + list(range(cold_guesses)):
                 plan = solvers[k].solve(state, goal, guess)
                 if not plan.success:
                     doubtful |= plan.status is not SolverStatus.INFEASIBLE

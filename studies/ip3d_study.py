@@ -44,6 +44,13 @@ class Ip3dSettings:
         (v, f) for v in (0.0, 0.1, 0.2, 0.3) for f in (0.0, 0.3, 0.6, 0.9, 1.2))
     c1_leans: int = 24
     c1_speeds: int = 20
+    c1_cold_guesses: int = 2
+    """Cold guess gaits per state of the C_1 target grids (``cold_guesses`` of
+    :func:`regions.plane.membership`; the other grids try all four).  Measured with all four on
+    the 16 distinct targets' grids (6,244 states solved, 2026-12-23): every one-step plan but
+    one came from the neighbour's plan or the first gait, that one from the second; the third
+    and fourth found none, at 48% of the grids' solve time (nearly every state lies outside,
+    where each gait ends in IPOPT's local infeasibility)."""
     mpc_grid: int = 7
     mpc_trials: int = 24
     mpc_steps: int = 30
@@ -319,7 +326,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     c1_leans, c1_speeds = s.c1_axes()
     c1_goals = list(dict.fromkeys(Goal("heading", v_t, f_t) for v_t, f_t in s.c1_targets))
     started_c1 = {goal: start_membership(model, goal, 1, c1_leans, c1_speeds, executor, compiled=s.grids_compiled,
-                                compile_horizon=s.grids_compile_horizon)
+                                compile_horizon=s.grids_compile_horizon, cold_guesses=s.c1_cold_guesses)
                   for goal in c1_goals}
     figs = Figures(out)
     claims = []

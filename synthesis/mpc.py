@@ -565,7 +565,7 @@ def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, h
     # the same states and pushes whichever process runs it
     trials = list(range(s.trials))
     chunks = rows + [[_RunJob(trial=t) for t in trials[i:i + grid]] for i in range(0, s.trials, grid)]
-    name = f"closed-loop runs: {type(ctl).__name__}" + (f", horizon {horizon}" if horizon else "")
+    name = f"closed-loop runs: {type(ctl).__name__}" + (f", horizon {horizon}" if horizon else "") + f", {goal.kind}"
     jobs: list[Callable[[], Any]] = [work.Labelled(name, functools.partial(_run_chunk, model, ctl, goal, s, chunk))
                                      for chunk in chunks]
     compare = None

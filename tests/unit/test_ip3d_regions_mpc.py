@@ -444,7 +444,7 @@ def test_compile_horizon_is_checked_and_reaches_the_row_jobs():
         plane.membership_jobs(MODEL, Goal("upright", 0.3), 2, leans, speeds, None, compile_horizon=-1)
     jobs, _ = plane.membership_jobs(MODEL, Goal("upright", 0.3), 2, leans, speeds, None, compiled=None,
                                     compile_horizon=2)
-    assert jobs[0].job.args[-2:] == (None, 2)
+    assert jobs[0].job.args[-3:-1] == (None, 2)
 
 
 def test_mirror_partners_pair_the_leans_of_a_symmetric_goal_only():
@@ -530,3 +530,28 @@ def test_a_mirrored_witness_is_replayed_and_a_repeated_lean_is_read_once():
     assert [f[:3] for f in reg.failures] == [(1, 0.3, "max")]
     grid = membership(MODEL, goal, 1, [0.3, -0.3, 0.3], [0.5])
     assert grid.steps.tolist() == [[1], [1], [1]] and grid.mirrored_rows == 2
+
+
+def test_cold_guesses_caps_the_cold_starts_per_state_and_horizon(monkeypatch):
+    from gaitsynth.regions import multistep, plane
+
+    from gaitsynth.errors import GaitsynthError
+    goal = Goal("heading", 0.3, 1.2)                         # a thin band: most states outside
+    tried: list[object] = []
+    real = multistep.MultiStepNLP.solve
+
+    def solve(self, state, goal, guess=None):
+        tried.append(guess if isinstance(guess, int) else "warm")
+        return real(self, state, goal, guess)
+
+    monkeypatch.setattr(multistep.MultiStepNLP, "solve", solve)
+    speeds = [0.2, 0.3]
+    every = membership(MODEL, goal, 1, [0.3], speeds)
+    assert sorted(set(tried) - {"warm"}) == [0, 1, 2, 3]
+    tried.clear()
+    first = membership(MODEL, goal, 1, [0.3], speeds, cold_guesses=1)
+    assert set(tried) <= {0, "warm"} and tried.count(0) == len(speeds)
+    assert first.steps.tolist() == every.steps.tolist()
+    for bad in (0, 5, 1.5, True):
+        with pytest.raises(GaitsynthError, match="cold_guesses"):
+            plane.membership_jobs(MODEL, goal, 1, [0.3], speeds, None, cold_guesses=bad)
