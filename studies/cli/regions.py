@@ -16,6 +16,7 @@ import gaitsynth as gs
 
 from ...models.ranger import NOMINAL_VELOCITY
 from ...regions.measures import extended_area_ratios, two_step_ratio, viable_not_controllable
+from ...regions.multistep import GUESS_GAITS
 from ...regions.one_step import MAX_STATE_RANGE, make_domain
 from ...regions.parameters import parse_axis
 from ...regions.plane import solved_rows
@@ -68,6 +69,9 @@ def add(sub: Any) -> None:
                    help="3D IP: the grid's NLPs as C code (built once, cached; the same grid): default the one-step "
                    "NLPs where a C compiler is found (~1.6x faster); --compiled every horizon (longer builds); "
                    "--no-compiled: interpreted")
+    p.add_argument("--cold-guesses", type=integer("--cold-guesses", low=1, high=len(GUESS_GAITS)),
+                   help=f"3D IP: cold guess gaits a grid state tries per horizon after the neighbour's plan "
+                   f"(1..{len(GUESS_GAITS)}, default all; fewer is faster where most states lie outside)")
     p.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=None,
                    help="3D IP: of two lean rows ±γ0 of a mirror-symmetric goal (upright, still, heading 0) solve the "
                    "first and read the second as its mirror image (the model is symmetric; the same grid, half the "
@@ -301,6 +305,8 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"{flag} applies only to --model ip3d (a safeguard of its multi-step NLPs)")
     if args.compiled is not None and (args.model != "ip3d" or args.terrain is not None):
         raise UsageError("--compiled/--no-compiled applies only to --model ip3d (its grid's multi-step NLPs)")
+    if args.cold_guesses is not None and (args.model != "ip3d" or args.terrain is not None):
+        raise UsageError("--cold-guesses applies only to --model ip3d (the cold starts of its grid's NLPs)")
     if args.mirror is not None and (args.model != "ip3d" or args.terrain is not None):
         raise UsageError("--mirror/--no-mirror applies only to --model ip3d (the lean rows of its grid)")
     check_compiled(args.compiled)
@@ -431,7 +437,7 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
         k = iter(range(1, rows + 1))
         grid = gs.plane_regions(model, goal, n_max=n_max, gammas=gammas, speeds=speeds,
                                 progress=lambda _: bar.update(next(k, rows)), bounds=bounds, compiled=args.compiled,
-                                mirror=mirror)
+                                mirror=mirror, cold_guesses=args.cold_guesses or len(GUESS_GAITS))
     assert isinstance(grid, gs.PlaneGrid)
     # converged_at: the smallest m with C_m = C_{m+1} (as for the 2D models)
     n_conv = next((n - 1 for n in range(2, n_max + 1) if np.array_equal(grid.mask(n), grid.mask(n - 1))), None)
@@ -439,6 +445,7 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
            "goal": {"kind": goal.kind, "speed": goal.speed, "heading": goal.heading},
            "nlp_bounds": {"min_step_time": bounds.min_step_time,
                           "max_stance_time": _finite_or_none(bounds.max_stance_time)},
+           "cold_guesses": args.cold_guesses or len(GUESS_GAITS),
            "target": [[goal.speed, goal.speed]], "state_names": list(model.state_names), **grid.to_json(),
            "controllable": {str(n): grid.mask(n).tolist() for n in range(1, n_max + 1)}, "converged_at": n_conv}
     emit_json(args.json, doc, indent=None)

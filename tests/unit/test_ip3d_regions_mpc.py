@@ -297,6 +297,9 @@ def test_limited_actuation_regions_lie_inside_the_unlimited_ones():
     (["regions", "--model", "lip2d", "--max-stance-time", "3"], "--max-stance-time applies only"),
     (["regions", "--model", "ip2d", "--compiled"], "--compiled/--no-compiled applies only to --model ip3d"),
     (["regions", "--model", "lip2d", "--no-mirror"], "--mirror/--no-mirror applies only to --model ip3d"),
+    (["regions", "--model", "ip2d", "--cold-guesses", "2"], "--cold-guesses applies only to --model ip3d"),
+    (["regions", "--model", "ip3d", "--cold-guesses", "0"], "--cold-guesses must be in 1..4"),
+    (["regions", "--model", "ip3d", "--cold-guesses", "5"], "--cold-guesses must be in 1..4"),
     (["regions", "--model", "ip3d", "--min-step-time", "-1"], "--min-step-time must be >= 0"),
     (["regions", "--model", "ip3d", "--min-step-time", "2", "--max-stance-time", "1", "--resolution", "3"],
      "--max-stance-time must be > --min-step-time"),
@@ -507,6 +510,9 @@ def test_the_regions_command_mirrors_the_rows_of_a_symmetric_goal(capsys):
         docs.append(json.loads(capsys.readouterr().out))
     assert docs[0]["steps_needed"] == docs[1]["steps_needed"]
     assert (docs[0]["mirrored_rows"], docs[1]["mirrored_rows"]) == (2, 0)
+    assert main(argv + ["--cold-guesses", "1"]) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert one["cold_guesses"] == 1 and docs[0]["cold_guesses"] == 4
 
 
 def test_a_mirrored_witness_is_replayed_and_a_repeated_lean_is_read_once():
