@@ -337,8 +337,8 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
     compile_horizon : int
         With ``compiled=None``, the longest horizon compiled (default
         :data:`regions.plane.GRID_COMPILE_HORIZON`, the one-step NLPs).  A longer horizon takes
-        ~25-90 s to build per goal kind and limits and then solves ~2.8x faster: worth it for a
-        large grid or one run again (the build is cached).
+        ~20-95 s to build per goal kind and limits and then solves 1.6-2.8x faster: worth it for
+        a large grid or one run again (the build is cached).
     cold_guesses : int
         The grid method's cold guess gaits per state and horizon, tried after the neighbour's
         plan until one succeeds (1 to ``len(regions.multistep.GUESS_GAITS)``, default all): fewer
@@ -370,6 +370,11 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
     if method == "boundary":
         if compiled is not False:
             raise GaitsynthError(f"compiled is for method='grid' (the boundary NLPs run interpreted), got {compiled!r}")
+        for name, value, default in (("compile_horizon", compile_horizon, GRID_COMPILE_HORIZON),
+                                     ("cold_guesses", cold_guesses, len(GUESS_GAITS))):
+            if value != default:
+                raise GaitsynthError(f"{name} is for method='grid' (the boundary method has its own restarts), "
+                                     f"got {value!r}")
         return controllable_plane(model, g, n_max, gammas, progress, bounds, ends, mirror=mirror)
     if method != "grid":
         raise GaitsynthError(f"method must be 'grid' or 'boundary', got {method!r}")

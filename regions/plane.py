@@ -44,9 +44,10 @@ GRID_COMPILE_HORIZON = 1
 """The longest horizon whose coarse feasibility NLPs a membership grid with ``compiled=None``
 compiles to C unless ``compile_horizon`` says otherwise.  The one-step NLP builds in ~4 s and
 makes a one-step grid ~1.6x faster with identical plans (the C code runs the same operations as
-CasADi's virtual machine); two, three and four steps take ~25, ~50 and ~90 s to build here (per
+CasADi's virtual machine); two, three and four steps take ~20, ~55 and ~95 s to build here (per
 goal kind and limits of the actuation: the parameters are constants of the code) and solve
-~2.8x faster (measured on the two-step heading NLP: the same statuses, iterations and plans):
+1.6-2.8x faster (2.8x at two steps, with the same statuses, iterations and plans; 1.6x at four,
+where the exact Hessian's share of an iteration is largest):
 worth it for a large grid or one run again (the libraries are cached), not for a small one-off
 grid."""
 
@@ -368,8 +369,8 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     ``compile_horizon`` (default :data:`GRID_COMPILE_HORIZON`) where a C compiler is found.
     ``cold_guesses``: how many of the cold guess gaits a state tries per horizon (1 to
     ``len(GUESS_GAITS)``, default all; fewer is faster where states outside dominate and the
-    later gaits find nothing the first misses, e.g. the one-step heading grids of the 3D
-    study: see :class:`studies.ip3d_study.Ip3dSettings`).  ``mirror``: where the model and the
+    later gaits find nothing the first ones miss, e.g. the 3D study's one-step heading grids
+    with two: see :class:`studies.ip3d_study.Ip3dSettings`).  ``mirror``: where the model and the
     goal are mirror-symmetric (:func:`mirror_partners`), of two leans ±γ0 on the grid the row of
     the later one is the earlier one's mirror image, not solved (half the work on a symmetric
     grid; :attr:`PlaneGrid.mirrored_rows` says how many); ``False`` solves every row."""
@@ -403,6 +404,8 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     row read from its mirror image has no job)."""
     n_max = check_int("n_max", n_max, 1)
     compile_horizon = check_int("compile_horizon", compile_horizon, 0)
+    if compiled is not None:   # it acts with compiled=None only: one cache entry of the row solvers
+        compile_horizon = GRID_COMPILE_HORIZON
     cold_guesses = check_int("cold_guesses", cold_guesses, 1, len(GUESS_GAITS), note=" (the guess gaits)")
     check_flags(mirror=mirror)
     if compiled not in (True, False, None):

@@ -70,8 +70,8 @@ class Ip3dSettings:
     steps where a compiler is found; the same plans, faster)."""
     grids_compile_horizon: int = 4
     """The longest horizon the grids compile with ``grids_compiled=None``: every one of the
-    study (~1.6x faster one-step and ~2.8x faster multi-step solves; the first run builds the
-    libraries, ~165 s per goal kind and limits, cached for every run after; see
+    study (~1.6x faster one-step and 1.6-2.8x faster multi-step solves; the first run builds the
+    libraries, ~170 s per goal kind and limits, cached for every run after; see
     :data:`regions.plane.GRID_COMPILE_HORIZON`)."""
 
     @classmethod
@@ -310,7 +310,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     mpc_goal = Goal("heading", 0.3, 0.0)
     started_mpc = {h: start_evaluation(model, MPC(model, h, mpc_goal, MPCSettings(compiled=s.mpc_compiled)), mpc_goal,
                                        EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
-                                                          compare=h == 3, compare_compile_horizon=s.grids_compile_horizon),
+                                                          compare=h == 3, compare_compiled=s.grids_compiled,
+                                                          compare_compile_horizon=s.grids_compile_horizon),
                                        horizon=h, executor=executor)
                    for h in (3, 2, 1)}
     # The boundary NLPs of two goals and the near-planar slices:

@@ -312,8 +312,9 @@ class EvaluationSettings:
     [-0.45, 0.45], speed in [0.1, 0.8], cell centres), ``trials`` noisy runs from random states
     with per-step pushes N(0, σ²) on (γ, v, φ), σ = ``disturbance``, ``steps`` steps per run, the
     random ``seed``; ``compare`` adds C_4 of the goal on the same grid (the regions' estimate of
-    C_∞), its NLPs up to ``compare_compile_horizon`` steps compiled where a C compiler is found
-    (:func:`gaitsynth.regions.plane.membership`'s ``compile_horizon``; the same grid, faster)."""
+    C_∞), its NLPs compiled to C as ``compare_compiled`` and ``compare_compile_horizon`` say
+    (``compiled`` and ``compile_horizon`` of :func:`gaitsynth.regions.plane.membership`: the same
+    grid, faster; by default interpreted)."""
 
     grid: int = 7
     trials: int = 24
@@ -321,11 +322,14 @@ class EvaluationSettings:
     disturbance: tuple[float, float, float] = (0.01, 0.01, 0.01)
     seed: int = 0
     compare: bool = True
+    compare_compiled: bool | None = False
     compare_compile_horizon: int = GRID_COMPILE_HORIZON
 
     def __post_init__(self) -> None:
         for name in ("grid", "trials", "steps"):
             object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
+        if self.compare_compiled not in (True, False, None):
+            raise GaitsynthError(f"compare_compiled must be True, False or None, got {self.compare_compiled!r}")
         object.__setattr__(self, "compare_compile_horizon", check_int("compare_compile_horizon",
                                                                       self.compare_compile_horizon, 0))
         d = tuple(float(x) for x in self.disturbance)
@@ -571,7 +575,7 @@ def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, h
     compare = None
     if s.compare:   # C_4 of the goal on the same grid: its lean rows go with the runs
         region_jobs, compare = membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None,
-                                               compiled=None, compile_horizon=s.compare_compile_horizon)
+                                               compiled=s.compare_compiled, compile_horizon=s.compare_compile_horizon)
         jobs += region_jobs
     return jobs, functools.partial(_evaluation, ctl, goal, s, horizon, executor is not None, len(chunks), compare)
 

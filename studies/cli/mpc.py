@@ -112,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
                      f"not recovered ({doc['failure'] or 'not back within 5%'})"))
         return 0
     protocol = gs.EvaluationSettings(grid=args.grid, trials=args.trials, steps=args.steps,
-                                     disturbance=(args.noise,) * 3, seed=args.seed, compare=not args.no_compare)
+                                     disturbance=(args.noise,) * 3, seed=args.seed, compare=not args.no_compare,
+                                     compare_compiled=False if args.compiled is False else None)
     with executor_from(args, args.grid) as ex, Progress("explicit" if explicit else f"mpc H={args.horizon}", args.grid,
                                                         enabled=None if args.json != "-" else False) as bar:
         k = iter(range(1, args.grid + 1))

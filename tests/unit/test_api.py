@@ -121,6 +121,10 @@ def test_both_engines_through_the_facade_agree():
     (lambda: gs.RobustnessSettings(steps=0), "steps"),
     (lambda: gs.MPCSettings(margin=-1), "margin"),
     (lambda: gs.EvaluationSettings(disturbance=(0.1, float("inf"), 0)), "disturbance"),
+    (lambda: gs.EvaluationSettings(compare_compile_horizon=-1), "compare_compile_horizon"),
+    (lambda: gs.EvaluationSettings(compare_compiled="yes"), "compare_compiled"),  # type: ignore[arg-type]
+    (lambda: gs.plane_regions(gs.IP3D(), 0.3, method="boundary", cold_guesses=2), "cold_guesses is for method='grid'"),
+    (lambda: gs.plane_regions(gs.IP3D(), 0.3, method="boundary", compile_horizon=3), "compile_horizon is for"),
     (lambda: gs.passive_basin(0.05), "no stable"),
     (lambda: gs.design_context(gs.LIP2D()), "IP2D"),
     (lambda: gs.load("/nonexistent/result"), "no saved result"),

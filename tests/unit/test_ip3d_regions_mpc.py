@@ -510,9 +510,44 @@ def test_the_regions_command_mirrors_the_rows_of_a_symmetric_goal(capsys):
         docs.append(json.loads(capsys.readouterr().out))
     assert docs[0]["steps_needed"] == docs[1]["steps_needed"]
     assert (docs[0]["mirrored_rows"], docs[1]["mirrored_rows"]) == (2, 0)
-    assert main(argv + ["--cold-guesses", "1"]) == 0
-    one = json.loads(capsys.readouterr().out)
-    assert one["cold_guesses"] == 1 and docs[0]["cold_guesses"] == 4
+    assert docs[0]["cold_guesses"] == 4
+
+
+def test_the_regions_command_passes_its_cold_guesses_on(capsys, monkeypatch):
+    from gaitsynth.regions import multistep
+    tried: list[object] = []
+    real = multistep.MultiStepNLP.solve
+
+    def solve(self, state, goal, guess=None):
+        tried.append(guess if isinstance(guess, int) else "warm")
+        return real(self, state, goal, guess)
+
+    monkeypatch.setattr(multistep.MultiStepNLP, "solve", solve)
+    argv = ["regions", "--model", "ip3d", "--resolution", "3", "--n-max", "1", "--goal", "heading", "--heading",
+            "1.2", "--json", "-", "--cold-guesses", "1"]
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["cold_guesses"] == 1
+    assert tried and set(tried) <= {0, "warm"}
+
+
+def test_the_row_jobs_and_the_mpc_comparison_pass_their_compile_settings_on(monkeypatch):
+    from gaitsynth.regions import plane
+    from gaitsynth.synthesis.mpc import EvaluationSettings, _evaluation_jobs
+    seen = []
+    real = plane._row_solvers
+
+    def spy(*args):
+        seen.append(args[-2:])
+        return real(*args)
+
+    monkeypatch.setattr(plane, "_row_solvers", spy)
+    membership(MODEL, Goal("upright", 0.3), 1, [0.3], [0.5], compiled=None, compile_horizon=0)
+    assert seen == [(None, 0)]
+    ctl = MPC(MODEL, 1, Goal("upright", 0.3), MPCSettings(compiled=False))
+    for compiled, horizon, expected in ((None, 3, (None, 3)), (False, 3, (False, plane.GRID_COMPILE_HORIZON))):
+        s = EvaluationSettings(grid=2, trials=1, steps=2, compare_compiled=compiled, compare_compile_horizon=horizon)
+        jobs, _ = _evaluation_jobs(MODEL, ctl, Goal("upright", 0.3), s, 1, None)
+        assert jobs[-1].job.args[-3:-1] == expected       # the C_4 comparison's row jobs come last
 
 
 def test_a_mirrored_witness_is_replayed_and_a_repeated_lean_is_read_once():
