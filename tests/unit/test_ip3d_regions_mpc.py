@@ -513,7 +513,9 @@ def test_the_regions_command_mirrors_the_rows_of_a_symmetric_goal(capsys):
     assert docs[0]["cold_guesses"] == 4
 
 
-def test_the_regions_command_passes_its_cold_guesses_on(capsys, monkeypatch):
+@pytest.fixture
+def tried_guesses(monkeypatch):
+    """The guesses the NLP solves get, in order: a cold guess gait's index, or "warm" for a plan."""
     from gaitsynth.regions import multistep
     tried: list[object] = []
     real = multistep.MultiStepNLP.solve
@@ -523,6 +525,11 @@ def test_the_regions_command_passes_its_cold_guesses_on(capsys, monkeypatch):
         return real(self, state, goal, guess)
 
     monkeypatch.setattr(multistep.MultiStepNLP, "solve", solve)
+    return tried
+
+
+def test_the_regions_command_passes_its_cold_guesses_on(capsys, tried_guesses):
+    tried = tried_guesses
     argv = ["regions", "--model", "ip3d", "--resolution", "3", "--n-max", "1", "--goal", "heading", "--heading",
             "1.2", "--json", "-", "--cold-guesses", "1"]
     assert main(argv) == 0
@@ -573,19 +580,12 @@ def test_a_mirrored_witness_is_replayed_and_a_repeated_lean_is_read_once():
     assert grid.steps.tolist() == [[1], [1], [1]] and grid.mirrored_rows == 2
 
 
-def test_cold_guesses_caps_the_cold_starts_per_state_and_horizon(monkeypatch):
-    from gaitsynth.regions import multistep, plane
+def test_cold_guesses_caps_the_cold_starts_per_state_and_horizon(tried_guesses):
+    from gaitsynth.regions import plane
 
     from gaitsynth.errors import GaitsynthError
     goal = Goal("heading", 0.3, 1.2)                         # a thin band: most states outside
-    tried: list[object] = []
-    real = multistep.MultiStepNLP.solve
-
-    def solve(self, state, goal, guess=None):
-        tried.append(guess if isinstance(guess, int) else "warm")
-        return real(self, state, goal, guess)
-
-    monkeypatch.setattr(multistep.MultiStepNLP, "solve", solve)
+    tried = tried_guesses
     speeds = [0.2, 0.3]
     every = membership(MODEL, goal, 1, [0.3], speeds)
     assert sorted(set(tried) - {"warm"}) == [0, 1, 2, 3]
