@@ -432,12 +432,13 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
     gammas = -0.6 + (np.arange(res) + 0.5) * 1.2 / res
     speeds = (np.arange(res) + 0.5) / res
     mirror = args.mirror is not False
+    cold_guesses = args.cold_guesses or len(GUESS_GAITS)
     rows = len(solved_rows(model, goal, gammas, mirror))
     with Progress("ip3d regions", rows, enabled=None if args.json != "-" else False) as bar:
         k = iter(range(1, rows + 1))
         grid = gs.plane_regions(model, goal, n_max=n_max, gammas=gammas, speeds=speeds,
                                 progress=lambda _: bar.update(next(k, rows)), bounds=bounds, compiled=args.compiled,
-                                mirror=mirror, cold_guesses=args.cold_guesses or len(GUESS_GAITS))
+                                mirror=mirror, cold_guesses=cold_guesses)
     assert isinstance(grid, gs.PlaneGrid)
     # converged_at: the smallest m with C_m = C_{m+1} (as for the 2D models)
     n_conv = next((n - 1 for n in range(2, n_max + 1) if np.array_equal(grid.mask(n), grid.mask(n - 1))), None)
@@ -445,7 +446,7 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
            "goal": {"kind": goal.kind, "speed": goal.speed, "heading": goal.heading},
            "nlp_bounds": {"min_step_time": bounds.min_step_time,
                           "max_stance_time": _finite_or_none(bounds.max_stance_time)},
-           "cold_guesses": args.cold_guesses or len(GUESS_GAITS),
+           "cold_guesses": cold_guesses,
            "target": [[goal.speed, goal.speed]], "state_names": list(model.state_names), **grid.to_json(),
            "controllable": {str(n): grid.mask(n).tolist() for n in range(1, n_max + 1)}, "converged_at": n_conv}
     emit_json(args.json, doc, indent=None)
