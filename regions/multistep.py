@@ -44,7 +44,7 @@ from ..results import Result
 from .status import SolverStatus
 
 __all__ = ["GOAL_KINDS", "Goal", "Plan", "StepTimeBounds", "MultiStepNLP", "multistep_nlp", "replay", "goal_residual",
-           "compiled_library", "cache_dir", "find_compiler"]
+           "compiled_library", "library_key", "cache_dir", "find_compiler", "BUILD_FLAGS"]
 
 GOAL_KINDS = ("upright", "still", "heading")
 MPC_SUBSTEPS = 24
@@ -55,6 +55,12 @@ PHYSICAL_ROWS = frozenset({"reach", "force_before", "hip_height", "impulse", "fo
 """The rows that :class:`MultiStepNLP`'s ``margin`` backs off (the others are exact bounds)."""
 GUESS_GAITS = ((0.35, 1.0, 0.08), (0.2, 2.0, 0.15), (0.6, 0.0, 0.05), (0.45, 1.5, 0.25))
 """Plain gaits of the cold initial guesses: (step length at rest, width / sin γ, push-off)."""
+BUILD_FLAGS = ("-shared", "-fPIC", "-O0")
+"""How :func:`compiled_library` builds: unoptimised.  -O1 would make the Hessian of the
+Lagrangian, most of a solve's time, 2.6-2.8x faster (measured on the one- and two-step
+libraries, the same values to the bit), but gcc's register allocation grows faster than linearly
+with these unrolled RK4 graphs: the two-step library took 7.4 min at -O1 against 17 s at -O0
+(2026-12-24), so a first run would spend far more on builds than the solves save."""
 MIN_STEP_TIME = 0.1
 """Default shortest step time t_c in the NLPs: excludes the degenerate foot swap (the foot placed
 at leg reach, t_c -> 0), whose collision event is singular; C_n is still the union over k <= n
@@ -268,10 +274,8 @@ class MultiStepNLP:
         self.solver = ca.nlpsol(name, "ipopt", problem, opts)
         self.compiled = False
         if compiled or (compiled is None and find_compiler() is not None):
-            key = repr((name, substeps, margin, stage_weight, max_iter, model.params, bounds, ca.__version__,  # type: ignore[attr-defined]  # not in the casadi stubs
-                        _source_digest()))
             try:
-                library = compiled_library(self.solver, name, key)
+                library = compiled_library(self.solver, name, library_key(problem))
             except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
                 if compiled:
                     raise
@@ -372,14 +376,19 @@ def multistep_nlp(model: IP3D, horizon: int, goal_kind: str = "upright", *, soft
                         bounds=bounds)
 
 
-@functools.lru_cache(maxsize=1)
-def _source_digest() -> str:
-    """Hash of the sources the generated NLP code depends on (a stale library is never loaded)."""
-    from ..models import ip3d
-    h = hashlib.sha256()
-    for path in (ip3d.__file__, __file__):
-        h.update(Path(path).read_bytes())
-    return h.hexdigest()[:16]
+def library_key(problem: dict[str, Any]) -> str:
+    """The cache key of an NLP's compiled library: what its generated C code depends on and nothing else.
+
+    That is the NLP's expression graph (``problem``: the ``x``, ``p``, ``f`` and ``g`` of
+    ``casadi.nlpsol``, serialised by CasADi and hashed: the model's equations, the horizon, the
+    goal, the cost and the actuator limits written into the constraint rows), the CasADi
+    version, the expansion to SX and the build flags.  IPOPT's options, the variable and
+    constraint bounds (the step-time bounds, the MPC's margin) act at run time, so NLPs that
+    differ only there share one library; any change to an equation gives a new key, so a stale
+    library is never loaded, while an edit to a docstring or a solver setting builds nothing.
+    """
+    graph = ca.Function("nlp", [problem["x"], problem["p"]], [problem["f"], problem["g"]]).serialize()
+    return repr((ca.__version__, "expand", BUILD_FLAGS, hashlib.sha256(graph.encode()).hexdigest()))  # type: ignore[attr-defined]  # not in the casadi stubs
 
 
 def find_compiler() -> str | None:
@@ -399,9 +408,9 @@ def cache_dir() -> Path:
 
 
 def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
-    """Generate C code for ``solver``'s functions and build a shared library with ``cc -O0``
-    (-O1 takes minutes on these unrolled RK4 graphs for little gain), cached under
-    :func:`cache_dir` by a hash of ``key``; written to a temporary name, then renamed."""
+    """Generate C code for ``solver``'s functions and build a shared library (:data:`BUILD_FLAGS`),
+    cached under :func:`cache_dir` by a hash of ``key`` (:func:`library_key`); written to a
+    temporary name, then renamed."""
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     target = cache_dir() / f"{name}_{digest}.so"
     if target.exists():
@@ -442,8 +451,8 @@ def _build(solver: ca.Function, name: str, compiler: str, target: Path) -> None:
         finally:
             os.chdir(cwd)
         built = Path(tmp) / f"{name}.so"
-        subprocess.run([compiler, "-shared", "-fPIC", "-O0", str(Path(tmp) / f"{name}.c"), "-o",
-                        str(built)], check=True, capture_output=True)
+        subprocess.run([compiler, *BUILD_FLAGS, str(Path(tmp) / f"{name}.c"), "-o", str(built)],
+                       check=True, capture_output=True)
         os.replace(built, target)
 
 

@@ -368,6 +368,31 @@ def test_the_nlps_compile_by_default_and_fall_back_with_a_warning(monkeypatch):
     assert MPCSettings().compiled is None
 
 
+def test_a_compiled_library_is_keyed_by_the_nlps_equations(monkeypatch):
+    """NLPs that differ only in what acts at run time (IPOPT's iterations, the bounds, the MPC's
+    margin) share one library; a change to an equation (a limit written into a row, the RK4
+    substeps, the horizon, the stage weight of the intermediate steps in the cost) gives a new one."""
+    from gaitsynth.regions import multistep
+    from gaitsynth.regions.multistep import StepTimeBounds
+    keys: list[str] = []
+    monkeypatch.setattr(multistep, "find_compiler", lambda: "/usr/bin/cc")
+
+    def recorded(_solver, _name, key):
+        keys.append(key)
+        raise OSError("no build here")
+
+    monkeypatch.setattr(multistep, "compiled_library", recorded)
+    variants = [dict(), dict(max_iter=7), dict(margin=1e-3), dict(bounds=StepTimeBounds(min_step_time=0.2)),
+                dict(model=IP3D(p_max=0.25)), dict(substeps=16), dict(horizon=2), dict(horizon=2, stage_weight=1.0)]
+    for v in variants:
+        v = dict(v)
+        with pytest.warns(UserWarning, match="no build here"):
+            MultiStepNLP(v.pop("model", MODEL), v.pop("horizon", 1), "upright", compiled=None, **v)
+    assert keys[1] == keys[2] == keys[3] == keys[0]
+    assert len(set(keys[:1] + keys[4:])) == 5
+    assert multistep.BUILD_FLAGS[-1] in keys[0]
+
+
 def test_long_horizons_are_not_compiled_by_default(monkeypatch):
     from gaitsynth.regions import multistep
     from gaitsynth.synthesis.mpc import AUTO_COMPILE_HORIZON
