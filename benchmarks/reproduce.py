@@ -9,9 +9,9 @@ cached rerun (``cpu_seconds_by_job``: the largest kinds of job over all studies)
 full <= 12 min, quick <= 3 min, cached rerun <= 10 s.  The compiled NLPs' libraries
 (:func:`gaitsynth.regions.multistep.cache_dir`) are built on first use and kept: the JSON says how
 many this run built (``libraries_built``, 0 on a warm cache); ``--cold`` builds every one afresh
-in a temporary cache (a new machine's first run).
+in an empty cache, a temporary one or ``--cold DIR`` (kept): a new machine's first run.
 
-Usage: python benchmarks/reproduce.py [--quick] [--cold] [--out FILE] [--only STUDY ...] [--keep DIR]
+Usage: python benchmarks/reproduce.py [--quick] [--cold [DIR]] [--out FILE] [--only STUDY ...] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -42,9 +42,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="JSON file (default benchmarks/results/reproduce[-quick].json)")
     ap.add_argument("--only", nargs="+", choices=list(STUDIES), help="these studies only")
     ap.add_argument("--keep", metavar="DIR", help="write the reproduction into DIR (default: a temporary folder)")
-    ap.add_argument("--cold", action="store_true", help="build the compiled NLPs afresh (an empty temporary cache)")
+    ap.add_argument("--cold", nargs="?", const="", metavar="DIR",
+                    help="build the compiled NLPs afresh: in an empty temporary cache, or in DIR (empty or new; kept)")
     a = ap.parse_args(argv)
-    with (tempfile.TemporaryDirectory() if a.cold else contextlib.nullcontext(None)) as cold:
+    if a.cold and Path(a.cold).exists() and any(Path(a.cold).iterdir()):
+        ap.error(f"--cold {a.cold}: the folder must be empty or new")
+    with (tempfile.TemporaryDirectory() if a.cold == "" else contextlib.nullcontext(a.cold)) as cold:
         if cold is not None:
             os.environ["GAITSYNTH_CACHE"] = cold
         return _run(a)
@@ -76,7 +79,7 @@ def _run(a: argparse.Namespace) -> int:
             by_job[f"{name}: {job}"] = round(sec, 1)
     doc = {"benchmark": "reproduce", "mode": mode,
            "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
-           "executor": "auto", "compiled_cache": "cold" if a.cold else "kept", "libraries_built": built,
+           "executor": "auto", "compiled_cache": "cold" if a.cold is not None else "kept", "libraries_built": built,
            "studies": studies,
            "study_seconds_sum": round(sum(s["seconds"] or 0 for s in studies.values()), 1),
            "nlp_solves": sum(s["nlp_solves"] or 0 for s in studies.values()),
