@@ -275,7 +275,11 @@ class MultiStepNLP:
         self.compiled = False
         if compiled or (compiled is None and find_compiler() is not None):
             try:
-                library = compiled_library(self.solver, name, library_key(problem))
+                # labelled without the goal kind: the upright and still goals differ only in the goal
+                # speed, a parameter, so their NLPs share one library (the key tells them apart where
+                # the equations differ)
+                label = f"ip3d_{n}step{'_soft' if soft else ''}{'_extremise' if extremise else ''}"
+                library = compiled_library(self.solver, label, library_key(problem))
             except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
                 if compiled:
                     raise
@@ -409,8 +413,9 @@ def cache_dir() -> Path:
 
 def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
     """Generate C code for ``solver``'s functions and build a shared library (:data:`BUILD_FLAGS`),
-    cached under :func:`cache_dir` by a hash of ``key`` (:func:`library_key`); written to a
-    temporary name, then renamed."""
+    cached under :func:`cache_dir` as ``<name>_<hash of key>.so`` (``name``: a label, e.g. the
+    horizon; ``key``: :func:`library_key`, which decides what is shared); written to a temporary
+    name, then renamed."""
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     target = cache_dir() / f"{name}_{digest}.so"
     if target.exists():

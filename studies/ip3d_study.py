@@ -71,7 +71,8 @@ class Ip3dSettings:
     grids_compile_horizon: int = 4
     """The longest horizon the grids compile with ``grids_compiled=None``: every one of the
     study (~1.6x faster one-step and 1.6-2.8x faster multi-step solves; the first run builds the
-    libraries, ~170 s per goal kind and limits, cached for every run after; see
+    libraries, ~170 s of CPU per goal kind and limits, the upright and still goals sharing theirs,
+    cached for every run after; see
     :data:`regions.plane.GRID_COMPILE_HORIZON`)."""
 
     @classmethod

@@ -371,14 +371,17 @@ def test_the_nlps_compile_by_default_and_fall_back_with_a_warning(monkeypatch):
 def test_a_compiled_library_is_keyed_by_the_nlps_equations(monkeypatch):
     """NLPs that differ only in what acts at run time (IPOPT's iterations, the bounds, the MPC's
     margin) share one library; a change to an equation (a limit written into a row, the RK4
-    substeps, the horizon, the stage weight of the intermediate steps in the cost) gives a new one."""
+    substeps, the horizon, the stage weight of the intermediate steps in the cost, the heading
+    goal's row) gives a new one."""
     from gaitsynth.regions import multistep
     from gaitsynth.regions.multistep import StepTimeBounds
     keys: list[str] = []
+    names: list[str] = []
     monkeypatch.setattr(multistep, "find_compiler", lambda: "/usr/bin/cc")
 
-    def recorded(_solver, _name, key):
+    def recorded(_solver, name, key):
         keys.append(key)
+        names.append(name)
         raise OSError("no build here")
 
     monkeypatch.setattr(multistep, "compiled_library", recorded)
@@ -391,6 +394,11 @@ def test_a_compiled_library_is_keyed_by_the_nlps_equations(monkeypatch):
     assert keys[1] == keys[2] == keys[3] == keys[0]
     assert len(set(keys[:1] + keys[4:])) == 5
     assert multistep.BUILD_FLAGS[-1] in keys[0]
+    # the still goal is the upright one at speed 0 (a parameter): one library; heading has its own
+    for kind in ("still", "heading"):
+        with pytest.warns(UserWarning, match="no build here"):
+            MultiStepNLP(MODEL, 1, kind, compiled=None)
+    assert (names[-2], keys[-2]) == (names[0], keys[0]) and keys[-1] != keys[0]
 
 
 def test_long_horizons_are_not_compiled_by_default(monkeypatch):
