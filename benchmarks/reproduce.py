@@ -45,8 +45,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cold", nargs="?", const="", metavar="DIR",
                     help="build the compiled NLPs afresh: in an empty temporary cache, or in DIR (empty or new; kept)")
     a = ap.parse_args(argv)
-    if a.cold and Path(a.cold).exists() and any(Path(a.cold).iterdir()):
-        ap.error(f"--cold {a.cold}: the folder must be empty or new")
+    if a.cold:
+        a.cold = str(Path(a.cold).resolve())
+        if Path(a.cold).exists() and not (Path(a.cold).is_dir() and not any(Path(a.cold).iterdir())):
+            ap.error(f"--cold {a.cold}: must be an empty or new folder")
     with (tempfile.TemporaryDirectory() if a.cold == "" else contextlib.nullcontext(a.cold)) as cold:
         if cold is not None:
             os.environ["GAITSYNTH_CACHE"] = cold

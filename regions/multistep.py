@@ -28,6 +28,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
 import warnings
 from collections.abc import Iterator
@@ -279,7 +280,7 @@ class MultiStepNLP:
                 # speed, a parameter, so their NLPs share one library (the key tells them apart where
                 # the equations differ)
                 label = f"ip3d_{n}step{'_soft' if soft else ''}{'_extremise' if extremise else ''}"
-                library = compiled_library(self.solver, label, library_key(problem))
+                library = compiled_library(self.solver, label, library_key(problem, opts))
             except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
                 if compiled:
                     raise
@@ -380,19 +381,29 @@ def multistep_nlp(model: IP3D, horizon: int, goal_kind: str = "upright", *, soft
                         bounds=bounds)
 
 
-def library_key(problem: dict[str, Any]) -> str:
-    """The cache key of an NLP's compiled library: what its generated C code depends on and nothing else.
+def library_key(problem: dict[str, Any], options: dict[str, Any] | None = None) -> str:
+    """The cache key of an NLP's compiled library: what its generated C code depends on.
 
     That is the NLP's expression graph (``problem``: the ``x``, ``p``, ``f`` and ``g`` of
     ``casadi.nlpsol``, serialised by CasADi and hashed: the model's equations, the horizon, the
     goal, the cost and the actuator limits written into the constraint rows), the CasADi
-    version, the expansion to SX and the build flags.  IPOPT's options, the variable and
-    constraint bounds (the step-time bounds, the MPC's margin) act at run time, so NLPs that
-    differ only there share one library; any change to an equation gives a new key, so a stale
-    library is never loaded, while an edit to a docstring or a solver setting builds nothing.
+    version, the build flags and the ``options`` of ``casadi.nlpsol`` that shape the generated
+    functions (all but IPOPT's own ``ipopt.*`` and the printing ones: e.g. ``expand``).  IPOPT's
+    options and the variable and constraint bounds (the step-time bounds, the MPC's margin) act
+    at run time, so NLPs that differ only there share one library; any change to an equation
+    gives a new key, so a stale library is never loaded, while an edit to a docstring builds
+    nothing.
     """
+    shaping = sorted((k, repr(v)) for k, v in (options or {}).items()
+                     if not k.startswith("ipopt.") and k not in _RUN_TIME_OPTIONS)
     graph = ca.Function("nlp", [problem["x"], problem["p"]], [problem["f"], problem["g"]]).serialize()
-    return repr((ca.__version__, "expand", BUILD_FLAGS, hashlib.sha256(graph.encode()).hexdigest()))  # type: ignore[attr-defined]  # not in the casadi stubs
+    return repr((ca.__version__, shaping, BUILD_FLAGS, hashlib.sha256(graph.encode()).hexdigest()))  # type: ignore[attr-defined]  # not in the casadi stubs
+
+
+_RUN_TIME_OPTIONS = frozenset({"print_time", "show_eval_warnings"})
+"""Options of ``casadi.nlpsol`` besides IPOPT's that leave the generated code as it is."""
+_CODEGEN_LOCK = threading.Lock()
+"""Code generation changes the process's working folder: one thread at a time."""
 
 
 def find_compiler() -> str | None:
@@ -449,12 +460,13 @@ def _build_lock(target: Path) -> Iterator[None]:
 def _build(solver: ca.Function, name: str, compiler: str, target: Path) -> None:
     """Generate ``solver``'s C code in a temporary folder, compile it and rename it to ``target``."""
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)
-            solver.generate_dependencies(f"{name}.c")
-        finally:
-            os.chdir(cwd)
+        with _CODEGEN_LOCK:
+            cwd = os.getcwd()
+            try:
+                os.chdir(tmp)
+                solver.generate_dependencies(f"{name}.c")
+            finally:
+                os.chdir(cwd)
         built = Path(tmp) / f"{name}.so"
         subprocess.run([compiler, *BUILD_FLAGS, str(Path(tmp) / f"{name}.c"), "-o", str(built)],
                        check=True, capture_output=True)

@@ -8,6 +8,7 @@ from gaitsynth.models import IP3D
 from gaitsynth.regions.counting import family_dimensions
 from gaitsynth.regions.multistep import Goal, MultiStepNLP, replay
 from gaitsynth.regions.plane import agreement, controllable_plane, membership
+from gaitsynth.regions.status import SolverStatus
 from gaitsynth.studies.cli import main
 from gaitsynth.synthesis.mpc import MPC, MPCSettings, run_closed_loop, within_target, wrap
 
@@ -448,6 +449,28 @@ def test_a_compiled_grid_is_the_interpreted_grid(monkeypatch, tmp_path):
     import gaitsynth as gs
     with pytest.raises(gs.GaitsynthError, match="compiled is for method='grid'"):
         gs.plane_regions(model, 0.3, method="boundary", compiled=True)
+
+
+def test_nlps_that_share_a_library_keep_their_own_run_time_settings(monkeypatch, tmp_path):
+    """The still goal loads the library the upright goal built (the same equations); with its own
+    margin and iteration cap it solves as the interpreted NLP with those settings does."""
+    from gaitsynth.regions import multistep
+    if multistep.find_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
+    model = IP3D(p_max=2.8)
+    assert MultiStepNLP(model, 1, "upright", compiled=True).compiled
+    shared = MultiStepNLP(model, 1, "still", compiled=True, margin=2e-3, max_iter=5)
+    assert shared.compiled and len(list((tmp_path / "casadi").glob("*.so"))) == 1
+    own = MultiStepNLP(model, 1, "still", compiled=False, margin=2e-3, max_iter=5)
+    assert np.array_equal(shared.ubg, own.ubg) and own.ubg.min() == -2e-3
+    capped = 0
+    for state in [(0.05, 0.3), (0.2, 0.5), (-0.1, 0.2), (0.3, 0.8)]:
+        a, b = shared.solve(state, Goal("still"), 0), own.solve(state, Goal("still"), 0)
+        assert (a.status, a.iterations) == (b.status, b.iterations) and a.iterations <= 5
+        assert np.allclose(a.controls, b.controls, atol=1e-9)
+        capped += a.status is SolverStatus.MAX_ITERATIONS
+    assert 0 < capped < 4           # the cap of 5 acts (these states need 4-7 iterations)
 
 
 def test_a_grid_compiles_its_one_step_nlps_only_by_default(monkeypatch):
