@@ -270,7 +270,8 @@ class MultiStepNLP:
                 "ipopt.max_iter": max_iter, "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-7,
                 "ipopt.mu_strategy": "adaptive", "ipopt.warm_start_init_point": "yes",
                 "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
-        name = f"ip3d_{n}step_{goal_kind}{'_soft' if soft else ''}{'_extremise' if extremise else ''}"
+        variant = f"{'_soft' if soft else ''}{'_extremise' if extremise else ''}"
+        name = f"ip3d_{n}step_{goal_kind}{variant}"
         problem = {"x": w, "p": par, "f": cost, "g": ca.vertcat(*cons)}
         self.solver = ca.nlpsol(name, "ipopt", problem, opts)
         self.compiled = False
@@ -279,8 +280,7 @@ class MultiStepNLP:
                 # labelled without the goal kind: the upright and still goals differ only in the goal
                 # speed, a parameter, so their NLPs share one library (the key tells them apart where
                 # the equations differ)
-                label = f"ip3d_{n}step{'_soft' if soft else ''}{'_extremise' if extremise else ''}"
-                library = compiled_library(self.solver, label, library_key(problem, opts))
+                library = compiled_library(self.solver, f"ip3d_{n}step{variant}", library_key(problem, opts))
             except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
                 if compiled:
                     raise
