@@ -49,6 +49,8 @@ class RobustTable:
     _landing: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = dataclasses.field(
         default_factory=dict, init=False, repr=False, compare=False)
     """The last :meth:`landing` by state noise (a limit's bisection asks for one bound many times)."""
+    _node: list[np.ndarray] = dataclasses.field(default_factory=list, init=False, repr=False, compare=False)
+    """The successor node of every transition without state noise (:meth:`_landing_node`), once made."""
 
     @classmethod
     def build(cls, model: StepModel, max_noise: Noise, settings: GridSettings | None = None) -> RobustTable:
@@ -136,20 +138,42 @@ class RobustTable:
             self._landing[m] = (good, lo, end, end - lo)
         return self._landing[m]
 
-    def one_step(self, target: np.ndarray, noise: Noise) -> np.ndarray:
+    def _landing_node(self) -> np.ndarray:
+        """Without state noise each successor interval is one node: that node per transition
+        (int32, the successor's shape), ``len(state_axis)`` where the step fails or lands off
+        the axis (an index past every target: :meth:`one_step` pads the target with False)."""
+        if not self._node:   # landing(0.0)'s first node, where it is good (the same rounding)
+            a = self.state_axis
+            with np.errstate(invalid="ignore"):
+                k = np.rint((self.successor - a[0]) / (a[1] - a[0]))
+            good = np.isfinite(self.successor) & (k >= 0) & (k <= len(a) - 1)
+            self._node.append(np.where(good, k, len(a)).astype(np.int32))
+        return self._node[0]
+
+    def one_step(self, target: np.ndarray, noise: Noise, rows: np.ndarray | None = None) -> np.ndarray:
         """Mask over (state nodes, commanded control nodes) of the robustly safe commands into
-        ``target`` (a state-node mask)."""
+        ``target`` (a state-node mask).  ``rows``: the state nodes to evaluate (indices; the
+        other rows are left False, for a caller that knows they hold no safe command); all by
+        default."""
         if noise.pushoff != self.pushoff and any(k in noise.one_sided for k, _ in noise.control):
             raise GaitsynthError(f"the table was built with pushoff={self.pushoff!r}")
-        good, lo, end, nodes = self.landing(noise.state)
-        count = np.r_[0, np.cumsum(target.astype(np.int32))].astype(np.int32)
-        safe = good & (count[end] - count[lo] == nodes)
+        pick: slice | np.ndarray = slice(None) if rows is None else np.asarray(rows, np.intp)
+        if noise.state == 0:   # one node per transition: a lookup of the target (the same rule)
+            safe = np.r_[np.asarray(target, bool), False][self._landing_node()[pick]]
+        else:
+            good, lo, end, nodes = self.landing(noise.state)
+            count = np.r_[0, np.cumsum(target.astype(np.int32))].astype(np.int32)
+            safe = good[pick] & (count[end[pick]] - count[lo[pick]] == nodes[pick])
         for j, w in enumerate(self.windows(noise)):
-            if w:
-                safe = ndimage.minimum_filter1d(safe.astype(np.uint8), 2 * w + 1, axis=1 + j,
-                                                mode="constant", cval=0).astype(bool)
+            if w:   # every executed node of the window safe: a running minimum along the axis
+                safe = ndimage.minimum_filter1d(safe.view(np.uint8), 2 * w + 1, axis=1 + j,
+                                                mode="constant", cval=0).view(bool)
         crop = (slice(None),) + tuple(slice(r, r + len(ax)) for r, ax in zip(self.margins, self.control_axes))
-        return safe[crop]
+        if rows is None:
+            return safe[crop]
+        out = np.zeros((len(self.state_axis),) + tuple(len(ax) for ax in self.control_axes), bool)
+        out[pick] = safe[crop]
+        return out
 
 
 def robust_grid_sets(table: RobustTable, noise: Noise, kind: str, target: IntervalSet | None = None,
@@ -157,6 +181,10 @@ def robust_grid_sets(table: RobustTable, noise: Noise, kind: str, target: Interv
                      ) -> tuple[list[np.ndarray], list[np.ndarray], int | None]:
     """Robust K_n (``kind="viable"``, from all nodes or the mask ``start``) or C_n of a target
     band (``"controllable"``, C_n = C_0 ∪ Pre(C_{n-1})) on the grid.
+
+    Once a kernel iteration is nested (K_{n+1} ⊆ K_n) the later steps evaluate only the rows of
+    the current set (no state outside it can enter: the same sets, a fraction of the work where
+    a kernel shrinks node by node).
 
     Returns
     -------
@@ -178,11 +206,19 @@ def robust_grid_sets(table: RobustTable, noise: Noise, kind: str, target: Interv
         raise GaitsynthError(f"kind must be 'viable' or 'controllable', got {kind!r}")
     sets, feasible = [first], []
     caxes = tuple(range(1, 1 + len(table.control_axes)))
+    rows: np.ndarray | None = None
     for n in range(n_max):
-        feas = table.one_step(sets[-1], noise)
+        feas = table.one_step(sets[-1], noise, rows)
         proj = np.asarray(feas.any(axis=caxes))
         sets.append(proj | sets[0] if kind == "controllable" else proj)
         feasible.append(feas)
         if np.array_equal(sets[-1], sets[-2]):
             return sets, feasible, n
+        if kind == "viable" and not np.any(sets[-1] & ~sets[-2]):
+            # K_{n+1} ⊆ K_n, and the one-step map is monotone in its target, so K_{n+2} =
+            # Pre(K_{n+1}) ⊆ Pre(K_n) = K_{n+1}: the states outside K_{n+1} hold no safe
+            # command and their rows need no evaluation (the same sets, less work)
+            rows = np.flatnonzero(sets[-1])
+        else:
+            rows = None
     return sets, feasible, None

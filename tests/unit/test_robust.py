@@ -2,6 +2,7 @@
 zero noise gives the nominal regions, kernels shrink with the noise, the boundary NLPs agree with
 the brute-force grid, every noisy outcome of a robust control stays in the kernel."""
 
+import functools
 import pickle
 
 import numpy as np
@@ -110,6 +111,59 @@ def test_a_kept_landing_is_the_landing_of_a_fresh_table():
         assert np.array_equal(lo[good], np.rint((f - noise.state - a[0]) / h))
         assert np.array_equal(end[good] - 1, np.rint((f + noise.state - a[0]) / h)) and np.all(nodes[good] >= 1)
         assert not np.any(good & ~np.isfinite(kept.successor))
+
+
+def _safe_by_the_rule(table, target, noise):
+    """The safe mask of the module docstring's rule, written out: every node of [f - m_v, f + m_v]
+    in the target (from :meth:`RobustTable.landing`), then every executed node of the noise window."""
+    good, lo, end, nodes = table.landing(noise.state)
+    count = np.r_[0, np.cumsum(target)]
+    safe = good & (count[end] - count[lo] == nodes)
+    for j, w in enumerate(table.windows(noise)):
+        shifted = [np.roll(safe, -k, axis=1 + j) for k in range(-w, w + 1)]
+        safe = np.logical_and.reduce(shifted)        # the margins keep the rolled-in ends out of the crop
+    crop = (slice(None),) + tuple(slice(r, r + len(ax)) for r, ax in zip(table.margins, table.control_axes))
+    return safe[crop]
+
+
+@settings(max_examples=20, deadline=None)
+@given(kind=st.sampled_from("vxp"), m=st.floats(0.0, 0.05), density=st.floats(0.3, 1.0), seed=st.integers(0, 99))
+def test_one_step_follows_the_rule_on_every_row_and_on_chosen_rows(kind, m, density, seed):
+    """The one-node lookup (no state noise) and the node counts (state noise) give the rule's safe
+    mask; asked for some rows, those rows are the same and the others False."""
+    table = _coarse_tables()[kind]
+    noise = gs.Noise.of(kind, m)
+    rng = np.random.default_rng(seed)
+    target = rng.random(len(table.state_axis)) < density
+    expected = _safe_by_the_rule(table, target, noise)
+    assert np.array_equal(table.one_step(target, noise), expected)
+    rows = np.flatnonzero(rng.random(len(table.state_axis)) < 0.5)
+    picked = table.one_step(target, noise, rows)
+    assert np.array_equal(picked[rows], expected[rows])
+    assert not np.delete(picked, rows, axis=0).any()
+
+
+@settings(max_examples=12, deadline=None)
+@given(kind=st.sampled_from("vxp"), m=st.floats(0.0, 0.1), start=st.floats(0.0, 0.5))
+def test_kernel_iteration_on_the_kernels_rows_is_the_full_iteration(kind, m, start):
+    """Once K_{n+1} ⊆ K_n, robust_grid_sets evaluates only the rows of K_{n+1}: the kernels and the
+    safe masks are those of the iteration that evaluates every row, step for step."""
+    table = _coarse_tables()[kind]
+    noise = gs.Noise.of(kind, m)
+    first = table.state_axis >= start
+    sets, feasible, conv = robust_grid_sets(table, noise, "viable", n_max=60, start=first)
+    full, safe = [first], []
+    for _ in range(len(sets) - 1):
+        safe.append(table.one_step(full[-1], noise))
+        full.append(safe[-1].any(axis=(1, 2)))
+    assert len(sets) == len(full) and all(np.array_equal(a, b) for a, b in zip(sets, full))
+    assert all(np.array_equal(a, b) for a, b in zip(feasible, safe))
+    assert (conv is not None) == np.array_equal(full[-1], full[-2])
+
+
+@functools.cache
+def _coarse_tables():
+    return {k: RobustTable.build(RANGER, gs.Noise.of(k, 0.1), COARSE) for k in "vxp"}
 
 
 @pytest.mark.slow
