@@ -576,7 +576,8 @@ def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, h
     if s.compare:   # C_4 of the goal on the same grid: its lean rows go with the runs
         region_jobs, compare = membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None,
                                                compiled=s.compare_compiled, compile_horizon=s.compare_compile_horizon)
-        jobs += region_jobs
+        # filed under a label of their own: not with the study grid of the same goal kind
+        jobs += [work.Labelled(f"{work.label(job)}, the MPC's comparison", job) for job in region_jobs]
     return jobs, functools.partial(_evaluation, ctl, goal, s, horizon, executor is not None, len(chunks), compare)
 
 
