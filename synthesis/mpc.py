@@ -577,7 +577,8 @@ def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, h
         region_jobs, compare = membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None,
                                                compiled=s.compare_compiled, compile_horizon=s.compare_compile_horizon)
         # filed under a label of their own: not with the study grid of the same goal kind
-        jobs += [work.Labelled(f"{work.label(job)}, the MPC's comparison", job) for job in region_jobs]
+        jobs += [work.Labelled(f"{work.label(job)}, the MPC's comparison",
+                               job.job if isinstance(job, work.Labelled) else job) for job in region_jobs]
     return jobs, functools.partial(_evaluation, ctl, goal, s, horizon, executor is not None, len(chunks), compare)
 
 

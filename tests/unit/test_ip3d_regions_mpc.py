@@ -596,6 +596,8 @@ def test_the_regions_command_passes_its_cold_guesses_on(capsys, tried_guesses):
 def test_the_row_jobs_and_the_mpc_comparison_pass_their_compile_settings_on(monkeypatch):
     from gaitsynth.regions import plane
     from gaitsynth.synthesis.mpc import EvaluationSettings, _evaluation_jobs
+
+    from gaitsynth import work
     seen = []
     real = plane._row_solvers
 
@@ -611,6 +613,7 @@ def test_the_row_jobs_and_the_mpc_comparison_pass_their_compile_settings_on(monk
         s = EvaluationSettings(grid=2, trials=1, steps=2, compare_compiled=compiled, compare_compile_horizon=horizon)
         jobs, _ = _evaluation_jobs(MODEL, ctl, Goal("upright", 0.3), s, 1, None)
         assert jobs[-1].job.args[-3:-1] == expected       # the C_4 comparison's row jobs come last
+        assert work.label(jobs[-1]) == "membership grid rows: upright, n <= 4, the MPC's comparison"
 
 
 def test_a_mirrored_witness_is_replayed_and_a_repeated_lean_is_read_once():
