@@ -190,7 +190,8 @@ def kernel_evaluator(model: StepModel, kind: str, pushoff: PushoffRule, settings
             table = table_for(m)
             axis = table.state_axis
             sets, _, conv = robust_grid_sets(table, Noise.of(kind, m, pushoff=pushoff), "viable", n_max=settings.n_max,
-                                             start=None if start is None else start.contains(axis, tol=1e-12))
+                                             start=None if start is None else start.contains(axis, tol=1e-12),
+                                             keep_feasible=False)
             return KernelAt(m, IntervalSet.from_mask(axis, sets[-1]), conv is not None, len(sets) - 1)
         return grid_kernel, lambda: dict(totals)
 

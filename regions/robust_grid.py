@@ -155,9 +155,18 @@ class RobustTable:
         ``target`` (a state-node mask).  ``rows``: the state nodes to evaluate (indices; the
         other rows are left False, for a caller that knows they hold no safe command); all by
         default."""
+        pick: slice | np.ndarray = slice(None) if rows is None else np.asarray(rows, np.intp)
+        safe = self._safe_rows(target, noise, pick)
+        if rows is None:
+            return safe
+        out = np.zeros((len(self.state_axis),) + tuple(len(ax) for ax in self.control_axes), bool)
+        out[pick] = safe
+        return out
+
+    def _safe_rows(self, target: np.ndarray, noise: Noise, pick: slice | np.ndarray) -> np.ndarray:
+        """:meth:`one_step`'s mask on the rows ``pick`` only (a slice or indices)."""
         if noise.pushoff != self.pushoff and any(k in noise.one_sided for k, _ in noise.control):
             raise GaitsynthError(f"the table was built with pushoff={self.pushoff!r}")
-        pick: slice | np.ndarray = slice(None) if rows is None else np.asarray(rows, np.intp)
         if noise.state == 0:   # one node per transition: a lookup of the target (the same rule)
             safe = np.r_[np.asarray(target, bool), False][self._landing_node()[pick]]
         else:
@@ -169,29 +178,27 @@ class RobustTable:
                 safe = ndimage.minimum_filter1d(safe.view(np.uint8), 2 * w + 1, axis=1 + j,
                                                 mode="constant", cval=0).view(bool)
         crop = (slice(None),) + tuple(slice(r, r + len(ax)) for r, ax in zip(self.margins, self.control_axes))
-        if rows is None:
-            return safe[crop]
-        out = np.zeros((len(self.state_axis),) + tuple(len(ax) for ax in self.control_axes), bool)
-        out[pick] = safe[crop]
-        return out
+        return safe[crop]
 
 
 def robust_grid_sets(table: RobustTable, noise: Noise, kind: str, target: IntervalSet | None = None,
-                     n_max: int = 50, start: np.ndarray | None = None
+                     n_max: int = 50, start: np.ndarray | None = None, keep_feasible: bool = True
                      ) -> tuple[list[np.ndarray], list[np.ndarray], int | None]:
     """Robust K_n (``kind="viable"``, from all nodes or the mask ``start``) or C_n of a target
     band (``"controllable"``, C_n = C_0 ∪ Pre(C_{n-1})) on the grid.
 
     Once a kernel iteration is nested (K_{n+1} ⊆ K_n) the later steps evaluate only the rows of
     the current set (no state outside it can enter: the same sets, a fraction of the work where
-    a kernel shrinks node by node).
+    a kernel shrinks node by node).  ``keep_feasible=False`` keeps no safe masks (the kernel
+    alone: a collapsing kernel's steps would otherwise hold one full mask each).
 
     Returns
     -------
     sets : list of ndarray
         State-node masks X_0, X_1, ...
     feasible : list of ndarray
-        The safe (state, commanded controls) masks of X_1, X_2, ... (the extended regions).
+        The safe (state, commanded controls) masks of X_1, X_2, ... (the extended regions);
+        empty with ``keep_feasible=False``.
     converged_at : int or None
         The first n with X_n = X_{n+1}.
     """
@@ -208,10 +215,15 @@ def robust_grid_sets(table: RobustTable, noise: Noise, kind: str, target: Interv
     caxes = tuple(range(1, 1 + len(table.control_axes)))
     rows: np.ndarray | None = None
     for n in range(n_max):
-        feas = table.one_step(sets[-1], noise, rows)
-        proj = np.asarray(feas.any(axis=caxes))
+        if keep_feasible:
+            feas = table.one_step(sets[-1], noise, rows)
+            proj = np.asarray(feas.any(axis=caxes))
+            feasible.append(feas)
+        else:
+            pick = slice(None) if rows is None else rows
+            proj = np.zeros(len(axis), bool)
+            proj[pick] = table._safe_rows(sets[-1], noise, pick).any(axis=caxes)
         sets.append(proj | sets[0] if kind == "controllable" else proj)
-        feasible.append(feas)
         if np.array_equal(sets[-1], sets[-2]):
             return sets, feasible, n
         if kind == "viable" and not np.any(sets[-1] & ~sets[-2]):

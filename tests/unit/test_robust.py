@@ -159,6 +159,8 @@ def test_kernel_iteration_on_the_kernels_rows_is_the_full_iteration(kind, m, sta
     assert len(sets) == len(full) and all(np.array_equal(a, b) for a, b in zip(sets, full))
     assert all(np.array_equal(a, b) for a, b in zip(feasible, safe))
     assert (conv is not None) == np.array_equal(full[-1], full[-2])
+    alone, none, conv_alone = robust_grid_sets(table, noise, "viable", n_max=60, start=first, keep_feasible=False)
+    assert none == [] and conv_alone == conv and all(np.array_equal(a, b) for a, b in zip(alone, sets, strict=True))
 
 
 @functools.cache
