@@ -16,13 +16,14 @@ this is the nominal grid engine's rule (the successor's nearest node in S).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 
 import numpy as np
 from scipy import ndimage
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, check_flags
 from ..models import StepModel
 from ..models.noise import Noise
 from .grid import GridSettings, target_mask
@@ -49,8 +50,6 @@ class RobustTable:
     _landing: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = dataclasses.field(
         default_factory=dict, init=False, repr=False, compare=False)
     """The last :meth:`landing` by state noise (a limit's bisection asks for one bound many times)."""
-    _node: list[np.ndarray] = dataclasses.field(default_factory=list, init=False, repr=False, compare=False)
-    """The successor node of every transition without state noise (:meth:`_landing_node`), once made."""
 
     @classmethod
     def build(cls, model: StepModel, max_noise: Noise, settings: GridSettings | None = None) -> RobustTable:
@@ -127,10 +126,7 @@ class RobustTable:
         m = float(state_noise)
         if m not in self._landing:
             a = self.state_axis
-            h = a[1] - a[0]
-            with np.errstate(invalid="ignore"):
-                k_lo = np.rint((self.successor - m - a[0]) / h)
-                k_hi = np.rint((self.successor + m - a[0]) / h)
+            k_lo, k_hi = self._nearest_node(self.successor - m), self._nearest_node(self.successor + m)
             good = np.isfinite(self.successor) & (k_lo >= 0) & (k_hi <= len(a) - 1)
             lo = np.where(good, k_lo, 0).astype(np.int32)
             end = np.where(good, k_hi + 1, 1).astype(np.int32)
@@ -138,29 +134,47 @@ class RobustTable:
             self._landing[m] = (good, lo, end, end - lo)
         return self._landing[m]
 
+    def _nearest_node(self, values: np.ndarray) -> np.ndarray:
+        """The index of the state node nearest each value (a float array; NaN stays NaN)."""
+        a = self.state_axis
+        with np.errstate(invalid="ignore"):
+            return np.rint((values - a[0]) / (a[1] - a[0]))
+
+    @functools.cached_property
     def _landing_node(self) -> np.ndarray:
         """Without state noise each successor interval is one node: that node per transition
-        (int32, the successor's shape), ``len(state_axis)`` where the step fails or lands off
-        the axis (an index past every target: :meth:`one_step` pads the target with False)."""
-        if not self._node:   # landing(0.0)'s first node, where it is good (the same rounding)
-            a = self.state_axis
-            with np.errstate(invalid="ignore"):
-                k = np.rint((self.successor - a[0]) / (a[1] - a[0]))
-            good = np.isfinite(self.successor) & (k >= 0) & (k <= len(a) - 1)
-            self._node.append(np.where(good, k, len(a)).astype(np.int32))
-        return self._node[0]
+        (int32, the successor's shape; :meth:`landing`'s first node at no state noise, made
+        alone: landing keeps four arrays), ``len(state_axis)`` where the step fails or lands off
+        the axis (an index past every target: :meth:`_safe_rows` pads the target with False)."""
+        n = len(self.state_axis)
+        k = self._nearest_node(self.successor)
+        good = np.isfinite(self.successor) & (k >= 0) & (k <= n - 1)
+        return np.where(good, k, n).astype(np.int32)
 
     def one_step(self, target: np.ndarray, noise: Noise, rows: np.ndarray | None = None) -> np.ndarray:
         """Mask over (state nodes, commanded control nodes) of the robustly safe commands into
         ``target`` (a state-node mask).  ``rows``: the state nodes to evaluate (indices; the
         other rows are left False, for a caller that knows they hold no safe command); all by
         default."""
-        pick: slice | np.ndarray = slice(None) if rows is None else np.asarray(rows, np.intp)
-        safe = self._safe_rows(target, noise, pick)
+        pick = self._rows(rows)
+        return self._all_rows(self._safe_rows(target, noise, pick), pick)
+
+    def _rows(self, rows: np.ndarray | None) -> slice | np.ndarray:
+        """``rows`` checked (state-node indices), as an index; every row (a slice) for None."""
         if rows is None:
-            return safe
-        out = np.zeros((len(self.state_axis),) + tuple(len(ax) for ax in self.control_axes), bool)
-        out[pick] = safe
+            return slice(None)
+        idx = np.asarray(rows)
+        n = len(self.state_axis)
+        if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)) or np.any((idx < 0) | (idx >= n)):
+            raise GaitsynthError(f"rows must be a 1-D array of state-node indices in 0..{n - 1}")
+        return idx.astype(np.intp)
+
+    def _all_rows(self, values: np.ndarray, pick: slice | np.ndarray) -> np.ndarray:
+        """Row values of ``pick`` placed among all state nodes' rows (the others zero / False)."""
+        if isinstance(pick, slice):
+            return values
+        out = np.zeros((len(self.state_axis),) + values.shape[1:], values.dtype)
+        out[pick] = values
         return out
 
     def _safe_rows(self, target: np.ndarray, noise: Noise, pick: slice | np.ndarray) -> np.ndarray:
@@ -168,7 +182,7 @@ class RobustTable:
         if noise.pushoff != self.pushoff and any(k in noise.one_sided for k, _ in noise.control):
             raise GaitsynthError(f"the table was built with pushoff={self.pushoff!r}")
         if noise.state == 0:   # one node per transition: a lookup of the target (the same rule)
-            safe = np.r_[np.asarray(target, bool), False][self._landing_node()[pick]]
+            safe = np.r_[np.asarray(target, bool), False][self._landing_node[pick]]
         else:
             good, lo, end, nodes = self.landing(noise.state)
             count = np.r_[0, np.cumsum(target.astype(np.int32))].astype(np.int32)
@@ -214,15 +228,13 @@ def robust_grid_sets(table: RobustTable, noise: Noise, kind: str, target: Interv
     sets, feasible = [first], []
     caxes = tuple(range(1, 1 + len(table.control_axes)))
     rows: np.ndarray | None = None
+    check_flags(keep_feasible=keep_feasible)
     for n in range(n_max):
+        pick = slice(None) if rows is None else rows
+        safe = table._safe_rows(sets[-1], noise, pick)
+        proj = table._all_rows(np.asarray(safe.any(axis=caxes)), pick)
         if keep_feasible:
-            feas = table.one_step(sets[-1], noise, rows)
-            proj = np.asarray(feas.any(axis=caxes))
-            feasible.append(feas)
-        else:
-            pick = slice(None) if rows is None else rows
-            proj = np.zeros(len(axis), bool)
-            proj[pick] = table._safe_rows(sets[-1], noise, pick).any(axis=caxes)
+            feasible.append(table._all_rows(safe, pick))
         sets.append(proj | sets[0] if kind == "controllable" else proj)
         if np.array_equal(sets[-1], sets[-2]):
             return sets, feasible, n

@@ -163,6 +163,18 @@ def test_kernel_iteration_on_the_kernels_rows_is_the_full_iteration(kind, m, sta
     assert none == [] and conv_alone == conv and all(np.array_equal(a, b) for a, b in zip(alone, sets, strict=True))
 
 
+@pytest.mark.parametrize("rows", [[-1], [10_000], [[0, 1]], [0.5]])
+def test_rows_outside_the_state_nodes_are_refused_by_name(rows):
+    table = _coarse_tables()["x"]
+    with pytest.raises(gs.GaitsynthError, match="rows must be .* 0..200"):
+        table.one_step(np.ones(len(table.state_axis), bool), gs.Noise.of("x", 0.01), np.array(rows))
+
+
+def test_keep_feasible_must_be_a_flag():
+    with pytest.raises(gs.GaitsynthError, match="keep_feasible"):
+        robust_grid_sets(_coarse_tables()["x"], gs.Noise.of("x", 0.01), "viable", keep_feasible="no")
+
+
 @functools.cache
 def _coarse_tables():
     return {k: RobustTable.build(RANGER, gs.Noise.of(k, 0.1), COARSE) for k in "vxp"}
