@@ -58,6 +58,7 @@ from .models.walker_gaits import gaits as _gaits
 from .regions import ExtendedRegion, GridSettings, IntervalSet
 from .regions.api import as_target, controllable, plane_regions, strict, viable
 from .regions.capture3d import CaptureRegions3D, capture_regions_3d
+from .regions.library_cache import CachedLibrary, LibraryCache, library_cache, prune_libraries
 from .regions.multistep import Goal, StepTimeBounds
 from .regions.nlp import NLPSettings
 from .regions.parameters import ParameterRegions, parameter_regions
@@ -224,6 +225,8 @@ __all__ = [
     "passive_gaits", "PassiveGait", "passive_basin", "PassiveBasin",
     # results
     "Result", "load", "same",
+    # the compiled NLP libraries' cache
+    "library_cache", "prune_libraries", "LibraryCache", "CachedLibrary",
     # the thesis studies (what ``gaitsynth reproduce`` runs)
     "reproduce",
 ]

@@ -426,10 +426,13 @@ def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
     """Generate C code for ``solver``'s functions and build a shared library (:data:`BUILD_FLAGS`),
     cached under :func:`cache_dir` as ``<name>_<hash of key>.so`` (``name``: a label, e.g. the
     horizon; ``key``: :func:`library_key`, which decides what is shared); written to a temporary
-    name, then renamed."""
+    name, then renamed.  Each use refreshes the file's modification time, which is how
+    :func:`regions.library_cache.prune_libraries` tells a library in use from a stale one."""
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     target = cache_dir() / f"{name}_{digest}.so"
     if target.exists():
+        with contextlib.suppress(OSError):   # a read-only cache is still used
+            os.utime(target)
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
     compiler = find_compiler()

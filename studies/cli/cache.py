@@ -1,0 +1,43 @@
+"""``gaitsynth cache``: the compiled NLP libraries on this machine, and removing stale ones."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import gaitsynth as gs
+
+from .common import emit_json, number, output_file
+
+
+def add(sub: Any) -> None:
+    p = sub.add_parser("cache", help="list the compiled NLP libraries, remove unused or all of them",
+                       description="The compiled NLP libraries (built once per equations, CasADi version and build "
+                       "flags, in $GAITSYNTH_CACHE/casadi or ~/.cache/gaitsynth/casadi): size and days since each "
+                       "was last loaded.  A new gaitsynth or CasADi leaves the old ones unused; --prune DAYS removes "
+                       "those unused for more than DAYS days, --clear every one (rebuilt on their next use).")
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--prune", metavar="DAYS", type=number("--prune", low=0, allow_inf=False),
+                      help="remove the libraries not loaded for more than DAYS days (>= 0)")
+    what.add_argument("--clear", action="store_true", help="remove every library")
+    p.add_argument("--json", metavar="FILE|-", type=output_file("--json"),
+                   help="write the listing (or what was removed) as JSON")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.clear or args.prune is not None:
+        removed = gs.prune_libraries(None if args.clear else args.prune)
+        if args.json != "-":
+            print(f"removed {len(removed.libraries)} librar{'y' if len(removed.libraries) == 1 else 'ies'}, "
+                  f"{removed.size / 1e6:.1f} MB, from {removed.folder}")
+        result = removed
+    else:
+        result = gs.library_cache()
+        if args.json != "-":
+            print(result.summary())
+    emit_json(args.json, {"folder": result.folder, "bytes": result.size,
+                          "libraries": [{"name": lib.name, "bytes": lib.size, "last_used": lib.last_used}
+                                        for lib in result.libraries],
+                          "removed": bool(args.clear or args.prune is not None)})
+    return 0
