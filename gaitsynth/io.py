@@ -7,6 +7,7 @@ import contextlib
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -21,8 +22,21 @@ __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_text_writer", "to_
 def _atomic_file(path: str | os.PathLike[str], mode: str, **kw: Any) -> Iterator[IO[Any]]:
     """An open file that replaces ``path`` when the block ends normally: it is written as a
     temporary file in the same folder, flushed to disk, then renamed over ``path``; on any
-    exception (Ctrl-C included) it is removed and ``path`` is left as it was."""
+    exception (Ctrl-C included) it is removed and ``path`` is left as it was.  A symbolic link
+    stays a link (the file it points to is replaced); a ``path`` that is not a regular file (a
+    device, a pipe such as ``/dev/stdout``) is written in place, as there is nothing to rename
+    over (replacing it would put an ordinary file where the device was)."""
     path = Path(path)
+    try:
+        st = os.stat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        st = None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        with open(path, mode, **kw) as fh:
+            yield fh
+        return
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

@@ -12,10 +12,14 @@ held (a build in progress) is skipped.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import numbers
+import os
 import re
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import GaitsynthError
@@ -24,10 +28,15 @@ from .multistep import cache_dir
 
 __all__ = ["CachedLibrary", "LibraryCache", "library_cache", "prune_libraries"]
 
-_LIBRARY = re.compile(r"^[A-Za-z0-9_]+_[0-9a-f]{16}\.so$")
+_LIBRARY = re.compile(r"[A-Za-z0-9_]+_[0-9a-f]{16}\.so")
 """The file names :func:`regions.multistep.compiled_library` writes."""
 
 _DAY = 86400.0
+
+try:
+    import fcntl
+except ImportError:   # pragma: no cover - not POSIX: no build locks to respect
+    fcntl = None  # type: ignore[assignment]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,10 +55,13 @@ class CachedLibrary(Result):
 @dataclasses.dataclass(frozen=True)
 class LibraryCache(Result):
     """The libraries of the folder ``folder``, most recently used first (what
-    :func:`library_cache` lists, or what :func:`prune_libraries` removed)."""
+    :func:`library_cache` lists, or what :func:`prune_libraries` removed); ``kept``: the names a
+    prune would have removed but kept (a build holds the lock, the library was loaded meanwhile,
+    or the file could not be removed)."""
 
     folder: str
     libraries: tuple[CachedLibrary, ...]
+    kept: tuple[str, ...] = ()
 
     @property
     def size(self) -> int:
@@ -59,8 +71,13 @@ class LibraryCache(Result):
     def summary(self, now: float | None = None) -> str:
         """One line per library (size in MB, days since its last use, name) and a total."""
         rows = [f"{lib.size / 1e6:8.1f} MB  {lib.age_days(now):7.1f} d  {lib.name}" for lib in self.libraries]
-        return "\n".join(rows + [f"{len(self.libraries)} librar{'y' if len(self.libraries) == 1 else 'ies'}, "
-                                 f"{self.size / 1e6:.1f} MB in {self.folder}"])
+        total = f"{_count(len(self.libraries))}, {self.size / 1e6:.1f} MB in {self.folder}"
+        return "\n".join(rows + [total] + ([f"kept {_count(len(self.kept))} (in use or not removable)"]
+                                          if self.kept else []))
+
+
+def _count(n: int) -> str:
+    return f"{n} librar{'y' if n == 1 else 'ies'}"
 
 
 def library_cache(folder: str | Path | None = None) -> LibraryCache:
@@ -85,7 +102,7 @@ def library_cache(folder: str | Path | None = None) -> LibraryCache:
     where = _folder(folder)
     found = []
     for path in (where.iterdir() if where.is_dir() else ()):
-        if _LIBRARY.match(path.name) and path.is_file():
+        if _LIBRARY.fullmatch(path.name) and path.is_file() and not path.is_symlink():
             try:
                 st = path.stat()
             except FileNotFoundError:   # removed meanwhile (another prune)
@@ -122,49 +139,67 @@ def prune_libraries(unused_days: float | None = None, folder: str | Path | None 
     GaitsynthError
         If ``unused_days`` is not a number >= 0, or ``folder`` is a file.
     """
-    if unused_days is not None:
-        if isinstance(unused_days, bool) or not isinstance(unused_days, (int, float)) or math.isnan(unused_days) \
-                or unused_days < 0:
-            raise GaitsynthError(f"unused_days must be a number >= 0 (days) or None (every library), got {unused_days!r}")
+    days = None if unused_days is None else _real("unused_days", unused_days, "a number >= 0 (days) or None (every "
+                                                   "library)", lambda x: x >= 0)
+    t = time.time() if now is None else _real("now", now, "a finite POSIX time or None (the current time)",
+                                              math.isfinite)
     listed = library_cache(folder)
     where = Path(listed.folder)
-    t = time.time() if now is None else float(now)
-    removed = []
+    newest = math.inf if days is None else t - days * _DAY   # remove what was last used before this
+    removed: list[CachedLibrary] = []
+    kept: list[CachedLibrary] = []
     for lib in listed.libraries:
-        if unused_days is not None and lib.age_days(t) <= unused_days:
+        if lib.last_used >= newest:
             continue
-        if _remove(where / lib.name):
-            removed.append(lib)
-    return LibraryCache(listed.folder, tuple(removed))
+        (removed if _remove(where / lib.name, newest) else kept).append(lib)
+    return LibraryCache(listed.folder, tuple(removed), tuple(lib.name for lib in kept))
+
+
+def _real(name: str, value: object, allowed: str, ok: Callable[[float], bool]) -> float:
+    """``value`` as a float, or a :class:`GaitsynthError` naming ``name`` and ``allowed``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise GaitsynthError(f"{name} must be {allowed}, got {value!r}")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise GaitsynthError(f"{name} must be {allowed}, got a number too large for a float") from None
+    if math.isnan(x) or not ok(x):
+        raise GaitsynthError(f"{name} must be {allowed}, got {value!r}")
+    return x
 
 
 def _folder(folder: str | Path | None) -> Path:
+    """The folder to list: ``folder``, or the cache folder (an error naming GAITSYNTH_CACHE where
+    a file stands in its way)."""
+    if folder is not None and not isinstance(folder, (str, os.PathLike)):
+        raise GaitsynthError(f"folder must be a path (str or os.PathLike) or None (the cache), got {folder!r}")
     where = cache_dir() if folder is None else Path(folder)
-    if where.exists() and not where.is_dir():
-        raise GaitsynthError(f"folder must be a folder of compiled libraries, got the file {str(where)!r}")
+    blocked = next((p for p in (where, *where.parents) if p.exists() and not p.is_dir()), None)
+    if blocked is not None:
+        what = "folder" if folder is not None else "GAITSYNTH_CACHE"
+        cannot = "" if blocked == where else f", so the libraries' folder {str(where)!r} cannot be"
+        raise GaitsynthError(f"{what} must lead to a folder of compiled libraries, but {str(blocked)!r} is a "
+                             f"file{cannot}")
     return where
 
 
-def _remove(library: Path) -> bool:
-    """Remove ``library`` and its lock file unless a build holds the lock; whether it was removed."""
+def _remove(library: Path, newest: float) -> bool:
+    """Remove ``library`` (unless it was used at ``newest`` or later: loaded since it was listed)
+    and its lock file, unless a build holds the lock; whether it was removed."""
     lock = library.with_name(library.name + ".lock")
     try:
-        import fcntl
-    except ImportError:   # pragma: no cover - not POSIX: no build locks to respect
-        library.unlink(missing_ok=True)
-        lock.unlink(missing_ok=True)
-        return True
-    if not lock.exists():
-        library.unlink(missing_ok=True)
-        return True
-    with open(lock, "a") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:   # a build of this library is running
-            return False
-        try:
-            library.unlink(missing_ok=True)
+        with contextlib.ExitStack() as held:
+            if fcntl is not None and (lock.exists() or lock.is_symlink()):
+                handle = held.enter_context(open(lock, "a"))
+                try:
+                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:   # a build of this library is running
+                    return False
+                held.callback(fcntl.flock, handle, fcntl.LOCK_UN)
+            if library.stat().st_mtime >= newest:   # loaded meanwhile
+                return False
+            library.unlink()
             lock.unlink(missing_ok=True)
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+    except OSError:   # removed meanwhile, or a lock or file that cannot be opened or removed
+        return not library.exists()
     return True

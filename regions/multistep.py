@@ -280,14 +280,14 @@ class MultiStepNLP:
                 # labelled without the goal kind: the upright and still goals differ only in the goal
                 # speed, a parameter, so their NLPs share one library (the key tells them apart where
                 # the equations differ)
-                library = compiled_library(self.solver, f"ip3d_{n}step{variant}", library_key(problem, opts))
+                loaded = _load_compiled(self.solver, name, f"ip3d_{n}step{variant}", library_key(problem, opts),
+                                        {k: v for k, v in opts.items() if k != "expand"})
             except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
                 if compiled:
                     raise
                 warnings.warn(f"gaitsynth: {name} runs interpreted (building its C code failed: {exc})", stacklevel=2)
             else:
-                opts.pop("expand")
-                self.solver = ca.nlpsol(name, "ipopt", str(library), opts)
+                self.solver = loaded
                 self.compiled = True
         elif compiled is None:
             _warn_interpreted_once()
@@ -418,8 +418,22 @@ def _warn_interpreted_once() -> None:
 
 
 def cache_dir() -> Path:
-    """Where compiled NLP libraries live: ``$GAITSYNTH_CACHE`` or ``~/.cache/gaitsynth``."""
-    return Path(os.environ.get("GAITSYNTH_CACHE", Path.home() / ".cache" / "gaitsynth")) / "casadi"
+    """Where compiled NLP libraries live: ``$GAITSYNTH_CACHE/casadi`` (an empty value counts as
+    unset; a relative one is taken from the working folder now) or ``~/.cache/gaitsynth/casadi``."""
+    root = os.environ.get("GAITSYNTH_CACHE") or Path.home() / ".cache" / "gaitsynth"
+    return Path(root).absolute() / "casadi"
+
+
+def _load_compiled(solver: ca.Function, name: str, label: str, key: str, opts: dict[str, Any]) -> ca.Function:
+    """``solver`` from its compiled library (:func:`compiled_library`, built where missing); a
+    library removed between finding and loading it (a prune in another process) is built again."""
+    library = compiled_library(solver, label, key)
+    try:
+        return ca.nlpsol(name, "ipopt", str(library), opts)
+    except RuntimeError:
+        if library.exists():
+            raise
+    return ca.nlpsol(name, "ipopt", str(compiled_library(solver, label, key)), opts)
 
 
 def compiled_library(solver: ca.Function, name: str, key: str) -> Path:

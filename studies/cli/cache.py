@@ -15,13 +15,15 @@ def add(sub: Any) -> None:
                        description="The compiled NLP libraries (built once per equations, CasADi version and build "
                        "flags, in $GAITSYNTH_CACHE/casadi or ~/.cache/gaitsynth/casadi): size and days since each "
                        "was last loaded.  A new gaitsynth or CasADi leaves the old ones unused; --prune DAYS removes "
-                       "those unused for more than DAYS days, --clear every one (rebuilt on their next use).")
+                       "those unused for more than DAYS days, --clear every one (rebuilt on their next use), each with its lock "
+                       "file; a library being built (its lock held) or loaded meanwhile is kept.  Only files named like "
+                       "the cache's libraries are touched.")
     what = p.add_mutually_exclusive_group()
     what.add_argument("--prune", metavar="DAYS", type=number("--prune", low=0, allow_inf=False),
                       help="remove the libraries not loaded for more than DAYS days (>= 0)")
     what.add_argument("--clear", action="store_true", help="remove every library")
     p.add_argument("--json", metavar="FILE|-", type=output_file("--json"),
-                   help="write the listing (or what was removed) as JSON")
+                   help="write the listing (or what was removed) as JSON; with - only the JSON goes to stdout")
     p.set_defaults(handler=run)
 
 
@@ -30,7 +32,9 @@ def run(args: argparse.Namespace) -> int:
         removed = gs.prune_libraries(None if args.clear else args.prune)
         if args.json != "-":
             print(f"removed {len(removed.libraries)} librar{'y' if len(removed.libraries) == 1 else 'ies'}, "
-                  f"{removed.size / 1e6:.1f} MB, from {removed.folder}")
+                  f"{removed.size / 1e6:.1f} MB, from {removed.folder}"
+                  + (f"; kept {len(removed.kept)} in use or not removable: {', '.join(removed.kept)}"
+                     if removed.kept else ""))
         result = removed
     else:
         result = gs.library_cache()
@@ -39,5 +43,5 @@ def run(args: argparse.Namespace) -> int:
     emit_json(args.json, {"folder": result.folder, "bytes": result.size,
                           "libraries": [{"name": lib.name, "bytes": lib.size, "last_used": lib.last_used}
                                         for lib in result.libraries],
-                          "removed": bool(args.clear or args.prune is not None)})
+                          "removed": bool(args.clear or args.prune is not None), "kept": list(result.kept)})
     return 0

@@ -2,10 +2,13 @@
 respected, a use refreshing the last-use time; ``gaitsynth cache`` and its one-line errors."""
 
 import fcntl
+import hashlib
 import json
 import os
 import time
+from pathlib import Path
 
+import casadi as ca
 import pytest
 from gaitsynth.regions import multistep
 from gaitsynth.studies.cli import main
@@ -72,7 +75,6 @@ def test_a_library_being_built_is_kept(cache):
 
 def test_a_use_refreshes_the_last_use(cache):
     key = "some key"
-    import hashlib
     name = f"ip3d_1step_{hashlib.sha256(key.encode()).hexdigest()[:16]}.so"
     lib = _library(cache, name, 40)
     assert multistep.compiled_library(None, "ip3d_1step", key) == lib   # found: not built
@@ -84,13 +86,102 @@ def test_a_use_refreshes_the_last_use(cache):
 def test_prune_refuses_a_bad_age(cache, bad):
     with pytest.raises(gs.GaitsynthError, match="unused_days must be a number >= 0"):
         gs.prune_libraries(bad)
+    with pytest.raises(gs.GaitsynthError, match="now must be a finite POSIX time"):
+        gs.prune_libraries(1, now=float("inf"))
+    with pytest.raises(gs.GaitsynthError, match="unused_days must be a number >= 0 .* too large"):
+        gs.prune_libraries(10**400)
+
+
+def test_prune_takes_numpy_numbers(cache):
+    import numpy as np
+    lib = _library(cache, "ip3d_1step_0123456789abcdef.so", 3)
+    assert gs.prune_libraries(np.int64(5)).libraries == () and lib.exists()
+    assert [x.name for x in gs.prune_libraries(np.float32(2.0)).libraries] == [lib.name]
 
 
 def test_a_file_for_the_folder_is_refused(tmp_path):
     f = tmp_path / "file"
     f.write_text("")
-    with pytest.raises(gs.GaitsynthError, match="folder must be a folder"):
+    with pytest.raises(gs.GaitsynthError, match="folder must lead to a folder of compiled libraries, but .* is a file"):
         gs.library_cache(f)
+    with pytest.raises(gs.GaitsynthError, match="cannot be"):
+        gs.library_cache(f / "below")
+    with pytest.raises(gs.GaitsynthError, match="folder must be a path"):
+        gs.prune_libraries(1, folder=123)
+
+
+def test_a_file_in_place_of_the_cache_folder_is_named(tmp_path, monkeypatch):
+    (tmp_path / "f").write_text("")
+    monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path / "f"))       # builds could not go there either
+    with pytest.raises(gs.GaitsynthError, match="GAITSYNTH_CACHE must lead to a folder"):
+        gs.library_cache()
+
+
+def test_an_empty_or_relative_cache_variable(tmp_path, monkeypatch):
+    monkeypatch.setenv("GAITSYNTH_CACHE", "")
+    assert multistep.cache_dir() == Path.home() / ".cache" / "gaitsynth" / "casadi"
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("GAITSYNTH_CACHE", "rel")
+    assert multistep.cache_dir() == tmp_path / "rel" / "casadi" and multistep.cache_dir().is_absolute()
+
+
+def test_only_plain_files_of_the_naming_pattern_count(cache, tmp_path):
+    outside = tmp_path / "outside.bin"
+    outside.write_bytes(b"x" * 10)
+    (cache / "ip3d_1step_aaaaaaaaaaaaaaaa.so").symlink_to(outside)      # a link: neither listed nor removed
+    _library(cache, "ip3d_1step_0123456789abcdee.so\n", 10)             # a name the pattern only nearly matches
+    (cache / "ip3d_2step_0123456789abcdef.so").mkdir()                 # a folder named like a library
+    assert gs.library_cache().libraries == ()
+    assert gs.prune_libraries(None).libraries == ()
+    assert outside.exists() and (cache / "ip3d_1step_0123456789abcdee.so\n").exists()
+
+
+def test_an_unremovable_library_is_kept_and_the_rest_go(cache, capsys):
+    libs = [_library(cache, f"ip3d_{k}step_0123456789abcdef.so", k) for k in (1, 2, 3)]
+    (cache / f"{libs[1].name}.lock").mkdir()                            # a lock that cannot be opened
+    removed = gs.prune_libraries(None)
+    assert sorted(x.name for x in removed.libraries) == sorted([libs[0].name, libs[2].name])
+    assert removed.kept == (libs[1].name,) and libs[1].exists()
+    assert "kept 1 library (in use or not removable)" in removed.summary()
+
+
+def test_a_library_loaded_after_the_listing_is_kept(cache, monkeypatch):
+    from gaitsynth.regions import library_cache as lc
+    lib = _library(cache, "ip3d_1step_0123456789abcdef.so", 40)
+    remove = lc._remove
+
+    def loaded_first(path, newest):   # another process loads it between the listing and the removal
+        os.utime(path)
+        return remove(path, newest)
+
+    monkeypatch.setattr(lc, "_remove", loaded_first)
+    result = gs.prune_libraries(30)
+    assert result.libraries == () and result.kept == (lib.name,) and lib.exists()
+
+
+def test_a_library_removed_before_its_load_is_built_again(cache, monkeypatch):
+    """The window between finding a library and loading it: a prune in another process."""
+    built = []
+    real = multistep.compiled_library
+
+    def found_then_pruned(solver, label, key):
+        path = real(solver, label, key)
+        if not built:
+            built.append(path)
+            path.unlink()            # pruned right after it was found
+        return path
+
+    if multistep.find_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setattr(multistep, "compiled_library", found_then_pruned)
+    x = ca.SX.sym("x")
+    solver = ca.nlpsol("tiny", "ipopt", {"x": x, "f": (x - 1) ** 2})
+    key = "tiny nlp"
+    path = cache / f"tiny_{hashlib.sha256(key.encode()).hexdigest()[:16]}.so"
+    loaded = multistep._load_compiled(solver, "tiny", "tiny", key, {"ipopt.print_level": 0, "print_time": False,
+                                                                     "ipopt.sb": "yes"})
+    assert built == [path] and path.exists()
+    assert float(loaded(x0=0.0)["x"]) == pytest.approx(1.0)
 
 
 def test_the_listing_saves_and_loads(cache, tmp_path):
@@ -110,7 +201,7 @@ def test_cli_lists_prunes_and_clears(cache, capsys):
     assert main(["cache", "--prune", "5", "--json", "-"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["removed"] and [lib["name"] for lib in doc["libraries"]] == ["ip3d_1step_0123456789abcdef.so"]
-    assert doc["bytes"] == 2_000_000
+    assert doc["bytes"] == 2_000_000 and doc["kept"] == []
     assert main(["cache", "--clear"]) == 0
     assert "removed 1 library, 1.0 MB" in capsys.readouterr().out
     assert gs.library_cache().libraries == ()
@@ -132,4 +223,4 @@ def test_cli_refuses_a_file_as_the_cache(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
     assert main(["cache"]) == 2
     err = capsys.readouterr().err
-    assert "folder must be a folder" in err and len(err.strip().splitlines()) == 1
+    assert "GAITSYNTH_CACHE must lead to a folder" in err and len(err.strip().splitlines()) == 1
