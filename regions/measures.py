@@ -9,7 +9,10 @@ __all__ = ["two_step_ratio", "extended_area_ratios", "viable_not_controllable"]
 
 
 def two_step_ratio(seq: RegionSequence) -> float:
-    """μ(C_2) / μ(C_∞) (Claim B); NaN when μ(C_∞) = 0."""
+    """μ(C_2) / μ(C_∞) (Claim B); NaN when μ(C_∞) = 0, or when C_2 was not computed (a
+    sequence of one set that did not converge there)."""
+    if seq.n < 2 and seq.converged_at is None:
+        return float("nan")
     total = seq.infinity.measure
     return seq.sets[min(2, seq.n)].measure / total if total > 0 else float("nan")
 

@@ -68,7 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         finally:
             set_quiet(False)
     except (UsageError, GaitsynthError, OSError) as exc:
-        lines = flag_names(str(exc)).splitlines() or [type(exc).__name__]
+        text = str(exc) if getattr(exc, "literal", False) else flag_names(str(exc))
+        lines = text.splitlines() or [type(exc).__name__]
         print(f"{getattr(exc, 'prog', 'gaitsynth')}: error: {lines[0]}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

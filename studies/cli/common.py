@@ -21,11 +21,14 @@ __all__ = ["UsageError", "check_compiled", "Parser", "number", "integer", "outpu
 
 
 class UsageError(Exception):
-    """Bad command-line input (reported as one line, exit status 2)."""
+    """Bad command-line input (reported as one line, exit status 2).  ``literal``: the message
+    quotes the library's parameter names as the user types them (e.g. ``--param-axis p_max:...``),
+    so they are not respelled as flags."""
 
-    def __init__(self, message: str, prog: str = "gaitsynth") -> None:
+    def __init__(self, message: str, prog: str = "gaitsynth", *, literal: bool = False) -> None:
         super().__init__(message)
         self.prog = prog
+        self.literal = literal
 
 
 def check_compiled(compiled: bool | None) -> None:
@@ -163,11 +166,8 @@ def model_from(args: argparse.Namespace) -> Any:
               "z_max": getattr(args, "z_max", None), "step_max": getattr(args, "step_max", None)}
     try:
         return gs.make_model(args.model, **limits)
-    except gs.GaitsynthError as exc:  # a limit that does not apply to this model
-        text = str(exc)
-        for name in limits:
-            text = text.replace(name, "--" + name.replace("_", "-"))
-        raise UsageError(text) from None
+    except gs.GaitsynthError as exc:  # a limit that does not apply to this model (main spells the names as flags)
+        raise UsageError(str(exc)) from None
 
 
 def emit_json(target: str | None, doc: Any, *, indent: int | None = 2) -> None:

@@ -210,8 +210,9 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
         "area": area,
         "area_resolved": resolved,
         "claims": {
-            "two_step_ratio": two_step_ratio(c),
-            "extended_area_ratio": {k: extended_area_ratios(c, k) for k in res.model.control_names},
+            "two_step_ratio": two_step_ratio(c) if c.converged_at is not None else None,   # C_∞ unknown otherwise
+            "extended_area_ratio": ({k: extended_area_ratios(c, k) for k in res.model.control_names}
+                                    if c.converged_at is not None else None),
             "viable_not_controllable": viable_not_controllable(v, c),
         },
         "state_range": [c.domain.state_lo, c.domain.state_hi],
@@ -255,16 +256,23 @@ def regions_summary(res: RegionsRun) -> str:
     else:
         lines.append(f"  C_∞ = C_{c.converged_at} = {c.infinity}  "
                      f"(extended regions stop changing at n = {c.extended_converged_at})")
-    lines.append(f"  μ(C_2)/μ(C_∞) = {_ratio(two_step_ratio(c), 'μ(C_∞)')}")
+    lines.append("  μ(C_2)/μ(C_∞) = " + (_ratio(two_step_ratio(c), "μ(C_∞)") if c.converged_at is not None
+                                         else f"undefined (C_∞ not reached by n_max = {c.n})"))
     if not areas_resolved(c):
         lines.append(f"  note: the {len(c.domain.samples)} state samples do not resolve the sets (a piece narrower than "
                      "two spacings): the extended areas below are rough; raise --resolution")
     for k in res.model.control_names:
         r = extended_area_ratios(c, k)
-        lines.append(f"  μ(C̄_2^{k})/μ(C̄_∞^{k}) = {_ratio(r.get('2', float('nan')), f'area(C̄_∞^{k})')}   "
-                     f"area(C̄_∞^{k}) = {c.extended_infinity(k).measure:.6g}")
-    lines.append(f"  V_∞ = {v.infinity} (V_n stops changing at n = {v.converged_at});  "
-                 f"μ(V_∞ \\ C_∞) = {viable_not_controllable(v, c):.3g}")
+        last = "∞" if c.converged_at is not None else str(c.n)
+        ratio = (_ratio(r["2"], f"area(C̄_∞^{k})") if c.converged_at is not None and "2" in r
+                 else f"undefined (C̄_∞^{k} not reached by n_max = {c.n})")
+        lines.append(f"  μ(C̄_2^{k})/μ(C̄_∞^{k}) = {ratio}   area(C̄_{last}^{k}) = {c.extended_infinity(k).measure:.6g}")
+    if v.converged_at is not None:
+        lines.append(f"  V_∞ = {v.infinity} (V_n stops changing at n = {v.converged_at});  "
+                     f"μ(V_∞ \\ C_∞) = {viable_not_controllable(v, c):.3g}")
+    else:
+        lines.append(f"  V_∞ not reached by n_max = {v.n}: V_{v.n} = {v.infinity} (an outer bound of V_∞);  "
+                     f"μ(V_{v.n} \\ C_{c.n}) = {viable_not_controllable(v, c):.3g}")
     if res.strict is not None:
         conv = res.strict.converged_at
         lines.append(f"  Ĉ_∞ = {res.strict.infinity} " + (f"(converged at {conv})" if conv is not None
@@ -300,21 +308,23 @@ def regions_figures(res: RegionsRun, out_dir: str | Path) -> list[Path]:
 
 def run(args: argparse.Namespace) -> int:
     model = model_from(args)
-    for flag, value in (("--min-step-time", args.min_step_time), ("--max-stance-time", args.max_stance_time)):
-        if value is not None and (args.model != "ip3d" or args.terrain is not None):
-            raise UsageError(f"{flag} applies only to --model ip3d (a safeguard of its multi-step NLPs)")
-    if args.compiled is not None and (args.model != "ip3d" or args.terrain is not None):
-        raise UsageError("--compiled/--no-compiled applies only to --model ip3d (its grid's multi-step NLPs)")
-    if args.cold_guesses is not None and (args.model != "ip3d" or args.terrain is not None):
-        raise UsageError("--cold-guesses applies only to --model ip3d (the cold starts of its grid's NLPs)")
-    if args.mirror is not None and (args.model != "ip3d" or args.terrain is not None):
-        raise UsageError("--mirror/--no-mirror applies only to --model ip3d (the lean rows of its grid)")
+    for flag, given, what in (
+            ("--min-step-time", args.min_step_time is not None, "a safeguard of its multi-step NLPs"),
+            ("--max-stance-time", args.max_stance_time is not None, "a safeguard of its multi-step NLPs"),
+            ("--compiled/--no-compiled", args.compiled is not None, "its grid's multi-step NLPs"),
+            ("--cold-guesses", args.cold_guesses is not None, "the cold starts of its grid's NLPs"),
+            ("--mirror/--no-mirror", args.mirror is not None, "the lean rows of its grid")):
+        if given and args.model != "ip3d":
+            raise UsageError(f"{flag} applies only to --model ip3d ({what})")
+        if given and args.terrain is not None:
+            raise UsageError(f"{flag} does not combine with --terrain (it sets --model ip3d's (γ0, v0) grid)")
     check_compiled(args.compiled)
     if args.terrain is not None or args.goal_stone is not None:
         return run_stones(args, model)
     if args.model == "ip3d":
         for flag, given in (("--state-max", args.state_max is not None), ("--strict", args.strict),
-                            ("--v-min", args.v_min is not None), ("--v-max", args.v_max is not None)):
+                            ("--v-min", args.v_min is not None), ("--v-max", args.v_max is not None),
+                            ("--param-axis", args.param_axis is not None)):
             if given:
                 raise UsageError(f"{flag} does not apply to --model ip3d (its regions are grids in the (γ0, v0) plane)")
         return run_plane(args, model)
@@ -368,7 +378,7 @@ def run_parameter_axis(args: argparse.Namespace, model: Any, target: gs.Interval
             res = gs.parameter_regions(base, name, values, target, n_max=args.n_max or 20,
                                        resolution=args.resolution or 41, progress=bar.update)
     except gs.GaitsynthError as exc:
-        raise UsageError(str(exc).replace("param-axis", "--param-axis")) from None
+        raise UsageError(str(exc).replace("param-axis", "--param-axis"), literal=True) from None
     doc = {"model": args.model, "params": model_params(model), "target": target.to_list(), **res.to_json()}
     emit_json(args.json, doc, indent=None)
     if args.plot:

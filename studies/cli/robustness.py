@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 import gaitsynth as gs
 
+from ..plots import save_figure
 from ..progress import Progress
 from .common import UsageError, emit_json, integer
 from .design import add_controller_args, controller_from
@@ -52,6 +56,12 @@ def run(args: argparse.Namespace) -> int:
     if args.json != "-":
         for kind in "vxp":
             print(f"M_{kind} = {getattr(res, 'M_' + kind):.4f}  (fails above by: {res.failure_modes[kind]})")
-        print(f"surface: {len(res.surface)} (m_v, m_x) pairs, {s.steps} steps, {s.seeds} seeds, "
-              f"negative push-offs: {s.negative_pushoff}")
+        failing = int(np.isnan(res.surface[:, 2]).sum())
+        print(f"surface: {len(res.surface)} (m_v, m_x) pairs ({failing} failing even with m_p = 0: null in the JSON), "
+              f"{s.steps} steps, {s.seeds} seeds, negative push-offs: {s.negative_pushoff}")
+    if args.plot:
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(5.5, 4.5), constrained_layout=True)
+        res.plot(ax)
+        save_figure(fig, Path(args.plot) / "fig-6.8.png")
     return 0

@@ -104,6 +104,9 @@ def run_targets(args: argparse.Namespace) -> int:
         targets = parse_target_range(f"{lo!r}:{hi!r}", k)
     except gs.GaitsynthError as exc:
         raise UsageError(f"--{exc}") from None
+    if args.degree is not None and args.degree > len(targets) - 1:   # the default 2 is lowered; a given one is not
+        raise UsageError(f"--degree must be <= {len(targets) - 1} (K - 1 for --targets K = {len(targets)}), "
+                         f"got {args.degree}")
     try:
         with executor_from(args, len(targets)) as ex, \
                 Progress("targets", len(targets), enabled=None if args.json != "-" else False) as bar:
