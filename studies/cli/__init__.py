@@ -67,6 +67,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             return int(args.handler(args) or 0)
         finally:
             set_quiet(False)
+    except BrokenPipeError:   # the reader went away (e.g. `--json - | head`): end quietly, as a killed pipe writer
+        import contextlib
+        import os
+        with contextlib.suppress(OSError, ValueError, AttributeError):   # no error at exit from the final flush
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except (UsageError, GaitsynthError, OSError) as exc:
         text = str(exc) if getattr(exc, "literal", False) else flag_names(str(exc))
         lines = text.splitlines() or [type(exc).__name__]

@@ -3,6 +3,8 @@ reached, no V_∞ called converged when it is not, no flag accepted and then ign
 messages that spell names as the user types them."""
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -94,3 +96,11 @@ def test_robustness_json_to_stdout_is_only_json(capsys, argv):
     code, out, _ = run(capsys, "robustness", "--model", "ranger", "--resolution", "21", "--steps", "1", "--seeds", "1",
                        "--surface-points", "2", *argv)
     assert code == 0 and set(json.loads(out)) >= {"M_v", "M_x", "M_p", "surface"}
+
+
+def test_a_closed_pipe_ends_quietly():
+    """`--json - | head`: the reader goes away; the command ends without an error line or traceback."""
+    script = (f"set -o pipefail; {sys.executable} -m gaitsynth.studies.cli step --model ip2d --v0 0.3 --x 0.5 "
+              "--p 0.05 --json - | true")           # the reader is gone long before the command writes
+    done = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode in (0, 141) and done.stderr.strip() == "", done.stderr   # 0: the write beat the exit
