@@ -75,6 +75,17 @@ class LibraryCache(Result):
         return "\n".join(rows + [total] + ([f"kept {_count(len(self.kept))} (in use or not removable)"]
                                           if self.kept else []))
 
+    def removal_summary(self) -> str:
+        """One line for what a prune removed (these libraries) and kept."""
+        return (f"removed {_count(len(self.libraries))}, {self.size / 1e6:.1f} MB, from {self.folder}"
+                + (f"; kept {len(self.kept)} in use or not removable: {', '.join(self.kept)}" if self.kept else ""))
+
+    def to_json(self) -> dict[str, object]:
+        """The folder, the total bytes, each library (name, bytes, last use) and the kept names."""
+        return {"folder": self.folder, "bytes": self.size,
+                "libraries": [{"name": lib.name, "bytes": lib.size, "last_used": lib.last_used}
+                              for lib in self.libraries], "kept": list(self.kept)}
+
 
 def _count(n: int) -> str:
     return f"{n} librar{'y' if n == 1 else 'ies'}"
@@ -189,7 +200,7 @@ def _remove(library: Path, newest: float) -> bool:
     lock = library.with_name(library.name + ".lock")
     try:
         with contextlib.ExitStack() as held:
-            if fcntl is not None and (lock.exists() or lock.is_symlink()):
+            if fcntl is not None and lock.exists():   # (a dangling link is no lock: opening it would make its target)
                 handle = held.enter_context(open(lock, "a"))
                 try:
                     fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)

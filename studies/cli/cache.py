@@ -28,20 +28,9 @@ def add(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.clear or args.prune is not None:
-        removed = gs.prune_libraries(None if args.clear else args.prune)
-        if args.json != "-":
-            print(f"removed {len(removed.libraries)} librar{'y' if len(removed.libraries) == 1 else 'ies'}, "
-                  f"{removed.size / 1e6:.1f} MB, from {removed.folder}"
-                  + (f"; kept {len(removed.kept)} in use or not removable: {', '.join(removed.kept)}"
-                     if removed.kept else ""))
-        result = removed
-    else:
-        result = gs.library_cache()
-        if args.json != "-":
-            print(result.summary())
-    emit_json(args.json, {"folder": result.folder, "bytes": result.size,
-                          "libraries": [{"name": lib.name, "bytes": lib.size, "last_used": lib.last_used}
-                                        for lib in result.libraries],
-                          "removed": bool(args.clear or args.prune is not None), "kept": list(result.kept)})
+    pruning = args.clear or args.prune is not None
+    result = gs.prune_libraries(None if args.clear else args.prune) if pruning else gs.library_cache()
+    if args.json != "-":
+        print(result.removal_summary() if pruning else result.summary())
+    emit_json(args.json, {**result.to_json(), "removed": pruning})
     return 0

@@ -224,3 +224,11 @@ def test_cli_refuses_a_file_as_the_cache(tmp_path, monkeypatch, capsys):
     assert main(["cache"]) == 2
     err = capsys.readouterr().err
     assert "GAITSYNTH_CACHE must lead to a folder" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_dangling_lock_link_is_not_followed(cache, tmp_path):
+    lib = _library(cache, "ip3d_1step_0123456789abcdef.so", 5)
+    target = tmp_path / "elsewhere" / "never.lock"
+    (cache / f"{lib.name}.lock").symlink_to(target)
+    assert [x.name for x in gs.prune_libraries(1).libraries] == [lib.name]
+    assert not target.exists() and not (cache / f"{lib.name}.lock").is_symlink()
