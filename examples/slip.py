@@ -227,7 +227,7 @@ class SLIP(gs.StepModel):
 # -- the script ------------------------------------------------------------------------------------
 def _intervals(seq: gs.RegionSequence, start: int) -> dict[str, Any]:
     out = {str(n): seq.sets[n].to_list() for n in range(start, len(seq.sets))}
-    out["inf"] = seq.infinity.to_list()
+    out["inf"] = seq.infinity.to_list() if seq.limit.known else None
     return out
 
 
@@ -265,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         for n in range(1, len(v.sets)):
             print(f"  V_{n:<3} = {v.sets[n]}")
         print(f"  V_∞ = V_{v.converged_at} = {v.infinity}  (the sequence converged after {v.converged_at} steps)"
-              if v.converged_at is not None else f"  V_n did not converge by n = {v.n}: last {v.infinity}")
+              if v.converged_at is not None else f"  V_n did not converge by n = {v.n}: last {v.last}")
         print(f"  grid engine: V_∞ = {v_grid.infinity} (converged at {v_grid.converged_at})")
         lo, hi = v.extended_infinity("alpha").envelope()
         inside = ~np.isnan(lo)

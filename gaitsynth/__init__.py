@@ -28,7 +28,7 @@ if not (_here / "models").is_dir() and (_here.parent / "models" / "__init__.py")
 
 __version__ = "0.2.0"
 
-from .errors import GaitsynthError
+from .errors import ConvergenceError, GaitsynthError
 from .models import (
     CASADI,
     IP2D,
@@ -58,6 +58,7 @@ from .models.walker_gaits import gaits as _gaits
 from .regions import ExtendedRegion, GridSettings, IntervalSet
 from .regions.api import as_target, controllable, plane_regions, strict, viable
 from .regions.capture3d import CaptureRegions3D, capture_regions_3d
+from .regions.convergence import SequenceLimit
 from .regions.library_cache import CachedLibrary, LibraryCache, library_cache, prune_libraries
 from .regions.multistep import Goal, StepTimeBounds
 from .regions.nlp import NLPSettings
@@ -192,7 +193,7 @@ def passive_gaits(slope: float) -> list[PassiveGait]:
 
 
 __all__ = [
-    "__version__", "GaitsynthError", "SolverStatus",
+    "__version__", "GaitsynthError", "ConvergenceError", "SequenceLimit", "SolverStatus",
     # models
     "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
     "IP2D", "LIP2D", "IP3D", "LIPCapture", "capture_radius", "Bounded",

@@ -7,11 +7,16 @@ import numbers
 
 import numpy as np
 
-__all__ = ["GaitsynthError", "check_flags", "check_int"]
+__all__ = ["GaitsynthError", "ConvergenceError", "check_flags", "check_int"]
 
 
 class GaitsynthError(ValueError):
     """A parameter outside its allowed range (the message names the parameter and the range)."""
+
+
+class ConvergenceError(GaitsynthError):
+    """A quantity asked of a computation that did not reach it: X_∞ of a region sequence still
+    changing at n_max (the message says what is known instead: the inner and outer bounds)."""
 
 
 def check_flags(**flags: object) -> None:

@@ -72,9 +72,10 @@ def as_target(target: Any) -> IntervalSet:
     return out
 
 
-def _settings(n_max: int, resolution: int, tol: float, state_max: float | None,
+def _settings(n_max: int | Literal["auto"], resolution: int, tol: float, state_max: float | None,
               nlp: NLPSettings | None = None, probe: ProbeSettings | None = None) -> RegionSettings:
-    n_max, resolution = check_int("n_max", n_max, 1), check_int("resolution", resolution, 3)
+    n_max = n_max if isinstance(n_max, str) and n_max == "auto" else check_int("n_max", n_max, 1, note=" or 'auto'")
+    resolution = check_int("resolution", resolution, 3)
     if state_max is not None and not (math.isfinite(state_max) and state_max > 0):
         raise GaitsynthError(f"state_max must be a finite number > 0, got {state_max!r}")
     return RegionSettings(n_max=n_max, resolution=resolution, tol=tol, state_max=state_max,
@@ -130,7 +131,7 @@ def _grid_sequence(model: StepModel, kind: Kind, target: IntervalSet | None, n_m
                           conv, domain, log, model=model, settings=gs, engine="grid", noise=noise)
 
 
-def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: int,
+def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int | Literal["auto"], resolution: int,
          controls: Sequence[str] | None, engine: Engine, state_max: float | None, tol: float,
          grid: GridSettings | None, progress: Callable[[int], None] | None,
          nlp: NLPSettings | None, noise: Noise | None = None,
@@ -153,7 +154,7 @@ def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: i
         if tgt is not None:
             check_target(model, make_domain(model, settings.resolution, state_max), tgt)
         ctl = select_controls(model, ctl)
-        return _checked(_grid_sequence(model, kind, tgt, settings.n_max, settings.resolution, state_max, grid,
+        return _checked(_grid_sequence(model, kind, tgt, settings.steps, settings.resolution, state_max, grid,
                                        ctl, noise))
     if engine != "nlp":
         raise GaitsynthError(f"engine must be 'nlp' or 'grid', got {engine!r}")
@@ -167,7 +168,7 @@ def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: i
     return _checked(e.viable(progress, ctl))
 
 
-def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 1001,
+def controllable(model: StepModel, target: Any, *, n_max: int | Literal["auto"] = 20, resolution: int = 1001,
                  controls: Sequence[str] | None = None, engine: Engine = "nlp",
                  state_max: float | None = None, tol: float = 1e-6, grid: GridSettings | None = None,
                  nlp: NLPSettings | None = None, progress: Callable[[int], None] | None = None,
@@ -182,8 +183,12 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
         your own, see ``docs/models.md``).
     target : float, (lo, hi) or IntervalSet
         C_0: a target speed, a band, or a union of intervals inside V_0.
-    n_max : int
-        The largest n (the sequence stops earlier once C_n and C̄_n stop changing).
+    n_max : int or "auto"
+        The largest n (the sequence stops earlier once C_n and C̄_n stop changing); ``"auto"``
+        goes on until they have converged, within a work budget
+        (:data:`~gaitsynth.regions.sequences.AUTO_N_MAX` steps, ``AUTO_SOLVE_BUDGET`` solves).
+        Whether C_∞ was reached is ``result.limit.status``; ``result.infinity`` raises
+        :class:`ConvergenceError` where it was not.
     resolution : int
         State samples of the extended regions (and grid nodes of the grid engine).
     controls : sequence of str, optional
@@ -194,7 +199,8 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
     state_max : float, optional
         End of the computed state range for models with an unbounded one (the LIP).
     tol : float
-        Convergence tolerance on the set ends and band ends.
+        Convergence tolerance: the largest change of the sets between consecutive n, relative
+        to the set's width, and of the band ends (absolute).
     grid : GridSettings, optional
         Nodes of the grid engine (default: ``resolution`` states, 201 controls per axis).
     nlp : NLPSettings, optional
@@ -226,7 +232,7 @@ def controllable(model: StepModel, target: Any, *, n_max: int = 20, resolution: 
                 noise=noise, probe=probe)
 
 
-def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
+def viable(model: StepModel, *, n_max: int | Literal["auto"] = 20, resolution: int = 1001,
            controls: Sequence[str] | None = None, engine: Engine = "nlp", state_max: float | None = None,
            tol: float = 1e-6, grid: GridSettings | None = None, nlp: NLPSettings | None = None,
            progress: Callable[[int], None] | None = None, noise: Noise | None = None,
@@ -260,7 +266,7 @@ def viable(model: StepModel, *, n_max: int = 20, resolution: int = 1001,
                 noise=noise, probe=probe)
 
 
-def strict(model: StepModel, target: Any, *, n_max: int = 20, resolution: int = 1001,
+def strict(model: StepModel, target: Any, *, n_max: int | Literal["auto"] = 20, resolution: int = 1001,
            controls: Sequence[str] | None = None, engine: Engine = "nlp", state_max: float | None = None,
            tol: float = 1e-6, grid: GridSettings | None = None, nlp: NLPSettings | None = None,
            progress: Callable[[int], None] | None = None, probe: ProbeSettings | None = None) -> RegionSequence:

@@ -9,9 +9,9 @@ __all__ = ["two_step_ratio", "extended_area_ratios", "viable_not_controllable"]
 
 
 def two_step_ratio(seq: RegionSequence) -> float:
-    """μ(C_2) / μ(C_∞) (Claim B); NaN when μ(C_∞) = 0, or when C_2 was not computed (a
-    sequence of one set that did not converge there)."""
-    if seq.n < 2 and seq.converged_at is None:
+    """μ(C_2) / μ(C_∞) (Claim B); NaN when μ(C_∞) = 0, or when C_∞ is not known
+    (:attr:`RegionSequence.limit`; a sequence still changing at n_max)."""
+    if not seq.limit.known:
         return float("nan")
     total = seq.infinity.measure
     return seq.sets[min(2, seq.n)].measure / total if total > 0 else float("nan")
@@ -28,5 +28,8 @@ def extended_area_ratios(seq: RegionSequence, control: str) -> dict[str, float]:
 
 
 def viable_not_controllable(viable: RegionSequence, controllable: RegionSequence) -> float:
-    """μ(V_∞ \\ C_∞) (Claim A: small when viable is controllable)."""
+    """μ(V_∞ \\ C_∞) (Claim A: small when viable is controllable); NaN when either limit is not
+    known."""
+    if not (viable.limit.known and controllable.limit.known):
+        return float("nan")
     return viable.infinity.difference(controllable.infinity).measure

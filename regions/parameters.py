@@ -139,8 +139,9 @@ def _one_value(model: StepModel, parameter: str, value: float, target: IntervalS
         first = engine.one_step(target)
         held = bool(first is not None and all(
             bool(first.projection.contains(np.array([lo, hi]), tol=1e-9).all()) for lo, hi in target.intervals))
-    converged = v.converged_at is not None and (c is None or c.converged_at is not None)
-    return (v.infinity, None if c is None else c.infinity, bool(held), converged, checks,
+    converged = v.limit.known and (c is None or c.limit.known)
+    best = lambda seq: seq.limit.set if seq.limit.known else seq.last   # the last set where the limit is not known
+    return (best(v), None if c is None else best(c), bool(held), converged, checks,
             int(engine.log.nlp_solves))
 
 

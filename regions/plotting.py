@@ -49,8 +49,9 @@ def plot_sets(ax: Any, seq: RegionSequence, ns: Sequence[int] | None = None, *,
     sym = SET_SYMBOL[seq.kind]
     levels = _levels(seq, ns)
     rows: list[tuple[str, IntervalSet]] = [(f"${sym}_{{{n}}}$", seq.sets[n]) for n in levels]
-    inf_label = rf"${sym}_\infty$" + ("" if seq.converged_at is not None else " (last)")
-    rows.append((inf_label, seq.infinity))
+    known = seq.limit.known
+    inf_label = rf"${sym}_\infty$" if known else rf"${sym}_{{{seq.n}}}$ (not converged)"
+    rows.append((inf_label, seq.infinity if known else seq.last))
     for y, ((_, s), col) in enumerate(zip(rows, _colors(len(rows)))):
         for lo, hi in s.intervals:
             if hi - lo < 1e-9:

@@ -203,7 +203,7 @@ def kernel_evaluator(model: StepModel, kind: str, pushoff: PushoffRule, settings
         seq = eng.viable(controls=controls, start=start)
         for key in ("nlp_solves", "failures", "infeasible"):
             totals[key] += int(seq.log.get(key, 0))
-        return KernelAt(m, seq.infinity, seq.converged_at is not None, seq.n)
+        return KernelAt(m, seq.last, seq.converged_at is not None, seq.n)
     return nlp_kernel, lambda: dict(totals)
 
 

@@ -8,16 +8,18 @@ which is where all model knowledge enters (Sec. 2.7.5).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import ConvergenceError, GaitsynthError
 from ..models import StepModel
 from ..models.noise import Noise, NoisyModel
 from ..results import Result
+from .convergence import END_ACCURACY, SequenceLimit, is_stationary, sequence_limit
 from .nlp import BoundaryNLP, NLPSettings, SolverLog
 from .one_step import Domain, OneStepRegion, close_gaps, make_domain, one_step
 from .probe import ProbeSettings, grid_probe
@@ -28,15 +30,25 @@ __all__ = ["RegionSettings", "RegionSequence", "controllable_sequence", "viable_
 
 Kind = Literal["controllable", "viable", "strict"]
 
+AUTO_N_MAX = 1000
+"""The most steps ``n_max="auto"`` computes (the IP with p_max = 0.05 converges at 36, the LIP
+with l_max = 1.01 at ~195)."""
+
+AUTO_SOLVE_BUDGET = 2_000_000
+"""The most NLP solves ``n_max="auto"`` spends before it stops with the sets not converged."""
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class RegionSettings:
-    """How far and how finely to compute: n_max steps, state samples, the convergence tolerance
-    (largest change of an end point or band end between consecutive sets), and the upper end of
-    the state range for models with an unbounded one (the LIP), the NLP settings, and the grid
-    probe every nominal sequence is checked against (:mod:`gaitsynth.regions.probe`)."""
+    """How far and how finely to compute: n_max steps (``"auto"``: on until the sequence has
+    converged, up to :data:`AUTO_N_MAX` steps and :data:`AUTO_SOLVE_BUDGET` NLP solves), state
+    samples, the convergence tolerance (the largest change between consecutive sets, relative to
+    the set's size: :func:`~gaitsynth.regions.convergence.stationary_tolerance`; band ends of
+    the extended regions: absolute), and the upper end of the state range for models with an
+    unbounded one (the LIP), the NLP settings, and the grid probe every nominal sequence is
+    checked against (:mod:`gaitsynth.regions.probe`)."""
 
-    n_max: int = 20
+    n_max: int | Literal["auto"] = 20
     resolution: int = 1001
     tol: float = 1e-6
     state_max: float | None = None
@@ -44,12 +56,22 @@ class RegionSettings:
     probe: ProbeSettings = dataclasses.field(default_factory=ProbeSettings)
 
     def __post_init__(self) -> None:
-        if self.n_max < 1:
-            raise GaitsynthError(f"n_max must be >= 1, got {self.n_max}")
+        if self.n_max != "auto" and not (isinstance(self.n_max, (int, np.integer)) and self.n_max >= 1):
+            raise GaitsynthError(f"n_max must be an integer >= 1 or 'auto', got {self.n_max!r}")
         if self.resolution < 3:
             raise GaitsynthError(f"resolution must be >= 3, got {self.resolution}")
         if not self.tol > 0:
             raise GaitsynthError(f"tol must be > 0, got {self.tol}")
+
+    @property
+    def auto(self) -> bool:
+        """Whether the number of steps is chosen by the convergence (``n_max="auto"``)."""
+        return self.n_max == "auto"
+
+    @property
+    def steps(self) -> int:
+        """The largest n computed: ``n_max``, or :data:`AUTO_N_MAX` for ``"auto"``."""
+        return AUTO_N_MAX if self.n_max == "auto" else int(self.n_max)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,8 +80,10 @@ class RegionSequence(Result):
 
     ``sets[n]`` is X_n; ``extended[name][n]`` the extended region of X_n (``None`` at n = 0 for
     controllable and strict sequences, where it is not defined).  ``converged_at`` is the smallest
-    m with X_m = X_{m+1} (within ``tol``), so X_∞ = X_m; ``None`` when the sequence still changed
-    at n_max.  ``extended_converged_at`` is the same for the extended regions.  ``truncated``:
+    m with X_m = X_{m+1} (within ``tol``, relative to the set's size), so X_∞ = X_m; ``None`` when
+    the sequence still changed at n_max.  :attr:`limit` says what is known of X_∞ (stationary,
+    a verified geometric tail with its error bound, or only an inner and an outer bound), and
+    :attr:`infinity` is X_∞ only where it is known.  ``extended_converged_at`` is the same for the extended regions.  ``truncated``:
     the sets reached the cut of an unbounded state range (they may grow on).  ``log`` holds the
     solver statistics; ``model``, ``settings`` and ``engine`` say how the sequence was computed.
     ``noise``: the bounded noise the sets are robust to (thesis Sec. 2.2.2; ``None``: nominal):
@@ -86,9 +110,35 @@ class RegionSequence(Result):
         return len(self.sets) - 1
 
     @property
-    def infinity(self) -> IntervalSet:
-        """X_∞: the limit set (the last computed set when the sequence did not converge)."""
+    def last(self) -> IntervalSet:
+        """X_n of the largest n computed (X_∞ only where the sequence converged there)."""
         return self.sets[-1]
+
+    @functools.cached_property
+    def limit(self) -> SequenceLimit:
+        """What is known of X_∞ (:mod:`gaitsynth.regions.convergence`): stationary, a verified
+        geometric tail of the ends with its error bound, or not converged with its bounds."""
+        return sequence_limit(self.sets, self.kind, getattr(self.settings, "tol", 1e-6),
+                              domain=(self.domain.state_lo, self.domain.state_hi), truncated=self.truncated,
+                              extrapolate=self.engine == "nlp", accuracy=_accuracy(self.settings))
+
+    @property
+    def infinity(self) -> IntervalSet:
+        """X_∞, where it is known (:attr:`limit`).
+
+        Raises
+        ------
+        ConvergenceError
+            When the sequence had not converged by n_max (the message gives the bounds).
+        """
+        lim = self.limit
+        if lim.set is None:
+            sym = {"controllable": "C", "viable": "V", "strict": "Ĉ"}[self.kind]
+            raise ConvergenceError(f"{sym}_∞ is not known: {lim.reason}; {sym}_{self.n} = {self.last}"
+                                   + (" lies inside it" if lim.inner is not None else "")
+                                   + (f", {lim.outer} contains it" if lim.outer is not None else "")
+                                   + " (raise n_max or use n_max='auto'; .last is the last set)")
+        return lim.set
 
     def extended_infinity(self, control: str) -> ExtendedRegion:
         region = self.extended[control][-1]
@@ -99,28 +149,6 @@ class RegionSequence(Result):
     def growth(self) -> list[tuple[float, float]]:
         """The bounds of every X_n: how the sequence grows or shrinks."""
         return [s.bounds for s in self.sets]
-
-    def limit_estimate(self) -> tuple[float, float]:
-        """Aitken Δ² extrapolation of the lower and upper end of X_n (geometric convergence):
-        an estimate of X_∞'s ends when the sequence converges slowly, kept outside the last set
-        (C_n grow, V_n shrink) and inside the computed state range (NaN with fewer than three sets)."""
-        ends = np.array([s.bounds for s in self.sets[1:]], float)
-        out = []
-        for k in range(2):
-            e = ends[:, k]
-            if len(e) < 3 or not np.isfinite(e[-3:]).all():
-                out.append(np.nan)
-                continue
-            a, b, c = e[-3:]
-            den = (c - b) - (b - a)
-            est = (float(c) if abs(c - b) < 1e-14 else
-                   (float(c - (c - b) ** 2 / den) if abs(den) > 1e-300 else np.nan))
-            # the limit contains the last set and lies in the computed range (a non-geometric
-            # tail can extrapolate past either)
-            grows_down = (self.kind == "controllable") == (k == 0)
-            est = min(est, float(c)) if grows_down else max(est, float(c))
-            out.append(float(np.clip(est, self.domain.state_lo, self.domain.state_hi)))
-        return out[0], out[1]
 
     def check(self, tol: float | None = None, viable: RegionSequence | None = None) -> list[str]:
         """The invariants the sequence must satisfy, as messages for those that fail (empty: all
@@ -148,10 +176,11 @@ class RegionSequence(Result):
         probe = self.log.get("probe")
         if isinstance(probe, dict):
             failed += list(probe.get("messages", []))
-        if viable is not None and self.kind == "controllable" and self.target.issubset(viable.infinity, tol=h + tol):
-            for n in range(1, len(self.sets)):   # a viable target: every C_n lies in V_∞
-                if not self.sets[n].issubset(viable.infinity, tol=h + tol):
-                    failed.append(f"C_{n} = {self.sets[n]} not inside V_∞ = {viable.infinity}")
+        outer = viable.last if viable is not None else None   # V_m ⊃ V_∞, reached or not
+        if outer is not None and self.kind == "controllable" and self.target.issubset(outer, tol=h + tol):
+            for n in range(1, len(self.sets)):   # a viable target: every C_n lies in V_∞ ⊂ V_m
+                if not self.sets[n].issubset(outer, tol=h + tol):
+                    failed.append(f"C_{n} = {self.sets[n]} not inside V_{viable.n} = {outer}")
         return failed
 
     def plot(self, ax: Any = None, control: str | None = None, ns: Any = None) -> Any:
@@ -163,6 +192,12 @@ class RegionSequence(Result):
         if control is None:
             return plot_sets(ax, self, ns, state_label=label)
         return plot_extended(ax, self, control, ns, state_label=label)
+
+
+def _accuracy(settings: Any) -> float:
+    """The absolute accuracy of the NLP engine's set ends: its replay tolerance."""
+    nlp = getattr(settings, "nlp", None)
+    return float(nlp.verify_tol) if isinstance(nlp, NLPSettings) else END_ACCURACY
 
 
 def check_target(model: StepModel, domain: Domain, target: IntervalSet) -> None:
@@ -253,11 +288,11 @@ class RegionEngine:
         ext: dict[str, list[ExtendedRegion | None]] = {k: [None, v] for k, v in first.extended.items()}
         conv = ext_conv = None
         truncated = False
-        for n in range(2, self.settings.n_max + 1):
+        for n in range(2, self.settings.steps + 1):
             if progress:
                 progress(n)
             new = sets[n - 1] if self.noise is not None else sets[n - 1].difference(sets[n - 2])
-            if new.is_empty or sets[n - 1].hausdorff(sets[n - 2]) <= self.settings.tol:
+            if new.is_empty or is_stationary(sets[n - 2], sets[n - 1], self.settings.tol):
                 step = None
             else:
                 step = self.one_step(new, controls)
@@ -275,7 +310,7 @@ class RegionEngine:
             if truncated:  # the set reached the cut of an unbounded state range: it may grow on
                 conv = ext_conv = None
                 break
-            if conv is not None and ext_conv is not None:
+            if conv is not None and ext_conv is not None or self._spent("controllable", sets, ext_conv):
                 break
         return self._probed(RegionSequence("controllable", target, sets, ext, conv, ext_conv, self.domain,
                                            self._log(t0), truncated=truncated, model=self.model,
@@ -290,7 +325,7 @@ class RegionEngine:
         ext: dict[str, list[ExtendedRegion | None]] = {k: [None] for k in controls}
         conv = ext_conv = None
         truncated = False
-        for n in range(1, self.settings.n_max + 1):
+        for n in range(1, self.settings.steps + 1):
             if progress:
                 progress(n)
             step = self.one_step(sets[-1], controls) if not sets[-1].is_empty else None
@@ -303,7 +338,7 @@ class RegionEngine:
             if truncated:
                 conv = ext_conv = None
                 break
-            if conv is not None and ext_conv is not None:
+            if conv is not None and ext_conv is not None or self._spent(kind, sets, ext_conv):
                 break
         return self._probed(RegionSequence(kind, first, sets, ext, conv, ext_conv, self.domain, self._log(t0),
                                            truncated=truncated, model=self.model, settings=self.settings,
@@ -330,6 +365,18 @@ class RegionEngine:
         self.check_target(target)
         return self._iterate("strict", target, progress, controls)
 
+    def _spent(self, kind: Kind, sets: list[IntervalSet], ext_conv: int | None) -> bool:
+        """With ``n_max="auto"``: stop where the NLP budget is spent, or where the sets' limit is
+        known by a verified geometric tail and the extended regions have stopped changing."""
+        if not self.settings.auto:
+            return False
+        if self.log.nlp_solves >= AUTO_SOLVE_BUDGET:
+            return True
+        if ext_conv is None or len(sets) < 6:
+            return False
+        return sequence_limit(sets, kind, self.settings.tol, domain=(self.domain.state_lo, self.domain.state_hi),
+                              accuracy=_accuracy(self.settings)).status == "extrapolated"
+
     def _truncated(self, current: IntervalSet) -> bool:
         hi = current.bounds[1]
         return bool(np.isinf(self.model.state_box.hi[0]) and np.isfinite(hi)
@@ -338,7 +385,7 @@ class RegionEngine:
     def _convergence(self, sets: list[IntervalSet], ext: dict[str, list[ExtendedRegion | None]],
                      conv: int | None, ext_conv: int | None) -> tuple[int | None, int | None]:
         n, tol = len(sets) - 1, self.settings.tol
-        if conv is None and sets[n].hausdorff(sets[n - 1]) <= tol:
+        if conv is None and is_stationary(sets[n - 1], sets[n], tol):
             conv = n - 1
         if ext_conv is None and n >= 2 and all(
                 ((prev := e[n - 1]) is not None and (cur := e[n]) is not None and cur.max_difference(prev) <= tol)

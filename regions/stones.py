@@ -792,8 +792,8 @@ def agreement(nlp: SteppingStones, grid: SteppingStones, n: int, margin: float |
 def _flat_viable(model: StepModel, state_max: float | None) -> IntervalSet:
     from .api import viable
     from .probe import ProbeSettings
-    seq = viable(model, n_max=20, resolution=41, state_max=state_max, probe=ProbeSettings(enabled=False))
-    return seq.infinity
+    seq = viable(model, n_max="auto", resolution=41, state_max=state_max, probe=ProbeSettings(enabled=False))
+    return seq.infinity   # ConvergenceError where V_∞ is not reached
 
 
 def stepping_stones(model: StepModel, terrain: Terrain | str, goal_stone: int | None = None, target: Any = None, *,

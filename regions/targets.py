@@ -256,7 +256,8 @@ def _one_target(model: StepModel, v_t: float, settings: RegionSettings, viable: 
     seq = engine.controllable(IntervalSet.point(v_t))
     checks = [f"v_t = {v_t:g}: {m}" for m in seq.check(viable=viable)]
     ext = seq.extended_infinity("x")
-    return (seq.sets[1], seq.sets[2] if len(seq.sets) > 2 else seq.sets[-1], seq.infinity,
+    # C_∞ where it is known, else the last set (converged_at -1 says which)
+    return (seq.sets[1], seq.sets[2] if len(seq.sets) > 2 else seq.sets[-1], seq.infinity if seq.limit.known else seq.last,
             dataclasses.replace(ext, witnesses=None), -1 if seq.converged_at is None else int(seq.converged_at),
             checks, int(engine.log.nlp_solves), seq)
 
@@ -323,6 +324,6 @@ def target_regions(model: IP2D, targets: Any, *, n_max: int = 20, resolution: in
                          [g[0] for g in gaits], np.array([g[1] for g in gaits]),
                          np.array([[g[2], g[3]] for g in gaits]).reshape(len(vals), 2),
                          [o[0] for o in out], [o[1] for o in out], [o[2] for o in out], [o[3] for o in out],
-                         np.array([o[4] for o in out], int), viable.infinity, n_max, resolution,
+                         np.array([o[4] for o in out], int), viable.infinity, n_max, resolution,   # ConvergenceError: no V_∞
                          checks + [c for o in out for c in o[5]],
                          {"nlp_solves": int(engine.log.nlp_solves) + sum(o[6] for o in out)})

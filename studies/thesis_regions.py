@@ -460,16 +460,17 @@ def _chapter4(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
     save(sequence_figure(v_lt, title="Fig. 4.6: viability of the LIP with t_st >= 0.5", state_label=LIP_LABEL)[0],
          "4.6", "V_1 = V_∞ for the LIP with a step-time limit")
     bound = lip2d.velocity_bound_4_23(xm, 0.5)
-    _, hi_est = ct.limit_estimate()
-    c_inf_measure = hi_est - ct.infinity.bounds[0]
-    checks.append(check("lipt-bound-closed-form", "Aitken limit of the LIP's C_n ends against eq. 4.23", hi_est - bound, 1e-3))
+    hi_est = ct.infinity.bounds[1]     # the limit of the C_n ends (ct.limit: how it is known, its error)
+    c_inf_measure = ct.infinity.measure
+    checks.append(check("lipt-bound-closed-form", f"the LIP's C_∞ end ({ct.limit.status}) against eq. 4.23",
+                        hi_est - bound, 1e-3))
     claims += [
-        claim("lipt-bound", "4.2.4", "right end of C_∞ with t_st >= 0.5, x_max/sinh(t_min) ≈ 1.27 (Aitken limit of C_n)",
+        claim("lipt-bound", "4.2.4", "right end of C_∞ with t_st >= 0.5, x_max/sinh(t_min) ≈ 1.27 (the limit of the C_n ends)",
               "1.27", hi_est, explain="eq. 4.23 gives {exact:.6f}", values={"exact": bound}),
         claim("lipt-c2-max", "4.2.4", "largest two-step controllable velocity ≈ 0.82: the two-step share of the walking "
               "range 0 <= v0 <= 1 (82%)", "0.82", ct.sets[2].bounds[1],
               explain="share of [0, 1]: {share:.4f}", values={"share": ct.sets[2].intersection(IntervalSet([[0, 1]])).measure}),
-        claim("lipt-c2-ratio", "4.2.4", "C_2 is about 65% of C_∞ (μ(C_∞) from the Aitken limit)", "0.65",
+        claim("lipt-c2-ratio", "4.2.4", "C_2 is about 65% of C_∞ (μ(C_∞) from the limit of the C_n ends)", "0.65",
               ct.sets[2].measure / c_inf_measure),
         claim("lipt-v1-vinf", "4.2.4", "V_1 = V_∞ with t_st >= 0.5 (n at which V_n stops changing)", 1,
               float(v_lt.converged_at if v_lt.converged_at is not None else np.nan)),
@@ -563,7 +564,7 @@ def _capture(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Cl
     ends = np.array([[c.sets[n].bounds[0], c.sets[n].bounds[1]] for n in ns])
     err = float(np.max(np.abs(ends - np.c_[-d, d])))
     d_inf = capture_radius(math.inf, **CAPTURE_LIMITS)
-    _, hi_est = c.limit_estimate()
+    hi_est = c.infinity.bounds[1]      # the limit of the C_n ends (c.limit: how it is known)
     fig, ax = plt.subplots(figsize=(6, 3.6), constrained_layout=True)
     plot_sets(ax, c, list(ns), state_label=r"capture point $r$ (from the stance foot)")
     rows = np.arange(len(d))          # plot_sets draws C_n on row n - 1
@@ -577,13 +578,13 @@ def _capture(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[Cl
          f"(dotted); largest end error {err:.1e}.")
     checks = [check("capture-closed-form", "capture regions C_1..C_10 against d_N = (d_{N-1} + l_max) e^{-Δt} "
                     "(max end error)", err, 1e-6),
-              check("capture-limit", "Aitken limit of the C_N ends against d_∞ = l_max / (e^{Δt} - 1)",
+              check("capture-limit", "the limit of the C_N ends (a verified geometric tail) against d_∞ = l_max / (e^{Δt} - 1)",
                     hi_est - d_inf, 1e-6)]
     src = "Koolen et al. (IJRR 2012), point-foot LIP, as cited in Sec. 5.1"
     claims = [
         claim("capture-d1", "2.6.5, 5.1", "one-step capture region end d_1 (step 0.8, stance time 0.3)", None,
               c.sets[1].bounds[1], explain="closed form {d:.9g}", values={"d": float(d[0])}, source=src),
-        claim("capture-dinf", "2.6.5, 5.1", "∞-step capture region end d_∞ (Aitken limit of the C_N ends)", None,
+        claim("capture-dinf", "2.6.5, 5.1", "∞-step capture region end d_∞ (the limit of the C_N ends)", None,
               hi_est, explain="closed form {d:.9g}", values={"d": d_inf}, source=src),
         claim("capture-two-step-ratio", "5.1", "μ(C_2)/μ(C_∞) of the 1D point-foot LIP capture regions", None,
               c.sets[2].measure / (2 * hi_est), explain="closed form {r:.6f}",
@@ -749,9 +750,9 @@ def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: Regio
     ip_seqs = {0.3: c03, **{t: R.controllable(ip, t) for t in targets}}
     lt_seqs = {0.3: ct, **{t: R.controllable(lt, t, state_max=1.5) for t in targets}}
     ip_ratio = {t: two_step_ratio(s) for t, s in sorted(ip_seqs.items())}
-    lt_ratio = {t: s.sets[2].measure / (s.limit_estimate()[1] - s.infinity.bounds[0]) for t, s in sorted(lt_seqs.items())}
+    lt_ratio = {t: two_step_ratio(s) for t, s in sorted(lt_seqs.items())}
     ip_spread = max(s.infinity.hausdorff(c03.infinity) for s in ip_seqs.values())
-    lt_spread = max(abs(s.limit_estimate()[1] - lip_end) for s in lt_seqs.values())
+    lt_spread = max(abs(s.infinity.bounds[1] - lip_end) for s in lt_seqs.values())
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
     axes[0].plot(list(ip_ratio), list(ip_ratio.values()), "o-", label="IP (unconstrained)")
     axes[0].plot(list(lt_ratio), list(lt_ratio.values()), "s-", label=r"LIP, $t_{st} \geq 0.5$")
@@ -774,8 +775,8 @@ def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: Regio
         claim("sweep-cinf-ip", "3.2.3", "C_∞ is the same for every target inside V_∞ (IP): largest Hausdorff distance "
               "between the C_∞ of the targets " + ", ".join(f"{t:g}" for t in sorted(ip_seqs)), 0, ip_spread,
               tol=2 * h, basis="two state samples"),
-        claim("sweep-cinf-lip", "4.2.4", "the same for the LIP with t_st >= 0.5: largest distance between the Aitken limits "
-              "of the C_∞ ends", 0, lt_spread, tol=5e-3, basis="the Aitken estimate's accuracy (lipt-bound-closed-form)"),
+        claim("sweep-cinf-lip", "4.2.4", "the same for the LIP with t_st >= 0.5: largest distance between the limits "
+              "of the C_∞ ends", 0, lt_spread, tol=5e-3, basis="the extrapolated limit's accuracy (lipt-bound-closed-form)"),
         claim("sweep-two-step-ip", "5.1", "two steps are almost everything for targets <= 0.8 (IP): the smallest "
               "μ(C_2)/μ(C_∞) over the targets; the thesis' smallest accepted share is 0.65 (Sec. 4.2.4)", "0.65",
               min(ip_ratio[t] for t in below), comparison="at_least", tol=0, basis="a lower bound",

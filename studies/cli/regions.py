@@ -15,13 +15,14 @@ import numpy as np
 import gaitsynth as gs
 
 from ...models.ranger import NOMINAL_VELOCITY
-from ...regions.measures import extended_area_ratios, two_step_ratio, viable_not_controllable
+from ...regions.convergence import SequenceLimit, paired_limits
+from ...regions.measures import extended_area_ratios, two_step_ratio
 from ...regions.multistep import GUESS_GAITS
 from ...regions.one_step import MAX_STATE_RANGE, make_domain
 from ...regions.parameters import parse_axis
 from ...regions.plane import solved_rows
 from ...regions.plotting import STATE_LABEL, sequence_figure
-from ...regions.sequences import check_target
+from ...regions.sequences import AUTO_N_MAX, AUTO_SOLVE_BUDGET, check_target
 from ...regions.stones import MAX_STONES
 from ..plots import save_figure
 from ..progress import Progress
@@ -40,7 +41,10 @@ def add(sub: Any) -> None:
     add_model_args(p)
     p.add_argument("--target", action="append", metavar="V|LO:HI",
                    help="target velocity or interval (repeat for a union)")
-    p.add_argument("--n-max", type=integer("--n-max", low=1, high=200), help="largest n (1..200; default 20, 3D IP 4)")
+    p.add_argument("--n-max", type=n_max_arg,
+                   help=f"largest n: 1..{AUTO_N_MAX}, or 'auto' (the default for the 2D models: on until C_n and V_n "
+                   f"have converged, at most {AUTO_N_MAX} steps and {AUTO_SOLVE_BUDGET:,} NLP solves); 3D IP 1..8, default 4; "
+                   "--terrain 1..8, default 3")
     p.add_argument("--resolution", type=integer("--resolution", low=3, high=100_001),
                    help="state samples (3..100001; default 1001; 3D IP: samples per axis 3..101, default 13)")
     p.add_argument("--state-max", type=number("--state-max", low=0, strict=True, high=MAX_STATE_RANGE),
@@ -88,6 +92,11 @@ def add(sub: Any) -> None:
     p.set_defaults(handler=run)
 
 
+def n_max_arg(text: str) -> int | str:
+    """The ``--n-max`` type: ``auto`` or an integer 1..AUTO_N_MAX."""
+    return "auto" if text == "auto" else integer("--n-max", low=1, high=AUTO_N_MAX)(text)
+
+
 def terrain_arg(text: str) -> gs.Terrain:
     """The ``--terrain`` type: stones ``LO:HI`` separated by commas."""
     try:
@@ -119,7 +128,7 @@ def parse_target(texts: list[str] | None, model_name: str) -> gs.IntervalSet:
 def outside_viable(target: gs.IntervalSet, viable: gs.RegionSequence, name: str) -> None:
     """Refuse a target outside V_∞: no state walks on from it, so "controllable to it" would
     contradict C_n ⊂ V_∞ (a usage error naming --target and V_∞)."""
-    if not viable.check() and viable.converged_at is not None:
+    if not viable.check() and viable.limit.known:
         h = float(np.max(np.diff(viable.domain.samples)))
         inside = all(bool(viable.infinity.contains(np.array([lo, hi]), tol=h).all()) for lo, hi in target.intervals)
         if not inside:
@@ -139,6 +148,14 @@ class RegionsRun:
     @property
     def sequences(self) -> list[gs.RegionSequence]:
         return [s for s in (self.controllable, self.viable, self.strict) if s is not None]
+
+    def limits(self) -> tuple[SequenceLimit, SequenceLimit]:
+        """What is known of C_∞ and V_∞, each with the bounds the other proves
+        (:func:`~gaitsynth.regions.convergence.paired_limits`)."""
+        c, v = self.controllable, self.viable
+        h = float(np.max(np.diff(v.domain.samples)))
+        viable_target = v.limit.known and self.target.issubset(v.limit.set, tol=h)   # type: ignore[arg-type]
+        return paired_limits(c.limit, v.limit, c.settings.tol, target_viable=bool(viable_target))
 
     def checks(self) -> list[str]:
         """The failed self-checks of all sequences (C_n ⊂ V_∞ included)."""
@@ -164,9 +181,21 @@ class RegionsRun:
         return out
 
 
-def _sets_json(seq: gs.RegionSequence, start: int) -> dict[str, Any]:
-    out = {str(n): seq.sets[n].to_list() for n in range(start, len(seq.sets))}
-    out["inf"] = seq.infinity.to_list()
+def _sets_json(seq: gs.RegionSequence, start: int, limit: SequenceLimit | None = None) -> dict[str, Any]:
+    """X_start..X_n and ``"inf"``: X_∞ where it is known, ``null`` where it is not."""
+    limit = limit or seq.limit
+    out: dict[str, Any] = {str(n): seq.sets[n].to_list() for n in range(start, len(seq.sets))}
+    out["inf"] = limit.set.to_list() if limit.set is not None else None
+    return out
+
+
+def undefined_claims(c: SequenceLimit, v: SequenceLimit) -> dict[str, str]:
+    """Why each claim measure built on a limit that is not known is null."""
+    out = {}
+    if not c.known:
+        out["two_step_ratio"] = out["extended_area_ratio"] = f"C_∞ not known: {c.reason}"
+    if not (c.known and v.known):
+        out["viable_not_controllable"] = ("C_∞" if not c.known else "V_∞") + f" not known: {(c if not c.known else v).reason}"
     return out
 
 
@@ -192,29 +221,33 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
         ext[name] = block
         area[name] = {str(n): r.measure for n, r in enumerate(regions) if r is not None}
         area[name]["inf"] = c.extended_infinity(name).measure
-    lo_est, hi_est = c.limit_estimate()
+    c_lim, v_lim = res.limits()
+    undefined = undefined_claims(c_lim, v_lim)
     resolved = areas_resolved(c)
     doc: dict[str, Any] = {
         "model": res.name,
         "params": model_params(res.model),
         "target": res.target.to_list(),
-        "controllable": _sets_json(c, 1),
+        "controllable": _sets_json(c, 1, c_lim),
         "converged_at": c.converged_at,
         "extended_converged_at": c.extended_converged_at,
         "truncated": c.truncated,
-        "limit_estimate": {"lo": lo_est, "hi": hi_est},
+        "limit": c_lim.to_json(),
         "growth": [list(b) for b in c.growth()],
-        "viable": _sets_json(v, 0),
+        "viable": _sets_json(v, 0, v_lim),
         "viable_converged_at": v.converged_at,
+        "viable_limit": v_lim.to_json(),
         "extended": ext,
         "area": area,
         "area_resolved": resolved,
         "claims": {
-            "two_step_ratio": two_step_ratio(c) if c.converged_at is not None else None,   # C_∞ unknown otherwise
-            "extended_area_ratio": ({k: extended_area_ratios(c, k) for k in res.model.control_names}
-                                    if c.converged_at is not None else None),
-            "viable_not_controllable": viable_not_controllable(v, c),
+            "two_step_ratio": None if "two_step_ratio" in undefined else two_step_ratio(c),
+            "extended_area_ratio": (None if "extended_area_ratio" in undefined or c.extended_converged_at is None
+                                    else {k: extended_area_ratios(c, k) for k in res.model.control_names}),
+            "viable_not_controllable": (None if "viable_not_controllable" in undefined
+                                        else v_lim.set.difference(c_lim.set).measure),   # type: ignore[union-attr]
         },
+        "claims_undefined": undefined,
         "state_range": [c.domain.state_lo, c.domain.state_hi],
         "solver": res.solver(),
         "checks": res.checks(),
@@ -239,44 +272,50 @@ def _ratio(value: float, denominator: str) -> str:
     return f"{value:.4f}" if np.isfinite(value) else f"undefined ({denominator} = 0)"
 
 
+def limit_line(sym: str, lim: SequenceLimit) -> str:
+    """One line on what is known of X_∞: the set and how it is known, or its bounds."""
+    if lim.known:
+        how = {"converged": f"C_n stop changing at n = {lim.at}".replace("C", sym),
+               "extrapolated": f"geometric limit of the ends, error <= {lim.error:.2g}",
+               "bounded": lim.reason}[lim.status]
+        return f"{sym}_∞ = {lim.set} ({how})"
+    bounds = [f"{lim.inner} ⊂ {sym}_∞" if lim.inner is not None else "",
+              f"{sym}_∞ ⊂ {lim.outer}" if lim.outer is not None else ""]
+    return f"{sym}_∞ not reached by n_max = {lim.n}: " + ", ".join(b for b in bounds if b)
+
+
 def regions_summary(res: RegionsRun) -> str:
     """A readable account of the run for the terminal."""
-    c, v = res.controllable, res.viable
+    c = res.controllable
     lines = [f"model {res.name} {res.model.params}", f"target C_0 = {res.target}"]
     for n in sorted({1, 2, 3, c.n} & set(range(c.n + 1))):
         lines.append(f"  C_{n:<3} = {c.sets[n]}")
-    if c.truncated:
-        lines.append(f"  C_n reached the end of the computed state range ({c.domain.state_hi:g}) at n = {c.n}: "
-                     "not converged, it grows (upper ends: " + ", ".join(f"{b[1]:.4g}" for b in c.growth()[1:]) + ")")
-    elif c.converged_at is None:
-        lo, hi = c.limit_estimate()
-        estimate = (f"Aitken estimate of the limit: [{lo:.6g}, {hi:.6g}]" if np.isfinite([lo, hi]).all()
-                    else "no limit estimate (it needs three sets: --n-max >= 3)")
-        lines.append(f"  not converged by n_max = {c.n}; {estimate}")
-    else:
-        lines.append(f"  C_∞ = C_{c.converged_at} = {c.infinity}  "
-                     f"(extended regions stop changing at n = {c.extended_converged_at})")
-    lines.append("  μ(C_2)/μ(C_∞) = " + (_ratio(two_step_ratio(c), "μ(C_∞)") if c.converged_at is not None
-                                         else f"undefined (C_∞ not reached by n_max = {c.n})"))
+    c_lim, v_lim = res.limits()
+    lines.append("  " + limit_line("C", c_lim))
+    lines.append("  μ(C_2)/μ(C_∞) = " + (_ratio(two_step_ratio(c), "μ(C_∞)") if c_lim.known
+                                         else "undefined (C_∞ not known)"))
     if not areas_resolved(c):
         lines.append(f"  note: the {len(c.domain.samples)} state samples do not resolve the sets (a piece narrower than "
                      "two spacings): the extended areas below are rough; raise --resolution")
+    ext_known = c_lim.known and c.extended_converged_at is not None
     for k in res.model.control_names:
         r = extended_area_ratios(c, k)
-        last = "∞" if c.converged_at is not None else str(c.n)
-        ratio = (_ratio(r["2"], f"area(C̄_∞^{k})") if c.converged_at is not None and "2" in r
+        last = "∞" if ext_known else str(c.n)
+        ratio = (_ratio(r["2"], f"area(C̄_∞^{k})") if ext_known and "2" in r
                  else f"undefined (C̄_∞^{k} not reached by n_max = {c.n})")
         lines.append(f"  μ(C̄_2^{k})/μ(C̄_∞^{k}) = {ratio}   area(C̄_{last}^{k}) = {c.extended_infinity(k).measure:.6g}")
-    if v.converged_at is not None:
-        lines.append(f"  V_∞ = {v.infinity} (V_n stops changing at n = {v.converged_at});  "
-                     f"μ(V_∞ \\ C_∞) = {viable_not_controllable(v, c):.3g}")
+    lines.append("  " + limit_line("V", v_lim))
+    if c_lim.known and v_lim.known:
+        lines.append(f"  μ(V_∞ \\ C_∞) = {v_lim.set.difference(c_lim.set).measure:.3g}")   # type: ignore[union-attr]
     else:
-        lines.append(f"  V_∞ not reached by n_max = {v.n}: V_{v.n} = {v.infinity} (an outer bound of V_∞);  "
-                     f"μ(V_{v.n} \\ C_{c.n}) = {viable_not_controllable(v, c):.3g}")
+        lines.append("  μ(V_∞ \\ C_∞) undefined (" + ("C_∞" if not c_lim.known else "V_∞") + " not known)")
+    for sym, lim in (("C", c_lim), ("V", v_lim)):
+        if not lim.known:
+            lines.append(f"WARNING: {sym}_∞ not reached: {lim.reason}; the claims built on it are undefined")
     if res.strict is not None:
         conv = res.strict.converged_at
-        lines.append(f"  Ĉ_∞ = {res.strict.infinity} " + (f"(converged at {conv})" if conv is not None
-                                                           else f"(not converged by n_max = {res.strict.n})"))
+        lines.append(f"  Ĉ_∞ = {res.strict.infinity} (converged at {conv})" if res.strict.limit.known
+                     else f"  Ĉ_∞ not reached by n_max = {res.strict.n} (last: {res.strict.last})")
     s = res.solver()
     lines.append(f"solver: {s['nlp_solves']} NLP solves, {s['failures']} failures, "
                  f"{s['infeasible']} infeasible, {s['seconds']:.2f} s in IPOPT/SQP"
@@ -341,19 +380,20 @@ def run(args: argparse.Namespace) -> int:
     target = parse_target(args.target, args.model)
     if args.param_axis:
         return run_parameter_axis(args, model, target)
-    kw = {"n_max": args.n_max or 20, "resolution": args.resolution or 1001, "state_max": args.state_max}
+    kw = {"n_max": args.n_max or "auto", "resolution": args.resolution or 1001, "state_max": args.state_max}
+    steps = AUTO_N_MAX if kw["n_max"] == "auto" else kw["n_max"]
     show = None if args.json != "-" else False
     check_target(model, make_domain(model, kw["resolution"], kw["state_max"]), target)   # before any work
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # failed invariants are reported below
-        with Progress("viable", kw["n_max"], enabled=show) as bar:
+        with Progress("viable", steps, enabled=show) as bar:
             v = gs.viable(model, progress=bar.update, **kw)
         outside_viable(target, v, args.model)
-        with Progress("controllable", kw["n_max"], enabled=show) as bar:
+        with Progress("controllable", steps, enabled=show) as bar:
             c = gs.controllable(model, target, progress=bar.update, **kw)
         s = None
         if args.strict:
-            with Progress("strict", kw["n_max"], enabled=show) as bar:
+            with Progress("strict", steps, enabled=show) as bar:
                 s = gs.strict(model, target, progress=bar.update, **kw)
     res = RegionsRun(args.model, model, target, c, v, s)
     emit_json(args.json, regions_json(res), indent=None)
@@ -375,7 +415,7 @@ def run_parameter_axis(args: argparse.Namespace, model: Any, target: gs.Interval
         if isinstance(model, gs.Bounded):
             raise UsageError("--param-axis does not combine with --v-min/--v-max")
         with Progress(f"{name} axis", len(values), enabled=None if args.json != "-" else False) as bar:
-            res = gs.parameter_regions(base, name, values, target, n_max=args.n_max or 20,
+            res = gs.parameter_regions(base, name, values, target, n_max=20 if args.n_max in (None, "auto") else args.n_max,
                                        resolution=args.resolution or 41, progress=bar.update)
     except gs.GaitsynthError as exc:
         raise UsageError(str(exc).replace("param-axis", "--param-axis"), literal=True) from None
@@ -425,6 +465,8 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
     res = args.resolution or 13
     if res > 101:
         raise UsageError(f"--resolution for ip3d is the lean and speed samples per axis, 3..101; got {res}")
+    if args.n_max == "auto":
+        raise UsageError("--n-max auto applies to the 2D models; for --model ip3d give 1..8")
     n_max = args.n_max or 4
     if n_max > 8:
         raise UsageError(f"--n-max for ip3d must be in 1..8 (one NLP per step count and state), got {n_max}")
@@ -497,6 +539,8 @@ def run_stones(args: argparse.Namespace, model: Any) -> int:
     if k >= terrain.n_stones:
         raise UsageError(f"--goal-stone must be in 0..{terrain.n_stones - 1} (the terrain has {terrain.n_stones} "
                          f"stone(s), numbered from 0), got {k}")
+    if args.n_max == "auto":
+        raise UsageError("--n-max auto does not combine with --terrain; give 1..8")
     n_max = args.n_max or 3
     if n_max > 8:
         raise UsageError(f"--n-max with --terrain must be in 1..8 (the stone sequences grow with n), got {n_max}")

@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     doc = {"model": args.model, "noise": args.noise, "pushoff_rule": args.pushoff_rule,
            "M_star": limit.M_star, "M_star_bracket": list(limit.bracket),
            "M_star_nominal": limit.M_star_nominal, "nominal": nominal,
-           "m": m, "kernel": kernel.infinity.intervals.tolist(), "kernel_converged": kernel.converged_at is not None,
+           "m": m, "kernel": kernel.last.intervals.tolist(), "kernel_converged": kernel.limit.known,
            "controllers": controllers, "controllers_skipped": skipped,
            "solver": {"limit": {**limit.log, "evaluations": len(limit.evaluations), "undecided": limit.undecided},
                       "kernel": {k: kernel.log.get(k) for k in ("nlp_solves", "failures", "infeasible", "seconds")}}}
@@ -106,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
               f"{len(limit.evaluations)} kernels, {limit.undecided} undecided)")
         if limit.M_star_nominal is not None:
             print(f"M*_{args.noise} keeping the nominal gait {nominal:g}: {limit.M_star_nominal:.5f}")
-        print(f"K(m_{args.noise} = {m:.5g}) = {kernel.infinity}")
+        print(f"K(m_{args.noise} = {m:.5g}) = {kernel.infinity}" if kernel.limit.known
+              else f"K(m_{args.noise} = {m:.5g}) not reached by n_max = {kernel.n}: K_{kernel.n} = {kernel.last} contains it")
         if skipped:
             print(f"controllers: none ({skipped})")
         for row in controllers:

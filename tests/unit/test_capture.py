@@ -40,10 +40,13 @@ def test_capture_regions_match_koolen_to_1e_6(step_max, t_min):
     assert seq.check() == []          # the grid probe agrees
 
 
-def test_aitken_limit_and_viable_set_are_d_infinity():
+def test_extrapolated_limit_and_viable_set_are_d_infinity():
     model = LIPCapture(step_max=0.8, t_min=0.3)
     c = gs.controllable(model, 0.0, n_max=6, resolution=11)
-    assert c.limit_estimate()[1] == pytest.approx(capture_radius(math.inf, 0.8, 0.3), abs=1e-6)
+    d_inf = capture_radius(math.inf, 0.8, 0.3)
+    assert c.limit.status == "extrapolated"
+    assert c.infinity.bounds[1] == pytest.approx(d_inf, abs=1e-6)          # Koolen's d_∞ (issue #38, case 2)
+    assert abs(c.infinity.bounds[1] - d_inf) <= c.limit.error               # inside its own bound
     grid = gs.viable(model, n_max=60, engine="grid", resolution=401)
     h = float(np.diff(grid.domain.samples)[0])
     assert grid.infinity.bounds[1] == pytest.approx(capture_radius(math.inf, 0.8, 0.3), abs=2 * h)

@@ -34,8 +34,10 @@ def test_no_ratio_to_a_c_infinity_not_reached(capsys, tmp_path):
     doc = json.loads(target.read_text())
     assert doc["converged_at"] is None and doc["claims"]["two_step_ratio"] is None
     assert doc["claims"]["extended_area_ratio"] is None
-    assert "μ(C_2)/μ(C_∞) = undefined (C_∞ not reached by n_max = 1)" in out
-    assert "V_∞ not reached by n_max = 1: V_1 = " in out and "stops changing at n = None" not in out
+    assert "μ(C_2)/μ(C_∞) = undefined (C_∞ not known)" in out
+    assert "V_∞ not reached by n_max = 1: " in out and "stops changing at n = None" not in out
+    assert "WARNING: C_∞ not reached" in out and doc["controllable"]["inf"] is None
+    assert doc["claims"]["viable_not_controllable"] is None and "viable_not_controllable" in doc["claims_undefined"]
     assert "area(C̄_1^x)" in out and "area(C̄_∞^x)" not in out
 
 
@@ -46,7 +48,8 @@ def test_a_converged_run_keeps_its_ratios(capsys, tmp_path):
     doc = json.loads(target.read_text())
     assert code == 0 and doc["converged_at"] is not None
     assert 0 < doc["claims"]["two_step_ratio"] <= 1 and doc["claims"]["extended_area_ratio"]["x"]["inf"] == 1.0
-    assert "V_n stops changing at n = " in out
+    assert "V_n stop changing at n = " in out and "WARNING" not in out
+    assert doc["limit"]["status"] == "converged" and doc["controllable"]["inf"] == doc["limit"]["set"]
 
 
 def test_two_step_ratio_of_one_unconverged_set_is_undefined():

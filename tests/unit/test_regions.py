@@ -147,8 +147,10 @@ def test_lip_with_minimum_step_time_converges_to_4_23():
     seq = RegionEngine(m, RegionSettings(resolution=101, n_max=20)).controllable(IntervalSet.point(0.3))
     bound = lip2d.velocity_bound_4_23(m.params.x_max, 0.5)
     assert bound == pytest.approx(1.27, abs=0.005)
-    assert seq.infinity.bounds[1] <= bound + 1e-9
-    assert seq.limit_estimate()[1] == pytest.approx(bound, abs=1e-3)
+    assert seq.last.bounds[1] <= bound + 1e-9
+    assert seq.limit.status == "extrapolated"                                # a verified geometric tail
+    assert seq.infinity.bounds[1] == pytest.approx(bound, abs=seq.limit.error + 1e-7)
+    assert seq.limit.error < 1e-4
     assert seq.sets[2].bounds[1] == pytest.approx(0.82, abs=0.01)          # Sec. 4.2.4
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from gaitsynth.regions import nlp as nlp_module
 from gaitsynth.regions import one_step as one_step_module
+from gaitsynth.regions.measures import two_step_ratio
 from gaitsynth.regions.multistep import MultiStepNLP
 from gaitsynth.regions.probe import ProbeSettings, distance_outside
 from gaitsynth.regions.sequences import RegionEngine, RegionSettings
@@ -179,12 +180,14 @@ def test_controllable_regions_of_a_viable_target_lie_in_the_viable_set():
     assert c.check(viable=v) == []
     shrunk = dataclasses.replace(v, sets=[v.sets[0], gs.IntervalSet([[0.2, 0.5]])], converged_at=1)
     messages = c.check(viable=shrunk)
-    assert any("not inside V_∞" in m for m in messages)
+    assert any("not inside V_1" in m for m in messages)
 
 
-def test_limit_estimate_contains_the_last_set_and_stays_in_range():
+def test_an_unconverged_limit_is_not_reported_and_carries_its_bounds():
     c = gs.controllable(gs.IP2D(), 0.99, n_max=3, resolution=11)
-    lo, hi = c.limit_estimate()
-    assert lo <= c.sets[3].bounds[0] and c.sets[3].bounds[1] <= hi <= 1.0
+    assert c.limit.status == "not_converged" and c.limit.set is None
+    assert c.limit.inner == c.sets[3]
+    with pytest.raises(gs.ConvergenceError, match="not known"):
+        c.infinity  # noqa: B018
     short = gs.controllable(gs.IP2D(), 0.3, n_max=1, resolution=5)
-    assert np.isnan(short.limit_estimate()).all()
+    assert not short.limit.known and np.isnan(two_step_ratio(short))
