@@ -270,8 +270,11 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
 class PlaneGrid(Result):
     """Membership of grid states in C_1..C_n_max: ``steps[i, j]`` is the fewest steps k <= n_max
     of a replay-verified plan from (gammas[i], speeds[j]) to the goal, 0 where the solvers found
-    none, -1 outside V_0.  ``unresolved`` counts the points with no plan where some solve ended
-    in a failure other than a detected infeasibility (a local solver's "don't know");
+    none, -1 outside V_0.  A state with no plan is *undecided* (:attr:`undecided`), not proved
+    outside: the NLPs are local and no certificate of infeasibility is computed, so μ(C_n) by
+    :meth:`area` is an inner bound (only -1, outside V_0, is proved outside).  ``unresolved``
+    counts those of them where some solve ended in a failure other than a locally detected
+    infeasibility (a local solver's "don't know");
     ``mirrored_rows`` the lean rows read from their mirror image instead of solved
     (:func:`mirror_partners`; their unresolved points are counted again)."""
 
@@ -289,6 +292,20 @@ class PlaneGrid(Result):
 
     def mask(self, n: int) -> np.ndarray:
         return (self.steps >= 1) & (self.steps <= n)
+
+    @property
+    def undecided(self) -> int:
+        """States in V_0 with no plan within n_max steps: not shown to be in C_n_max, not proved outside."""
+        return int((self.steps == 0).sum())
+
+    def lost_to(self, looser: PlaneGrid) -> np.ndarray:
+        """The monotonicity self-check against a grid of looser limits (the same goal and
+        states): the states with a plan of k steps here and none of k or fewer steps there.  A plan
+        within the stricter limits is within the looser ones, so every such state is one the
+        looser grid's solvers missed (an empty mask: monotone)."""
+        if self.steps.shape != looser.steps.shape or self.n_max != looser.n_max:
+            raise GaitsynthError("lost_to needs grids of the same states and n_max")
+        return (self.steps >= 1) & ((looser.steps == 0) | (looser.steps > self.steps))
 
     def area(self, n: int) -> float:
         """μ(C_n) by counting cells (each grid state stands for one cell)."""
@@ -327,7 +344,8 @@ class PlaneGrid(Result):
         return {"goal": dataclasses.asdict(self.goal), "gammas": self.gammas.tolist(),
                 "speeds": self.speeds.tolist(), "steps_needed": self.steps.tolist(),
                 "area": {str(n): self.area(n) for n in range(1, self.n_max + 1)},
-                "unresolved_points": self.unresolved, "mirrored_rows": self.mirrored_rows}
+                "unresolved_points": self.unresolved, "undecided_points": self.undecided,
+                "mirrored_rows": self.mirrored_rows}
 
     def plot(self, ax: Any = None) -> Any:
         """The fewest steps to the goal per grid cell (C_n is the union of the colours up to n),
@@ -508,8 +526,17 @@ def mirror_partners(model: IP3D, goal: Goal, gammas: Sequence[float] | np.ndarra
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,
                     bounds: StepTimeBounds, compiled: bool | None, compile_horizon: int, cold_guesses: int
                     ) -> tuple[list[int], int]:
-    """Fewest steps per speed on one lean row, and how many states stayed undecided."""
+    """Fewest steps per speed on one lean row, and how many states stayed undecided.
+
+    With safeguards looser than the defaults (``bounds`` admits every plan that
+    :class:`StepTimeBounds` ``()`` admits) a state left without a plan is tried once more with
+    the default safeguards' solvers: a plan feasible under the stricter bounds is feasible under
+    the looser ones (and is replayed all the same), so loosening a safeguard never loses a state
+    the default grid has (issue #38: ``--min-step-time 0`` had dropped (±0.514, 0.643))."""
     solvers, fine = _row_solvers(model, goal.kind, bounds, compiled, compile_horizon)
+    default = StepTimeBounds()
+    stricter = (None if bounds == default or not looser_than(bounds, default)
+                else _row_solvers(model, goal.kind, default, compiled, compile_horizon))
     out = [0] * len(speeds)
     unresolved = 0
     warm: list[Plan | None] = [None] * n_max
@@ -536,8 +563,31 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
                     break
             if out[j]:
                 break
+        if out[j] == 0 and stricter is not None:
+            out[j] = _plan_steps(model, goal, state, n_max, stricter, cold_guesses)
         unresolved += int(out[j] == 0 and doubtful)
     return out, unresolved
+
+
+def looser_than(bounds: StepTimeBounds, other: StepTimeBounds) -> bool:
+    """Whether every plan within ``other``'s safeguards is within ``bounds``'."""
+    return bounds.min_step_time <= other.min_step_time and bounds.max_stance_time >= other.max_stance_time
+
+
+def _plan_steps(model: IP3D, goal: Goal, state: tuple[float, float], n_max: int,
+                row_solvers: tuple[_OnDemand, _OnDemand], cold_guesses: int) -> int:
+    """The fewest steps of a replay-verified plan the given solvers find from ``state`` with the
+    cold guesses (0: none)."""
+    solvers, fine = row_solvers
+    for k in range(n_max):
+        for guess in range(cold_guesses):
+            plan = solvers[k].solve(state, goal, guess)
+            if not plan.success:
+                continue
+            if _replayed(model, goal, state, plan) or ((plan := fine[k].solve(state, goal, plan)).success
+                                                       and _replayed(model, goal, state, plan)):
+                return k + 1
+    return 0
 
 
 class _OnDemand:

@@ -34,6 +34,12 @@ AUTO_N_MAX = 1000
 """The most steps ``n_max="auto"`` computes (the IP with p_max = 0.05 converges at 36, the LIP
 with l_max = 1.01 at ~195)."""
 
+RESOLVABLE = 100
+"""The narrowest set the engine computes, in units of the NLPs' replay tolerance
+(``NLPSettings.verify_tol``, 1e-7): a C_1 or V_1 narrower than that (but not a point) is refused,
+its ends could be off by a sizeable part of its width (Koolen's capture regions with
+step_max = 1e-9 came out twice too wide)."""
+
 AUTO_SOLVE_BUDGET = 2_000_000
 """The most NLP solves ``n_max="auto"`` spends before it stops with the sets not converged."""
 
@@ -176,11 +182,10 @@ class RegionSequence(Result):
         probe = self.log.get("probe")
         if isinstance(probe, dict):
             failed += list(probe.get("messages", []))
-        outer = viable.last if viable is not None else None   # V_m ⊃ V_∞, reached or not
-        if outer is not None and self.kind == "controllable" and self.target.issubset(outer, tol=h + tol):
-            for n in range(1, len(self.sets)):   # a viable target: every C_n lies in V_∞ ⊂ V_m
-                if not self.sets[n].issubset(outer, tol=h + tol):
-                    failed.append(f"C_{n} = {self.sets[n]} not inside V_{viable.n} = {outer}")
+        if viable is not None and self.kind == "controllable" and self.target.issubset(viable.last, tol=h + tol):
+            for n in range(1, len(self.sets)):   # a viable target: every C_n lies in V_∞ ⊂ V_m (reached or not)
+                if not self.sets[n].issubset(viable.last, tol=h + tol):
+                    failed.append(f"C_{n} = {self.sets[n]} not inside V_{viable.n} = {viable.last}")
         return failed
 
     def plot(self, ax: Any = None, control: str | None = None, ns: Any = None) -> Any:
@@ -285,6 +290,7 @@ class RegionEngine:
         if first is None:
             first = OneStepRegion(IntervalSet.empty(), {k: ExtendedRegion.empty(k, self.domain.samples) for k in controls})
         sets = [target, first.projection.union(target)]
+        self._resolvable(sets[1], "C_1")
         ext: dict[str, list[ExtendedRegion | None]] = {k: [None, v] for k, v in first.extended.items()}
         conv = ext_conv = None
         truncated = False
@@ -333,6 +339,8 @@ class RegionEngine:
                 ext[k].append(close_gaps(self.nlp, self.domain, step.extended[k], self.landing(sets[-1])) if step
                               else ExtendedRegion.empty(k, self.domain.samples))
             sets.append(step.projection if step else IntervalSet.empty())
+            if n == 1:
+                self._resolvable(sets[1], f"{'V' if kind == 'viable' else 'Ĉ'}_1")
             conv, ext_conv = self._convergence(sets, ext, conv, ext_conv)
             truncated = kind == "strict" and self._truncated(sets[-1])
             if truncated:
@@ -364,6 +372,19 @@ class RegionEngine:
         """Ĉ_n = Ĉ(Ĉ_{n-1}), Ĉ_0 = C_0 (eq. 2.6): reach the target in exactly n steps."""
         self.check_target(target)
         return self._iterate("strict", target, progress, controls)
+
+    def _resolvable(self, first: IntervalSet, name: str) -> None:
+        """Refuse a first set narrower than :data:`RESOLVABLE` times the replay tolerance (a point
+        is fine): the tolerances do not scale below it, so the answer would be wrong, not small."""
+        if first.is_empty:
+            return
+        lo, hi = first.bounds
+        floor = RESOLVABLE * self.settings.nlp.verify_tol
+        if 0 < hi - lo < floor:
+            raise GaitsynthError(f"{name} = [{lo:.9g}, {hi:.9g}] is {hi - lo:.2g} wide, narrower than the boundary NLPs "
+                                 f"resolve ({RESOLVABLE} x their replay tolerance verify_tol = "
+                                 f"{self.settings.nlp.verify_tol:g}): the limits make the regions too small to compute "
+                                 f"(rescale the model, or loosen the limit that makes them so small)")
 
     def _spent(self, kind: Kind, sets: list[IntervalSet], ext_conv: int | None) -> bool:
         """With ``n_max="auto"``: stop where the NLP budget is spent, or where the sets' limit is

@@ -189,6 +189,11 @@ def _sets_json(seq: gs.RegionSequence, start: int, limit: SequenceLimit | None =
     return out
 
 
+def viable_not_controllable_measure(c: SequenceLimit, v: SequenceLimit) -> float | None:
+    """μ(V_∞ \\ C_∞) (Claim A) where both limits are known, else ``None``."""
+    return None if c.set is None or v.set is None else v.set.difference(c.set).measure
+
+
 def undefined_claims(c: SequenceLimit, v: SequenceLimit) -> dict[str, str]:
     """Why each claim measure built on a limit that is not known is null."""
     out = {}
@@ -244,8 +249,7 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
             "two_step_ratio": None if "two_step_ratio" in undefined else two_step_ratio(c),
             "extended_area_ratio": (None if "extended_area_ratio" in undefined or c.extended_converged_at is None
                                     else {k: extended_area_ratios(c, k) for k in res.model.control_names}),
-            "viable_not_controllable": (None if "viable_not_controllable" in undefined
-                                        else v_lim.set.difference(c_lim.set).measure),   # type: ignore[union-attr]
+            "viable_not_controllable": viable_not_controllable_measure(c_lim, v_lim),
         },
         "claims_undefined": undefined,
         "state_range": [c.domain.state_lo, c.domain.state_hi],
@@ -305,8 +309,8 @@ def regions_summary(res: RegionsRun) -> str:
                  else f"undefined (C̄_∞^{k} not reached by n_max = {c.n})")
         lines.append(f"  μ(C̄_2^{k})/μ(C̄_∞^{k}) = {ratio}   area(C̄_{last}^{k}) = {c.extended_infinity(k).measure:.6g}")
     lines.append("  " + limit_line("V", v_lim))
-    if c_lim.known and v_lim.known:
-        lines.append(f"  μ(V_∞ \\ C_∞) = {v_lim.set.difference(c_lim.set).measure:.3g}")   # type: ignore[union-attr]
+    if (vnc := viable_not_controllable_measure(c_lim, v_lim)) is not None:
+        lines.append(f"  μ(V_∞ \\ C_∞) = {vnc:.3g}")
     else:
         lines.append("  μ(V_∞ \\ C_∞) undefined (" + ("C_∞" if not c_lim.known else "V_∞") + " not known)")
     for sym, lim in (("C", c_lim), ("V", v_lim)):
@@ -512,7 +516,9 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
         print(f"wrote {path}", file=sys.stderr)
     if args.json != "-":
         print(f"3D IP, goal {goal.label()}: " + ", ".join(f"μ(C_{n}) = {grid.area(n):.4f}" for n in range(1, n_max + 1))
-              + f"; {grid.unresolved} grid state(s) left undecided by the solver")
+              + " (inner bounds)")
+        print(f"  {grid.undecided} grid state(s) in V_0 without a plan within {n_max} steps: undecided (the NLPs are "
+              f"local; none is proved outside), {grid.unresolved} of them after a solver failure")
     return 0
 
 
