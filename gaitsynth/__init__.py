@@ -51,6 +51,8 @@ from .models import (
     ranger_nominal,
 )
 from .models.bounded import Bounded
+from .models.builder import Outcome, step_model
+from .models.checks import ModelCheck, check_model
 from .models.noise import Noise, NoisyModel
 from .models.ranger import ranger_model as _ranger_model
 from .models.walker_gaits import PassiveGait
@@ -197,6 +199,7 @@ __all__ = [
     "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
     "IP2D", "LIP2D", "IP3D", "LIPCapture", "capture_radius", "Bounded",
     "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
+    "step_model", "Outcome", "check_model", "ModelCheck",
     # regions
     "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "ProbeSettings", "RegionSequence",
     "ParameterRegions", "parameter_regions", "as_target", "controllable", "viable",

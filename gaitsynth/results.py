@@ -13,12 +13,12 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import enum
-import importlib
 import io
 import json
 import math
 import types
 import typing
+import warnings
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -37,22 +37,64 @@ def _path(cls: type) -> str:
 
 
 def _resolve(path: str) -> Any:
-    """The class named by ``module:qualname`` (imported)."""
-    module, _, qual = path.partition(":")
-    obj: Any = importlib.import_module(module)
-    for part in qual.split("."):
-        obj = getattr(obj, part)
-    return obj
+    """The class named by ``module:qualname`` or ``path/to/file.py:qualname`` (imported)."""
+    from .models.loader import resolve
+    return resolve(path)
+
+
+def _model_path(cls: type) -> str:
+    """Where a model class is found again: ``module:qualname``, or ``/abs/file.py:qualname`` for
+    a class of a script (``__main__``) or of a file loaded by path."""
+    from .models.loader import class_path
+    return class_path(cls)
 
 
 @dataclasses.dataclass(frozen=True)
 class ModelSpec:
     """A model that could not be rebuilt on load (its class is not importable here): its class
-    path, name and parameters, kept as data."""
+    path (``module:Class`` or ``file.py:Class``), name and parameters, kept as data.  The engines
+    refuse it; :meth:`rebuild` makes the model again from its class."""
 
     cls: str
     name: str
     params: dict[str, Any]
+
+    def refusal(self) -> str:
+        """The message with which the engines refuse this spec: how to pass the class instead."""
+        qual = self.cls.rpartition(":")[2] or "Model"
+        return (f"model is a saved ModelSpec of {self.cls!r} (its class could not be imported when the result was "
+                f"loaded), not a model: pass the class, e.g. spec.rebuild({qual}) after importing {qual} from its "
+                f"module, or {qual}(**spec.params); a result loads its model itself where {self.cls!r} is importable "
+                "(put its folder on sys.path)")
+
+    def rebuild(self, cls: type | None = None) -> Any:
+        """The model: ``cls(**params)`` (``cls`` default: import :attr:`cls` again).
+
+        Parameters
+        ----------
+        cls : type, optional
+            The model class.
+
+        Returns
+        -------
+        Model
+
+        Raises
+        ------
+        GaitsynthError
+            Where the class cannot be imported or does not take the parameters.
+        """
+        if cls is None:
+            try:
+                cls = _resolve(self.cls)
+            except Exception as exc:
+                raise GaitsynthError(f"cannot import {self.cls!r} ({exc}): pass the class, spec.rebuild(TheClass)") from None
+        assert cls is not None
+        params = getattr(cls, "Params", None)
+        if params is None:
+            raise GaitsynthError(f"{cls!r} is not a model class (it has no Params)")
+        hints = _hints(params)
+        return cls(params(**{k: decode(v, hints.get(k, Any)) for k, v in self.params.items()}))
 
 
 def _is_model(obj: Any) -> bool:
@@ -79,7 +121,7 @@ def encode(obj: Any) -> Any:
     if isinstance(obj, type):
         return {"__class__": _path(obj)}
     if _is_model(obj):
-        return {"__model__": _path(type(obj)), "name": obj.name, "params": encode(obj.params)}
+        return {"__model__": _model_path(type(obj)), "name": obj.name, "params": encode(obj.params)}
     if dataclasses.is_dataclass(obj):
         out: dict[str, Any] = {"__type__": _path(type(obj))}
         for f in dataclasses.fields(obj):
@@ -106,9 +148,14 @@ def _hints(cls: type) -> dict[str, Any]:
 def _model(data: dict[str, Any]) -> Any:
     try:
         cls = _resolve(data["__model__"])
-        return cls(decode(data["params"], cls.Params))
-    except Exception:
-        return ModelSpec(cls=data["__model__"], name=data.get("name", ""), params=_plain(data["params"]))
+        params = {k: v for k, v in data["params"].items() if k != "__type__"}   # the class's own Params
+        return cls(decode(params, cls.Params))
+    except Exception as exc:
+        spec = ModelSpec(cls=data["__model__"], name=data.get("name", ""), params=_plain(data["params"]))
+        warnings.warn(f"the saved result's model {spec.cls!r} could not be rebuilt ({type(exc).__name__}: {exc}); "
+                      "it loads as a ModelSpec (its regions and data are all there, but the engines need the model: "
+                      "spec.rebuild(TheClass), or make the class importable and load again)", UserWarning, stacklevel=2)
+        return spec
 
 
 def decode(data: Any, hint: Any = Any) -> Any:

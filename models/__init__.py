@@ -7,6 +7,8 @@ from __future__ import annotations
 from ..errors import GaitsynthError
 from .base import CASADI, NUMPY, Box, Equations, FailureReason, Model, Row, StepModel, StepResult, check_limit
 from .bounded import Bounded, BoundsParams
+from .builder import Outcome, step_model
+from .checks import ModelCheck, check_model
 from .ip2d import IP2D, IP2DFailure, IP2DParams
 from .ip3d import IP3D, IP3DFailure, IP3DParams
 from .lip2d import LIP2D, LIP2DFailure, LIP2DParams
@@ -20,6 +22,7 @@ __all__ = [
     "LIP2D", "LIP2DFailure", "LIP2DParams", "RANGER_LIMITS", "NominalGait", "ranger_model",
     "ranger_nominal", "IP3D", "IP3DFailure", "IP3DParams", "SimplestWalker", "WalkerFailure", "WalkerParams",
     "LIPCapture", "CaptureFailure", "CaptureParams", "capture_radius", "Bounded", "BoundsParams",
+    "step_model", "Outcome", "check_model", "ModelCheck",
 ]
 
 MODEL_LIMITS: dict[str, tuple[str, ...]] = {

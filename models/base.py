@@ -133,17 +133,25 @@ class StepResult:
 
 
 class _NumpyOps:
-    """Elementwise operations on numpy arrays (the numeric form)."""
+    """Elementwise operations on numpy arrays (the numeric form).
+
+    Both namespaces offer ``sin``, ``cos``, ``tan``, ``sqrt``, ``sinh``, ``cosh``, ``exp``,
+    ``log``, ``asinh``, ``atanh``, ``atan2(y, x)``, ``fmax``, ``fmin`` and the flag ``symbolic``.
+    """
 
     sin = staticmethod(np.sin)
     cos = staticmethod(np.cos)
     sqrt = staticmethod(np.sqrt)
     sinh = staticmethod(np.sinh)
     cosh = staticmethod(np.cosh)
+    tan = staticmethod(np.tan)
     exp = staticmethod(np.exp)
+    log = staticmethod(np.log)
     asinh = staticmethod(np.arcsinh)
     atanh = staticmethod(np.arctanh)
+    atan2 = staticmethod(np.arctan2)
     fmax = staticmethod(np.fmax)
+    fmin = staticmethod(np.fmin)
     symbolic = False
 
 
@@ -161,10 +169,14 @@ class _CasadiOps:
     sqrt = staticmethod(_safe_sqrt)
     sinh = staticmethod(ca.sinh)
     cosh = staticmethod(ca.cosh)
+    tan = staticmethod(ca.tan)
     exp = staticmethod(ca.exp)
+    log = staticmethod(ca.log)
     asinh = staticmethod(ca.asinh)
     atanh = staticmethod(ca.atanh)
+    atan2 = staticmethod(ca.atan2)
     fmax = staticmethod(ca.fmax)
+    fmin = staticmethod(ca.fmin)
     symbolic = True
 
 
@@ -305,10 +317,19 @@ class Model(ParamsModel, abc.ABC):
 
 
 class StepModel(Model):
-    """A model written as one set of equations (see module docstring): subclasses define the
-    class attributes, the boxes, the rows and :meth:`_equations`; the vectorised evaluation,
-    failure classification and the CasADi function are shared.  Models with events also set
-    :attr:`event_names`, :attr:`event_box` and :meth:`events`.
+    """A model whose step is written once, as equations generic in an operations namespace
+    (:data:`NUMPY` for the vectorised numeric step, :data:`CASADI` for the region NLPs), so the
+    two forms are the same equations by construction.
+
+    The short way to write one is :func:`gaitsynth.step_model` (a decorated equations function;
+    it generates the failure enum, the parameters, the boxes and the rows).  By hand, a subclass
+    defines ``name``, ``state_names``, ``control_names``, ``Failure`` (a :class:`FailureReason`
+    enum), ``Params`` (a frozen dataclass), the properties ``state_box``, ``control_box`` and
+    ``rows`` (one :class:`Row` per row expression, in order) and ``_equations(ops, state,
+    control, *, timing=True, events=())`` returning :class:`Equations`; with a ``successor``
+    encoding it overrides :meth:`encode_state` to match.  Models with events also set
+    :attr:`event_names`, :attr:`event_box` and :meth:`events`.  ``gaitsynth.check_model(model)``
+    checks all of this on random samples (docs/models.md).
     """
 
     event_names: ClassVar[tuple[str, ...]] = ()
@@ -418,8 +439,10 @@ class StepModel(Model):
     def symbolic_parts(self, w: Any) -> Equations:
         """The equations on a CasADi vector ``w = (state, control, events)``."""
         ns, nc = len(self.state_names), len(self.control_names)
-        return self._equations(CASADI, [w[i] for i in range(ns)], [w[ns + j] for j in range(nc)],
-                               events=[w[ns + nc + k] for k in range(len(self.event_names))])
+        eq = self._equations(CASADI, [w[i] for i in range(ns)], [w[ns + j] for j in range(nc)],
+                             events=[w[ns + nc + k] for k in range(len(self.event_names))])
+        self._check_lengths(eq)
+        return eq
 
     def _split(self, state: Any, control: Any) -> tuple[np.ndarray, np.ndarray]:
         s = np.asarray(state, dtype=float)
@@ -443,7 +466,24 @@ class StepModel(Model):
             eq = self._equations(NUMPY, [s[..., i] for i in range(s.shape[-1])],
                                  [u[..., j] for j in range(u.shape[-1])], timing=timing,
                                  events=[ev[..., k] for k in range(ev.shape[-1])])
+        self._check_lengths(eq)
         return eq, s.shape[:-1], ev
+
+    def _check_lengths(self, eq: Equations) -> None:
+        """Raise :class:`GaitsynthError` naming the fix where the equations return another number
+        of rows, next-state coordinates, successor coordinates or residuals than the model declares."""
+        cls = type(self).__name__
+        declared = (("rows", len(self.rows), len(eq.rows), f"one gs.Row per row expression in {cls}.rows, "
+                     "in the same order (gs.step_model generates the rows from named expressions)"),
+                    ("next_state", len(self.state_names), len(eq.next_state), f"one per state coordinate {self.state_names}"),
+                    ("residuals", len(self.event_names), len(eq.residuals), f"one per event {self.event_names}"))
+        if eq.successor is not None:
+            declared += (("successor", len(self.state_names), len(eq.successor),
+                          f"one per state coordinate {self.state_names}"),)
+        for what, want, got, fix in declared:
+            if want != got:
+                raise GaitsynthError(f"{cls}._equations returned {got} {what} expression(s) but the model declares "
+                                     f"{want}: return {fix}")
 
     def outcomes(self, state: Any, control: Any, *, tol: float = 0.0, interior: int = 0
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -508,7 +548,9 @@ class StepModel(Model):
         w = ca.SX.sym("w", ns + nc + ne)
         eq = self.symbolic_parts(w)
         inputs, names = [w[:ns], w[ns:ns + nc]], ["state", "control"]
-        outputs = [ca.vertcat(*eq.next_state), ca.vertcat(*eq.rows), eq.step_time, eq.duration]
+        nan = ca.SX(math.nan)      # a model without timing (step_time / duration None): NaN outputs
+        outputs = [ca.vertcat(*eq.next_state), ca.vertcat(*eq.rows),
+                   nan if eq.step_time is None else eq.step_time, nan if eq.duration is None else eq.duration]
         out_names = ["next_state", "g", "step_time", "duration"]
         if ne:
             inputs, names = inputs + [w[ns + nc:]], names + ["events"]

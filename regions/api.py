@@ -3,6 +3,7 @@ state by either engine, and the n-step regions of the 3D IP in the (γ0, v0) pla
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -14,8 +15,10 @@ import numpy as np
 
 from ..errors import GaitsynthError, check_int
 from ..models import StepModel
+from ..models.checks import require_step_model
 from ..models.ip3d import IP3D
 from ..models.noise import Noise
+from ..models.uncontrolled import Uncontrolled
 from .grid import GridSettings, TransitionTable, bands_from_mask, grid_sequence
 from .multistep import GUESS_GAITS, Goal, StepTimeBounds
 from .nlp import NLPSettings
@@ -135,9 +138,16 @@ def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int, resolution: i
          grid: GridSettings | None, progress: Callable[[int], None] | None,
          nlp: NLPSettings | None, noise: Noise | None = None,
          probe: ProbeSettings | None = None) -> RegionSequence:
-    if not isinstance(model, StepModel) or len(model.state_names) != 1:
+    require_step_model(model)          # a saved ModelSpec is refused with how to pass the class
+    if len(model.state_names) != 1:
         raise GaitsynthError("model must be a StepModel with a one-dimensional state "
                              "(for the 3D IP use gaitsynth.plane_regions)")
+    if not model.control_names:        # a model without controls: one fixed control, dropped after
+        if controls:
+            raise GaitsynthError(f"controls must be None for a model without controls, got {controls!r}")
+        seq = _run(kind, Uncontrolled(model), target, n_max=n_max, resolution=resolution, controls=None, engine=engine,
+                   state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp, noise=noise, probe=probe)
+        return dataclasses.replace(seq, extended={}, model=model)
     tgt = None if target is None else as_target(target)
     ctl = None if controls is None else tuple(controls)
     settings = _settings(n_max, resolution, tol, state_max, nlp, probe)
