@@ -14,12 +14,22 @@ if TYPE_CHECKING:
     from .sets import ExtendedRegion, IntervalSet
 
 __all__ = ["axes_or_new", "plot_sets", "plot_extended", "sequence_figure", "CONTROL_LABELS",
-           "STATE_LABEL", "SET_SYMBOL"]
+           "STATE_LABEL", "SET_SYMBOL", "state_label"]
 
 CONTROL_LABELS = {"x": r"step size $x_{st}$", "p": r"push-off $p$", "t": r"step time $t_{st}$"}
 STATE_LABEL = {"ip2d": r"midstance velocity $\dot\theta_0$", "ranger": r"midstance velocity $\dot\theta_0$",
                "lip2d": r"midstance velocity $v_0$", "lip-capture": r"capture point $r$ (from the stance foot)"}
 SET_SYMBOL = {"controllable": "C", "viable": "V", "strict": r"\hat{C}"}
+
+
+def state_label(model: Any) -> str:
+    """The state axis' label: the thesis' words for a built-in model, else the model's own state
+    name (``omega``), "state" only where the model has none."""
+    name = getattr(model, "name", "")
+    if name in STATE_LABEL:
+        return STATE_LABEL[name]
+    names = getattr(model, "state_names", ())
+    return str(names[0]) if len(names) == 1 else "state"
 
 
 def axes_or_new(ax: Any = None, figsize: tuple[float, float] = (6.0, 4.2)) -> Any:

@@ -135,7 +135,7 @@ class RobustnessLimit(Result):
     def plot(self, ax: Any = None) -> Any:
         """The kernels K(m) as horizontal bars against m (the kernel shrinking to the limit),
         with M* and M*_nominal marked; returns the Axes."""
-        from .plotting import STATE_LABEL, axes_or_new
+        from .plotting import axes_or_new, state_label
         ax = axes_or_new(ax)
         done = sorted((e for e in self.evaluations if e.converged), key=lambda e: e.m)
         if done and all(len(e.kernel.intervals) <= 1 for e in done):   # one interval each: a band
@@ -150,7 +150,7 @@ class RobustnessLimit(Result):
             ax.axvline(self.M_star_nominal, color="C2", ls=":", label=f"nominal kept to {self.M_star_nominal:.4f}")
             ax.axhline(self.nominal, color="k", lw=0.6)
         ax.set_xlabel(f"noise bound $m_{self.kind}$")
-        ax.set_ylabel(STATE_LABEL.get(getattr(self.model, "name", ""), "state"))
+        ax.set_ylabel(state_label(self.model))
         ax.set_title(f"robust viability kernel K(m), noise on {self.kind}")
         ax.legend(fontsize=8)
         return ax

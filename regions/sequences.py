@@ -157,9 +157,9 @@ class RegionSequence(Result):
     def plot(self, ax: Any = None, control: str | None = None, ns: Any = None) -> Any:
         """The sets X_n on the state axis (``control=None``) or the extended regions of one
         control; returns the Axes."""
-        from .plotting import STATE_LABEL, axes_or_new, plot_extended, plot_sets
+        from .plotting import axes_or_new, plot_extended, plot_sets, state_label
         ax = axes_or_new(ax)
-        label = STATE_LABEL.get(getattr(self.model, "name", ""), "state")
+        label = state_label(self.model)
         if control is None:
             return plot_sets(ax, self, ns, state_label=label)
         return plot_extended(ax, self, control, ns, state_label=label)

@@ -20,12 +20,23 @@ from ...regions.multistep import GUESS_GAITS
 from ...regions.one_step import MAX_STATE_RANGE, make_domain
 from ...regions.parameters import parse_axis
 from ...regions.plane import solved_rows
-from ...regions.plotting import STATE_LABEL, sequence_figure
+from ...regions.plotting import sequence_figure, state_label
 from ...regions.sequences import check_target
 from ...regions.stones import MAX_STONES
 from ..plots import save_figure
 from ..progress import Progress
-from .common import UsageError, add_model_args, check_compiled, emit_json, integer, model_from, number, output_dir, output_file
+from .common import (
+    UsageError,
+    add_model_args,
+    check_compiled,
+    emit_json,
+    integer,
+    is_user_model,
+    model_from,
+    number,
+    output_dir,
+    output_file,
+)
 
 EXAMPLE_TARGETS = {"ip2d": 0.3, "lip2d": 0.3, "ranger": NOMINAL_VELOCITY, "lip-capture": 0.0}
 """The thesis' example targets: 0.3 (eqs 3.17, 4.16), Ranger's nominal speed (6.2a), and for the
@@ -38,6 +49,8 @@ def add(sub: Any) -> None:
                        "the parametric boundary NLPs (thesis Sec. 2.7).  Defaults: the thesis' example target "
                        "(0.3; Ranger 0.19), n_max 20, 1001 state samples.")
     add_model_args(p)
+    p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="a parameter of the model (repeat; a user model's parameters, or a built-in model's limits)")
     p.add_argument("--target", action="append", metavar="V|LO:HI",
                    help="target velocity or interval (repeat for a union)")
     p.add_argument("--n-max", type=integer("--n-max", low=1, high=200), help="largest n (1..200; default 20, 3D IP 4)")
@@ -99,6 +112,8 @@ def terrain_arg(text: str) -> gs.Terrain:
 def parse_target(texts: list[str] | None, model_name: str) -> gs.IntervalSet:
     """``V`` or ``LO:HI`` strings -> IntervalSet (default: the thesis' example target)."""
     if not texts:
+        if model_name not in EXAMPLE_TARGETS:
+            raise UsageError(f"--target is required for --model {model_name} (it has no example target)", literal=True)
         return gs.IntervalSet.point(EXAMPLE_TARGETS[model_name])
     pieces = []
     for t in texts:
@@ -292,7 +307,7 @@ def regions_summary(res: RegionsRun) -> str:
 def regions_figures(res: RegionsRun, out_dir: str | Path) -> list[Path]:
     """Controllable, viable (and strict) figures in the thesis layout of Figs 3.4/3.5, 4.3/4.4."""
     out = Path(out_dir)
-    label = STATE_LABEL.get(res.name, "state")
+    label = state_label(res.model)
     paths = []
     tgt = ", ".join(f"{a:g}" if a == b else f"[{a:g}, {b:g}]" for a, b in res.target.intervals)
     for kind, seq in (("controllable", res.controllable), ("viable", res.viable), ("strict", res.strict)):
@@ -307,7 +322,8 @@ def regions_figures(res: RegionsRun, out_dir: str | Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    model = model_from(args)
+    model = model_from(args, user=True)
+    args.label = model.name if is_user_model(args.model) else args.model    # the JSON's "model", file names
     for flag, given, what in (
             ("--min-step-time", args.min_step_time is not None, "a safeguard of its multi-step NLPs"),
             ("--max-stance-time", args.max_stance_time is not None, "a safeguard of its multi-step NLPs"),
@@ -330,7 +346,7 @@ def run(args: argparse.Namespace) -> int:
         return run_plane(args, model)
     if args.state_max is not None and np.isfinite(model.state_box.hi[0]):
         raise UsageError(f"--state-max applies only to models with an unbounded state range (lip2d); "
-                         f"{args.model}'s is [{model.state_box.lo[0]:g}, {model.state_box.hi[0]:g}]")
+                         f"{args.label}'s is [{model.state_box.lo[0]:g}, {model.state_box.hi[0]:g}]")
     if args.goal != "upright" or args.heading != 0.0:
         raise UsageError("--goal and --heading apply only to --model ip3d")
     if args.v_min is not None or args.v_max is not None:
@@ -338,7 +354,7 @@ def run(args: argparse.Namespace) -> int:
             model = gs.Bounded(model, args.v_min, args.v_max)
         except gs.GaitsynthError as exc:
             raise UsageError(str(exc).replace("v_min", "--v-min").replace("v_max", "--v-max")) from None
-    target = parse_target(args.target, args.model)
+    target = parse_target(args.target, args.label)
     if args.param_axis:
         return run_parameter_axis(args, model, target)
     kw = {"n_max": args.n_max or 20, "resolution": args.resolution or 1001, "state_max": args.state_max}
@@ -348,14 +364,14 @@ def run(args: argparse.Namespace) -> int:
         warnings.simplefilter("ignore", RuntimeWarning)   # failed invariants are reported below
         with Progress("viable", kw["n_max"], enabled=show) as bar:
             v = gs.viable(model, progress=bar.update, **kw)
-        outside_viable(target, v, args.model)
+        outside_viable(target, v, args.label)
         with Progress("controllable", kw["n_max"], enabled=show) as bar:
             c = gs.controllable(model, target, progress=bar.update, **kw)
         s = None
         if args.strict:
             with Progress("strict", kw["n_max"], enabled=show) as bar:
                 s = gs.strict(model, target, progress=bar.update, **kw)
-    res = RegionsRun(args.model, model, target, c, v, s)
+    res = RegionsRun(args.label, model, target, c, v, s)
     emit_json(args.json, regions_json(res), indent=None)
     if args.plot:
         for path in regions_figures(res, args.plot):
@@ -379,18 +395,18 @@ def run_parameter_axis(args: argparse.Namespace, model: Any, target: gs.Interval
                                        resolution=args.resolution or 41, progress=bar.update)
     except gs.GaitsynthError as exc:
         raise UsageError(str(exc).replace("param-axis", "--param-axis"), literal=True) from None
-    doc = {"model": args.model, "params": model_params(model), "target": target.to_list(), **res.to_json()}
+    doc = {"model": args.label, "params": model_params(model), "target": target.to_list(), **res.to_json()}
     emit_json(args.json, doc, indent=None)
     if args.plot:
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
         res.plot(ax)
-        ax.set_title(f"{args.model}: V_∞ (light) and C_∞ (dark) over {name}")
-        path = Path(args.plot) / f"fig-{args.model}-{name}-axis.png"
+        ax.set_title(f"{args.label}: V_∞ (light) and C_∞ (dark) over {name}")
+        path = Path(args.plot) / f"fig-{args.label}-{name}-axis.png"
         save_figure(fig, path)
         print(f"wrote {path}", file=sys.stderr)
     if args.json != "-":
-        print(f"model {args.model}, target {target}, {name} from {values[0]:g} to {values[-1]:g} ({len(values)} values)")
+        print(f"model {args.label}, target {target}, {name} from {values[0]:g} to {values[-1]:g} ({len(values)} values)")
         for k, g in enumerate(res.values):
             c = res.controllable[k] if res.controllable is not None else None
             print(f"  {name} = {g:+.4g}: V_∞ = {res.viable[k]}, C_∞ = {c}"
