@@ -482,7 +482,7 @@ class StepModel(Model):
                           f"one per state coordinate {self.state_names}"),)
         for what, want, got, fix in declared:
             if want != got:
-                raise GaitsynthError(f"{cls}._equations returned {got} {what} expression(s) but the model declares "
+                raise GaitsynthError(f"{cls}._equations returned {got} expression(s) for {what} but the model declares "
                                      f"{want}: return {fix}")
 
     def outcomes(self, state: Any, control: Any, *, tol: float = 0.0, interior: int = 0

@@ -50,8 +50,8 @@ def test_slip_numeric_map_matches_an_ode_integration():
         r = m.step([s], [a])
         if r.failure != 0:
             continue
-        y = s * P.energy / (P.mass * P.gravity)
-        z0 = [-math.sin(a), math.cos(a), math.sqrt(2 * P.energy * (1 - s) / P.mass),
+        y = s * slip.energy(P) / (P.mass * P.gravity)
+        z0 = [-math.sin(a), math.cos(a), math.sqrt(2 * slip.energy(P) * (1 - s) / P.mass),
               -math.sqrt(2 * P.gravity * (y - math.cos(a)))]
 
         def f(t, z):
@@ -62,7 +62,7 @@ def test_slip_numeric_map_matches_an_ode_integration():
         lift.terminal, lift.direction = True, 1
         sol = solve_ivp(f, (0, 3), z0, events=lift, rtol=1e-12, atol=1e-12, method="DOP853")
         zl = sol.y_events[0][0]
-        s1 = P.mass * P.gravity * (zl[1] + zl[3] ** 2 / (2 * P.gravity)) / P.energy
+        s1 = P.mass * P.gravity * (zl[1] + zl[3] ** 2 / (2 * P.gravity)) / slip.energy(P)
         assert float(r.next_state[0]) == pytest.approx(s1, abs=1e-6)
         assert float(r.events[0]) == pytest.approx(sol.t_events[0][0], abs=1e-6)
         checked += 1
