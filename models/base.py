@@ -473,7 +473,7 @@ class StepModel(Model):
         """Raise :class:`GaitsynthError` naming the fix where the equations return another number
         of rows, next-state coordinates, successor coordinates or residuals than the model declares."""
         cls = type(self).__name__
-        declared = (("rows", len(self.rows), len(eq.rows), f"one gs.Row per row expression in {cls}.rows, "
+        declared: tuple[tuple[str, int, int, str], ...] = (("rows", len(self.rows), len(eq.rows), f"one gs.Row per row expression in {cls}.rows, "
                      "in the same order (gs.step_model generates the rows from named expressions)"),
                     ("next_state", len(self.state_names), len(eq.next_state), f"one per state coordinate {self.state_names}"),
                     ("residuals", len(self.event_names), len(eq.residuals), f"one per event {self.event_names}"))

@@ -28,7 +28,7 @@ import inspect
 import math
 import numbers
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 
@@ -79,7 +79,8 @@ def _param_spec(name: str, spec: Any) -> tuple[float | int, float, float]:
         raise GaitsynthError(f"parameter {name} needs a number as its default, got {default!r}")
     if not float(lo) <= float(default) <= float(hi):
         raise GaitsynthError(f"parameter {name}'s default {default!r} lies outside its bounds [{lo}, {hi}]")
-    return default, float(lo), float(hi)
+    value: float | int = int(default) if isinstance(default, numbers.Integral) else float(default)
+    return value, float(lo), float(hi)
 
 
 def _make_params(cls_name: str, module: str, specs: dict[str, tuple[float | int, float, float]]) -> type:
@@ -145,8 +146,10 @@ class BuiltModel(StepModel):
     _control_bounds: ClassVar[dict[str, tuple[Bound, Bound]]]
     _event_bounds: ClassVar[dict[str, tuple[Bound, Bound]]]
     _failure_names: ClassVar[tuple[str, ...]]
-    _encode: ClassVar[Callable[[np.ndarray], np.ndarray] | None]
-    _solve_events: ClassVar[Callable[..., Any] | None]
+    _encode: ClassVar[Any]
+    """The encoding of states (a function of arrays), or None."""
+    _solve_events: ClassVar[Any]
+    """The numeric events ``f(p, state, control)``, or None."""
     _next_names: ClassVar[tuple[str, ...] | None]
 
     def __init__(self, params: Any = None, **values: float) -> None:
@@ -386,7 +389,7 @@ def step_model(*, name: str, state: Mapping[str, tuple[Bound, Bound]], failures:
                    ("STATE", (1, "state outside V_0: " + ", ".join(_bound_text(n, *b) for n, b in sb.items()))),
                    ("CONTROL", (2, "control outside U: " + (", ".join(_bound_text(n, *b) for n, b in cb.items()) or "none")))]
         members += [(f.upper(), (3 + k, failures[f])) for k, f in enumerate(names)]
-        failure = FailureReason(f"{cls_name}Failure", members)  # type: ignore[call-overload]
+        failure: Any = cast(Any, FailureReason)(f"{cls_name}Failure", members)
         failure.__module__, failure.__qualname__ = module, f"{cls_name}.Failure"
         namespace = {
             "__module__": module, "__qualname__": fn.__qualname__, "__doc__": fn.__doc__ or f"The {name} model (gs.step_model).",

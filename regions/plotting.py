@@ -28,7 +28,7 @@ def state_label(model: Any) -> str:
     name = getattr(model, "name", "")
     if name in STATE_LABEL:
         return STATE_LABEL[name]
-    names = getattr(model, "state_names", ())
+    names: tuple[str, ...] = tuple(getattr(model, "state_names", ()))
     return str(names[0]) if len(names) == 1 else "state"
 
 
