@@ -56,7 +56,7 @@ def _refuse(model: Any) -> None:
     if not isinstance(model, StepModel):
         hint = " (for the 3D IP use gaitsynth.plane_regions)" if isinstance(model, Model) else \
             " (write one with gs.step_model, docs/models.md)"
-        raise GaitsynthError(f"model must be a StepModel, got {type(model).__name__}{hint}")
+        raise GaitsynthError(f"model must be a StepModel with a one-dimensional state, got {type(model).__name__}{hint}")
 
 
 def check_encoding(model: StepModel, s: np.ndarray, u: np.ndarray) -> tuple[float, int]:
