@@ -17,6 +17,7 @@ Run: ``python examples/rimless.py [--resolution N] [--json FILE|-]``; or
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     top = closed_form_top(model)
     errors = [abs(v.sets[n].intervals[-1, 1] - top) for n in range(1, len(v.sets))]
     lo_err = max(abs(v.sets[n].intervals[0, 0]) for n in range(1, len(v.sets)))
-    doc = {"model": "rimless", "params": model.params.__dict__, "closed_form_top": top,
+    doc = {"model": "rimless", "params": dataclasses.asdict(model.params), "closed_form_top": top,
            "viable_inf": v.infinity.to_list(), "converged_at": v.converged_at,
            "max_error_top": max(errors), "max_error_bottom": lo_err, "checks": v.check()}
     if a.json == "-":

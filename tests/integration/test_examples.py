@@ -91,3 +91,8 @@ def test_slip_regions_by_both_engines(tmp_path):
     assert abs(lo - glo) <= h and abs(hi - ghi) <= h          # the engines agree to a grid cell
     assert set(doc["controllable"]) >= {"1", "2", "inf"} and 0 < doc["two_step_ratio"] <= 1
     assert len(doc["extended"]["alpha"]["inf"]) == len(doc["extended"]["alpha"]["v0"])
+
+
+def test_rimless_script_reports_its_error_against_the_closed_form(tmp_path):
+    doc = json.loads(run("rimless.py", "--resolution", "101", "--json", "-", cwd=tmp_path))
+    assert doc["max_error_top"] < 1e-8 and doc["max_error_bottom"] < 1e-8 and doc["checks"] == []

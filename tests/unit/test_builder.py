@@ -354,3 +354,55 @@ def test_hand_written_model_of_the_docs_keeps_working():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         gs.check_model(ns["MyModel"]())
+
+
+def test_rimless_map_matches_an_ode_integration_and_pickles():
+    """The wheel's step by integration: θ'' = sin θ (l = g = 1) from midstance to θ = γ + α, the
+    impact ω⁺ = cos(2α) ω⁻ (angular momentum about the new foot), θ'' = sin θ from γ − α to 0."""
+    import pickle
+
+    from scipy.integrate import solve_ivp
+    m = _rimless().RimlessWheel()
+    g = m.params.slope
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(12):
+        w0, a = rng.uniform(0.05, 0.9), rng.uniform(0.2, 0.5)
+        r = m.step([w0], [a])
+        if r.failure != 0:
+            continue
+        f = lambda t, z: [z[1], math.sin(z[0])]
+        hit = lambda t, z, a=a: z[0] - (g + a)
+        hit.terminal = True
+        s1 = solve_ivp(f, (0, 50), [0.0, w0], events=hit, rtol=1e-12, atol=1e-12, method="DOP853")
+        w_minus = s1.y_events[0][0][1]
+        assert w_minus ** 2 <= math.cos(g + a)                      # on the ground: N = cos θ - ω² >= 0
+        up = lambda t, z: z[0]
+        up.terminal = True
+        s2 = solve_ivp(f, (0, 50), [g - a, math.cos(2 * a) * w_minus], events=up, rtol=1e-12, atol=1e-12, method="DOP853")
+        assert float(r.next_state[0]) == pytest.approx(s2.y_events[0][0][1], abs=1e-9)
+        checked += 1
+    assert checked >= 5
+    again = pickle.loads(pickle.dumps(m))
+    assert again == m and type(again) is type(m) and again.Failure is m.Failure
+
+
+def test_cli_runs_a_model_without_controls(capsys, tmp_path):
+    (tmp_path / "passive.py").write_text(textwrap.dedent('''
+        import gaitsynth as gs
+
+        @gs.step_model(name="passive", state={"omega": (0, 1)}, params={"slope": 0.1, "alpha": 0.3},
+                       failures={"flies": "leaves the ground", "stalls": "rolls back"}, encode="square")
+        def Passive(ops, p, omega):
+            c = ops.cos(p.slope + p.alpha)
+            before = omega ** 2 + 2 * (1 - c)
+            after = ops.cos(2 * p.alpha) ** 2 * before - 2 * (1 - ops.cos(p.alpha - p.slope))
+            return gs.Outcome(next_state=ops.sqrt(ops.fmax(after, 0)), successor=after,
+                              rows={"flies": before - c, "stalls": -after})
+        '''))
+    code, out, err = _cli(capsys, "regions", "--model", f"{tmp_path / 'passive.py'}:Passive", "--target", "0.2:0.6",
+                          "--resolution", "31", "--n-max", "3", "--json", "-")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["model"] == "passive" and doc["extended"] == {} and doc["checks"] == []
+    assert doc["viable"]["inf"][0][1] == pytest.approx(math.sqrt(3 * math.cos(0.4) - 2), abs=1e-8)
