@@ -11,7 +11,7 @@ the vertical (α < γ), where the wheel leaves the ground (ω² > cos θ, worst 
 end is √(3 cos(γ + α_min) − 2) for every n, which the script checks.
 
 Run: ``python examples/rimless.py [--resolution N] [--json FILE|-]``; or
-``gaitsynth regions --model examples/rimless.py:RimlessWheel --target 0.5``.
+``gaitsynth regions --model examples/rimless.py:RimlessWheel`` (target ω = 0.5, or ``--target``).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import gaitsynth as gs
                failures={"uphill": "the new spoke lands past the vertical (alpha < slope)",
                          "flies": "the wheel leaves the ground before the impact (ω² > cos θ)",
                          "stalls": "the wheel rolls back before the next midstance"},
-               encode="square")
+               encode="square", target=0.5)
 def RimlessWheel(ops, p, omega, alpha):
     """The rimless wheel's midstance-to-midstance map (module docstring)."""
     c = ops.cos(p.slope + alpha)                           # the stance spoke at the impact: θ = γ + α

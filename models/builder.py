@@ -151,6 +151,8 @@ class BuiltModel(StepModel):
     _solve_events: ClassVar[Any]
     """The numeric events ``f(p, state, control)``, or None."""
     _next_names: ClassVar[tuple[str, ...] | None]
+    example_target: ClassVar[Any] = None
+    """The target ``gaitsynth regions`` uses without ``--target`` (``target=`` of the declaration)."""
 
     def __init__(self, params: Any = None, **values: float) -> None:
         """``Model(params)`` or ``Model(name=value, ...)``; checked (``gaitsynth.check_model``)."""
@@ -294,7 +296,8 @@ def step_model(*, name: str, state: Mapping[str, tuple[Bound, Bound]], failures:
                encode: str | Callable[[np.ndarray], np.ndarray] | None = None,
                events: Mapping[str, tuple[Bound, Bound]] | None = None,
                solve_events: Callable[..., Any] | None = None, event_failure: str | None = None,
-               next_state_names: Sequence[str] | None = None) -> Callable[[Callable[..., Outcome]], type[BuiltModel]]:
+               next_state_names: Sequence[str] | None = None,
+               target: Any = None) -> Callable[[Callable[..., Outcome]], type[BuiltModel]]:
     """Declare a step model; decorate its equations function to get the model class.
 
     Parameters
@@ -328,6 +331,8 @@ def step_model(*, name: str, state: Mapping[str, tuple[Bound, Bound]], failures:
         The failure reported where ``solve_events`` finds no event.
     next_state_names : sequence of str, optional
         Names of the next state's coordinates (default ``v0`` -> ``v1``, others ``x_next``).
+    target : float or (lo, hi), optional
+        An example target: what ``gaitsynth regions`` uses without ``--target``.
 
     Returns
     -------
@@ -400,6 +405,7 @@ def step_model(*, name: str, state: Mapping[str, tuple[Bound, Bound]], failures:
             "_solve_events": staticmethod(solve_events) if solve_events is not None else None,
             "_next_names": tuple(next_state_names) if next_state_names is not None else None,
             "event_failure": int(failure[event_failure.upper()]) if event_failure else 0,
+            "example_target": target,
         }
         return type(cls_name, (BuiltModel,), namespace)
 

@@ -109,12 +109,15 @@ def terrain_arg(text: str) -> gs.Terrain:
         raise argparse.ArgumentTypeError("--" + " ".join(str(exc).splitlines())) from None
 
 
-def parse_target(texts: list[str] | None, model_name: str) -> gs.IntervalSet:
-    """``V`` or ``LO:HI`` strings -> IntervalSet (default: the thesis' example target)."""
+def parse_target(texts: list[str] | None, model_name: str, model: Any = None) -> gs.IntervalSet:
+    """``V`` or ``LO:HI`` strings -> IntervalSet (default: the thesis' example target, or a user
+    model's ``example_target``)."""
     if not texts:
-        if model_name not in EXAMPLE_TARGETS:
-            raise UsageError(f"--target is required for --model {model_name} (it has no example target)", literal=True)
-        return gs.IntervalSet.point(EXAMPLE_TARGETS[model_name])
+        example = getattr(model, "example_target", None)
+        if model_name not in EXAMPLE_TARGETS and example is None:
+            raise UsageError(f"--target is required for --model {model_name} (it declares no example target: "
+                             "gs.step_model(..., target=V))", literal=True)
+        return gs.IntervalSet.point(EXAMPLE_TARGETS[model_name]) if example is None else gs.as_target(example)
     pieces = []
     for t in texts:
         try:
@@ -354,7 +357,7 @@ def run(args: argparse.Namespace) -> int:
             model = gs.Bounded(model, args.v_min, args.v_max)
         except gs.GaitsynthError as exc:
             raise UsageError(str(exc).replace("v_min", "--v-min").replace("v_max", "--v-max")) from None
-    target = parse_target(args.target, args.label)
+    target = parse_target(args.target, args.label, model)
     if args.param_axis:
         return run_parameter_axis(args, model, target)
     kw = {"n_max": args.n_max or 20, "resolution": args.resolution or 1001, "state_max": args.state_max}

@@ -318,15 +318,15 @@ def test_cli_runs_a_user_model_by_file_and_by_module(capsys, monkeypatch):
     assert set(doc) >= {"controllable", "viable", "extended", "area", "claims", "solver", "checks"}
     assert doc["viable"]["inf"][0][1] == pytest.approx(math.sqrt(3 * math.cos(0.25) - 2), abs=1e-8)
     monkeypatch.syspath_prepend(str(EXAMPLES))
-    code, out, err = _cli(capsys, "regions", "--model", "rimless:RimlessWheel", "--target", "0.5", "--resolution", "21",
-                          "--n-max", "2", "--json", "-")
-    assert code == 0 and json.loads(out)["model"] == "rimless"
+    code, out, err = _cli(capsys, "regions", "--model", "rimless:RimlessWheel", "--resolution", "21",
+                          "--n-max", "2", "--json", "-")                 # the model's example target
+    assert code == 0 and json.loads(out)["model"] == "rimless" and json.loads(out)["target"] == [[0.5, 0.5]]
 
 
 @pytest.mark.parametrize("argv, message", [
     (["--model", "examples/nowhere.py:X", "--target", "0.5"], "no Python file"),
     (["--model", "examples/rimless.py:Nope", "--target", "0.5"], "has no class 'Nope'"),
-    (["--model", "examples/rimless.py:RimlessWheel"], "--target is required"),
+    (["--model", "no_such_package.wheels:X"], "cannot import 'no_such_package.wheels'"),
     (["--model", "examples/rimless.py:RimlessWheel", "--target", "0.5", "--param", "slope=abc"], "--param slope must be a number"),
     (["--model", "examples/rimless.py:RimlessWheel", "--target", "0.5", "--param", "gain=1"], "--param gain is no parameter"),
     (["--model", "examples/rimless.py:RimlessWheel", "--target", "0.5", "--param", "slope=2"], "slope must be a number in"),
@@ -405,4 +405,6 @@ def test_cli_runs_a_model_without_controls(capsys, tmp_path):
     assert code == 0, err
     doc = json.loads(out)
     assert doc["model"] == "passive" and doc["extended"] == {} and doc["checks"] == []
+    code, _, err = _cli(capsys, "regions", "--model", f"{tmp_path / 'passive.py'}:Passive", "--resolution", "31")
+    assert code == 2 and "--target is required" in err and "target=V" in err
     assert doc["viable"]["inf"][0][1] == pytest.approx(math.sqrt(3 * math.cos(0.4) - 2), abs=1e-8)
