@@ -477,7 +477,7 @@ class StepModel(Model):
                      "in the same order (gs.step_model generates the rows from named expressions)"),
                     ("next_state", len(self.state_names), len(eq.next_state), f"one per state coordinate {self.state_names}"),
                     ("residuals", len(self.event_names), len(eq.residuals), f"one per event {self.event_names}"))
-        if eq.successor is not None:
+        if eq.successor is not None and len(eq.successor) % len(self.state_names):   # a noisy model: one per scenario
             declared += (("successor", len(self.state_names), len(eq.successor),
                           f"one per state coordinate {self.state_names}"),)
         for what, want, got, fix in declared:
