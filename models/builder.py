@@ -90,12 +90,12 @@ def _make_params(cls_name: str, module: str, specs: dict[str, tuple[float | int,
         for name, (default, lo, hi) in specs.items():
             v = getattr(self, name)
             integral = isinstance(default, numbers.Integral)
-            rng = f"in [{lo:g}, {hi:g}]" if math.isfinite(lo) or math.isfinite(hi) else "finite"
-            kind = "an integer" if integral else "a number"
+            infinite = not math.isfinite(float(default))     # inf is a value only where the default is one
+            rng = f"in [{lo:g}, {hi:g}]" if math.isfinite(lo) or math.isfinite(hi) else "(any)"
+            kind = "an integer" if integral else "a number" if infinite else "a finite number"
             ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and not math.isnan(float(v))
             ok = ok and (isinstance(v, numbers.Integral) or not integral)
-            ok = ok and lo <= float(v) <= hi and (math.isfinite(float(v)) or not math.isfinite(float(default)) or
-                                                   float(v) in (lo, hi))
+            ok = ok and lo <= float(v) <= hi and (math.isfinite(float(v)) or infinite)
             if not ok:
                 raise GaitsynthError(f"{name} must be {kind} {rng}, got {v!r}")
             if not integral:
@@ -236,9 +236,10 @@ class BuiltModel(StepModel):
         out = self._call(ops, state, control, events)
         rows: list[Any] = []
         for bounds, values in ((self._state_bounds, state), (self._control_bounds, control)):
-            for (lo, hi), x in zip(bounds.values(), values):
-                rows += [self._value(lo, -math.inf) - x] if _has(lo) else []
-                rows += [x - self._value(hi, math.inf)] if _has(hi) else []
+            for (lo, hi), x in zip(bounds.values(), values):    # a parameter bound set to ±inf: a row that holds
+                a, b = self._value(lo, -math.inf), self._value(hi, math.inf)
+                rows += [a - x if math.isfinite(a) else 0 * x - 1] if _has(lo) else []
+                rows += [x - b if math.isfinite(b) else 0 * x - 1] if _has(hi) else []
         for f, k in zip(self._failure_names, self._layout):
             got = _as_list(out.rows[f]) if f in out.rows else []
             if len(got) != k:

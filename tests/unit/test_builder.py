@@ -81,7 +81,7 @@ def test_the_builder_generates_enum_rows_params_and_boxes():
     assert isinstance(m, gs.StepModel) and m == rimless.RimlessWheel(slope=0.05) and m != rimless.RimlessWheel()
     r = m.step([[0.99], [0.5]], [[0.2], [0.1]])
     assert r.reasons()[0].name == "FLIES" and r.reasons()[1].name == "CONTROL"
-    with pytest.raises(gs.GaitsynthError, match=r"slope must be a number in \[0, 0.5\], got -1"):
+    with pytest.raises(gs.GaitsynthError, match=r"slope must be a finite number in \[0, 0.5\], got -1"):
         rimless.RimlessWheel(slope=-1)
     with pytest.raises(gs.GaitsynthError, match="alpha_min <= alpha <= alpha_max are empty"):
         rimless.RimlessWheel(alpha_min=0.6, alpha_max=0.5)
@@ -329,7 +329,7 @@ def test_cli_runs_a_user_model_by_file_and_by_module(capsys, monkeypatch):
     (["--model", "no_such_package.wheels:X"], "cannot import 'no_such_package.wheels'"),
     (["--model", "examples/rimless.py:RimlessWheel", "--target", "0.5", "--param", "slope=abc"], "--param slope must be a number"),
     (["--model", "examples/rimless.py:RimlessWheel", "--target", "0.5", "--param", "gain=1"], "--param gain is no parameter"),
-    (["--model", "examples/rimless.py:RimlessWheel", "--target", "0.5", "--param", "slope=2"], "slope must be a number in"),
+    (["--model", "examples/rimless.py:RimlessWheel", "--target", "0.5", "--param", "slope=2"], "slope must be a finite number in"),
     (["--model", "examples/rimless.py:RimlessWheel", "--target", "0.5", "--p-max", "1"], "--param NAME=VALUE"),
 ])
 def test_cli_user_model_errors_are_one_line(capsys, monkeypatch, argv, message):
@@ -408,3 +408,28 @@ def test_cli_runs_a_model_without_controls(capsys, tmp_path):
     code, _, err = _cli(capsys, "regions", "--model", f"{tmp_path / 'passive.py'}:Passive", "--resolution", "31")
     assert code == 2 and "--target is required" in err and "target=V" in err
     assert doc["viable"]["inf"][0][1] == pytest.approx(math.sqrt(3 * math.cos(0.4) - 2), abs=1e-8)
+
+
+def test_parameter_bounds_may_be_infinite_only_where_declared_so():
+    @gs.step_model(name="m", state={"v": (0, 1)}, controls={"u": (0, "u_max")}, params={"u_max": (math.inf, 0, None)},
+                   failures={"falls": "falls"}, encode="square")
+    def Limitless(ops, p, v, u):
+        w = 0.5 * v * v + 0.1 * u / (1 + u)
+        return gs.Outcome(next_state=ops.sqrt(w), successor=w, rows={"falls": -w})
+
+    m = Limitless()
+    assert m.control_box.hi == (math.inf,) and m.row_names == ("v_min", "v_max", "u_min", "u_max", "falls")
+    assert np.all(m.constraint_values([[0.5]], [[1e9]])[..., 3] < 0)          # the unbounded side's row holds
+    assert Limitless(u_max=2.0).control_box.hi == (2.0,)
+    slip = _slip_example()
+    with pytest.raises(gs.GaitsynthError, match="mass must be a finite number"):
+        slip.SLIP(mass=math.inf)
+
+
+def _slip_example():
+    sys.path.insert(0, str(EXAMPLES))
+    try:
+        import slip
+    finally:
+        sys.path.pop(0)
+    return slip
