@@ -74,6 +74,7 @@ from .results import Result, load, same
 from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
 from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, max_margin_slope, thesis_controller
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
+from .synthesis.export import ControllerExport, export
 from .synthesis.guaranteed import GuaranteedTolerance, GuaranteeSettings, closed_loop_invariant, guaranteed_tolerance
 from .synthesis.most_robust import MostRobust, MostRobustSettings, most_robust_controller
 from .synthesis.mpc import (
@@ -221,6 +222,8 @@ __all__ = [
     # MPC
     "MPC", "MPCSettings", "run_closed_loop", "Run", "EvaluationSettings", "MPCEvaluation", "evaluate_mpc",
     "evaluate_controller", "start_evaluation", "explicit_controller", "ExplicitController", "ExplicitSettings",
+    # controllers for a robot's control loop (JSON, C99)
+    "export", "ControllerExport",
     # passive walker
     "passive_gaits", "PassiveGait", "passive_basin", "PassiveBasin",
     # results

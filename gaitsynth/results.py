@@ -218,17 +218,21 @@ def load(path: str | Path) -> Any:
     -------
     Result
         The result, of the type it was saved as (a model whose class cannot be imported here
-        comes back as a :class:`ModelSpec`).
+        comes back as a :class:`ModelSpec`); for the JSON of :func:`gaitsynth.export`, the
+        exported controller (its content hash checked).
 
     Raises
     ------
     GaitsynthError
-        Where no saved result is found or the file is not one.
+        Where no saved result is found, the file is not one, or an export was altered.
     """
     jpath, npath = _paths(path)
     if not jpath.exists():
         raise GaitsynthError(f"no saved result at {jpath}")
     doc = json.loads(jpath.read_text())
+    if isinstance(doc, dict) and "format" in doc and "data" not in doc:   # an exported controller (gs.export)
+        from .synthesis.export import from_document
+        return from_document(doc, source=str(jpath)).controller
     if not isinstance(doc, dict) or "data" not in doc:
         raise GaitsynthError(f"{jpath} is not a saved gaitsynth result")
     arrays: Any = {}

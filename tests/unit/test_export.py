@@ -1,0 +1,282 @@
+"""Exported controllers (gs.export): the JSON document loads back into the same controller, and the
+C99 code, compiled with the system compiler, reproduces the Python controller on >= 10,000 inputs
+(the domain's edges, points outside it, NaN and infinities included) to 1e-12 with the same
+status codes."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from gaitsynth.synthesis import export as ex
+
+import gaitsynth as gs
+
+TOL = 1e-12
+CC = shutil.which("cc") or shutil.which("gcc")
+needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc or gcc) on this machine to build the exported C")
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    return gs.design_context(resolution=41)
+
+
+@pytest.fixture(scope="module")
+def exports(ctx):
+    """One export of each family, from real syntheses at small resolutions."""
+    thesis = ex.describe(gs.thesis_controller(ctx), model=ctx, name="gs_thesis")
+    two_slope = gs.Controller(gs.AbsValueStepSize(v_star=ctx.gait.v, x_star=ctx.gait.x, alpha_left=1.3, alpha_right=0.45),
+                              thesis.controller.push)
+    asym = ex.describe(two_slope, model=ctx, name="gs_two_slope")
+    family = ex.describe(gs.speed_family(gs.ranger(), [0.1, 0.2, 0.3], resolution=21, degree=2), name="gs_family")
+    ip3d = gs.IP3D()
+    explicit = ex.describe(gs.explicit_controller(ip3d, 0.3, gs.ExplicitSettings(leans=5, speeds=5)), model=ip3d,
+                           name="gs_explicit")
+    return {"thesis": thesis, "two-slope": asym, "speed-family": family, "explicit-3d": explicit}
+
+
+SPECIAL = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 5e-324, -5e-324, 1e308, -1e308, sys.float_info.max,
+                    -sys.float_info.max, 1e-300])
+
+
+def _axis(lo: float, hi: float, n: int, extra: tuple[float, ...] = ()) -> np.ndarray:
+    """``n`` points across [lo, hi] and a margin outside it, the edges and their neighbours, and
+    the special values."""
+    w = hi - lo
+    edges = [lo, hi, np.nextafter(lo, -np.inf), np.nextafter(lo, np.inf), np.nextafter(hi, -np.inf),
+             np.nextafter(hi, np.inf)]
+    for e in extra:
+        edges += [e, np.nextafter(e, -np.inf), np.nextafter(e, np.inf)]
+    return np.concatenate([np.linspace(lo - 0.25 * w, hi + 0.25 * w, n), edges, SPECIAL])
+
+
+def _inputs(e: ex.ControllerExport) -> list[np.ndarray]:
+    """>= 10,000 input tuples of an export."""
+    if e.family == "step-push":
+        return [_axis(*e.domain[0], 10_000, (e.controller.step.v_star,))]
+    a = _axis(*e.domain[0], 100, tuple(np.asarray(getattr(e.controller, "gammas", []))))
+    b = _axis(*e.domain[1], 100, tuple(np.asarray(getattr(e.controller, "speeds", e.controller.targets if
+                                                           e.family == "speed-family" else []))))
+    A, B = np.meshgrid(a, b, indexing="ij")
+    return [A.ravel(), B.ravel()]
+
+
+HARNESS = r"""
+#include <stdio.h>
+#include <string.h>
+#include "%(name)s.h"
+/* stdin: n, then n rows of %(nin)d doubles; stdout: per row, each single-output function's value
+   and status, in the order of the outputs (gs_controls must give the same bits). */
+int main(void)
+{
+    unsigned long long n, r;
+    if (fread(&n, sizeof n, 1, stdin) != 1) return 1;
+    for (r = 0; r < n; ++r) {
+        double in[%(nin)d], u[%(nout)d], out[2 * %(nout)d];
+        int status, k, all;
+        if (fread(in, sizeof(double), %(nin)d, stdin) != %(nin)d) return 1;
+        %(calls)s
+        all = gs_controls(%(args)s, u);
+        for (k = 0; k < %(nout)d; ++k) {
+            if (memcmp(&u[k], &out[2 * k], sizeof(double)) != 0 || (double)all != out[2 * k + 1]) return 3;
+        }
+        if (fwrite(out, sizeof(double), 2 * %(nout)d, stdout) != 2 * %(nout)d) return 2;
+    }
+    return 0;
+}
+"""
+
+FUNCTIONS = {"step-push": ("gs_step_size", "gs_push_off"), "speed-family": ("gs_step_size", "gs_push_off"),
+             "explicit-3d": ("gs_step_size", "gs_step_width", "gs_push_off")}
+
+
+def _build(e: ex.ControllerExport, folder, flags: tuple[str, ...] = ()) -> str:
+    ex.export(e, folder / e.name, format="c")
+    nin = len(e.inputs)
+    args = ", ".join(f"in[{k}]" for k in range(nin))
+    calls = " ".join(f"out[{2 * k}] = {f}({args}, &status); out[{2 * k + 1}] = status;"
+                     for k, f in enumerate(FUNCTIONS[e.family]))
+    (folder / "harness.c").write_text(HARNESS % {"name": e.name, "nin": nin, "nout": len(e.outputs), "calls": calls,
+                                                  "args": args})
+    exe = folder / "harness"
+    cmd = [CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow", "-Wconversion", *flags,
+           "-I", str(folder), str(folder / f"{e.name}.c"), str(folder / "harness.c"), "-o", str(exe), "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return str(exe)
+
+
+def _run(exe: str, inputs: list[np.ndarray], nout: int) -> np.ndarray:
+    rows = np.stack(inputs, 1).astype("<f8")
+    data = np.array([len(rows)], "<u8").tobytes() + rows.tobytes()
+    done = subprocess.run([exe], input=data, capture_output=True, check=False)
+    assert done.returncode == 0, f"harness exited {done.returncode} (3: gs_controls differs) {done.stderr!r}"
+    return np.frombuffer(done.stdout, "<f8").reshape(len(rows), 2 * nout)
+
+
+@needs_cc
+@pytest.mark.parametrize("which", ["thesis", "two-slope", "speed-family", "explicit-3d"])
+def test_c_reproduces_python(exports, which, tmp_path):
+    e = exports[which]
+    exe = _build(e, tmp_path)
+    inputs = _inputs(e)
+    assert len(inputs[0]) >= 10_000
+    got = _run(exe, inputs, len(e.outputs))
+    want, status = e.evaluate(*inputs)
+    for k, w in enumerate(want):
+        assert np.all(np.isfinite(got[:, 2 * k])), "the C code returned a non-finite control"
+        err = np.abs(got[:, 2 * k] - w)
+        assert err.max() <= TOL, f"{e.outputs[k]}: max |C - Python| = {err.max():.3g}"
+        np.testing.assert_array_equal(got[:, 2 * k + 1], status)
+    # inside the domain the export is the Python controller itself (no guard in the way)
+    inside = np.all([(a >= lo) & (a <= hi) for a, (lo, hi) in zip(inputs, e.domain)], axis=0)
+    assert inside.sum() > 1000 and np.all(status[inside] == 0)
+    c = e.controller
+    raw = {"step-push": lambda: c(inputs[0][inside]), "speed-family": lambda: c.control(inputs[0][inside], inputs[1][inside]),
+           "explicit-3d": lambda: np.moveaxis(c.evaluate(inputs[0][inside], inputs[1][inside]), -1, 0)}[e.family]()
+    for k, w in enumerate(raw):
+        assert np.abs(got[inside, 2 * k] - w).max() <= TOL
+    # every status occurs: clamped, not finite, and fine
+    assert {0, ex.STATUS_CLAMPED, ex.STATUS_NOT_FINITE} <= set(np.unique(status).tolist())
+
+
+@needs_cc
+def test_c_step_push_is_bit_exact_and_uses_only_fabs_fmin_fmax(exports, tmp_path):
+    e = exports["thesis"]
+    exe = _build(e, tmp_path)
+    v = _inputs(e)[0]
+    got = _run(exe, [v], 2)
+    (x, p), _ = e.evaluate(v)
+    np.testing.assert_array_equal(got[:, 0], x)    # same operations in the same order: the same bits
+    np.testing.assert_array_equal(got[:, 2], p)
+    for which in ("thesis", "speed-family", "explicit-3d"):
+        f = exports[which]
+        ex.export(f, tmp_path / f.name, format="c")
+        obj = tmp_path / f"{f.name}.o"
+        subprocess.run([CC, "-std=c99", "-O0", "-c", str(tmp_path / f"{f.name}.c"), "-o", str(obj)], check=True)
+        nm = shutil.which("nm")
+        if nm:
+            undefined = subprocess.run([nm, "-u", str(obj)], check=True, capture_output=True, text=True).stdout.split()
+            names = {s for s in undefined if s not in ("U", "w")}
+            assert names <= {"fabs", "fmin", "fmax"}, names
+
+
+@needs_cc
+def test_c_has_no_undefined_behaviour(exports, tmp_path):
+    """The explicit controller (a cast to int inside) under the undefined-behaviour sanitizer."""
+    e = exports["explicit-3d"]
+    try:
+        exe = _build(e, tmp_path, ("-fsanitize=undefined", "-fno-sanitize-recover=all"))
+    except subprocess.CalledProcessError as exc:
+        pytest.skip(f"the compiler does not build with -fsanitize=undefined: {exc.stderr[-200:]}")
+    inputs = _inputs(e)
+    got = _run(exe, inputs, 3)
+    assert np.all(np.isfinite(got))
+
+
+def test_json_round_trip_and_load(exports, tmp_path):
+    for which, e in exports.items():
+        path, = ex.export(e, tmp_path / which, format="json")
+        doc = json.loads(path.read_text())
+        assert doc["format"] == ex.FORMAT and doc["family"] == e.family and doc["gaitsynth"] == gs.__version__
+        assert [i["name"] for i in doc["inputs"]] == list(e.inputs) and len(doc["sha256"]) == 64
+        assert all(o["unit"] for o in doc["outputs"]) and doc["model"]["limits"]
+        back = gs.load(path)
+        assert type(back) is type(e.controller) and gs.same(back, e.controller)
+        inputs = _inputs(e)
+        again = ex.read(path)
+        for a, b in zip(again.evaluate(*inputs)[0], e.evaluate(*inputs)[0]):
+            np.testing.assert_array_equal(a, b)
+        assert again.domain == e.domain and again.fallback == e.fallback
+
+
+def test_json_records_the_design(exports, ctx, tmp_path):
+    path, = ex.export(exports["thesis"], tmp_path / "t", format="json")
+    doc = json.loads(path.read_text())
+    assert doc["inputs"][0]["domain"] == list(ctx.c_inf.bounds)
+    assert doc["parameters"]["alpha_left"] == exports["thesis"].controller.step.alpha_left
+    assert doc["model"]["limits"] == {"p_max": 0.3, "t_min": 0.4, "x_max": 0.9, "slope": 0.0}
+
+
+def test_altered_json_is_refused(exports, tmp_path):
+    path, = ex.export(exports["thesis"], tmp_path / "t", format="json")
+    doc = json.loads(path.read_text())
+    doc["parameters"]["alpha_left"] = 0.5
+    path.write_text(json.dumps(doc))
+    with pytest.raises(gs.GaitsynthError, match="sha256"):
+        gs.load(path)
+    path.write_text(json.dumps({"format": "something else"}))
+    with pytest.raises(gs.GaitsynthError):
+        gs.load(path)
+
+
+def test_c_literals_read_back_exactly():
+    for x in (0.1, 1.0, -0.0, 5e-324, 1e308, 2 / 3, -123456.789):
+        text = ex.c_double(x)
+        assert float(text) == x and ("." in text or "e" in text)
+    with pytest.raises(gs.GaitsynthError):
+        ex.c_double(float("nan"))
+
+
+def test_bad_arguments(exports, ctx, tmp_path):
+    c = exports["thesis"].controller
+    with pytest.raises(gs.GaitsynthError, match="format"):
+        gs.export(c, tmp_path / "x", format="yaml", model=ctx)
+    with pytest.raises(gs.GaitsynthError, match="DesignContext"):
+        gs.export(c, tmp_path / "x")
+    with pytest.raises(gs.GaitsynthError, match="domain"):
+        gs.export(c, tmp_path / "x", domain=[(0.5, 0.1)])
+    with pytest.raises(gs.GaitsynthError, match="fallback"):
+        gs.export(c, tmp_path / "x", domain=[(0.5, 0.6)])     # v* = 0.19 outside
+    with pytest.raises(gs.GaitsynthError, match="name"):
+        gs.export(c, tmp_path / "x", model=ctx, name="9lives")
+    with pytest.raises(gs.GaitsynthError, match="3D IP"):
+        gs.export(exports["explicit-3d"].controller, tmp_path / "x")
+    with pytest.raises(gs.GaitsynthError, match="takes a Controller"):
+        gs.export(ctx, tmp_path / "x")
+    assert not list(tmp_path.iterdir())      # nothing written by a refused export
+
+
+def test_pareto_point_and_most_robust_export(ctx, tmp_path):
+    front = gs.pareto_front(ctx, gs.ParetoSettings(guarantee=None, limit=None, thresholds=False, eps=(0.8,), steps=10))
+    point = front.front[0]
+    path, = gs.export(point, tmp_path / "p", model=ctx, domain=[front.design_range])
+    assert gs.same(gs.load(path), point.controller)
+
+
+def _cli(capsys, *argv):
+    from gaitsynth.studies.cli import main
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_exports_json_and_c(capsys, tmp_path):
+    code, out, _ = _cli(capsys, "export", "--controller", "thesis", "--resolution", "41", "--out", str(tmp_path))
+    assert code == 0 and out.split() == [str(tmp_path / "gs_thesis.json")]
+    ctx = gs.design_context(resolution=41)
+    assert gs.same(gs.load(tmp_path / "gs_thesis.json"), gs.thesis_controller(ctx))
+    code, out, _ = _cli(capsys, "export", "--controller", "thesis", "--resolution", "41", "--format", "c",
+                        "--name", "ranger_ctl", "--out", str(tmp_path / "c"))
+    assert code == 0 and sorted(p.name for p in (tmp_path / "c").iterdir()) == ["ranger_ctl.c", "ranger_ctl.h"]
+    assert "double gs_step_size(double v0, int *status);" in (tmp_path / "c" / "ranger_ctl.h").read_text()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (("--controller", "pareto:x"), "--controller must be one of"),
+    (("--controller", "optimal"), "--controller must be one of"),
+    (("--controller", "thesis", "--model", "ip3d"), "--model must be ranger"),
+    (("--controller", "explicit-3d", "--model", "ranger"), "--model must be ip3d"),
+    (("--controller", "thesis", "--noise", "x"), "--noise applies only"),
+    (("--controller", "thesis", "--name", "9x"), "--name must be a C identifier"),
+    (("--controller", "thesis", "--format", "yaml"), "--format"),
+    (("--controller", "pareto:99", "--resolution", "41"), "pareto:K needs K in 0.."),
+])
+def test_cli_bad_input_is_one_line(capsys, tmp_path, argv, message):
+    code, _, err = _cli(capsys, "export", *argv, "--out", str(tmp_path / "o"))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and message in err, err
+    assert not (tmp_path / "o").exists()
