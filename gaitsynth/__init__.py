@@ -140,7 +140,7 @@ def reproduce(out: str | _Path = "gaitsynth-out", *, quick: bool = False, only: 
         Coarser resolutions, same code paths.
     only : list of str, optional
         The studies to run, among ``models``, ``regions``, ``controller``, ``pareto``,
-        ``robust``, ``passive``, ``ip3d`` (default: all).
+        ``robust``, ``passive``, ``ip3d``, ``biped`` (default: all; ``biped`` needs the extra [sim]).
     executor : str
         ``"auto"`` (a process pool on this machine's cores, serial on one), ``"serial"``,
         ``"process"`` or ``"dask"``; the results are the same.

@@ -28,7 +28,7 @@ from typing import Any, cast
 
 from .. import work
 from ..errors import GaitsynthError, check_flags, check_int
-from . import ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
+from . import biped_study, ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
 from .cache import load_cached, save_cached
 from .claims import StudyOutput
 from .report import save_study, write_report
@@ -74,6 +74,11 @@ def _ip3d(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.
     return ip3d_study.run(out / "figures", quick, progress, executor)
 
 
+def _biped(out: Path, quick: bool, progress: Callable[[str], None], executor: cf.Executor | None
+           ) -> StudyOutput:
+    return biped_study.run(out / "figures", quick, progress)
+
+
 STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None], cf.Executor | None], StudyOutput]] = {
     "models": _models,
     "regions": _regions,
@@ -82,6 +87,7 @@ STUDIES: dict[str, Callable[[Path, bool, Callable[[str], None], cf.Executor | No
     "robust": _robust,
     "passive": _passive,
     "ip3d": _ip3d,
+    "biped": _biped,
 }
 """Study name -> runner; each writes its figures into out/figures and returns its claims.  A study
 with independent sweeps sends them to the executor it is given (the regions study its sequences
@@ -150,7 +156,7 @@ def _interrupted(signum: int, frame: Any) -> None:
 
 
 RELATIVE_COST = {"ip3d": 8.0, "regions": 3.0, "controller": 2.0, "pareto": 2.0, "robust": 1.0, "passive": 0.5,
-                 "models": 0.1}
+                 "biped": 2.0, "models": 0.1}
 """Rough relative run times of the studies (measured here): the pool starts the longest first."""
 
 

@@ -34,7 +34,7 @@ from ..errors import GaitsynthError, check_int
 from ..results import Result
 
 __all__ = ["BipedParams", "mjcf", "Biped", "StepRecord", "BipedRun", "StepMap", "require_mujoco", "G", "walk",
-           "step_map", "biped_thresholds", "largest_push", "MAP_RANGE"]
+           "step_map", "biped_thresholds", "largest_push", "MAP_RANGE", "BipedReport", "biped_report", "stick_figure"]
 
 G = 9.81
 """Gravity, m/s²."""
@@ -326,6 +326,24 @@ class Biped:
                 f = min(max(kl_swing * (goal - lengths[leg]) - kv_swing * speeds[leg], -cap), cap)
             d.ctrl[act] = min(max(f, -p.leg_force_max), p.leg_force_max)
 
+    def _perturb(self, d_rate: float) -> None:
+        """Change the stance leg's rate θ̇ by ``d_rate`` (rad/s) with the stance foot kept at rest
+        and the swing leg's own rate kept: the velocity perturbation μ_v of eq. 6.15."""
+        d, p = self.data, self.params
+        s = self.stance
+        a = self.leg_angles()[s]
+        lc = p.leg_length - p.foot_radius + float(d.qpos[_LB if s else _LA])
+        _, rate = self.stance_state()
+        da = d_rate * (lc + p.foot_radius) / lc        # the physical leg's rate for that of the IP's leg
+        d.qvel[_X] += lc * da * math.cos(a)
+        d.qvel[_Z] -= lc * da * math.sin(a)
+        if s == 0:
+            d.qvel[_PA] += da
+            d.qvel[_HIP] -= da
+        else:
+            d.qvel[_HIP] += da
+        self.mj.mj_forward(self.model, d)
+
     def step(self, controller: Any, *, m_v: float = 0.0, m_x: float = 0.0, m_p: float = 0.0,
              signs: tuple[float, float, float] = (0.0, 0.0, 0.0), max_time: float = 4.0) -> StepRecord:
         """From a midstance (the biped must be at one: after :meth:`reset_midstance` or a
@@ -344,8 +362,7 @@ class Biped:
         theta, rate = self.stance_state()
         v0 = rate * tu
         if signs[0] * m_v:
-            d.qvel[_X] += signs[0] * m_v * p.leg_length / tu * math.cos(theta)
-            d.qvel[_Z] -= signs[0] * m_v * p.leg_length / tu * math.sin(theta)
+            self._perturb(signs[0] * m_v / tu)
             theta, rate = self.stance_state()
         v_seen = rate * tu
         nan = float("nan")
@@ -384,7 +401,7 @@ class Biped:
                 pushing, push_leg = True, self.stance
                 self._push_hold = float(d.actuator_force[1 + push_leg])
             f = 0.0
-            if pushing and delivered < impulse and (not struck or self._touching(push_leg)):
+            if pushing and impulse - delivered > 1e-9 * impulse and (not struck or self._touching(push_leg)):
                 f = min(force, (impulse - delivered) / p.timestep)       # the rest of the impulse, ending on it
             self._control(-theta if struck else -reach, push_leg, f, extend and not struck)
             m.mj_step(self.model, self.data)
@@ -726,3 +743,87 @@ def _pushed(b: Biped, controller: Any, v: float, push: float, after: int) -> boo
         if b.step(controller).failure is not None:
             return False
     return True
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BipedReport(Result):
+    """What ``gaitsynth biped`` measures for one controller: the closed-loop walk, optionally the
+    step map against the IP and the noise thresholds of the biped beside the model's (the same
+    steps, seeds, tolerance and bisection), and the seconds it took."""
+
+    controller: str
+    run: BipedRun
+    map: StepMap | None = None
+    thresholds: dict[str, float] | None = None
+    model_thresholds: dict[str, float] | None = None
+    threshold_steps: int | None = None
+    seconds: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON document of ``gaitsynth biped``."""
+        doc: dict[str, Any] = {"controller": self.controller, "steps_walked": self.run.steps_walked,
+                               "fell": self.run.fell, "fall": self.run.fall}
+        if self.map is not None:
+            doc["map_error"] = {"max": self.map.max_error, "rms": self.map.rms_error,
+                                "points": int(self.map.both.sum()), "disagreements": self.map.disagreements}
+        if self.thresholds is not None:
+            doc["thresholds"] = self.thresholds
+            doc["model_thresholds"] = self.model_thresholds
+            doc["threshold_steps"] = self.threshold_steps
+        doc["seconds"] = self.seconds
+        return doc
+
+    def plot(self, ax: Any = None) -> Any:
+        """The walk's midstance velocities (:meth:`BipedRun.plot`); returns the Axes."""
+        return self.run.plot(ax)
+
+
+def biped_report(controller: Any, model: Any, *, label: str, steps: int = 500, map_points: tuple[int, int, int] | None = None,
+                 thresholds: bool = False, threshold_steps: int = 100, seeds: int = 1, tol: float = 5e-3,
+                 design: Any = None, params: BipedParams | None = None) -> BipedReport:
+    """Walk ``controller`` on the biped for ``steps`` steps; with ``map_points`` measure the step
+    map against ``model``'s; with ``thresholds`` the biped's M_v, M_x, M_p and the model's by the
+    same protocol (``threshold_steps`` steps, ``seeds`` seeds, bisection to ``tol``;
+    :func:`gaitsynth.simulated_thresholds` on ``design``, the DesignContext).
+
+    Returns
+    -------
+    BipedReport
+    """
+    import time as _time
+    t0 = _time.perf_counter()
+    run = walk(controller, steps=steps, label=label, params=params)
+    smap = step_map(model, points=map_points, params=params) if map_points is not None else None
+    th = mth = None
+    if thresholds:
+        if design is None:
+            raise GaitsynthError("thresholds need design=DesignContext (the model's thresholds are computed beside)")
+        from .robustness import simulated_thresholds
+        th = biped_thresholds(controller, steps=threshold_steps, seeds=seeds, tol=tol, params=params)
+        mth = {k: float(v) for k, v in simulated_thresholds(design, controller, steps=threshold_steps,
+                                                           seeds=seeds, tol=tol).items()}
+    return BipedReport(controller=label, run=run, map=smap, thresholds=th, model_thresholds=mth,
+                       threshold_steps=threshold_steps if thresholds else None,
+                       seconds=round(_time.perf_counter() - t0, 3))
+
+
+def stick_figure(run: BipedRun, ax: Any = None, *, params: BipedParams | None = None, every: int = 1) -> Any:
+    """A strip of stick figures of a walk recorded with ``frames`` (legs as lines from the hip to
+    the feet, the stance leg dark); returns the Axes."""
+    from ..regions.plotting import axes_or_new
+    if run.frames is None or not len(run.frames):
+        raise GaitsynthError("the run has no frames: walk(..., frames=k) records them")
+    p = params or BipedParams()
+    ax = axes_or_new(ax)
+    for f in run.frames[::every]:
+        x, z, a, la, hip, lb, stance = f
+        for leg, (ang, ext) in enumerate(((a, la), (a + hip, lb))):
+            lc = p.leg_length - p.foot_radius + ext
+            fx, fz = x - lc * math.sin(ang), z - lc * math.cos(ang)
+            ax.plot([x, fx], [z, fz], color="k" if leg == stance else "tab:blue", lw=0.8, alpha=0.8)
+        ax.plot([x], [z], "o", color="tab:red", ms=2)
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    return ax

@@ -14,12 +14,12 @@ from collections.abc import Sequence
 from importlib import metadata
 
 from ..progress import set_quiet
-from . import cache, export, mpc, pareto, passive, regions, reproduce, robust_kernel, robustness, step, synthesize
+from . import biped, cache, export, mpc, pareto, passive, regions, reproduce, robust_kernel, robustness, step, synthesize
 from .common import Parser, UsageError
 
 __all__ = ["main", "build_parser"]
 
-COMMANDS = (step, regions, synthesize, robustness, robust_kernel, pareto, passive, mpc, export, reproduce, cache)
+COMMANDS = (step, regions, synthesize, robustness, robust_kernel, pareto, passive, mpc, export, biped, reproduce, cache)
 
 
 def build_parser() -> Parser:

@@ -49,8 +49,10 @@ def add(sub: Any) -> None:
     p.set_defaults(handler=run)
 
 
-def _controller(args: argparse.Namespace) -> tuple[Any, dict[str, Any], str]:
-    """The controller, the keywords of :func:`describe` and the default base name."""
+def resolve_controller(args: argparse.Namespace) -> tuple[Any, dict[str, Any], str]:
+    """The controller of ``--controller`` (with ``--model``, ``--resolution``, ``--noise``), the
+    keywords of :func:`describe` (the design context as ``model`` for the 2D ones) and a default
+    base name."""
     kind = args.controller
     model = args.model or ("ip3d" if kind == "explicit-3d" else "ranger")
     if kind == "explicit-3d":
@@ -80,7 +82,7 @@ def _controller(args: argparse.Namespace) -> tuple[Any, dict[str, Any], str]:
 def run(args: argparse.Namespace) -> int:
     if args.name is not None and not args.name.isidentifier():
         raise UsageError(f"--name must be a C identifier (letters, digits, _), got {args.name!r}")
-    controller, kw, default = _controller(args)
+    controller, kw, default = resolve_controller(args)
     e = describe(controller, name=args.name or default, **kw)
     for path in gs.export(e, Path(args.out) / e.name, format=args.format):
         print(path)

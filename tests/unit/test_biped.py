@@ -74,3 +74,41 @@ def test_a_push_off_that_lifts_the_hip_is_a_flight_failure():
     rec = b.step(lambda v: (0.25, 0.3))           # the IP fails this step by flight (eq. 3.15a)
     assert not gs.IP2D().step([[0.4]], [[0.25, 0.3]]).ok[0]
     assert rec.failure is not None and "flight" in rec.failure
+
+
+def test_biped_command(capsys, tmp_path):
+    import json
+
+    from gaitsynth.studies.cli import main
+    code = main(["biped", "--controller", "thesis", "--resolution", "101", "--steps", "20", "--map", "--map-points", "2",
+                 "--json", str(tmp_path / "b.json"), "--plot", str(tmp_path / "fig")])
+    out, _ = capsys.readouterr()
+    doc = json.loads((tmp_path / "b.json").read_text())
+    assert code == 0 and "walked 20 of 20 steps" in out
+    assert doc["controller"] == "thesis" and doc["steps_walked"] == 20 and doc["fell"] is False and doc["fall"] is None
+    assert set(doc["map_error"]) >= {"max", "rms"} and doc["seconds"] > 0
+    assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == ["fig-biped-map.png", "fig-biped-walk.png"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--controller", "explicit-3d"], "on the 2D biped"),
+    (["--controller", "thesis", "--seeds", "2"], "apply only with --thresholds"),
+    (["--controller", "thesis", "--map-points", "3"], "--map-points applies only with --map"),
+    (["--controller", "thesis", "--steps", "0"], "--steps must be"),
+])
+def test_biped_command_bad_input(capsys, argv, message):
+    from gaitsynth.studies.cli import main
+    code = main(["biped", *argv])
+    _, err = capsys.readouterr()
+    assert code == 2 and len(err.strip().splitlines()) == 1 and message in err, err
+
+
+def test_report_round_trip(thesis, tmp_path):
+    rep = B.biped_report(thesis, gs.ranger(), label="thesis", steps=5)
+    rep.save(tmp_path / "rep")
+    back = gs.load(tmp_path / "rep")
+    assert gs.same(back, rep) and back.to_json()["steps_walked"] == 5
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots()
+    back.plot(ax)
+    plt.close(fig)
