@@ -70,8 +70,11 @@ class BipedParams:
         the thesis does not give; 0.02 m (assumption) keeps the rolling contact close to the
         IP's point foot.
     hip_torque_max : float
-        Hip actuator limit, N m (assumption: 20; the thesis gives the hip motor's effect only
-        as the step-time limit t_st >= 0.4, App. D.1).
+        Hip actuator limit, N m (assumption: 4; the thesis gives the hip motor's effect only as
+        the step-time limit t_st >= 0.4, App. D.1).  Measured here: at 8 N m and more the
+        reaction of the swing leg's reversal after a heel strike on the stance leg throws the
+        biped into flight from v0 = 0.3 on, and under velocity noise of 0.05; at 3 N m the swing
+        leg arrives late and the step map's largest error doubles; 4 N m is between.
     leg_force_max : float
         Leg-length (push-off) actuator limit, N (assumption: 1500, so that p_max = 0.3 of
         eq. 6.1a fits into ``push_duration``).
@@ -91,7 +94,7 @@ class BipedParams:
     leg_mass: float = 0.35
     foot_mass: float = 0.25
     foot_radius: float = 0.02
-    hip_torque_max: float = 20.0
+    hip_torque_max: float = 4.0
     leg_force_max: float = 1500.0
     push_duration: float = 0.01
     retract: float = 0.02
