@@ -71,6 +71,7 @@ from .regions.status import SolverStatus
 from .regions.stones import SteppingStones, Terrain, stepping_stones
 from .regions.targets import TargetRegions, nominal_gait, target_regions
 from .results import Result, load, same
+from .synthesis import biped  # the MuJoCo biped (gs.biped.walk, ...; needs the extra [sim] when run)
 from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
 from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, max_margin_slope, thesis_controller
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
@@ -223,7 +224,7 @@ __all__ = [
     "MPC", "MPCSettings", "run_closed_loop", "Run", "EvaluationSettings", "MPCEvaluation", "evaluate_mpc",
     "evaluate_controller", "start_evaluation", "explicit_controller", "ExplicitController", "ExplicitSettings",
     # controllers for a robot's control loop (JSON, C99)
-    "export", "ControllerExport",
+    "export", "ControllerExport", "biped",
     # passive walker
     "passive_gaits", "PassiveGait", "passive_basin", "PassiveBasin",
     # results

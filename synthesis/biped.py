@@ -642,7 +642,7 @@ def step_map(model: Any, *, points: tuple[int, int, int] = (5, 5, 5), ranges: di
     model : IP2D
         The IP the controllers were designed on (``gs.ranger()``).
     points : (int, int, int)
-        Grid points in v0, x, p (each >= 2).
+        Grid points in v0, x, p (each 2..101).
     ranges : dict, optional
         ``{"v0": (lo, hi), "x": ..., "p": ...}``.
     params : BipedParams, optional
@@ -651,6 +651,11 @@ def step_map(model: Any, *, points: tuple[int, int, int] = (5, 5, 5), ranges: di
     Returns
     -------
     StepMap
+
+    Raises
+    ------
+    GaitsynthError
+        For a grid size outside 2..101.
     """
     import time as _time
     r = {**MAP_RANGE, **(ranges or {})}
@@ -679,10 +684,29 @@ def biped_thresholds(controller: Any, kinds: tuple[str, ...] = ("v", "x", "p"), 
     by the model's bisection (:func:`gaitsynth.synthesis.simulate.threshold`, brackets
     :data:`~gaitsynth.synthesis.robustness.NOISE_BRACKETS`).
 
+    Parameters
+    ----------
+    controller : callable
+        v0 -> (x, p) in IP units.
+    kinds : tuple of {"v", "x", "p"}
+        The noise kinds, one at a time.
+    steps, seeds : int
+        Steps per run and runs per level (as ``steps`` and ``seeds`` of
+        :func:`gaitsynth.simulated_thresholds`).
+    tol : float
+        Bisection tolerance.
+    params : BipedParams, optional
+        The biped.
+
     Returns
     -------
     dict
         M of each kind.
+
+    Raises
+    ------
+    GaitsynthError
+        For an unknown kind, steps or seeds < 1.
     """
     from .robustness import NOISE_BRACKETS
     from .simulate import threshold
@@ -713,9 +737,30 @@ def largest_push(controller: Any, *, settle: int = 20, after: int = 20, hi: floa
     IP units), and the push counts as survived when the biped walks ``after`` more steps; by
     the bisection of :func:`gaitsynth.synthesis.simulate.threshold` on [0, ``hi``].
 
+    Parameters
+    ----------
+    controller : callable
+        v0 -> (x, p) in IP units.
+    settle, after : int
+        Steps walked before the push and after it.
+    hi : float
+        Upper end of the bisection (a push that fails).
+    tol : float
+        Bisection tolerance.
+    direction : {1.0, -1.0}
+        Forward or backward push.
+    params : BipedParams, optional
+        The biped.
+
     Returns
     -------
     float
+        The largest push survived (0 when the biped falls before it).
+
+    Raises
+    ------
+    GaitsynthError
+        For a direction other than ±1.
     """
     from .simulate import threshold
     if direction not in (1.0, -1.0):
@@ -789,9 +834,35 @@ def biped_report(controller: Any, model: Any, *, label: str, steps: int = 500, m
     same protocol (``threshold_steps`` steps, ``seeds`` seeds, bisection to ``tol``;
     :func:`gaitsynth.simulated_thresholds` on ``design``, the DesignContext).
 
+    Parameters
+    ----------
+    controller : callable
+        v0 -> (x, p) in IP units.
+    model : IP2D
+        The IP the controller was designed on (its map is compared with the biped's).
+    label : str
+        The controller's name.
+    steps : int
+        Steps of the closed-loop walk.
+    map_points : (int, int, int), optional
+        Grid of the step map (None: no map).
+    thresholds : bool
+        Measure M_v, M_x, M_p on the biped and on the model.
+    threshold_steps, seeds, tol
+        The protocol of both threshold searches.
+    design : DesignContext, optional
+        Required with ``thresholds``.
+    params : BipedParams, optional
+        The biped.
+
     Returns
     -------
     BipedReport
+
+    Raises
+    ------
+    GaitsynthError
+        With ``thresholds`` but no ``design``.
     """
     import time as _time
     t0 = _time.perf_counter()
