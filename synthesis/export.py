@@ -41,7 +41,8 @@ from ..results import decode, encode
 from .controllers import AbsValueStepSize, Controller, PiecewisePushoff
 
 __all__ = ["FORMAT", "FAMILIES", "STATUS_OK", "STATUS_CLAMPED", "STATUS_NOT_FINITE", "UNITS", "ControllerExport",
-           "describe", "document", "from_document", "read", "c_sources", "export", "c_double"]
+           "describe", "document", "from_document", "read", "c_sources", "export", "c_double", "check_c", "check_inputs",
+           "SPECIAL_INPUTS"]
 
 FORMAT = "gaitsynth-controller/1"
 """The ``format`` member of an exported JSON document (how :func:`gaitsynth.load` recognises it)."""
@@ -652,3 +653,124 @@ def export(controller: Any, path: str | Path, *, format: str = "json", model: An
     atomic_write_text(h, header)
     atomic_write_text(c, source)
     return [h, c]
+
+
+# -- checking the C against Python -----------------------------------------------------------------
+_HARNESS = r"""
+#include <stdio.h>
+#include <string.h>
+#include "%(name)s.h"
+/* stdin: n, then n rows of %(nin)d doubles; stdout: per row, each single-output function's value
+   and status, in the order of the outputs; exit 3 where gs_controls disagrees with them. */
+int main(void)
+{
+    unsigned long long n, r;
+    if (fread(&n, sizeof n, 1, stdin) != 1) return 1;
+    for (r = 0; r < n; ++r) {
+        double in[%(nin)d], u[%(nout)d], out[2 * %(nout)d];
+        int status, k, all;
+        if (fread(in, sizeof(double), %(nin)d, stdin) != %(nin)d) return 1;
+        %(calls)s
+        all = gs_controls(%(args)s, u);
+        for (k = 0; k < %(nout)d; ++k) {
+            if (memcmp(&u[k], &out[2 * k], sizeof(double)) != 0 || (double)all != out[2 * k + 1]) return 3;
+        }
+        if (fwrite(out, sizeof(double), 2 * %(nout)d, stdout) != 2 * %(nout)d) return 2;
+    }
+    return 0;
+}
+"""
+
+_FUNCTIONS = {"step-push": ("gs_step_size", "gs_push_off"), "speed-family": ("gs_step_size", "gs_push_off"),
+              "explicit-3d": ("gs_step_size", "gs_step_width", "gs_push_off")}
+
+SPECIAL_INPUTS = (math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, -5e-324, 1e308, -1e308, 1.7976931348623157e308,
+                  -1.7976931348623157e308, 1e-300)
+"""Inputs every check includes: NaN, the infinities, signed zeros, subnormals, the largest doubles."""
+
+
+def check_inputs(e: ControllerExport, n: int = 10_000) -> list[np.ndarray]:
+    """At least ``n`` input tuples of an export: a sweep across each input's domain and a quarter
+    of its width beyond both ends, the domain's edges and their neighbouring doubles, the nodes
+    of its table or v*, and :data:`SPECIAL_INPUTS` (for two inputs: the grid of two such axes)."""
+    def axis(lo: float, hi: float, k: int, extra: Any = ()) -> np.ndarray:
+        w = hi - lo
+        edges = [lo, hi, np.nextafter(lo, -np.inf), np.nextafter(lo, np.inf), np.nextafter(hi, -np.inf),
+                 np.nextafter(hi, np.inf)]
+        for x in extra:
+            edges += [x, np.nextafter(x, -np.inf), np.nextafter(x, np.inf)]
+        return np.concatenate([np.linspace(lo - 0.25 * w, hi + 0.25 * w, k), edges, SPECIAL_INPUTS])
+    c = e.controller
+    if e.family == "step-push":
+        return [axis(*e.domain[0], n, (c.step.v_star,))]
+    k = max(2, int(math.ceil(math.sqrt(n))))
+    first = axis(*e.domain[0], k, np.asarray(getattr(c, "gammas", [])))
+    second = axis(*e.domain[1], k, np.asarray(c.speeds if e.family == "explicit-3d" else c.targets))
+    A, B = np.meshgrid(first, second, indexing="ij")
+    return [A.ravel(), B.ravel()]
+
+
+def check_c(e: ControllerExport, folder: str | Path, *, inputs: list[np.ndarray] | None = None,
+            compiler: str | None = None, flags: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Compile the export's C (C99, warnings as errors) with a harness in ``folder`` and compare it
+    with :meth:`ControllerExport.evaluate` on ``inputs`` (default :func:`check_inputs`).
+
+    Parameters
+    ----------
+    e : ControllerExport
+        The export.
+    folder : str or Path
+        Where the sources and the program are written (made if missing).
+    inputs : list of arrays, optional
+        One array per input.
+    compiler : str, optional
+        The C compiler (default ``$CC``, ``cc`` or ``gcc``).
+    flags : tuple of str
+        Extra compiler flags (e.g. ``-fsanitize=undefined``).
+
+    Returns
+    -------
+    dict
+        ``inputs`` (the count), ``max_error`` per output, ``identical`` (bit for bit),
+        ``status_mismatches``, ``nonfinite_outputs``, and the program's outputs as ``outputs``
+        (n, 2 per output: value, status).
+
+    Raises
+    ------
+    GaitsynthError
+        Where no compiler is found, the code does not compile, or the program fails.
+    """
+    import subprocess
+
+    from ..regions.multistep import find_compiler
+    cc = compiler or find_compiler()
+    if cc is None:
+        raise GaitsynthError("no C compiler found ($CC, cc or gcc) to check the exported C")
+    folder = Path(folder)
+    export(e, folder / e.name, format="c")
+    nin, nout = len(e.inputs), len(e.outputs)
+    args = ", ".join(f"in[{k}]" for k in range(nin))
+    calls = " ".join(f"out[{2 * k}] = {f}({args}, &status); out[{2 * k + 1}] = status;"
+                     for k, f in enumerate(_FUNCTIONS[e.family]))
+    atomic_write_text(folder / "harness.c", _HARNESS % {"name": e.name, "nin": nin, "nout": nout, "calls": calls,
+                                                        "args": args})
+    exe = folder / "harness"
+    cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow", "-Wconversion", *flags,
+           "-I", str(folder), str(folder / f"{e.name}.c"), str(folder / "harness.c"), "-o", str(exe), "-lm"]
+    built = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if built.returncode != 0:
+        raise GaitsynthError(f"the exported C did not compile with {cc}: {built.stderr.strip()[-300:]}")
+    ins = inputs if inputs is not None else check_inputs(e)
+    rows = np.stack([np.asarray(a, float) for a in ins], 1).astype("<f8")
+    done = subprocess.run([str(exe)], input=np.array([len(rows)], "<u8").tobytes() + rows.tobytes(),
+                          capture_output=True, check=False)
+    if done.returncode != 0:
+        why = " (gs_controls disagrees with the single-output functions)" if done.returncode == 3 else ""
+        raise GaitsynthError(f"the check program exited with status {done.returncode}{why}")
+    got = np.frombuffer(done.stdout, "<f8").reshape(len(rows), 2 * nout)
+    want, status = e.evaluate(*(rows[:, k] for k in range(nin)))
+    return {"inputs": len(rows),
+            "max_error": {n: float(np.max(np.abs(got[:, 2 * k] - w))) for k, (n, w) in enumerate(zip(e.outputs, want))},
+            "identical": bool(all(np.array_equal(got[:, 2 * k], w) for k, w in enumerate(want))),
+            "status_mismatches": int(sum(np.sum(got[:, 2 * k + 1] != status) for k in range(nout))),
+            "nonfinite_outputs": int(np.sum(~np.isfinite(got[:, 0::2]))), "outputs": got}

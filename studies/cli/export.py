@@ -46,6 +46,9 @@ def add(sub: Any) -> None:
     p.add_argument("--resolution", type=integer("--resolution", low=21, high=20_001), default=401,
                    help="state samples of the regions the 2D designs use (21..20001)")
     p.add_argument("--noise", choices=("v", "x", "p"), default="v", help="with most-robust: the noise kind maximised")
+    p.add_argument("--check", action="store_true",
+                   help="with --format c: compile the C with the system compiler and compare it with the Python "
+                   "controller on >= 10,000 inputs (the domain's edges, NaN and infinities included)")
     p.set_defaults(handler=run)
 
 
@@ -82,8 +85,24 @@ def resolve_controller(args: argparse.Namespace) -> tuple[Any, dict[str, Any], s
 def run(args: argparse.Namespace) -> int:
     if args.name is not None and not args.name.isidentifier():
         raise UsageError(f"--name must be a C identifier (letters, digits, _), got {args.name!r}")
+    if args.check and args.format != "c":
+        raise UsageError("--check applies only with --format c")
+    if args.check:
+        from ...regions.multistep import find_compiler
+        if find_compiler() is None:
+            raise UsageError("--check needs a C compiler ($CC, cc or gcc) and none was found")
     controller, kw, default = resolve_controller(args)
     e = describe(controller, name=args.name or default, **kw)
     for path in gs.export(e, Path(args.out) / e.name, format=args.format):
         print(path)
+    if args.check:
+        import tempfile
+
+        from ...synthesis.export import check_c
+        with tempfile.TemporaryDirectory(prefix="gaitsynth-check-") as tmp:
+            res = check_c(e, tmp)
+        errors = ", ".join(f"{k} {v:.3g}" for k, v in res["max_error"].items())
+        print(f"C vs Python on {res['inputs']} inputs: max |error| {errors}; "
+              f"{'identical bits' if res['identical'] else 'not bit-identical'}; "
+              f"{res['status_mismatches']} status mismatches, {res['nonfinite_outputs']} non-finite outputs")
     return 0

@@ -5,10 +5,10 @@ status codes."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -40,97 +40,24 @@ def exports(ctx):
     return {"thesis": thesis, "two-slope": asym, "speed-family": family, "explicit-3d": explicit}
 
 
-SPECIAL = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 5e-324, -5e-324, 1e308, -1e308, sys.float_info.max,
-                    -sys.float_info.max, 1e-300])
-
-
-def _axis(lo: float, hi: float, n: int, extra: tuple[float, ...] = ()) -> np.ndarray:
-    """``n`` points across [lo, hi] and a margin outside it, the edges and their neighbours, and
-    the special values."""
-    w = hi - lo
-    edges = [lo, hi, np.nextafter(lo, -np.inf), np.nextafter(lo, np.inf), np.nextafter(hi, -np.inf),
-             np.nextafter(hi, np.inf)]
-    for e in extra:
-        edges += [e, np.nextafter(e, -np.inf), np.nextafter(e, np.inf)]
-    return np.concatenate([np.linspace(lo - 0.25 * w, hi + 0.25 * w, n), edges, SPECIAL])
-
-
 def _inputs(e: ex.ControllerExport) -> list[np.ndarray]:
-    """>= 10,000 input tuples of an export."""
-    if e.family == "step-push":
-        return [_axis(*e.domain[0], 10_000, (e.controller.step.v_star,))]
-    a = _axis(*e.domain[0], 100, tuple(np.asarray(getattr(e.controller, "gammas", []))))
-    b = _axis(*e.domain[1], 100, tuple(np.asarray(getattr(e.controller, "speeds", e.controller.targets if
-                                                           e.family == "speed-family" else []))))
-    A, B = np.meshgrid(a, b, indexing="ij")
-    return [A.ravel(), B.ravel()]
-
-
-HARNESS = r"""
-#include <stdio.h>
-#include <string.h>
-#include "%(name)s.h"
-/* stdin: n, then n rows of %(nin)d doubles; stdout: per row, each single-output function's value
-   and status, in the order of the outputs (gs_controls must give the same bits). */
-int main(void)
-{
-    unsigned long long n, r;
-    if (fread(&n, sizeof n, 1, stdin) != 1) return 1;
-    for (r = 0; r < n; ++r) {
-        double in[%(nin)d], u[%(nout)d], out[2 * %(nout)d];
-        int status, k, all;
-        if (fread(in, sizeof(double), %(nin)d, stdin) != %(nin)d) return 1;
-        %(calls)s
-        all = gs_controls(%(args)s, u);
-        for (k = 0; k < %(nout)d; ++k) {
-            if (memcmp(&u[k], &out[2 * k], sizeof(double)) != 0 || (double)all != out[2 * k + 1]) return 3;
-        }
-        if (fwrite(out, sizeof(double), 2 * %(nout)d, stdout) != 2 * %(nout)d) return 2;
-    }
-    return 0;
-}
-"""
-
-FUNCTIONS = {"step-push": ("gs_step_size", "gs_push_off"), "speed-family": ("gs_step_size", "gs_push_off"),
-             "explicit-3d": ("gs_step_size", "gs_step_width", "gs_push_off")}
-
-
-def _build(e: ex.ControllerExport, folder, flags: tuple[str, ...] = ()) -> str:
-    ex.export(e, folder / e.name, format="c")
-    nin = len(e.inputs)
-    args = ", ".join(f"in[{k}]" for k in range(nin))
-    calls = " ".join(f"out[{2 * k}] = {f}({args}, &status); out[{2 * k + 1}] = status;"
-                     for k, f in enumerate(FUNCTIONS[e.family]))
-    (folder / "harness.c").write_text(HARNESS % {"name": e.name, "nin": nin, "nout": len(e.outputs), "calls": calls,
-                                                  "args": args})
-    exe = folder / "harness"
-    cmd = [CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow", "-Wconversion", *flags,
-           "-I", str(folder), str(folder / f"{e.name}.c"), str(folder / "harness.c"), "-o", str(exe), "-lm"]
-    subprocess.run(cmd, check=True, capture_output=True, text=True)
-    return str(exe)
-
-
-def _run(exe: str, inputs: list[np.ndarray], nout: int) -> np.ndarray:
-    rows = np.stack(inputs, 1).astype("<f8")
-    data = np.array([len(rows)], "<u8").tobytes() + rows.tobytes()
-    done = subprocess.run([exe], input=data, capture_output=True, check=False)
-    assert done.returncode == 0, f"harness exited {done.returncode} (3: gs_controls differs) {done.stderr!r}"
-    return np.frombuffer(done.stdout, "<f8").reshape(len(rows), 2 * nout)
+    return ex.check_inputs(e)
 
 
 @needs_cc
 @pytest.mark.parametrize("which", ["thesis", "two-slope", "speed-family", "explicit-3d"])
 def test_c_reproduces_python(exports, which, tmp_path):
     e = exports[which]
-    exe = _build(e, tmp_path)
     inputs = _inputs(e)
     assert len(inputs[0]) >= 10_000
-    got = _run(exe, inputs, len(e.outputs))
+    res = ex.check_c(e, tmp_path, inputs=inputs)
+    got = res["outputs"]
     want, status = e.evaluate(*inputs)
+    assert res["inputs"] == len(inputs[0]) and res["nonfinite_outputs"] == 0 and res["status_mismatches"] == 0
     for k, w in enumerate(want):
-        assert np.all(np.isfinite(got[:, 2 * k])), "the C code returned a non-finite control"
         err = np.abs(got[:, 2 * k] - w)
         assert err.max() <= TOL, f"{e.outputs[k]}: max |C - Python| = {err.max():.3g}"
+        assert res["max_error"][e.outputs[k]] == err.max()
         np.testing.assert_array_equal(got[:, 2 * k + 1], status)
     # inside the domain the export is the Python controller itself (no guard in the way)
     inside = np.all([(a >= lo) & (a <= hi) for a, (lo, hi) in zip(inputs, e.domain)], axis=0)
@@ -145,14 +72,23 @@ def test_c_reproduces_python(exports, which, tmp_path):
 
 
 @needs_cc
+def test_a_wrong_c_is_caught(exports, tmp_path):
+    """The check fails a C file whose constant is one ulp off (the comparison can fail)."""
+    e = exports["thesis"]
+    bad = dataclasses.replace(e, controller=gs.Controller(dataclasses.replace(
+        e.controller.step, alpha_left=float(np.nextafter(e.controller.step.alpha_left, 1.0)) + 1e-9), e.controller.push))
+    res = ex.check_c(bad, tmp_path / "bad")
+    assert res["max_error"]["x"] == 0.0          # checked against its own Python: consistent
+    ours = ex.check_c(e, tmp_path / "good")["outputs"]
+    assert np.max(np.abs(res["outputs"][:, 0] - ours[:, 0])) > 1e-12   # but not the thesis controller's
+
+
+@needs_cc
 def test_c_step_push_is_bit_exact_and_uses_only_fabs_fmin_fmax(exports, tmp_path):
     e = exports["thesis"]
-    exe = _build(e, tmp_path)
-    v = _inputs(e)[0]
-    got = _run(exe, [v], 2)
-    (x, p), _ = e.evaluate(v)
-    np.testing.assert_array_equal(got[:, 0], x)    # same operations in the same order: the same bits
-    np.testing.assert_array_equal(got[:, 2], p)
+    res = ex.check_c(e, tmp_path)
+    assert res["identical"]                    # same operations in the same order: the same bits
+    assert ex.check_c(exports["explicit-3d"], tmp_path / "x3")["identical"]
     for which in ("thesis", "speed-family", "explicit-3d"):
         f = exports[which]
         ex.export(f, tmp_path / f.name, format="c")
@@ -170,12 +106,12 @@ def test_c_has_no_undefined_behaviour(exports, tmp_path):
     """The explicit controller (a cast to int inside) under the undefined-behaviour sanitizer."""
     e = exports["explicit-3d"]
     try:
-        exe = _build(e, tmp_path, ("-fsanitize=undefined", "-fno-sanitize-recover=all"))
-    except subprocess.CalledProcessError as exc:
-        pytest.skip(f"the compiler does not build with -fsanitize=undefined: {exc.stderr[-200:]}")
-    inputs = _inputs(e)
-    got = _run(exe, inputs, 3)
-    assert np.all(np.isfinite(got))
+        res = ex.check_c(e, tmp_path, flags=("-fsanitize=undefined", "-fno-sanitize-recover=all"))
+    except gs.GaitsynthError as exc:
+        if "did not compile" in str(exc):
+            pytest.skip(f"the compiler does not build with -fsanitize=undefined: {exc}")
+        raise
+    assert res["nonfinite_outputs"] == 0 and res["max_error"]["x"] <= TOL
 
 
 def test_json_round_trip_and_load(exports, tmp_path):
@@ -280,3 +216,15 @@ def test_cli_bad_input_is_one_line(capsys, tmp_path, argv, message):
     code, _, err = _cli(capsys, "export", *argv, "--out", str(tmp_path / "o"))
     assert code == 2 and len(err.strip().splitlines()) == 1 and message in err, err
     assert not (tmp_path / "o").exists()
+
+
+@needs_cc
+def test_cli_check_compiles_and_compares(capsys, tmp_path):
+    code, out, _ = _cli(capsys, "export", "--controller", "thesis", "--resolution", "41", "--format", "c", "--check",
+                        "--out", str(tmp_path))
+    assert code == 0 and "C vs Python on 10021 inputs: max |error| x 0, p 0; identical bits" in out
+
+
+def test_cli_check_needs_c(capsys, tmp_path):
+    code, _, err = _cli(capsys, "export", "--controller", "thesis", "--check", "--out", str(tmp_path / "o"))
+    assert code == 2 and "--check applies only with --format c" in err
