@@ -26,6 +26,17 @@ from .plots import save_figure
 __all__ = ["run"]
 
 WALK_STEPS = 500
+RECOVERY_FROM = (0.05, 0.5)
+"""The initial velocities of the thesis' noise-free recoveries (Fig. 6.5)."""
+
+
+def _steps_to(v: np.ndarray, v_star: float) -> float:
+    """The first step from which the velocity stays within 10 % of v* (NaN: it does not)."""
+    inside = np.abs(np.asarray(v, float) - v_star) <= 0.1 * v_star
+    for k in range(len(inside)):
+        if inside[k:].all():
+            return float(k)
+    return float("nan")
 
 
 def _controllers(quick: bool, progress: Callable[[str], None]) -> tuple[Any, list[tuple[str, Any]]]:
@@ -111,12 +122,24 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     path = out / "fig-biped-map.png"
     save_figure(fig, path)
     figures.append(("biped-map", str(path), "the biped's step map against the IP's, and walks under velocity noise"))
+    progress("recoveries (Fig. 6.5)")
+    v_star = float(thesis.step.v_star)
+    for v0 in RECOVERY_FROM:
+        walked = B.walk(thesis, steps=10, v_init=v0, label="thesis")
+        history = gs.simulate(ctx.model, thesis, ctx.gait, steps=10, v_init=v0, keep_history=True,
+                              perturb_first=False).history
+        model = np.ravel(np.asarray(history, float))
+        claims.append(claim(f"biped-recovery-{v0:g}", "6.3, Fig. 6.5", f"steps the biped takes from v0 = {v0:g} to within "
+                            "10 % of v* on the thesis controller (the thesis: five, on the IP model)", None,
+                            _steps_to(walked.v, v_star),
+                            explain="{ours:.0f} on the biped (10 steps walked: {walked:.0f}), {model:.0f} on the model",
+                            values={"walked": float(walked.steps_walked), "model": _steps_to(model, v_star)}))
     progress("recovery strip")
-    rec = B.walk(thesis, steps=5, v_init=float(thesis.step.v_star) + 0.08, frames=60, label="thesis")
+    rec = B.walk(thesis, steps=6, v_init=RECOVERY_FROM[-1], frames=60, label="thesis")
     fig, ax = plt.subplots(figsize=(11, 2.6), constrained_layout=True)
     B.stick_figure(rec, ax)
-    ax.set_title(f"thesis controller: recovery from v* + 0.08 (midstance velocities {np.round(rec.v, 3).tolist()})",
-                 fontsize=9)
+    ax.set_title(f"thesis controller: recovery from v0 = {RECOVERY_FROM[-1]:g} (Fig. 6.5; midstance velocities "
+                 f"{np.round(rec.v, 3).tolist()})", fontsize=9)
     path = out / "fig-biped-recovery.png"
     save_figure(fig, path)
     figures.append(("biped-recovery", str(path), "stick figures of the biped recovering from a velocity perturbation"))
