@@ -32,11 +32,12 @@ def add(sub: Any) -> None:
                        "design domain, units, model and limits, gaitsynth version, content hash; gs.load reads it "
                        "back) or as a C99 header and source (no allocation, libm only fabs/fmin/fmax; an input "
                        "outside the design domain is clamped, a non-finite one replaced by a fallback, each with a "
-                       "status bit).  thesis and speed-family take seconds, pareto:K and explicit-3d tens of "
-                       "seconds, most-robust a few minutes.")
+                       "status bit).  thesis and speed-family take seconds, pareto:K, explicit-3d and "
+                       "most-robust tens of seconds.")
     p.add_argument("--controller", required=True, type=controller_choice, metavar="{" + ",".join(CONTROLLERS) + "}",
                    help="thesis (eq. 6.14), pareto:K (the K-th point of the margin/ν/TCOT front, from 0), "
-                   "speed-family (u(v0, v_t), Sec. 6.5), explicit-3d (the 3D IP's table controller), most-robust "
+                   "speed-family (u(v0, v_t) over the targets 0.1..0.3, Sec. 6.5), explicit-3d (the 3D IP table "
+                   "controller, goal speed 0.3), most-robust "
                    "(the largest guaranteed tolerance to --noise)")
     p.add_argument("--model", help="the model designed for: ranger (default; the 2D controllers) or ip3d "
                    "(explicit-3d, the default there)")
