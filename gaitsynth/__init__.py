@@ -74,9 +74,11 @@ from .regions.status import SolverStatus
 from .regions.stones import SteppingStones, Terrain, stepping_stones
 from .regions.targets import TargetRegions, nominal_gait, target_regions
 from .results import Result, load, same
+from .synthesis import biped  # the MuJoCo biped (gs.biped.walk, ...; needs the extra [sim] when run)
 from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
 from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, max_margin_slope, thesis_controller
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
+from .synthesis.export import ControllerExport, export
 from .synthesis.guaranteed import GuaranteedTolerance, GuaranteeSettings, closed_loop_invariant, guaranteed_tolerance
 from .synthesis.most_robust import MostRobust, MostRobustSettings, most_robust_controller
 from .synthesis.mpc import (
@@ -142,7 +144,7 @@ def reproduce(out: str | _Path = "gaitsynth-out", *, quick: bool = False, only: 
         Coarser resolutions, same code paths.
     only : list of str, optional
         The studies to run, among ``models``, ``regions``, ``controller``, ``pareto``,
-        ``robust``, ``passive``, ``ip3d`` (default: all).
+        ``robust``, ``passive``, ``ip3d``, ``biped`` (default: all; ``biped`` needs the extra [sim]).
     executor : str
         ``"auto"`` (a process pool on this machine's cores, serial on one), ``"serial"``,
         ``"process"`` or ``"dask"``; the results are the same.
@@ -225,6 +227,8 @@ __all__ = [
     # MPC
     "MPC", "MPCSettings", "run_closed_loop", "Run", "EvaluationSettings", "MPCEvaluation", "evaluate_mpc",
     "evaluate_controller", "start_evaluation", "explicit_controller", "ExplicitController", "ExplicitSettings",
+    # controllers for a robot's control loop (JSON, C99)
+    "export", "ControllerExport", "biped",
     # passive walker
     "passive_gaits", "PassiveGait", "passive_basin", "PassiveBasin",
     # results
