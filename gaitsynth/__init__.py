@@ -28,7 +28,7 @@ if not (_here / "models").is_dir() and (_here.parent / "models" / "__init__.py")
 
 __version__ = "0.2.0"
 
-from .errors import GaitsynthError
+from .errors import CorruptFile, GaitsynthError
 from .models import (
     CASADI,
     IP2D,
@@ -192,7 +192,7 @@ def passive_gaits(slope: float) -> list[PassiveGait]:
 
 
 __all__ = [
-    "__version__", "GaitsynthError", "SolverStatus",
+    "__version__", "GaitsynthError", "CorruptFile", "SolverStatus",
     # models
     "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
     "IP2D", "LIP2D", "IP3D", "LIPCapture", "capture_radius", "Bounded",

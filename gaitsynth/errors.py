@@ -1,4 +1,5 @@
-"""The error type of bad arguments (a ``ValueError``), which the CLI turns into exit status 2."""
+"""The error types of the library: :class:`GaitsynthError` for bad arguments (a ``ValueError``,
+which the CLI turns into exit status 2) and :class:`CorruptFile` for a damaged file it reads."""
 
 from __future__ import annotations
 
@@ -7,11 +8,45 @@ import numbers
 
 import numpy as np
 
-__all__ = ["GaitsynthError", "check_flags", "check_int"]
+__all__ = ["GaitsynthError", "CorruptFile", "shown", "check_flags", "check_int"]
 
 
 class GaitsynthError(ValueError):
     """A parameter outside its allowed range (the message names the parameter and the range)."""
+
+
+class CorruptFile(GaitsynthError):
+    """A file the library reads (a saved result, a cache entry, a compiled library) that is
+    damaged, truncated, of the wrong kind or not the partner of its pair.  ``path``: the file;
+    the message names it and says what is wrong with it."""
+
+    def __init__(self, path: object, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:   # picklable across a process pool
+        return type(self), (self.path, self.problem)
+
+
+def shown(value: object) -> str:
+    """``value`` as a message shows it: a real number plainly (``5.0``, not ``np.float64(5.0)``),
+    anything else by its ``repr``.
+
+    Examples
+    --------
+    >>> shown(np.float64(5.0)), shown(np.int64(3)), shown("a")
+    ('5.0', '3', "'a'")
+    """
+    if isinstance(value, (bool, np.bool_)):
+        return repr(bool(value))
+    if isinstance(value, numbers.Integral):
+        return repr(int(value))
+    if isinstance(value, numbers.Real):
+        return repr(float(value))
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "biuf":
+        return shown(value.item())
+    return repr(value)
 
 
 def check_flags(**flags: object) -> None:
@@ -19,7 +54,7 @@ def check_flags(**flags: object) -> None:
     a number given for a flag would be truthy)."""
     for name, flag in flags.items():
         if not isinstance(flag, (bool, np.bool_)):
-            raise GaitsynthError(f"{name} must be True or False, got {flag!r}")
+            raise GaitsynthError(f"{name} must be True or False, got {shown(flag)}")
 
 
 def check_int(name: str, value: object, low: int, high: int | None = None, *, note: str = "") -> int:
@@ -45,4 +80,4 @@ def check_int(name: str, value: object, low: int, high: int | None = None, *, no
     if n is not None and n >= low and (high is None or n <= high):
         return n
     allowed = f">= {low}" if high is None else f"in {low}..{high}"
-    raise GaitsynthError(f"{name} must be an integer {allowed}{note}, got {value!r}")
+    raise GaitsynthError(f"{name} must be an integer {allowed}{note}, got {shown(value)}")

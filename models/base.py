@@ -27,7 +27,7 @@ import numpy as np
 from scipy import special
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, shown
 
 __all__ = [
     "NUMPY",
@@ -209,13 +209,13 @@ def check_limit(name: str, value: float, *, low: float, strict: bool = False,
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise GaitsynthError(f"{name} must be a number, got {value!r}") from None
+        raise GaitsynthError(f"{name} must be a number, got {shown(value)}") from None
     bound = f"> {low:g}" if strict else f">= {low:g}"
     allowed = (f"{bound} and <= {MAX_LIMIT:g}" + (", or inf for no limit" if allow_inf else ""))
     bad = (math.isnan(v) or (v <= low if strict else v < low) or (math.isinf(v) and not allow_inf)
            or (math.isfinite(v) and v > MAX_LIMIT))
     if bad:
-        raise GaitsynthError(f"{name} must be {allowed}, got {value!r}")
+        raise GaitsynthError(f"{name} must be {allowed}, got {shown(value)}")
     return v
 
 

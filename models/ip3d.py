@@ -248,6 +248,8 @@ class IP3D(Model):
         for bad, reason in checks:
             if bad or not np.isfinite([gamma, v0, x, z, p]).all():
                 return {"failure": int(reason if bad else F.STATE)}
+        if math.hypot(x, z) > 2.0:   # the hip stays on the unit sphere about the stance foot: out of reach
+            return {"failure": int(F.NO_COLLISION)}
         r0, w0 = midstance_frame(gamma, max(v0, 0.0))
         foot = np.array([x, 0.0, z])
         if np.sum((r0 - foot) ** 2) <= 1.0:

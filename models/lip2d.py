@@ -79,7 +79,8 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
         V_n are exact under this cap.  It binds only for long legs (2 x_max above it, e.g.
         l_max = inf), where the extended regions in x are cut at it.
         """
-        a = state_hi * max(1.0, math.sinh(self.params.t_min))
+        t_min = self.params.t_min   # sinh overflows past 710: no cap (the engine refuses such a t_min)
+        a = state_hi * max(1.0, math.sinh(t_min)) if t_min < 700 else math.inf
         return {"x": 2 * a + state_hi}
 
     @property

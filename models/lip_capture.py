@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from typing import Any, ClassVar
 
+from ..errors import GaitsynthError
 from .base import Box, Equations, FailureReason, Row, StepModel, check_limit
 
 __all__ = ["LIPCapture", "CaptureFailure", "CaptureParams", "capture_radius"]
@@ -50,6 +52,10 @@ class CaptureParams:
         if self.r_max is not None:
             object.__setattr__(self, "r_max", check_limit("r_max", self.r_max, low=0.0, strict=True,
                                                           allow_inf=False))
+        elif not math.isfinite(self.range_end):
+            t_low = math.log1p(2 * self.step_max / sys.float_info.max) * (1 + 1e-3)
+            raise GaitsynthError(f"t_min must be >= {t_low:.3g} with step_max = {self.step_max:g}, got "
+                                 f"{self.t_min:g}: the capture radius d_∞ = S/(e^T - 1) overflows")
 
     @property
     def range_end(self) -> float:
@@ -57,7 +63,7 @@ class CaptureParams:
         if self.r_max is not None:
             return self.r_max
         d_inf = capture_radius(math.inf, self.step_max, self.t_min)
-        return max(2 * d_inf, d_inf + 1.0)
+        return max(2 * d_inf, d_inf + 1.0)   # inf where d_∞ overflows (refused at construction)
 
 
 def capture_radius(n: float, step_max: float, t_min: float) -> float:
@@ -80,9 +86,11 @@ def capture_radius(n: float, step_max: float, t_min: float) -> float:
     float
         d_N.
     """
-    q = math.exp(-t_min)
-    tail = 0.0 if math.isinf(n) else q ** n
-    return step_max * q * (1 - tail) / (1 - q)
+    # q (1 - q^N) / (1 - q) with q = e^{-t_min}, as (1 - e^{-N t_min}) / (e^{t_min} - 1) in expm1:
+    # exact to rounding for a t_min so small that 1 - q is 0 (e.g. 1e-300), inf where it overflows
+    head = 1.0 if math.isinf(n) else -math.expm1(-n * t_min)
+    den = math.expm1(t_min)
+    return step_max * head / den if den > 0 else math.inf
 
 
 class LIPCapture(StepModel):
@@ -94,6 +102,16 @@ class LIPCapture(StepModel):
     Failure: ClassVar[type[FailureReason]] = CaptureFailure
     Params: ClassVar[type] = CaptureParams
     params: CaptureParams
+
+    def range_limit_note(self, limit: float) -> str:
+        """Why the state range |r| <= r_max exceeds ``limit`` (the regions engine's largest range)
+        and which limits bring it inside: r_max = 2 d_∞ = 2 step_max / (e^t_min - 1) by default."""
+        P = self.params
+        if P.r_max is not None:
+            return f"r_max must be <= {limit:g}, got {P.r_max:g}"
+        t_low = math.log1p(2 * P.step_max / limit) * (1 + 1e-3)   # rounded up: the value shown is enough
+        return (f"t_min must be >= {t_low:.3g} with step_max = {P.step_max:g}, got {P.t_min:g}: its capture radius "
+                f"d_∞ = S/(e^T - 1) = {P.range_end / 2:.3g} makes the computed range |r| <= 2 d_∞ exceed {limit:g}")
 
     @property
     def state_box(self) -> Box:

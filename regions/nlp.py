@@ -32,6 +32,7 @@ import contextlib
 import dataclasses
 import functools
 import signal
+import sys
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -154,6 +155,35 @@ def sigint_handler(signum: int, frame: Any) -> None:
     """SIGINT handler for programs that drive the engines (installed by the gaitsynth CLI)."""
     _Interrupt.requested = True
     raise KeyboardInterrupt
+
+
+def interrupt_unraisable_hook(unraisable: Any) -> None:
+    """``sys.unraisablehook`` of the gaitsynth CLI: a Ctrl-C whose KeyboardInterrupt was raised
+    inside a weakref callback or a finaliser (where Python cannot raise it and prints "Exception
+    ignored in ...") is delivered again to the main thread, silently; anything else goes to the
+    hook that was there before (:data:`sys.__unraisablehook__` where none was)."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        import threading
+        main = threading.main_thread().ident
+        if main is not None:   # a real SIGINT again, from a thread, once this hook has returned (it wakes a wait)
+            timer = threading.Timer(0.01, signal.pthread_kill, (main, signal.SIGINT))
+            timer.daemon = True
+            timer.start()
+        return
+    _PREVIOUS_UNRAISABLE[-1](unraisable)
+
+
+_PREVIOUS_UNRAISABLE: list[Any] = [sys.__unraisablehook__]
+
+
+def install_interrupt_hooks() -> None:
+    """Install :func:`sigint_handler` (unless SIGINT is ignored or handled by someone else) and
+    :func:`interrupt_unraisable_hook` (once; the hook that was there is kept for other errors)."""
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, sigint_handler)
+    if sys.unraisablehook is not interrupt_unraisable_hook:
+        _PREVIOUS_UNRAISABLE[-1] = sys.unraisablehook
+        sys.unraisablehook = interrupt_unraisable_hook
 
 
 def _check_interrupt() -> None:

@@ -83,6 +83,8 @@ def make_domain(model: StepModel, resolution: int, state_max: float | None = Non
     cap = DEFAULT_CAPS.get(model.state_names[0], math.inf) if state_max is None else float(state_max)
     if not math.isfinite(min(hi, cap)):
         raise GaitsynthError(f"{model.name}: the state range is unbounded; give state_max")
+    if state_max is None and min(hi, cap) > MAX_STATE_RANGE and hasattr(model, "range_limit_note"):
+        raise GaitsynthError(model.range_limit_note(MAX_STATE_RANGE))   # the model's own range: its limits say why
     if not (lo < cap and min(hi, cap) <= MAX_STATE_RANGE):
         raise GaitsynthError(f"state_max must be in ({lo:g}, {MAX_STATE_RANGE:g}], got {state_max}")
     hi = min(hi, cap)

@@ -53,12 +53,9 @@ def flag_names(message: str) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    import signal
-
     from ...errors import GaitsynthError
-    from ...regions.nlp import sigint_handler
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when SIGINT is ignored
-        signal.signal(signal.SIGINT, sigint_handler)
+    from ...regions.nlp import install_interrupt_hooks
+    install_interrupt_hooks()   # Ctrl-C as KeyboardInterrupt, also one raised inside a weakref callback
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -40,14 +40,45 @@ def check_compiled(compiled: bool | None) -> None:
 
 
 class Parser(argparse.ArgumentParser):
+    """The commands' parser: errors as :class:`UsageError`, no abbreviated flags (``--s`` is not
+    ``--step-max``), and a negative number such as ``-inf`` or ``-1e5`` taken as a flag's value."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:
         raise UsageError(message, self.prog)
+
+    def _parse_optional(self, arg_string: str) -> Any:
+        if arg_string.startswith("-") and arg_string not in self._option_string_actions and _is_number(arg_string):
+            return None     # a value (argparse takes only -1 and -.5 for numbers, not -inf or -1e5)
+        return super()._parse_optional(arg_string)
+
+
+def _is_number(text: str) -> bool:
+    """Whether ``text`` is a number as the command line writes one (ASCII, no underscores)."""
+    if not text.isascii() or "_" in text:
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _plain(flag: str, text: str, kind: str) -> None:
+    """Refuse what Python's ``float``/``int`` accept but a command line should not: digits of
+    other scripts (full-width '０.５', Arabic-Indic '٣') and digit-group underscores ('1_000')."""
+    if not text.isascii() or "_" in text:
+        raise argparse.ArgumentTypeError(f"{flag} must be {kind} written in ASCII digits without '_', got {text!r}")
 
 
 def number(flag: str, *, low: float | None = None, strict: bool = False,
            allow_inf: bool = True, high: float | None = None) -> Callable[[str], float]:
     """An argument type: a number (NaN refused), optionally >= / > ``low`` and <= ``high``."""
     def parse(text: str) -> float:
+        _plain(flag, text, "a number")
         try:
             v = float(text)
         except ValueError:
@@ -66,6 +97,7 @@ def number(flag: str, *, low: float | None = None, strict: bool = False,
 def integer(flag: str, *, low: int, high: int | None = None) -> Callable[[str], int]:
     """An argument type: an integer >= ``low`` (and <= ``high``)."""
     def parse(text: str) -> int:
+        _plain(flag, text, "an integer")
         try:
             v = int(text)
         except ValueError:
@@ -145,8 +177,8 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", required=True, metavar="{" + ",".join(names) + "}",
                    help="step model: " + ", ".join(names))
     p.add_argument("--p-max", type=number("--p-max", low=0), help="push-off limit p <= P (IP, Ranger)")
-    p.add_argument("--t-min", type=number("--t-min", low=0, allow_inf=False),
-                   help="step-time limit t_st >= T")
+    p.add_argument("--t-min", type=number("--t-min", allow_inf=False),   # its range is the model's (> 0: lip-capture)
+                   help="step-time limit t_st >= T (>= 0; lip-capture > 0)")
     p.add_argument("--x-max", type=number("--x-max", low=0, strict=True),
                    help="step-size limit x <= X (IP, Ranger)")
     p.add_argument("--l-max", type=number("--l-max", low=1, strict=True),

@@ -75,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--controller explicit sees only (γ, v): its goal is --goal upright (any heading), "
                          "not --goal heading")
     if explicit and args.compiled is not None:
-        raise UsageError("--compiled/--no-compiled applies to --controller mpc (the explicit controller solves no NLP per step)")
+        raise UsageError(f"{'--compiled' if args.compiled else '--no-compiled'} applies to --controller mpc "
+                         "(the explicit controller solves no NLP per step)")
     if explicit and args.horizon is not None:
         raise UsageError("--horizon applies to --controller mpc (the explicit controller tabulates 2-step plans)")
     if not explicit and args.horizon is None:

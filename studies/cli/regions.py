@@ -311,9 +311,10 @@ def run(args: argparse.Namespace) -> int:
     for flag, given, what in (
             ("--min-step-time", args.min_step_time is not None, "a safeguard of its multi-step NLPs"),
             ("--max-stance-time", args.max_stance_time is not None, "a safeguard of its multi-step NLPs"),
-            ("--compiled/--no-compiled", args.compiled is not None, "its grid's multi-step NLPs"),
+            ("--compiled" if args.compiled else "--no-compiled", args.compiled is not None,
+             "its grid's multi-step NLPs"),
             ("--cold-guesses", args.cold_guesses is not None, "the cold starts of its grid's NLPs"),
-            ("--mirror/--no-mirror", args.mirror is not None, "the lean rows of its grid")):
+            ("--mirror" if args.mirror else "--no-mirror", args.mirror is not None, "the lean rows of its grid")):
         if given and args.model != "ip3d":
             raise UsageError(f"{flag} applies only to --model ip3d ({what})")
         if given and args.terrain is not None:

@@ -11,7 +11,7 @@ import numpy as np
 from .common import UsageError, add_model_args, model_from, number, output_file
 from .steps_io import iter_step_records, read_steps_csv, table_lines, write_steps_json
 
-FLAGS = ("v0", "gamma0", "x", "z", "p", "t")
+FLAGS = ("v0", "gamma0", "r", "x", "z", "s", "p", "t")
 """Every state and control flag of the models (each model takes its own subset)."""
 OPTIONAL = {"gamma0": 0.0}
 """Flags with a default: an upright midstance of the 3D IP."""
@@ -20,18 +20,21 @@ OPTIONAL = {"gamma0": 0.0}
 def add(sub: Any) -> None:
     p = sub.add_parser("step", help="evaluate steps of a model (one from flags, or many from CSV)",
                        description="Evaluate midstance-to-midstance steps.  IP and Ranger take v0,x,p; the LIP "
-                       "v0,x,t; the 3D IP gamma0,v0,x,z,p.  A state or control outside its box is a failed step "
+                       "v0,x,t; the 3D IP gamma0,v0,x,z,p; lip-capture r,s,t.  A state or control outside its box is a failed step "
                        "with its reason, not an error.")
     add_model_args(p)
     p.add_argument("--v0", type=number("--v0", allow_inf=False), help="midstance velocity")
     p.add_argument("--x", type=number("--x", allow_inf=False), help="step size (3D IP: step length)")
     p.add_argument("--p", type=number("--p", allow_inf=False), help="push-off impulse (IP, Ranger, 3D IP)")
-    p.add_argument("--t", type=number("--t", allow_inf=False), help="step time (LIP)")
+    p.add_argument("--t", type=number("--t", allow_inf=False), help="step time (LIP), stance time (lip-capture)")
+    p.add_argument("--r", type=number("--r", allow_inf=False), help="capture point relative to the stance foot "
+                   "(lip-capture)")
+    p.add_argument("--s", type=number("--s", allow_inf=False), help="step length (lip-capture)")
     p.add_argument("--gamma0", type=number("--gamma0", allow_inf=False), help="midstance lean (3D IP; default 0)")
     p.add_argument("--z", type=number("--z", allow_inf=False), help="step width (3D IP)")
     p.add_argument("--input", metavar="FILE.csv", help="CSV (UTF-8, a BOM allowed; - for stdin) whose header names "
-                   "the model's columns (v0,x,p for the IP, v0,x,t for the LIP, v0,gamma0,x,z,p for the 3D IP; any "
-                   "order); every field a finite number")
+                   "the model's columns (v0,x,p for the IP, v0,x,t for the LIP, v0,gamma0,x,z,p for the 3D IP, r,s,t "
+                   "for lip-capture; any order); every field a finite number")
     p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the steps as JSON to FILE or stdout")
     p.set_defaults(handler=run)
 

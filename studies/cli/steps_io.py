@@ -54,6 +54,13 @@ def _parse_block(rows: list[list[str]], lines: list[int], path: str | Path, head
     for r, line in zip(rows, lines):
         if len(r) != len(header):
             raise GaitsynthError(f"{path}: row {line} has {len(r)} fields, expected {len(header)}")
+    joined = "".join("".join(r) for r in rows)
+    if not joined.isascii() or "_" in joined:   # float() takes '１' and '1_000'; a number here is plain ASCII
+        for r, line in zip(rows, lines):
+            for name, field in zip(header, r):
+                if not field.isascii() or "_" in field:
+                    raise GaitsynthError(f"{path}: row {line}, column {name}: {field.strip()!r} is not a number "
+                                         "(ASCII digits without '_')")
     try:
         table = np.array(rows, dtype=float)
     except ValueError:

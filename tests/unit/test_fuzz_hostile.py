@@ -1,0 +1,147 @@
+"""The hostile cases of issue #38 (items 5-10), each as a test: a traceback, a hang, a damaged
+file or an unclear message found by a hostile user now ends in the right answer or in exit status
+2 with one line naming the flag (the CLI) or a GaitsynthError naming the parameter (the library)."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gaitsynth.studies.cli import main
+
+import gaitsynth as gs
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def refused(capsys, *argv, needle="", budget=30.0):
+    """Run the CLI on ``argv``: exit status 2, one line on stderr holding ``needle``, no traceback,
+    within ``budget`` seconds; returns the line."""
+    t0 = time.perf_counter()
+    code = main(list(argv))
+    elapsed = time.perf_counter() - t0
+    out, err = capsys.readouterr()
+    assert code == 2, (argv, code, out, err)
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert needle in err, err
+    assert elapsed < budget, f"{argv} took {elapsed:.1f} s"
+    return err.strip()
+
+
+# -- item 5: tracebacks ------------------------------------------------------------------------
+
+def test_capture_radius_of_a_tiny_stance_time_is_finite_and_exact():
+    """d_∞ = S/(e^T - 1) where 1 - e^{-T} rounds to 0 (T = 1e-300): 8e299, not a ZeroDivisionError."""
+    assert gs.capture_radius(math.inf, 0.8, 1e-300) == pytest.approx(0.8e300, rel=1e-12)
+    assert gs.capture_radius(math.inf, 0.8, 0.3) == pytest.approx(0.8 / math.expm1(0.3), rel=1e-15)
+    assert gs.capture_radius(2, 0.8, 0.3) == pytest.approx(0.8 * (math.exp(-0.3) + math.exp(-0.6)), rel=1e-14)
+    assert gs.capture_radius(0, 0.8, 1e-300) == 0.0
+    with pytest.raises(gs.GaitsynthError, match=r"t_min must be >= .*overflows"):
+        gs.LIPCapture(t_min=1e-320)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["regions", "--model", "lip-capture", "--t-min", "1e-300"], "--t-min must be >= 1.6e-06"),
+    (["robust-kernel", "--model", "lip-capture", "--noise", "v", "--t-min", "1e-300"], "--t-min must be >= 1.6e-06"),
+    (["step", "--model", "lip-capture", "--t-min", "1e-320", "--r", "0.1", "--s", "0.2", "--t", "0.5"],
+     "--t-min must be >= 8.91e-309"),
+    (["regions", "--model", "lip2d", "--t-min", "711"], "--t-min must be <= 12"),
+    (["robust-kernel", "--model", "lip2d", "--noise", "v", "--t-min", "1e6"], "--t-min must be <= 12"),
+])
+def test_degenerate_limits_are_refused_not_tracebacks(capsys, argv, needle):
+    refused(capsys, *argv, needle=needle)
+
+
+def test_a_tiny_stance_time_still_steps(capsys):
+    """lip-capture with t_min = 1e-300: one step is evaluated (r1 = r e^t - s)."""
+    code = main(["step", "--model", "lip-capture", "--t-min", "1e-300", "--r", "0.1", "--s", "0.2", "--t", "0.5",
+                 "--json", "-"])
+    out, err = capsys.readouterr()
+    doc = json.loads(out)
+    assert code == 0 and doc["steps"][0]["r_next"] == pytest.approx(0.1 * math.exp(0.5) - 0.2)
+
+
+def test_ctrl_c_inside_a_weakref_callback_is_delivered_silently():
+    """A SIGINT whose KeyboardInterrupt lands in a weakref callback (where Python prints
+    'Exception ignored' and drops it) reaches the main program again, with nothing printed."""
+    script = (
+        "import signal, time, weakref\n"
+        "from gaitsynth.regions.nlp import install_interrupt_hooks, sigint_handler\n"
+        "install_interrupt_hooks()\n"
+        "class A: pass\n"
+        "a = A()\n"
+        "r = weakref.ref(a, lambda _: sigint_handler(signal.SIGINT, None))\n"
+        "try:\n"
+        "    del a\n"
+        "    time.sleep(20)\n"
+        "    print('lost')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted')\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, env=env)
+    assert r.stdout.strip() == "interrupted" and "Exception ignored" not in r.stderr, (r.stdout, r.stderr)
+
+
+# -- item 10: unclear errors ---------------------------------------------------------------------
+
+def test_lip_capture_steps_take_r_s_t_flags(capsys):
+    code = main(["step", "--model", "lip-capture", "--r", "0.5", "--s", "0.2", "--t", "0.3", "--json", "-"])
+    out, _ = capsys.readouterr()
+    assert code == 0 and json.loads(out)["steps"][0]["r_next"] == pytest.approx(0.5 * math.exp(0.3) - 0.2)
+    refused(capsys, "step", "--model", "lip-capture", "--s", "0.2", needle="missing --r, --t")
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["regions", "--model", "lip-capture", "--step-m", "0.2"], "unrecognized arguments: --step-m"),
+    (["regions", "--model", "ip2d", "--res", "11"], "unrecognized arguments: --res"),
+    (["regions", "--model", "lip-capture", "--t-min", "1e-10"], "--t-min must be >= 1.6e-06"),
+    (["regions", "--model", "lip-capture", "--t-min", "0"], "--t-min must be > 0 and <= 1e+06, got 0.0"),
+    (["regions", "--model", "lip-capture", "--t-min", "-0.5"], "--t-min must be > 0 and <= 1e+06, got -0.5"),
+    (["regions", "--model", "ip2d", "--t-min", "-0.5"], "--t-min must be >= 0 and <= 1e+06, got -0.5"),
+    (["step", "--model", "ip2d", "--v0", "-inf", "--x", "0.3", "--p", "0.1"], "--v0 must be a finite number"),
+    (["step", "--model", "ip2d", "--v0", "０.５", "--x", "0.3", "--p", "0.1"], "ASCII digits"),
+    (["step", "--model", "ip2d", "--v0", "٣", "--x", "0.3", "--p", "0.1"], "ASCII digits"),
+    (["step", "--model", "ip2d", "--v0", "1_000", "--x", "0.3", "--p", "0.1"], "ASCII digits"),
+    (["regions", "--model", "ip2d", "--resolution", "1_001"], "ASCII digits"),
+    (["regions", "--model", "ip3d", "--no-compiled", "--terrain", "0:1"], "--no-compiled does not combine"),
+    (["regions", "--model", "ip2d", "--no-mirror"], "--no-mirror applies only to --model ip3d"),
+])
+def test_unclear_errors_name_what_was_typed(capsys, argv, needle):
+    line = refused(capsys, *argv, needle=needle)
+    assert "--state-max" not in line and "--compiled " not in line
+
+
+def test_a_negative_number_is_a_value_not_a_flag(capsys):
+    code = main(["step", "--model", "ip2d", "--v0", "-1e5", "--x", "0.3", "--p", "0.1", "--json", "-"])
+    out, _ = capsys.readouterr()
+    assert code == 0 and json.loads(out)["steps"][0]["v0"] == -1e5
+
+
+def test_csv_numbers_are_plain_ascii(capsys, tmp_path):
+    path = tmp_path / "in.csv"
+    path.write_text("v0,x,p\n0.5,0.3,0.1\n1_000,0.3,0.1\n", encoding="utf-8")
+    refused(capsys, "step", "--model", "ip2d", "--input", str(path), needle="row 3, column v0: '1_000'")
+    path.write_text("v0,x,p\n٠.٥,0.3,0.1\n", encoding="utf-8")
+    refused(capsys, "step", "--model", "ip2d", "--input", str(path), needle="row 2, column v0")
+
+
+def test_messages_print_plain_numbers():
+    with pytest.raises(gs.GaitsynthError) as info:
+        gs.IP2D(p_max=np.float64(-5.0))
+    assert str(info.value).endswith("got -5.0") and "np." not in str(info.value)
+    with pytest.raises(gs.GaitsynthError, match=r"got 2\.5$"):
+        gs.errors.check_int("n_max", np.float64(2.5), 1)
+
+
+def test_a_far_footstep_fails_without_numpy_warnings():
+    """A footstep beyond two leg lengths is never struck: NO_COLLISION, no overflow warning."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = gs.IP3D().step([0.0, 0.5], [0.3, 1e300, 0.1])
+    assert int(r.failure) == int(gs.models.ip3d.IP3DFailure.NO_COLLISION)
