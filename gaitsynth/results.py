@@ -24,7 +24,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from .errors import GaitsynthError
+from .errors import CorruptFile, GaitsynthError, shown
 from .io import atomic_write_bytes, atomic_write_text
 
 __all__ = ["Result", "ModelSpec", "encode", "decode", "same", "load"]
@@ -209,6 +209,11 @@ def _version() -> str:
 def load(path: str | Path) -> Any:
     """Load any saved result (``<path>.json`` and ``<path>.npz``) as its own type.
 
+    The JSON file records the size and SHA-256 of its ``.npz`` partner (since gaitsynth 0.2.0's
+    pair hashes): an ``.npz`` that is damaged, or another save's (``a.json`` beside ``b.npz``
+    renamed ``a.npz``), is refused.  A file saved before the hashes were recorded has none to
+    check: it loads as before, its arrays checked only for being readable and complete.
+
     Parameters
     ----------
     path : str or Path
@@ -223,19 +228,94 @@ def load(path: str | Path) -> Any:
     Raises
     ------
     GaitsynthError
-        Where no saved result is found or the file is not one.
+        Where ``path`` is empty or no saved result is found there.
+    CorruptFile
+        (a GaitsynthError) naming the file where the JSON file is not a saved result (a folder,
+        not UTF-8, not JSON, truncated, no data) or its ``.npz`` partner is missing, damaged,
+        incomplete or not the one saved with it.
     """
+    if not isinstance(path, (str, Path)) or not str(path).strip():
+        raise GaitsynthError(f"path must name a saved result (its .json file), got {shown(path)}")
     jpath, npath = _paths(path)
+    if jpath.is_dir():
+        raise CorruptFile(jpath, "is a folder, not a saved gaitsynth result")
     if not jpath.exists():
         raise GaitsynthError(f"no saved result at {jpath}")
-    doc = json.loads(jpath.read_text())
+    doc = _read_json(jpath)
+    data = doc.get("data")
+    if not isinstance(data, dict):
+        raise CorruptFile(jpath, f"holds no result (its 'data' is {shown(data)}, not a saved result's fields)")
+    needed = _array_keys(data)
+    arrays = _read_arrays(jpath, npath, doc, needed) if needed or npath.exists() else {}
+    try:
+        return decode(_join_arrays(data, arrays))
+    except GaitsynthError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError, ImportError) as exc:
+        raise CorruptFile(jpath, f"its data does not decode as a saved result ({type(exc).__name__}: {exc})") from None
+
+
+def _read_json(jpath: Path) -> dict[str, Any]:
+    """The document of a saved result's JSON file, or :class:`CorruptFile` saying what is wrong."""
+    try:
+        raw = jpath.read_bytes()
+    except OSError as exc:
+        raise CorruptFile(jpath, f"cannot be read ({exc.strerror or exc})") from None
+    if not raw.strip():
+        raise CorruptFile(jpath, "is empty, not a saved gaitsynth result")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise CorruptFile(jpath, f"is not UTF-8 text (byte {exc.start}): not a saved gaitsynth result") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise CorruptFile(jpath, f"is not valid JSON (truncated or damaged: {exc.msg} at line {exc.lineno}, "
+                                 f"column {exc.colno})") from None
+    except RecursionError:
+        raise CorruptFile(jpath, "is not a saved gaitsynth result (nested too deeply)") from None
     if not isinstance(doc, dict) or "data" not in doc:
-        raise GaitsynthError(f"{jpath} is not a saved gaitsynth result")
-    arrays: Any = {}
-    if npath.exists():
-        with np.load(npath, allow_pickle=False) as z:
+        raise CorruptFile(jpath, "is not a saved gaitsynth result (no 'data' member)")
+    return doc
+
+
+def _array_keys(tree: Any) -> set[str]:
+    """The keys of the arrays a saved tree refers to (``{"__array__": key}``)."""
+    if isinstance(tree, dict):
+        if set(tree) == {"__array__"}:
+            return {str(tree["__array__"])}
+        return set().union(*(_array_keys(v) for v in tree.values())) if tree else set()
+    if isinstance(tree, list):
+        return set().union(*(_array_keys(v) for v in tree)) if tree else set()
+    return set()
+
+
+def _sha256(data: bytes) -> str:
+    import hashlib
+    return hashlib.sha256(data).hexdigest()
+
+
+def _read_arrays(jpath: Path, npath: Path, doc: dict[str, Any], needed: set[str]) -> dict[str, np.ndarray]:
+    """The arrays of ``npath``, checked against what ``jpath`` recorded (size, SHA-256) and refers to."""
+    if npath.is_dir() or not npath.exists():
+        raise CorruptFile(npath, f"is missing: {jpath.name} refers to {len(needed)} array(s) kept there")
+    try:
+        raw = npath.read_bytes()
+    except OSError as exc:
+        raise CorruptFile(npath, f"cannot be read ({exc.strerror or exc})") from None
+    recorded = doc.get("arrays_sha256")
+    if recorded is not None and (recorded != _sha256(raw) or doc.get("arrays_bytes") not in (None, len(raw))):
+        raise CorruptFile(npath, f"is not the .npz saved with {jpath.name} (its size or SHA-256 differs from the "
+                                 "one recorded there: damaged, or another save's)")
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    return decode(_join_arrays(doc["data"], arrays))
+    except Exception as exc:   # BadZipFile, zlib.error, EOFError, ValueError (a pickle, a bad header), ...
+        raise CorruptFile(npath, f"is not a readable .npz archive ({type(exc).__name__}: {exc})") from None
+    missing = sorted(needed - set(arrays))
+    if missing:
+        raise CorruptFile(npath, f"lacks the array(s) {', '.join(missing[:3])} that {jpath.name} refers to")
+    return arrays
 
 
 class Result:
@@ -260,17 +340,19 @@ class Result:
         return obj
 
     def save(self, path: str | Path) -> Path:
-        """Write ``<path>.json`` (metadata, scalars, the gaitsynth version) and ``<path>.npz``
-        (the arrays), each atomically; returns the JSON path."""
+        """Write ``<path>.npz`` (the arrays) and ``<path>.json`` (metadata, scalars, the gaitsynth
+        version, the size and SHA-256 of the ``.npz`` that ties the pair), each atomically, the
+        JSON last; returns the JSON path."""
         jpath, npath = _paths(path)
         arrays: dict[str, np.ndarray] = {}
         data = _split_arrays(self.to_dict(), arrays)
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy stub: **kwds vs allow_pickle
-        atomic_write_bytes(npath, buf.getvalue())
+        raw = buf.getvalue()
+        atomic_write_bytes(npath, raw)
         doc = {"gaitsynth": _version(), "type": type(self).__name__,
                "saved": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-               "arrays": npath.name, "data": data}
+               "arrays": npath.name, "arrays_bytes": len(raw), "arrays_sha256": _sha256(raw), "data": data}
         atomic_write_text(jpath, json.dumps(doc, indent=1, allow_nan=False) + "\n")
         return jpath
 

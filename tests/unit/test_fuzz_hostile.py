@@ -2,6 +2,7 @@
 file or an unclear message found by a hostile user now ends in the right answer or in exit status
 2 with one line naming the flag (the CLI) or a GaitsynthError naming the parameter (the library)."""
 
+import dataclasses
 import json
 import math
 import os
@@ -145,3 +146,82 @@ def test_a_far_footstep_fails_without_numpy_warnings():
         warnings.simplefilter("error")
         r = gs.IP3D().step([0.0, 0.5], [0.3, 1e300, 0.1])
     assert int(r.failure) == int(gs.models.ip3d.IP3DFailure.NO_COLLISION)
+
+
+# -- item 8: damaged result files ---------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Toy(gs.Result):
+    """A small result with an array (saved to .npz) and a scalar (to .json)."""
+
+    values: np.ndarray
+    label: str
+
+
+def _saved(tmp_path, name="a", values=(1.0, 2.0, 3.0)):
+    Toy(values=np.array(values), label=name).save(tmp_path / name)
+    return tmp_path / f"{name}.json", tmp_path / f"{name}.npz"
+
+
+def test_a_saved_pair_round_trips_and_records_its_hash(tmp_path):
+    jpath, npath = _saved(tmp_path)
+    doc = json.loads(jpath.read_text())
+    assert doc["arrays_bytes"] == npath.stat().st_size and len(doc["arrays_sha256"]) == 64
+    back = gs.load(tmp_path / "a")
+    assert isinstance(back, Toy) and back.values.tolist() == [1.0, 2.0, 3.0] and back.label == "a"
+
+
+@pytest.mark.parametrize("damage,needle", [
+    (lambda j, n: j.write_bytes(j.read_bytes()[: len(j.read_bytes()) // 2]), "not valid JSON"),
+    (lambda j, n: j.write_bytes(b""), "is empty"),
+    (lambda j, n: j.write_bytes(b"\xff\xfe{\x00"), "not UTF-8"),
+    (lambda j, n: j.write_text('{"data": null}'), "holds no result"),
+    (lambda j, n: j.write_text("[1, 2]"), "no 'data' member"),
+    (lambda j, n: n.write_bytes(n.read_bytes()[:40]), "not the .npz saved with"),
+    (lambda j, n: n.unlink(), "is missing"),
+    (lambda j, n: (n.unlink(), n.mkdir()), "is missing"),
+])
+def test_a_damaged_result_names_its_file(tmp_path, damage, needle):
+    jpath, npath = _saved(tmp_path)
+    damage(jpath, npath)
+    with pytest.raises(gs.CorruptFile, match=needle) as info:
+        gs.load(tmp_path / "a")
+    assert info.value.path in (str(jpath), str(npath)) and info.value.path in str(info.value)
+    assert isinstance(info.value, gs.GaitsynthError) and isinstance(info.value, ValueError)
+
+
+def test_the_pair_is_tied_by_its_hash(tmp_path):
+    """a.json beside b's arrays under a's name: refused, not a's fields with b's arrays."""
+    _, a_npz = _saved(tmp_path, "a")
+    _, b_npz = _saved(tmp_path, "b", values=(7.0, 8.0, 9.0))
+    a_npz.write_bytes(b_npz.read_bytes())
+    with pytest.raises(gs.CorruptFile, match="not the .npz saved with a.json"):
+        gs.load(tmp_path / "a")
+
+
+def test_an_old_file_without_the_hash_still_loads_but_is_checked(tmp_path):
+    """Files saved before the pair hash: loaded (nothing to compare), the archive still checked."""
+    jpath, npath = _saved(tmp_path)
+    doc = json.loads(jpath.read_text())
+    del doc["arrays_sha256"], doc["arrays_bytes"]
+    jpath.write_text(json.dumps(doc))
+    assert gs.load(jpath).values.tolist() == [1.0, 2.0, 3.0]
+    npath.write_bytes(b"PK\x03\x04 garbage")
+    with pytest.raises(gs.CorruptFile, match="not a readable .npz"):
+        gs.load(jpath)
+
+
+@pytest.mark.parametrize("path,error,needle", [
+    ("", gs.GaitsynthError, "must name a saved result"),
+    ("  ", gs.GaitsynthError, "must name a saved result"),
+    (None, gs.GaitsynthError, "must name a saved result"),
+])
+def test_load_of_no_path_is_refused(path, error, needle):
+    with pytest.raises(error, match=needle):
+        gs.load(path)
+
+
+def test_load_of_a_folder_names_it(tmp_path):
+    (tmp_path / "r.json").mkdir()
+    with pytest.raises(gs.CorruptFile, match="is a folder"):
+        gs.load(tmp_path / "r")
