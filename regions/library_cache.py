@@ -3,7 +3,8 @@
 :func:`regions.multistep.compiled_library` builds each compiled NLP once into
 :func:`regions.multistep.cache_dir` as ``<label>_<16 hex digits>.so`` (beside it a ``.lock``
 file that serialises builds) and refreshes the file's modification time whenever a solver loads
-it, so that time is the library's last use.  A library keyed by equations that changed (a new
+it, so that time is the library's last use; beside it ``<library>.sha256`` records its size and
+SHA-256 from the build, checked before every load (a damaged library is built again).  A library keyed by equations that changed (a new
 gaitsynth, CasADi or build flags) is never loaded again but stays on disk: :func:`prune_libraries`
 removes those unused for a given number of days, or all.  Only files of that naming pattern are
 listed or removed (anything else in the folder is left as it is), and a library whose lock is
@@ -24,7 +25,7 @@ from pathlib import Path
 
 from ..errors import GaitsynthError
 from ..results import Result
-from .multistep import cache_dir
+from .multistep import cache_dir, library_record
 
 __all__ = ["CachedLibrary", "LibraryCache", "library_cache", "prune_libraries"]
 
@@ -125,7 +126,8 @@ def library_cache(folder: str | Path | None = None) -> LibraryCache:
 
 def prune_libraries(unused_days: float | None = None, folder: str | Path | None = None, *,
                     now: float | None = None) -> LibraryCache:
-    """Remove the compiled libraries not used for more than ``unused_days`` days, and their lock files.
+    """Remove the compiled libraries not used for more than ``unused_days`` days, and their lock files
+    and build records.
 
     A library is rebuilt on its next use (seconds to minutes per library), so removing one that
     is still in use costs time, never a result.  A library whose build lock is held (a build in
@@ -198,6 +200,7 @@ def _remove(library: Path, newest: float) -> bool:
     """Remove ``library`` (unless it was used at ``newest`` or later: loaded since it was listed)
     and its lock file, unless a build holds the lock; whether it was removed."""
     lock = library.with_name(library.name + ".lock")
+    record = library_record(library)
     try:
         with contextlib.ExitStack() as held:
             if fcntl is not None and lock.exists():   # (a dangling link is no lock: opening it would make its target)
@@ -210,6 +213,7 @@ def _remove(library: Path, newest: float) -> bool:
             if library.stat().st_mtime >= newest:   # loaded meanwhile
                 return False
             library.unlink()
+            record.unlink(missing_ok=True)
             lock.unlink(missing_ok=True)
     except OSError:   # removed meanwhile, or a lock or file that cannot be opened or removed
         return not library.exists()

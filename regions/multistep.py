@@ -23,6 +23,7 @@ import copy
 import dataclasses
 import functools
 import hashlib
+import json
 import math
 import os
 import shutil
@@ -441,10 +442,15 @@ def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
     cached under :func:`cache_dir` as ``<name>_<hash of key>.so`` (``name``: a label, e.g. the
     horizon; ``key``: :func:`library_key`, which decides what is shared); written to a temporary
     name, then renamed.  Each use refreshes the file's modification time, which is how
-    :func:`regions.library_cache.prune_libraries` tells a library in use from a stale one."""
+    :func:`regions.library_cache.prune_libraries` tells a library in use from a stale one.
+
+    Beside each library its build writes ``<library>.sha256`` (its size and SHA-256,
+    :func:`library_intact`); a library that does not match it (truncated, overwritten, a build
+    record missing or damaged, as for libraries built before the records) is never loaded, which
+    would crash the process (SIGBUS) or print CasADi's loader dump: it is built again."""
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     target = cache_dir() / f"{name}_{digest}.so"
-    if target.exists():
+    if library_intact(target):
         with contextlib.suppress(OSError):   # a read-only cache is still used
             os.utime(target)
         return target
@@ -453,9 +459,40 @@ def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
     if compiler is None:
         raise RuntimeError("compiled NLPs need a C compiler (cc or gcc, or $CC)")
     with _build_lock(target):   # the workers of a pool that need the same library build it once
-        if not target.exists():
+        if not library_intact(target):
             _build(solver, name, compiler, target)
     return target
+
+
+def library_record(library: Path) -> Path:
+    """The build record of a compiled library: ``<library>.sha256``, JSON ``{"bytes", "sha256"}``."""
+    return library.with_name(library.name + ".sha256")
+
+
+def _file_sum(path: Path) -> tuple[int, str]:
+    """Size in bytes and SHA-256 (hex) of the file ``path``."""
+    with open(path, "rb") as fh:
+        return os.fstat(fh.fileno()).st_size, hashlib.file_digest(fh, "sha256").hexdigest()
+
+
+def record_library(library: Path, record: Path | None = None) -> None:
+    """Write the build record of the file ``library`` (its size and SHA-256) to ``record``
+    (default :func:`library_record` of ``library``), atomically."""
+    from ..io import atomic_write_text
+    size, sha = _file_sum(library)
+    atomic_write_text(record or library_record(library), json.dumps({"bytes": size, "sha256": sha}) + "\n")
+
+
+def library_intact(library: Path) -> bool:
+    """Whether ``library`` is a plain file whose size and SHA-256 are those its build recorded
+    (:func:`library_record`); False for a missing file or record, a damaged record, a mismatch."""
+    try:
+        record = json.loads(library_record(library).read_text(encoding="utf-8"))
+        if not library.is_file() or not isinstance(record, dict) or record.get("bytes") != library.stat().st_size:
+            return False
+        return bool(_file_sum(library)[1] == record.get("sha256"))
+    except (OSError, ValueError):   # missing, unreadable, not UTF-8 or not JSON
+        return False
 
 
 @contextlib.contextmanager
@@ -487,6 +524,7 @@ def _build(solver: ca.Function, name: str, compiler: str, target: Path) -> None:
         built = Path(tmp) / f"{name}.so"
         subprocess.run([compiler, *BUILD_FLAGS, str(Path(tmp) / f"{name}.c"), "-o", str(built)],
                        check=True, capture_output=True)
+        record_library(built, library_record(target))   # the record first: a library never stands unrecorded
         os.replace(built, target)
 
 

@@ -225,3 +225,53 @@ def test_load_of_a_folder_names_it(tmp_path):
     (tmp_path / "r.json").mkdir()
     with pytest.raises(gs.CorruptFile, match="is a folder"):
         gs.load(tmp_path / "r")
+
+
+# -- item 7: damaged compiled libraries ----------------------------------------------------------
+
+def _tiny_solver():
+    import casadi as ca
+    x = ca.SX.sym("x")
+    return ca.nlpsol("tiny", "ipopt", {"x": x, "f": (x - 1) ** 2})
+
+
+TINY_OPTS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "empty", "no record", "bad record"])
+def test_a_damaged_compiled_library_is_built_again(tmp_path, monkeypatch, damage):
+    """A truncated library crashed every later run (SIGBUS) and a garbage one printed CasADi's
+    loader dump on every run: each is checked against its build record and built again."""
+    from gaitsynth.regions import multistep
+    if multistep.find_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
+    solver, key = _tiny_solver(), f"tiny nlp {damage}"
+    path = multistep.compiled_library(solver, "tiny", key)
+    good = path.read_bytes()
+    assert multistep.library_intact(path)
+    record = multistep.library_record(path)
+    if damage == "truncated":
+        path.write_bytes(good[: len(good) // 3])
+    elif damage == "garbage":
+        path.write_bytes(os.urandom(len(good)))    # the same size: only the hash tells
+    elif damage == "empty":
+        path.write_bytes(b"")
+    elif damage == "no record":
+        record.unlink()
+    else:
+        record.write_bytes(b"\xff{")
+    assert not multistep.library_intact(path)
+    loaded = multistep._load_compiled(solver, "tiny", "tiny", key, TINY_OPTS)   # in this process: no SIGBUS
+    assert multistep.library_intact(path) and path.stat().st_size == len(good)
+    assert float(loaded(x0=0.0)["x"]) == pytest.approx(1.0)
+
+
+def test_a_prune_removes_the_build_record(tmp_path, monkeypatch):
+    from gaitsynth.regions import multistep
+    if multistep.find_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
+    path = multistep.compiled_library(_tiny_solver(), "tiny", "tiny nlp prune")
+    assert [lib.name for lib in gs.prune_libraries().libraries] == [path.name]
+    assert sorted(p.name for p in path.parent.iterdir()) == []

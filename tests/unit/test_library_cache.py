@@ -77,7 +77,9 @@ def test_a_use_refreshes_the_last_use(cache):
     key = "some key"
     name = f"ip3d_1step_{hashlib.sha256(key.encode()).hexdigest()[:16]}.so"
     lib = _library(cache, name, 40)
-    assert multistep.compiled_library(None, "ip3d_1step", key) == lib   # found: not built
+    multistep.record_library(lib)    # as its build would
+    os.utime(lib, (time.time() - 40 * DAY,) * 2)
+    assert multistep.compiled_library(None, "ip3d_1step", key) == lib   # found and intact: not built
     assert gs.library_cache().libraries[0].age_days() < 0.01
     assert gs.prune_libraries(30).libraries == () and lib.exists()
 
