@@ -25,7 +25,8 @@ def _atomic_file(path: str | os.PathLike[str], mode: str, **kw: Any) -> Iterator
     exception (Ctrl-C included) it is removed and ``path`` is left as it was.  A symbolic link
     stays a link (the file it points to is replaced); a ``path`` that is not a regular file (a
     device, a pipe such as ``/dev/stdout``) is written in place, as there is nothing to rename
-    over (replacing it would put an ordinary file where the device was)."""
+    over (replacing it would put an ordinary file where the device was).  A file replaced keeps
+    its permission bits; a new one gets the umask's."""
     path = Path(path)
     try:
         st = os.stat(path)
@@ -44,9 +45,12 @@ def _atomic_file(path: str | os.PathLike[str], mode: str, **kw: Any) -> Iterator
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)    # mkstemp makes 0600; results are ordinary files
+        if st is not None:               # a file replaced keeps its mode (read-only stays read-only)
+            os.chmod(tmp, stat.S_IMODE(st.st_mode))
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)    # mkstemp makes 0600; results are ordinary files
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

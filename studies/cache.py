@@ -6,10 +6,11 @@ in it depends on how ``OUT`` was spelled or on the working directory: figure pat
 relative to ``OUT`` (and must stay inside it) and resolved against the ``OUT`` of the run that
 reads them, so an absolute and a relative spelling of one folder, from any directory, share it.
 
-A file is used only when it is a cache of this format for this key, every field has its declared
-type and every figure exists; anything else (a damaged or hand-edited file, valid JSON of another
-shape, a pickle an older gaitsynth left as ``.pkl``, which is never read) is ignored and the study
-recomputed.  Arrays are stored as ``.npy`` bytes in base64 (dtype, shape and values exact, no
+A file is used only when it is a cache of this format for this key, its ``sha256`` is that of the
+rest of the file as written (so a hand-edited value, e.g. a claim's ``"ours"``, is detected), every
+field has its declared type and every figure exists; anything else (a damaged or hand-edited file,
+valid JSON of another shape, a file of format 1 that carried no digest, a pickle an older gaitsynth
+left as ``.pkl``, which is never read) is ignored and the study recomputed.  Arrays are stored as ``.npy`` bytes in base64 (dtype, shape and values exact, no
 pickles), claims and checks field by field (non-finite floats as ``"nan"``, ``"inf"``,
 ``"-inf"``), ``meta`` as the JSON the results file holds (non-finite floats as null).  Writes are
 atomic (:func:`gaitsynth.io.atomic_write_text`).
@@ -36,7 +37,7 @@ from .claims import StudyOutput
 
 __all__ = ["CacheMismatch", "cache_path", "load_cached", "save_cached"]
 
-FORMAT = "gaitsynth-study-cache/1"
+FORMAT = "gaitsynth-study-cache/2"
 """The ``format`` field of a cache file; a file with any other is ignored."""
 
 
@@ -96,7 +97,12 @@ def save_cached(out: Path, name: str, header: dict[str, Any], study: StudyOutput
     doc = {"format": FORMAT, **_key(name, header), "seconds": _encode(float(seconds), float),
            "output": {**_encode(dataclasses.replace(study, figures=figures, arrays={}), StudyOutput),
                       "arrays": {k: _array_text(np.asarray(v)) for k, v in study.arrays.items()}}}
-    return atomic_write_text(cache_path(out, name, header), dumps(doc, indent=None))
+    return atomic_write_text(cache_path(out, name, header), dumps({**doc, "sha256": _digest(doc)}, indent=None))
+
+
+def _digest(doc: dict[str, Any]) -> str:
+    """SHA-256 of ``doc`` as this module writes it (strict JSON, one line, its keys in order)."""
+    return hashlib.sha256(dumps(doc, indent=None).encode("utf-8")).hexdigest()
 
 
 def load_cached(out: Path, name: str, header: dict[str, Any]) -> tuple[StudyOutput, float] | None:
@@ -132,9 +138,12 @@ def _decode_doc(doc: Any, out: Path, key: dict[str, str]) -> tuple[StudyOutput, 
         Where the file is not a cache of this format and key, or a field has the wrong type.
     """
     head = _decode(doc, dict[str, Any])
-    if head.keys() != {"format", *key, "seconds", "output"} or head["format"] != FORMAT \
+    if head.keys() != {"format", *key, "seconds", "output", "sha256"} or head["format"] != FORMAT \
             or any(head[k] != v for k, v in key.items()):
         raise CacheMismatch("not a cache of this format and key")
+    body = {k: v for k, v in head.items() if k != "sha256"}
+    if head["sha256"] != _digest(body):
+        raise CacheMismatch("edited or damaged: its content does not match its sha256")
     seconds = _decode(head["seconds"], float)
     if not (math.isfinite(seconds) and seconds >= 0):
         raise CacheMismatch(f"run time {seconds!r}")

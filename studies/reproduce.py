@@ -29,7 +29,7 @@ from typing import Any, cast
 from .. import work
 from ..errors import GaitsynthError, check_flags, check_int
 from . import ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
-from .cache import load_cached, save_cached
+from .cache import cache_path, load_cached, save_cached
 from .claims import StudyOutput
 from .report import save_study, write_report
 
@@ -236,8 +236,13 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     if workers is not None:
         workers = check_int("--workers", workers, 1)
     out = Path(out)
-    (out / "figures").mkdir(parents=True, exist_ok=True)
     header = _header("quick" if quick else "full")
+    for name in names:   # before any work: a study's cache file must be writable where it goes
+        where = cache_path(out, name, header)
+        if where.exists() and not where.is_file():
+            raise GaitsynthError(f"{where} (the cache file of study {name}) is a folder or other non-file; "
+                                 "remove it or choose another --out")
+    (out / "figures").mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results: dict[str, tuple[StudyOutput, float, bool]] = {}
     todo = []
@@ -252,7 +257,11 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     def finish(name: str, study: StudyOutput, seconds: float, done: dict[str, Any]) -> None:
         results[name] = (study, seconds, False)
         save_study(out, study, {**header, "seconds": round(seconds, 2), **done})
-        save_cached(out, name, header, study, seconds)
+        try:
+            save_cached(out, name, header, study, seconds)
+        except OSError as exc:   # the report is still written; the study is recomputed next time
+            log(f"{name}: WARNING: its cache file was not written ({exc.strerror or exc}: {exc.filename or ''}); "
+                "it will be recomputed next time")
         n_ok = sum(c.status == "reproduced" for c in study.claims)
         log(f"{name}: {len(study.figures)} figures, {len(study.claims)} claims ({n_ok} reproduced) "
             f"in {seconds:.1f} s — {study.summary}")

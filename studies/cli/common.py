@@ -120,18 +120,16 @@ def _expanded(flag: str, text: str) -> Path:
 
 
 def _writable_folder(flag: str, folder: Path) -> None:
-    """Refuse ``folder`` unless a file can be created in it or in its nearest existing ancestor."""
-    probe = folder
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if not probe.is_dir():
-        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {probe} is a file")
+    """Refuse ``folder`` unless it exists and a file can be created in it (missing folders are
+    not made silently: the user makes them, as for every other path)."""
+    if not folder.exists():
+        raise argparse.ArgumentTypeError(f"{flag}: the folder {str(folder)!r} does not exist (make it first)")
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {folder} is a file")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=".gaitsynth-probe.", dir=probe)
+        fd, tmp = tempfile.mkstemp(prefix=".gaitsynth-probe.", dir=folder)
     except OSError as exc:
-        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {probe} refused a file"
+        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {folder} refused a file"
                                          f" ({exc.strerror or exc})") from None
     os.close(fd)
     os.unlink(tmp)
@@ -140,8 +138,8 @@ def _writable_folder(flag: str, folder: Path) -> None:
 def output_file(flag: str, *, stdout: bool = True) -> Callable[[str], str]:
     """An argument type: a file the command will write (or ``-`` for stdout), checked before any work.
 
-    The path must not be empty, must not be a folder, and its folder (or the nearest existing ancestor,
-    where the missing folders will be made) must accept a new file.
+    The path must not be empty, must not be a folder or a read-only file (by its mode, which
+    binds root too: a replaced file would lose it), and its folder must exist and accept a new file.
     """
     def parse(text: str) -> str:
         if stdout and text == "-":
@@ -152,22 +150,23 @@ def output_file(flag: str, *, stdout: bool = True) -> Callable[[str], str]:
         path = _expanded(flag, text)
         if path.is_dir():
             raise argparse.ArgumentTypeError(f"{flag} must name a file, {text!r} is a folder")
-        if path.exists() and not os.access(path, os.W_OK):
-            raise argparse.ArgumentTypeError(f"{flag}: {text!r} is not writable")
+        if path.exists() and (not os.access(path, os.W_OK) or (path.is_file() and not path.stat().st_mode & 0o222)):
+            raise argparse.ArgumentTypeError(f"{flag}: {text!r} is not writable (read-only)")
         _writable_folder(flag, path.parent)
         return str(path)
     return parse
 
 
 def output_dir(flag: str) -> Callable[[str], str]:
-    """An argument type: a folder the command will write into (made if missing), checked before any work."""
+    """An argument type: a folder the command will write into, checked before any work: made if
+    missing, where its parent folder exists (missing parents are refused, not made silently)."""
     def parse(text: str) -> str:
         if not text.strip():
             raise argparse.ArgumentTypeError(f"{flag} must name a folder, got an empty string")
         path = _expanded(flag, text)
         if path.exists() and not path.is_dir():
             raise argparse.ArgumentTypeError(f"{flag} must name a folder, {text!r} is a file")
-        _writable_folder(flag, path)
+        _writable_folder(flag, path if path.exists() else path.absolute().parent)
         return str(path)
     return parse
 

@@ -62,9 +62,9 @@ def test_ip3d_refuses_a_parameter_axis(capsys):
 
 def test_ip3d_flags_with_terrain_name_the_conflict(capsys):
     err = one_line_error(capsys, "regions", "--model", "ip3d", "--terrain", "0:1", "--no-compiled")
-    assert "--compiled/--no-compiled does not combine with --terrain" in err
+    assert "--no-compiled does not combine with --terrain" in err
     err = one_line_error(capsys, "regions", "--model", "ranger", "--no-compiled")
-    assert "--compiled/--no-compiled applies only to --model ip3d" in err
+    assert "--no-compiled applies only to --model ip3d" in err
 
 
 def test_messages_spell_names_whole(capsys):

@@ -170,7 +170,7 @@ def test_the_mpc_command_with_the_explicit_controller(capsys):
 @pytest.mark.parametrize("argv,needle", [
     (["mpc", "--controller", "explicit", "--goal", "heading"], "its goal is --goal upright"),
     (["mpc", "--controller", "explicit", "--horizon", "2"], "--horizon applies to --controller mpc"),
-    (["mpc", "--controller", "explicit", "--compiled"], "--compiled/--no-compiled applies to --controller mpc"),
+    (["mpc", "--controller", "explicit", "--compiled"], "--compiled applies to --controller mpc"),
     (["mpc"], "--horizon is required"),
 ])
 def test_bad_mpc_flags_exit_2_with_one_line(argv, needle, capsys):

@@ -275,3 +275,57 @@ def test_a_prune_removes_the_build_record(tmp_path, monkeypatch):
     path = multistep.compiled_library(_tiny_solver(), "tiny", "tiny nlp prune")
     assert [lib.name for lib in gs.prune_libraries().libraries] == [path.name]
     assert sorted(p.name for p in path.parent.iterdir()) == []
+
+
+# -- item 9: the reproduce cache and output paths ------------------------------------------------
+
+def test_a_folder_at_a_study_cache_path_is_refused_before_the_work(tmp_path):
+    from gaitsynth.studies.cache import cache_path
+    from gaitsynth.studies.reproduce import _header
+    where = cache_path(tmp_path, "models", _header("quick"))
+    where.mkdir(parents=True)
+    with pytest.raises(gs.GaitsynthError, match="is a folder"):
+        gs.reproduce(tmp_path, quick=True, only=["models"], executor="serial", quiet=True)
+    assert not (tmp_path / "results").exists() and not (tmp_path / "figures").exists()
+
+
+def test_a_cache_file_that_cannot_be_written_keeps_the_report(tmp_path, monkeypatch, capsys):
+    """The study's cache write fails after the study ran: the report and claims are still written."""
+    from gaitsynth.studies import reproduce as rep
+
+    def refuse(*_args, **_kw):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "cache"))
+
+    monkeypatch.setattr(rep, "save_cached", refuse)
+    counts = rep.reproduce(tmp_path, quick=True, only=["models"], executor="serial", log=print)
+    out = capsys.readouterr().out
+    assert (tmp_path / "report.md").is_file() and json.loads((tmp_path / "claims.json").read_text())
+    assert sum(counts.values()) > 0 and "its cache file was not written" in out
+
+
+def test_a_read_only_json_target_is_refused_and_an_atomic_write_keeps_the_mode(capsys, tmp_path):
+    from gaitsynth.io import atomic_write_text
+    target = tmp_path / "r.json"
+    target.write_text("{}")
+    target.chmod(0o444)
+    refused(capsys, "step", "--model", "ip2d", "--v0", "0.5", "--x", "0.3", "--p", "0.1", "--json", str(target),
+            needle="is not writable (read-only)")
+    target.chmod(0o640)
+    atomic_write_text(target, "[]")
+    assert target.read_text() == "[]" and (target.stat().st_mode & 0o777) == 0o640
+
+
+@pytest.mark.parametrize("flag", ["--json", "--plot"])
+def test_missing_parent_folders_are_refused_not_made(capsys, tmp_path, flag):
+    target = tmp_path / "no" / "such" / ("r.json" if flag == "--json" else "figs")
+    refused(capsys, "regions", "--model", "ip2d", flag, str(target), needle="does not exist (make it first)")
+    assert not (tmp_path / "no").exists()
+
+
+def test_an_output_folder_is_made_where_its_parent_exists(capsys, tmp_path):
+    code = main(["step", "--model", "ip2d", "--v0", "0.5", "--x", "0.3", "--p", "0.1", "--json",
+                 str(tmp_path / "s.json")])
+    capsys.readouterr()
+    assert code == 0 and json.loads((tmp_path / "s.json").read_text())["steps"]
+    from gaitsynth.studies.cli.common import output_dir
+    assert output_dir("--plot")(str(tmp_path / "figs")) == str(tmp_path / "figs")

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from gaitsynth.studies import cache as study_cache
 from gaitsynth.studies.cache import cache_path, load_cached, save_cached
 from gaitsynth.studies.claims import StudyOutput, check, claim
 
@@ -78,10 +79,14 @@ def test_a_moved_folder_keeps_its_cache(tmp_path):
     assert loaded.figures[0][1] == str(tmp_path / "b" / "figures" / "fig-a.png")
 
 
-def _edit(doc_change):
+def _edit(doc_change, sign=True):
+    """An edit of the cache file; ``sign``: its digest made again (so the checks behind the digest
+    are what refuses it), else left as it was (a hand edit)."""
     def change(path):
         doc = json.loads(path.read_text())
         doc_change(doc)
+        if sign:
+            doc["sha256"] = study_cache._digest({k: v for k, v in doc.items() if k != "sha256"})
         path.write_text(json.dumps(doc))
     return change
 
@@ -114,6 +119,10 @@ MISMATCHES = {
     "an array not base64": _edit(lambda d: d["output"]["arrays"].update(grid="not base64!")),
     "an array of other bytes": _edit(lambda d: d["output"]["arrays"].update(grid="AAAA")),
     "no arrays": _edit(lambda d: d["output"].pop("arrays")),
+    "a hand-edited ours": _edit(lambda d: d["output"]["claims"][0].update(ours=0.5), sign=False),
+    "a hand-edited status": _edit(lambda d: d["output"]["claims"][1].update(status="reproduced"), sign=False),
+    "no digest": _edit(lambda d: d.pop("sha256"), sign=False),
+    "format 1 (no digest)": _edit(lambda d: (d.pop("sha256"), d.update(format="gaitsynth-study-cache/1")), sign=False),
 }
 
 
