@@ -10,8 +10,8 @@ A file is used only when it is a cache of this format for this key, its ``sha256
 rest of the file as written (so a hand-edited value, e.g. a claim's ``"ours"``, is detected), every
 field has its declared type and every figure exists; anything else (a damaged or hand-edited file,
 valid JSON of another shape, a file of format 1 that carried no digest, a pickle an older gaitsynth
-left as ``.pkl``, which is never read) is ignored and the study recomputed.  Arrays are stored as ``.npy`` bytes in base64 (dtype, shape and values exact, no
-pickles), claims and checks field by field (non-finite floats as ``"nan"``, ``"inf"``,
+left as ``.pkl``, which is never read) is ignored and the study recomputed.  Arrays are stored as
+``.npy`` bytes in base64 (dtype, shape and values exact, no pickles), claims and checks field by field (non-finite floats as ``"nan"``, ``"inf"``,
 ``"-inf"``), ``meta`` as the JSON the results file holds (non-finite floats as null).  Writes are
 atomic (:func:`gaitsynth.io.atomic_write_text`).
 """
