@@ -190,6 +190,33 @@ class IP2D(SquaredVelocityEncoding, StepModel):
                      Row("midstance_after_collision", F.NO_MIDSTANCE)]
         return tuple(rows)
 
+    reach_reason: ClassVar[str] = "t_st(v0, x) <= t_st(v0, min(2, x_max)) falls with v0, eq. 3.1"
+    """Why :meth:`stepping_reach` bounds the states that can step (for messages)."""
+
+    def stepping_reach(self) -> float | None:
+        """The largest midstance speed from which a step can meet t_st >= t_min (3.31b): v* with
+        t_st(v*, x_cap) = t_min, x_cap = min(2, x_max), as t_st grows with the step size and falls
+        with v0 (eq. 3.1); every V_n and C_n lies in [0, v*].  None where no step-time limit binds
+        inside V_0 (v* >= 1) or on a slope (where this bound is not derived)."""
+        P = self.params
+        if P.t_min <= 0 or P.slope != 0:
+            return None
+        x_cap = min(2.0, P.x_max)
+
+        def excess(log_v: float) -> float:
+            return float(step_time(NUMPY, math.exp(log_v), x_cap)) - P.t_min
+
+        if excess(0.0) >= 0:
+            return None
+        low = math.log(1e-150)   # below it v0² underflows in the exact step time
+        if excess(low) < 0:
+            return 0.0
+        return math.exp(brentq(excess, low, 0.0, xtol=1e-12))
+
+    def t_min_for_reach(self, v0: float) -> float:
+        """The step-time limit whose :meth:`stepping_reach` is ``v0``: t_st(v0, min(2, x_max))."""
+        return float(step_time(NUMPY, v0, min(2.0, self.params.x_max)))
+
     @property
     def fixed_state_rows(self) -> tuple[tuple[str, int], ...]:
         """The step-time limit 3.31b: at a fixed v0, t_st grows with the step size x alone, so

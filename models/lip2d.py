@@ -70,6 +70,49 @@ class LIP2D(SquaredVelocityEncoding, StepModel):
     def control_box(self) -> Box:
         return Box(self.control_names, (0.0, self.params.t_min), (2 * self.params.x_max, math.inf))
 
+    reach_reason: ClassVar[str] = "the stance leg at heel strike x⁻ = v0 sinh t <= sqrt(l_max² - 1), eq. 4.12a"
+    """Why :meth:`stepping_reach` bounds the states that can step (for messages)."""
+
+    def stepping_reach(self) -> float | None:
+        """The largest midstance speed from which a step can meet t >= t_min (4.21): the stance
+        leg at heel strike x⁻ = v0 sinh t <= x_max (4.12a) needs v0 <= x_max / sinh(t_min), so
+        every V_n and C_n lies in [0, x_max / sinh(t_min)].  None without a step-time limit or
+        with l_max = inf."""
+        P = self.params
+        if P.t_min <= 0 or not math.isfinite(P.l_max):
+            return None
+        return P.x_max / math.sinh(P.t_min) if P.t_min < 700 else 0.0
+
+    def t_min_for_reach(self, v0: float) -> float:
+        """The step-time limit whose :meth:`stepping_reach` is ``v0``: asinh(x_max / v0)."""
+        return math.asinh(self.params.x_max / v0)
+
+    def step_magnitude(self, state_hi: float) -> float:
+        """The size M of the terms whose difference is a step's squared successor speed
+        v1² = ẋ⁻² - x⁺² (4.9b), on states [0, S], S = ``state_hi``: every step from v0 has
+        ẋ⁻ = v0 cosh t >= v0 cosh t_min, a stance leg x⁻ = v0 sinh t <= x_max (so v0 <= x_max /
+        sinh t_min) and changes v² by at most about 4 x_max² (|x⁺| <= x_max, x <= 2 x_max),
+        so M = min(S, x_max / sinh t_min, 2 x_max) cosh t_min.  v1² is known to about
+        eps·M² in double precision."""
+        P = self.params
+        if P.t_min >= 700:
+            return math.inf
+        reach = P.x_max / math.sinh(P.t_min) if P.t_min > 0 else math.inf
+        return min(state_hi, reach, 2 * P.x_max) * math.cosh(P.t_min)
+
+    def magnitude_note(self, state_hi: float, limit: float) -> str | None:
+        """Why the regions on states [0, ``state_hi``] cannot be computed where
+        :meth:`step_magnitude` exceeds ``limit`` (None where it does not)."""
+        m = self.step_magnitude(state_hi)
+        if m <= limit:
+            return None
+        P = self.params
+        return (f"these limits make a step's terms too large to resolve: ẋ⁻ = v0 cosh t reaches {m:.3g} (t_min = "
+                f"{P.t_min:g}, speeds up to {state_hi:g}, a leg reach sqrt(l_max² - 1) = {P.x_max:.3g}), where "
+                f"v1² = ẋ⁻² - x⁺² (eq. 4.9b) keeps no digit below {np.finfo(float).eps * m * m:.2g} in double "
+                f"precision (the region NLPs need 1e-10; at most {limit:g} is computed); lower t_min, state_max or "
+                "l_max (the LIP is scale-free: speeds, the leg reach and step sizes scale together)")
+
     def nlp_control_caps(self, state_hi: float) -> dict[str, float]:
         """A finite end of the step-size axis for the region NLPs on states [0, S], S = ``state_hi``.
 

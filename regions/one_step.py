@@ -36,6 +36,18 @@ MAX_STATE_RANGE = 1e6
 NLPs' absolute tolerances (1e-10) and the band areas stop meaning anything in double precision;
 the LIP's hull NLPs were measured to fail from a range of 1e7 on."""
 
+MAX_STEP_MAGNITUDE = 5e3
+"""The largest size of the terms a step's successor is the difference of (a model's
+``magnitude_note``): beyond it their rounding, eps·M² > 5.5e-9, swamps the NLPs' tolerance
+1e-10 (measured on the LIP with l_max = 1e6 at 1001 samples: t_min = 8 and 8.5, M = 3.0e3 and
+4.9e3, in 7 s; t_min = 9, M = 8.1e3, still running after 300 s, its boundary NLPs failing and
+retried point by point; t_min = 11, M = 6e4, for hours)."""
+
+MIN_REACH = 1e-6
+"""The narrowest part of the state range, relative to its length, that may be able to step
+(a model's ``stepping_reach``); a limit that leaves less is refused (:func:`make_domain`).
+1e-6 is the default convergence tolerance of the sets."""
+
 NLP_CAPS = {"t": 12.0}
 """Ends of unbounded control axes inside the NLPs (a model may add its own through a method
 ``nlp_control_caps(state_hi)``, as the LIP does for its step size with long legs).  The LIP's step time only grows without bound
@@ -96,11 +108,36 @@ def make_domain(model: StepModel, resolution: int, state_max: float | None = Non
         if not a <= b:
             limit = f"{name}_min" if name in NLP_CAPS else name
             raise GaitsynthError(f"{limit} must be <= {b:g} (the end of the computed {name} range), got {a:g}")
+    _check_reach(model, lo, hi)
+    note = getattr(model, "magnitude_note", lambda *_: None)(hi, MAX_STEP_MAGNITUDE)
+    if note:
+        raise GaitsynthError(note)
     seed_hi = np.array([h if math.isfinite(h) else DEFAULT_CAPS.get(n, 1.0)
                         for h, n in zip(chi, model.control_names)])
     ev = model.event_box
     return Domain(np.linspace(lo, hi, resolution), lo, hi, clo, chi, seed_hi,
                   np.array(ev.lo, float), np.array(ev.hi, float))
+
+
+def _check_reach(model: StepModel, lo: float, hi: float) -> None:
+    """Refuse a step-time limit that leaves only a sliver of the state range able to step.
+
+    A model with ``stepping_reach()`` bounds, from its equations, the states from which any
+    step meets its limits (V_1 lies in [lo, reach]).  Where that sliver is narrower than
+    :data:`MIN_REACH` of the range, the regions are below what the NLPs resolve: every boundary
+    problem fails and is retried point by point, for hours (ip2d at t_min = 19).  The message
+    names the largest t_min that leaves a resolvable region (``t_min_for_reach``).
+    """
+    reach = getattr(model, "stepping_reach", lambda: None)()
+    width = MIN_REACH * (hi - lo)
+    if reach is None or reach - lo >= width:
+        return
+    t_ok = model.t_min_for_reach(lo + width) * (1 - 1e-3)   # rounded down: the value shown is allowed
+    state = model.state_names[0]
+    who = f"only {state} <= {reach:.3g} can" if reach > 0 else f"no {state} > 0 (in double precision) can"
+    raise GaitsynthError(f"t_min must be <= {t_ok:.3g} with these limits, got {model.params.t_min:g}: {who} take "
+                         f"a step that long ({model.reach_reason}), a sliver narrower than {MIN_REACH:g} of the "
+                         f"computed range [{lo:g}, {hi:g}], below what the region NLPs resolve")
 
 
 @dataclasses.dataclass(frozen=True)

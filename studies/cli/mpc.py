@@ -12,6 +12,7 @@ import gaitsynth as gs
 
 from ..ip3d_study import mpc_figures
 from ..progress import Progress
+from .budget import check_budget, mpc_estimate
 from .common import UsageError, add_executor_args, check_compiled, emit_json, executor_from, integer, number, output_dir, output_file
 
 
@@ -44,6 +45,8 @@ def add(sub: Any) -> None:
                    help="compile the NLPs to C (~2.5x faster solves; built once, cached); default: compiled when a "
                    "C compiler is found, interpreted with a warning otherwise; --no-compiled: interpreted")
     p.add_argument("--no-compare", action="store_true", help="skip C_4 on the same grid (controllable_area)")
+    p.add_argument("--force", action="store_true",
+                   help="run an evaluation whose estimated work (over an hour) is refused otherwise")
     p.add_argument("--initial", metavar="GAMMA0,V0[,PHI0]", help="one run from this state instead of the evaluation")
     p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the evaluation as JSON")
     p.add_argument("--plot", metavar="DIR", type=output_dir("--plot"), help="write the success map, solve-time histogram and footsteps")
@@ -82,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     if not explicit and args.horizon is None:
         raise UsageError("--horizon is required with --controller mpc (steps planned, 1..10)")
     check_compiled(args.compiled)
+    if args.initial is None:   # the evaluation: grid² + trials runs (one run from --initial is small)
+        check_budget(mpc_estimate(args.horizon or 2, args.grid, args.trials, args.steps), args.force)
     goal = gs.Goal(kind, args.speed, 0.0)
     settings = gs.MPCSettings(compiled=args.compiled)
     if args.initial is not None:   # checked before the NLPs are built (or compiled)

@@ -25,6 +25,7 @@ from ...regions.sequences import check_target
 from ...regions.stones import MAX_STONES
 from ..plots import save_figure
 from ..progress import Progress
+from .budget import check_budget, plane_estimate, regions_estimate
 from .common import UsageError, add_model_args, check_compiled, emit_json, integer, model_from, number, output_dir, output_file
 
 EXAMPLE_TARGETS = {"ip2d": 0.3, "lip2d": 0.3, "ranger": NOMINAL_VELOCITY, "lip-capture": 0.0}
@@ -43,6 +44,8 @@ def add(sub: Any) -> None:
     p.add_argument("--n-max", type=integer("--n-max", low=1, high=200), help="largest n (1..200; default 20, 3D IP 4)")
     p.add_argument("--resolution", type=integer("--resolution", low=3, high=100_001),
                    help="state samples (3..100001; default 1001; 3D IP: samples per axis 3..101, default 13)")
+    p.add_argument("--force", action="store_true",
+                   help="run a request whose estimated work (over an hour) or memory (over 2 GB) is refused otherwise")
     p.add_argument("--state-max", type=number("--state-max", low=0, strict=True, high=MAX_STATE_RANGE),
                    help=f"end of the computed velocity range for the LIP (default 2, at most {MAX_STATE_RANGE:g})")
     p.add_argument("--v-min", type=number("--v-min", allow_inf=False),
@@ -343,6 +346,7 @@ def run(args: argparse.Namespace) -> int:
     if args.param_axis:
         return run_parameter_axis(args, model, target)
     kw = {"n_max": args.n_max or 20, "resolution": args.resolution or 1001, "state_max": args.state_max}
+    check_budget(regions_estimate(args.model, kw["resolution"], kw["n_max"], 3 if args.strict else 2), args.force)
     show = None if args.json != "-" else False
     check_target(model, make_domain(model, kw["resolution"], kw["state_max"]), target)   # before any work
     with warnings.catch_warnings():
@@ -440,6 +444,7 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
     except gs.GaitsynthError as exc:
         raise UsageError(str(exc).replace("min_step_time", "--min-step-time")
                          .replace("max_stance_time", "--max-stance-time")) from None
+    check_budget(plane_estimate(res, n_max), args.force)
     gammas = -0.6 + (np.arange(res) + 0.5) * 1.2 / res
     speeds = (np.arange(res) + 0.5) / res
     mirror = args.mirror is not False

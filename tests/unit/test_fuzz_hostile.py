@@ -329,3 +329,72 @@ def test_an_output_folder_is_made_where_its_parent_exists(capsys, tmp_path):
     assert code == 0 and json.loads((tmp_path / "s.json").read_text())["steps"]
     from gaitsynth.studies.cli.common import output_dir
     assert output_dir("--plot")(str(tmp_path / "figs")) == str(tmp_path / "figs")
+
+
+# -- item 6: hangs and blowups -------------------------------------------------------------------
+
+@pytest.mark.parametrize("argv,needle", [
+    (["regions", "--model", "ip2d", "--t-min", "19"], "--t-min must be <= 15 with these limits, got 19"),
+    (["regions", "--model", "ip2d", "--t-min", "20"], "--t-min must be <= 15"),
+    (["regions", "--model", "ip2d", "--t-min", "50"], "--t-min must be <= 15"),
+    (["regions", "--model", "ip2d", "--t-min", "1e6"], "no v0 > 0 (in double precision)"),
+    (["regions", "--model", "ranger", "--t-min", "20"], "--t-min must be <= 13.7"),
+    (["robust-kernel", "--model", "lip2d", "--noise", "v", "--l-max", "1e6", "--t-min", "11"], "too large to resolve"),
+    (["regions", "--model", "lip2d", "--l-max", "1.0000001", "--t-min", "12"], "--t-min must be <= 6.1"),
+    (["regions", "--model", "lip2d", "--l-max", "1e6", "--t-min", "11"], "a step's terms too large to resolve"),
+    (["regions", "--model", "lip2d", "--state-max", "1e6", "--l-max", "1e6"], "a step's terms too large"),
+])
+def test_a_degenerate_region_is_refused_from_the_equations_at_once(capsys, argv, needle):
+    """These ran for hours (every boundary NLP failing and retried point by point): the model's
+    closed forms say before any NLP that the region is a sliver or its step's terms unresolvable."""
+    refused(capsys, *argv, needle=needle, budget=10)
+
+
+def test_the_reach_bounds_the_viable_set():
+    """stepping_reach() is an outer bound: at t_min = 8 the computed V_∞ lies inside [0, v*], and
+    v* is where the exact step time of the longest step equals t_min."""
+    model = gs.IP2D(t_min=8.0)
+    reach = model.stepping_reach()
+    assert model.t_min_for_reach(reach) == pytest.approx(8.0, rel=1e-9)
+    v = gs.viable(model, n_max=2, resolution=41)
+    assert v.sets[-1].bounds[1] <= reach * (1 + 1e-6)
+    lip = gs.LIP2D(t_min=2.0)
+    assert lip.stepping_reach() == pytest.approx(lip.params.x_max / math.sinh(2.0))
+    assert gs.IP2D(t_min=0.3).stepping_reach() is None and gs.LIP2D().stepping_reach() is None
+
+
+def test_the_library_refuses_a_degenerate_region_naming_the_limit():
+    with pytest.raises(gs.GaitsynthError, match=r"t_min must be <= 15 with these limits, got 19"):
+        gs.viable(gs.IP2D(t_min=19), n_max=2, resolution=11)
+    with pytest.raises(gs.GaitsynthError, match="too large to resolve"):
+        gs.controllable(gs.LIP2D(l_max=1e6), 0.3, n_max=2, resolution=11, state_max=1e6)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["regions", "--model", "ip3d", "--resolution", "101", "--n-max", "8"], "~2.04 h of work (budget 1 h)"),
+    (["mpc", "--horizon", "10", "--grid", "101", "--trials", "100000", "--steps", "10000"], "years of work"),
+    (["regions", "--model", "lip2d", "--resolution", "100001", "--n-max", "200", "--state-max", "1e6"],
+     "~4.8 GB of memory (budget 2 GB)"),
+])
+def test_a_request_beyond_the_budget_is_refused_with_its_estimate(capsys, argv, needle):
+    line = refused(capsys, *argv, needle=needle, budget=10)
+    assert "--force" in line
+
+
+def test_the_defaults_are_within_the_budget():
+    from gaitsynth.studies.cli import budget
+    assert not budget.regions_estimate("ip2d", 1001, 20, 3).over()
+    assert not budget.regions_estimate("lip2d", 100001, 20, 2).over()
+    assert not budget.plane_estimate(13, 4).over() and not budget.plane_estimate(101, 4).over()
+    assert not budget.mpc_estimate(2, 7, 24, 30).over() and not budget.mpc_estimate(3, 15, 100, 30).over()
+    assert budget.plane_estimate(101, 8).over() and budget.mpc_estimate(10, 101, 100000, 10000).over()
+
+
+def test_force_runs_a_request_over_the_budget(capsys, monkeypatch):
+    """--force: the refused request runs (here with a budget lowered so that a small one is over it)."""
+    from gaitsynth.studies.cli import budget
+    monkeypatch.setattr(budget, "SECONDS", 1e-6)
+    argv = ["regions", "--model", "ip2d", "--resolution", "11", "--n-max", "2", "--json", "-"]
+    refused(capsys, *argv, needle="of work (budget")
+    assert main(argv + ["--force"]) == 0
+    assert json.loads(capsys.readouterr().out)["model"] == "ip2d"
