@@ -349,6 +349,33 @@ class StepModel(Model):
         mro = type(self).__mro__
         return next(c for c in mro if "control_interval" in vars(c)) is next(c for c in mro if "_equations" in vars(c))
 
+    reach_reason: ClassVar[str] = ""
+    """Why :meth:`stepping_reach` bounds the states that can step (for messages)."""
+
+    def stepping_reach(self) -> float | None:
+        """An end v* of the states from which a step can meet the limits, from the model's closed
+        forms (every V_n and C_n lies below it), or None where the model claims none (default)."""
+        return None
+
+    def t_min_for_reach(self, state: float) -> float:
+        """The step-time limit whose :meth:`stepping_reach` is ``state`` (models that have one)."""
+        raise NotImplementedError(f"{self.name} has no stepping reach")
+
+    def magnitude_note(self, state_hi: float, limit: float) -> str | None:
+        """Why the regions on states up to ``state_hi`` cannot be resolved, where the terms of a
+        step's successor exceed ``limit`` in size; None (default) where they do not or the model
+        does not say."""
+        return None
+
+    def own_closed_forms(self) -> bool:
+        """Whether :meth:`stepping_reach` and :meth:`magnitude_note` speak for this model's
+        equations: the class that writes them also writes :meth:`_equations` (a subclass with
+        equations of its own does not inherit them)."""
+        mro = type(self).__mro__
+        eq = next(c for c in mro if "_equations" in vars(c))
+        return all(next(c for c in mro if name in vars(c)) is eq for name in ("stepping_reach", "magnitude_note")
+                   if next(c for c in mro if name in vars(c)) is not StepModel)
+
     @property
     def fixed_state_rows(self) -> tuple[tuple[str, int], ...]:
         """Rows that, at a fixed state, depend on one control alone and monotonically, as

@@ -109,7 +109,8 @@ def make_domain(model: StepModel, resolution: int, state_max: float | None = Non
             limit = f"{name}_min" if name in NLP_CAPS else name
             raise GaitsynthError(f"{limit} must be <= {b:g} (the end of the computed {name} range), got {a:g}")
     _check_reach(model, lo, hi)
-    note = getattr(model, "magnitude_note", lambda *_: None)(hi, MAX_STEP_MAGNITUDE)
+    note = (model.magnitude_note(hi, MAX_STEP_MAGNITUDE)
+            if isinstance(model, StepModel) and model.own_closed_forms() else None)
     if note:
         raise GaitsynthError(note)
     seed_hi = np.array([h if math.isfinite(h) else DEFAULT_CAPS.get(n, 1.0)
@@ -128,7 +129,9 @@ def _check_reach(model: StepModel, lo: float, hi: float) -> None:
     problem fails and is retried point by point, for hours (ip2d at t_min = 19).  The message
     names the largest t_min that leaves a resolvable region (``t_min_for_reach``).
     """
-    reach = getattr(model, "stepping_reach", lambda: None)()
+    if not (isinstance(model, StepModel) and model.own_closed_forms()):
+        return
+    reach = model.stepping_reach()
     width = MIN_REACH * (hi - lo)
     if reach is None or reach - lo >= width:
         return

@@ -398,3 +398,13 @@ def test_force_runs_a_request_over_the_budget(capsys, monkeypatch):
     refused(capsys, *argv, needle="of work (budget")
     assert main(argv + ["--force"]) == 0
     assert json.loads(capsys.readouterr().out)["model"] == "ip2d"
+
+
+def test_a_subclass_with_its_own_equations_does_not_inherit_the_reach():
+    from gaitsynth.models import IP2D
+
+    class Other(IP2D):
+        def _equations(self, ops, state, control, **kw):
+            return super()._equations(ops, state, control, **kw)
+
+    assert gs.IP2D(t_min=19).own_closed_forms() and not Other(t_min=19).own_closed_forms()
