@@ -52,6 +52,12 @@ def flag_names(message: str) -> str:
     return re.sub(r"(?<![-\w])(" + "|".join(LIMIT_FLAGS) + r")\b", lambda m: LIMIT_FLAGS[m.group(1)], message)
 
 
+def plain_numbers(message: str) -> str:
+    """A message with numpy scalars' reprs as plain numbers (``np.float64(5.0)`` -> ``5.0``)."""
+    import re
+    return re.sub(r"\bnp\.(?:float|int|uint)\d*\(([-+0-9.eEinfa]+)\)", r"\1", message)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from ...errors import GaitsynthError
     from ...regions.nlp import install_interrupt_hooks
@@ -71,7 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
     except (UsageError, GaitsynthError, OSError) as exc:
-        text = str(exc) if getattr(exc, "literal", False) else flag_names(str(exc))
+        text = plain_numbers(str(exc) if getattr(exc, "literal", False) else flag_names(str(exc)))
         lines = text.splitlines() or [type(exc).__name__]
         print(f"{getattr(exc, 'prog', 'gaitsynth')}: error: {lines[0]}", file=sys.stderr)
         return 2

@@ -408,3 +408,9 @@ def test_a_subclass_with_its_own_equations_does_not_inherit_the_reach():
             return super()._equations(ops, state, control, **kw)
 
     assert gs.IP2D(t_min=19).own_closed_forms() and not Other(t_min=19).own_closed_forms()
+
+
+def test_the_cli_prints_numpy_scalars_as_plain_numbers():
+    from gaitsynth.studies.cli import plain_numbers
+    assert plain_numbers("got np.float64(5.0), np.int64(-3) and np.float32(inf)") == "got 5.0, -3 and inf"
+    assert plain_numbers("np.float64 alone, f(np.float64(nan))") == "np.float64 alone, f(nan)"
