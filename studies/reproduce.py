@@ -149,6 +149,17 @@ def _interrupted(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def _quiet_worker() -> None:
+    """A pool worker leaves Ctrl-C to the process that runs the pool: the terminal sends SIGINT to
+    the whole process group, and a worker interrupted on its own printed its traceback (and
+    CasADi's) before the parent stopped it; the parent stops its workers (make_executor).  SIGTERM,
+    how the parent stops them, ends a worker silently (a worker forked while a study held
+    :func:`_interrupted` for SIGTERM would print a traceback from its idle wait); a worker that
+    runs a study installs :func:`_interrupted` again to stop its own pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 RELATIVE_COST = {"ip3d": 8.0, "regions": 3.0, "controller": 2.0, "pareto": 2.0, "robust": 1.0, "passive": 0.5,
                  "models": 0.1}
 """Rough relative run times of the studies (measured here): the pool starts the longest first."""
@@ -181,7 +192,7 @@ def make_executor(kind: str = "serial", workers: int | None = None,
     if kind == "serial":
         yield None
     elif kind == "process":
-        ex = cf.ProcessPoolExecutor(max_workers=workers or os.cpu_count())
+        ex = cf.ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_quiet_worker)
         try:
             yield ex
         except BaseException:   # Ctrl-C: stop the workers now; the caller removes their temporary files

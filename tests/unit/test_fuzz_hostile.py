@@ -414,3 +414,21 @@ def test_the_cli_prints_numpy_scalars_as_plain_numbers():
     from gaitsynth.studies.cli import plain_numbers
     assert plain_numbers("got np.float64(5.0), np.int64(-3) and np.float32(inf)") == "got 5.0, -3 and inf"
     assert plain_numbers("np.float64 alone, f(np.float64(nan))") == "np.float64 alone, f(nan)"
+
+
+def _worker_signals():
+    import signal
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN, signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+
+
+def test_pool_workers_leave_ctrl_c_to_the_parent():
+    """Ctrl-C reaches the whole process group: a worker that took it printed its own traceback
+    (and one more when the parent then terminated it, from a SIGTERM handler inherited at fork)."""
+    import signal
+    from gaitsynth.studies.reproduce import _interrupted, make_executor
+    previous = signal.signal(signal.SIGTERM, _interrupted)   # as while a study runs its own pool
+    try:
+        with make_executor("process", 1) as ex:
+            assert ex.submit(_worker_signals).result(timeout=60) == (True, True)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
