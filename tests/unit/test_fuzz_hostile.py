@@ -425,6 +425,7 @@ def test_pool_workers_leave_ctrl_c_to_the_parent():
     """Ctrl-C reaches the whole process group: a worker that took it printed its own traceback
     (and one more when the parent then terminated it, from a SIGTERM handler inherited at fork)."""
     import signal
+
     from gaitsynth.studies.reproduce import _interrupted, make_executor
     previous = signal.signal(signal.SIGTERM, _interrupted)   # as while a study runs its own pool
     try:
