@@ -297,7 +297,7 @@ def test_limited_actuation_regions_lie_inside_the_unlimited_ones():
     (["regions", "--model", "ip2d", "--min-step-time", "0.2"], "--min-step-time applies only to --model ip3d"),
     (["regions", "--model", "lip2d", "--max-stance-time", "3"], "--max-stance-time applies only"),
     (["regions", "--model", "ip2d", "--compiled"], "--compiled applies only to --model ip3d"),
-    (["regions", "--model", "lip2d", "--no-mirror"], "--mirror/--no-mirror applies only to --model ip3d"),
+    (["regions", "--model", "lip2d", "--no-mirror"], "--no-mirror applies only to --model ip3d"),
     (["regions", "--model", "ip2d", "--cold-guesses", "2"], "--cold-guesses applies only to --model ip3d"),
     (["regions", "--model", "ip3d", "--cold-guesses", "0"], "--cold-guesses must be in 1..4"),
     (["regions", "--model", "ip3d", "--cold-guesses", "5"], "--cold-guesses must be in 1..4"),
