@@ -100,6 +100,7 @@ def test_lip_capture_steps_take_r_s_t_flags(capsys):
 
 @pytest.mark.parametrize("argv,needle", [
     (["regions", "--model", "lip-capture", "--step-m", "0.2"], "unrecognized arguments: --step-m"),
+    (["regions", "--model", "lip-capture", "--s", "0.2"], "unrecognized arguments: --s 0.2"),
     (["regions", "--model", "ip2d", "--res", "11"], "unrecognized arguments: --res"),
     (["regions", "--model", "lip-capture", "--t-min", "1e-10"], "--t-min must be >= 1.6e-06"),
     (["regions", "--model", "lip-capture", "--t-min", "0"], "--t-min must be > 0 and <= 1e+06, got 0.0"),
@@ -433,3 +434,9 @@ def test_pool_workers_leave_ctrl_c_to_the_parent():
             assert ex.submit(_worker_signals).result(timeout=60) == (True, True)
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_far_3d_footstep_from_the_cli_prints_no_warning(capsys):
+    code = main(["step", "--model", "ip3d", "--v0", "0.5", "--x", "0.3", "--z", "1e300", "--p", "0.1", "--json", "-"])
+    out, err = capsys.readouterr()
+    assert code == 0 and err == "" and json.loads(out)["steps"][0]["failure"].startswith("no heel strike")
