@@ -240,6 +240,8 @@ def load(path: str | Path) -> Any:
     if jpath.is_dir():
         raise CorruptFile(jpath, "is a folder, not a saved gaitsynth result")
     if not jpath.exists():
+        if Path(path).is_dir():
+            raise CorruptFile(path, "is a folder, not a saved gaitsynth result (give the path save() was given)")
         raise GaitsynthError(f"no saved result at {jpath}")
     doc = _read_json(jpath)
     data = doc.get("data")

@@ -226,6 +226,9 @@ def test_load_of_a_folder_names_it(tmp_path):
     (tmp_path / "r.json").mkdir()
     with pytest.raises(gs.CorruptFile, match="is a folder"):
         gs.load(tmp_path / "r")
+    with pytest.raises(gs.CorruptFile, match="is a folder") as info:
+        gs.load(tmp_path)
+    assert info.value.path == str(tmp_path)
 
 
 # -- item 7: damaged compiled libraries ----------------------------------------------------------
