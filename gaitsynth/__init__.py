@@ -28,7 +28,7 @@ if not (_here / "models").is_dir() and (_here.parent / "models" / "__init__.py")
 
 __version__ = "0.2.0"
 
-from .errors import ConvergenceError, GaitsynthError
+from .errors import ConvergenceError, CorruptFile, GaitsynthError
 from .models import (
     CASADI,
     IP2D,
@@ -197,7 +197,7 @@ def passive_gaits(slope: float) -> list[PassiveGait]:
 
 
 __all__ = [
-    "__version__", "GaitsynthError", "ConvergenceError", "SequenceLimit", "SolverStatus",
+    "__version__", "GaitsynthError", "ConvergenceError", "CorruptFile", "SequenceLimit", "SolverStatus",
     # models
     "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
     "IP2D", "LIP2D", "IP3D", "LIPCapture", "capture_radius", "Bounded",

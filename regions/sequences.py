@@ -25,7 +25,7 @@ from .one_step import Domain, OneStepRegion, close_gaps, make_domain, one_step
 from .probe import ProbeSettings, grid_probe
 from .sets import ExtendedRegion, IntervalSet
 
-__all__ = ["RegionSettings", "RegionSequence", "controllable_sequence", "viable_sequence",
+__all__ = ["auto_steps", "RegionSettings", "RegionSequence", "controllable_sequence", "viable_sequence",
            "strict_sequence", "RegionEngine", "check_target", "select_controls"]
 
 Kind = Literal["controllable", "viable", "strict"]
@@ -43,11 +43,21 @@ step_max = 1e-9 came out twice too wide)."""
 AUTO_SOLVE_BUDGET = 2_000_000
 """The most NLP solves ``n_max="auto"`` spends before it stops with the sets not converged."""
 
+AUTO_SAMPLE_BUDGET = 2_000_000
+"""The most state samples times steps ``n_max="auto"`` keeps (the memory of the sets' extended
+regions, ~120 bytes each): 1000 steps at 1001 samples, 20 steps at 100001."""
+
+
+def auto_steps(resolution: int) -> int:
+    """The most steps ``n_max="auto"`` computes at ``resolution`` state samples: :data:`AUTO_N_MAX`,
+    fewer where :data:`AUTO_SAMPLE_BUDGET` would be exceeded (at least 5)."""
+    return max(5, min(AUTO_N_MAX, AUTO_SAMPLE_BUDGET // max(int(resolution), 1)))
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class RegionSettings:
     """How far and how finely to compute: n_max steps (``"auto"``: on until the sequence has
-    converged, up to :data:`AUTO_N_MAX` steps and :data:`AUTO_SOLVE_BUDGET` NLP solves), state
+    converged, up to :func:`auto_steps` steps and :data:`AUTO_SOLVE_BUDGET` NLP solves), state
     samples, the convergence tolerance (the largest change between consecutive sets, relative to
     the set's size: :func:`~gaitsynth.regions.convergence.stationary_tolerance`; band ends of
     the extended regions: absolute), and the upper end of the state range for models with an
@@ -76,8 +86,8 @@ class RegionSettings:
 
     @property
     def steps(self) -> int:
-        """The largest n computed: ``n_max``, or :data:`AUTO_N_MAX` for ``"auto"``."""
-        return AUTO_N_MAX if self.n_max == "auto" else int(self.n_max)
+        """The largest n computed: ``n_max``, or for ``"auto"`` :func:`auto_steps`."""
+        return auto_steps(self.resolution) if self.n_max == "auto" else int(self.n_max)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,7 +29,7 @@ from typing import Any, cast
 from .. import work
 from ..errors import GaitsynthError, check_flags, check_int
 from . import biped_study, ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
-from .cache import load_cached, save_cached
+from .cache import cache_path, load_cached, save_cached
 from .claims import StudyOutput
 from .report import save_study, write_report
 
@@ -155,6 +155,17 @@ def _interrupted(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def _quiet_worker() -> None:
+    """A pool worker leaves Ctrl-C to the process that runs the pool: the terminal sends SIGINT to
+    the whole process group, and a worker interrupted on its own printed its traceback (and
+    CasADi's) before the parent stopped it; the parent stops its workers (make_executor).  SIGTERM,
+    how the parent stops them, ends a worker silently (a worker forked while a study held
+    :func:`_interrupted` for SIGTERM would print a traceback from its idle wait); a worker that
+    runs a study installs :func:`_interrupted` again to stop its own pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 RELATIVE_COST = {"ip3d": 8.0, "regions": 3.0, "controller": 2.0, "pareto": 2.0, "robust": 1.0, "passive": 0.5,
                  "biped": 2.0, "models": 0.1}
 """Rough relative run times of the studies (measured here): the pool starts the longest first."""
@@ -187,7 +198,7 @@ def make_executor(kind: str = "serial", workers: int | None = None,
     if kind == "serial":
         yield None
     elif kind == "process":
-        ex = cf.ProcessPoolExecutor(max_workers=workers or os.cpu_count())
+        ex = cf.ProcessPoolExecutor(max_workers=workers or os.cpu_count(), initializer=_quiet_worker)
         try:
             yield ex
         except BaseException:   # Ctrl-C: stop the workers now; the caller removes their temporary files
@@ -242,8 +253,13 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     if workers is not None:
         workers = check_int("--workers", workers, 1)
     out = Path(out)
-    (out / "figures").mkdir(parents=True, exist_ok=True)
     header = _header("quick" if quick else "full")
+    for name in names:   # before any work: a study's cache file must be writable where it goes
+        where = cache_path(out, name, header)
+        if where.exists() and not where.is_file():
+            raise GaitsynthError(f"{where} (the cache file of study {name}) is a folder or other non-file; "
+                                 "remove it or choose another --out")
+    (out / "figures").mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results: dict[str, tuple[StudyOutput, float, bool]] = {}
     todo = []
@@ -258,7 +274,11 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     def finish(name: str, study: StudyOutput, seconds: float, done: dict[str, Any]) -> None:
         results[name] = (study, seconds, False)
         save_study(out, study, {**header, "seconds": round(seconds, 2), **done})
-        save_cached(out, name, header, study, seconds)
+        try:
+            save_cached(out, name, header, study, seconds)
+        except OSError as exc:   # the report is still written; the study is recomputed next time
+            log(f"{name}: WARNING: its cache file was not written ({exc.strerror or exc}: {exc.filename or ''}); "
+                "it will be recomputed next time")
         n_ok = sum(c.status == "reproduced" for c in study.claims)
         log(f"{name}: {len(study.figures)} figures, {len(study.claims)} claims ({n_ok} reproduced) "
             f"in {seconds:.1f} s — {study.summary}")

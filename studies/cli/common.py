@@ -40,14 +40,45 @@ def check_compiled(compiled: bool | None) -> None:
 
 
 class Parser(argparse.ArgumentParser):
+    """The commands' parser: errors as :class:`UsageError`, no abbreviated flags (``--s`` is not
+    ``--step-max``), and a negative number such as ``-inf`` or ``-1e5`` taken as a flag's value."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:
         raise UsageError(message, self.prog)
+
+    def _parse_optional(self, arg_string: str) -> Any:
+        if arg_string.startswith("-") and arg_string not in self._option_string_actions and _is_number(arg_string):
+            return None     # a value (argparse takes only -1 and -.5 for numbers, not -inf or -1e5)
+        return super()._parse_optional(arg_string)
+
+
+def _is_number(text: str) -> bool:
+    """Whether ``text`` is a number as the command line writes one (ASCII, no underscores)."""
+    if not text.isascii() or "_" in text:
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _plain(flag: str, text: str, kind: str) -> None:
+    """Refuse what Python's ``float``/``int`` accept but a command line should not: digits of
+    other scripts (full-width '０.５', Arabic-Indic '٣') and digit-group underscores ('1_000')."""
+    if not text.isascii() or "_" in text:
+        raise argparse.ArgumentTypeError(f"{flag} must be {kind} written in ASCII digits without '_', got {text!r}")
 
 
 def number(flag: str, *, low: float | None = None, strict: bool = False,
            allow_inf: bool = True, high: float | None = None) -> Callable[[str], float]:
     """An argument type: a number (NaN refused), optionally >= / > ``low`` and <= ``high``."""
     def parse(text: str) -> float:
+        _plain(flag, text, "a number")
         try:
             v = float(text)
         except ValueError:
@@ -66,6 +97,7 @@ def number(flag: str, *, low: float | None = None, strict: bool = False,
 def integer(flag: str, *, low: int, high: int | None = None) -> Callable[[str], int]:
     """An argument type: an integer >= ``low`` (and <= ``high``)."""
     def parse(text: str) -> int:
+        _plain(flag, text, "an integer")
         try:
             v = int(text)
         except ValueError:
@@ -88,18 +120,16 @@ def _expanded(flag: str, text: str) -> Path:
 
 
 def _writable_folder(flag: str, folder: Path) -> None:
-    """Refuse ``folder`` unless a file can be created in it or in its nearest existing ancestor."""
-    probe = folder
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if not probe.is_dir():
-        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {probe} is a file")
+    """Refuse ``folder`` unless it exists and a file can be created in it (missing folders are
+    not made silently: the user makes them, as for every other path)."""
+    if not folder.exists():
+        raise argparse.ArgumentTypeError(f"{flag}: the folder {str(folder)!r} does not exist (make it first)")
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {folder} is a file")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=".gaitsynth-probe.", dir=probe)
+        fd, tmp = tempfile.mkstemp(prefix=".gaitsynth-probe.", dir=folder)
     except OSError as exc:
-        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {probe} refused a file"
+        raise argparse.ArgumentTypeError(f"{flag} needs a folder it can write into; {folder} refused a file"
                                          f" ({exc.strerror or exc})") from None
     os.close(fd)
     os.unlink(tmp)
@@ -108,8 +138,8 @@ def _writable_folder(flag: str, folder: Path) -> None:
 def output_file(flag: str, *, stdout: bool = True) -> Callable[[str], str]:
     """An argument type: a file the command will write (or ``-`` for stdout), checked before any work.
 
-    The path must not be empty, must not be a folder, and its folder (or the nearest existing ancestor,
-    where the missing folders will be made) must accept a new file.
+    The path must not be empty, must not be a folder or a read-only file (by its mode, which
+    binds root too: a replaced file would lose it), and its folder must exist and accept a new file.
     """
     def parse(text: str) -> str:
         if stdout and text == "-":
@@ -120,22 +150,23 @@ def output_file(flag: str, *, stdout: bool = True) -> Callable[[str], str]:
         path = _expanded(flag, text)
         if path.is_dir():
             raise argparse.ArgumentTypeError(f"{flag} must name a file, {text!r} is a folder")
-        if path.exists() and not os.access(path, os.W_OK):
-            raise argparse.ArgumentTypeError(f"{flag}: {text!r} is not writable")
+        if path.exists() and (not os.access(path, os.W_OK) or (path.is_file() and not path.stat().st_mode & 0o222)):
+            raise argparse.ArgumentTypeError(f"{flag}: {text!r} is not writable (read-only)")
         _writable_folder(flag, path.parent)
         return str(path)
     return parse
 
 
 def output_dir(flag: str) -> Callable[[str], str]:
-    """An argument type: a folder the command will write into (made if missing), checked before any work."""
+    """An argument type: a folder the command will write into, checked before any work: made if
+    missing, where its parent folder exists (missing parents are refused, not made silently)."""
     def parse(text: str) -> str:
         if not text.strip():
             raise argparse.ArgumentTypeError(f"{flag} must name a folder, got an empty string")
         path = _expanded(flag, text)
         if path.exists() and not path.is_dir():
             raise argparse.ArgumentTypeError(f"{flag} must name a folder, {text!r} is a file")
-        _writable_folder(flag, path)
+        _writable_folder(flag, path if path.exists() else path.absolute().parent)
         return str(path)
     return parse
 
@@ -146,8 +177,8 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
                    help="step model: " + ", ".join(names) + " (gaitsynth regions also takes a model of your own: "
                    "path/to/file.py:Class or package.module:Class)")
     p.add_argument("--p-max", type=number("--p-max", low=0), help="push-off limit p <= P (IP, Ranger)")
-    p.add_argument("--t-min", type=number("--t-min", low=0, allow_inf=False),
-                   help="step-time limit t_st >= T")
+    p.add_argument("--t-min", type=number("--t-min", allow_inf=False),   # its range is the model's (> 0: lip-capture)
+                   help="step-time limit t_st >= T (>= 0; lip-capture > 0)")
     p.add_argument("--x-max", type=number("--x-max", low=0, strict=True),
                    help="step-size limit x <= X (IP, Ranger)")
     p.add_argument("--l-max", type=number("--l-max", low=1, strict=True),

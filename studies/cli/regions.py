@@ -22,10 +22,11 @@ from ...regions.one_step import MAX_STATE_RANGE, make_domain
 from ...regions.parameters import parse_axis
 from ...regions.plane import solved_rows
 from ...regions.plotting import sequence_figure, state_label
-from ...regions.sequences import AUTO_N_MAX, AUTO_SOLVE_BUDGET, check_target
+from ...regions.sequences import AUTO_N_MAX, AUTO_SOLVE_BUDGET, auto_steps, check_target
 from ...regions.stones import MAX_STONES
 from ..plots import save_figure
 from ..progress import Progress
+from .budget import check_budget, plane_estimate, regions_estimate
 from .common import (
     UsageError,
     add_model_args,
@@ -56,10 +57,12 @@ def add(sub: Any) -> None:
                    help="target velocity or interval (repeat for a union)")
     p.add_argument("--n-max", type=n_max_arg,
                    help=f"largest n: 1..{AUTO_N_MAX}, or 'auto' (the default for the 2D models: on until C_n and V_n "
-                   f"have converged, at most {AUTO_N_MAX} steps and {AUTO_SOLVE_BUDGET:,} NLP solves); 3D IP 1..8, default 4; "
+                   f"have converged, at most {AUTO_N_MAX} steps (fewer above 2000 samples) and {AUTO_SOLVE_BUDGET:,} NLP solves); 3D IP 1..8, default 4; "
                    "--terrain 1..8, default 3")
     p.add_argument("--resolution", type=integer("--resolution", low=3, high=100_001),
                    help="state samples (3..100001; default 1001; 3D IP: samples per axis 3..101, default 13)")
+    p.add_argument("--force", action="store_true",
+                   help="run a request whose estimated work (over an hour) or memory (over 2 GB) is refused otherwise")
     p.add_argument("--state-max", type=number("--state-max", low=0, strict=True, high=MAX_STATE_RANGE),
                    help=f"end of the computed velocity range for the LIP (default 2, at most {MAX_STATE_RANGE:g})")
     p.add_argument("--v-min", type=number("--v-min", allow_inf=False),
@@ -373,9 +376,10 @@ def run(args: argparse.Namespace) -> int:
     for flag, given, what in (
             ("--min-step-time", args.min_step_time is not None, "a safeguard of its multi-step NLPs"),
             ("--max-stance-time", args.max_stance_time is not None, "a safeguard of its multi-step NLPs"),
-            ("--compiled/--no-compiled", args.compiled is not None, "its grid's multi-step NLPs"),
+            ("--compiled" if args.compiled else "--no-compiled", args.compiled is not None,
+             "its grid's multi-step NLPs"),
             ("--cold-guesses", args.cold_guesses is not None, "the cold starts of its grid's NLPs"),
-            ("--mirror/--no-mirror", args.mirror is not None, "the lean rows of its grid")):
+            ("--mirror" if args.mirror else "--no-mirror", args.mirror is not None, "the lean rows of its grid")):
         if given and args.model != "ip3d":
             raise UsageError(f"{flag} applies only to --model ip3d ({what})")
         if given and args.terrain is not None:
@@ -404,7 +408,8 @@ def run(args: argparse.Namespace) -> int:
     if args.param_axis:
         return run_parameter_axis(args, model, target)
     kw = {"n_max": args.n_max or "auto", "resolution": args.resolution or 1001, "state_max": args.state_max}
-    steps = AUTO_N_MAX if kw["n_max"] == "auto" else kw["n_max"]
+    steps = auto_steps(kw["resolution"]) if kw["n_max"] == "auto" else kw["n_max"]
+    check_budget(regions_estimate(args.model, kw["resolution"], steps, 3 if args.strict else 2), args.force)
     show = None if args.json != "-" else False
     check_target(model, make_domain(model, kw["resolution"], kw["state_max"]), target)   # before any work
     with warnings.catch_warnings():
@@ -504,6 +509,7 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
     except gs.GaitsynthError as exc:
         raise UsageError(str(exc).replace("min_step_time", "--min-step-time")
                          .replace("max_stance_time", "--max-stance-time")) from None
+    check_budget(plane_estimate(res, n_max), args.force)
     gammas = -0.6 + (np.arange(res) + 0.5) * 1.2 / res
     speeds = (np.arange(res) + 0.5) / res
     mirror = args.mirror is not False
