@@ -330,7 +330,7 @@ def _read_json(jpath: Path) -> dict[str, Any]:
     except RecursionError:
         raise CorruptFile(jpath, "is not a saved gaitsynth result (nested too deeply)") from None
     if not isinstance(doc, dict):
-        raise CorruptFile(jpath, "is not a saved gaitsynth result (not a JSON object)")
+        raise CorruptFile(jpath, "is not a saved gaitsynth result (no 'data' member: not a JSON object)")
     return doc
 
 
