@@ -57,8 +57,8 @@ def add(sub: Any) -> None:
                    help="target velocity or interval (repeat for a union)")
     p.add_argument("--n-max", type=n_max_arg,
                    help=f"largest n: 1..{AUTO_N_MAX}, or 'auto' (the default for the 2D models: on until C_n and V_n "
-                   f"have converged, at most {AUTO_N_MAX} steps (fewer above 2000 samples) and {AUTO_SOLVE_BUDGET:,} NLP solves); 3D IP 1..8, default 4; "
-                   "--terrain 1..8, default 3")
+                   f"have converged, at most {AUTO_N_MAX} steps (fewer above 2000 samples) and {AUTO_SOLVE_BUDGET:,} NLP "
+                   "solves); 3D IP 1..8, default 4; --terrain 1..8, default 3")
     p.add_argument("--resolution", type=integer("--resolution", low=3, high=100_001),
                    help="state samples (3..100001; default 1001; 3D IP: samples per axis 3..101, default 13)")
     p.add_argument("--force", action="store_true",
