@@ -87,7 +87,9 @@ from .synthesis.mpc import (
     run_closed_loop,
     start_evaluation,
 )
-from .synthesis.pareto import ParetoFront, ParetoPoint, ParetoSettings, pareto_front
+from .synthesis.families import ControllerFamily, controller_family
+from .synthesis.objectives import OBJECTIVES, ObjectiveSettings, ObjectiveValues, evaluate_objectives
+from .synthesis.pareto import BruteForceCheck, ParetoFront, ParetoPoint, ParetoSettings, pareto_front, select
 from .synthesis.robustness import Robustness, RobustnessSettings, robustness, simulated_threshold, simulated_thresholds, simulated_thresholds_of
 from .synthesis.simulate import SimulationResult, simulate
 from .synthesis.speed_control import (
@@ -215,7 +217,8 @@ __all__ = [
     "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller", "DesignContext", "design_context",
     "thesis_controller", "max_margin_slope", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
     "RobustnessSettings", "Robustness", "robustness", "ParetoSettings", "ParetoPoint", "ParetoFront",
-    "pareto_front", "simulated_threshold", "simulated_thresholds", "simulated_thresholds_of", "GuaranteeSettings",
+    "pareto_front", "select", "BruteForceCheck", "ControllerFamily", "controller_family", "OBJECTIVES",
+    "ObjectiveSettings", "ObjectiveValues", "evaluate_objectives", "simulated_threshold", "simulated_thresholds", "simulated_thresholds_of", "GuaranteeSettings",
     "GuaranteedTolerance", "guaranteed_tolerance",
     "closed_loop_invariant", "MostRobustSettings", "MostRobust", "most_robust_controller",
     # MPC

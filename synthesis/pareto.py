@@ -1,475 +1,534 @@
-"""Synthesis by optimisation: the trade-off between robustness margin and convergence of the
-step-size controller, by the ε-constraint method (the thesis picks by hand; we optimise).
+"""Synthesis by multi-objective optimisation: the trade-off a designer chooses from (thesis Sec.
+6.2.3-6.2.5, 6.5, App. D, where the thesis resolves it by hand).
 
-For the two-slope absolute-value family x = x* + α_L (v* - v0)_+ + α_R (v0 - v*)_+, the step
-size at each sampled velocity is linear in (α_L, α_R).  At each velocity the step sizes with
-best relative error ν_x <= ε form an interval (read off the exact ν_x map), and the margin to the
-lower and upper boundary of C̄_∞^x is linearised by the boundary's local slope.  So
-
-    maximise m  subject to  ν-interval(ε) and margin constraints at every sample,  α >= 0
-
-is a linear program (cvxpy + Clarabel).  The linearised margin does not see the corner of 3.15b
-where the boundary turns, so each LP solution is then refined on the *exact* margin, the
-Euclidean distance to the boundary curves (:func:`refine_exact_margin`): the distance to each
-boundary segment is convex in the step size, so its tangent at the current controller is a
-global under-estimate, and the LP over those tangent cuts (within a trust region that keeps the
-segments left out from becoming nearest) raises the exact margin at every iteration, until the
-cut margin and the exact one agree to ``margin_tol``.  Sweeping ε traces the front; every front
-point is then evaluated exactly (the margin it optimised, ν_x, recovery TCOT, noise thresholds,
-guaranteed tolerances) like the thesis controller, and dominated points are dropped.
+A controller family (:mod:`~gaitsynth.synthesis.families`: the two-slope absolute-value step size
+6.10, a piecewise-linear step size with K knots, the two-slope step size with the push-off 6.12
+free) is optimised over its parameter box for the exact objectives of
+:mod:`~gaitsynth.synthesis.objectives` (default: worst-case margin to the boundary of C̄_∞^x, the
+largest step, worst-case ν of eq. 6.5, mean recovery TCOT of D.6) by NSGA-II (pymoo): the
+optimiser evaluates exactly the numbers it reports, and a controller that fails on a design
+sample or in a recovery run is infeasible (a constraint violation), never skipped.  Every
+controller evaluated is archived; the front is the archive's feasible non-dominated set with
+duplicates (equal within every objective's tolerance) dropped, its hypervolume is taken against
+a stated reference point, and a brute-force sample of the family's box, evaluated alike, checks
+that no sampled controller dominates a front point by more than the tolerances.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
-from typing import Any, cast
+import math
+import re
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
-import cvxpy as cp
 import numpy as np
 
-from ..errors import GaitsynthError
-from ..regions.grid import GridSettings
+from ..errors import GaitsynthError, check_int
 from ..regions.robust import LimitSettings, robustness_limit
 from ..results import Result
-from .controllers import AbsValueStepSize, Controller
-from .design import DesignContext, controller_metrics, thesis_controller
-from .guaranteed import GuaranteeSettings, guaranteed_tolerance
-from .objectives import relative_error, signed_distance
-from .robustness import simulated_thresholds, simulated_thresholds_of
-from .simulate import simulate
+from .controllers import Controller
+from .design import DesignContext, thesis_controller
+from .families import ControllerFamily, controller_family
+from .objectives import (
+    DEFAULT_OBJECTIVES,
+    OBJECTIVES,
+    ObjectiveSettings,
+    ObjectiveValues,
+    check_objectives,
+    evaluate_objectives,
+    single_controls,
+)
 
-__all__ = ["ParetoSettings", "ControllerEvaluation", "ParetoPoint", "ParetoFront", "nu_intervals",
-           "max_margin_controller", "refine_exact_margin", "pareto_front", "evaluate_controller", "optimal_controller", "parse_weights", "select"]
+__all__ = ["ParetoSettings", "ParetoPoint", "BruteForceCheck", "ParetoFront", "pareto_front", "nondominated",
+           "hypervolume", "default_reference", "priorities", "parse_weights", "select", "optimal_controller"]
 
-THRESHOLD_TOL = 5e-4
-"""Bisection tolerance of the controllers' noise thresholds M_v, M_x, M_p in the evaluations."""
+METHODS = ("nsga2",)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ParetoSettings:
-    """Design range of velocities, samples, the ε values swept, and the evaluation effort
-    (``guarantee`` / ``limit`` None and ``thresholds`` False leave those numbers out)."""
+    """What is traded and how hard the optimiser and the check work.
 
-    v_range: tuple[float, float] = (0.02, 0.8)
-    samples: int = 121
-    x_points: int = 301
-    eps: tuple[float, ...] = tuple(np.round(np.linspace(0.6, 0.96, 19), 3))
-    steps: int = 2000
-    seeds: int = 1
-    recovery_from: tuple[float, ...] = (0.05, 0.1, 0.3, 0.5)
-    margin_tol: float = 1e-4
-    guarantee: GuaranteeSettings | None = GuaranteeSettings(cells=2000, tol=2e-4)
-    limit: LimitSettings | None = LimitSettings(engine="grid", grid=GridSettings(state_points=301, control_points=(91, 61)),
-                                                tol=5e-4, sweep=0)
-    thresholds: bool = True
-    """Simulate M_v, M_x, M_p of every point (False: NaN; the front and :func:`select` need only
-    the margin, ν and TCOT)."""
+    Parameters
+    ----------
+    family : str
+        ``abs``, ``pwl:K`` (K in 2..12) or ``abs+pushoff`` (:func:`controller_family`).
+    objectives : tuple of str
+        At least two of :data:`~gaitsynth.synthesis.objectives.OBJECTIVES`.
+    method : {"nsga2"}
+        The multi-objective optimiser (NSGA-II of pymoo).
+    evaluation : ObjectiveSettings
+        Design range and samples, recovery runs, guaranteed-tolerance resolution.
+    population, generations : int
+        NSGA-II's population size and number of generations.
+    seed : int
+        Seed of the optimiser and of the check's sample (families above two parameters).
+    check_samples : int
+        Controllers of the brute-force check (0: no check).
+    reference : tuple of float, optional
+        The hypervolume's reference point, one value per objective in its own units (default
+        :func:`default_reference`).
+    limit : LimitSettings, optional
+        With guaranteed objectives: the robustness limit M* each is rated against.
+    """
+
+    family: str = "abs"
+    objectives: tuple[str, ...] = DEFAULT_OBJECTIVES
+    method: str = "nsga2"
+    evaluation: ObjectiveSettings = ObjectiveSettings()
+    population: int = 60
+    generations: int = 60
+    seed: int = 0
+    check_samples: int = 2000
+    reference: tuple[float, ...] | None = None
+    limit: LimitSettings | None = None
 
     def __post_init__(self) -> None:
-        if not self.v_range[0] < self.v_range[1]:
-            raise GaitsynthError("v_range must be increasing")
-        if self.samples < 5 or self.x_points < 5:
-            raise GaitsynthError("samples and x_points must be >= 5")
-        if not self.eps or any(e <= 0 for e in self.eps):
-            raise GaitsynthError("eps must be positive convergence bounds")
-        if self.steps < 1 or self.seeds < 1:
-            raise GaitsynthError("steps and seeds must be >= 1")
-        if not (0 < self.margin_tol < 0.1):
-            raise GaitsynthError(f"margin_tol must be in (0, 0.1), got {self.margin_tol!r}")
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class ControllerEvaluation(Result):
-    """The numbers every controller of a trade-off study is judged by (over the design range):
-    worst-case margin to C̄_∞^x, worst-case ν with the controller's own push-off (``nu_failures``
-    samples where that step fails are left out of it), the mean 10-step recovery TCOT, the nominal
-    TCOT, basin and invariant fractions, the push-off margin, and M_v, M_x, M_p."""
-
-    margin_min: float
-    nu_max: float
-    nu_failures: int
-    tcot: float
-    tcot_nominal: float
-    basin_fraction: float
-    invariant_fraction: float
-    push_margin_min: float
-    M_v: float
-    M_x: float
-    M_p: float
-    guaranteed_v: float = float("nan")
-    guaranteed_x: float = float("nan")
-    guaranteed_p: float = float("nan")
-    """Guaranteed tolerances (closed-loop robust invariant set, :mod:`~gaitsynth.synthesis.guaranteed`;
-    NaN: not computed, or the loop does not hold the nominal gait without noise)."""
+        object.__setattr__(self, "objectives", check_objectives(self.objectives))
+        if not re.fullmatch(r"abs|abs\+pushoff|pwl:\d+", str(self.family)):
+            raise GaitsynthError(f"family must be abs, pwl:K (K in 2..12) or abs+pushoff; got {self.family!r}")
+        if self.method not in METHODS:
+            raise GaitsynthError(f"method must be one of {', '.join(METHODS)}; got {self.method!r}")
+        object.__setattr__(self, "population", check_int("population", self.population, 8, 10_000))
+        object.__setattr__(self, "generations", check_int("generations", self.generations, 1, 10_000))
+        object.__setattr__(self, "seed", check_int("seed", self.seed, 0))
+        object.__setattr__(self, "check_samples", check_int("check_samples", self.check_samples, 0, 1_000_000))
+        if self.reference is not None:
+            ref = tuple(float(r) for r in self.reference)
+            if len(ref) != len(self.objectives) or not all(math.isfinite(r) for r in ref):
+                raise GaitsynthError(f"reference must be {len(self.objectives)} finite numbers (one per objective)")
+            object.__setattr__(self, "reference", ref)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ParetoPoint(Result):
-    """One optimised controller (``eps``: its ν bound; None: margin only, or the thesis
-    controller), the LP's linearised margin, and its evaluation."""
+    """One controller: its family, parameters (``params``) and :class:`Controller`, its objectives,
+    the collision velocity loss at its largest step (``impact_max``, eq. 3.14), and whether it
+    dominates the thesis controller."""
 
-    eps: float | None
+    family: str
+    params: dict[str, float]
     controller: Controller
-    lp_margin: float | None
-    evaluation: ControllerEvaluation
+    objectives: dict[str, float]
+    impact_max: float
+    dominates_thesis: bool = False
 
     def to_json(self) -> dict[str, Any]:
-        return {"eps": self.eps, "params": self.controller.to_json()["params"],
-                "lp_margin": self.lp_margin, **self.evaluation.record()}
+        return {"params": dict(self.params), "objectives": dict(self.objectives), "impact_max": self.impact_max,
+                "dominates_thesis": self.dominates_thesis}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BruteForceCheck(Result):
+    """The brute-force check of a front: ``samples`` controllers of the family's box (``theta``)
+    evaluated alike (``values``, ``feasible``); how many dominate a front point by more than the
+    tolerances (no worse in every objective, better by more than its tolerance in one), how many
+    dominate one at all, and how many the front dominates."""
+
+    samples: int
+    feasible_count: int
+    dominating_front: int
+    dominating_front_plain: int
+    dominated_by_front: int
+    theta: np.ndarray
+    values: np.ndarray
+    feasible: np.ndarray
+
+    def to_json(self) -> dict[str, Any]:
+        return {"samples": self.samples, "feasible": self.feasible_count, "dominating_front": self.dominating_front,
+                "dominating_front_plain": self.dominating_front_plain, "dominated_by_front": self.dominated_by_front}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ParetoFront(Result):
-    """Every LP controller (``points``), which of them are non-dominated (``front``), the thesis
-    controller evaluated alike, which points are at least as good as it (margin, ν, nominal
-    TCOT), the design range of velocities and the settings."""
+    """A family's front over ``objectives``: the non-dominated, de-duplicated ``points``; the
+    thesis controller evaluated alike, the front points that dominate it and the additive
+    ε-indicator (``thesis_epsilon``: the least, over front points, of the largest shortfall of the
+    point against the thesis controller in an objective, in units of the front's range; < 0: a
+    point beats it by that much in every objective); the knee point; the points chosen by the
+    three weightings of :func:`priorities`; the hypervolume against ``reference``; the
+    brute-force check; the solver's record."""
 
+    family: str
+    objectives: tuple[str, ...]
     points: tuple[ParetoPoint, ...]
-    front_indices: tuple[int, ...]
     thesis: ParetoPoint
-    better_indices: tuple[int, ...]
+    thesis_in_family: bool
+    thesis_dominated_by: tuple[int, ...]
+    thesis_epsilon: float
+    knee: int
+    chosen: dict[str, int]
+    hypervolume: float
+    reference: tuple[float, ...]
+    check: BruteForceCheck | None
+    solver: dict[str, Any]
     design_range: tuple[float, float]
     settings: ParetoSettings
     limit: dict[str, float] | None = None
-    """M* of each noise kind (the robustness limit no controller of the model beats)."""
-    limit_nominal: dict[str, float | None] | None = None
-    """The largest noise of each kind whose kernel still holds the nominal gait."""
 
     @property
     def front(self) -> list[ParetoPoint]:
-        return [self.points[i] for i in self.front_indices]
+        return list(self.points)
 
-    @property
-    def at_least_as_good_as_thesis(self) -> list[ParetoPoint]:
-        return [self.points[i] for i in self.better_indices]
+    def values(self) -> np.ndarray:
+        """The front's objectives (points, objectives) in their own units."""
+        return np.array([[q.objectives[n] for n in self.objectives] for q in self.points]).reshape(-1, len(self.objectives))
+
+    def spread(self) -> dict[str, tuple[float, float]]:
+        """Each objective's (smallest, largest) value over the front."""
+        F = self.values()
+        return {n: (float(F[:, k].min()), float(F[:, k].max())) for k, n in enumerate(self.objectives)}
 
     def document(self) -> dict[str, Any]:
         """The JSON document of ``gaitsynth pareto``."""
-        thesis = self.thesis.to_json()
-        thesis.pop("eps")
-        thesis.pop("lp_margin")
-        def rated(doc: dict[str, Any]) -> dict[str, Any]:   # M/M*: the fourth axis of the front
-            for k in "vxp":
-                top = (self.limit or {}).get(k)
-                doc[f"ratio_{k}"] = doc[f"guaranteed_{k}"] / top if top and np.isfinite(top) and top > 0 else None
+        def point(q: ParetoPoint) -> dict[str, Any]:
+            doc = q.to_json()
+            if self.limit:
+                doc["ratios"] = {f"ratio_{k}": q.objectives[f"guaranteed_{k}"] / self.limit[k]
+                                 for k in "vxp" if f"guaranteed_{k}" in q.objectives and self.limit.get(k)}
             return doc
-        return {"front": [rated(q.to_json()) for q in self.front], "all": [rated(q.to_json()) for q in self.points],
-                "thesis": rated(thesis),
-                "at_least_as_good_as_thesis": [rated(q.to_json()) for q in self.at_least_as_good_as_thesis],
-                "design_range": list(self.design_range), "settings": dataclasses.asdict(self.settings),
-                "limit": self.limit, "limit_nominal": self.limit_nominal}
+        thesis = point(self.thesis)
+        thesis.pop("dominates_thesis")
+        thesis.update(in_family=self.thesis_in_family, dominated_by=list(self.thesis_dominated_by),
+                      epsilon=self.thesis_epsilon)
+        return {"objectives": list(self.objectives),
+                "senses": {n: "max" if OBJECTIVES[n].sense > 0 else "min" for n in self.objectives},
+                "tolerances": {n: OBJECTIVES[n].tol for n in self.objectives},
+                "family": self.family, "points": [point(q) for q in self.points], "thesis": thesis,
+                "knee": self.knee, "chosen": dict(self.chosen), "priorities": priorities(self.objectives),
+                "hypervolume": self.hypervolume, "reference": dict(zip(self.objectives, self.reference)),
+                "spread": {n: list(v) for n, v in self.spread().items()},
+                "check": None if self.check is None else self.check.to_json(), "solver": dict(self.solver),
+                "design_range": list(self.design_range), "limit": self.limit}
 
-    def plot(self, ax: Any = None) -> Any:
-        """The points in the (worst-case ν, recovery TCOT) plane coloured by the guaranteed
-        M_v/M*_v (by the simulated M_v without a limit), the front ringed and the thesis
-        controller starred; returns the Axes."""
-        from ..regions.plotting import axes_or_new
-        ax = axes_or_new(ax)
-        ev = [q.evaluation for q in self.points]
-        on = np.isin(np.arange(len(ev)), self.front_indices)
-        top = (self.limit or {}).get("v")
-        colour = [e.guaranteed_v / top for e in ev] if top else [e.M_v for e in ev]
-        sc = ax.scatter([e.nu_max for e in ev], [e.tcot for e in ev], c=colour, cmap="viridis",
-                        s=np.where(on, 45, 15), edgecolors=np.where(on, "k", "none"))
-        ax.figure.colorbar(sc, ax=ax, label="guaranteed $M_v / M^*_v$" if top else "$M_v$")
-        t = self.thesis.evaluation
-        ax.plot([t.nu_max], [t.tcot], "r*", ms=14, label="thesis controller")
-        ax.set_xlabel(r"worst-case relative error $\nu$ (6.5) over the design range")
-        ax.set_ylabel("mean 10-step recovery TCOT")
-        ax.legend(fontsize=8)
-        return ax
-
-
-def _design_samples(ctx: DesignContext, s: ParetoSettings) -> np.ndarray:
-    lo, hi = ctx.c_inf.bounds
-    v = np.linspace(max(lo, s.v_range[0]), min(hi, s.v_range[1]), s.samples)
-    return v[np.abs(v - ctx.gait.v) > 1e-3]
-
-
-def nu_intervals(ctx: DesignContext, v: np.ndarray, s: ParetoSettings, push: Any
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """The relative error ν (6.5) the controller actually has, with its push-off ``push``,
-    on (v, x) samples inside C̄_∞^x: the x grid (len(v), x_points) and ν on it (NaN where the
-    step with that push-off fails)."""
-    region = ctx.step_region
-    xlo = np.interp(v, region.v0, region.envelope()[0])
-    xhi = np.interp(v, region.v0, region.envelope()[1])
-    t = np.linspace(0, 1, s.x_points)
-    X = xlo[:, None] + (xhi - xlo)[:, None] * t
-    V = np.repeat(v[:, None], s.x_points, 1)
-    nu = relative_error(ctx.model, ctx.gait, V, X, np.repeat(push(v)[:, None], s.x_points, 1))
-    return X, nu
+    def plot(self, axes: Any = None) -> Any:
+        """Pairwise projections of the front (blue; the knee ringed), the thesis controller (red
+        star) and the brute-force sample's feasible controllers (grey); returns the Axes array."""
+        import matplotlib.pyplot as plt
+        k = len(self.objectives)
+        pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
+        if axes is None:
+            cols = min(3, len(pairs))
+            rows = -(-len(pairs) // cols)
+            _, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), constrained_layout=True, squeeze=False)
+        flat = np.ravel(axes)
+        F = self.values()
+        t = [self.thesis.objectives[n] for n in self.objectives]
+        for ax, (i, j) in zip(flat, pairs):
+            if self.check is not None:
+                S = self.check.values[self.check.feasible]
+                ax.scatter(S[:, i], S[:, j], s=4, c="0.75", label="brute-force sample", zorder=1)
+            ax.scatter(F[:, i], F[:, j], s=14, c="tab:blue", label="front", zorder=2)
+            ax.scatter(F[self.knee, i], F[self.knee, j], s=80, facecolors="none", edgecolors="k", label="knee", zorder=3)
+            ax.plot(t[i], t[j], "r*", ms=13, label="thesis controller", zorder=4)
+            ax.set_xlabel(OBJECTIVES[self.objectives[i]].label)
+            ax.set_ylabel(OBJECTIVES[self.objectives[j]].label)
+        for ax in flat[len(pairs):]:
+            ax.set_visible(False)
+        flat[0].legend(fontsize=7)
+        return axes
 
 
-def _interval_at(X: np.ndarray, nu: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per sample, the run of step sizes around the best one with ν_x <= ε (NaN if none)."""
-    lo, hi = np.full(len(X), np.nan), np.full(len(X), np.nan)
-    for i in range(len(X)):
-        ok = np.isfinite(nu[i]) & (np.nan_to_num(nu[i], nan=np.inf) <= eps)
-        if not ok.any():
-            continue
-        k = int(np.nanargmin(np.nan_to_num(nu[i], nan=np.inf)))
-        a = b = k
-        while a > 0 and ok[a - 1]:
-            a -= 1
-        while b < len(ok) - 1 and ok[b + 1]:
-            b += 1
-        lo[i], hi[i] = X[i, a], X[i, b]
-    return lo, hi
+# ---------------------------------------------------------------------------------------------
+# dominance, hypervolume, choice
+# ---------------------------------------------------------------------------------------------
+
+def _minimised(values: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """Objectives turned into minimisation (maximised ones negated)."""
+    return -np.asarray([OBJECTIVES[n].sense for n in names], float) * np.asarray(values, float)
 
 
-def max_margin_controller(ctx: DesignContext, v: np.ndarray, X: np.ndarray, nu: np.ndarray,
-                          eps: float | None, push: Any, margin_tol: float = 1e-4) -> tuple[Controller, float] | None:
-    """The controller of largest exact worst-case margin with ν <= ε at every sample (None:
-    infeasible): the linearised-margin LP gives the start, :func:`refine_exact_margin` the
-    exact optimum.  Without ε the step sizes are still kept where the push-off works (ν
-    finite).  Returns the controller and its cut margin (the exact one to ``margin_tol``)."""
+def nondominated(F: np.ndarray, chunk: int = 512) -> np.ndarray:
+    """Mask of the rows of F (minimised objectives) that no other row dominates."""
+    F = np.asarray(F, float)
+    keep = np.ones(len(F), bool)
+    for a in range(0, len(F), chunk):
+        blk = F[a:a + chunk]
+        le = (F[None, :, :] <= blk[:, None, :]).all(-1)
+        lt = (F[None, :, :] < blk[:, None, :]).any(-1)
+        keep[a:a + chunk] = ~(le & lt).any(1)
+    return keep
+
+
+def _dedupe(F: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """Indices of the rows kept when rows equal within ``tol`` in every objective are merged
+    (the first of each group in lexicographic order)."""
+    order = np.lexsort(F.T[::-1])
+    kept: list[int] = []
+    for i in order:
+        if not kept or not (np.abs(F[kept] - F[i]) <= tol).all(1).any():
+            kept.append(int(i))
+    return np.array(sorted(kept), int)
+
+
+def default_reference(ctx: DesignContext, names: Sequence[str], s: ObjectiveSettings) -> tuple[float, ...]:
+    """The hypervolume's reference point: margin 0 and guaranteed tolerances 0 (no robustness),
+    steps at the model's largest step x_max, ν and ν_x at 1 (no convergence), steps to settle at
+    ``settle_steps``, TCOT at 1.5 times the nominal gait's c_1 (D.6)."""
+    from .objectives import tcot_step
     g = ctx.gait
-    region = ctx.step_region
-    lo_env, hi_env = region.envelope()
-    xlo, xhi = np.interp(v, region.v0, lo_env), np.interp(v, region.v0, hi_env)
-    wlo = np.sqrt(1 + np.gradient(xlo, v) ** 2)
-    whi = np.sqrt(1 + np.gradient(xhi, v) ** 2)
-    a, b = np.maximum(g.v - v, 0), np.maximum(v - g.v, 0)
-    aL, aR, m = cp.Variable(nonneg=True), cp.Variable(nonneg=True), cp.Variable()
-    x = g.x + aL * a + aR * b
-    cons = [m * wlo <= x - xlo, m * whi <= xhi - x]
-    nlo, nhi = _interval_at(X, nu, np.inf if eps is None else eps)
-    if np.isnan(nlo).any():
-        return None
-    cons += [x >= nlo, x <= nhi]
-    prob = cp.Problem(cp.Maximize(m), cons)
-    prob.solve(solver=cp.CLARABEL)
-    if prob.status not in ("optimal", "optimal_inaccurate"):
-        return None
-    step = AbsValueStepSize(v_star=g.v, x_star=g.x, alpha_left=float(cast(np.ndarray, aL.value)),
-                            alpha_right=float(cast(np.ndarray, aR.value)))
-    ctl, margin, _ = refine_exact_margin(ctx, v, Controller(step, push), np.maximum(nlo, xlo), np.minimum(nhi, xhi),
-                                         tol=margin_tol)
-    return ctl, margin
+    nom = ctx.model.step([[g.v]], [[g.x, g.p]])
+    tcot_ref = 1.5 * float(tcot_step(g.x, g.p, nom.duration[0]))
+    x_max = float(ctx.model.control_box.hi[0])
+    table = {"margin": 0.0, "step_max": x_max, "step_mean": x_max, "nu": 1.0, "nu_x": 1.0,
+             "steps_5": float(s.settle_steps), "tcot": tcot_ref, "tcot_nominal": tcot_ref,
+             "guaranteed_v": 0.0, "guaranteed_x": 0.0, "guaranteed_p": 0.0}
+    return tuple(table[n] for n in names)
 
 
-def _curve_segments(region: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The segments of the lower and upper boundary curves of C̄_∞^x (the margin's boundary)."""
-    lo, hi = region.envelope()
-    ok = ~np.isnan(lo)
-    curves = [np.c_[region.v0[ok], lo[ok]], np.c_[region.v0[ok], hi[ok]]]
-    return np.concatenate([c[:-1] for c in curves]), np.concatenate([c[1:] for c in curves])
+def hypervolume(values: np.ndarray, names: Sequence[str], reference: Sequence[float]) -> float:
+    """The hypervolume (pymoo) dominated by the points ``values`` (their own units and senses)
+    and bounded by ``reference``; points not better than the reference in every objective add
+    nothing."""
+    from pymoo.indicators.hv import HV
+    F = _minimised(np.atleast_2d(values), names)
+    ref = _minimised(np.asarray(reference, float)[None, :], names)[0]
+    F = F[(F < ref).all(1)]
+    return float(HV(ref_point=ref)(F)) if len(F) else 0.0
 
 
-def _segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distance of each point to each segment and its derivative in the point's second coordinate."""
-    ab = b - a
-    t = np.clip(((points[:, None, :] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300), 0, 1)
-    diff = points[:, None, :] - (a + t[..., None] * ab)
-    d = np.sqrt((diff ** 2).sum(-1))
-    return d, diff[..., 1] / np.maximum(d, 1e-300)
+def priorities(names: Sequence[str]) -> dict[str, dict[str, float]]:
+    """The three stated weightings :func:`select` is reported with: robustness first (margin and
+    guaranteed tolerances weighted 3), small steps first (step sizes weighted 3), balanced (all
+    1); every other objective weighs 1."""
+    def w(first: tuple[str, ...]) -> dict[str, float]:
+        return {n: 3.0 if n in first else 1.0 for n in names}
+    return {"robustness first": w(("margin", "guaranteed_v", "guaranteed_x", "guaranteed_p")),
+            "small steps first": w(("step_max", "step_mean")), "balanced": w(())}
 
 
-def refine_exact_margin(ctx: DesignContext, v: np.ndarray, ctl: Controller, x_lo: np.ndarray, x_hi: np.ndarray,
-                        *, tol: float = 1e-4, trust: float = 0.02, max_iter: int = 200
-                        ) -> tuple[Controller, float, int]:
-    """Raise the exact worst-case margin of a two-slope controller by sequential tangent-cut
-    LPs (module docstring), with its step sizes kept in [x_lo, x_hi] at the samples ``v``.
-
-    Returns the refined controller, its cut (linearised) margin, which the exact margin at it
-    meets to ``tol``, and the number of LPs solved.
-    """
-    g = ctx.gait
-    a_seg, b_seg = _curve_segments(ctx.step_region)
-    wa, wb = np.maximum(g.v - v, 0), np.maximum(v - g.v, 0)
-    theta = np.array([ctl.step.alpha_left, ctl.step.alpha_right], float)
-
-    def at(th: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        xk = g.x + th[0] * wa + th[1] * wb
-        d, dx = _segment_distances(np.c_[v, xk], a_seg, b_seg)
-        return xk, d, dx
-
-    xk, d, dx = at(theta)
-    exact = lp = float(d.min())
-    solved = 0
-    while solved < max_iter:
-        solved += 1
-        # per sample, the segments that can become nearest within the trust region
-        rows, cols = np.nonzero(d <= d.min(axis=1, keepdims=True) + 2 * trust)
-        aL, aR, m = cp.Variable(nonneg=True), cp.Variable(nonneg=True), cp.Variable()
-        x = g.x + aL * wa + aR * wb
-        cut = d[rows, cols] + cp.multiply(dx[rows, cols], (x - xk)[rows])
-        prob = cp.Problem(cp.Maximize(m), [m <= cut, cp.abs(x - xk) <= trust, x >= x_lo, x <= x_hi])
-        prob.solve(solver=cp.CLARABEL)
-        if prob.status not in ("optimal", "optimal_inaccurate"):
-            break
-        new_lp = float(cast(np.ndarray, m.value))
-        if new_lp < exact - tol:            # no ascent (solver inaccuracy): keep the current controller
-            break
-        new_theta = np.maximum([float(cast(np.ndarray, aL.value)), float(cast(np.ndarray, aR.value))], 0.0)
-        xk, d, dx = at(new_theta)
-        new_exact = float(d.min())
-        done = new_lp - exact <= tol and abs(new_exact - new_lp) <= tol
-        theta, lp, exact = new_theta, new_lp, new_exact
-        if done:
-            break
-    step = dataclasses.replace(ctl.step, alpha_left=float(theta[0]), alpha_right=float(theta[1]))
-    return Controller(step, ctl.push), lp, solved
-
-
-def evaluate_controller(ctx: DesignContext, ctl: Controller, s: ParetoSettings,
-                        thresholds: dict[str, float] | None = None) -> ControllerEvaluation:
-    """The same numbers for every controller: worst margin and worst ν over the design range
-    (exact), the mean 10-step TCOT of noise-free recoveries, and M_v, M_x, M_p (NaN unless
-    ``s.thresholds``; ``thresholds``: those already found, e.g. by
-    :func:`~gaitsynth.synthesis.robustness.simulated_thresholds_of` for several controllers at
-    once) and the guaranteed tolerances (with ``s.guarantee``)."""
-    v = _design_samples(ctx, s)
-    x, p = ctl(v)
-    margin = signed_distance(np.c_[v, x], ctx.step_region)
-    nu = relative_error(ctx.model, ctx.gait, v, x, p)
-    rec = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.array(s.recovery_from), perturb_first=False)
-    cm = controller_metrics(ctx, ctl, samples=41)
-    if not s.thresholds:
-        found: dict[str, float] = {}
-    elif thresholds is not None:
-        found = thresholds
+def _weights(front: ParetoFront, weights: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+    if isinstance(weights, Mapping):
+        bad = [n for n in weights if n not in front.objectives]
+        if bad:
+            raise GaitsynthError(f"weights name objectives not on the front: {', '.join(bad)} "
+                                 f"(the front's: {', '.join(front.objectives)})")
+        w = np.array([float(weights.get(n, 0.0)) for n in front.objectives])
     else:
-        found = simulated_thresholds(ctx, ctl, steps=s.steps, seeds=s.seeds, tol=THRESHOLD_TOL)
-    levels = {f"M_{kind}": found.get(kind, float("nan")) for kind in "vxp"}
-    if s.guarantee is not None:
-        for kind in "vxp":
-            try:
-                levels[f"guaranteed_{kind}"] = guaranteed_tolerance(ctx.model, ctl, kind, ctx.gait.v,
-                                                                    settings=s.guarantee).m
-            except GaitsynthError:   # the closed loop loses the nominal gait without noise
-                levels[f"guaranteed_{kind}"] = float("nan")
-    return ControllerEvaluation(
-        margin_min=float(np.min(margin)), nu_max=float(np.nanmax(nu)) if np.isfinite(nu).any() else float("nan"),
-        nu_failures=int(np.isnan(nu).sum()),
-        tcot=float(np.mean(rec.tcot)) if not rec.failed.any() else float("nan"),
-        tcot_nominal=cm.tcot_nominal, basin_fraction=cm.basin_fraction,
-        invariant_fraction=cm.invariant_fraction, push_margin_min=cm.push_margin_min, **levels)
+        w = np.asarray(weights, float)
+        if w.shape != (len(front.objectives),):
+            raise GaitsynthError(f"weights must be {len(front.objectives)} numbers, one per objective "
+                                 f"({', '.join(front.objectives)})")
+    if not np.isfinite(w).all() or (w < 0).any() or w.sum() == 0:
+        raise GaitsynthError("weights must be >= 0 and not all zero")
+    return w
 
 
-def _dominated(a: ControllerEvaluation, b: ControllerEvaluation) -> bool:
-    """b dominates a (margin up, ν down, TCOT down; at least one strictly)."""
-    ge = b.margin_min >= a.margin_min and b.nu_max <= a.nu_max and b.tcot <= a.tcot
-    gt = b.margin_min > a.margin_min or b.nu_max < a.nu_max or b.tcot < a.tcot
-    return ge and gt
+def _normalised(F: np.ndarray) -> np.ndarray:
+    """Minimised objectives scaled to [0, 1] over the rows (0 best; a constant column 0)."""
+    span = np.ptp(F, axis=0)
+    return (F - F.min(0)) / np.where(span > 0, span, 1.0)
 
 
-def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
-                 progress: Callable[[str], None] = lambda _: None) -> ParetoFront:
-    """The trade-off between robustness margin, convergence ν and TCOT of two-slope step-size
-    controllers (with the thesis push-off curve 6.12-6.13), by the ε-constraint method.
-
-    Parameters
-    ----------
-    ctx : DesignContext
-        Model, nominal gait and regions (:func:`design_context`).
-    s : ParetoSettings, optional
-        Design range, samples, the ε values and the evaluation effort.
-    progress : callable, optional
-        Called with a line per LP and evaluation.
-
-    Returns
-    -------
-    ParetoFront
-        Every LP controller evaluated exactly, the non-dominated ones, and the thesis controller
-        evaluated the same way.
-    """
-    s = s or ParetoSettings()
-    v = _design_samples(ctx, s)
-    push = thesis_controller(ctx).push            # the push-off curve 6.12 with its tuning 6.13
-    progress("ν map")
-    X, nu = nu_intervals(ctx, v, s, push)
-    found: list[tuple[float | None, Controller, float]] = []
-    for eps in (*s.eps, None):
-        progress(f"LP ε = {eps}")
-        sol = max_margin_controller(ctx, v, X, nu, eps, push, s.margin_tol)
-        if sol is None:
-            continue
-        ctl, lp_m = sol
-        if any(np.allclose([q.step.alpha_left, q.step.alpha_right],
-                           [ctl.step.alpha_left, ctl.step.alpha_right], atol=1e-6) for _, q, _ in found):
-            continue
-        found.append((eps, ctl, lp_m))
-    thesis = thesis_controller(ctx)
-    controllers = [ctl for _, ctl, _ in found] + [thesis]
-    levels: list[dict[str, float] | None] = [None] * len(controllers)
-    if s.thresholds:     # every controller's noise thresholds in one bisection (the values each gets alone)
-        progress(f"noise thresholds of {len(controllers)} controllers")
-        levels = list(simulated_thresholds_of(ctx, controllers, steps=s.steps, seeds=s.seeds, tol=THRESHOLD_TOL))
-    points: list[ParetoPoint] = []
-    for (eps, ctl, lp_m), lv in zip(found, levels):
-        progress(f"evaluate ε = {eps}")
-        points.append(ParetoPoint(eps=eps, controller=ctl, lp_margin=lp_m,
-                                  evaluation=evaluate_controller(ctx, ctl, s, lv)))
-    front = tuple(i for i, q in enumerate(points)
-                  if not any(_dominated(q.evaluation, r.evaluation) for r in points if r is not q))
-    progress("evaluate the thesis controller")
-    tm = evaluate_controller(ctx, thesis, s, levels[-1])
-    better = tuple(i for i, q in enumerate(points)
-                   if q.evaluation.margin_min >= tm.margin_min and q.evaluation.nu_max <= tm.nu_max
-                   and q.evaluation.tcot_nominal <= tm.tcot_nominal + 1e-12)
-    limit = limit_nominal = None
-    if s.limit is not None:
-        limit, limit_nominal = {}, {}
-        for kind in "vxp":
-            progress(f"robustness limit M*_{kind}")
-            lim = robustness_limit(ctx.model, kind, nominal=ctx.gait.v, settings=s.limit)
-            limit[kind], limit_nominal[kind] = lim.M_star, lim.M_star_nominal
-    return ParetoFront(points=tuple(points), front_indices=front,
-                       thesis=ParetoPoint(eps=None, controller=thesis, lp_margin=None, evaluation=tm),
-                       better_indices=better, design_range=(float(v[0]), float(v[-1])), settings=s,
-                       limit=limit, limit_nominal=limit_nominal)
+def select(front: ParetoFront, weights: Mapping[str, float] | Sequence[float]) -> ParetoPoint:
+    """The front point with the best weighted score: every objective scaled to [0, 1] over the
+    front (1 best), weighted by ``weights`` (a mapping objective -> weight, others 0, or one
+    weight per objective of the front) and summed."""
+    return front.points[_select_index(front, weights)]
 
 
-def parse_weights(text: str | None) -> tuple[float, float, float]:
-    """``"w_margin,w_nu,w_tcot"`` (non-negative, not all zero) -> weights; default 1,1,1."""
+def _select_index(front: ParetoFront, weights: Mapping[str, float] | Sequence[float]) -> int:
+    if not front.points:
+        raise GaitsynthError("the front is empty")
+    w = _weights(front, weights)
+    z = 1.0 - _normalised(_minimised(front.values(), front.objectives))
+    return int(np.argmax(z @ w))
+
+
+def parse_weights(text: str | None) -> dict[str, float]:
+    """``"w_margin,w_nu,w_tcot"`` (non-negative, not all zero) -> the weights of margin, ν and
+    TCOT; default 1,1,1."""
     if text is None:
-        return (1.0, 1.0, 1.0)
+        return {"margin": 1.0, "nu": 1.0, "tcot": 1.0}
     try:
         w = tuple(float(t) for t in text.split(","))
     except ValueError:
         raise GaitsynthError(f"--weights must be three numbers w_margin,w_nu,w_tcot; got {text!r}") from None
     if len(w) != 3 or any(not np.isfinite(x) or x < 0 for x in w) or sum(w) == 0:
         raise GaitsynthError(f"--weights must be three numbers >= 0, not all zero (w_margin,w_nu,w_tcot); got {text!r}")
-    return w
+    return dict(zip(("margin", "nu", "tcot"), w))
 
 
-def optimal_controller(ctx: DesignContext, weights: tuple[float, float, float] = (1.0, 1.0, 1.0),
+# ---------------------------------------------------------------------------------------------
+# the optimiser and the check
+# ---------------------------------------------------------------------------------------------
+
+def _evaluate(ctx: DesignContext, fam: ControllerFamily, theta: np.ndarray, s: ParetoSettings,
+              chunk: int = 2000) -> ObjectiveValues:
+    """The objectives of the family members ``theta``, in chunks."""
+    parts = []
+    needs_one_by_one = any(n.startswith("guaranteed_") for n in s.objectives)
+    for a in range(0, len(theta), chunk):
+        t = theta[a:a + chunk]
+        ctls = [fam.controller(r) for r in t] if needs_one_by_one else None
+        parts.append(evaluate_objectives(ctx, fam.controls(t), len(t), s.objectives, s.evaluation, ctls))
+    return ObjectiveValues(names=s.objectives, values=np.concatenate([p.values for p in parts]),
+                           feasible=np.concatenate([p.feasible for p in parts]),
+                           failures=np.concatenate([p.failures for p in parts]),
+                           impact_max=np.concatenate([p.impact_max for p in parts]))
+
+
+def _nsga2(ctx: DesignContext, fam: ControllerFamily, s: ParetoSettings,
+           progress: Callable[[str], None]) -> tuple[np.ndarray, ObjectiveValues, dict[str, Any]]:
+    """NSGA-II (pymoo) over the family's box; every evaluated controller archived.  Infeasibility
+    is a constraint (its failure count), the objectives are minimised in their exact values."""
+    import pymoo
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.core.problem import Problem
+    from pymoo.optimize import minimize
+
+    archive_t: list[np.ndarray] = []
+    archive_v: list[ObjectiveValues] = []
+    generation = [0]
+
+    class _Problem(Problem):  # type: ignore[misc]
+        def __init__(self) -> None:
+            super().__init__(n_var=fam.dim, n_obj=len(s.objectives), n_ieq_constr=1,
+                             xl=np.asarray(fam.lower), xu=np.asarray(fam.upper))
+
+        def _evaluate(self, x: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
+            ov = _evaluate(ctx, fam, np.asarray(x, float), s)
+            archive_t.append(np.asarray(x, float))
+            archive_v.append(ov)
+            F = _minimised(ov.values, s.objectives)
+            out["F"] = np.where(np.isfinite(F), F, 1e6)
+            out["G"] = np.where(ov.feasible, -1.0, 1.0 + ov.failures)[:, None]
+            generation[0] += 1
+            if generation[0] % 10 == 0:
+                progress(f"NSGA-II generation {generation[0]}/{s.generations}")
+
+    t0 = time.perf_counter()
+    minimize(_Problem(), NSGA2(pop_size=s.population), ("n_gen", s.generations), seed=s.seed, verbose=False)
+    theta = np.concatenate(archive_t)
+    ov = ObjectiveValues(names=s.objectives, values=np.concatenate([a.values for a in archive_v]),
+                         feasible=np.concatenate([a.feasible for a in archive_v]),
+                         failures=np.concatenate([a.failures for a in archive_v]),
+                         impact_max=np.concatenate([a.impact_max for a in archive_v]))
+    solver = {"method": "nsga2", "library": f"pymoo {pymoo.__version__}", "population": s.population,
+              "generations": s.generations, "evaluations": int(len(theta)), "feasible": int(ov.feasible.sum()),
+              "seed": s.seed, "seconds": round(time.perf_counter() - t0, 2)}
+    return theta, ov, solver
+
+
+def _check(ctx: DesignContext, fam: ControllerFamily, s: ParetoSettings, front_min: np.ndarray,
+           progress: Callable[[str], None]) -> BruteForceCheck:
+    """The brute-force check (module docstring) against the front ``front_min`` (minimised)."""
+    theta = fam.sample(s.check_samples, s.seed)
+    progress(f"brute-force check: {len(theta)} controllers")
+    ov = _evaluate(ctx, fam, theta, s)
+    S = _minimised(ov.values, s.objectives)[ov.feasible]
+    tol = np.array([OBJECTIVES[n].tol for n in s.objectives])
+    beyond = plain = 0
+    covered = np.zeros(len(S), bool)
+    for a in range(0, len(S), 256):
+        blk = S[a:a + 256]
+        no_worse = (blk[:, None, :] <= front_min[None, :, :]).all(-1)
+        plain += int((no_worse & (blk[:, None, :] < front_min[None, :, :]).any(-1)).any(1).sum())
+        beyond += int((no_worse & (blk[:, None, :] < front_min[None, :, :] - tol).any(-1)).any(1).sum())
+        le = (front_min[None, :, :] <= blk[:, None, :]).all(-1)
+        covered[a:a + 256] = (le & (front_min[None, :, :] < blk[:, None, :]).any(-1)).any(1)
+    return BruteForceCheck(samples=len(theta), feasible_count=int(ov.feasible.sum()), dominating_front=beyond,
+                           dominating_front_plain=plain, dominated_by_front=int(covered.sum()), theta=theta,
+                           values=ov.values, feasible=ov.feasible)
+
+
+def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
+                 progress: Callable[[str], None] = lambda _: None) -> ParetoFront:
+    """The Pareto front of a controller family over exact objectives (module docstring).
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model, nominal gait and regions (:func:`~gaitsynth.synthesis.design.design_context`).
+    s : ParetoSettings, optional
+        Family, objectives, optimiser effort, brute-force check.
+    progress : callable, optional
+        Called with a line per stage.
+
+    Returns
+    -------
+    ParetoFront
+
+    Raises
+    ------
+    GaitsynthError
+        For bad settings, or when no controller the optimiser tried is feasible.
+    """
+    s = s or ParetoSettings()
+    ev = s.evaluation
+    fam = controller_family(ctx, s.family, ev.v_range)
+    names = s.objectives
+    tol = np.array([OBJECTIVES[n].tol for n in names])
+    theta, ov, solver = _nsga2(ctx, fam, s, progress)
+    ok = np.flatnonzero(ov.feasible)
+    if not len(ok):
+        raise GaitsynthError(f"no feasible controller of the family {s.family} among {len(theta)} tried "
+                             "(every one leaves C̄_∞^x or fails on a design sample)")
+    F = _minimised(ov.values[ok], names)
+    nd = ok[nondominated(F)]
+    keep = nd[_dedupe(_minimised(ov.values[nd], names), tol)]
+    solver.update(archive_nondominated=int(len(nd)), front=int(len(keep)))
+    front_min = _minimised(ov.values[keep], names)
+
+    progress("evaluate the thesis controller")
+    thesis_ctl = thesis_controller(ctx)
+    tv = evaluate_objectives(ctx, single_controls(thesis_ctl), 1, names, ev, [thesis_ctl])
+    t_min = _minimised(tv.values, names)[0]
+    beats = (front_min <= t_min).all(1) & (front_min < t_min).any(1) if tv.feasible[0] else np.ones(len(keep), bool)
+    span = np.ptp(front_min, axis=0)
+    span = np.where(span > 0, span, 1.0)
+    eps_thesis = float(np.min(np.max((front_min - t_min) / span, axis=1))) if tv.feasible[0] else float("-inf")
+    member = fam.member(thesis_ctl)
+    thesis_params = fam.params(member) if member is not None else thesis_ctl.to_json()["params"]
+    thesis = ParetoPoint(family=s.family if member is not None else "abs", params=thesis_params,
+                         controller=thesis_ctl, objectives=tv.row(0), impact_max=float(tv.impact_max[0]))
+    points = tuple(ParetoPoint(family=s.family, params=fam.params(theta[i]), controller=fam.controller(theta[i]),
+                               objectives=ov.row(int(i)), impact_max=float(ov.impact_max[i]),
+                               dominates_thesis=bool(b)) for i, b in zip(keep, beats))
+    knee = int(np.argmin(np.linalg.norm(_normalised(front_min), axis=1)))
+    reference = s.reference or default_reference(ctx, names, ev)
+    hv = hypervolume(ov.values[keep], names, reference)
+    limit = None
+    if s.limit is not None and any(n.startswith("guaranteed_") for n in names):
+        limit = {}
+        for n in names:
+            if n.startswith("guaranteed_"):
+                progress(f"robustness limit M*_{n[-1]}")
+                limit[n[-1]] = robustness_limit(ctx.model, n[-1], nominal=ctx.gait.v, settings=s.limit).M_star
+    check = _check(ctx, fam, s, front_min, progress) if s.check_samples else None
+    lo, hi = ctx.c_inf.bounds
+    front = ParetoFront(family=s.family, objectives=names, points=points, thesis=thesis,
+                        thesis_in_family=member is not None,
+                        thesis_dominated_by=tuple(int(i) for i in np.flatnonzero(beats)) if tv.feasible[0] else (),
+                        thesis_epsilon=eps_thesis, knee=knee, chosen={}, hypervolume=hv,
+                        reference=tuple(float(r) for r in reference), check=check, solver=solver,
+                        design_range=(max(lo, ev.v_range[0]), min(hi, ev.v_range[1])), settings=s, limit=limit)
+    chosen = {k: _select_index(front, w) for k, w in priorities(names).items()}
+    return dataclasses.replace(front, chosen=chosen)
+
+
+def optimal_controller(ctx: DesignContext, weights: Mapping[str, float] | Sequence[float] | None = None,
                        s: ParetoSettings | None = None,
                        progress: Callable[[str], None] = lambda _: None) -> ParetoPoint:
-    """The front point :func:`select` picks with ``weights``, from a front evaluated only in what
-    the choice depends on: the margin, ν and TCOT (no thresholds, guaranteed tolerances or
-    robustness limits, which make up nearly all the time of :func:`pareto_front`).
+    """The front point :func:`select` picks with ``weights`` (default: margin, ν and TCOT weighted
+    1), from a front computed without the brute-force check.
 
     Parameters
     ----------
     ctx : DesignContext
         Model, nominal gait and regions.
-    weights : tuple of float
-        Weights of margin, ν and TCOT (:func:`parse_weights`).
+    weights : mapping or sequence of float, optional
+        Weights of the front's objectives (:func:`select`).
     s : ParetoSettings, optional
-        Design range, samples and ε values (its evaluation effort is not used).
+        Family, objectives and optimiser effort (``check_samples`` is not used).
     progress : callable, optional
-        Called with a line per LP and evaluation.
+        Called with a line per stage.
 
     Returns
     -------
     ParetoPoint
-        The chosen point; its M_v, M_x, M_p and guaranteed tolerances are NaN.
     """
-    quick = dataclasses.replace(s or ParetoSettings(), thresholds=False, guarantee=None, limit=None)
-    return select(pareto_front(ctx, quick, progress), weights)
-
-
-def select(front: ParetoFront, weights: tuple[float, float, float]) -> ParetoPoint:
-    """The front point with the best weighted score: margin up, ν and TCOT down, each
-    normalised to [0, 1] over the front."""
-    pts = front.front
-    if not pts:
-        raise GaitsynthError("the front is empty")
-    m = np.array([[q.evaluation.margin_min, -q.evaluation.nu_max, -q.evaluation.tcot] for q in pts])
-    span = np.ptp(m, axis=0)
-    z = (m - m.min(0)) / np.where(span > 0, span, 1)
-    return pts[int(np.argmax(z @ np.asarray(weights)))]
+    quick = dataclasses.replace(s or ParetoSettings(), check_samples=0)
+    return select(pareto_front(ctx, quick, progress), weights if weights is not None else parse_weights(None))
