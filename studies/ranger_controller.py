@@ -630,108 +630,90 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     return StudyOutput("controller", "Chapter 6, App. D", summary, figs, claims, arrays, meta)
 
 
-def pareto_figure(front: dict[str, Any]) -> Any:
-    """The front in the (worst-case ν, recovery TCOT) plane, coloured by M_v, thesis marked."""
-    pts = front["all"]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), constrained_layout=True)
-    nu = np.array([q["nu_max"] for q in pts])
-    tc = np.array([q["tcot"] for q in pts])
-    rated = all(q.get("ratio_v") is not None for q in pts)      # M/M*: the fourth axis
-    mv = np.array([q["ratio_v"] if rated else q["M_v"] for q in pts])
-    on = np.array([any(q is r or q == r for r in front["front"]) for q in pts])
-    sc = axes[0].scatter(nu, tc, c=mv, cmap="viridis", s=np.where(on, 45, 15), edgecolors=np.where(on, "k", "none"))
-    fig.colorbar(sc, ax=axes[0], label="guaranteed $M_v / M^*_v$" if rated else "$M_v$")
-    t = front["thesis"]
-    axes[0].plot([t["nu_max"]], [t["tcot"]], "r*", ms=14, label="thesis controller")
-    axes[0].set_xlabel(r"worst-case relative error $\nu$ (6.5) over the design range")
-    axes[0].set_ylabel("mean 10-step recovery TCOT")
-    axes[0].legend(fontsize=8)
-    axes[0].set_title("Pareto front (ringed: non-dominated)")
-    al = np.array([q["params"]["alpha_left"] for q in pts])
-    ar = np.array([q["params"]["alpha_right"] for q in pts])
-    axes[1].plot(nu, al, "o-", label=r"$\alpha_L$ (slow side)")
-    axes[1].plot(nu, ar, "s-", label=r"$\alpha_R$ (fast side)")
-    axes[1].axhline(t["params"]["alpha_left"], color="r", ls=":", label=r"thesis $\alpha$")
-    axes[1].set_xlabel(r"worst-case $\nu$")
-    axes[1].set_ylabel("slope")
-    axes[1].legend(fontsize=8)
-    axes[1].set_title("optimised slopes")
-    fig.suptitle(f"Step-size controllers by ε-constraint LPs (worst-case margin: optimised "
-                 f"{min(q['margin_min'] for q in pts):.4f}, thesis {t['margin_min']:.4f})")
+def pareto_figure(front: Any) -> Any:
+    """Pairwise projections of a :class:`~gaitsynth.synthesis.pareto.ParetoFront` (front blue, knee
+    ringed, thesis controller starred, brute-force sample grey); returns the figure."""
+    axes = front.plot()
+    fig = np.ravel(axes)[0].figure
+    fig.suptitle(f"Pareto front of the {front.family} family: {len(front.points)} points, hypervolume "
+                 f"{front.hypervolume:.3g}")
     return fig
+
+
+def price_of_robustness(front: Any) -> tuple[float, int]:
+    """Margin gained per unit of largest step along the front: the least-squares slope of the
+    worst-case margin against the largest step over the front points that are non-dominated in
+    those two objectives alone, and how many they are (NaN with fewer than two)."""
+    from ..synthesis.pareto import nondominated
+    F = front.values()
+    i, j = front.objectives.index("margin"), front.objectives.index("step_max")
+    two = F[nondominated(np.c_[-F[:, i], F[:, j]])]
+    if len(np.unique(two[:, j])) < 2:
+        return float("nan"), int(len(two))
+    return float(np.polyfit(two[:, j], two[:, i], 1)[0]), int(len(two))
 
 
 def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
                ) -> StudyOutput:
-    from ..synthesis.objectives import signed_distance
+    """The Pareto front of the two-slope family over margin, largest step, ν and recovery TCOT
+    (NSGA-II), its brute-force check and where the thesis controller stands."""
+    from ..synthesis.objectives import ObjectiveSettings
     from ..synthesis.pareto import ParetoSettings, pareto_front
     out = Path(out_dir)
     ctx = design_context(resolution=201 if quick else 401)
-    from ..regions.grid import GridSettings
-    from ..regions.robust import LimitSettings
-    limit = LimitSettings(engine="grid", grid=GridSettings(state_points=201, control_points=(61, 41)) if quick
-                          else GridSettings(state_points=301, control_points=(91, 61)), tol=1e-3 if quick else 5e-4,
-                          sweep=0)
-    from ..synthesis.guaranteed import GuaranteeSettings
-    s = ParetoSettings(steps=1000 if quick else 4000, samples=61 if quick else 121,
-                       x_points=301, limit=limit, guarantee=GuaranteeSettings(cells=1000 if quick else 2000, tol=2e-4))
-    result = pareto_front(ctx, s, progress)
-    front = result.document()
+    s = ParetoSettings(population=100 if quick else 200, generations=40 if quick else 60, check_samples=2000 if quick else 4000,
+                       evaluation=ObjectiveSettings(samples=41 if quick else 61))
+    front = pareto_front(ctx, s, progress)
+    doc = front.document()
     p = out / "fig-pareto.png"
     save_figure(pareto_figure(front), p)
-    t = front["thesis"]
-    best = min(front["at_least_as_good_as_thesis"], key=lambda q: q["nu_max"], default=None)
-    # where the worst-case margin of the LP controllers sits: the end of the design range, where every
-    # controller through the nominal gait meets the corner of 3.15b, against the nominal point's own margin
-    v_end = result.design_range[1]
-    end_margins = [float(signed_distance(np.array([[v_end, float(q.controller.step(v_end))]]), ctx.step_region)[0])
-                   for q in result.points]
-    gaps = [abs(q.evaluation.margin_min - e) for q, e in zip(result.points, end_margins)]
-    nominal_margin = float(signed_distance(np.array([[ctx.gait.v, ctx.gait.x]]), ctx.step_region)[0])
+    spread = front.spread()
+    t = front.thesis
+    price, n_two = price_of_robustness(front)
+    chk = front.check
+    assert chk is not None
     claims = [
-        claim("pareto-size", "new", "distinct non-dominated controllers on the front", None, float(len(front["front"]))),
-        claim("pareto-better", "new", "optimised controllers at least as good as the thesis one in worst-case margin and ν "
-              "at equal nominal TCOT (every controller through the nominal gait has the same nominal TCOT)", None,
-              float(len(front["at_least_as_good_as_thesis"]))),
+        claim("pareto-size", "new", "points on the front (non-dominated, duplicates within the tolerances dropped)", None,
+              float(len(front.points)), explain="from {n:.0f} NSGA-II evaluations ({f:.0f} feasible)",
+              values={"n": front.solver["evaluations"], "f": front.solver["feasible"]}),
+        *[claim(f"pareto-spread-{n}", "new", f"spread of {OBJ_WORDS.get(n, n)} over the front (largest - smallest)", None,
+                hi - lo, explain="{lo:.5g} to {hi:.5g}", values={"lo": lo, "hi": hi}) for n, (lo, hi) in spread.items()],
+        claim("pareto-hypervolume", "new", "hypervolume of the front against the stated reference point", None,
+              front.hypervolume, explain="reference " + ", ".join(f"{n} {r:g}" for n, r in zip(front.objectives, front.reference))),
+        claim("pareto-check-dominating", "new", "brute-force controllers of the two-slope box that dominate a front point "
+              "by more than the objectives' tolerances", None, float(chk.dominating_front),
+              explain="{s:.0f} sampled, {f:.0f} feasible; {p:.0f} dominate one at all",
+              values={"s": chk.samples, "f": chk.feasible_count, "p": chk.dominating_front_plain}),
+        claim("pareto-check-dominated", "new", "brute-force controllers the front dominates", None,
+              float(chk.dominated_by_front), explain="of {f:.0f} feasible", values={"f": chk.feasible_count}),
         claim("pareto-thesis-margin", "6.2.3", "worst-case margin of the thesis controller over the design range", None,
-              t["margin_min"]),
-        claim("pareto-nominal-margin", "6.2.3", "margin of the nominal point (θ̇*, x*) to the boundary of C̄_∞^x", None,
-              nominal_margin),
-        claim("pareto-margin-at-end", "new", "the LP controllers' worst-case margin is their margin at the end of the design "
-              "range (largest |difference| over the controllers)", None, max(gaps, default=float("nan")),
-              explain="θ̇0 = {v_end:.3f}: margins from {lo:.4f} to {hi:.4f} (the corner of 3.15b with x <= 0.9)",
-              values={"v_end": v_end, "lo": min(end_margins, default=float("nan")),
-                      "hi": max(end_margins, default=float("nan"))}),
+              t.objectives["margin"], explain="largest step {x:.4f}, ν {nu:.4f}, recovery TCOT {c:.5f}",
+              values={"x": t.objectives["step_max"], "nu": t.objectives["nu"], "c": t.objectives["tcot"]}),
+        claim("pareto-thesis-position", "6.2.5", "additive ε-indicator of the thesis controller against the front (units "
+              "of each objective's range; < 0: dominated by that much in every objective)", None, front.thesis_epsilon,
+              explain="dominated by {d:.0f} front points", values={"d": float(len(front.thesis_dominated_by))}),
+        claim("pareto-price-of-robustness", "6.2.5", "worst-case margin gained per unit of largest step along the front",
+              None, price, explain="least-squares slope over the {n:.0f} points non-dominated in margin and largest step",
+              values={"n": float(n_two)}),
     ]
-    gap = max((abs(float(q.lp_margin) - q.evaluation.margin_min) for q in result.points
-               if q.lp_margin is not None), default=float("nan"))
-    claims.append(claim("pareto-margin-optimised", "new", "largest |optimised (tangent-cut) margin - reported exact "
-                        "margin| over the LP controllers", None, gap, explain="{n:.0f} controllers; exact margins "
-                        "{lo:.4f} to {hi:.4f}",
-                        values={"n": float(len(result.points)),
-                                "lo": min((q.evaluation.margin_min for q in result.points), default=float("nan")),
-                                "hi": max((q.evaluation.margin_min for q in result.points), default=float("nan"))}))
-    lim = front.get("limit") or {}
-    for kind in "vxp":
-        ratios = [q[f"ratio_{kind}"] for q in front["all"] if q.get(f"ratio_{kind}") is not None]
-        if not ratios or kind not in lim:
-            continue
-        k_best = int(np.argmax(ratios))
-        claims.append(claim(f"pareto-best-ratio-{kind}", "new", f"best guaranteed M_{kind}/M*_{kind} among the optimised "
-                            "controllers", None, ratios[k_best],
-                            explain="guaranteed {g:.4f} against M* = {m:.4f} (grid limit); thesis controller {t:.3f}",
-                            values={"g": front["all"][k_best][f"guaranteed_{kind}"], "m": lim[kind],
-                                    "t": t.get(f"ratio_{kind}") if t.get(f"ratio_{kind}") is not None
-                                    else float("nan")}))
-    if best is not None:
-        claims.append(claim("pareto-best-nu", "new", "lowest worst-case ν among them", None, best["nu_max"],
-                            explain="α_L = {aL:.4f}, α_R = {aR:.4f}; margin {m:.4f} against the thesis controller's "
-                                    "{mt:.4f}; its ν {nt:.4f}",
-                            values={"aL": best["params"]["alpha_left"], "aR": best["params"]["alpha_right"],
-                                    "m": best["margin_min"], "mt": t["margin_min"], "nt": t["nu_max"]}))
-    summary = (f"{len(front['front'])} non-dominated of {len(front['all'])} LP controllers; "
-               f"{len(front['at_least_as_good_as_thesis'])} at least as good as the thesis controller")
-    return StudyOutput("pareto", "Chapter 6 (extension): optimised controllers", summary,
-                       [("pareto", str(p), "the ε-constraint front of step-size controllers, thesis controller marked")],
-                       claims, {"nu": np.array([q["nu_max"] for q in front["all"]])},
-                       {"front": front})
+    for label, i in front.chosen.items():
+        q = front.points[i]
+        claims.append(claim(f"pareto-choice-{label.split()[0]}", "new", f"worst-case margin of the controller chosen "
+                            f"with '{label}' weights", None, q.objectives["margin"],
+                            explain="α_L = {aL:.4f}, α_R = {aR:.4f}; largest step {x:.4f}, ν {nu:.4f}, TCOT {c:.5f}",
+                            values={"aL": q.params["alpha_left"], "aR": q.params["alpha_right"],
+                                    "x": q.objectives["step_max"], "nu": q.objectives["nu"], "c": q.objectives["tcot"]}))
+    summary = (f"{len(front.points)} front points; margin {spread['margin'][0]:.4f}-{spread['margin'][1]:.4f}, largest step "
+               f"{spread['step_max'][0]:.3f}-{spread['step_max'][1]:.3f}; brute force: {chk.dominating_front} of "
+               f"{chk.samples} dominate a front point; thesis controller "
+               f"{'dominated' if front.thesis_dominated_by else 'not dominated'} (ε {front.thesis_epsilon:+.3f})")
+    return StudyOutput("pareto", "Chapter 6 (extension): the trade-off front", summary,
+                       [("pareto", str(p), "pairwise projections of the front, thesis controller starred, brute-force "
+                         "sample grey")],
+                       claims, {"front": front.values(), "check": chk.values},
+                       {"front": doc})
+
+
+OBJ_WORDS = {"margin": "the worst-case margin", "step_max": "the largest step", "step_mean": "the mean step",
+             "nu": "the worst-case ν", "nu_x": "the worst-case ν_x", "steps_5": "the steps to within 5%",
+             "tcot": "the mean recovery TCOT", "tcot_nominal": "the nominal TCOT"}

@@ -321,30 +321,32 @@ def closed_loop(model: IP2D, controls: Controls, v_init: np.ndarray, steps: int,
     row i walked by controller i.  Returns per run whether it failed, its TCOT over the steps
     (eq. D.6: total energy over M g l times the distance) and, with ``band`` = (v*, width), the
     first step after which |v - v*| <= width (-1 if never)."""
-    v = np.array(v_init, float)
-    alive = np.ones(v.shape, bool)
-    energy, dist = np.zeros(v.shape), np.zeros(v.shape)
-    settled = np.full(v.shape, -1)
+    shape = np.shape(v_init)
+    v = np.array(v_init, float).ravel()            # flat working copies (never views of the input)
+    alive = np.ones(v.size, bool)
+    energy, dist = np.zeros(v.size), np.zeros(v.size)
+    settled = np.full(v.size, -1)
     if band is not None:
         settled[np.abs(v - band[0]) <= band[1]] = 0
     c = c or TCOTConstants()
     for k in range(steps):
-        X, P = controls(v)
         idx = np.flatnonzero(alive)
         if not len(idx):
             break
-        res = model.step(v.ravel()[idx, None], np.c_[X.ravel()[idx], np.maximum(P.ravel()[idx], 0.0)])
-        flat_alive, flat_v = alive.ravel(), v.ravel()
-        flat_alive[idx[~res.ok]] = False
+        X, P = (np.asarray(a, float).ravel() for a in controls(v.reshape(shape)))
+        x, p = X[idx], np.maximum(P[idx], 0.0)
+        res = model.step(v[idx, None], np.c_[x, p])
+        alive[idx[~res.ok]] = False
         good = idx[res.ok]
-        flat_v[good] = res.next_state[res.ok, 0]
-        energy.ravel()[good] += step_energy(np.maximum(P.ravel()[good], 0.0), res.duration[res.ok], c)
-        dist.ravel()[good] += X.ravel()[good]
+        v[good] = res.next_state[res.ok, 0]
+        energy[good] += step_energy(p[res.ok], res.duration[res.ok], c)
+        dist[good] += x[res.ok]
         if band is not None:
             now = alive & (settled < 0) & (np.abs(v - band[0]) <= band[1])
             settled[now] = k + 1
     with np.errstate(all="ignore"):
         cost = energy / (c.mass * c.gravity * c.leg * dist)
+    alive, cost, settled = alive.reshape(shape), cost.reshape(shape), settled.reshape(shape)
     return ~alive, cost, settled
 
 

@@ -78,7 +78,7 @@ class ParetoSettings:
     objectives: tuple[str, ...] = DEFAULT_OBJECTIVES
     method: str = "nsga2"
     evaluation: ObjectiveSettings = ObjectiveSettings()
-    population: int = 60
+    population: int = 100
     generations: int = 60
     seed: int = 0
     check_samples: int = 2000
@@ -87,7 +87,8 @@ class ParetoSettings:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "objectives", check_objectives(self.objectives))
-        if not re.fullmatch(r"abs|abs\+pushoff|pwl:\d+", str(self.family)):
+        m = re.fullmatch(r"abs|abs\+pushoff|pwl:(\d+)", str(self.family))
+        if not m or (m.group(1) is not None and not 2 <= int(m.group(1)) <= 12):
             raise GaitsynthError(f"family must be abs, pwl:K (K in 2..12) or abs+pushoff; got {self.family!r}")
         if self.method not in METHODS:
             raise GaitsynthError(f"method must be one of {', '.join(METHODS)}; got {self.method!r}")

@@ -1,4 +1,5 @@
-"""``gaitsynth pareto``: optimised step-size controllers, the margin / ν / TCOT front."""
+"""``gaitsynth pareto``: the Pareto front of a controller family over exact objectives, checked by
+brute force (the thesis controller placed on it)."""
 
 from __future__ import annotations
 
@@ -8,41 +9,83 @@ from typing import Any
 
 import gaitsynth as gs
 
+from ...synthesis.objectives import DEFAULT_OBJECTIVES, OBJECTIVES
+from ...synthesis.pareto import METHODS
 from ..plots import save_figure
-from ..ranger_controller import pareto_figure
-from .common import UsageError, emit_json, integer
-from .design import add_controller_args, controller_from
+from .common import UsageError, emit_json, integer, output_dir, output_file
 
 
 def add(sub: Any) -> None:
-    p = sub.add_parser("pareto", help="optimised step-size controllers: the margin / ν / TCOT front",
-                       description="ε-constraint LPs (cvxpy + Clarabel) over two-slope absolute-value "
-                       "step-size controllers; every point and the thesis controller evaluated alike.")
-    add_controller_args(p)
-    p.add_argument("--steps", type=integer("--steps", low=1, high=20_000), default=4000,
-                   help="steps per threshold run (1..20000; the default front takes a few minutes, the cost grows "
-                   "linearly with it)")
+    p = sub.add_parser("pareto", help="the Pareto front of a controller family (margin, step size, ν, TCOT, ...)",
+                       description="NSGA-II (pymoo) over a controller family's parameter box with the exact objectives "
+                       "as the fitness; the front's hypervolume, a brute-force check of the box, and where the thesis "
+                       "controller stands.")
+    p.add_argument("--model", default="ranger", help="model with a nominal gait (ranger)")
+    p.add_argument("--family", default="abs", help="abs (two slopes, eq. 6.10), pwl:K (K knots, 2..12) or abs+pushoff "
+                   "(the push-off 6.12 free too)")
+    p.add_argument("--objectives", default=",".join(DEFAULT_OBJECTIVES),
+                   help=f"comma-separated, at least two of {', '.join(OBJECTIVES)}")
+    p.add_argument("--method", default="nsga2", help=f"the optimiser ({', '.join(METHODS)})")
+    p.add_argument("--check-samples", type=integer("--check-samples", low=0, high=200_000), default=2000,
+                   help="controllers of the brute-force check (0..200000; 0: none)")
+    p.add_argument("--population", type=integer("--population", low=8, high=2000), default=100,
+                   help="NSGA-II population (8..2000)")
+    p.add_argument("--generations", type=integer("--generations", low=1, high=2000), default=60,
+                   help="NSGA-II generations (1..2000)")
+    p.add_argument("--samples", type=integer("--samples", low=5, high=2001), default=61,
+                   help="design samples of the velocity range (5..2001)")
+    p.add_argument("--seed", type=integer("--seed", low=0, high=2**31 - 1), default=0, help="optimiser seed")
+    p.add_argument("--resolution", type=integer("--resolution", low=21, high=20_001), default=401,
+                   help="state samples of the regions (21..20001)")
+    p.add_argument("--json", metavar="FILE|-", type=output_file("--json"), help="write the result as JSON")
+    p.add_argument("--plot", metavar="DIR", type=output_dir("--plot"), help="write fig-pareto.png into DIR")
     p.set_defaults(handler=run)
 
 
+def settings_from(args: argparse.Namespace) -> gs.ParetoSettings:
+    """The ParetoSettings of the flags (a bad value as a one-line usage error)."""
+    if args.model != "ranger":
+        raise UsageError(f"--model must be ranger (the model with a nominal gait); got {args.model!r}")
+    if args.method not in METHODS:
+        raise UsageError(f"--method must be one of {', '.join(METHODS)}; got {args.method!r}")
+    try:
+        return gs.ParetoSettings(family=args.family, objectives=args.objectives, method=args.method,
+                                 check_samples=args.check_samples, population=args.population,
+                                 generations=args.generations, seed=args.seed,
+                                 evaluation=gs.ObjectiveSettings(samples=args.samples))
+    except gs.GaitsynthError as exc:
+        flag = "--family" if "family" in str(exc) else "--objectives" if "objectives" in str(exc) else "--method"
+        raise UsageError(f"{flag}: {exc}", literal=True) from None
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.controller != "thesis" or args.weights is not None:
-        raise UsageError("--controller and --weights do not apply to pareto (it computes the whole front; "
-                         "pick a point with synthesize or robustness --controller optimal --weights)")
-    ctx, _, _ = controller_from(args)
-    front = gs.pareto_front(ctx, gs.ParetoSettings(steps=args.steps))
+    s = settings_from(args)
+    ctx = gs.design_context(resolution=args.resolution)
+    front = gs.pareto_front(ctx, s)
     doc = front.document()
     emit_json(args.json, doc)
     if args.plot:
-        save_figure(pareto_figure(doc), Path(args.plot) / "fig-pareto.png")
+        axes = front.plot()
+        save_figure(axes.ravel()[0].figure, Path(args.plot) / "fig-pareto.png")
     if args.json != "-":
-        t = doc["thesis"]
-        print(f"{'':>8} {'alpha_L':>8} {'alpha_R':>8} {'margin':>8} {'nu_max':>8} {'TCOT':>7} {'M_v':>7} {'M_x':>7} {'M_p':>7}")
-        for q in [*doc["front"], {**t, "eps": "thesis"}]:
-            pr = q["params"]
-            eps = q["eps"] if isinstance(q["eps"], str) else ("-" if q["eps"] is None else f"{q['eps']:.3g}")
-            print(f"{eps:>8} {pr['alpha_left']:8.4f} {pr['alpha_right']:8.4f} {q['margin_min']:8.4f} "
-                  f"{q['nu_max']:8.4f} {q['tcot']:7.4f} {q['M_v']:7.4f} {q['M_x']:7.4f} {q['M_p']:7.4f}")
-        print(f"{len(doc['at_least_as_good_as_thesis'])} optimised controller(s) at least as good as the thesis "
-              "controller in worst-case margin and ν at equal nominal TCOT")
+        names = front.objectives
+        print(f"{len(front.points)} front points of {s.family} over {', '.join(names)} "
+              f"(NSGA-II, {front.solver['evaluations']} evaluations); hypervolume {front.hypervolume:.4g} "
+              f"against {dict(zip(names, front.reference))}")
+        for n, (lo, hi) in front.spread().items():
+            print(f"  {n:>12}: {lo:.5g} .. {hi:.5g}")
+        if front.check is not None:
+            c = front.check
+            print(f"brute force: {c.samples} controllers ({c.feasible_count} feasible); {c.dominating_front} dominate a "
+                  f"front point beyond the tolerances ({c.dominating_front_plain} at all); the front dominates "
+                  f"{c.dominated_by_front}")
+        t = front.thesis
+        where = (f"dominated by {len(front.thesis_dominated_by)} front points" if front.thesis_dominated_by
+                 else "not dominated")
+        print(f"thesis controller: {', '.join(f'{n} {t.objectives[n]:.5g}' for n in names)}; {where}, "
+              f"ε = {front.thesis_epsilon:+.4f} of the front's range")
+        for label, i in front.chosen.items():
+            q = front.points[i]
+            print(f"  {label:>18}: {', '.join(f'{k} {v:.4f}' for k, v in q.params.items())} -> "
+                  f"{', '.join(f'{n} {q.objectives[n]:.5g}' for n in names)}")
     return 0

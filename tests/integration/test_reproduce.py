@@ -38,9 +38,10 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         assert cid in by_id
     assert by_id["rec-mp-07"]["comparison"] == "at_least"      # a lower bound in the thesis
     for cid in ("robust-Mstar-v", "robust-Mstar-x", "robust-Mstar-p", "robust-Mstar-p-fail", "robust-thesis-ratio-v",
-                "pareto-margin-optimised", "pareto-best-ratio-v"):
+                "pareto-spread-margin", "pareto-hypervolume", "pareto-thesis-position", "pareto-price-of-robustness"):
         assert cid in by_id, cid
-    assert by_id["pareto-margin-optimised"]["ours"] <= 1e-4              # the reported margin is the optimised one
+    assert by_id["pareto-check-dominating"]["ours"] == 0                 # no sampled controller beats the front
+    assert by_id["pareto-spread-margin"]["ours"] >= 0.02 and by_id["pareto-size"]["ours"] >= 5
     for cid in ("e-explicit-share-of-mpc2", "e-explicit-eval-ms", "e-mpc-lookahead", "e-limited-upright-c2",
                 "capture-3d-two-step-ratio", "target-two-step-min"):
         assert cid in by_id, cid
