@@ -74,6 +74,7 @@ from .results import Result, load, same
 from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
 from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, max_margin_slope, thesis_controller
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
+from .synthesis.families import ControllerFamily, controller_family
 from .synthesis.guaranteed import GuaranteedTolerance, GuaranteeSettings, closed_loop_invariant, guaranteed_tolerance
 from .synthesis.most_robust import MostRobust, MostRobustSettings, most_robust_controller
 from .synthesis.mpc import (
@@ -87,7 +88,6 @@ from .synthesis.mpc import (
     run_closed_loop,
     start_evaluation,
 )
-from .synthesis.families import ControllerFamily, controller_family
 from .synthesis.objectives import OBJECTIVES, ObjectiveSettings, ObjectiveValues, evaluate_objectives
 from .synthesis.pareto import BruteForceCheck, ParetoFront, ParetoPoint, ParetoSettings, pareto_front, select
 from .synthesis.robustness import Robustness, RobustnessSettings, robustness, simulated_threshold, simulated_thresholds, simulated_thresholds_of
@@ -218,7 +218,8 @@ __all__ = [
     "thesis_controller", "max_margin_slope", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
     "RobustnessSettings", "Robustness", "robustness", "ParetoSettings", "ParetoPoint", "ParetoFront",
     "pareto_front", "select", "BruteForceCheck", "ControllerFamily", "controller_family", "OBJECTIVES",
-    "ObjectiveSettings", "ObjectiveValues", "evaluate_objectives", "simulated_threshold", "simulated_thresholds", "simulated_thresholds_of", "GuaranteeSettings",
+    "ObjectiveSettings", "ObjectiveValues", "evaluate_objectives",
+    "simulated_threshold", "simulated_thresholds", "simulated_thresholds_of", "GuaranteeSettings",
     "GuaranteedTolerance", "guaranteed_tolerance",
     "closed_loop_invariant", "MostRobustSettings", "MostRobust", "most_robust_controller",
     # MPC

@@ -59,6 +59,9 @@ class ControllerFamily:
         return t
 
     def _pushes(self, t: np.ndarray, V: np.ndarray) -> np.ndarray:
+        ap: Any
+        p0: Any
+        bp: Any
         if self.name == "abs+pushoff":
             ap, p0, bp = (t[:, k, None] for k in (2, 3, 4))
         else:

@@ -346,8 +346,7 @@ def closed_loop(model: IP2D, controls: Controls, v_init: np.ndarray, steps: int,
             settled[now] = k + 1
     with np.errstate(all="ignore"):
         cost = energy / (c.mass * c.gravity * c.leg * dist)
-    alive, cost, settled = alive.reshape(shape), cost.reshape(shape), settled.reshape(shape)
-    return ~alive, cost, settled
+    return ~alive.reshape(shape), cost.reshape(shape), settled.reshape(shape)
 
 
 def evaluate_objectives(ctx: Any, controls: Controls, n: int, names: Any = DEFAULT_OBJECTIVES,

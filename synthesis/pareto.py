@@ -247,9 +247,9 @@ def nondominated(F: np.ndarray, chunk: int = 512) -> np.ndarray:
     keep = np.ones(len(F), bool)
     for a in range(0, len(F), chunk):
         blk = F[a:a + chunk]
-        le = (F[None, :, :] <= blk[:, None, :]).all(-1)
-        lt = (F[None, :, :] < blk[:, None, :]).any(-1)
-        keep[a:a + chunk] = ~(le & lt).any(1)
+        le = np.all(F[None, :, :] <= blk[:, None, :], axis=-1)
+        lt = np.any(F[None, :, :] < blk[:, None, :], axis=-1)
+        keep[a:a + chunk] = ~np.any(le & lt, axis=1)
     return keep
 
 
@@ -384,7 +384,7 @@ def _nsga2(ctx: DesignContext, fam: ControllerFamily, s: ParetoSettings,
     archive_v: list[ObjectiveValues] = []
     generation = [0]
 
-    class _Problem(Problem):  # type: ignore[misc]
+    class _Problem(Problem):
         def __init__(self) -> None:
             super().__init__(n_var=fam.dim, n_obj=len(s.objectives), n_ieq_constr=1,
                              xl=np.asarray(fam.lower), xu=np.asarray(fam.upper))

@@ -61,7 +61,8 @@ def test_controller_results_round_trip(ctx, tmp_path):
     assert round_trip(sim, tmp_path).failure_modes() == sim.failure_modes()
     rob = gs.robustness(ctx, ctl, gs.RobustnessSettings(steps=100, seeds=1, surface_points=2, tol=2e-3))
     assert round_trip(rob, tmp_path).surface.shape == (4, 3)
-    front = gs.pareto_front(ctx, gs.ParetoSettings(eps=(0.9,), samples=11, x_points=21, steps=50))
+    front = gs.pareto_front(ctx, gs.ParetoSettings(population=12, generations=3, check_samples=30,
+                                                   evaluation=gs.ObjectiveSettings(samples=11)))
     back = round_trip(front, tmp_path)
     assert back.document() == front.document()
 

@@ -68,23 +68,24 @@ def test_bad_input_exits_2(capsys, argv, needle):
 
 
 def test_weight_selection():
-    from gaitsynth.synthesis.pareto import ControllerEvaluation, ParetoFront, ParetoPoint
+    from gaitsynth.synthesis.pareto import ParetoFront, ParetoPoint
 
     import gaitsynth as gs
 
     def point(margin, nu):
-        ev = ControllerEvaluation(margin_min=margin, nu_max=nu, nu_failures=0, tcot=0.12, tcot_nominal=0.12,
-                                  basin_fraction=1.0, invariant_fraction=1.0, push_margin_min=0.01,
-                                  M_v=0.09, M_x=0.08, M_p=0.02)
         step = gs.AbsValueStepSize(v_star=0.19, x_star=0.35, alpha_left=0.8, alpha_right=0.8)
         push = gs.PiecewisePushoff(v_star=0.19, p_star=0.046, alpha_p=1.0, p0=0.1, beta_p=0.2)
-        return ParetoPoint(eps=None, controller=gs.Controller(step, push), lp_margin=margin, evaluation=ev)
+        return ParetoPoint(family="abs", params={"alpha_left": 0.8, "alpha_right": 0.8},
+                           controller=gs.Controller(step, push),
+                           objectives={"margin": margin, "step_max": 0.8, "nu": nu, "tcot": 0.12}, impact_max=0.32)
 
     pts = (point(0.1, 0.8), point(0.05, 0.6))
-    front = ParetoFront(points=pts, front_indices=(0, 1), thesis=pts[0], better_indices=(), design_range=(0.02, 0.8),
-                        settings=gs.ParetoSettings())
-    assert select(front, parse_weights("1,0,0")).evaluation.margin_min == 0.1
-    assert select(front, parse_weights("0,1,0")).evaluation.nu_max == 0.6
+    front = ParetoFront(family="abs", objectives=("margin", "step_max", "nu", "tcot"), points=pts, thesis=pts[0],
+                        thesis_in_family=True, thesis_dominated_by=(), thesis_epsilon=0.0, knee=0, chosen={},
+                        hypervolume=0.0, reference=(0.0, 0.9, 1.0, 0.2), check=None, solver={},
+                        design_range=(0.02, 0.8), settings=gs.ParetoSettings())
+    assert select(front, parse_weights("1,0,0")).objectives["margin"] == 0.1
+    assert select(front, parse_weights("0,1,0")).objectives["nu"] == 0.6
 
 
 def test_optimal_controller_is_chosen_without_the_robustness_evaluation(capsys, monkeypatch):
@@ -95,7 +96,7 @@ def test_optimal_controller_is_chosen_without_the_robustness_evaluation(capsys, 
     def forbidden(*args, **kwargs):
         raise AssertionError("the choice of the optimal controller evaluated robustness")
 
-    for name in ("simulated_thresholds", "simulated_thresholds_of", "guaranteed_tolerance", "robustness_limit"):
+    for name in ("robustness_limit", "_check"):
         monkeypatch.setattr(pareto, name, forbidden)
     code, out, _ = run(capsys, "robustness", "--controller", "optimal", "--resolution", "101", "--steps", "50",
                        "--seeds", "1", "--surface-points", "2", "--json", "-")
@@ -108,9 +109,30 @@ def test_optimal_controller_is_the_full_fronts_choice():
     import gaitsynth as gs
 
     ctx = gs.design_context(resolution=101)
-    s = gs.ParetoSettings(eps=(0.7, 0.8, 0.9), steps=60, guarantee=None, limit=None)
-    for weights in ((1.0, 1.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.2)):
-        full = select(pareto_front(ctx, s), weights)
+    s = gs.ParetoSettings(population=20, generations=5, check_samples=50,
+                          evaluation=gs.ObjectiveSettings(samples=21))
+    full = pareto_front(ctx, s)
+    assert full.check is not None and full.check.samples == 64
+    for weights in ({"margin": 1.0, "nu": 1.0, "tcot": 1.0}, {"margin": 1.0}, {"nu": 1.0, "tcot": 0.2}):
         quick = optimal_controller(ctx, weights, s)
-        assert quick.controller == full.controller and quick.eps == full.eps
-        assert full.evaluation.M_v > 0 and quick.evaluation.M_v != quick.evaluation.M_v   # NaN: not evaluated
+        assert quick.controller == select(full, weights).controller
+
+
+def test_pareto_json_and_plot(capsys, tmp_path):
+    f = tmp_path / "front.json"
+    code, out, _ = run(capsys, "pareto", "--resolution", "101", "--samples", "11", "--population", "16",
+                       "--generations", "3", "--check-samples", "40", "--json", str(f), "--plot", str(tmp_path / "figs"))
+    assert code == 0 and "brute force: 49 controllers" in out and "thesis controller:" in out
+    doc = json.loads(f.read_text())
+    assert doc["objectives"] == ["margin", "step_max", "nu", "tcot"]
+    assert doc["check"]["samples"] == 49 and set(doc["check"]) >= {"dominating_front", "dominated_by_front"}
+    p = doc["points"][0]
+    assert set(p["params"]) == {"alpha_left", "alpha_right"} and set(p["objectives"]) == set(doc["objectives"])
+    assert isinstance(p["dominates_thesis"], bool) and doc["hypervolume"] >= 0 and doc["solver"]["method"] == "nsga2"
+    assert (tmp_path / "figs" / "fig-pareto.png").stat().st_size > 0
+    code, out, _ = run(capsys, "pareto", "--resolution", "101", "--samples", "11", "--population", "8",
+                       "--generations", "1", "--check-samples", "0", "--family", "pwl:3",
+                       "--objectives", "margin,step_mean", "--json", "-")
+    doc = json.loads(out)
+    assert code == 0 and doc["check"] is None and len(doc["points"][0]["params"]) == 3
+    assert doc["thesis"]["in_family"] is False

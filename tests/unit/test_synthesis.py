@@ -116,32 +116,112 @@ def test_simulation_options_and_validation(ctx):
         simulate(ctx.model, ctl, ctx.gait, steps=5, negative_pushoff="wrap")
 
 
-def test_pareto_front_beats_the_thesis_controller(ctx):
+@pytest.fixture(scope="module")
+def front(ctx):
+    from gaitsynth.synthesis.objectives import ObjectiveSettings
     from gaitsynth.synthesis.pareto import ParetoSettings, pareto_front
+    return pareto_front(ctx, ParetoSettings(population=60, generations=25, check_samples=900,
+                                            evaluation=ObjectiveSettings(samples=31)))
 
-    import gaitsynth as gs
-    coarse = gs.LimitSettings(engine="grid", grid=gs.GridSettings(state_points=201, control_points=(61, 41)),
-                              tol=2e-3, sweep=0)
-    front = pareto_front(ctx, ParetoSettings(samples=41, x_points=121, steps=400, limit=coarse))
-    assert len(front.front) >= 1
-    # the reported margin is the margin optimised: the tangent-cut margin meets the exact one
-    for q in front.points:
-        assert abs(q.lp_margin - q.evaluation.margin_min) <= 1e-4
-    # every controller's guaranteed tolerance is below the model's limit (to the grid's cell)
+
+def test_objectives_of_a_batch_are_each_controllers_alone(ctx):
+    """Issue #39: the objectives of several controllers evaluated in one batch are those each
+    gets alone, the recovery TCOT is simulate's, and failures make a controller infeasible."""
+    from gaitsynth.synthesis.families import controller_family
+    from gaitsynth.synthesis.objectives import ObjectiveSettings, evaluate_objectives, single_controls
+
+    names = ("margin", "step_max", "step_mean", "nu", "nu_x", "steps_5", "tcot", "tcot_nominal")
+    s = ObjectiveSettings(samples=31)
+    fam = controller_family(ctx, "abs")
+    theta = np.array([[0.81, 0.81], [0.5, 0.65], [1.2, 0.7], [0.8, 0.0], [0.8, 1.4]])
+    batch = evaluate_objectives(ctx, fam.controls(theta), len(theta), names, s)
+    for i, th in enumerate(theta):
+        alone = evaluate_objectives(ctx, single_controls(fam.controller(th)), 1, names, s)
+        np.testing.assert_allclose(batch.values[i], alone.values[0], rtol=1e-12, equal_nan=True)
+        assert batch.feasible[i] == alone.feasible[0]
+    thesis = thesis_controller(ctx)
+    t = evaluate_objectives(ctx, single_controls(thesis), 1, names, s)
+    rec = simulate(ctx.model, thesis, ctx.gait, steps=10, v_init=np.array(s.recovery_from), perturb_first=False)
+    assert t.row(0)["tcot"] == pytest.approx(float(rec.tcot.mean()), rel=1e-12)
+    assert t.feasible[0] and t.row(0)["nu_x"] <= 0.62 + 0.01                     # ν_x < 0.62 (Sec. 6.2.5)
+    assert t.row(0)["step_max"] == pytest.approx(thesis.step(design_samples_end(ctx, s)), abs=1e-12)
+    # α_R = 0 leaves C̄_∞^x on the fast side, α_R = 1.4 steps past x_max: infeasible, not skipped
+    assert batch.feasible[:3].all() and not batch.feasible[3:].any() and (batch.failures[3:] > 0).all()
+    # the collision's velocity loss at the largest step, 1 - cos 2φ with x = 2 sin φ (3.14), is x²/2
+    np.testing.assert_allclose(batch.impact_max, batch.values[:, 1] ** 2 / 2, rtol=1e-12)
+    with pytest.raises(ValueError, match="objectives must be at least two distinct names"):
+        evaluate_objectives(ctx, fam.controls(theta), len(theta), ("margin", "speed"), s)
+
+
+def design_samples_end(ctx, s):
+    from gaitsynth.synthesis.objectives import design_samples
+    v = design_samples(ctx, s)
+    return float(v[-1])
+
+
+def test_controller_families_as_parameter_boxes(ctx):
+    from gaitsynth.synthesis.families import controller_family
+
+    thesis = thesis_controller(ctx)
+    fam = controller_family(ctx, "abs")
+    assert fam.names == ("alpha_left", "alpha_right") and fam.member(thesis) is not None
+    v = np.linspace(0.02, 0.8, 7)[None, :]
+    for spec, theta in (("abs", [0.3, 0.7]), ("pwl:4", [0.5, 0.45, 0.6, 0.7]), ("abs+pushoff", [0.3, 0.7, 1.5, 0.12, 0.3])):
+        f = controller_family(ctx, spec)
+        X, P = f.controls(np.array([theta]))(v)
+        x, p = f.controller(theta)(v[0])
+        np.testing.assert_allclose(X[0], x, rtol=1e-12)
+        np.testing.assert_allclose(P[0], p, rtol=1e-12)
+        assert float(f.controller(theta).step(ctx.gait.v)) == pytest.approx(ctx.gait.x)   # through (v*, x*)
+        assert f.sample(100).shape[1] == f.dim
+    assert controller_family(ctx, "abs+pushoff").member(thesis) is not None
+    assert controller_family(ctx, "pwl:4").member(thesis) is None
+    for bad in ("pwl:1", "pwl:x", "spline"):
+        with pytest.raises(ValueError, match="family"):
+            controller_family(ctx, bad)
+
+
+def test_pareto_front_is_a_trade_off(ctx, front):
+    """Issue #39: the front is not degenerate (its margins spread and the largest step grows with
+    them), no brute-force controller of the box dominates a front point beyond the tolerances,
+    no front point dominates another, and the thesis controller is evaluated alike."""
+    from gaitsynth.synthesis.objectives import OBJECTIVES, ObjectiveSettings, evaluate_objectives, single_controls
+    from gaitsynth.synthesis.pareto import _minimised, nondominated
+
+    F = front.values()
+    margin, step = F[:, 0], F[:, 1]
+    assert len(front.points) >= 5 and np.ptp(margin) >= 0.02          # not one shared margin
+    assert np.ptp(step) >= 0.02 and np.corrcoef(margin, step)[0, 1] > 0.5   # robustness costs step size
+    assert nondominated(_minimised(F, front.objectives)).all()
+    tol = np.array([OBJECTIVES[n].tol for n in front.objectives])
+    Fm = _minimised(F, front.objectives)
+    for i in range(len(Fm)):                                           # no duplicates within the tolerances
+        assert not (np.abs(np.delete(Fm, i, 0) - Fm[i]) <= tol).all(1).any()
+    chk = front.check
+    assert chk.samples >= 900 and chk.dominating_front == 0 and chk.dominated_by_front > 0
+    t = evaluate_objectives(ctx, single_controls(thesis_controller(ctx)), 1, front.objectives, ObjectiveSettings(samples=31))
+    assert front.thesis.objectives == t.row(0) and front.thesis_in_family
+    for i in front.thesis_dominated_by:
+        assert front.points[i].dominates_thesis
+        assert (Fm[i] <= _minimised(t.values, front.objectives)[0]).all()
+    assert (front.thesis_epsilon < 0) == bool(front.thesis_dominated_by)
+    assert 0 < front.hypervolume and set(front.chosen) == {"robustness first", "small steps first", "balanced"}
     doc = front.document()
-    assert set(doc["limit"]) == {"v", "x", "p"}
-    for q in [*front.points, front.thesis]:
-        for k in "vxp":
-            assert 0 < getattr(q.evaluation, f"guaranteed_{k}") <= doc["limit_nominal"][k] + 2 * 0.9 / 200
-    assert all(p["ratio_v"] == p["guaranteed_v"] / doc["limit"]["v"] for p in doc["all"])
-    t = front.thesis.evaluation
-    better = front.at_least_as_good_as_thesis
-    assert better, "no optimised controller matches the thesis one"
-    for q in better:
-        assert q.evaluation.margin_min >= t.margin_min and q.evaluation.nu_max <= t.nu_max
-    # every front point is feasible along the design range and non-dominated
-    for q in front.front:
-        assert q.evaluation.nu_failures == 0 and q.evaluation.margin_min > 0
+    assert set(doc) >= {"objectives", "points", "thesis", "hypervolume", "check", "solver"}
+    assert set(doc["check"]) >= {"samples", "dominating_front", "dominated_by_front"}
+    assert set(doc["points"][0]) >= {"params", "objectives", "dominates_thesis"}
+
+
+def test_select_follows_the_weights(front):
+    from gaitsynth.synthesis.pareto import select
+
+    F = front.values()
+    assert select(front, {"margin": 1.0}).objectives["margin"] == F[:, 0].max()
+    assert select(front, {"step_max": 1.0}).objectives["step_max"] == F[:, 1].min()
+    assert select(front, [0, 0, 1, 0]).objectives["nu"] == F[:, 2].min()
+    for bad, match in (({"speed": 1.0}, "not on the front"), ([1, 2], "4 numbers"), ({"margin": -1.0}, ">= 0")):
+        with pytest.raises(ValueError, match=match):
+            select(front, bad)
 
 
 def test_simulate_with_several_seeds_is_each_seed_alone(ctx):
