@@ -4,7 +4,7 @@ Times, for the thesis controller: the full Fig. 6.8 surface alone (10 × 10 (m_v
 bisection in m_p, 10,000 steps per run, seeds as given); ``gaitsynth robustness`` on its
 defaults (:func:`gaitsynth.robustness`: the thresholds M_v, M_x, M_p with their failure modes and
 the surface, 10,000 steps, 3 seeds) and one Pareto point's evaluation
-(:func:`gaitsynth.synthesis.pareto.evaluate_controller` on the default ParetoSettings) against
+(:func:`gaitsynth.synthesis.objectives.evaluate_objectives`, every objective, guaranteed tolerances included) against
 the bars of issue #15 (30 s together, 2 s per point); and the simulation throughput in steps per
 second.
 
@@ -25,7 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gaitsynth.synthesis import design_context, simulate, thesis_controller, tolerance_surface
-from gaitsynth.synthesis.pareto import ParetoSettings, evaluate_controller
+from gaitsynth.synthesis.objectives import OBJECTIVES, evaluate_objectives, single_controls
 from gaitsynth.synthesis.robustness import RobustnessSettings, robustness
 
 from gaitsynth.io import atomic_write_text, dumps
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     rb = robustness(ctx, ctl, RobustnessSettings())
     defaults = time.perf_counter() - t0
     t0 = time.perf_counter()
-    point = evaluate_controller(ctx, ctl, ParetoSettings())
+    point = evaluate_objectives(ctx, single_controls(ctl), 1, tuple(OBJECTIVES), controllers=[ctl]).row(0)
     per_point = time.perf_counter() - t0
     doc = {"benchmark": "robustness", "cpus": os.cpu_count(), "surface_points": a.points ** 2,
            "steps": a.steps, "seeds": a.seeds, "surface_wall_seconds": wall,
@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
            "robustness_defaults_seconds": defaults, "robustness_bar_seconds": 30.0,
            "robustness_M": {"v": rb.M_v, "x": rb.M_x, "p": rb.M_p},
            "pareto_point_seconds": per_point, "pareto_point_bar_seconds": 2.0,
-           "pareto_point_M": {"v": point.M_v, "x": point.M_x, "p": point.M_p}}
+           "pareto_point_guaranteed": {k: point[f"guaranteed_{k}"] for k in "vxp"}}
     atomic_write_text(a.out, dumps(doc))
     print(json.dumps(doc, indent=2))
     return 0

@@ -48,10 +48,13 @@ def settings_from(args: argparse.Namespace) -> gs.ParetoSettings:
         raise UsageError(f"--model must be ranger (the model with a nominal gait); got {args.model!r}")
     if args.method not in METHODS:
         raise UsageError(f"--method must be one of {', '.join(METHODS)}; got {args.method!r}")
+    rated = "guaranteed_" in args.objectives          # M/M*: the robustness limit of the model (grid engine)
+    limit = gs.LimitSettings(engine="grid", grid=gs.GridSettings(state_points=201, control_points=(61, 41)),
+                             tol=1e-3, sweep=0) if rated else None
     try:
         return gs.ParetoSettings(family=args.family, objectives=args.objectives, method=args.method,
                                  check_samples=args.check_samples, population=args.population,
-                                 generations=args.generations, seed=args.seed,
+                                 generations=args.generations, seed=args.seed, limit=limit,
                                  evaluation=gs.ObjectiveSettings(samples=args.samples))
     except gs.GaitsynthError as exc:
         flag = "--family" if "family" in str(exc) else "--objectives" if "objectives" in str(exc) else "--method"
