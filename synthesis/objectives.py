@@ -177,8 +177,14 @@ velocities given to controller i, returns the step sizes and push-offs (X, P), b
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Objective:
     """One objective of a controller design: its name, sense (+1 maximised, -1 minimised), the
-    tolerance within which two values count as equal (duplicates, the brute-force check), and
-    what it is (with the thesis equation it comes from)."""
+    tolerance within which two values count as equal (duplicates, dominance on the front, the
+    brute-force check), and what it is (with the thesis equation it comes from).
+
+    The tolerances are below what a designer could tell apart and above the numbers' own
+    resolution: 5e-4 in margin and step size (under 1% of the two-slope front's ranges, 0.08
+    and 0.1; the margin moves by about 1e-5 between region resolutions 201 and 401), 1e-3 in
+    ν, 1e-5 in TCOT (under 1% of its range along the front), half a step in steps to settle,
+    twice the guaranteed tolerances' bisection tolerance."""
 
     name: str
     sense: int
@@ -188,17 +194,17 @@ class Objective:
 
 
 OBJECTIVES: dict[str, Objective] = {o.name: o for o in (
-    Objective(name="margin", sense=1, tol=1e-4, label="worst-case margin to the boundary of $\\bar C_\\infty^x$",
+    Objective(name="margin", sense=1, tol=5e-4, label="worst-case margin to the boundary of $\\bar C_\\infty^x$",
               description="smallest Euclidean distance of (v0, u_x(v0)) to the lower and upper boundary curves of "
                           "C̄_∞^x over the design samples (Sec. 6.2.3, eq. 6.8)"),
-    Objective(name="step_max", sense=-1, tol=1e-4, label="largest step $x_{st}$",
+    Objective(name="step_max", sense=-1, tol=5e-4, label="largest step $x_{st}$",
               description="largest step size u_x(v0) over the design samples (goal (ii) of Sec. 6.2.5)"),
-    Objective(name="step_mean", sense=-1, tol=1e-4, label="mean step $x_{st}$",
+    Objective(name="step_mean", sense=-1, tol=5e-4, label="mean step $x_{st}$",
               description="mean step size u_x(v0) over the design samples (goal (ii) of Sec. 6.2.5)"),
-    Objective(name="nu", sense=-1, tol=1e-4, label=r"worst-case $\nu$ (6.5)",
+    Objective(name="nu", sense=-1, tol=1e-3, label=r"worst-case $\nu$ (6.5)",
               description="largest relative error ν (6.5) of the closed loop, with the controller's own push-off, "
                           "over the design samples; a failing step or ν >= 1 makes the controller infeasible"),
-    Objective(name="nu_x", sense=-1, tol=1e-4, label=r"worst-case $\nu_x$ (6.6)",
+    Objective(name="nu_x", sense=-1, tol=1e-3, label=r"worst-case $\nu_x$ (6.6)",
               description="largest ν_x (6.6, best viable push-off for the controller's step size) over the design "
                           "samples; no viable push-off makes the controller infeasible"),
     Objective(name="steps_5", sense=-1, tol=0.5, label="steps to within 5% of $v^*$",

@@ -11,7 +11,11 @@ sample or in a recovery run is infeasible (a constraint violation), never skippe
 controller evaluated is archived; the front is the archive's feasible non-dominated set with
 duplicates (equal within every objective's tolerance) dropped, its hypervolume is taken against
 a stated reference point, and a brute-force sample of the family's box, evaluated alike, checks
-that no sampled controller dominates a front point by more than the tolerances.
+that no sampled controller dominates a front point by more than the tolerances.  A point that
+another archived point dominates by more than the tolerances (:func:`beyond_tolerance`: no
+worse beyond the tolerance anywhere, better beyond it somewhere) is dropped as dominated too:
+without that, the two-slope family's continuum of α_R would keep every α_L, whose margins and
+largest steps differ from their neighbours' only below the tolerances.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ from .objectives import (
 )
 
 __all__ = ["ParetoSettings", "ParetoPoint", "BruteForceCheck", "ParetoFront", "pareto_front", "nondominated",
-           "hypervolume", "default_reference", "priorities", "parse_weights", "select", "optimal_controller"]
+           "hypervolume", "beyond_tolerance", "default_reference", "priorities", "parse_weights", "select", "optimal_controller"]
 
 METHODS = ("nsga2",)
 
@@ -251,6 +255,18 @@ def nondominated(F: np.ndarray, chunk: int = 512) -> np.ndarray:
         lt = np.any(F[None, :, :] < blk[:, None, :], axis=-1)
         keep[a:a + chunk] = ~np.any(le & lt, axis=1)
     return keep
+
+
+def beyond_tolerance(F: np.ndarray, G: np.ndarray, tol: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """Mask of the rows of F (minimised) that some row of G dominates by more than the
+    tolerances: no worse than the F row plus ``tol`` in every objective and better than it by
+    more than ``tol`` in at least one (a point that trades a difference below the tolerance in
+    one objective for a real loss in another is dominated)."""
+    out = np.zeros(len(F), bool)
+    for a in range(0, len(F), chunk):
+        blk = F[a:a + chunk, None, :]
+        out[a:a + chunk] = np.any(np.all(G[None] <= blk + tol, axis=-1) & np.any(G[None] < blk - tol, axis=-1), axis=1)
+    return out
 
 
 def _dedupe(F: np.ndarray, tol: np.ndarray) -> np.ndarray:
@@ -469,8 +485,10 @@ def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
                              "(every one leaves C̄_∞^x or fails on a design sample)")
     F = _minimised(ov.values[ok], names)
     nd = ok[nondominated(F)]
-    keep = nd[_dedupe(_minimised(ov.values[nd], names), tol)]
-    solver.update(archive_nondominated=int(len(nd)), front=int(len(keep)))
+    Fn = _minimised(ov.values[nd], names)
+    sharp = nd[~beyond_tolerance(Fn, Fn, tol)]
+    keep = sharp[_dedupe(_minimised(ov.values[sharp], names), tol)]
+    solver.update(archive_nondominated=int(len(nd)), within_tolerance=int(len(sharp)), front=int(len(keep)))
     front_min = _minimised(ov.values[keep], names)
 
     progress("evaluate the thesis controller")

@@ -186,7 +186,7 @@ def test_pareto_front_is_a_trade_off(ctx, front):
     them), no brute-force controller of the box dominates a front point beyond the tolerances,
     no front point dominates another, and the thesis controller is evaluated alike."""
     from gaitsynth.synthesis.objectives import OBJECTIVES, ObjectiveSettings, evaluate_objectives, single_controls
-    from gaitsynth.synthesis.pareto import _minimised, nondominated
+    from gaitsynth.synthesis.pareto import _minimised, beyond_tolerance, nondominated
 
     F = front.values()
     margin, step = F[:, 0], F[:, 1]
@@ -195,6 +195,7 @@ def test_pareto_front_is_a_trade_off(ctx, front):
     assert nondominated(_minimised(F, front.objectives)).all()
     tol = np.array([OBJECTIVES[n].tol for n in front.objectives])
     Fm = _minimised(F, front.objectives)
+    assert not beyond_tolerance(Fm, Fm, tol).any()                     # nor within the tolerances
     for i in range(len(Fm)):                                           # no duplicates within the tolerances
         assert not (np.abs(np.delete(Fm, i, 0) - Fm[i]) <= tol).all(1).any()
     chk = front.check
