@@ -670,6 +670,7 @@ def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str
     spread = front.spread()
     t = front.thesis
     price, n_two = price_of_robustness(front)
+    near = front.points[front.thesis_nearest]
     chk = front.check
     assert chk is not None
     claims = [
@@ -691,7 +692,11 @@ def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str
               values={"x": t.objectives["step_max"], "nu": t.objectives["nu"], "c": t.objectives["tcot"]}),
         claim("pareto-thesis-position", "6.2.5", "additive ε-indicator of the thesis controller against the front (units "
               "of each objective's range; < 0: dominated by that much in every objective)", None, front.thesis_epsilon,
-              explain="dominated by {d:.0f} front points", values={"d": float(len(front.thesis_dominated_by))}),
+              explain="dominated by {d:.0f} front points; the nearest (α_L = {aL:.4f}, α_R = {aR:.4f}) has margin {m:.4f}, "
+                      "largest step {x:.4f}, ν {nu:.4f}, TCOT {c:.5f}",
+              values={"d": float(len(front.thesis_dominated_by)), "aL": near.params["alpha_left"],
+                      "aR": near.params["alpha_right"], "m": near.objectives["margin"], "x": near.objectives["step_max"],
+                      "nu": near.objectives["nu"], "c": near.objectives["tcot"]}),
         claim("pareto-price-of-robustness", "6.2.5", "worst-case margin gained per unit of largest step along the front",
               None, price, explain="least-squares slope over the {n:.0f} points non-dominated in margin and largest step",
               values={"n": float(n_two)}),

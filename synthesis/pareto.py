@@ -163,6 +163,9 @@ class ParetoFront(Result):
     thesis_in_family: bool
     thesis_dominated_by: tuple[int, ...]
     thesis_epsilon: float
+    thesis_nearest: int
+    """The front point that attains ``thesis_epsilon`` (the one that beats the thesis controller
+    by the most in its worst objective, when it is dominated)."""
     knee: int
     chosen: dict[str, int]
     hypervolume: float
@@ -196,8 +199,11 @@ class ParetoFront(Result):
             return doc
         thesis = point(self.thesis)
         thesis.pop("dominates_thesis")
+        near = self.points[self.thesis_nearest].objectives
         thesis.update(in_family=self.thesis_in_family, dominated_by=list(self.thesis_dominated_by),
-                      epsilon=self.thesis_epsilon)
+                      epsilon=self.thesis_epsilon, nearest=self.thesis_nearest,
+                      gain_of_nearest={n: OBJECTIVES[n].sense * (near[n] - self.thesis.objectives[n])
+                                       for n in self.objectives})
         return {"objectives": list(self.objectives),
                 "senses": {n: "max" if OBJECTIVES[n].sense > 0 else "min" for n in self.objectives},
                 "tolerances": {n: OBJECTIVES[n].tol for n in self.objectives},
@@ -498,7 +504,9 @@ def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
     beats = (front_min <= t_min).all(1) & (front_min < t_min).any(1) if tv.feasible[0] else np.ones(len(keep), bool)
     span = np.ptp(front_min, axis=0)
     span = np.where(span > 0, span, 1.0)
-    eps_thesis = float(np.min(np.max((front_min - t_min) / span, axis=1))) if tv.feasible[0] else float("-inf")
+    shortfall = np.max((front_min - t_min) / span, axis=1)
+    nearest = int(np.argmin(shortfall))
+    eps_thesis = float(shortfall[nearest]) if tv.feasible[0] else float("-inf")
     member = fam.member(thesis_ctl)
     thesis_params = fam.params(member) if member is not None else thesis_ctl.to_json()["params"]
     thesis = ParetoPoint(family=s.family if member is not None else "abs", params=thesis_params,
@@ -521,7 +529,7 @@ def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
     front = ParetoFront(family=s.family, objectives=names, points=points, thesis=thesis,
                         thesis_in_family=member is not None,
                         thesis_dominated_by=tuple(int(i) for i in np.flatnonzero(beats)) if tv.feasible[0] else (),
-                        thesis_epsilon=eps_thesis, knee=knee, chosen={}, hypervolume=hv,
+                        thesis_epsilon=eps_thesis, thesis_nearest=nearest, knee=knee, chosen={}, hypervolume=hv,
                         reference=tuple(float(r) for r in reference), check=check, solver=solver,
                         design_range=(max(lo, ev.v_range[0]), min(hi, ev.v_range[1])), settings=s, limit=limit)
     chosen = {k: _select_index(front, w) for k, w in priorities(names).items()}

@@ -81,7 +81,7 @@ def test_weight_selection():
 
     pts = (point(0.1, 0.8), point(0.05, 0.6))
     front = ParetoFront(family="abs", objectives=("margin", "step_max", "nu", "tcot"), points=pts, thesis=pts[0],
-                        thesis_in_family=True, thesis_dominated_by=(), thesis_epsilon=0.0, knee=0, chosen={},
+                        thesis_in_family=True, thesis_dominated_by=(), thesis_epsilon=0.0, thesis_nearest=0, knee=0, chosen={},
                         hypervolume=0.0, reference=(0.0, 0.9, 1.0, 0.2), check=None, solver={},
                         design_range=(0.02, 0.8), settings=gs.ParetoSettings())
     assert select(front, parse_weights("1,0,0")).objectives["margin"] == 0.1

@@ -206,6 +206,8 @@ def test_pareto_front_is_a_trade_off(ctx, front):
         assert front.points[i].dominates_thesis
         assert (Fm[i] <= _minimised(t.values, front.objectives)[0]).all()
     assert (front.thesis_epsilon < 0) == bool(front.thesis_dominated_by)
+    if front.thesis_dominated_by:                    # the nearest point beats it by ε in its worst objective
+        assert front.thesis_nearest in front.thesis_dominated_by
     assert 0 < front.hypervolume and set(front.chosen) == {"robustness first", "small steps first", "balanced"}
     doc = front.document()
     assert set(doc) >= {"objectives", "points", "thesis", "hypervolume", "check", "solver"}
