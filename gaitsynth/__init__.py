@@ -74,7 +74,7 @@ from .results import Result, load, same
 from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
 from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, max_margin_slope, thesis_controller
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
-from .synthesis.families import ControllerFamily, controller_family
+from .synthesis.families import controller_family
 from .synthesis.guaranteed import GuaranteedTolerance, GuaranteeSettings, closed_loop_invariant, guaranteed_tolerance
 from .synthesis.most_robust import MostRobust, MostRobustSettings, most_robust_controller
 from .synthesis.mpc import (
@@ -88,8 +88,8 @@ from .synthesis.mpc import (
     run_closed_loop,
     start_evaluation,
 )
-from .synthesis.objectives import OBJECTIVES, ObjectiveSettings, ObjectiveValues, evaluate_objectives
-from .synthesis.pareto import BruteForceCheck, ParetoFront, ParetoPoint, ParetoSettings, pareto_front, select
+from .synthesis.objectives import ObjectiveSettings, evaluate_objectives
+from .synthesis.pareto import ParetoFront, ParetoPoint, ParetoSettings, pareto_front, select
 from .synthesis.robustness import Robustness, RobustnessSettings, robustness, simulated_threshold, simulated_thresholds, simulated_thresholds_of
 from .synthesis.simulate import SimulationResult, simulate
 from .synthesis.speed_control import (
@@ -217,8 +217,7 @@ __all__ = [
     "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller", "DesignContext", "design_context",
     "thesis_controller", "max_margin_slope", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
     "RobustnessSettings", "Robustness", "robustness", "ParetoSettings", "ParetoPoint", "ParetoFront",
-    "pareto_front", "select", "BruteForceCheck", "ControllerFamily", "controller_family", "OBJECTIVES",
-    "ObjectiveSettings", "ObjectiveValues", "evaluate_objectives",
+    "pareto_front", "select", "controller_family", "ObjectiveSettings", "evaluate_objectives",
     "simulated_threshold", "simulated_thresholds", "simulated_thresholds_of", "GuaranteeSettings",
     "GuaranteedTolerance", "guaranteed_tolerance",
     "closed_loop_invariant", "MostRobustSettings", "MostRobust", "most_robust_controller",

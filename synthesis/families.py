@@ -135,11 +135,25 @@ class ControllerFamily:
 
 
 def controller_family(ctx: Any, spec: str, v_range: tuple[float, float] = (0.02, 0.8)) -> ControllerFamily:
-    """The family ``spec`` (``abs``, ``pwl:K`` with 2 <= K <= 12, ``abs+pushoff``) around the nominal
-    gait of ``ctx`` (a DesignContext), with the thesis push-off (6.12-6.13) where it is fixed.
+    """The family ``spec`` around the nominal gait of ``ctx``, with the thesis push-off
+    (6.12-6.13) where it is fixed.
 
-    ``pwl:K`` places its K knots evenly over the design range ``v_range`` ∩ C_∞ and bounds each
-    knot's step size by C̄_∞^x there (its lower and upper boundary curves).
+    ``pwl:K`` places its K knots evenly over the design range ``v_range`` ∩ C_∞ (a knot at v* is
+    dropped: the curve passes through (v*, x*) anyway) and bounds each knot's step size by
+    C̄_∞^x there (its lower and upper boundary curves).
+
+    Parameters
+    ----------
+    ctx : DesignContext
+        Model, nominal gait and regions.
+    spec : str
+        ``abs``, ``pwl:K`` (2 <= K <= 12) or ``abs+pushoff``.
+    v_range : (float, float)
+        Design range of velocities (for the knots of ``pwl:K``).
+
+    Returns
+    -------
+    ControllerFamily
 
     Raises
     ------

@@ -379,6 +379,12 @@ def evaluate_objectives(ctx: Any, controls: Controls, n: int, names: Any = DEFAU
     Returns
     -------
     ObjectiveValues
+
+    Raises
+    ------
+    GaitsynthError
+        For unknown or fewer than two objectives, a design range that misses C_∞, or guaranteed
+        objectives without ``controllers``.
     """
     names = check_objectives(names)
     s = s or ObjectiveSettings()

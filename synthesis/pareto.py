@@ -347,8 +347,26 @@ def _normalised(F: np.ndarray) -> np.ndarray:
 
 def select(front: ParetoFront, weights: Mapping[str, float] | Sequence[float]) -> ParetoPoint:
     """The front point with the best weighted score: every objective scaled to [0, 1] over the
-    front (1 best), weighted by ``weights`` (a mapping objective -> weight, others 0, or one
-    weight per objective of the front) and summed."""
+    front (1 best), weighted and summed.
+
+    Parameters
+    ----------
+    front : ParetoFront
+        The front (:func:`pareto_front`).
+    weights : mapping or sequence of float
+        Objective -> weight (objectives left out weigh 0), or one weight per objective of the
+        front in its order; >= 0, not all zero.
+
+    Returns
+    -------
+    ParetoPoint
+
+    Raises
+    ------
+    GaitsynthError
+        For an empty front, weights naming objectives not on the front, the wrong number of
+        weights, or negative / all-zero weights.
+    """
     return front.points[_select_index(front, weights)]
 
 
