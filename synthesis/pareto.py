@@ -558,7 +558,8 @@ def optimal_controller(ctx: DesignContext, weights: Mapping[str, float] | Sequen
                        s: ParetoSettings | None = None,
                        progress: Callable[[str], None] = lambda _: None) -> ParetoPoint:
     """The front point :func:`select` picks with ``weights`` (default: margin, ν and TCOT weighted
-    1), from a front computed without the brute-force check.
+    1), from a front computed without the brute-force check (by default with a lighter NSGA-II,
+    60 × 30).
 
     Parameters
     ----------
@@ -575,5 +576,5 @@ def optimal_controller(ctx: DesignContext, weights: Mapping[str, float] | Sequen
     -------
     ParetoPoint
     """
-    quick = dataclasses.replace(s or ParetoSettings(), check_samples=0)
+    quick = dataclasses.replace(s or ParetoSettings(population=60, generations=30), check_samples=0)
     return select(pareto_front(ctx, quick, progress), weights if weights is not None else parse_weights(None))

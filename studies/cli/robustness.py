@@ -28,7 +28,7 @@ def add(sub: Any) -> None:
                        description="Closed-loop runs with worst-case noise ±m of random sign (6.15): "
                        "bisection for M_v, M_x, M_p and the surface m_p(m_v, m_x) of Fig. 6.8.  The defaults take "
                        "about a minute on two cores, the largest allowed --steps, --seeds and --surface-points about "
-                       "four minutes (--resolution 20001 adds about two); --controller optimal adds a few seconds.")
+                       "four minutes (--resolution 20001 adds about two); --controller optimal adds about ten seconds.")
     add_controller_args(p)
     p.add_argument("--steps", type=integer("--steps", low=1, high=MAX_STEPS), default=10_000,
                    help=f"steps per run (1..{MAX_STEPS}; --steps x --seeds <= {MAX_RUN_STEPS})")
