@@ -49,7 +49,7 @@ def _controllers(quick: bool, progress: Callable[[str], None]) -> tuple[Any, lis
     out.append(("most-robust (v)", gs.most_robust_controller(ctx, "v", settings=search).controller))
     if not quick:
         progress("Pareto front")
-        front = gs.pareto_front(ctx, gs.ParetoSettings(guarantee=None, limit=None, thresholds=False)).front
+        front = gs.pareto_front(ctx, gs.ParetoSettings(check_samples=0)).front
         for k in sorted({0, len(front) // 2, len(front) - 1}):
             out.append((f"pareto:{k}", front[k].controller))
     return ctx, out

@@ -76,7 +76,7 @@ def resolve_controller(args: argparse.Namespace) -> tuple[Any, dict[str, Any], s
     if kind == "most-robust":
         return gs.most_robust_controller(ctx, args.noise), {"model": ctx}, f"gs_most_robust_{args.noise}"
     k = int(kind.partition(":")[2])
-    front = gs.pareto_front(ctx, gs.ParetoSettings(guarantee=None, limit=None, thresholds=False))
+    front = gs.pareto_front(ctx, gs.ParetoSettings(check_samples=0))
     if k >= len(front.front):
         raise UsageError(f"--controller pareto:K needs K in 0..{len(front.front) - 1} (the front has "
                          f"{len(front.front)} points), got {k}")

@@ -178,7 +178,7 @@ def test_bad_arguments(exports, ctx, tmp_path):
 
 
 def test_pareto_point_and_most_robust_export(ctx, tmp_path):
-    front = gs.pareto_front(ctx, gs.ParetoSettings(guarantee=None, limit=None, thresholds=False, eps=(0.8,), steps=10))
+    front = gs.pareto_front(ctx, gs.ParetoSettings(population=20, generations=5, check_samples=0))
     point = front.front[0]
     path, = gs.export(point, tmp_path / "p", model=ctx, domain=[front.design_range])
     assert gs.same(gs.load(path), point.controller)
@@ -210,7 +210,7 @@ def test_cli_exports_json_and_c(capsys, tmp_path):
     (("--controller", "thesis", "--noise", "x"), "--noise applies only"),
     (("--controller", "thesis", "--name", "9x"), "--name must be a C identifier"),
     (("--controller", "thesis", "--format", "yaml"), "--format"),
-    (("--controller", "pareto:99", "--resolution", "41"), "pareto:K needs K in 0.."),
+    (("--controller", "pareto:99999", "--resolution", "41"), "pareto:K needs K in 0.."),
 ])
 def test_cli_bad_input_is_one_line(capsys, tmp_path, argv, message):
     code, _, err = _cli(capsys, "export", *argv, "--out", str(tmp_path / "o"))
