@@ -15,7 +15,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .. import work
+from ..models.ip2d import IP2D
 from ..models.ip3d import IP3D
+from ..regions.api import controllable
 from ..regions.counting import family_dimensions
 from ..regions.multistep import Goal, StepTimeBounds
 from ..regions.plane import PlaneGrid, agreement, controllable_plane, start_membership
@@ -190,14 +192,14 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
         claims.append(claim("e-explicit-share-of-mpc2", "6.5", "share of the perturbed states the 2-step MPC recovers "
                             "that the explicit controller recovers too (same noise-free runs)", "0.9", share,
                             comparison="at_least", tol=0.0, basis="the bar of issue #12",
-                            source="issue #12 (done-when bar)", explain=label,
+                            source="issue #12 (done-when bar)", explain=label, kind="project",
                             values={"both": float((mine & ref).sum()), "ref": float(ref.sum()), "runs": float(len(ref)),
                                     "steps": float(proto.steps), "trials": float(proto.trials),
                                     "en": explicit.noisy_success_rate * proto.trials,
                                     "mn": mpcs[2].noisy_success_rate * proto.trials}))
     claims.append(claim("e-explicit-eval-ms", "6.5", "explicit controller: 99th percentile of its evaluation time per "
                         "step [ms]", "0.1", explicit.solve_ms_p99, comparison="at_most", tol=0.0,
-                        basis="the bar of issue #12", source="issue #12 (done-when bar)",
+                        basis="the bar of issue #12", source="issue #12 (done-when bar)", kind="project",
                         explain="median {med:.4f} ms over {n:.0f} evaluations",
                         values={"med": explicit.solve_ms_median, "n": float(explicit.solves)}))
     for h, ev in mpcs.items():
@@ -210,7 +212,7 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
         claims.append(claim("e-mpc-lookahead", "5", "perturbed states the 2-step MPC recovers and the 3-step one does "
                             "not (heading goal, same noise-free runs)", "0", lost, comparison="at_most", tol=0.0,
                             basis="the bar of issue #12: more lookahead should not lose states",
-                            source="issue #12 (done-when bar)",
+                            source="issue #12 (done-when bar)", kind="project",
                             explain="the 3-step MPC recovers {g3:.0f} of {n:.0f} states, the 2-step {g2:.0f}; noisy "
                                     "runs: {r3:.2f} and {r2:.2f}",
                             values={"g3": float(three.sum()), "g2": float(two.sum()), "n": float(len(two)),
@@ -240,8 +242,9 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
     limited region keeps, and the check that no state is controllable with limits but not
     without (limits only remove plans, so C_n^lim ⊂ C_n).  ``started``: the grids as
     :func:`start_limited` started them.  ``missed``: per goal kind, the states the unlimited grid
-    took from the limited one's plans (:meth:`PlaneGrid.united`, done by the caller): the check
-    then guards the union, and the claim ``e-limited-missed`` says how many states needed it."""
+    took from the limited one's plans (:meth:`PlaneGrid.united`, done by the caller): the claim
+    ``e-limited-missed`` says how many states needed it, and the check (0 by construction on
+    united grids) is left out."""
     top = min(s.limited_n_max, s.n_max)
     pending = started or start_limited(s, executor)
     limited: dict[str, PlaneGrid] = {}
@@ -279,9 +282,11 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
             claims.append(claim(f"e-limited-{kind}-two-step", "3.2.5, 5.1",
                                 f"two steps with limited actuation: μ(C_2)/μ(C_{top}), goal {lim.goal.label()} "
                                 "(the planar IP with these limits: C_2 = C_∞)", None, two))
-    checks = [check("e-limited-inside", "states in a limited C_n but not in the unlimited C_n (limits only "
-                    "remove plans; a count above 0 means a solver missed an unlimited plan that the grids "
-                    "were not united with)", wrong, 0)]
+    # on united grids (``missed`` given) no limited state can lie outside the unlimited C_n: the check
+    # would be 0 by construction, and what it measured before the union is e-limited-missed
+    checks = [] if missed is not None else [
+        check("e-limited-inside", "states in a limited C_n but not in the unlimited C_n (limits only remove plans; a "
+              "count above 0 means a solver missed an unlimited plan)", wrong, 0)]
     if missed is not None:   # how many states the union needed
         claims.append(claim("e-limited-missed", "App. E.2", "grid states the unlimited solvers missed and the limited "
                             "grid's plans supplied (a plan within the limits is a plan without them)", None,
@@ -407,8 +412,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     claims.append(claim("e-planar-c2", "3.2, 5.1", "3D IP, lean slices γ0 = ±0.01, upright goal v_t = 0.3: "
                         "upper end of C_2 (thesis, planar IP: C_2 ≈ (0, 0.95])", "0.95",
                         float(np.nanmin(planar.hi[1]))))
-    claims.append(claim("e-planar-c1", "3.2", "the same slices: upper end of C_1 (planar IP: 0.8204, "
-                        "our 2D regions)", None, float(np.nanmin(planar.hi[0]))))
+    planar_res = 101
+    planar_c1 = controllable(IP2D(), 0.3, n_max=1, resolution=planar_res).sets[1].bounds[1]
+    claims.append(claim("e-planar-c1", "3.2", "the same slices: upper end of C_1 (against the planar IP's C_1, "
+                        "ip-c1-max)", None, float(np.nanmin(planar.hi[0])),
+                        explain="the planar IP's C_1 (computed here, {res:.0f} samples) ends at {c1:.4f}",
+                        values={"c1": planar_c1, "res": float(planar_res)}))
     for kind, chk in checks.items():
         claims.append(claim(f"e-crosscheck-{kind}", "2.7", f"grid vs boundary-NLP disagreements on C_1, C_2 "
                             f"(goal {kind}, points off the boundary)", None,

@@ -26,6 +26,20 @@ def ip_yardstick(basin: gs.PassiveBasin) -> gs.RegionSequence:
     return gs.controllable(gs.IP2D(), basin.gait.midstance_velocity, resolution=201)
 
 
+def _crossing(rows: list[tuple[float, PassiveGait | None, PassiveGait | None]], lost: float
+              ) -> tuple[str, dict[str, float]]:
+    """How the long-period gait loses stability, from the first unstable gait of the sweep: an
+    explanation template and its values (the critical multiplier, real or complex)."""
+    after = next((r for r in rows if r[0] > lost and r[1] is not None), None)
+    if after is None or after[1] is None:
+        return "no one-step gait found above the slope {ours:.4f} in the sweep", {}
+    mu = complex(after[1].multipliers[np.argmax(np.abs(after[1].multipliers))])
+    kind = ("a real multiplier below -1: period doubling" if abs(mu.imag) < 1e-9 and mu.real < 0 else
+            "a real multiplier above 1" if abs(mu.imag) < 1e-9 else "a complex pair leaving the unit circle")
+    return ("at γ = {g_after:.4f}, past the limit, the largest Floquet multiplier is {mu_re:.3f}{mu_im:+.3f}i (" + kind + ")",
+            {"g_after": float(after[0]), "mu_re": mu.real, "mu_im": mu.imag})
+
+
 def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
         ) -> StudyOutput:
     out = Path(out_dir)
@@ -76,6 +90,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     axes[1].set_title("the same basin in (θ, θ')")
     figs.save(fig, "3.7", "the simplest walker's basin (γ = 0.004) against the IP's C̄_∞^x")
     lost = stability_limit(rows)
+    garcia_a = "Garcia et al. 1998 [27], as cited in App. A"
+    crossing, cross_vals = _crossing(rows, lost)
     garcia = "Garcia et al. 1998 [27] (their published fixed points), as cited in Sec. 3.3"
     g_tol, g_basis = 1e-9, "the accuracy of both computations (Garcia et al.'s digits, our 1e-12 integration)"
     claims = [
@@ -87,17 +103,15 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
               tol=g_tol, basis=g_basis, source=garcia),
         claim("sw-lp-stable", "3.3", "the long-period gait is stable at γ = 0.009 (largest |multiplier|)", None,
               lp.largest_multiplier),
-        claim("sw-loses-stability", "3.3", "slope above which the one-step (long-period) gait is unstable: Sec. 3.3 says "
-              "stable gaits exist below γ ≈ 0.019 (citing Schwab and Wisse [75])", "0.019", lost,
-              explain="the one-step gait's multiplier passes -1 at γ ≈ {ours:.4f} (period doubling, as Garcia et al. "
-                      "report); the {thesis:.3f} of [75] counts the period-doubled gaits that follow, which a one-step Newton "
-                      "search does not follow; App. A's value agrees (sw-loses-stability-A)"),
-        claim("sw-loses-stability-A", "App. A", "the same slope as App. A states it (γ <= 0.015, Garcia et al.)", "0.015", lost),
+        claim("sw-loses-stability", "App. A, 3.3", "slope above which the one-step (long-period) gait is unstable "
+              "(App. A: a stable gait for γ <= 0.015, Garcia et al.)", "0.015", lost, source=garcia_a,
+              explain=crossing + "; Sec. 3.3's 'stable periodic gaits below γ ≈ 0.019' (citing [75]) is of gaits of any "
+                      "period, which this one-step search does not compute: not compared", values=cross_vals),
         claim("sw-basin-ratio", "3.3", "basin area / area of the IP's C̄_∞^x (text 0.6%; caption: about 2%)", "0.006",
               area_ratio,
-              explain="computed with the mapping: velocity at the previous midstance from energy conservation in stance, "
-                      "step size 2 sin θ⁺ of the heel strike ({res:.0f}x{res:.0f} grid); the thesis copied and rescaled the "
-                      "basin from [75] by hand (footnote 4), and its text and caption disagree",
+              explain="our basin is computed (simulated, {res:.0f}x{res:.0f} grid) and mapped to the thesis' axes by "
+                      "energy conservation in stance and the step size 2 sin θ⁺; the thesis' basin is not computed but "
+                      "copied approximately from [75] (its footnote 4), and its text and caption give different shares",
               values={"res": float(len(b.v_axis))}),
         claim("sw-A-gait", "App. A", "μ(V_∞ \\ C_∞) for the target 'the stable gait' in the grid's area (finite-step viable minus basin)",
               None, b.viable_area - b.area),

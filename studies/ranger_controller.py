@@ -104,8 +104,11 @@ TRACKING_SETUP = {
     "steps_to_5pct_median": "median over the commands of the steps and random schedules of the steps until "
                             "|v - v_t| <= 5% v_t (commands not reached before the next one left out, counted in "
                             "unsettled)",
-    "tracking_error": "mean over runs of the mean |v - v_t| from the first step within 5% to the end",
-    "tcot": "mean over runs of the run's total cost of transport",
+    "tracking_error": "mean over the runs where it is defined (tracking_error_runs of runs: a run that fails or never "
+                      "comes within 5% has none) of the mean |v - v_t| from the first step within 5% to the end",
+    "tcot": "mean over the runs where it is defined (tcot_runs of runs: a failed run has none) of the run's total "
+            "cost of transport",
+    "failed_runs": "runs (noise-free and noisy) with a failing step",
     "max_jump": "the largest command step (up and down, 5 starts each, 40 steps before and after) in [LO, HI] "
                 "without a failure, noise-free, by bisection to 1e-3; max_jump_saturated: the whole range",
 }
@@ -136,8 +139,9 @@ def speed_tracking(controller: Any, lo: float, hi: float) -> dict[str, Any]:
             "noise_free_failures": sum(r["failures"] for r in runs if r["seed"] is None), "runs": len(runs),
             "steps_to_5pct_median": float(statistics.median(settle)) if settle else None,
             "unsettled": sum(r["unsettled"] for r in runs if r["schedule"] != "ramp"),
-            "tracking_error": float(statistics.fmean(errors)) if errors else None,
-            "tcot": float(statistics.fmean(tcots)) if tcots else None,
+            "tracking_error": float(statistics.fmean(errors)) if errors else None, "tracking_error_runs": len(errors),
+            "tcot": float(statistics.fmean(tcots)) if tcots else None, "tcot_runs": len(tcots),
+            "failed_runs": sum(bool(r["failures"]) for r in runs),
             "max_jump": float(jump), "max_jump_saturated": bool(jump >= hi - lo), "per_run": runs}
 
 
@@ -191,9 +195,13 @@ def speed_claims(tracking: dict[str, dict[str, Any]], lo: float, hi: float) -> l
             claim(f"speed-{kind}-noise-free-failures", "6.5", f"failed noise-free runs of the {kind} controller of "
                   f"(v, v_t) on the step, ramp and random schedules in [{lo:g}, {hi:g}]", None,
                   float(sum(r["failures"] for r in noise_free)), explain="{ours:.0f} of {n:g} runs failed", values={"n": len(noise_free)}),
-            claim(f"speed-{kind}-tracking-error", "6.5", f"mean |v - v_t| of the {kind} controller over its "
-                  f"{t['runs']} tracking runs (noise-free and noisy)", None, _num(t["tracking_error"]),
-                  explain="median steps to within 5 %: {s:g}", values={"s": _num(t["steps_to_5pct_median"])}),
+            claim(f"speed-{kind}-tracking-error", "6.5", f"mean |v - v_t| of the {kind} controller over the "
+                  f"{t['tracking_error_runs']} of its {t['runs']} tracking runs (noise-free and noisy) where it is defined",
+                  None, _num(t["tracking_error"]),
+                  explain="{left:.0f} runs left out ({failed:.0f} with a failing step, the others never within 5 %); "
+                          "median steps to within 5 %: {s:g}",
+                  values={"s": _num(t["steps_to_5pct_median"]), "left": float(t["runs"] - t["tracking_error_runs"]),
+                          "failed": float(t["failed_runs"])}),
             claim(f"speed-{kind}-max-jump", "6.5", f"largest command step in [{lo:g}, {hi:g}] the {kind} controller "
                   "follows without a failure (noise-free)", None, float(t["max_jump"]),
                   explain="saturated at the whole range (1 = yes, a lower bound then): {sat:g}",
@@ -351,7 +359,7 @@ def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
     lo_env, hi_env = region.envelope()
     vs = np.linspace(0.05, min(0.6, ctx.c_inf.bounds[1] - 0.05), 12)
     fig, ax = plt.subplots(figsize=(6.2, 4.2), constrained_layout=True)
-    grows, peaks, faster = [], [], []
+    grows, peaks, faster, at_cap, lo_rises = [], [], [], [], []
     for k, v in enumerate(vs):
         xlo, xhi = float(np.interp(v, region.v0, lo_env)), float(np.interp(v, region.v0, hi_env))
         x = np.linspace(xlo, xhi, 30)[1:-1]
@@ -360,7 +368,10 @@ def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
         ok = np.isfinite(width)
         grows.append(bool(ok.sum() >= 2 and np.all(np.diff(width[ok]) >= -1e-9)))
         if ok.any():
-            peaks.append((x[ok][int(np.argmax(width[ok]))] - xlo) / max(xhi - xlo, 1e-12))
+            j = int(np.argmax(width[ok]))
+            peaks.append((x[ok][j] - xlo) / max(xhi - xlo, 1e-12))
+            at_cap.append(bool(abs(phi[ok][j] - ctx.model.params.p_max) <= 1e-6))
+            lo_rises.append(bool(j + 1 < ok.sum() and plo[ok][-1] > plo[ok][j] + 1e-9))
         # convergence: does some step larger than the nominal one reduce the error at least as much?
         if abs(v - ctx.gait.v) > 1e-3 and xlo <= ctx.gait.x <= xhi:
             nu_nom = float(best_relative_error(ctx.model, ctx.gait, v, ctx.gait.x))
@@ -377,7 +388,8 @@ def _bigger_steps(ctx: DesignContext) -> tuple[dict[str, float], Any]:
     return {"share": float(np.mean(grows)), "k": float(sum(grows)), "n": float(len(vs)),
             "lo": float(vs[0]), "hi": float(vs[-1]), "peak": float(np.median(peaks)) if peaks else float("nan"),
             "p_max": float(ctx.model.params.p_max), "faster": float(np.mean(faster)) if faster else float("nan"),
-            "n_faster": float(len(faster))}, fig
+            "n_faster": float(len(faster)), "at_cap": float(sum(at_cap)), "lo_rises": float(sum(lo_rises)),
+            "n_peak": float(len(at_cap))}, fig
 
 
 def _invariant_and_basin(ctx: DesignContext, ctl: Controller) -> dict[str, float]:
@@ -523,8 +535,19 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                       "ranges over [{lo:.4f}, {hi:.4f}]", values={"n": x_pts[2], "lo": x_pts[0], "hi": x_pts[1]}),
         claim("ctl-nu-x", "6.2.5", f"largest ν_x along the thesis step-size controller (ν_x < 0.62) over the {m.samples - m.nu_x_failures}"
               f" of {m.samples} velocities of C_∞ where a push-off makes the step", "0.62", m.nu_x_max, comparison="at_most",
-              tol=0, basis="an upper bound as printed", explain="at θ̇0 = {at:.4f}; with the thesis' α = {a82:.2f}: {nu82:.4f}",
-              values={"at": m.nu_x_max_at, "nu82": m82.nu_x_max, "a82": alpha_claim.thesis}),
+              tol=0, basis="an upper bound as printed",
+              explain="at θ̇0 = {at:.4f}; with the thesis' α = {a82:.2f}: {nu82:.4f}; the {k:.0f} samples where ν_x is "
+                      "undefined are counted in ctl-nu-x-undefined",
+              values={"at": m.nu_x_max_at, "nu82": m82.nu_x_max, "a82": alpha_claim.thesis, "k": m.nu_x_failures}),
+        claim("ctl-nu-x-undefined", "6.2.5", f"ν_x < 0.62 'for any velocity': velocities of C_∞ (of {m.samples} samples) "
+              "where no push-off makes the thesis step-size controller's step, so ν_x is undefined", 0,
+              float(m.nu_x_failures), explain="footnote 4 neglects the top-right corner of C̄_∞^x (ctl-fail-lo: where "
+              "the failures begin)" if m.nu_x_failures else ""),
+        claim("ctl-fail-lo", "6.2.3 fn. 4", "the failures lie in the corner footnote 4 neglects (θ̇0 > 0.81, zero leg "
+              "tension before heel strike): smallest velocity of C_∞ where the thesis controller's step fails", "0.81",
+              m.failing_lo if m.nu_failures else ctx.c_inf.bounds[1], comparison="at_least", tol=0,
+              basis="a lower bound as printed",
+              explain="" if m.nu_failures else "no failing velocity: the upper end of C_∞"),
         claim("ctl-fail-range", "6.2.3 fn. 4", "velocities of C_∞ where the thesis controller's step fails (its curve "
               "leaves C̄_∞^x at the top-right corner; the thesis neglects it): width of the range", None,
               (m.failing_hi - m.failing_lo) if m.nu_failures else 0.0,
@@ -532,7 +555,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
               values={"k": m.nu_failures, "n": m.samples, "lo": m.failing_lo, "hi": m.failing_hi}),
         claim("ctl-nu-p", "6.2.6", f"largest ν_p along the thesis controller (ν_p < 0.72) over the {m.samples - m.nu_failures}"
               f" of {m.samples} velocities where its step succeeds", "0.72", m.nu_p_max, comparison="at_most", tol=0,
-              basis="an upper bound as printed"),
+              basis="an upper bound as printed", explain="the {k:.0f} failing samples are counted in ctl-nu-p-undefined",
+              values={"k": m.nu_failures}),
+        claim("ctl-nu-p-undefined", "6.2.6", f"ν_p < 0.72 'for any disturbance': velocities of C_∞ (of {m.samples} samples) "
+              "where the thesis controller's own step fails, so ν_p is undefined", 0, float(m.nu_failures),
+              explain="from θ̇0 = {lo:.4f} to {hi:.4f} (ctl-fail-lo, ctl-fail-range)" if m.nu_failures else "",
+              values={"lo": m.failing_lo, "hi": m.failing_hi}),
         claim("ctl-nu-p-at", "6.2.6", "velocity where ν_p is largest (≈ 0.12)", "0.12", m.nu_p_max_at,
               explain="with the thesis' α = {a82:.2f} the maximum is at θ̇0 = {at82:.4f} (ν_p {nu82:.4f})",
               values={"at82": m82.nu_p_max_at, "nu82": m82.nu_p_max, "a82": alpha_claim.thesis}),
@@ -544,18 +572,20 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
               "along the middle of C̄_1^x)", 0, db["nu_mid"], tol=1e-6, basis="the replay tolerance of the band ends"),
         claim("ctl-step-time-distance", "6.2.5", "the controller keeps at least the nominal's distance to the step-time "
               "boundary (smallest gap x − x_min(θ̇0) minus the nominal's, over the step-time-active range)", 0,
-              db["gap_excess"], comparison="at_least", tol=db["line_error"],
-              basis="how far the boundary is from the line x = α θ̇0 the argument uses",
-              explain="the smallest gap is at θ̇0 = {at:.4f}", values={"at": db["gap_at"]}),
+              db["gap_excess"], comparison="at_least", tol=0, basis="a lower bound, compared exactly",
+              explain="the smallest gap is at θ̇0 = {at:.4f}; the boundary is up to {line:.4f} from the line x = α θ̇0 the "
+                      "thesis' argument uses (a what-if, not the status: within that it would hold)",
+              values={"at": db["gap_at"], "line": db["line_error"]}),
         claim("ctl-bigger-steps", "6.2.2, 6.5", "bigger steps widen the range of viable push-offs, for slow and fast "
               "velocities alike: share of sampled velocities where the width grows with the step size", 1,
               bigger["share"], tol=0, basis="every sampled velocity",
-              explain="{k:.0f} of {n:.0f} velocities from {lo:.3f} to {hi:.3f}: the width grows with the step size until "
-                      "the largest viable push-off reaches the limit p_max = {p_max:g}, then narrows as the smallest "
-                      "viable push-off rises (its peak lies at {peak:.0%} of the band of step sizes, median over the "
-                      "velocities): larger steps help up to the push-off limit",
+              explain="{k:.0f} of {n:.0f} velocities from {lo:.3f} to {hi:.3f}; the widest push-off range lies at {peak:.0%} "
+                      "of the band of step sizes (median over the velocities); there the largest viable push-off is the "
+                      "limit p_max = {p_max:g} at {at_cap:.0f} of {n_peak:.0f} velocities, and beyond it the smallest viable "
+                      "push-off rises at {lo_rises:.0f}",
               values={"k": bigger["k"], "n": bigger["n"], "lo": bigger["lo"], "hi": bigger["hi"], "peak": bigger["peak"],
-                      "p_max": bigger["p_max"]}),
+                      "p_max": bigger["p_max"], "at_cap": bigger["at_cap"], "lo_rises": bigger["lo_rises"],
+                      "n_peak": bigger["n_peak"]}),
         claim("ctl-bigger-faster", "6.2.2, 6.5", "bigger steps converge faster: share of sampled velocities where a step "
               "larger than the nominal one reduces the error at least as much as the nominal step (best push-off)", 1,
               bigger["faster"], tol=0, basis="every sampled velocity", explain="{n:.0f} velocities (those whose band holds x*)",
@@ -580,20 +610,19 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         tol, basis, vals = noise_tol(kind)
         level = getattr(rb, f"M_{kind}")
         rule = " (a noisy push-off below zero clipped to 0)" if kind == "p" else ""
+        what_if, extra = "", {}
+        if kind == "p":   # the thesis states one M_p: the other push-off rule is a what-if, not a second claim
+            closer = "clipping" if abs(level - float(thesis_value)) <= abs(mp_fail - float(thesis_value)) else "failure"
+            what_if = ("; the thesis does not state what a noisy push-off below zero does: counted as a failure "
+                       "instead, M_p = {fail:.4f} (the thesis' value is nearer the " + closer + " rule)")
+            extra = {"fail": mp_fail}
         claims.append(claim(f"rob-M{kind}", "6.3", f"largest tolerable {'velocity step-size push-off'.split()['vxp'.index(kind)]} "
                             f"noise M_{kind}{rule} ({s.steps} steps, {s.seeds} seeds)", thesis_value, level, tol=tol, basis=basis,
-                            explain="{rel:.1%} of the nominal value; per seed: " + ", ".join(f"{{{k}:.4f}}" for k in vals),
-                            values={**vals, "rel": level / {"v": g.v, "x": g.x, "p": g.p}[kind]}))
+                            explain="{rel:.1%} of the nominal value; per seed: " + ", ".join(f"{{{k}:.4f}}" for k in vals)
+                            + what_if,
+                            values={**vals, **extra, "rel": level / {"v": g.v, "x": g.x, "p": g.p}[kind]}))
         claims.append(claim(f"rob-M{kind}-mode", "6.3", f"failure just above M_{kind} by {mode_text} (1 = yes)", 1,
                             float(mode in str(rb.failure_modes[kind]))))
-    cited = next(c.thesis for c in claims if c.id == "rob-Mp")
-    assert cited is not None
-    closer = "clip" if abs(rb.M_p - cited) <= abs(mp_fail - cited) else "fail"
-    claims.append(claim("rob-Mp-fail", "6.3", "M_p when a negative noisy push-off counts as a failure instead of being "
-                        "clipped to 0", "0.027", mp_fail, tol=5e-4 + bis, basis="printed precision and the bisection's tolerance",
-                        explain="the thesis does not state what a noisy push-off below zero does; its {thesis:.3f} is nearer the "
-                                + ("clipping" if closer == "clip" else "failure") + " rule (clipped {clip:.4f}, as failure {fail:.4f})",
-                        values={"clip": rb.M_p, "fail": mp_fail}))
     claims += [
         claim("rec-05-five", "6.3", "noise-free recovery from 0.5: within 10% of θ̇* after five steps (relative error)", "0.10",
               float(err5[1]), comparison="at_most", tol=0, basis="an upper bound as printed"),

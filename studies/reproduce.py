@@ -30,7 +30,7 @@ from .. import work
 from ..errors import GaitsynthError, check_flags, check_int
 from . import ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
 from .cache import load_cached, save_cached
-from .claims import StudyOutput
+from .claims import StudyOutput, tally
 from .report import save_study, write_report
 
 __all__ = ["STUDIES", "reproduce", "code_version", "make_executor"]
@@ -253,8 +253,8 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
         results[name] = (study, seconds, False)
         save_study(out, study, {**header, "seconds": round(seconds, 2), **done})
         save_cached(out, name, header, study, seconds)
-        n_ok = sum(c.status == "reproduced" for c in study.claims)
-        log(f"{name}: {len(study.figures)} figures, {len(study.claims)} claims ({n_ok} reproduced) "
+        n = tally(study.claims)
+        log(f"{name}: {len(study.figures)} figures, {sum(n.values())} claims ({n['reproduced']} reproduced) "
             f"in {seconds:.1f} s — {study.summary}")
 
     kind = resolve_executor(executor, len(todo))

@@ -130,8 +130,10 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                             explain="M/M* = {ratio:.3f} against the thesis controller's {tratio:.3f} ({gain:.2f} times its "
                             "tolerance); "
                             "random-sign simulation {sim:.4f}; α_L = {aL:.3f}, α_R = {aR:.3f}, α_p = {ap:.3f}, "
-                            "p_0 = {p0:.3f}, β_p = {bp:.3f}",
-                            values={"ratio": b.guaranteed.m / lim.M_star, "tratio": b.thesis.m / lim.M_star,
+                            "p_0 = {p0:.3f}, β_p = {bp:.3f}; {lost:.0f} of the {ev:.0f} parameter sets evaluated in the "
+                            "search lose the nominal gait without noise (scored 0, listed in the study's JSON)",
+                            values={"lost": float(b.log["nominal_lost"]), "ev": float(b.evaluations),
+                                    "ratio": b.guaranteed.m / lim.M_star, "tratio": b.thesis.m / lim.M_star,
                                     "gain": b.gain, "sim": best_simulated[kind], "aL": params["alpha_left"],
                                     "aR": params["alpha_right"], "ap": params["alpha_p"], "p0": params["p0"],
                                     "bp": params["beta_p"]}))
@@ -178,7 +180,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                   "invariant": g.invariant.intervals.tolist()} for k, g in guaranteed.items()},
         "most_robust": {k: {"guaranteed": b.guaranteed.m, "simulated": best_simulated[k],
                             "ratio": b.guaranteed.m / limits[k].M_star, "params": b.controller.to_json()["params"],
-                            "evaluations": b.evaluations} for k, b in best.items()}}
+                            "evaluations": b.evaluations, "nominal_lost": b.log["nominal_lost"],
+                            "nominal_lost_params": b.log["nominal_lost_params"]} for k, b in best.items()}}
     arrays = {f"kernel_m_{k}": np.array([e.m for e in v.evaluations]) for k, v in limits.items()}
     return StudyOutput("robust", "Sec. 2.2.2 (extension): the robustness limit", summary, list(figures), claims,
                        arrays, meta, checks)

@@ -474,10 +474,13 @@ def _chapter4(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
               ct.sets[2].measure / c_inf_measure),
         claim("lipt-v1-vinf", "4.2.4", "V_1 = V_∞ with t_st >= 0.5 (n at which V_n stops changing)", 1,
               float(v_lt.converged_at if v_lt.converged_at is not None else np.nan)),
-        claim("lipt-vinf-max", "4.2.4", "largest viable velocity = the bound 4.23 ≈ 1.27", "1.27", v_lt.infinity.bounds[1]),
+        claim("lipt-vinf-max", "4.2.4", "largest viable velocity = the bound 4.23 ≈ 1.27", "1.27", v_lt.infinity.bounds[1],
+              same_as="lipt-bound", explain="V_∞'s end from the viable sets, {d:.1e} from lipt-bound's C_∞ end",
+              values={"d": v_lt.infinity.bounds[1] - hi_est}),
     ]
     ip_m = IP2D(t_min=0.5, x_max=2 * xm)
     c_ipm = R.controllable(ip_m, 0.3)
+    lim_end = R.controllable(IP_LIMITED, 0.3).infinity.bounds[1]     # Sec. 3.2.5's sequence (lim-cinf-max)
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
     plot_sets(axes[0], c_ipm, state_label=IP_LABEL)
     axes[0].set_title("(a) IP")
@@ -494,7 +497,9 @@ def _chapter4(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
     save(fig, "4.7", "IP vs LIP controllability with matched constraints")
     claims += [
         claim("ipvlip-ip-max", "4.3.1", "largest ∞-step controllable IP velocity with t_st >= 0.5, x_st <= 1.33 (≈ 0.84)",
-              "0.84", c_ipm.infinity.bounds[1]),
+              "0.84", c_ipm.infinity.bounds[1], same_as="lim-cinf-max",
+              explain="the end with p <= 0.25, t_st >= 0.5 (lim-cinf-max) differs by {d:.1e}: the two models share only "
+                      "the step-time limit", values={"d": c_ipm.infinity.bounds[1] - lim_end}),
         claim("ipvlip-ratio", "4.3.1", "the LIP recovers from about 50% larger velocities than the IP (ratio of the C_∞ ends)",
               "1.5", hi_est / c_ipm.infinity.bounds[1]),
     ]
@@ -778,8 +783,8 @@ def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: Regio
         claim("sweep-cinf-lip", "4.2.4", "the same for the LIP with t_st >= 0.5: largest distance between the limits "
               "of the C_∞ ends", 0, lt_spread, tol=5e-3, basis="the extrapolated limit's accuracy (lipt-bound-closed-form)"),
         claim("sweep-two-step-ip", "5.1", "two steps are almost everything for targets <= 0.8 (IP): the smallest "
-              "μ(C_2)/μ(C_∞) over the targets; the thesis' smallest accepted share is 0.65 (Sec. 4.2.4)", "0.65",
-              min(ip_ratio[t] for t in below), comparison="at_least", tol=0, basis="a lower bound",
+              "μ(C_2)/μ(C_∞) over the targets (the thesis gives a share only for the target 0.3, ip-c2-max, and "
+              "'most target speeds' without a number)", None, min(ip_ratio[t] for t in below),
               explain="ratios " + ", ".join(f"{t:g}: {{r{k}:.3f}}" for k, t in enumerate(below)),
               values={f"r{k}": ip_ratio[t] for k, t in enumerate(below)}),
         claim("sweep-two-step-lip", "5.1", "the same for the LIP with t_st >= 0.5: the smallest μ(C_2)/μ(C_∞) over the targets",

@@ -37,7 +37,12 @@ from ..regions.one_step import DEFAULT_CAPS
 from ..regions.sets import IntervalSet
 from ..results import Result
 
-__all__ = ["GuaranteeSettings", "GuaranteedTolerance", "guaranteed_tolerance", "closed_loop_invariant"]
+__all__ = ["GuaranteeSettings", "GuaranteedTolerance", "guaranteed_tolerance", "closed_loop_invariant", "NominalLost"]
+
+
+class NominalLost(GaitsynthError):
+    """The controller's closed loop does not keep the nominal state even without noise (its
+    guaranteed tolerance is 0: no noise at all is tolerated)."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -266,7 +271,7 @@ def guaranteed_tolerance(model: StepModel, controller: Any, kind: str, nominal: 
 
     ok0, mask0 = holds(0.0)
     if not ok0:
-        raise GaitsynthError("the controller's closed loop does not keep the nominal state even without noise")
+        raise NominalLost("the controller's closed loop does not keep the nominal state even without noise")
     if s.bracket is not None:
         hi = s.bracket
     elif kind == "v":

@@ -23,7 +23,7 @@ from ..models.noise import PushoffRule
 from ..results import Result
 from .controllers import Controller
 from .design import DesignContext, thesis_controller
-from .guaranteed import GuaranteedTolerance, GuaranteeSettings, guaranteed_tolerance
+from .guaranteed import GuaranteedTolerance, GuaranteeSettings, NominalLost, guaranteed_tolerance
 
 __all__ = ["MostRobustSettings", "MostRobust", "most_robust_controller", "PARAMETER_BOX"]
 
@@ -67,7 +67,10 @@ class MostRobustSettings:
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class MostRobust(Result):
     """The most robust controller found for one noise kind, with the thesis controller's
-    tolerance for comparison and the number of closed-loop evaluations."""
+    tolerance for comparison and the number of closed-loop evaluations.  ``log["nominal_lost"]``
+    counts the evaluated parameters whose closed loop loses the nominal gait without noise (scored
+    0: no noise is tolerated), ``log["nominal_lost_params"]`` lists them with the reason; any
+    other error of an evaluation propagates."""
 
     kind: str
     pushoff: str
@@ -127,6 +130,10 @@ def most_robust_controller(ctx: DesignContext, kind: str, *, pushoff: PushoffRul
     base = thesis_controller(ctx)
     model, nominal = ctx.model, ctx.gait.v
     count = 0
+    start = np.array([base.step.alpha_left, base.step.alpha_right, base.push.alpha_p, base.push.p0, base.push.beta_p])
+    lo = np.array([b[0] for b in PARAMETER_BOX.values()])
+    hi = np.array([b[1] for b in PARAMETER_BOX.values()])
+    lost: list[dict[str, Any]] = []
 
     def tolerance(theta: np.ndarray, gs_settings: GuaranteeSettings) -> float:
         nonlocal count
@@ -134,12 +141,10 @@ def most_robust_controller(ctx: DesignContext, kind: str, *, pushoff: PushoffRul
         try:
             return guaranteed_tolerance(model, _controller(base, theta), kind, nominal, pushoff=pushoff,
                                         settings=gs_settings).m
-        except GaitsynthError:          # the loop loses the nominal gait even without noise
+        except NominalLost as e:       # no noise at all is tolerated: 0, recorded; any other error propagates
+            lost.append({"params": dict(zip(PARAMETER_BOX, np.clip(theta, lo, hi).tolist())), "reason": str(e)})
             return 0.0
 
-    start = np.array([base.step.alpha_left, base.step.alpha_right, base.push.alpha_p, base.push.p0, base.push.beta_p])
-    lo = np.array([b[0] for b in PARAMETER_BOX.values()])
-    hi = np.array([b[1] for b in PARAMETER_BOX.values()])
     starts = [start]
     if s.samples:
         sample = lo + (hi - lo) * stats.qmc.LatinHypercube(d=len(lo), seed=s.seed).random(s.samples)
@@ -157,7 +162,8 @@ def most_robust_controller(ctx: DesignContext, kind: str, *, pushoff: PushoffRul
     thesis = guaranteed_tolerance(model, base, kind, nominal, pushoff=pushoff, settings=s.final)
     if final.m < thesis.m:       # the coarse search's winner is worse on the fine partition
         ctl, final = base, thesis
-    log = {"seconds": round(time.perf_counter() - t0, 3), "search_best": best, "starts": len(starts)}
+    log = {"seconds": round(time.perf_counter() - t0, 3), "search_best": best, "starts": len(starts),
+           "nominal_lost": len(lost), "nominal_lost_params": lost}
     return MostRobust(kind=kind, pushoff=pushoff, controller=ctl, guaranteed=final, thesis=thesis,
                       evaluations=count, settings=s, log=log)
 
