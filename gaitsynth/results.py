@@ -26,6 +26,7 @@ import numpy as np
 
 from .errors import GaitsynthError
 from .io import atomic_write_bytes, atomic_write_text
+from .provenance import provenance
 
 __all__ = ["Result", "ModelSpec", "encode", "decode", "same", "load"]
 
@@ -307,7 +308,8 @@ class Result:
         return obj
 
     def save(self, path: str | Path) -> Path:
-        """Write ``<path>.json`` (metadata, scalars, the gaitsynth version) and ``<path>.npz``
+        """Write ``<path>.json`` (metadata, scalars, the gaitsynth version and commit,
+        :mod:`gaitsynth.provenance`) and ``<path>.npz``
         (the arrays), each atomically; returns the JSON path."""
         jpath, npath = _paths(path)
         arrays: dict[str, np.ndarray] = {}
@@ -315,7 +317,8 @@ class Result:
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy stub: **kwds vs allow_pickle
         atomic_write_bytes(npath, buf.getvalue())
-        doc = {"gaitsynth": _version(), "type": type(self).__name__,
+        code = provenance()
+        doc = {"gaitsynth": _version(), "commit": code.commit, "dirty": code.dirty, "type": type(self).__name__,
                "saved": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
                "arrays": npath.name, "data": data}
         atomic_write_text(jpath, json.dumps(doc, indent=1, allow_nan=False) + "\n")

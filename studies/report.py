@@ -41,6 +41,12 @@ def _tolerance(c: Claim) -> str:
     return "—" if c.tolerance is None else f"{c.tolerance:.2g} ({c.basis})"
 
 
+def _commit(header: dict[str, Any]) -> str:
+    """The commit of the code as the report's head names it (gaitsynth.provenance)."""
+    commit = header.get("commit")
+    return "unknown" if not commit else str(commit) + (" (modified)" if header.get("dirty") else "")
+
+
 def _status(c: Claim) -> str:
     return f"same as {c.same_as}" if c.same_as is not None else c.status
 
@@ -93,7 +99,7 @@ def write_report(out: Path, studies: list[StudyOutput], header: dict[str, Any]) 
     failed_checks = [c.id for c in checks if not c.passed]
     md = ["# gaitsynth reproduction report", "",
           f"Thesis: *Using controllability of simple models to generate maximally robust walking-robot "
-          f"controllers* (Zaytsev).  gaitsynth {header.get('version')} (commit {header.get('commit') or 'unknown'}), "
+          f"controllers* (Zaytsev).  gaitsynth {header.get('version')} (commit {_commit(header)}), "
           f"mode: {header.get('mode')}, {header.get('seconds', 0):.0f} s.", "",
           f"**Claims: {sum(counts.values())} distinct** — {counts['reproduced']} reproduced, {counts['differs']} differ "
           f"(each explained below), {counts['new']} new; {refs} second statements of a claimed quantity are listed "
@@ -143,7 +149,7 @@ def _html(out: Path, studies: list[StudyOutput], counts: dict[str, int], header:
            "img{max-width:100%;border:1px solid #eee}figure{margin:1.5em 0}figcaption{font-size:0.9em;color:#555}")
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>gaitsynth report</title><style>{css}</style></head><body>",
              "<h1>gaitsynth reproduction report</h1>",
-             f"<p>gaitsynth {e(str(header.get('version')))}, commit {e(str(header.get('commit') or 'unknown'))}, "
+             f"<p>gaitsynth {e(str(header.get('version')))}, commit {e(_commit(header))}, "
              f"mode {e(str(header.get('mode')))}, {header.get('seconds', 0):.0f} s.</p>",
              f"<p><b>{sum(counts.values())} claims</b>: {counts['reproduced']} reproduced, {counts['differs']} differ, "
              f"{counts['new']} new (the project's own targets and second statements of a claimed quantity "

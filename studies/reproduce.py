@@ -16,7 +16,6 @@ import functools
 import hashlib
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -28,6 +27,7 @@ from typing import Any, cast
 
 from .. import work
 from ..errors import GaitsynthError, check_flags, check_int
+from ..provenance import provenance
 from . import ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
 from .cache import load_cached, save_cached
 from .claims import StudyOutput, tally
@@ -109,12 +109,9 @@ def _header(mode: str) -> dict[str, Any]:
         version = metadata.version("gaitsynth")
     except metadata.PackageNotFoundError:
         version = "unknown"
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        commit = None
-    return {"version": version, "commit": commit, "mode": mode, "code_version": code_version()}
+    code = provenance()      # the build's record, else git in the checkout
+    return {"version": version, "commit": code.commit, "dirty": code.dirty, "commit_source": code.source,
+            "mode": mode, "code_version": code_version()}
 
 
 def _run_study(name: str, out: str, quick: bool, progress: Callable[[str], None] | None = None,
