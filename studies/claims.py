@@ -15,7 +15,9 @@ status that follows from the numbers and the claim's stated comparison, never se
   comparison is kept in ``widened`` and reported in the explanation as a what-if.
 * One quantity, one claim: a second statement of the thesis of the same quantity is a reference
   (``same_as``: the id of the claim that carries the status); its status is ``"same"`` and it
-  is not counted.  :func:`audit` finds two claims with the same computed value that do not say so.
+  is not counted.  :func:`audit` finds two claims with the same computed value that do not say so;
+  a value known only on a lattice (``resolution``: a bisection's tolerance, 1/N of a rate over N
+  runs) may meet another on it by chance, which is no sign of one quantity.
 * ``kind="project"``: a target of this project (an issue's bar, a timing of this machine), not
   a statement of the thesis; reported in a table of its own, outside the thesis tally
   (:func:`tally`).
@@ -38,7 +40,7 @@ Comparison = Literal["equal", "at_most", "at_least"]
 Kind = Literal["thesis", "project"]
 TALLY = ("reproduced", "differs", "new")
 """The statuses counted in the thesis tally (a ``"same"`` reference is not counted)."""
-SAME_VALUE_RTOL = 1e-5
+SAME_VALUE_RTOL = 2e-5
 """Two non-integral computed values this close (relative) are one quantity (:func:`audit`)."""
 COMPARISON_TEXT = {"equal": "= {thesis} ± {tol}", "at_most": "<= {thesis} + {tol}", "at_least": ">= {thesis} - {tol}"}
 
@@ -108,6 +110,7 @@ class Claim:
     same_as: str | None = None
     bound: bool = False
     widened: Widened | None = None
+    resolution: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -137,7 +140,7 @@ def claim(id: str, section: str, description: str, thesis: str | int | None, our
           tol: float | None = None, basis: str | None = None, rel: bool = False,
           comparison: Comparison = "equal", explain: str = "", values: dict[str, float] | None = None,
           source: str = "thesis", bound: bool = False, same_as: str | None = None,
-          kind: Kind = "thesis") -> Claim:
+          kind: Kind = "thesis", resolution: float | None = None) -> Claim:
     """Build a claim whose status follows from the numbers (module docstring).
 
     Parameters
@@ -155,6 +158,9 @@ def claim(id: str, section: str, description: str, thesis: str | int | None, our
         The id of the claim that carries this quantity's status (a second statement of it).
     kind : {"thesis", "project"}
         ``"project"``: a target of this project, outside the thesis tally.
+    resolution : float, optional
+        The spacing of the lattice the value is known on (a bisection's tolerance, 1/N of a share
+        of N runs or cells): two such values may agree by chance (:func:`audit`).
     """
     ours_f = float(ours)
     if isinstance(thesis, bool):
@@ -198,7 +204,8 @@ def claim(id: str, section: str, description: str, thesis: str | int | None, our
     return Claim(id=id, section=section, description=description, thesis=value, thesis_text=text, ours=ours_f,
                  comparison=comparison, tolerance=tolerance, basis=why, status=status,
                  explanation=template.format(**vals), template=template, values=vals, source=source,
-                 kind=kind, same_as=same_as, bound=bound, widened=widened)
+                 kind=kind, same_as=same_as, bound=bound, widened=widened,
+                 resolution=None if resolution is None else float(resolution))
 
 
 def why_text(basis: str) -> str:
@@ -230,7 +237,8 @@ def audit(claims: list[Claim]) -> list[str]:
     """What the claims machinery forbids, as messages (none when the table is sound).
 
     * two claims whose non-integral computed values agree to :data:`SAME_VALUE_RTOL` unless one
-      is a ``same_as`` reference to the other (or both to a third);
+      is a ``same_as`` reference to the other (or both to a third), or one of the values is known
+      only on a lattice coarser than that (``resolution``);
     * a ``same_as`` naming no claim, or a claim that is itself a reference;
     * a status decided by a tolerance wider than the printed precision (half a unit of an exact
       value) without ``bound`` (the thesis' own bound);
@@ -254,8 +262,10 @@ def audit(claims: list[Claim]) -> list[str]:
             problems.append(f"{c.id}: a project target ({c.source}) in the thesis tally")
     values = [(c.ours, c.id) for c in claims if math.isfinite(c.ours) and not _integral(c.ours)]
     values.sort()
+    spacing = {c.id: getattr(c, "resolution", None) or 0.0 for c in claims}
     for (a, ia), (b, ib) in zip(values, values[1:]):
-        if abs(a - b) <= SAME_VALUE_RTOL * max(abs(a), abs(b)) and root[ia] != root[ib]:
+        window = SAME_VALUE_RTOL * max(abs(a), abs(b))
+        if abs(a - b) <= window and root[ia] != root[ib] and max(spacing[ia], spacing[ib]) <= window:
             problems.append(f"{ia} and {ib} share the computed value {a:.7g} without same_as")
     return problems
 

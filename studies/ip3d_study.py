@@ -184,7 +184,8 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
              "{steps:.0f} steps; noisy runs recovered: explicit {en:.0f}, MPC {mn:.0f} of {trials:.0f})")
     claims = [claim("e-explicit-success", "6.5", f"explicit 3D controller (x, z, p)(γ, v): success rate, goal "
                     f"{EXPLICIT_GOAL.label()} (grid and noisy runs; back within 5% and staying)", None,
-                    explicit.success_rate, explain="{n:.0f} table nodes, {ls:.0f} from least-squares plans",
+                    explicit.success_rate, resolution=1 / (proto.grid ** 2 + proto.trials),
+                    explain="{n:.0f} table nodes, {ls:.0f} from least-squares plans",
                     values={"n": float(ctl.mode.size), "ls": float((ctl.mode == 2).sum())})]
     if 2 in mpcs:
         ref = mpcs[2].success_map.ravel()
@@ -204,7 +205,8 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
                         values={"med": explicit.solve_ms_median, "n": float(explicit.solves)}))
     for h, ev in mpcs.items():
         claims.append(claim(f"e-mpc-upright-{h}-success", "5", f"{h}-step MPC success rate, goal "
-                            f"{EXPLICIT_GOAL.label()} (the explicit controller's runs)", None, ev.success_rate))
+                            f"{EXPLICIT_GOAL.label()} (the explicit controller's runs)", None, ev.success_rate,
+                            resolution=1 / (ev.settings.grid ** 2 + ev.settings.trials)))
     by_h = {ev.horizon: ev for ev in heading_evals}
     if 2 in by_h and 3 in by_h:
         two, three = by_h[2].success_map.ravel(), by_h[3].success_map.ravel()
@@ -400,7 +402,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         ratio = g.area(2) / g.area(s.n_max) if g.area(s.n_max) > 0 else math.nan
         claims.append(claim(f"e-two-step-{goal.kind}", "5.1, App. E",
                             f"two steps in 3D: the share of C_{s.n_max} covered by C_2 (μ(C_2)/μ(C_{s.n_max})), goal "
-                            f"{goal.label()}", None, ratio,
+                            f"{goal.label()}", None, ratio, resolution=1 / max(1, int(g.mask(s.n_max).sum())),
                             explain="the thesis' planar finding μ(C_2) ≈ μ(C_∞) tested on the 3D IP; grid method "
                                     "({cells:.0f} cells of C_{n}), C_{n} standing for C_∞",
                             values={"cells": float(g.mask(s.n_max).sum()), "n": float(s.n_max)}))
@@ -439,6 +441,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claims.append(claim(f"e-mpc-{ev.horizon}-success", "5", f"{ev.horizon}-step MPC success rate (grid and noisy "
                             "runs; success: back within 5% of the goal and staying there to the end of the run)", None,
                             ev.success_rate, explain="{runs:.0f} runs of {steps:.0f} steps",
+                            resolution=1 / (ev.settings.grid ** 2 + ev.settings.trials),
                             values={"runs": float(ev.settings.grid ** 2 + ev.settings.trials),
                                     "steps": float(ev.settings.steps)}))
     explicit_claims, explicit_meta = explicit_against_mpc(model, s, evals, figs, progress, executor,

@@ -95,6 +95,8 @@ NOISE = (0.02, 0.01, 0.01)
 M_v = 0.092, M_x = 0.082, M_p = 0.027."""
 
 SEEDS = (0, 1, 2)
+MAX_JUMP_TOL = 1e-3
+"""The bisection tolerance of the largest command step (``max_jump``)."""
 
 TRACKING_SETUP = {
     "schedules": {"steps": "LO, HI, (LO+HI)/2, LO, 40 steps each", "ramp": "30 steps at LO, 60 up to HI, 30 at HI, "
@@ -134,7 +136,7 @@ def speed_tracking(controller: Any, lo: float, hi: float) -> dict[str, Any]:
                 errors.append(r.tracking_error)
             if math.isfinite(r.tcot):
                 tcots.append(r.tcot)
-    jump = max_jump(model, controller, lo, hi)
+    jump = max_jump(model, controller, lo, hi, tol=MAX_JUMP_TOL)
     return {"failures": sum(r["failures"] for r in runs),
             "noise_free_failures": sum(r["failures"] for r in runs if r["seed"] is None), "runs": len(runs),
             "steps_to_5pct_median": float(statistics.median(settle)) if settle else None,
@@ -205,7 +207,7 @@ def speed_claims(tracking: dict[str, dict[str, Any]], lo: float, hi: float) -> l
             claim(f"speed-{kind}-max-jump", "6.5", f"largest command step in [{lo:g}, {hi:g}] the {kind} controller "
                   "follows without a failure (noise-free)", None, float(t["max_jump"]),
                   explain="saturated at the whole range (1 = yes, a lower bound then): {sat:g}",
-                  values={"sat": float(t["max_jump_saturated"])}),
+                  values={"sat": float(t["max_jump_saturated"])}, resolution=MAX_JUMP_TOL),
         ]
     return out
 
@@ -511,6 +513,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     bigger, fig_big = _bigger_steps(ctx)
     save(fig_big, "6.5-bigger-steps", "larger steps widen the range of viable push-offs (Sec. 6.2.2, 6.5)")
     sets = _invariant_and_basin(ctx, ctl)
+    invariant_is_basin = math.isclose(sets["invariant_fraction"], sets["basin_fraction"], rel_tol=1e-9)
     progress("the target speed as an axis (Sec. 6.5)")
     plane_seqs: list[Any] = []
     plane, fig_plane = target_plane(quick, plane_seqs)
@@ -601,7 +604,9 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claim("ctl-basin", "2.5.3", "basin of attraction of the thesis controller as a fraction of μ(C_∞)", None,
               sets["basin_fraction"]),
         claim("ctl-invariant", "2.5.3", "invariant set of the thesis controller as a fraction of μ(V_∞) (= μ(C_∞) for Ranger)",
-              None, sets["invariant_fraction"]),
+              None, sets["invariant_fraction"], same_as="ctl-basin" if invariant_is_basin else None,
+              explain="the invariant set is the basin here ({d:.1e} apart in measure)" if invariant_is_basin else "",
+              values={"d": sets["invariant_fraction"] - sets["basin_fraction"]}),
         claim("ctl-push-margin", "6.2.6", "smallest margin of u_p inside the viable push-offs V̄^p_{u_x}", None, m.push_margin_min),
     ]
     for kind, thesis_value, mode, mode_text in (("v", "0.092", NEGATIVE_VELOCITY, "negative velocity"),
@@ -620,7 +625,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                             f"noise M_{kind}{rule} ({s.steps} steps, {s.seeds} seeds)", thesis_value, level, tol=tol, basis=basis,
                             explain="{rel:.1%} of the nominal value; per seed: " + ", ".join(f"{{{k}:.4f}}" for k in vals)
                             + what_if,
-                            values={**vals, **extra, "rel": level / {"v": g.v, "x": g.x, "p": g.p}[kind]}))
+                            values={**vals, **extra, "rel": level / {"v": g.v, "x": g.x, "p": g.p}[kind]}, resolution=bis))
         claims.append(claim(f"rob-M{kind}-mode", "6.3", f"failure just above M_{kind} by {mode_text} (1 = yes)", 1,
                             float(mode in str(rb.failure_modes[kind]))))
     claims += [
@@ -635,14 +640,15 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claim("rec-tcot-05", "6.3", "10-step TCOT of the recovery from 0.5", "0.093", float(rec.tcot[1]),
               explain="with the thesis' α = {a82:.2f}: {t82:.4f}", values={"t82": float(rec82.tcot[1]), "a82": alpha_claim.thesis}),
         claim("rec-mx-001", "6.3", f"tolerable step-size noise recovering from 0.01 ({K} runs of 10 steps)", "0.058", mx_001,
-              tol=5e-4 + bis, basis="printed precision and the bisection's tolerance"),
+              tol=5e-4 + bis, basis="printed precision and the bisection's tolerance", resolution=bis),
         claim("rec-mx-07", "6.3", f"recovering from 0.7: every m_x <= M_x is tolerable ({K} runs of 10 steps)", "0.082", mx_07,
-              comparison="at_least", tol=5e-4 + bis, basis="a lower bound, to the printed precision and the bisection's tolerance"),
+              comparison="at_least", tol=5e-4 + bis, basis="a lower bound, to the printed precision and the bisection's tolerance",
+              resolution=bis),
         *[claim(f"rec-m{kind}-{str(v0).replace('.', '')}", "6.3",
                 f"recovering from {v0}: every m_{kind} <= M_{kind} is tolerable (the largest with all {K} runs of 10 steps "
                 "returning)", {"v": "0.092", "p": "0.027"}[kind], level, comparison="at_least", tol=5e-4 + bis,
                 basis="a lower bound, to the printed precision and the bisection's tolerance",
-                explain="our M_" + kind + " = {M:.4f}", values={"M": getattr(rb, f"M_{kind}")})
+                explain="our M_" + kind + " = {M:.4f}", values={"M": getattr(rb, f"M_{kind}")}, resolution=bis)
           for (v0, kind), level in rec_levels.items()],
         *target_claims(plane),
         *speed_claims(tracking, float(plane.targets[0]), float(plane.targets[-1])),

@@ -101,8 +101,11 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         lim, g, sim = limits[key], guaranteed[key], simulated[key]
         label = {"v": "velocity noise m_v (6.15a)", "x": "step-size noise m_x (6.15b)",
                  "p": "push-off noise m_p (6.15c)"}[kind] + ("" if rule == "clip" or kind != "p" else ", negative push-off fails")
+        first = _key(kind, "clip")          # the other push-off rule giving the same limit is a what-if of it
+        same = f"robust-Mstar-{first}" if key != first and limits[first].M_star == lim.M_star else None
         claims.append(claim(f"robust-Mstar-{key}", "2.2.2", f"robustness limit M* (K(m) non-empty) for {label}", None,
-                           lim.M_star, explain="bracket {lo:.5f}..{hi:.5f} (the grid resolves the noise to {res:.4f}); "
+                           lim.M_star, resolution=lim.bracket[1] - lim.bracket[0], same_as=same,
+                           explain="bracket {lo:.5f}..{hi:.5f} (the grid resolves the noise to {res:.4f}); "
                            "K(M*) spans {klo:.4f}..{khi:.4f}; {evals:.0f} kernels ({undecided:.0f} undecided) on "
                            "{n:.0f} grid states",
                            values={"lo": lim.bracket[0], "hi": lim.bracket[1], "evals": float(len(lim.evaluations)),
@@ -110,12 +113,14 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                    "res": float(lim.log.get("noise_resolution", float("nan"))),
                                    "klo": _ends(lim.kernel())[0], "khi": _ends(lim.kernel())[1]}))
         nominal_limit = lim.M_star_nominal if lim.M_star_nominal is not None else float("nan")
+        nominal_same = (same or f"robust-Mstar-{key}") if nominal_limit == lim.M_star else None
         claims.append(claim(f"robust-Mstar-nominal-{key}", "2.2.2",
                             f"largest {label} whose kernel still holds the nominal gait", None, nominal_limit,
-                            explain="nominal θ̇* = {v:.2f}", values={"v": nominal}))
+                            explain="nominal θ̇* = {v:.2f}", values={"v": nominal}, same_as=nominal_same,
+                            resolution=(lim.bracket_nominal[1] - lim.bracket_nominal[0]) if lim.bracket_nominal else None))
         claims.append(claim(f"robust-thesis-guaranteed-{key}", "6.3",
                             f"thesis controller's guaranteed tolerance to {label} (closed-loop robust invariant set)",
-                            None, g.m, explain="random-sign simulation {sim:.4f}; M/M* = {ratio:.3f}, "
+                            None, g.m, resolution=g.bracket[1] - g.bracket[0], explain="random-sign simulation {sim:.4f}; M/M* = {ratio:.3f}, "
                             "simulated/M* = {sratio:.3f}; invariant set at it spans {ilo:.4f}..{ihi:.4f}",
                             values={"sim": sim, "ratio": g.m / lim.M_star, "sratio": sim / lim.M_star,
                                     "ilo": _ends(g.invariant)[0], "ihi": _ends(g.invariant)[1]}))
@@ -127,6 +132,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claims.append(claim(f"robust-best-guaranteed-{kind}", "new",
                             f"guaranteed tolerance to m_{kind} of the most robust controller of the thesis family "
                             "(6.10 + 6.12 tuned for it)", None, b.guaranteed.m,
+                            resolution=b.guaranteed.bracket[1] - b.guaranteed.bracket[0],
                             explain="M/M* = {ratio:.3f} against the thesis controller's {tratio:.3f} ({gain:.2f} times its "
                             "tolerance); "
                             "random-sign simulation {sim:.4f}; α_L = {aL:.3f}, α_R = {aR:.3f}, α_p = {ap:.3f}, "

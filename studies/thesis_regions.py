@@ -822,9 +822,15 @@ def _stones(R: _Runner, save: Callable[[Any, str, str], None], flat: RegionSeque
     cross = np.array([not res.region(n_max, j).intersection(IntervalSet([first])).is_empty for j in range(slices)])
     share = float((cross & in_flat).sum() / max(1, in_flat.sum()))
     a: dict[str, float] = dict(res.agreement) if res.agreement is not None else {"grid_only": math.nan, "agree": 0, "nlp_only": 0}
+    def same_area(n: int) -> str | None:     # C_n = C_{n-1}: one area, the later n a reference to the first
+        k = n
+        while k > 1 and res.area(k - 1) == res.area(n):
+            k -= 1
+        return f"stones-area-c{k}" if k < n else None
+
     claims = [claim(f"stones-area-c{n}", "2.5.1 iii", f"μ(C_{n}) of crossing {STONES_TERRAIN} in the (s, v) plane "
                     f"(Ranger, speed {target:.3g} on the far stone; s in [{res.s_range[0]:g}, {res.s_range[1]:g}])",
-                    None, res.area(n)) for n in range(1, n_max + 1)]
+                    None, res.area(n), same_as=same_area(n)) for n in range(1, n_max + 1)]
     claims.append(claim("stones-cross-share", "2.5.2 iv", f"share of the flat C_∞ speed slices from which some foot "
                         f"position on the first stone crosses within {n_max} steps", None, share,
                         explain="{k:.0f} of {m:.0f} slices", values={"k": float((cross & in_flat).sum()),

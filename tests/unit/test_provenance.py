@@ -10,6 +10,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+
 from gaitsynth.provenance import git_provenance, provenance
 
 ROOT = Path(__file__).resolve().parents[2]
