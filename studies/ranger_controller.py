@@ -560,8 +560,10 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
               f" of {m.samples} velocities where its step succeeds", "0.72", m.nu_p_max, comparison="at_most", tol=0,
               basis="an upper bound as printed", explain="the {k:.0f} failing samples are counted in ctl-nu-p-undefined",
               values={"k": m.nu_failures}),
+        # where no push-off makes the step the controller's own fails too: equal counts are the same samples
         claim("ctl-nu-p-undefined", "6.2.6", f"ν_p < 0.72 'for any disturbance': velocities of C_∞ (of {m.samples} samples) "
               "where the thesis controller's own step fails, so ν_p is undefined", 0, float(m.nu_failures),
+              same_as="ctl-nu-x-undefined" if m.nu_failures == m.nu_x_failures else None,
               explain="from θ̇0 = {lo:.4f} to {hi:.4f} (ctl-fail-lo, ctl-fail-range)" if m.nu_failures else "",
               values={"lo": m.failing_lo, "hi": m.failing_hi}),
         claim("ctl-nu-p-at", "6.2.6", "velocity where ν_p is largest (≈ 0.12)", "0.12", m.nu_p_max_at,

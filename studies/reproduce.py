@@ -107,8 +107,8 @@ def code_version() -> str:
 def _header(mode: str) -> dict[str, Any]:
     try:
         version = metadata.version("gaitsynth")
-    except metadata.PackageNotFoundError:
-        version = "unknown"
+    except metadata.PackageNotFoundError:      # run from a checkout, not installed
+        from .. import __version__ as version
     code = provenance()      # the build's record, else git in the checkout
     return {"version": version, "commit": code.commit, "dirty": code.dirty, "commit_source": code.source,
             "mode": mode, "code_version": code_version()}

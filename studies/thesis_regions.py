@@ -333,6 +333,10 @@ def _chapter3(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
     k_ex = int(beyond[np.argmax(gap[beyond])]) if len(beyond) else 0
     p_witness = _extended(c03, "p", -1).witnesses
     x_ex = float(p_witness[k_ex, 0, 1, 1]) if p_witness is not None else float("nan")
+    ex_state, ex_control = [[float(v[k_ex])]], [[x_ex, float(top_p[k_ex])]]
+    feasible_ex = float(bool(np.isfinite(x_ex) and ip.step(ex_state, ex_control, tol=ACTIVE_TOL).ok[0]))
+    g_ex = ip.constraint_values(ex_state, ex_control)[0] if np.isfinite(x_ex) else np.full(len(ip.rows), np.nan)
+    active_ex = ", ".join(n for n, g in zip(ip.row_names, g_ex) if abs(g) <= ACTIVE_TOL) or "none"
     claims = [
         claim("ip-c1x-0.4-lo", "3.2.2", "smallest one-step step size at θ̇0 = 0.4 (target 0.3)", "0.56", lo04),
         claim("ip-c1x-0.4-hi", "3.2.2", "largest one-step step size at θ̇0 = 0.4 (target 0.3)", "1.39", hi04),
@@ -355,12 +359,12 @@ def _chapter3(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
         claim("ip-3.21-range", "3.2.3 / C.2",
               "3.21 is the top of C̄_∞^p for all 0 < θ̇0 < 1 (largest excess of the true top over 3.21)", 0,
               float(np.nanmax(gap[inside])), tol=1e-6, basis="the NLP's boundary accuracy (convergence tolerance 1e-6)",
-              explain="above θ̇0 ≈ {first:.3f} the top of C̄_∞^p is not the corner of zero leg tension before and after heel "
-                      "strike (3.21): a smaller step with both the flight-after-push-off (3.15a) and the after-collision "
-                      "tension (3.15c) constraints active allows a harder push-off; e.g. at θ̇0 = {v_ex:.3f} the push-off "
-                      "{p_ex:.4f} (step {x_ex:.4f}) replays through the map, while 3.21 gives {p_321:.4f}",
+              explain="above θ̇0 ≈ {first:.3f} the top of C̄_∞^p is above the corner of zero leg tension before and after "
+                      "heel strike (3.21): e.g. at θ̇0 = {v_ex:.3f} the push-off {p_ex:.4f} (step {x_ex:.4f}; a feasible step "
+                      "of the map: {feasible:.0f}), while 3.21 gives {p_321:.4f}; the constraints active at that step: "
+                      + active_ex,
               values={"first": first_bad, "v_ex": float(v[k_ex]), "p_ex": float(top_p[k_ex]),
-                      "x_ex": x_ex, "p_321": float(corner[k_ex])}),
+                      "x_ex": x_ex, "p_321": float(corner[k_ex]), "feasible": feasible_ex}),
     ]
     save(sequence_figure(c03, title="Fig. 3.4: n-step controllability of the 2D IP (target 0.3)", state_label=IP_LABEL)[0],
          "3.4", "C_n, C̄_n^x, C̄_n^p of the unconstrained IP for the target 0.3 (NLP engine)")
@@ -793,6 +797,9 @@ def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: Regio
               values={f"r{k}": r for k, r in enumerate(lt_ratio.values())}),
     ]
 
+
+ACTIVE_TOL = 1e-6
+"""A constraint row |g| <= this at a boundary witness counts as active (the NLP's tolerance)."""
 
 STONES_TERRAIN = "0:0.6,0.9:1.4,1.8:inf"
 """The stepping-stone study's terrain: two stones and the far side (stone 2) beyond two gaps."""

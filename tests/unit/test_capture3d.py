@@ -52,7 +52,8 @@ def test_koolen_state_at_the_study_limits():
     assert c.areas[0] == 0 and c.a1_length == 0                 # the ICP leaves the disk before t_min
     assert c.area_inf == pytest.approx(math.pi * 0.64, rel=1e-14)  # A_∞ is every reachable foothold
     assert c.two_step_ratio == pytest.approx(c.area(2) / c.area_inf, rel=1e-15)
-    assert c.two_step_ratio == pytest.approx(0.116045208, abs=1e-8)
+    # against the definition (the footholds' chords integrated by quad), not a pinned value of ours
+    assert c.two_step_ratio == pytest.approx(quad_area(0.76, 0.8, 0.3, float(c.radii[1])) / (math.pi * 0.64), abs=1e-9)
     np.testing.assert_allclose(c.radii, [capture_radius(n, 0.8, 0.3) for n in range(c.n_max + 1)], rtol=1e-14)
     assert c.d_inf == pytest.approx(capture_radius(math.inf, 0.8, 0.3), rel=1e-14)
 

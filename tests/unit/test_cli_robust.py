@@ -16,18 +16,23 @@ def run(capsys, *argv):
 
 
 @pytest.mark.slow
-def test_robust_kernel_json_matches_the_library(capsys, tmp_path):
+def test_robust_kernel_json_agrees_with_the_boundary_nlps(capsys, tmp_path):
+    # the CLI's grid engine against an independent method: the boundary NLPs' M*_v (the robust
+    # study's check), within one grid cell of the state axis and both bisection tolerances
     code, out, _ = run(capsys, "robust-kernel", "--model", "ranger", "--noise", "v", "--engine", "grid",
                        "--tol", "1e-3", "--sim-steps", "300", "--design-resolution", "101", "--json", "-",
                        "--plot", str(tmp_path / "k.png"))
     doc = json.loads(out)
     assert code == 0 and (tmp_path / "k.png").stat().st_size > 0
     assert set(doc) >= {"noise", "M_star", "M_star_nominal", "kernel", "controllers", "solver"}
-    lib = gs.robustness_limit(gs.ranger(), "v", nominal=0.19, settings=gs.LimitSettings(engine="grid", tol=1e-3))
-    assert doc["M_star"] == lib.M_star and doc["M_star_nominal"] == lib.M_star_nominal
-    assert doc["m"] == lib.M_star / 2 and doc["kernel"] and doc["kernel"][0][0] == 0.0
+    model = gs.ranger()
+    nlp = gs.robustness_limit(model, "v", nominal=0.19, settings=gs.LimitSettings(resolution=11, tol=1e-3, sweep=0))
+    cell = float(model.state_box.hi[0]) / (401 - 1)        # the grid engine's default 401 state nodes
+    assert abs(doc["M_star"] - nlp.M_star) <= cell + 2e-3, (doc["M_star"], nlp.M_star)
+    assert doc["M_star_nominal"] <= doc["M_star"] and doc["kernel"] and doc["kernel"][0][0] == 0.0
     thesis, best = doc["controllers"]
-    assert thesis["name"] == "thesis" and thesis["ratio"] == pytest.approx(thesis["guaranteed"] / doc["M_star"])
+    # the thesis controller's guaranteed tolerance cannot exceed what any controller can (M*)
+    assert thesis["name"] == "thesis" and 0 < thesis["guaranteed"] <= doc["M_star_nominal"]
     assert best["name"] == "most_robust" and thesis["guaranteed"] <= best["guaranteed"] <= doc["M_star_nominal"]
     assert thesis["simulated"] > 0 and set(best["params"]) == {"alpha_left", "alpha_right", "alpha_p", "p0", "beta_p"}
 

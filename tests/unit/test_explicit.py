@@ -32,13 +32,32 @@ def test_the_goal_speed_is_a_node_and_the_goal_gait_is_a_fixed_point(ctl):
     assert step.next_state[0] == pytest.approx(0.0, abs=1e-6) and step.next_state[1] == pytest.approx(0.3, abs=1e-4)
 
 
-def test_the_table_is_mirror_symmetric_and_inside_the_control_box(ctl):
+def test_the_mirrored_rows_walk_as_mirror_images_on_the_ode_model(ctl):
+    """The rows γ < 0 are copied from γ > 0 (x, p even, z odd): checked against the ODE model, not
+    the table: the copied first step from (-γ, v) fails where the solved one from (γ, v) fails and
+    otherwise lands on the mirror image of its successor."""
+    checked = 0
+    for i in np.flatnonzero(ctl.gammas > 1e-12):
+        (k,) = np.flatnonzero(np.abs(ctl.gammas + ctl.gammas[i]) < 1e-12)
+        for j in range(len(ctl.speeds)):
+            if ctl.mode[i, j] == 0:
+                continue
+            v = float(ctl.speeds[j])
+            plus = MODEL.step([float(ctl.gammas[i]), v], ctl.table[i, j])
+            minus = MODEL.step([float(ctl.gammas[k]), v], ctl.table[k, j])
+            assert minus.failure == plus.failure, (i, j)
+            if plus.failure == 0:
+                assert minus.next_state[0] == pytest.approx(-plus.next_state[0], abs=1e-9)
+                assert minus.next_state[1] == pytest.approx(plus.next_state[1], abs=1e-9)
+                checked += 1
+    assert checked >= 5
+
+
+def test_the_table_is_inside_the_control_box(ctl):
     g = np.linspace(-0.3, 0.3, 13)
     v = np.linspace(0.15, 0.6, 11)
     G, V = np.meshgrid(g, v, indexing="ij")
-    U, M = ctl.evaluate(G, V), ctl.evaluate(-G, V)
-    assert np.allclose(U[..., 0], M[..., 0]) and np.allclose(U[..., 2], M[..., 2])
-    assert np.allclose(U[..., 1], -M[..., 1])
+    U = ctl.evaluate(G, V)
     assert (U >= ctl.lower - 1e-12).all() and (U <= ctl.upper + 1e-12).all()
     # the scalar path of the closed loop and the vectorised one agree
     assert np.allclose(ctl.control(0.13, 0.41), ctl.evaluate(0.13, 0.41))

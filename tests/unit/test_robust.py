@@ -410,3 +410,38 @@ def test_nlp_kernel_survives_dense_noise_inside_the_box(noise):
         ok, succ = noisy.outcomes(np.full((len(commands), 1), v), commands, interior=9)
         inside = ok & (succ[..., 0] >= lo - 1e-9).all(-1) & (succ[..., 0] <= hi + 1e-9).all(-1)
         assert inside.any(), v
+
+
+def test_the_search_records_parameters_that_lose_the_nominal_and_lets_other_errors_through(thesis, monkeypatch):
+    """A closed loop that loses the nominal gait without noise scores 0 and is recorded with its
+    parameters and reason; any other error of an evaluation is not turned into a tolerance."""
+    import gaitsynth.synthesis.most_robust as mr
+    from gaitsynth.synthesis.guaranteed import NominalLost
+    ctx, _ = thesis
+    real = mr.guaranteed_tolerance
+    calls, raised = [], []
+
+    def lossy(model, ctl, kind, nominal, **kw):
+        calls.append(ctl)
+        try:
+            if len(calls) in (2, 3):          # two sampled parameter sets made to lose the nominal gait
+                raise NominalLost("the controller's closed loop does not keep the nominal state even without noise")
+            return real(model, ctl, kind, nominal, **kw)
+        except NominalLost:
+            raised.append(len(calls))
+            raise
+
+    monkeypatch.setattr(mr, "guaranteed_tolerance", lossy)
+    small = gs.MostRobustSettings(samples=4, starts=1, max_evaluations=6, search=gs.GuaranteeSettings(cells=300, tol=2e-3),
+                                  final=gs.GuaranteeSettings(cells=300, tol=2e-3))
+    best = gs.most_robust_controller(ctx, "v", settings=small)
+    assert {2, 3} <= set(raised) and best.log["nominal_lost"] == len(raised) == len(best.log["nominal_lost_params"])
+    lost = best.log["nominal_lost_params"][0]
+    assert set(lost["params"]) == set(mr.PARAMETER_BOX) and "nominal" in lost["reason"]
+
+    def broken(model, ctl, kind, nominal, **kw):
+        raise gs.GaitsynthError("the closed loop still holds at m_v = 1; give a larger bracket")
+
+    monkeypatch.setattr(mr, "guaranteed_tolerance", broken)
+    with pytest.raises(gs.GaitsynthError, match="larger bracket"):
+        gs.most_robust_controller(ctx, "v", settings=small)

@@ -3,6 +3,7 @@ one, agrees with an ODE replay with events, and its regions over the slope axis 
 grid engine and with the level regions at slope 0."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -37,6 +38,41 @@ def test_slope_map_matches_an_ode_replay(slope, v0, x, p):
     r = gs.IP2D(slope=slope).step([[v0]], [[x, p]])
     if r.ok[0]:
         assert r.next_state[0, 0] == pytest.approx(ode_replay(v0, x, p, slope), abs=1e-8)
+    else:
+        _failure_confirmed(int(r.failure[0]), slope, v0, x, p)
+
+
+def _failure_confirmed(reason, slope, v0, x, p):
+    """A failed step of the unconstrained slope model (the draws lie in V_0, 0 <= x <= 2, p >= 0)
+    fails by a constraint of the step, confirmed by energy where that is closed-form:
+    θ̇²/2 + cos θ is conserved in stance (θ̈ = sin θ)."""
+    assert reason in (6, 7, 9, 10), reason          # flight before/after collision, no midstance
+    phi = math.asin(x / 2)
+    th_minus = phi + slope
+    v_minus2 = v0**2 + 2 * (1 - math.cos(th_minus))
+    if reason == 6:          # leg tension cos θ - θ̇² < 0 at heel strike (its smallest along the stance)
+        assert math.cos(th_minus) - v_minus2 < 1e-9
+    if reason == 9:          # after the collision the energy does not reach θ = 0
+        th_plus = th_minus - 2 * phi
+        v_plus = math.sqrt(v_minus2) * math.cos(2 * phi) + p * math.sin(2 * phi)
+        assert th_plus >= 0 or v_plus <= 0 or v_plus**2 + 2 * (math.cos(th_plus) - 1) < 1e-9
+
+
+def test_most_slope_steps_are_compared_with_the_ode():
+    """The hypothesis test above compares only the feasible steps: on fixed draws most are, and
+    every failure is one the step's constraints give."""
+    rng = np.random.default_rng(11)
+    draws = np.c_[rng.uniform(-0.15, 0.15, 60), rng.uniform(0.15, 0.85, 60), rng.uniform(0.3, 1.2, 60),
+                  rng.uniform(0, 0.25, 60)]
+    compared = 0
+    for slope, v0, x, p in draws:
+        r = gs.IP2D(slope=float(slope)).step([[v0]], [[x, p]])
+        if r.ok[0]:
+            assert r.next_state[0, 0] == pytest.approx(ode_replay(v0, x, p, slope), abs=1e-8)
+            compared += 1
+        else:
+            _failure_confirmed(int(r.failure[0]), slope, v0, x, p)
+    assert compared >= 20, compared
 
 
 def test_downhill_gives_energy_uphill_takes_it():

@@ -90,10 +90,21 @@ def _regions(model, vt):
     return RegionEngine(model, RegionSettings(resolution=RES)).controllable(gs.IntervalSet.point(vt))
 
 
-def test_family_reproduces_its_design_targets(family):
-    assert family.degree == 2 and family.residual.max() < 1e-9
+def test_family_walks_at_its_targets_by_the_step_map(family):
+    """Against the model's step map (not the fit): at each node the family's (x*, p*) is a periodic
+    gait at v_t, between the nodes the interpolated one is periodic to the fit's accuracy, and its
+    closed loop settles at the commanded speed."""
+    model = gs.ranger()
+    for vt in (0.1, 0.15, 0.2, 0.25, 0.3):
+        th = dict(zip(PARAMS, family.theta(vt)))
+        nxt = model.step([[vt]], [[th["x_star"], th["p_star"]]]).next_state[0, 0]
+        assert abs(nxt - vt) <= (1e-9 if vt in TARGETS else 2e-4), vt
+        ctl, v = family.controller_at(vt), vt + 0.02
+        for _ in range(60):
+            x, p = ctl(np.array([v]))
+            v = model.step([[v]], [[x[0], p[0]]]).next_state[0, 0]
+        assert abs(v - vt) <= (1e-9 if vt in TARGETS else 5e-4), vt
     for k, vt in enumerate(TARGETS):
-        np.testing.assert_allclose(family.theta(vt), family.designed[k], atol=family.residual.max() + 1e-12)
         x, p = family.control(V, vt)
         xd, pd = family.controllers[k](V)
         np.testing.assert_allclose(x, xd, atol=1e-9)
@@ -234,7 +245,6 @@ def test_cli_degree_flag_needs_target_range(capsys):
 
 def test_the_study_claims(family, lookup):
     """The controller study's speed claims (new results): no noise-free failures, the tracking errors, max jump."""
-    from gaitsynth.studies.claims import status_of
     from gaitsynth.studies.ranger_controller import speed_claims, speed_tracking
     tracking = {c.kind: speed_tracking(c, 0.1, 0.3) for c in (family, lookup)}
     by_id = {c.id: c for c in speed_claims(tracking, 0.1, 0.3)}
@@ -242,10 +252,17 @@ def test_the_study_claims(family, lookup):
                           for n in ("noise-free-failures", "tracking-error", "max-jump")}
     for kind in ("family", "lookup"):
         assert by_id[f"speed-{kind}-noise-free-failures"].ours == 0
-        assert by_id[f"speed-{kind}-tracking-error"].ours == pytest.approx(tracking[kind]["tracking_error"])
+        # the mean from the runs themselves: over those where it is defined, and the claim says how many
+        runs = tracking[kind]["per_run"]
+        defined = [r["tracking_error"] for r in runs if r["tracking_error"] is not None and np.isfinite(r["tracking_error"])]
+        c = by_id[f"speed-{kind}-tracking-error"]
+        assert c.ours == pytest.approx(np.mean(defined))
+        assert f"over the {len(defined)} of its {len(runs)} tracking runs" in c.description
+        assert c.values["left"] == len(runs) - len(defined)
+        assert c.values["failed"] == sum(bool(r["failures"]) for r in runs)
         assert by_id[f"speed-{kind}-max-jump"].ours == pytest.approx(0.2)
     for c in by_id.values():
-        assert c.status == "new" == status_of(None, c.ours, c.comparison, c.tolerance)
+        assert c.status == "new" and c.thesis is None
         assert c.explanation == c.template.format(**c.values)
 
 
