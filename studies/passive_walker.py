@@ -104,9 +104,10 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claim("sw-lp-stable", "3.3", "the long-period gait is stable at γ = 0.009 (largest |multiplier|)", None,
               lp.largest_multiplier),
         claim("sw-loses-stability", "App. A, 3.3", "slope above which the one-step (long-period) gait is unstable "
-              "(App. A: a stable gait for γ <= 0.015, Garcia et al.)", "0.015", lost, source=garcia_a,
-              explain=crossing + "; Sec. 3.3's 'stable periodic gaits below γ ≈ 0.019' (citing [75]) is of gaits of any "
-                      "period, which this one-step search does not compute: not compared", values=cross_vals),
+              "(App. A: a stable gait for γ <= 0.015, Garcia et al.; Sec. 3.3's 'stable periodic gaits below γ ≈ 0.019', "
+              "citing [75], is not compared)", "0.015", lost, source=garcia_a,
+              explain=crossing + "; Sec. 3.3's slope (citing [75]) is of stable gaits of any period, which this one-step "
+                      "search does not compute", values=cross_vals),
         claim("sw-basin-ratio", "3.3", "basin area / area of the IP's C̄_∞^x (text 0.6%; caption: about 2%)", "0.006",
               area_ratio,
               explain="our basin is computed (simulated, {res:.0f}x{res:.0f} grid) and mapped to the thesis' axes by "
