@@ -270,11 +270,18 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
     for kind, lim in limited.items():
         free = grids[kind]
         wrong += int(sum((lim.mask(n) & ~free.mask(n)).sum() for n in range(1, top + 1)))
+        shown: list[int] = []
         for n in sorted({1, min(2, top), top}):
             share = lim.area(n) / free.area(n) if free.area(n) > 0 else math.nan
+            # C_n = C_m with and without the limits (m < n): one share, the later n a reference to it
+            same = next((f"e-limited-{kind}-c{m}" for m in shown if np.array_equal(lim.mask(m), lim.mask(n))
+                         and np.array_equal(free.mask(m), free.mask(n))), None)
+            if same is None:
+                shown.append(n)
             claims.append(claim(f"e-limited-{kind}-c{n}", "3.2.5, App. E.2",
                                 f"3D IP, goal {lim.goal.label()}: μ(C_{n}) with p <= {LIMITS['p_max']}, t_st >= "
-                                f"{LIMITS['t_min']} over μ(C_{n}) without", None, share,
+                                f"{LIMITS['t_min']} over μ(C_{n}) without", None, share, same_as=same,
+                                resolution=1 / max(1, int(free.mask(n).sum())),
                                 explain="grid method, {cells:.0f} of {free:.0f} cells kept; {open:.0f} limited "
                                         "grid state(s) left undecided by the solver (a lower bound there)",
                                 values={"cells": float(lim.mask(n).sum()), "free": float(free.mask(n).sum()),
