@@ -106,10 +106,11 @@ TRACKING_SETUP = {
     "steps_to_5pct_median": "median over the commands of the steps and random schedules of the steps until "
                             "|v - v_t| <= 5% v_t (commands not reached before the next one left out, counted in "
                             "unsettled)",
-    "tracking_error": "mean over the runs where it is defined (tracking_error_runs of runs: a run that fails or never "
-                      "comes within 5% has none) of the mean |v - v_t| from the first step within 5% to the end",
-    "tcot": "mean over the runs where it is defined (tcot_runs of runs: a failed run has none) of the run's total "
-            "cost of transport",
+    "tracking_error": "mean over the runs where it is defined (tracking_error_runs of runs: a run never within 5% has "
+                      "none) of the mean |v - v_t| from the first step within 5% to the end, or to the failure of a run "
+                      "that fails (failed_runs: they count only the steps before it)",
+    "tcot": "mean over the runs where it is defined (tcot_runs of runs) of the run's total cost of transport, a failed "
+            "run's over the steps before its failure",
     "failed_runs": "runs (noise-free and noisy) with a failing step",
     "max_jump": "the largest command step (up and down, 5 starts each, 40 steps before and after) in [LO, HI] "
                 "without a failure, noise-free, by bisection to 1e-3; max_jump_saturated: the whole range",
@@ -200,8 +201,8 @@ def speed_claims(tracking: dict[str, dict[str, Any]], lo: float, hi: float) -> l
             claim(f"speed-{kind}-tracking-error", "6.5", f"mean |v - v_t| of the {kind} controller over the "
                   f"{t['tracking_error_runs']} of its {t['runs']} tracking runs (noise-free and noisy) where it is defined",
                   None, _num(t["tracking_error"]),
-                  explain="{left:.0f} runs left out ({failed:.0f} with a failing step, the others never within 5 %); "
-                          "median steps to within 5 %: {s:g}",
+                  explain="{failed:.0f} of the runs fail and count only their steps before the failure; {left:.0f} "
+                          "left out (never within 5 %); median steps to within 5 %: {s:g}",
                   values={"s": _num(t["steps_to_5pct_median"]), "left": float(t["runs"] - t["tracking_error_runs"]),
                           "failed": float(t["failed_runs"])}),
             claim(f"speed-{kind}-max-jump", "6.5", f"largest command step in [{lo:g}, {hi:g}] the {kind} controller "
