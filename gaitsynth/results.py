@@ -26,6 +26,7 @@ import numpy as np
 
 from .errors import CorruptFile, GaitsynthError, shown
 from .io import atomic_write_bytes, atomic_write_text
+from .provenance import provenance
 
 __all__ = ["Result", "ModelSpec", "encode", "decode", "same", "load"]
 
@@ -396,8 +397,8 @@ class Result:
 
     def save(self, path: str | Path) -> Path:
         """Write ``<path>.npz`` (the arrays) and ``<path>.json`` (metadata, scalars, the gaitsynth
-        version, the size and SHA-256 of the ``.npz`` that ties the pair), each atomically, the
-        JSON last; returns the JSON path."""
+        version and commit, :mod:`gaitsynth.provenance`, the size and SHA-256 of the ``.npz`` that
+        ties the pair), each atomically, the JSON last; returns the JSON path."""
         jpath, npath = _paths(path)
         arrays: dict[str, np.ndarray] = {}
         data = _split_arrays(self.to_dict(), arrays)
@@ -405,7 +406,8 @@ class Result:
         np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy stub: **kwds vs allow_pickle
         raw = buf.getvalue()
         atomic_write_bytes(npath, raw)
-        doc = {"gaitsynth": _version(), "type": type(self).__name__,
+        code = provenance()
+        doc = {"gaitsynth": _version(), "commit": code.commit, "dirty": code.dirty, "type": type(self).__name__,
                "saved": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
                "arrays": npath.name, "arrays_bytes": len(raw), "arrays_sha256": _sha256(raw), "data": data}
         atomic_write_text(jpath, json.dumps(doc, indent=1, allow_nan=False) + "\n")

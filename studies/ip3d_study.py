@@ -15,7 +15,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .. import work
+from ..models.ip2d import IP2D
 from ..models.ip3d import IP3D
+from ..regions.api import controllable
 from ..regions.counting import family_dimensions
 from ..regions.multistep import Goal, StepTimeBounds
 from ..regions.plane import PlaneGrid, agreement, controllable_plane, start_membership
@@ -182,7 +184,8 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
              "{steps:.0f} steps; noisy runs recovered: explicit {en:.0f}, MPC {mn:.0f} of {trials:.0f})")
     claims = [claim("e-explicit-success", "6.5", f"explicit 3D controller (x, z, p)(γ, v): success rate, goal "
                     f"{EXPLICIT_GOAL.label()} (grid and noisy runs; back within 5% and staying)", None,
-                    explicit.success_rate, explain="{n:.0f} table nodes, {ls:.0f} from least-squares plans",
+                    explicit.success_rate, resolution=1 / (proto.grid ** 2 + proto.trials),
+                    explain="{n:.0f} table nodes, {ls:.0f} from least-squares plans",
                     values={"n": float(ctl.mode.size), "ls": float((ctl.mode == 2).sum())})]
     if 2 in mpcs:
         ref = mpcs[2].success_map.ravel()
@@ -190,19 +193,20 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
         claims.append(claim("e-explicit-share-of-mpc2", "6.5", "share of the perturbed states the 2-step MPC recovers "
                             "that the explicit controller recovers too (same noise-free runs)", "0.9", share,
                             comparison="at_least", tol=0.0, basis="the bar of issue #12",
-                            source="issue #12 (done-when bar)", explain=label,
+                            source="issue #12 (done-when bar)", explain=label, kind="project",
                             values={"both": float((mine & ref).sum()), "ref": float(ref.sum()), "runs": float(len(ref)),
                                     "steps": float(proto.steps), "trials": float(proto.trials),
                                     "en": explicit.noisy_success_rate * proto.trials,
                                     "mn": mpcs[2].noisy_success_rate * proto.trials}))
     claims.append(claim("e-explicit-eval-ms", "6.5", "explicit controller: 99th percentile of its evaluation time per "
                         "step [ms]", "0.1", explicit.solve_ms_p99, comparison="at_most", tol=0.0,
-                        basis="the bar of issue #12", source="issue #12 (done-when bar)",
+                        basis="the bar of issue #12", source="issue #12 (done-when bar)", kind="project",
                         explain="median {med:.4f} ms over {n:.0f} evaluations",
                         values={"med": explicit.solve_ms_median, "n": float(explicit.solves)}))
     for h, ev in mpcs.items():
         claims.append(claim(f"e-mpc-upright-{h}-success", "5", f"{h}-step MPC success rate, goal "
-                            f"{EXPLICIT_GOAL.label()} (the explicit controller's runs)", None, ev.success_rate))
+                            f"{EXPLICIT_GOAL.label()} (the explicit controller's runs)", None, ev.success_rate,
+                            resolution=1 / (ev.settings.grid ** 2 + ev.settings.trials)))
     by_h = {ev.horizon: ev for ev in heading_evals}
     if 2 in by_h and 3 in by_h:
         two, three = by_h[2].success_map.ravel(), by_h[3].success_map.ravel()
@@ -210,7 +214,7 @@ def explicit_against_mpc(model: IP3D, s: Ip3dSettings, heading_evals: list[MPCEv
         claims.append(claim("e-mpc-lookahead", "5", "perturbed states the 2-step MPC recovers and the 3-step one does "
                             "not (heading goal, same noise-free runs)", "0", lost, comparison="at_most", tol=0.0,
                             basis="the bar of issue #12: more lookahead should not lose states",
-                            source="issue #12 (done-when bar)",
+                            source="issue #12 (done-when bar)", kind="project",
                             explain="the 3-step MPC recovers {g3:.0f} of {n:.0f} states, the 2-step {g2:.0f}; noisy "
                                     "runs: {r3:.2f} and {r2:.2f}",
                             values={"g3": float(three.sum()), "g2": float(two.sum()), "n": float(len(two)),
@@ -240,8 +244,9 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
     limited region keeps, and the check that no state is controllable with limits but not
     without (limits only remove plans, so C_n^lim ⊂ C_n).  ``started``: the grids as
     :func:`start_limited` started them.  ``missed``: per goal kind, the states the unlimited grid
-    took from the limited one's plans (:meth:`PlaneGrid.united`, done by the caller): the check
-    then guards the union, and the claim ``e-limited-missed`` says how many states needed it."""
+    took from the limited one's plans (:meth:`PlaneGrid.united`, done by the caller): the claim
+    ``e-limited-missed`` says how many states needed it, and the check (0 by construction on
+    united grids) is left out."""
     top = min(s.limited_n_max, s.n_max)
     pending = started or start_limited(s, executor)
     limited: dict[str, PlaneGrid] = {}
@@ -265,11 +270,18 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
     for kind, lim in limited.items():
         free = grids[kind]
         wrong += int(sum((lim.mask(n) & ~free.mask(n)).sum() for n in range(1, top + 1)))
+        shown: list[int] = []
         for n in sorted({1, min(2, top), top}):
             share = lim.area(n) / free.area(n) if free.area(n) > 0 else math.nan
+            # C_n = C_m with and without the limits (m < n): one share, the later n a reference to it
+            same = next((f"e-limited-{kind}-c{m}" for m in shown if np.array_equal(lim.mask(m), lim.mask(n))
+                         and np.array_equal(free.mask(m), free.mask(n))), None)
+            if same is None:
+                shown.append(n)
             claims.append(claim(f"e-limited-{kind}-c{n}", "3.2.5, App. E.2",
                                 f"3D IP, goal {lim.goal.label()}: μ(C_{n}) with p <= {LIMITS['p_max']}, t_st >= "
-                                f"{LIMITS['t_min']} over μ(C_{n}) without", None, share,
+                                f"{LIMITS['t_min']} over μ(C_{n}) without", None, share, same_as=same,
+                                resolution=1 / max(1, int(free.mask(n).sum())),
                                 explain="grid method, {cells:.0f} of {free:.0f} cells kept; {open:.0f} limited "
                                         "grid state(s) left undecided by the solver (a lower bound there)",
                                 values={"cells": float(lim.mask(n).sum()), "free": float(free.mask(n).sum()),
@@ -279,9 +291,11 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
             claims.append(claim(f"e-limited-{kind}-two-step", "3.2.5, 5.1",
                                 f"two steps with limited actuation: μ(C_2)/μ(C_{top}), goal {lim.goal.label()} "
                                 "(the planar IP with these limits: C_2 = C_∞)", None, two))
-    checks = [check("e-limited-inside", "states in a limited C_n but not in the unlimited C_n (limits only "
-                    "remove plans; a count above 0 means a solver missed an unlimited plan that the grids "
-                    "were not united with)", wrong, 0)]
+    # on united grids (``missed`` given) no limited state can lie outside the unlimited C_n: the check
+    # would be 0 by construction, and what it measured before the union is e-limited-missed
+    checks = [] if missed is not None else [
+        check("e-limited-inside", "states in a limited C_n but not in the unlimited C_n (limits only remove plans; a "
+              "count above 0 means a solver missed an unlimited plan)", wrong, 0)]
     if missed is not None:   # how many states the union needed
         claims.append(claim("e-limited-missed", "App. E.2", "grid states the unlimited solvers missed and the limited "
                             "grid's plans supplied (a plan within the limits is a plan without them)", None,
@@ -395,7 +409,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         ratio = g.area(2) / g.area(s.n_max) if g.area(s.n_max) > 0 else math.nan
         claims.append(claim(f"e-two-step-{goal.kind}", "5.1, App. E",
                             f"two steps in 3D: the share of C_{s.n_max} covered by C_2 (μ(C_2)/μ(C_{s.n_max})), goal "
-                            f"{goal.label()}", None, ratio,
+                            f"{goal.label()}", None, ratio, resolution=1 / max(1, int(g.mask(s.n_max).sum())),
                             explain="the thesis' planar finding μ(C_2) ≈ μ(C_∞) tested on the 3D IP; grid method "
                                     "({cells:.0f} cells of C_{n}), C_{n} standing for C_∞",
                             values={"cells": float(g.mask(s.n_max).sum()), "n": float(s.n_max)}))
@@ -407,8 +421,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     claims.append(claim("e-planar-c2", "3.2, 5.1", "3D IP, lean slices γ0 = ±0.01, upright goal v_t = 0.3: "
                         "upper end of C_2 (thesis, planar IP: C_2 ≈ (0, 0.95])", "0.95",
                         float(np.nanmin(planar.hi[1]))))
-    claims.append(claim("e-planar-c1", "3.2", "the same slices: upper end of C_1 (planar IP: 0.8204, "
-                        "our 2D regions)", None, float(np.nanmin(planar.hi[0]))))
+    planar_res = 101
+    planar_c1 = controllable(IP2D(), 0.3, n_max=1, resolution=planar_res).sets[1].bounds[1]
+    claims.append(claim("e-planar-c1", "3.2", "the same slices: upper end of C_1 (against the planar IP's C_1, "
+                        "ip-c1-max)", None, float(np.nanmin(planar.hi[0])),
+                        explain="the planar IP's C_1 (computed here, {res:.0f} samples) ends at {c1:.4f}",
+                        values={"c1": planar_c1, "res": float(planar_res)}))
     for kind, chk in checks.items():
         claims.append(claim(f"e-crosscheck-{kind}", "2.7", f"grid vs boundary-NLP disagreements on C_1, C_2 "
                             f"(goal {kind}, points off the boundary)", None,
@@ -430,6 +448,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claims.append(claim(f"e-mpc-{ev.horizon}-success", "5", f"{ev.horizon}-step MPC success rate (grid and noisy "
                             "runs; success: back within 5% of the goal and staying there to the end of the run)", None,
                             ev.success_rate, explain="{runs:.0f} runs of {steps:.0f} steps",
+                            resolution=1 / (ev.settings.grid ** 2 + ev.settings.trials),
                             values={"runs": float(ev.settings.grid ** 2 + ev.settings.trials),
                                     "steps": float(ev.settings.steps)}))
     explicit_claims, explicit_meta = explicit_against_mpc(model, s, evals, figs, progress, executor,

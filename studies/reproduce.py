@@ -16,7 +16,6 @@ import functools
 import hashlib
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -28,9 +27,10 @@ from typing import Any, cast
 
 from .. import work
 from ..errors import GaitsynthError, check_flags, check_int
+from ..provenance import provenance
 from . import biped_study, ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
 from .cache import cache_path, load_cached, save_cached
-from .claims import StudyOutput
+from .claims import StudyOutput, tally
 from .report import save_study, write_report
 
 __all__ = ["STUDIES", "reproduce", "code_version", "make_executor"]
@@ -113,14 +113,11 @@ def code_version() -> str:
 def _header(mode: str) -> dict[str, Any]:
     try:
         version = metadata.version("gaitsynth")
-    except metadata.PackageNotFoundError:
-        version = "unknown"
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        commit = None
-    return {"version": version, "commit": commit, "mode": mode, "code_version": code_version()}
+    except metadata.PackageNotFoundError:      # run from a checkout, not installed
+        from .. import __version__ as version
+    code = provenance()      # the build's record, else git in the checkout
+    return {"version": version, "commit": code.commit, "dirty": code.dirty, "commit_source": code.source,
+            "mode": mode, "code_version": code_version()}
 
 
 def _run_study(name: str, out: str, quick: bool, progress: Callable[[str], None] | None = None,
@@ -279,8 +276,8 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
         except OSError as exc:   # the report is still written; the study is recomputed next time
             log(f"{name}: WARNING: its cache file was not written ({exc.strerror or exc}: {exc.filename or ''}); "
                 "it will be recomputed next time")
-        n_ok = sum(c.status == "reproduced" for c in study.claims)
-        log(f"{name}: {len(study.figures)} figures, {len(study.claims)} claims ({n_ok} reproduced) "
+        n = tally(study.claims)
+        log(f"{name}: {len(study.figures)} figures, {sum(n.values())} claims ({n['reproduced']} reproduced) "
             f"in {seconds:.1f} s — {study.summary}")
 
     kind = resolve_executor(executor, len(todo))

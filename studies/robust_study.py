@@ -101,8 +101,11 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         lim, g, sim = limits[key], guaranteed[key], simulated[key]
         label = {"v": "velocity noise m_v (6.15a)", "x": "step-size noise m_x (6.15b)",
                  "p": "push-off noise m_p (6.15c)"}[kind] + ("" if rule == "clip" or kind != "p" else ", negative push-off fails")
+        first = _key(kind, "clip")          # the other push-off rule giving the same limit is a what-if of it
+        same = f"robust-Mstar-{first}" if key != first and limits[first].M_star == lim.M_star else None
         claims.append(claim(f"robust-Mstar-{key}", "2.2.2", f"robustness limit M* (K(m) non-empty) for {label}", None,
-                           lim.M_star, explain="bracket {lo:.5f}..{hi:.5f} (the grid resolves the noise to {res:.4f}); "
+                           lim.M_star, resolution=lim.bracket[1] - lim.bracket[0], same_as=same,
+                           explain="bracket {lo:.5f}..{hi:.5f} (the grid resolves the noise to {res:.4f}); "
                            "K(M*) spans {klo:.4f}..{khi:.4f}; {evals:.0f} kernels ({undecided:.0f} undecided) on "
                            "{n:.0f} grid states",
                            values={"lo": lim.bracket[0], "hi": lim.bracket[1], "evals": float(len(lim.evaluations)),
@@ -110,12 +113,14 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                    "res": float(lim.log.get("noise_resolution", float("nan"))),
                                    "klo": _ends(lim.kernel())[0], "khi": _ends(lim.kernel())[1]}))
         nominal_limit = lim.M_star_nominal if lim.M_star_nominal is not None else float("nan")
+        nominal_same = (same or f"robust-Mstar-{key}") if nominal_limit == lim.M_star else None
         claims.append(claim(f"robust-Mstar-nominal-{key}", "2.2.2",
                             f"largest {label} whose kernel still holds the nominal gait", None, nominal_limit,
-                            explain="nominal θ̇* = {v:.2f}", values={"v": nominal}))
+                            explain="nominal θ̇* = {v:.2f}", values={"v": nominal}, same_as=nominal_same,
+                            resolution=(lim.bracket_nominal[1] - lim.bracket_nominal[0]) if lim.bracket_nominal else None))
         claims.append(claim(f"robust-thesis-guaranteed-{key}", "6.3",
                             f"thesis controller's guaranteed tolerance to {label} (closed-loop robust invariant set)",
-                            None, g.m, explain="random-sign simulation {sim:.4f}; M/M* = {ratio:.3f}, "
+                            None, g.m, resolution=g.bracket[1] - g.bracket[0], explain="random-sign simulation {sim:.4f}; M/M* = {ratio:.3f}, "
                             "simulated/M* = {sratio:.3f}; invariant set at it spans {ilo:.4f}..{ihi:.4f}",
                             values={"sim": sim, "ratio": g.m / lim.M_star, "sratio": sim / lim.M_star,
                                     "ilo": _ends(g.invariant)[0], "ihi": _ends(g.invariant)[1]}))
@@ -127,11 +132,14 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         claims.append(claim(f"robust-best-guaranteed-{kind}", "new",
                             f"guaranteed tolerance to m_{kind} of the most robust controller of the thesis family "
                             "(6.10 + 6.12 tuned for it)", None, b.guaranteed.m,
+                            resolution=b.guaranteed.bracket[1] - b.guaranteed.bracket[0],
                             explain="M/M* = {ratio:.3f} against the thesis controller's {tratio:.3f} ({gain:.2f} times its "
                             "tolerance); "
                             "random-sign simulation {sim:.4f}; α_L = {aL:.3f}, α_R = {aR:.3f}, α_p = {ap:.3f}, "
-                            "p_0 = {p0:.3f}, β_p = {bp:.3f}",
-                            values={"ratio": b.guaranteed.m / lim.M_star, "tratio": b.thesis.m / lim.M_star,
+                            "p_0 = {p0:.3f}, β_p = {bp:.3f}; {lost:.0f} of the {ev:.0f} parameter sets evaluated in the "
+                            "search lose the nominal gait without noise (scored 0, listed in the study's JSON)",
+                            values={"lost": float(b.log["nominal_lost"]), "ev": float(b.evaluations),
+                                    "ratio": b.guaranteed.m / lim.M_star, "tratio": b.thesis.m / lim.M_star,
                                     "gain": b.gain, "sim": best_simulated[kind], "aL": params["alpha_left"],
                                     "aR": params["alpha_right"], "ap": params["alpha_p"], "p0": params["p0"],
                                     "bp": params["beta_p"]}))
@@ -178,7 +186,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                   "invariant": g.invariant.intervals.tolist()} for k, g in guaranteed.items()},
         "most_robust": {k: {"guaranteed": b.guaranteed.m, "simulated": best_simulated[k],
                             "ratio": b.guaranteed.m / limits[k].M_star, "params": b.controller.to_json()["params"],
-                            "evaluations": b.evaluations} for k, b in best.items()}}
+                            "evaluations": b.evaluations, "nominal_lost": b.log["nominal_lost"],
+                            "nominal_lost_params": b.log["nominal_lost_params"]} for k, b in best.items()}}
     arrays = {f"kernel_m_{k}": np.array([e.m for e in v.evaluations]) for k, v in limits.items()}
     return StudyOutput("robust", "Sec. 2.2.2 (extension): the robustness limit", summary, list(figures), claims,
                        arrays, meta, checks)

@@ -333,6 +333,10 @@ def _chapter3(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
     k_ex = int(beyond[np.argmax(gap[beyond])]) if len(beyond) else 0
     p_witness = _extended(c03, "p", -1).witnesses
     x_ex = float(p_witness[k_ex, 0, 1, 1]) if p_witness is not None else float("nan")
+    ex_state, ex_control = [[float(v[k_ex])]], [[x_ex, float(top_p[k_ex])]]
+    feasible_ex = float(bool(np.isfinite(x_ex) and ip.step(ex_state, ex_control, tol=ACTIVE_TOL).ok[0]))
+    g_ex = ip.constraint_values(ex_state, ex_control)[0] if np.isfinite(x_ex) else np.full(len(ip.rows), np.nan)
+    active_ex = ", ".join(n for n, g in zip(ip.row_names, g_ex) if abs(g) <= ACTIVE_TOL) or "none"
     claims = [
         claim("ip-c1x-0.4-lo", "3.2.2", "smallest one-step step size at θ̇0 = 0.4 (target 0.3)", "0.56", lo04),
         claim("ip-c1x-0.4-hi", "3.2.2", "largest one-step step size at θ̇0 = 0.4 (target 0.3)", "1.39", hi04),
@@ -355,12 +359,12 @@ def _chapter3(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
         claim("ip-3.21-range", "3.2.3 / C.2",
               "3.21 is the top of C̄_∞^p for all 0 < θ̇0 < 1 (largest excess of the true top over 3.21)", 0,
               float(np.nanmax(gap[inside])), tol=1e-6, basis="the NLP's boundary accuracy (convergence tolerance 1e-6)",
-              explain="above θ̇0 ≈ {first:.3f} the top of C̄_∞^p is not the corner of zero leg tension before and after heel "
-                      "strike (3.21): a smaller step with both the flight-after-push-off (3.15a) and the after-collision "
-                      "tension (3.15c) constraints active allows a harder push-off; e.g. at θ̇0 = {v_ex:.3f} the push-off "
-                      "{p_ex:.4f} (step {x_ex:.4f}) replays through the map, while 3.21 gives {p_321:.4f}",
+              explain="above θ̇0 ≈ {first:.3f} the top of C̄_∞^p is above the corner of zero leg tension before and after "
+                      "heel strike (3.21): e.g. at θ̇0 = {v_ex:.3f} the push-off {p_ex:.4f} (step {x_ex:.4f}; a feasible step "
+                      "of the map: {feasible:.0f}), while 3.21 gives {p_321:.4f}; the constraints active at that step: "
+                      + active_ex,
               values={"first": first_bad, "v_ex": float(v[k_ex]), "p_ex": float(top_p[k_ex]),
-                      "x_ex": x_ex, "p_321": float(corner[k_ex])}),
+                      "x_ex": x_ex, "p_321": float(corner[k_ex]), "feasible": feasible_ex}),
     ]
     save(sequence_figure(c03, title="Fig. 3.4: n-step controllability of the 2D IP (target 0.3)", state_label=IP_LABEL)[0],
          "3.4", "C_n, C̄_n^x, C̄_n^p of the unconstrained IP for the target 0.3 (NLP engine)")
@@ -474,10 +478,13 @@ def _chapter4(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
               ct.sets[2].measure / c_inf_measure),
         claim("lipt-v1-vinf", "4.2.4", "V_1 = V_∞ with t_st >= 0.5 (n at which V_n stops changing)", 1,
               float(v_lt.converged_at if v_lt.converged_at is not None else np.nan)),
-        claim("lipt-vinf-max", "4.2.4", "largest viable velocity = the bound 4.23 ≈ 1.27", "1.27", v_lt.infinity.bounds[1]),
+        claim("lipt-vinf-max", "4.2.4", "largest viable velocity = the bound 4.23 ≈ 1.27", "1.27", v_lt.infinity.bounds[1],
+              same_as="lipt-bound", explain="V_∞'s end from the viable sets, {d:.1e} from lipt-bound's C_∞ end",
+              values={"d": v_lt.infinity.bounds[1] - hi_est}),
     ]
     ip_m = IP2D(t_min=0.5, x_max=2 * xm)
     c_ipm = R.controllable(ip_m, 0.3)
+    lim_end = R.controllable(IP_LIMITED, 0.3).infinity.bounds[1]     # Sec. 3.2.5's sequence (lim-cinf-max)
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
     plot_sets(axes[0], c_ipm, state_label=IP_LABEL)
     axes[0].set_title("(a) IP")
@@ -494,7 +501,9 @@ def _chapter4(R: _Runner, save: Callable[[Any, str, str], None]) -> tuple[list[C
     save(fig, "4.7", "IP vs LIP controllability with matched constraints")
     claims += [
         claim("ipvlip-ip-max", "4.3.1", "largest ∞-step controllable IP velocity with t_st >= 0.5, x_st <= 1.33 (≈ 0.84)",
-              "0.84", c_ipm.infinity.bounds[1]),
+              "0.84", c_ipm.infinity.bounds[1], same_as="lim-cinf-max",
+              explain="the end with p <= 0.25, t_st >= 0.5 (lim-cinf-max) differs by {d:.1e}: the two models share only "
+                      "the step-time limit", values={"d": c_ipm.infinity.bounds[1] - lim_end}),
         claim("ipvlip-ratio", "4.3.1", "the LIP recovers from about 50% larger velocities than the IP (ratio of the C_∞ ends)",
               "1.5", hi_est / c_ipm.infinity.bounds[1]),
     ]
@@ -778,8 +787,8 @@ def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: Regio
         claim("sweep-cinf-lip", "4.2.4", "the same for the LIP with t_st >= 0.5: largest distance between the limits "
               "of the C_∞ ends", 0, lt_spread, tol=5e-3, basis="the extrapolated limit's accuracy (lipt-bound-closed-form)"),
         claim("sweep-two-step-ip", "5.1", "two steps are almost everything for targets <= 0.8 (IP): the smallest "
-              "μ(C_2)/μ(C_∞) over the targets; the thesis' smallest accepted share is 0.65 (Sec. 4.2.4)", "0.65",
-              min(ip_ratio[t] for t in below), comparison="at_least", tol=0, basis="a lower bound",
+              "μ(C_2)/μ(C_∞) over the targets (the thesis gives a share only for the target 0.3, ip-c2-max, and "
+              "'most target speeds' without a number)", None, min(ip_ratio[t] for t in below),
               explain="ratios " + ", ".join(f"{t:g}: {{r{k}:.3f}}" for k, t in enumerate(below)),
               values={f"r{k}": ip_ratio[t] for k, t in enumerate(below)}),
         claim("sweep-two-step-lip", "5.1", "the same for the LIP with t_st >= 0.5: the smallest μ(C_2)/μ(C_∞) over the targets",
@@ -788,6 +797,9 @@ def _target_sweeps(R: _Runner, save: Callable[[Any, str, str], None], c03: Regio
               values={f"r{k}": r for k, r in enumerate(lt_ratio.values())}),
     ]
 
+
+ACTIVE_TOL = 1e-6
+"""A constraint row |g| <= this at a boundary witness counts as active (the NLP's tolerance)."""
 
 STONES_TERRAIN = "0:0.6,0.9:1.4,1.8:inf"
 """The stepping-stone study's terrain: two stones and the far side (stone 2) beyond two gaps."""
@@ -817,9 +829,15 @@ def _stones(R: _Runner, save: Callable[[Any, str, str], None], flat: RegionSeque
     cross = np.array([not res.region(n_max, j).intersection(IntervalSet([first])).is_empty for j in range(slices)])
     share = float((cross & in_flat).sum() / max(1, in_flat.sum()))
     a: dict[str, float] = dict(res.agreement) if res.agreement is not None else {"grid_only": math.nan, "agree": 0, "nlp_only": 0}
+    def same_area(n: int) -> str | None:     # C_n = C_{n-1}: one area, the later n a reference to the first
+        k = n
+        while k > 1 and res.area(k - 1) == res.area(n):
+            k -= 1
+        return f"stones-area-c{k}" if k < n else None
+
     claims = [claim(f"stones-area-c{n}", "2.5.1 iii", f"μ(C_{n}) of crossing {STONES_TERRAIN} in the (s, v) plane "
                     f"(Ranger, speed {target:.3g} on the far stone; s in [{res.s_range[0]:g}, {res.s_range[1]:g}])",
-                    None, res.area(n)) for n in range(1, n_max + 1)]
+                    None, res.area(n), same_as=same_area(n)) for n in range(1, n_max + 1)]
     claims.append(claim("stones-cross-share", "2.5.2 iv", f"share of the flat C_∞ speed slices from which some foot "
                         f"position on the first stone crosses within {n_max} steps", None, share,
                         explain="{k:.0f} of {m:.0f} slices", values={"k": float((cross & in_flat).sum()),
