@@ -718,7 +718,8 @@ def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str
         *[claim(f"pareto-spread-{n}", "new", f"spread of {OBJ_WORDS.get(n, n)} over the front (largest - smallest)", None,
                 hi - lo, explain="{lo:.5g} to {hi:.5g}", values={"lo": lo, "hi": hi}) for n, (lo, hi) in spread.items()],
         claim("pareto-hypervolume", "new", "hypervolume of the front against the stated reference point", None,
-              front.hypervolume, explain="reference " + ", ".join(f"{n} {r:g}" for n, r in zip(front.objectives, front.reference))),
+              front.hypervolume, explain="reference " + ", ".join(f"{n} {{r{k}:g}}" for k, n in enumerate(front.objectives)),
+              values={f"r{k}": float(r) for k, r in enumerate(front.reference)}),
         claim("pareto-check-dominating", "new", "brute-force controllers of the two-slope box that dominate a front point "
               "by more than the objectives' tolerances", None, float(chk.dominating_front),
               explain="{s:.0f} sampled, {f:.0f} feasible; {p:.0f} dominate one at all",

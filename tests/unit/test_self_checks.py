@@ -159,10 +159,11 @@ def test_outputs_are_checked_before_the_work(capsys, tmp_path):
 
 
 def test_target_outside_the_viable_set_is_refused(capsys):
-    """t_min = 14 leaves the IP only speeds v0 <= 2.8e-6 (V_∞ near its upright equilibrium): the
-    target 0.3 is not viable, so 'C_∞ = {0.3}' would contradict C ⊂ V.  (t_min = 100 leaves a
-    sliver the NLPs cannot resolve, refused from the step time's closed form: test_fuzz_hostile.)"""
-    code, _, err = run(capsys, "regions", "--model", "ip2d", "--t-min", "14", "--resolution", "41", "--n-max", "3")
+    """t_min = 8 leaves the IP only speeds v0 <= 5.7e-4 (V_∞ near its upright equilibrium): the
+    target 0.3 is not viable, so 'C_∞ = {0.3}' would contradict C ⊂ V.  (t_min = 14 leaves a V_1
+    of 1.4e-6, narrower than the NLPs resolve, and t_min = 100 a sliver refused from the step
+    time's closed form: test_fuzz_hostile.)"""
+    code, _, err = run(capsys, "regions", "--model", "ip2d", "--t-min", "8", "--resolution", "41", "--n-max", "3")
     assert code == 2 and "--target" in err and "outside V_∞" in err
 
 
