@@ -32,7 +32,7 @@ import numpy as np
 from .sets import IntervalSet
 
 __all__ = ["SequenceLimit", "stationary_tolerance", "is_stationary", "geometric_limit", "sequence_limit",
-           "paired_limits", "RATIO_MAX", "RATIO_SPREAD", "EXTRAPOLATION_RTOL", "END_ACCURACY"]
+           "paired_limits", "exact_tolerance", "RATIO_MAX", "RATIO_SPREAD", "EXTRAPOLATION_RTOL", "END_ACCURACY"]
 
 Status = Literal["converged", "extrapolated", "bounded", "not_converged"]
 
@@ -106,22 +106,32 @@ class SequenceLimit:
 
 def stationary_tolerance(a: IntervalSet, b: IntervalSet, tol: float) -> float:
     """The largest change between consecutive sets a and b that counts as none: ``tol`` times
-    the larger hull's width, with a floor of a few rounding errors of the ends (so two equal
-    sets compare equal, and a set narrower than ``tol`` is still resolved)."""
-    widths, ends = [0.0], [0.0]
+    the narrowest piece's width (so a set narrower than ``tol`` is still resolved, and a narrow
+    piece beside a wide one is not swallowed), with a floor of a few rounding errors of the ends
+    (so two equal sets compare equal)."""
+    widths, ends = [], [0.0]
     for s in (a, b):
         if not s.is_empty:
-            lo, hi = s.bounds
-            widths.append(hi - lo)
-            ends += [abs(lo), abs(hi)]
-    return max(tol * max(widths), 64 * np.finfo(float).eps * max(ends))
+            widths += [float(hi - lo) for lo, hi in s.intervals]
+            ends += [float(np.max(np.abs(s.intervals)))]
+    return max(tol * (min(widths) if widths else 0.0), 64 * np.finfo(float).eps * max(ends))
 
 
-def is_stationary(a: IntervalSet, b: IntervalSet, tol: float) -> bool:
-    """X_{n+1} = X_n within :func:`stationary_tolerance` (both empty counts as equal)."""
+def exact_tolerance(a: IntervalSet, b: IntervalSet, accuracy: float) -> float:
+    """The largest change that is no change at all to the ends' accuracy (the engine stops
+    stepping a sequence only there: a change within :func:`stationary_tolerance` may be a slow
+    tail that still moves far)."""
+    return max(accuracy, stationary_tolerance(a, b, 0.0))
+
+
+def is_stationary(a: IntervalSet, b: IntervalSet, tol: float, *, floor: float = 0.0) -> bool:
+    """X_{n+1} = X_n end by end: the same pieces, each end within :func:`stationary_tolerance`
+    (or ``floor``, if larger); both empty counts as equal."""
     if a.is_empty or b.is_empty:
         return a.is_empty and b.is_empty
-    return a.hausdorff(b) <= stationary_tolerance(a, b, tol)
+    if len(a.intervals) != len(b.intervals):
+        return False
+    return bool(np.max(np.abs(a.intervals - b.intervals)) <= max(stationary_tolerance(a, b, tol), floor))
 
 
 def geometric_limit(ends: np.ndarray, *, accuracy: float = END_ACCURACY) -> tuple[float, float] | None:
@@ -171,7 +181,7 @@ def _window_fit(window: np.ndarray, accuracy: float) -> tuple[np.ndarray, np.nda
     limits, ratios, error = np.empty(window.shape[1]), np.zeros(window.shape[1]), 0.0
     for j in range(window.shape[1]):
         col = window[:, j]
-        if np.ptp(col) <= accuracy:           # an end that does not move (a box end)
+        if np.ptp(col) <= 64 * np.finfo(float).eps * max(1.0, float(np.max(np.abs(col)))):   # an end that does not move
             limits[j] = col[-1]
             continue
         fit = geometric_limit(col, accuracy=accuracy)
@@ -185,27 +195,28 @@ def _window_fit(window: np.ndarray, accuracy: float) -> tuple[np.ndarray, np.nda
 
 
 def _extrapolated(sets: list[IntervalSet], grows: bool, domain: tuple[float, float],
-                  accuracy: float, tol: float) -> tuple[IntervalSet, float] | None:
-    """The sets' limit from the latest five consecutive sets of one piece count whose every end
-    has a verified geometric tail (:func:`geometric_limit`), where every later set follows the
-    geometric prediction (within the bound and the ends' accuracy) until the sequence became
-    stationary (the engine stops stepping there: the sets after it are copies); the limit must
-    contain the last set (C_n grow) or lie inside it (V_n shrink) and stay inside the computed
-    state range."""
+                  accuracy: float) -> tuple[IntervalSet, float] | None:
+    """The sets' limit from the latest five consecutive sets of one piece count that still move
+    beyond the ends' noise floor, where every end has a verified geometric tail
+    (:func:`geometric_limit`) and every later set follows the geometric prediction (within the
+    bound and the ends' accuracy); the limit must contain the last set (C_n grow) or lie inside
+    it (V_n shrink) and stay inside the computed state range.  A latest window that is not
+    geometric decides: no earlier window overrides it."""
     if len(sets) < 5 or any(s.is_empty for s in sets[-1:]):
         return None
-    moving = next((k + 1 for k in range(len(sets) - 1) if is_stationary(sets[k], sets[k + 1], tol)), len(sets))
     count = len(sets[-1].intervals)
     for stop in range(len(sets), 4, -1):
         window = sets[stop - 5:stop]
         if any(s.is_empty or len(s.intervals) != count for s in window):
             break
         ends = np.stack([s.intervals.ravel() for s in window])
-        fit = _window_fit(ends, accuracy)
-        if fit is None:
+        if np.all(np.abs(ends[-1] - ends[-2]) <= 100 * accuracy):   # below the noise floor: no ratio here, look earlier
             continue
+        fit = _window_fit(ends, accuracy)
+        if fit is None:                 # the latest informative window is not geometric: it decides
+            return None
         limits, rho, error = fit
-        later = [s.intervals.ravel() for s in sets[stop:moving]]
+        later = [s.intervals.ravel() for s in sets[stop:]]
         if any(len(e) != len(limits) for e in later):
             return None
         step, base, ok = ends[-1] - ends[-2], ends[-1], True
@@ -227,8 +238,28 @@ def _extrapolated(sets: list[IntervalSet], grows: bool, domain: tuple[float, flo
     return None
 
 
+def _tail_error(sets: list[IntervalSet], at: int, accuracy: float) -> float:
+    """A bound on how far X_∞ lies from X_{at+1} where X_{at+1} = X_at only within the tolerance:
+    the tail sum d ρ/(1 - ρ) of each end's last change d with the ratio ρ of its last two changes
+    (an end that did not move: the ends' accuracy); NaN where a change does not shrink."""
+    if at < 1 or at + 1 >= len(sets) or len({len(sets[k].intervals) for k in (at - 1, at, at + 1)}) != 1:
+        return float("nan")
+    e = np.stack([sets[k].intervals.ravel() for k in (at - 1, at, at + 1)])
+    d1, d2 = e[1] - e[0], e[2] - e[1]
+    out = accuracy
+    for a, b in zip(d1, d2):
+        if abs(b) <= accuracy:
+            continue
+        rho = b / a if a != 0 else np.inf
+        if not 0 < rho < 1:
+            return float("nan")
+        out = max(out, abs(b) * rho / (1 - rho) + accuracy)
+    return float(out)
+
+
 def sequence_limit(sets: list[IntervalSet], kind: str, tol: float, *, domain: tuple[float, float],
-                   truncated: bool = False, extrapolate: bool = True, accuracy: float = END_ACCURACY) -> SequenceLimit:
+                   truncated: bool = False, extrapolate: bool = True, accuracy: float = END_ACCURACY,
+                   cell: float = 0.0, unsound: str = "") -> SequenceLimit:
     """What one sequence tells of its limit on its own (module docstring).
 
     Parameters
@@ -249,26 +280,54 @@ def sequence_limit(sets: list[IntervalSet], kind: str, tol: float, *, domain: tu
         ends are quantised to a cell).
     accuracy : float
         The absolute accuracy of the ends (the NLPs' replay tolerance).
+    cell : float
+        The ends' quantum (the grid engine's state spacing; 0 for the NLPs): a grid sequence's
+        limit is the grid's fixed point, its error one cell per step to it (each step's preimage
+        may lose a cell; an estimate, not a proved bound).
+    unsound : str
+        Why the sets themselves are in doubt (failed solves or self-checks; empty: none): the
+        limit is then not known.
+
+    Returns
+    -------
+    SequenceLimit
+        ``"converged"`` where X_{m+1} = X_m from some m on, exactly (to ``accuracy``) or within
+        ``tol`` with a tail bound (:func:`_tail_error`) inside :data:`EXTRAPOLATION_RTOL` of the
+        width; ``"extrapolated"`` for a verified geometric tail; else ``"not_converged"``.
     """
     n = len(sets) - 1
     last = sets[-1]
     grows = kind == "controllable"
     inner = last if grows else None
     outer = last if kind == "viable" else (IntervalSet([list(domain)]) if grows else None)
-    at = next((m for m in range(n) if all(is_stationary(sets[k], sets[k + 1], tol) for k in range(m, n))), None)
+    sym = {"controllable": "C", "viable": "V"}.get(kind, "Ĉ")
     if truncated:
         return SequenceLimit("not_converged", None, float("nan"), inner, None, n, None,
                              f"the sets reached the end of the computed state range ({domain[1]:g}) at n = {n}: "
                              "they may grow on (raise state_max)")
-    fit = _extrapolated(sets[1:], grows, domain, accuracy, tol) if extrapolate and kind != "strict" else None
+    if unsound:
+        return SequenceLimit("not_converged", None, float("nan"), inner, outer, n, None, unsound)
+    width = (last.bounds[1] - last.bounds[0]) if not last.is_empty else 0.0
+    at = next((m for m in range(n) if all(is_stationary(sets[k], sets[k + 1], tol) for k in range(m, n))), None)
+    fit = _extrapolated(sets[1:], grows, domain, accuracy) if extrapolate and kind != "strict" else None
     if fit is not None:
         limit, error = fit
+        error = max(error, cell)
         if error <= max(stationary_tolerance(limit, last, tol), EXTRAPOLATION_RTOL * (limit.bounds[1] - limit.bounds[0])):
             return SequenceLimit("extrapolated", limit, error, inner, outer, n, at,
                                  f"geometric tail verified on five consecutive sets; the ends extrapolated to within {error:.2g}")
     if at is not None and at < n:
-        return SequenceLimit("converged", sets[at], stationary_tolerance(sets[at], last, tol), inner, outer, n, at,
-                             f"stationary from n = {at} (changes within {tol:g} of the set's size)")
+        exact = is_stationary(sets[n - 1], sets[n], 0.0, floor=exact_tolerance(sets[n - 1], sets[n], accuracy))
+        grid = cell * (at + 1)
+        error = max(accuracy if exact else _tail_error(sets, n - 1, accuracy), grid)
+        if np.isfinite(error) and error <= max(stationary_tolerance(last, last, tol), EXTRAPOLATION_RTOL * width, grid):
+            how = ("exactly: the grid's fixed point, its ends within a cell per step" if cell
+                   else "exactly" if exact else f"within {tol:g} of the narrowest piece")
+            return SequenceLimit("converged", last, error, inner, outer, n, at,
+                                 f"{sym}_{at + 1} = {sym}_{at} {how}; X_∞ within {error:.2g}".replace("X", sym))
+        return SequenceLimit("not_converged", None, float("nan"), inner, outer, n, None,
+                             f"the changes fell within the tolerance at n = {at} but the tail before them shrinks too "
+                             "slowly to bound (raise n_max or use n_max='auto')")
     return SequenceLimit("not_converged", None, float("nan"), inner, outer, n, None,
                          f"still changing at n_max = {n} (no stationary tail, no verified geometric tail)")
 

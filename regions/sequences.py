@@ -19,7 +19,7 @@ from ..errors import ConvergenceError, GaitsynthError
 from ..models import StepModel
 from ..models.noise import Noise, NoisyModel
 from ..results import Result
-from .convergence import END_ACCURACY, SequenceLimit, is_stationary, sequence_limit
+from .convergence import END_ACCURACY, SequenceLimit, exact_tolerance, is_stationary, sequence_limit
 from .nlp import BoundaryNLP, NLPSettings, SolverLog
 from .one_step import Domain, OneStepRegion, close_gaps, make_domain, one_step
 from .probe import ProbeSettings, grid_probe
@@ -134,9 +134,16 @@ class RegionSequence(Result):
     def limit(self) -> SequenceLimit:
         """What is known of X_∞ (:mod:`gaitsynth.regions.convergence`): stationary, a verified
         geometric tail of the ends with its error bound, or not converged with its bounds."""
+        samples = self.domain.samples
+        cell = float(np.max(np.diff(samples))) if self.engine == "grid" and len(samples) > 1 else 0.0
+        failures = int(self.log.get("failures", 0)) if isinstance(self.log, dict) else 0
+        failed = self.check()
+        unsound = (f"{failures} NLP solve(s) failed: the sets may miss states" if failures
+                   else f"a self-check failed ({failed[0]})" if failed else "")
         return sequence_limit(self.sets, self.kind, getattr(self.settings, "tol", 1e-6),
                               domain=(self.domain.state_lo, self.domain.state_hi), truncated=self.truncated,
-                              extrapolate=self.engine == "nlp", accuracy=_accuracy(self.settings))
+                              extrapolate=self.engine == "nlp", accuracy=_accuracy(self.settings), cell=cell,
+                              unsound=unsound)
 
     @property
     def infinity(self) -> IntervalSet:
@@ -308,7 +315,9 @@ class RegionEngine:
             if progress:
                 progress(n)
             new = sets[n - 1] if self.noise is not None else sets[n - 1].difference(sets[n - 2])
-            if new.is_empty or is_stationary(sets[n - 2], sets[n - 1], self.settings.tol):
+            acc = _accuracy(self.settings)
+            if new.is_empty or is_stationary(sets[n - 2], sets[n - 1], 0.0,
+                                             floor=exact_tolerance(sets[n - 2], sets[n - 1], acc)):
                 step = None
             else:
                 step = self.one_step(new, controls)
@@ -326,7 +335,7 @@ class RegionEngine:
             if truncated:  # the set reached the cut of an unbounded state range: it may grow on
                 conv = ext_conv = None
                 break
-            if conv is not None and ext_conv is not None or self._spent("controllable", sets, ext_conv):
+            if conv is not None and ext_conv is not None and self._settled("controllable", sets) or self._over_budget():
                 break
         return self._probed(RegionSequence("controllable", target, sets, ext, conv, ext_conv, self.domain,
                                            self._log(t0), truncated=truncated, model=self.model,
@@ -340,7 +349,7 @@ class RegionEngine:
         sets = [first]
         ext: dict[str, list[ExtendedRegion | None]] = {k: [None] for k in controls}
         conv = ext_conv = None
-        truncated = False
+        truncated = truncated_viable = False
         for n in range(1, self.settings.steps + 1):
             if progress:
                 progress(n)
@@ -349,6 +358,7 @@ class RegionEngine:
                 ext[k].append(close_gaps(self.nlp, self.domain, step.extended[k], self.landing(sets[-1])) if step
                               else ExtendedRegion.empty(k, self.domain.samples))
             sets.append(step.projection if step else IntervalSet.empty())
+            truncated_viable = kind == "viable" and self._truncated(sets[-1])
             if n == 1:
                 self._resolvable(sets[1], f"{'V' if kind == 'viable' else 'Ĉ'}_1")
             conv, ext_conv = self._convergence(sets, ext, conv, ext_conv)
@@ -356,10 +366,10 @@ class RegionEngine:
             if truncated:
                 conv = ext_conv = None
                 break
-            if conv is not None and ext_conv is not None or self._spent(kind, sets, ext_conv):
+            if conv is not None and ext_conv is not None and self._settled(kind, sets) or self._over_budget():
                 break
         return self._probed(RegionSequence(kind, first, sets, ext, conv, ext_conv, self.domain, self._log(t0),
-                                           truncated=truncated, model=self.model, settings=self.settings,
+                                           truncated=truncated or truncated_viable, model=self.model, settings=self.settings,
                                            noise=self.noise))
 
     def _probed(self, seq: RegionSequence) -> RegionSequence:
@@ -396,17 +406,18 @@ class RegionEngine:
                                  f"{self.settings.nlp.verify_tol:g}): the limits make the regions too small to compute "
                                  f"(rescale the model, or loosen the limit that makes them so small)")
 
-    def _spent(self, kind: Kind, sets: list[IntervalSet], ext_conv: int | None) -> bool:
-        """With ``n_max="auto"``: stop where the NLP budget is spent, or where the sets' limit is
-        known by a verified geometric tail and the extended regions have stopped changing."""
+    def _over_budget(self) -> bool:
+        """With ``n_max="auto"``: the NLP budget is spent."""
+        return self.settings.auto and self.log.nlp_solves >= AUTO_SOLVE_BUDGET
+
+    def _settled(self, kind: Kind, sets: list[IntervalSet]) -> bool:
+        """Whether to stop where C_n and C̄_n stopped changing within the tolerance: with a given
+        n_max yes; with ``n_max="auto"`` only once the sets' limit is known as converged (a slow
+        tail within the tolerance may still move far; an extrapolation alone never stops it)."""
         if not self.settings.auto:
-            return False
-        if self.log.nlp_solves >= AUTO_SOLVE_BUDGET:
             return True
-        if ext_conv is None or len(sets) < 6:
-            return False
         return sequence_limit(sets, kind, self.settings.tol, domain=(self.domain.state_lo, self.domain.state_hi),
-                              accuracy=_accuracy(self.settings)).status == "extrapolated"
+                              accuracy=_accuracy(self.settings), extrapolate=False).status == "converged"
 
     def _truncated(self, current: IntervalSet) -> bool:
         hi = current.bounds[1]

@@ -92,7 +92,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                                 f"({t_steps}-step runs, the model's bisection)", None, rep.thresholds[k],
                                 explain="biped {ours:.4f}; model simulated {model:.4f}, guaranteed {guaranteed:.4f}, "
                                         "limit M* {limit:.4f}",
-                                values={"model": rep.model_thresholds[k], "guaranteed": guaranteed[k], "limit": limits[k]}))
+                                values={"model": rep.model_thresholds[k], "guaranteed": guaranteed[k], "limit": limits[k]},
+                                resolution=tol))     # a bisection's result: a point of its lattice
         rows.append({"controller": label, "steps_walked": r.steps_walked, "fell": r.fell, "fall": r.fall,
                      "thresholds": rep.thresholds, "model_thresholds": rep.model_thresholds,
                      "guaranteed": guaranteed, "limit": limits, "v_settled": float(np.mean(r.v[-20:]))})
@@ -109,7 +110,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     pushes = {"forward": B.largest_push(thesis, tol=push_tol), "backward": B.largest_push(thesis, tol=push_tol, direction=-1.0)}
     for d, m in pushes.items():
         claims.append(claim(f"biped-push-{d}", "6.3", f"the largest {d} push at midstance (a velocity change, IP units) "
-                            "the biped survives on the thesis controller, walking 20 more steps", None, m))
+                            "the biped survives on the thesis controller, walking 20 more steps", None, m,
+                            resolution=push_tol))
     figures = []
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
     smap.plot(axes[0])

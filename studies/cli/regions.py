@@ -16,7 +16,7 @@ import gaitsynth as gs
 
 from ...models.ranger import NOMINAL_VELOCITY
 from ...regions.convergence import SequenceLimit, paired_limits
-from ...regions.measures import extended_area_ratios, two_step_ratio
+from ...regions.measures import extended_area_ratios
 from ...regions.multistep import GUESS_GAITS
 from ...regions.one_step import MAX_STATE_RANGE, make_domain
 from ...regions.parameters import parse_axis
@@ -210,6 +210,12 @@ def _sets_json(seq: gs.RegionSequence, start: int, limit: SequenceLimit | None =
     return out
 
 
+def limit_ratio(c: gs.RegionSequence, limit: SequenceLimit) -> float:
+    """μ(C_2)/μ(C_∞) with C_∞ as the paired limit knows it (closed by V_m, or the sequence's own)."""
+    total = limit.set.measure if limit.set is not None else float("nan")
+    return c.sets[min(2, c.n)].measure / total if total > 0 else float("nan")
+
+
 def viable_not_controllable_measure(c: SequenceLimit, v: SequenceLimit) -> float | None:
     """μ(V_∞ \\ C_∞) (Claim A) where both limits are known, else ``None``."""
     return None if c.set is None or v.set is None else v.set.difference(c.set).measure
@@ -267,7 +273,7 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
         "area": area,
         "area_resolved": resolved,
         "claims": {
-            "two_step_ratio": None if "two_step_ratio" in undefined else two_step_ratio(c),
+            "two_step_ratio": None if "two_step_ratio" in undefined else limit_ratio(c, c_lim),
             "extended_area_ratio": (None if "extended_area_ratio" in undefined or c.extended_converged_at is None
                                     else {k: extended_area_ratios(c, k) for k in res.model.control_names}),
             "viable_not_controllable": viable_not_controllable_measure(c_lim, v_lim),
@@ -317,7 +323,7 @@ def regions_summary(res: RegionsRun) -> str:
         lines.append(f"  C_{n:<3} = {c.sets[n]}")
     c_lim, v_lim = res.limits()
     lines.append("  " + limit_line("C", c_lim))
-    lines.append("  μ(C_2)/μ(C_∞) = " + (_ratio(two_step_ratio(c), "μ(C_∞)") if c_lim.known
+    lines.append("  μ(C_2)/μ(C_∞) = " + (_ratio(limit_ratio(c, c_lim), "μ(C_∞)") if c_lim.known
                                          else "undefined (C_∞ not known)"))
     if not areas_resolved(c):
         lines.append(f"  note: the {len(c.domain.samples)} state samples do not resolve the sets (a piece narrower than "
