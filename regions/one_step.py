@@ -92,7 +92,9 @@ def make_domain(model: StepModel, resolution: int, state_max: float | None = Non
     if resolution < 3:
         raise GaitsynthError(f"resolution must be >= 3, got {resolution}")
     lo, hi = model.state_box.lo[0], model.state_box.hi[0]
-    cap = DEFAULT_CAPS.get(model.state_names[0], math.inf) if state_max is None else float(state_max)
+    # a default cap only for an unbounded end: a finite box is the model's own range, never cut by a name
+    cap = ((DEFAULT_CAPS.get(model.state_names[0], math.inf) if not math.isfinite(hi) else math.inf)
+           if state_max is None else float(state_max))
     if not math.isfinite(min(hi, cap)):
         raise GaitsynthError(f"{model.name}: the state range is unbounded; give state_max")
     if state_max is None and min(hi, cap) > MAX_STATE_RANGE and hasattr(model, "range_limit_note"):

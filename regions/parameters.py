@@ -12,7 +12,7 @@ import functools
 import math
 from collections.abc import Callable
 from concurrent.futures import Executor
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -145,7 +145,7 @@ def _one_value(model: StepModel, parameter: str, value: float, target: IntervalS
             int(engine.log.nlp_solves))
 
 
-def parameter_regions(model: StepModel, parameter: str, values: Any, target: Any = None, *, n_max: int = 20,
+def parameter_regions(model: StepModel, parameter: str, values: Any, target: Any = None, *, n_max: int | Literal["auto"] = 20,
                       resolution: int = 41, controllable: bool = True, executor: Executor | None = None,
                       progress: Callable[[int], None] | None = None) -> ParameterRegions:
     """V̄_∞ and C̄_∞ over (state, parameter): the regions of ``model`` at each value of one of its

@@ -563,8 +563,9 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
                     break
             if out[j]:
                 break
-        if out[j] == 0 and stricter is not None:
-            out[j] = _plan_steps(model, goal, state, n_max, stricter, cold_guesses)
+        if stricter is not None and out[j] != 1:   # none found, or more steps than a stricter plan may need
+            found = _plan_steps(model, goal, state, n_max if out[j] == 0 else out[j] - 1, stricter, cold_guesses)
+            out[j] = found if found else out[j]
         unresolved += int(out[j] == 0 and doubtful)
     return out, unresolved
 

@@ -449,7 +449,7 @@ def run_parameter_axis(args: argparse.Namespace, model: Any, target: gs.Interval
         if isinstance(model, gs.Bounded):
             raise UsageError("--param-axis does not combine with --v-min/--v-max")
         with Progress(f"{name} axis", len(values), enabled=None if args.json != "-" else False) as bar:
-            res = gs.parameter_regions(base, name, values, target, n_max=20 if args.n_max in (None, "auto") else args.n_max,
+            res = gs.parameter_regions(base, name, values, target, n_max=args.n_max or "auto",
                                        resolution=args.resolution or 41, progress=bar.update)
     except gs.GaitsynthError as exc:
         raise UsageError(str(exc).replace("param-axis", "--param-axis"), literal=True) from None
@@ -467,11 +467,14 @@ def run_parameter_axis(args: argparse.Namespace, model: Any, target: gs.Interval
         print(f"model {args.label}, target {target}, {name} from {values[0]:g} to {values[-1]:g} ({len(values)} values)")
         for k, g in enumerate(res.values):
             c = res.controllable[k] if res.controllable is not None else None
-            print(f"  {name} = {g:+.4g}: V_∞ = {res.viable[k]}, C_∞ = {c}"
-                  + ("  (target held)" if res.holds_target[k] else "")
-                  + ("" if res.converged[k] else "  (not converged by --n-max)"))
+            inf = "∞" if res.converged[k] else "n (last; not converged)"
+            print(f"  {name} = {g:+.4g}: V_{inf} = {res.viable[k]}, C_{inf} = {c}"
+                  + ("  (target held)" if res.holds_target[k] else ""))
         print(f"fatal ({name} with V_∞ = ∅): {', '.join(f'{g:g}' for g in res.values[res.fatal]) or 'none'}; "
               f"target held on {int(res.holds_target.sum())} of {len(res.values)}")
+        if not res.converged.all():
+            print(f"WARNING: {int((~res.converged).sum())} value(s) of {name} did not converge: their sets are the last "
+                  "computed ones (JSON 'converged': false), not V_∞ and C_∞")
         for m in res.checks:
             print(f"WARNING: {m}")
     return 0

@@ -137,6 +137,8 @@ def test_every_reported_limit_is_known_and_loosening_never_shrinks(lim, loosen):
     strict_model = gs.IP2D(**lim)
     looser = dict(lim)
     looser[loosen] = {"p_max": 2 * lim["p_max"], "x_max": 2 * lim["x_max"], "t_min": lim["t_min"] / 2}[loosen]
+    if looser == lim:                 # t_min = 0 and p_max, x_max = inf cannot be loosened: tighten the base instead
+        strict_model = gs.IP2D(**{**lim, loosen: {"p_max": 0.1, "x_max": 0.3, "t_min": 0.5}[loosen]})
     kw = {"n_max": 6, "resolution": 21}
     for model in (strict_model, gs.IP2D(**looser)):
         for seq in (gs.viable(model, **kw), gs.controllable(model, 0.3, **kw)):
