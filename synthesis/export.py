@@ -402,6 +402,20 @@ def _c_constants(names_values: list[tuple[str, float]]) -> str:
     return "".join(f"static const double {n} = {c_double(v)};\n" for n, v in names_values)
 
 
+def _c_accessors(params: str, call: str, outputs: tuple[str, ...]) -> str:
+    """The C functions ``double gs_<output>(<params>, int *status)``, one per output of
+    ``gs_controls(<call>, u)``: each returns its entry of ``u`` and sets the status."""
+    return "".join(f"""
+double gs_{name}({params}, int *status)
+{{
+    double u[{len(outputs)}];
+    int flags = gs_controls({call}, u);
+    if (status) *status = flags;
+    return u[{k}];
+}}
+""" for k, name in enumerate(outputs))
+
+
 def _c_step_push(e: ControllerExport) -> tuple[str, str, str]:
     s, p = e.controller.step, e.controller.push
     (lo, hi), = e.domain
@@ -480,24 +494,8 @@ int gs_controls(double v0, double v_t, double u[2])
     u[1] = fmax(fmin(gs_theta(1, vt) - gs_theta(3, vt) * (v - vt), gs_theta(4, vt) - gs_theta(5, vt) * v), 0.0);
     return flags;
 }
-
-double gs_step_size(double v0, double v_t, int *status)
-{
-    double u[2];
-    int flags = gs_controls(v0, v_t, u);
-    if (status) *status = flags;
-    return u[0];
-}
-
-double gs_push_off(double v0, double v_t, int *status)
-{
-    double u[2];
-    int flags = gs_controls(v0, v_t, u);
-    if (status) *status = flags;
-    return u[1];
-}
 """
-    return consts, decls, body
+    return consts, decls, body + _c_accessors("double v0, double v_t", "v0, v_t", ("step_size", "push_off"))
 
 
 def _c_explicit(e: ControllerExport) -> tuple[str, str, str]:
@@ -548,32 +546,8 @@ int gs_controls(double gamma, double v, double u[3])
     }
     return flags;
 }
-
-double gs_step_size(double gamma, double v, int *status)
-{
-    double u[3];
-    int flags = gs_controls(gamma, v, u);
-    if (status) *status = flags;
-    return u[0];
-}
-
-double gs_step_width(double gamma, double v, int *status)
-{
-    double u[3];
-    int flags = gs_controls(gamma, v, u);
-    if (status) *status = flags;
-    return u[1];
-}
-
-double gs_push_off(double gamma, double v, int *status)
-{
-    double u[3];
-    int flags = gs_controls(gamma, v, u);
-    if (status) *status = flags;
-    return u[2];
-}
 """
-    return consts, decls, body
+    return consts, decls, body + _c_accessors("double gamma, double v", "gamma, v", ("step_size", "step_width", "push_off"))
 
 
 def c_sources(e: ControllerExport, *, digest: str | None = None) -> tuple[str, str]:
