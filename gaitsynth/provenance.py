@@ -10,6 +10,7 @@ A wheel built from a git checkout (``pip install .``, ``pip wheel .``) carries
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import subprocess
 from pathlib import Path
 from typing import Literal
@@ -80,7 +81,8 @@ def provenance() -> Provenance:
         See :class:`Provenance`.
     """
     try:
-        from . import _build_info  # type: ignore[attr-defined]  # written only into a build
+        # written only into a build: imported by name, so the type checker sees no module either way
+        _build_info = importlib.import_module(f"{__package__}._build_info")
     except ImportError:
         return git_provenance(Path(__file__).resolve().parent)
     commit = getattr(_build_info, "COMMIT", None)
