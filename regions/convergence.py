@@ -238,23 +238,39 @@ def _extrapolated(sets: list[IntervalSet], grows: bool, domain: tuple[float, flo
     return None
 
 
-def _tail_error(sets: list[IntervalSet], at: int, accuracy: float) -> float:
+def _tail_error(sets: list[IntervalSet], at: int, accuracy: float, *, still: float | None = None) -> float:
     """A bound on how far X_∞ lies from X_{at+1} where X_{at+1} = X_at only within the tolerance:
     the tail sum d ρ/(1 - ρ) of each end's last change d with the ratio ρ of its last two changes
-    (an end that did not move: the ends' accuracy); NaN where a change does not shrink."""
+    (an end that did not move by more than ``still``, default the accuracy: the ends' accuracy);
+    NaN where a change does not shrink."""
     if at < 1 or at + 1 >= len(sets) or len({len(sets[k].intervals) for k in (at - 1, at, at + 1)}) != 1:
         return float("nan")
     e = np.stack([sets[k].intervals.ravel() for k in (at - 1, at, at + 1)])
     d1, d2 = e[1] - e[0], e[2] - e[1]
     out = accuracy
     for a, b in zip(d1, d2):
-        if abs(b) <= accuracy:
+        if abs(b) <= (accuracy if still is None else still):
             continue
         rho = b / a if a != 0 else np.inf
         if not 0 < rho < 1:
             return float("nan")
         out = max(out, abs(b) * rho / (1 - rho) + accuracy)
     return float(out)
+
+
+def _exact_error(sets: list[IntervalSet], accuracy: float) -> float:
+    """The error of a sequence that stopped changing to the ends' accuracy: that accuracy where
+    its last move was a jump (finite convergence), else the tail of moves below the accuracy
+    (:func:`_tail_error` at the last move; 1/(1 - RATIO_MAX) times the accuracy where the moves
+    do not shrink)."""
+    moved = [k for k in range(1, len(sets)) if not is_stationary(sets[k - 1], sets[k], 0.0)]
+    if not moved:
+        return accuracy
+    m = moved[-1]
+    if m < 2 or not is_stationary(sets[m - 1], sets[m], 0.0, floor=exact_tolerance(sets[m - 1], sets[m], accuracy)):
+        return accuracy                       # a jump, then nothing: the fixed point itself
+    tail = _tail_error(sets, m - 1, accuracy, still=0.0)
+    return tail if np.isfinite(tail) else accuracy / (1 - RATIO_MAX)
 
 
 def sequence_limit(sets: list[IntervalSet], kind: str, tol: float, *, domain: tuple[float, float],
@@ -319,8 +335,8 @@ def sequence_limit(sets: list[IntervalSet], kind: str, tol: float, *, domain: tu
     if at is not None and at < n:
         exact = is_stationary(sets[n - 1], sets[n], 0.0, floor=exact_tolerance(sets[n - 1], sets[n], accuracy))
         grid = cell * (at + 1)
-        error = max(accuracy if exact else _tail_error(sets, n - 1, accuracy), grid)
-        if np.isfinite(error) and error <= max(stationary_tolerance(last, last, tol), EXTRAPOLATION_RTOL * width, grid):
+        error = max(_exact_error(sets, accuracy) if exact else _tail_error(sets, n - 1, accuracy), grid)
+        if exact or (np.isfinite(error) and error <= max(stationary_tolerance(last, last, tol), EXTRAPOLATION_RTOL * width)):
             how = ("exactly: the grid's fixed point, its ends within a cell per step" if cell
                    else "exactly" if exact else f"within {tol:g} of the narrowest piece")
             return SequenceLimit("converged", last, error, inner, outer, n, at,

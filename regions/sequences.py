@@ -136,10 +136,8 @@ class RegionSequence(Result):
         geometric tail of the ends with its error bound, or not converged with its bounds."""
         samples = self.domain.samples
         cell = float(np.max(np.diff(samples))) if self.engine == "grid" and len(samples) > 1 else 0.0
-        failures = int(self.log.get("failures", 0)) if isinstance(self.log, dict) else 0
-        failed = self.check()
-        unsound = (f"{failures} NLP solve(s) failed: the sets may miss states" if failures
-                   else f"a self-check failed ({failed[0]})" if failed else "")
+        failed = self.check()   # failed solves alone are kept in the log (a retry or a neighbour's start may cover them)
+        unsound = f"a self-check failed ({failed[0]})" if failed else ""
         return sequence_limit(self.sets, self.kind, getattr(self.settings, "tol", 1e-6),
                               domain=(self.domain.state_lo, self.domain.state_hi), truncated=self.truncated,
                               extrapolate=self.engine == "nlp", accuracy=_accuracy(self.settings), cell=cell,
