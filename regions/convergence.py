@@ -4,22 +4,28 @@ A sequence X_1, X_2, ... (C_n growing, V_n shrinking) names its ∞-step set X_�
 these holds (the statuses of :class:`SequenceLimit`):
 
 ``"converged"``
-    the sequence is stationary: X_{m+1} = X_m within the tolerance :func:`stationary_tolerance`
-    (relative to the set's size, never absolute, so a set narrower than the tolerance is not
-    swallowed), and from there on nothing changed;
+    the sequence is stationary: X_{m+1} = X_m end by end from some m on, either exactly (to the
+    ends' accuracy: the engine stops stepping only there) or within the tolerance
+    :func:`stationary_tolerance` (relative to the narrowest piece, never absolute, so a set
+    narrower than the tolerance is not swallowed) with a tail bound d ρ/(1 - ρ) of its last
+    changes inside :data:`EXTRAPOLATION_RTOL` of the width (a slow tail within the tolerance
+    may still move far: it is otherwise not known);
 ``"extrapolated"``
     the ends move geometrically and the model is verified on the sequence itself: three
-    consecutive ratios of end differences agree, and every later set follows the prediction
-    (Koolen's d_N of the capture model, the LIP's ends near eq. 4.23), so X_∞'s ends are the
-    geometric limit, with an error bound from the spread of the ratios and the ends' accuracy;
-    accepted where that bound is within :data:`EXTRAPOLATION_RTOL` of the set's width;
+    consecutive ratios of end differences agree in the latest window that still moves, and
+    every later set follows the prediction (Koolen's d_N of the capture model, the LIP's ends
+    near eq. 4.23), so X_∞'s ends are the geometric limit, with an error bound from the spread
+    of the ratios and the ends' accuracy; accepted where that bound is within
+    :data:`EXTRAPOLATION_RTOL` of the set's width.  A verified window is evidence, not proof (a
+    bottleneck of the dynamics can mimic one): ``n_max="auto"`` never stops on it;
 ``"bounded"``
     an inner and an outer bound close it: C_n ⊂ C_∞ ⊂ V_∞ ⊂ V_m for a target that is itself
     viable, so C_n = V_m (within the tolerance) proves C_∞ = V_∞ = C_n (:func:`paired_limits`).
 
 Otherwise the status is ``"not_converged"``: ``set`` is ``None`` and the result carries what is
 proved, an inner bound (the last C_n) and an outer bound (the last V_m, or the computed state
-range).  Every measure built on X_∞ (μ(C_2)/μ(C_∞), μ(V_∞ \\ C_∞)) is then undefined, and says why.
+range).  A sequence whose self-checks failed, or that reached the cut of an unbounded state
+range, is not converged whatever its sets do.  Every measure built on X_∞ (μ(C_2)/μ(C_∞), μ(V_∞ \\ C_∞)) is then undefined, and says why.
 """
 
 from __future__ import annotations
