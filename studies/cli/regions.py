@@ -49,7 +49,7 @@ def add(sub: Any) -> None:
     p = sub.add_parser("regions", help="controllable, viable and extended regions for n = 1..inf",
                        description="Compute C_n, C̄_n (per control), V_n, V̄_n and optionally the strict Ĉ_n by "
                        "the parametric boundary NLPs (thesis Sec. 2.7).  Defaults: the thesis' example target "
-                       "(0.3; Ranger 0.19), n_max 20, 1001 state samples.")
+                       "(0.3; Ranger 0.19), n_max auto (on until C_n and V_n have converged), 1001 state samples.")
     add_model_args(p)
     p.add_argument("--param", action="append", metavar="NAME=VALUE",
                    help="a parameter of the model (repeat; a user model's parameters, or a built-in model's limits)")
