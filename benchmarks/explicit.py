@@ -25,21 +25,21 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="a 3 x 3 grid and 4 noisy runs")
     args = ap.parse_args()
     model = gs.IP3D()
-    proto = gs.EvaluationSettings(grid=3 if args.quick else 7, trials=4 if args.quick else 24, steps=30, compare=False)
+    proto = gs.mpc.EvaluationSettings(grid=3 if args.quick else 7, trials=4 if args.quick else 24, steps=30, compare=False)
     out: dict[str, object] = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
                               "protocol": {"grid": proto.grid, "trials": proto.trials, "steps": proto.steps,
                                            "disturbance": list(proto.disturbance)}}
-    upright = gs.Goal("upright", 0.3)
+    upright = gs.mpc.Goal("upright", 0.3)
     t0 = time.perf_counter()
-    ctl = gs.explicit_controller(model, upright)
+    ctl = gs.mpc.explicit_controller(model, upright)
     synth = time.perf_counter() - t0
     evals = {}
     t0 = time.perf_counter()
-    evals["explicit"] = gs.evaluate_controller(model, ctl, upright, proto)
+    evals["explicit"] = gs.mpc.evaluate_controller(model, ctl, upright, proto)
     walls = {"explicit": time.perf_counter() - t0}
     for h in (1, 2, 3):
         t0 = time.perf_counter()
-        evals[f"mpc{h}"] = gs.evaluate_mpc(model, h, upright, proto)
+        evals[f"mpc{h}"] = gs.mpc.evaluate_mpc(model, h, upright, proto)
         walls[f"mpc{h}"] = time.perf_counter() - t0
     ref = evals["mpc2"].success_map.ravel()
     rows = {}
@@ -51,10 +51,10 @@ def main() -> None:
                       "steps_to_recover_median": ev.steps_to_recover_median,
                       "ms_median": ev.solve_ms_median, "ms_p99": ev.solve_ms_p99, "wall_s": round(walls[name], 2)}
     out["upright"] = {"synthesis_s": round(synth, 2), "controllers": rows}
-    heading = gs.Goal("heading", 0.3, 0.0)
+    heading = gs.mpc.Goal("heading", 0.3, 0.0)
     lookahead = {}
     for h in (2, 3):
-        ev = gs.evaluate_mpc(model, h, heading, proto)
+        ev = gs.mpc.evaluate_mpc(model, h, heading, proto)
         lookahead[h] = ev
     two, three = (lookahead[h].success_map.ravel() for h in (2, 3))
     out["heading_lookahead"] = {"mpc2_recovered": int(two.sum()), "mpc3_recovered": int(three.sum()),

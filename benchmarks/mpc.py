@@ -42,16 +42,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--grid", type=int, default=7)
     ap.add_argument("--trials", type=int, default=24)
     a = ap.parse_args(argv)
-    model, goal = gs.IP3D(), gs.Goal("heading", 0.3, 0.0)
+    model, goal = gs.IP3D(), gs.mpc.Goal("heading", 0.3, 0.0)
     rows = []
     for compiled in (False, True):
         for h in a.horizons:
             t0 = time.perf_counter()
-            settings = gs.MPCSettings(compiled=compiled)
-            gs.MPC(model, h, goal, settings)   # build (and compile, or load the cache)
+            settings = gs.mpc.MPCSettings(compiled=compiled)
+            gs.mpc.MPC(model, h, goal, settings)   # build (and compile, or load the cache)
             build = time.perf_counter() - t0
             t0 = time.perf_counter()
-            ev = gs.evaluate_mpc(model, h, goal, gs.EvaluationSettings(grid=a.grid, trials=a.trials, compare=False),
+            ev = gs.mpc.evaluate_mpc(model, h, goal, gs.mpc.EvaluationSettings(grid=a.grid, trials=a.trials, compare=False),
                                  mpc=settings)
             doc = ev.document()
             rows.append({"horizon": h, "compiled": compiled, "build_s": build,

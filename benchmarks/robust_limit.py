@@ -32,17 +32,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tol", type=float, default=1e-4)
     a = ap.parse_args(argv)
     model = gs.ranger()
-    grid = gs.GridSettings(state_points=a.states, control_points=(a.x_nodes, a.p_nodes))
+    grid = gs.regions.GridSettings(state_points=a.states, control_points=(a.x_nodes, a.p_nodes))
     rows = []
     for kind in "vxp":
         t0 = time.perf_counter()
-        lim = gs.robustness_limit(model, kind, nominal=0.19,
-                                  settings=gs.LimitSettings(engine="grid", grid=grid, tol=a.tol, sweep=0))
+        lim = gs.robust.robustness_limit(model, kind, nominal=0.19,
+                                  settings=gs.robust.LimitSettings(engine="grid", grid=grid, tol=a.tol, sweep=0))
         rows.append({"engine": "grid", "kind": kind, "M_star": lim.M_star, "M_star_nominal": lim.M_star_nominal,
                      "kernels": len(lim.evaluations), "seconds": time.perf_counter() - t0,
                      "transitions": lim.log["transitions"], "noise_resolution": lim.log.get("noise_resolution")})
     t0 = time.perf_counter()
-    lim = gs.robustness_limit(model, "v", nominal=0.19, settings=gs.LimitSettings(resolution=21, tol=a.tol, sweep=0))
+    lim = gs.robust.robustness_limit(model, "v", nominal=0.19, settings=gs.robust.LimitSettings(resolution=21, tol=a.tol, sweep=0))
     rows.append({"engine": "nlp", "kind": "v", "M_star": lim.M_star, "kernels": len(lim.evaluations),
                  "seconds": time.perf_counter() - t0, "nlp_solves": lim.log["nlp_solves"]})
     ctx = gs.design_context(model, resolution=401)
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     guaranteed = []
     for kind in "vxp":
         t0 = time.perf_counter()
-        g = gs.guaranteed_tolerance(model, ctl, kind, ctx.gait.v)
+        g = gs.robust.guaranteed_tolerance(model, ctl, kind, ctx.gait.v)
         guaranteed.append({"kind": kind, "m": g.m, "seconds": time.perf_counter() - t0,
                            "closed_loop_steps": g.log["closed_loop_steps"]})
     doc = {"benchmark": "robust_limit", "cpus": os.cpu_count(), "grid": [a.states, a.x_nodes, a.p_nodes],

@@ -36,7 +36,7 @@ def RimlessWheel(ops, p, omega, alpha):
     c = ops.cos(p.slope + alpha)                           # the stance spoke at the impact: θ = γ + α
     before = omega**2 + 2 * (1 - c)                        # ω⁻² (energy)
     after = ops.cos(2 * alpha)**2 * before - 2 * (1 - ops.cos(alpha - p.slope))   # impact, roll to vertical
-    return gs.Outcome(next_state=ops.sqrt(ops.fmax(after, 0)), successor=after,
+    return gs.models.Outcome(next_state=ops.sqrt(ops.fmax(after, 0)), successor=after,
                       rows={"uphill": p.slope - alpha, "flies": before - c, "stalls": -after})
 
 

@@ -90,14 +90,14 @@ def stance_duration(p: Any, state: np.ndarray, control: np.ndarray) -> np.ndarra
     s, a = s.ravel(), a.ravel()
     L2, k_m = p.rest_length ** 2, p.stiffness / p.mass
     with np.errstate(all="ignore"):
-        z0, _ = touchdown(gs.NUMPY, p, s, a)
+        z0, _ = touchdown(gs.models.NUMPY, p, s, a)
         z0 = [np.broadcast_to(c, s.shape).astype(float) for c in z0]
         rdot = z0[0] * z0[2] + z0[1] * z0[3]
         T = np.full(s.shape, np.nan)
         todo = np.flatnonzero((rdot < 0) & np.isfinite(s) & np.isfinite(a))   # the foot row judges drop < 0
         z, t = [c[todo] for c in z0], 0.0
         while len(todo) and t < T_MAX:
-            nxt = _rk4(gs.NUMPY, z, MARCH_STEP, k_m, p.rest_length, p.gravity)
+            nxt = _rk4(gs.models.NUMPY, z, MARCH_STEP, k_m, p.rest_length, p.gravity)
             f0, f1 = z[0] ** 2 + z[1] ** 2 - L2, nxt[0] ** 2 + nxt[1] ** 2 - L2
             out = (f0 <= 0) & (f1 >= 0) & (f1 > f0)
             if out.any():
@@ -113,10 +113,10 @@ def stance_duration(p: Any, state: np.ndarray, control: np.ndarray) -> np.ndarra
 def _newton(p: Any, s: np.ndarray, a: np.ndarray, t: np.ndarray, iters: int = 8) -> np.ndarray:
     """Refine lift-off times on the N-substep RK4 stance: |r_N(T)|² = L0² (NaN where Newton does
     not converge to 1e-10)."""
-    z0 = [np.asarray(c, float) for c in touchdown(gs.NUMPY, p, s, a)[0]]
+    z0 = [np.asarray(c, float) for c in touchdown(gs.models.NUMPY, p, s, a)[0]]
     f = np.full(t.shape, np.inf)
     for _ in range(iters):
-        x, y, vx, vy = stance(gs.NUMPY, p, z0, t)[-1]
+        x, y, vx, vy = stance(gs.models.NUMPY, p, z0, t)[-1]
         f = x * x + y * y - p.rest_length ** 2
         if np.all(np.abs(f) < 1e-13):
             break
@@ -144,7 +144,7 @@ def SLIP(ops, p, s, alpha, t_stance):
     x1, y1, vx1, vy1 = nodes[-1]
     inner = range(1, p.substeps)
     fall = ops.sqrt(2 * ops.fmax(drop, 0) / p.gravity)
-    return gs.Outcome(
+    return gs.models.Outcome(
         next_state=p.mass * p.gravity * (y1 + vy1 * vy1 / (2 * p.gravity)) / energy(p),
         rows={"foot_below_ground": -drop, "body_on_ground": [-nodes[k][1] for k in inner],
               "velocity_reverses": [-nodes[k][2] for k in range(1, p.substeps + 1)],
@@ -154,13 +154,13 @@ def SLIP(ops, p, s, alpha, t_stance):
 
 
 # -- the script ------------------------------------------------------------------------------------
-def _intervals(seq: gs.RegionSequence, start: int) -> dict[str, Any]:
+def _intervals(seq: gs.regions.RegionSequence, start: int) -> dict[str, Any]:
     out = {str(n): seq.sets[n].to_list() for n in range(start, len(seq.sets))}
     out["inf"] = seq.infinity.to_list() if seq.limit.known else None
     return out
 
 
-def _extended(seq: gs.RegionSequence) -> dict[str, Any]:
+def _extended(seq: gs.regions.RegionSequence) -> dict[str, Any]:
     """The extended regions in the schema of ``gaitsynth regions`` (samples under "v0")."""
     regions = seq.extended["alpha"]
     block: dict[str, Any] = {"state": "s", "v0": seq.domain.samples.tolist()}
@@ -181,9 +181,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     model = SLIP()
     t0 = time.perf_counter()
-    nlp = gs.NLPSettings(batch=1, single="ipopt")   # long stance integrations: see docs/models.md
+    nlp = gs.regions.NLPSettings(batch=1, single="ipopt")   # long stance integrations: see docs/models.md
     v = gs.viable(model, resolution=res, n_max=30, nlp=nlp)
-    v_grid = gs.viable(model, engine="grid", grid=gs.GridSettings(state_points=res, control_points=81 if a.quick else 401))
+    v_grid = gs.viable(model, engine="grid", grid=gs.regions.GridSettings(state_points=res, control_points=81 if a.quick else 401))
     s_target = model.params.apex_height * model.params.mass * model.params.gravity / energy(model.params)
     c = gs.controllable(model, s_target, resolution=res, n_max=30, nlp=nlp)
     ratio = c.sets[min(2, c.n)].measure / c.infinity.measure if c.infinity.measure > 0 else float("nan")

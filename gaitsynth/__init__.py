@@ -1,6 +1,9 @@
 """gaitsynth: controllability-based synthesis of robust walking-robot controllers.
 
-``import gaitsynth as gs`` is the public interface (see the README's "Python API")::
+``import gaitsynth as gs`` is the public interface: the main path at the top, the rest in
+namespaces (``gs.mpc``, ``gs.speed``, ``gs.stones``, ``gs.capture``, ``gs.robust``, ``gs.cache``,
+``gs.walker``, ``gs.biped``; the types of results and settings in ``gs.models``, ``gs.regions``
+and ``gs.synthesis``)::
 
     ip = gs.IP2D()                                    # models, with their limits
     c = gs.controllable(ip, 0.3)                      # C_n, C̄_n of a target (thesis Sec. 2.7)
@@ -11,8 +14,9 @@
     gs.load("regions")
 
 Results are frozen dataclasses with ``to_dict``/``from_dict``, ``save``/``load`` and, where a
-picture is the natural view, ``plot(ax=None)``.  Bad arguments raise :class:`GaitsynthError` (a
-``ValueError``) naming the parameter and its allowed range.
+picture is the natural view, ``plot(ax=None)``.  Bad arguments raise :class:`ParameterError` (a
+``ValueError``) naming the parameter (``.parameter``) and its allowed range (``.allowed``); the
+other errors are in :mod:`gaitsynth.errors`.
 """
 
 from __future__ import annotations
@@ -28,87 +32,19 @@ if not (_here / "models").is_dir() and (_here.parent / "models" / "__init__.py")
 
 __version__ = "0.2.0"
 
-from .errors import ConvergenceError, CorruptFile, GaitsynthError
-from .models import (
-    CASADI,
-    IP2D,
-    IP3D,
-    LIP2D,
-    NUMPY,
-    Box,
-    Equations,
-    FailureReason,
-    LIPCapture,
-    Model,
-    NominalGait,
-    Row,
-    SimplestWalker,
-    StepModel,
-    StepResult,
-    capture_radius,
-    check_limit,
-    make_model,
-    ranger_nominal,
-)
-from .models.bounded import Bounded
-from .models.builder import Outcome, step_model
-from .models.checks import ModelCheck, check_model
-from .models.noise import Noise, NoisyModel
+from . import models, regions, synthesis  # noqa: I001 (the subpackages first: the namespaces import them)
+from . import cache, capture, mpc, robust, speed, stones, walker
+from .errors import CompilerNotFound, ConvergenceError, CorruptFile, GaitsynthError, ParameterError, SolverError
+from .models import IP2D, IP3D, LIP2D, LIPCapture, SimplestWalker, step_model
+from .models.noise import Noise
 from .models.ranger import ranger_model as _ranger_model
-from .models.walker_gaits import PassiveGait
-from .models.walker_gaits import gaits as _gaits
-from .regions import ExtendedRegion, GridSettings, IntervalSet
-from .regions.api import as_target, controllable, plane_regions, strict, viable
-from .regions.capture3d import CaptureRegions3D, capture_regions_3d
-from .regions.convergence import SequenceLimit
-from .regions.library_cache import CachedLibrary, LibraryCache, library_cache, prune_libraries
-from .regions.multistep import Goal, StepTimeBounds
-from .regions.nlp import NLPSettings
-from .regions.parameters import ParameterRegions, parameter_regions
-from .regions.passive_basin import PassiveBasin, passive_basin
-from .regions.plane import PlaneGrid, PlaneRegions
-from .regions.probe import ProbeSettings
-from .regions.robust import KernelAt, LimitSettings, RobustnessLimit, robustness_limit
-from .regions.sequences import RegionSequence
-from .regions.status import SolverStatus
-from .regions.stones import SteppingStones, Terrain, stepping_stones
-from .regions.targets import TargetRegions, nominal_gait, target_regions
-from .results import Result, load, same
+from .regions.api import controllable, plane_regions, strict, viable
+from .results import load, same
 from .synthesis import biped  # the MuJoCo biped (gs.biped.walk, ...; needs the extra [sim] when run)
-from .synthesis.controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
-from .synthesis.design import ControllerMetrics, DesignContext, controller_metrics, design_context, max_margin_slope, thesis_controller
-from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
-from .synthesis.export import ControllerExport, export
-from .synthesis.families import controller_family
-from .synthesis.guaranteed import GuaranteedTolerance, GuaranteeSettings, closed_loop_invariant, guaranteed_tolerance
-from .synthesis.most_robust import MostRobust, MostRobustSettings, most_robust_controller
-from .synthesis.mpc import (
-    MPC,
-    EvaluationSettings,
-    MPCEvaluation,
-    MPCSettings,
-    Run,
-    evaluate_controller,
-    evaluate_mpc,
-    run_closed_loop,
-    start_evaluation,
-)
-from .synthesis.objectives import ObjectiveSettings, evaluate_objectives
-from .synthesis.pareto import ParetoFront, ParetoPoint, ParetoSettings, pareto_front, select
-from .synthesis.robustness import Robustness, RobustnessSettings, robustness, simulated_threshold, simulated_thresholds, simulated_thresholds_of
-from .synthesis.simulate import SimulationResult, simulate
-from .synthesis.speed_control import (
-    SpeedFamily,
-    SpeedLookup,
-    TrackingResult,
-    max_jump,
-    ramp_schedule,
-    random_schedule,
-    speed_family,
-    speed_lookup,
-    step_schedule,
-    track,
-)
+from .synthesis.design import controller_metrics, design_context, thesis_controller
+from .synthesis.export import export
+from .synthesis.pareto import pareto_front
+from .synthesis.simulate import simulate
 
 
 def ranger(**overrides: float) -> IP2D:
@@ -126,7 +62,7 @@ def ranger(**overrides: float) -> IP2D:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a limit the IP does not have or outside its range.
     """
     return _ranger_model(**overrides)
@@ -166,7 +102,7 @@ def reproduce(out: str | _Path = "gaitsynth-out", *, quick: bool = False, only: 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown study, executor or a workers count < 1.
     """
     from .studies.reproduce import reproduce as _reproduce
@@ -174,70 +110,18 @@ def reproduce(out: str | _Path = "gaitsynth-out", *, quick: bool = False, only: 
                       use_cache=use_cache, log=(lambda _: None) if quiet else print)
 
 
-def passive_gaits(slope: float) -> list[PassiveGait]:
-    """The one-step periodic gaits of the passive simplest walker on ``slope`` (thesis Sec. 3.3):
-    the long-period and the short-period gait by Newton on the step map, continued from
-    γ = 0.009 in adaptive steps (seconds at any slope), with their Floquet multipliers.
-
-    Parameters
-    ----------
-    slope : float
-        The slope γ in radians, 0 < γ < π/4.
-
-    Returns
-    -------
-    list of PassiveGait
-        The gaits found (none where the continuation loses them).
-
-    Raises
-    ------
-    GaitsynthError
-        For a slope outside (0, π/4), or a continuation that needs more than its budget of
-        Newton solves (the message names the slope).
-    """
-    return _gaits(slope)
-
-
 __all__ = [
-    "__version__", "GaitsynthError", "ConvergenceError", "CorruptFile", "SequenceLimit", "SolverStatus",
-    # models
-    "Model", "StepModel", "StepResult", "Equations", "Row", "Box", "FailureReason", "NUMPY", "CASADI",
-    "IP2D", "LIP2D", "IP3D", "LIPCapture", "capture_radius", "Bounded",
-    "SimplestWalker", "ranger", "ranger_nominal", "NominalGait", "make_model", "check_limit",
-    "step_model", "Outcome", "check_model", "ModelCheck",
-    # regions
-    "IntervalSet", "ExtendedRegion", "GridSettings", "NLPSettings", "ProbeSettings", "RegionSequence",
-    "ParameterRegions", "parameter_regions", "as_target", "controllable", "viable",
-    "strict", "Goal", "StepTimeBounds", "plane_regions", "PlaneGrid", "PlaneRegions", "capture_regions_3d",
-    "CaptureRegions3D",
-    # the target speed as an axis (Sec. 6.5)
-    "target_regions", "TargetRegions", "nominal_gait",
-    # a controller of (v, v_t) and speed tracking (Sec. 6.5)
-    "speed_family", "SpeedFamily", "speed_lookup", "SpeedLookup", "track", "TrackingResult", "max_jump",
-    "step_schedule", "ramp_schedule", "random_schedule",
-    # stepping stones (Sec. 2.5.1 iii, 2.5.2 iv)
-    "Terrain", "stepping_stones", "SteppingStones",
-    # robustness limit (Sec. 2.2.2)
-    "Noise", "NoisyModel", "LimitSettings", "KernelAt", "RobustnessLimit", "robustness_limit",
-    # controllers
-    "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller", "DesignContext", "design_context",
-    "thesis_controller", "max_margin_slope", "ControllerMetrics", "controller_metrics", "simulate", "SimulationResult",
-    "RobustnessSettings", "Robustness", "robustness", "ParetoSettings", "ParetoPoint", "ParetoFront",
-    "pareto_front", "select", "controller_family", "ObjectiveSettings", "evaluate_objectives",
-    "simulated_threshold", "simulated_thresholds", "simulated_thresholds_of", "GuaranteeSettings",
-    "GuaranteedTolerance", "guaranteed_tolerance",
-    "closed_loop_invariant", "MostRobustSettings", "MostRobust", "most_robust_controller",
-    # MPC
-    "MPC", "MPCSettings", "run_closed_loop", "Run", "EvaluationSettings", "MPCEvaluation", "evaluate_mpc",
-    "evaluate_controller", "start_evaluation", "explicit_controller", "ExplicitController", "ExplicitSettings",
-    # controllers for a robot's control loop (JSON, C99)
-    "export", "ControllerExport", "biped",
-    # passive walker
-    "passive_gaits", "PassiveGait", "passive_basin", "PassiveBasin",
-    # results
-    "Result", "load", "same",
-    # the compiled NLP libraries' cache
-    "library_cache", "prune_libraries", "LibraryCache", "CachedLibrary",
-    # the thesis studies (what ``gaitsynth reproduce`` runs)
-    "reproduce",
+    "__version__",
+    # errors (gaitsynth.errors)
+    "GaitsynthError", "ParameterError", "ConvergenceError", "SolverError", "CompilerNotFound", "CorruptFile",
+    # models (more in gs.models)
+    "IP2D", "LIP2D", "IP3D", "LIPCapture", "SimplestWalker", "ranger", "step_model", "Noise",
+    # regions (more in gs.regions)
+    "controllable", "viable", "strict", "plane_regions",
+    # controllers (more in gs.synthesis)
+    "design_context", "thesis_controller", "controller_metrics", "simulate", "pareto_front", "export",
+    # results and the thesis studies
+    "load", "same", "reproduce",
+    # namespaces
+    "models", "regions", "synthesis", "mpc", "speed", "stones", "capture", "robust", "cache", "walker", "biped",
 ]

@@ -24,7 +24,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from .errors import CorruptFile, GaitsynthError, shown
+from .errors import CorruptFile, GaitsynthError, ParameterError, shown
 from .io import atomic_write_bytes, atomic_write_text
 from .provenance import provenance
 
@@ -82,18 +82,18 @@ class ModelSpec:
 
         Raises
         ------
-        GaitsynthError
+        ParameterError
             Where the class cannot be imported or does not take the parameters.
         """
         if cls is None:
             try:
                 cls = _resolve(self.cls)
             except Exception as exc:
-                raise GaitsynthError(f"cannot import {self.cls!r} ({exc}): pass the class, spec.rebuild(TheClass)") from None
+                raise ParameterError(f"cannot import {self.cls!r} ({exc}): pass the class, spec.rebuild(TheClass)", parameter='cls') from None
         assert cls is not None
         params = getattr(cls, "Params", None)
         if params is None:
-            raise GaitsynthError(f"{cls!r} is not a model class (it has no Params)")
+            raise ParameterError(f"{cls!r} is not a model class (it has no Params)", parameter='cls')
         hints = _hints(params)
         return cls(params(**{k: decode(v, hints.get(k, Any)) for k, v in self.params.items()}))
 
@@ -168,7 +168,7 @@ def decode(data: Any, hint: Any = Any) -> Any:
             try:
                 cls = _resolve(data["__type__"])
             except (ImportError, AttributeError):
-                raise GaitsynthError(f"unknown result type {data['__type__']!r}") from None
+                raise ParameterError(f"unknown result type {data['__type__']!r}", parameter='data') from None
             hints = _hints(cls)
             kwargs = {f.name: decode(data[f.name], hints.get(f.name, Any))
                       for f in dataclasses.fields(cls) if f.init and f.name in data}
@@ -276,7 +276,7 @@ def load(path: str | Path) -> Any:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         Where ``path`` is empty or no saved result is found there, or an export was altered.
     CorruptFile
         (a GaitsynthError) naming the file where the JSON file is not a saved result (a folder,
@@ -284,14 +284,15 @@ def load(path: str | Path) -> Any:
         incomplete or not the one saved with it.
     """
     if not isinstance(path, (str, Path)) or not str(path).strip():
-        raise GaitsynthError(f"path must name a saved result (its .json file), got {shown(path)}")
+        raise ParameterError(f"path must name a saved result (its .json file), got {shown(path)}",
+                             parameter='path', allowed='name a saved result (its .json file)')
     jpath, npath = _paths(path)
     if jpath.is_dir():
         raise CorruptFile(jpath, "is a folder, not a saved gaitsynth result")
     if not jpath.exists():
         if Path(path).is_dir():
             raise CorruptFile(path, "is a folder, not a saved gaitsynth result (give the path save() was given)")
-        raise GaitsynthError(f"no saved result at {jpath}")
+        raise ParameterError(f"no saved result at {jpath}", parameter='path')
     doc = _read_json(jpath)
     if "format" in doc and "data" not in doc:   # an exported controller (gs.export)
         from .synthesis.export import from_document
@@ -392,7 +393,7 @@ class Result:
         """Rebuild a result from :meth:`to_dict` output."""
         obj = decode(data, cls)
         if not isinstance(obj, cls):
-            raise GaitsynthError(f"expected a saved {cls.__name__}, got {type(obj).__name__}")
+            raise ParameterError(f"expected a saved {cls.__name__}, got {type(obj).__name__}", parameter='cls')
         return obj
 
     def save(self, path: str | Path) -> Path:
@@ -418,7 +419,7 @@ class Result:
         """Load a result saved by :meth:`save`."""
         obj = load(path)
         if not isinstance(obj, cls):
-            raise GaitsynthError(f"{path} holds a {type(obj).__name__}, not a {cls.__name__}")
+            raise ParameterError(f"{path} holds a {type(obj).__name__}, not a {cls.__name__}", parameter='path')
         return obj
 
 

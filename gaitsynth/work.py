@@ -25,7 +25,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from typing import Any, Generic, TypeVar
 
-from .errors import GaitsynthError
+from .errors import ParameterError
 
 __all__ = ["add", "counts", "job_cpu", "label", "Labelled", "counted", "collect", "check_executor", "run_jobs",
            "start_jobs", "Pending", "Later"]
@@ -64,9 +64,9 @@ class Labelled(Generic[T]):
 
     def __post_init__(self) -> None:
         if not isinstance(self.label, str) or not self.label.strip():
-            raise GaitsynthError(f"a job's label must be a non-empty string, got {self.label!r}")
+            raise ParameterError(f"a job's label must be a non-empty string, got {self.label!r}", parameter='label')
         if not callable(self.job):
-            raise GaitsynthError(f"a labelled job must be callable with no arguments, got {type(self.job).__name__}")
+            raise ParameterError(f"a labelled job must be callable with no arguments, got {type(self.job).__name__}", parameter='job')
 
     def __call__(self) -> T:
         return self.job()
@@ -126,8 +126,9 @@ def check_executor(executor: object, name: str = "executor") -> None:
     ``executor`` is None or has a callable ``submit`` (a ``concurrent.futures.Executor``, a dask
     client or its ``get_executor()``)."""
     if executor is not None and not callable(getattr(executor, "submit", None)):
-        raise GaitsynthError(f"{name} must be None or a concurrent.futures.Executor (or a dask.distributed "
-                             f"Client); got {type(executor).__name__}")
+        raise ParameterError(f"{name} must be None or a concurrent.futures.Executor (or a dask.distributed "
+                             f"Client); got {type(executor).__name__}",
+                             parameter=name, allowed='None or a concurrent.futures.Executor (or a dask.distributed Client)')
 
 
 def run_jobs(executor: Executor | None, jobs: Sequence[Callable[[], T]],

@@ -4,7 +4,7 @@ command-line name."""
 
 from __future__ import annotations
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .base import CASADI, NUMPY, Box, Equations, FailureReason, Model, Row, StepModel, StepResult, check_limit
 from .bounded import Bounded, BoundsParams
 from .builder import Outcome, step_model
@@ -53,16 +53,18 @@ def make_model(name: str, **limits: float | None) -> Model:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown model, a limit the model does not have, or a limit outside its range.
     """
     if name not in MODEL_LIMITS:
-        raise GaitsynthError(f"model must be one of {', '.join(MODEL_NAMES)}; got {name!r}")
+        raise ParameterError(f"model must be one of {', '.join(MODEL_NAMES)}; got {name!r}",
+                             parameter='model', allowed=f"one of {', '.join(MODEL_NAMES)}")
     given = {k: v for k, v in limits.items() if v is not None}
     unknown = sorted(set(given) - set(MODEL_LIMITS[name]))
     if unknown:
-        raise GaitsynthError(f"{', '.join(unknown)} does not apply to model {name} "
-                             f"(it takes {', '.join(MODEL_LIMITS[name])})")
+        raise ParameterError(f"{', '.join(unknown)} does not apply to model {name} "
+                             f"(it takes {', '.join(MODEL_LIMITS[name])})",
+                             parameter=', '.join(unknown))
     if name == "ip2d":
         return IP2D(**given)
     if name == "ranger":

@@ -27,7 +27,7 @@ import numpy as np
 from scipy import special
 
 from .. import work
-from ..errors import GaitsynthError, shown
+from ..errors import ParameterError, shown
 
 __all__ = [
     "NUMPY",
@@ -214,20 +214,20 @@ def check_limit(name: str, value: float, *, low: float, strict: bool = False,
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         Naming the parameter and its allowed range, for a value that is not a number, NaN, below
         the bound, finite above :data:`MAX_LIMIT`, or infinite where that is not allowed.
     """
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise GaitsynthError(f"{name} must be a number, got {shown(value)}") from None
+        raise ParameterError(f"{name} must be a number, got {shown(value)}", parameter=name, allowed='a number') from None
     bound = f"> {low:g}" if strict else f">= {low:g}"
     allowed = (f"{bound} and <= {MAX_LIMIT:g}" + (", or inf for no limit" if allow_inf else ""))
     bad = (math.isnan(v) or (v <= low if strict else v < low) or (math.isinf(v) and not allow_inf)
            or (math.isfinite(v) and v > MAX_LIMIT))
     if bad:
-        raise GaitsynthError(f"{name} must be {allowed}, got {shown(value)}")
+        raise ParameterError(f"{name} must be {allowed}, got {shown(value)}", parameter=name, allowed=f'{allowed}')
     return v
 
 
@@ -240,16 +240,18 @@ class ParamsModel:
     def __init__(self, params: Any = None, **limits: float) -> None:
         """``Model(params)`` or ``Model(limit=value, ...)`` (validated by the ``Params`` class)."""
         if params is not None and limits:
-            raise GaitsynthError("give either params or limit keywords, not both")
+            raise ParameterError("give either params or limit keywords, not both", parameter='params')
         if params is not None and not isinstance(params, self.Params):
-            raise GaitsynthError(f"params must be a {self.Params.__name__}, got {type(params).__name__}")
+            raise ParameterError(f"params must be a {self.Params.__name__}, got {type(params).__name__}",
+                                 parameter='params', allowed=f'a {self.Params.__name__}')
         if params is None:
             try:
                 params = self.Params(**limits)
             except TypeError:
                 allowed = ", ".join(f.name for f in dataclasses.fields(self.Params))
                 unknown = ", ".join(sorted(set(limits) - {f.name for f in dataclasses.fields(self.Params)}))
-                raise GaitsynthError(f"{unknown} does not apply to {type(self).__name__} (it takes {allowed})") from None
+                raise ParameterError(f"{unknown} does not apply to {type(self).__name__} (it takes {allowed})",
+                                     parameter='limits', allowed=allowed) from None
         self.params = params
 
     def __repr__(self) -> str:
@@ -414,8 +416,9 @@ class StepModel(Model):
         implies the row to rounding; a control range without a finite end is left alone."""
         s = np.atleast_2d(np.asarray(state, float))
         if s.shape[-1:] != (len(self.state_names),) or not np.all(np.isfinite(s)):
-            raise GaitsynthError(f"state must be finite, with {len(self.state_names)} coordinate(s) "
-                                 f"{self.state_names} per row; got shape {s.shape}")
+            raise ParameterError(f"state must be finite, with {len(self.state_names)} coordinate(s) "
+                                 f"{self.state_names} per row; got shape {s.shape}",
+                                 parameter='state', allowed=f'finite, with {len(self.state_names)} coordinate(s) {self.state_names} per row')
         box = self.control_box
         lo = np.tile(np.asarray(box.lo, float), (len(s), 1))
         hi = np.tile(np.asarray(box.hi, float), (len(s), 1))
@@ -476,10 +479,10 @@ class StepModel(Model):
         u = np.asarray(control, dtype=float)
         ns, nc = len(self.state_names), len(self.control_names)
         if s.shape[-1:] != (ns,) or u.shape[-1:] != (nc,):
-            raise GaitsynthError(
+            raise ParameterError(
                 f"state must have {ns} coordinate(s) {self.state_names} and control {nc} "
-                f"coordinate(s) {self.control_names} on the last axis; got shapes {s.shape}, {u.shape}"
-            )
+                f"coordinate(s) {self.control_names} on the last axis; got shapes {s.shape}, {u.shape}",
+                parameter='state', allowed=f"{ns} state and {nc} control coordinates on the last axis")
         if s.shape[:-1] == u.shape[:-1]:      # nothing to broadcast (the closed loop's every step)
             return s, u
         lead = np.broadcast_shapes(s.shape[:-1], u.shape[:-1])
@@ -500,7 +503,8 @@ class StepModel(Model):
         """Raise :class:`GaitsynthError` naming the fix where the equations return another number
         of rows, next-state coordinates, successor coordinates or residuals than the model declares."""
         cls = type(self).__name__
-        declared: tuple[tuple[str, int, int, str], ...] = (("rows", len(self.rows), len(eq.rows), f"one gs.Row per row expression in {cls}.rows, "
+        declared: tuple[tuple[str, int, int, str], ...] = (("rows", len(self.rows), len(eq.rows),
+                                                             f"one gs.models.Row per row expression in {cls}.rows, "
                      "in the same order (gs.step_model generates the rows from named expressions)"),
                     ("next_state", len(self.state_names), len(eq.next_state), f"one per state coordinate {self.state_names}"),
                     ("residuals", len(self.event_names), len(eq.residuals), f"one per event {self.event_names}"))
@@ -509,8 +513,9 @@ class StepModel(Model):
                           f"one per state coordinate {self.state_names}"),)
         for what, want, got, fix in declared:
             if want != got:
-                raise GaitsynthError(f"{cls}._equations returned {got} expression(s) for {what} but the model declares "
-                                     f"{want}: return {fix}")
+                raise ParameterError(f"{cls}._equations returned {got} expression(s) for {what} but the model declares "
+                                     f"{want}: return {fix}",
+                                     parameter='model')
 
     def outcomes(self, state: Any, control: Any, *, tol: float = 0.0, interior: int = 0
                  ) -> tuple[np.ndarray, np.ndarray]:

@@ -17,7 +17,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .base import Box, Equations, FailureReason, Row, StepModel
 
 __all__ = ["Bounded", "BoundsParams"]
@@ -52,7 +52,7 @@ class Bounded(StepModel):
             spec = base
             base, v_min, v_max = spec.base, spec.v_min, spec.v_max
         if not isinstance(base, StepModel) or len(base.state_names) != 1:
-            raise GaitsynthError("Bounded needs a StepModel with a one-dimensional state")
+            raise ParameterError("Bounded needs a StepModel with a one-dimensional state", parameter='Bounded')
         if isinstance(base, Bounded):
             v_min = base.params.v_min if v_min is None else max(v_min, base.params.v_min)
             v_max = base.params.v_max if v_max is None else min(v_max, base.params.v_max)
@@ -60,11 +60,13 @@ class Bounded(StepModel):
         lo = -math.inf if v_min is None else float(v_min)
         hi = math.inf if v_max is None else float(v_max)
         if math.isnan(lo) or math.isnan(hi) or math.isinf(lo) and lo > 0 or math.isinf(hi) and hi < 0:
-            raise GaitsynthError(f"v_min and v_max must be numbers (v_min < inf, v_max > -inf); got {v_min!r}, {v_max!r}")
+            raise ParameterError(f"v_min and v_max must be numbers (v_min < inf, v_max > -inf); got {v_min!r}, {v_max!r}",
+                                 parameter='v_min', allowed='numbers (v_min < inf, v_max > -inf)')
         box_lo, box_hi = base.state_box.lo[0], base.state_box.hi[0]
         if not lo < hi or not max(lo, box_lo) < min(hi, box_hi):
-            raise GaitsynthError(f"v_min < v_max must overlap the state box [{box_lo:g}, {box_hi:g}] of "
-                                 f"{base.name}; got v_min = {lo:g}, v_max = {hi:g}")
+            raise ParameterError(f"v_min < v_max must overlap the state box [{box_lo:g}, {box_hi:g}] of "
+                                 f"{base.name}; got v_min = {lo:g}, v_max = {hi:g}",
+                                 parameter='v_min', allowed=f'overlap the state box [{box_lo:g}, {box_hi:g}] of {base.name}')
         super().__init__(BoundsParams(base, lo, hi))
 
     # the protocol's class attributes come from the base model

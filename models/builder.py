@@ -17,7 +17,7 @@ Example (the rimless wheel, ``examples/rimless.py``)::
                    failures={"flies": "the wheel leaves the ground before impact", ...}, encode="square")
     def RimlessWheel(ops, p, omega, alpha):
         ...
-        return gs.Outcome(next_state=ops.sqrt(ops.fmax(w1sq, 0)), successor=w1sq, rows={"flies": ..., ...})
+        return gs.models.Outcome(next_state=ops.sqrt(ops.fmax(w1sq, 0)), successor=w1sq, rows={"flies": ..., ...})
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from typing import Any, ClassVar, cast
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .base import NUMPY, Box, Equations, FailureReason, Row, StepModel
 
 __all__ = ["Outcome", "step_model", "BuiltModel"]
@@ -69,16 +69,17 @@ def _param_spec(name: str, spec: Any) -> tuple[float | int, float, float]:
     """``default`` or ``(default, low, high)`` -> (default, low, high), checked."""
     if isinstance(spec, (tuple, list)):
         if len(spec) != 3:
-            raise GaitsynthError(f"parameter {name} must be declared as a default or (default, low, high), got {spec!r}")
+            raise ParameterError(f"parameter {name} must be declared as a default or (default, low, high), got {spec!r}",
+                                 parameter='params', allowed='declared as a default or (default, low, high)')
         default, lo, hi = spec
     else:
         default, lo, hi = spec, None, None
     lo = -math.inf if lo is None else lo
     hi = math.inf if hi is None else hi
     if isinstance(default, bool) or not isinstance(default, numbers.Real) or math.isnan(float(default)):
-        raise GaitsynthError(f"parameter {name} needs a number as its default, got {default!r}")
+        raise ParameterError(f"parameter {name} needs a number as its default, got {default!r}", parameter='params')
     if not float(lo) <= float(default) <= float(hi):
-        raise GaitsynthError(f"parameter {name}'s default {default!r} lies outside its bounds [{lo}, {hi}]")
+        raise ParameterError(f"parameter {name}'s default {default!r} lies outside its bounds [{lo}, {hi}]", parameter='params')
     value: float | int = int(default) if isinstance(default, numbers.Integral) else float(default)
     return value, float(lo), float(hi)
 
@@ -97,7 +98,7 @@ def _make_params(cls_name: str, module: str, specs: dict[str, tuple[float | int,
             ok = ok and (isinstance(v, numbers.Integral) or not integral)
             ok = ok and lo <= float(v) <= hi and (math.isfinite(float(v)) or infinite)
             if not ok:
-                raise GaitsynthError(f"{name} must be {kind} {rng}, got {v!r}")
+                raise ParameterError(f"{name} must be {kind} {rng}, got {v!r}", parameter=name, allowed=f'{kind} {rng}')
             if not integral:
                 object.__setattr__(self, name, float(v))
 
@@ -115,14 +116,16 @@ def _check_bounds(what: str, decl: Mapping[str, Any], params: Mapping[str, Any])
     out: dict[str, tuple[Bound, Bound]] = {}
     for name, b in decl.items():
         if not isinstance(name, str) or not name.isidentifier():
-            raise GaitsynthError(f"{what} names must be Python identifiers, got {name!r}")
+            raise ParameterError(f"{what} names must be Python identifiers, got {name!r}", parameter=what, allowed='Python identifiers')
         if not (isinstance(b, (tuple, list)) and len(b) == 2):
-            raise GaitsynthError(f"{what} {name} must be declared with bounds (lo, hi), got {b!r}")
+            raise ParameterError(f"{what} {name} must be declared with bounds (lo, hi), got {b!r}",
+                                 parameter=what, allowed='declared with bounds (lo, hi)')
         for v in b:
             if isinstance(v, str) and v not in params:
-                raise GaitsynthError(f"{what} {name}'s bound {v!r} is no declared parameter (params: {', '.join(params) or 'none'})")
+                raise ParameterError(f"{what} {name}'s bound {v!r} is no declared parameter (params: {', '.join(params) or 'none'})", parameter=what)
             if not (v is None or isinstance(v, str) or (isinstance(v, numbers.Real) and not math.isnan(float(v)))):
-                raise GaitsynthError(f"{what} {name}'s bounds must be numbers, None or parameter names, got {b!r}")
+                raise ParameterError(f"{what} {name}'s bounds must be numbers, None or parameter names, got {b!r}",
+                                     parameter=what, allowed='numbers, None or parameter names')
         out[name] = (b[0], b[1])
     return out
 
@@ -162,8 +165,9 @@ class BuiltModel(StepModel):
             for name, (lo, hi) in bounds.items():
                 a, b = self._value(lo, -math.inf), self._value(hi, math.inf)
                 if not a <= b:
-                    raise GaitsynthError(f"{type(self).__name__}: the {what} bounds {_bound_text(name, lo, hi)} are empty "
-                                         f"({a:g} > {b:g}): choose parameters with lo <= hi")
+                    raise ParameterError(f"{type(self).__name__}: the {what} bounds {_bound_text(name, lo, hi)} are empty "
+                                         f"({a:g} > {b:g}): choose parameters with lo <= hi",
+                                         parameter=what)
         from .checks import check_model
         _checked(type(self), self.params, lambda: check_model(self, samples=64))
 
@@ -223,12 +227,14 @@ class BuiltModel(StepModel):
         kw = dict(zip(self.state_names, state)) | dict(zip(self.control_names, control)) | dict(zip(self.event_names, events))
         out = type(self).equations(ops, self.params, **kw)
         if not isinstance(out, Outcome):
-            raise GaitsynthError(f"{type(self).__name__}'s equations must return gs.Outcome(next_state=..., rows={{...}}), "
-                                 f"got {type(out).__name__}")
+            raise ParameterError(f"{type(self).__name__}'s equations must return gs.models.Outcome(next_state=..., rows={{...}}), "
+                                 f"got {type(out).__name__}",
+                                 parameter='equations')
         unknown = sorted(set(out.rows) - set(self._failure_names))
         if unknown:
-            raise GaitsynthError(f"{type(self).__name__}'s equations return rows for {', '.join(unknown)}, which is no "
-                                 f"declared failure ({', '.join(self._failure_names)}): declare it in failures={{...}}")
+            raise ParameterError(f"{type(self).__name__}'s equations return rows for {', '.join(unknown)}, which is no "
+                                 f"declared failure ({', '.join(self._failure_names)}): declare it in failures={{...}}",
+                                 parameter='equations')
         return out
 
     def _equations(self, ops: Any, state: Sequence[Any], control: Sequence[Any], *, timing: bool = True,
@@ -243,14 +249,16 @@ class BuiltModel(StepModel):
         for f, k in zip(self._failure_names, self._layout):
             got = _as_list(out.rows[f]) if f in out.rows else []
             if len(got) != k:
-                raise GaitsynthError(f"{type(self).__name__}'s equations returned {len(got)} row(s) for {f!r} here and {k} "
-                                     "at the box midpoint: return the same number of rows for every state and control")
+                raise ParameterError(f"{type(self).__name__}'s equations returned {len(got)} row(s) for {f!r} here and {k} "
+                                     "at the box midpoint: return the same number of rows for every state and control",
+                                     parameter='equations')
             rows += got
         successor = None if out.successor is None else _as_list(out.successor)
         if (successor is None) != (self._encode is None):
-            raise GaitsynthError(f"{type(self).__name__}: a successor needs encode= (the map of a state to the successor's "
+            raise ParameterError(f"{type(self).__name__}: a successor needs encode= (the map of a state to the successor's "
                                  "encoding), and encode= needs the equations to return successor=..."
-                                 + (" (returned none)" if successor is None else " (none declared)"))
+                                 + (" (returned none)" if successor is None else " (none declared)"),
+                                 parameter='encode')
         return Equations(next_state=_as_list(out.next_state), rows=rows, step_time=out.step_time,
                          duration=out.duration, successor=successor, residuals=list(out.residuals))
 
@@ -339,12 +347,12 @@ def step_model(*, name: str, state: Mapping[str, tuple[Bound, Bound]], failures:
     -------
     callable
         A decorator: ``equations(ops, p, <state>, <controls>, <events>) -> Outcome`` (the
-        coordinates by their declared names, ``p`` the parameters, ``ops`` ``gs.NUMPY`` or
-        ``gs.CASADI``) becomes a :class:`~gaitsynth.StepModel` subclass of the function's name.
+        coordinates by their declared names, ``p`` the parameters, ``ops`` ``gs.models.NUMPY`` or
+        ``gs.models.CASADI``) becomes a :class:`~gaitsynth.StepModel` subclass of the function's name.
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         Naming the declaration to fix: a bound naming no parameter, an equations function whose
         arguments are not the declared coordinates, failure names that collide, events without
         ``solve_events``; the built model is checked too (:func:`gaitsynth.check_model`).
@@ -352,35 +360,40 @@ def step_model(*, name: str, state: Mapping[str, tuple[Bound, Bound]], failures:
     pspecs = {n: _param_spec(n, s) for n, s in (params or {}).items()}
     for n in pspecs:
         if not n.isidentifier():
-            raise GaitsynthError(f"parameter names must be Python identifiers, got {n!r}")
+            raise ParameterError(f"parameter names must be Python identifiers, got {n!r}", parameter='params', allowed='Python identifiers')
     sb = _check_bounds("state", state, pspecs)
     cb = _check_bounds("control", controls or {}, pspecs)
     eb = _check_bounds("event", events or {}, pspecs)
     if not sb:
-        raise GaitsynthError("state must declare at least one coordinate: state={'v': (lo, hi)}")
+        raise ParameterError("state must declare at least one coordinate: state={'v': (lo, hi)}",
+                             parameter='state', allowed="declare at least one coordinate: state={'v': (lo, hi)}")
     coords = list(sb) + list(cb) + list(eb)
     if len(set(coords)) != len(coords):
-        raise GaitsynthError(f"state, control and event names must differ, got {coords}")
+        raise ParameterError(f"state, control and event names must differ, got {coords}", parameter='state', allowed='differ')
     names = tuple(failures)
     upper = [f.upper() for f in names]
     taken = {"SUCCESS", "STATE", "CONTROL"}
     if any(not isinstance(f, str) or not f.isidentifier() for f in names) or len(set(upper)) != len(upper) or taken & set(upper):
-        raise GaitsynthError(f"failures must be distinct identifiers other than success, state and control (generated), "
-                             f"got {list(names)}")
+        raise ParameterError(f"failures must be distinct identifiers other than success, state and control (generated), "
+                             f"got {list(names)}",
+                             parameter='failures', allowed='distinct identifiers other than success, state and control (generated)')
     if not all(isinstance(m, str) and m for m in failures.values()):
-        raise GaitsynthError("each failure needs a message: failures={'name': 'what went wrong', ...}")
+        raise ParameterError("each failure needs a message: failures={'name': 'what went wrong', ...}", parameter='failures')
     if eb and solve_events is None:
-        raise GaitsynthError("events need solve_events=f(p, state, control) -> array (..., events) (NaN where none)")
+        raise ParameterError("events need solve_events=f(p, state, control) -> array (..., events) (NaN where none)", parameter='events')
     if event_failure is not None and event_failure not in names:
-        raise GaitsynthError(f"event_failure must be one of the failures {list(names)}, got {event_failure!r}")
+        raise ParameterError(f"event_failure must be one of the failures {list(names)}, got {event_failure!r}",
+                             parameter='event_failure', allowed=f'one of the failures {list(names)}')
     if isinstance(encode, str) and encode != "square":
-        raise GaitsynthError(f"encode must be 'square' or a function of the state values, got {encode!r}")
+        raise ParameterError(f"encode must be 'square' or a function of the state values, got {encode!r}",
+                             parameter='encode', allowed="'square' or a function of the state values")
     enc: Callable[[np.ndarray], np.ndarray] | None = _squared if encode == "square" else (
         encode if callable(encode) else None)
     if encode is not None and not isinstance(encode, str) and not callable(encode):
-        raise GaitsynthError(f"encode must be 'square' or a function of the state values, got {encode!r}")
+        raise ParameterError(f"encode must be 'square' or a function of the state values, got {encode!r}",
+                             parameter='encode', allowed="'square' or a function of the state values")
     if next_state_names is not None and len(next_state_names) != len(sb):
-        raise GaitsynthError(f"next_state_names needs {len(sb)} name(s), got {list(next_state_names)}")
+        raise ParameterError(f"next_state_names needs {len(sb)} name(s), got {list(next_state_names)}", parameter='next_state_names')
 
     def build(fn: Callable[..., Outcome]) -> type[BuiltModel]:
         try:
@@ -388,8 +401,9 @@ def step_model(*, name: str, state: Mapping[str, tuple[Bound, Bound]], failures:
         except (TypeError, ValueError):
             sig = []
         if len(sig) < 2 or sorted(sig[2:]) != sorted(coords):
-            raise GaitsynthError(f"the equations function must be {fn.__name__}(ops, p, {', '.join(coords)}): its arguments "
-                                 f"after (ops, p) are the declared state, controls and events by name; got ({', '.join(sig)})")
+            raise ParameterError(f"the equations function must be {fn.__name__}(ops, p, {', '.join(coords)}): its arguments "
+                                 f"after (ops, p) are the declared state, controls and events by name; got ({', '.join(sig)})",
+                                 parameter='equations')
         cls_name, module = fn.__name__, fn.__module__
         members = [("SUCCESS", (0, "no failure")),
                    ("STATE", (1, "state outside V_0: " + ", ".join(_bound_text(n, *b) for n, b in sb.items()))),

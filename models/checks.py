@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from .base import Model, StepModel
 
 __all__ = ["ModelCheck", "check_model", "require_step_model"]
@@ -52,11 +52,12 @@ def _where(model: StepModel, s: np.ndarray, u: np.ndarray, k: int) -> str:
 def _refuse(model: Any) -> None:
     from ..results import ModelSpec
     if isinstance(model, ModelSpec):
-        raise GaitsynthError(model.refusal())
+        raise ParameterError(model.refusal(), parameter='model')
     if not isinstance(model, StepModel):
         hint = " (for the 3D IP use gaitsynth.plane_regions)" if isinstance(model, Model) else \
             " (write one with gs.step_model, docs/models.md)"
-        raise GaitsynthError(f"model must be a StepModel with a one-dimensional state, got {type(model).__name__}{hint}")
+        raise ParameterError(f"model must be a StepModel with a one-dimensional state, got {type(model).__name__}{hint}",
+                             parameter='model', allowed='a StepModel with a one-dimensional state')
 
 
 def check_encoding(model: StepModel, s: np.ndarray, u: np.ndarray) -> tuple[float, int]:
@@ -76,12 +77,13 @@ def check_encoding(model: StepModel, s: np.ndarray, u: np.ndarray) -> tuple[floa
     worst = float(err.max())
     if worst > TOL:
         k = int(np.unravel_index(np.argmax(err), err.shape)[0])
-        raise GaitsynthError(
+        raise ParameterError(
             f"{type(model).__name__}: encode_state(next_state) = {enc[k].tolist()} differs from the successor "
             f"{succ[k].tolist()} the equations return ({_where(model, s, u, k)}, next state {res.next_state[k].tolist()}): "
             "the NLPs would test set membership on the wrong quantity and miss states. Make encode_state map a state "
             "to the successor's encoding (v -> v² for successor=[v1²]: subclass gs.models.base.SquaredVelocityEncoding, "
-            "or with gs.step_model declare encode='square'), or return no successor")
+            "or with gs.step_model declare encode='square'), or return no successor",
+                             parameter='model')
     return worst, int(ok.sum())
 
 
@@ -110,7 +112,7 @@ def check_model(model: Any, *, samples: int = 256, seed: int = 0) -> ModelCheck:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         The first check that fails, with the fix.
     """
     _refuse(model)
@@ -119,7 +121,7 @@ def check_model(model: Any, *, samples: int = 256, seed: int = 0) -> ModelCheck:
     names = model.row_names
     dup = sorted({r for r in names if names.count(r) > 1})
     if dup:
-        raise GaitsynthError(f"{name}.rows repeats the row name(s) {', '.join(dup)}: give each row its own name")
+        raise ParameterError(f"{name}.rows repeats the row name(s) {', '.join(dup)}: give each row its own name", parameter='rows')
     rng = np.random.default_rng(seed)
     s, u = _samples(model.state_box, samples, rng), _samples(model.control_box, samples, rng)
     g = model.constraint_values(s, u)           # row counts checked here (StepModel._check_lengths)
@@ -150,18 +152,20 @@ def _check_symbolic(model: StepModel, s: np.ndarray, u: np.ndarray, g: np.ndarra
         bad = both & (d > TOL) | (np.isfinite(g[k]) != np.isfinite(gs_)) & (np.abs(np.nan_to_num(g[k], nan=1.0)) < 1e6)
         if bad.any():
             r = int(np.flatnonzero(bad)[0])
-            raise GaitsynthError(
+            raise ParameterError(
                 f"{type(model).__name__}: row {names[r]!r} is {g[k][r]:.10g} numerically but {gs_[r]:.10g} in CasADi "
                 f"({_where(model, s, u, k)}): write the equations with ops.* and arithmetic only (no if on values, "
-                "np.where, min/max or math.*: use ops.fmax/ops.fmin and rows)")
+                "np.where, min/max or math.*: use ops.fmax/ops.fmin and rows)",
+                                 parameter='model')
         worst = max(worst, float(np.max(np.where(both, d, 0.0), initial=0.0)))
         if res.ok[k]:
             dn = np.abs(nxt - res.next_state[k]) / (1 + np.abs(res.next_state[k]))
             if not np.all(dn <= TOL):
-                raise GaitsynthError(
+                raise ParameterError(
                     f"{type(model).__name__}: the next state is {res.next_state[k].tolist()} numerically but "
                     f"{nxt.tolist()} in CasADi ({_where(model, s, u, k)}): write the equations with ops.* and "
-                    "arithmetic only (no if on values, np.where, min/max or math.*)")
+                    "arithmetic only (no if on values, np.where, min/max or math.*)",
+                                     parameter='model')
             worst = max(worst, float(dn.max(initial=0.0)))
         count += 1
     return worst, count
@@ -187,11 +191,12 @@ def _check_bounds_are_rows(model: StepModel, rng: np.random.Generator, samples: 
                     k = int(np.flatnonzero(passes)[0])
                     rel = ">=" if side == "lo" else "<="
                     expr = f"{b:g} - {cname}" if side == "lo" else f"{cname} - {b:g}"
-                    raise GaitsynthError(
+                    raise ParameterError(
                         f"{type(model).__name__}: the {which} box bound {cname} {rel} {b:g} is no row: the step "
                         f"{_where(model, s, u, k)} just outside it meets every row, so the numeric step and the grid "
                         f"engine accept what the NLPs exclude. Add the row g = {expr} (gs.step_model generates "
-                        "the box rows)")
+                        "the box rows)",
+                                         parameter='model')
     return checked
 
 

@@ -20,7 +20,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.optimize import brentq
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .base import NUMPY, Box, Equations, FailureReason, Row, SquaredVelocityEncoding, StepModel, carlson_rf, check_limit
 
 __all__ = ["IP2D", "IP2DFailure", "IP2DParams", "step_time", "limit_row_nodes", "ode_replay", "MAX_SLOPE", "GAUSS_LEGENDRE_NODES",
@@ -71,8 +71,9 @@ class IP2DParams:
         except (TypeError, ValueError):
             g = math.nan
         if not abs(g) <= MAX_SLOPE:
-            raise GaitsynthError(f"slope must be in [-{MAX_SLOPE:g}, {MAX_SLOPE:g}] (radians, downhill positive), "
-                                 f"got {self.slope!r}")
+            raise ParameterError(f"slope must be in [-{MAX_SLOPE:g}, {MAX_SLOPE:g}] (radians, downhill positive), "
+                                 f"got {self.slope!r}",
+                                 parameter='slope', allowed=f'in [-{MAX_SLOPE:g}, {MAX_SLOPE:g}] (radians, downhill positive)')
         object.__setattr__(self, "slope", g)
 
 
@@ -101,7 +102,7 @@ def limit_row_nodes(t_min: float) -> int:
     NLPs impose the row as a step-size bound instead: :attr:`IP2D.fixed_state_rows`.)
     """
     if not (t_min > 0 and math.isfinite(t_min)):
-        raise GaitsynthError(f"t_min must be finite and > 0, got {t_min!r}")
+        raise ParameterError(f"t_min must be finite and > 0, got {t_min!r}", parameter='t_min', allowed='finite and > 0')
     xi = 2.0 * math.asinh(2.0) / t_min - 1.0
     rho = xi + math.sqrt(xi * xi - 1.0) if xi > 1.0 else 0.0
     if rho <= 1.5:

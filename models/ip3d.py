@@ -42,7 +42,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .base import Box, FailureReason, Model, Row, StepResult, check_limit
 
 __all__ = ["IP3D", "IP3DFailure", "IP3DParams", "IP3DStep", "midstance_frame", "stance_rhs", "next_footstep"]
@@ -210,8 +210,9 @@ class IP3D(Model):
         s = np.asarray(state, float)
         u = np.asarray(control, float)
         if s.shape[-1:] != (2,) or u.shape[-1:] != (3,):
-            raise GaitsynthError("state must be (gamma0, v0) and control (x, z, p) on the last axis; "
-                             f"got shapes {s.shape}, {u.shape}")
+            raise ParameterError("state must be (gamma0, v0) and control (x, z, p) on the last axis; "
+                             f"got shapes {s.shape}, {u.shape}",
+                                 parameter='state', allowed='(gamma0, v0) and control (x, z, p) on the last axis')
         lead = np.broadcast_shapes(s.shape[:-1], u.shape[:-1])
         s2 = np.broadcast_to(s, lead + (2,)).reshape(-1, 2)
         u2 = np.broadcast_to(u, lead + (3,)).reshape(-1, 3)

@@ -22,7 +22,7 @@ import math
 import sys
 from typing import Any, ClassVar
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .base import Box, Equations, FailureReason, Row, StepModel, check_limit
 
 __all__ = ["LIPCapture", "CaptureFailure", "CaptureParams", "capture_radius"]
@@ -54,8 +54,9 @@ class CaptureParams:
                                                           allow_inf=False))
         elif not math.isfinite(self.range_end):
             t_low = math.log1p(2 * self.step_max / sys.float_info.max) * (1 + 1e-3)
-            raise GaitsynthError(f"t_min must be >= {t_low:.3g} with step_max = {self.step_max:g}, got "
-                                 f"{self.t_min:g}: the capture radius d_∞ = S/(e^T - 1) overflows")
+            raise ParameterError(f"t_min must be >= {t_low:.3g} with step_max = {self.step_max:g}, got "
+                                 f"{self.t_min:g}: the capture radius d_∞ = S/(e^T - 1) overflows",
+                                 parameter='t_min', allowed=f'>= {t_low:.3g} with step_max = {self.step_max:g}')
 
     @property
     def range_end(self) -> float:
@@ -103,15 +104,16 @@ class LIPCapture(StepModel):
     Params: ClassVar[type] = CaptureParams
     params: CaptureParams
 
-    def range_limit_note(self, limit: float) -> str:
+    def range_limit_error(self, limit: float) -> ParameterError:
         """Why the state range |r| <= r_max exceeds ``limit`` (the regions engine's largest range)
-        and which limits bring it inside: r_max = 2 d_∞ = 2 step_max / (e^t_min - 1) by default."""
+        and which limit brings it inside: r_max = 2 d_∞ = 2 step_max / (e^t_min - 1) by default."""
         P = self.params
         if P.r_max is not None:
-            return f"r_max must be <= {limit:g}, got {P.r_max:g}"
+            return ParameterError(f"r_max must be <= {limit:g}, got {P.r_max:g}", parameter="r_max", allowed=f"<= {limit:g}")
         t_low = math.log1p(2 * P.step_max / limit) * (1 + 1e-3)   # rounded up: the value shown is enough
-        return (f"t_min must be >= {t_low:.3g} with step_max = {P.step_max:g}, got {P.t_min:g}: its capture radius "
-                f"d_∞ = S/(e^T - 1) = {P.range_end / 2:.3g} makes the computed range |r| <= 2 d_∞ exceed {limit:g}")
+        return ParameterError(f"t_min must be >= {t_low:.3g} with step_max = {P.step_max:g}, got {P.t_min:g}: its capture "
+                              f"radius d_∞ = S/(e^T - 1) = {P.range_end / 2:.3g} makes the computed range |r| <= 2 d_∞ "
+                              f"exceed {limit:g}", parameter="t_min", allowed=f">= {t_low:.3g}")
 
     @property
     def state_box(self) -> Box:

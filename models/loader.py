@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, ParameterError
 
 __all__ = ["resolve", "class_path", "load_file", "model_class"]
 
@@ -23,14 +23,14 @@ def load_file(path: str | Path) -> Any:
     name derived from the path, so its classes pickle and save)."""
     p = Path(path).expanduser().resolve()
     if not p.is_file():
-        raise GaitsynthError(f"no Python file {str(path)!r} (a user model is given as path/to/file.py:Class)")
+        raise ParameterError(f"no Python file {str(path)!r} (a user model is given as path/to/file.py:Class)", parameter='model')
     stem = "".join(c if c.isalnum() else "_" for c in p.stem)
     name = f"{_PREFIX}{stem}_{hashlib.sha1(str(p).encode()).hexdigest()[:10]}"
     if name in sys.modules:
         return sys.modules[name]
     spec = importlib.util.spec_from_file_location(name, p)
     if spec is None or spec.loader is None:
-        raise GaitsynthError(f"{str(path)!r} is not a loadable Python file")
+        raise ParameterError(f"{str(path)!r} is not a loadable Python file", parameter='model')
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     try:
@@ -45,7 +45,7 @@ def resolve(path: str) -> Any:
     """The object named by ``module:qualname`` or ``file.py:qualname`` (imported or loaded)."""
     where, sep, qual = path.rpartition(":")
     if not sep or not where or not qual:
-        raise GaitsynthError(f"a class path is module:Class or file.py:Class, got {path!r}")
+        raise ParameterError(f"a class path is module:Class or file.py:Class, got {path!r}", parameter='model')
     obj: Any = load_file(where) if where.endswith(".py") else importlib.import_module(where)
     for part in qual.split("."):
         obj = getattr(obj, part)
@@ -68,25 +68,28 @@ def model_class(spec: str) -> type:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         Where the module or file cannot be loaded, has no such class, or the class is no model.
     """
     from .base import Model
     where, sep, qual = spec.rpartition(":")
     if not sep or not where or not qual:
-        raise GaitsynthError(f"--model must be a built-in name, package.module:Class or path/to/file.py:Class, got {spec!r}")
+        raise ParameterError(f"--model must be a built-in name, package.module:Class or path/to/file.py:Class, got {spec!r}",
+                             parameter='--model', allowed='a built-in name, package.module:Class or path/to/file.py:Class')
     try:
         obj = resolve(spec)
     except GaitsynthError:
         raise
     except AttributeError:
-        raise GaitsynthError(f"{where} has no class {qual!r}") from None
+        raise ParameterError(f"{where} has no class {qual!r}", parameter='--model') from None
     except ImportError as exc:
-        raise GaitsynthError(f"cannot import {where!r} ({exc}); give path/to/file.py:Class or put the package on "
-                             "PYTHONPATH") from None
+        raise ParameterError(f"cannot import {where!r} ({exc}); give path/to/file.py:Class or put the package on "
+                             "PYTHONPATH",
+                             parameter='model') from None
     except Exception as exc:
-        raise GaitsynthError(f"loading {where!r} failed: {type(exc).__name__}: {exc}") from None
+        raise ParameterError(f"loading {where!r} failed: {type(exc).__name__}: {exc}", parameter='--model') from None
     if not (isinstance(obj, type) and issubclass(obj, Model)):
-        raise GaitsynthError(f"{spec} is not a model class (a gs.step_model or gs.StepModel subclass), got "
-                             f"{type(obj).__name__}")
+        raise ParameterError(f"{spec} is not a model class (a gs.step_model or gs.models.StepModel subclass), got "
+                             f"{type(obj).__name__}",
+                             parameter='--model', allowed='a gs.step_model or gs.models.StepModel subclass')
     return obj

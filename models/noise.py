@@ -28,7 +28,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .base import Box, Equations, FailureReason, Row, StepModel
 
 __all__ = ["Noise", "NoisyModel", "NoisyParams", "NOISE_KINDS"]
@@ -67,14 +67,16 @@ class Noise:
         try:
             pairs = tuple((str(k), float(v)) for k, v in items)
         except (TypeError, ValueError):
-            raise GaitsynthError(f"control must map control names to noise bounds; got {self.control!r}") from None
+            raise ParameterError(f"control must map control names to noise bounds; got {self.control!r}",
+                                 parameter='control', allowed='map control names to noise bounds') from None
         if len({k for k, _ in pairs}) != len(pairs):
-            raise GaitsynthError(f"control names must be distinct; got {[k for k, _ in pairs]}")
+            raise ParameterError(f"control names must be distinct; got {[k for k, _ in pairs]}", parameter='control', allowed='distinct')
         for name, level in (("state", self.state), *((f"control[{k!r}]", v) for k, v in pairs)):
             if not (isinstance(level, (int, float, np.floating)) and math.isfinite(level) and level >= 0):
-                raise GaitsynthError(f"noise bound {name} must be a finite number >= 0, got {level!r}")
+                raise ParameterError(f"noise bound {name} must be a finite number >= 0, got {level!r}",
+                                     parameter='noise', allowed='a finite number >= 0')
         if self.pushoff not in ("clip", "fail"):
-            raise GaitsynthError(f"pushoff must be 'clip' or 'fail', got {self.pushoff!r}")
+            raise ParameterError(f"pushoff must be 'clip' or 'fail', got {self.pushoff!r}", parameter='pushoff', allowed="'clip' or 'fail'")
         object.__setattr__(self, "state", float(self.state))
         object.__setattr__(self, "control", tuple((k, v) for k, v in pairs if v > 0))
         object.__setattr__(self, "one_sided", tuple(str(k) for k in self.one_sided))
@@ -115,16 +117,18 @@ class Noise:
         would need margins that large)."""
         unknown = [k for k, _ in self.control if k not in model.control_names]
         if unknown:
-            raise GaitsynthError(f"noise on {', '.join(unknown)}: {model.name} has the controls "
-                                 f"{', '.join(model.control_names)}")
+            raise ParameterError(f"noise on {', '.join(unknown)}: {model.name} has the controls "
+                                 f"{', '.join(model.control_names)}",
+                                 parameter='noise')
         boxes = [("state", self.state, model.state_box.lo[0], model.state_box.hi[0])] + [
             (f"control[{k!r}]", v, model.control_box.lo[model.control_names.index(k)],
              model.control_box.hi[model.control_names.index(k)]) for k, v in self.control]
         for name, level, lo, hi in boxes:
             width = float(hi - lo)
             if math.isfinite(width) and level > width:
-                raise GaitsynthError(f"noise bound {name} must be in [0, {width:g}] (the width of its box), "
-                                     f"got {level:g}")
+                raise ParameterError(f"noise bound {name} must be in [0, {width:g}] (the width of its box), "
+                                     f"got {level:g}",
+                                     parameter='noise', allowed=f'in [0, {width:g}] (the width of its box)')
 
     def offsets(self, model: StepModel) -> np.ndarray:
         """The control noise of each scenario (rows; columns in the order of the model's
@@ -193,7 +197,7 @@ class NoisyModel(StepModel):
 
     def __init__(self, base: StepModel, noise: Noise) -> None:
         if not isinstance(base, StepModel) or isinstance(base, NoisyModel):
-            raise GaitsynthError("NoisyModel needs a StepModel without noise as its base")
+            raise ParameterError("NoisyModel needs a StepModel without noise as its base", parameter='NoisyModel')
         noise.check(base)
         super().__init__(NoisyParams(base, noise))
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .ip2d import IP2D, IP2DParams
 
 __all__ = ["RANGER_LIMITS", "NominalGait", "ranger_model", "ranger_nominal"]
@@ -48,11 +48,11 @@ def ranger_nominal(model: IP2D | None = None, *, v: float = NOMINAL_VELOCITY,
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         Where no push-off makes (v, x) a fixed point of the model.
     """
     model = model if model is not None else ranger_model()
     p = float(model.pushoff_for(v, x, v))
     if not (p >= 0 and bool(model.step([[v]], [[x, p]]).ok[0])):
-        raise GaitsynthError(f"no feasible push-off makes (v, x) = ({v:g}, {x:g}) a periodic gait of {model!r}")
+        raise ParameterError(f"no feasible push-off makes (v, x) = ({v:g}, {x:g}) a periodic gait of {model!r}", parameter='x')
     return NominalGait(v=v, x=x, p=p)

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .base import Box, FailureReason, Model, Row, StepResult, check_limit
 
 __all__ = ["SimplestWalker", "WalkerParams", "WalkerFailure", "WalkerStep"]
@@ -44,7 +44,7 @@ class WalkerParams:
     def __post_init__(self) -> None:
         g = check_limit("slope", self.slope, low=0.0, strict=True, allow_inf=False)
         if g >= math.pi / 4:
-            raise GaitsynthError(f"slope must be > 0 and < π/4, got {self.slope!r}")
+            raise ParameterError(f"slope must be > 0 and < π/4, got {self.slope!r}", parameter='slope', allowed='> 0 and < π/4')
         object.__setattr__(self, "slope", g)
 
 
@@ -119,13 +119,14 @@ class SimplestWalker(Model):
         with step ``dt`` (``t_max`` default 12)."""
         s = np.asarray(state, float)
         if s.shape[-1:] != (2,):
-            raise GaitsynthError(f"state must be (theta, thetadot) on the last axis, got shape {s.shape}")
+            raise ParameterError(f"state must be (theta, thetadot) on the last axis, got shape {s.shape}",
+                                 parameter='state', allowed='(theta, thetadot) on the last axis')
         if control is not None and np.size(control) != 0:
-            raise GaitsynthError("the simplest walker has no controls")
+            raise ParameterError("the simplest walker has no controls", parameter='controls')
         if method == "rk4":
             return self._step_rk4(s[..., 0], s[..., 1], dt=dt, t_max=12.0 if t_max is None else t_max)
         if method != "ode":
-            raise GaitsynthError(f"method must be 'ode' or 'rk4', got {method!r}")
+            raise ParameterError(f"method must be 'ode' or 'rk4', got {method!r}", parameter='method', allowed="'ode' or 'rk4'")
         flat = s.reshape(-1, 2)
         parts = [self._step_ode(float(a), float(b), 20.0 if t_max is None else t_max) for a, b in flat]
         lead = s.shape[:-1]

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import ConvergenceError
 from ..results import Result
 from .simplest_walker import SimplestWalker
 
@@ -149,7 +149,7 @@ class _Branch:
 
         Raises
         ------
-        GaitsynthError
+        ParameterError
             When the continuation needs more than :data:`MAX_SOLVES` Newton solves (names the slope).
         """
         for _ in range(MAX_SOLVES):
@@ -163,8 +163,8 @@ class _Branch:
                 self._accept(gait)
             elif self.step < MIN_STEP:
                 self.known = []
-        raise GaitsynthError(f"slope {slope:g}: the {self.kind} gait was not continued from γ = {SEED_SLOPE:g} "
-                             f"within {MAX_SOLVES} Newton solves")
+        raise ConvergenceError(f"slope {slope:g}: the {self.kind} gait was not continued from γ = {SEED_SLOPE:g} "
+                               f"within {MAX_SOLVES} Newton solves")
 
 
 def gaits(slope: float) -> list[PassiveGait]:
@@ -183,7 +183,7 @@ def gaits(slope: float) -> list[PassiveGait]:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a slope outside (0, π/4), or when a continuation exceeds its budget of Newton solves.
     """
     SimplestWalker(slope=slope)   # validates the slope

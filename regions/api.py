@@ -13,7 +13,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..models import StepModel
 from ..models.checks import require_step_model
 from ..models.ip3d import IP3D
@@ -49,7 +49,7 @@ def as_target(target: Any) -> IntervalSet:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For NaN, an empty set, or a pair with lo > hi.
     """
     if isinstance(target, IntervalSet):
@@ -58,20 +58,22 @@ def as_target(target: Any) -> IntervalSet:
         try:
             arr = np.asarray(target, float)
         except (TypeError, ValueError):
-            raise GaitsynthError(f"target must be a number, a (lo, hi) pair or an IntervalSet; got {target!r}") from None
+            raise ParameterError(f"target must be a number, a (lo, hi) pair or an IntervalSet; got {target!r}",
+                                 parameter='target', allowed='a number, a (lo, hi) pair or an IntervalSet') from None
         if arr.ndim == 0:
             arr = np.array([[arr, arr]])
         elif arr.ndim == 1 and arr.shape == (2,):
             arr = arr[None, :]
         if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) == 0:
-            raise GaitsynthError(f"target must be a number, a (lo, hi) pair or a list of pairs; got {target!r}")
+            raise ParameterError(f"target must be a number, a (lo, hi) pair or a list of pairs; got {target!r}",
+                                 parameter='target', allowed='a number, a (lo, hi) pair or a list of pairs')
         if np.isnan(arr).any():
-            raise GaitsynthError("target must not contain NaN")
+            raise ParameterError("target must not contain NaN", parameter='target', allowed='not contain NaN')
         if np.any(arr[:, 0] > arr[:, 1]):
-            raise GaitsynthError(f"target intervals must have lo <= hi; got {arr.tolist()}")
+            raise ParameterError(f"target intervals must have lo <= hi; got {arr.tolist()}", parameter='target', allowed='have lo <= hi')
         out = IntervalSet(arr)
     if out.is_empty:
-        raise GaitsynthError("target must not be empty")
+        raise ParameterError("target must not be empty", parameter='target', allowed='not be empty')
     return out
 
 
@@ -80,7 +82,7 @@ def _settings(n_max: int | Literal["auto"], resolution: int, tol: float, state_m
     n_max = n_max if isinstance(n_max, str) and n_max == "auto" else check_int("n_max", n_max, 1, note=" or 'auto'")
     resolution = check_int("resolution", resolution, 3)
     if state_max is not None and not (math.isfinite(state_max) and state_max > 0):
-        raise GaitsynthError(f"state_max must be a finite number > 0, got {state_max!r}")
+        raise ParameterError(f"state_max must be a finite number > 0, got {state_max!r}", parameter='state_max', allowed='a finite number > 0')
     return RegionSettings(n_max=n_max, resolution=resolution, tol=tol, state_max=state_max,
                           nlp=nlp or NLPSettings(), probe=probe or ProbeSettings())
 
@@ -109,7 +111,7 @@ def _grid_sequence(model: StepModel, kind: Kind, target: IntervalSet | None, n_m
         conv, n_transitions, rate = g.converged_at, table.n_transitions, table.transitions_per_second
     else:
         if kind == "strict":
-            raise GaitsynthError("strict regions are not defined under noise (use controllable with a band)")
+            raise ParameterError("strict regions are not defined under noise (use controllable with a band)", parameter='strict')
         robust = RobustTable.build(model, noise, gs)
         masks, feasible, conv = robust_grid_sets(robust, noise, kind, target, n_max=n_max)
         axis = robust.state_axis
@@ -141,11 +143,13 @@ def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int | Literal["aut
          probe: ProbeSettings | None = None) -> RegionSequence:
     require_step_model(model)          # a saved ModelSpec is refused with how to pass the class
     if len(model.state_names) != 1:
-        raise GaitsynthError("model must be a StepModel with a one-dimensional state "
-                             "(for the 3D IP use gaitsynth.plane_regions)")
+        raise ParameterError("model must be a StepModel with a one-dimensional state "
+                             "(for the 3D IP use gaitsynth.plane_regions)",
+                             parameter='model', allowed='a StepModel with a one-dimensional state (for the 3D IP use gaitsynth.plane_regions)')
     if not model.control_names:        # a model without controls: one fixed control, dropped after
         if controls:
-            raise GaitsynthError(f"controls must be None for a model without controls, got {controls!r}")
+            raise ParameterError(f"controls must be None for a model without controls, got {controls!r}",
+                                 parameter='controls', allowed='None for a model without controls')
         seq = _run(kind, Uncontrolled(model), target, n_max=n_max, resolution=resolution, controls=None, engine=engine,
                    state_max=state_max, tol=tol, grid=grid, progress=progress, nlp=nlp, noise=noise, probe=probe)
         return dataclasses.replace(seq, extended={}, model=model)
@@ -153,13 +157,14 @@ def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int | Literal["aut
     ctl = None if controls is None else tuple(controls)
     settings = _settings(n_max, resolution, tol, state_max, nlp, probe)
     if noise is not None and not isinstance(noise, Noise):
-        raise GaitsynthError(f"noise must be a gaitsynth.Noise, got {type(noise).__name__}")
+        raise ParameterError(f"noise must be a gaitsynth.Noise, got {type(noise).__name__}", parameter='noise', allowed='a gaitsynth.Noise')
     if noise is not None:
         noise.check(model)
         noise = None if noise.is_zero else noise
         if noise is not None and tgt is not None and tgt.measure <= 0:
-            raise GaitsynthError("under noise the target must be a band (lo, hi) with lo < hi: "
-                                 "no noisy step lands on a point")
+            raise ParameterError("under noise the target must be a band (lo, hi) with lo < hi: "
+                                 "no noisy step lands on a point",
+                                 parameter='target')
     if engine == "grid":
         if tgt is not None:
             check_target(model, make_domain(model, settings.resolution, state_max), tgt)
@@ -167,7 +172,7 @@ def _run(kind: Kind, model: StepModel, target: Any, *, n_max: int | Literal["aut
         return _checked(_grid_sequence(model, kind, tgt, settings.steps, settings.resolution, state_max, grid,
                                        ctl, noise))
     if engine != "nlp":
-        raise GaitsynthError(f"engine must be 'nlp' or 'grid', got {engine!r}")
+        raise ParameterError(f"engine must be 'nlp' or 'grid', got {engine!r}", parameter='engine', allowed="'nlp' or 'grid'")
     e = RegionEngine(model, settings, noise)
     if kind == "controllable":
         assert tgt is not None
@@ -234,7 +239,7 @@ def controllable(model: StepModel, target: Any, *, n_max: int | Literal["auto"] 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a target outside V_0, an unknown control or engine, or n_max < 1, resolution < 3.
     """
     return _run("controllable", model, target, n_max=n_max, resolution=resolution, controls=controls,
@@ -268,7 +273,7 @@ def viable(model: StepModel, *, n_max: int | Literal["auto"] = 20, resolution: i
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown control or engine, n_max < 1 or resolution < 3.
     """
     return _run("viable", model, None, n_max=n_max, resolution=resolution, controls=controls,
@@ -299,7 +304,7 @@ def strict(model: StepModel, target: Any, *, n_max: int | Literal["auto"] = 20, 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         As for :func:`controllable`.
     """
     return _run("strict", model, target, n_max=n_max, resolution=resolution, controls=controls,
@@ -377,29 +382,31 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a model other than the 3D IP, a bad goal, n_max < 1 or bad samples.
     """
     if not isinstance(model, IP3D):
-        raise GaitsynthError("plane_regions needs the 3D IP (gaitsynth.IP3D)")
+        raise ParameterError("plane_regions needs the 3D IP (gaitsynth.IP3D)", parameter='model')
     g = goal if isinstance(goal, Goal) else Goal("upright", float(goal))
     if method == "boundary":
         if compiled is not False:
-            raise GaitsynthError(f"compiled is for method='grid' (the boundary NLPs run interpreted), got {compiled!r}")
+            raise ParameterError(f"compiled is for method='grid' (the boundary NLPs run interpreted), got {compiled!r}", parameter='compiled')
         for name, value, default in (("compile_horizon", compile_horizon, GRID_COMPILE_HORIZON),
                                      ("cold_guesses", cold_guesses, len(GUESS_GAITS))):
             if value != default:
-                raise GaitsynthError(f"{name} is for method='grid' (the boundary method has its own restarts), "
-                                     f"got {value!r}")
+                raise ParameterError(f"{name} is for method='grid' (the boundary method has its own restarts), "
+                                     f"got {value!r}",
+                                     parameter=name)
         return controllable_plane(model, g, n_max, gammas, progress, bounds, ends, mirror=mirror)
     if method != "grid":
-        raise GaitsynthError(f"method must be 'grid' or 'boundary', got {method!r}")
+        raise ParameterError(f"method must be 'grid' or 'boundary', got {method!r}", parameter='method', allowed="'grid' or 'boundary'")
     if len(checked_ends(ends)) < 2:
-        raise GaitsynthError(f"ends is for method='boundary' (the grid method has no interval ends), got {ends!r}")
+        raise ParameterError(f"ends is for method='boundary' (the grid method has no interval ends), got {ends!r}", parameter='ends')
     leans = -0.6 + (np.arange(13) + 0.5) * 1.2 / 13 if gammas is None else np.asarray(gammas, float)
     vs = (np.arange(13) + 0.5) / 13 if speeds is None else np.asarray(speeds, float)
     if leans.ndim != 1 or vs.ndim != 1 or len(leans) < 1 or len(vs) < 1 or not (
             np.isfinite(leans).all() and np.isfinite(vs).all()):
-        raise GaitsynthError("gammas and speeds must be non-empty one-dimensional arrays of finite numbers")
+        raise ParameterError("gammas and speeds must be non-empty one-dimensional arrays of finite numbers",
+                             parameter='gammas', allowed='non-empty one-dimensional arrays of finite numbers')
     return membership(model, g, n_max, leans, vs, progress=progress, executor=executor, bounds=bounds,
                       compiled=compiled, mirror=mirror, compile_horizon=compile_horizon, cold_guesses=cold_guesses)

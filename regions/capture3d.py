@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..models.base import check_limit
 from ..results import Result
 
@@ -181,7 +181,8 @@ class CaptureRegions3D(Result):
         if n == math.inf:
             return self.area_inf
         if not (float(n).is_integer() and 1 <= n <= self.n_max):
-            raise GaitsynthError(f"n must be an integer in 1..{self.n_max} or inf, got {n!r}")
+            raise ParameterError(f"n must be an integer in 1..{self.n_max} or inf, got {n!r}",
+                                 parameter='n', allowed=f'an integer in 1..{self.n_max} or inf')
         return float(self.areas[int(n) - 1])
 
     @property
@@ -196,7 +197,8 @@ class CaptureRegions3D(Result):
         if n == math.inf:
             return self.d_inf
         if not (float(n).is_integer() and 1 <= n <= self.n_max):
-            raise GaitsynthError(f"n must be an integer in 1..{self.n_max} or inf, got {n!r}")
+            raise ParameterError(f"n must be an integer in 1..{self.n_max} or inf, got {n!r}",
+                                 parameter='n', allowed=f'an integer in 1..{self.n_max} or inf')
         return float(self.radii[int(n) - 1])
 
     def _spine(self) -> tuple[float, float]:
@@ -316,7 +318,7 @@ def capture_regions_3d(r0: float = 0.76, *, step_max: float = 0.8, t_min: float 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For ``r0`` negative, NaN or infinite, ``step_max`` or ``t_min`` not positive and finite,
         or ``n_max`` not an integer in 1..1000 (the message names the parameter and its range).
     """
@@ -428,16 +430,18 @@ def capture_areas_grid(r0: float = 0.76, *, step_max: float = 0.8, t_min: float 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an argument outside its range (the message names it).
     """
     r0, step_max, t_min, n_max = _validate(r0, step_max, t_min, n_max)
     if not 0.01 <= t_min <= 100:
-        raise GaitsynthError(f"t_min must be in [0.01, 100] for the grid count, got {t_min!r}")
+        raise ParameterError(f"t_min must be in [0.01, 100] for the grid count, got {t_min!r}",
+                             parameter='t_min', allowed='in [0.01, 100] for the grid count')
     cell = check_limit("cell", cell, low=0.0, strict=True, allow_inf=False)
     if not step_max / 2000 <= cell <= step_max / 10:
-        raise GaitsynthError(f"cell must be in [step_max/2000, step_max/10] = [{step_max / 2000:g}, {step_max / 10:g}], "
-                             f"got {cell!r}")
+        raise ParameterError(f"cell must be in [step_max/2000, step_max/10] = [{step_max / 2000:g}, {step_max / 10:g}], "
+                             f"got {cell!r}",
+                             parameter='cell', allowed=f'in [step_max/2000, step_max/10] = [{step_max / 2000:g}, {step_max / 10:g}]')
     t0 = time.perf_counter()
     n = math.ceil(2 * step_max / cell)
     h = 2 * step_max / n

@@ -16,7 +16,7 @@ from typing import Literal
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from ..models import StepModel
 from .one_step import DEFAULT_CAPS, MAX_STATE_RANGE
 from .sets import ExtendedRegion, GridSet, IntervalSet
@@ -38,7 +38,8 @@ class GridSettings:
     def __post_init__(self) -> None:
         cp = self.control_points if isinstance(self.control_points, tuple) else (self.control_points,)
         if self.state_points < 3 or min(cp) < 2:
-            raise GaitsynthError("state_points must be >= 3 and control_points >= 2")
+            raise ParameterError("state_points must be >= 3 and control_points >= 2",
+                                 parameter='state_points', allowed='>= 3 and control_points >= 2')
 
 
 MAX_TRANSITIONS = 2_000_000_000
@@ -50,15 +51,18 @@ def _check_axes(model: StepModel, state_axes: tuple[np.ndarray, ...],
     """Refuse an absurd state range, an empty control axis or a table beyond memory."""
     for name, ax in zip(model.state_names, state_axes):
         if not abs(ax[-1]) <= MAX_STATE_RANGE:
-            raise GaitsynthError(f"state_max must be <= {MAX_STATE_RANGE:g}, got {ax[-1]:g} (the {name} axis)")
+            raise ParameterError(f"state_max must be <= {MAX_STATE_RANGE:g}, got {ax[-1]:g} (the {name} axis)",
+                                 parameter='state_max', allowed=f'<= {MAX_STATE_RANGE:g}')
     for name, ax in zip(model.control_names, control_axes):
         if not ax[0] <= ax[-1]:
-            raise GaitsynthError(f"{name}_min must be <= {ax[-1]:g} (the end of the grid's {name} axis), "
-                                 f"got {ax[0]:g}")
+            raise ParameterError(f"{name}_min must be <= {ax[-1]:g} (the end of the grid's {name} axis), "
+                                 f"got {ax[0]:g}",
+                                 parameter=f'{name}_min')
     size = math.prod(len(a) for a in state_axes) * math.prod(len(a) for a in control_axes)
     if size > MAX_TRANSITIONS:
-        raise GaitsynthError(f"the grid would hold {size:.3g} transitions (state_points × control_points); "
-                             f"at most {MAX_TRANSITIONS:.3g}")
+        raise ParameterError(f"the grid would hold {size:.3g} transitions (state_points × control_points); "
+                             f"at most {MAX_TRANSITIONS:.3g}",
+                             parameter='settings')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -186,7 +190,7 @@ def grid_sequence(table: TransitionTable, kind: Literal["controllable", "viable"
         first = np.ones(len(axis), bool)
     else:
         if target is None:
-            raise GaitsynthError("a target is needed for controllable and strict sequences")
+            raise ParameterError("a target is needed for controllable and strict sequences", parameter='target')
         first = target_mask(axis, target)
     sets: list[np.ndarray] = [first]
     ext: dict[str, list[np.ndarray | None]] = {k: [None] for k in table.control_names}

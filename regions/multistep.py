@@ -40,7 +40,7 @@ import casadi as ca
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError, check_int
+from ..errors import CompilerNotFound, ParameterError, check_int
 from ..models.ip3d import IP3D
 from ..results import Result
 from .status import SolverStatus
@@ -87,10 +87,12 @@ class StepTimeBounds:
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_step_time < 5.0:
-            raise GaitsynthError(f"min_step_time must be in [0, 5) (0 switches it off), got {self.min_step_time!r}")
+            raise ParameterError(f"min_step_time must be in [0, 5) (0 switches it off), got {self.min_step_time!r}",
+                                 parameter='min_step_time', allowed='in [0, 5) (0 switches it off)')
         if not (self.max_stance_time > max(self.min_step_time, 0.0) and not math.isnan(self.max_stance_time)):
-            raise GaitsynthError(f"max_stance_time must be > min_step_time = {self.min_step_time:g} "
-                                 f"(inf switches it off), got {self.max_stance_time!r}")
+            raise ParameterError(f"max_stance_time must be > min_step_time = {self.min_step_time:g} "
+                                 f"(inf switches it off), got {self.max_stance_time!r}",
+                                 parameter='max_stance_time', allowed=f'> min_step_time = {self.min_step_time:g} (inf switches it off)')
 
     @property
     def switched_off(self) -> tuple[str, ...]:
@@ -111,11 +113,12 @@ class Goal:
 
     def __post_init__(self) -> None:
         if self.kind not in GOAL_KINDS:
-            raise GaitsynthError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {self.kind!r}")
+            raise ParameterError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {self.kind!r}",
+                                 parameter='goal', allowed=f"one of {', '.join(GOAL_KINDS)}")
         if not (0.0 <= self.speed <= 0.9) or math.isnan(self.speed):
-            raise GaitsynthError(f"goal speed must be in [0, 0.9], got {self.speed!r}")
+            raise ParameterError(f"goal speed must be in [0, 0.9], got {self.speed!r}", parameter='goal', allowed='in [0, 0.9]')
         if not abs(self.heading) <= math.pi:
-            raise GaitsynthError(f"goal heading must be in [-pi, pi], got {self.heading!r}")
+            raise ParameterError(f"goal heading must be in [-pi, pi], got {self.heading!r}", parameter='goal', allowed='in [-pi, pi]')
         if self.kind == "still" and self.speed != 0.0:
             object.__setattr__(self, "speed", 0.0)
         if self.kind == "heading" and self.speed == 0.0:   # at rest a heading means nothing:
@@ -200,14 +203,16 @@ class MultiStepNLP:
         NLPs' step-time safeguards (:class:`StepTimeBounds`, default t_c >= 0.1, stances <= 8)."""
         horizon = check_int("horizon", horizon, 1)
         if goal_kind not in GOAL_KINDS:
-            raise GaitsynthError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {goal_kind!r}")
+            raise ParameterError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {goal_kind!r}",
+                                 parameter='goal', allowed=f"one of {', '.join(GOAL_KINDS)}")
         if extremise not in (None, "max", "min"):
-            raise GaitsynthError(f"extremise must be 'max', 'min' or None, got {extremise!r}")
+            raise ParameterError(f"extremise must be 'max', 'min' or None, got {extremise!r}", parameter='extremise', allowed="'max', 'min' or None")
         self.bounds = bounds = bounds or StepTimeBounds()
         t_hi = bounds.max_stance_time
         if not model.params.t_min < t_hi:
-            raise GaitsynthError(f"t_min must be < {t_hi:g} (the longest stance phase the 3D NLPs consider), "
-                                 f"got {model.params.t_min:g}")
+            raise ParameterError(f"t_min must be < {t_hi:g} (the longest stance phase the 3D NLPs consider), "
+                                 f"got {model.params.t_min:g}",
+                                 parameter='t_min', allowed=f'< {t_hi:g} (the longest stance phase the 3D NLPs consider)')
         self.model, self.horizon, self.goal_kind, self.soft = model, horizon, goal_kind, soft
         self.extremise = extremise
         n = self.horizon
@@ -297,7 +302,7 @@ class MultiStepNLP:
         """The boundary problem of the other end (``extremise`` 'max' <-> 'min') on the same solver
         (the objective's sign is a parameter of the NLP: building the fine models takes seconds)."""
         if self.extremise is None:
-            raise GaitsynthError("flipped() is for boundary problems (extremise='max' or 'min')")
+            raise ParameterError("flipped() is for boundary problems (extremise='max' or 'min')", parameter='extremise')
         other = copy.copy(self)
         other.extremise = "min" if self.extremise == "max" else "max"
         return other
@@ -317,7 +322,7 @@ class MultiStepNLP:
         """Solve from the midstance state (γ0, v0) (heading 0 in the local frame) for ``goal``;
         ``guess``: a plan (warm start), a vector, or the index of a cold guess gait."""
         if goal.kind != self.goal_kind:
-            raise GaitsynthError(f"this solver is for goal kind {self.goal_kind!r}, got {goal.kind!r}")
+            raise ParameterError(f"this solver is for goal kind {self.goal_kind!r}, got {goal.kind!r}", parameter='goal')
         if isinstance(guess, Plan):
             x0 = np.column_stack([guess.controls, guess.times]).ravel()
             if self.extremise is not None:
@@ -442,7 +447,7 @@ def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
     cached under :func:`cache_dir` as ``<name>_<hash of key>.so`` (``name``: a label, e.g. the
     horizon; ``key``: :func:`library_key`, which decides what is shared); written to a temporary
     name, then renamed.  Each use refreshes the file's modification time, which is how
-    :func:`regions.library_cache.prune_libraries` tells a library in use from a stale one.
+    :func:`gaitsynth.cache.prune_libraries` tells a library in use from a stale one.
 
     Beside each library its build writes ``<library>.sha256`` (its size and SHA-256,
     :func:`library_intact`); a library that does not match it (truncated, overwritten, a build
@@ -457,7 +462,7 @@ def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     compiler = find_compiler()
     if compiler is None:
-        raise RuntimeError("compiled NLPs need a C compiler (cc or gcc, or $CC)")
+        raise CompilerNotFound("compiled NLPs need a C compiler (cc or gcc, or $CC); compiled=False runs without one")
     with _build_lock(target):   # the workers of a pool that need the same library build it once
         if not library_intact(target):
             _build(solver, name, compiler, target)

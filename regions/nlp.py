@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from ..models import StepModel
 from .status import SolverStatus
 
@@ -73,13 +73,13 @@ class NLPSettings:
 
     def __post_init__(self) -> None:
         if not (self.tol > 0 and self.verify_tol > 0):
-            raise GaitsynthError("tol and verify_tol must be > 0")
+            raise ParameterError("tol and verify_tol must be > 0", parameter='tol', allowed='> 0')
         if self.batch < 1 or self.max_iter < 1:
-            raise GaitsynthError("batch and max_iter must be >= 1")
+            raise ParameterError("batch and max_iter must be >= 1", parameter='batch', allowed='>= 1')
         if self.single not in ("sqp", "ipopt"):
-            raise GaitsynthError(f"single must be 'sqp' or 'ipopt', got {self.single!r}")
+            raise ParameterError(f"single must be 'sqp' or 'ipopt', got {self.single!r}", parameter='single', allowed="'sqp' or 'ipopt'")
         if self.bands not in ("sweep", "nlp"):
-            raise GaitsynthError(f"bands must be 'sweep' or 'nlp', got {self.bands!r}")
+            raise ParameterError(f"bands must be 'sweep' or 'nlp', got {self.bands!r}", parameter='bands', allowed="'sweep' or 'nlp'")
 
 
 @dataclasses.dataclass
@@ -266,10 +266,12 @@ def _problem(model: StepModel, settings: NLPSettings) -> _Problem:
     eq = model.symbolic_parts(w)
     succ = eq.successor if eq.successor is not None else eq.next_state
     if len(eq.residuals) != ne:
-        raise GaitsynthError(f"{model.name}: {ne} event(s) {model.event_names} need as many residuals, "
-                             f"got {len(eq.residuals)}")
+        raise ParameterError(f"{model.name}: {ne} event(s) {model.event_names} need as many residuals, "
+                             f"got {len(eq.residuals)}",
+                             parameter='model')
     if len(succ) % ns:
-        raise GaitsynthError(f"{model.name}: the successors must come in groups of {ns}, got {len(succ)}")
+        raise ParameterError(f"{model.name}: the successors must come in groups of {ns}, got {len(succ)}",
+                             parameter='model', allowed=f'come in groups of {ns}')
     rows = [ca.SX(r) for r in eq.rows]
     bounds = [_single_bound(w, r) for r in rows]
     simple = [b for b in bounds if b is not None]
@@ -522,7 +524,7 @@ def verify_region(model: StepModel, region: Any, target: Any, *, tol: float = 1e
     of shape (N, K, 2): True where the witness exists, its step succeeds within ``tol``, its state
     and control match the band end, and its successor lies in the target (within ``tol``)."""
     if region.witnesses is None:
-        raise GaitsynthError("the region carries no witnesses")
+        raise ParameterError("the region carries no witnesses", parameter='region')
     w = region.witnesses.reshape(-1, region.witnesses.shape[-1])
     ok = np.zeros(len(w), bool)
     have = ~np.isnan(w).any(axis=1)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from ..models import StepModel
 from .nlp import BoundaryNLP, verify_points
 from .sets import ExtendedRegion, IntervalSet
@@ -88,19 +88,20 @@ class Domain:
 def make_domain(model: StepModel, resolution: int, state_max: float | None = None) -> Domain:
     """Sample the (1-D) state box of ``model``; an unbounded box is cut at ``state_max``."""
     if len(model.state_names) != 1:
-        raise GaitsynthError(f"{model.name}: the interval engine needs a one-dimensional state")
+        raise ParameterError(f"{model.name}: the interval engine needs a one-dimensional state", parameter='model')
     if resolution < 3:
-        raise GaitsynthError(f"resolution must be >= 3, got {resolution}")
+        raise ParameterError(f"resolution must be >= 3, got {resolution}", parameter='resolution', allowed='>= 3')
     lo, hi = model.state_box.lo[0], model.state_box.hi[0]
     # a default cap only for an unbounded end: a finite box is the model's own range, never cut by a name
     cap = ((DEFAULT_CAPS.get(model.state_names[0], math.inf) if not math.isfinite(hi) else math.inf)
            if state_max is None else float(state_max))
     if not math.isfinite(min(hi, cap)):
-        raise GaitsynthError(f"{model.name}: the state range is unbounded; give state_max")
-    if state_max is None and min(hi, cap) > MAX_STATE_RANGE and hasattr(model, "range_limit_note"):
-        raise GaitsynthError(model.range_limit_note(MAX_STATE_RANGE))   # the model's own range: its limits say why
+        raise ParameterError(f"{model.name}: the state range is unbounded; give state_max", parameter='model')
+    if state_max is None and min(hi, cap) > MAX_STATE_RANGE and hasattr(model, "range_limit_error"):
+        raise model.range_limit_error(MAX_STATE_RANGE)   # the model's own range: its limits say why
     if not (lo < cap and min(hi, cap) <= MAX_STATE_RANGE):
-        raise GaitsynthError(f"state_max must be in ({lo:g}, {MAX_STATE_RANGE:g}], got {state_max}")
+        raise ParameterError(f"state_max must be in ({lo:g}, {MAX_STATE_RANGE:g}], got {state_max}",
+                             parameter='state_max', allowed=f'in ({lo:g}, {MAX_STATE_RANGE:g}]')
     hi = min(hi, cap)
     clo = np.array(model.control_box.lo, float)
     caps = {**NLP_CAPS, **getattr(model, "nlp_control_caps", lambda _: {})(hi)}
@@ -109,12 +110,13 @@ def make_domain(model: StepModel, resolution: int, state_max: float | None = Non
     for name, a, b in zip(model.control_names, clo, chi):
         if not a <= b:
             limit = f"{name}_min" if name in NLP_CAPS else name
-            raise GaitsynthError(f"{limit} must be <= {b:g} (the end of the computed {name} range), got {a:g}")
+            raise ParameterError(f"{limit} must be <= {b:g} (the end of the computed {name} range), got {a:g}",
+                                 parameter=limit, allowed=f'<= {b:g} (the end of the computed {name} range)')
     _check_reach(model, lo, hi)
     note = (model.magnitude_note(hi, MAX_STEP_MAGNITUDE)
             if isinstance(model, StepModel) and model.own_closed_forms() else None)
     if note:
-        raise GaitsynthError(note)
+        raise ParameterError(note, parameter='model')
     seed_hi = np.array([h if math.isfinite(h) else DEFAULT_CAPS.get(n, 1.0)
                         for h, n in zip(chi, model.control_names)])
     ev = model.event_box
@@ -140,9 +142,10 @@ def _check_reach(model: StepModel, lo: float, hi: float) -> None:
     t_ok = model.t_min_for_reach(lo + width) * (1 - 1e-3)   # rounded down: the value shown is allowed
     state = model.state_names[0]
     who = f"only {state} <= {reach:.3g} can" if reach > 0 else f"no {state} > 0 (in double precision) can"
-    raise GaitsynthError(f"t_min must be <= {t_ok:.3g} with these limits, got {model.params.t_min:g}: {who} take "
+    raise ParameterError(f"t_min must be <= {t_ok:.3g} with these limits, got {model.params.t_min:g}: {who} take "
                          f"a step that long ({model.reach_reason}), a sliver narrower than {MIN_REACH:g} of the "
-                         f"computed range [{lo:g}, {hi:g}], below what the region NLPs resolve")
+                         f"computed range [{lo:g}, {hi:g}], below what the region NLPs resolve",
+                         parameter='t_min', allowed=f'<= {t_ok:.3g} with these limits')
 
 
 @dataclasses.dataclass(frozen=True)

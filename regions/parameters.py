@@ -17,7 +17,7 @@ from typing import Any, Literal
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from ..models import StepModel
 from ..results import Result
 from .sequences import RegionEngine, RegionSettings
@@ -108,18 +108,18 @@ def parse_axis(text: str) -> tuple[str, np.ndarray]:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a malformed axis, LO > HI, or K outside 1..401.
     """
     parts = text.split(":")
     if len(parts) != 4 or not parts[0]:
-        raise GaitsynthError(f"param-axis must be NAME:LO:HI:K, got {text!r}")
+        raise ParameterError(f"param-axis must be NAME:LO:HI:K, got {text!r}", parameter='param-axis')
     try:
         lo, hi, k = float(parts[1]), float(parts[2]), int(parts[3])
     except ValueError:
-        raise GaitsynthError(f"param-axis must be NAME:LO:HI:K with numbers, got {text!r}") from None
+        raise ParameterError(f"param-axis must be NAME:LO:HI:K with numbers, got {text!r}", parameter='param-axis') from None
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or not 1 <= k <= 401 or (k == 1 and lo != hi):
-        raise GaitsynthError(f"param-axis needs finite LO <= HI and K in 1..401 (K = 1 only with LO = HI), got {text!r}")
+        raise ParameterError(f"param-axis needs finite LO <= HI and K in 1..401 (K = 1 only with LO = HI), got {text!r}", parameter='param-axis')
     return parts[0], np.linspace(lo, hi, k)
 
 
@@ -177,16 +177,17 @@ def parameter_regions(model: StepModel, parameter: str, values: Any, target: Any
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a parameter the model does not have, or a value outside its range.
     """
     from .api import as_target
     names = [f.name for f in dataclasses.fields(model.params)] if dataclasses.is_dataclass(model.params) else []
     if parameter not in names:
-        raise GaitsynthError(f"parameter must be one of {', '.join(names)} for {model.name}; got {parameter!r}")
+        raise ParameterError(f"parameter must be one of {', '.join(names)} for {model.name}; got {parameter!r}",
+                             parameter='params', allowed=f"one of {', '.join(names)} for {model.name}")
     vals = np.asarray(values, float).ravel()
     if len(vals) == 0 or not np.isfinite(vals).all():
-        raise GaitsynthError("values must be a non-empty array of finite numbers")
+        raise ParameterError("values must be a non-empty array of finite numbers", parameter='values')
     for v in vals:   # validate every value before any work
         type(model)(dataclasses.replace(model.params, **{parameter: float(v)}))
     tgt = None if target is None else as_target(target)

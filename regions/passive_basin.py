@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..models.simplest_walker import SimplestWalker
 from ..models.walker_gaits import PassiveGait, from_thesis_axes, gaits
 from ..results import Result
@@ -89,7 +89,7 @@ def passive_basin(slope: float, gait: PassiveGait | None = None, *, resolution: 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a bad slope, resolution < 3, steps < 1, or a slope without a stable gait when no
         ``gait`` is given.
     """
@@ -98,7 +98,7 @@ def passive_basin(slope: float, gait: PassiveGait | None = None, *, resolution: 
     if gait is None:
         stable = [g for g in gaits(slope) if g.stable]
         if not stable:
-            raise GaitsynthError(f"no stable one-step gait at slope {slope:g}")
+            raise ParameterError(f"no stable one-step gait at slope {slope:g}", parameter='slope')
         gait = stable[0]
     v_star, x_star = gait.midstance_velocity, 2 * np.sin(gait.theta)
     v_axis = np.linspace(0, min(1.0, 6 * v_star + 0.05), resolution) if v_axis is None else np.asarray(v_axis, float)

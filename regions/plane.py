@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError, check_flags, check_int
+from ..errors import ParameterError, check_flags, check_int
 from ..models.ip3d import IP3D
 from ..results import Result
 from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
@@ -188,7 +188,8 @@ def checked_ends(ends: Any) -> tuple[str, ...]:
     except TypeError:
         out = ()
     if not out or any(e not in ("max", "min") for e in out) or len(set(out)) < len(out):
-        raise GaitsynthError(f"ends must be 'max' and/or 'min' (a sequence, each once), got {ends!r}")
+        raise ParameterError(f"ends must be 'max' and/or 'min' (a sequence, each once), got {ends!r}",
+                             parameter='ends', allowed="'max' and/or 'min' (a sequence, each once)")
     return out
 
 
@@ -211,7 +212,8 @@ def controllable_plane(model: IP3D, goal: Goal, n_max: int = 4,
     n_max = check_int("n_max", n_max, 1)
     g = np.linspace(-0.6, 0.6, 24) if gammas is None else np.asarray(gammas, float)
     if g.ndim != 1 or len(g) < 2 or np.any(np.diff(g) <= 0) or np.any(np.abs(g) >= math.pi / 2):
-        raise GaitsynthError("gammas must be increasing lean angles in (-pi/2, pi/2), at least two")
+        raise ParameterError("gammas must be increasing lean angles in (-pi/2, pi/2), at least two",
+                             parameter='gammas', allowed='increasing lean angles in (-pi/2, pi/2), at least two')
     ends = checked_ends(ends)
     check_flags(mirror=mirror)
     lo = np.full((n_max, len(g)), np.nan)
@@ -304,7 +306,7 @@ class PlaneGrid(Result):
         within the stricter limits is within the looser ones, so every such state is one the
         looser grid's solvers missed (an empty mask: monotone)."""
         if self.steps.shape != looser.steps.shape or self.n_max != looser.n_max:
-            raise GaitsynthError("lost_to needs grids of the same states and n_max")
+            raise ParameterError("lost_to needs grids of the same states and n_max", parameter='looser')
         return (self.steps >= 1) & ((looser.steps == 0) | (looser.steps > self.steps))
 
     def area(self, n: int) -> float:
@@ -330,13 +332,14 @@ class PlaneGrid(Result):
 
         Raises
         ------
-        GaitsynthError
+        ParameterError
             For grids of another goal, other states or a longer horizon.
         """
         if (other.goal != self.goal or other.n_max > self.n_max or not np.array_equal(other.gammas, self.gammas)
                 or not np.array_equal(other.speeds, self.speeds)):
-            raise GaitsynthError("united() takes a grid of the same goal on the same states, n_max at most "
-                                 f"{self.n_max}")
+            raise ParameterError("united() takes a grid of the same goal on the same states, n_max at most "
+                                 f"{self.n_max}",
+                                 parameter='other')
         better = (other.steps >= 1) & (self.steps != -1) & ((self.steps == 0) | (other.steps < self.steps))
         return dataclasses.replace(self, steps=np.where(better, other.steps, self.steps)), int(better.sum())
 
@@ -427,7 +430,7 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     cold_guesses = check_int("cold_guesses", cold_guesses, 1, len(GUESS_GAITS), note=" (the guess gaits)")
     check_flags(mirror=mirror)
     if compiled not in (True, False, None):
-        raise GaitsynthError(f"compiled must be True, False or None, got {compiled!r}")
+        raise ParameterError(f"compiled must be True, False or None, got {compiled!r}", parameter='compiled', allowed='True, False or None')
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
     limits = ", ".join(f"{f.name} {getattr(model.params, f.name):g}" for f in dataclasses.fields(model.params)
                        if getattr(model.params, f.name) != f.default)

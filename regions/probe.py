@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 from .grid import GridSettings, TransitionTable, grid_sequence
 from .one_step import DEFAULT_CAPS
 from .sets import IntervalSet
@@ -58,11 +58,12 @@ class ProbeSettings:
 
     def __post_init__(self) -> None:
         if self.state_points < 3 or self.control_points < 2:
-            raise GaitsynthError("probe state_points must be >= 3 and control_points >= 2")
+            raise ParameterError("probe state_points must be >= 3 and control_points >= 2", parameter='probe', allowed='>= 3 and control_points >= 2')
         if not (isinstance(self.refine_states, int) and self.refine_states >= 1):
-            raise GaitsynthError(f"probe refine_states must be an integer >= 1, got {self.refine_states!r}")
+            raise ParameterError(f"probe refine_states must be an integer >= 1, got {self.refine_states!r}",
+                                 parameter='probe', allowed='an integer >= 1')
         if not (math.isfinite(self.slack) and self.slack > 0):
-            raise GaitsynthError(f"probe slack must be a finite number > 0, got {self.slack!r}")
+            raise ParameterError(f"probe slack must be a finite number > 0, got {self.slack!r}", parameter='probe', allowed='a finite number > 0')
 
 
 def distance_outside(points: np.ndarray, region: IntervalSet) -> np.ndarray:

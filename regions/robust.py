@@ -27,7 +27,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ConvergenceError, ParameterError, check_int
 from ..models import StepModel
 from ..models.noise import Noise, PushoffRule
 from ..results import Result
@@ -83,13 +83,13 @@ class LimitSettings:
     def __post_init__(self) -> None:
         object.__setattr__(self, "sweep", check_int("sweep", self.sweep, 0))
         if self.engine not in ("nlp", "grid"):
-            raise GaitsynthError(f"engine must be 'nlp' or 'grid', got {self.engine!r}")
+            raise ParameterError(f"engine must be 'nlp' or 'grid', got {self.engine!r}", parameter='engine', allowed="'nlp' or 'grid'")
         object.__setattr__(self, "resolution", check_int("resolution", self.resolution, 3))
         object.__setattr__(self, "n_max", check_int("n_max", self.n_max, 1))
         if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol) and self.tol > 0):
-            raise GaitsynthError(f"tol must be a finite number > 0, got {self.tol!r}")
+            raise ParameterError(f"tol must be a finite number > 0, got {self.tol!r}", parameter='tol', allowed='a finite number > 0')
         if self.bracket is not None and not (math.isfinite(self.bracket) and self.bracket > 0):
-            raise GaitsynthError(f"bracket must be a finite number > 0, got {self.bracket!r}")
+            raise ParameterError(f"bracket must be a finite number > 0, got {self.bracket!r}", parameter='bracket', allowed='a finite number > 0')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,20 +234,23 @@ def robustness_limit(model: StepModel, kind: str, *, nominal: float | None = Non
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown noise kind, a nominal state outside the state box, or a kernel still
         non-empty at 16 times the bracket.
     """
     s = settings or LimitSettings()
     if not isinstance(model, StepModel) or len(model.state_names) != 1:
-        raise GaitsynthError("model must be a StepModel with a one-dimensional state")
+        raise ParameterError("model must be a StepModel with a one-dimensional state",
+                             parameter='model', allowed='a StepModel with a one-dimensional state')
     if kind != "v" and kind not in model.control_names:
-        raise GaitsynthError(f"kind must be 'v' or one of the controls {', '.join(model.control_names)}; got {kind!r}")
+        raise ParameterError(f"kind must be 'v' or one of the controls {', '.join(model.control_names)}; got {kind!r}",
+                             parameter='kind', allowed=f"'v' or one of the controls {', '.join(model.control_names)}")
     if pushoff not in ("clip", "fail"):
-        raise GaitsynthError(f"pushoff must be 'clip' or 'fail', got {pushoff!r}")
+        raise ParameterError(f"pushoff must be 'clip' or 'fail', got {pushoff!r}", parameter='pushoff', allowed="'clip' or 'fail'")
     if nominal is not None and not (model.state_box.lo[0] <= nominal <= model.state_box.hi[0]):
-        raise GaitsynthError(f"nominal must lie in the state box [{model.state_box.lo[0]:g}, {model.state_box.hi[0]:g}]; "
-                             f"got {nominal!r}")
+        raise ParameterError(f"nominal must lie in the state box [{model.state_box.lo[0]:g}, {model.state_box.hi[0]:g}]; "
+                             f"got {nominal!r}",
+                             parameter='nominal', allowed=f'lie in the state box [{model.state_box.lo[0]:g}, {model.state_box.hi[0]:g}]')
     say = progress or (lambda _: None)
     t0 = time.perf_counter()
     hi = s.bracket or _default_bracket(model, kind)
@@ -267,14 +270,14 @@ def robustness_limit(model: StepModel, kind: str, *, nominal: float | None = Non
 
     alive0, holds0 = run(0.0, None)
     if not alive0:
-        raise GaitsynthError(f"{model.name} has an empty viability kernel without noise")
+        raise ParameterError(f"{model.name} has an empty viability kernel without noise", parameter='model')
     for _ in range(5):
         alive, _ = run(hi, _start(evaluations, 0.0))
         if not alive:
             break
         hi *= 2
     else:
-        raise GaitsynthError(f"the kernel is still non-empty at m_{kind} = {hi / 2:g}; give a larger bracket")
+        raise ConvergenceError(f"the kernel is still non-empty at m_{kind} = {hi / 2:g}; give a larger bracket")
     b1 = [0.0, hi]
     b2: list[float] | None = [0.0, hi] if nominal is not None and holds0 else None
     while (b1[1] - b1[0] > s.tol) or (b2 is not None and b2[1] - b2[0] > s.tol):

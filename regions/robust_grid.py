@@ -23,7 +23,7 @@ import time
 import numpy as np
 from scipy import ndimage
 
-from ..errors import GaitsynthError, check_flags
+from ..errors import ParameterError, check_flags
 from ..models import StepModel
 from ..models.noise import Noise
 from .grid import GridSettings, target_mask
@@ -69,7 +69,7 @@ class RobustTable:
         RobustTable
         """
         if len(model.state_names) != 1:
-            raise GaitsynthError("the robust grid engine needs a one-dimensional state")
+            raise ParameterError("the robust grid engine needs a one-dimensional state", parameter='model')
         max_noise.check(model)
         s = settings or GridSettings()
         cap = DEFAULT_CAPS.get(model.state_names[0], math.inf) if s.state_max is None else s.state_max
@@ -112,8 +112,9 @@ class RobustTable:
             d = axis[1] - axis[0]
             w = int(round(noise.level(name) / d)) if d > 0 else 0
             if w > r:
-                raise GaitsynthError(f"noise on {name} ({noise.level(name):g}) exceeds the table's margin "
-                                     f"({r * d:g}); build the table for the larger noise")
+                raise ParameterError(f"noise on {name} ({noise.level(name):g}) exceeds the table's margin "
+                                     f"({r * d:g}); build the table for the larger noise",
+                                     parameter='noise')
             out.append(w)
         return tuple(out)
 
@@ -166,7 +167,8 @@ class RobustTable:
         idx = np.asarray(rows)
         n = len(self.state_axis)
         if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)) or np.any((idx < 0) | (idx >= n)):
-            raise GaitsynthError(f"rows must be a 1-D array of state-node indices in 0..{n - 1}")
+            raise ParameterError(f"rows must be a 1-D array of state-node indices in 0..{n - 1}",
+                                 parameter='rows', allowed=f'a 1-D array of state-node indices in 0..{n - 1}')
         return idx.astype(np.intp)
 
     def _all_rows(self, values: np.ndarray, pick: slice | np.ndarray) -> np.ndarray:
@@ -180,7 +182,7 @@ class RobustTable:
     def _safe_rows(self, target: np.ndarray, noise: Noise, pick: slice | np.ndarray) -> np.ndarray:
         """:meth:`one_step`'s mask on the rows ``pick`` only (a slice or indices)."""
         if noise.pushoff != self.pushoff and any(k in noise.one_sided for k, _ in noise.control):
-            raise GaitsynthError(f"the table was built with pushoff={self.pushoff!r}")
+            raise ParameterError(f"the table was built with pushoff={self.pushoff!r}", parameter='pushoff')
         if noise.state == 0:   # one node per transition: a lookup of the target (the same rule)
             safe = np.r_[np.asarray(target, bool), False][self._landing_node[pick]]
         else:
@@ -221,10 +223,10 @@ def robust_grid_sets(table: RobustTable, noise: Noise, kind: str, target: Interv
         first = np.ones(len(axis), bool) if start is None else np.asarray(start, bool)
     elif kind == "controllable":
         if target is None:
-            raise GaitsynthError("a target band is needed for controllable sets")
+            raise ParameterError("a target band is needed for controllable sets", parameter='target')
         first = target_mask(axis, target)
     else:
-        raise GaitsynthError(f"kind must be 'viable' or 'controllable', got {kind!r}")
+        raise ParameterError(f"kind must be 'viable' or 'controllable', got {kind!r}", parameter='kind', allowed="'viable' or 'controllable'")
     sets, feasible = [first], []
     caxes = tuple(range(1, 1 + len(table.control_axes)))
     rows: np.ndarray | None = None

@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import ConvergenceError, GaitsynthError
+from ..errors import ConvergenceError, ParameterError
 from ..models import StepModel
 from ..models.noise import Noise, NoisyModel
 from ..results import Result
@@ -73,11 +73,12 @@ class RegionSettings:
 
     def __post_init__(self) -> None:
         if self.n_max != "auto" and not (isinstance(self.n_max, (int, np.integer)) and self.n_max >= 1):
-            raise GaitsynthError(f"n_max must be an integer >= 1 or 'auto', got {self.n_max!r}")
+            raise ParameterError(f"n_max must be an integer >= 1 or 'auto', got {self.n_max!r}",
+                                 parameter='n_max', allowed="an integer >= 1 or 'auto'")
         if self.resolution < 3:
-            raise GaitsynthError(f"resolution must be >= 3, got {self.resolution}")
+            raise ParameterError(f"resolution must be >= 3, got {self.resolution}", parameter='resolution', allowed='>= 3')
         if not self.tol > 0:
-            raise GaitsynthError(f"tol must be > 0, got {self.tol}")
+            raise ParameterError(f"tol must be > 0, got {self.tol}", parameter='tol', allowed='> 0')
 
     @property
     def auto(self) -> bool:
@@ -164,7 +165,7 @@ class RegionSequence(Result):
     def extended_infinity(self, control: str) -> ExtendedRegion:
         region = self.extended[control][-1]
         if region is None:
-            raise GaitsynthError(f"no extended region for control {control!r}")
+            raise ParameterError(f"no extended region for control {control!r}", parameter='control')
         return region
 
     def growth(self) -> list[tuple[float, float]]:
@@ -224,14 +225,16 @@ def check_target(model: StepModel, domain: Domain, target: IntervalSet) -> None:
     """Raise ``GaitsynthError`` unless ``target`` is a non-empty set inside V_0 and the domain."""
     lo, hi = model.state_box.lo[0], model.state_box.hi[0]
     if target.is_empty:
-        raise GaitsynthError("target must not be empty")
+        raise ParameterError("target must not be empty", parameter='target', allowed='not be empty')
     tlo, thi = target.bounds
     if tlo < lo or thi > hi:
-        raise GaitsynthError(f"target must lie in V_0 = [{lo:g}, {hi:g}] of {model.name}; "
-                             f"got [{tlo:g}, {thi:g}]")
+        raise ParameterError(f"target must lie in V_0 = [{lo:g}, {hi:g}] of {model.name}; "
+                             f"got [{tlo:g}, {thi:g}]",
+                             parameter='target', allowed=f'lie in V_0 = [{lo:g}, {hi:g}] of {model.name}')
     if thi > domain.state_hi:
-        raise GaitsynthError(f"target must lie below the computed state range end "
-                             f"{domain.state_hi:g} (raise state_max)")
+        raise ParameterError(f"target must lie below the computed state range end "
+                             f"{domain.state_hi:g} (raise state_max)",
+                             parameter='target', allowed=f'lie below the computed state range end {domain.state_hi:g} (raise state_max)')
 
 
 def select_controls(model: StepModel, controls: tuple[str, ...] | None) -> tuple[str, ...]:
@@ -240,7 +243,8 @@ def select_controls(model: StepModel, controls: tuple[str, ...] | None) -> tuple
     chosen = names if controls is None else tuple(controls)
     bad = [c for c in chosen if c not in names]
     if bad or not chosen:
-        raise GaitsynthError(f"controls must be a non-empty subset of {names}; got {controls!r}")
+        raise ParameterError(f"controls must be a non-empty subset of {names}; got {controls!r}",
+                             parameter='controls', allowed=f'a non-empty subset of {names}')
     return chosen
 
 
@@ -270,8 +274,9 @@ class RegionEngine:
     def check_target(self, target: IntervalSet) -> None:
         check_target(self.model, self.domain, target)
         if self.noise is not None and target.measure <= 0:
-            raise GaitsynthError("under noise the target must be a band (lo, hi) with lo < hi: "
-                                 "no noisy step lands on a point")
+            raise ParameterError("under noise the target must be a band (lo, hi) with lo < hi: "
+                                 "no noisy step lands on a point",
+                                 parameter='target')
 
     def landing(self, target: IntervalSet) -> IntervalSet:
         """Where a step's (noise-free) successor must land for every noisy one to be in ``target``."""
@@ -399,10 +404,11 @@ class RegionEngine:
         lo, hi = first.bounds
         floor = RESOLVABLE * self.settings.nlp.verify_tol
         if 0 < hi - lo < floor:
-            raise GaitsynthError(f"{name} = [{lo:.9g}, {hi:.9g}] is {hi - lo:.2g} wide, narrower than the boundary NLPs "
+            raise ParameterError(f"{name} = [{lo:.9g}, {hi:.9g}] is {hi - lo:.2g} wide, narrower than the boundary NLPs "
                                  f"resolve ({RESOLVABLE} x their replay tolerance verify_tol = "
                                  f"{self.settings.nlp.verify_tol:g}): the limits make the regions too small to compute "
-                                 f"(rescale the model, or loosen the limit that makes them so small)")
+                                 f"(rescale the model, or loosen the limit that makes them so small)",
+                                 parameter=name)
 
     def _over_budget(self) -> bool:
         """With ``n_max="auto"``: the NLP budget is spent."""

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 
 __all__ = ["IntervalSet", "ExtendedRegion", "SurfaceRegion", "GridSet", "merge_intervals"]
 
@@ -182,7 +182,8 @@ class ExtendedRegion:
         if bands.ndim == 2:
             bands = bands[:, None, :]
         if bands.shape[0] != v0.shape[0] or bands.shape[-1] != 2:
-            raise GaitsynthError(f"bands must have shape (N, K, 2) with N = len(v0); got {bands.shape}")
+            raise ParameterError(f"bands must have shape (N, K, 2) with N = len(v0); got {bands.shape}",
+                                 parameter='bands', allowed='have shape (N, K, 2) with N = len(v0)')
         object.__setattr__(self, "v0", v0)
         object.__setattr__(self, "bands", bands)
 
@@ -229,7 +230,8 @@ class ExtendedRegion:
         """Per-sample union of band lists (bands overlapping or at most ``gap`` apart merged),
         witnesses carried along."""
         if other.control != self.control or other.v0.shape != self.v0.shape or not np.allclose(other.v0, self.v0):
-            raise GaitsynthError("extended regions must share the control axis and the state samples")
+            raise ParameterError("extended regions must share the control axis and the state samples",
+                                 parameter='extended', allowed='share the control axis and the state samples')
         a, b = self.bands, other.bands
         cat = np.concatenate([a, b], axis=1)
         wit = None
@@ -335,7 +337,7 @@ class GridSet:
         axes = tuple(np.asarray(a, float) for a in self.axes)
         mask = np.asarray(self.mask, bool)
         if mask.shape != tuple(len(a) for a in axes):
-            raise GaitsynthError(f"mask shape {mask.shape} does not match the axes")
+            raise ParameterError(f"mask shape {mask.shape} does not match the axes", parameter='mask')
         object.__setattr__(self, "axes", axes)
         object.__setattr__(self, "mask", mask)
 

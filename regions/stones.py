@@ -54,7 +54,7 @@ import casadi as ca
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..models import StepModel
 from ..results import Result
 from .grid import GridSettings, TransitionTable, target_mask
@@ -92,22 +92,26 @@ class Terrain:
         try:
             pairs = tuple((float(a), float(b)) for a, b in self.stones)
         except (TypeError, ValueError):
-            raise GaitsynthError(f"terrain must be a sequence of (lo, hi) stones, got {self.stones!r}") from None
+            raise ParameterError(f"terrain must be a sequence of (lo, hi) stones, got {self.stones!r}",
+                                 parameter='terrain', allowed='a sequence of (lo, hi) stones') from None
         if not pairs:
-            raise GaitsynthError("terrain must have at least one stone")
+            raise ParameterError("terrain must have at least one stone", parameter='terrain', allowed='have at least one stone')
         if len(pairs) > MAX_STONES:
-            raise GaitsynthError(f"terrain takes at most {MAX_STONES} stones, got {len(pairs)}")
+            raise ParameterError(f"terrain takes at most {MAX_STONES} stones, got {len(pairs)}", parameter='terrain')
         for k, (a, b) in enumerate(pairs):
             if math.isnan(a) or math.isnan(b):
-                raise GaitsynthError(f"terrain stone {k} has a NaN end")
+                raise ParameterError(f"terrain stone {k} has a NaN end", parameter='terrain')
             if not a < b or a == math.inf or b == -math.inf:
-                raise GaitsynthError(f"terrain stone {k} must have lo < hi (lo < inf, hi > -inf), got {a:g}:{b:g}")
+                raise ParameterError(f"terrain stone {k} must have lo < hi (lo < inf, hi > -inf), got {a:g}:{b:g}",
+                                     parameter='terrain', allowed='have lo < hi (lo < inf, hi > -inf)')
             for v in (a, b):
                 if math.isfinite(v) and abs(v) > MAX_STATE_RANGE:
-                    raise GaitsynthError(f"terrain ends must be inf or at most {MAX_STATE_RANGE:g} in size, got {v:g}")
+                    raise ParameterError(f"terrain ends must be inf or at most {MAX_STATE_RANGE:g} in size, got {v:g}",
+                                         parameter='terrain', allowed=f'inf or at most {MAX_STATE_RANGE:g} in size')
             if k and not pairs[k - 1][1] < a:
-                raise GaitsynthError(f"terrain stones must be sorted with a gap between them; stone {k} "
-                                     f"({a:g}:{b:g}) does not start after stone {k - 1} ends ({pairs[k - 1][1]:g})")
+                raise ParameterError(f"terrain stones must be sorted with a gap between them; stone {k} "
+                                     f"({a:g}:{b:g}) does not start after stone {k - 1} ends ({pairs[k - 1][1]:g})",
+                                     parameter='terrain', allowed='sorted with a gap between them')
         object.__setattr__(self, "stones", pairs)
 
     @classmethod
@@ -125,20 +129,22 @@ class Terrain:
 
         Raises
         ------
-        GaitsynthError
+        ParameterError
             For text that is not such a list, or stones that are not sorted and disjoint.
         """
         if not isinstance(text, str) or not text.strip():
-            raise GaitsynthError(f"terrain must be stones LO:HI separated by commas, got {text!r}")
+            raise ParameterError(f"terrain must be stones LO:HI separated by commas, got {text!r}",
+                                 parameter='terrain', allowed='stones LO:HI separated by commas')
         stones = []
         for piece in text.split(","):
             parts = piece.strip().split(":")
             if len(parts) != 2:
-                raise GaitsynthError(f"terrain stones must be LO:HI, got {piece!r}")
+                raise ParameterError(f"terrain stones must be LO:HI, got {piece!r}", parameter='terrain', allowed='LO:HI')
             try:
                 a, b = (float(p) for p in parts)
             except ValueError:
-                raise GaitsynthError(f"terrain stones must be LO:HI with numbers (or inf), got {piece!r}") from None
+                raise ParameterError(f"terrain stones must be LO:HI with numbers (or inf), got {piece!r}",
+                                     parameter='terrain', allowed='LO:HI with numbers (or inf)') from None
             stones.append((a, b))
         return cls(tuple(stones))
 
@@ -223,7 +229,7 @@ class SteppingStones(Result):
 
     def _n(self, n: int) -> None:
         if not (isinstance(n, (int, np.integer)) and 1 <= n <= self.n_max):
-            raise GaitsynthError(f"n must be in 1..{self.n_max}, got {n!r}")
+            raise ParameterError(f"n must be in 1..{self.n_max}, got {n!r}", parameter='n', allowed=f'in 1..{self.n_max}')
 
     def mask(self, n: int) -> np.ndarray:
         """(s_axis, speeds) membership in C_n."""
@@ -368,16 +374,16 @@ def _encoding(model: StepModel) -> Literal["identity", "square"]:
         return "identity"
     if np.allclose(e, probe**2):
         return "square"
-    raise GaitsynthError(f"{model.name}: stepping stones need a state encoding that is the identity or v²")
+    raise ParameterError(f"{model.name}: stepping stones need a state encoding that is the identity or v²", parameter='model')
 
 
 def _check_model(model: Any) -> int:
     if not isinstance(model, StepModel) or len(model.state_names) != 1:
-        raise GaitsynthError("stepping stones need a StepModel with a one-dimensional state (IP2D, LIP2D, ranger())")
+        raise ParameterError("stepping stones need a StepModel with a one-dimensional state (IP2D, LIP2D, ranger())", parameter='model')
     if "x" not in model.control_names:
-        raise GaitsynthError(f"stepping stones need a step-length control 'x'; {model.name} has {model.control_names}")
+        raise ParameterError(f"stepping stones need a step-length control 'x'; {model.name} has {model.control_names}", parameter='model')
     if model.control_box.lo[model.control_names.index("x")] < 0:
-        raise GaitsynthError("stepping stones need forward steps (x >= 0)")
+        raise ParameterError("stepping stones need forward steps (x >= 0)", parameter='model')
     return model.control_names.index("x")
 
 
@@ -612,8 +618,9 @@ def _nlp_engine(model: StepModel, terrain: Terrain, goal_stone: int, target: Int
     seqs = {n: _sequences(terrain, goal_stone, n, reach, s_range) for n in range(1, n_max + 1)}
     total = sum(len(v) for v in seqs.values()) * max(1, len(target.intervals))
     if total > MAX_SEQUENCES:
-        raise GaitsynthError(f"the terrain and n_max give {total} stone sequences per slice (at most {MAX_SEQUENCES}): "
-                             "lower n_max or use engine='grid'")
+        raise ParameterError(f"the terrain and n_max give {total} stone sequences per slice (at most {MAX_SEQUENCES}): "
+                             "lower n_max or use engine='grid'",
+                             parameter='terrain')
     t0 = time.perf_counter()
     warm: dict[tuple[Any, ...], np.ndarray] = {}
     for n in range(1, n_max + 1):
@@ -697,7 +704,7 @@ def _grid_engine(model: StepModel, terrain: Terrain, goal_stone: int, target: In
     table = TransitionTable.build(model, settings)
     xs = table.control_axes[xi]
     if len(xs) < 2 or not xs[-1] > xs[0]:
-        raise GaitsynthError("the grid's step-length axis needs at least two distinct nodes")
+        raise ParameterError("the grid's step-length axis needs at least two distinct nodes", parameter='settings')
     h = float(xs[1] - xs[0]) if xs[0] == 0 else float(xs[-1] / max(1, round(xs[-1] / (xs[1] - xs[0]))))
     shifts = np.rint(xs / h).astype(int)
     vaxis = table.state_axes[0]
@@ -706,8 +713,9 @@ def _grid_engine(model: StepModel, terrain: Terrain, goal_stone: int, target: In
     inner_hi = max(s_range[1], (max(ends) + h) if ends else s_range[1])
     n_s = int(math.floor((inner_hi - s_range[0]) / h + 1e-9)) + 1
     if n_s * len(xs) * nv > 60_000_000:
-        raise GaitsynthError(f"the stepping-stone grid would hold {n_s} x {len(xs)} x {nv} nodes; "
-                             "choose fewer step-length or speed points or a shorter s range")
+        raise ParameterError(f"the stepping-stone grid would hold {n_s} x {len(xs)} x {nv} nodes; "
+                             "choose fewer step-length or speed points or a shorter s range",
+                             parameter='settings')
     s_all = s_range[0] + h * np.arange(n_s)
     # succ: (v, x, rest...) -> reach[j, k, k'] = some other control takes v_k to v_k' with x_j
     succ = np.moveaxis(table.successor, 1 + xi, 1).reshape(nv, len(xs), -1)
@@ -850,7 +858,7 @@ def stepping_stones(model: StepModel, terrain: Terrain | str, goal_stone: int | 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a model without a forward step-length control, a bad terrain, goal stone, target,
         n_max, speeds or s range.
     """
@@ -863,7 +871,7 @@ def stepping_stones(model: StepModel, terrain: Terrain | str, goal_stone: int | 
                            note=f" (the terrain has {terr.n_stones} stones, numbered from 0)")
     n_max = check_int("n_max", n_max, 1, 12)
     if engine not in ("nlp", "grid"):
-        raise GaitsynthError(f"engine must be 'nlp' or 'grid', got {engine!r}")
+        raise ParameterError(f"engine must be 'nlp' or 'grid', got {engine!r}", parameter='engine', allowed="'nlp' or 'grid'")
     s_points = check_int("s_points", s_points, 3, 100_001)
     domain = make_domain(model, 3, state_max)
     xi = model.control_names.index("x")
@@ -873,15 +881,15 @@ def stepping_stones(model: StepModel, terrain: Terrain | str, goal_stone: int | 
         try:
             rng = (float(s_range[0]), float(s_range[1]))
         except (TypeError, ValueError, IndexError):
-            raise GaitsynthError(f"s_range must be a pair (lo, hi), got {s_range!r}") from None
+            raise ParameterError(f"s_range must be a pair (lo, hi), got {s_range!r}", parameter='s_range', allowed='a pair (lo, hi)') from None
         if not (all(math.isfinite(v) and abs(v) <= MAX_STATE_RANGE for v in rng) and rng[0] < rng[1]):
-            raise GaitsynthError(f"s_range must be finite with lo < hi, got {s_range!r}")
+            raise ParameterError(f"s_range must be finite with lo < hi, got {s_range!r}", parameter='s_range', allowed='finite with lo < hi')
     from .api import as_target
     from .sequences import check_target
     given = target is not None
     tgt = as_target(target) if given else _flat_viable(model, state_max)
     if tgt.is_empty:
-        raise GaitsynthError(f"{model.name} has no viable speed (V_∞ = ∅): no goal speed to walk on from")
+        raise ParameterError(f"{model.name} has no viable speed (V_∞ = ∅): no goal speed to walk on from", parameter='model')
     check_target(model, domain, tgt)
     gs_ = grid or GridSettings(state_points=101, control_points=tuple(101 if c == "x" else 41 for c in model.control_names))
     if engine == "grid":
@@ -896,7 +904,8 @@ def stepping_stones(model: StepModel, terrain: Terrain | str, goal_stone: int | 
         vs = lo + (hi - lo) * (np.arange(K) + 0.5) / K if speeds is None else np.asarray(speeds, float)
         if vs.ndim != 1 or len(vs) < 1 or not np.isfinite(vs).all() or np.any(np.diff(vs) <= 0) \
                 or vs[0] < lo or vs[-1] > hi or len(vs) > 10_001:
-            raise GaitsynthError(f"speeds must be increasing finite speeds in [{lo:g}, {hi:g}] (at most 10001)")
+            raise ParameterError(f"speeds must be increasing finite speeds in [{lo:g}, {hi:g}] (at most 10001)",
+                                 parameter='speeds', allowed=f'increasing finite speeds in [{lo:g}, {hi:g}] (at most 10001)')
         settings = nlp or NLPSettings()
         sets, failures, log = _nlp_engine(model, terr, goal_stone, tgt, n_max, vs, rng, state_max,
                                           settings, progress)

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .. import work
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..models import IP2D, NominalGait, StepModel
 from ..results import Result
 from .sequences import RegionEngine, RegionSequence, RegionSettings
@@ -62,7 +62,7 @@ def _periodic(model: IP2D, v: float, x: np.ndarray) -> tuple[np.ndarray, np.ndar
 def _gait(model: IP2D, v_t: float, step: float | None) -> tuple[NominalGait, float, float, float]:
     """The nominal gait at v_t, its c_1 and the range [x_lo, x_hi] of feasible periodic step sizes."""
     if not isinstance(model, IP2D):
-        raise GaitsynthError(f"the nominal gait needs the 2D IP (gs.IP2D, gs.ranger()); got {type(model).__name__}")
+        raise ParameterError(f"the nominal gait needs the 2D IP (gs.IP2D, gs.ranger()); got {type(model).__name__}", parameter='model')
     v = float(v_t)
     x_top = float(model.control_box.hi[0])
     xs = np.linspace(x_top / SCAN_POINTS, x_top, SCAN_POINTS)
@@ -76,12 +76,14 @@ def _gait(model: IP2D, v_t: float, step: float | None) -> tuple[NominalGait, flo
         p, ok1, c1 = _periodic(model, v, np.array([s]))
         if not (math.isfinite(s) and ok1[0]):
             where = f"[{x_lo:.4g}, {x_hi:.4g}]" if ok.any() else "none"
-            raise GaitsynthError(f"no feasible push-off makes the step size {step!r} a periodic gait at v_t = {v:g} "
-                                 f"of {model!r} (feasible step sizes there: {where})")
+            raise ParameterError(f"no feasible push-off makes the step size {step!r} a periodic gait at v_t = {v:g} "
+                                 f"of {model!r} (feasible step sizes there: {where})",
+                                 parameter='v_t')
         return NominalGait(v=v, x=s, p=float(p[0])), float(c1[0]), x_lo, x_hi
     if not ok.any():
-        raise GaitsynthError(f"no periodic gait of {model!r} walks at v_t = {v:g} (no step size with a feasible "
-                             "push-off and a finite step time)")
+        raise ParameterError(f"no periodic gait of {model!r} walks at v_t = {v:g} (no step size with a feasible "
+                             "push-off and a finite step time)",
+                             parameter='v_t')
     k = int(np.argmin(cost))
     a, b = xs[max(k - 1, 0)], xs[min(k + 1, len(xs) - 1)]
     best_x, best_c = float(xs[k]), float(cost[k])
@@ -116,7 +118,7 @@ def nominal_gait(model: IP2D, v_t: float, *, step: float | None = None) -> Nomin
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a model other than the 2D IP, or where no periodic gait (or none with the given
         step size) satisfies the model's limits at v_t.
     """
@@ -127,10 +129,11 @@ def _check_speed(model: StepModel, v: Any) -> float:
     try:
         f = float(v)
     except (TypeError, ValueError):
-        raise GaitsynthError(f"target speeds must be numbers, got {v!r}") from None
+        raise ParameterError(f"target speeds must be numbers, got {v!r}", parameter='target', allowed='numbers') from None
     lo, hi = model.state_box.lo[0], model.state_box.hi[0]
     if not (math.isfinite(f) and lo <= f <= hi):
-        raise GaitsynthError(f"target speeds must be finite and inside the state range [{lo:g}, {hi:g}], got {v!r}")
+        raise ParameterError(f"target speeds must be finite and inside the state range [{lo:g}, {hi:g}], got {v!r}",
+                             parameter='target', allowed=f'finite and inside the state range [{lo:g}, {hi:g}]')
     return f
 
 
@@ -150,7 +153,7 @@ def parse_target_range(text: str, k: int = 11) -> np.ndarray:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a malformed range, LO > HI, non-finite ends, or k outside 1..101.
     """
     parts = text.split(":")
@@ -159,11 +162,12 @@ def parse_target_range(text: str, k: int = 11) -> np.ndarray:
     except ValueError:
         lo = hi = math.nan
     if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise GaitsynthError(f"target-range must be LO:HI with finite numbers, got {text!r}")
+        raise ParameterError(f"target-range must be LO:HI with finite numbers, got {text!r}", parameter='target-range')
     if lo > hi:
-        raise GaitsynthError(f"target-range needs LO <= HI, got {text!r}")
+        raise ParameterError(f"target-range needs LO <= HI, got {text!r}", parameter='target-range')
     if not isinstance(k, (int, np.integer)) or not 1 <= k <= MAX_TARGETS or (k == 1 and lo != hi) or (k > 1 and lo == hi):
-        raise GaitsynthError(f"targets must be in 1..{MAX_TARGETS} (1 exactly when LO = HI), got {k!r} for {text!r}")
+        raise ParameterError(f"targets must be in 1..{MAX_TARGETS} (1 exactly when LO = HI), got {k!r} for {text!r}",
+                             parameter='targets', allowed=f'in 1..{MAX_TARGETS} (1 exactly when LO = HI)')
     return np.linspace(lo, hi, int(k))
 
 
@@ -226,7 +230,7 @@ class TargetRegions(Result):
                 "n_max": self.n_max, "resolution": self.resolution, "checks": self.checks,
                 "controller": None,
                 "note": "regions and nominal gaits per target only; the controller of (v, v_t), its look-up "
-                        "table and tracking are gs.speed_family, gs.speed_lookup and gs.track (the CLI's "
+                        "table and tracking are gs.speed.speed_family, gs.speed.speed_lookup and gs.speed.track (the CLI's "
                         "--target-range fills them in)"}
 
     def plot(self, ax: Any = None) -> Any:
@@ -295,22 +299,23 @@ def target_regions(model: IP2D, targets: Any, *, n_max: int = 20, resolution: in
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For bad targets, n_max < 2 or resolution < 3, or a target with no periodic gait.
     """
     if not isinstance(model, IP2D):
-        raise GaitsynthError(f"target_regions needs the 2D IP (gs.IP2D, gs.ranger()); got {type(model).__name__}")
+        raise ParameterError(f"target_regions needs the 2D IP (gs.IP2D, gs.ranger()); got {type(model).__name__}", parameter='model')
     n_max = check_int("n_max", n_max, 2, 200, note=" (C_2 is part of the result)")
     resolution = check_int("resolution", resolution, 3)
     try:
         raw = np.asarray(targets, float).ravel()
     except (TypeError, ValueError):
-        raise GaitsynthError(f"targets must be numbers, got {targets!r}") from None
+        raise ParameterError(f"targets must be numbers, got {targets!r}", parameter='targets', allowed='numbers') from None
     if not 1 <= len(raw) <= MAX_TARGETS:
-        raise GaitsynthError(f"targets must hold 1..{MAX_TARGETS} speeds, got {len(raw)}")
+        raise ParameterError(f"targets must hold 1..{MAX_TARGETS} speeds, got {len(raw)}",
+                             parameter='targets', allowed=f'hold 1..{MAX_TARGETS} speeds')
     vals = np.array([_check_speed(model, v) for v in raw])
     if len(np.unique(vals)) != len(vals):
-        raise GaitsynthError("targets must be distinct")
+        raise ParameterError("targets must be distinct", parameter='targets', allowed='distinct')
     gaits = [_gait(model, float(v), step) for v in vals]   # every target's gait before any region work
     settings = RegionSettings(n_max=n_max, resolution=resolution)
     engine = RegionEngine(model, settings)

@@ -44,12 +44,12 @@ def _controllers(quick: bool, progress: Callable[[str], None]) -> tuple[Any, lis
     ctx = gs.design_context(resolution=201 if quick else 401)
     out: list[tuple[str, Any]] = [("thesis", gs.thesis_controller(ctx))]
     progress("most robust controller (v)")
-    search = gs.MostRobustSettings(samples=4, starts=1, max_evaluations=30, search=gs.GuaranteeSettings(cells=400, tol=1e-3),
-                                   final=gs.GuaranteeSettings(cells=1000)) if quick else gs.MostRobustSettings()
-    out.append(("most-robust (v)", gs.most_robust_controller(ctx, "v", settings=search).controller))
+    search = gs.robust.MostRobustSettings(samples=4, starts=1, max_evaluations=30, search=gs.robust.GuaranteeSettings(cells=400, tol=1e-3),
+                                   final=gs.robust.GuaranteeSettings(cells=1000)) if quick else gs.robust.MostRobustSettings()
+    out.append(("most-robust (v)", gs.robust.most_robust_controller(ctx, "v", settings=search).controller))
     if not quick:
         progress("Pareto front")
-        front = gs.pareto_front(ctx, gs.ParetoSettings(check_samples=0)).front
+        front = gs.pareto_front(ctx, gs.synthesis.ParetoSettings(check_samples=0)).front
         for k in sorted({0, len(front) // 2, len(front) - 1}):
             out.append((f"pareto:{k}", front[k].controller))
     return ctx, out
@@ -70,15 +70,15 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     rows: list[dict[str, Any]] = []
     limits: dict[str, float] = {}
     progress("robustness limits M*")
-    limit_settings = gs.LimitSettings(engine="grid", grid=gs.GridSettings(state_points=201, control_points=(61, 41)),
+    limit_settings = gs.robust.LimitSettings(engine="grid", grid=gs.regions.GridSettings(state_points=201, control_points=(61, 41)),
                                       tol=1e-3, sweep=0)
     for k in "vxp":
-        limits[k] = float(gs.robustness_limit(ctx.model, k, nominal=ctx.gait.v, settings=limit_settings).M_star)
+        limits[k] = float(gs.robust.robustness_limit(ctx.model, k, nominal=ctx.gait.v, settings=limit_settings).M_star)
     for label, ctl in controllers:
         progress(f"biped: {label}")
         rep = B.biped_report(ctl, ctx.model, label=label, steps=WALK_STEPS, thresholds=True, threshold_steps=t_steps,
                              tol=tol, design=ctx)
-        guaranteed = {k: float(gs.guaranteed_tolerance(ctx.model, ctl, k, ctx.gait.v).m) for k in "vxp"}
+        guaranteed = {k: float(gs.robust.guaranteed_tolerance(ctx.model, ctl, k, ctx.gait.v).m) for k in "vxp"}
         r = rep.run
         fall = "" if not r.fell else (f"; it FELL at step {r.fall_step} ({r.fall_reason}; midstance velocity "
                                       f"{r.fall_state['v_seen']:.4f}, commands x {r.fall_state['x']:.4f}, "

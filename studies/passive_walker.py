@@ -20,7 +20,7 @@ from .plots import Figures
 __all__ = ["ip_yardstick", "run"]
 
 
-def ip_yardstick(basin: gs.PassiveBasin) -> gs.RegionSequence:
+def ip_yardstick(basin: gs.walker.PassiveBasin) -> gs.regions.RegionSequence:
     """The regions of the unconstrained IP for the target at the gait's midstance speed: the area
     of C̄_∞^x is the yardstick of the basin's area (thesis Sec. 3.3)."""
     return gs.controllable(gs.IP2D(), basin.gait.midstance_velocity, resolution=201)
@@ -44,13 +44,13 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         ) -> StudyOutput:
     out = Path(out_dir)
     progress("gaits at γ = 0.009")
-    g9 = {g.kind: g for g in gs.passive_gaits(0.009)}
+    g9 = {g.kind: g for g in gs.walker.passive_gaits(0.009)}
     lp, sp = g9["long-period"], g9["short-period"]
     progress("continuation in γ")
     slopes = np.linspace(0.001, 0.02, 12 if quick else 39)
     rows = sweep(slopes)
     progress("basin at γ = 0.004")
-    b = gs.passive_basin(0.004, resolution=41 if quick else 81, steps=30 if quick else 40)
+    b = gs.walker.passive_basin(0.004, resolution=41 if quick else 81, steps=30 if quick else 40)
     ip = ip_yardstick(b)
     ip_area = ip.extended_infinity("x").measure
     area_ratio = b.area / ip_area

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from .. import work
-from ..errors import GaitsynthError, check_flags, check_int
+from ..errors import ParameterError, check_flags, check_int
 from ..provenance import provenance
 from . import biped_study, ip3d_study, models_study, passive_walker, ranger_controller, robust_study, thesis_regions
 from .cache import cache_path, load_cached, save_cached
@@ -213,7 +213,7 @@ def make_executor(kind: str = "serial", workers: int | None = None,
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
-            raise GaitsynthError("--executor dask needs dask: pip install 'gaitsynth[dask]'") from None
+            raise ParameterError("--executor dask needs dask: pip install 'gaitsynth[dask]'", parameter='--executor') from None
         if scheduler:
             client = Client(scheduler)
             cluster = None
@@ -228,7 +228,8 @@ def make_executor(kind: str = "serial", workers: int | None = None,
             if cluster is not None:
                 cluster.close()
     else:
-        raise GaitsynthError(f"--executor must be auto, serial, process or dask; got {kind!r}")
+        raise ParameterError(f"--executor must be auto, serial, process or dask; got {kind!r}",
+                             parameter='--executor', allowed='auto, serial, process or dask')
 
 
 def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
@@ -239,14 +240,16 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     ``auto`` (default: a process pool on the cores this machine has, serial on one core),
     ``serial``, ``process`` or ``dask``; the results are the same whichever runs them."""
     if executor not in EXECUTORS:
-        raise GaitsynthError(f"executor must be one of {', '.join(EXECUTORS)}; got {executor!r}")
+        raise ParameterError(f"executor must be one of {', '.join(EXECUTORS)}; got {executor!r}",
+                             parameter='executor', allowed=f"one of {', '.join(EXECUTORS)}")
     check_flags(quick=quick, use_cache=use_cache)
     if isinstance(only, str):
-        raise GaitsynthError(f"only must be a list of study names, got the string {only!r}")
+        raise ParameterError(f"only must be a list of study names, got the string {only!r}", parameter='only')
     names = list(STUDIES) if not only else list(dict.fromkeys(only))
     unknown = [str(n) for n in names if n not in STUDIES]
     if unknown:
-        raise GaitsynthError(f"--only must name studies among {', '.join(STUDIES)}; got {', '.join(unknown)}")
+        raise ParameterError(f"--only must name studies among {', '.join(STUDIES)}; got {', '.join(unknown)}",
+                             parameter='--only', allowed=f"name studies among {', '.join(STUDIES)}")
     if workers is not None:
         workers = check_int("--workers", workers, 1)
     out = Path(out)
@@ -254,8 +257,9 @@ def reproduce(out: str | Path = "gaitsynth-out", *, quick: bool = False,
     for name in names:   # before any work: a study's cache file must be writable where it goes
         where = cache_path(out, name, header)
         if where.exists() and not where.is_file():
-            raise GaitsynthError(f"{where} (the cache file of study {name}) is a folder or other non-file; "
-                                 "remove it or choose another --out")
+            raise ParameterError(f"{where} (the cache file of study {name}) is a folder or other non-file; "
+                                 "remove it or choose another --out",
+                                 parameter='out')
     (out / "figures").mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results: dict[str, tuple[StudyOutput, float, bool]] = {}

@@ -33,11 +33,11 @@ def _key(kind: str, rule: str) -> str:
     return kind if rule == "clip" else f"{kind}-fail"
 
 
-def _most_robust(ctx: gs.DesignContext, kind: str, search: gs.MostRobustSettings, steps: int, seeds: int
-                 ) -> tuple[gs.MostRobust, float]:
+def _most_robust(ctx: gs.synthesis.DesignContext, kind: str, search: gs.robust.MostRobustSettings, steps: int, seeds: int
+                 ) -> tuple[gs.robust.MostRobust, float]:
     """The most robust controller of the thesis family for one noise kind and its simulated threshold."""
-    best = gs.most_robust_controller(ctx, kind, settings=search)
-    return best, gs.simulated_threshold(ctx, best.controller, kind, steps=steps, seeds=seeds)
+    best = gs.robust.most_robust_controller(ctx, kind, settings=search)
+    return best, gs.robust.simulated_threshold(ctx, best.controller, kind, steps=steps, seeds=seeds)
 
 
 def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None,
@@ -50,42 +50,42 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     ctx = gs.design_context(model, resolution=201 if quick else 401)
     ctl = gs.thesis_controller(ctx)
     nominal = ctx.gait.v
-    grid = (gs.GridSettings(state_points=201, control_points=(61, 41)) if quick
-            else gs.GridSettings(state_points=401, control_points=(181, 121)))
+    grid = (gs.regions.GridSettings(state_points=201, control_points=(61, 41)) if quick
+            else gs.regions.GridSettings(state_points=401, control_points=(181, 121)))
     cell = float(model.state_box.hi[0] if np.isfinite(model.state_box.hi[0]) else 0.9) / (grid.state_points - 1)
     tol = 1e-3 if quick else 1e-4
-    guarantee = gs.GuaranteeSettings(cells=2000 if quick else 4000)
-    search = (gs.MostRobustSettings(samples=4, starts=1, max_evaluations=30, final=guarantee) if quick
-              else gs.MostRobustSettings(final=guarantee))
+    guarantee = gs.robust.GuaranteeSettings(cells=2000 if quick else 4000)
+    search = (gs.robust.MostRobustSettings(samples=4, starts=1, max_evaluations=30, final=guarantee) if quick
+              else gs.robust.MostRobustSettings(final=guarantee))
     steps, seeds = (1000, 2) if quick else (10_000, 3)
     # independent jobs (through ``executor`` if given), the longest first
     jobs: list[tuple[str, Callable[[], Any]]] = [
         (f"most robust controller for m_{kind}", functools.partial(_most_robust, ctx, kind, search, steps, seeds))
         for kind in "vxp"]
     jobs += [(f"robustness limit M*_{_key(kind, rule)} (grid)", functools.partial(
-        gs.robustness_limit, model, kind, nominal=nominal, pushoff=rule,
-        settings=gs.LimitSettings(engine="grid", grid=grid, tol=tol, sweep=6 if quick else 10))) for kind, rule in KINDS]
+        gs.robust.robustness_limit, model, kind, nominal=nominal, pushoff=rule,
+        settings=gs.robust.LimitSettings(engine="grid", grid=grid, tol=tol, sweep=6 if quick else 10))) for kind, rule in KINDS]
     jobs.append(("robustness limit M*_v (boundary NLPs)", functools.partial(
-        gs.robustness_limit, model, "v", nominal=nominal,
-        settings=gs.LimitSettings(resolution=11 if quick else 21, tol=tol, sweep=0))))
+        gs.robust.robustness_limit, model, "v", nominal=nominal,
+        settings=gs.robust.LimitSettings(resolution=11 if quick else 21, tol=tol, sweep=0))))
     for kind, rule in KINDS:
         jobs.append((f"thesis controller: guaranteed m_{_key(kind, rule)}", functools.partial(
-            gs.guaranteed_tolerance, model, ctl, kind, nominal, pushoff=rule, settings=guarantee)))
+            gs.robust.guaranteed_tolerance, model, ctl, kind, nominal, pushoff=rule, settings=guarantee)))
     simulated_job: dict[PushoffRule, str] = {r: f"thesis controller: simulated thresholds ({r})" for r in ("clip", "fail")}
     for each_rule, label in simulated_job.items():   # the kinds of one rule in one bisection (each kind's value alone)
         kinds = tuple(kind for kind, r in KINDS if r == each_rule)
-        jobs.append((label, functools.partial(gs.simulated_thresholds, ctx, ctl, kinds, negative_pushoff=each_rule,
+        jobs.append((label, functools.partial(gs.robust.simulated_thresholds, ctx, ctl, kinds, negative_pushoff=each_rule,
                                               steps=steps, seeds=seeds)))
     results = dict(zip([label for label, _ in jobs],
                        work.run_jobs(executor, [job for _, job in jobs],
                                      lambda k: progress(f"{jobs[k - 1][0]}: done")), strict=True))
-    limits: dict[str, gs.RobustnessLimit] = {
+    limits: dict[str, gs.robust.RobustnessLimit] = {
         _key(kind, rule): results[f"robustness limit M*_{_key(kind, rule)} (grid)"] for kind, rule in KINDS}
     nlp_v = results["robustness limit M*_v (boundary NLPs)"]
-    guaranteed: dict[str, gs.GuaranteedTolerance] = {
+    guaranteed: dict[str, gs.robust.GuaranteedTolerance] = {
         _key(kind, rule): results[f"thesis controller: guaranteed m_{_key(kind, rule)}"] for kind, rule in KINDS}
     simulated: dict[str, float] = {_key(kind, rule): results[simulated_job[rule]][kind] for kind, rule in KINDS}
-    best: dict[str, gs.MostRobust] = {}
+    best: dict[str, gs.robust.MostRobust] = {}
     best_simulated: dict[str, float] = {}
     for kind in "vxp":
         best[kind], best_simulated[kind] = results[f"most robust controller for m_{kind}"]
@@ -193,11 +193,11 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                        arrays, meta, checks)
 
 
-def _ends(s: gs.IntervalSet) -> tuple[float, float]:
+def _ends(s: gs.regions.IntervalSet) -> tuple[float, float]:
     return (float(s.intervals[0, 0]), float(s.intervals[-1, 1])) if not s.is_empty else (float("nan"), float("nan"))
 
 
-def _nesting_violations(lim: gs.RobustnessLimit) -> int:
+def _nesting_violations(lim: gs.robust.RobustnessLimit) -> int:
     """Pairs of converged kernels K(m1), K(m2), m1 < m2, where K(m2) is not inside K(m1)."""
     done = sorted((e for e in lim.evaluations if e.converged), key=lambda e: e.m)
     bad = 0
@@ -209,7 +209,7 @@ def _nesting_violations(lim: gs.RobustnessLimit) -> int:
     return bad
 
 
-def _kernel_figure(limits: dict[str, gs.RobustnessLimit], guaranteed: dict[str, gs.GuaranteedTolerance]) -> Any:
+def _kernel_figure(limits: dict[str, gs.robust.RobustnessLimit], guaranteed: dict[str, gs.robust.GuaranteedTolerance]) -> Any:
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, len(limits), figsize=(4.2 * len(limits), 3.8), constrained_layout=True, sharey=True)
     for ax, (key, lim) in zip(np.atleast_1d(axes), limits.items()):

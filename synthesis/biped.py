@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import GaitsynthError, ParameterError, check_int
 from ..results import Result
 
 __all__ = ["BipedParams", "mjcf", "Biped", "StepRecord", "BipedRun", "StepMap", "require_mujoco", "G", "walk",
@@ -106,15 +106,17 @@ class BipedParams:
                      "leg_force_max", "push_duration", "retract", "timestep", "friction"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise GaitsynthError(f"{name} must be a finite number > 0, got {v!r}")
+                raise ParameterError(f"{name} must be a finite number > 0, got {v!r}", parameter=name, allowed='a finite number > 0')
             object.__setattr__(self, name, float(v))
         if not self.foot_mass < self.leg_mass < self.total_mass / 2:
-            raise GaitsynthError(f"need foot_mass < leg_mass < total_mass / 2, got {self.foot_mass!r}, "
-                                 f"{self.leg_mass!r}, {self.total_mass!r}")
+            raise ParameterError(f"need foot_mass < leg_mass < total_mass / 2, got {self.foot_mass!r}, "
+                                 f"{self.leg_mass!r}, {self.total_mass!r}",
+                                 parameter='foot_mass')
         if not self.foot_radius < 0.25 * self.leg_length or not self.retract < 0.2 * self.leg_length:
-            raise GaitsynthError("foot_radius must be < 0.25 leg_length and retract < 0.2 leg_length")
+            raise ParameterError("foot_radius must be < 0.25 leg_length and retract < 0.2 leg_length",
+                                 parameter='foot_radius', allowed='< 0.25 leg_length and retract < 0.2 leg_length')
         if not self.timestep <= 0.002:
-            raise GaitsynthError(f"timestep must be in (0, 0.002] s, got {self.timestep!r}")
+            raise ParameterError(f"timestep must be in (0, 0.002] s, got {self.timestep!r}", parameter='timestep', allowed='in (0, 0.002] s')
 
     @property
     def hip_mass(self) -> float:
@@ -281,7 +283,7 @@ class Biped:
         the hip moving forward at v0 leg lengths per time unit, the swing leg B beside it,
         shortened, mirroring the stance leg's rate."""
         if not (math.isfinite(v0) and v0 > 0):
-            raise GaitsynthError(f"v0 must be a finite velocity > 0, got {v0!r}")
+            raise ParameterError(f"v0 must be a finite velocity > 0, got {v0!r}", parameter='v0', allowed='a finite velocity > 0')
         m = self.mj
         p = self.params
         m.mj_resetData(self.model, self.data)
@@ -520,14 +522,14 @@ def walk(controller: Any, *, steps: int, v_init: float | None = None, m_v: float
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For steps < 1, a negative noise level or a non-positive v_init.
     """
     import time as _time
     steps = check_int("steps", steps, 1)
     for name, m in (("m_v", m_v), ("m_x", m_x), ("m_p", m_p)):
         if not (math.isfinite(m) and m >= 0):
-            raise GaitsynthError(f"{name} must be a finite level >= 0, got {m!r}")
+            raise ParameterError(f"{name} must be a finite level >= 0, got {m!r}", parameter=name, allowed='a finite level >= 0')
     b = biped or Biped(params)
     v = float(v_init if v_init is not None else getattr(getattr(controller, "step", None), "v_star", 0.19))
     b.reset_midstance(v)
@@ -654,7 +656,7 @@ def step_map(model: Any, *, points: tuple[int, int, int] = (5, 5, 5), ranges: di
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a grid size outside 2..101.
     """
     import time as _time
@@ -705,7 +707,7 @@ def biped_thresholds(controller: Any, kinds: tuple[str, ...] = ("v", "x", "p"), 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown kind, steps or seeds < 1.
     """
     from .robustness import NOISE_BRACKETS
@@ -716,7 +718,7 @@ def biped_thresholds(controller: Any, kinds: tuple[str, ...] = ("v", "x", "p"), 
     out: dict[str, float] = {}
     for kind in kinds:
         if kind not in NOISE_BRACKETS:
-            raise GaitsynthError(f"kind must be one of v, x, p; got {kind!r}")
+            raise ParameterError(f"kind must be one of v, x, p; got {kind!r}", parameter='kind', allowed='one of v, x, p')
 
         def run(m: np.ndarray, kind: str = kind) -> np.ndarray:
             ok = np.empty(m.shape, bool)
@@ -759,12 +761,13 @@ def largest_push(controller: Any, *, settle: int = 20, after: int = 20, hi: floa
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a direction other than ±1.
     """
     from .simulate import threshold
     if direction not in (1.0, -1.0):
-        raise GaitsynthError(f"direction must be 1 (forward) or -1 (backward), got {direction!r}")
+        raise ParameterError(f"direction must be 1 (forward) or -1 (backward), got {direction!r}",
+                             parameter='direction', allowed='1 (forward) or -1 (backward)')
     b = Biped(params)
     base = walk(controller, steps=settle, biped=b)
     if base.fell:
@@ -861,7 +864,7 @@ def biped_report(controller: Any, model: Any, *, label: str, steps: int = 500, m
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         With ``thresholds`` but no ``design``.
     """
     import time as _time
@@ -871,7 +874,7 @@ def biped_report(controller: Any, model: Any, *, label: str, steps: int = 500, m
     th = mth = None
     if thresholds:
         if design is None:
-            raise GaitsynthError("thresholds need design=DesignContext (the model's thresholds are computed beside)")
+            raise ParameterError("thresholds need design=DesignContext (the model's thresholds are computed beside)", parameter='thresholds')
         from .robustness import simulated_thresholds
         th = biped_thresholds(controller, steps=threshold_steps, seeds=seeds, tol=tol, params=params)
         mth = {k: float(v) for k, v in simulated_thresholds(design, controller, steps=threshold_steps,
@@ -886,7 +889,7 @@ def stick_figure(run: BipedRun, ax: Any = None, *, params: BipedParams | None = 
     the feet, the stance leg dark); returns the Axes."""
     from ..regions.plotting import axes_or_new
     if run.frames is None or not len(run.frames):
-        raise GaitsynthError("the run has no frames: walk(..., frames=k) records them")
+        raise ParameterError("the run has no frames: walk(..., frames=k) records them", parameter='frames')
     p = params or BipedParams()
     ax = axes_or_new(ax)
     for f in run.frames[::every]:

@@ -10,7 +10,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import ParameterError
 
 __all__ = ["Curve", "AbsValueStepSize", "PiecewisePushoff", "PiecewiseLinear", "Controller"]
 
@@ -38,7 +38,7 @@ class AbsValueStepSize:
     def __post_init__(self) -> None:
         for name in ("alpha_left", "alpha_right"):
             if not np.isfinite(getattr(self, name)):
-                raise GaitsynthError(f"{name} must be finite")
+                raise ParameterError(f"{name} must be finite", parameter=name, allowed='finite')
 
     def __call__(self, v0: Any) -> np.ndarray:
         d = np.asarray(v0, float) - self.v_star
@@ -89,9 +89,10 @@ class PiecewiseLinear:
     def __post_init__(self) -> None:
         k, v = np.asarray(self.knots, float), np.asarray(self.values, float)
         if k.shape != v.shape or len(k) < 2 or np.any(np.diff(k) <= 0):
-            raise GaitsynthError("knots must be increasing and match values (at least two)")
+            raise ParameterError("knots must be increasing and match values (at least two)",
+                                 parameter='knots', allowed='increasing and match values (at least two)')
         if self.monotone and np.any(self.monotone * np.diff(v) < -1e-15):
-            raise GaitsynthError("values are not monotone in the required direction")
+            raise ParameterError("values are not monotone in the required direction", parameter='values')
 
     def __call__(self, v0: Any) -> np.ndarray:
         return np.interp(np.asarray(v0, float), self.knots, self.values)

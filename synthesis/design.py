@@ -9,7 +9,7 @@ from typing import Any, cast
 import cvxpy as cp
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..models import IP2D, NominalGait, ranger_model, ranger_nominal
 from ..regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
 from ..results import Result
@@ -60,11 +60,11 @@ def design_context(model: IP2D | None = None, *, resolution: int = 401) -> Desig
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a model that is not an IP2D, or resolution < 3.
     """
     if model is not None and not isinstance(model, IP2D):
-        raise GaitsynthError("design_context needs an IP2D model (e.g. gaitsynth.ranger())")
+        raise ParameterError("design_context needs an IP2D model (e.g. gaitsynth.ranger())", parameter='design_context')
     resolution = check_int("resolution", resolution, 3)
     model = model or ranger_model()
     gait = ranger_nominal(model)
@@ -79,7 +79,7 @@ def fit_step_time_slope(ctx: DesignContext) -> tuple[float, np.ndarray]:
     region = ctx.step_region
     names = ctx.model.row_names
     if "t_min" not in names:
-        raise GaitsynthError("the model has no step-time limit: no minimum-step-time boundary to fit")
+        raise ParameterError("the model has no step-time limit: no minimum-step-time boundary to fit", parameter='ctx')
     w = region.witnesses[:, 0, 0]                       # lower-end witnesses
     ok = ~np.isnan(w).any(1)
     g = np.full(len(w), np.nan)
@@ -87,7 +87,7 @@ def fit_step_time_slope(ctx: DesignContext) -> tuple[float, np.ndarray]:
     active = ok & (np.abs(g) < 1e-6) & (region.v0 > 0)
     v, x = region.v0[active], region.bands[active, 0, 0]
     if len(v) < 2:
-        raise GaitsynthError("too few points on the minimum-step-time boundary to fit")
+        raise ParameterError("too few points on the minimum-step-time boundary to fit", parameter='ctx')
     alpha = cp.Variable()
     cp.Problem(cp.Minimize(cp.sum_squares(x - alpha * v))).solve(solver=cp.CLARABEL)
     return float(cast(np.ndarray, alpha.value)), np.c_[v, x]
@@ -110,7 +110,7 @@ def thesis_controller(ctx: DesignContext, alpha: float | None = None) -> Control
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         If α is fitted and the model has no step-time limit or too few boundary points.
     """
     if alpha is None:
@@ -182,7 +182,7 @@ def controller_metrics(ctx: DesignContext, controller: Controller, *, samples: i
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For samples < 5.
     """
     v = _c_inf_samples(ctx, samples)
@@ -245,13 +245,13 @@ def max_margin_slope(ctx: DesignContext, *, samples: int = 201) -> float:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For samples < 5 or a C_∞ that is empty or a point.
     """
     from scipy import optimize
     lo, hi = ctx.c_inf.bounds
     if not hi > lo:
-        raise GaitsynthError("C_∞ is empty or a point: no slope to optimise")
+        raise ParameterError("C_∞ is empty or a point: no slope to optimise", parameter='ctx')
     g = ctx.gait
     v = _c_inf_samples(ctx, samples)
     region = ctx.step_region

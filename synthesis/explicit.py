@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..models.ip3d import IP3D
 from ..regions.multistep import Goal, Plan
 from ..regions.plane import mirror_partners
@@ -62,11 +62,13 @@ class ExplicitSettings:
             object.__setattr__(self, name, check_int(name, getattr(self, name), lo, hi))
         (g0, g1), (v0, v1) = self.lean_range, self.speed_range
         if not (-1.2 <= g0 < g1 <= 1.2):
-            raise GaitsynthError(f"lean_range must be (lo, hi) with -1.2 <= lo < hi <= 1.2, got {self.lean_range!r}")
+            raise ParameterError(f"lean_range must be (lo, hi) with -1.2 <= lo < hi <= 1.2, got {self.lean_range!r}",
+                                 parameter='lean_range', allowed='(lo, hi) with -1.2 <= lo < hi <= 1.2')
         if not (0.0 <= v0 < v1 <= 1.0):
-            raise GaitsynthError(f"speed_range must be (lo, hi) with 0 <= lo < hi <= 1, got {self.speed_range!r}")
+            raise ParameterError(f"speed_range must be (lo, hi) with 0 <= lo < hi <= 1, got {self.speed_range!r}",
+                                 parameter='speed_range', allowed='(lo, hi) with 0 <= lo < hi <= 1')
         if not 0.0 <= self.margin < 0.1:
-            raise GaitsynthError(f"margin must be in [0, 0.1), got {self.margin!r}")
+            raise ParameterError(f"margin must be in [0, 0.1), got {self.margin!r}", parameter='margin', allowed='in [0, 0.1)')
 
 
 def _bilinear(table: np.ndarray, gammas: np.ndarray, speeds: np.ndarray, g: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -214,15 +216,16 @@ def explicit_controller(model: IP3D, goal: Goal | float = 0.3, settings: Explici
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a model other than the 3D IP, a heading goal, or no node solved.
     """
     if not isinstance(model, IP3D):
-        raise GaitsynthError("explicit_controller needs the 3D IP (gaitsynth.IP3D)")
+        raise ParameterError("explicit_controller needs the 3D IP (gaitsynth.IP3D)", parameter='model')
     g = goal if isinstance(goal, Goal) else Goal("upright", float(goal))
     if g.kind == "heading":
-        raise GaitsynthError("the explicit controller is a function of (γ, v) only: its goal must be 'upright' "
-                             "(any heading) or 'still', not 'heading'")
+        raise ParameterError("the explicit controller is a function of (γ, v) only: its goal must be 'upright' "
+                             "(any heading) or 'still', not 'heading'",
+                             parameter='goal')
     s = settings or ExplicitSettings()
     from .mpc import MPC_MARGIN, MPCSettings
     t0 = time.perf_counter()
@@ -258,7 +261,7 @@ def explicit_controller(model: IP3D, goal: Goal | float = 0.3, settings: Explici
         if progress:
             progress(f"explicit controller: lean {gam:+.3f} sampled")
     if not mode.any():
-        raise GaitsynthError("no node of the (γ, v) grid lies in V_0: widen lean_range or speed_range")
+        raise ParameterError("no node of the (γ, v) grid lies in V_0: widen lean_range or speed_range", parameter='lean_range')
     _mirrored(table, mode, leans, partner)
     q = model.params
     lower = np.array([-min(q.x_max, 2.0), -min(q.z_max, 2.0), 0.0])

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import CompilerNotFound, CorruptFile, GaitsynthError, ParameterError
 from ..io import atomic_write_text
 from ..results import decode, encode
 from .controllers import AbsValueStepSize, Controller, PiecewisePushoff
@@ -89,21 +89,26 @@ class ControllerExport:
 
     def __post_init__(self) -> None:
         if self.family not in FAMILIES:
-            raise GaitsynthError(f"family must be one of {', '.join(FAMILIES)}; got {self.family!r}")
+            raise ParameterError(f"family must be one of {', '.join(FAMILIES)}; got {self.family!r}",
+                                 parameter='family', allowed=f"one of {', '.join(FAMILIES)}")
         dom = tuple((float(lo), float(hi)) for lo, hi in self.domain)
         if len(dom) != len(self.inputs) or len(self.fallback) != len(self.inputs):
-            raise GaitsynthError(f"the {self.family} controller takes {len(self.inputs)} input(s) "
-                                 f"({', '.join(self.inputs)}): give one domain range and one fallback each")
+            raise ParameterError(f"the {self.family} controller takes {len(self.inputs)} input(s) "
+                                 f"({', '.join(self.inputs)}): give one domain range and one fallback each",
+                                 parameter='domain')
         for name, (lo, hi), fb in zip(self.inputs, dom, self.fallback):
             if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-                raise GaitsynthError(f"domain of {name} must be finite (lo, hi) with lo <= hi, got {(lo, hi)!r}")
+                raise ParameterError(f"domain of {name} must be finite (lo, hi) with lo <= hi, got {(lo, hi)!r}",
+                                     parameter='domain', allowed='finite (lo, hi) with lo <= hi')
             if not lo <= float(fb) <= hi:
-                raise GaitsynthError(f"fallback of {name} must lie in its domain [{lo!r}, {hi!r}], got {fb!r}")
+                raise ParameterError(f"fallback of {name} must lie in its domain [{lo!r}, {hi!r}], got {fb!r}",
+                                     parameter='fallback', allowed=f'lie in its domain [{lo!r}, {hi!r}]')
         object.__setattr__(self, "domain", dom)
         object.__setattr__(self, "fallback", tuple(float(f) for f in self.fallback))
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", self.name):
-            raise GaitsynthError(f"name must be a C identifier (letters, digits, _; not starting with a digit), "
-                                 f"got {self.name!r}")
+            raise ParameterError(f"name must be a C identifier (letters, digits, _; not starting with a digit), "
+                                 f"got {self.name!r}",
+                                 parameter='name', allowed='a C identifier (letters, digits, _; not starting with a digit)')
 
     @property
     def inputs(self) -> tuple[str, ...]:
@@ -117,8 +122,9 @@ class ControllerExport:
         """The inputs as evaluated (non-finite ones replaced by their fallback, then clamped to the
         domain) and the status bits per element."""
         if len(inputs) != len(self.inputs):
-            raise GaitsynthError(f"the {self.family} controller takes {len(self.inputs)} input(s) "
-                                 f"({', '.join(self.inputs)}), got {len(inputs)}")
+            raise ParameterError(f"the {self.family} controller takes {len(self.inputs)} input(s) "
+                                 f"({', '.join(self.inputs)}), got {len(inputs)}",
+                                 parameter='domain')
         arrays = np.broadcast_arrays(*(np.asarray(a, float) for a in inputs))
         status = np.zeros(arrays[0].shape, np.int64)
         order = [1, 0] if self.family == "speed-family" else list(range(len(arrays)))   # v_t before v0
@@ -181,7 +187,7 @@ def describe(controller: Any, *, model: Any = None, domain: Any = None, name: st
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a controller of another family, a missing model or domain, or a domain that is not
         a finite box containing the fallbacks.
     """
@@ -197,15 +203,17 @@ def describe(controller: Any, *, model: Any = None, domain: Any = None, name: st
         dom = tuple(tuple(d) for d in np.atleast_2d(np.asarray(domain, float)).tolist())
     if isinstance(c, Controller):
         if not (isinstance(c.step, AbsValueStepSize) and isinstance(c.push, PiecewisePushoff)):
-            raise GaitsynthError("export takes the thesis family of controllers (absolute-value step size 6.10 with "
-                                 f"the piecewise push-off 6.12), got {c.step.kind}+{c.push.kind}")
+            raise ParameterError("export takes the thesis family of controllers (absolute-value step size 6.10 with "
+                                 f"the piecewise push-off 6.12), got {c.step.kind}+{c.push.kind}",
+                                 parameter='controller')
         if dom is None:
             if ctx is None:
-                raise GaitsynthError("give model=DesignContext (its C_∞ is the design domain) or domain=[(lo, hi)] "
-                                     "for a controller of v0")
+                raise ParameterError("give model=DesignContext (its C_∞ is the design domain) or domain=[(lo, hi)] "
+                                     "for a controller of v0",
+                                     parameter='model')
             dom = (tuple(ctx.c_inf.bounds),)
         if mdl is not None and not isinstance(mdl, IP2D):
-            raise GaitsynthError(f"a controller of v0 is designed for a 2D IP, got {type(mdl).__name__}")
+            raise ParameterError(f"a controller of v0 is designed for a 2D IP, got {type(mdl).__name__}", parameter='model')
         return ControllerExport(family="step-push", controller=c, domain=dom, fallback=(c.step.v_star,), model=mdl,
                                 name=name or "gs_step_push")
     if isinstance(c, SpeedFamily):
@@ -217,15 +225,17 @@ def describe(controller: Any, *, model: Any = None, domain: Any = None, name: st
     if isinstance(c, ExplicitController):
         from ..models.ip3d import IP3D
         if not isinstance(mdl, IP3D):
-            raise GaitsynthError("the explicit controller is designed for the 3D IP: give model=gs.IP3D(...) "
-                                 "(the model with the limits it was synthesised for)")
+            raise ParameterError("the explicit controller is designed for the 3D IP: give model=gs.IP3D(...) "
+                                 "(the model with the limits it was synthesised for)",
+                                 parameter='model')
         grid = ((float(c.gammas[0]), float(c.gammas[-1])), (float(c.speeds[0]), float(c.speeds[-1])))
         dom = dom or grid
         fallback = (min(max(0.0, dom[0][0]), dom[0][1]), min(max(c.goal.speed, dom[1][0]), dom[1][1]))
         return ControllerExport(family="explicit-3d", controller=c, domain=dom, fallback=fallback, model=mdl,
                                 name=name or "gs_explicit_3d")
-    raise GaitsynthError("export takes a Controller, ParetoPoint, MostRobust, SpeedFamily or ExplicitController, "
-                         f"got {type(controller).__name__}")
+    raise ParameterError("export takes a Controller, ParetoPoint, MostRobust, SpeedFamily or ExplicitController, "
+                         f"got {type(controller).__name__}",
+                         parameter='controller')
 
 
 # -- JSON -----------------------------------------------------------------------------------------
@@ -319,13 +329,13 @@ def from_document(doc: Any, *, source: str = "the document") -> ControllerExport
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a document of another format or whose content does not match its hash.
     """
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise GaitsynthError(f"{source} is not an exported gaitsynth controller (format {FORMAT!r})")
+        raise CorruptFile(source, f"is not an exported gaitsynth controller (format {FORMAT!r})")
     if doc.get("sha256") != _digest(doc):
-        raise GaitsynthError(f"{source}: the content does not match its sha256 (edited or damaged after export)")
+        raise CorruptFile(source, "the content does not match its sha256 (edited or damaged after export)")
     try:
         controller = decode(_from_json_tree(doc["controller"]))
         model = decode(_from_json_tree(doc["model_encoded"]))
@@ -334,7 +344,7 @@ def from_document(doc: Any, *, source: str = "the document") -> ControllerExport
                                 fallback=tuple(doc["inputs"][-1]["fallback"] if i["fallback"] == "v_t" else i["fallback"]
                                                for i in doc["inputs"]))
     except (KeyError, TypeError, AttributeError) as exc:
-        raise GaitsynthError(f"{source}: an incomplete exported controller ({exc})") from None
+        raise CorruptFile(source, f"an incomplete exported controller ({exc})") from None
 
 
 def read(path: str | Path) -> ControllerExport:
@@ -342,16 +352,16 @@ def read(path: str | Path) -> ControllerExport:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         Where the file is missing, not JSON, not an export, or altered after export.
     """
     p = Path(path)
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise GaitsynthError(f"no exported controller at {p}") from None
+        raise ParameterError(f"no exported controller at {p}", parameter='path') from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise GaitsynthError(f"{p} is not JSON ({exc})") from None
+        raise CorruptFile(p, f"is not JSON ({exc})") from None
     return from_document(doc, source=str(p))
 
 
@@ -361,12 +371,12 @@ def c_double(x: float) -> str:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For NaN or an infinity (C99 has no literal for them).
     """
     x = float(x)
     if not math.isfinite(x):
-        raise GaitsynthError(f"a C literal must be finite, got {x!r}")
+        raise ParameterError(f"a C literal must be finite, got {x!r}", parameter='controller')
     text = format(x, ".17g")
     if not re.search(r"[.eE]", text):
         text += ".0"
@@ -605,11 +615,11 @@ def export(controller: Any, path: str | Path, *, format: str = "json", model: An
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown format or a controller :func:`describe` refuses.
     """
     if format not in ("json", "c"):
-        raise GaitsynthError(f"format must be 'json' or 'c', got {format!r}")
+        raise ParameterError(f"format must be 'json' or 'c', got {format!r}", parameter='format', allowed="'json' or 'c'")
     p = Path(path)
     stem = p.with_suffix("") if p.suffix in (".json", ".c", ".h") else p
     if isinstance(controller, ControllerExport):
@@ -711,7 +721,7 @@ def check_c(e: ControllerExport, folder: str | Path, *, inputs: list[np.ndarray]
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         Where no compiler is found, the code does not compile, or the program fails.
     """
     import subprocess
@@ -719,7 +729,7 @@ def check_c(e: ControllerExport, folder: str | Path, *, inputs: list[np.ndarray]
     from ..regions.multistep import find_compiler
     cc = compiler or find_compiler()
     if cc is None:
-        raise GaitsynthError("no C compiler found ($CC, cc or gcc) to check the exported C")
+        raise CompilerNotFound("no C compiler found ($CC, cc or gcc) to check the exported C")
     folder = Path(folder)
     export(e, folder / e.name, format="c")
     nin, nout = len(e.inputs), len(e.outputs)

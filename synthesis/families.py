@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from .controllers import AbsValueStepSize, Controller, PiecewiseLinear, PiecewisePushoff
 
 __all__ = ["ControllerFamily", "controller_family", "FAMILIES", "ALPHA_BOX", "PUSHOFF_BOX"]
@@ -55,7 +55,8 @@ class ControllerFamily:
         """``theta`` as an (n, dim) array (one vector: n = 1)."""
         t = np.atleast_2d(np.asarray(theta, float))
         if t.shape[1] != self.dim or not np.isfinite(t).all():
-            raise GaitsynthError(f"theta must be finite vectors of {self.dim} parameters ({', '.join(self.names)})")
+            raise ParameterError(f"theta must be finite vectors of {self.dim} parameters ({', '.join(self.names)})",
+                                 parameter='theta', allowed=f"finite vectors of {self.dim} parameters ({', '.join(self.names)})")
         return t
 
     def _pushes(self, t: np.ndarray, V: np.ndarray) -> np.ndarray:
@@ -157,7 +158,7 @@ def controller_family(ctx: Any, spec: str, v_range: tuple[float, float] = (0.02,
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown spec or K outside 2..12.
     """
     from .design import thesis_controller
@@ -179,7 +180,7 @@ def controller_family(ctx: Any, spec: str, v_range: tuple[float, float] = (0.02,
         except ValueError:
             K = -1
         if not 2 <= K <= 12:
-            raise GaitsynthError(f"family pwl:K needs an integer K in 2..12, got {spec!r}")
+            raise ParameterError(f"family pwl:K needs an integer K in 2..12, got {spec!r}", parameter='family')
         lo, hi = ctx.c_inf.bounds
         a, b = max(lo, v_range[0]), min(hi, v_range[1])
         knots = np.linspace(a, b, K)
@@ -190,4 +191,5 @@ def controller_family(ctx: Any, spec: str, v_range: tuple[float, float] = (0.02,
         return ControllerFamily(name="pwl", names=tuple(f"x_at_{k:.3f}" for k in knots),
                                 lower=tuple(float(y) for y in ylo), upper=tuple(float(y) for y in yhi),
                                 knots=tuple(float(k) for k in knots), **base)
-    raise GaitsynthError(f"family must be one of abs, pwl:K (K in 2..12), abs+pushoff; got {spec!r}")
+    raise ParameterError(f"family must be one of abs, pwl:K (K in 2..12), abs+pushoff; got {spec!r}",
+                         parameter='family', allowed='one of abs, pwl:K (K in 2..12), abs+pushoff')

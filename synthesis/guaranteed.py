@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ConvergenceError, GaitsynthError, ParameterError, check_int
 from ..models import StepModel
 from ..models.noise import Noise, PushoffRule
 from ..regions.one_step import DEFAULT_CAPS
@@ -80,11 +80,11 @@ class GuaranteeSettings:
         for name, low in (("cells", 10), ("samples", 2), ("noise_points", 2), ("n_max", 1)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol) and self.tol > 0):
-            raise GaitsynthError(f"tol must be a finite number > 0, got {self.tol!r}")
+            raise ParameterError(f"tol must be a finite number > 0, got {self.tol!r}", parameter='tol', allowed='a finite number > 0')
         for name in ("bracket", "state_max"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
-                raise GaitsynthError(f"{name} must be a finite number > 0, got {value!r}")
+                raise ParameterError(f"{name} must be a finite number > 0, got {value!r}", parameter=name, allowed='a finite number > 0')
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -114,12 +114,12 @@ class _ClosedLoop:
 
     def __init__(self, model: StepModel, controller: Any, settings: GuaranteeSettings) -> None:
         if len(model.state_names) != 1:
-            raise GaitsynthError("the guaranteed tolerance needs a model with a one-dimensional state")
+            raise ParameterError("the guaranteed tolerance needs a model with a one-dimensional state", parameter='model')
         self.model, self.controller, self.s = model, controller, settings
         cap = DEFAULT_CAPS.get(model.state_names[0], math.inf) if settings.state_max is None else settings.state_max
         lo, hi = float(model.state_box.lo[0]), float(min(model.state_box.hi[0], cap))
         if not math.isfinite(hi):
-            raise GaitsynthError("give state_max: the model's state range is unbounded")
+            raise ParameterError("give state_max: the model's state range is unbounded", parameter='state_max')
         self.edges = np.linspace(lo, hi, settings.cells + 1)
         self.h = self.edges[1] - self.edges[0]
         k = settings.samples
@@ -207,7 +207,7 @@ def closed_loop_invariant(model: StepModel, controller: Any, noise: Noise,
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a model with a multi-dimensional or unbounded state without ``state_max``.
     """
     noise.check(model)
@@ -244,20 +244,22 @@ def guaranteed_tolerance(model: StepModel, controller: Any, kind: str, nominal: 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown kind, a nominal state outside the state range, a controller whose
         closed loop loses the nominal state without noise, or one still safe at 16 times the
         bracket.
     """
     s = settings or GuaranteeSettings()
     if kind != "v" and kind not in model.control_names:
-        raise GaitsynthError(f"kind must be 'v' or one of the controls {', '.join(model.control_names)}; got {kind!r}")
+        raise ParameterError(f"kind must be 'v' or one of the controls {', '.join(model.control_names)}; got {kind!r}",
+                             parameter='kind', allowed=f"'v' or one of the controls {', '.join(model.control_names)}")
     if pushoff not in ("clip", "fail"):
-        raise GaitsynthError(f"pushoff must be 'clip' or 'fail', got {pushoff!r}")
+        raise ParameterError(f"pushoff must be 'clip' or 'fail', got {pushoff!r}", parameter='pushoff', allowed="'clip' or 'fail'")
     t0 = time.perf_counter()
     loop = _ClosedLoop(model, controller, s)
     if not (loop.edges[0] <= nominal <= loop.edges[-1]):
-        raise GaitsynthError(f"nominal must lie in [{loop.edges[0]:g}, {loop.edges[-1]:g}], got {nominal!r}")
+        raise ParameterError(f"nominal must lie in [{loop.edges[0]:g}, {loop.edges[-1]:g}], got {nominal!r}",
+                             parameter='nominal', allowed=f'lie in [{loop.edges[0]:g}, {loop.edges[-1]:g}]')
     home = loop.cell_of(nominal)
     fixed = loop.images(Noise()) if kind == "v" else None     # state noise leaves the images alone
     evaluations = 0
@@ -285,7 +287,7 @@ def guaranteed_tolerance(model: StepModel, controller: Any, kind: str, nominal: 
             break
         hi *= 2
     else:
-        raise GaitsynthError(f"the closed loop still holds at m_{kind} = {hi / 2:g}; give a larger bracket")
+        raise ConvergenceError(f"the closed loop still holds at m_{kind} = {hi / 2:g}; give a larger bracket")
     lo, best = 0.0, mask0
     while hi - lo > s.tol:
         mid = 0.5 * (lo + hi)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from scipy import optimize, stats
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..models.noise import PushoffRule
 from ..results import Result
 from .controllers import Controller
@@ -118,14 +118,14 @@ def most_robust_controller(ctx: DesignContext, kind: str, *, pushoff: PushoffRul
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown noise kind or push-off rule.
     """
     s = settings or MostRobustSettings()
     if kind not in ("v", "x", "p"):
-        raise GaitsynthError(f"kind must be one of v, x, p; got {kind!r}")
+        raise ParameterError(f"kind must be one of v, x, p; got {kind!r}", parameter='kind', allowed='one of v, x, p')
     if pushoff not in ("clip", "fail"):
-        raise GaitsynthError(f"pushoff must be 'clip' or 'fail', got {pushoff!r}")
+        raise ParameterError(f"pushoff must be 'clip' or 'fail', got {pushoff!r}", parameter='pushoff', allowed="'clip' or 'fail'")
     t0 = time.perf_counter()
     base = thesis_controller(ctx)
     model, nominal = ctx.model, ctx.gait.v

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..models.ip3d import IP3D, next_footstep
 from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
 from ..regions.plane import GRID_COMPILE_HORIZON, PlaneGrid, membership_jobs
@@ -78,11 +78,12 @@ class MPCSettings:
     def __post_init__(self) -> None:
         object.__setattr__(self, "substeps", check_int("substeps", self.substeps, 4))
         if not (0 <= self.margin < 0.1):
-            raise GaitsynthError(f"margin must be in [0, 0.1), got {self.margin!r}")
+            raise ParameterError(f"margin must be in [0, 0.1), got {self.margin!r}", parameter='margin', allowed='in [0, 0.1)')
         if self.max_iter is not None:
             object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1))
         if not (self.stage_weight >= 0 and math.isfinite(self.stage_weight)):
-            raise GaitsynthError(f"stage_weight must be finite and >= 0, got {self.stage_weight!r}")
+            raise ParameterError(f"stage_weight must be finite and >= 0, got {self.stage_weight!r}",
+                                 parameter='stage_weight', allowed='finite and >= 0')
 
     def iterations(self, horizon: int) -> int:
         """IPOPT's iteration cap for a horizon: ``max_iter`` if set, else 40 up to two steps and
@@ -121,7 +122,7 @@ class MPC:
     def __init__(self, model: IP3D, horizon: int, goal: Goal, settings: MPCSettings | None = None, *,
                  compiled: bool | None = None) -> None:
         if not isinstance(model, IP3D):
-            raise GaitsynthError("the MPC needs the 3D IP (gaitsynth.IP3D)")
+            raise ParameterError("the MPC needs the 3D IP (gaitsynth.IP3D)", parameter='model')
         horizon = check_int("horizon", horizon, 1)
         s = settings or MPCSettings()
         if compiled is not None:
@@ -329,12 +330,14 @@ class EvaluationSettings:
         for name in ("grid", "trials", "steps"):
             object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
         if self.compare_compiled not in (True, False, None):
-            raise GaitsynthError(f"compare_compiled must be True, False or None, got {self.compare_compiled!r}")
+            raise ParameterError(f"compare_compiled must be True, False or None, got {self.compare_compiled!r}",
+                                 parameter='compare_compiled', allowed='True, False or None')
         object.__setattr__(self, "compare_compile_horizon", check_int("compare_compile_horizon",
                                                                       self.compare_compile_horizon, 0))
         d = tuple(float(x) for x in self.disturbance)
         if len(d) != 3 or not all(math.isfinite(x) and x >= 0 for x in d):
-            raise GaitsynthError(f"disturbance must be three finite numbers >= 0, got {self.disturbance!r}")
+            raise ParameterError(f"disturbance must be three finite numbers >= 0, got {self.disturbance!r}",
+                                 parameter='disturbance', allowed='three finite numbers >= 0')
         object.__setattr__(self, "disturbance", d)
 
 
@@ -485,7 +488,7 @@ def evaluate_mpc(model: IP3D, horizon: int, goal: Goal, settings: EvaluationSett
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a horizon < 1 or a model other than the 3D IP.
     """
     horizon = check_int("horizon", horizon, 1)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError
+from ..errors import GaitsynthError, ParameterError
 from ..models import IP2D, NominalGait
 from ..regions.sets import ExtendedRegion
 
@@ -93,7 +93,7 @@ class TCOTConstants:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             if not getattr(self, f.name) > 0:
-                raise GaitsynthError(f"{f.name} must be > 0")
+                raise ParameterError(f"{f.name} must be > 0", parameter=f.name, allowed='> 0')
 
 
 def step_energy(p: Any, duration: Any, c: TCOTConstants | None = None) -> np.ndarray:
@@ -231,8 +231,9 @@ def check_objectives(names: Any) -> tuple[str, ...]:
     names = tuple(names)
     bad = [n for n in names if n not in OBJECTIVES]
     if bad or len(names) < 2 or len(set(names)) != len(names):
-        raise GaitsynthError(f"objectives must be at least two distinct names among {', '.join(OBJECTIVES)}; "
-                             f"got {', '.join(names) or 'none'}")
+        raise ParameterError(f"objectives must be at least two distinct names among {', '.join(OBJECTIVES)}; "
+                             f"got {', '.join(names) or 'none'}",
+                             parameter='objectives', allowed=f"at least two distinct names among {', '.join(OBJECTIVES)}")
     return names
 
 
@@ -270,14 +271,15 @@ class ObjectiveSettings:
         from ..errors import check_int
         lo, hi = self.v_range
         if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
-            raise GaitsynthError(f"v_range must be 0 <= lo < hi, got {self.v_range!r}")
+            raise ParameterError(f"v_range must be 0 <= lo < hi, got {self.v_range!r}", parameter='v_range', allowed='0 <= lo < hi')
         object.__setattr__(self, "samples", check_int("samples", self.samples, 5, 100_000))
         object.__setattr__(self, "recovery_steps", check_int("recovery_steps", self.recovery_steps, 1, 10_000))
         object.__setattr__(self, "settle_steps", check_int("settle_steps", self.settle_steps, 1, 10_000))
         if not self.recovery_from or any(not (v > 0) for v in self.recovery_from):
-            raise GaitsynthError(f"recovery_from must be velocities > 0, got {self.recovery_from!r}")
+            raise ParameterError(f"recovery_from must be velocities > 0, got {self.recovery_from!r}",
+                                 parameter='recovery_from', allowed='velocities > 0')
         if not 0 < self.settle_band < 1:
-            raise GaitsynthError(f"settle_band must be in (0, 1), got {self.settle_band!r}")
+            raise ParameterError(f"settle_band must be in (0, 1), got {self.settle_band!r}", parameter='settle_band', allowed='in (0, 1)')
         if self.guarantee is None:
             from .guaranteed import GuaranteeSettings
             object.__setattr__(self, "guarantee", GuaranteeSettings(cells=1000, tol=5e-4))
@@ -308,7 +310,7 @@ def design_samples(ctx: Any, s: ObjectiveSettings) -> np.ndarray:
     lo, hi = ctx.c_inf.bounds
     a, b = max(lo, s.v_range[0]), min(hi, s.v_range[1])
     if not b > a:
-        raise GaitsynthError(f"v_range {s.v_range!r} does not meet C_∞ = [{lo:g}, {hi:g}]")
+        raise ParameterError(f"v_range {s.v_range!r} does not meet C_∞ = [{lo:g}, {hi:g}]", parameter='v_range')
     v = np.linspace(a, b, s.samples)
     return v[np.abs(v - ctx.gait.v) > 1e-3]
 
@@ -382,7 +384,7 @@ def evaluate_objectives(ctx: Any, controls: Controls, n: int, names: Any = DEFAU
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For unknown or fewer than two objectives, a design range that misses C_∞, or guaranteed
         objectives without ``controllers``.
     """
@@ -424,7 +426,7 @@ def evaluate_objectives(ctx: Any, controls: Controls, n: int, names: Any = DEFAU
     if kinds:
         from .guaranteed import guaranteed_tolerance
         if controllers is None or len(controllers) != n:
-            raise GaitsynthError("the guaranteed tolerances need the controllers one by one (controllers=)")
+            raise ParameterError("the guaranteed tolerances need the controllers one by one (controllers=)", parameter='controllers')
         for k in kinds:
             m = np.full(n, np.nan)
             for i, ctl in enumerate(controllers):

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ConvergenceError, ParameterError, check_int
 from ..regions.robust import LimitSettings, robustness_limit
 from ..results import Result
 from .controllers import Controller
@@ -93,9 +93,11 @@ class ParetoSettings:
         object.__setattr__(self, "objectives", check_objectives(self.objectives))
         m = re.fullmatch(r"abs|abs\+pushoff|pwl:(\d+)", str(self.family))
         if not m or (m.group(1) is not None and not 2 <= int(m.group(1)) <= 12):
-            raise GaitsynthError(f"family must be abs, pwl:K (K in 2..12) or abs+pushoff; got {self.family!r}")
+            raise ParameterError(f"family must be abs, pwl:K (K in 2..12) or abs+pushoff; got {self.family!r}",
+                                 parameter='family', allowed='abs, pwl:K (K in 2..12) or abs+pushoff')
         if self.method not in METHODS:
-            raise GaitsynthError(f"method must be one of {', '.join(METHODS)}; got {self.method!r}")
+            raise ParameterError(f"method must be one of {', '.join(METHODS)}; got {self.method!r}",
+                                 parameter='method', allowed=f"one of {', '.join(METHODS)}")
         object.__setattr__(self, "population", check_int("population", self.population, 8, 10_000))
         object.__setattr__(self, "generations", check_int("generations", self.generations, 1, 10_000))
         object.__setattr__(self, "seed", check_int("seed", self.seed, 0))
@@ -103,7 +105,8 @@ class ParetoSettings:
         if self.reference is not None:
             ref = tuple(float(r) for r in self.reference)
             if len(ref) != len(self.objectives) or not all(math.isfinite(r) for r in ref):
-                raise GaitsynthError(f"reference must be {len(self.objectives)} finite numbers (one per objective)")
+                raise ParameterError(f"reference must be {len(self.objectives)} finite numbers (one per objective)",
+                                     parameter='reference', allowed=f'{len(self.objectives)} finite numbers (one per objective)')
             object.__setattr__(self, "reference", ref)
 
 
@@ -326,16 +329,18 @@ def _weights(front: ParetoFront, weights: Mapping[str, float] | Sequence[float])
     if isinstance(weights, Mapping):
         bad = [n for n in weights if n not in front.objectives]
         if bad:
-            raise GaitsynthError(f"weights name objectives not on the front: {', '.join(bad)} "
-                                 f"(the front's: {', '.join(front.objectives)})")
+            raise ParameterError(f"weights name objectives not on the front: {', '.join(bad)} "
+                                 f"(the front's: {', '.join(front.objectives)})",
+                                 parameter='weights')
         w = np.array([float(weights.get(n, 0.0)) for n in front.objectives])
     else:
         w = np.asarray(weights, float)
         if w.shape != (len(front.objectives),):
-            raise GaitsynthError(f"weights must be {len(front.objectives)} numbers, one per objective "
-                                 f"({', '.join(front.objectives)})")
+            raise ParameterError(f"weights must be {len(front.objectives)} numbers, one per objective "
+                                 f"({', '.join(front.objectives)})",
+                                 parameter='weights', allowed=f"{len(front.objectives)} numbers, one per objective ({', '.join(front.objectives)})")
     if not np.isfinite(w).all() or (w < 0).any() or w.sum() == 0:
-        raise GaitsynthError("weights must be >= 0 and not all zero")
+        raise ParameterError("weights must be >= 0 and not all zero", parameter='weights', allowed='>= 0 and not all zero')
     return w
 
 
@@ -363,7 +368,7 @@ def select(front: ParetoFront, weights: Mapping[str, float] | Sequence[float]) -
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an empty front, weights naming objectives not on the front, the wrong number of
         weights, or negative / all-zero weights.
     """
@@ -372,7 +377,7 @@ def select(front: ParetoFront, weights: Mapping[str, float] | Sequence[float]) -
 
 def _select_index(front: ParetoFront, weights: Mapping[str, float] | Sequence[float]) -> int:
     if not front.points:
-        raise GaitsynthError("the front is empty")
+        raise ParameterError("the front is empty", parameter='front')
     w = _weights(front, weights)
     z = 1.0 - _normalised(_minimised(front.values(), front.objectives))
     return int(np.argmax(z @ w))
@@ -386,9 +391,11 @@ def parse_weights(text: str | None) -> dict[str, float]:
     try:
         w = tuple(float(t) for t in text.split(","))
     except ValueError:
-        raise GaitsynthError(f"--weights must be three numbers w_margin,w_nu,w_tcot; got {text!r}") from None
+        raise ParameterError(f"--weights must be three numbers w_margin,w_nu,w_tcot; got {text!r}",
+                             parameter='--weights', allowed='three numbers w_margin,w_nu,w_tcot') from None
     if len(w) != 3 or any(not np.isfinite(x) or x < 0 for x in w) or sum(w) == 0:
-        raise GaitsynthError(f"--weights must be three numbers >= 0, not all zero (w_margin,w_nu,w_tcot); got {text!r}")
+        raise ParameterError(f"--weights must be three numbers >= 0, not all zero (w_margin,w_nu,w_tcot); got {text!r}",
+                             parameter='--weights', allowed='three numbers >= 0')
     return dict(zip(("margin", "nu", "tcot"), w))
 
 
@@ -494,7 +501,7 @@ def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For bad settings, or when no controller the optimiser tried is feasible.
     """
     s = s or ParetoSettings()
@@ -505,7 +512,7 @@ def pareto_front(ctx: DesignContext, s: ParetoSettings | None = None,
     theta, ov, solver = _nsga2(ctx, fam, s, progress)
     ok = np.flatnonzero(ov.feasible)
     if not len(ok):
-        raise GaitsynthError(f"no feasible controller of the family {s.family} among {len(theta)} tried "
+        raise ConvergenceError(f"no feasible controller of the family {s.family} among {len(theta)} tried "
                              "(every one leaves C̄_∞^x or fails on a design sample)")
     F = _minimised(ov.values[ok], names)
     nd = ok[nondominated(F)]

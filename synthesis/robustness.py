@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import ParameterError, check_int
 from ..results import Result
 from .controllers import Controller
 from .design import DesignContext
@@ -41,9 +41,10 @@ class RobustnessSettings:
         for name, low in (("steps", 1), ("seeds", 1), ("surface_points", 2)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
         if self.negative_pushoff not in ("clip", "fail"):
-            raise GaitsynthError(f"negative_pushoff must be clip or fail, got {self.negative_pushoff!r}")
+            raise ParameterError(f"negative_pushoff must be clip or fail, got {self.negative_pushoff!r}",
+                                 parameter='negative_pushoff', allowed='clip or fail')
         if not (self.tol > 0):
-            raise GaitsynthError(f"tol must be > 0, got {self.tol!r}")
+            raise ParameterError(f"tol must be > 0, got {self.tol!r}", parameter='tol', allowed='> 0')
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -125,11 +126,11 @@ def simulated_threshold(ctx: DesignContext, controller: Controller, kind: str, *
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown noise kind.
     """
     if kind not in NOISE_BRACKETS:
-        raise GaitsynthError(f"kind must be one of v, x, p; got {kind!r}")
+        raise ParameterError(f"kind must be one of v, x, p; got {kind!r}", parameter='kind', allowed='one of v, x, p')
     return simulated_thresholds(ctx, controller, (kind,), steps=steps, seeds=seeds, negative_pushoff=negative_pushoff,
                                 tol=tol)[kind]
 
@@ -185,14 +186,15 @@ def simulated_thresholds_of(ctx: DesignContext, controllers: Sequence[Controller
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For an unknown noise kind, or ``controllers`` that is not a sequence of at least one.
     """
     unknown = [k for k in kinds if k not in NOISE_BRACKETS]
     if unknown or not kinds:
-        raise GaitsynthError(f"kinds must be some of v, x, p; got {list(kinds)!r}")
+        raise ParameterError(f"kinds must be some of v, x, p; got {list(kinds)!r}", parameter='kinds', allowed='some of v, x, p')
     if callable(controllers) or not isinstance(controllers, Sequence) or not controllers:
-        raise GaitsynthError("controllers must be a sequence of at least one controller")
+        raise ParameterError("controllers must be a sequence of at least one controller",
+                             parameter='controllers', allowed='a sequence of at least one controller')
     seed_list = list(range(seeds) if isinstance(seeds, int) else seeds)
     M = _thresholds(ctx, controllers, kinds, [seed_list], steps=steps, negative_pushoff=negative_pushoff, tol=tol)
     return [{k: float(v) for k, v in zip(kinds, Mc[:, 0])} for Mc in M]

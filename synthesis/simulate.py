@@ -10,7 +10,7 @@ from typing import Any, Literal, cast
 
 import numpy as np
 
-from ..errors import GaitsynthError, check_flags, check_int
+from ..errors import ParameterError, check_flags, check_int
 from ..models import IP2D, FailureReason, NominalGait
 from ..results import Result
 from .controllers import Controller
@@ -53,7 +53,7 @@ class SimulationResult(Result):
         """The velocity histories (``keep_history=True``) against the step; returns the Axes."""
         from ..regions.plotting import axes_or_new
         if self.history is None:
-            raise GaitsynthError("the simulation kept no history (run with keep_history=True)")
+            raise ParameterError("the simulation kept no history (run with keep_history=True)", parameter='keep_history')
         ax = axes_or_new(ax)
         h = np.asarray(self.history).reshape(self.history.shape[0], -1)
         ax.plot(h, ".-", lw=0.7, ms=2)
@@ -122,7 +122,7 @@ def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: N
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For steps that is not an integer >= 1, a flag that is not a bool, an unknown ``negative_pushoff``, no seeds, levels whose leading axis
         does not match the seeds, or a last axis that is not ``repeats`` long (with several
         seeds and ``repeats`` > 1 the levels need both axes); a sequence of controllers without
@@ -132,16 +132,19 @@ def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: N
     check_flags(perturb_first=perturb_first, keep_history=keep_history, tcot=tcot)
     repeats = check_int("repeats", repeats, 1)
     if negative_pushoff not in ("clip", "fail"):
-        raise GaitsynthError(f"negative_pushoff must be 'clip' or 'fail', got {negative_pushoff!r}")
+        raise ParameterError(f"negative_pushoff must be 'clip' or 'fail', got {negative_pushoff!r}",
+                             parameter='negative_pushoff', allowed="'clip' or 'fail'")
     given = [np.asarray(m, float) for m in (m_v, m_x, m_p)] + ([] if v_init is None else [np.asarray(v_init, float)])
     rngs, given = _seed_streams(seed, given)
     shape = given[0].shape
     if repeats > 1 and (not shape or shape[-1] != repeats):
-        raise GaitsynthError(f"repeats: the levels' last axis must have length {repeats}, got the shape {shape}")
+        raise ParameterError(f"repeats: the levels' last axis must have length {repeats}, got the shape {shape}",
+                             parameter='repeats', allowed=f'have length {repeats}')
     n = int(np.prod(shape)) if shape else 1
     if repeats > 1 and len(rngs) > 1 and len(shape) < 2:
-        raise GaitsynthError(f"repeats: with {len(rngs)} seeds the levels need the shape ({len(rngs)}, ..., {repeats}) "
-                             f"(the seeds' axis first, the copies' last), got {shape}")
+        raise ParameterError(f"repeats: with {len(rngs)} seeds the levels need the shape ({len(rngs)}, ..., {repeats}) "
+                             f"(the seeds' axis first, the copies' last), got {shape}",
+                             parameter='repeats')
     mv, mx, mp = (a.ravel() for a in given[:3])
     commands = _commands(controller, assign, shape)
     v = np.full(n, gait.v) if v_init is None else given[3].ravel().copy()
@@ -209,18 +212,20 @@ def _commands(controller: Controller | Sequence[Controller], assign: Any, shape:
     ``v[idx]``, from one controller or from each run's own (``assign``, see :func:`simulate`)."""
     if callable(controller) and not isinstance(controller, (list, tuple)):
         if assign is not None:
-            raise GaitsynthError("assign is for a sequence of controllers")
+            raise ParameterError("assign is for a sequence of controllers", parameter='assign')
         one = controller
         return lambda v, idx: one(v[idx])
     controllers = list(controller)
     if assign is None or not controllers:
-        raise GaitsynthError("a sequence of controllers needs assign (each run's controller index)")
+        raise ParameterError("a sequence of controllers needs assign (each run's controller index)", parameter='assign')
     try:
         owner = np.broadcast_to(np.asarray(assign), shape).ravel()
     except ValueError:
-        raise GaitsynthError(f"assign must broadcast to the batch shape {shape}") from None
+        raise ParameterError(f"assign must broadcast to the batch shape {shape}",
+                             parameter='assign', allowed=f'broadcast to the batch shape {shape}') from None
     if owner.dtype.kind not in "iu" or owner.min(initial=0) < 0 or owner.max(initial=0) >= len(controllers):
-        raise GaitsynthError(f"assign must be controller indices in 0..{len(controllers) - 1}")
+        raise ParameterError(f"assign must be controller indices in 0..{len(controllers) - 1}",
+                             parameter='assign', allowed=f'controller indices in 0..{len(controllers) - 1}')
     if len(controllers) == 1:          # every run has the one controller: no dispatch per step
         return _commands(controllers[0], None, shape)
 
@@ -244,8 +249,9 @@ def _seed_streams(seed: int | Sequence[int], levels: list[np.ndarray]
         return [np.random.default_rng(seed)], [np.broadcast_to(a, shape) for a in levels]
     seeds = [int(s) for s in seed]
     if not seeds or (shape and shape[0] not in (1, len(seeds))):
-        raise GaitsynthError(f"seed: {len(seeds)} seeds need levels whose leading axis has length {len(seeds)} "
-                             f"or 1, got the shape {shape}")
+        raise ParameterError(f"seed: {len(seeds)} seeds need levels whose leading axis has length {len(seeds)} "
+                             f"or 1, got the shape {shape}",
+                             parameter='seed')
     full = (len(seeds),) + shape[1:]
     return [np.random.default_rng(s) for s in seeds], [np.broadcast_to(a, full) for a in levels]
 

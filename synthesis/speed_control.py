@@ -33,7 +33,7 @@ from typing import Any, cast
 import cvxpy as cp
 import numpy as np
 
-from ..errors import GaitsynthError, check_int
+from ..errors import GaitsynthError, ParameterError, check_int
 from ..models import IP2D, FailureReason, NominalGait, ranger_nominal
 from ..regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
 from ..regions.targets import nominal_gait
@@ -100,13 +100,14 @@ def _controls(theta: np.ndarray, v: np.ndarray, v_t: np.ndarray) -> tuple[np.nda
 
 def _targets(model: Any, targets: Any) -> np.ndarray:
     if not isinstance(model, IP2D):
-        raise GaitsynthError(f"speed control needs the 2D IP (gs.IP2D, gs.ranger()); got {type(model).__name__}")
+        raise ParameterError(f"speed control needs the 2D IP (gs.IP2D, gs.ranger()); got {type(model).__name__}", parameter='speed')
     try:
         t = np.asarray(targets, float).ravel()
     except (TypeError, ValueError):
-        raise GaitsynthError(f"targets must be numbers, got {targets!r}") from None
+        raise ParameterError(f"targets must be numbers, got {targets!r}", parameter='targets', allowed='numbers') from None
     if not 1 <= len(t) <= 101 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise GaitsynthError(f"targets must be 1..101 finite, strictly increasing speeds, got {targets!r}")
+        raise ParameterError(f"targets must be 1..101 finite, strictly increasing speeds, got {targets!r}",
+                             parameter='targets', allowed='1..101 finite, strictly increasing speeds')
     return t
 
 
@@ -263,19 +264,21 @@ def speed_family(model: IP2D, targets: Any, *, degree: int = 2, resolution: int 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a model other than the 2D IP, bad targets, degree or resolution, or a target
         without a periodic gait or step-time boundary to fit α to.
     """
     t = _targets(model, targets)
     degree, resolution = check_int("degree", degree, 0, 5), check_int("resolution", resolution, 3)
     if design not in DESIGNS:
-        raise GaitsynthError(f"design must be one of {', '.join(DESIGNS)}; got {design!r}")
+        raise ParameterError(f"design must be one of {', '.join(DESIGNS)}; got {design!r}",
+                             parameter='design', allowed=f"one of {', '.join(DESIGNS)}")
     if sequences is not None:
         seqs = list(sequences)
         if len(seqs) != len(t) or not all(isinstance(q, RegionSequence) and q.target.bounds == (v, v)
                                           for q, v in zip(seqs, t)):
-            raise GaitsynthError("sequences must hold one RegionSequence per target, with that target")
+            raise ParameterError("sequences must hold one RegionSequence per target, with that target",
+                                 parameter='sequences', allowed='hold one RegionSequence per target, with that target')
     designs = [_design(model, float(v), resolution, step, None if sequences is None else seqs[k], design)
                for k, v in enumerate(t)]
     theta = np.array([_theta(d[1]) for d in designs])
@@ -310,7 +313,7 @@ def speed_lookup(model: IP2D, targets: Any, *, resolution: int = 41, step: float
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         As :func:`speed_family`.
     """
     fam = speed_family(model, targets, degree=0, resolution=resolution, step=step, design=design)
@@ -321,7 +324,7 @@ def speed_lookup(model: IP2D, targets: Any, *, resolution: int = 41, step: float
 def _speeds(*vals: Any) -> None:
     for v in vals:
         if not (isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(v) and v > 0):
-            raise GaitsynthError(f"commanded speeds must be finite and > 0, got {v!r}")
+            raise ParameterError(f"commanded speeds must be finite and > 0, got {v!r}", parameter='commanded', allowed='finite and > 0')
 
 
 def _count(name: str, n: Any, low: int = 1) -> int:
@@ -345,11 +348,11 @@ def step_schedule(levels: Sequence[float], hold: int = 40) -> np.ndarray:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For no levels, a speed <= 0 or non-finite, or hold < 1.
     """
     if len(levels) == 0:
-        raise GaitsynthError("levels must hold at least one speed")
+        raise ParameterError("levels must hold at least one speed", parameter='levels', allowed='hold at least one speed')
     _speeds(*levels)
     return np.repeat(np.asarray(levels, float), _count("hold", hold))
 
@@ -373,7 +376,7 @@ def ramp_schedule(lo: float, hi: float, ramp: int = 60, hold: int = 30) -> np.nd
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For speeds <= 0 or non-finite, or counts < 1.
     """
     _speeds(lo, hi)
@@ -402,12 +405,12 @@ def random_schedule(lo: float, hi: float, commands: int = 8, hold: int = 30, *, 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a bad range or counts.
     """
     _speeds(lo, hi)
     if lo > hi:
-        raise GaitsynthError(f"random_schedule needs lo <= hi, got {lo!r} > {hi!r}")
+        raise ParameterError(f"random_schedule needs lo <= hi, got {lo!r} > {hi!r}", parameter='lo', allowed='<= hi')
     n = _count("commands", commands)
     levels = np.r_[lo, np.random.default_rng(seed).uniform(lo, hi, n - 1)]
     return np.repeat(levels, _count("hold", hold))
@@ -516,7 +519,8 @@ def _as_control(controller: Any) -> tuple[str, Control]:
         return controller.kind, controller.control
     if callable(getattr(controller, "control", None)):
         return str(getattr(controller, "kind", type(controller).__name__)), controller.control
-    raise GaitsynthError(f"controller must be a SpeedFamily or SpeedLookup (with control(v, v_t)), got {controller!r}")
+    raise ParameterError(f"controller must be a SpeedFamily or SpeedLookup (with control(v, v_t)), got {controller!r}",
+                         parameter='controller', allowed='a SpeedFamily or SpeedLookup (with control(v, v_t))')
 
 
 def _noise(noise: Any) -> tuple[float, float, float]:
@@ -525,9 +529,10 @@ def _noise(noise: Any) -> tuple[float, float, float]:
     try:
         m = tuple(float(a) for a in noise)
     except (TypeError, ValueError):
-        raise GaitsynthError(f"noise must be (m_v, m_x, m_p), got {noise!r}") from None
+        raise ParameterError(f"noise must be (m_v, m_x, m_p), got {noise!r}", parameter='noise', allowed='(m_v, m_x, m_p)') from None
     if len(m) != 3 or not all(math.isfinite(a) and a >= 0 for a in m):
-        raise GaitsynthError(f"noise must be three finite magnitudes >= 0 (m_v, m_x, m_p), got {noise!r}")
+        raise ParameterError(f"noise must be three finite magnitudes >= 0 (m_v, m_x, m_p), got {noise!r}",
+                             parameter='noise', allowed='three finite magnitudes >= 0 (m_v, m_x, m_p)')
     return (m[0], m[1], m[2])
 
 
@@ -561,13 +566,14 @@ def track(model: IP2D, controller: Any, schedule: Any, *, noise: Any = None, see
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a bad controller, schedule or noise.
     """
     kind, control = _as_control(controller)
     sched = np.asarray(schedule, float).ravel()
     if len(sched) == 0 or not np.all(np.isfinite(sched)) or np.any(sched <= 0):
-        raise GaitsynthError("schedule must be a non-empty array of finite speeds > 0")
+        raise ParameterError("schedule must be a non-empty array of finite speeds > 0",
+                             parameter='schedule', allowed='a non-empty array of finite speeds > 0')
     m = _noise(noise)
     noisy = any(a > 0 for a in m)
     rng = np.random.default_rng(seed) if noisy else None
@@ -617,17 +623,17 @@ def max_jump(model: IP2D, controller: Any, lo: float, hi: float, *, starts: int 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         For a bad range, counts or tolerance.
     """
     kind, control = _as_control(controller)
     _speeds(lo, hi)
     if lo > hi:
-        raise GaitsynthError(f"max_jump needs lo <= hi, got {lo!r} > {hi!r}")
+        raise ParameterError(f"max_jump needs lo <= hi, got {lo!r} > {hi!r}", parameter='max_jump')
     if not 1 <= _count("starts", starts) <= 101 or not 1 <= _count("hold", hold) <= 10_000:
-        raise GaitsynthError("starts must be in 1..101 and hold in 1..10000")
+        raise ParameterError("starts must be in 1..101 and hold in 1..10000", parameter='starts', allowed='in 1..101 and hold in 1..10000')
     if not (isinstance(tol, (int, float)) and tol > 0):
-        raise GaitsynthError(f"tol must be > 0, got {tol!r}")
+        raise ParameterError(f"tol must be > 0, got {tol!r}", parameter='tol', allowed='> 0')
     c = TCOTConstants()
 
     def survives(d: float) -> bool:

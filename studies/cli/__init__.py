@@ -41,15 +41,36 @@ def build_parser() -> Parser:
     return parser
 
 
-LIMIT_FLAGS = {name: "--" + name.replace("_", "-") for name in ("p_max", "t_min", "x_max", "l_max", "z_max", "state_max",
-                                                                   "step_max")}
-"""The library's parameter names of the model limits and their command-line flags."""
+def flag_of(parser: argparse.ArgumentParser, argv_command: str | None, parameter: str | None) -> str | None:
+    """The option of ``argv_command``'s parser whose destination is the library's ``parameter``
+    (``t_min`` -> ``--t-min``; ``settings.n_max`` -> ``--n-max``), or None where it has none."""
+    if parameter is None:
+        return None
+    dest = parameter.rsplit(".", 1)[-1].lstrip("-").replace("-", "_")
+    parsers = [parser]
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and argv_command in action.choices:
+            parsers.insert(0, action.choices[argv_command])
+    for p in parsers:
+        for action in p._actions:
+            if action.dest == dest and action.option_strings:
+                return max(action.option_strings, key=len)
+    return None
 
 
-def flag_names(message: str) -> str:
-    """A library message with its parameter names spelled as the command's flags (``t_min`` -> ``--t-min``)."""
-    import re
-    return re.sub(r"(?<![-\w])(" + "|".join(LIMIT_FLAGS) + r")\b", lambda m: LIMIT_FLAGS[m.group(1)], message)
+def flag_message(parser: argparse.ArgumentParser, command: str | None, exc: BaseException) -> str:
+    """The message of ``exc`` as the command reports it: a :class:`~gaitsynth.ParameterError`
+    that names its parameter at the start says the flag instead (``t_min must be ...`` ->
+    ``--t-min must be ...``); any other message is passed through."""
+    text = str(exc)
+    parameter = getattr(exc, "parameter", None)
+    flag = flag_of(parser, command, parameter) if not getattr(exc, "literal", False) else None
+    if flag is not None and parameter is not None:
+        for spelled in (parameter, parameter.rsplit(".", 1)[-1]):
+            if text.startswith(spelled) and not text.startswith(flag):
+                text = flag + text[len(spelled):]
+                break
+    return text
 
 
 def plain_numbers(message: str) -> str:
@@ -63,8 +84,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from ...regions.nlp import install_interrupt_hooks
     install_interrupt_hooks()   # Ctrl-C as KeyboardInterrupt, also one raised inside a weakref callback
     parser = build_parser()
+    command: str | None = None
     try:
         args = parser.parse_args(argv)
+        command = args.command
         set_quiet(args.quiet)
         try:
             return int(args.handler(args) or 0)
@@ -77,7 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
     except (UsageError, GaitsynthError, OSError) as exc:
-        text = plain_numbers(str(exc) if getattr(exc, "literal", False) else flag_names(str(exc)))
+        text = plain_numbers(flag_message(parser, command, exc))
         lines = text.splitlines() or [type(exc).__name__]
         print(f"{getattr(exc, 'prog', 'gaitsynth')}: error: {lines[0]}", file=sys.stderr)
         return 2

@@ -29,7 +29,7 @@ def add(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     pruning = args.clear or args.prune is not None
-    result = gs.prune_libraries(None if args.clear else args.prune) if pruning else gs.library_cache()
+    result = gs.cache.prune_libraries(None if args.clear else args.prune) if pruning else gs.cache.library_cache()
     if args.json != "-":
         print(result.removal_summary() if pruning else result.summary())
     emit_json(args.json, {**result.to_json(), "removed": pruning})

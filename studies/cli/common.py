@@ -243,10 +243,7 @@ def model_from(args: argparse.Namespace, *, user: bool = False) -> Any:
         if limits.get(k) is not None:
             raise UsageError(f"--param {k} repeats --{k.replace('_', '-')}")
         limits[k] = v
-    try:
-        return gs.make_model(args.model, **limits)
-    except gs.GaitsynthError as exc:  # a limit that does not apply to this model (main spells the names as flags)
-        raise UsageError(str(exc)) from None
+    return gs.models.make_model(args.model, **limits)   # a bad limit: main reports it with its flag
 
 
 def emit_json(target: str | None, doc: Any, *, indent: int | None = 2) -> None:

@@ -22,7 +22,7 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="DIR", type=output_dir("--plot"), help="write figures into DIR")
 
 
-def controller_from(args: argparse.Namespace) -> tuple[gs.DesignContext, gs.Controller, float]:
+def controller_from(args: argparse.Namespace) -> tuple[gs.synthesis.DesignContext, gs.synthesis.Controller, float]:
     """The design context, the chosen controller and the fitted α of eq. 6.7."""
     if args.model != "ranger":
         raise UsageError(f"--model must be ranger (the model with a nominal gait); got {args.model!r}")

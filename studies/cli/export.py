@@ -63,20 +63,20 @@ def resolve_controller(args: argparse.Namespace) -> tuple[Any, dict[str, Any], s
         if model != "ip3d":
             raise UsageError(f"--model must be ip3d with --controller explicit-3d; got {model!r}")
         ip3d = gs.IP3D()
-        return gs.explicit_controller(ip3d, 0.3), {"model": ip3d}, "gs_explicit_3d"
+        return gs.mpc.explicit_controller(ip3d, 0.3), {"model": ip3d}, "gs_explicit_3d"
     if model != "ranger":
         raise UsageError(f"--model must be ranger with --controller {kind} (the model with a nominal gait); got {model!r}")
     if args.noise != "v" and kind != "most-robust":
         raise UsageError("--noise applies only to --controller most-robust")
     if kind == "speed-family":
-        return gs.speed_family(gs.ranger(), [0.1, 0.15, 0.2, 0.25, 0.3]), {}, "gs_speed_family"
+        return gs.speed.speed_family(gs.ranger(), [0.1, 0.15, 0.2, 0.25, 0.3]), {}, "gs_speed_family"
     ctx = gs.design_context(resolution=args.resolution)
     if kind == "thesis":
         return gs.thesis_controller(ctx), {"model": ctx}, "gs_thesis"
     if kind == "most-robust":
-        return gs.most_robust_controller(ctx, args.noise), {"model": ctx}, f"gs_most_robust_{args.noise}"
+        return gs.robust.most_robust_controller(ctx, args.noise), {"model": ctx}, f"gs_most_robust_{args.noise}"
     k = int(kind.partition(":")[2])
-    front = gs.pareto_front(ctx, gs.ParetoSettings(check_samples=0))
+    front = gs.pareto_front(ctx, gs.synthesis.ParetoSettings(check_samples=0))
     if k >= len(front.front):
         raise UsageError(f"--controller pareto:K needs K in 0..{len(front.front) - 1} (the front has "
                          f"{len(front.front)} points), got {k}")

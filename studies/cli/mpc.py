@@ -87,8 +87,8 @@ def run(args: argparse.Namespace) -> int:
     check_compiled(args.compiled)
     if args.initial is None:   # the evaluation: grid² + trials runs (one run from --initial is small)
         check_budget(mpc_estimate(args.horizon or 2, args.grid, args.trials, args.steps), args.force)
-    goal = gs.Goal(kind, args.speed, 0.0)
-    settings = gs.MPCSettings(compiled=args.compiled)
+    goal = gs.mpc.Goal(kind, args.speed, 0.0)
+    settings = gs.mpc.MPCSettings(compiled=args.compiled)
     if args.initial is not None:   # checked before the NLPs are built (or compiled)
         if args.plot:
             raise UsageError("--plot applies to the evaluation over a grid, not to one run from --initial")
@@ -96,18 +96,18 @@ def run(args: argparse.Namespace) -> int:
     ctl: Any
     if explicit:
         with Progress("explicit controller", 1, enabled=None if args.json != "-" else False) as bar:
-            ctl = gs.explicit_controller(model, goal)
+            ctl = gs.mpc.explicit_controller(model, goal)
             bar.update(1)
     else:   # building the NLPs (and their C code, once per cache) takes seconds: say so
         with Progress(f"mpc H={args.horizon} NLPs", 1, enabled=None if args.json != "-" else False) as bar:
-            ctl = gs.MPC(model, args.horizon, goal, settings)
+            ctl = gs.mpc.MPC(model, args.horizon, goal, settings)
             bar.update(1)
     name = "explicit controller" if explicit else f"horizon {args.horizon}"
     if args.initial is not None:
-        run = gs.run_closed_loop(model, ctl.control, (g0, v0, f0), goal, steps=args.steps, solve_log=ctl.log)
+        run = gs.mpc.run_closed_loop(model, ctl.control, (g0, v0, f0), goal, steps=args.steps, solve_log=ctl.log)
         doc = {"controller": args.controller, "horizon": args.horizon or 0, "initial": [g0, v0, f0],
                "success": run.success,
-               "failure": None if run.failure == 0 else str(cast(Callable[[int], gs.FailureReason], model.Failure)(run.failure)),
+               "failure": None if run.failure == 0 else str(cast(Callable[[int], gs.models.FailureReason], model.Failure)(run.failure)),
                "recovered_at": run.recovered_at, "states": run.states.tolist(),
                "controls": run.controls.tolist(), "footsteps": run.footsteps.tolist(),
                "solve_ms": (run.solve_s * 1e3).tolist()}
@@ -117,13 +117,13 @@ def run(args: argparse.Namespace) -> int:
                   + ("recovered at step " + str(run.recovered_at) if run.success else
                      f"not recovered ({doc['failure'] or 'not back within 5%'})"))
         return 0
-    protocol = gs.EvaluationSettings(grid=args.grid, trials=args.trials, steps=args.steps,
+    protocol = gs.mpc.EvaluationSettings(grid=args.grid, trials=args.trials, steps=args.steps,
                                      disturbance=(args.noise,) * 3, seed=args.seed, compare=not args.no_compare,
                                      compare_compiled=False if args.compiled is False else None)
     with executor_from(args, args.grid) as ex, Progress("explicit" if explicit else f"mpc H={args.horizon}", args.grid,
                                                         enabled=None if args.json != "-" else False) as bar:
         k = iter(range(1, args.grid + 1))
-        ev = gs.evaluate_controller(model, ctl, goal, protocol, horizon=0 if explicit else args.horizon,
+        ev = gs.mpc.evaluate_controller(model, ctl, goal, protocol, horizon=0 if explicit else args.horizon,
                                     progress=lambda _: bar.update(next(k, args.grid)), executor=ex)
     if args.plot:
         for _, path, _ in mpc_figures([ev], Path(args.plot)):

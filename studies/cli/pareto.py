@@ -42,20 +42,20 @@ def add(sub: Any) -> None:
     p.set_defaults(handler=run)
 
 
-def settings_from(args: argparse.Namespace) -> gs.ParetoSettings:
+def settings_from(args: argparse.Namespace) -> gs.synthesis.ParetoSettings:
     """The ParetoSettings of the flags (a bad value as a one-line usage error)."""
     if args.model != "ranger":
         raise UsageError(f"--model must be ranger (the model with a nominal gait); got {args.model!r}")
     if args.method not in METHODS:
         raise UsageError(f"--method must be one of {', '.join(METHODS)}; got {args.method!r}")
     rated = "guaranteed_" in args.objectives          # M/M*: the robustness limit of the model (grid engine)
-    limit = gs.LimitSettings(engine="grid", grid=gs.GridSettings(state_points=201, control_points=(61, 41)),
+    limit = gs.robust.LimitSettings(engine="grid", grid=gs.regions.GridSettings(state_points=201, control_points=(61, 41)),
                              tol=1e-3, sweep=0) if rated else None
     try:
-        return gs.ParetoSettings(family=args.family, objectives=args.objectives, method=args.method,
+        return gs.synthesis.ParetoSettings(family=args.family, objectives=args.objectives, method=args.method,
                                  check_samples=args.check_samples, population=args.population,
                                  generations=args.generations, seed=args.seed, limit=limit,
-                                 evaluation=gs.ObjectiveSettings(samples=args.samples))
+                                 evaluation=gs.synthesis.ObjectiveSettings(samples=args.samples))
     except gs.GaitsynthError as exc:
         flag = "--family" if "family" in str(exc) else "--objectives" if "objectives" in str(exc) else "--method"
         raise UsageError(f"{flag}: {exc}", literal=True) from None

@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--resolution² x --steps must be <= {MAX_WORK} (401² x 40), "
                          f"got {args.resolution}² x {args.steps}")
     try:
-        found = gs.passive_gaits(args.slope)
+        found = gs.walker.passive_gaits(args.slope)
     except gs.GaitsynthError as exc:    # the continuation's budget: names the slope
         raise UsageError(str(exc).replace("slope", "--slope", 1)) from None
     doc: dict[str, Any] = {"slope": args.slope, "gaits": [
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         doc.update({"basin_area": None, "ip_region_area": None, "area_ratio": None,
                     "note": "no stable one-step gait at this slope" + ("" if found else " (no gait found)")})
     else:
-        b = gs.passive_basin(args.slope, stable[0], resolution=args.resolution, steps=args.steps)
+        b = gs.walker.passive_basin(args.slope, stable[0], resolution=args.resolution, steps=args.steps)
         ip_area = ip_yardstick(b).extended_infinity("x").measure
         doc.update({"basin_area": b.area, "ip_region_area": ip_area, "area_ratio": b.area / ip_area,
                     "viable_area_steps": b.viable_area, "steps": b.steps,

@@ -113,15 +113,15 @@ def n_max_arg(text: str) -> int | str:
     return "auto" if text == "auto" else integer("--n-max", low=1, high=AUTO_N_MAX)(text)
 
 
-def terrain_arg(text: str) -> gs.Terrain:
+def terrain_arg(text: str) -> gs.stones.Terrain:
     """The ``--terrain`` type: stones ``LO:HI`` separated by commas."""
     try:
-        return gs.Terrain.parse(text)
+        return gs.stones.Terrain.parse(text)
     except gs.GaitsynthError as exc:
         raise argparse.ArgumentTypeError("--" + " ".join(str(exc).splitlines())) from None
 
 
-def parse_target(texts: list[str] | None, model_name: str, model: Any = None) -> gs.IntervalSet:
+def parse_target(texts: list[str] | None, model_name: str, model: Any = None) -> gs.regions.IntervalSet:
     """``V`` or ``LO:HI`` strings -> IntervalSet (default: the thesis' example target, or a user
     model's ``example_target``)."""
     if not texts:
@@ -129,7 +129,7 @@ def parse_target(texts: list[str] | None, model_name: str, model: Any = None) ->
         if model_name not in EXAMPLE_TARGETS and example is None:
             raise UsageError(f"--target is required for --model {model_name} (it declares no example target: "
                              "gs.step_model(..., target=V))", literal=True)
-        return gs.IntervalSet.point(EXAMPLE_TARGETS[model_name]) if example is None else gs.as_target(example)
+        return gs.regions.IntervalSet.point(EXAMPLE_TARGETS[model_name]) if example is None else gs.regions.as_target(example)
     pieces = []
     for t in texts:
         try:
@@ -143,10 +143,10 @@ def parse_target(texts: list[str] | None, model_name: str, model: Any = None) ->
         if vals[0] > vals[1]:
             raise UsageError(f"--target interval must have LO <= HI, got {t!r}")
         pieces.append(vals)
-    return gs.IntervalSet(pieces)
+    return gs.regions.IntervalSet(pieces)
 
 
-def outside_viable(target: gs.IntervalSet, viable: gs.RegionSequence, name: str) -> None:
+def outside_viable(target: gs.regions.IntervalSet, viable: gs.regions.RegionSequence, name: str) -> None:
     """Refuse a target outside V_∞: no state walks on from it, so "controllable to it" would
     contradict C_n ⊂ V_∞ (a usage error naming --target and V_∞)."""
     if not viable.check() and viable.limit.known:
@@ -161,13 +161,13 @@ def outside_viable(target: gs.IntervalSet, viable: gs.RegionSequence, name: str)
 class RegionsRun:
     name: str
     model: Any
-    target: gs.IntervalSet
-    controllable: gs.RegionSequence
-    viable: gs.RegionSequence
-    strict: gs.RegionSequence | None
+    target: gs.regions.IntervalSet
+    controllable: gs.regions.RegionSequence
+    viable: gs.regions.RegionSequence
+    strict: gs.regions.RegionSequence | None
 
     @property
-    def sequences(self) -> list[gs.RegionSequence]:
+    def sequences(self) -> list[gs.regions.RegionSequence]:
         return [s for s in (self.controllable, self.viable, self.strict) if s is not None]
 
     def limits(self) -> tuple[SequenceLimit, SequenceLimit]:
@@ -202,7 +202,7 @@ class RegionsRun:
         return out
 
 
-def _sets_json(seq: gs.RegionSequence, start: int, limit: SequenceLimit | None = None) -> dict[str, Any]:
+def _sets_json(seq: gs.regions.RegionSequence, start: int, limit: SequenceLimit | None = None) -> dict[str, Any]:
     """X_start..X_n and ``"inf"``: X_∞ where it is known, ``null`` where it is not."""
     limit = limit or seq.limit
     out: dict[str, Any] = {str(n): seq.sets[n].to_list() for n in range(start, len(seq.sets))}
@@ -210,7 +210,7 @@ def _sets_json(seq: gs.RegionSequence, start: int, limit: SequenceLimit | None =
     return out
 
 
-def limit_ratio(c: gs.RegionSequence, limit: SequenceLimit) -> float:
+def limit_ratio(c: gs.regions.RegionSequence, limit: SequenceLimit) -> float:
     """μ(C_2)/μ(C_∞) with C_∞ as the paired limit knows it (closed by V_m, or the sequence's own)."""
     total = limit.set.measure if limit.set is not None else float("nan")
     return c.sets[min(2, c.n)].measure / total if total > 0 else float("nan")
@@ -233,7 +233,7 @@ def undefined_claims(c: SequenceLimit, v: SequenceLimit) -> dict[str, str]:
 
 def model_params(model: Any) -> dict[str, Any]:
     """The model's parameters as JSON; a speed-bounded model adds its bounds to the base's."""
-    if isinstance(model, gs.Bounded):
+    if isinstance(model, gs.models.Bounded):
         return {**model_params(model.base), "v_min": model.params.v_min, "v_max": model.params.v_max}
     return dataclasses.asdict(model.params)
 
@@ -289,7 +289,7 @@ def regions_json(res: RegionsRun) -> dict[str, Any]:
     return doc
 
 
-def areas_resolved(seq: gs.RegionSequence) -> bool:
+def areas_resolved(seq: gs.regions.RegionSequence) -> bool:
     """Whether the state samples resolve the sets: every non-degenerate piece of C_1..C_n spans
     at least two sample spacings (otherwise the trapezoidal areas of the extended regions are
     dominated by the spacing, not by the regions)."""
@@ -406,10 +406,7 @@ def run(args: argparse.Namespace) -> int:
     if args.goal != "upright" or args.heading != 0.0:
         raise UsageError("--goal and --heading apply only to --model ip3d")
     if args.v_min is not None or args.v_max is not None:
-        try:
-            model = gs.Bounded(model, args.v_min, args.v_max)
-        except gs.GaitsynthError as exc:
-            raise UsageError(str(exc).replace("v_min", "--v-min").replace("v_max", "--v-max")) from None
+        model = gs.models.Bounded(model, args.v_min, args.v_max)
     target = parse_target(args.target, args.label, model)
     if args.param_axis:
         return run_parameter_axis(args, model, target)
@@ -439,17 +436,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_parameter_axis(args: argparse.Namespace, model: Any, target: gs.IntervalSet) -> int:
+def run_parameter_axis(args: argparse.Namespace, model: Any, target: gs.regions.IntervalSet) -> int:
     """``--param-axis``: V_∞ and C_∞ over (state, parameter), per value of the parameter."""
     if args.strict or args.state_max is not None:
         raise UsageError("--param-axis takes neither --strict nor --state-max")
     try:
         name, values = parse_axis(args.param_axis)
-        base = model.base if isinstance(model, gs.Bounded) else model
-        if isinstance(model, gs.Bounded):
+        base = model.base if isinstance(model, gs.models.Bounded) else model
+        if isinstance(model, gs.models.Bounded):
             raise UsageError("--param-axis does not combine with --v-min/--v-max")
         with Progress(f"{name} axis", len(values), enabled=None if args.json != "-" else False) as bar:
-            res = gs.parameter_regions(base, name, values, target, n_max=args.n_max or "auto",
+            res = gs.regions.parameter_regions(base, name, values, target, n_max=args.n_max or "auto",
                                        resolution=args.resolution or 41, progress=bar.update)
     except gs.GaitsynthError as exc:
         raise UsageError(str(exc).replace("param-axis", "--param-axis"), literal=True) from None
@@ -498,7 +495,7 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
         if args.target:
             raise UsageError("--target does not apply to --goal still (the goal is speed 0)")
         speed = 0.0
-    goal = gs.Goal(args.goal, speed, args.heading)
+    goal = gs.mpc.Goal(args.goal, speed, args.heading)
     res = args.resolution or 13
     if res > 101:
         raise UsageError(f"--resolution for ip3d is the lean and speed samples per axis, 3..101; got {res}")
@@ -507,17 +504,13 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
     n_max = args.n_max or 4
     if n_max > 8:
         raise UsageError(f"--n-max for ip3d must be in 1..8 (one NLP per step count and state), got {n_max}")
-    defaults = gs.StepTimeBounds()
-    try:
-        bounds = gs.StepTimeBounds(
-            min_step_time=defaults.min_step_time if args.min_step_time is None else args.min_step_time,
-            max_stance_time=defaults.max_stance_time if args.max_stance_time is None else args.max_stance_time)
-        if not model.params.t_min < bounds.max_stance_time:
-            raise UsageError(f"--t-min must be < {bounds.max_stance_time:g} (the longest stance phase the 3D NLPs "
-                             f"consider, --max-stance-time), got {model.params.t_min:g}")
-    except gs.GaitsynthError as exc:
-        raise UsageError(str(exc).replace("min_step_time", "--min-step-time")
-                         .replace("max_stance_time", "--max-stance-time")) from None
+    defaults = gs.mpc.StepTimeBounds()
+    bounds = gs.mpc.StepTimeBounds(
+        min_step_time=defaults.min_step_time if args.min_step_time is None else args.min_step_time,
+        max_stance_time=defaults.max_stance_time if args.max_stance_time is None else args.max_stance_time)
+    if not model.params.t_min < bounds.max_stance_time:
+        raise UsageError(f"--t-min must be < {bounds.max_stance_time:g} (the longest stance phase the 3D NLPs "
+                         f"consider, --max-stance-time), got {model.params.t_min:g}")
     check_budget(plane_estimate(res, n_max), args.force)
     gammas = -0.6 + (np.arange(res) + 0.5) * 1.2 / res
     speeds = (np.arange(res) + 0.5) / res
@@ -529,7 +522,7 @@ def run_plane(args: argparse.Namespace, model: Any) -> int:
         grid = gs.plane_regions(model, goal, n_max=n_max, gammas=gammas, speeds=speeds,
                                 progress=lambda _: bar.update(next(k, rows)), bounds=bounds, compiled=args.compiled,
                                 mirror=mirror, cold_guesses=cold_guesses)
-    assert isinstance(grid, gs.PlaneGrid)
+    assert isinstance(grid, gs.mpc.PlaneGrid)
     # converged_at: the smallest m with C_m = C_{m+1} (as for the 2D models)
     n_conv = next((n - 1 for n in range(2, n_max + 1) if np.array_equal(grid.mask(n), grid.mask(n - 1))), None)
     doc = {"model": "ip3d", "params": dataclasses.asdict(model.params),
@@ -574,7 +567,7 @@ def run_stones(args: argparse.Namespace, model: Any) -> int:
     if args.state_max is not None and np.isfinite(model.state_box.hi[0]):
         raise UsageError(f"--state-max applies only to models with an unbounded state range (lip2d); "
                          f"{args.model}'s is [{model.state_box.lo[0]:g}, {model.state_box.hi[0]:g}]")
-    terrain: gs.Terrain = args.terrain
+    terrain: gs.stones.Terrain = args.terrain
     k = terrain.n_stones - 1 if args.goal_stone is None else args.goal_stone
     if k >= terrain.n_stones:
         raise UsageError(f"--goal-stone must be in 0..{terrain.n_stones - 1} (the terrain has {terrain.n_stones} "
@@ -593,12 +586,9 @@ def run_stones(args: argparse.Namespace, model: Any) -> int:
         check_target(model, domain, target)
     lo, hi = domain.state_lo, domain.state_hi
     speeds = lo + (hi - lo) * (np.arange(slices) + 0.5) / slices
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)   # failed invariants are reported below
-            res = gs.stepping_stones(model, terrain, k, target, n_max=n_max, speeds=speeds, state_max=args.state_max)
-    except gs.GaitsynthError as exc:
-        raise UsageError(str(exc).replace("goal_stone", "--goal-stone").replace("n_max", "--n-max")) from None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # failed invariants are reported below
+        res = gs.stones.stepping_stones(model, terrain, k, target, n_max=n_max, speeds=speeds, state_max=args.state_max)
     doc = {"model": args.model, "params": model_params(model), **res.to_json()}
     doc["model"] = args.model
     emit_json(args.json, doc, indent=None)
@@ -614,7 +604,7 @@ def run_stones(args: argparse.Namespace, model: Any) -> int:
     return 0
 
 
-def stones_summary(res: gs.SteppingStones, name: str) -> str:
+def stones_summary(res: gs.stones.SteppingStones, name: str) -> str:
     """A readable account of a stepping-stone run."""
     tgt = str(res.target) + ("" if res.target_given else " (the flat V_∞)")
     lines = [f"model {name} {res.model.params}", f"terrain {res.terrain} (stones 0..{res.terrain.n_stones - 1}); "

@@ -44,7 +44,7 @@ def add(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     model = model_from(args)
-    if not isinstance(model, gs.StepModel) or len(model.state_names) != 1:
+    if not isinstance(model, gs.models.StepModel) or len(model.state_names) != 1:
         raise UsageError(f"--model {args.model}: the robust kernel needs a model with a one-dimensional state")
     if args.noise != "v" and args.noise not in model.control_names:
         raise UsageError(f"--noise {args.noise}: {model.name} has the controls {', '.join(model.control_names)}")
@@ -62,13 +62,13 @@ def run(args: argparse.Namespace) -> int:
             ctl = gs.thesis_controller(ctx)
         except gs.GaitsynthError as exc:
             skipped = f"no thesis controller for these limits ({exc}; it needs --t-min > 0)"
-    settings = gs.LimitSettings(engine=args.engine, resolution=args.resolution, tol=args.tol)
+    settings = gs.robust.LimitSettings(engine=args.engine, resolution=args.resolution, tol=args.tol)
     quiet = args.json == "-"
     # about: the bracket's doublings, two bisections to --tol, the sweep (one bar step per kernel)
     expected = 4 + 2 * math.ceil(math.log2(0.5 / args.tol)) + settings.sweep
     with Progress(f"kernels K(m_{args.noise})", expected, enabled=None if not quiet else False) as bar:
         done = iter(range(1, 10_000))
-        limit = gs.robustness_limit(model, args.noise, nominal=nominal, pushoff=args.pushoff_rule, settings=settings,
+        limit = gs.robust.robustness_limit(model, args.noise, nominal=nominal, pushoff=args.pushoff_rule, settings=settings,
                                     progress=lambda _: bar.update(min(next(done), expected)))
         bar.update(expected)
     m = limit.M_star / 2 if args.m is None else args.m
@@ -77,13 +77,13 @@ def run(args: argparse.Namespace) -> int:
     controllers = []
     if ctx is not None and nominal is not None and ctl is not None:
         try:
-            g = gs.guaranteed_tolerance(model, ctl, args.noise, nominal, pushoff=args.pushoff_rule)
-            best = gs.most_robust_controller(ctx, args.noise, pushoff=args.pushoff_rule)
+            g = gs.robust.guaranteed_tolerance(model, ctl, args.noise, nominal, pushoff=args.pushoff_rule)
+            best = gs.robust.most_robust_controller(ctx, args.noise, pushoff=args.pushoff_rule)
         except gs.GaitsynthError as exc:   # M* stands on its own; say why the controllers are missing
             skipped = f"the controllers' tolerances are not defined here: {exc}"
         else:
             for name, c, tol in (("thesis", ctl, g), ("most_robust", best.controller, best.guaranteed)):
-                sim = gs.simulated_threshold(ctx, c, args.noise, steps=args.sim_steps,
+                sim = gs.robust.simulated_threshold(ctx, c, args.noise, steps=args.sim_steps,
                                              negative_pushoff=args.pushoff_rule)
                 controllers.append({"name": name, "params": c.to_json()["params"], "guaranteed": tol.m,
                                     "simulated": sim, "ratio": _ratio(tol.m, limit.M_star),

@@ -45,11 +45,11 @@ def run(args: argparse.Namespace) -> int:
     if args.steps * args.seeds > MAX_RUN_STEPS:
         raise UsageError(f"--steps x --seeds must be <= {MAX_RUN_STEPS}, got {args.steps} x {args.seeds}")
     ctx, ctl, _ = controller_from(args)
-    s = gs.RobustnessSettings(steps=args.steps, seeds=args.seeds, surface_points=args.surface_points,
+    s = gs.robust.RobustnessSettings(steps=args.steps, seeds=args.seeds, surface_points=args.surface_points,
                               negative_pushoff=args.negative_pushoff)
     with Progress("robustness", 2, enabled=None if args.json != "-" else False) as bar:
         k = iter(range(1, 3))
-        res = gs.robustness(ctx, ctl, s, lambda _: bar.update(next(k, 2)))
+        res = gs.robust.robustness(ctx, ctl, s, lambda _: bar.update(next(k, 2)))
     emit_json(args.json, {"M_v": res.M_v, "M_x": res.M_x, "M_p": res.M_p, "failure_modes": res.failure_modes,
                           "surface": res.surface.tolist(), "negative_pushoff": s.negative_pushoff,
                           "steps": s.steps, "seeds": s.seeds})

@@ -13,7 +13,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from ...errors import GaitsynthError
+from ...errors import ParameterError
 from ...io import atomic_text_writer, iter_dumps
 from ...models import Model
 
@@ -39,12 +39,13 @@ def _header(reader: Any, path: str | Path, columns: tuple[str, ...]) -> list[str
     try:
         header = [h.strip() for h in next(reader)]
     except StopIteration:
-        raise GaitsynthError(f"{path}: empty CSV; expected a header {','.join(columns)}") from None
+        raise ParameterError(f"{path}: empty CSV; expected a header {','.join(columns)}", parameter='path') from None
     if header:
         header[0] = header[0].lstrip("\ufeff").strip()
     if sorted(header) != sorted(columns):
-        raise GaitsynthError(f"{path}: CSV header must be {','.join(columns)} (any order), "
-                             f"got {','.join(header)}")
+        raise ParameterError(f"{path}: CSV header must be {','.join(columns)} (any order), "
+                             f"got {','.join(header)}",
+                             parameter='path', allowed=f"{','.join(columns)} (any order)")
     return header
 
 
@@ -53,14 +54,15 @@ def _parse_block(rows: list[list[str]], lines: list[int], path: str | Path, head
     or one that is not finite raises, naming the row (its line in the file) and the column."""
     for r, line in zip(rows, lines):
         if len(r) != len(header):
-            raise GaitsynthError(f"{path}: row {line} has {len(r)} fields, expected {len(header)}")
+            raise ParameterError(f"{path}: row {line} has {len(r)} fields, expected {len(header)}", parameter='path')
     joined = "".join("".join(r) for r in rows)
     if not joined.isascii() or "_" in joined:   # float() takes '１' and '1_000'; a number here is plain ASCII
         for r, line in zip(rows, lines):
             for name, field in zip(header, r):
                 if not field.isascii() or "_" in field:
-                    raise GaitsynthError(f"{path}: row {line}, column {name}: {field.strip()!r} is not a number "
-                                         "(ASCII digits without '_')")
+                    raise ParameterError(f"{path}: row {line}, column {name}: {field.strip()!r} is not a number "
+                                         "(ASCII digits without '_')",
+                                         parameter='path')
     try:
         table = np.array(rows, dtype=float)
     except ValueError:
@@ -69,14 +71,16 @@ def _parse_block(rows: list[list[str]], lines: list[int], path: str | Path, head
                 try:
                     float(field)
                 except ValueError:
-                    raise GaitsynthError(f"{path}: row {line}, column {name}: {field.strip()!r} "
-                                         "is not a number") from None
+                    raise ParameterError(f"{path}: row {line}, column {name}: {field.strip()!r} "
+                                         "is not a number",
+                                         parameter='path') from None
         raise
     bad = ~np.isfinite(table)
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        raise GaitsynthError(f"{path}: row {lines[i]}, column {header[j]}: {rows[i][j].strip()!r} is not a finite "
-                             "number (NaN and infinities are not valid values)")
+        raise ParameterError(f"{path}: row {lines[i]}, column {header[j]}: {rows[i][j].strip()!r} is not a finite "
+                             "number (NaN and infinities are not valid values)",
+                             parameter='path')
     return table
 
 
@@ -114,7 +118,7 @@ def read_steps_csv(path: str | Path, columns: tuple[str, ...], *, block_rows: in
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         On any malformed content, naming the file, the row (its line in the file) and the column:
         a wrong header, no rows, a wrong field count, a field that is not a number or not finite
         (NaN, inf), text that is not UTF-8.
@@ -126,11 +130,11 @@ def read_steps_csv(path: str | Path, columns: tuple[str, ...], *, block_rows: in
             order = [header.index(c) for c in columns]
             blocks = [block[:, order] for block in _blocks(reader, path, header, block_rows)]
     except UnicodeDecodeError as exc:
-        raise GaitsynthError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+        raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})", parameter='path') from None
     except csv.Error as exc:
-        raise GaitsynthError(f"{path}: malformed CSV: {exc}") from None
+        raise ParameterError(f"{path}: malformed CSV: {exc}", parameter='path') from None
     if not blocks:
-        raise GaitsynthError(f"{path}: CSV has a header but no rows")
+        raise ParameterError(f"{path}: CSV has a header but no rows", parameter='path')
     return np.concatenate(blocks)
 
 

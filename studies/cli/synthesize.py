@@ -111,9 +111,9 @@ def run_targets(args: argparse.Namespace) -> int:
         with executor_from(args, len(targets)) as ex, \
                 Progress("targets", len(targets), enabled=None if args.json != "-" else False) as bar:
             seqs: list[Any] = []
-            res = gs.target_regions(gs.ranger(), targets, n_max=args.n_max or 20, resolution=args.resolution or 41,
+            res = gs.speed.target_regions(gs.ranger(), targets, n_max=args.n_max or 20, resolution=args.resolution or 41,
                                     progress=bar.update, sequences=seqs, executor=ex)
-        family = gs.speed_family(gs.ranger(), targets, degree=2 if args.degree is None else args.degree,
+        family = gs.speed.speed_family(gs.ranger(), targets, degree=2 if args.degree is None else args.degree,
                                  resolution=args.resolution or 41, sequences=seqs, design=args.design or "optimised")
         lookup = family.lookup(min(len(targets), LOOKUP_NODES))
         tracking = {c.kind: speed_tracking(c, float(targets[0]), float(targets[-1])) for c in (family, lookup)}

@@ -124,12 +124,12 @@ def test_mpc_evaluation_is_the_same_on_every_executor(executor):
     import gaitsynth as gs
     if executor == "dask":
         pytest.importorskip("dask.distributed")
-    model, goal = gs.IP3D(), gs.Goal("heading", 0.3, 0.0)
-    proto = gs.EvaluationSettings(grid=2, trials=3, steps=4, compare=False)
-    interpreted = gs.MPCSettings(compiled=False)
-    serial = gs.evaluate_mpc(model, 1, goal, proto, mpc=interpreted)
+    model, goal = gs.IP3D(), gs.mpc.Goal("heading", 0.3, 0.0)
+    proto = gs.mpc.EvaluationSettings(grid=2, trials=3, steps=4, compare=False)
+    interpreted = gs.mpc.MPCSettings(compiled=False)
+    serial = gs.mpc.evaluate_mpc(model, 1, goal, proto, mpc=interpreted)
     with make_executor(executor, 2) as ex:
-        split = gs.evaluate_mpc(model, 1, goal, proto, mpc=interpreted, executor=ex)
+        split = gs.mpc.evaluate_mpc(model, 1, goal, proto, mpc=interpreted, executor=ex)
     assert np.array_equal(serial.success_map, split.success_map)
     assert serial.solves == split.solves == sum(len(r.solve_s) for r in serial.runs)   # a failing step is solved too
     for a, b in zip(serial.runs, split.runs, strict=True):

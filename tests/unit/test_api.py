@@ -59,28 +59,28 @@ def test_controller_results_round_trip(ctx, tmp_path):
     assert round_trip(m, tmp_path).nu_x_max == m.nu_x_max and m.samples == 39
     sim = gs.simulate(ctx.model, ctl, ctx.gait, steps=20, m_v=np.array([0.0, 0.05, 0.3]), keep_history=True)
     assert round_trip(sim, tmp_path).failure_modes() == sim.failure_modes()
-    rob = gs.robustness(ctx, ctl, gs.RobustnessSettings(steps=100, seeds=1, surface_points=2, tol=2e-3))
+    rob = gs.robust.robustness(ctx, ctl, gs.robust.RobustnessSettings(steps=100, seeds=1, surface_points=2, tol=2e-3))
     assert round_trip(rob, tmp_path).surface.shape == (4, 3)
-    front = gs.pareto_front(ctx, gs.ParetoSettings(population=12, generations=3, check_samples=30,
-                                                   evaluation=gs.ObjectiveSettings(samples=11)))
+    front = gs.pareto_front(ctx, gs.synthesis.ParetoSettings(population=12, generations=3, check_samples=30,
+                                                   evaluation=gs.synthesis.ObjectiveSettings(samples=11)))
     back = round_trip(front, tmp_path)
     assert back.document() == front.document()
 
 
 def test_3d_and_walker_results_round_trip(tmp_path):
     model = gs.IP3D()
-    grid = gs.plane_regions(model, gs.Goal("still"), n_max=1, gammas=[-0.3, 0.3], speeds=[0.3, 0.95])
+    grid = gs.plane_regions(model, gs.mpc.Goal("still"), n_max=1, gammas=[-0.3, 0.3], speeds=[0.3, 0.95])
     assert round_trip(grid, tmp_path).steps.tolist() == grid.steps.tolist()
-    bnd = gs.plane_regions(model, gs.Goal("still"), n_max=1, gammas=[-0.3, 0.3], method="boundary")
-    assert isinstance(round_trip(bnd, tmp_path).statuses[0][0][0], gs.SolverStatus)
-    ev = gs.evaluate_mpc(model, 2, gs.Goal("heading", 0.3, 0.0),
-                         gs.EvaluationSettings(grid=1, trials=1, steps=2, compare=False),
-                         mpc=gs.MPCSettings(compiled=False))
+    bnd = gs.plane_regions(model, gs.mpc.Goal("still"), n_max=1, gammas=[-0.3, 0.3], method="boundary")
+    assert isinstance(round_trip(bnd, tmp_path).statuses[0][0][0], gs.regions.SolverStatus)
+    ev = gs.mpc.evaluate_mpc(model, 2, gs.mpc.Goal("heading", 0.3, 0.0),
+                         gs.mpc.EvaluationSettings(grid=1, trials=1, steps=2, compare=False),
+                         mpc=gs.mpc.MPCSettings(compiled=False))
     back = round_trip(ev, tmp_path)
-    assert back.document() == ev.document() and isinstance(back.runs[0], gs.Run)
-    (gait, *_) = gs.passive_gaits(0.009)
+    assert back.document() == ev.document() and isinstance(back.runs[0], gs.mpc.Run)
+    (gait, *_) = gs.walker.passive_gaits(0.009)
     round_trip(gait, tmp_path)
-    basin = gs.passive_basin(0.004, resolution=5, steps=2)
+    basin = gs.walker.passive_basin(0.004, resolution=5, steps=2)
     assert round_trip(basin, tmp_path).area == basin.area
     for row in family_dimensions(model)[:1]:
         round_trip(row, tmp_path)
@@ -90,7 +90,7 @@ def test_targets_in_any_form_give_the_same_regions():
     ip = gs.IP2D()
     a = gs.controllable(ip, 0.3, resolution=41, n_max=1)
     b = gs.controllable(ip, (0.3, 0.3), resolution=41, n_max=1)
-    c = gs.controllable(ip, gs.IntervalSet.point(0.3), resolution=41, n_max=1)
+    c = gs.controllable(ip, gs.regions.IntervalSet.point(0.3), resolution=41, n_max=1)
     assert a.sets[1].to_list() == b.sets[1].to_list() == c.sets[1].to_list()
     band = gs.controllable(ip, [(0.2, 0.25), (0.3, 0.35)], resolution=41, n_max=1)
     assert band.target.measure == pytest.approx(0.1)
@@ -118,15 +118,15 @@ def test_both_engines_through_the_facade_agree():
     (lambda: gs.IP2D(p_max=-1), "p_max"),
     (lambda: gs.IP2D(q_max=1), "q_max does not apply"),
     (lambda: gs.ranger(t_min=float("nan")), "t_min"),
-    (lambda: gs.Goal("upright", 2.0), "goal speed"),
-    (lambda: gs.RobustnessSettings(steps=0), "steps"),
-    (lambda: gs.MPCSettings(margin=-1), "margin"),
-    (lambda: gs.EvaluationSettings(disturbance=(0.1, float("inf"), 0)), "disturbance"),
-    (lambda: gs.EvaluationSettings(compare_compile_horizon=-1), "compare_compile_horizon"),
-    (lambda: gs.EvaluationSettings(compare_compiled="yes"), "compare_compiled"),  # type: ignore[arg-type]
+    (lambda: gs.mpc.Goal("upright", 2.0), "goal speed"),
+    (lambda: gs.robust.RobustnessSettings(steps=0), "steps"),
+    (lambda: gs.mpc.MPCSettings(margin=-1), "margin"),
+    (lambda: gs.mpc.EvaluationSettings(disturbance=(0.1, float("inf"), 0)), "disturbance"),
+    (lambda: gs.mpc.EvaluationSettings(compare_compile_horizon=-1), "compare_compile_horizon"),
+    (lambda: gs.mpc.EvaluationSettings(compare_compiled="yes"), "compare_compiled"),  # type: ignore[arg-type]
     (lambda: gs.plane_regions(gs.IP3D(), 0.3, method="boundary", cold_guesses=2), "cold_guesses is for method='grid'"),
     (lambda: gs.plane_regions(gs.IP3D(), 0.3, method="boundary", compile_horizon=3), "compile_horizon is for"),
-    (lambda: gs.passive_basin(0.05), "no stable"),
+    (lambda: gs.walker.passive_basin(0.05), "no stable"),
     (lambda: gs.design_context(gs.LIP2D()), "IP2D"),
     (lambda: gs.load("/nonexistent/result"), "no saved result"),
 ])
@@ -141,14 +141,14 @@ def test_results_check_their_invariants(ip_regions):
     broken = dataclasses.replace(ip_regions, sets=[ip_regions.sets[0], ip_regions.sets[2], ip_regions.sets[1],
                                                    *ip_regions.sets[3:]])
     assert any("not nested" in m for m in broken.check())
-    empty = gs.IntervalSet.empty()
+    empty = gs.regions.IntervalSet.empty()
     no_target = dataclasses.replace(ip_regions, sets=[ip_regions.sets[0], empty, *ip_regions.sets[2:]])
     assert any("target" in m for m in no_target.check())
 
 
 def test_failed_invariants_warn(monkeypatch):
     from gaitsynth.regions import api
-    monkeypatch.setattr(gs.RegionSequence, "check", lambda self, tol=None: ["sets not nested at n = 2"])
+    monkeypatch.setattr(gs.regions.RegionSequence, "check", lambda self, tol=None: ["sets not nested at n = 2"])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         api.controllable(gs.IP2D(), 0.3, resolution=21, n_max=1)
@@ -156,19 +156,33 @@ def test_failed_invariants_warn(monkeypatch):
 
 
 def test_solver_statuses_are_an_enum(ip_regions):
-    assert set(ip_regions.log["statuses"]) <= {s.value for s in gs.SolverStatus}
-    assert gs.SolverStatus.from_solver("Solve_Succeeded").ok
-    assert gs.SolverStatus.from_solver("Infeasible_Problem_Detected") is gs.SolverStatus.INFEASIBLE
-    assert not gs.SolverStatus.from_solver("Something_New").ok
+    assert set(ip_regions.log["statuses"]) <= {s.value for s in gs.regions.SolverStatus}
+    assert gs.regions.SolverStatus.from_solver("Solve_Succeeded").ok
+    assert gs.regions.SolverStatus.from_solver("Infeasible_Problem_Detected") is gs.regions.SolverStatus.INFEASIBLE
+    assert not gs.regions.SolverStatus.from_solver("Something_New").ok
 
 
 def test_every_model_follows_one_protocol():
     for model in (gs.IP2D(), gs.LIP2D(), gs.ranger(), gs.IP3D(), gs.SimplestWalker()):
-        assert isinstance(model, gs.Model)
+        assert isinstance(model, gs.models.Model)
         assert model.Failure(0).name == "SUCCESS" and all(m.message for m in model.Failure)
         assert len(set(model.row_names)) == len(model.row_names) > 0
         assert len(model.next_state_names) >= len(model.state_names)
     r = gs.IP3D().step([0.1, 0.4], [0.5, 0.2, 0.1])
     assert r.failure == 0 and r.next_state.shape == (3,)
     w = gs.SimplestWalker(slope=0.009).step([0.2, -0.2])
-    assert isinstance(w, gs.StepResult) and w.failure_enum is gs.models.WalkerFailure
+    assert isinstance(w, gs.models.StepResult) and w.failure_enum is gs.models.WalkerFailure
+
+
+def test_the_facade_is_short_and_its_namespaces_resolve():
+    import types
+
+    import gaitsynth as gs
+    assert len(gs.__all__) <= 40
+    for name in gs.__all__:
+        assert hasattr(gs, name), name
+    for ns in ("models", "regions", "synthesis", "mpc", "speed", "stones", "capture", "robust", "cache", "walker", "biped"):
+        module = getattr(gs, ns)
+        assert isinstance(module, types.ModuleType) and module.__doc__, ns
+        missing = [n for n in module.__all__ if not hasattr(module, n)]
+        assert missing == [], (ns, missing)

@@ -65,7 +65,7 @@ def test_two_tiny_pieces_are_not_swallowed(tmp_path):
         return
     lim = d["limit"]
     # the reported C_inf must contain the proved inner bound C_n
-    assert lim["set"] is None or gs.IntervalSet(lim["inner"]).issubset(gs.IntervalSet(lim["set"]), tol=0), lim
+    assert lim["set"] is None or gs.regions.IntervalSet(lim["inner"]).issubset(gs.regions.IntervalSet(lim["set"]), tol=0), lim
 
 
 def test_a_bounded_limit_has_its_two_step_ratio(tmp_path):
@@ -83,7 +83,7 @@ def test_the_grid_engine_does_not_claim_a_1e_6_error():
 
 def test_an_earlier_geometric_window_does_not_override_a_non_geometric_tail():
     e = 1 - 0.5 ** np.arange(1, 15) + 2e-5 * np.arange(1, 15)        # grows 2e-5 a step for ever
-    sets = [gs.IntervalSet.point(0.0)] + [gs.IntervalSet([[0.0, x]]) for x in e]
+    sets = [gs.regions.IntervalSet.point(0.0)] + [gs.regions.IntervalSet([[0.0, x]]) for x in e]
     assert sequence_limit(sets, "controllable", 1e-6, domain=(0.0, 10.0)).set is None
 
 

@@ -14,19 +14,19 @@ from gaitsynth.results import decode, encode
 
 
 def test_bounded_model_narrows_the_state_box_and_reports_the_bound_first():
-    m = gs.Bounded(gs.ranger(), 0.1, 0.4)
+    m = gs.models.Bounded(gs.ranger(), 0.1, 0.4)
     assert m.state_box.lo == (0.1,) and m.state_box.hi == (0.4,)
     r = m.step([[0.05], [0.3], [0.5]], [[0.3, 0.05]] * 3)
     assert r.failure[0] == r.failure[2] == gs.ranger().Failure.STATE.value
     np.testing.assert_allclose(r.next_state[1], gs.ranger().step([[0.3]], [[0.3, 0.05]]).next_state[0])
     assert decode(encode(m)) == m
-    assert gs.Bounded(m, v_max=0.3).params.v_max == 0.3 and gs.Bounded(m, v_max=0.3).base == gs.ranger()
+    assert gs.models.Bounded(m, v_max=0.3).params.v_max == 0.3 and gs.models.Bounded(m, v_max=0.3).base == gs.ranger()
 
 
 @pytest.mark.parametrize("lo,hi", [(2.0, None), (0.5, 0.4), (float("nan"), 0.5)])
 def test_bounds_outside_the_box_are_refused(lo, hi):
     with pytest.raises(gs.GaitsynthError, match="v_min"):
-        gs.Bounded(gs.IP2D(), lo, hi)
+        gs.models.Bounded(gs.IP2D(), lo, hi)
 
 
 def _masked_grid_viable(base, lo, hi, n_max=60):
@@ -47,20 +47,20 @@ def _masked_grid_viable(base, lo, hi, n_max=60):
 @pytest.mark.parametrize("lo,hi", [(0.3, 0.5), (0.5, 0.7)])
 def test_speed_bounded_viable_set_against_the_masked_base_grid(lo, hi):
     base = gs.IP2D(p_max=0.1, t_min=0.6)
-    v = gs.viable(gs.Bounded(base, lo, hi), n_max=30, resolution=41)
+    v = gs.viable(gs.models.Bounded(base, lo, hi), n_max=30, resolution=41)
     axis, alive = _masked_grid_viable(base, lo, hi)
     h = axis[1] - axis[0]
     if not alive.any():
         assert v.infinity.is_empty
     else:
-        ref = gs.IntervalSet.from_mask(axis, alive)
+        ref = gs.regions.IntervalSet.from_mask(axis, alive)
         assert v.infinity.bounds == pytest.approx(ref.bounds, abs=2 * h)
     assert v.check() == []
 
 
 def test_every_witness_of_a_bounded_sequence_stays_inside_the_bounds():
     base, lo, hi = gs.IP2D(p_max=0.1, t_min=0.6), 0.3, 0.5
-    c = gs.controllable(gs.Bounded(base, lo, hi), 0.4, n_max=4, resolution=41)
+    c = gs.controllable(gs.models.Bounded(base, lo, hi), 0.4, n_max=4, resolution=41)
     assert c.infinity.bounds[0] >= lo - 1e-12 and c.infinity.bounds[1] <= hi + 1e-12
     for name in base.control_names:
         for region in c.extended[name][1:]:

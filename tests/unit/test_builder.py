@@ -1,4 +1,4 @@
-"""A model of your own: the builder (gs.step_model), its checks (gs.check_model), the rimless
+"""A model of your own: the builder (gs.step_model), its checks (gs.models.check_model), the rimless
 wheel against its closed form, and each trap of issue #45 raising a GaitsynthError naming the fix
 or giving the right answer."""
 
@@ -78,7 +78,7 @@ def test_the_builder_generates_enum_rows_params_and_boxes():
     assert [f.name for f in m.Failure] == ["SUCCESS", "STATE", "CONTROL", "UPHILL", "FLIES", "STALLS"]
     assert m.row_names == ("omega_min", "omega_max", "alpha_min", "alpha_max", "uphill", "flies", "stalls")
     assert m.control_box.lo == (0.2,) and m.control_box.hi == (0.5,) and m.state_box.hi == (1.0,)
-    assert isinstance(m, gs.StepModel) and m == rimless.RimlessWheel(slope=0.05) and m != rimless.RimlessWheel()
+    assert isinstance(m, gs.models.StepModel) and m == rimless.RimlessWheel(slope=0.05) and m != rimless.RimlessWheel()
     r = m.step([[0.99], [0.5]], [[0.2], [0.1]])
     assert r.reasons()[0].name == "FLIES" and r.reasons()[1].name == "CONTROL"
     with pytest.raises(gs.GaitsynthError, match=r"slope must be a finite number in \[0, 0.5\], got -1"):
@@ -100,19 +100,19 @@ def test_builder_declarations_are_checked():
 
     @gs.step_model(name="m", state={"v": (0, 1)}, failures={"falls": "falls"})
     def Unknown(ops, p, v):
-        return gs.Outcome(next_state=v, rows={"fals": -v})
+        return gs.models.Outcome(next_state=v, rows={"fals": -v})
     with pytest.raises(gs.GaitsynthError, match="fals, which is no declared failure"):
         Unknown()
 
     @gs.step_model(name="m", state={"v": (0, 1)}, failures={"falls": "falls"})
     def NoEncode(ops, p, v):
-        return gs.Outcome(next_state=v, successor=v * v, rows={"falls": -v})
+        return gs.models.Outcome(next_state=v, successor=v * v, rows={"falls": -v})
     with pytest.raises(gs.GaitsynthError, match="a successor needs encode="):
         NoEncode()
 
 
 # -- the traps ------------------------------------------------------------------------------------
-class _Fail(gs.FailureReason):
+class _Fail(gs.models.FailureReason):
     SUCCESS = 0, "no failure"
     STATE = 1, "state outside V_0"
     CONTROL = 2, "control outside U"
@@ -124,7 +124,7 @@ class _NoParams:
     """No parameters."""
 
 
-class _HandWritten(gs.StepModel):
+class _HandWritten(gs.models.StepModel):
     """The old protocol: a hand-written model (a shrinking speed map with a boost u)."""
 
     name = "hand"
@@ -137,21 +137,21 @@ class _HandWritten(gs.StepModel):
 
     @property
     def state_box(self):
-        return gs.Box(("v",), (0.0,), (1.0,))
+        return gs.models.Box(("v",), (0.0,), (1.0,))
 
     @property
     def control_box(self):
-        return gs.Box(("u",), (0.0,), (0.2,))
+        return gs.models.Box(("u",), (0.0,), (0.2,))
 
     @property
     def rows(self):
-        return (gs.Row("v_min", _Fail.STATE), gs.Row("v_max", _Fail.STATE), gs.Row("u_min", _Fail.CONTROL),
-                gs.Row("u_max", _Fail.CONTROL), gs.Row("stalls", _Fail.STALLS))[:self.rows_declared]
+        return (gs.models.Row("v_min", _Fail.STATE), gs.models.Row("v_max", _Fail.STATE), gs.models.Row("u_min", _Fail.CONTROL),
+                gs.models.Row("u_max", _Fail.CONTROL), gs.models.Row("stalls", _Fail.STALLS))[:self.rows_declared]
 
     def _equations(self, ops, state, control, *, timing=True, events=()):
         (v,), (u,) = state, control
         v1sq = 0.8 * v * v + u - 0.01
-        return gs.Equations(next_state=[ops.sqrt(ops.fmax(v1sq, 0))], rows=[-v, v - 1, -u, u - 0.2, -v1sq],
+        return gs.models.Equations(next_state=[ops.sqrt(ops.fmax(v1sq, 0))], rows=[-v, v - 1, -u, u - 0.2, -v1sq],
                             step_time=None, duration=None, successor=[v1sq] if self.squared else None)
 
 
@@ -171,20 +171,20 @@ def test_trap1_a_successor_without_its_encoding_is_refused_naming_encode_state()
     with pytest.raises(gs.GaitsynthError, match="encode_state.*SquaredVelocityEncoding"):
         gs.viable(_HandWritten(), resolution=21, n_max=2)
     with pytest.raises(gs.GaitsynthError, match="encode_state"):
-        gs.check_model(_HandWritten())
+        gs.models.check_model(_HandWritten())
     # the same model with the encoding, and the old protocol without a successor, work unchanged
     good = gs.viable(_Encoded(), resolution=41, n_max=3)
     plain = gs.viable(_Plain(), resolution=41, n_max=3)
     assert good.check() == [] and plain.check() == []
     np.testing.assert_allclose(good.infinity.intervals, plain.infinity.intervals, atol=1e-6)
-    assert gs.check_model(_Encoded()).encoding_error < 1e-12
+    assert gs.models.check_model(_Encoded()).encoding_error < 1e-12
 
 
 def test_trap3_fewer_rows_than_equations_names_the_fix_not_an_index_error():
-    with pytest.raises(gs.GaitsynthError, match=r"returned 5 expression\(s\) for rows but the model declares 4: return one gs.Row"):
+    with pytest.raises(gs.GaitsynthError, match=r"returned 5 expression\(s\) for rows but the model declares 4: return one gs.models.Row"):
         _TwoRows().step([[0.5]], [[0.1]])
     with pytest.raises(gs.GaitsynthError, match="declares 4"):
-        gs.check_model(_TwoRows())
+        gs.models.check_model(_TwoRows())
 
 
 def test_trap4_symbolic_without_timing_gives_nan_times():
@@ -222,11 +222,11 @@ def test_trap6_a_model_without_controls_has_regions():
         c = ops.cos(p.slope + p.alpha)
         before = omega ** 2 + 2 * (1 - c)
         after = ops.cos(2 * p.alpha) ** 2 * before - 2 * (1 - ops.cos(p.alpha - p.slope))
-        return gs.Outcome(next_state=ops.sqrt(ops.fmax(after, 0)), successor=after,
+        return gs.models.Outcome(next_state=ops.sqrt(ops.fmax(after, 0)), successor=after,
                           rows={"flies": before - c, "stalls": -after})
 
     m = Passive()
-    assert m.control_names == () and gs.check_model(m).successful > 0
+    assert m.control_names == () and gs.models.check_model(m).successful > 0
     top = math.sqrt(3 * math.cos(0.4) - 2)
     # from rest the step gains energy here (cos²0.6·2(1 − cos 0.4) > 2(1 − cos 0.2)): V_∞ = [0, top]
     assert math.cos(0.6) ** 2 * 2 * (1 - math.cos(0.4)) > 2 * (1 - math.cos(0.2))
@@ -246,9 +246,9 @@ def test_trap8_ops_plot_label_and_help():
     for name, f in (("tan", lambda o, a: o.tan(a)), ("log", lambda o, a: o.log(a)), ("exp", lambda o, a: o.exp(a)),
                     ("atan2", lambda o, a: o.atan2(a, 1 - a)), ("fmin", lambda o, a: o.fmin(a, 0.5))):
         s = ca.SX.sym("s")
-        sym = ca.Function(name, [s], [f(gs.CASADI, s)])
-        np.testing.assert_allclose([float(sym(v)) for v in x], f(gs.NUMPY, x), rtol=1e-14)
-    assert "module docstring" not in gs.StepModel.__doc__ and "step_model" in gs.StepModel.__doc__
+        sym = ca.Function(name, [s], [f(gs.models.CASADI, s)])
+        np.testing.assert_allclose([float(sym(v)) for v in x], f(gs.models.NUMPY, x), rtol=1e-14)
+    assert "module docstring" not in gs.models.StepModel.__doc__ and "step_model" in gs.models.StepModel.__doc__
     assert "exp" in gs.models.base._NumpyOps.__doc__ and "atan2" in gs.models.base._NumpyOps.__doc__
     m = _rimless().RimlessWheel()
     ax = gs.viable(m, resolution=21, n_max=2).plot()
@@ -260,31 +260,31 @@ def test_trap8_ops_plot_label_and_help():
 # -- check_model ----------------------------------------------------------------------------------
 def test_check_model_passes_the_built_in_models_and_names_each_fix():
     for m in (gs.IP2D(), gs.LIP2D(), gs.ranger(), gs.LIPCapture()):
-        rep = gs.check_model(m, samples=64)
+        rep = gs.models.check_model(m, samples=64)
         assert rep.successful > 0 and rep.symbolic_error < 1e-8 and rep.bounds_checked >= 4
 
     class NoBoxRow(_Encoded):
         @property
         def rows(self):
-            return (gs.Row("v_min", _Fail.STATE), gs.Row("u_min", _Fail.CONTROL), gs.Row("u_max", _Fail.CONTROL),
-                    gs.Row("stalls", _Fail.STALLS))
+            return (gs.models.Row("v_min", _Fail.STATE), gs.models.Row("u_min", _Fail.CONTROL), gs.models.Row("u_max", _Fail.CONTROL),
+                    gs.models.Row("stalls", _Fail.STALLS))
 
         def _equations(self, ops, state, control, *, timing=True, events=()):
             eq = super()._equations(ops, state, control, timing=timing, events=events)
-            return gs.Equations(eq.next_state, [eq.rows[0], *eq.rows[2:]], None, None, eq.successor)
+            return gs.models.Equations(eq.next_state, [eq.rows[0], *eq.rows[2:]], None, None, eq.successor)
 
     with pytest.raises(gs.GaitsynthError, match=r"state box bound v <= 1 is no row.*Add the row g = v - 1"):
-        gs.check_model(NoBoxRow())
+        gs.models.check_model(NoBoxRow())
 
     class Branches(_Encoded):
         def _equations(self, ops, state, control, *, timing=True, events=()):
             eq = super()._equations(ops, state, control, timing=timing, events=events)
             rows = list(eq.rows)
             rows[4] = rows[4] + (0.0 if ops.symbolic else 0.01)      # a branch on the namespace
-            return gs.Equations(eq.next_state, rows, None, None, eq.successor)
+            return gs.models.Equations(eq.next_state, rows, None, None, eq.successor)
 
     with pytest.raises(gs.GaitsynthError, match="row 'stalls' is .* numerically but .* in CasADi.*ops"):
-        gs.check_model(Branches())
+        gs.models.check_model(Branches())
 
 
 # -- the probe ------------------------------------------------------------------------------------
@@ -297,7 +297,7 @@ def test_probe_refines_a_coarse_grid_and_still_alarms_on_missed_states():
     assert probe["coarse"] and "too coarse here" in probe["notes"][0] and probe["messages"] == []
     # a C_2 that truly misses states (its lower part cut off) is caught, with a replayed witness
     lo, hi = c.sets[2].intervals[0]
-    cut = dataclasses.replace(c, sets=[*c.sets[:2], gs.IntervalSet([[lo + 0.2, hi]]), *c.sets[3:]])
+    cut = dataclasses.replace(c, sets=[*c.sets[:2], gs.regions.IntervalSet([[lo + 0.2, hi]]), *c.sets[3:]])
     out = grid_probe(cut, ProbeSettings())
     assert any("C_2" in msg and "the NLPs missed states" in msg and "replayed exactly" in msg for msg in out["messages"])
 
@@ -346,14 +346,14 @@ def test_other_commands_refuse_a_user_model(capsys):
 def test_hand_written_model_of_the_docs_keeps_working():
     src = (ROOT / "docs" / "models.md").read_text()
     block = src.split("```python\n")[-1].split("```")[0]
-    assert "gs.StepModel" in src
+    assert "gs.models.StepModel" in src
     ns: dict = {}
     exec(textwrap.dedent(src.split("## The protocol, by hand")[1].split("```python\n")[1].split("```")[0]), ns)
     v = gs.viable(ns["MyModel"](), resolution=21, n_max=2)
     assert v.check() == [] and block
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        gs.check_model(ns["MyModel"]())
+        gs.models.check_model(ns["MyModel"]())
 
 
 def test_rimless_map_matches_an_ode_integration_and_pickles():
@@ -397,7 +397,7 @@ def test_cli_runs_a_model_without_controls(capsys, tmp_path):
             c = ops.cos(p.slope + p.alpha)
             before = omega ** 2 + 2 * (1 - c)
             after = ops.cos(2 * p.alpha) ** 2 * before - 2 * (1 - ops.cos(p.alpha - p.slope))
-            return gs.Outcome(next_state=ops.sqrt(ops.fmax(after, 0)), successor=after,
+            return gs.models.Outcome(next_state=ops.sqrt(ops.fmax(after, 0)), successor=after,
                               rows={"flies": before - c, "stalls": -after})
         '''))
     code, out, err = _cli(capsys, "regions", "--model", f"{tmp_path / 'passive.py'}:Passive", "--target", "0.2:0.6",
@@ -415,7 +415,7 @@ def test_parameter_bounds_may_be_infinite_only_where_declared_so():
                    failures={"falls": "falls"}, encode="square")
     def Limitless(ops, p, v, u):
         w = 0.5 * v * v + 0.1 * u / (1 + u)
-        return gs.Outcome(next_state=ops.sqrt(w), successor=w, rows={"falls": -w})
+        return gs.models.Outcome(next_state=ops.sqrt(w), successor=w, rows={"falls": -w})
 
     m = Limitless()
     assert m.control_box.hi == (math.inf,) and m.row_names == ("v_min", "v_max", "u_min", "u_max", "falls")

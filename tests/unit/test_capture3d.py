@@ -46,8 +46,8 @@ def quad_area(r0, step_max, t_min, d):
 
 
 def test_koolen_state_at_the_study_limits():
-    c = gs.capture_regions_3d(0.76, step_max=0.8, t_min=0.3)
-    assert isinstance(c, gs.CaptureRegions3D) and c.check() == []
+    c = gs.capture.capture_regions_3d(0.76, step_max=0.8, t_min=0.3)
+    assert isinstance(c, gs.capture.CaptureRegions3D) and c.check() == []
     assert c.capturable and c.steps_needed == 2                # d_1 = 0.593 < 0.76 <= d_2 = 1.032
     assert c.areas[0] == 0 and c.a1_length == 0                 # the ICP leaves the disk before t_min
     assert c.area_inf == pytest.approx(math.pi * 0.64, rel=1e-14)  # A_∞ is every reachable foothold
@@ -172,14 +172,14 @@ def test_standing_on_the_capture_point_and_one_step_segment():
     ({"n_max": 2.5}, "n_max"), ({"n_max": True}, "n_max"), ({"n_max": 1001}, "n_max"),
 ])
 def test_bad_arguments_name_the_parameter(kwargs, needle):
-    for fn in (gs.capture_regions_3d, capture_areas_grid):
+    for fn in (gs.capture.capture_regions_3d, capture_areas_grid):
         with pytest.raises(gs.GaitsynthError, match=needle) as err:
             fn(**kwargs)
         assert isinstance(err.value, ValueError)
     with pytest.raises(gs.GaitsynthError, match="cell"):
         capture_areas_grid(cell=1.0)
     with pytest.raises(gs.GaitsynthError, match="n must be"):
-        gs.capture_regions_3d(n_max=3).area(4)
+        gs.capture.capture_regions_3d(n_max=3).area(4)
 
 
 def test_extreme_limits_do_not_crash():
@@ -193,7 +193,7 @@ def test_extreme_limits_do_not_crash():
 
 def test_round_trip_and_plot(tmp_path):
     for r0 in (0.76, 5.0):
-        c = gs.capture_regions_3d(r0, step_max=0.8, t_min=0.3, n_max=4)
+        c = gs.capture.capture_regions_3d(r0, step_max=0.8, t_min=0.3, n_max=4)
         path = c.save(tmp_path / f"cap{r0}")
         for back in (CaptureRegions3D.load(path), gs.load(tmp_path / f"cap{r0}"), CaptureRegions3D.from_dict(c.to_dict())):
             assert type(back) is CaptureRegions3D and gs.same(back, c)

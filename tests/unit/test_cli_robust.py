@@ -26,7 +26,7 @@ def test_robust_kernel_json_agrees_with_the_boundary_nlps(capsys, tmp_path):
     assert code == 0 and (tmp_path / "k.png").stat().st_size > 0
     assert set(doc) >= {"noise", "M_star", "M_star_nominal", "kernel", "controllers", "solver"}
     model = gs.ranger()
-    nlp = gs.robustness_limit(model, "v", nominal=0.19, settings=gs.LimitSettings(resolution=11, tol=1e-3, sweep=0))
+    nlp = gs.robust.robustness_limit(model, "v", nominal=0.19, settings=gs.robust.LimitSettings(resolution=11, tol=1e-3, sweep=0))
     cell = float(model.state_box.hi[0]) / (401 - 1)        # the grid engine's default 401 state nodes
     assert abs(doc["M_star"] - nlp.M_star) <= cell + 2e-3, (doc["M_star"], nlp.M_star)
     assert doc["M_star_nominal"] <= doc["M_star"] and doc["kernel"] and doc["kernel"][0][0] == 0.0

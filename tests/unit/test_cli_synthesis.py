@@ -38,7 +38,7 @@ def test_robustness_json(capsys):
     assert code == 0 and doc["negative_pushoff"] == "fail"
     import gaitsynth as gs  # the same numbers from the library
     ctx = gs.design_context(resolution=101)
-    lib = gs.robustness(ctx, gs.thesis_controller(ctx), gs.RobustnessSettings(steps=300, seeds=1, surface_points=2,
+    lib = gs.robust.robustness(ctx, gs.thesis_controller(ctx), gs.robust.RobustnessSettings(steps=300, seeds=1, surface_points=2,
                                                                             negative_pushoff="fail"))
     assert (doc["M_v"], doc["M_x"], doc["M_p"]) == (lib.M_v, lib.M_x, lib.M_p)
     assert doc["failure_modes"] == lib.failure_modes
@@ -73,17 +73,17 @@ def test_weight_selection():
     import gaitsynth as gs
 
     def point(margin, nu):
-        step = gs.AbsValueStepSize(v_star=0.19, x_star=0.35, alpha_left=0.8, alpha_right=0.8)
-        push = gs.PiecewisePushoff(v_star=0.19, p_star=0.046, alpha_p=1.0, p0=0.1, beta_p=0.2)
+        step = gs.synthesis.AbsValueStepSize(v_star=0.19, x_star=0.35, alpha_left=0.8, alpha_right=0.8)
+        push = gs.synthesis.PiecewisePushoff(v_star=0.19, p_star=0.046, alpha_p=1.0, p0=0.1, beta_p=0.2)
         return ParetoPoint(family="abs", params={"alpha_left": 0.8, "alpha_right": 0.8},
-                           controller=gs.Controller(step, push),
+                           controller=gs.synthesis.Controller(step, push),
                            objectives={"margin": margin, "step_max": 0.8, "nu": nu, "tcot": 0.12}, impact_max=0.32)
 
     pts = (point(0.1, 0.8), point(0.05, 0.6))
     front = ParetoFront(family="abs", objectives=("margin", "step_max", "nu", "tcot"), points=pts, thesis=pts[0],
                         thesis_in_family=True, thesis_dominated_by=(), thesis_epsilon=0.0, thesis_nearest=0, knee=0, chosen={},
                         hypervolume=0.0, reference=(0.0, 0.9, 1.0, 0.2), check=None, solver={},
-                        design_range=(0.02, 0.8), settings=gs.ParetoSettings())
+                        design_range=(0.02, 0.8), settings=gs.synthesis.ParetoSettings())
     assert select(front, parse_weights("1,0,0")).objectives["margin"] == 0.1
     assert select(front, parse_weights("0,1,0")).objectives["nu"] == 0.6
 
@@ -109,8 +109,8 @@ def test_optimal_controller_is_the_full_fronts_choice():
     import gaitsynth as gs
 
     ctx = gs.design_context(resolution=101)
-    s = gs.ParetoSettings(population=20, generations=5, check_samples=50,
-                          evaluation=gs.ObjectiveSettings(samples=21))
+    s = gs.synthesis.ParetoSettings(population=20, generations=5, check_samples=50,
+                          evaluation=gs.synthesis.ObjectiveSettings(samples=21))
     full = pareto_front(ctx, s)
     assert full.check is not None and full.check.samples == 64
     for weights in ({"margin": 1.0, "nu": 1.0, "tcot": 1.0}, {"margin": 1.0}, {"nu": 1.0, "tcot": 0.2}):

@@ -43,16 +43,16 @@ def test_tails_that_are_not_geometric_are_not_extrapolated(ends):
 
 
 def test_stationarity_is_relative_to_the_set_size():
-    tiny = gs.IntervalSet([[0.3 - 3e-7, 0.3 + 3e-7]])
-    wider = gs.IntervalSet([[0.3 - 6e-7, 0.3 + 6e-7]])
+    tiny = gs.regions.IntervalSet([[0.3 - 3e-7, 0.3 + 3e-7]])
+    wider = gs.regions.IntervalSet([[0.3 - 6e-7, 0.3 + 6e-7]])
     assert not is_stationary(tiny, wider, 1e-6)        # an absolute 1e-6 had called these equal
-    big = gs.IntervalSet([[0.0, 1.0]])
-    assert is_stationary(big, gs.IntervalSet([[0.0, 1.0 + 5e-7]]), 1e-6)
-    assert is_stationary(gs.IntervalSet.point(0.3), gs.IntervalSet.point(0.3), 1e-6)
+    big = gs.regions.IntervalSet([[0.0, 1.0]])
+    assert is_stationary(big, gs.regions.IntervalSet([[0.0, 1.0 + 5e-7]]), 1e-6)
+    assert is_stationary(gs.regions.IntervalSet.point(0.3), gs.regions.IntervalSet.point(0.3), 1e-6)
 
 
 def test_a_growing_sequence_without_a_limit_reports_bounds_not_a_limit():
-    sets = [gs.IntervalSet.point(0.3)] + [gs.IntervalSet([[0.3 - 0.01 * n, 0.3 + 0.01 * n]]) for n in range(1, 21)]
+    sets = [gs.regions.IntervalSet.point(0.3)] + [gs.regions.IntervalSet([[0.3 - 0.01 * n, 0.3 + 0.01 * n]]) for n in range(1, 21)]
     lim = sequence_limit(sets, "controllable", 1e-6, domain=(0.0, 1.0))
     assert lim.status == "not_converged" and lim.set is None and np.isnan(lim.error)
     assert lim.inner is not None and lim.outer is not None
@@ -60,9 +60,9 @@ def test_a_growing_sequence_without_a_limit_reports_bounds_not_a_limit():
 
 
 def test_bounds_that_meet_close_the_limit():
-    c = sequence_limit([gs.IntervalSet.point(0.3)] + [gs.IntervalSet([[0.3 - 0.1 * n, 0.3 + 0.1 * n]]) for n in (1, 2)],
+    c = sequence_limit([gs.regions.IntervalSet.point(0.3)] + [gs.regions.IntervalSet([[0.3 - 0.1 * n, 0.3 + 0.1 * n]]) for n in (1, 2)],
                        "controllable", 1e-6, domain=(0.0, 1.0))
-    v = sequence_limit([gs.IntervalSet([[0.0, 1.0]]), gs.IntervalSet([[0.1, 0.5]]), gs.IntervalSet([[0.1, 0.5]])],
+    v = sequence_limit([gs.regions.IntervalSet([[0.0, 1.0]]), gs.regions.IntervalSet([[0.1, 0.5]]), gs.regions.IntervalSet([[0.1, 0.5]])],
                        "viable", 1e-6, domain=(0.0, 1.0))
     assert v.status == "converged"
     c_closed, _ = paired_limits(c, v, 1e-6, target_viable=True)

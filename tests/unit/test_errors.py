@@ -38,13 +38,13 @@ def test_check_flags_names_the_flag():
 
 
 @pytest.mark.parametrize("call, name", [
-    (lambda v: gs.MPC(gs.IP3D(), v, gs.Goal("upright", 0.3, 0.0)), "horizon"),
+    (lambda v: gs.mpc.MPC(gs.IP3D(), v, gs.mpc.Goal("upright", 0.3, 0.0)), "horizon"),
     (lambda v: gs.plane_regions(gs.IP3D(), 0.3, n_max=v, gammas=[0.1], speeds=[0.5]), "n_max"),
     (lambda v: gs.plane_regions(gs.IP3D(), 0.3, n_max=v, method="boundary"), "n_max"),
-    (lambda v: gs.passive_basin(0.0, resolution=v), "resolution"),
-    (lambda v: gs.capture_regions_3d(n_max=v), "n_max"),
-    (lambda v: gs.MPCSettings(max_iter=v if v is not None else True), "max_iter"),
-    (lambda v: gs.MPCSettings(substeps=v), "substeps"),
+    (lambda v: gs.walker.passive_basin(0.0, resolution=v), "resolution"),
+    (lambda v: gs.capture.capture_regions_3d(n_max=v), "n_max"),
+    (lambda v: gs.mpc.MPCSettings(max_iter=v if v is not None else True), "max_iter"),
+    (lambda v: gs.mpc.MPCSettings(substeps=v), "substeps"),
 ])
 @pytest.mark.parametrize("bad", [None, math.nan, "2", 0.5])
 def test_entry_points_name_a_bad_count(call, name, bad):
@@ -52,3 +52,49 @@ def test_entry_points_name_a_bad_count(call, name, bad):
     nothing; every count now goes through check_int."""
     with pytest.raises(GaitsynthError, match=f"^{name} must be an integer"):
         call(bad)
+
+
+# --- the error hierarchy (issue 42) -----------------------------------------------------------
+
+def test_the_error_hierarchy():
+    import pickle
+
+    import gaitsynth as gs
+    assert issubclass(gs.ParameterError, gs.GaitsynthError) and issubclass(gs.ParameterError, ValueError)
+    assert not issubclass(gs.GaitsynthError, ValueError)
+    assert issubclass(gs.ConvergenceError, gs.GaitsynthError) and not issubclass(gs.ConvergenceError, ValueError)
+    assert issubclass(gs.SolverError, RuntimeError) and issubclass(gs.CompilerNotFound, RuntimeError)
+    assert issubclass(gs.CorruptFile, gs.GaitsynthError)
+    err = pickle.loads(pickle.dumps(gs.ParameterError("t_min must be >= 0, got -1", parameter="t_min", allowed=">= 0")))
+    assert (type(err), err.parameter, err.allowed, str(err)) == (gs.ParameterError, "t_min", ">= 0", "t_min must be >= 0, got -1")
+
+
+def test_a_bad_limit_is_a_value_error_naming_its_parameter():
+    import gaitsynth as gs
+    with pytest.raises(ValueError) as info:
+        gs.IP2D(t_min=-1.0)
+    assert isinstance(info.value, gs.ParameterError)
+    assert info.value.parameter == "t_min" and info.value.allowed.startswith(">= 0")
+
+
+def test_every_parameter_error_raised_in_the_library_names_its_parameter():
+    import ast
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[2]
+    unnamed = []
+    for folder in ("models", "regions", "synthesis", "studies", "gaitsynth"):
+        for path in (root / folder).rglob("*.py"):
+            tree = ast.parse(path.read_text())
+            for node in ast.walk(tree):
+                if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "ParameterError"
+                        and "parameter" not in {k.arg for k in node.keywords} and path.name != "errors.py"):
+                    unnamed.append(f"{path.relative_to(root)}:{node.lineno}")
+    assert unnamed == []
+
+
+def test_a_failed_continuation_is_a_convergence_error(monkeypatch):
+    import gaitsynth as gs
+    from gaitsynth.models import walker_gaits
+    monkeypatch.setattr(walker_gaits, "MAX_SOLVES", 2)
+    with pytest.raises(gs.ConvergenceError, match="Newton solves"):
+        gs.walker.passive_gaits(0.15)

@@ -12,14 +12,14 @@ from gaitsynth.synthesis.mpc import _padded
 import gaitsynth as gs
 
 MODEL = gs.IP3D()
-GOAL = gs.Goal("upright", 0.3)
-INTERPRETED = gs.MPCSettings(compiled=False)   # no C build in the unit tests
-SMALL = gs.ExplicitSettings(leans=7, speeds=9, lean_range=(-0.3, 0.3), speed_range=(0.15, 0.6))
+GOAL = gs.mpc.Goal("upright", 0.3)
+INTERPRETED = gs.mpc.MPCSettings(compiled=False)   # no C build in the unit tests
+SMALL = gs.mpc.ExplicitSettings(leans=7, speeds=9, lean_range=(-0.3, 0.3), speed_range=(0.15, 0.6))
 
 
 @pytest.fixture(scope="module")
 def ctl():
-    return gs.explicit_controller(MODEL, GOAL, SMALL)
+    return gs.mpc.explicit_controller(MODEL, GOAL, SMALL)
 
 
 def test_the_goal_speed_is_a_node_and_the_goal_gait_is_a_fixed_point(ctl):
@@ -86,14 +86,14 @@ def test_nodes_hold_replayable_first_steps(ctl):
 
 
 def test_closed_loop_and_the_shared_protocol(ctl, tmp_path):
-    proto = gs.EvaluationSettings(grid=2, trials=2, steps=20, compare=False)
-    ev = gs.evaluate_controller(MODEL, ctl, GOAL, proto)
+    proto = gs.mpc.EvaluationSettings(grid=2, trials=2, steps=20, compare=False)
+    ev = gs.mpc.evaluate_controller(MODEL, ctl, GOAL, proto)
     doc = ev.document()
     assert doc["controller"] == "explicit" and doc["horizon"] == 0
     assert doc["eval_ms_median"] == ev.solve_ms_median and doc["solves"] > 0
     assert ev.recovered().shape == (6,) and ev.success_rate > 0.5
     # the same runs for every controller: the noisy trials start from the same states
-    again = gs.evaluate_controller(MODEL, ctl, GOAL, proto)
+    again = gs.mpc.evaluate_controller(MODEL, ctl, GOAL, proto)
     assert [r.states[0].tolist() for r in again.runs] == [r.states[0].tolist() for r in ev.runs]
     path = tmp_path / "ctl"
     ctl.save(path)
@@ -104,19 +104,19 @@ def test_closed_loop_and_the_shared_protocol(ctl, tmp_path):
 
 def test_bad_arguments_are_refused():
     with pytest.raises(gs.GaitsynthError, match="heading"):
-        gs.explicit_controller(MODEL, gs.Goal("heading", 0.3, 0.2), SMALL)
+        gs.mpc.explicit_controller(MODEL, gs.mpc.Goal("heading", 0.3, 0.2), SMALL)
     with pytest.raises(gs.GaitsynthError, match="3D IP"):
-        gs.explicit_controller(gs.IP2D(), GOAL, SMALL)
+        gs.mpc.explicit_controller(gs.IP2D(), GOAL, SMALL)
     for bad in ({"leans": 2}, {"speeds": 10**6}, {"horizon": 0}, {"margin": -0.1}, {"lean_range": (0.3, -0.3)},
                 {"speed_range": (0.5, 1.5)}):
         with pytest.raises(ValueError, match=next(iter(bad))):
-            gs.ExplicitSettings(**bad)
+            gs.mpc.ExplicitSettings(**bad)
 
 
 def test_more_lookahead_falls_back_to_shorter_horizons(monkeypatch):
     """Where the H-step NLP does not converge, the MPC tries H-1, ..., 1 before least squares: a
     state the 2-step MPC solves is never lost by the 3-step one for a solver failure."""
-    mpc = gs.MPC(MODEL, 3, GOAL, INTERPRETED)
+    mpc = gs.mpc.MPC(MODEL, 3, GOAL, INTERPRETED)
     real = mpc.hard.solve
 
     def failing(state, goal, guess=None):
@@ -129,7 +129,7 @@ def test_more_lookahead_falls_back_to_shorter_horizons(monkeypatch):
     assert mpc.log[-1]["mode"] == "terminal equality in 2 steps"
     step = MODEL.step([0.1, 0.4], u)
     assert step.failure == 0
-    plan = gs.MPC(MODEL, 2, GOAL, INTERPRETED).hard.solve((0.1, 0.4), GOAL)
+    plan = gs.mpc.MPC(MODEL, 2, GOAL, INTERPRETED).hard.solve((0.1, 0.4), GOAL)
     assert plan.success
     # the warm start of a shorter plan is padded back to the horizon (the last step repeated)
     padded = _padded(mpc.warm, 3)
@@ -141,11 +141,11 @@ def test_the_fallback_horizons_are_built_with_the_mpc_not_inside_a_control_call(
     """A build on first use landed in one step's solve time (seconds): every shorter horizon's
     terminal-equality and least-squares NLP exists once the MPC does."""
     import dataclasses
-    mpc = gs.MPC(MODEL, 2, GOAL, INTERPRETED)
+    mpc = gs.mpc.MPC(MODEL, 2, GOAL, INTERPRETED)
     assert sorted(mpc._shorter) == [(1, False), (1, True)]
     builds = []
-    real_nlp = gs.MPCSettings.nlp
-    monkeypatch.setattr(gs.MPCSettings, "nlp", lambda self, *a, **k: builds.append(a) or real_nlp(self, *a, **k))
+    real_nlp = gs.mpc.MPCSettings.nlp
+    monkeypatch.setattr(gs.mpc.MPCSettings, "nlp", lambda self, *a, **k: builds.append(a) or real_nlp(self, *a, **k))
     real = mpc.hard.solve
     monkeypatch.setattr(mpc.hard, "solve", lambda state, goal, guess=None: dataclasses.replace(
         real(state, goal, guess), success=False, status=SolverStatus.MAX_ITERATIONS))
@@ -157,7 +157,7 @@ def test_a_least_squares_step_the_model_refuses_falls_back_to_shorter_horizons(m
     """No equality plan converges and the numeric model fails the 2-step least-squares answer's
     first step: the MPC takes the 1-step least squares instead (the step the 1-step MPC takes)."""
     import dataclasses
-    mpc = gs.MPC(MODEL, 2, GOAL, INTERPRETED)
+    mpc = gs.mpc.MPC(MODEL, 2, GOAL, INTERPRETED)
     for nlp in (mpc.hard, mpc._horizon_nlp(1)):
         real = nlp.solve
         monkeypatch.setattr(nlp, "solve", lambda state, goal, guess=None, real=real: dataclasses.replace(
@@ -172,7 +172,7 @@ def test_a_least_squares_step_the_model_refuses_falls_back_to_shorter_horizons(m
     monkeypatch.setattr(mpc, "_first_step_fails", refuse_two_steps)
     u = mpc.control(0.1, 0.4)
     assert checks == [2, 1] and mpc.log[-1]["mode"] == "least squares in 1 step"
-    one = gs.MPC(MODEL, 1, GOAL, INTERPRETED)._horizon_nlp(1, soft=True).solve((0.1, 0.4), GOAL)
+    one = gs.mpc.MPC(MODEL, 1, GOAL, INTERPRETED)._horizon_nlp(1, soft=True).solve((0.1, 0.4), GOAL)
     np.testing.assert_allclose(u, one.controls[0], atol=1e-9)
 
 
@@ -201,8 +201,8 @@ def test_bad_mpc_flags_exit_2_with_one_line(argv, needle, capsys):
 def test_a_lean_row_without_a_mirror_partner_is_solved_not_borrowed():
     """Leans -0.4, -0.2, 0, 0.2: only -0.2 is the image of a node (0.2); -0.4 has no partner and is
     solved (it used to take the nearest row to +0.4, the controls of 0.2)."""
-    s = gs.ExplicitSettings(leans=4, speeds=3, lean_range=(-0.4, 0.2), speed_range=(0.2, 0.4))
-    lop = gs.explicit_controller(MODEL, GOAL, s)
+    s = gs.mpc.ExplicitSettings(leans=4, speeds=3, lean_range=(-0.4, 0.2), speed_range=(0.2, 0.4))
+    lop = gs.mpc.explicit_controller(MODEL, GOAL, s)
     assert np.allclose(lop.gammas, [-0.4, -0.2, 0.0, 0.2])
     np.testing.assert_array_equal(lop.table[1], lop.table[3] * [1, -1, 1])
     assert (lop.mode[0] > 0).any() and not np.allclose(lop.table[0], lop.table[3] * [1, -1, 1])

@@ -30,12 +30,12 @@ def ctx():
 def exports(ctx):
     """One export of each family, from real syntheses at small resolutions."""
     thesis = ex.describe(gs.thesis_controller(ctx), model=ctx, name="gs_thesis")
-    two_slope = gs.Controller(gs.AbsValueStepSize(v_star=ctx.gait.v, x_star=ctx.gait.x, alpha_left=1.3, alpha_right=0.45),
+    two_slope = gs.synthesis.Controller(gs.synthesis.AbsValueStepSize(v_star=ctx.gait.v, x_star=ctx.gait.x, alpha_left=1.3, alpha_right=0.45),
                               thesis.controller.push)
     asym = ex.describe(two_slope, model=ctx, name="gs_two_slope")
-    family = ex.describe(gs.speed_family(gs.ranger(), [0.1, 0.2, 0.3], resolution=21, degree=2), name="gs_family")
+    family = ex.describe(gs.speed.speed_family(gs.ranger(), [0.1, 0.2, 0.3], resolution=21, degree=2), name="gs_family")
     ip3d = gs.IP3D()
-    explicit = ex.describe(gs.explicit_controller(ip3d, 0.3, gs.ExplicitSettings(leans=5, speeds=5)), model=ip3d,
+    explicit = ex.describe(gs.mpc.explicit_controller(ip3d, 0.3, gs.mpc.ExplicitSettings(leans=5, speeds=5)), model=ip3d,
                            name="gs_explicit")
     return {"thesis": thesis, "two-slope": asym, "speed-family": family, "explicit-3d": explicit}
 
@@ -75,7 +75,7 @@ def test_c_reproduces_python(exports, which, tmp_path):
 def test_a_wrong_c_is_caught(exports, tmp_path):
     """The check fails a C file whose constant is one ulp off (the comparison can fail)."""
     e = exports["thesis"]
-    bad = dataclasses.replace(e, controller=gs.Controller(dataclasses.replace(
+    bad = dataclasses.replace(e, controller=gs.synthesis.Controller(dataclasses.replace(
         e.controller.step, alpha_left=float(np.nextafter(e.controller.step.alpha_left, 1.0)) + 1e-9), e.controller.push))
     res = ex.check_c(bad, tmp_path / "bad")
     assert res["max_error"]["x"] == 0.0          # checked against its own Python: consistent
@@ -178,7 +178,7 @@ def test_bad_arguments(exports, ctx, tmp_path):
 
 
 def test_pareto_point_and_most_robust_export(ctx, tmp_path):
-    front = gs.pareto_front(ctx, gs.ParetoSettings(population=20, generations=5, check_samples=0))
+    front = gs.pareto_front(ctx, gs.synthesis.ParetoSettings(population=20, generations=5, check_samples=0))
     point = front.front[0]
     path, = gs.export(point, tmp_path / "p", model=ctx, domain=[front.design_range])
     assert gs.same(gs.load(path), point.controller)

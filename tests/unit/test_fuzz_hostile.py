@@ -39,10 +39,10 @@ def refused(capsys, *argv, needle="", budget=30.0):
 
 def test_capture_radius_of_a_tiny_stance_time_is_finite_and_exact():
     """d_∞ = S/(e^T - 1) where 1 - e^{-T} rounds to 0 (T = 1e-300): 8e299, not a ZeroDivisionError."""
-    assert gs.capture_radius(math.inf, 0.8, 1e-300) == pytest.approx(0.8e300, rel=1e-12)
-    assert gs.capture_radius(math.inf, 0.8, 0.3) == pytest.approx(0.8 / math.expm1(0.3), rel=1e-15)
-    assert gs.capture_radius(2, 0.8, 0.3) == pytest.approx(0.8 * (math.exp(-0.3) + math.exp(-0.6)), rel=1e-14)
-    assert gs.capture_radius(0, 0.8, 1e-300) == 0.0
+    assert gs.capture.capture_radius(math.inf, 0.8, 1e-300) == pytest.approx(0.8e300, rel=1e-12)
+    assert gs.capture.capture_radius(math.inf, 0.8, 0.3) == pytest.approx(0.8 / math.expm1(0.3), rel=1e-15)
+    assert gs.capture.capture_radius(2, 0.8, 0.3) == pytest.approx(0.8 * (math.exp(-0.3) + math.exp(-0.6)), rel=1e-14)
+    assert gs.capture.capture_radius(0, 0.8, 1e-300) == 0.0
     with pytest.raises(gs.GaitsynthError, match=r"t_min must be >= .*overflows"):
         gs.LIPCapture(t_min=1e-320)
 
@@ -152,7 +152,7 @@ def test_a_far_footstep_fails_without_numpy_warnings():
 # -- item 8: damaged result files ---------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True)
-class Toy(gs.Result):
+class Toy(gs.results.Result):
     """A small result with an array (saved to .npz) and a scalar (to .json)."""
 
     values: np.ndarray
@@ -277,7 +277,7 @@ def test_a_prune_removes_the_build_record(tmp_path, monkeypatch):
         pytest.skip("no C compiler")
     monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
     path = multistep.compiled_library(_tiny_solver(), "tiny", "tiny nlp prune")
-    assert [lib.name for lib in gs.prune_libraries().libraries] == [path.name]
+    assert [lib.name for lib in gs.cache.prune_libraries().libraries] == [path.name]
     assert sorted(p.name for p in path.parent.iterdir()) == []
 
 

@@ -303,7 +303,7 @@ def test_limited_actuation_regions_lie_inside_the_unlimited_ones():
     (["regions", "--model", "ip3d", "--cold-guesses", "5"], "--cold-guesses must be in 1..4"),
     (["regions", "--model", "ip3d", "--min-step-time", "-1"], "--min-step-time must be >= 0"),
     (["regions", "--model", "ip3d", "--min-step-time", "2", "--max-stance-time", "1", "--resolution", "3"],
-     "--max-stance-time must be > --min-step-time"),
+     "--max-stance-time must be > min_step_time = 2"),
     (["regions", "--model", "ip3d", "--t-min", "5", "--max-stance-time", "4", "--resolution", "3"],
      "--t-min must be < 4"),
 ])

@@ -63,8 +63,8 @@ def test_basin_is_a_small_fraction_of_the_ip_region():
     """The basin's area converges with the grid: at 25 and 49 points per axis it agrees within the
     area of its boundary cells, and it is a fraction of a percent of the IP's C̄_∞^x (thesis text:
     0.6%, Sec. 3.3)."""
-    coarse = gs.passive_basin(0.004, resolution=25, steps=25)
-    fine = gs.passive_basin(0.004, resolution=49, steps=25)
+    coarse = gs.walker.passive_basin(0.004, resolution=25, steps=25)
+    fine = gs.walker.passive_basin(0.004, resolution=49, steps=25)
     ip_area = ip_yardstick(fine).extended_infinity("x").measure
     boundary_cells = np.sum(coarse.basin ^ np.roll(coarse.basin, 1, axis=0)) + np.sum(coarse.basin ^ np.roll(coarse.basin, 1, axis=1))
     assert 0 < coarse.area and abs(coarse.area - fine.area) <= boundary_cells * coarse.cell

@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 import gaitsynth as gs
 
 RANGER = gs.ranger()
-COARSE = gs.GridSettings(state_points=201, control_points=(61, 41))
-FINE = gs.GridSettings(state_points=401, control_points=(121, 81))
+COARSE = gs.regions.GridSettings(state_points=201, control_points=(61, 41))
+FINE = gs.regions.GridSettings(state_points=401, control_points=(121, 81))
 FINE_CELL = 0.9 / 400
 
 
@@ -86,12 +86,12 @@ def test_robust_grid_at_zero_noise_is_the_nominal_grid():
     table = RobustTable.build(RANGER, gs.Noise(), COARSE)
     masks, _, conv = robust_grid_sets(table, gs.Noise(), "viable", n_max=30)
     nominal = gs.viable(RANGER, engine="grid", grid=COARSE)
-    assert gs.same(gs.IntervalSet.from_mask(table.state_axis, masks[-1]), nominal.infinity)
-    band = gs.IntervalSet([[0.15, 0.25]])
+    assert gs.same(gs.regions.IntervalSet.from_mask(table.state_axis, masks[-1]), nominal.infinity)
+    band = gs.regions.IntervalSet([[0.15, 0.25]])
     masks, _, _ = robust_grid_sets(table, gs.Noise(), "controllable", band, n_max=30)
     nominal = gs.controllable(RANGER, (0.15, 0.25), engine="grid", grid=COARSE)
     for n in range(1, len(nominal.sets)):
-        assert gs.same(gs.IntervalSet.from_mask(table.state_axis, masks[min(n, len(masks) - 1)]), nominal.sets[n])
+        assert gs.same(gs.regions.IntervalSet.from_mask(table.state_axis, masks[min(n, len(masks) - 1)]), nominal.sets[n])
 
 
 def test_a_kept_landing_is_the_landing_of_a_fresh_table():
@@ -185,7 +185,7 @@ def test_robust_nlp_at_vanishing_noise_is_the_nominal_nlp():
     """1e-9 noise on each kind goes through the scenario rows / the eroded target, and gives the
     nominal V_∞ and C_n of a band (the scenario code path, not the zero shortcut)."""
     rs = RegionSettings(resolution=11, n_max=10)
-    band = gs.IntervalSet([[0.15, 0.25]])
+    band = gs.regions.IntervalSet([[0.15, 0.25]])
     nominal_v = RegionEngine(RANGER, rs).viable(controls=("x",))
     nominal_c = RegionEngine(RANGER, rs).controllable(band, controls=("x",))
     for kind in "x":
@@ -265,8 +265,8 @@ def test_every_noisy_outcome_of_a_safe_command_stays_in_the_grid_kernel(fine_tab
 
 @pytest.fixture(scope="module")
 def v_limit():
-    return gs.robustness_limit(RANGER, "v", nominal=0.19,
-                               settings=gs.LimitSettings(engine="grid", grid=COARSE, tol=1e-3))
+    return gs.robust.robustness_limit(RANGER, "v", nominal=0.19,
+                               settings=gs.robust.LimitSettings(engine="grid", grid=COARSE, tol=1e-3))
 
 
 def test_limit_brackets_the_last_nonempty_kernel(v_limit):
@@ -281,26 +281,26 @@ def test_limit_brackets_the_last_nonempty_kernel(v_limit):
 
 def test_limit_round_trips(v_limit, tmp_path):
     path = v_limit.save(tmp_path / "limit")
-    back = gs.RobustnessLimit.load(path)
+    back = gs.robust.RobustnessLimit.load(path)
     assert gs.same(back, v_limit) and gs.same(back.kernel(), v_limit.kernel())
 
 
 def test_limit_refuses_bad_arguments():
     with pytest.raises(gs.GaitsynthError, match="kind"):
-        gs.robustness_limit(RANGER, "q")
+        gs.robust.robustness_limit(RANGER, "q")
     with pytest.raises(gs.GaitsynthError, match="nominal"):
-        gs.robustness_limit(RANGER, "v", nominal=5.0)
+        gs.robust.robustness_limit(RANGER, "v", nominal=5.0)
     with pytest.raises(gs.GaitsynthError, match="pushoff"):
-        gs.robustness_limit(RANGER, "p", pushoff="drop")  # type: ignore[arg-type]
+        gs.robust.robustness_limit(RANGER, "p", pushoff="drop")  # type: ignore[arg-type]
     with pytest.raises(gs.GaitsynthError, match="engine"):
-        gs.LimitSettings(engine="fast")  # type: ignore[arg-type]
+        gs.robust.LimitSettings(engine="fast")  # type: ignore[arg-type]
 
 
 @pytest.mark.slow
 def test_nlp_and_grid_limits_agree():
     """M*_v by the boundary NLPs and by the brute-force grid (401 states): within a grid cell."""
-    nlp = gs.robustness_limit(RANGER, "v", settings=gs.LimitSettings(resolution=11, tol=2e-3))
-    grid = gs.robustness_limit(RANGER, "v", settings=gs.LimitSettings(engine="grid", grid=FINE, tol=2e-3))
+    nlp = gs.robust.robustness_limit(RANGER, "v", settings=gs.robust.LimitSettings(resolution=11, tol=2e-3))
+    grid = gs.robust.robustness_limit(RANGER, "v", settings=gs.robust.LimitSettings(engine="grid", grid=FINE, tol=2e-3))
     assert abs(nlp.M_star - grid.M_star) <= 2e-3 + FINE_CELL
     assert nlp.log["nlp_solves"] > 0 and "failures" in nlp.log   # failures are counted, not dropped
 
@@ -315,14 +315,14 @@ def thesis():
 
 @pytest.fixture(scope="module")
 def coarse_limits():
-    return {k: gs.robustness_limit(RANGER, k, nominal=0.19,
-                                   settings=gs.LimitSettings(engine="grid", grid=COARSE, tol=1e-3)) for k in "vp"}
+    return {k: gs.robust.robustness_limit(RANGER, k, nominal=0.19,
+                                   settings=gs.robust.LimitSettings(engine="grid", grid=COARSE, tol=1e-3)) for k in "vp"}
 
 
 @pytest.mark.parametrize("kind", ["v", "p"])
 def test_guaranteed_tolerance_never_exceeds_the_limit(thesis, coarse_limits, kind):
     ctx, ctl = thesis
-    g = gs.guaranteed_tolerance(ctx.model, ctl, kind, ctx.gait.v, settings=gs.GuaranteeSettings(cells=1000))
+    g = gs.robust.guaranteed_tolerance(ctx.model, ctl, kind, ctx.gait.v, settings=gs.robust.GuaranteeSettings(cells=1000))
     lim = coarse_limits[kind]
     assert 0 < g.m <= lim.bracket_nominal[1] + 2 * 0.9 / 200
     assert g.invariant.contains(ctx.gait.v) and g.bracket[1] - g.bracket[0] <= 1e-4
@@ -337,8 +337,8 @@ def test_guaranteed_tolerance_is_compared_with_the_random_sign_simulation(thesis
     guaranteed value is at most the simulated one (here they are close: the thesis controller's
     worst case is a steady push in one direction, which random signs find)."""
     ctx, ctl = thesis
-    g = gs.guaranteed_tolerance(ctx.model, ctl, "v", ctx.gait.v, settings=gs.GuaranteeSettings(cells=1000))
-    sim = gs.simulated_threshold(ctx, ctl, "v", steps=2000, seeds=2)
+    g = gs.robust.guaranteed_tolerance(ctx.model, ctl, "v", ctx.gait.v, settings=gs.robust.GuaranteeSettings(cells=1000))
+    sim = gs.robust.simulated_threshold(ctx, ctl, "v", steps=2000, seeds=2)
     assert g.m <= sim + 2e-4
     assert not gs.simulate(ctx.model, ctl, ctx.gait, steps=2000, m_v=g.m).failed
 
@@ -346,7 +346,7 @@ def test_guaranteed_tolerance_is_compared_with_the_random_sign_simulation(thesis
 def test_closed_loop_invariant_set_maps_into_itself(thesis):
     ctx, ctl = thesis
     noise = gs.Noise(control={"x": 0.05})
-    inv = gs.closed_loop_invariant(ctx.model, ctl, noise, gs.GuaranteeSettings(cells=2000))
+    inv = gs.robust.closed_loop_invariant(ctx.model, ctl, noise, gs.robust.GuaranteeSettings(cells=2000))
     v = np.linspace(inv.intervals[0, 0], inv.intervals[0, 1], 301)
     x, p = ctl(v)
     for e in (-0.05, -0.02, 0.0, 0.03, 0.05):
@@ -356,26 +356,26 @@ def test_closed_loop_invariant_set_maps_into_itself(thesis):
 
 def test_guaranteed_tolerance_round_trips_and_refuses_bad_input(thesis, tmp_path):
     ctx, ctl = thesis
-    g = gs.guaranteed_tolerance(ctx.model, ctl, "p", ctx.gait.v, settings=gs.GuaranteeSettings(cells=500))
-    assert gs.same(gs.GuaranteedTolerance.load(g.save(tmp_path / "g")), g)
+    g = gs.robust.guaranteed_tolerance(ctx.model, ctl, "p", ctx.gait.v, settings=gs.robust.GuaranteeSettings(cells=500))
+    assert gs.same(gs.robust.GuaranteedTolerance.load(g.save(tmp_path / "g")), g)
     with pytest.raises(gs.GaitsynthError, match="kind"):
-        gs.guaranteed_tolerance(ctx.model, ctl, "q", 0.19)
+        gs.robust.guaranteed_tolerance(ctx.model, ctl, "q", 0.19)
     with pytest.raises(gs.GaitsynthError, match="nominal"):
-        gs.guaranteed_tolerance(ctx.model, ctl, "v", 3.0)
+        gs.robust.guaranteed_tolerance(ctx.model, ctl, "v", 3.0)
     with pytest.raises(gs.GaitsynthError, match="cells"):
-        gs.GuaranteeSettings(cells=2)
+        gs.robust.GuaranteeSettings(cells=2)
 
 
 def test_the_most_robust_controller_beats_the_thesis_one_within_the_limit(thesis, coarse_limits, tmp_path):
     ctx, _ = thesis
-    best = gs.most_robust_controller(ctx, "v", settings=gs.MostRobustSettings(
-        samples=4, max_evaluations=40, search=gs.GuaranteeSettings(cells=500, tol=1e-3),
-        final=gs.GuaranteeSettings(cells=1000)))
+    best = gs.robust.most_robust_controller(ctx, "v", settings=gs.robust.MostRobustSettings(
+        samples=4, max_evaluations=40, search=gs.robust.GuaranteeSettings(cells=500, tol=1e-3),
+        final=gs.robust.GuaranteeSettings(cells=1000)))
     assert best.guaranteed.m >= best.thesis.m and best.gain >= 1
     assert best.guaranteed.m <= coarse_limits["v"].bracket_nominal[1] + 2 * 0.9 / 200
     x, p = best.controller(np.array([ctx.gait.v]))                   # still through the nominal gait
     assert x[0] == pytest.approx(ctx.gait.x) and p[0] == pytest.approx(ctx.gait.p)
-    sim = gs.simulated_threshold(ctx, best.controller, "v", steps=1000, seeds=2)
+    sim = gs.robust.simulated_threshold(ctx, best.controller, "v", steps=1000, seeds=2)
     assert best.guaranteed.m <= sim + 5e-4          # every noise sequence survived includes random signs
     assert gs.same(gs.load(best.save(tmp_path / "best")), best)
 
@@ -432,9 +432,9 @@ def test_the_search_records_parameters_that_lose_the_nominal_and_lets_other_erro
             raise
 
     monkeypatch.setattr(mr, "guaranteed_tolerance", lossy)
-    small = gs.MostRobustSettings(samples=4, starts=1, max_evaluations=6, search=gs.GuaranteeSettings(cells=300, tol=2e-3),
-                                  final=gs.GuaranteeSettings(cells=300, tol=2e-3))
-    best = gs.most_robust_controller(ctx, "v", settings=small)
+    small = gs.robust.MostRobustSettings(samples=4, starts=1, max_evaluations=6, search=gs.robust.GuaranteeSettings(cells=300, tol=2e-3),
+                                  final=gs.robust.GuaranteeSettings(cells=300, tol=2e-3))
+    best = gs.robust.most_robust_controller(ctx, "v", settings=small)
     assert {2, 3} <= set(raised) and best.log["nominal_lost"] == len(raised) == len(best.log["nominal_lost_params"])
     lost = best.log["nominal_lost_params"][0]
     assert set(lost["params"]) == set(mr.PARAMETER_BOX) and "nominal" in lost["reason"]
@@ -444,4 +444,4 @@ def test_the_search_records_parameters_that_lose_the_nominal_and_lets_other_erro
 
     monkeypatch.setattr(mr, "guaranteed_tolerance", broken)
     with pytest.raises(gs.GaitsynthError, match="larger bracket"):
-        gs.most_robust_controller(ctx, "v", settings=small)
+        gs.robust.most_robust_controller(ctx, "v", settings=small)

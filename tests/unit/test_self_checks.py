@@ -12,7 +12,7 @@ from gaitsynth.regions.measures import two_step_ratio
 from gaitsynth.regions.multistep import MultiStepNLP
 from gaitsynth.regions.probe import ProbeSettings, distance_outside
 from gaitsynth.regions.sequences import RegionEngine, RegionSettings
-from gaitsynth.studies.cli import flag_names, main
+from gaitsynth.studies.cli import build_parser, flag_message, main
 
 import gaitsynth as gs
 
@@ -91,15 +91,15 @@ def test_pinned_pushoff_keeps_the_ip_viable():
 
 
 def test_gaps_below_the_solver_tolerance_are_merged():
-    s = gs.IntervalSet([[0.3, 0.3], [0.3 + 1.4e-11, 0.82]])
+    s = gs.regions.IntervalSet([[0.3, 0.3], [0.3 + 1.4e-11, 0.82]])
     assert s.to_list() == [[0.3, 0.82]]
-    assert len(gs.IntervalSet([[0.3, 0.3], [0.3 + 1e-6, 0.82]]).intervals) == 2
+    assert len(gs.regions.IntervalSet([[0.3, 0.3], [0.3 + 1e-6, 0.82]]).intervals) == 2
 
 
 def test_distance_outside():
-    s = gs.IntervalSet([[0, 1], [2, 3]])
+    s = gs.regions.IntervalSet([[0, 1], [2, 3]])
     np.testing.assert_allclose(distance_outside(np.array([-1, 0.5, 1.5, 1.9, 4]), s), [1, 0, 0.5, 0.1, 1])
-    assert np.isinf(distance_outside(np.array([0.0]), gs.IntervalSet.empty())).all()
+    assert np.isinf(distance_outside(np.array([0.0]), gs.regions.IntervalSet.empty())).all()
 
 
 def test_limits_beyond_the_computed_ranges_are_refused():
@@ -173,8 +173,14 @@ def test_regions_json_reports_the_probe(capsys):
     assert code == 0 and doc["checks"] == [] and doc["solver"]["hull_fallbacks"] == 0
 
 
-def test_flag_names_spells_the_library_parameters_as_flags():
-    assert flag_names("t_min must be < 12; state_max 3; p_maxx") == "--t-min must be < 12; --state-max 3; p_maxx"
+def test_a_parameter_error_is_reported_with_the_commands_flag():
+    parser = build_parser()
+    err = gs.ParameterError("t_min must be < 12, got 13", parameter="t_min", allowed="< 12")
+    assert flag_message(parser, "regions", err) == "--t-min must be < 12, got 13"
+    nested = gs.ParameterError("n_max must be >= 1, got 0", parameter="settings.n_max")
+    assert flag_message(parser, "regions", nested) == "--n-max must be >= 1, got 0"
+    assert flag_message(parser, "regions", gs.ParameterError("tmin x", parameter="tmin")) == "tmin x"   # no such flag
+    assert flag_message(parser, "regions", ValueError("t_min must be ...")) == "t_min must be ..."      # not a ParameterError
 
 
 def test_controllable_regions_of_a_viable_target_lie_in_the_viable_set():
@@ -182,7 +188,7 @@ def test_controllable_regions_of_a_viable_target_lie_in_the_viable_set():
     c = gs.controllable(gs.IP2D(), 0.3, n_max=2, resolution=21)
     v = gs.viable(gs.IP2D(), n_max=2, resolution=21)
     assert c.check(viable=v) == []
-    shrunk = dataclasses.replace(v, sets=[v.sets[0], gs.IntervalSet([[0.2, 0.5]])], converged_at=1)
+    shrunk = dataclasses.replace(v, sets=[v.sets[0], gs.regions.IntervalSet([[0.2, 0.5]])], converged_at=1)
     messages = c.check(viable=shrunk)
     assert any("not inside V_1" in m for m in messages)
 

@@ -89,7 +89,7 @@ def test_slope_is_validated():
 
 def test_slope_axis_regions_against_the_grid_engine_and_the_level_ones():
     values = [-0.1, 0.0, 0.05]
-    res = gs.parameter_regions(gs.ranger(), "slope", values, 0.19, n_max=20, resolution=5)
+    res = gs.regions.parameter_regions(gs.ranger(), "slope", values, 0.19, n_max=20, resolution=5)
     assert res.checks == []
     assert list(res.fatal) == [True, False, False]            # uphill 0.1 rad: no gait under Ranger's limits
     assert res.holds_target[1] and res.holds_target[2]
@@ -107,7 +107,7 @@ def test_slope_axis_regions_against_the_grid_engine_and_the_level_ones():
 
 
 def test_parameter_regions_save_and_load(tmp_path):
-    res = gs.parameter_regions(gs.ranger(), "slope", [0.0], 0.19, n_max=3, resolution=11)
+    res = gs.regions.parameter_regions(gs.ranger(), "slope", [0.0], 0.19, n_max=3, resolution=11)
     path = res.save(tmp_path / "axis.json")
     assert gs.same(gs.load(path), res)
 

@@ -22,12 +22,12 @@ V = np.linspace(0.02, 0.8, 157)
 
 @pytest.fixture(scope="module")
 def family():
-    return gs.speed_family(gs.ranger(), TARGETS, resolution=RES)
+    return gs.speed.speed_family(gs.ranger(), TARGETS, resolution=RES)
 
 
 @pytest.fixture(scope="module")
 def thesis_family():
-    return gs.speed_family(gs.ranger(), TARGETS, resolution=RES, design="thesis")
+    return gs.speed.speed_family(gs.ranger(), TARGETS, resolution=RES, design="thesis")
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +36,8 @@ def lookup(family):
 
 
 def schedules():
-    return {"steps": gs.step_schedule([0.1, 0.3, 0.2, 0.1], 40), "ramp": gs.ramp_schedule(0.1, 0.3, 60, 30),
-            "random": gs.random_schedule(0.1, 0.3, 8, 30, seed=0)}
+    return {"steps": gs.speed.step_schedule([0.1, 0.3, 0.2, 0.1], 40), "ramp": gs.speed.ramp_schedule(0.1, 0.3, 60, 30),
+            "random": gs.speed.random_schedule(0.1, 0.3, 8, 30, seed=0)}
 
 
 def test_each_target_gets_the_ch6_design_by_the_thesis_rules(thesis_family):
@@ -71,7 +71,7 @@ def test_the_optimised_design_does_at_least_as_well_on_its_objectives(family, th
         assert x[0] == pytest.approx(g.x, abs=1e-12) and p[0] == pytest.approx(g.p, abs=1e-12)   # fixed point kept
         assert opt.inside_fraction >= thr.inside_fraction
         assert ctl.push == rules.controllers[k].push          # the same push-off rule (6.13)
-        ctx = gs.DesignContext(model, g, _regions(model, vt))
+        ctx = gs.synthesis.DesignContext(model, g, _regions(model, vt))
         v = np.linspace(*ctx.c_inf.bounds, 41)[1:-1]
         v = v[np.abs(v - vt) > 1e-9]
         slopes = np.linspace(0, 3, 601)[:, None]          # every slope's curve in one vectorised call
@@ -87,7 +87,7 @@ def test_the_optimised_design_does_at_least_as_well_on_its_objectives(family, th
 
 
 def _regions(model, vt):
-    return RegionEngine(model, RegionSettings(resolution=RES)).controllable(gs.IntervalSet.point(vt))
+    return RegionEngine(model, RegionSettings(resolution=RES)).controllable(gs.regions.IntervalSet.point(vt))
 
 
 def test_family_walks_at_its_targets_by_the_step_map(family):
@@ -115,7 +115,7 @@ def test_family_walks_at_its_targets_by_the_step_map(family):
 
 
 def test_family_with_a_lower_degree_states_its_residual():
-    fam = gs.speed_family(gs.ranger(), [0.1, 0.15, 0.2, 0.25, 0.3], degree=1, resolution=RES)
+    fam = gs.speed.speed_family(gs.ranger(), [0.1, 0.15, 0.2, 0.25, 0.3], degree=1, resolution=RES)
     assert fam.degree == 1
     fitted = np.array([fam.theta(v) for v in fam.targets])
     np.testing.assert_allclose(np.abs(fitted - fam.designed).max(0), fam.residual, atol=1e-12)
@@ -135,42 +135,42 @@ def test_lookup_equals_its_nodes_exactly_and_blends_between(family, lookup):
     np.testing.assert_allclose(p, 0.75 * p0 + 0.25 * p1, atol=1e-15)
     for outside, end in ((0.05, 0), (0.4, 2)):                      # clamped at the ends
         assert np.array_equal(lookup.control(V, outside)[0], lookup.controllers[end](V)[0])
-    assert gs.same(gs.speed_lookup(gs.ranger(), TARGETS, resolution=RES), lookup)
+    assert gs.same(gs.speed.speed_lookup(gs.ranger(), TARGETS, resolution=RES), lookup)
 
 
 def test_noise_free_schedules_walk_without_a_failure(family, lookup):
     model = gs.ranger()
     for ctl in (family, lookup):
         for name, sched in schedules().items():
-            r = gs.track(model, ctl, sched)
+            r = gs.speed.track(model, ctl, sched)
             assert not r.failed and r.fail_step == -1, (ctl.kind, name, r.reason)
             assert np.isfinite(r.velocity).all() and r.tracking_error < 0.03 and 0 < r.tcot < 1
-    r = gs.track(model, family, schedules()["steps"])          # each step command is reached
+    r = gs.speed.track(model, family, schedules()["steps"])          # each step command is reached
     assert len(r.settle) == 3 and (r.settle >= 0).all() and r.settle.max() <= 10
     assert abs(r.velocity[-1] - 0.1) < 1e-3
 
 
 def test_seeded_runs_repeat_and_both_controllers_see_the_same_noise(family, lookup):
     model, sched = gs.ranger(), schedules()["random"]
-    a = gs.track(model, family, sched, noise=NOISE, seed=3)
-    b = gs.track(model, family, sched, noise=NOISE, seed=3)
-    c = gs.track(model, family, sched, noise=NOISE, seed=4)
+    a = gs.speed.track(model, family, sched, noise=NOISE, seed=3)
+    b = gs.speed.track(model, family, sched, noise=NOISE, seed=3)
+    c = gs.speed.track(model, family, sched, noise=NOISE, seed=4)
     assert gs.same(a, b) and not np.array_equal(a.velocity, c.velocity)
     # at a node command the two controllers coincide (to the fit residual): the same seed, the same run
-    node = gs.step_schedule([0.2], 80)
-    np.testing.assert_allclose(gs.track(model, family, node, noise=NOISE, seed=5).velocity,
-                               gs.track(model, lookup, node, noise=NOISE, seed=5).velocity, atol=1e-9)
-    assert a.noise == NOISE and a.seed == 3 and gs.track(model, family, sched).seed is None
+    node = gs.speed.step_schedule([0.2], 80)
+    np.testing.assert_allclose(gs.speed.track(model, family, node, noise=NOISE, seed=5).velocity,
+                               gs.speed.track(model, lookup, node, noise=NOISE, seed=5).velocity, atol=1e-9)
+    assert a.noise == NOISE and a.seed == 3 and gs.speed.track(model, family, sched).seed is None
 
 
 def test_a_large_noise_fails_and_says_where(family):
-    r = gs.track(gs.ranger(), family, gs.step_schedule([0.2], 200), noise=(0.3, 0.0, 0.0), seed=0)
+    r = gs.speed.track(gs.ranger(), family, gs.speed.step_schedule([0.2], 200), noise=(0.3, 0.0, 0.0), seed=0)
     assert r.failed and 0 <= r.fail_step < 200 and r.reason
     assert np.isnan(r.velocity[r.fail_step + 1:]).all() and r.summary()["failures"] == 1
 
 
 def test_settle_counts_steps_to_within_5_percent(family):
-    r = gs.track(gs.ranger(), family, gs.step_schedule([0.2, 0.3], 30))
+    r = gs.speed.track(gs.ranger(), family, gs.speed.step_schedule([0.2, 0.3], 30))
     k = 30 + int(r.settle[0])
     assert abs(r.velocity[k] - 0.3) <= 0.05 * 0.3 < abs(r.velocity[k - 1] - 0.3)
 
@@ -178,32 +178,32 @@ def test_settle_counts_steps_to_within_5_percent(family):
 def test_max_jump(family, lookup):
     model = gs.ranger()
     for ctl in (family, lookup):
-        assert gs.max_jump(model, ctl, 0.1, 0.3) == pytest.approx(0.2)       # the whole range is followed
-        assert gs.max_jump(model, ctl, 0.2, 0.2) == 0.0
-    j = gs.max_jump(model, lookup, 0.05, 0.7, tol=1e-2)                     # clamped beyond its nodes
+        assert gs.speed.max_jump(model, ctl, 0.1, 0.3) == pytest.approx(0.2)       # the whole range is followed
+        assert gs.speed.max_jump(model, ctl, 0.2, 0.2) == 0.0
+    j = gs.speed.max_jump(model, lookup, 0.05, 0.7, tol=1e-2)                     # clamped beyond its nodes
     assert 0 < j < 0.65
 
 
 def test_results_round_trip(tmp_path, family, lookup):
-    r = gs.track(gs.ranger(), lookup, schedules()["steps"], noise=NOISE, seed=1)
-    for obj, cls in ((family, gs.SpeedFamily), (lookup, gs.SpeedLookup), (r, gs.TrackingResult)):
+    r = gs.speed.track(gs.ranger(), lookup, schedules()["steps"], noise=NOISE, seed=1)
+    for obj, cls in ((family, gs.speed.SpeedFamily), (lookup, gs.speed.SpeedLookup), (r, gs.speed.TrackingResult)):
         back = cls.load(obj.save(tmp_path / cls.__name__))
         assert gs.same(back, obj)
-    back = gs.SpeedFamily.load(tmp_path / "SpeedFamily")
+    back = gs.speed.SpeedFamily.load(tmp_path / "SpeedFamily")
     np.testing.assert_array_equal(back.control(V, 0.17)[1], family.control(V, 0.17)[1])
     doc = json.loads(dumps(family.to_json()))          # how every JSON is written (NaN -> null)
     assert set(doc["coef"]) == set(PARAMS) and set(doc["designed"]) == {"0.1", "0.2", "0.3"}
 
 
 @pytest.mark.parametrize("call,match", [
-    (lambda: gs.speed_family(gs.ranger(), [0.2, 0.1]), "increasing"),
-    (lambda: gs.speed_family(gs.ranger(), [0.1, 0.2], degree=6), "degree"),
-    (lambda: gs.speed_family(gs.IP3D(), [0.1, 0.2]), "2D IP"),
-    (lambda: gs.step_schedule([0.1, -0.2]), "> 0"),
-    (lambda: gs.step_schedule([], 3), "at least one"),
-    (lambda: gs.ramp_schedule(0.1, 0.3, 0), "ramp"),
-    (lambda: gs.random_schedule(0.3, 0.1), "lo <= hi"),
-    (lambda: gs.speed_family(gs.ranger(), [0.1, 0.2], sequences=[]), "sequences"),
+    (lambda: gs.speed.speed_family(gs.ranger(), [0.2, 0.1]), "increasing"),
+    (lambda: gs.speed.speed_family(gs.ranger(), [0.1, 0.2], degree=6), "degree"),
+    (lambda: gs.speed.speed_family(gs.IP3D(), [0.1, 0.2]), "2D IP"),
+    (lambda: gs.speed.step_schedule([0.1, -0.2]), "> 0"),
+    (lambda: gs.speed.step_schedule([], 3), "at least one"),
+    (lambda: gs.speed.ramp_schedule(0.1, 0.3, 0), "ramp"),
+    (lambda: gs.speed.random_schedule(0.3, 0.1), "lo <= hi"),
+    (lambda: gs.speed.speed_family(gs.ranger(), [0.1, 0.2], sequences=[]), "sequences"),
 ])
 def test_bad_inputs_raise(call, match):
     with pytest.raises(gs.GaitsynthError, match=match):
@@ -214,9 +214,9 @@ def test_track_rejects_bad_noise_and_schedules(family):
     for kw in ({"noise": (0.1, 0.1)}, {"noise": (-0.1, 0, 0)}, {"schedule": []}, {"schedule": [0.1, np.nan]}):
         args = {"schedule": [0.2] * 3, **kw}
         with pytest.raises(gs.GaitsynthError):
-            gs.track(gs.ranger(), family, args.pop("schedule"), **args)
+            gs.speed.track(gs.ranger(), family, args.pop("schedule"), **args)
     with pytest.raises(gs.GaitsynthError, match="controller"):
-        gs.track(gs.ranger(), object(), [0.2])
+        gs.speed.track(gs.ranger(), object(), [0.2])
 
 
 def test_cli_fills_controller_lookup_and_tracking(capsys, tmp_path, family, lookup):
@@ -267,10 +267,10 @@ def test_the_study_claims(family, lookup):
 
 
 def test_a_single_target():
-    fam = gs.speed_family(gs.ranger(), [0.2], resolution=RES)
+    fam = gs.speed.speed_family(gs.ranger(), [0.2], resolution=RES)
     lk = fam.lookup(1)
     assert fam.degree == 0 and fam.residual.max() == 0
     assert np.array_equal(lk.control(V, 0.25)[1], fam.controllers[0](V)[1])
-    r = gs.track(gs.ranger(), lk, gs.step_schedule([0.2], 30))
+    r = gs.speed.track(gs.ranger(), lk, gs.speed.step_schedule([0.2], 30))
     assert not r.failed and len(r.settle) == 0 and np.isnan(r.settle_median)
-    assert r.summary()["steps_to_5pct_median"] is None and gs.max_jump(gs.ranger(), fam, 0.2, 0.2) == 0.0
+    assert r.summary()["steps_to_5pct_median"] is None and gs.speed.max_jump(gs.ranger(), fam, 0.2, 0.2) == 0.0

@@ -19,7 +19,7 @@ RES = 21
 
 @pytest.fixture(scope="module")
 def plane():
-    return gs.target_regions(gs.ranger(), TARGETS, n_max=20, resolution=RES)
+    return gs.speed.target_regions(gs.ranger(), TARGETS, n_max=20, resolution=RES)
 
 
 def test_the_regions_at_each_target_are_those_of_controllable(plane):
@@ -77,17 +77,17 @@ def test_the_nominal_gaits_are_periodic_within_the_limits_and_least_tcot(plane):
 
 def test_a_fixed_step_gives_rangers_own_gait():
     """step=0.35 at v_t = 0.19 is the nominal gait of eq. 6.2 (p* ≈ 0.046)."""
-    g = gs.nominal_gait(gs.ranger(), 0.19, step=0.35)
-    ref = gs.ranger_nominal()
+    g = gs.speed.nominal_gait(gs.ranger(), 0.19, step=0.35)
+    ref = gs.models.ranger_nominal()
     assert (g.v, g.x) == (ref.v, ref.x) and g.p == pytest.approx(ref.p, abs=1e-14)
-    best = gs.nominal_gait(gs.ranger(), 0.19)
+    best = gs.speed.nominal_gait(gs.ranger(), 0.19)
     assert 0.35 < best.x <= 0.9      # the least-TCOT step at Ranger's speed is longer than Ranger's
 
 
 @pytest.mark.parametrize("vt", [0.0, 1.0])
 def test_no_periodic_gait_is_an_error(vt):
     with pytest.raises(gs.GaitsynthError, match="periodic gait"):
-        gs.nominal_gait(gs.ranger(), vt)
+        gs.speed.nominal_gait(gs.ranger(), vt)
 
 
 @pytest.mark.parametrize("targets,match", [
@@ -96,18 +96,18 @@ def test_no_periodic_gait_is_an_error(vt):
 ])
 def test_bad_targets_are_refused(targets, match):
     with pytest.raises(gs.GaitsynthError, match=match):
-        gs.target_regions(gs.ranger(), targets, resolution=5)
+        gs.speed.target_regions(gs.ranger(), targets, resolution=5)
 
 
 def test_bad_settings_are_refused():
     with pytest.raises(gs.GaitsynthError, match="n_max"):
-        gs.target_regions(gs.ranger(), [0.2], n_max=1)
+        gs.speed.target_regions(gs.ranger(), [0.2], n_max=1)
     with pytest.raises(gs.GaitsynthError, match="resolution"):
-        gs.target_regions(gs.ranger(), [0.2], resolution=2)
+        gs.speed.target_regions(gs.ranger(), [0.2], resolution=2)
     with pytest.raises(gs.GaitsynthError, match="2D IP"):
-        gs.target_regions(gs.LIP2D(), [0.2])
+        gs.speed.target_regions(gs.LIP2D(), [0.2])
     with pytest.raises(gs.GaitsynthError, match="step"):
-        gs.nominal_gait(gs.ranger(), 0.2, step=0.95)
+        gs.speed.nominal_gait(gs.ranger(), 0.2, step=0.95)
 
 
 @pytest.mark.parametrize("text,k,ok", [("0.1:0.3", 11, True), ("0.2:0.2", 1, True), ("0.3:0.1", 3, False),
@@ -132,7 +132,7 @@ def test_json_and_save_load_round_trip(plane, tmp_path):
     json.loads(json.dumps(doc, allow_nan=False))
     plane.save(tmp_path / "plane")
     back = gs.load(tmp_path / "plane")
-    assert isinstance(back, gs.TargetRegions) and gs.same(back, plane)
+    assert isinstance(back, gs.speed.TargetRegions) and gs.same(back, plane)
     assert back.to_json() == doc
 
 
@@ -181,7 +181,7 @@ def test_cli_bad_flags_exit_2_in_one_line(capsys, argv, flag):
 def test_the_readme_numbers_at_rangers_speed():
     """README: at 0.19 the least-TCOT gait is x = 0.666, p = 0.137 (c_1 = 0.101); Ranger's x = 0.35 costs 0.117."""
     model = gs.ranger()
-    best, fixed = gs.nominal_gait(model, 0.19), gs.nominal_gait(model, 0.19, step=0.35)
+    best, fixed = gs.speed.nominal_gait(model, 0.19), gs.speed.nominal_gait(model, 0.19, step=0.35)
     assert best.x == pytest.approx(0.666, abs=5e-4) and best.p == pytest.approx(0.137, abs=5e-4)
     cost = [float(tcot_step(g.x, g.p, model.step([[g.v]], [[g.x, g.p]]).duration[0])) for g in (best, fixed)]
     assert cost[0] == pytest.approx(0.101, abs=5e-4) and cost[1] == pytest.approx(0.117, abs=5e-4)
@@ -207,7 +207,7 @@ def test_an_executor_gives_the_same_regions(plane):
     from concurrent.futures import ThreadPoolExecutor
     done = []
     with ThreadPoolExecutor(1) as pool:
-        one = gs.target_regions(gs.ranger(), [TARGETS[1]], n_max=20, resolution=RES, executor=pool, progress=done.append)
+        one = gs.speed.target_regions(gs.ranger(), [TARGETS[1]], n_max=20, resolution=RES, executor=pool, progress=done.append)
     assert done == [1]
     assert gs.same(one.c1[0], plane.c1[1]) and gs.same(one.c2[0], plane.c2[1]) and gs.same(one.c_inf[0], plane.c_inf[1])
     assert gs.same(one.c_inf_x[0], plane.c_inf_x[1]) and gs.same(one.nominal[0], plane.nominal[1])

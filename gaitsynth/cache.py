@@ -1,4 +1,4 @@
-"""The cache of compiled NLP libraries: what it holds, and removing what is no longer used.
+"""``gs.cache``: the cache of compiled NLP libraries: what it holds, and removing what is no longer used.
 
 :func:`regions.multistep.compiled_library` builds each compiled NLP once into
 :func:`regions.multistep.cache_dir` as ``<label>_<16 hex digits>.so`` (beside it a ``.lock``
@@ -23,9 +23,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ..errors import GaitsynthError
-from ..results import Result
-from .multistep import cache_dir, library_record
+from .errors import ParameterError
+from .regions.multistep import cache_dir, library_record
+from .results import Result
 
 __all__ = ["CachedLibrary", "LibraryCache", "library_cache", "prune_libraries"]
 
@@ -108,7 +108,7 @@ def library_cache(folder: str | Path | None = None) -> LibraryCache:
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         If ``folder`` is a file.
     """
     where = _folder(folder)
@@ -149,7 +149,7 @@ def prune_libraries(unused_days: float | None = None, folder: str | Path | None 
 
     Raises
     ------
-    GaitsynthError
+    ParameterError
         If ``unused_days`` is not a number >= 0, or ``folder`` is a file.
     """
     days = None if unused_days is None else _real("unused_days", unused_days, "a number >= 0 (days) or None (every "
@@ -171,13 +171,13 @@ def prune_libraries(unused_days: float | None = None, folder: str | Path | None 
 def _real(name: str, value: object, allowed: str, ok: Callable[[float], bool]) -> float:
     """``value`` as a float, or a :class:`GaitsynthError` naming ``name`` and ``allowed``."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise GaitsynthError(f"{name} must be {allowed}, got {value!r}")
+        raise ParameterError(f"{name} must be {allowed}, got {value!r}", parameter=name, allowed=f'{allowed}')
     try:
         x = float(value)
     except OverflowError:
-        raise GaitsynthError(f"{name} must be {allowed}, got a number too large for a float") from None
+        raise ParameterError(f"{name} must be {allowed}, got a number too large for a float", parameter=name, allowed=f'{allowed}') from None
     if math.isnan(x) or not ok(x):
-        raise GaitsynthError(f"{name} must be {allowed}, got {value!r}")
+        raise ParameterError(f"{name} must be {allowed}, got {value!r}", parameter=name, allowed=f'{allowed}')
     return x
 
 
@@ -185,14 +185,16 @@ def _folder(folder: str | Path | None) -> Path:
     """The folder to list: ``folder``, or the cache folder (an error naming GAITSYNTH_CACHE where
     a file stands in its way)."""
     if folder is not None and not isinstance(folder, (str, os.PathLike)):
-        raise GaitsynthError(f"folder must be a path (str or os.PathLike) or None (the cache), got {folder!r}")
+        raise ParameterError(f"folder must be a path (str or os.PathLike) or None (the cache), got {folder!r}",
+                             parameter='folder', allowed='a path (str or os.PathLike) or None (the cache)')
     where = cache_dir() if folder is None else Path(folder)
     blocked = next((p for p in (where, *where.parents) if p.exists() and not p.is_dir()), None)
     if blocked is not None:
         what = "folder" if folder is not None else "GAITSYNTH_CACHE"
         cannot = "" if blocked == where else f", so the libraries' folder {str(where)!r} cannot be"
-        raise GaitsynthError(f"{what} must lead to a folder of compiled libraries, but {str(blocked)!r} is a "
-                             f"file{cannot}")
+        raise ParameterError(f"{what} must lead to a folder of compiled libraries, but {str(blocked)!r} is a "
+                             f"file{cannot}",
+                             parameter=what, allowed='a folder (or a path where one can be made)')
     return where
 
 

@@ -1,0 +1,29 @@
+"""``gs.mpc``: the 3D IP's regions in the (γ0, v0) plane, its n-step MPC and the explicit controller
+(thesis Ch. 5, Sec. 5.3-5.4).
+
+>>> import gaitsynth as gs
+>>> sorted(gs.mpc.__all__)[:3]
+['EvaluationSettings', 'ExplicitController', 'ExplicitSettings']
+"""
+
+from __future__ import annotations
+
+from .regions.api import plane_regions
+from .regions.multistep import Goal, StepTimeBounds
+from .regions.plane import PlaneGrid, PlaneRegions
+from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
+from .synthesis.mpc import (
+           MPC,
+           EvaluationSettings,
+           MPCEvaluation,
+           MPCSettings,
+           Run,
+           evaluate_controller,
+           evaluate_mpc,
+           run_closed_loop,
+           start_evaluation,
+)
+
+__all__ = ["Goal", "StepTimeBounds", "PlaneGrid", "PlaneRegions", "plane_regions", "MPC", "MPCSettings", "Run",
+           "EvaluationSettings", "MPCEvaluation", "run_closed_loop", "evaluate_mpc", "evaluate_controller",
+           "start_evaluation", "ExplicitController", "ExplicitSettings", "explicit_controller"]

@@ -1,0 +1,22 @@
+"""``gs.speed``: walking at a commanded speed (thesis Sec. 6.5): the regions with the target speed
+as an axis, the controller family of (v, v_t), and tracking a schedule of target speeds."""
+
+from __future__ import annotations
+
+from .regions.targets import TargetRegions, nominal_gait, target_regions
+from .synthesis.speed_control import (
+           SpeedFamily,
+           SpeedLookup,
+           TrackingResult,
+           max_jump,
+           ramp_schedule,
+           random_schedule,
+           speed_family,
+           speed_lookup,
+           step_schedule,
+           track,
+)
+
+__all__ = ["TargetRegions", "nominal_gait", "target_regions", "SpeedFamily", "SpeedLookup", "TrackingResult",
+           "max_jump", "ramp_schedule", "random_schedule", "speed_family", "speed_lookup", "step_schedule",
+           "track"]
