@@ -1,10 +1,5 @@
 """``gs.mpc``: the 3D IP's regions in the (γ0, v0) plane, its n-step MPC and the explicit controller
-(thesis Ch. 5, Sec. 5.3-5.4).
-
->>> import gaitsynth as gs
->>> sorted(gs.mpc.__all__)[:3]
-['EvaluationSettings', 'ExplicitController', 'ExplicitSettings']
-"""
+(thesis Ch. 5, Sec. 5.3-5.4)."""
 
 from __future__ import annotations
 

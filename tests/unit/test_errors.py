@@ -93,8 +93,9 @@ def test_every_parameter_error_raised_in_the_library_names_its_parameter():
 
 
 def test_a_failed_continuation_is_a_convergence_error(monkeypatch):
-    import gaitsynth as gs
     from gaitsynth.models import walker_gaits
+
+    import gaitsynth as gs
     monkeypatch.setattr(walker_gaits, "MAX_SOLVES", 2)
     with pytest.raises(gs.ConvergenceError, match="Newton solves"):
         gs.walker.passive_gaits(0.15)

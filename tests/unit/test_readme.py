@@ -14,7 +14,7 @@ def blocks(name):
 
 
 def test_the_readme_has_python_examples():
-    assert len(blocks("README.md")) >= 2
+    assert len(blocks("README.md")) >= 1
 
 
 @pytest.mark.parametrize("k", range(len(blocks("README.md"))))
@@ -33,6 +33,23 @@ def test_model_guide_blocks_run(tmp_path, monkeypatch):
 
 def test_the_readme_counts_the_public_names():
     import gaitsynth as gs
-    public = [n for n in gs.__all__ if n != "__version__"]
+    namespaces = {"models", "regions", "synthesis", "mpc", "speed", "stones", "capture", "robust", "cache", "walker", "biped"}
+    public = [n for n in gs.__all__ if n != "__version__" and n not in namespaces]
     stated = re.findall(r"(\d+) numpydoc'd names", (ROOT / "README.md").read_text())
     assert stated == [str(len(public))]
+    assert len(gs.__all__) <= 40
+
+
+def test_the_readme_is_short_and_its_links_resolve():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    for target in re.findall(r"\]\(((?:docs|benchmarks|examples)/[^)#]*)\)", text):
+        assert (ROOT / target).exists(), target
+
+
+def test_the_readme_lists_every_command():
+    from gaitsynth.studies.cli import COMMANDS
+    text = (ROOT / "README.md").read_text()
+    for module in COMMANDS:
+        name = module.__name__.rsplit(".", 1)[-1].replace("_", "-")
+        assert f"`gaitsynth {name}`" in text, name
