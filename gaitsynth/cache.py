@@ -24,10 +24,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .errors import ParameterError
-from .regions.multistep import cache_dir, library_record
+from .regions.multistep import cache_dir, find_compiler, library_record
 from .results import Result
 
-__all__ = ["CachedLibrary", "LibraryCache", "library_cache", "prune_libraries"]
+__all__ = ["CachedLibrary", "LibraryCache", "library_cache", "prune_libraries", "find_compiler"]
 
 _LIBRARY = re.compile(r"[A-Za-z0-9_]+_[0-9a-f]{16}\.so")
 """The file names :func:`regions.multistep.compiled_library` writes."""

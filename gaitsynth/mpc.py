@@ -4,8 +4,8 @@
 from __future__ import annotations
 
 from .regions.api import plane_regions
-from .regions.multistep import Goal, StepTimeBounds
-from .regions.plane import PlaneGrid, PlaneRegions
+from .regions.multistep import GUESS_GAITS, Goal, StepTimeBounds
+from .regions.plane import PlaneGrid, PlaneRegions, solved_rows
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
 from .synthesis.mpc import (
            MPC,
@@ -21,4 +21,6 @@ from .synthesis.mpc import (
 
 __all__ = ["Goal", "StepTimeBounds", "PlaneGrid", "PlaneRegions", "plane_regions", "MPC", "MPCSettings", "Run",
            "EvaluationSettings", "MPCEvaluation", "run_closed_loop", "evaluate_mpc", "evaluate_controller",
-           "start_evaluation", "ExplicitController", "ExplicitSettings", "explicit_controller"]
+           "start_evaluation", "ExplicitController", "ExplicitSettings", "explicit_controller",
+    "GUESS_GAITS", "solved_rows",
+]

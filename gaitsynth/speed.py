@@ -3,7 +3,7 @@ as an axis, the controller family of (v, v_t), and tracking a schedule of target
 
 from __future__ import annotations
 
-from .regions.targets import TargetRegions, nominal_gait, target_regions
+from .regions.targets import TargetRegions, nominal_gait, parse_target_range, target_regions
 from .synthesis.speed_control import (
            SpeedFamily,
            SpeedLookup,
@@ -19,4 +19,6 @@ from .synthesis.speed_control import (
 
 __all__ = ["TargetRegions", "nominal_gait", "target_regions", "SpeedFamily", "SpeedLookup", "TrackingResult",
            "max_jump", "ramp_schedule", "random_schedule", "speed_family", "speed_lookup", "step_schedule",
-           "track"]
+           "track",
+    "parse_target_range",
+]

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
-from .regions.stones import SteppingStones, Terrain, stepping_stones
+from .regions.stones import MAX_STONES, SteppingStones, Terrain, stepping_stones
 
-__all__ = ["Terrain", "SteppingStones", "stepping_stones"]
+__all__ = ["Terrain", "SteppingStones", "stepping_stones",
+    "MAX_STONES",
+]

@@ -13,7 +13,8 @@ from .ip2d import IP2D, IP2DFailure, IP2DParams
 from .ip3d import IP3D, IP3DFailure, IP3DParams
 from .lip2d import LIP2D, LIP2DFailure, LIP2DParams
 from .lip_capture import CaptureFailure, CaptureParams, LIPCapture, capture_radius
-from .ranger import RANGER_LIMITS, NominalGait, ranger_model, ranger_nominal
+from .loader import model_class
+from .ranger import NOMINAL_VELOCITY, RANGER_LIMITS, NominalGait, ranger_model, ranger_nominal
 from .simplest_walker import SimplestWalker, WalkerFailure, WalkerParams
 
 __all__ = [
@@ -23,6 +24,7 @@ __all__ = [
     "ranger_nominal", "IP3D", "IP3DFailure", "IP3DParams", "SimplestWalker", "WalkerFailure", "WalkerParams",
     "LIPCapture", "CaptureFailure", "CaptureParams", "capture_radius", "Bounded", "BoundsParams",
     "step_model", "Outcome", "check_model", "ModelCheck",
+    "model_class", "NOMINAL_VELOCITY",
 ]
 
 MODEL_LIMITS: dict[str, tuple[str, ...]] = {

@@ -2,16 +2,22 @@
 viable, controllable, strict and extended regions (thesis Ch. 2, Sec. 2.7)."""
 
 from .api import as_target, controllable, plane_regions, strict, viable
-from .convergence import SequenceLimit
+from .convergence import SequenceLimit, paired_limits
 from .grid import GridSettings, TransitionTable, grid_sequence
 from .measures import extended_area_ratios, two_step_ratio, viable_not_controllable
-from .nlp import BoundaryNLP, NLPSettings, verify_region
-from .parameters import ParameterRegions, parameter_regions
+from .nlp import BoundaryNLP, NLPSettings, install_interrupt_hooks, verify_region
+from .one_step import MAX_STATE_RANGE, make_domain
+from .parameters import ParameterRegions, parameter_regions, parse_axis
+from .plotting import sequence_figure, state_label
 from .probe import ProbeSettings
 from .sequences import (
+                        AUTO_N_MAX,
+                        AUTO_SOLVE_BUDGET,
                         RegionEngine,
                         RegionSequence,
                         RegionSettings,
+                        auto_steps,
+                        check_target,
                         controllable_sequence,
                         strict_sequence,
                         viable_sequence,
@@ -26,4 +32,6 @@ __all__ = [
     "viable_sequence", "ExtendedRegion", "GridSet", "IntervalSet", "SurfaceRegion",
     "controllable", "viable", "strict", "plane_regions", "as_target", "SequenceLimit", "ProbeSettings",
     "SolverStatus", "ParameterRegions", "parameter_regions",
+    "paired_limits", "install_interrupt_hooks", "MAX_STATE_RANGE", "make_domain", "parse_axis", "sequence_figure",
+    "state_label", "AUTO_N_MAX", "AUTO_SOLVE_BUDGET", "auto_steps", "check_target",
 ]

@@ -11,9 +11,11 @@ from .design import (
                      max_margin_slope,
                      thesis_controller,
 )
-from .export import ControllerExport
+from .export import ControllerExport, check_c, describe
 from .families import controller_family
 from .objectives import (
+                     DEFAULT_OBJECTIVES,
+                     OBJECTIVES,
                      ObjectiveSettings,
                      TCOTConstants,
                      best_relative_error,
@@ -24,7 +26,7 @@ from .objectives import (
                      signed_distance,
                      tcot_step,
 )
-from .pareto import ParetoFront, ParetoPoint, ParetoSettings, pareto_front, select
+from .pareto import METHODS, ParetoFront, ParetoPoint, ParetoSettings, optimal_controller, pareto_front, parse_weights, select
 from .simulate import SimulationResult, simulate, threshold, tolerance_surface
 
 __all__ = [
@@ -34,4 +36,5 @@ __all__ = [
     "signed_distance", "tcot_step", "SimulationResult", "simulate", "threshold",
     "tolerance_surface", "ControllerMetrics", "max_margin_slope", "ControllerExport", "controller_family",
     "ObjectiveSettings", "evaluate_objectives", "ParetoFront", "ParetoPoint", "ParetoSettings", "pareto_front", "select",
+    "check_c", "describe", "DEFAULT_OBJECTIVES", "OBJECTIVES", "METHODS", "optimal_controller", "parse_weights",
 ]

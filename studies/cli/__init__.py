@@ -13,6 +13,8 @@ import sys
 from collections.abc import Sequence
 from importlib import metadata
 
+import gaitsynth as gs
+
 from ..progress import set_quiet
 from . import biped, cache, export, mpc, pareto, passive, regions, reproduce, robust_kernel, robustness, step, synthesize
 from .common import Parser, UsageError
@@ -81,8 +83,7 @@ def plain_numbers(message: str) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from ...errors import GaitsynthError
-    from ...regions.nlp import install_interrupt_hooks
-    install_interrupt_hooks()   # Ctrl-C as KeyboardInterrupt, also one raised inside a weakref callback
+    gs.regions.install_interrupt_hooks()   # Ctrl-C as KeyboardInterrupt, also one raised inside a weakref callback
     parser = build_parser()
     command: str | None = None
     try:

@@ -8,6 +8,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+import gaitsynth as gs
+
 from ..plots import save_figure
 from .common import UsageError, emit_json, integer, output_dir, output_file
 from .export import controller_choice, resolve_controller
@@ -40,7 +42,7 @@ def add(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ...synthesis import biped as B
+    B = gs.biped
     if args.controller in ("speed-family", "explicit-3d"):
         raise UsageError(f"--controller must be thesis, most-robust or pareto:K on the 2D biped; got {args.controller!r}")
     if args.map_points != 5 and not args.map:

@@ -6,8 +6,6 @@ import argparse
 
 import gaitsynth as gs
 
-from ...synthesis.design import fit_step_time_slope
-from ...synthesis.pareto import optimal_controller, parse_weights
 from .common import UsageError, integer, output_dir, output_file
 
 
@@ -28,17 +26,17 @@ def controller_from(args: argparse.Namespace) -> tuple[gs.synthesis.DesignContex
         raise UsageError(f"--model must be ranger (the model with a nominal gait); got {args.model!r}")
     if args.controller not in ("thesis", "optimal"):
         raise UsageError(f"--controller must be thesis or optimal; got {args.controller!r}")
-    weights = parse_weights(getattr(args, "weights", None))
+    weights = gs.synthesis.parse_weights(getattr(args, "weights", None))
     if getattr(args, "weights", None) is not None and args.controller != "optimal":
         raise UsageError("--weights applies only to --controller optimal")
     ctx = gs.design_context(resolution=args.resolution)
     try:
-        alpha, _ = fit_step_time_slope(ctx)
+        alpha, _ = gs.synthesis.fit_step_time_slope(ctx)
     except gs.GaitsynthError as exc:
         raise UsageError(f"--resolution {args.resolution} is too coarse for the design ({exc}); "
                          "use a few dozen samples or more (default 401)") from None
     if args.controller == "thesis":
         return ctx, gs.thesis_controller(ctx, alpha), alpha
-    return ctx, optimal_controller(ctx, weights).controller, alpha
+    return ctx, gs.synthesis.optimal_controller(ctx, weights).controller, alpha
 
 

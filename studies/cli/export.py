@@ -9,7 +9,6 @@ from typing import Any
 
 import gaitsynth as gs
 
-from ...synthesis.export import describe
 from .common import UsageError, integer, output_dir
 
 CONTROLLERS = ("thesis", "pareto:K", "speed-family", "explicit-3d", "most-robust")
@@ -55,7 +54,7 @@ def add(sub: Any) -> None:
 
 def resolve_controller(args: argparse.Namespace) -> tuple[Any, dict[str, Any], str]:
     """The controller of ``--controller`` (with ``--model``, ``--resolution``, ``--noise``), the
-    keywords of :func:`describe` (the design context as ``model`` for the 2D ones) and a default
+    keywords of :func:`gs.synthesis.describe` (the design context as ``model`` for the 2D ones) and a default
     base name."""
     kind = args.controller
     model = args.model or ("ip3d" if kind == "explicit-3d" else "ranger")
@@ -89,19 +88,17 @@ def run(args: argparse.Namespace) -> int:
     if args.check and args.format != "c":
         raise UsageError("--check applies only with --format c")
     if args.check:
-        from ...regions.multistep import find_compiler
-        if find_compiler() is None:
+        if gs.cache.find_compiler() is None:
             raise UsageError("--check needs a C compiler ($CC, cc or gcc) and none was found")
     controller, kw, default = resolve_controller(args)
-    e = describe(controller, name=args.name or default, **kw)
+    e = gs.synthesis.describe(controller, name=args.name or default, **kw)
     for path in gs.export(e, Path(args.out) / e.name, format=args.format):
         print(path)
     if args.check:
         import tempfile
 
-        from ...synthesis.export import check_c
         with tempfile.TemporaryDirectory(prefix="gaitsynth-check-") as tmp:
-            res = check_c(e, tmp)
+            res = gs.synthesis.check_c(e, tmp)
         errors = ", ".join(f"{k} {v:.3g}" for k, v in res["max_error"].items())
         print(f"C vs Python on {res['inputs']} inputs: max |error| {errors}; "
               f"{'identical bits' if res['identical'] else 'not bit-identical'}; "

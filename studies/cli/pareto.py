@@ -9,8 +9,6 @@ from typing import Any
 
 import gaitsynth as gs
 
-from ...synthesis.objectives import DEFAULT_OBJECTIVES, OBJECTIVES
-from ...synthesis.pareto import METHODS
 from ..plots import save_figure
 from .common import UsageError, emit_json, integer, output_dir, output_file
 
@@ -23,9 +21,9 @@ def add(sub: Any) -> None:
     p.add_argument("--model", default="ranger", help="model with a nominal gait (ranger)")
     p.add_argument("--family", default="abs", help="abs (two slopes, eq. 6.10), pwl:K (K knots, 2..12) or abs+pushoff "
                    "(the push-off 6.12 free too)")
-    p.add_argument("--objectives", default=",".join(DEFAULT_OBJECTIVES),
-                   help=f"comma-separated, at least two of {', '.join(OBJECTIVES)}")
-    p.add_argument("--method", default="nsga2", help=f"the optimiser ({', '.join(METHODS)})")
+    p.add_argument("--objectives", default=",".join(gs.synthesis.DEFAULT_OBJECTIVES),
+                   help=f"comma-separated, at least two of {', '.join(gs.synthesis.OBJECTIVES)}")
+    p.add_argument("--method", default="nsga2", help=f"the optimiser ({', '.join(gs.synthesis.METHODS)})")
     p.add_argument("--check-samples", type=integer("--check-samples", low=0, high=200_000), default=2000,
                    help="controllers of the brute-force check (0..200000; 0: none)")
     p.add_argument("--population", type=integer("--population", low=8, high=2000), default=100,
@@ -46,8 +44,8 @@ def settings_from(args: argparse.Namespace) -> gs.synthesis.ParetoSettings:
     """The ParetoSettings of the flags (a bad value as a one-line usage error)."""
     if args.model != "ranger":
         raise UsageError(f"--model must be ranger (the model with a nominal gait); got {args.model!r}")
-    if args.method not in METHODS:
-        raise UsageError(f"--method must be one of {', '.join(METHODS)}; got {args.method!r}")
+    if args.method not in gs.synthesis.METHODS:
+        raise UsageError(f"--method must be one of {', '.join(gs.synthesis.METHODS)}; got {args.method!r}")
     rated = "guaranteed_" in args.objectives          # M/M*: the robustness limit of the model (grid engine)
     limit = gs.robust.LimitSettings(engine="grid", grid=gs.regions.GridSettings(state_points=201, control_points=(61, 41)),
                              tol=1e-3, sweep=0) if rated else None

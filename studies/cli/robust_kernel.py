@@ -10,7 +10,14 @@ from typing import Any
 import gaitsynth as gs
 
 from ..progress import Progress
-from .common import UsageError, add_model_args, emit_json, integer, model_from, number, output_file
+from .common import (
+    UsageError,
+    emit_json,
+    integer,
+    number,
+    output_file,
+)
+from .model_args import add_model_args, model_from
 
 
 def add(sub: Any) -> None:

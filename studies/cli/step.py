@@ -8,7 +8,12 @@ from typing import Any
 
 import numpy as np
 
-from .common import UsageError, add_model_args, model_from, number, output_file
+from .common import (
+    UsageError,
+    number,
+    output_file,
+)
+from .model_args import add_model_args, model_from
 from .steps_io import iter_step_records, read_steps_csv, table_lines, write_steps_json
 
 FLAGS = ("v0", "gamma0", "r", "x", "z", "s", "p", "t")

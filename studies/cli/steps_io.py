@@ -13,9 +13,10 @@ from typing import Any, TextIO
 
 import numpy as np
 
+import gaitsynth as gs
+
 from ...errors import ParameterError
 from ...io import atomic_text_writer, iter_dumps
-from ...models import Model
 
 __all__ = ["BLOCK_ROWS", "read_steps_csv", "evaluate_steps", "iter_step_records", "format_table", "table_lines",
            "write_steps_json"]
@@ -138,7 +139,7 @@ def read_steps_csv(path: str | Path, columns: tuple[str, ...], *, block_rows: in
     return np.concatenate(blocks)
 
 
-def evaluate_steps(model: Model, table: np.ndarray) -> list[dict[str, Any]]:
+def evaluate_steps(model: gs.models.Model, table: np.ndarray) -> list[dict[str, Any]]:
     """Step every row ``(state..., control...)`` of ``table`` (the model's order); one readable
     record per row: the inputs, the next state (``None`` where the step failed), the failure
     message, step time and duration."""
@@ -160,7 +161,7 @@ def evaluate_steps(model: Model, table: np.ndarray) -> list[dict[str, Any]]:
     return records
 
 
-def iter_step_records(model: Model, table: np.ndarray, *, block_rows: int = BLOCK_ROWS) -> Iterator[dict[str, Any]]:
+def iter_step_records(model: gs.models.Model, table: np.ndarray, *, block_rows: int = BLOCK_ROWS) -> Iterator[dict[str, Any]]:
     """The records of :func:`evaluate_steps`, stepped ``block_rows`` rows at a time."""
     for start in range(0, table.shape[0], block_rows):
         yield from evaluate_steps(model, table[start:start + block_rows])

@@ -92,7 +92,6 @@ def run_targets(args: argparse.Namespace) -> int:
     """``--target-range``: the (v0, v_t) plane of Ranger's regions, one C_n sequence per target."""
     import gaitsynth as gs
 
-    from ...regions.targets import parse_target_range
     if args.model != "ranger":
         raise UsageError(f"--model must be ranger with --target-range; got {args.model!r}")
     if args.controller != "thesis" or args.weights is not None:
@@ -101,7 +100,7 @@ def run_targets(args: argparse.Namespace) -> int:
     lo, hi = args.target_range
     k = args.targets if args.targets is not None else (1 if lo == hi else 11)
     try:
-        targets = parse_target_range(f"{lo!r}:{hi!r}", k)
+        targets = gs.speed.parse_target_range(f"{lo!r}:{hi!r}", k)
     except gs.GaitsynthError as exc:
         raise UsageError(f"--{exc}") from None
     if args.degree is not None and args.degree > len(targets) - 1:   # the default 2 is lowered; a given one is not

@@ -107,3 +107,27 @@ def test_a_closed_pipe_ends_quietly():
               "--p 0.05 --json - | true")           # the reader is gone long before the command writes
     done = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=120)
     assert done.returncode in (0, 141) and done.stderr.strip() == "", done.stderr   # 0: the write beat the exit
+
+
+def test_cli_modules_are_thin_and_import_only_the_facade():
+    """Each command module parses, calls ``import gaitsynth as gs`` and prints: at most 250 lines,
+    and no import of the library's internals (models/, regions/, synthesis/) past the facade."""
+    import ast
+    from pathlib import Path
+    folder = Path(__file__).resolve().parents[2] / "studies" / "cli"
+    past = []
+    for path in sorted(folder.glob("*.py")):
+        text = path.read_text(encoding="utf-8")
+        assert len(text.splitlines()) <= 250, (path.name, len(text.splitlines()))
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ImportFrom):
+                module = node.module or ""
+                inside = (node.level == 3 and module.split(".")[0] in ("models", "regions", "synthesis")) or \
+                    (node.level == 0 and module.split(".")[:2] in (["gaitsynth", "models"], ["gaitsynth", "regions"],
+                                                                   ["gaitsynth", "synthesis"]))
+                if inside:
+                    past.append(f"{path.name}:{node.lineno} {module}")
+            elif isinstance(node, ast.Import):
+                past += [f"{path.name}:{node.lineno} {a.name}" for a in node.names
+                         if a.name.startswith(("gaitsynth.models", "gaitsynth.regions", "gaitsynth.synthesis"))]
+    assert past == []

@@ -12,6 +12,8 @@ from gaitsynth.regions.status import SolverStatus
 from gaitsynth.studies.cli import main
 from gaitsynth.synthesis.mpc import MPC, MPCSettings, run_closed_loop, within_target, wrap
 
+import gaitsynth as gs
+
 MODEL = IP3D()
 INTERPRETED = MPCSettings(compiled=False)   # no C build in the unit tests
 
@@ -329,6 +331,7 @@ def test_regions_command_switches_the_bounds_off(capsys):
 def test_compiled_without_a_compiler_is_a_usage_error(argv, monkeypatch, capsys):
     from gaitsynth.regions import multistep
     monkeypatch.setattr(multistep, "find_compiler", lambda: None)
+    monkeypatch.setattr(gs.cache, "find_compiler", lambda: None)   # as the command sees it
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert "--compiled needs a C compiler" in err and len(err.splitlines()) == 1
