@@ -5,7 +5,7 @@ from .api import as_target, controllable, plane_regions, strict, viable
 from .convergence import SequenceLimit, paired_limits
 from .grid import GridSettings, TransitionTable, grid_sequence
 from .measures import extended_area_ratios, two_step_ratio, viable_not_controllable
-from .nlp import BoundaryNLP, NLPSettings, install_interrupt_hooks, verify_region
+from .nlp import BoundaryNLP, NLPSettings, SolverLog, install_interrupt_hooks, verify_region
 from .one_step import MAX_STATE_RANGE, make_domain
 from .parameters import ParameterRegions, parameter_regions, parse_axis
 from .plotting import sequence_figure, state_label
@@ -27,7 +27,7 @@ from .status import SolverStatus
 
 __all__ = [
     "GridSettings", "TransitionTable", "grid_sequence", "extended_area_ratios", "two_step_ratio",
-    "viable_not_controllable", "BoundaryNLP", "NLPSettings", "verify_region", "RegionEngine",
+    "viable_not_controllable", "BoundaryNLP", "NLPSettings", "SolverLog", "verify_region", "RegionEngine",
     "RegionSequence", "RegionSettings", "controllable_sequence", "strict_sequence",
     "viable_sequence", "ExtendedRegion", "GridSet", "IntervalSet", "SurfaceRegion",
     "controllable", "viable", "strict", "plane_regions", "as_target", "SequenceLimit", "ProbeSettings",

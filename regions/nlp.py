@@ -34,7 +34,7 @@ import functools
 import signal
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import casadi as ca
@@ -118,6 +118,33 @@ class SolverLog:
             self.second_start_failures += self.failures - failures + self.infeasible - infeasible
             self.failures, self.infeasible = failures, infeasible
             del self.failed_points[points:]
+
+    COUNTS = ("nlp_solves", "failures", "infeasible", "hull_fallbacks", "swept", "sweep_fallbacks",
+              "second_start_failures")
+    """The integer counters (summed by :meth:`__add__`)."""
+
+    def __add__(self, other: SolverLog) -> SolverLog:
+        """The account of both: counters, seconds and statuses summed, failed points in order.
+
+        Examples
+        --------
+        >>> a, b = SolverLog(nlp_solves=3, failures=1), SolverLog(nlp_solves=2, seconds=0.5)
+        >>> (a + b).nlp_solves, (a + b).failures, (a + b).seconds
+        (5, 1, 0.5)
+        """
+        if not isinstance(other, SolverLog):
+            return NotImplemented
+        return SolverLog(**{k: getattr(self, k) + getattr(other, k) for k in self.COUNTS},
+                         seconds=self.seconds + other.seconds, statuses=self.statuses + other.statuses,
+                         failed_points=[*self.failed_points, *other.failed_points])
+
+    @classmethod
+    def from_summary(cls, summary: Mapping[str, Any]) -> SolverLog:
+        """The log a :meth:`summary` (a region sequence's ``log``) was made from; keys it does not
+        have count 0, keys that are no solver counts (a probe's verdict) are left out."""
+        return cls(**{k: int(summary.get(k, 0)) for k in cls.COUNTS}, seconds=float(summary.get("seconds", 0.0)),
+                   statuses=collections.Counter(summary.get("statuses", {})),
+                   failed_points=list(summary.get("failed_points", [])))
 
     def summary(self) -> dict[str, Any]:
         return {"nlp_solves": self.nlp_solves, "failures": self.failures,

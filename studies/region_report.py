@@ -43,21 +43,10 @@ class RegionsRun:
 
     def solver(self) -> dict[str, Any]:
         """The solver statistics of all sequences together."""
-        out: dict[str, Any] = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "hull_fallbacks": 0,
-                               "swept": 0, "sweep_fallbacks": 0, "second_start_failures": 0, "seconds": 0.0,
-                               "statuses": {},
-                               "failed_points": []}
+        total = gs.regions.SolverLog()
         for seq in self.sequences:
-            log = seq.log
-            for k in ("nlp_solves", "failures", "infeasible", "hull_fallbacks", "swept", "sweep_fallbacks",
-                      "second_start_failures", "seconds"):
-                out[k] += log.get(k, 0)
-            for k, v in log.get("statuses", {}).items():
-                out["statuses"][k] = out["statuses"].get(k, 0) + v
-            out["failed_points"] += log.get("failed_points", [])
-        out["seconds"] = round(out["seconds"], 4)
-        out["failed_points"] = out["failed_points"][:50]
-        return out
+            total = total + gs.regions.SolverLog.from_summary(seq.log)
+        return total.summary()
 
 
 def _sets_json(seq: gs.regions.RegionSequence, start: int, limit: gs.regions.SequenceLimit | None = None) -> dict[str, Any]:

@@ -166,11 +166,10 @@ class _Runner:
         return len({r.model for r in self._done} | {model for model, _ in self.engines})
 
     def totals(self) -> dict[str, int]:
-        out = {"nlp_solves": 0, "failures": 0, "infeasible": 0, "hull_fallbacks": 0}
+        total = SolverLog()
         for log in [*self.logs, *(e.log for e in self.engines.values())]:
-            for k in out:
-                out[k] += getattr(log, k)
-        return out
+            total = total + log
+        return {k: getattr(total, k) for k in ("nlp_solves", "failures", "infeasible", "hull_fallbacks")}
 
 
 LIP = LIP2D(l_max=1.2)

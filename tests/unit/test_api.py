@@ -186,3 +186,14 @@ def test_the_facade_is_short_and_its_namespaces_resolve():
         assert isinstance(module, types.ModuleType) and module.__doc__, ns
         missing = [n for n in module.__all__ if not hasattr(module, n)]
         assert missing == [], (ns, missing)
+
+
+def test_solver_logs_add_and_round_trip_their_summary():
+    import gaitsynth as gs
+    Log = gs.regions.SolverLog
+    seq = gs.controllable(gs.IP2D(), 0.3, n_max=2, resolution=21)
+    log = Log.from_summary(seq.log)
+    assert log.summary() == {k: v for k, v in seq.log.items() if k in log.summary()}
+    twice = log + log
+    assert twice.nlp_solves == 2 * log.nlp_solves and twice.statuses == log.statuses + log.statuses
+    assert (Log() + log).summary() == log.summary()
