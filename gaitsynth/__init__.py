@@ -39,6 +39,7 @@ from .models import IP2D, IP3D, LIP2D, LIPCapture, SimplestWalker, step_model
 from .models.noise import Noise
 from .models.ranger import ranger_model as _ranger_model
 from .regions.api import controllable, plane_regions, strict, viable
+from .regions.batch import compute_many
 from .results import load, same
 from .synthesis import biped  # the MuJoCo biped (gs.biped.walk, ...; needs the extra [sim] when run)
 from .synthesis.design import controller_metrics, design_context, thesis_controller
@@ -117,7 +118,7 @@ __all__ = [
     # models (more in gs.models)
     "IP2D", "LIP2D", "IP3D", "LIPCapture", "SimplestWalker", "ranger", "step_model", "Noise",
     # regions (more in gs.regions)
-    "controllable", "viable", "strict", "plane_regions",
+    "controllable", "viable", "strict", "plane_regions", "compute_many",
     # controllers (more in gs.synthesis)
     "design_context", "thesis_controller", "controller_metrics", "simulate", "pareto_front", "export",
     # results and the thesis studies

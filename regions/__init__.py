@@ -2,6 +2,7 @@
 viable, controllable, strict and extended regions (thesis Ch. 2, Sec. 2.7)."""
 
 from .api import as_target, controllable, plane_regions, strict, viable
+from .batch import RegionRequest, compute_many, start_many
 from .convergence import SequenceLimit, paired_limits
 from .grid import GridSettings, TransitionTable, grid_sequence
 from .measures import extended_area_ratios, two_step_ratio, viable_not_controllable
@@ -32,6 +33,7 @@ __all__ = [
     "viable_sequence", "ExtendedRegion", "GridSet", "IntervalSet", "SurfaceRegion",
     "controllable", "viable", "strict", "plane_regions", "as_target", "SequenceLimit", "ProbeSettings",
     "SolverStatus", "ParameterRegions", "parameter_regions",
+    "RegionRequest", "compute_many", "start_many",
     "paired_limits", "install_interrupt_hooks", "MAX_STATE_RANGE", "make_domain", "parse_axis", "sequence_figure",
     "state_label", "AUTO_N_MAX", "AUTO_SOLVE_BUDGET", "auto_steps", "check_target",
 ]

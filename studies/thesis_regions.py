@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
@@ -28,6 +27,7 @@ from ..regions import (
     two_step_ratio,
     viable_not_controllable,
 )
+from ..regions.batch import RegionRequest, start_many
 from ..regions.capture3d import capture_areas_grid, capture_regions_3d
 from ..regions.grid import grid_sequence, target_mask
 from ..regions.nlp import SolverLog
@@ -80,16 +80,6 @@ class _Request:
                 + (f" ({', '.join(extra)})" if extra else ""))
 
 
-def _compute(request: _Request, settings: RegionSettings) -> tuple[RegionSequence, SolverLog]:
-    """A sequence on an engine of its own (in whichever process runs it) and that engine's log."""
-    engine = RegionEngine(request.model, settings)
-    if request.kind == "controllable":
-        seq = engine.controllable(IntervalSet.point(float(request.target)))  # type: ignore[arg-type]
-    else:
-        seq = engine.viable()
-    return seq, engine.log
-
-
 class _Runner:
     """Computes each sequence the study needs once (the same request twice is one computation)
     and reports progress.  With an executor, the study's :func:`_plan` is sent to it up front,
@@ -118,15 +108,17 @@ class _Runner:
         return dataclasses.replace(request, n_max=None if request.n_max == self.s.n_max else request.n_max,
                                    resolution=None if request.resolution == self.s.resolution else request.resolution)
 
+    def library_request(self, request: _Request) -> RegionRequest:
+        """The request as the library's batch API takes it (the study's settings filled in)."""
+        return RegionRequest(kind=request.kind, model=request.model, target=request.target,  # type: ignore[arg-type]
+                             settings=self.settings(request))
+
     def plan(self, requests: list[_Request]) -> None:
         """The sequences the sections will ask for (sent to the executor, if any, in this order)."""
-        for request in map(self._normal, requests):
-            if request in self._planned:
-                continue
-            self._planned.add(request)
-            if self.executor is not None:
-                self._futures[request] = self.executor.submit(
-                    work.counted, functools.partial(_compute, request, self.settings(request)))
+        fresh = [r for r in dict.fromkeys(map(self._normal, requests)) if r not in self._planned]
+        self._planned.update(fresh)
+        started = start_many([self.library_request(r) for r in fresh], self.executor)
+        self._futures.update({r: started[self.library_request(r)] for r in fresh if self.library_request(r) in started})
 
     def sequence(self, request: _Request) -> RegionSequence:
         request = self._normal(request)
@@ -136,7 +128,7 @@ class _Runner:
         if request not in self._planned:
             self.unplanned.append(request.label())
         future = self._futures.pop(request, None)
-        seq, log = work.collect(future.result()) if future is not None else _compute(request, self.settings(request))
+        seq, log = work.collect(future.result()) if future is not None else self.library_request(request).compute()
         self.logs.append(log)
         self._done[request] = self.checked(seq, request.label())
         return seq

@@ -41,3 +41,13 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
     assert (tmp_path / "site" / "api" / "mpc" / "index.html").is_file()
     cli = (tmp_path / "site" / "cli" / "index.html").read_text(encoding="utf-8")
     assert "gaitsynth regions" in cli and "--n-max" in cli      # generated from the parsers
+
+
+def test_the_api_pages_list_every_public_name():
+    import gaitsynth as gs
+    namespaces = ["models", "regions", "synthesis", "mpc", "speed", "stones", "capture", "robust", "cache", "walker", "biped"]
+    pages = {"index": [n for n in gs.__all__ if n not in namespaces and n != "__version__"]}
+    pages.update({ns: list(getattr(gs, ns).__all__) for ns in namespaces})
+    for page, names in pages.items():
+        listed = re.findall(r"^        - (\w+)$", (ROOT / "docs" / "api" / f"{page}.md").read_text(), flags=re.M)
+        assert listed == names, page

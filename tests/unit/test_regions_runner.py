@@ -2,8 +2,10 @@
 serial sequences, and a request outside the plan is listed."""
 
 import concurrent.futures as cf
+import dataclasses
 
 import numpy as np
+import pytest
 from gaitsynth.models import IP2D
 from gaitsynth.studies.thesis_regions import RegionsStudySettings, _Request, _Runner
 
@@ -44,3 +46,25 @@ def test_a_plan_through_a_process_pool_gives_the_serial_sequences():
                 np.testing.assert_array_equal(ex.bands, ey.bands)
     assert len(got[1].sets) <= 3          # the request's own n_max
     assert pooled.totals() == serial.totals() and pooled.unplanned == []
+
+
+def test_compute_many_computes_each_request_once_and_matches_a_direct_call():
+    import gaitsynth as gs
+    s = gs.regions.RegionSettings(resolution=21, n_max=3)
+    c = gs.regions.RegionRequest(kind="controllable", model=gs.IP2D(), target=0.3, settings=s)
+    v = gs.regions.RegionRequest(kind="viable", model=gs.IP2D(), settings=s)
+    def untimed(seq):   # the same computation, apart from its timings
+        probe = {k: x for k, x in seq.log["probe"].items() if k != "seconds"}
+        return dataclasses.replace(seq, log={**{k: x for k, x in seq.log.items() if "seconds" not in k}, "probe": probe})
+
+    a, b, w = gs.compute_many([c, c, v])
+    assert a is b
+    direct = gs.controllable(gs.IP2D(), 0.3, resolution=21, n_max=3)
+    assert gs.same(untimed(a), untimed(direct))
+    with cf.ProcessPoolExecutor(2) as pool:   # CasADi's solvers are not for threads
+        a2, w2 = gs.compute_many([c, v], pool)
+    assert gs.same(untimed(a2), untimed(a)) and gs.same(untimed(w2), untimed(w))
+    with pytest.raises(ValueError, match="target"):
+        gs.regions.RegionRequest(kind="viable", model=gs.IP2D(), target=0.3)
+    with pytest.raises(gs.ParameterError, match="kind"):
+        gs.regions.RegionRequest(kind="robust", model=gs.IP2D(), target=0.3)
