@@ -304,7 +304,7 @@ def _fig_d2(ctx: DesignContext, n: int) -> tuple[Any, float]:
 
 def _stats_figure(ctx: DesignContext, ctl: Controller, kind: str, levels: np.ndarray, steps: int,
                   s: RobustnessSettings, title: str) -> Any:
-    r = simulate(ctx.model, ctl, ctx.gait, steps=steps, seed=0, negative_pushoff=s.negative_pushoff,
+    r = simulate(ctx.model, ctl, ctx.gait, steps=steps, seed=0, pushoff=s.pushoff,
                  **cast(dict[str, Any], {f"m_{kind}": levels}))
     fig, ax = plt.subplots(figsize=(6.2, 4.2), constrained_layout=True)
     ok = ~r.failed
@@ -484,7 +484,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     def tolerable(v0: float, kind: str, hi: float) -> float:
         def runf(mm: np.ndarray) -> np.ndarray:              # mm: (candidates,), the K runs each
             res = simulate(ctx.model, ctl, ctx.gait, steps=10, v_init=np.full((K,) + mm.shape, v0),
-                           perturb_first=False, seed=7, negative_pushoff=s.negative_pushoff, repeats=mm.shape[-1],
+                           perturb_first=False, seed=7, pushoff=s.pushoff, repeats=mm.shape[-1],
                            tcot=False,
                            **cast(dict[str, Any], {f"m_{kind}": np.broadcast_to(mm, (K,) + mm.shape)}))
             return np.asarray(~res.failed.any(axis=0))
@@ -493,8 +493,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     mx_001, mx_07 = tolerable(0.01, "x", 0.2), tolerable(0.7, "x", 0.2)
     rec_levels = {(v0, kind): tolerable(v0, kind, 0.3) for v0 in (0.01, 0.7) for kind in ("v", "p")}
     progress("negative push-offs counted as failures")
-    s_fail = dataclasses.replace(s, negative_pushoff="fail")
-    mp_fail = float(threshold(survival(ctx, ctl, steps=s_fail.steps, seeds=s_fail.seeds, negative_pushoff="fail",
+    s_fail = dataclasses.replace(s, pushoff="fail")
+    mp_fail = float(threshold(survival(ctx, ctl, steps=s_fail.steps, seeds=s_fail.seeds, pushoff="fail",
                                         candidates=True, m_p=None), 0.0, 0.2, tol=s.tol, depth=THRESHOLD_DEPTH))
 
     g = ctx.gait

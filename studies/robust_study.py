@@ -74,7 +74,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     simulated_job: dict[PushoffRule, str] = {r: f"thesis controller: simulated thresholds ({r})" for r in ("clip", "fail")}
     for each_rule, label in simulated_job.items():   # the kinds of one rule in one bisection (each kind's value alone)
         kinds = tuple(kind for kind, r in KINDS if r == each_rule)
-        jobs.append((label, functools.partial(gs.robust.simulated_thresholds, ctx, ctl, kinds, negative_pushoff=each_rule,
+        jobs.append((label, functools.partial(gs.robust.simulated_thresholds, ctx, ctl, kinds, pushoff=each_rule,
                                               steps=steps, seeds=seeds)))
     results = dict(zip([label for label, _ in jobs],
                        work.run_jobs(executor, [job for _, job in jobs],

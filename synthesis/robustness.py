@@ -14,7 +14,7 @@ from ..errors import ParameterError, check_int
 from ..results import Result
 from .controllers import Controller
 from .design import DesignContext
-from .simulate import THRESHOLD_DEPTH, NegativePushoff, simulate, threshold, tolerance_surface
+from .simulate import THRESHOLD_DEPTH, PushoffRule, simulate, threshold, tolerance_surface
 
 __all__ = ["NOISE_BRACKETS", "RobustnessSettings", "Robustness", "survival", "simulated_threshold",
            "simulated_thresholds", "simulated_thresholds_of", "robustness"]
@@ -33,16 +33,16 @@ class RobustnessSettings:
     steps: int = 10_000
     seeds: int = 3
     surface_points: int = 10
-    negative_pushoff: NegativePushoff = "clip"
+    pushoff: PushoffRule = "clip"
     tol: float = 2e-4
     per_seed: bool = False
 
     def __post_init__(self) -> None:
         for name, low in (("steps", 1), ("seeds", 1), ("surface_points", 2)):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low))
-        if self.negative_pushoff not in ("clip", "fail"):
-            raise ParameterError(f"negative_pushoff must be clip or fail, got {self.negative_pushoff!r}",
-                                 parameter='negative_pushoff', allowed='clip or fail')
+        if self.pushoff not in ("clip", "fail"):
+            raise ParameterError(f"pushoff must be clip or fail, got {self.pushoff!r}",
+                                 parameter='pushoff', allowed='clip or fail')
         if not (self.tol > 0):
             raise ParameterError(f"tol must be > 0, got {self.tol!r}", parameter='tol', allowed='> 0')
 
@@ -77,7 +77,7 @@ class Robustness(Result):
 
 
 def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: int | Sequence[int],
-             negative_pushoff: NegativePushoff = "clip", candidates: bool = False, **levels: Any
+             pushoff: PushoffRule = "clip", candidates: bool = False, **levels: Any
              ) -> Callable[[np.ndarray], np.ndarray]:
     """The predicate "all runs of ``steps`` steps survive" (one run per seed: ``range(seeds)``
     or the given seeds, simulated together) as a function of the noise level array ``m``;
@@ -91,14 +91,14 @@ def survival(ctx: DesignContext, controller: Controller, *, steps: int, seeds: i
         fixed = (lambda v: np.asarray(v, float)[..., None]) if candidates else (lambda v: np.asarray(v, float))
         kw: dict[str, Any] = {k: (m if v is None else fixed(v))[None] for k, v in levels.items()}
         failed = simulate(ctx.model, controller, ctx.gait, steps=steps, seed=seed_list,
-                          negative_pushoff=negative_pushoff, repeats=m.shape[-1] if candidates else 1,
+                          pushoff=pushoff, repeats=m.shape[-1] if candidates else 1,
                           tcot=False, **kw).failed
         return ~np.any(failed, axis=0).reshape(m.shape)
     return run
 
 
 def simulated_threshold(ctx: DesignContext, controller: Controller, kind: str, *, steps: int = 10_000,
-                        seeds: int | Sequence[int] = 3, negative_pushoff: NegativePushoff = "clip",
+                        seeds: int | Sequence[int] = 3, pushoff: PushoffRule = "clip",
                         tol: float = 2e-4) -> float:
     """M_v, M_x or M_p of Sec. 6.3: the largest level m of one noise kind for which every run of
     ``steps`` steps with noise ±m of random sign (eq. 6.15) survives, by bisection.
@@ -115,7 +115,7 @@ def simulated_threshold(ctx: DesignContext, controller: Controller, kind: str, *
         Steps per run.
     seeds : int or sequence of int
         Runs per level (``range(seeds)`` or the given seeds).
-    negative_pushoff : {"clip", "fail"}
+    pushoff : {"clip", "fail"}
         The rule for a noisy push-off below zero.
     tol : float
         Bisection tolerance.
@@ -131,12 +131,12 @@ def simulated_threshold(ctx: DesignContext, controller: Controller, kind: str, *
     """
     if kind not in NOISE_BRACKETS:
         raise ParameterError(f"kind must be one of v, x, p; got {kind!r}", parameter='kind', allowed='one of v, x, p')
-    return simulated_thresholds(ctx, controller, (kind,), steps=steps, seeds=seeds, negative_pushoff=negative_pushoff,
+    return simulated_thresholds(ctx, controller, (kind,), steps=steps, seeds=seeds, pushoff=pushoff,
                                 tol=tol)[kind]
 
 
 def simulated_thresholds(ctx: DesignContext, controller: Controller, kinds: Sequence[str] = tuple(NOISE_BRACKETS), *,
-                         steps: int = 10_000, seeds: int | Sequence[int] = 3, negative_pushoff: NegativePushoff = "clip",
+                         steps: int = 10_000, seeds: int | Sequence[int] = 3, pushoff: PushoffRule = "clip",
                          tol: float = 2e-4) -> dict[str, float]:
     """:func:`simulated_threshold` of several noise kinds by one bisection: every level of the
     search runs all kinds and seeds in one vectorised batch, each run drawing the signs of its
@@ -150,7 +150,7 @@ def simulated_thresholds(ctx: DesignContext, controller: Controller, kinds: Sequ
         The controller in the loop.
     kinds : sequence of {"v", "x", "p"}
         The noise kinds (default all three).
-    steps, seeds, negative_pushoff, tol
+    steps, seeds, pushoff, tol
         As for :func:`simulated_threshold`.
 
     Returns
@@ -159,12 +159,12 @@ def simulated_thresholds(ctx: DesignContext, controller: Controller, kinds: Sequ
         M of each kind.
     """
     return simulated_thresholds_of(ctx, [controller], kinds, steps=steps, seeds=seeds,
-                                   negative_pushoff=negative_pushoff, tol=tol)[0]
+                                   pushoff=pushoff, tol=tol)[0]
 
 
 def simulated_thresholds_of(ctx: DesignContext, controllers: Sequence[Controller],
                             kinds: Sequence[str] = tuple(NOISE_BRACKETS), *, steps: int = 10_000,
-                            seeds: int | Sequence[int] = 3, negative_pushoff: NegativePushoff = "clip",
+                            seeds: int | Sequence[int] = 3, pushoff: PushoffRule = "clip",
                             tol: float = 2e-4) -> list[dict[str, float]]:
     """:func:`simulated_thresholds` of several controllers by one bisection (their runs in the
     same batches: a few large simulations instead of many small ones, whose cost is mostly
@@ -176,7 +176,7 @@ def simulated_thresholds_of(ctx: DesignContext, controllers: Sequence[Controller
         Model and nominal gait.
     controllers : sequence of Controller
         The controllers (at least one).
-    kinds, steps, seeds, negative_pushoff, tol
+    kinds, steps, seeds, pushoff, tol
         As for :func:`simulated_thresholds`.
 
     Returns
@@ -196,12 +196,12 @@ def simulated_thresholds_of(ctx: DesignContext, controllers: Sequence[Controller
         raise ParameterError("controllers must be a sequence of at least one controller",
                              parameter='controllers', allowed='a sequence of at least one controller')
     seed_list = list(range(seeds) if isinstance(seeds, int) else seeds)
-    M = _thresholds(ctx, controllers, kinds, [seed_list], steps=steps, negative_pushoff=negative_pushoff, tol=tol)
+    M = _thresholds(ctx, controllers, kinds, [seed_list], steps=steps, pushoff=pushoff, tol=tol)
     return [{k: float(v) for k, v in zip(kinds, Mc[:, 0])} for Mc in M]
 
 
 def _thresholds(ctx: DesignContext, controllers: Sequence[Controller], kinds: Sequence[str],
-                groups: Sequence[Sequence[int]], *, steps: int, negative_pushoff: NegativePushoff,
+                groups: Sequence[Sequence[int]], *, steps: int, pushoff: PushoffRule,
                 tol: float) -> np.ndarray:
     """M of each controller, kind and group of seeds (axes in that order; the largest level at
     which all of the group's runs survive), all in one bisection: every batch runs every
@@ -216,7 +216,7 @@ def _thresholds(ctx: DesignContext, controllers: Sequence[Controller], kinds: Se
         levels = on[None, :, None, None, :] * m[:, :, owner, :, None]   # (controllers, kinds, runs, candidates, 3)
         assign = np.repeat(np.arange(n_ctl), n_kinds * len(seeds))[:, None]   # each run's controller
         failed = simulate(ctx.model, list(controllers), ctx.gait, steps=steps,
-                          seed=seeds * (n_kinds * n_ctl), negative_pushoff=negative_pushoff,
+                          seed=seeds * (n_kinds * n_ctl), pushoff=pushoff,
                           m_v=levels[..., 0].reshape(-1, reps), m_x=levels[..., 1].reshape(-1, reps),
                           m_p=levels[..., 2].reshape(-1, reps), repeats=reps, tcot=False,
                           assign=assign).failed.reshape(n_ctl, n_kinds, len(seeds), reps)
@@ -253,14 +253,14 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
     kinds = tuple(NOISE_BRACKETS)
     seed_list = list(range(s.seeds))
     groups = [seed_list] + ([[seed] for seed in seed_list] if s.per_seed else [])
-    M = _thresholds(ctx, [controller], kinds, groups, steps=s.steps, negative_pushoff=s.negative_pushoff, tol=s.tol)[0]
+    M = _thresholds(ctx, [controller], kinds, groups, steps=s.steps, pushoff=s.pushoff, tol=s.tol)[0]
     out = {kind: float(M[i, 0]) for i, kind in enumerate(kinds)}
     if s.per_seed:
         spread = {kind: tuple(float(x) for x in M[i, 1:]) for i, kind in enumerate(kinds)}
     # just above each threshold: 8 runs of seed 0 per kind (one generator each, as alone)
     above = np.broadcast_to((np.eye(len(kinds)) * (M[:, 0] + 4 * s.tol)[:, None])[:, :, None], (len(kinds), 3, 8))
     runs = simulate(ctx.model, controller, ctx.gait, steps=s.steps, seed=[0] * len(kinds),
-                    negative_pushoff=s.negative_pushoff, m_v=above[:, 0], m_x=above[:, 1], m_p=above[:, 2],
+                    pushoff=s.pushoff, m_v=above[:, 0], m_x=above[:, 1], m_p=above[:, 2],
                     tcot=False)
     for i, kind in enumerate(kinds):
         found, counts = np.unique(runs.reason[i][runs.failed[i]].astype(str), return_counts=True)
@@ -270,7 +270,7 @@ def robustness(ctx: DesignContext, controller: Controller, settings: RobustnessS
     mv = np.linspace(0, out["v"], n)
     mx = np.linspace(0, out["x"], n)
     surf = tolerance_surface(ctx.model, controller, ctx.gait, mv, mx, steps=s.steps, seeds=s.seeds,
-                             p_hi=1.5 * out["p"] + 1e-3, negative_pushoff=s.negative_pushoff, tol=s.tol)
+                             p_hi=1.5 * out["p"] + 1e-3, pushoff=s.pushoff, tol=s.tol)
     MV, MX = np.meshgrid(mv, mx, indexing="ij")
     return Robustness(M_v=out["v"], M_x=out["x"], M_p=out["p"], failure_modes=modes,
                       surface=np.c_[MV.ravel(), MX.ravel(), surf.ravel()], settings=s, per_seed=spread)

@@ -16,10 +16,10 @@ from ..results import Result
 from .controllers import Controller
 from .objectives import TCOTConstants, step_energy
 
-__all__ = ["SimulationResult", "simulate", "threshold", "tolerance_surface", "basin", "NegativePushoff",
+__all__ = ["SimulationResult", "simulate", "threshold", "tolerance_surface", "basin", "PushoffRule",
            "NEGATIVE_VELOCITY", "THRESHOLD_DEPTH"]
 
-NegativePushoff = Literal["clip", "fail"]
+PushoffRule = Literal["clip", "fail"]
 THRESHOLD_DEPTH = 3
 """Bisection rounds per batch of closed-loop runs in the noise thresholds (:func:`threshold`'s
 ``depth``: 7 levels per batch, a third of the batches of plain bisection, the same result)."""
@@ -64,7 +64,7 @@ class SimulationResult(Result):
 
 def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: NominalGait, *, steps: int,
              m_v: Any = 0.0, m_x: Any = 0.0, m_p: Any = 0.0, v_init: Any = None,
-             seed: int | Sequence[int] = 0, negative_pushoff: NegativePushoff = "clip",
+             seed: int | Sequence[int] = 0, pushoff: PushoffRule = "clip",
              perturb_first: bool = True, keep_history: bool = False,
              constants: TCOTConstants | None = None, repeats: int = 1, tcot: bool = True,
              assign: Any = None) -> SimulationResult:
@@ -72,7 +72,7 @@ def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: N
 
     At every midstance (the first too unless ``perturb_first`` is False) θ̃0 = θ0 + μ_v, then
     x = u_x(θ̃0) + μ_x and p = u_p(θ̃0) + μ_p with μ = ±m of random sign (6.15).  A noisy push-off
-    below zero is clipped to zero by default (an actuator cannot pull); ``negative_pushoff="fail"``
+    below zero is clipped to zero by default (an actuator cannot pull); ``pushoff="fail"``
     counts it as a failure instead.  Failed runs stop; their reason is the model's failure message
     or a negative perturbed velocity.
 
@@ -96,7 +96,7 @@ def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: N
         Seed of the random signs.  With a sequence of k seeds the batch's leading axis is the
         seeds' (the levels' broadcast shape must lead with k or 1): the runs of block j draw
         their signs from seed j exactly as they would in a call with ``seed`` j alone.
-    negative_pushoff : {"clip", "fail"}
+    pushoff : {"clip", "fail"}
         What a noisy push-off below zero does.
     perturb_first : bool
         Whether the first midstance is perturbed too.
@@ -123,7 +123,7 @@ def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: N
     Raises
     ------
     ParameterError
-        For steps that is not an integer >= 1, a flag that is not a bool, an unknown ``negative_pushoff``, no seeds, levels whose leading axis
+        For steps that is not an integer >= 1, a flag that is not a bool, an unknown ``pushoff``, no seeds, levels whose leading axis
         does not match the seeds, or a last axis that is not ``repeats`` long (with several
         seeds and ``repeats`` > 1 the levels need both axes); a sequence of controllers without
         ``assign`` (or ``assign`` without one), or an index out of its range.
@@ -131,9 +131,9 @@ def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: N
     steps = check_int("steps", steps, 1)
     check_flags(perturb_first=perturb_first, keep_history=keep_history, tcot=tcot)
     repeats = check_int("repeats", repeats, 1)
-    if negative_pushoff not in ("clip", "fail"):
-        raise ParameterError(f"negative_pushoff must be 'clip' or 'fail', got {negative_pushoff!r}",
-                             parameter='negative_pushoff', allowed="'clip' or 'fail'")
+    if pushoff not in ("clip", "fail"):
+        raise ParameterError(f"pushoff must be 'clip' or 'fail', got {pushoff!r}",
+                             parameter='pushoff', allowed="'clip' or 'fail'")
     given = [np.asarray(m, float) for m in (m_v, m_x, m_p)] + ([] if v_init is None else [np.asarray(v_init, float)])
     rngs, given = _seed_streams(seed, given)
     shape = given[0].shape
@@ -181,7 +181,7 @@ def simulate(model: IP2D, controller: Controller | Sequence[Controller], gait: N
         x_cmd, p_cmd = commands(vt, idx)
         x = x_cmd + sign[1, idx] * mx[idx]
         p = p_cmd + sign[2, idx] * mp[idx]
-        if negative_pushoff == "clip":
+        if pushoff == "clip":
             p = np.maximum(p, 0.0)
         res = model.step(vt[idx, None], np.column_stack((x, p)), timing=tcot)
         bad = ~res.ok
@@ -354,7 +354,7 @@ def _midpoint_tree(a: np.ndarray, b: np.ndarray, depth: int) -> np.ndarray:
 
 def tolerance_surface(model: IP2D, controller: Controller, gait: NominalGait, m_v: np.ndarray,
                       m_x: np.ndarray, *, steps: int, seeds: int, p_hi: float,
-                      negative_pushoff: NegativePushoff = "clip", tol: float = 2e-4) -> np.ndarray:
+                      pushoff: PushoffRule = "clip", tol: float = 2e-4) -> np.ndarray:
     """For each (m_v, m_x) pair the largest m_p with all ``seeds`` runs of ``steps`` steps
     surviving (Fig. 6.8); one bisection over the whole grid at once.  NaN where even m_p = 0
     fails."""
@@ -362,7 +362,7 @@ def tolerance_surface(model: IP2D, controller: Controller, gait: NominalGait, m_
 
     def survive(mp: np.ndarray) -> np.ndarray:          # mp: (m_v, m_x, candidates)
         failed = simulate(model, controller, gait, steps=steps, m_v=MV[None, ..., None], m_x=MX[None, ..., None],
-                          m_p=mp[None], seed=range(seeds), negative_pushoff=negative_pushoff,
+                          m_p=mp[None], seed=range(seeds), pushoff=pushoff,
                           repeats=mp.shape[-1], tcot=False).failed
         return ~np.any(failed, axis=0).reshape(mp.shape)
 

@@ -29,7 +29,7 @@ def add(sub: Any) -> None:
                        "the most robust controller of the thesis family (tuned for the guaranteed tolerance).")
     add_model_args(p)
     p.add_argument("--noise", required=True, choices=("v", "x", "p"), help="the noise kind: v, x or p")
-    p.add_argument("--pushoff-rule", choices=("clip", "fail"), default="clip",
+    p.add_argument("--pushoff", choices=("clip", "fail"), default="clip",
                    help="a noisy push-off below zero: clipped to 0 or a failure")
     p.add_argument("--m", type=number("--m", low=0, allow_inf=False),
                    help="noise bound of the reported kernel (default M*/2)")
@@ -75,29 +75,29 @@ def run(args: argparse.Namespace) -> int:
     expected = 4 + 2 * math.ceil(math.log2(0.5 / args.tol)) + settings.sweep
     with Progress(f"kernels K(m_{args.noise})", expected, enabled=None if not quiet else False) as bar:
         done = iter(range(1, 10_000))
-        limit = gs.robust.robustness_limit(model, args.noise, nominal=nominal, pushoff=args.pushoff_rule, settings=settings,
+        limit = gs.robust.robustness_limit(model, args.noise, nominal=nominal, pushoff=args.pushoff, settings=settings,
                                     progress=lambda _: bar.update(min(next(done), expected)))
         bar.update(expected)
     m = limit.M_star / 2 if args.m is None else args.m
-    kernel = gs.viable(model, noise=gs.Noise.of(args.noise, m, pushoff=args.pushoff_rule), engine=args.engine,
+    kernel = gs.viable(model, noise=gs.Noise.of(args.noise, m, pushoff=args.pushoff), engine=args.engine,
                        resolution=args.resolution, controls=model.control_names[:1])
     controllers = []
     if ctx is not None and nominal is not None and ctl is not None:
         try:
-            g = gs.robust.guaranteed_tolerance(model, ctl, args.noise, nominal, pushoff=args.pushoff_rule)
-            best = gs.robust.most_robust_controller(ctx, args.noise, pushoff=args.pushoff_rule)
+            g = gs.robust.guaranteed_tolerance(model, ctl, args.noise, nominal, pushoff=args.pushoff)
+            best = gs.robust.most_robust_controller(ctx, args.noise, pushoff=args.pushoff)
         except gs.GaitsynthError as exc:   # M* stands on its own; say why the controllers are missing
             skipped = f"the controllers' tolerances are not defined here: {exc}"
         else:
             for name, c, tol in (("thesis", ctl, g), ("most_robust", best.controller, best.guaranteed)):
                 sim = gs.robust.simulated_threshold(ctx, c, args.noise, steps=args.sim_steps,
-                                             negative_pushoff=args.pushoff_rule)
+                                             pushoff=args.pushoff)
                 controllers.append({"name": name, "params": c.to_json()["params"], "guaranteed": tol.m,
                                     "simulated": sim, "ratio": _ratio(tol.m, limit.M_star),
                                     "ratio_nominal": _ratio(tol.m, limit.M_star_nominal),
                                     "simulated_ratio": _ratio(sim, limit.M_star),
                                     "invariant": tol.invariant.intervals.tolist()})
-    doc = {"model": args.model, "noise": args.noise, "pushoff_rule": args.pushoff_rule,
+    doc = {"model": args.model, "noise": args.noise, "pushoff": args.pushoff,
            "M_star": limit.M_star, "M_star_bracket": list(limit.bracket),
            "M_star_nominal": limit.M_star_nominal, "nominal": nominal,
            "m": m, "kernel": kernel.last.intervals.tolist(), "kernel_converged": kernel.limit.known,

@@ -36,7 +36,7 @@ def add(sub: Any) -> None:
                    help=f"runs per level (1..{MAX_SEEDS})")
     p.add_argument("--surface-points", type=integer("--surface-points", low=2, high=MAX_SURFACE_POINTS), default=10,
                    help=f"(m_v, m_x) points per axis of the surface (2..{MAX_SURFACE_POINTS})")
-    p.add_argument("--negative-pushoff", choices=("clip", "fail"), default="clip",
+    p.add_argument("--pushoff", choices=("clip", "fail"), default="clip",
                    help="a noisy push-off below zero: clip to 0 (a real actuator) or count as failure")
     p.set_defaults(handler=run)
 
@@ -46,19 +46,19 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--steps x --seeds must be <= {MAX_RUN_STEPS}, got {args.steps} x {args.seeds}")
     ctx, ctl, _ = controller_from(args)
     s = gs.robust.RobustnessSettings(steps=args.steps, seeds=args.seeds, surface_points=args.surface_points,
-                              negative_pushoff=args.negative_pushoff)
+                              pushoff=args.pushoff)
     with Progress("robustness", 2, enabled=None if args.json != "-" else False) as bar:
         k = iter(range(1, 3))
         res = gs.robust.robustness(ctx, ctl, s, lambda _: bar.update(next(k, 2)))
     emit_json(args.json, {"M_v": res.M_v, "M_x": res.M_x, "M_p": res.M_p, "failure_modes": res.failure_modes,
-                          "surface": res.surface.tolist(), "negative_pushoff": s.negative_pushoff,
+                          "surface": res.surface.tolist(), "pushoff": s.pushoff,
                           "steps": s.steps, "seeds": s.seeds})
     if args.json != "-":
         for kind in "vxp":
             print(f"M_{kind} = {getattr(res, 'M_' + kind):.4f}  (fails above by: {res.failure_modes[kind]})")
         failing = int(np.isnan(res.surface[:, 2]).sum())
         print(f"surface: {len(res.surface)} (m_v, m_x) pairs ({failing} failing even with m_p = 0: null in the JSON), "
-              f"{s.steps} steps, {s.seeds} seeds, negative push-offs: {s.negative_pushoff}")
+              f"{s.steps} steps, {s.seeds} seeds, negative push-offs: {s.pushoff}")
     if args.plot:
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(5.5, 4.5), constrained_layout=True)

@@ -43,7 +43,7 @@ def test_robust_kernel_json_agrees_with_the_boundary_nlps(capsys, tmp_path):
     (["--model", "ranger", "--noise", "v", "--tol", "nan"], "--tol"),
     (["--model", "ip3d", "--noise", "v"], "one-dimensional"),
     (["--model", "lip2d", "--noise", "p"], "--noise p"),
-    (["--model", "ranger", "--noise", "v", "--pushoff-rule", "drop"], "--pushoff-rule"),
+    (["--model", "ranger", "--noise", "v", "--pushoff", "drop"], "--pushoff"),
     (["--model", "ranger", "--noise", "v", "--resolution", "2"], "--resolution"),
     (["--model", "ranger", "--noise", "v", "--resolution", "5000"], "--resolution"),
     (["--model", "ranger", "--noise", "x", "--m", "5"], "--m")])

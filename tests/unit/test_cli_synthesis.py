@@ -33,13 +33,13 @@ def test_synthesize_json(capsys, tmp_path):
 
 def test_robustness_json(capsys):
     code, out, _ = run(capsys, "robustness", "--resolution", "101", "--steps", "300", "--seeds", "1",
-                       "--surface-points", "2", "--negative-pushoff", "fail", "--json", "-")
+                       "--surface-points", "2", "--pushoff", "fail", "--json", "-")
     doc = json.loads(out)
-    assert code == 0 and doc["negative_pushoff"] == "fail"
+    assert code == 0 and doc["pushoff"] == "fail"
     import gaitsynth as gs  # the same numbers from the library
     ctx = gs.design_context(resolution=101)
     lib = gs.robust.robustness(ctx, gs.thesis_controller(ctx), gs.robust.RobustnessSettings(steps=300, seeds=1, surface_points=2,
-                                                                            negative_pushoff="fail"))
+                                                                            pushoff="fail"))
     assert (doc["M_v"], doc["M_x"], doc["M_p"]) == (lib.M_v, lib.M_x, lib.M_p)
     assert doc["failure_modes"] == lib.failure_modes
     from gaitsynth.io import to_jsonable
@@ -55,7 +55,7 @@ def test_robustness_json(capsys):
     (["synthesize", "--weights", "1,1,1"], "--weights"),
     (["robustness", "--steps", "0"], "--steps"),
     (["robustness", "--seeds", "0"], "--seeds"),
-    (["robustness", "--negative-pushoff", "wrap"], "--negative-pushoff"),
+    (["robustness", "--pushoff", "wrap"], "--pushoff"),
     # caps that bound the run (issue #16: 1e7 steps x 1000 seeds x 200² surface points ran for years)
     (["robustness", "--steps", "20001"], "--steps"),
     (["robustness", "--seeds", "101"], "--seeds"),

@@ -55,7 +55,7 @@ def test_a_point_target_cannot_be_held_under_noise():
         gs.controllable(RANGER, 0.19, noise=gs.Noise(state=0.01), resolution=11)
 
 
-def test_noise_scenarios_and_pushoff_rule():
+def test_noise_scenarios_and_pushoff():
     n = gs.Noise(control={"x": 0.1, "p": 0.05})
     assert n.offsets(RANGER).tolist() == [[0, 0], [-0.1, -0.05], [-0.1, 0.05], [0.1, -0.05], [0.1, 0.05]]
     u = np.array([[0.5, 0.02]])

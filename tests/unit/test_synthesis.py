@@ -108,12 +108,12 @@ def test_simulation_options_and_validation(ctx):
     r = simulate(ctx.model, ctl, ctx.gait, steps=50, v_init=np.array([0.05, 0.5]), perturb_first=False,
                  keep_history=True)
     assert not r.failed.any() and np.all(np.abs(r.history[-1] - ctx.gait.v) < 0.01)
-    big = simulate(ctx.model, ctl, ctx.gait, steps=200, m_p=0.06, seed=0, negative_pushoff="fail")
+    big = simulate(ctx.model, ctl, ctx.gait, steps=200, m_p=0.06, seed=0, pushoff="fail")
     assert big.failed
     with pytest.raises(ValueError, match="steps"):
         simulate(ctx.model, ctl, ctx.gait, steps=0)
-    with pytest.raises(ValueError, match="negative_pushoff"):
-        simulate(ctx.model, ctl, ctx.gait, steps=5, negative_pushoff="wrap")
+    with pytest.raises(ValueError, match="pushoff"):
+        simulate(ctx.model, ctl, ctx.gait, steps=5, pushoff="wrap")
 
 
 @pytest.fixture(scope="module")
