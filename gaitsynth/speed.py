@@ -16,9 +16,10 @@ from .synthesis.speed_control import (
            step_schedule,
            track,
 )
+from .synthesis.tracking import TRACKING_SETUP, TrackingReport, speed_tracking
 
 __all__ = ["TargetRegions", "nominal_gait", "target_regions", "SpeedFamily", "SpeedLookup", "TrackingResult",
            "max_jump", "ramp_schedule", "random_schedule", "speed_family", "speed_lookup", "step_schedule",
            "track",
-    "parse_target_range",
+    "parse_target_range", "TrackingReport", "speed_tracking", "TRACKING_SETUP",
 ]

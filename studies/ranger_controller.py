@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import statistics
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
@@ -35,18 +34,14 @@ from ..synthesis.simulate import NEGATIVE_VELOCITY, THRESHOLD_DEPTH, basin
 from ..synthesis.speed_control import (
     SpeedFamily,
     SpeedLookup,
-    max_jump,
-    ramp_schedule,
-    random_schedule,
     speed_family,
-    step_schedule,
-    track,
 )
+from ..synthesis.tracking import MAX_JUMP_TOL, TrackingReport, speed_tracking
 from .claims import Claim, StudyOutput, claim
 from .plots import Figures, save_figure
 
 __all__ = ["run", "run_pareto", "pareto_figure", "fig_6_3", "fig_6_4", "target_plane", "target_claims",
-           "speed_tracking", "speed_controllers", "speed_claims", "design_claims", "TRACKING_SETUP", "LOOKUP_NODES"]
+           "speed_controllers", "speed_claims", "design_claims", "LOOKUP_NODES"]
 
 V_LABEL = r"midstance velocity $\dot\theta_0$"
 
@@ -90,64 +85,6 @@ def target_claims(plane: TargetRegions) -> list[Claim]:
 LOOKUP_NODES = 5
 """The look-up table's targets (the thesis: 3-5): min(K, 5) of the K targets, both ends included."""
 
-NOISE = (0.02, 0.01, 0.01)
-"""(m_v, m_x, m_p) of the noisy runs (eq. 6.15): about 22 %, 12 % and 37 % of the thesis'
-M_v = 0.092, M_x = 0.082, M_p = 0.027."""
-
-SEEDS = (0, 1, 2)
-MAX_JUMP_TOL = 1e-3
-"""The bisection tolerance of the largest command step (``max_jump``)."""
-
-TRACKING_SETUP = {
-    "schedules": {"steps": "LO, HI, (LO+HI)/2, LO, 40 steps each", "ramp": "30 steps at LO, 60 up to HI, 30 at HI, "
-                  "60 down, 30 at LO", "random": "8 commands uniform in [LO, HI] (seed 0, the first LO), 30 steps each"},
-    "noise": {"m_v": NOISE[0], "m_x": NOISE[1], "m_p": NOISE[2], "seeds": list(SEEDS)},
-    "runs": "each schedule noise-free and with the noise for each seed; both controllers on the same runs",
-    "steps_to_5pct_median": "median over the commands of the steps and random schedules of the steps until "
-                            "|v - v_t| <= 5% v_t (commands not reached before the next one left out, counted in "
-                            "unsettled)",
-    "tracking_error": "mean over the runs where it is defined (tracking_error_runs of runs: a run never within 5% has "
-                      "none) of the mean |v - v_t| from the first step within 5% to the end, or to the failure of a run "
-                      "that fails (failed_runs: they count only the steps before it)",
-    "tcot": "mean over the runs where it is defined (tcot_runs of runs) of the run's total cost of transport, a failed "
-            "run's over the steps before its failure",
-    "failed_runs": "runs (noise-free and noisy) with a failing step",
-    "max_jump": "the largest command step (up and down, 5 starts each, 40 steps before and after) in [LO, HI] "
-                "without a failure, noise-free, by bisection to 1e-3; max_jump_saturated: the whole range",
-}
-
-
-def speed_tracking(controller: Any, lo: float, hi: float) -> dict[str, Any]:
-    """The ``"tracking"`` entry of one controller of (v, v_t) (``gaitsynth synthesize --target-range``):
-    its runs on the step, ramp and random schedules in [lo, hi], noise-free and noisy, aggregated
-    (``TRACKING_SETUP`` says how)."""
-    from ..models.ranger import ranger_model
-    model = ranger_model()
-    mid = 0.5 * (lo + hi)
-    schedules = {"steps": step_schedule([lo, hi, mid, lo], 40), "ramp": ramp_schedule(lo, hi, 60, 30),
-                 "random": random_schedule(lo, hi, 8, 30, seed=0)}
-    runs, settle, errors, tcots = [], [], [], []
-    for name, sched in schedules.items():
-        for noise, seed in [(None, None)] + [(NOISE, s) for s in SEEDS]:
-            r = track(model, controller, sched, noise=noise, seed=0 if seed is None else seed)
-            runs.append({"schedule": name, "seed": seed, **r.summary()})
-            if name != "ramp":
-                settle += [int(s) for s in r.settle if s >= 0]
-            if math.isfinite(r.tracking_error):
-                errors.append(r.tracking_error)
-            if math.isfinite(r.tcot):
-                tcots.append(r.tcot)
-    jump = max_jump(model, controller, lo, hi, tol=MAX_JUMP_TOL)
-    return {"failures": sum(r["failures"] for r in runs),
-            "noise_free_failures": sum(r["failures"] for r in runs if r["seed"] is None), "runs": len(runs),
-            "steps_to_5pct_median": float(statistics.median(settle)) if settle else None,
-            "unsettled": sum(r["unsettled"] for r in runs if r["schedule"] != "ramp"),
-            "tracking_error": float(statistics.fmean(errors)) if errors else None, "tracking_error_runs": len(errors),
-            "tcot": float(statistics.fmean(tcots)) if tcots else None, "tcot_runs": len(tcots),
-            "failed_runs": sum(bool(r["failures"]) for r in runs),
-            "max_jump": float(jump), "max_jump_saturated": bool(jump >= hi - lo), "per_run": runs}
-
-
 def speed_controllers(plane: TargetRegions, quick: bool = False, sequences: list[Any] | None = None
                       ) -> tuple[SpeedFamily, SpeedLookup, dict[str, Any], SpeedFamily]:
     """The controller of (v, v_t) on the plane's targets (the optimised family and the look-up
@@ -188,27 +125,27 @@ def _num(a: Any) -> float:
     return math.nan if a is None else float(a)
 
 
-def speed_claims(tracking: dict[str, dict[str, Any]], lo: float, hi: float) -> list[Claim]:
+def speed_claims(tracking: dict[str, TrackingReport], lo: float, hi: float) -> list[Claim]:
     """Speed tracking of the family and the look-up table (new results, Sec. 6.5 future work):
     failures on the noise-free schedules (the issue's done-when: none), tracking error, max jump."""
     out = []
     for kind, t in tracking.items():
-        noise_free = [r for r in t["per_run"] if r["seed"] is None]
+        noise_free = [r for r in t.per_run if r["seed"] is None]
         out += [
             claim(f"speed-{kind}-noise-free-failures", "6.5", f"failed noise-free runs of the {kind} controller of "
                   f"(v, v_t) on the step, ramp and random schedules in [{lo:g}, {hi:g}]", None,
                   float(sum(r["failures"] for r in noise_free)), explain="{ours:.0f} of {n:g} runs failed", values={"n": len(noise_free)}),
             claim(f"speed-{kind}-tracking-error", "6.5", f"mean |v - v_t| of the {kind} controller over the "
-                  f"{t['tracking_error_runs']} of its {t['runs']} tracking runs (noise-free and noisy) where it is defined",
-                  None, _num(t["tracking_error"]),
+                  f"{t.tracking_error_runs} of its {t.runs} tracking runs (noise-free and noisy) where it is defined",
+                  None, _num(t.tracking_error),
                   explain="{failed:.0f} of the runs fail and count only their steps before the failure; {left:.0f} "
                           "left out (never within 5 %); median steps to within 5 %: {s:g}",
-                  values={"s": _num(t["steps_to_5pct_median"]), "left": float(t["runs"] - t["tracking_error_runs"]),
-                          "failed": float(t["failed_runs"])}),
+                  values={"s": _num(t.steps_to_5pct_median), "left": float(t.runs - t.tracking_error_runs),
+                          "failed": float(t.failed_runs)}),
             claim(f"speed-{kind}-max-jump", "6.5", f"largest command step in [{lo:g}, {hi:g}] the {kind} controller "
-                  "follows without a failure (noise-free)", None, float(t["max_jump"]),
+                  "follows without a failure (noise-free)", None, float(t.max_jump),
                   explain="saturated at the whole range (1 = yes, a lower bound then): {sat:g}",
-                  values={"sat": float(t["max_jump_saturated"])}, resolution=MAX_JUMP_TOL),
+                  values={"sat": float(t.max_jump_saturated)}, resolution=MAX_JUMP_TOL),
         ]
     return out
 
@@ -659,7 +596,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     ]
     arrays = {"surface": surf}
     meta = {"alpha": alpha, "metrics": m.record(), "metrics_thesis_alpha": m82.record(), "targets": plane.to_json(),
-            "speed": {"controller": family.to_json(), "lookup": lookup.to_json(), "tracking": tracking,
+            "speed": {"controller": family.to_json(), "lookup": lookup.to_json(), "tracking": {kind: t.to_json() for kind, t in tracking.items()},
                       "thesis_design": rules.to_json()},
             "robustness": {k: v for k, v in rb.record().items() if k != "surface"},
             "settings": dataclasses.asdict(s)}

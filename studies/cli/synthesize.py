@@ -11,7 +11,7 @@ from typing import Any
 
 from ..plots import save_figure
 from ..progress import Progress
-from ..ranger_controller import LOOKUP_NODES, TRACKING_SETUP, fig_6_3, fig_6_4, speed_tracking
+from ..ranger_controller import LOOKUP_NODES, fig_6_3, fig_6_4
 from .common import UsageError, add_executor_args, emit_json, executor_from, integer
 from .design import add_controller_args, controller_from
 
@@ -115,11 +115,11 @@ def run_targets(args: argparse.Namespace) -> int:
         family = gs.speed.speed_family(gs.ranger(), targets, degree=2 if args.degree is None else args.degree,
                                  resolution=args.resolution or 41, sequences=seqs, design=args.design or "optimised")
         lookup = family.lookup(min(len(targets), LOOKUP_NODES))
-        tracking = {c.kind: speed_tracking(c, float(targets[0]), float(targets[-1])) for c in (family, lookup)}
+        tracking = {c.kind: gs.speed.speed_tracking(c, float(targets[0]), float(targets[-1])) for c in (family, lookup)}
     except gs.GaitsynthError as exc:
         raise UsageError(f"--target-range: {exc}") from None
     doc = {"model": args.model, **res.to_json(), "controller": family.to_json(), "lookup": lookup.to_json(),
-           "tracking": tracking, "tracking_setup": TRACKING_SETUP}
+           "tracking": {kind: t.to_json() for kind, t in tracking.items()}, "tracking_setup": gs.speed.TRACKING_SETUP}
     doc.pop("note", None)
     emit_json(args.json, doc)
     if args.plot:
@@ -140,10 +140,10 @@ def run_targets(args: argparse.Namespace) -> int:
               f"{float(family.residual.max()):.3g}); look-up table at {len(lookup.targets)} targets")
         for kind, t in tracking.items():
             fmt = lambda a: "n/a" if a is None else f"{a:.4g}"
-            print(f"  {kind}: {t['failures']} of {t['runs']} runs failed ({t['noise_free_failures']} noise-free), "
-                  f"steps to 5% median {fmt(t['steps_to_5pct_median'])}, tracking error {fmt(t['tracking_error'])}, "
-                  f"TCOT {fmt(t['tcot'])}, max jump {fmt(t['max_jump'])}"
-                  + (" (the whole range)" if t["max_jump_saturated"] else ""))
+            print(f"  {kind}: {t.failures} of {t.runs} runs failed ({t.noise_free_failures} noise-free), "
+                  f"steps to 5% median {fmt(t.steps_to_5pct_median)}, tracking error {fmt(t.tracking_error)}, "
+                  f"TCOT {fmt(t.tcot)}, max jump {fmt(t.max_jump)}"
+                  + (" (the whole range)" if t.max_jump_saturated else ""))
         for m in res.checks:
             print(f"WARNING: {m}")
     return 0

@@ -245,15 +245,17 @@ def test_cli_degree_flag_needs_target_range(capsys):
 
 def test_the_study_claims(family, lookup):
     """The controller study's speed claims (new results): no noise-free failures, the tracking errors, max jump."""
-    from gaitsynth.studies.ranger_controller import speed_claims, speed_tracking
-    tracking = {c.kind: speed_tracking(c, 0.1, 0.3) for c in (family, lookup)}
+    from gaitsynth.studies.ranger_controller import speed_claims
+    tracking = {c.kind: gs.speed.speed_tracking(c, 0.1, 0.3) for c in (family, lookup)}
+    for t in tracking.values():   # a typed report that saves as the command's JSON
+        assert isinstance(t, gs.speed.TrackingReport) and t.to_json()["runs"] == t.runs == len(t.per_run)
     by_id = {c.id: c for c in speed_claims(tracking, 0.1, 0.3)}
     assert set(by_id) == {f"speed-{k}-{n}" for k in ("family", "lookup")
                           for n in ("noise-free-failures", "tracking-error", "max-jump")}
     for kind in ("family", "lookup"):
         assert by_id[f"speed-{kind}-noise-free-failures"].ours == 0
         # the mean from the runs themselves: over those where it is defined, and the claim says how many
-        runs = tracking[kind]["per_run"]
+        runs = tracking[kind].per_run
         defined = [r["tracking_error"] for r in runs if r["tracking_error"] is not None and np.isfinite(r["tracking_error"])]
         c = by_id[f"speed-{kind}-tracking-error"]
         assert c.ours == pytest.approx(np.mean(defined))
