@@ -71,6 +71,18 @@ class RegionSettings:
     nlp: NLPSettings = dataclasses.field(default_factory=NLPSettings)
     probe: ProbeSettings = dataclasses.field(default_factory=ProbeSettings)
 
+    @classmethod
+    def quick(cls, **overrides: Any) -> RegionSettings:
+        """The quick preset: 201 state samples, n_max 20 (``gaitsynth reproduce --quick``'s regions);
+        ``overrides`` replace fields."""
+        return cls(**{"resolution": 201, "n_max": 20, **overrides})
+
+    @classmethod
+    def thesis(cls, **overrides: Any) -> RegionSettings:
+        """The thesis' preset: 1001 state samples, n_max 20 (the full reproduction's regions);
+        ``overrides`` replace fields."""
+        return cls(**{"resolution": 1001, "n_max": 20, **overrides})
+
     def __post_init__(self) -> None:
         if self.n_max != "auto" and not (isinstance(self.n_max, (int, np.integer)) and self.n_max >= 1):
             raise ParameterError(f"n_max must be an integer >= 1 or 'auto', got {self.n_max!r}",

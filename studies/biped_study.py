@@ -13,6 +13,7 @@ controller that falls is reported with the step and the state, no tolerance is c
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -39,15 +40,37 @@ def _steps_to(v: np.ndarray, v_star: float) -> float:
     return float("nan")
 
 
-def _controllers(quick: bool, progress: Callable[[str], None]) -> tuple[Any, list[tuple[str, Any]]]:
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BipedStudySettings:
+    """The biped study's resolutions (``quick()``: coarser, no Pareto controllers): the design
+    regions' samples, the most robust search, the thresholds' run length and bisection
+    tolerance, the step map's grid and the pushes' bisection tolerance."""
+
+    resolution: int = 401
+    search: Any = None
+    pareto: bool = True
+    threshold_steps: int = 200
+    threshold_tol: float = 5e-3
+    map_points: tuple[int, int, int] = (7, 7, 7)
+    push_tol: float = 2e-3
+
+    @classmethod
+    def quick(cls) -> BipedStudySettings:
+        import gaitsynth as gs
+        return cls(resolution=201, pareto=False, threshold_steps=50, threshold_tol=1e-2, map_points=(3, 3, 3), push_tol=1e-2,
+                   search=gs.robust.MostRobustSettings(samples=4, starts=1, max_evaluations=30,
+                                                      search=gs.robust.GuaranteeSettings(cells=400, tol=1e-3),
+                                                      final=gs.robust.GuaranteeSettings(cells=1000)))
+
+
+def _controllers(s: BipedStudySettings, progress: Callable[[str], None]) -> tuple[Any, list[tuple[str, Any]]]:
     import gaitsynth as gs
-    ctx = gs.design_context(resolution=201 if quick else 401)
+    ctx = gs.design_context(resolution=s.resolution)
     out: list[tuple[str, Any]] = [("thesis", gs.thesis_controller(ctx))]
     progress("most robust controller (v)")
-    search = gs.robust.MostRobustSettings(samples=4, starts=1, max_evaluations=30, search=gs.robust.GuaranteeSettings(cells=400, tol=1e-3),
-                                   final=gs.robust.GuaranteeSettings(cells=1000)) if quick else gs.robust.MostRobustSettings()
+    search = s.search if s.search is not None else gs.robust.MostRobustSettings()
     out.append(("most-robust (v)", gs.robust.most_robust_controller(ctx, "v", settings=search).controller))
-    if not quick:
+    if s.pareto:
         progress("Pareto front")
         front = gs.pareto_front(ctx, gs.synthesis.ParetoSettings(check_samples=0)).front
         for k in sorted({0, len(front) // 2, len(front) - 1}):
@@ -64,8 +87,9 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     except Exception as exc:            # the optional extra is missing: say so, claim nothing
         return StudyOutput("biped", title, f"not run: {exc}", [], [], {}, {"skipped": str(exc)})
     import gaitsynth as gs
-    ctx, controllers = _controllers(quick, progress)
-    t_steps, tol = (50, 1e-2) if quick else (200, 5e-3)
+    settings = BipedStudySettings.quick() if quick else BipedStudySettings()
+    ctx, controllers = _controllers(settings, progress)
+    t_steps, tol = settings.threshold_steps, settings.threshold_tol
     claims: list[Any] = []
     rows: list[dict[str, Any]] = []
     limits: dict[str, float] = {}
@@ -98,7 +122,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                      "thresholds": rep.thresholds, "model_thresholds": rep.model_thresholds,
                      "guaranteed": guaranteed, "limit": limits, "v_settled": float(np.mean(r.v[-20:]))})
     progress("biped step map")
-    smap = B.step_map(ctx.model, points=(3, 3, 3) if quick else (7, 7, 7))
+    smap = B.step_map(ctx.model, points=settings.map_points)
     claims.append(claim("biped-map-max", "3.1, 6.1", "the biped's step map against the IP's (eq. 3.14): largest "
                         "|v1 error| over the design range where both step", None, smap.max_error,
                         explain="max {ours:.4f}, RMS {rms:.4f} over {n:.0f} steps; {dis:.0f} grid points where one of "
@@ -106,7 +130,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                         values={"rms": smap.rms_error, "n": float(smap.both.sum()), "dis": float(smap.disagreements)}))
     thesis = controllers[0][1]
     progress("pushes")
-    push_tol = 1e-2 if quick else 2e-3
+    push_tol = settings.push_tol
     pushes = {"forward": B.largest_push(thesis, tol=push_tol), "backward": B.largest_push(thesis, tol=push_tol, direction=-1.0)}
     for d, m in pushes.items():
         claims.append(claim(f"biped-push-{d}", "6.3", f"the largest {d} push at midstance (a velocity change, IP units) "

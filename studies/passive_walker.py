@@ -4,6 +4,7 @@ slope, its basin of attraction in the thesis' axes, and the comparison with the 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 from typing import cast
@@ -40,17 +41,32 @@ def _crossing(rows: list[tuple[float, PassiveGait | None, PassiveGait | None]], 
             {"g_after": float(after[0]), "mu_re": mu.real, "mu_im": mu.imag})
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PassiveStudySettings:
+    """The passive walker study's resolutions (``quick()``: coarser): the slopes of the
+    continuation in [0.001, 0.02], the basin's grid and its steps."""
+
+    slopes: int = 39
+    basin_resolution: int = 81
+    basin_steps: int = 40
+
+    @classmethod
+    def quick(cls) -> PassiveStudySettings:
+        return cls(slopes=12, basin_resolution=41, basin_steps=30)
+
+
 def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
         ) -> StudyOutput:
     out = Path(out_dir)
+    settings = PassiveStudySettings.quick() if quick else PassiveStudySettings()
     progress("gaits at γ = 0.009")
     g9 = {g.kind: g for g in gs.walker.passive_gaits(0.009)}
     lp, sp = g9["long-period"], g9["short-period"]
     progress("continuation in γ")
-    slopes = np.linspace(0.001, 0.02, 12 if quick else 39)
+    slopes = np.linspace(0.001, 0.02, settings.slopes)
     rows = sweep(slopes)
     progress("basin at γ = 0.004")
-    b = gs.walker.passive_basin(0.004, resolution=41 if quick else 81, steps=30 if quick else 40)
+    b = gs.walker.passive_basin(0.004, resolution=settings.basin_resolution, steps=settings.basin_steps)
     ip = ip_yardstick(b)
     ip_area = ip.extended_infinity("x").measure
     area_ratio = b.area / ip_area

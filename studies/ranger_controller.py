@@ -47,12 +47,47 @@ V_LABEL = r"midstance velocity $\dot\theta_0$"
 
 
 # -- the target speed as an axis (Sec. 6.5) ----------------------------------------------------------
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ControllerStudySettings:
+    """The controller study's resolutions (``quick()``: coarser, the same code paths): the design
+    regions' samples, the noise thresholds' runs, the 1-D scans' points, the recovery runs, and
+    the target-speed plane's targets and samples."""
+
+    resolution: int = 401
+    robustness: RobustnessSettings = RobustnessSettings(per_seed=True)
+    scan_points: int = 121
+    recovery_runs: int = 1000
+    targets: int = 11
+    target_resolution: int = 41
+
+    @classmethod
+    def quick(cls) -> ControllerStudySettings:
+        return cls(resolution=201, robustness=RobustnessSettings(steps=2000, seeds=2, surface_points=5, per_seed=True),
+                   scan_points=61, recovery_runs=200, targets=3, target_resolution=11)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ParetoStudySettings:
+    """The Pareto study's design regions' samples and NSGA-II budget (``quick()``: smaller)."""
+
+    resolution: int = 401
+    population: int = 200
+    generations: int = 60
+    check_samples: int = 4000
+    objective_samples: int = 61
+
+    @classmethod
+    def quick(cls) -> ParetoStudySettings:
+        return cls(resolution=201, population=100, generations=40, check_samples=2000, objective_samples=41)
+
+
 def target_plane(quick: bool = False, sequences: list[Any] | None = None) -> tuple[TargetRegions, Any]:
     """Ranger's C_1, C_2, C_∞ over target speeds 0.1..0.3 (3 targets at 11 samples in quick mode,
     11 at 41 otherwise) and its figure; each target's sequence is appended to ``sequences``."""
     from ..models.ranger import ranger_model
-    plane = target_regions(ranger_model(), np.linspace(0.1, 0.3, 3 if quick else 11), n_max=20,
-                           resolution=11 if quick else 41, sequences=sequences)
+    st = ControllerStudySettings.quick() if quick else ControllerStudySettings()
+    plane = target_regions(ranger_model(), np.linspace(0.1, 0.3, st.targets), n_max=20,
+                           resolution=st.target_resolution, sequences=sequences)
     fig, ax = plt.subplots(figsize=(6.2, 4.4), constrained_layout=True)
     plane.plot(ax)
     ax.set_title("Sec. 6.5: C_1, C_2, C_∞ of Ranger per target speed v_t")
@@ -348,11 +383,11 @@ def _invariant_and_basin(ctx: DesignContext, ctl: Controller) -> dict[str, float
 def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None
         ) -> StudyOutput:
     out = Path(out_dir)
-    s = (RobustnessSettings(steps=2000, seeds=2, surface_points=5, per_seed=True) if quick
-         else RobustnessSettings(per_seed=True))
-    n = 61 if quick else 121
+    study = ControllerStudySettings.quick() if quick else ControllerStudySettings()
+    s = study.robustness
+    n = study.scan_points
     progress("regions of Ranger")
-    ctx = design_context(resolution=201 if quick else 401)
+    ctx = design_context(resolution=study.resolution)
     alpha, _ = fit_step_time_slope(ctx)
     ctl = thesis_controller(ctx, alpha)
     progress("controller metrics")
@@ -416,7 +451,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
 
     # recovery from large disturbances: K = 1000 runs of 10 steps (Sec. 6.3)
     progress("recoveries from 0.01 and 0.7")
-    K = 200 if quick else 1000
+    K = study.recovery_runs
 
     def tolerable(v0: float, kind: str, hi: float) -> float:
         def runf(mm: np.ndarray) -> np.ndarray:              # mm: (candidates,), the K runs each
@@ -635,9 +670,10 @@ def run_pareto(out_dir: str | Path, quick: bool = False, progress: Callable[[str
     from ..synthesis.objectives import ObjectiveSettings
     from ..synthesis.pareto import ParetoSettings, pareto_front
     out = Path(out_dir)
-    ctx = design_context(resolution=201 if quick else 401)
-    s = ParetoSettings(population=100 if quick else 200, generations=40 if quick else 60, check_samples=2000 if quick else 4000,
-                       evaluation=ObjectiveSettings(samples=41 if quick else 61))
+    study = ParetoStudySettings.quick() if quick else ParetoStudySettings()
+    ctx = design_context(resolution=study.resolution)
+    s = ParetoSettings(population=study.population, generations=study.generations, check_samples=study.check_samples,
+                       evaluation=ObjectiveSettings(samples=study.objective_samples))
     front = pareto_front(ctx, s, progress)
     doc = front.document()
     p = out / "fig-pareto.png"

@@ -9,6 +9,7 @@ random-sign runs of Sec. 6.3; both are reported as fractions of M*.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -40,6 +41,30 @@ def _most_robust(ctx: gs.synthesis.DesignContext, kind: str, search: gs.robust.M
     return best, gs.robust.simulated_threshold(ctx, best.controller, kind, steps=steps, seeds=seeds)
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RobustStudySettings:
+    """The robustness study's resolutions (``quick()``: coarser, the same code paths): the design
+    regions' samples, the robust grid engine's nodes, the limits' bisection tolerance and the grid
+    engine's sweep, the boundary-NLP limit's samples, the guaranteed tolerance's cells, the most
+    robust search and the simulated thresholds' steps and seeds."""
+
+    resolution: int = 401
+    grid: gs.regions.GridSettings = gs.regions.GridSettings(state_points=401, control_points=(181, 121))
+    tol: float = 1e-4
+    grid_sweep: int = 10
+    nlp_resolution: int = 21
+    guarantee_cells: int = 4000
+    search: gs.robust.MostRobustSettings = gs.robust.MostRobustSettings()
+    steps: int = 10_000
+    seeds: int = 3
+
+    @classmethod
+    def quick(cls) -> RobustStudySettings:
+        return cls(resolution=201, grid=gs.regions.GridSettings(state_points=201, control_points=(61, 41)), tol=1e-3,
+                   grid_sweep=6, nlp_resolution=11, guarantee_cells=2000,
+                   search=gs.robust.MostRobustSettings(samples=4, starts=1, max_evaluations=30), steps=1000, seeds=2)
+
+
 def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None,
         executor: Executor | None = None) -> StudyOutput:
     """The study's figures (into ``out_dir``), claims and checks.  ``executor``: where its
@@ -47,27 +72,26 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     default; the results are the same)."""
     work.check_executor(executor)
     model = gs.ranger()
-    ctx = gs.design_context(model, resolution=201 if quick else 401)
+    s = RobustStudySettings.quick() if quick else RobustStudySettings()
+    ctx = gs.design_context(model, resolution=s.resolution)
     ctl = gs.thesis_controller(ctx)
     nominal = ctx.gait.v
-    grid = (gs.regions.GridSettings(state_points=201, control_points=(61, 41)) if quick
-            else gs.regions.GridSettings(state_points=401, control_points=(181, 121)))
+    grid = s.grid
     cell = float(model.state_box.hi[0] if np.isfinite(model.state_box.hi[0]) else 0.9) / (grid.state_points - 1)
-    tol = 1e-3 if quick else 1e-4
-    guarantee = gs.robust.GuaranteeSettings(cells=2000 if quick else 4000)
-    search = (gs.robust.MostRobustSettings(samples=4, starts=1, max_evaluations=30, final=guarantee) if quick
-              else gs.robust.MostRobustSettings(final=guarantee))
-    steps, seeds = (1000, 2) if quick else (10_000, 3)
+    tol = s.tol
+    guarantee = gs.robust.GuaranteeSettings(cells=s.guarantee_cells)
+    search = dataclasses.replace(s.search, final=guarantee)
+    steps, seeds = s.steps, s.seeds
     # independent jobs (through ``executor`` if given), the longest first
     jobs: list[tuple[str, Callable[[], Any]]] = [
         (f"most robust controller for m_{kind}", functools.partial(_most_robust, ctx, kind, search, steps, seeds))
         for kind in "vxp"]
     jobs += [(f"robustness limit M*_{_key(kind, rule)} (grid)", functools.partial(
         gs.robust.robustness_limit, model, kind, nominal=nominal, pushoff=rule,
-        settings=gs.robust.LimitSettings(engine="grid", grid=grid, tol=tol, sweep=6 if quick else 10))) for kind, rule in KINDS]
+        settings=gs.robust.LimitSettings(engine="grid", grid=grid, tol=tol, sweep=s.grid_sweep))) for kind, rule in KINDS]
     jobs.append(("robustness limit M*_v (boundary NLPs)", functools.partial(
         gs.robust.robustness_limit, model, "v", nominal=nominal,
-        settings=gs.robust.LimitSettings(resolution=11 if quick else 21, tol=tol, sweep=0))))
+        settings=gs.robust.LimitSettings(resolution=s.nlp_resolution, tol=tol, sweep=0))))
     for kind, rule in KINDS:
         jobs.append((f"thesis controller: guaranteed m_{_key(kind, rule)}", functools.partial(
             gs.robust.guaranteed_tolerance, model, ctl, kind, nominal, pushoff=rule, settings=guarantee)))

@@ -52,13 +52,14 @@ def _extended(seq: RegionSequence, control: str, n: int) -> ExtendedRegion:
 class RegionsStudySettings:
     """State samples and n_max of every sequence; quick mode uses fewer samples."""
 
-    resolution: int = 1001
-    n_max: int = 20
+    resolution: int = RegionSettings.thesis().resolution
+    n_max: int = RegionSettings.thesis().n_max   # type: ignore[assignment]
     grid_controls: int = 151
 
     @classmethod
     def quick(cls) -> RegionsStudySettings:
-        return cls(resolution=201, n_max=20, grid_controls=81)
+        q = RegionSettings.quick()
+        return cls(resolution=q.resolution, n_max=q.n_max, grid_controls=81)   # type: ignore[arg-type]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -197,3 +197,12 @@ def test_solver_logs_add_and_round_trip_their_summary():
     twice = log + log
     assert twice.nlp_solves == 2 * log.nlp_solves and twice.statuses == log.statuses + log.statuses
     assert (Log() + log).summary() == log.summary()
+
+
+def test_region_settings_presets():
+    import gaitsynth as gs
+    q, t = gs.regions.RegionSettings.quick(), gs.regions.RegionSettings.thesis()
+    assert (q.resolution, q.n_max, t.resolution, t.n_max) == (201, 20, 1001, 20)
+    assert gs.regions.RegionSettings.quick(n_max=5).n_max == 5
+    from gaitsynth.studies.thesis_regions import RegionsStudySettings
+    assert RegionsStudySettings().resolution == t.resolution and RegionsStudySettings.quick().resolution == q.resolution
