@@ -20,6 +20,7 @@ from ..models import StepModel
 from ..models.noise import Noise, NoisyModel
 from ..results import Result
 from .convergence import END_ACCURACY, SequenceLimit, exact_tolerance, is_stationary, sequence_limit
+from .grid import GridSettings
 from .nlp import BoundaryNLP, NLPSettings, SolverLog
 from .one_step import Domain, OneStepRegion, close_gaps, make_domain, one_step
 from .probe import ProbeSettings, grid_probe
@@ -129,8 +130,8 @@ class RegionSequence(Result):
     domain: Domain
     log: dict[str, Any]
     truncated: bool = False
-    model: Any = None
-    settings: Any = None
+    model: StepModel | None = None
+    settings: RegionSettings | GridSettings | None = None
     engine: str = "nlp"
     noise: Noise | None = None
 
@@ -391,7 +392,7 @@ class RegionEngine:
         """``seq`` with the grid probe's verdict in its log (nominal sequences; the robust ones
         have no grid counterpart of the same resolution here)."""
         if self.noise is None and self.settings.probe.enabled:
-            seq.log["probe"] = grid_probe(seq, self.settings.probe)
+            return dataclasses.replace(seq, log={**seq.log, "probe": grid_probe(seq, self.settings.probe)})
         return seq
 
     def viable(self, progress: Callable[[int], None] | None = None,

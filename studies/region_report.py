@@ -34,7 +34,8 @@ class RegionsRun:
         c, v = self.controllable, self.viable
         h = float(np.max(np.diff(v.domain.samples)))
         viable_target = v.limit.known and self.target.issubset(v.limit.set, tol=h)   # type: ignore[arg-type]
-        return gs.regions.paired_limits(c.limit, v.limit, c.settings.tol, target_viable=bool(viable_target))
+        tol = c.settings.tol if isinstance(c.settings, gs.regions.RegionSettings) else gs.regions.RegionSettings().tol
+        return gs.regions.paired_limits(c.limit, v.limit, tol, target_viable=bool(viable_target))
 
     def checks(self) -> list[str]:
         """The failed self-checks of all sequences (C_n ⊂ V_∞ included)."""
