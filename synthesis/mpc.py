@@ -26,6 +26,7 @@ from ..errors import GaitsynthError, check_int
 from ..models.ip3d import IP3D, next_footstep
 from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
 from ..regions.plane import GRID_COMPILE_HORIZON, PlaneGrid, membership_jobs
+from ..regions.status import SolverStatus
 from ..results import Result
 
 __all__ = ["MPC", "MPCSettings", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL",
@@ -74,9 +75,18 @@ class MPCSettings:
     max_iter: int | None = None
     stage_weight: float = 1.0
     compiled: bool | None = None
+    continuations: int = 3
+    """How many times a least-squares solve that IPOPT stopped at its iteration cap is continued
+    from its own last iterate (a fresh solve warm-started there), until one converges.  Where the
+    cap stops IPOPT midway, its iterate depends chaotically on the last digits of the state and
+    the guess: the closed loop's mirror images (γ, v, φ) and (-γ, v, -φ), 1e-10 apart after a
+    numeric ODE step, ended 0.50 and 0.47 from the goal and one run was lost (issue #44); the
+    continued solves converge to the same plan, mirrored, 1.5e-6 from the goal.  0: no
+    continuation (the controller of before)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "substeps", check_int("substeps", self.substeps, 4))
+        object.__setattr__(self, "continuations", check_int("continuations", self.continuations, 0, 20))
         if not (0 <= self.margin < 0.1):
             raise GaitsynthError(f"margin must be in [0, 0.1), got {self.margin!r}")
         if self.max_iter is not None:
@@ -171,7 +181,9 @@ class MPC:
         shorter horizons H-1, ..., 1 in turn (a plan that reaches the goal in k < H steps is an
         H-step plan that walks on in the goal gait, so more lookahead never loses a state the
         shorter horizon solves); then the H-step least squares, and where the numeric model fails
-        its first step, the least squares of H-1, ..., 1 steps until one's first step is taken."""
+        its first step, the least squares of H-1, ..., 1 steps until one's first step is taken
+        (each least squares that stops at the iteration cap continued from its iterate,
+        :attr:`MPCSettings.continuations`)."""
         t0 = time.perf_counter()
         goal = dataclasses.replace(self.goal, heading=wrap(self.goal.heading - heading))
         guess = _padded(self.warm.shifted() if self.warm is not None else None, self.horizon)
@@ -180,6 +192,18 @@ class MPC:
         def solve(nlp: MultiStepNLP, start: Plan | None) -> Plan:
             plan = nlp.solve((gamma, v), goal, start)
             solved.append(plan.solve_s)
+            return plan
+
+        def settle(nlp: MultiStepNLP, start: Plan | None) -> Plan:
+            """A least-squares solve, continued from its iterate while IPOPT stops at its cap."""
+            plan = solve(nlp, start)
+            for _ in range(self.settings.continuations):
+                if plan.status is not SolverStatus.MAX_ITERATIONS:
+                    break
+                more = solve(nlp, plan)
+                if not more.residual <= plan.residual:
+                    break
+                plan = more
             return plan
 
         plan = solve(self.hard, guess)
@@ -193,14 +217,14 @@ class MPC:
         if not plan.success:
             # least squares from the same guess; where it does not reach the goal (residual
             # above ~0), the equality once more from a fresh guess
-            plan, mode = solve(self.soft, guess), "least squares"
+            plan, mode = settle(self.soft, guess), "least squares"
             if guess is not None and not plan.residual < 1e-6:
                 fresh = solve(self.hard, None)
                 if fresh.success:
                     plan, mode = fresh, "terminal equality"
         if mode == "least squares" and self._first_step_fails(gamma, v, plan):
             for k in range(self.horizon - 1, 0, -1):
-                short = solve(self._horizon_nlp(k, soft=True), _padded(guess, k))
+                short = settle(self._horizon_nlp(k, soft=True), _padded(guess, k))
                 if not self._first_step_fails(gamma, v, short):
                     plan, mode = short, f"least squares in {k} step{'s' if k > 1 else ''}"
                     break
