@@ -17,13 +17,18 @@ mirrored (:func:`gaitsynth.regions.plane.mirror_partners`; any other row is solv
 (solving both halves let the warm starts follow different branches on either side).  The closed loop
 (:func:`gaitsynth.synthesis.mpc.evaluate_controller`) is the judge.
 
-The goal is heading-free (``upright`` at v_t, any heading, or ``still``): as a function of
-(γ, v) alone the controller cannot steer towards a heading.
+For a heading-free goal (``upright`` at v_t, any heading, or ``still``) the law is a function of
+(γ, v) alone.  For the goal ``heading`` (upright at v_t and heading φ_t) the heading error
+e = φ - φ_t is a third input: the table holds the first steps of the plans from (γ, v) to the
+goal at the relative heading -e over a (γ, v, e) grid, interpolated trilinearly.  The mirror maps
+(γ, v, e) to (-γ, v, -e), so the rows γ < 0 are the mirror images of the rows γ > 0 with the
+error axis reversed where both axes are symmetric.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -52,6 +57,10 @@ class ExplicitSettings:
     lean_range: tuple[float, float] = (-0.5, 0.5)
     speed_range: tuple[float, float] = (0.05, 0.85)
     horizon: int = 2
+    headings: int = 9
+    """Heading-error nodes over [-``heading_range``, ``heading_range``] (a heading goal's third
+    input; odd, so that e = 0, the goal's own heading, is a node)."""
+    heading_range: float = 0.6
     margin: float = 0.03
     """How far the sampled plans keep off the physical constraint rows (leg forces, impulse,
     reach, rise; :class:`MultiStepNLP`'s ``margin``): the interpolated controls between the
@@ -67,6 +76,26 @@ class ExplicitSettings:
             raise GaitsynthError(f"speed_range must be (lo, hi) with 0 <= lo < hi <= 1, got {self.speed_range!r}")
         if not 0.0 <= self.margin < 0.1:
             raise GaitsynthError(f"margin must be in [0, 0.1), got {self.margin!r}")
+        object.__setattr__(self, "headings", check_int("headings", self.headings, 3, 41))
+        if self.headings % 2 == 0:
+            raise GaitsynthError(f"headings must be odd (e = 0 a node), got {self.headings}")
+        if not 0.0 < self.heading_range <= 1.6:
+            raise GaitsynthError(f"heading_range must be in (0, 1.6], got {self.heading_range!r}")
+
+
+def _trilinear(table: np.ndarray, gammas: np.ndarray, speeds: np.ndarray, errors: np.ndarray, g: np.ndarray,
+               v: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """Trilinear interpolation of ``table`` (leans, speeds, errors, k) at (g, v, e), clamped to the grid."""
+    out = np.zeros((len(g), table.shape[-1]))
+    fk = np.clip((e - errors[0]) / (errors[1] - errors[0]), 0, len(errors) - 1)
+    k = np.minimum(fk.astype(int), len(errors) - 2)
+    c = (fk - k)[:, None]
+    for kk in np.unique(k):
+        on = k == kk
+        lo = _bilinear(table[:, :, kk], gammas, speeds, g[on], v[on])
+        hi = _bilinear(table[:, :, kk + 1], gammas, speeds, g[on], v[on])
+        out[on] = (1 - c[on]) * lo + c[on] * hi
+    return out
 
 
 def _bilinear(table: np.ndarray, gammas: np.ndarray, speeds: np.ndarray, g: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -104,16 +133,31 @@ class ExplicitController(Result):
     lower: np.ndarray
     upper: np.ndarray
     synthesis_s: float
+    errors: np.ndarray | None = None
+    """The heading-error nodes of a heading goal's table (None: a law of (γ, v) alone)."""
     log: list[dict[str, object]] = dataclasses.field(default_factory=list, compare=False)
 
-    def evaluate(self, gamma: Any, v: Any) -> np.ndarray:
-        """Controls (..., 3) at midstance states (arrays broadcast)."""
+    def evaluate(self, gamma: Any, v: Any, error: Any = 0.0) -> np.ndarray:
+        """Controls (..., 3) at midstance states (arrays broadcast); ``error``: the heading
+        error φ - φ_t of a heading goal's law (unused otherwise)."""
+        if self.errors is not None:
+            g, s, e = np.broadcast_arrays(np.asarray(gamma, float), np.asarray(v, float), np.asarray(error, float))
+            out = _trilinear(self.table, self.gammas, self.speeds, self.errors, g.ravel(), s.ravel(), e.ravel())
+            return np.clip(out, self.lower, self.upper).reshape(*g.shape, 3)
         g, s = np.broadcast_arrays(np.asarray(gamma, float), np.asarray(v, float))
         out = _bilinear(self.table, self.gammas, self.speeds, g.ravel(), s.ravel())
         return np.clip(out, self.lower, self.upper).reshape(*g.shape, 3)
 
     def control(self, gamma: float, v: float, heading: float = 0.0) -> np.ndarray:
         """The next step's (x, z, p) at one midstance state; the evaluation time is logged."""
+        if self.errors is not None:
+            t0 = time.perf_counter()
+            e = math.atan2(math.sin(heading - self.goal.heading), math.cos(heading - self.goal.heading))
+            u = _trilinear(self.table, self.gammas, self.speeds, self.errors, np.array([gamma]), np.array([v]),
+                           np.array([e]))[0]
+            u = np.minimum(np.maximum(u, self.lower), self.upper)
+            self.log.append({"solve_s": time.perf_counter() - t0, "mode": "explicit"})
+            return u
         t0 = time.perf_counter()
         g0, hg = float(self.gammas[0]), float(self.gammas[1] - self.gammas[0])
         v0, hv = float(self.speeds[0]), float(self.speeds[1] - self.speeds[0])
@@ -135,6 +179,7 @@ class ExplicitController(Result):
     def to_json(self) -> dict[str, Any]:
         """The controller's parameters (the ``controller`` block of ``gaitsynth mpc --controller explicit``)."""
         return {"kind": "explicit", "goal": dataclasses.asdict(self.goal), "horizon_planned": self.settings.horizon,
+                "heading_errors": None if self.errors is None else self.errors.tolist(),
                 "margin": self.settings.margin, "gammas": self.gammas.tolist(), "speeds": self.speeds.tolist(),
                 "table": {name: self.table[..., k].tolist() for k, name in enumerate(CONTROL_NAMES)},
                 "nodes": int(self.mode.size), "least_squares_nodes": int(np.sum(self.mode == 2)),
@@ -193,15 +238,17 @@ def _speed_nodes(s: ExplicitSettings, target: float) -> np.ndarray:
 
 def explicit_controller(model: IP3D, goal: Goal | float = 0.3, settings: ExplicitSettings | None = None, *,
                         progress: Callable[[str], None] | None = None) -> ExplicitController:
-    """Synthesise the explicit controller (x, z, p)(γ, v) of the 3D IP for a heading-free goal.
+    """Synthesise the explicit controller (x, z, p)(γ, v) of the 3D IP (of (γ, v, φ - φ_t) for a
+    heading goal).
 
     Parameters
     ----------
     model : IP3D
         The 3D IP (with its limits).
     goal : Goal or float
-        ``Goal("upright", v_t)`` (a float: that speed) or ``Goal("still")``; heading goals are
-        refused (the controller does not see the heading).
+        ``Goal("upright", v_t)`` (a float: that speed), ``Goal("still")``, or
+        ``Goal("heading", v_t, φ_t)``: a law of (γ, v, φ - φ_t) on ``settings.headings`` error
+        nodes (the plans to the relative heading -(φ - φ_t)).
     settings : ExplicitSettings, optional
         The (γ, v) grid, the planning horizon and the constraint margin of the plans.
     progress : callable, optional
@@ -215,17 +262,16 @@ def explicit_controller(model: IP3D, goal: Goal | float = 0.3, settings: Explici
     Raises
     ------
     GaitsynthError
-        For a model other than the 3D IP, a heading goal, or no node solved.
+        For a model other than the 3D IP, or no node solved.
     """
     if not isinstance(model, IP3D):
         raise GaitsynthError("explicit_controller needs the 3D IP (gaitsynth.IP3D)")
     g = goal if isinstance(goal, Goal) else Goal("upright", float(goal))
-    if g.kind == "heading":
-        raise GaitsynthError("the explicit controller is a function of (γ, v) only: its goal must be 'upright' "
-                             "(any heading) or 'still', not 'heading'")
     s = settings or ExplicitSettings()
     from .mpc import MPC_MARGIN, MPCSettings
     t0 = time.perf_counter()
+    if g.kind == "heading":
+        return _heading_law(model, g, s, MPCSettings(margin=max(s.margin, MPC_MARGIN), compiled=False), t0, progress)
     # the MPC's NLPs, backed off further; interpreted: a few hundred solves cost less than building C code
     plans = MPCSettings(margin=max(s.margin, MPC_MARGIN), compiled=False)
     hard = plans.nlp(model, s.horizon, g.kind)
@@ -265,3 +311,68 @@ def explicit_controller(model: IP3D, goal: Goal | float = 0.3, settings: Explici
     upper = np.array([min(q.x_max, 2.0), min(q.z_max, 2.0), min(q.p_max, 5.0)])
     return ExplicitController(g, s, leans, speeds, np.clip(table, lower, upper), mode, lower, upper,
                               round(time.perf_counter() - t0, 3))
+
+
+def _bounds(model: IP3D) -> tuple[np.ndarray, np.ndarray]:
+    """The control box of the table (the model's limits, the step capped at 2)."""
+    q = model.params
+    return (np.array([-min(q.x_max, 2.0), -min(q.z_max, 2.0), 0.0]),
+            np.array([min(q.x_max, 2.0), min(q.z_max, 2.0), min(q.p_max, 5.0)]))
+
+
+def _heading_law(model: IP3D, goal: Goal, s: ExplicitSettings, plans: Any, t0: float,
+                 progress: Callable[[str], None] | None) -> ExplicitController:
+    """The table of a heading goal over (γ, v, e), e = φ - φ_t: at each node the first step of the
+    plan from (γ, v) to the goal at the relative heading -e (terminal equality, else least
+    squares), warm-started from the neighbouring speed, the previous lean row and the previous
+    error.  Where the lean and error nodes are symmetric, the rows γ < 0 are the mirror images of
+    the rows -γ with the error axis reversed (x, p even, z odd)."""
+    hard = plans.nlp(model, s.horizon, "heading")
+    soft = plans.nlp(model, s.horizon, "heading", soft=True)
+    leans = np.linspace(*s.lean_range, s.leans)
+    speeds = _speed_nodes(s, goal.speed)
+    errors = np.linspace(-s.heading_range, s.heading_range, s.headings)
+    table = np.zeros((len(leans), len(speeds), len(errors), 3))
+    mode = np.zeros((len(leans), len(speeds), len(errors)), int)
+    symmetric = bool(np.allclose(leans, -leans[::-1], atol=1e-12))
+    rows = [i for i in range(len(leans)) if not (symmetric and leans[i] < 0)]
+    above: dict[tuple[int, int], Plan] = {}
+    for n, i in enumerate(rows):
+        gam = float(leans[i])
+        side: dict[int, Plan] = {}   # this lean row's plans at the previous error, by speed
+        for k, e in enumerate(errors):
+            nlp_goal = dataclasses.replace(goal, heading=float(-e))
+            order = range(len(speeds)) if (n + k) % 2 == 0 else range(len(speeds) - 1, -1, -1)   # serpentine
+            prev: Plan | None = None
+            for j in order:
+                v = float(speeds[j])
+                if not model.in_v0(gam, v):
+                    prev = None
+                    continue
+                near = [x for x in (prev, above.get((j, k)), side.get(j)) if x is not None]
+                plan = None
+                for guess in near + [None]:
+                    cand = hard.solve((gam, v), nlp_goal, guess)
+                    if cand.success:
+                        plan, mode[i, j, k] = cand, 1
+                        break
+                if plan is None:
+                    plan, mode[i, j, k] = soft.solve((gam, v), nlp_goal, near[0] if near else None), 2
+                table[i, j, k] = plan.controls[0]
+                prev = above[j, k] = side[j] = plan
+        if progress:
+            progress(f"explicit controller (heading): lean {gam:+.3f} sampled")
+    if not mode.any():
+        raise GaitsynthError("no node of the (γ, v) grid lies in V_0: widen lean_range or speed_range")
+    if symmetric:
+        for i in np.flatnonzero(leans < 0).tolist():
+            table[i] = table[len(leans) - 1 - i, :, ::-1] * np.array([1.0, -1.0, 1.0])
+            mode[i] = mode[len(leans) - 1 - i, :, ::-1]
+    for i in range(len(leans)):   # the nodes outside V_0: the nearest solved speed of their line
+        for k in range(len(errors)):
+            solved = np.flatnonzero(mode[i, :, k] > 0)
+            for j in np.flatnonzero(mode[i, :, k] == 0).tolist() if len(solved) else ():
+                table[i, j, k] = table[i, solved[np.argmin(np.abs(solved - j))], k]
+    lower, upper = _bounds(model)
+    return ExplicitController(goal, s, leans, speeds, np.clip(table, lower, upper), mode, lower, upper,
+                              round(time.perf_counter() - t0, 3), errors)

@@ -348,10 +348,26 @@ class EvaluationSettings:
     compare: bool = True
     compare_compiled: bool | None = False
     compare_compile_horizon: int = GRID_COMPILE_HORIZON
+    initial: tuple[tuple[float, float], ...] | None = None
+    """The noise-free runs' initial states (γ0, v0) in place of the grid (e.g. the states of a
+    band protocol, :func:`gaitsynth.synthesis.bands.band_protocol`; ``()``: none, the noisy trials
+    alone); ``grid`` then only sizes the chunks of noisy trials, and ``compare`` must be off."""
+    cell: float | None = None
+    """The area each of ``initial``'s states stands for (the recoverable area; None: not an area)."""
 
     def __post_init__(self) -> None:
         for name in ("grid", "trials", "steps"):
             object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
+        if self.initial is not None:
+            pts = tuple((float(g), float(v)) for g, v in self.initial)
+            if not all(math.isfinite(g) and math.isfinite(v) and v >= 0 for g, v in pts):
+                raise GaitsynthError("initial must be finite (γ0, v0) pairs with v0 >= 0")
+            object.__setattr__(self, "initial", pts)
+            if self.compare:
+                raise GaitsynthError("compare (C_4 on the grid) applies to the grid protocol, not to given initial "
+                                     "states: set compare=False (a band protocol has its C_n grid)")
+        if self.cell is not None and not (math.isfinite(self.cell) and self.cell > 0):
+            raise GaitsynthError(f"cell must be a finite area > 0, got {self.cell!r}")
         if self.compare_compiled not in (True, False, None):
             raise GaitsynthError(f"compare_compiled must be True, False or None, got {self.compare_compiled!r}")
         object.__setattr__(self, "compare_compile_horizon", check_int("compare_compile_horizon",
@@ -405,7 +421,7 @@ class MPCEvaluation(Result):
         s = self.settings
         doc: dict[str, object] = {
             "horizon": self.horizon, "goal": dataclasses.asdict(self.goal), "trials": s.trials,
-            "grid_runs": s.grid * s.grid, "steps": s.steps, "disturbance": list(s.disturbance),
+            "grid_runs": int(self.success_map.size), "steps": s.steps, "disturbance": list(s.disturbance),
             "success_rate": self.success_rate, "grid_success_rate": self.grid_success_rate,
             "noisy_success_rate": self.noisy_success_rate,
             "steps_to_recover_median": self.steps_to_recover_median,
@@ -436,8 +452,12 @@ class MPCEvaluation(Result):
         """The success map over the initial (lean, speed) grid; returns the Axes."""
         from ..regions.plotting import axes_or_new
         ax = axes_or_new(ax, (4.0, 3.6))
-        ax.pcolormesh(self.leans, self.speeds, self.success_map.T.astype(float), cmap="RdYlGn", vmin=0, vmax=1,
-                      shading="nearest")
+        if self.success_map.ndim == 1:   # given initial states: one marker each
+            ax.scatter(self.leans, self.speeds, c=self.success_map.astype(float), cmap="RdYlGn", vmin=0, vmax=1,
+                       s=40, edgecolors="k", linewidths=0.4)
+        else:
+            ax.pcolormesh(self.leans, self.speeds, self.success_map.T.astype(float), cmap="RdYlGn", vmin=0, vmax=1,
+                          shading="nearest")
         name = f"horizon {self.horizon}" if self.horizon else "explicit controller"
         ax.set_title(f"{name}: {100 * self.grid_success_rate:.0f}% recovered")
         ax.set_xlabel(r"initial lean $\gamma_0$")
@@ -551,9 +571,9 @@ def evaluate_controller(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationS
     s = settings or EvaluationSettings()
     label = f"horizon {horizon}" if horizon else "explicit controller"
     jobs, finish = _evaluation_jobs(model, ctl, goal, s, horizon, executor)
-    leans = _evaluation_axes(s.grid)[0]
+    leans = [row[0][0] for row in _initial_rows(s)]
     return finish(work.run_jobs(executor, jobs, None if progress is None else
-                                lambda k: progress(f"{label}: lean {leans[k - 1]:+.2f} done") if k <= s.grid else None))
+                                lambda k: progress(f"{label}: lean {leans[k - 1]:+.2f} done") if k <= len(leans) else None))
 
 
 def start_evaluation(model: IP3D, ctl: Any, goal: Goal, settings: EvaluationSettings | None = None, *,
@@ -582,13 +602,29 @@ def _evaluation_axes(grid: int) -> tuple[np.ndarray, np.ndarray]:
     return (-0.45 + (np.arange(grid) + 0.5) * 0.9 / grid, 0.1 + (np.arange(grid) + 0.5) * 0.7 / grid)
 
 
+def _initial_rows(s: EvaluationSettings) -> list[list[tuple[float, float]]]:
+    """The noise-free runs' initial states (γ0, v0) by lean row: the grid's rows, or
+    ``s.initial`` cut where the lean changes."""
+    if s.initial is None:
+        leans, speeds = _evaluation_axes(s.grid)
+        return [[(float(g), float(v)) for v in speeds] for g in leans]
+    rows: list[list[tuple[float, float]]] = []
+    for g, v in s.initial:
+        if rows and rows[-1][-1][0] == g:
+            rows[-1].append((g, v))
+        else:
+            rows.append([(g, v)])
+    return rows
+
+
 def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int,
                      executor: Executor | None) -> tuple[list[Callable[[], Any]], Callable[[list[Any]], MPCEvaluation]]:
-    """The run chunks of an evaluation (one per grid row, then the noisy trials a row's count at a
-    time) and the function that makes the evaluation of their results."""
+    """The run chunks of an evaluation (one per lean row of the initial states, then the noisy
+    trials a grid row's count at a time) and the function that makes the evaluation of their
+    results."""
     grid = s.grid
     leans, speeds = _evaluation_axes(grid)
-    rows = [[_RunJob(initial=(float(g), float(v), float(goal.heading))) for v in speeds] for g in leans]
+    rows = [[_RunJob(initial=(g, v, float(goal.heading))) for g, v in row] for row in _initial_rows(s)]
     # the noisy trials in chunks of one grid row: a generator per trial, so every controller meets
     # the same states and pushes whichever process runs it
     trials = list(range(s.trials))
@@ -614,12 +650,20 @@ def _evaluation(ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int, poole
     done = results[:n_chunks]
     grid = s.grid
     leans, speeds = _evaluation_axes(grid)
+    n_grid = grid * grid
+    cell = 0.9 / grid * 0.7 / grid
+    if s.initial is not None:   # given states: a flat map, their leans and speeds
+        n_grid = len(s.initial)
+        leans, speeds = (np.array([p[k] for p in s.initial], float) for k in (0, 1))
+        cell = math.nan if s.cell is None else s.cell
     if pooled:   # the workers' controllers logged their solves: this one's log gets them
         for _, chunk_log in done:
             ctl.log.extend(chunk_log)
     runs = [r for chunk_runs, _ in done for r in chunk_runs]
-    grid_runs, noisy_runs = runs[:grid * grid], runs[grid * grid:]
-    success = np.array([r.success for r in grid_runs], bool).reshape(grid, grid)
+    grid_runs, noisy_runs = runs[:n_grid], runs[n_grid:]
+    success = np.array([r.success for r in grid_runs], bool)
+    if s.initial is None:
+        success = success.reshape(grid, grid)
     noisy_ok = sum(r.success for r in noisy_runs)
     recover_steps = [int(r.recovered_at) for r in runs if r.success]
     log = [e for _, chunk_log in done for e in chunk_log]
@@ -629,7 +673,6 @@ def _evaluation(ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int, poole
     solve_times = [list(e["nlp_solve_s"]) for e in log] if counted else []
     per_call = np.array([len(t) for t in solve_times])
     each = np.array([t for ts in solve_times for t in ts], float) * 1e3
-    cell = 0.9 / grid * 0.7 / grid
     controllable = outside = None
     if compare is not None:
         inside = compare(results[n_chunks:]).mask(4)
@@ -638,7 +681,8 @@ def _evaluation(ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int, poole
     return MPCEvaluation(
         horizon=int(horizon), goal=goal, settings=s,
         success_rate=float((success.sum() + noisy_ok) / (success.size + s.trials)),
-        grid_success_rate=float(success.mean()), noisy_success_rate=float(noisy_ok / s.trials),
+        grid_success_rate=float(success.mean()) if success.size else math.nan,
+        noisy_success_rate=float(noisy_ok / s.trials),
         steps_to_recover_median=float(np.median(recover_steps)) if recover_steps else None,
         solve_ms_median=float(np.median(times)), solve_ms_p99=float(np.percentile(times, 99)),
         solves=int(len(times)), least_squares_solves=int(sum(str(e["mode"]).startswith("least squares") for e in log)),

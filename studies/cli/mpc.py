@@ -3,16 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
 
+import numpy as np
+
 import gaitsynth as gs
 
+from ...models.ip3d import IP3D
+from ...regions.multistep import StepTimeBounds
+from ...regions.plane import membership
+from ...synthesis.bands import band_protocol, band_table, noise_curve
+from ...synthesis.explicit import ExplicitSettings, explicit_controller
 from ..ip3d_study import mpc_figures
 from ..progress import Progress
-from .budget import check_budget, mpc_estimate
+from .budget import check_budget, mpc_estimate, plane_estimate
 from .common import UsageError, add_executor_args, check_compiled, emit_json, executor_from, integer, number, output_dir, output_file
 
 
@@ -36,15 +44,38 @@ def add(sub: Any) -> None:
     p.add_argument("--seed", type=integer("--seed", low=0, high=2**32 - 1), default=0, help="random seed (0..2^32-1)")
     p.add_argument("--controller", choices=("mpc", "explicit"), default="mpc",
                    help="mpc: the H-step receding-horizon NLP; explicit: a table of planned first steps over (γ, v), "
-                   "interpolated (microseconds per step; synthesised first, ~5-10 s; its goal is upright at "
-                   "--speed, any heading)")
+                   "interpolated (microseconds per step; synthesised first, ~5-10 s; over (γ, v, φ - φ_t) for --goal heading, "
+                   "about a minute)")
     p.add_argument("--goal", choices=("heading", "upright"),
-                   help="heading: upright at --speed and heading 0 (the MPC's default); upright: any heading "
-                   "(the explicit controller's, and its default)")
+                   help="heading: upright at --speed and heading 0 (the MPC's default; the explicit controller's "
+                   "table then has the heading error as a third input); upright: any heading (the explicit "
+                   "controller's default)")
+    p.add_argument("--table-nodes", type=integer("--table-nodes", low=3, high=201),
+                   help="the explicit controller's nodes per (γ, v) axis (3..201; default 21, a heading goal's 11)")
+    p.add_argument("--heading-nodes", type=_odd("--heading-nodes", 3, 41),
+                   help="the explicit controller's heading-error nodes over [-0.6, 0.6] (odd, 3..41; default 7)")
     p.add_argument("--compiled", action=argparse.BooleanOptionalAction, default=None,
                    help="compile the NLPs to C (~2.5x faster solves; built once, cached); default: compiled when a "
                    "C compiler is found, interpreted with a warning otherwise; --no-compiled: interpreted")
     p.add_argument("--no-compare", action="store_true", help="skip C_4 on the same grid (controllable_area)")
+    p.add_argument("--protocol", choices=("grid", "bands"), default="grid",
+                   help="grid: --grid x --grid initial states over lean [-0.45, 0.45], speed [0.1, 0.8]; bands: the "
+                   "states of the goal's C_n grid over the whole plane (lean [-0.6, 0.6], speed [0, 1], --band-resolution "
+                   "per axis, as regions --model ip3d computes it), up to and past the edge of C_--band-n-max, with "
+                   "success reported per band C_1, C_2 \\ C_1, ..., outside C_n")
+    p.add_argument("--band-resolution", type=integer("--band-resolution", low=3, high=41), default=9,
+                   help="states per axis of the band protocol's C_n grid (3..41)")
+    p.add_argument("--band-n-max", type=integer("--band-n-max", low=1, high=8), default=4,
+                   help="the band protocol's largest n (1..8; C_n standing for C_∞)")
+    p.add_argument("--per-band", type=integer("--per-band", low=1, high=10_000),
+                   help="at most this many states per band, evenly spaced (default: every state of the grid)")
+    p.add_argument("--noise-levels", metavar="S1,S2,...", type=_sigmas,
+                   help="also the success against push size: the --trials noisy runs at each σ (0..1, increasing), "
+                   "the same runs at every σ")
+    p.add_argument("--p-max", type=number("--p-max", low=0), help="push-off limit p <= P (as regions --model ip3d)")
+    p.add_argument("--t-min", type=number("--t-min", low=0, allow_inf=False), help="step-time limit t_st >= T (>= 0)")
+    p.add_argument("--x-max", type=number("--x-max", low=0, strict=True), help="step-length limit |x| <= X")
+    p.add_argument("--z-max", type=number("--z-max", low=0, strict=True), help="step-width limit |z| <= Z")
     p.add_argument("--force", action="store_true",
                    help="run an evaluation whose estimated work (over an hour) is refused otherwise")
     p.add_argument("--initial", metavar="GAMMA0,V0[,PHI0]", help="one run from this state instead of the evaluation")
@@ -52,6 +83,40 @@ def add(sub: Any) -> None:
     p.add_argument("--plot", metavar="DIR", type=output_dir("--plot"), help="write the success map, solve-time histogram and footsteps")
     add_executor_args(p, "the runs of the evaluation")
     p.set_defaults(handler=run)
+
+
+def _odd(flag: str, low: int, high: int) -> Callable[[str], int]:
+    """An argument type: an odd integer in [low, high]."""
+    base = integer(flag, low=low, high=high)
+
+    def parse(text: str) -> int:
+        v = base(text)
+        if v % 2 == 0:
+            raise UsageError(f"{flag} must be odd (e = 0 a node), got {v}")
+        return v
+    return parse
+
+
+def _sigmas(text: str) -> tuple[float, ...]:
+    """``--noise-levels``: comma-separated σ in [0, 1], increasing."""
+    try:
+        out = tuple(float(t) for t in text.split(","))
+    except ValueError:
+        raise UsageError(f"--noise-levels must be numbers S1,S2,... in [0, 1], got {text!r}") from None
+    if not out or not all(0.0 <= x <= 1.0 for x in out) or any(b <= a for a, b in zip(out, out[1:])):
+        raise UsageError(f"--noise-levels must be increasing numbers in [0, 1], got {text!r}")
+    return out
+
+
+def _model(args: argparse.Namespace) -> gs.IP3D:
+    """The 3D IP with the limit flags (as regions --model ip3d takes them)."""
+    limits = {k: getattr(args, k) for k in ("p_max", "t_min", "x_max", "z_max") if getattr(args, k) is not None}
+    model = IP3D(**limits)
+    longest = StepTimeBounds().max_stance_time
+    if not model.params.t_min < longest:
+        raise UsageError(f"--t-min must be < {longest:g} (the longest stance phase the 3D NLPs consider), got "
+                         f"{model.params.t_min:g}")
+    return model
 
 
 def _initial(text: str, model: gs.IP3D) -> tuple[float, float, float]:
@@ -71,12 +136,20 @@ def _initial(text: str, model: gs.IP3D) -> tuple[float, float, float]:
 def run(args: argparse.Namespace) -> int:
     if args.model != "ip3d":
         raise UsageError(f"--model must be ip3d (the MPC is built on the 3D IP); got {args.model!r}")
-    model = gs.IP3D()
+    model = _model(args)
     explicit = args.controller == "explicit"
+    bands = args.protocol == "bands"
+    if not bands and (args.per_band is not None or args.band_resolution != 9 or args.band_n_max != 4):
+        raise UsageError("--per-band, --band-resolution and --band-n-max apply to --protocol bands")
+    if bands and args.initial is not None:
+        raise UsageError("--protocol bands is an evaluation; --initial runs one state")
+    if args.noise_levels is not None and args.initial is not None:
+        raise UsageError("--noise-levels applies to the evaluation, not to one run from --initial")
     kind = args.goal or ("upright" if explicit else "heading")
-    if explicit and kind == "heading":
-        raise UsageError("--controller explicit sees only (γ, v): its goal is --goal upright (any heading), "
-                         "not --goal heading")
+    if not explicit and (args.table_nodes is not None or args.heading_nodes is not None):
+        raise UsageError("--table-nodes and --heading-nodes apply to --controller explicit")
+    if args.heading_nodes is not None and kind != "heading":
+        raise UsageError("--heading-nodes applies to --goal heading (the heading error is the law's third input)")
     if explicit and args.compiled is not None:
         raise UsageError(f"{'--compiled' if args.compiled else '--no-compiled'} applies to --controller mpc "
                          "(the explicit controller solves no NLP per step)")
@@ -86,7 +159,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--horizon is required with --controller mpc (steps planned, 1..10)")
     check_compiled(args.compiled)
     if args.initial is None:   # the evaluation: grid² + trials runs (one run from --initial is small)
-        check_budget(mpc_estimate(args.horizon or 2, args.grid, args.trials, args.steps), args.force)
+        runs_grid = args.band_resolution if bands else args.grid
+        levels = len(args.noise_levels or ())
+        check_budget(mpc_estimate(args.horizon or 2, runs_grid, args.trials * (1 + levels), args.steps), args.force)
+        if bands:
+            check_budget(plane_estimate(args.band_resolution, args.band_n_max), args.force)
     goal = gs.Goal(kind, args.speed, 0.0)
     settings = gs.MPCSettings(compiled=args.compiled)
     if args.initial is not None:   # checked before the NLPs are built (or compiled)
@@ -96,7 +173,9 @@ def run(args: argparse.Namespace) -> int:
     ctl: Any
     if explicit:
         with Progress("explicit controller", 1, enabled=None if args.json != "-" else False) as bar:
-            ctl = gs.explicit_controller(model, goal)
+            nodes = args.table_nodes or (21 if kind != "heading" else 11)
+            ctl = explicit_controller(model, goal, ExplicitSettings(leans=nodes, speeds=nodes,
+                                                                     headings=args.heading_nodes or 7))
             bar.update(1)
     else:   # building the NLPs (and their C code, once per cache) takes seconds: say so
         with Progress(f"mpc H={args.horizon} NLPs", 1, enabled=None if args.json != "-" else False) as bar:
@@ -118,17 +197,44 @@ def run(args: argparse.Namespace) -> int:
                      f"not recovered ({doc['failure'] or 'not back within 5%'})"))
         return 0
     protocol = gs.EvaluationSettings(grid=args.grid, trials=args.trials, steps=args.steps,
-                                     disturbance=(args.noise,) * 3, seed=args.seed, compare=not args.no_compare,
+                                     disturbance=(args.noise,) * 3, seed=args.seed,
+                                     compare=not args.no_compare and not bands,
                                      compare_compiled=False if args.compiled is False else None)
-    with executor_from(args, args.grid) as ex, Progress("explicit" if explicit else f"mpc H={args.horizon}", args.grid,
-                                                        enabled=None if args.json != "-" else False) as bar:
-        k = iter(range(1, args.grid + 1))
-        ev = gs.evaluate_controller(model, ctl, goal, protocol, horizon=0 if explicit else args.horizon,
-                                    progress=lambda _: bar.update(next(k, args.grid)), executor=ex)
+    quiet = None if args.json != "-" else False
+    band_set = None
+    with executor_from(args, args.grid) as ex:
+        if bands:   # the goal's C_n over the whole plane, as regions --model ip3d computes it
+            res = args.band_resolution
+            gammas, speeds = -0.6 + (np.arange(res) + 0.5) * 1.2 / res, (np.arange(res) + 0.5) / res
+            region_goal = dataclasses.replace(goal, heading=0.0)   # the runs start at the goal's heading
+            with Progress(f"C_1..C_{args.band_n_max} for the bands", 1, enabled=quiet) as bar:
+                plane = membership(model, region_goal, args.band_n_max, gammas, speeds, executor=ex,
+                                   compiled=False if args.compiled is False else None)
+                bar.update(1)
+            band_set = band_protocol(plane, args.per_band)
+            protocol = band_set.settings(protocol)
+        rows = len({g for g, _ in protocol.initial}) if protocol.initial is not None else args.grid
+        with Progress("explicit" if explicit else f"mpc H={args.horizon}", rows, enabled=quiet) as bar:
+            k = iter(range(1, rows + 1))
+            ev = gs.evaluate_controller(model, ctl, goal, protocol, horizon=0 if explicit else args.horizon,
+                                        progress=lambda _: bar.update(next(k, rows)), executor=ex)
+        curve = None
+        if args.noise_levels is not None:
+            with Progress("noise levels", 1, enabled=quiet) as bar:
+                curve = noise_curve(model, {name: (ctl, 0 if explicit else args.horizon)}, goal, args.noise_levels,
+                                    trials=args.trials, steps=args.steps, seed=args.seed, executor=ex)
+                bar.update(1)
     if args.plot:
         for _, path, _ in mpc_figures([ev], Path(args.plot)):
             print(f"wrote {path}", file=sys.stderr)
     doc = ev.document()
+    doc["params"] = dataclasses.asdict(model.params)
+    table = None
+    if band_set is not None:
+        table = band_table(band_set, {name: ev})
+        doc["protocol"] = {**band_set.to_json(), "success": table.success[0].tolist()}
+    if curve is not None:
+        doc["noise_curve"] = curve.to_json()
     if explicit:
         doc["explicit"] = ctl.to_json()
     emit_json(args.json, doc)
@@ -143,5 +249,12 @@ def run(args: argparse.Namespace) -> int:
                  f"{ev.one_solve_ms_p99:.3g} ms)")
               + ("" if ev.nlp_solve_ms_p99 is None else
                  f"; one NLP solve {ev.nlp_solve_ms_median:.3g} ms median, {ev.nlp_solve_ms_p99:.3g} ms p99")
-              + f"; recoverable area {ev.recoverable_area:.4f}" + ("" if ca is None else f" of controllable {ca:.4f}"))
+              + ("" if band_set is not None else f"; recoverable area {ev.recoverable_area:.4f}")
+              + ("" if ca is None else f" of controllable {ca:.4f}"))
+        if table is not None:
+            for line in table.lines():
+                print("  " + line)
+        if curve is not None:
+            print("  success against σ: " + ", ".join(f"σ {x:g}: {int(n)}/{curve.trials}"
+                                                      for x, n in zip(curve.sigmas, curve.success[0])))
     return 0

@@ -103,12 +103,10 @@ def test_closed_loop_and_the_shared_protocol(ctl, tmp_path):
 
 
 def test_bad_arguments_are_refused():
-    with pytest.raises(gs.GaitsynthError, match="heading"):
-        gs.explicit_controller(MODEL, gs.Goal("heading", 0.3, 0.2), SMALL)
     with pytest.raises(gs.GaitsynthError, match="3D IP"):
         gs.explicit_controller(gs.IP2D(), GOAL, SMALL)
     for bad in ({"leans": 2}, {"speeds": 10**6}, {"horizon": 0}, {"margin": -0.1}, {"lean_range": (0.3, -0.3)},
-                {"speed_range": (0.5, 1.5)}):
+                {"speed_range": (0.5, 1.5)}, {"headings": 4}, {"headings": 1}, {"heading_range": 0.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             gs.ExplicitSettings(**bad)
 
@@ -187,7 +185,9 @@ def test_the_mpc_command_with_the_explicit_controller(capsys):
 
 
 @pytest.mark.parametrize("argv,needle", [
-    (["mpc", "--controller", "explicit", "--goal", "heading"], "its goal is --goal upright"),
+    (["mpc", "--controller", "explicit", "--heading-nodes", "4"], "--heading-nodes"),
+    (["mpc", "--controller", "explicit", "--table-nodes", "2"], "--table-nodes"),
+    (["mpc", "--horizon", "2", "--table-nodes", "9"], "apply to --controller explicit"),
     (["mpc", "--controller", "explicit", "--horizon", "2"], "--horizon applies to --controller mpc"),
     (["mpc", "--controller", "explicit", "--compiled"], "--compiled applies to --controller mpc"),
     (["mpc"], "--horizon is required"),

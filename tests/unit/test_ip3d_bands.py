@@ -29,3 +29,113 @@ def test_continuations_are_checked():
     with pytest.raises(GaitsynthError, match="continuations"):
         MPCSettings(continuations=-1)
     assert MPCSettings(continuations=0).continuations == 0
+
+
+def _grid(steps, n_max=4, goal=None):
+    from gaitsynth.regions.plane import PlaneGrid
+    steps = np.asarray(steps, int)
+    return PlaneGrid(goal or Goal("upright", 0.3), n_max, np.linspace(-0.5, 0.5, steps.shape[0]),
+                     np.linspace(0.1, 0.9, steps.shape[1]), steps, 0)
+
+
+def test_bands_are_labelled_by_the_fewest_steps_and_outside_v0_is_left_out():
+    from gaitsynth.synthesis.bands import band_names, band_of, band_protocol
+    assert band_names(4) == ("C_1", "C_2 \\ C_1", "C_3 \\ C_2", "C_4 \\ C_3", "outside C_4")
+    assert band_of([-1, 0, 1, 2, 3, 4], 4).tolist() == [-1, 4, 0, 1, 2, 3]
+    with pytest.raises(GaitsynthError, match="n_max"):
+        band_of([5], 4)
+    grid = _grid([[1, 2, -1], [0, 3, 1]])
+    p = band_protocol(grid)
+    assert p.bands.tolist() == [0, 1, 4, 2, 0]
+    assert p.gammas.tolist() == [-0.5, -0.5, 0.5, 0.5, 0.5]
+    assert p.speeds.tolist() == [0.1, 0.5, 0.1, 0.5, 0.9]
+    assert p.counts().tolist() == [2, 1, 1, 0, 1] == p.available.tolist()
+    s = p.settings()
+    assert s.initial == tuple(zip(p.gammas, p.speeds)) and not s.compare and s.cell == grid.cell
+    with pytest.raises(GaitsynthError, match="no state in V_0"):
+        band_protocol(_grid([[-1, -1]]))
+
+
+def test_a_capped_protocol_thins_the_large_bands_only():
+    from gaitsynth.synthesis.bands import band_protocol
+    steps = np.ones((6, 5), int)
+    steps[0, 0], steps[5, 4] = 2, 0
+    p = band_protocol(_grid(steps), per_band=3)
+    assert p.counts().tolist() == [3, 1, 0, 0, 1]
+    assert p.available.tolist() == [28, 1, 0, 0, 1]
+    with pytest.raises(GaitsynthError, match="per_band"):
+        band_protocol(_grid(steps), per_band=0)
+
+
+def test_shares_per_band_count_the_reference_successes_recovered_too():
+    from gaitsynth.synthesis.bands import band_shares
+    mine = [1, 0, 1, 1, 0, 1]
+    ref = [1, 1, 1, 0, 1, 1]
+    bands = [0, 0, 1, 1, 2, -1]
+    both, r = band_shares(mine, ref, bands, 4)
+    assert both.tolist() == [1, 1, 0, 0] and r.tolist() == [2, 1, 1, 0]
+    with pytest.raises(GaitsynthError, match="one length"):
+        band_shares([1], [1, 0], [0], 2)
+
+
+def test_given_initial_states_are_checked():
+    from gaitsynth.synthesis.mpc import EvaluationSettings
+    with pytest.raises(GaitsynthError, match="compare"):
+        EvaluationSettings(initial=((0.0, 0.3),))
+    with pytest.raises(GaitsynthError, match="initial"):
+        EvaluationSettings(initial=((0.0, -0.3),), compare=False)
+    with pytest.raises(GaitsynthError, match="cell"):
+        EvaluationSettings(initial=(), compare=False, cell=-1.0)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--noise-levels", "0.2,0.1"], "--noise-levels"),
+    (["--noise-levels", "a"], "--noise-levels"),
+    (["--per-band", "5"], "--protocol bands"),
+    (["--protocol", "bands", "--band-resolution", "2"], "--band-resolution"),
+    (["--protocol", "bands", "--band-n-max", "9"], "--band-n-max"),
+    (["--p-max", "-1"], "--p-max"),
+    (["--t-min", "9"], "--t-min"),
+    (["--protocol", "bands", "--initial", "0,0.3"], "--initial"),
+])
+def test_bad_band_and_limit_flags_exit_2_with_one_line(argv, needle, capsys):
+    from gaitsynth.studies.cli import main
+    assert main(["mpc", "--horizon", "1", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1
+
+
+def test_the_mpc_command_runs_the_band_protocol_with_limits(capsys):
+    import json
+
+    from gaitsynth.studies.cli import main
+    assert main(["mpc", "--horizon", "1", "--no-compiled", "--protocol", "bands", "--band-resolution", "3",
+                 "--band-n-max", "1", "--trials", "1", "--steps", "3", "--noise-levels", "0,0.5", "--p-max", "0.25",
+                 "--t-min", "0.5", "--executor", "serial", "--quiet", "--json", "-"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    proto = doc["protocol"]
+    assert proto["bands"] == ["C_1", "outside C_1"]
+    assert doc["grid_runs"] == len(proto["states"]) == sum(proto["per_band"])
+    assert sum(proto["success"]) == sum(sum(r) for r in [doc["success_map"]])
+    assert doc["params"]["p_max"] == 0.25 and doc["params"]["t_min"] == 0.5
+    assert doc["noise_curve"]["sigmas"] == [0.0, 0.5] and doc["noise_curve"]["trials"] == 1
+
+
+def test_the_heading_law_takes_the_heading_error_as_its_third_input():
+    from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
+    model = IP3D()
+    s = ExplicitSettings(leans=5, speeds=5, headings=3, heading_range=0.2, lean_range=(-0.2, 0.2),
+                         speed_range=(0.2, 0.4))
+    ctl = explicit_controller(model, Goal("heading", 0.3, 0.0), s)
+    assert ctl.table.shape == (5, 5, 3, 3) and ctl.errors.tolist() == [-0.2, 0.0, 0.2]
+    # the input is the error φ - φ_t: a goal turned by 0.5 sees the heading 0.6 as the error 0.1
+    turned = explicit_controller(model, Goal("heading", 0.3, 0.5), s)
+    assert np.allclose(turned.control(0.05, 0.3, 0.6), turned.evaluate(0.05, 0.3, 0.1))
+    assert np.allclose(turned.table, ctl.table)   # the plans depend on the relative heading only
+    # the mirror (γ, e) -> (-γ, -e): x, p even, z odd
+    a, b = ctl.control(0.13, 0.27, 0.07), ctl.control(-0.13, 0.27, -0.07)
+    assert np.allclose(a * [1, -1, 1], b)
+    assert not np.allclose(ctl.control(0.13, 0.27, 0.07), ctl.control(0.13, 0.27, -0.07))
+    # at the goal (γ, v, e) = (0, v_t, 0) the law is the goal gait: a fixed point
+    r = model.step([0.0, 0.3], ctl.control(0.0, 0.3, 0.0), tol=1e-9)
+    assert r.failure == 0 and np.allclose(r.next_state, [0.0, 0.3, 0.0], atol=1e-6)
