@@ -21,6 +21,7 @@ from ..regions.api import controllable
 from ..regions.counting import family_dimensions
 from ..regions.multistep import Goal, StepTimeBounds
 from ..regions.plane import PlaneGrid, agreement, controllable_plane, start_membership
+from ..synthesis.bands import band_protocol, band_shares, band_table, noise_curve
 from ..synthesis.explicit import ExplicitSettings, explicit_controller
 from ..synthesis.mpc import MPC, EvaluationSettings, MPCEvaluation, MPCSettings, evaluate_controller, start_evaluation
 from .claims import Check, Claim, StudyOutput, check, claim
@@ -65,6 +66,17 @@ class Ip3dSettings:
     """Nodes per axis of the explicit controller's table."""
     explicit_against: tuple[int, ...] = (1, 2, 3)
     """The MPC horizons the explicit controller is set against (upright goal, same runs)."""
+    band_horizons: tuple[int, ...] = (1, 2, 3)
+    """The MPC horizons of the band protocol (issue #44; 1 and 2 at least: the claims count the
+    states MPC-1 loses and the explicit controller's share of MPC-2's successes)."""
+    band_per_band: int | None = 12
+    """At most this many states per band of the band protocol (None: every state of the grid)."""
+    heading_nodes: tuple[int, int, int] = (15, 15, 9)
+    """Nodes (leans, speeds, heading errors) of the heading goal's explicit law."""
+    noise_sigmas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2)
+    """The push sizes σ of the success-against-noise curves (increasing to failure)."""
+    noise_trials: int = 12
+    """Noisy runs per σ (the same for every controller and σ)."""
     mpc_compiled: bool | None = None
     """The MPC's NLPs compiled to C (None: where a compiler is found; see :class:`MPCSettings`)."""
     grids_compiled: bool | None = None
@@ -84,7 +96,8 @@ class Ip3dSettings:
                    c1_leans=16, c1_speeds=14, mpc_grid=3, mpc_trials=4, mpc_steps=30,
                    boundary_slices=4, limited_goals=1, limited_n_max=2,
                    explicit_against=(2,), mpc_compiled=False,   # a few hundred solves: building C costs more
-                   grids_compile_horizon=1)
+                   grids_compile_horizon=1, band_horizons=(1, 2), band_per_band=3, heading_nodes=(9, 9, 5),
+                   noise_sigmas=(0.0, 0.02, 0.05, 0.1), noise_trials=4)
 
     def c1_axes(self) -> tuple[np.ndarray, np.ndarray]:
         """The finer grid of the one-step regions (thin bands for heading targets): cell
@@ -306,6 +319,176 @@ def limited_actuation(grids: dict[str, PlaneGrid], s: Ip3dSettings, figs: Figure
     return claims, checks, meta
 
 
+HEADING_BAND_GOAL = Goal("heading", 0.3, 0.0)
+"""The heading goal of the band protocol: the MPC study's (mirror-symmetric, heading 0)."""
+BAND_SETS = ("upright", "upright-limited", "heading")
+"""The band protocol's goal and limit sets: the upright goal without and with :data:`LIMITS`, and
+:data:`HEADING_BAND_GOAL`."""
+
+
+def _band_model(name: str) -> IP3D:
+    return IP3D(**LIMITS) if name.endswith("limited") else IP3D()
+
+
+def _band_goal(name: str) -> Goal:
+    return HEADING_BAND_GOAL if name == "heading" else EXPLICIT_GOAL
+
+
+def start_bands(s: Ip3dSettings, executor: Executor | None = None) -> dict[str, Any]:
+    """What the band protocol needs and nothing computed here does, started: the explicit tables
+    of the upright goal without and with :data:`LIMITS` and of the heading goal (a law of
+    (γ, v, φ - φ_t)), each over the protocol's plane, and the heading goal's C_n grid on the
+    study's grid."""
+    leans, speeds = s.axes()
+    gl, gv, ge = s.heading_nodes
+    n = s.explicit_nodes
+    # the tables span the protocol's plane (the default table's speeds end at 0.85, below the top
+    # band of states; clamped there, it lost C_2 \ C_1 of the upright goal)
+    lean_range, speed_range = (-0.6, 0.6), (0.0, 1.0)
+    flat = ExplicitSettings(leans=n, speeds=n, lean_range=lean_range, speed_range=speed_range)
+    settings = {"upright": flat, "upright-limited": flat,
+                "heading": ExplicitSettings(leans=gl, speeds=gv, headings=ge, lean_range=lean_range,
+                                            speed_range=speed_range)}
+    tables = {name: work.Later(work.start_jobs(executor, [functools.partial(
+        explicit_controller, _band_model(name), _band_goal(name), settings[name])]), lambda done: done[0])
+        for name in BAND_SETS}
+    grid = start_membership(IP3D(), HEADING_BAND_GOAL, s.n_max, leans, speeds, executor, compiled=s.grids_compiled,
+                            compile_horizon=s.grids_compile_horizon)
+    return {"tables": tables, "heading_grid": grid}
+
+
+def _band_key(name: str) -> str:
+    """A band's name as a claim id's part: C_1 -> c1, C_2 \\ C_1 -> c2, outside C_4 -> out."""
+    return "out" if name.startswith("outside") else name.split(" ")[0].replace("_", "").lower()
+
+
+def band_comparisons(s: Ip3dSettings, grids: dict[str, PlaneGrid], figs: Figures,
+                     progress: Callable[[str], None], executor: Executor | None = None,
+                     started: dict[str, Any] | None = None) -> tuple[list[Claim], dict[str, Any]]:
+    """Issue #44: the explicit controller and the MPC of ``s.band_horizons`` on the band protocol
+    (:func:`gaitsynth.synthesis.bands.band_protocol`, at most ``s.band_per_band`` states per band
+    of the goal's C_n grid over the study's plane) for the upright goal without and with
+    :data:`LIMITS` (``grids``: "upright" and "upright-limited") and the heading goal (its grid
+    computed here); success per band, the explicit controller's share of MPC-2's successes per
+    band, the states MPC-1 loses, and success against push size on the same noisy runs.  The
+    explicit controllers' runs stay in this process (their evaluation time per step is a claim)."""
+    begun = started or start_bands(s, executor)
+    tables = {k: v.result() for k, v in begun["tables"].items()}
+    all_grids = {**grids, "heading": begun["heading_grid"].result()}
+    base = EvaluationSettings(trials=1, steps=s.mpc_steps, disturbance=(0.0, 0.0, 0.0), compare=False)
+    claims: list[Claim] = []
+    meta: dict[str, Any] = {}
+    results: dict[str, Any] = {}
+    for name in BAND_SETS:
+        model, goal, ctl = _band_model(name), _band_goal(name), tables[name]
+        proto = band_protocol(all_grids[name], s.band_per_band)
+        settings = proto.settings(base)
+        progress(f"band protocol: {name}, {len(proto.bands)} states")
+        pending = {h: start_evaluation(model, MPC(model, h, goal, MPCSettings(compiled=s.mpc_compiled)), goal,
+                                       settings, horizon=h, executor=executor) for h in s.band_horizons}
+        evals = {"explicit": evaluate_controller(model, ctl, goal, settings)}
+        evals.update({f"MPC-{h}": pending[h].result() for h in s.band_horizons})
+        table = band_table(proto, evals)
+        results[name] = (proto, table, evals)
+        ok = {c: proto.success(ev) for c, ev in evals.items()}
+        lost = ~ok["MPC-1"]
+        others = np.any([v for c, v in ok.items() if c != "MPC-1"], axis=0)
+        label = f"goal {goal.label()}" + (f", p <= {LIMITS['p_max']}, t_st >= {LIMITS['t_min']}" if
+                                          name.endswith("limited") else "")
+        counts = ", ".join(f"{n} {int(k)}" for n, k in zip(proto.names, proto.counts()))
+        claims.append(claim(f"e-bands-{name}-mpc1-lost", "5", f"band protocol ({label}): share of its states the "
+                            "1-step MPC loses (the protocol discriminates where this is at least 0.2)", "0.2",
+                            float(lost.mean()), comparison="at_least", tol=0.0, basis="the bar of issue #44",
+                            source="issue #44 (done-when bar)", kind="project", resolution=1 / len(lost),
+                            explain="{lost:.0f} of {n:.0f} states lost by MPC-1, {rec:.0f} of them recovered by another "
+                                    "controller; states per band: " + counts,
+                            values={"lost": float(lost.sum()), "n": float(len(lost)),
+                                    "rec": float((lost & others).sum())}))
+        claims.append(claim(f"e-bands-{name}-mpc1-lost-recovered", "5", f"band protocol ({label}): states the 1-step "
+                            "MPC loses and another controller recovers (0: the protocol does not tell the controllers "
+                            "apart)", 1, float((lost & others).sum()), comparison="at_least",
+                            basis="the bar of issue #44", source="issue #44", kind="project"))
+        if "MPC-2" in ok:
+            both, ref = band_shares(ok["explicit"], ok["MPC-2"], proto.bands, len(proto.names))
+            for k, band in enumerate(proto.names):
+                if ref[k] == 0:
+                    continue
+                claims.append(claim(f"e-bands-{name}-explicit-share-{_band_key(band)}", "6.5",
+                                    f"band {band} ({label}): share of the states the 2-step MPC recovers that the "
+                                    "explicit controller recovers too (same noise-free runs)", "0.9", both[k] / ref[k],
+                                    comparison="at_least", tol=0.0, basis="the bar of issue #12",
+                                    source="issue #12 (done-when bar), per band as issue #44 asks", kind="project",
+                                    resolution=1 / ref[k],
+                                    explain="{both:.0f} of {ref:.0f} (of {n:.0f} states in the band)",
+                                    values={"both": float(both[k]), "ref": float(ref[k]),
+                                            "n": float(proto.counts()[k])}))
+        ex = evals["explicit"]
+        claims.append(claim(f"e-bands-{name}-explicit-eval-ms", "6.5", f"explicit controller ({label}): 99th percentile "
+                            "of its evaluation time per step [ms]", "0.1", ex.solve_ms_p99, comparison="at_most",
+                            tol=0.0, basis="the bar of issue #12", source="issue #12 (done-when bar)", kind="project",
+                            explain="median {med:.4f} ms over {n:.0f} evaluations",
+                            values={"med": ex.solve_ms_median, "n": float(ex.solves)}))
+        meta[name] = {"protocol": proto.to_json(), "table": table.to_json(),
+                      "explicit": ctl.to_json() | {"table": None},
+                      "eval_ms": {"median": ex.solve_ms_median, "p99": ex.solve_ms_p99}}
+    # success against push size: the same noisy runs for every controller and σ
+    curves = {}
+    for name in ("upright", "heading"):
+        model, goal = _band_model(name), _band_goal(name)
+        progress(f"success against noise: {name}")
+        ctls = {"explicit": (tables[name], 0), **{f"MPC-{h}": (MPC(model, h, goal, MPCSettings(compiled=s.mpc_compiled)), h)
+                                                   for h in s.band_horizons}}
+        curves[name] = noise_curve(model, ctls, goal, s.noise_sigmas, trials=s.noise_trials, steps=s.mpc_steps,
+                                   executor=executor)
+        curve = curves[name]
+        for c in curve.controllers:
+            at, falls = curve.failure_sigma(c), curve.failure_sigma(c, survival=True)
+            rates, alive = (a[curve.controllers.index(c)] for a in (curve.rates(), curve.survival()))
+            claims.append(claim(f"e-noise-{name}-{c.lower()}", "5", f"{c}, goal {goal.label()}: share of the noisy "
+                                f"runs walked without a fall at the largest push σ = {s.noise_sigmas[-1]:g}", None,
+                                float(alive[-1]), resolution=1 / s.noise_trials, kind="project", source="issue #44",
+                                explain="per σ, without a fall / recovered: " + ", ".join(
+                                    f"{x:g}: {a:.2f} / {r:.2f}" for x, a, r in zip(s.noise_sigmas, alive, rates))
+                                + (f"; recovered below half from σ = {at:g}" if at is not None else
+                                   "; recovered never below half")
+                                + (f", falls in half from σ = {falls:g}" if falls is not None else
+                                   ", never falls in half")))
+        meta[f"noise-{name}"] = curves[name].to_json()
+    _band_figures(results, curves, figs)
+    return claims, meta
+
+
+def _band_figures(results: dict[str, Any], curves: dict[str, Any], figs: Figures) -> None:
+    """Success per band per controller (one panel per goal and limit set) and the success-against-σ curves."""
+    fig, axes = plt.subplots(1, len(results), figsize=(4.6 * len(results), 3.6), constrained_layout=True,
+                             squeeze=False)
+    for ax, (name, (_, table, _)) in zip(axes[0], results.items()):
+        n_c = len(table.controllers)
+        x = np.arange(len(table.names))
+        for c, ctl in enumerate(table.controllers):
+            ax.bar(x + (c - (n_c - 1) / 2) * 0.8 / n_c, np.nan_to_num(table.rate(ctl)), 0.8 / n_c, label=ctl)
+        ax.set_xticks(x, [f"{b}\n({int(k)})" for b, k in zip(table.names, table.runs)], fontsize=7)
+        ax.set_ylim(0, 1.05)
+        ax.set_ylabel("success")
+        ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=7)
+    figs.save(fig, "ip3d-bands", "success per band of the goal's C_n (states per band in brackets), same runs for "
+              "every controller: upright goal, upright goal with limited actuation, heading goal")
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.6 * len(curves), 3.4), constrained_layout=True, squeeze=False)
+    for ax, (name, curve) in zip(axes[0], curves.items()):
+        for c, ctl in enumerate(curve.controllers):
+            ax.plot(curve.sigmas, curve.survival()[c], "o-", color=f"C{c}", label=f"{ctl}: no fall")
+            ax.plot(curve.sigmas, curve.rates()[c], "s--", color=f"C{c}", ms=3, label=f"{ctl}: recovered")
+        ax.set_xscale("symlog", linthresh=0.01)
+        ax.set_xlabel("push σ on (γ, v, φ) per step")
+        ax.set_ylabel(f"success ({curve.trials} runs)")
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=7)
+    figs.save(fig, "ip3d-noise", "success against push size, the same noisy runs for every controller and σ: runs "
+              "without a fall (solid) and runs back within 5% of the goal at the end (dashed)")
+
+
 # -- the study ---------------------------------------------------------------------------------
 def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None,
         executor: Executor | None = None) -> StudyOutput:
@@ -339,6 +522,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
                      for goal in GOALS}
     started_limited = start_limited(s, executor)
     started_explicit = start_explicit_against_mpc(model, s, executor)
+    started_bands = start_bands(s, executor)
     c1_leans, c1_speeds = s.c1_axes()
     c1_goals = list(dict.fromkeys(Goal("heading", v_t, f_t) for v_t, f_t in s.c1_targets))
     started_c1 = {goal: start_membership(model, goal, 1, c1_leans, c1_speeds, executor, compiled=s.grids_compiled,
@@ -454,6 +638,10 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     explicit_claims, explicit_meta = explicit_against_mpc(model, s, evals, figs, progress, executor,
                                                           started=started_explicit)
     claims += explicit_claims
+    band_claims, band_meta = band_comparisons(
+        s, {"upright": grids["upright"], "upright-limited": started_limited["upright"].result()},
+        figs, progress, executor, started=started_bands)
+    claims += band_claims
     summary = (f"C_1 areas {min(areas.values()):.3f}..{max(areas.values()):.3f}; μ(C_2)/μ(C_{s.n_max}) "
                + ", ".join(f"{k} {grids[k].area(2) / max(grids[k].area(s.n_max), 1e-12):.3f}" for k in grids)
                + "; MPC success " + ", ".join(f"{100 * ev.success_rate:.0f}%" for ev in evals)
@@ -464,7 +652,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
             "counting": [row.record() for row in fam],
             "mpc": [ev.document() for ev in evals],
             "heading_goal_C4_area": heading_grid.area(s.n_max), "limited_actuation": limited_meta,
-            "explicit_controller": explicit_meta,
+            "explicit_controller": explicit_meta, "band_protocol": band_meta,
             "nlp_bounds": dataclasses.asdict(StepTimeBounds())}
     return StudyOutput("ip3d", "App. E, Ch. 5: the 3D inverted pendulum and the two-step MPC", summary,
                        figs, claims, {"upright_steps": up.steps}, meta, study_checks)

@@ -228,7 +228,11 @@ def band_table(protocol: BandProtocol, evaluations: dict[str, MPCEvaluation]) ->
 class NoiseCurve(Result):
     """Success against push size: ``success[c, k]`` of ``trials`` noisy runs recovered by
     ``controllers[c]`` with pushes of σ = ``sigmas[k]`` on (γ, v, φ) after every step (the same
-    initial states and the same standard-normal draws, scaled by σ, for every controller)."""
+    initial states and the same standard-normal draws, scaled by σ, for every controller), and
+    ``survived[c, k]`` of them walked to the end without a fall.  Success asks for the last
+    states within :data:`gaitsynth.synthesis.mpc.RECOVERY_TOL` of the goal, which pushes much
+    larger than the band (±0.015 in speed at v_t = 0.3) rule out by themselves: beyond σ ~ 0.01
+    the survival is the controller's measure."""
 
     goal: Goal
     controllers: tuple[str, ...]
@@ -236,19 +240,25 @@ class NoiseCurve(Result):
     trials: int
     steps: int
     success: np.ndarray
+    survived: np.ndarray
 
     def rates(self) -> np.ndarray:
         return self.success / self.trials
 
-    def failure_sigma(self, controller: str, below: float = 0.5) -> float | None:
-        """The smallest σ at which ``controller`` recovers less than ``below`` of the trials (None: never)."""
-        r = self.rates()[self.controllers.index(controller)]
+    def survival(self) -> np.ndarray:
+        return self.survived / self.trials
+
+    def failure_sigma(self, controller: str, below: float = 0.5, *, survival: bool = False) -> float | None:
+        """The smallest σ at which ``controller`` recovers (``survival``: walks on without a fall
+        in) less than ``below`` of the trials (None: never)."""
+        r = (self.survival() if survival else self.rates())[self.controllers.index(controller)]
         k = np.flatnonzero(r < below)
         return float(self.sigmas[k[0]]) if len(k) else None
 
     def to_json(self) -> dict[str, object]:
         return {"goal": dataclasses.asdict(self.goal), "sigmas": self.sigmas.tolist(), "trials": self.trials,
-                "steps": self.steps, "success": {c: self.success[k].tolist() for k, c in enumerate(self.controllers)}}
+                "steps": self.steps, "success": {c: self.success[k].tolist() for k, c in enumerate(self.controllers)},
+                "survived": {c: self.survived[k].tolist() for k, c in enumerate(self.controllers)}}
 
 
 def noise_curve(model: IP3D, controllers: dict[str, tuple[Any, int]], goal: Goal, sigmas: Sequence[float], *,
@@ -275,7 +285,7 @@ def noise_curve(model: IP3D, controllers: dict[str, tuple[Any, int]], goal: Goal
     Returns
     -------
     NoiseCurve
-        Runs recovered per controller and σ.
+        Runs recovered and runs without a fall per controller and σ.
 
     Raises
     ------
@@ -288,10 +298,12 @@ def noise_curve(model: IP3D, controllers: dict[str, tuple[Any, int]], goal: Goal
     if not controllers:
         raise GaitsynthError("noise_curve needs at least one controller")
     out = np.zeros((len(controllers), len(s)), int)
+    alive = np.zeros_like(out)
     for c, (ctl, horizon) in enumerate(controllers.values()):
         for k, sigma in enumerate(s):
             proto = EvaluationSettings(initial=(), trials=trials, steps=steps, disturbance=(sigma,) * 3, seed=seed,
                                        compare=False)
             ev = evaluate_controller(model, ctl, goal, proto, horizon=horizon, executor=executor)
-            out[c, k] = int(round(ev.noisy_success_rate * trials))
-    return NoiseCurve(goal, tuple(controllers), np.array(s), int(trials), int(steps), out)
+            out[c, k] = sum(r.success for r in ev.runs)
+            alive[c, k] = sum(r.failure == 0 for r in ev.runs)
+    return NoiseCurve(goal, tuple(controllers), np.array(s), int(trials), int(steps), out, alive)

@@ -150,12 +150,20 @@ class ExplicitController(Result):
 
     def control(self, gamma: float, v: float, heading: float = 0.0) -> np.ndarray:
         """The next step's (x, z, p) at one midstance state; the evaluation time is logged."""
-        if self.errors is not None:
+        if self.errors is not None:   # trilinear in (γ, v, e): the eight corners of the cell
             t0 = time.perf_counter()
             e = math.atan2(math.sin(heading - self.goal.heading), math.cos(heading - self.goal.heading))
-            u = _trilinear(self.table, self.gammas, self.speeds, self.errors, np.array([gamma]), np.array([v]),
-                           np.array([e]))[0]
-            u = np.minimum(np.maximum(u, self.lower), self.upper)
+            idx, w = [], []
+            for x, nodes in ((gamma, self.gammas), (v, self.speeds), (e, self.errors)):
+                f = min(max((x - float(nodes[0])) / float(nodes[1] - nodes[0]), 0.0), len(nodes) - 1.0)
+                i = min(int(f), len(nodes) - 2)
+                idx.append(i)
+                w.append(f - i)
+            (i, j, k), (a, b, c) = idx, w
+            cube = self.table[i:i + 2, j:j + 2, k:k + 2].reshape(8, 3)
+            weights = np.array([(1 - a) * (1 - b) * (1 - c), (1 - a) * (1 - b) * c, (1 - a) * b * (1 - c),
+                                (1 - a) * b * c, a * (1 - b) * (1 - c), a * (1 - b) * c, a * b * (1 - c), a * b * c])
+            u = np.minimum(np.maximum(weights @ cube, self.lower), self.upper)
             self.log.append({"solve_s": time.perf_counter() - t0, "mode": "explicit"})
             return u
         t0 = time.perf_counter()

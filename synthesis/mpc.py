@@ -101,11 +101,24 @@ class MPCSettings:
 
     def nlp(self, model: IP3D, horizon: int, kind: str, *, soft: bool = False) -> MultiStepNLP:
         """The controller's NLP of one horizon and goal kind (terminal equality, or least squares
-        with ``soft``)."""
+        with ``soft``).  A step-time limit t_min > 0 is backed off by the margin too
+        (:func:`planning_model`)."""
         compiled = self.compiled if self.compiled is not None or horizon <= AUTO_COMPILE_HORIZON else False
-        return multistep_nlp(model, horizon, kind, soft=soft, max_iter=self.iterations(horizon),
+        return multistep_nlp(planning_model(model, self.margin), horizon, kind, soft=soft, max_iter=self.iterations(horizon),
                             substeps=self.substeps, margin=self.margin, stage_weight=self.stage_weight,
                             compiled=compiled)
+
+
+def planning_model(model: IP3D, margin: float) -> IP3D:
+    """The model a controller plans with: ``model`` with its step-time limit t_min (eq. 3.31)
+    raised by ``margin`` where it is > 0.  The NLP bounds its RK4 collision time, which differs
+    from the numeric ODE's by more than the step's tolerance: a plan at t_st = t_min was refused
+    by the closed loop (failure "step time below its limit") from every state where the limit was
+    active, C_1 included (issue #44, p <= 0.25, t_st >= 0.5: no state recovered)."""
+    q = model.params
+    if not (q.t_min > 0 and margin > 0):
+        return model
+    return IP3D(**(dataclasses.asdict(q) | {"t_min": q.t_min + margin}))
 
 
 class MPC:

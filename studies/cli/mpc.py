@@ -255,6 +255,6 @@ def run(args: argparse.Namespace) -> int:
             for line in table.lines():
                 print("  " + line)
         if curve is not None:
-            print("  success against σ: " + ", ".join(f"σ {x:g}: {int(n)}/{curve.trials}"
-                                                      for x, n in zip(curve.sigmas, curve.success[0])))
+            print(f"  against σ, of {curve.trials} noisy runs recovered / without a fall: " + ", ".join(
+                f"σ {x:g}: {int(n)} / {int(a)}" for x, n, a in zip(curve.sigmas, curve.success[0], curve.survived[0])))
     return 0

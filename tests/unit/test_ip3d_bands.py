@@ -139,3 +139,66 @@ def test_the_heading_law_takes_the_heading_error_as_its_third_input():
     # at the goal (γ, v, e) = (0, v_t, 0) the law is the goal gait: a fixed point
     r = model.step([0.0, 0.3], ctl.control(0.0, 0.3, 0.0), tol=1e-9)
     assert r.failure == 0 and np.allclose(r.next_state, [0.0, 0.3, 0.0], atol=1e-6)
+
+
+def test_the_noise_curve_runs_the_same_trials_for_every_controller_and_sigma():
+    from gaitsynth.synthesis.bands import noise_curve
+    from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
+    from gaitsynth.synthesis.mpc import EvaluationSettings, evaluate_controller
+    model, goal = IP3D(), Goal("upright", 0.3)
+    ctl = explicit_controller(model, goal, ExplicitSettings(leans=5, speeds=5))
+    twin = explicit_controller(model, goal, ExplicitSettings(leans=5, speeds=5))
+    curve = noise_curve(model, {"a": (ctl, 0), "b": (twin, 0)}, goal, (0.0, 0.3), trials=3, steps=6, seed=2)
+    assert curve.success.shape == (2, 2) and np.array_equal(curve.success[0], curve.success[1])
+    alone = evaluate_controller(model, ctl, goal, EvaluationSettings(initial=(), trials=3, steps=6, seed=2,
+                                                                     disturbance=(0.3,) * 3, compare=False))
+    assert curve.success[0, 1] == round(alone.noisy_success_rate * 3)
+    assert np.isnan(alone.grid_success_rate) and alone.success_map.size == 0
+    with pytest.raises(GaitsynthError, match="sigmas"):
+        noise_curve(model, {"a": (ctl, 0)}, goal, (-0.1,))
+
+
+def test_a_band_table_counts_success_per_band_on_the_protocol_states():
+    from gaitsynth.synthesis.bands import band_protocol, band_table
+    from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
+    from gaitsynth.synthesis.mpc import EvaluationSettings, evaluate_controller
+    model, goal = IP3D(), Goal("upright", 0.3)
+    ctl = explicit_controller(model, goal, ExplicitSettings(leans=5, speeds=5))
+    steps = np.array([[1, 1, 0], [1, 2, -1]])
+    from gaitsynth.regions.plane import PlaneGrid
+    grid = PlaneGrid(goal, 2, np.array([-0.1, 0.1]), np.array([0.25, 0.35, 0.9]), steps, 0)
+    proto = band_protocol(grid)
+    ev = evaluate_controller(model, ctl, goal, proto.settings(EvaluationSettings(trials=1, steps=20)))
+    ok = proto.success(ev)
+    table = band_table(proto, {"explicit": ev})
+    assert table.runs.tolist() == [3, 1, 1]
+    assert table.success[0].tolist() == [int(ok[proto.bands == k].sum()) for k in range(3)]
+    assert table.success.sum() == ev.success_map.sum() and len(ok) == 5
+    with pytest.raises(GaitsynthError, match="protocol"):
+        proto.success(evaluate_controller(model, ctl, goal, EvaluationSettings(grid=2, trials=1, steps=2,
+                                                                               compare=False)))
+
+
+def test_the_mpc_plans_off_an_active_step_time_limit():
+    """With t_st >= 0.5 every one-step plan at the limit was refused by the numeric model (its
+    collision time differs from the NLP's RK4 one): the MPC plans with t_min backed off."""
+    from gaitsynth.synthesis.mpc import planning_model
+    free = IP3D()
+    assert planning_model(free, 1e-3) is free
+    limited = IP3D(p_max=0.25, t_min=0.5)
+    assert planning_model(limited, 1e-3).params.t_min == pytest.approx(0.501)
+    assert planning_model(limited, 1e-3).params.p_max == 0.25
+    goal = Goal("upright", 0.3)
+    ctl = MPC(limited, 1, goal, MPCSettings(compiled=False))
+    run = run_closed_loop(limited, ctl.control, (-0.3, 0.5, 0.0), goal, steps=4, solve_log=ctl.log)
+    assert run.failure == 0 and run.success
+
+
+def test_the_heading_law_per_call_is_its_array_form():
+    from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
+    s = ExplicitSettings(leans=5, speeds=5, headings=3, heading_range=0.2, lean_range=(-0.2, 0.2),
+                         speed_range=(0.2, 0.4))
+    ctl = explicit_controller(IP3D(), Goal("heading", 0.3, 0.1), s)
+    rng = np.random.default_rng(1)
+    for g, v, e in zip(rng.uniform(-0.3, 0.3, 20), rng.uniform(0.1, 0.5, 20), rng.uniform(-0.3, 0.3, 20)):
+        assert np.allclose(ctl.control(g, v, e + 0.1), ctl.evaluate(g, v, e), atol=1e-12)
