@@ -1,5 +1,8 @@
 """The 3D IP study (thesis App. E, Ch. 5): C_1 for the thesis' targets, C_n for three goals,
-the counting rule 5.1, and the n-step MPC in closed loop on the numeric model."""
+the counting rule 5.1, and the n-step MPC in closed loop on the numeric model; the explicit
+controller (Sec. 6.5) against the MPC on the band protocol of issue #44 (states over the whole
+plane labelled by their band of C_n, for the upright goal with and without limited actuation and
+the heading goal) and on noisy runs of growing push size."""
 
 from __future__ import annotations
 
@@ -74,7 +77,8 @@ class Ip3dSettings:
     heading_nodes: tuple[int, int, int] = (15, 15, 9)
     """Nodes (leans, speeds, heading errors) of the heading goal's explicit law."""
     noise_sigmas: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2)
-    """The push sizes σ of the success-against-noise curves (increasing to failure)."""
+    """The push sizes σ of the success-against-noise curves (increasing to failure; the explicit
+    controller and the MPC of the ``band_horizons`` up to 2 steps)."""
     noise_trials: int = 12
     """Noisy runs per σ (the same for every controller and σ)."""
     mpc_compiled: bool | None = None
@@ -437,7 +441,7 @@ def band_comparisons(s: Ip3dSettings, grids: dict[str, PlaneGrid], figs: Figures
         model, goal = _band_model(name), _band_goal(name)
         progress(f"success against noise: {name}")
         ctls = {"explicit": (tables[name], 0), **{f"MPC-{h}": (MPC(model, h, goal, MPCSettings(compiled=s.mpc_compiled)), h)
-                                                   for h in s.band_horizons}}
+                                                   for h in s.band_horizons if h <= 2}}   # MPC-3: bands only (cost)
         curves[name] = noise_curve(model, ctls, goal, s.noise_sigmas, trials=s.noise_trials, steps=s.mpc_steps,
                                    executor=executor)
         curve = curves[name]

@@ -92,19 +92,17 @@ def _odd(flag: str, low: int, high: int) -> Callable[[str], int]:
     def parse(text: str) -> int:
         v = base(text)
         if v % 2 == 0:
-            raise UsageError(f"{flag} must be odd (e = 0 a node), got {v}")
+            raise argparse.ArgumentTypeError(f"{flag} must be odd (e = 0 a node), got {v}")
         return v
     return parse
 
 
 def _sigmas(text: str) -> tuple[float, ...]:
     """``--noise-levels``: comma-separated σ in [0, 1], increasing."""
-    try:
-        out = tuple(float(t) for t in text.split(","))
-    except ValueError:
-        raise UsageError(f"--noise-levels must be numbers S1,S2,... in [0, 1], got {text!r}") from None
-    if not out or not all(0.0 <= x <= 1.0 for x in out) or any(b <= a for a, b in zip(out, out[1:])):
-        raise UsageError(f"--noise-levels must be increasing numbers in [0, 1], got {text!r}")
+    one = number("--noise-levels", low=0, high=1.0, allow_inf=False)
+    out = tuple(one(t.strip()) for t in text.split(","))
+    if any(b <= a for a, b in zip(out, out[1:])):
+        raise argparse.ArgumentTypeError(f"--noise-levels must be increasing, got {text!r}")
     return out
 
 

@@ -79,7 +79,14 @@ def check_quick_output(out):
     assert by_id["pareto-check-dominating"]["ours"] == 0                 # no sampled controller beats the front
     assert by_id["pareto-spread-margin"]["ours"] >= 0.02 and by_id["pareto-size"]["ours"] >= 5
     # the project's own targets: apart, not in the tally
-    assert {c["id"] for c in targets} == {"e-explicit-share-of-mpc2", "e-explicit-eval-ms", "e-mpc-lookahead"}
+    target_ids = {c["id"] for c in targets}
+    assert {"e-explicit-share-of-mpc2", "e-explicit-eval-ms", "e-mpc-lookahead"} <= target_ids
+    # issue #44's band protocol: per goal and limit set, the states MPC-1 loses and the explicit controller's time
+    for name in ("upright", "upright-limited", "heading"):
+        assert {f"e-bands-{name}-mpc1-lost", f"e-bands-{name}-mpc1-lost-recovered",
+                f"e-bands-{name}-explicit-eval-ms"} <= target_ids
+    assert all(i.startswith(("e-bands-", "e-noise-")) for i in target_ids
+               - {"e-explicit-share-of-mpc2", "e-explicit-eval-ms", "e-mpc-lookahead"})
     assert all(c["kind"] == "project" for c in targets)
     for study in ("models", "regions", "controller", "pareto", "robust", "passive", "ip3d"):
         doc = json.loads((out / "results" / f"{study}.json").read_text())
@@ -94,7 +101,8 @@ def check_quick_output(out):
                 "6.2", "C.1", "C.2", "C.3", "C.4", "6.3a", "6.3b", "6.4", "6.5", "6.5-bigger-steps", "6.6a",
                 "6.6b", "6.7a", "6.7b", "6.8", "D.2", "3.7", "5.1-targets", "pareto", "passive-gaits", "E-C1",
                 "E-Cn", "ip3d-mpc-success", "ip3d-mpc-times", "ip3d-mpc-footsteps", "robust-kernel", "target-plane",
-                "E-Cn-limited", "ip3d-explicit-vs-mpc", "capture-3d-regions", "stepping-stones"):
+                "E-Cn-limited", "ip3d-explicit-vs-mpc", "capture-3d-regions", "stepping-stones", "ip3d-bands",
+                "ip3d-noise"):
         assert f"fig-{fid}.png" in figures
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(figures)
