@@ -202,3 +202,14 @@ def test_the_heading_law_per_call_is_its_array_form():
     rng = np.random.default_rng(1)
     for g, v, e in zip(rng.uniform(-0.3, 0.3, 20), rng.uniform(0.1, 0.5, 20), rng.uniform(-0.3, 0.3, 20)):
         assert np.allclose(ctl.control(g, v, e + 0.1), ctl.evaluate(g, v, e), atol=1e-12)
+
+
+def test_the_mpc_nlp_is_mirror_symmetric_where_ipopt_converges():
+    """The asymmetry of issue #44 is not in the NLP: solved to convergence, the mirrored problem
+    (-γ, v) to the heading -φ has the mirrored plan (z negated)."""
+    nlp = MPCSettings(compiled=False, max_iter=300).nlp(IP3D(), 2, "heading", soft=True)
+    goal = Goal("heading", 0.3, 0.3248)
+    a = nlp.solve((0.2927, 0.148), goal, None)
+    b = nlp.solve((-0.2927, 0.148), goal.mirrored(), None)
+    assert a.status.ok and b.status.ok
+    assert np.allclose(a.controls * [1, -1, 1], b.controls, atol=1e-5) and abs(a.residual - b.residual) < 1e-8
