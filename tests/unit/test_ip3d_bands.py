@@ -194,7 +194,7 @@ def test_the_mpc_plans_off_an_active_step_time_limit():
     assert run.failure == 0 and run.success
 
 
-def test_the_heading_law_per_call_is_its_array_form():
+def test_the_heading_law_per_call_is_its_array_form(tmp_path):
     from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
     s = ExplicitSettings(leans=5, speeds=5, headings=3, heading_range=0.2, lean_range=(-0.2, 0.2),
                          speed_range=(0.2, 0.4))
@@ -202,6 +202,11 @@ def test_the_heading_law_per_call_is_its_array_form():
     rng = np.random.default_rng(1)
     for g, v, e in zip(rng.uniform(-0.3, 0.3, 20), rng.uniform(0.1, 0.5, 20), rng.uniform(-0.3, 0.3, 20)):
         assert np.allclose(ctl.control(g, v, e + 0.1), ctl.evaluate(g, v, e), atol=1e-12)
+    from gaitsynth.results import load
+    back = load(ctl.save(tmp_path / "law"))
+    assert np.array_equal(back.errors, ctl.errors) and np.array_equal(back.table, ctl.table)
+    assert np.allclose(back.control(0.05, 0.3, 0.2), ctl.control(0.05, 0.3, 0.2))
+    assert ctl.to_json()["heading_errors"] == ctl.errors.tolist()
 
 
 def test_the_mpc_nlp_is_mirror_symmetric_where_ipopt_converges():
