@@ -1,13 +1,20 @@
 """Issue #44: the band protocol of the 3D controller comparisons, limited actuation, the heading
 law and the mirror symmetry of the MPC's closed loop."""
 
+import json
+
 import numpy as np
 import pytest
 from gaitsynth.models import IP3D
 from gaitsynth.regions.multistep import Goal
-from gaitsynth.synthesis.mpc import MPC, MPCSettings, run_closed_loop
+from gaitsynth.regions.plane import PlaneGrid
+from gaitsynth.studies.cli import main
+from gaitsynth.synthesis.bands import BandProtocol, band_names, band_of, band_protocol, band_shares, band_table, noise_curve
+from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
+from gaitsynth.synthesis.mpc import MPC, EvaluationSettings, MPCEvaluation, MPCSettings, evaluate_controller, planning_model, run_closed_loop
 
 from gaitsynth.errors import GaitsynthError
+from gaitsynth.results import load, same
 
 
 def test_mirror_images_of_a_state_are_both_recovered_on_the_heading_goal():
@@ -32,14 +39,12 @@ def test_continuations_are_checked():
 
 
 def _grid(steps, n_max=4, goal=None):
-    from gaitsynth.regions.plane import PlaneGrid
     steps = np.asarray(steps, int)
     return PlaneGrid(goal or Goal("upright", 0.3), n_max, np.linspace(-0.5, 0.5, steps.shape[0]),
                      np.linspace(0.1, 0.9, steps.shape[1]), steps, 0)
 
 
 def test_bands_are_labelled_by_the_fewest_steps_and_outside_v0_is_left_out():
-    from gaitsynth.synthesis.bands import band_names, band_of, band_protocol
     assert band_names(4) == ("C_1", "C_2 \\ C_1", "C_3 \\ C_2", "C_4 \\ C_3", "outside C_4")
     assert band_of([-1, 0, 1, 2, 3, 4], 4).tolist() == [-1, 4, 0, 1, 2, 3]
     with pytest.raises(GaitsynthError, match="n_max"):
@@ -57,7 +62,6 @@ def test_bands_are_labelled_by_the_fewest_steps_and_outside_v0_is_left_out():
 
 
 def test_a_capped_protocol_thins_the_large_bands_only():
-    from gaitsynth.synthesis.bands import band_protocol
     steps = np.ones((6, 5), int)
     steps[0, 0], steps[5, 4] = 2, 0
     p = band_protocol(_grid(steps), per_band=3)
@@ -68,7 +72,6 @@ def test_a_capped_protocol_thins_the_large_bands_only():
 
 
 def test_shares_per_band_count_the_reference_successes_recovered_too():
-    from gaitsynth.synthesis.bands import band_shares
     mine = [1, 0, 1, 1, 0, 1]
     ref = [1, 1, 1, 0, 1, 1]
     bands = [0, 0, 1, 1, 2, -1]
@@ -79,7 +82,6 @@ def test_shares_per_band_count_the_reference_successes_recovered_too():
 
 
 def test_given_initial_states_are_checked():
-    from gaitsynth.synthesis.mpc import EvaluationSettings
     with pytest.raises(GaitsynthError, match="compare"):
         EvaluationSettings(initial=((0.0, 0.3),))
     with pytest.raises(GaitsynthError, match="initial"):
@@ -99,16 +101,12 @@ def test_given_initial_states_are_checked():
     (["--protocol", "bands", "--initial", "0,0.3"], "--initial"),
 ])
 def test_bad_band_and_limit_flags_exit_2_with_one_line(argv, needle, capsys):
-    from gaitsynth.studies.cli import main
     assert main(["mpc", "--horizon", "1", *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1
 
 
 def test_the_mpc_command_runs_the_band_protocol_with_limits(capsys):
-    import json
-
-    from gaitsynth.studies.cli import main
     assert main(["mpc", "--horizon", "1", "--no-compiled", "--protocol", "bands", "--band-resolution", "3",
                  "--band-n-max", "1", "--trials", "1", "--steps", "3", "--noise-levels", "0,0.5", "--p-max", "0.25",
                  "--t-min", "0.5", "--executor", "serial", "--quiet", "--json", "-"]) == 0
@@ -122,7 +120,6 @@ def test_the_mpc_command_runs_the_band_protocol_with_limits(capsys):
 
 
 def test_the_heading_law_takes_the_heading_error_as_its_third_input():
-    from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
     model = IP3D()
     s = ExplicitSettings(leans=5, speeds=5, headings=3, heading_range=0.2, lean_range=(-0.2, 0.2),
                          speed_range=(0.2, 0.4))
@@ -142,9 +139,6 @@ def test_the_heading_law_takes_the_heading_error_as_its_third_input():
 
 
 def test_the_noise_curve_runs_the_same_trials_for_every_controller_and_sigma():
-    from gaitsynth.synthesis.bands import noise_curve
-    from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
-    from gaitsynth.synthesis.mpc import EvaluationSettings, evaluate_controller
     model, goal = IP3D(), Goal("upright", 0.3)
     ctl = explicit_controller(model, goal, ExplicitSettings(leans=5, speeds=5))
     twin = explicit_controller(model, goal, ExplicitSettings(leans=5, speeds=5))
@@ -159,13 +153,9 @@ def test_the_noise_curve_runs_the_same_trials_for_every_controller_and_sigma():
 
 
 def test_a_band_table_counts_success_per_band_on_the_protocol_states():
-    from gaitsynth.synthesis.bands import band_protocol, band_table
-    from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
-    from gaitsynth.synthesis.mpc import EvaluationSettings, evaluate_controller
     model, goal = IP3D(), Goal("upright", 0.3)
     ctl = explicit_controller(model, goal, ExplicitSettings(leans=5, speeds=5))
     steps = np.array([[1, 1, 0], [1, 2, -1]])
-    from gaitsynth.regions.plane import PlaneGrid
     grid = PlaneGrid(goal, 2, np.array([-0.1, 0.1]), np.array([0.25, 0.35, 0.9]), steps, 0)
     proto = band_protocol(grid)
     ev = evaluate_controller(model, ctl, goal, proto.settings(EvaluationSettings(trials=1, steps=20)))
@@ -174,6 +164,7 @@ def test_a_band_table_counts_success_per_band_on_the_protocol_states():
     assert table.runs.tolist() == [3, 1, 1]
     assert table.success[0].tolist() == [int(ok[proto.bands == k].sum()) for k in range(3)]
     assert table.success.sum() == ev.success_map.sum() and len(ok) == 5
+    assert same(MPCEvaluation.from_dict(ev.to_dict()), ev) and same(BandProtocol.from_dict(proto.to_dict()), proto)
     with pytest.raises(GaitsynthError, match="protocol"):
         proto.success(evaluate_controller(model, ctl, goal, EvaluationSettings(grid=2, trials=1, steps=2,
                                                                                compare=False)))
@@ -182,7 +173,6 @@ def test_a_band_table_counts_success_per_band_on_the_protocol_states():
 def test_the_mpc_plans_off_an_active_step_time_limit():
     """With t_st >= 0.5 every one-step plan at the limit was refused by the numeric model (its
     collision time differs from the NLP's RK4 one): the MPC plans with t_min backed off."""
-    from gaitsynth.synthesis.mpc import planning_model
     free = IP3D()
     assert planning_model(free, 1e-3) is free
     limited = IP3D(p_max=0.25, t_min=0.5)
@@ -195,14 +185,12 @@ def test_the_mpc_plans_off_an_active_step_time_limit():
 
 
 def test_the_heading_law_per_call_is_its_array_form(tmp_path):
-    from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
     s = ExplicitSettings(leans=5, speeds=5, headings=3, heading_range=0.2, lean_range=(-0.2, 0.2),
                          speed_range=(0.2, 0.4))
     ctl = explicit_controller(IP3D(), Goal("heading", 0.3, 0.1), s)
     rng = np.random.default_rng(1)
     for g, v, e in zip(rng.uniform(-0.3, 0.3, 20), rng.uniform(0.1, 0.5, 20), rng.uniform(-0.3, 0.3, 20)):
         assert np.allclose(ctl.control(g, v, e + 0.1), ctl.evaluate(g, v, e), atol=1e-12)
-    from gaitsynth.results import load
     back = load(ctl.save(tmp_path / "law"))
     assert np.array_equal(back.errors, ctl.errors) and np.array_equal(back.table, ctl.table)
     assert np.allclose(back.control(0.05, 0.3, 0.2), ctl.control(0.05, 0.3, 0.2))
