@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from .regions.api import plane_regions
 from .regions.multistep import GUESS_GAITS, Goal, StepTimeBounds
-from .regions.plane import PlaneGrid, PlaneRegions, solved_rows
+from .regions.plane import PlaneGrid, PlaneRegions, membership, solved_rows
+from .synthesis.bands import BandProtocol, BandTable, NoiseCurve, band_protocol, band_shares, band_table, noise_curve
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
 from .synthesis.mpc import (
            MPC,
@@ -23,4 +24,4 @@ __all__ = ["Goal", "StepTimeBounds", "PlaneGrid", "PlaneRegions", "plane_regions
            "EvaluationSettings", "MPCEvaluation", "run_closed_loop", "evaluate_mpc", "evaluate_controller",
            "start_evaluation", "ExplicitController", "ExplicitSettings", "explicit_controller",
     "GUESS_GAITS", "solved_rows",
-]
+           "membership", "BandProtocol", "band_protocol", "BandTable", "band_table", "band_shares", "NoiseCurve", "noise_curve"]

@@ -30,7 +30,8 @@ KINDS = ("controllable", "viable", "strict")
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class RegionRequest:
-    """One region sequence to compute.
+    """One region sequence to compute.  Two requests with equal fields are the same computation
+    (they compare and hash equal).
 
     Parameters
     ----------
@@ -42,8 +43,6 @@ class RegionRequest:
         C_0 (controllable and strict; a speed or a band); None for viable.
     settings : RegionSettings
         Resolution, n_max, tolerance, state cut and the NLP settings.
-
-    Two requests with equal fields are the same computation (they compare and hash equal).
     """
 
     kind: Literal["controllable", "viable", "strict"]
