@@ -9,7 +9,7 @@ from typing import Any, cast
 import cvxpy as cp
 import numpy as np
 
-from ..errors import ParameterError, check_int
+from ..errors import ParameterError, SolverError, check_int
 from ..models import IP2D, NominalGait, ranger_model, ranger_nominal
 from ..regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
 from ..results import Result
@@ -89,8 +89,16 @@ def fit_step_time_slope(ctx: DesignContext) -> tuple[float, np.ndarray]:
     if len(v) < 2:
         raise ParameterError("too few points on the minimum-step-time boundary to fit", parameter='ctx')
     alpha = cp.Variable()
-    cp.Problem(cp.Minimize(cp.sum_squares(x - alpha * v))).solve(solver=cp.CLARABEL)
+    solve_convex(cp.Problem(cp.Minimize(cp.sum_squares(x - alpha * v))), "the fit of α to the minimum-step-time boundary")
     return float(cast(np.ndarray, alpha.value)), np.c_[v, x]
+
+
+def solve_convex(problem: cp.Problem, what: str) -> None:
+    """Solve a convex ``problem`` with Clarabel; :class:`~gaitsynth.errors.SolverError` naming
+    ``what`` and the solver's status where it ends without a solution (no fallback exists)."""
+    problem.solve(solver=cp.CLARABEL)
+    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        raise SolverError(f"{what}: Clarabel ended with status {problem.status!r}")
 
 
 def thesis_controller(ctx: DesignContext, alpha: float | None = None) -> Controller:

@@ -39,7 +39,15 @@ from ..regions import IntervalSet, RegionEngine, RegionSequence, RegionSettings
 from ..regions.targets import nominal_gait
 from ..results import Result
 from .controllers import AbsValueStepSize, Controller, PiecewisePushoff
-from .design import THESIS_PUSHOFF_TUNING, ControllerMetrics, DesignContext, controller_metrics, fit_step_time_slope, max_margin_slope
+from .design import (
+    THESIS_PUSHOFF_TUNING,
+    ControllerMetrics,
+    DesignContext,
+    controller_metrics,
+    fit_step_time_slope,
+    max_margin_slope,
+    solve_convex,
+)
 from .objectives import TCOTConstants, step_energy
 from .simulate import NEGATIVE_VELOCITY, _SignStream
 
@@ -228,7 +236,7 @@ def _fit(targets: np.ndarray, values: np.ndarray, degree: int) -> tuple[np.ndarr
             coef[j, 0] = float(np.mean(y))
             continue
         c = cp.Variable(degree + 1)
-        cp.Problem(cp.Minimize(cp.sum_squares(A @ c - y))).solve(solver=cp.CLARABEL)
+        solve_convex(cp.Problem(cp.Minimize(cp.sum_squares(A @ c - y))), f"the fit of column {j} over the targets")
         coef[j] = cast(np.ndarray, c.value)
     return coef, np.abs(A @ coef.T - values).max(0)
 

@@ -99,3 +99,15 @@ def test_a_failed_continuation_is_a_convergence_error(monkeypatch):
     monkeypatch.setattr(walker_gaits, "MAX_SOLVES", 2)
     with pytest.raises(gs.ConvergenceError, match="Newton solves"):
         gs.walker.passive_gaits(0.15)
+
+
+def test_a_failed_convex_solve_is_a_solver_error():
+    import cvxpy as cp
+
+    import gaitsynth as gs
+    from gaitsynth.synthesis.design import solve_convex
+    x = cp.Variable()
+    with pytest.raises(gs.SolverError, match="the test fit: Clarabel ended with status 'infeasible'"):
+        solve_convex(cp.Problem(cp.Minimize(x), [x >= 1, x <= 0]), "the test fit")
+    solve_convex(cp.Problem(cp.Minimize(cp.square(x - 2))), "a fit")
+    assert abs(float(x.value) - 2) < 1e-6
