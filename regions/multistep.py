@@ -210,6 +210,7 @@ class MultiStepNLP:
                                  f"got {model.params.t_min:g}")
         self.model, self.horizon, self.goal_kind, self.soft = model, horizon, goal_kind, soft
         self.extremise = extremise
+        self.substeps, self.max_iter = substeps, max_iter   # as built (read by benchmarks/grids.py)
         n = self.horizon
         step = model.symbolic_step(substeps)
         q = model.params

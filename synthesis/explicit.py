@@ -129,6 +129,19 @@ class ExplicitController(Result):
 
     __call__ = control
 
+    def covers(self, gamma: float, v: float) -> bool:
+        """Whether the table covers the midstance state (γ, v): inside the grid (no clamping to
+        its edge) and the four nodes of its cell solved with the terminal equality (``mode`` 1:
+        first steps of plans that reach the goal; a least-squares node or one outside V_0 is not
+        a plan to interpolate).  A covered state's action is still only the interpolation of
+        feasible plans: :class:`gaitsynth.synthesis.mpc.MPC` checks it on the model's step."""
+        g, s = self.gammas, self.speeds
+        if not (g[0] <= gamma <= g[-1] and s[0] <= v <= s[-1]):
+            return False
+        i = min(int((gamma - g[0]) / (g[1] - g[0])), len(g) - 2)
+        j = min(int((v - s[0]) / (s[1] - s[0])), len(s) - 2)
+        return bool(np.all(self.mode[i:i + 2, j:j + 2] == 1))
+
     def reset(self) -> None:
         """Nothing to forget between runs (the closed-loop protocol's controller interface)."""
 

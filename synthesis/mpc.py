@@ -14,19 +14,23 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import numbers
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .. import work
-from ..errors import GaitsynthError, check_int
+from ..errors import GaitsynthError, check_int, shown
 from ..models.ip3d import IP3D, next_footstep
 from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
 from ..regions.plane import GRID_COMPILE_HORIZON, PlaneGrid, membership_jobs
 from ..results import Result
+
+if TYPE_CHECKING:
+    from .explicit import ExplicitController
 
 __all__ = ["MPC", "MPCSettings", "Run", "run_closed_loop", "within_target", "wrap", "RECOVERY_TOL",
            "EvaluationSettings", "MPCEvaluation", "evaluate_mpc", "evaluate_controller", "start_evaluation"]
@@ -40,6 +44,8 @@ AUTO_COMPILE_HORIZON = 3
 """The longest horizon whose NLPs are compiled by default (building C code takes ~3, ~11 and
 ~28 s for 1, 2 and 3 steps here, growing with the horizon; longer ones run interpreted unless
 ``compiled=True``)."""
+FALLBACKS = ("chain", "explicit")
+"""The values of :attr:`MPCSettings.fallback`."""
 RECOVERY_TOL = 0.05
 """'Back within 5% of the target': |v - v_t| <= 5% of v_t, |γ| and the heading error <= 0.05 rad."""
 
@@ -63,7 +69,8 @@ def within_target(goal: Goal, gamma: float, v: float, heading: float, tol: float
 class MPCSettings:
     """The controller's NLP: RK4 substeps of its internal model, the back-off of the physical
     rows, IPOPT iterations per solve (default 40 up to two steps, 20 more per further step),
-    the weight of the intermediate goal residuals, and C-compiled functions (``None``, the
+    the weight of the intermediate goal residuals, what a call falls back on where the H-step
+    NLP fails (``fallback``), a time budget per call (``deadline_ms``), and C-compiled functions (``None``, the
     default: compiled where a C compiler is found and the horizon is at most
     :data:`AUTO_COMPILE_HORIZON` -- built once, cached, see
     :func:`gaitsynth.regions.multistep.compiled_library` -- interpreted with a warning where no
@@ -74,9 +81,27 @@ class MPCSettings:
     max_iter: int | None = None
     stage_weight: float = 1.0
     compiled: bool | None = None
+    fallback: str = "chain"
+    """What a control call does where the H-step terminal equality fails: ``"chain"``, the NLPs of
+    the shorter horizons, the least squares and a fresh start (:meth:`MPC.control`);
+    ``"explicit"``, the explicit controller's action
+    (:func:`gaitsynth.synthesis.explicit.explicit_controller`, thesis Sec. 6.5) where its table
+    covers the state (:meth:`~gaitsynth.synthesis.explicit.ExplicitController.covers`) and the
+    numeric model takes the step, the chain only where it does not."""
+    deadline_ms: float | None = None
+    """A control call's time budget in ms (None: none): no further NLP of the fallbacks is started
+    once it has run out, and the call returns the best action found so far (its log entry says
+    ``deadline: True``).  A solve already started runs to its end (IPOPT's iteration cap bounds
+    it), so a call may overrun the budget by one NLP solve."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "substeps", check_int("substeps", self.substeps, 4))
+        if not isinstance(self.fallback, str) or self.fallback not in FALLBACKS:
+            raise GaitsynthError(f"fallback must be one of {', '.join(map(repr, FALLBACKS))}, got {shown(self.fallback)}")
+        if self.deadline_ms is not None and not (isinstance(self.deadline_ms, numbers.Real)
+                                                 and not isinstance(self.deadline_ms, (bool, np.bool_))
+                                                 and 0 < self.deadline_ms < math.inf):
+            raise GaitsynthError(f"deadline_ms must be None or a finite number of ms > 0, got {shown(self.deadline_ms)}")
         if not (0 <= self.margin < 0.1):
             raise GaitsynthError(f"margin must be in [0, 0.1), got {self.margin!r}")
         if self.max_iter is not None:
@@ -103,8 +128,9 @@ class MPC:
 
     ``goal.heading`` is absolute (the world frame of the run); each solve gets it relative to the
     current heading.  Each control call's time, status, mode (terminal equality or least
-    squares, and in how many steps), residual, and the NLPs it solved with each one's solve
-    time (``nlp_solves``, ``nlp_solve_s``) are recorded in :attr:`log`.
+    squares, and in how many steps, or ``explicit``), residual, the NLPs it solved with each
+    one's solve time (``nlp_solves``, ``nlp_solve_s``) and whether the deadline cut it
+    (``deadline``) are recorded in :attr:`log`.
 
     Parameters
     ----------
@@ -115,11 +141,16 @@ class MPC:
     goal : Goal
         What to reach at the end of the horizon.
     settings : MPCSettings, optional
-        The NLP's settings.
+        The NLP's settings, the fallback and the deadline.
+    explicit : ExplicitController, optional
+        The explicit controller of ``settings.fallback == "explicit"``; None: synthesised here
+        (:func:`gaitsynth.synthesis.explicit.explicit_controller` with its default settings, some
+        seconds) for the goal's heading-free part, ``upright`` at the goal speed (any heading) or
+        ``still``.  Its goal must be that one.  Unused with the ``"chain"`` fallback.
     """
 
     def __init__(self, model: IP3D, horizon: int, goal: Goal, settings: MPCSettings | None = None, *,
-                 compiled: bool | None = None) -> None:
+                 compiled: bool | None = None, explicit: ExplicitController | None = None) -> None:
         if not isinstance(model, IP3D):
             raise GaitsynthError("the MPC needs the 3D IP (gaitsynth.IP3D)")
         horizon = check_int("horizon", horizon, 1)
@@ -127,6 +158,18 @@ class MPC:
         if compiled is not None:
             s = dataclasses.replace(s, compiled=compiled)
         self.model, self.horizon, self.goal, self.settings = model, horizon, goal, s
+        self.explicit: ExplicitController | None = None
+        if s.fallback == "explicit":
+            from .explicit import ExplicitController, explicit_controller
+            free = explicit_goal(goal)
+            if explicit is None:
+                explicit = explicit_controller(model, free)
+            elif not isinstance(explicit, ExplicitController):
+                raise GaitsynthError(f"explicit must be an ExplicitController, got {type(explicit).__name__}")
+            elif explicit.goal != free:
+                raise GaitsynthError(f"explicit: the explicit controller's goal must be {free.label()} (the MPC's "
+                                     f"goal without its heading), got {explicit.goal.label()}")
+            self.explicit = explicit
         self.hard = s.nlp(model, horizon, goal.kind)
         self.soft = s.nlp(model, horizon, goal.kind, soft=True)
         self._shorter: dict[tuple[int, bool], MultiStepNLP] = {}
@@ -138,8 +181,8 @@ class MPC:
 
     def __reduce__(self) -> tuple[Any, ...]:
         """Pickled as its arguments (an executor's worker rebuilds the NLPs; the log and the
-        current plan are not carried)."""
-        return (MPC, (self.model, self.horizon, self.goal, self.settings))
+        current plan are not carried; the explicit controller is, not synthesised again)."""
+        return (_rebuilt, (self.model, self.horizon, self.goal, self.settings, self.explicit))
 
     def reset(self) -> None:
         """Forget the previous plan: a new run starts from a cold guess, so a run does not depend
@@ -157,32 +200,79 @@ class MPC:
     def _first_step_fails(self, gamma: float, v: float, plan: Plan) -> bool:
         """Whether the numeric model fails the plan's first step (a least-squares answer IPOPT
         stopped on need not be a feasible step)."""
-        return self.model.step([gamma, v], self._first(plan), tol=1e-9).failure != 0
+        return self._step_fails(gamma, v, self._first(plan))
+
+    def _step_fails(self, gamma: float, v: float, u: np.ndarray) -> bool:
+        """Whether the numeric model fails the step with controls ``u`` from (γ, v)."""
+        return self.model.step([gamma, v], u, tol=1e-9).failure != 0
 
     def _first(self, plan: Plan) -> np.ndarray:
         lo, hi = self.hard.lbx[:3], self.hard.ubx[:3]
         return np.clip(plan.controls[0], lo, hi)   # IPOPT may overshoot a bound by ~1e-9
 
+    def _explicit_action(self, gamma: float, v: float) -> np.ndarray | None:
+        """The explicit controller's action where its table covers (γ, v) and the numeric model
+        takes the step (checked, not assumed); None otherwise (or with the chain fallback)."""
+        ctl = self.explicit
+        if ctl is None or not ctl.covers(gamma, v):
+            return None
+        u = np.asarray(ctl.evaluate(gamma, v), float).reshape(3)
+        return None if self._step_fails(gamma, v, u) else u
+
     def control(self, gamma: float, v: float, heading: float = 0.0) -> np.ndarray:
         """The first step of the plan from (γ, v, heading).
 
         The H-step terminal equality first (warm start: the previous plan shifted; at a run's
-        first step the model stepped with a plain gait); where IPOPT does not converge, the
+        first step the model stepped with a plain gait).  Where IPOPT does not converge, with
+        ``settings.fallback == "explicit"`` the explicit controller's action where its table
+        covers the state and the numeric model takes that step.  Otherwise the chain: the
         shorter horizons H-1, ..., 1 in turn (a plan that reaches the goal in k < H steps is an
         H-step plan that walks on in the goal gait, so more lookahead never loses a state the
         shorter horizon solves); then the H-step least squares, and where the numeric model fails
-        its first step, the least squares of H-1, ..., 1 steps until one's first step is taken."""
+        its first step, the least squares of H-1, ..., 1 steps until one's first step is taken.
+
+        With ``settings.deadline_ms``, no NLP after the first is started once the call's time
+        is out: the call returns the best action found so far (:func:`_best`) and logs
+        ``deadline: True``."""
         t0 = time.perf_counter()
+        budget = None if self.settings.deadline_ms is None else self.settings.deadline_ms * 1e-3
         goal = dataclasses.replace(self.goal, heading=wrap(self.goal.heading - heading))
         guess = _padded(self.warm.shifted() if self.warm is not None else None, self.horizon)
         solved: list[float] = []    # each NLP's solve time
+        tried: list[Plan] = []      # each NLP's plan, for the deadline's best so far
 
         def solve(nlp: MultiStepNLP, start: Plan | None) -> Plan:
+            if budget is not None and solved and time.perf_counter() - t0 >= budget:
+                raise _DeadlinePassed
             plan = nlp.solve((gamma, v), goal, start)
             solved.append(plan.solve_s)
+            tried.append(plan)
             return plan
 
+        u: np.ndarray | None = None
+        cut = False
         plan = solve(self.hard, guess)
+        mode = "terminal equality"
+        if not plan.success and (u := self._explicit_action(gamma, v)) is not None:
+            mode = "explicit"
+        else:
+            try:
+                plan, mode = self._chain(gamma, v, guess, plan, solve)
+            except _DeadlinePassed:
+                cut = True
+                plan, mode = _best(tried, lambda p: not self._first_step_fails(gamma, v, p))
+                mode = f"deadline: {mode}"
+        # an explicit action leaves no plan to shift: the next call starts from a cold guess
+        self.warm = None if u is not None else plan
+        self.log.append({"solve_s": time.perf_counter() - t0, "status": plan.status, "mode": mode,
+                         "residual": plan.residual, "nlp_solves": len(solved), "nlp_solve_s": solved,
+                         "deadline": cut})
+        return u if u is not None else self._first(plan)
+
+    def _chain(self, gamma: float, v: float, guess: Plan | None, plan: Plan,
+               solve: Callable[[MultiStepNLP, Plan | None], Plan]) -> tuple[Plan, str]:
+        """The NLP fallbacks of :meth:`control` after the H-step equality's ``plan``: the plan
+        taken and its mode."""
         mode = "terminal equality"
         for k in range(self.horizon - 1, 0, -1):
             if plan.success:
@@ -204,10 +294,37 @@ class MPC:
                 if not self._first_step_fails(gamma, v, short):
                     plan, mode = short, f"least squares in {k} step{'s' if k > 1 else ''}"
                     break
-        self.warm = plan
-        self.log.append({"solve_s": time.perf_counter() - t0, "status": plan.status, "mode": mode,
-                         "residual": plan.residual, "nlp_solves": len(solved), "nlp_solve_s": solved})
-        return self._first(plan)
+        return plan, mode
+
+
+class _DeadlinePassed(Exception):
+    """A control call's deadline passed before its next NLP (caught inside :meth:`MPC.control`)."""
+
+
+def _best(plans: Sequence[Plan], takes_first_step: Callable[[Plan], bool]) -> tuple[Plan, str]:
+    """The best of the plans a control call solved before its deadline, and its mode: a plan
+    that reaches the goal (the first such), else the smallest goal residual among those whose
+    first step the numeric model takes, else the smallest residual of all."""
+    for p in plans:
+        if p.success:
+            return p, "terminal equality"
+    ranked = sorted(plans, key=lambda p: p.residual if math.isfinite(p.residual) else math.inf)
+    for p in ranked:
+        if takes_first_step(p):
+            return p, "least squares"
+    return ranked[0], "least squares"
+
+
+def explicit_goal(goal: Goal) -> Goal:
+    """The heading-free goal of the MPC's explicit fallback: ``still`` for ``still``, otherwise
+    ``upright`` at the goal speed (any heading: the explicit controller sees only (γ, v))."""
+    return Goal("still") if goal.kind == "still" else Goal("upright", goal.speed)
+
+
+def _rebuilt(model: IP3D, horizon: int, goal: Goal, settings: MPCSettings,
+             explicit: ExplicitController | None) -> MPC:
+    """An :class:`MPC` from its pickled arguments (:meth:`MPC.__reduce__`)."""
+    return MPC(model, horizon, goal, settings, explicit=explicit)
 
 
 def _padded(plan: Plan | None, n: int) -> Plan | None:

@@ -10,6 +10,7 @@ from typing import Any, cast
 
 import gaitsynth as gs
 
+from ...synthesis.mpc import FALLBACKS, MPCSettings
 from ..ip3d_study import mpc_figures
 from ..progress import Progress
 from .budget import check_budget, mpc_estimate
@@ -44,6 +45,12 @@ def add(sub: Any) -> None:
     p.add_argument("--compiled", action=argparse.BooleanOptionalAction, default=None,
                    help="compile the NLPs to C (~2.5x faster solves; built once, cached); default: compiled when a "
                    "C compiler is found, interpreted with a warning otherwise; --no-compiled: interpreted")
+    p.add_argument("--fallback", choices=FALLBACKS,
+                   help="where the H-step NLP fails: explicit, the explicit controller's action where its table covers "
+                   "the state and the model takes the step (synthesised first, ~5 s), the NLP chain elsewhere; chain, "
+                   f"the shorter horizons, least squares, a fresh start (default: {MPCSettings().fallback})")
+    p.add_argument("--deadline-ms", type=number("--deadline-ms", low=0, strict=True, allow_inf=False),
+                   help="time budget per control call in ms (> 0): no further NLP once it is out, the best action so far")
     p.add_argument("--no-compare", action="store_true", help="skip C_4 on the same grid (controllable_area)")
     p.add_argument("--force", action="store_true",
                    help="run an evaluation whose estimated work (over an hour) is refused otherwise")
@@ -80,6 +87,9 @@ def run(args: argparse.Namespace) -> int:
     if explicit and args.compiled is not None:
         raise UsageError(f"{'--compiled' if args.compiled else '--no-compiled'} applies to --controller mpc "
                          "(the explicit controller solves no NLP per step)")
+    if explicit and (args.fallback is not None or args.deadline_ms is not None):
+        raise UsageError(f"{'--fallback' if args.fallback is not None else '--deadline-ms'} applies to "
+                         "--controller mpc (the explicit controller solves no NLP per step)")
     if explicit and args.horizon is not None:
         raise UsageError("--horizon applies to --controller mpc (the explicit controller tabulates 2-step plans)")
     if not explicit and args.horizon is None:
@@ -88,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     if args.initial is None:   # the evaluation: grid² + trials runs (one run from --initial is small)
         check_budget(mpc_estimate(args.horizon or 2, args.grid, args.trials, args.steps), args.force)
     goal = gs.Goal(kind, args.speed, 0.0)
-    settings = gs.MPCSettings(compiled=args.compiled)
+    settings = MPCSettings(compiled=args.compiled, deadline_ms=args.deadline_ms,
+                           **({} if args.fallback is None else {"fallback": args.fallback}))
     if args.initial is not None:   # checked before the NLPs are built (or compiled)
         if args.plot:
             raise UsageError("--plot applies to the evaluation over a grid, not to one run from --initial")
