@@ -90,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     key = lambda r: f"compiled={r['compiled']}, fallback={r['fallback']}"   # noqa: E731
     chain = {r["compiled"]: r["success_rate"] for r in two if r["fallback"] == "chain"}
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                       "processor": platform.processor() or platform.machine()},
+                       "processor": platform.processor() or platform.machine(),
+                       "load_average": os.getloadavg()},
            "bar": {"horizon": 2, "solve_ms_median": BAR_MS[0], "solve_ms_p99": BAR_MS[1], "per": "control call"},
            "meets_bar": {key(r): r["solve_ms_median"] <= BAR_MS[0] and r["solve_ms_p99"] <= BAR_MS[1] for r in two},
            "meets_bar_per_nlp_solve": {key(r): r["nlp_solve_ms_median"] <= BAR_MS[0]
@@ -99,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
                                   for r in two if r["fallback"] == "explicit" and r["compiled"] in chain},
            "default_compiled": find_compiler() is not None,
            "default_fallback": MPCSettings().fallback,
+           "default_fallback_by_horizon": {str(h): MPCSettings().fallback_for(h) for h in a.horizons},
            "explicit_synthesis_s": synthesis_s if explicit is not None else None,
            "runs": rows}
     atomic_write_text(a.out, dumps(doc))

@@ -67,6 +67,10 @@ class Ip3dSettings:
     """The MPC horizons the explicit controller is set against (upright goal, same runs)."""
     mpc_compiled: bool | None = None
     """The MPC's NLPs compiled to C (None: where a compiler is found; see :class:`MPCSettings`)."""
+    mpc_fallback: str = "chain"
+    """The MPC's fallback where its H-step NLP fails (:attr:`MPCSettings.fallback`): the NLP chain,
+    whose runs the reproduction's numbers are (the library's default, ``"auto"``, falls back on
+    the explicit controller from two steps on and moves them)."""
     grids_compiled: bool | None = None
     """The region grids' coarse NLPs compiled to C (None: those up to ``grids_compile_horizon``
     steps where a compiler is found; the same plans, faster)."""
@@ -144,7 +148,7 @@ def start_explicit_against_mpc(model: IP3D, s: Ip3dSettings, executor: Executor 
         explicit_controller, model, EXPLICIT_GOAL, ExplicitSettings(leans=s.explicit_nodes, speeds=s.explicit_nodes))]),
         lambda done: done[0])
     proto = _explicit_protocol(s)
-    mpcs = {h: start_evaluation(model, MPC(model, h, EXPLICIT_GOAL, MPCSettings(compiled=s.mpc_compiled)),
+    mpcs = {h: start_evaluation(model, MPC(model, h, EXPLICIT_GOAL, MPCSettings(compiled=s.mpc_compiled, fallback=s.mpc_fallback)),
                                 EXPLICIT_GOAL, proto, horizon=h, executor=executor) for h in s.explicit_against}
     return table, mpcs
 
@@ -323,7 +327,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     # The MPC's closed-loop runs first (the longest jobs: the pool's queue is first in, first out,
     # and a long job started last leaves the other worker idle at the end), the longest horizon first:
     mpc_goal = Goal("heading", 0.3, 0.0)
-    started_mpc = {h: start_evaluation(model, MPC(model, h, mpc_goal, MPCSettings(compiled=s.mpc_compiled)), mpc_goal,
+    started_mpc = {h: start_evaluation(model, MPC(model, h, mpc_goal, MPCSettings(compiled=s.mpc_compiled, fallback=s.mpc_fallback)), mpc_goal,
                                        EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
                                                           compare=h == 3, compare_compiled=s.grids_compiled,
                                                           compare_compile_horizon=s.grids_compile_horizon),

@@ -44,8 +44,15 @@ AUTO_COMPILE_HORIZON = 3
 """The longest horizon whose NLPs are compiled by default (building C code takes ~3, ~11 and
 ~28 s for 1, 2 and 3 steps here, growing with the horizon; longer ones run interpreted unless
 ``compiled=True``)."""
-FALLBACKS = ("chain", "explicit")
+FALLBACKS = ("auto", "chain", "explicit")
 """The values of :attr:`MPCSettings.fallback`."""
+EXPLICIT_FROM_HORIZON = 2
+"""The shortest horizon whose MPC falls back on the explicit controller with ``fallback="auto"``
+(the table's planning horizon).  Measured (``benchmarks/mpc.py``, the heading goal, 2026-12-24):
+the explicit fallback keeps the success rate of the NLP chain at horizons 2 and 3 (91.8% and
+94.5% against 89.0% and 93.2%) and cuts the two-step MPC's p99 per call from ~100 to ~43 ms; at
+horizon 1 the one-step equality fails at most calls and the heading-blind table took over
+(13.7% against 31.5%)."""
 RECOVERY_TOL = 0.05
 """'Back within 5% of the target': |v - v_t| <= 5% of v_t, |γ| and the heading error <= 0.05 rad."""
 
@@ -81,13 +88,15 @@ class MPCSettings:
     max_iter: int | None = None
     stage_weight: float = 1.0
     compiled: bool | None = None
-    fallback: str = "chain"
+    fallback: str = "auto"
     """What a control call does where the H-step terminal equality fails: ``"chain"``, the NLPs of
     the shorter horizons, the least squares and a fresh start (:meth:`MPC.control`);
     ``"explicit"``, the explicit controller's action
     (:func:`gaitsynth.synthesis.explicit.explicit_controller`, thesis Sec. 6.5) where its table
     covers the state (:meth:`~gaitsynth.synthesis.explicit.ExplicitController.covers`) and the
-    numeric model takes the step, the chain only where it does not."""
+    numeric model takes the step, the chain only where it does not; ``"auto"`` (the default):
+    ``"explicit"`` from :data:`EXPLICIT_FROM_HORIZON` steps on, ``"chain"`` below
+    (:meth:`fallback_for`)."""
     deadline_ms: float | None = None
     """A control call's time budget in ms (None: none): no further NLP of the fallbacks is started
     once it has run out, and the call returns the best action found so far (its log entry says
@@ -108,6 +117,13 @@ class MPCSettings:
             object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1))
         if not (self.stage_weight >= 0 and math.isfinite(self.stage_weight)):
             raise GaitsynthError(f"stage_weight must be finite and >= 0, got {self.stage_weight!r}")
+
+    def fallback_for(self, horizon: int) -> str:
+        """The fallback an MPC of ``horizon`` steps uses: ``"chain"`` or ``"explicit"``
+        (``"auto"`` resolved by :data:`EXPLICIT_FROM_HORIZON`)."""
+        if self.fallback != "auto":
+            return self.fallback
+        return "explicit" if int(horizon) >= EXPLICIT_FROM_HORIZON else "chain"
 
     def iterations(self, horizon: int) -> int:
         """IPOPT's iteration cap for a horizon: ``max_iter`` if set, else 40 up to two steps and
@@ -143,10 +159,12 @@ class MPC:
     settings : MPCSettings, optional
         The NLP's settings, the fallback and the deadline.
     explicit : ExplicitController, optional
-        The explicit controller of ``settings.fallback == "explicit"``; None: synthesised here
-        (:func:`gaitsynth.synthesis.explicit.explicit_controller` with its default settings, some
-        seconds) for the goal's heading-free part, ``upright`` at the goal speed (any heading) or
-        ``still``.  Its goal must be that one.  Unused with the ``"chain"`` fallback.
+        The explicit controller of the ``"explicit"`` fallback (:meth:`MPCSettings.fallback_for`
+        the horizon); None: synthesised here
+        (:func:`gaitsynth.synthesis.explicit.explicit_controller` with its default settings, ~5 s,
+        once per process and goal) for the goal's heading-free part, ``upright`` at the goal speed
+        (any heading) or ``still``.  Its goal must be that one.  Unused with the ``"chain"``
+        fallback.
     """
 
     def __init__(self, model: IP3D, horizon: int, goal: Goal, settings: MPCSettings | None = None, *,
@@ -158,12 +176,13 @@ class MPC:
         if compiled is not None:
             s = dataclasses.replace(s, compiled=compiled)
         self.model, self.horizon, self.goal, self.settings = model, horizon, goal, s
+        self.fallback = s.fallback_for(horizon)
         self.explicit: ExplicitController | None = None
-        if s.fallback == "explicit":
-            from .explicit import ExplicitController, explicit_controller
+        if self.fallback == "explicit":
+            from .explicit import ExplicitController
             free = explicit_goal(goal)
             if explicit is None:
-                explicit = explicit_controller(model, free)
+                explicit = _explicit_table(model, free)
             elif not isinstance(explicit, ExplicitController):
                 raise GaitsynthError(f"explicit must be an ExplicitController, got {type(explicit).__name__}")
             elif explicit.goal != free:
@@ -224,7 +243,7 @@ class MPC:
 
         The H-step terminal equality first (warm start: the previous plan shifted; at a run's
         first step the model stepped with a plain gait).  Where IPOPT does not converge, with
-        ``settings.fallback == "explicit"`` the explicit controller's action where its table
+        the ``"explicit"`` fallback the explicit controller's action where its table
         covers the state and the numeric model takes that step.  Otherwise the chain: the
         shorter horizons H-1, ..., 1 in turn (a plan that reaches the goal in k < H steps is an
         H-step plan that walks on in the goal gait, so more lookahead never loses a state the
@@ -319,6 +338,14 @@ def explicit_goal(goal: Goal) -> Goal:
     """The heading-free goal of the MPC's explicit fallback: ``still`` for ``still``, otherwise
     ``upright`` at the goal speed (any heading: the explicit controller sees only (γ, v))."""
     return Goal("still") if goal.kind == "still" else Goal("upright", goal.speed)
+
+
+@functools.lru_cache(maxsize=8)
+def _explicit_table(model: IP3D, goal: Goal) -> ExplicitController:
+    """The explicit controller of the MPC's fallback, synthesised once per process per model and
+    goal (its table is read, never written: the MPC evaluates it, it logs nothing)."""
+    from .explicit import explicit_controller
+    return explicit_controller(model, goal)
 
 
 def _rebuilt(model: IP3D, horizon: int, goal: Goal, settings: MPCSettings,

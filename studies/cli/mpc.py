@@ -10,7 +10,7 @@ from typing import Any, cast
 
 import gaitsynth as gs
 
-from ...synthesis.mpc import FALLBACKS, MPCSettings
+from ...synthesis.mpc import EXPLICIT_FROM_HORIZON, FALLBACKS, MPCSettings
 from ..ip3d_study import mpc_figures
 from ..progress import Progress
 from .budget import check_budget, mpc_estimate
@@ -48,7 +48,8 @@ def add(sub: Any) -> None:
     p.add_argument("--fallback", choices=FALLBACKS,
                    help="where the H-step NLP fails: explicit, the explicit controller's action where its table covers "
                    "the state and the model takes the step (synthesised first, ~5 s), the NLP chain elsewhere; chain, "
-                   f"the shorter horizons, least squares, a fresh start (default: {MPCSettings().fallback})")
+                   "the shorter horizons, least squares, a fresh start; auto (default): explicit from "
+                   f"--horizon {EXPLICIT_FROM_HORIZON} on, chain below")
     p.add_argument("--deadline-ms", type=number("--deadline-ms", low=0, strict=True, allow_inf=False),
                    help="time budget per control call in ms (> 0): no further NLP once it is out, the best action so far")
     p.add_argument("--no-compare", action="store_true", help="skip C_4 on the same grid (controllable_area)")

@@ -13,7 +13,7 @@ import gaitsynth as gs
 
 MODEL = gs.IP3D()
 GOAL = gs.Goal("upright", 0.3)
-INTERPRETED = gs.MPCSettings(compiled=False)   # no C build in the unit tests
+INTERPRETED = gs.MPCSettings(compiled=False, fallback="chain")   # no C build; the NLP fallbacks tested here
 SMALL = gs.ExplicitSettings(leans=7, speeds=9, lean_range=(-0.3, 0.3), speed_range=(0.15, 0.6))
 
 

@@ -163,3 +163,14 @@ def test_bad_fallback_flags_exit_2_with_one_line(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1
+
+
+def test_auto_falls_back_on_the_table_from_two_steps_on(table):
+    auto = MPCSettings(compiled=False)
+    assert auto.fallback == "auto"
+    assert [auto.fallback_for(h) for h in (1, 2, 3)] == ["chain", "explicit", "explicit"]
+    assert MPC(MODEL, 1, GOAL, auto).explicit is None
+    two = MPC(MODEL, 2, GOAL, auto, explicit=table)
+    assert two.fallback == "explicit" and two.explicit is table
+    # a fallback named is the one used at every horizon
+    assert CHAIN.fallback_for(3) == "chain" and EXPLICIT.fallback_for(1) == "explicit"
