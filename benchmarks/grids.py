@@ -13,7 +13,7 @@ member's fewest steps, which the grid already never makes (``solves_above_fewest
 proved outer bound saves the solves at undecided states; bisection along a row saves solves at
 members and non-members inside the membership intervals.
 
-Usage: python benchmarks/grids.py [--full] [--goals upright still heading] [--out FILE]
+Usage: python benchmarks/grids.py [--full] [--rows I ...] [--goals upright still heading] [--out FILE]
 """
 
 from __future__ import annotations
@@ -41,10 +41,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/results/grids.json")
     ap.add_argument("--full", action="store_true", help="the full study grid (default: the quick one)")
+    ap.add_argument("--rows", type=int, nargs="+", help="only these lean rows (indices) of the grid: a sample")
     ap.add_argument("--goals", nargs="+", choices=[g.kind for g in GOALS], default=[g.kind for g in GOALS])
     a = ap.parse_args(argv)
     s = Ip3dSettings() if a.full else Ip3dSettings.quick()
     leans, speeds = s.axes()
+    if a.rows:
+        leans = leans[a.rows]
     model = IP3D()
     log: list[dict[str, Any]] = []
     real = MultiStepNLP.solve
@@ -80,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
             "split": {name: {"solves": len(es), "solve_s": sum(e["s"] for e in es),
                              "capped": sum(e["cap"] for e in es)} for name, es in by.items()},
             "solves_above_fewest": len(by.get("above the fewest steps", [])),
+            "steps": grid.steps.tolist(),
+            "undecided_states": sorted({e["state"] for e in by.get("at undecided states", [])}),
         }
         d = goals[goal.kind]
         print(f"{goal.label()}: {d['solves']} solves, {d['solve_s']:.1f} s in IPOPT ({wall:.1f} s wall); "
@@ -88,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "processor": platform.processor() or platform.machine(),
                        "load_average": os.getloadavg()},
-           "grid": "full" if a.full else "quick", "leans": len(leans), "speeds": len(speeds), "n_max": s.n_max,
+           "grid": "full" if a.full else "quick", "rows": a.rows, "leans": leans.tolist(), "speeds": len(speeds), "n_max": s.n_max,
            "goals": goals}
     atomic_write_text(a.out, dumps(doc))
     print(f"wrote {a.out}")
