@@ -143,6 +143,10 @@ def run(args: argparse.Namespace) -> int:
     doc = ev.document()
     if explicit:
         doc["explicit"] = ctl.to_json()
+    else:   # how the calls whose H-step NLP failed were answered
+        doc.update(fallback=ctl.fallback, deadline_ms=args.deadline_ms,
+                   explicit_calls=sum(e["mode"] == "explicit" for e in ctl.log),
+                   deadline_calls=sum(bool(e["deadline"]) for e in ctl.log))
     emit_json(args.json, doc)
     if args.json != "-":
         ca = ev.controllable_area
@@ -151,7 +155,8 @@ def run(args: argparse.Namespace) -> int:
               f"noisy {100 * ev.noisy_success_rate:.1f}%), median {ev.steps_to_recover_median} steps to recover; "
               f"{what} {ev.solve_ms_median:.3g} ms median, {ev.solve_ms_p99:.3g} ms p99"
               + ("" if ev.fallback_calls is None else
-                 f" ({ev.fallback_calls} of {ev.solves} calls fell back beyond the first NLP; the others' p99 "
+                 f" ({ev.fallback_calls} of {ev.solves} calls fell back beyond the first NLP, {doc['explicit_calls']} "
+                 f"took the explicit action, {doc['deadline_calls']} were cut by the deadline; the others' p99 "
                  f"{ev.one_solve_ms_p99:.3g} ms)")
               + ("" if ev.nlp_solve_ms_p99 is None else
                  f"; one NLP solve {ev.nlp_solve_ms_median:.3g} ms median, {ev.nlp_solve_ms_p99:.3g} ms p99")

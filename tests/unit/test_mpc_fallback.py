@@ -174,3 +174,34 @@ def test_auto_falls_back_on_the_table_from_two_steps_on(table):
     assert two.fallback == "explicit" and two.explicit is table
     # a fallback named is the one used at every horizon
     assert CHAIN.fallback_for(3) == "chain" and EXPLICIT.fallback_for(1) == "explicit"
+
+
+def _plan(residual, success=False, x=0.3):
+    from gaitsynth.regions.multistep import Plan
+    return Plan(np.array([[x, 0.1, 0.05]]), np.array([[0.5, 0.0]]), success,
+                SolverStatus.SOLVED if success else SolverStatus.MAX_ITERATIONS, residual, 0.01, 10)
+
+
+def test_the_best_plan_so_far():
+    from gaitsynth.synthesis.mpc import _best
+    a, b, c = _plan(0.3, x=0.1), _plan(0.01, x=0.2), _plan(float("nan"), x=0.3)
+    # no plan reaches the goal: the smallest residual whose first step the model takes
+    def best(plans, takes):
+        plan, mode = _best(plans, takes)
+        return next(i for i, p in enumerate(plans) if p is plan), mode
+
+    assert best([a, b, c], lambda p: True) == (1, "least squares")
+    assert best([a, b, c], lambda p: p is not b) == (0, "least squares")
+    # none is taken: the smallest residual all the same (NaN last)
+    assert best([c, a, b], lambda p: False) == (2, "least squares")
+    ok = _plan(0.0, success=True, x=0.4)
+    assert best([a, ok, b], lambda p: False) == (1, "terminal equality")
+
+
+def test_the_evaluation_command_reports_the_fallback(capsys):
+    argv = ["mpc", "--horizon", "1", "--grid", "1", "--trials", "1", "--steps", "3", "--no-compiled", "--no-compare",
+            "--fallback", "chain", "--deadline-ms", "0.001", "--json", "-"]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["fallback"] == "chain" and doc["deadline_ms"] == 0.001 and doc["explicit_calls"] == 0
+    assert 0 <= doc["deadline_calls"] <= doc["solves"]
