@@ -391,7 +391,14 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     with two: see :class:`studies.ip3d_study.Ip3dSettings`).  ``mirror``: where the model and the
     goal are mirror-symmetric (:func:`mirror_partners`), of two leans ±γ0 on the grid the row of
     the later one is the earlier one's mirror image, not solved (half the work on a symmetric
-    grid; :attr:`PlaneGrid.mirrored_rows` says how many); ``False`` solves every row."""
+    grid; :attr:`PlaneGrid.mirrored_rows` says how many); ``False`` solves every row.
+
+    Nestedness (C_n ⊆ C_{n+1}, thesis Sec. 2.2: C_n is reaching the target in n *or fewer* steps,
+    rule 2.19) is how a state is decided: the horizons are tried in increasing order and the first
+    with a verified plan is its fewest steps, so a member of C_k is never solved for a longer
+    horizon and :meth:`PlaneGrid.mask` counts it in every C_n, n >= k.  For the walking goals its
+    k-step plan walked on in the goal gait (a fixed point of the step map) is also a plan of
+    k + 1 steps; for standing still the union is the definition."""
     jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror,
                                    compile_horizon=compile_horizon, cold_guesses=cold_guesses)
     g = np.asarray(gammas, float)
