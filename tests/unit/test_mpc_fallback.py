@@ -205,3 +205,23 @@ def test_the_evaluation_command_reports_the_fallback(capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["fallback"] == "chain" and doc["deadline_ms"] == 0.001 and doc["explicit_calls"] == 0
     assert 0 <= doc["deadline_calls"] <= doc["solves"]
+
+
+def test_an_evaluation_split_across_processes_is_the_serial_one(table):
+    """The MPC pickles with its table (no synthesis in the workers): the runs with the explicit
+    fallback are the same whichever process runs them."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from gaitsynth.synthesis.mpc import EvaluationSettings, evaluate_controller
+    proto = EvaluationSettings(grid=2, trials=2, steps=4, compare=False)
+
+    def evaluation(executor=None):
+        mpc = MPC(MODEL, 2, GOAL, EXPLICIT, explicit=table)
+        return evaluate_controller(MODEL, mpc, GOAL, proto, horizon=2, executor=executor), mpc
+
+    serial, a = evaluation()
+    with ProcessPoolExecutor(2) as ex:
+        split, b = evaluation(ex)
+    for r, s in zip(serial.runs, split.runs, strict=True):
+        np.testing.assert_array_equal(r.controls, s.controls)
+    assert [e["mode"] for e in a.log] == [e["mode"] for e in b.log]
