@@ -21,7 +21,7 @@ the calls that solved one NLP (``one_solve_ms_p99``), and the median and p99 of 
 success is at least the chain's (the condition for making it the default).
 
 Usage: python benchmarks/mpc.py [--out FILE] [--horizons 1 2 3] [--grid K] [--trials N]
-       [--compiled both|yes|no] [--fallbacks chain explicit] [--deadline-ms MS]
+       [--compiled both|yes|no] [--fallbacks chain explicit] [--goal heading|upright|still] [--deadline-ms MS]
 """
 
 from __future__ import annotations
@@ -54,9 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=24)
     ap.add_argument("--compiled", choices=("both", "yes", "no"), default="both")
     ap.add_argument("--fallbacks", nargs="+", choices=("chain", "explicit"), default=["chain", "explicit"])
+    ap.add_argument("--goal", choices=("heading", "upright", "still"), default="heading",
+                    help="heading: upright at 0.3, heading 0 (the default of gaitsynth mpc); upright: any heading")
     ap.add_argument("--deadline-ms", type=float, default=None, help="also run each fallback with this budget per call")
     a = ap.parse_args(argv)
-    model, goal = IP3D(), Goal("heading", 0.3, 0.0)
+    model, goal = IP3D(), Goal(a.goal, 0.3, 0.0)
     t0 = time.perf_counter()
     explicit = explicit_controller(model, explicit_goal(goal)) if "explicit" in a.fallbacks else None
     synthesis_s = time.perf_counter() - t0
@@ -92,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "processor": platform.processor() or platform.machine(),
                        "load_average": os.getloadavg()},
+           "goal": goal.label(),
            "bar": {"horizon": 2, "solve_ms_median": BAR_MS[0], "solve_ms_p99": BAR_MS[1], "per": "control call"},
            "meets_bar": {key(r): r["solve_ms_median"] <= BAR_MS[0] and r["solve_ms_p99"] <= BAR_MS[1] for r in two},
            "meets_bar_per_nlp_solve": {key(r): r["nlp_solve_ms_median"] <= BAR_MS[0]
