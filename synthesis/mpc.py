@@ -4,8 +4,12 @@ At each midstance the controller solves one CasADi/IPOPT NLP over the controls a
 the next n steps (:class:`gaitsynth.regions.multistep.MultiStepNLP`, on the RK4 symbolic model)
 to reach the goal at the end of step n -- a terminal equality where feasible, a weighted
 least-squares terminal cost otherwise -- applies the first step, and warm-starts the next solve
-from the shifted plan.  The closed loop runs on the numeric ODE model, not on the controller's own
-model.  :func:`evaluate_mpc` runs the protocol of ``gaitsynth mpc``: a grid of perturbed initial
+from the shifted plan.  Where the H-step equality fails, the call falls back on the explicit
+controller's action (thesis Sec. 6.5, :mod:`gaitsynth.synthesis.explicit`) where its table covers
+the state and the numeric model takes that step, or on a chain of further NLPs
+(:attr:`MPCSettings.fallback`), within an optional time budget per call
+(:attr:`MPCSettings.deadline_ms`).  The closed loop runs on the numeric ODE model, not on the
+controller's own model.  :func:`evaluate_mpc` runs the protocol of ``gaitsynth mpc``: a grid of perturbed initial
 states and noisy runs, success, recovery steps and solve times.
 """
 
@@ -50,7 +54,8 @@ EXPLICIT_FROM_HORIZON = 2
 """The shortest horizon whose MPC falls back on the explicit controller with ``fallback="auto"``
 (the table's planning horizon).  Measured (``benchmarks/mpc.py``, the heading goal, 2026-12-24):
 the explicit fallback keeps the success rate of the NLP chain at horizons 2 and 3 (91.8% and
-94.5% against 89.0% and 93.2%) and cuts the two-step MPC's p99 per call from ~100 to ~43 ms; at
+94.5% against 89.0% and 93.2%; the upright goal at two steps 94.5% either way) and cuts the
+two-step MPC's p99 per call from 100-185 ms to 36-47 ms (three runs on a shared machine); at
 horizon 1 the one-step equality fails at most calls and the heading-blind table took over
 (13.7% against 31.5%)."""
 RECOVERY_TOL = 0.05
