@@ -13,7 +13,8 @@ member's fewest steps, which the grid already never makes (``solves_above_fewest
 proved outer bound saves the solves at undecided states; bisection along a row saves solves at
 members and non-members inside the membership intervals.
 
-Usage: python benchmarks/grids.py [--full] [--rows I ...] [--goals upright still heading] [--out FILE]
+Usage: python benchmarks/grids.py [--full] [--rows I ...] [--limited] [--no-outer-bound]
+       [--goals upright still heading] [--out FILE]
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gaitsynth.models.ip3d import IP3D
 from gaitsynth.regions.multistep import MultiStepNLP
-from gaitsynth.regions.plane import POLISH_SUBSTEPS, membership
-from gaitsynth.studies.ip3d_study import GOALS, Ip3dSettings
+from gaitsynth.regions.plane import POLISH_SUBSTEPS, membership, takes_no_step
+from gaitsynth.studies.ip3d_study import GOALS, LIMITS, Ip3dSettings
 
 from gaitsynth.io import atomic_write_text, dumps
 
@@ -42,13 +43,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="benchmarks/results/grids.json")
     ap.add_argument("--full", action="store_true", help="the full study grid (default: the quick one)")
     ap.add_argument("--rows", type=int, nargs="+", help="only these lean rows (indices) of the grid: a sample")
+    ap.add_argument("--limited", action="store_true", help="the limited-actuation grids (the study's LIMITS)")
+    ap.add_argument("--no-outer-bound", action="store_true",
+                    help="solve the states proved outside V_1 too (regions.plane.takes_no_step)")
     ap.add_argument("--goals", nargs="+", choices=[g.kind for g in GOALS], default=[g.kind for g in GOALS])
     a = ap.parse_args(argv)
     s = Ip3dSettings() if a.full else Ip3dSettings.quick()
     leans, speeds = s.axes()
     if a.rows:
         leans = leans[a.rows]
-    model = IP3D()
+    model = IP3D(**LIMITS) if a.limited else IP3D()
+    n_max = s.limited_n_max if a.limited else s.n_max
     log: list[dict[str, Any]] = []
     real = MultiStepNLP.solve
 
@@ -64,8 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     for goal in (g for g in GOALS if g.kind in a.goals):
         log.clear()
         t0 = time.perf_counter()
-        grid = membership(model, goal, s.n_max, leans, speeds, compiled=s.grids_compiled,
-                          compile_horizon=s.grids_compile_horizon)
+        grid = membership(model, goal, n_max, leans, speeds, compiled=s.grids_compiled,
+                          compile_horizon=s.grids_compile_horizon, outer_bound=not a.no_outer_bound)
         wall = time.perf_counter() - t0
         steps = {(float(g), float(v)): int(grid.steps[i, j]) for i, g in enumerate(grid.gammas)
                  for j, v in enumerate(grid.speeds)}
@@ -76,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
                else "at the fewest steps" if e["k"] == k else "above the fewest steps"].append(e)
         goals[goal.kind] = {
             "goal": goal.label(), "wall_s": wall, "states_in_v0": int((grid.steps >= 0).sum()),
-            "members": {str(n): int((grid.steps == n).sum()) for n in range(1, s.n_max + 1)},
+            "members": {str(n): int((grid.steps == n).sum()) for n in range(1, n_max + 1)},
+            "proved_outside": sum(takes_no_step(model, float(g), float(v)) for g in grid.gammas for v in grid.speeds
+                                  if model.in_v0(g, v)),
             "undecided": grid.undecided, "unresolved": grid.unresolved, "mirrored_rows": grid.mirrored_rows,
             "solves": len(log), "solve_s": sum(e["s"] for e in log),
             "capped_solves": sum(e["cap"] for e in log),
@@ -93,7 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     doc = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                        "processor": platform.processor() or platform.machine(),
                        "load_average": os.getloadavg()},
-           "grid": "full" if a.full else "quick", "rows": a.rows, "leans": leans.tolist(), "speeds": len(speeds), "n_max": s.n_max,
+           "limits": LIMITS if a.limited else {}, "outer_bound": not a.no_outer_bound,
+           "grid": "full" if a.full else "quick", "rows": a.rows, "leans": leans.tolist(), "speeds": len(speeds), "n_max": n_max,
            "goals": goals}
     atomic_write_text(a.out, dumps(doc))
     print(f"wrote {a.out}")

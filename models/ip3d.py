@@ -201,6 +201,42 @@ class IP3D(Model):
         g, s = np.asarray(gamma, float), np.asarray(v, float)
         return (s >= -tol) & (np.abs(g) < math.pi / 2) & (np.cos(g) - s * s >= -tol)
 
+    def latest_strike(self, gamma: float, v: float, *, tol: float = 0.0, rtol: float = 1e-11) -> float:
+        """The latest time after midstance at which a heel strike from (γ, v) can come, whatever
+        the controls: the first stance does not depend on them until the strike (the footstep
+        only decides when it comes; the push-off acts at it), so :meth:`step` integrates the same
+        trajectory for every control and fails every step whose strike would come after that
+        stance reaches flight (leg force < 0) or the ground.  Integrated as :meth:`step` does
+        (the same ODE solver, tolerances and events, ``tol`` and ``rtol`` as there); ``T_CAP``
+        where neither comes.  A state with ``latest_strike < t_min - tol`` takes no step
+        (:meth:`step` fails every control: a strike before ``t_min`` fails the step-time limit),
+        so it lies outside V_1 and every C_n (n >= 1) of these limits.
+
+        Examples
+        --------
+        >>> m = IP3D(t_min=0.5)
+        >>> t = m.latest_strike(0.0, 0.95)
+        >>> bool(t < 0.5), bool(m.step([0.0, 0.95], [0.3, 0.0, 0.0]).failure != 0)
+        (True, True)
+        """
+        if not bool(self.in_v0(gamma, v, tol)):
+            return 0.0
+        r0, w0 = midstance_frame(float(gamma), max(float(v), 0.0))
+
+        def flight(_t: float, y: np.ndarray) -> float:
+            return float(y[1] - y[3:] @ y[3:] + tol)
+
+        def ground(_t: float, y: np.ndarray) -> float:
+            return float(y[1] + tol)
+
+        for ev in (flight, ground):
+            ev.terminal = True  # type: ignore[attr-defined]
+            ev.direction = -1  # type: ignore[attr-defined]
+        sol = solve_ivp(stance_rhs, (0.0, T_CAP), np.concatenate([r0, w0]), method="DOP853",
+                        rtol=rtol, atol=rtol * 1e-2, events=(flight, ground))
+        ends = [float(e[0]) for e in sol.t_events if len(e)]
+        return min(ends) if ends else T_CAP
+
     # -- numeric model ------------------------------------------------------------------------
     def step(self, state: Any, control: Any, *, tol: float = 0.0, rtol: float = 1e-11) -> IP3DStep:
         """Evaluate steps (vectorised over leading axes; each step is one pair of ODE solves).

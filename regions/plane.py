@@ -27,7 +27,7 @@ from .. import work
 from ..errors import GaitsynthError, check_flags, check_int
 from ..models.ip3d import IP3D
 from ..results import Result
-from .multistep import GUESS_GAITS, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
+from .multistep import GUESS_GAITS, REPLAY_TOL, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
 from .status import SolverStatus
 
 __all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "membership_jobs", "agreement",
@@ -274,7 +274,8 @@ class PlaneGrid(Result):
     outside: the NLPs are local and no certificate of infeasibility is computed, so μ(C_n) by
     :meth:`area` is an inner bound (only -1, outside V_0, is proved outside).  ``unresolved``
     counts those of them where some solve ended in a failure other than a locally detected
-    infeasibility (a local solver's "don't know");
+    infeasibility (a local solver's "don't know"; a state proved outside V_1 by
+    :func:`takes_no_step` is not solved and not counted);
     ``mirrored_rows`` the lean rows read from their mirror image instead of solved
     (:func:`mirror_partners`; their unresolved points are counted again)."""
 
@@ -295,7 +296,9 @@ class PlaneGrid(Result):
 
     @property
     def undecided(self) -> int:
-        """States in V_0 with no plan within n_max steps: not shown to be in C_n_max, not proved outside."""
+        """States in V_0 with no plan within n_max steps: not shown to be in C_n_max (not proved outside
+        either, but for those :func:`takes_no_step` proves outside V_1: their steps stay 0, so that a
+        grid's arrays do not depend on the rule)."""
         return int((self.steps == 0).sum())
 
     def lost_to(self, looser: PlaneGrid) -> np.ndarray:
@@ -374,7 +377,7 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
                speeds: Sequence[float] | np.ndarray, progress: Callable[[str], None] | None = None,
                executor: Executor | None = None, bounds: StepTimeBounds | None = None, *,
                compiled: bool | None = False, mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON,
-               cold_guesses: int = len(GUESS_GAITS)) -> PlaneGrid:
+               cold_guesses: int = len(GUESS_GAITS), outer_bound: bool = True) -> PlaneGrid:
     """The grid method: for each state the feasibility NLPs with k = 1..n_max steps (warm-started
     from the neighbouring state's plan along the speed axis, then from each cold guess gait of
     :data:`regions.multistep.GUESS_GAITS` until one succeeds), each success replayed
@@ -392,6 +395,10 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     goal are mirror-symmetric (:func:`mirror_partners`), of two leans ±γ0 on the grid the row of
     the later one is the earlier one's mirror image, not solved (half the work on a symmetric
     grid; :attr:`PlaneGrid.mirrored_rows` says how many); ``False`` solves every row.
+    ``outer_bound``: skip the solves at the states proved outside V_1 (:func:`takes_no_step`: with
+    a step-time limit, the states whose first stance ends in flight before it); the same ``steps``
+    (they stay 0), fewer solves; they are not counted in ``unresolved`` (they are decided);
+    ``False`` solves them.
 
     Nestedness (C_n ⊆ C_{n+1}, thesis Sec. 2.2: C_n is reaching the target in n *or fewer* steps,
     rule 2.19) is how a state is decided: the horizons are tried in increasing order and the first
@@ -400,7 +407,8 @@ def membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np
     k-step plan walked on in the goal gait (a fixed point of the step map) is also a plan of
     k + 1 steps; for standing still the union is the definition."""
     jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror,
-                                   compile_horizon=compile_horizon, cold_guesses=cold_guesses)
+                                   compile_horizon=compile_horizon, cold_guesses=cold_guesses,
+                                   outer_bound=outer_bound)
     g = np.asarray(gammas, float)
     solved = solved_rows(model, goal, g, mirror)
     return finish(work.run_jobs(executor, jobs, None if progress is None else
@@ -411,28 +419,30 @@ def start_membership(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float
                      speeds: Sequence[float] | np.ndarray, executor: Executor | None = None,
                      bounds: StepTimeBounds | None = None, *, compiled: bool | None = False,
                      mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON,
-                     cold_guesses: int = len(GUESS_GAITS)) -> work.Later[PlaneGrid]:
+                     cold_guesses: int = len(GUESS_GAITS), outer_bound: bool = True) -> work.Later[PlaneGrid]:
     """:func:`membership` started now (its lean rows sent to ``executor`` at once) and read
     later (``.result()``): a caller with other work lets the rows run beside it.  The same grid."""
     jobs, finish = membership_jobs(model, goal, n_max, gammas, speeds, bounds, compiled=compiled, mirror=mirror,
-                                   compile_horizon=compile_horizon, cold_guesses=cold_guesses)
+                                   compile_horizon=compile_horizon, cold_guesses=cold_guesses,
+                                   outer_bound=outer_bound)
     return work.Later(work.start_jobs(executor, jobs), finish)
 
 
 def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float] | np.ndarray,
                     speeds: Sequence[float] | np.ndarray, bounds: StepTimeBounds | None, *,
                     compiled: bool | None = False, mirror: bool = True, compile_horizon: int = GRID_COMPILE_HORIZON,
-                    cold_guesses: int = len(GUESS_GAITS)) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
+                    cold_guesses: int = len(GUESS_GAITS), outer_bound: bool = True
+                    ) -> tuple[list[Callable[[], tuple[list[int], int]]], Callable[[list[Any]], PlaneGrid]]:
     """The lean-row jobs of a membership grid and the function that assembles their results
     (for a caller that sends them with jobs of its own, e.g. an MPC evaluation's C_4 comparison);
-    ``mirror``, ``compiled``, ``compile_horizon`` and ``cold_guesses`` as in :func:`membership` (a
-    row read from its mirror image has no job)."""
+    ``mirror``, ``compiled``, ``compile_horizon``, ``cold_guesses`` and ``outer_bound`` as in
+    :func:`membership` (a row read from its mirror image has no job)."""
     n_max = check_int("n_max", n_max, 1)
     compile_horizon = check_int("compile_horizon", compile_horizon, 0)
     if compiled is not None:   # it acts with compiled=None only: one cache entry of the row solvers
         compile_horizon = GRID_COMPILE_HORIZON
     cold_guesses = check_int("cold_guesses", cold_guesses, 1, len(GUESS_GAITS), note=" (the guess gaits)")
-    check_flags(mirror=mirror)
+    check_flags(mirror=mirror, outer_bound=outer_bound)
     if compiled not in (True, False, None):
         raise GaitsynthError(f"compiled must be True, False or None, got {compiled!r}")
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
@@ -443,7 +453,8 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     solved = _first_of_pairs(partner)
     jobs: list[Callable[[], tuple[list[int], int]]] = [
         work.Labelled(name, functools.partial(_membership_row, model, goal, n_max, float(g[i]), v,
-                                              bounds or StepTimeBounds(), compiled, compile_horizon, cold_guesses))
+                                              bounds or StepTimeBounds(), compiled, compile_horizon, cold_guesses,
+                                              outer_bound=outer_bound))
         for i in solved]
 
     def finish(rows: list[Any]) -> PlaneGrid:
@@ -531,8 +542,8 @@ def mirror_partners(model: IP3D, goal: Goal, gammas: Sequence[float] | np.ndarra
 
 
 def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.ndarray,
-                    bounds: StepTimeBounds, compiled: bool | None, compile_horizon: int, cold_guesses: int
-                    ) -> tuple[list[int], int]:
+                    bounds: StepTimeBounds, compiled: bool | None, compile_horizon: int, cold_guesses: int,
+                    outer_bound: bool = True) -> tuple[list[int], int]:
     """Fewest steps per speed on one lean row, and how many states stayed undecided.
 
     With safeguards looser than the defaults (``bounds`` admits every plan that
@@ -552,6 +563,8 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
         if not model.in_v0(gam, speed):
             out[j] = -1
             continue
+        if outer_bound and takes_no_step(model, gam, float(speed)):
+            continue   # outside V_1: no plan passes its replay, so no solve can change the row (0, not doubtful)
         doubtful = False
         for k in range(n_max):
             guesses: list[Plan | int] = [prev] if (prev := warm[k]) is not None else []
@@ -575,6 +588,28 @@ def _membership_row(model: IP3D, goal: Goal, n_max: int, gam: float, speeds: np.
             out[j] = found if found else out[j]
         unresolved += int(out[j] == 0 and doubtful)
     return out, unresolved
+
+
+OUTER_MARGIN = 1e-6
+"""How far before the shortest step time ``t_min`` a state's latest heel strike must come for
+:func:`takes_no_step` (the replay's own integration gives it to ~1e-10)."""
+
+
+def takes_no_step(model: IP3D, gamma: float, v: float) -> bool:
+    """Whether the midstance state (γ, v) is proved outside V_1 of ``model``'s limits, hence
+    outside every C_n (n >= 1; thesis Sec. 2.2: a state of C_n takes at least one step): its
+    first stance -- the same for every control until the heel strike -- reaches flight or the
+    ground before the shortest step time ``t_min`` (:meth:`gaitsynth.models.ip3d.IP3D.latest_strike`,
+    integrated with the replay's tolerance), so the replay (:func:`regions.multistep.replay`)
+    fails the first step of every plan: with a strike before ``t_min`` for the step-time limit,
+    after it for the flight or the fall.  Never true without a step-time limit (``t_min`` 0).
+    No solve at such a state can give a verified plan, and a failed solve changes nothing in
+    its row (only a verified plan is a warm start), so a grid that skips them has the same
+    ``steps`` as one that solves them (``outer_bound`` of :func:`membership`)."""
+    t_min = model.params.t_min
+    if t_min <= REPLAY_TOL + OUTER_MARGIN:
+        return False
+    return model.latest_strike(gamma, v, tol=REPLAY_TOL) < t_min - REPLAY_TOL - OUTER_MARGIN
 
 
 def looser_than(bounds: StepTimeBounds, other: StepTimeBounds) -> bool:
