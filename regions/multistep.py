@@ -215,6 +215,7 @@ class MultiStepNLP:
                                  parameter='t_min', allowed=f'< {t_hi:g} (the longest stance phase the 3D NLPs consider)')
         self.model, self.horizon, self.goal_kind, self.soft = model, horizon, goal_kind, soft
         self.extremise = extremise
+        self.substeps, self.max_iter = substeps, max_iter   # as built (read by benchmarks/grids.py)
         n = self.horizon
         step = model.symbolic_step(substeps)
         q = model.params

@@ -53,6 +53,13 @@ def add(sub: Any) -> None:
     p.add_argument("--compiled", action=argparse.BooleanOptionalAction, default=None,
                    help="compile the NLPs to C (~2.5x faster solves; built once, cached); default: compiled when a "
                    "C compiler is found, interpreted with a warning otherwise; --no-compiled: interpreted")
+    p.add_argument("--fallback", choices=gs.mpc.FALLBACKS,
+                   help="where the H-step NLP fails: explicit, the explicit controller's action where its table covers "
+                   "the state and the model takes the step (synthesised first, ~5 s), the NLP chain elsewhere; chain, "
+                   "the shorter horizons, least squares, a fresh start; auto (default): explicit from "
+                   f"--horizon {gs.mpc.EXPLICIT_FROM_HORIZON} on, chain below")
+    p.add_argument("--deadline-ms", type=number("--deadline-ms", low=0, strict=True, allow_inf=False),
+                   help="time budget per control call in ms (> 0): no further NLP once it is out, the best action so far")
     p.add_argument("--no-compare", action="store_true", help="skip C_4 on the same grid (controllable_area)")
     p.add_argument("--protocol", choices=("grid", "bands"), default="grid",
                    help="grid: --grid x --grid initial states over lean [-0.45, 0.45], speed [0.1, 0.8]; bands: the "
@@ -113,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
     if explicit and args.compiled is not None:
         raise UsageError(f"{'--compiled' if args.compiled else '--no-compiled'} applies to --controller mpc "
                          "(the explicit controller solves no NLP per step)")
+    if explicit and (args.fallback is not None or args.deadline_ms is not None):
+        raise UsageError(f"{'--fallback' if args.fallback is not None else '--deadline-ms'} applies to "
+                         "--controller mpc (the explicit controller solves no NLP per step)")
     if explicit and args.horizon is not None:
         raise UsageError("--horizon applies to --controller mpc (the explicit controller tabulates 2-step plans)")
     if not explicit and args.horizon is None:
@@ -125,7 +135,8 @@ def run(args: argparse.Namespace) -> int:
         if bands:
             check_budget(plane_estimate(args.band_resolution, args.band_n_max), args.force)
     goal = gs.mpc.Goal(kind, args.speed, 0.0)
-    settings = gs.mpc.MPCSettings(compiled=args.compiled)
+    settings = gs.mpc.MPCSettings(compiled=args.compiled, deadline_ms=args.deadline_ms,
+                                  **({} if args.fallback is None else {"fallback": args.fallback}))
     if args.initial is not None:   # checked before the NLPs are built (or compiled)
         if args.plot:
             raise UsageError("--plot applies to the evaluation over a grid, not to one run from --initial")
@@ -197,6 +208,10 @@ def run(args: argparse.Namespace) -> int:
         doc["noise_curve"] = curve.to_json()
     if explicit:
         doc["explicit"] = ctl.to_json()
+    else:   # how the calls whose H-step NLP failed were answered
+        doc.update(fallback=ctl.fallback, deadline_ms=args.deadline_ms,
+                   explicit_calls=sum(e["mode"] == "explicit" for e in ctl.log),
+                   deadline_calls=sum(bool(e["deadline"]) for e in ctl.log))
     emit_json(args.json, doc)
     if args.json != "-":
         ca = ev.controllable_area
@@ -205,7 +220,8 @@ def run(args: argparse.Namespace) -> int:
               f"noisy {100 * ev.noisy_success_rate:.1f}%), median {ev.steps_to_recover_median} steps to recover; "
               f"{what} {ev.solve_ms_median:.3g} ms median, {ev.solve_ms_p99:.3g} ms p99"
               + ("" if ev.fallback_calls is None else
-                 f" ({ev.fallback_calls} of {ev.solves} calls fell back beyond the first NLP; the others' p99 "
+                 f" ({ev.fallback_calls} of {ev.solves} calls fell back beyond the first NLP, {doc['explicit_calls']} "
+                 f"took the explicit action, {doc['deadline_calls']} were cut by the deadline; the others' p99 "
                  f"{ev.one_solve_ms_p99:.3g} ms)")
               + ("" if ev.nlp_solve_ms_p99 is None else
                  f"; one NLP solve {ev.nlp_solve_ms_median:.3g} ms median, {ev.nlp_solve_ms_p99:.3g} ms p99")

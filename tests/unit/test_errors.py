@@ -103,9 +103,9 @@ def test_a_failed_continuation_is_a_convergence_error(monkeypatch):
 
 def test_a_failed_convex_solve_is_a_solver_error():
     import cvxpy as cp
+    from gaitsynth.synthesis.design import solve_convex
 
     import gaitsynth as gs
-    from gaitsynth.synthesis.design import solve_convex
     x = cp.Variable()
     with pytest.raises(gs.SolverError, match="the test fit: Clarabel ended with status 'infeasible'"):
         solve_convex(cp.Problem(cp.Minimize(x), [x >= 1, x <= 0]), "the test fit")
