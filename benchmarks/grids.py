@@ -4,7 +4,7 @@ benchmarks/results/grids.json).
 The grids of :func:`gaitsynth.studies.ip3d_study` (C_1..C_n_max of its three goals, serially, on
 the quick or the full study grid, with the study's compile settings) are run with every feasibility
 NLP solve recorded (horizon, state, outcome, IPOPT iterations, seconds).  Each solve is filed by
-the state's final membership (``steps`` of :class:`gaitsynth.regions.plane.PlaneGrid`): at a
+the state's final membership (``steps`` of :class:`gaitsynth.regions.plane.grid.PlaneGrid`): at a
 member found at k steps, a solve of horizon < k (a failure that decides it is not in C_{k-1}) or
 of horizon k (the failed guesses before the witness, and the witness); at a state left without a
 plan (undecided), every solve failed.  The split says what each kind of skipping rule could save:
@@ -31,8 +31,8 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gaitsynth.models.ip3d import IP3D
-from gaitsynth.regions.multistep import MultiStepNLP
-from gaitsynth.regions.plane import POLISH_SUBSTEPS, membership, takes_no_step
+from gaitsynth.regions.plane.grid import POLISH_SUBSTEPS, membership, takes_no_step
+from gaitsynth.regions.plane.multistep import MultiStepNLP
 from gaitsynth.studies.ip3d_study import GOALS, LIMITS, Ip3dSettings
 
 from gaitsynth.io import atomic_write_text, dumps
@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rows", type=int, nargs="+", help="only these lean rows (indices) of the grid: a sample")
     ap.add_argument("--limited", action="store_true", help="the limited-actuation grids (the study's LIMITS)")
     ap.add_argument("--no-outer-bound", action="store_true",
-                    help="solve the states proved outside V_1 too (regions.plane.takes_no_step)")
+                    help="solve the states proved outside V_1 too (regions.plane.grid.takes_no_step)")
     ap.add_argument("--goals", nargs="+", choices=[g.kind for g in GOALS], default=[g.kind for g in GOALS])
     a = ap.parse_args(argv)
     s = Ip3dSettings() if a.full else Ip3dSettings.quick()

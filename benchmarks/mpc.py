@@ -36,7 +36,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gaitsynth.models.ip3d import IP3D
-from gaitsynth.regions.multistep import Goal, find_compiler
+from gaitsynth.regions.plane.multistep import Goal, find_compiler
 from gaitsynth.synthesis.explicit import explicit_controller
 from gaitsynth.synthesis.mpc import MPC, EvaluationSettings, MPCSettings, evaluate_controller, explicit_goal
 

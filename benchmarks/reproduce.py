@@ -7,7 +7,7 @@ study) and the CPU seconds of the study's jobs by kind (``job_cpu_s``, :func:`ga
 where a study's time goes while its sweeps run beside one another), the total wall time and the
 cached rerun (``cpu_seconds_by_job``: the largest kinds of job over all studies).  The targets of issue #15 on a 2-core machine:
 full <= 12 min, quick <= 3 min, cached rerun <= 10 s.  The compiled NLPs' libraries
-(:func:`gaitsynth.regions.multistep.cache_dir`) are built on first use and kept: the JSON says how
+(:func:`gaitsynth.regions.plane.multistep.cache_dir`) are built on first use and kept: the JSON says how
 many this run built (``libraries_built``, 0 on a warm cache); ``--cold`` builds every one afresh
 in an empty cache, a temporary one or ``--cold DIR`` (kept): a new machine's first run.
 
@@ -28,7 +28,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gaitsynth.regions.multistep import cache_dir
+from gaitsynth.regions.plane.multistep import cache_dir
 from gaitsynth.studies.reproduce import STUDIES, reproduce
 
 from gaitsynth.io import atomic_write_text, dumps

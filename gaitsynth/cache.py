@@ -1,7 +1,7 @@
 """``gs.cache``: the cache of compiled NLP libraries: what it holds, and removing what is no longer used.
 
-:func:`regions.multistep.compiled_library` builds each compiled NLP once into
-:func:`regions.multistep.cache_dir` as ``<label>_<16 hex digits>.so`` (beside it a ``.lock``
+:func:`regions.plane.multistep.compiled_library` builds each compiled NLP once into
+:func:`regions.plane.multistep.cache_dir` as ``<label>_<16 hex digits>.so`` (beside it a ``.lock``
 file that serialises builds) and refreshes the file's modification time whenever a solver loads
 it, so that time is the library's last use; beside it ``<library>.sha256`` records its size and
 SHA-256 from the build, checked before every load (a damaged library is built again).  A library keyed by equations that changed (a new
@@ -24,13 +24,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .errors import ParameterError
-from .regions.multistep import cache_dir, find_compiler, library_record
+from .regions.plane.multistep import cache_dir, find_compiler, library_record
 from .results import Result
 
 __all__ = ["CachedLibrary", "LibraryCache", "library_cache", "prune_libraries", "find_compiler"]
 
 _LIBRARY = re.compile(r"[A-Za-z0-9_]+_[0-9a-f]{16}\.so")
-"""The file names :func:`regions.multistep.compiled_library` writes."""
+"""The file names :func:`regions.plane.multistep.compiled_library` writes."""
 
 _DAY = 86400.0
 
@@ -98,7 +98,7 @@ def library_cache(folder: str | Path | None = None) -> LibraryCache:
     Parameters
     ----------
     folder : str or Path, optional
-        The cache folder (default :func:`regions.multistep.cache_dir`: ``$GAITSYNTH_CACHE/casadi``
+        The cache folder (default :func:`regions.plane.multistep.cache_dir`: ``$GAITSYNTH_CACHE/casadi``
         or ``~/.cache/gaitsynth/casadi``); an absent folder holds none.
 
     Returns

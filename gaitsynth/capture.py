@@ -3,6 +3,6 @@
 from __future__ import annotations
 
 from .models.lip_capture import LIPCapture, capture_radius
-from .regions.capture3d import CaptureRegions3D, capture_regions_3d
+from .regions.plane.capture import CaptureRegions3D, capture_regions_3d
 
 __all__ = ["LIPCapture", "capture_radius", "CaptureRegions3D", "capture_regions_3d"]

@@ -4,22 +4,22 @@
 from __future__ import annotations
 
 from .regions.api import plane_regions
-from .regions.multistep import GUESS_GAITS, Goal, StepTimeBounds
-from .regions.plane import PlaneGrid, PlaneRegions, membership, solved_rows
+from .regions.plane.grid import PlaneGrid, PlaneRegions, membership, solved_rows
+from .regions.plane.multistep import GUESS_GAITS, Goal, StepTimeBounds
 from .synthesis.bands import BandProtocol, BandTable, NoiseCurve, band_protocol, band_shares, band_table, noise_curve
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
 from .synthesis.mpc import (
     EXPLICIT_FROM_HORIZON,
     FALLBACKS,
-           MPC,
-           EvaluationSettings,
-           MPCEvaluation,
-           MPCSettings,
-           Run,
-           evaluate_controller,
-           evaluate_mpc,
-           run_closed_loop,
-           start_evaluation,
+    MPC,
+    EvaluationSettings,
+    MPCEvaluation,
+    MPCSettings,
+    Run,
+    evaluate_controller,
+    evaluate_mpc,
+    run_closed_loop,
+    start_evaluation,
 )
 
 __all__ = ["Goal", "StepTimeBounds", "PlaneGrid", "PlaneRegions", "plane_regions", "MPC", "MPCSettings", "Run",

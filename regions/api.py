@@ -20,10 +20,10 @@ from ..models.ip3d import IP3D
 from ..models.noise import Noise
 from ..models.uncontrolled import Uncontrolled
 from .grid import GridSettings, TransitionTable, bands_from_mask, grid_sequence
-from .multistep import GUESS_GAITS, Goal, StepTimeBounds
 from .nlp import NLPSettings
 from .one_step import Domain, make_domain
-from .plane import GRID_COMPILE_HORIZON, PlaneGrid, PlaneRegions, checked_ends, controllable_plane, membership
+from .plane.grid import GRID_COMPILE_HORIZON, PlaneGrid, PlaneRegions, checked_ends, controllable_plane, membership
+from .plane.multistep import GUESS_GAITS, Goal, StepTimeBounds
 from .probe import ProbeSettings
 from .robust_grid import RobustTable, robust_grid_sets
 from .sequences import Kind, RegionEngine, RegionSequence, RegionSettings, check_target, select_controls
@@ -357,18 +357,18 @@ def plane_regions(model: IP3D, goal: Goal | float, *, n_max: int = 4, gammas: An
         horizons up to ``compile_horizon`` where a C compiler is found.
     compile_horizon : int
         With ``compiled=None``, the longest horizon compiled (default
-        :data:`regions.plane.GRID_COMPILE_HORIZON`, the one-step NLPs).  A longer horizon takes
+        :data:`regions.plane.grid.GRID_COMPILE_HORIZON`, the one-step NLPs).  A longer horizon takes
         ~20-95 s to build per goal kind and limits and then solves 1.6-2.8x faster: worth it for
         a large grid or one run again (the build is cached).
     cold_guesses : int
         The grid method's cold guess gaits per state and horizon, tried after the neighbour's
-        plan until one succeeds (1 to ``len(regions.multistep.GUESS_GAITS)``, default all): fewer
+        plan until one succeeds (1 to ``len(regions.plane.multistep.GUESS_GAITS)``, default all): fewer
         is faster on grids mostly outside the region, at the risk of missing a plan only a
         later gait finds.
     mirror : bool
         Where the goal is its own mirror image (upright, still, heading φ_t = 0), of two sampled
         leans ±γ0 one is solved and the other read from it (the 3D IP is symmetric under
-        (γ, z, φ) -> (-γ, -z, -φ); :func:`regions.plane.mirror_partners`; the grid solves the
+        (γ, z, φ) -> (-γ, -z, -φ); :func:`regions.plane.grid.mirror_partners`; the grid solves the
         earlier of the two, the boundary method the one its sweep reaches first and replays the
         mirrored witness): half the work on a symmetric grid, the same regions.  ``False``
         solves every slice (a cross-check).

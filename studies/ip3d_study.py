@@ -21,9 +21,9 @@ from .. import work
 from ..models.ip2d import IP2D
 from ..models.ip3d import IP3D
 from ..regions.api import controllable
-from ..regions.counting import family_dimensions
-from ..regions.multistep import Goal, StepTimeBounds
-from ..regions.plane import PlaneGrid, agreement, controllable_plane, start_membership
+from ..regions.plane.counting import family_dimensions
+from ..regions.plane.grid import PlaneGrid, agreement, controllable_plane, start_membership
+from ..regions.plane.multistep import Goal, StepTimeBounds
 from ..synthesis.bands import band_protocol, band_shares, band_table, noise_curve
 from ..synthesis.explicit import ExplicitSettings, explicit_controller
 from ..synthesis.mpc import MPC, EvaluationSettings, MPCEvaluation, MPCSettings, evaluate_controller, start_evaluation
@@ -52,7 +52,7 @@ class Ip3dSettings:
     c1_speeds: int = 20
     c1_cold_guesses: int = 2
     """Cold guess gaits per state of the C_1 target grids (``cold_guesses`` of
-    :func:`regions.plane.membership`; the other grids try all four).  Measured with all four on
+    :func:`regions.plane.grid.membership`; the other grids try all four).  Measured with all four on
     the 16 distinct targets' grids (6,244 states solved, 2026-12-23): every one-step plan but
     one came from the neighbour's plan or the first gait, that one from the second; the third
     and fourth found none, at 48% of the grids' solve time (nearly every state lies outside,
@@ -95,7 +95,7 @@ class Ip3dSettings:
     study (~1.6x faster one-step and 1.6-2.8x faster multi-step solves; the first run builds the
     libraries, ~170 s of CPU per goal kind and limits, the upright and still goals sharing theirs,
     cached for every run after; see
-    :data:`regions.plane.GRID_COMPILE_HORIZON`)."""
+    :data:`regions.plane.grid.GRID_COMPILE_HORIZON`)."""
 
     @classmethod
     def quick(cls) -> Ip3dSettings:

@@ -28,10 +28,10 @@ from ..regions import (
     viable_not_controllable,
 )
 from ..regions.batch import RegionRequest, start_many
-from ..regions.capture3d import capture_areas_grid, capture_regions_3d
 from ..regions.grid import grid_sequence, target_mask
 from ..regions.nlp import SolverLog
 from ..regions.parameters import parameter_regions
+from ..regions.plane.capture import capture_areas_grid, capture_regions_3d
 from ..regions.stones import Terrain, stepping_stones
 from .claims import Check, Claim, StudyOutput, check, claim
 from .plots import CONTROL_LABELS, Figures, plot_extended, plot_sets, sequence_figure

@@ -3,7 +3,7 @@
 that reach the goal from it (thesis Sec. 2.4: C_n, the states controllable to the goal in n
 steps, eq. 2.6; Ch. 5 for the 3D IP).
 
-A grid of the plane (:class:`gaitsynth.regions.plane.PlaneGrid`, the grid method: the fewest
+A grid of the plane (:class:`gaitsynth.regions.plane.grid.PlaneGrid`, the grid method: the fewest
 steps k <= n_max of a replay-verified plan per state) gives the bands C_1, C_2 \\ C_1, ...,
 C_n_max \\ C_{n_max - 1} and "outside C_n_max" (no plan within n_max steps found: undecided by
 the local solvers, C_n_max standing for C_∞); states outside V_0 are left out.  Every controller
@@ -28,8 +28,8 @@ import numpy as np
 
 from ..errors import ParameterError, check_int
 from ..models.ip3d import IP3D
-from ..regions.multistep import Goal
-from ..regions.plane import PlaneGrid
+from ..regions.plane.grid import PlaneGrid
+from ..regions.plane.multistep import Goal
 from ..results import Result
 from .mpc import EvaluationSettings, MPCEvaluation, evaluate_controller
 
@@ -115,7 +115,7 @@ def band_protocol(grid: PlaneGrid, per_band: int | None = None) -> BandProtocol:
     Parameters
     ----------
     grid : PlaneGrid
-        The grid of the goal (e.g. :func:`gaitsynth.regions.plane.membership` over the whole
+        The grid of the goal (e.g. :func:`gaitsynth.regions.plane.grid.membership` over the whole
         plane, cell centres over [-0.6, 0.6] x [0, 1] as the 3D study's).
     per_band : int, optional
         At most this many states per band, evenly spaced in the band's lean-row order (the

@@ -3,7 +3,7 @@
 midstance state (γ, v), so that evaluating it costs microseconds instead of an NLP solve.
 
 Synthesis solves, at every node of a (γ, v) grid inside V_0, the two-step reachability NLP of
-the goal (:class:`gaitsynth.regions.multistep.MultiStepNLP`, the two-step MPC's problem: minimum
+the goal (:class:`gaitsynth.regions.plane.multistep.MultiStepNLP`, the two-step MPC's problem: minimum
 push-off effort, terminal equality, the least-squares fallback outside C_2) with its physical
 constraint rows backed off by a margin, warm-started from the neighbouring node along a
 serpentine path so that one branch of solutions is followed.  The first step of each plan is a
@@ -13,7 +13,7 @@ stores its piecewise-affine one.  (Global polynomial fits were tried and rejecte
 kinks where the push-off reaches 0, and a degree-6 fit missed them by up to 0.1 and failed in
 closed loop.)  The 3D IP is symmetric under the mirror z -> -z (γ -> -γ, the step width changes
 sign), so only the rows γ >= 0 are solved and the rows γ < 0 whose lean -γ is a node too are
-mirrored (:func:`gaitsynth.regions.plane.mirror_partners`; any other row is solved): x and p even, z odd in γ
+mirrored (:func:`gaitsynth.regions.plane.grid.mirror_partners`; any other row is solved): x and p even, z odd in γ
 (solving both halves let the warm starts follow different branches on either side).  The closed loop
 (:func:`gaitsynth.synthesis.mpc.evaluate_controller`) is the judge.
 
@@ -37,8 +37,8 @@ import numpy as np
 
 from ..errors import ParameterError, check_int
 from ..models.ip3d import IP3D
-from ..regions.multistep import Goal, Plan
-from ..regions.plane import mirror_partners
+from ..regions.plane.grid import mirror_partners
+from ..regions.plane.multistep import Goal, Plan
 from ..results import Result
 
 __all__ = ["ExplicitSettings", "ExplicitController", "explicit_controller"]
@@ -120,7 +120,7 @@ class ExplicitController(Result):
     Call it as ``ctl.control(γ, v, heading)`` (the closed-loop signature; the heading is not
     used) or on arrays with :meth:`evaluate`.  ``table[i, j]`` holds the controls at
     (``gammas[i]``, ``speeds[j]``), the rows γ < 0 whose lean -γ is a node too the mirror images
-    of those rows (x, p even and z odd in γ; :func:`gaitsynth.regions.plane.mirror_partners`),
+    of those rows (x, p even and z odd in γ; :func:`gaitsynth.regions.plane.grid.mirror_partners`),
     the other rows solved; ``mode[i, j]`` how that node was solved (1: terminal equality, 2: least squares, 0:
     outside V_0, filled from the nearest solved node of its lean row); ``log`` collects the
     evaluation times of the closed loop (``solve_s`` per call).
@@ -225,7 +225,7 @@ class ExplicitController(Result):
 
 
 def _mirrored(table: np.ndarray, mode: np.ndarray, leans: np.ndarray, partner: np.ndarray) -> None:
-    """Fill the rows γ < 0 that have a partner -γ (``partner``, :func:`regions.plane.mirror_partners`)
+    """Fill the rows γ < 0 that have a partner -γ (``partner``, :func:`regions.plane.grid.mirror_partners`)
     as its mirror image (x, p even, z odd), in place, and the nodes outside V_0 from the nearest
     solved node of their row."""
     for row in _images(leans, partner):

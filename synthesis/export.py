@@ -726,7 +726,7 @@ def check_c(e: ControllerExport, folder: str | Path, *, inputs: list[np.ndarray]
     """
     import subprocess
 
-    from ..regions.multistep import find_compiler
+    from ..regions.plane.multistep import find_compiler
     cc = compiler or find_compiler()
     if cc is None:
         raise CompilerNotFound("no C compiler found ($CC, cc or gcc) to check the exported C")

@@ -1,7 +1,7 @@
 """n-step model-predictive control of the 3D IP and its closed-loop evaluation (thesis Ch. 5, App. E).
 
 At each midstance the controller solves one CasADi/IPOPT NLP over the controls and event times of
-the next n steps (:class:`gaitsynth.regions.multistep.MultiStepNLP`, on the RK4 symbolic model)
+the next n steps (:class:`gaitsynth.regions.plane.multistep.MultiStepNLP`, on the RK4 symbolic model)
 to reach the goal at the end of step n -- a terminal equality where feasible, a weighted
 least-squares terminal cost otherwise -- applies the first step, and warm-starts the next solve
 from the shifted plan.  Where the H-step equality fails, the call falls back on the explicit
@@ -29,8 +29,8 @@ import numpy as np
 from .. import work
 from ..errors import ParameterError, check_int, shown
 from ..models.ip3d import IP3D, next_footstep
-from ..regions.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
-from ..regions.plane import GRID_COMPILE_HORIZON, PlaneGrid, membership_jobs
+from ..regions.plane.grid import GRID_COMPILE_HORIZON, PlaneGrid, membership_jobs
+from ..regions.plane.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
 from ..regions.status import SolverStatus
 from ..results import Result
 
@@ -86,7 +86,7 @@ class MPCSettings:
     NLP fails (``fallback``), a time budget per call (``deadline_ms``), and C-compiled functions (``None``, the
     default: compiled where a C compiler is found and the horizon is at most
     :data:`AUTO_COMPILE_HORIZON` -- built once, cached, see
-    :func:`gaitsynth.regions.multistep.compiled_library` -- interpreted with a warning where no
+    :func:`gaitsynth.regions.plane.multistep.compiled_library` -- interpreted with a warning where no
     compiler is found; ``True`` requires it, ``False`` never compiles)."""
 
     substeps: int = CONTROL_SUBSTEPS
@@ -507,7 +507,7 @@ class EvaluationSettings:
     with per-step pushes N(0, σ²) on (γ, v, φ), σ = ``disturbance``, ``steps`` steps per run, the
     random ``seed``; ``compare`` adds C_4 of the goal on the same grid (the regions' estimate of
     C_∞), its NLPs compiled to C as ``compare_compiled`` and ``compare_compile_horizon`` say
-    (``compiled`` and ``compile_horizon`` of :func:`gaitsynth.regions.plane.membership`: the same
+    (``compiled`` and ``compile_horizon`` of :func:`gaitsynth.regions.plane.grid.membership`: the same
     grid, faster; by default interpreted)."""
 
     grid: int = 7

@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
-from gaitsynth.regions.counting import family_dimensions
+from gaitsynth.regions.plane.counting import family_dimensions
 
 import gaitsynth as gs
 

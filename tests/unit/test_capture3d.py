@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 import pytest
 from gaitsynth.models import capture_radius
-from gaitsynth.regions.capture3d import CaptureRegions3D, capture_areas_grid, capture_regions_3d
+from gaitsynth.regions.plane.capture import CaptureRegions3D, capture_areas_grid, capture_regions_3d
 from scipy.integrate import IntegrationWarning, quad
 
 import gaitsynth as gs

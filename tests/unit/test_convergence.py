@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from gaitsynth.models.lip_capture import capture_radius
 from gaitsynth.regions.convergence import geometric_limit, is_stationary, paired_limits, sequence_limit
-from gaitsynth.regions.multistep import Goal, StepTimeBounds
-from gaitsynth.regions.plane import membership
+from gaitsynth.regions.plane.grid import membership
+from gaitsynth.regions.plane.multistep import Goal, StepTimeBounds
 from gaitsynth.studies.cli import main
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st

@@ -67,7 +67,7 @@ def test_the_table_is_inside_the_control_box(ctl):
 def test_nodes_hold_replayable_first_steps(ctl):
     """At a node in C_2 the tabulated first step is feasible on the ODE model and its successor
     reaches the goal in one more step (by a fresh 1-step NLP, replayed)."""
-    from gaitsynth.regions.multistep import MultiStepNLP, replay
+    from gaitsynth.regions.plane.multistep import MultiStepNLP, replay
     one = MultiStepNLP(MODEL, 1, "upright")
     checked = 0
     for i, j in [(4, 3), (5, 5), (6, 2)]:

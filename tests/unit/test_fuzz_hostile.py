@@ -246,7 +246,7 @@ TINY_OPTS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
 def test_a_damaged_compiled_library_is_built_again(tmp_path, monkeypatch, damage):
     """A truncated library crashed every later run (SIGBUS) and a garbage one printed CasADi's
     loader dump on every run: each is checked against its build record and built again."""
-    from gaitsynth.regions import multistep
+    from gaitsynth.regions.plane import multistep
     if multistep.find_compiler() is None:
         pytest.skip("no C compiler")
     monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
@@ -272,7 +272,7 @@ def test_a_damaged_compiled_library_is_built_again(tmp_path, monkeypatch, damage
 
 
 def test_a_prune_removes_the_build_record(tmp_path, monkeypatch):
-    from gaitsynth.regions import multistep
+    from gaitsynth.regions.plane import multistep
     if multistep.find_compiler() is None:
         pytest.skip("no C compiler")
     monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))

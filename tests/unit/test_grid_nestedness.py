@@ -6,8 +6,8 @@ gait is a (k+1)-step witness."""
 import numpy as np
 import pytest
 from gaitsynth.models.ip3d import IP3D
-from gaitsynth.regions.multistep import Goal, MultiStepNLP, replay
-from gaitsynth.regions.plane import POLISH_SUBSTEPS, RESIDUAL_TOL, membership
+from gaitsynth.regions.plane.grid import POLISH_SUBSTEPS, RESIDUAL_TOL, membership
+from gaitsynth.regions.plane.multistep import Goal, MultiStepNLP, replay
 
 MODEL = IP3D()
 

@@ -5,8 +5,8 @@ solves gives the same grid."""
 import numpy as np
 import pytest
 from gaitsynth.models.ip3d import IP3D
-from gaitsynth.regions.multistep import REPLAY_TOL, Goal
-from gaitsynth.regions.plane import membership, takes_no_step
+from gaitsynth.regions.plane.grid import membership, takes_no_step
+from gaitsynth.regions.plane.multistep import REPLAY_TOL, Goal
 from gaitsynth.studies.ip3d_study import GOALS, LIMITS, Ip3dSettings
 
 QUICK = Ip3dSettings.quick()

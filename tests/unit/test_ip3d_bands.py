@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 from gaitsynth.models import IP3D
-from gaitsynth.regions.multistep import Goal
-from gaitsynth.regions.plane import PlaneGrid
+from gaitsynth.regions.plane.grid import PlaneGrid
+from gaitsynth.regions.plane.multistep import Goal
 from gaitsynth.studies.cli import main
 from gaitsynth.synthesis.bands import BandProtocol, band_names, band_of, band_protocol, band_shares, band_table, noise_curve
 from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 from gaitsynth.models import IP3D
-from gaitsynth.regions.counting import family_dimensions
-from gaitsynth.regions.multistep import Goal, MultiStepNLP, replay
-from gaitsynth.regions.plane import agreement, controllable_plane, membership
+from gaitsynth.regions.plane.counting import family_dimensions
+from gaitsynth.regions.plane.grid import agreement, controllable_plane, membership
+from gaitsynth.regions.plane.multistep import Goal, MultiStepNLP, replay
 from gaitsynth.regions.status import SolverStatus
 from gaitsynth.studies.cli import main
 from gaitsynth.synthesis.mpc import MPC, MPCSettings, run_closed_loop, within_target, wrap
@@ -92,7 +92,7 @@ def test_one_end_of_the_boundary_problems_is_the_same_end_of_both():
 def test_a_cold_restart_state_is_solved_once():
     """The boundary problems' seed plans are cached per (γ0, speed): the second request for the
     same state returns the first plan without solving again."""
-    from gaitsynth.regions.plane import _seed
+    from gaitsynth.regions.plane.grid import _seed
 
     class Counting:
         def __init__(self):
@@ -204,7 +204,7 @@ def test_started_work_is_the_work_run_at_once():
     evaluate_controller give serially."""
     import concurrent.futures as cf
 
-    from gaitsynth.regions.plane import start_membership
+    from gaitsynth.regions.plane.grid import start_membership
     from gaitsynth.synthesis.mpc import EvaluationSettings, evaluate_controller, start_evaluation
     goal = Goal("upright", 0.3)
     args = (MODEL, goal, 1, np.array([-0.2, 0.2]), np.array([0.3, 0.5]))
@@ -241,7 +241,7 @@ def test_started_work_is_the_work_run_at_once():
 def test_a_grid_takes_in_the_plans_of_a_tighter_one():
     """PlaneGrid.united: per state the fewest steps of either (outside V_0 stays outside), the
     count of states it changed, and grids of another goal, other states or a longer horizon refused."""
-    from gaitsynth.regions.plane import PlaneGrid
+    from gaitsynth.regions.plane.grid import PlaneGrid
 
     from gaitsynth.errors import GaitsynthError
     goal, g, v = Goal("upright", 0.3), np.array([-0.1, 0.1]), np.array([0.2, 0.4, 0.6])
@@ -266,7 +266,7 @@ def test_goals_depend_only_on_the_relative_heading():
 def test_step_time_bounds_are_parameters_that_switch_off():
     import math
 
-    from gaitsynth.regions.multistep import StepTimeBounds
+    from gaitsynth.regions.plane.multistep import StepTimeBounds
     for bad in ({"min_step_time": -0.1}, {"min_step_time": float("nan")}, {"max_stance_time": 0.0},
                 {"max_stance_time": float("nan")}, {"min_step_time": 0.5, "max_stance_time": 0.4}):
         with pytest.raises(ValueError, match=next(iter(bad))):
@@ -329,7 +329,7 @@ def test_regions_command_switches_the_bounds_off(capsys):
     ["mpc", "--horizon", "1", "--grid", "2", "--trials", "1", "--compiled"],
 ])
 def test_compiled_without_a_compiler_is_a_usage_error(argv, monkeypatch, capsys):
-    from gaitsynth.regions import multistep
+    from gaitsynth.regions.plane import multistep
     monkeypatch.setattr(multistep, "find_compiler", lambda: None)
     monkeypatch.setattr(gs.cache, "find_compiler", lambda: None)   # as the command sees it
     assert main(argv) == 2
@@ -338,7 +338,7 @@ def test_compiled_without_a_compiler_is_a_usage_error(argv, monkeypatch, capsys)
 
 
 def test_the_regions_command_gives_the_same_grid_compiled_or_not(capsys):
-    from gaitsynth.regions import multistep
+    from gaitsynth.regions.plane import multistep
     if multistep.find_compiler() is None:
         pytest.skip("no C compiler")
     argv = ["regions", "--model", "ip3d", "--resolution", "3", "--n-max", "1", "--goal", "still", "--json", "-"]
@@ -352,7 +352,7 @@ def test_the_regions_command_gives_the_same_grid_compiled_or_not(capsys):
 def test_the_nlps_compile_by_default_and_fall_back_with_a_warning(monkeypatch):
     """``compiled=None`` (the MPC's default): interpreted, with a warning that says so, where no C
     compiler is found or the build fails; ``compiled=True`` with a failing build raises."""
-    from gaitsynth.regions import multistep
+    from gaitsynth.regions.plane import multistep
     monkeypatch.setattr(multistep, "find_compiler", lambda: None)
     multistep._warn_interpreted_once.cache_clear()
     with pytest.warns(UserWarning, match="no C compiler found"):
@@ -377,8 +377,8 @@ def test_a_compiled_library_is_keyed_by_the_nlps_equations(monkeypatch):
     margin) share one library; a change to an equation (a limit written into a row, the RK4
     substeps, the horizon, the stage weight of the intermediate steps in the cost, the heading
     goal's row) gives a new one."""
-    from gaitsynth.regions import multistep
-    from gaitsynth.regions.multistep import StepTimeBounds
+    from gaitsynth.regions.plane import multistep
+    from gaitsynth.regions.plane.multistep import StepTimeBounds
     keys: list[str] = []
     names: list[str] = []
     monkeypatch.setattr(multistep, "find_compiler", lambda: "/usr/bin/cc")
@@ -406,7 +406,7 @@ def test_a_compiled_library_is_keyed_by_the_nlps_equations(monkeypatch):
 
 
 def test_long_horizons_are_not_compiled_by_default(monkeypatch):
-    from gaitsynth.regions import multistep
+    from gaitsynth.regions.plane import multistep
     from gaitsynth.synthesis.mpc import AUTO_COMPILE_HORIZON
     seen = []
     monkeypatch.setattr(multistep.MultiStepNLP, "__init__", lambda self, *a, **k: seen.append(k["compiled"]))
@@ -424,8 +424,8 @@ def test_grid_solvers_are_built_only_when_a_state_needs_them():
     # states in C_1 whose coarse plans replay: no longer horizon and no fine solver is built
     # (the fine four-step one alone takes seconds to build)
     import importlib
-    plane = importlib.import_module("gaitsynth.regions.plane")
-    from gaitsynth.regions.multistep import StepTimeBounds
+    plane = importlib.import_module("gaitsynth.regions.plane.grid")
+    from gaitsynth.regions.plane.multistep import StepTimeBounds
     model = IP3D(p_max=3.0)                                 # a model of its own: a fresh solver cache
     grid = membership(model, Goal("upright", 0.3), 4, [0.05], [0.3, 0.35])
     assert grid.steps.tolist() == [[1, 1]]
@@ -437,7 +437,7 @@ def test_grid_solvers_are_built_only_when_a_state_needs_them():
 def test_a_compiled_grid_is_the_interpreted_grid(monkeypatch, tmp_path):
     """The one-step NLP as C code (built once into a fresh cache) gives the same grid, state for
     state, as CasADi's virtual machine: the C code runs the same operations in the same order."""
-    from gaitsynth.regions import multistep
+    from gaitsynth.regions.plane import multistep
     if multistep.find_compiler() is None:
         pytest.skip("no C compiler")
     monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
@@ -457,7 +457,7 @@ def test_a_compiled_grid_is_the_interpreted_grid(monkeypatch, tmp_path):
 def test_nlps_that_share_a_library_keep_their_own_run_time_settings(monkeypatch, tmp_path):
     """The still goal loads the library the upright goal built (the same equations); with its own
     margin and iteration cap it solves as the interpreted NLP with those settings does."""
-    from gaitsynth.regions import multistep
+    from gaitsynth.regions.plane import multistep
     if multistep.find_compiler() is None:
         pytest.skip("no C compiler")
     monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
@@ -479,8 +479,8 @@ def test_nlps_that_share_a_library_keep_their_own_run_time_settings(monkeypatch,
 def test_a_grid_compiles_its_one_step_nlps_only_by_default(monkeypatch):
     """``compiled=None``: the horizons up to GRID_COMPILE_HORIZON where a compiler is found (None
     passed on), the longer ones interpreted (False)."""
-    from gaitsynth.regions import plane
-    from gaitsynth.regions.multistep import StepTimeBounds
+    from gaitsynth.regions.plane import grid as plane
+    from gaitsynth.regions.plane.multistep import StepTimeBounds
     seen = []
     monkeypatch.setattr(plane, "multistep_nlp", lambda model, k, kind, **kw: seen.append((k, kw["compiled"])))
     coarse, _ = plane._row_solvers.__wrapped__(MODEL, "upright", StepTimeBounds(), None, plane.GRID_COMPILE_HORIZON)
@@ -498,7 +498,7 @@ def test_a_grid_compiles_its_one_step_nlps_only_by_default(monkeypatch):
 
 
 def test_compile_horizon_is_checked_and_reaches_the_row_jobs():
-    from gaitsynth.regions import plane
+    from gaitsynth.regions.plane import grid as plane
 
     from gaitsynth.errors import GaitsynthError
     leans, speeds = [0.1], [0.5]
@@ -510,7 +510,7 @@ def test_compile_horizon_is_checked_and_reaches_the_row_jobs():
 
 
 def test_mirror_partners_pair_the_leans_of_a_symmetric_goal_only():
-    from gaitsynth.regions.plane import mirror_partners
+    from gaitsynth.regions.plane.grid import mirror_partners
     leans = np.array([-0.4, -0.1, 0.0, 0.1, 0.25])
     assert mirror_partners(MODEL, Goal("upright", 0.3), leans).tolist() == [-1, 3, 2, 1, -1]
     assert mirror_partners(MODEL, Goal("heading", 0.3, 0.0), leans).tolist() == [-1, 3, 2, 1, -1]
@@ -575,7 +575,7 @@ def test_the_regions_command_mirrors_the_rows_of_a_symmetric_goal(capsys):
 @pytest.fixture
 def tried_guesses(monkeypatch):
     """The guesses the NLP solves get, in order: a cold guess gait's index, or "warm" for a plan."""
-    from gaitsynth.regions import multistep
+    from gaitsynth.regions.plane import multistep
     tried: list[object] = []
     real = multistep.MultiStepNLP.solve
 
@@ -597,7 +597,7 @@ def test_the_regions_command_passes_its_cold_guesses_on(capsys, tried_guesses):
 
 
 def test_the_row_jobs_and_the_mpc_comparison_pass_their_compile_settings_on(monkeypatch):
-    from gaitsynth.regions import plane
+    from gaitsynth.regions.plane import grid as plane
     from gaitsynth.synthesis.mpc import EvaluationSettings, _evaluation_jobs
 
     from gaitsynth import work
@@ -643,7 +643,7 @@ def test_a_mirrored_witness_is_replayed_and_a_repeated_lean_is_read_once():
 
 
 def test_cold_guesses_caps_the_cold_starts_per_state_and_horizon(tried_guesses):
-    from gaitsynth.regions import plane
+    from gaitsynth.regions.plane import grid as plane
 
     from gaitsynth.errors import GaitsynthError
     goal = Goal("heading", 0.3, 1.2)                         # a thin band: most states outside

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import casadi as ca
 import pytest
-from gaitsynth.regions import multistep
+from gaitsynth.regions.plane import multistep
 from gaitsynth.studies.cli import main
 
 import gaitsynth as gs

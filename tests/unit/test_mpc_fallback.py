@@ -9,7 +9,7 @@ import pickle
 import numpy as np
 import pytest
 from gaitsynth.models.ip3d import IP3D
-from gaitsynth.regions.multistep import Goal
+from gaitsynth.regions.plane.multistep import Goal
 from gaitsynth.regions.status import SolverStatus
 from gaitsynth.studies.cli import main
 from gaitsynth.synthesis.explicit import ExplicitSettings, explicit_controller
@@ -177,7 +177,7 @@ def test_auto_falls_back_on_the_table_from_two_steps_on(table):
 
 
 def _plan(residual, success=False, x=0.3):
-    from gaitsynth.regions.multistep import Plan
+    from gaitsynth.regions.plane.multistep import Plan
     return Plan(np.array([[x, 0.1, 0.05]]), np.array([[0.5, 0.0]]), success,
                 SolverStatus.SOLVED if success else SolverStatus.MAX_ITERATIONS, residual, 0.01, 10)
 

@@ -9,7 +9,7 @@ import pytest
 from gaitsynth.regions import nlp as nlp_module
 from gaitsynth.regions import one_step as one_step_module
 from gaitsynth.regions.measures import two_step_ratio
-from gaitsynth.regions.multistep import MultiStepNLP
+from gaitsynth.regions.plane.multistep import MultiStepNLP
 from gaitsynth.regions.probe import ProbeSettings, distance_outside
 from gaitsynth.regions.sequences import RegionEngine, RegionSettings
 from gaitsynth.studies.cli import build_parser, flag_message, main

@@ -9,8 +9,8 @@ import dataclasses
 
 import numpy as np
 
-from ..models.ip3d import IP3D, next_footstep
-from ..results import Result
+from ...models.ip3d import IP3D, next_footstep
+from ...results import Result
 
 __all__ = ["CountingRow", "goal_map", "family_dimensions"]
 

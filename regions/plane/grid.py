@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from .. import work
-from ..errors import ParameterError, check_flags, check_int
-from ..models.ip3d import IP3D
-from ..results import Result
+from ... import work
+from ...errors import ParameterError, check_flags, check_int
+from ...models.ip3d import IP3D
+from ...results import Result
+from ..status import SolverStatus
 from .multistep import GUESS_GAITS, REPLAY_TOL, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
-from .status import SolverStatus
 
 __all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "membership_jobs", "agreement",
            "mirror_partners", "solved_rows"]
@@ -96,7 +96,7 @@ class PlaneRegions(Result):
 
     def plot(self, ax: Any = None, n: int | None = None) -> Any:
         """The speed interval of C_n per lean slice (all n by default); returns the Axes."""
-        from .plotting import axes_or_new
+        from ..plotting import axes_or_new
         ax = axes_or_new(ax)
         for k in ([n] if n is not None else range(self.n_max, 0, -1)):
             ax.fill_between(self.gammas, self.lo[k - 1], self.hi[k - 1], where=np.isfinite(self.lo[k - 1]),
@@ -358,7 +358,7 @@ class PlaneGrid(Result):
         grey outside V_0; returns the Axes."""
         from matplotlib.colors import BoundaryNorm, ListedColormap
 
-        from .plotting import axes_or_new
+        from ..plotting import axes_or_new
         ax = axes_or_new(ax, (5.0, 4.0))
         import matplotlib.pyplot as plt
         colours = ["0.55", "white"] + [plt.get_cmap("viridis", self.n_max)(k) for k in range(self.n_max)]

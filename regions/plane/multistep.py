@@ -39,11 +39,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .. import work
-from ..errors import CompilerNotFound, ParameterError, check_int
-from ..models.ip3d import IP3D
-from ..results import Result
-from .status import SolverStatus
+from ... import work
+from ...errors import CompilerNotFound, ParameterError, check_int
+from ...models.ip3d import IP3D
+from ...results import Result
+from ..status import SolverStatus
 
 __all__ = ["GOAL_KINDS", "Goal", "Plan", "StepTimeBounds", "MultiStepNLP", "multistep_nlp", "replay", "goal_residual",
            "compiled_library", "library_key", "cache_dir", "find_compiler", "BUILD_FLAGS"]
@@ -484,7 +484,7 @@ def _file_sum(path: Path) -> tuple[int, str]:
 def record_library(library: Path, record: Path | None = None) -> None:
     """Write the build record of the file ``library`` (its size and SHA-256) to ``record``
     (default :func:`library_record` of ``library``), atomically."""
-    from ..io import atomic_write_text
+    from ...io import atomic_write_text
     size, sha = _file_sum(library)
     atomic_write_text(record or library_record(library), json.dumps({"bytes": size, "sha256": sha}) + "\n")
 

@@ -50,9 +50,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ParameterError, check_int
-from ..models.base import check_limit
-from ..results import Result
+from ...errors import ParameterError, check_int
+from ...models.base import check_limit
+from ...results import Result
 
 __all__ = ["CaptureRegions3D", "capture_regions_3d", "GridCaptureAreas", "capture_areas_grid"]
 
@@ -244,7 +244,7 @@ class CaptureRegions3D(Result):
         ``ns``: the N to draw (default 2 .. n_max, and ∞)."""
         import matplotlib.pyplot as plt
 
-        from .plotting import axes_or_new
+        from ..plotting import axes_or_new
         ax = axes_or_new(ax, figsize=(7.6, 4.8))
         lm = self.step_max
         wanted = range(2, self.n_max + 1) if ns is None else ns
