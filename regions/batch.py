@@ -51,6 +51,12 @@ class RegionRequest:
     settings: RegionSettings = dataclasses.field(default_factory=RegionSettings)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.model, StepModel):
+            raise ParameterError(f"model must be a StepModel, got {type(self.model).__name__}", parameter="model",
+                                 allowed="a StepModel with a one-dimensional state (gs.IP2D, gs.LIP2D, gs.ranger(), ...)")
+        if not isinstance(self.settings, RegionSettings):
+            raise ParameterError(f"settings must be a RegionSettings, got {type(self.settings).__name__}",
+                                 parameter="settings", allowed="a RegionSettings")
         if self.kind not in KINDS:
             raise ParameterError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}", parameter="kind",
                                  allowed=f"one of {', '.join(KINDS)}")

@@ -118,8 +118,9 @@ class _Runner:
         """The sequences the sections will ask for (sent to the executor, if any, in this order)."""
         fresh = [r for r in dict.fromkeys(map(self._normal, requests)) if r not in self._planned]
         self._planned.update(fresh)
-        started = start_many([self.library_request(r) for r in fresh], self.executor)
-        self._futures.update({r: started[self.library_request(r)] for r in fresh if self.library_request(r) in started})
+        library = {r: self.library_request(r) for r in fresh}
+        started = start_many(library.values(), self.executor)
+        self._futures.update({r: started[lib] for r, lib in library.items() if lib in started})
 
     def sequence(self, request: _Request) -> RegionSequence:
         request = self._normal(request)

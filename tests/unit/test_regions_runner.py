@@ -68,3 +68,12 @@ def test_compute_many_computes_each_request_once_and_matches_a_direct_call():
         gs.regions.RegionRequest(kind="viable", model=gs.IP2D(), target=0.3)
     with pytest.raises(gs.ParameterError, match="kind"):
         gs.regions.RegionRequest(kind="robust", model=gs.IP2D(), target=0.3)
+    with pytest.raises(gs.ParameterError, match="settings"):
+        gs.regions.RegionRequest(kind="viable", model=gs.IP2D(), settings={"resolution": 21})
+    with pytest.raises(gs.ParameterError, match="model"):
+        gs.regions.RegionRequest(kind="viable", model="ip2d")
+    for bad in (float("nan"), float("inf"), 1e300):   # refused by the engine, naming the target
+        with pytest.raises(gs.ParameterError, match="target"):
+            gs.compute_many([gs.regions.RegionRequest(kind="controllable", model=gs.IP2D(), target=bad, settings=s)])
+    with pytest.raises(gs.ParameterError, match="requests"):
+        gs.compute_many([0.3])
