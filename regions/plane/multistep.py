@@ -44,6 +44,7 @@ from ...errors import CompilerNotFound, ParameterError, check_int
 from ...models.ip3d import IP3D
 from ...results import Result
 from ..status import SolverStatus
+from .ccode import OPTIMISED_FLAGS, PIECE_STATEMENTS, split_functions
 
 __all__ = ["GOAL_KINDS", "Goal", "Plan", "StepTimeBounds", "MultiStepNLP", "multistep_nlp", "replay", "goal_residual",
            "compiled_library", "library_key", "cache_dir", "find_compiler", "BUILD_FLAGS"]
@@ -57,12 +58,13 @@ PHYSICAL_ROWS = frozenset({"reach", "force_before", "hip_height", "impulse", "fo
 """The rows that :class:`MultiStepNLP`'s ``margin`` backs off (the others are exact bounds)."""
 GUESS_GAITS = ((0.35, 1.0, 0.08), (0.2, 2.0, 0.15), (0.6, 0.0, 0.05), (0.45, 1.5, 0.25))
 """Plain gaits of the cold initial guesses: (step length at rest, width / sin γ, push-off)."""
-BUILD_FLAGS = ("-shared", "-fPIC", "-O0")
-"""How :func:`compiled_library` builds: unoptimised.  -O1 would make the Hessian of the
-Lagrangian, most of a solve's time, 2.6-2.8x faster (measured on the one- and two-step
-libraries, the same values to the bit), but gcc's register allocation grows faster than linearly
-with these unrolled RK4 graphs: the two-step library took 7.4 min at -O1 against 17 s at -O0
-(2026-12-24), so a first run would spend far more on builds than the solves save."""
+BUILD_FLAGS = ("-shared", "-fPIC", *OPTIMISED_FLAGS)
+"""How :func:`compiled_library` builds: gcc's first optimisation level on the generated code
+split into pieces (:func:`regions.plane.ccode.split_functions`; without the split gcc's register
+allocation grows faster than linearly with these unrolled RK4 graphs: the two-step library took
+7.4 min at -O1 against 17 s at -O0).  Split, the two-step library builds in about a minute, and
+its Hessian of the Lagrangian, most of a solve's time, runs ~2x faster, the constraint Jacobian
+~3x, with the same values to the bit (no fused multiply-adds: ``-ffp-contract=off``)."""
 MIN_STEP_TIME = 0.1
 """Default shortest step time t_c in the NLPs: excludes the degenerate foot swap (the foot placed
 at leg reach, t_c -> 0), whose collision event is singular; C_n is still the union over k <= n
@@ -404,7 +406,7 @@ def library_key(problem: dict[str, Any], options: dict[str, Any] | None = None) 
     shaping = sorted((k, repr(v)) for k, v in (options or {}).items()
                      if not k.startswith("ipopt.") and k not in _RUN_TIME_OPTIONS)
     graph = ca.Function("nlp", [problem["x"], problem["p"]], [problem["f"], problem["g"]]).serialize()
-    return repr((ca.__version__, shaping, BUILD_FLAGS, hashlib.sha256(graph.encode()).hexdigest()))  # type: ignore[attr-defined]  # not in the casadi stubs
+    return repr((ca.__version__, shaping, BUILD_FLAGS, PIECE_STATEMENTS, hashlib.sha256(graph.encode()).hexdigest()))  # type: ignore[attr-defined]  # not in the casadi stubs
 
 
 _RUN_TIME_OPTIONS = frozenset({"print_time", "show_eval_warnings"})
@@ -527,8 +529,9 @@ def _build(solver: ca.Function, name: str, compiler: str, target: Path) -> None:
                 solver.generate_dependencies(f"{name}.c")
             finally:
                 os.chdir(cwd)
-        built = Path(tmp) / f"{name}.so"
-        subprocess.run([compiler, *BUILD_FLAGS, str(Path(tmp) / f"{name}.c"), "-o", str(built)],
+        built, source = Path(tmp) / f"{name}.so", Path(tmp) / f"{name}.c"
+        source.write_text(split_functions(source.read_text(encoding="utf-8")), encoding="utf-8")
+        subprocess.run([compiler, *BUILD_FLAGS, str(source), "-o", str(built)],
                        check=True, capture_output=True)
         record_library(built, library_record(target))   # the record first: a library never stands unrecorded
         os.replace(built, target)
