@@ -92,9 +92,9 @@ class Ip3dSettings:
     steps where a compiler is found; the same plans, faster)."""
     grids_compile_horizon: int = 4
     """The longest horizon the grids compile with ``grids_compiled=None``: every one of the
-    study (~1.6x faster one-step and 1.6-2.8x faster multi-step solves; the first run builds the
-    libraries, ~170 s of CPU per goal kind and limits, the upright and still goals sharing theirs,
-    cached for every run after; see
+    study (the same plans, the solves several times faster than interpreted; the first run builds
+    the libraries, minutes of CPU per goal kind and limits (the four-step one ~5 min), the upright
+    and still goals sharing theirs, cached for every run after; see
     :data:`regions.plane.grid.GRID_COMPILE_HORIZON`)."""
 
     @classmethod

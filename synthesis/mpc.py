@@ -46,9 +46,9 @@ NLPs': the closed loop runs on the ODE model and the margin covers the differenc
 MPC_MARGIN = 1e-3
 """Back-off of the physical constraint rows in the MPC's NLP (model mismatch RK4 vs ODE)."""
 AUTO_COMPILE_HORIZON = 3
-"""The longest horizon whose NLPs are compiled by default (building C code takes ~3, ~11 and
-~28 s for 1, 2 and 3 steps here, growing with the horizon; longer ones run interpreted unless
-``compiled=True``)."""
+"""The longest horizon whose NLPs are compiled by default (building C code at ``-O1`` on the split
+code takes ~10 s for one step and ~1 min for two here, growing faster than the horizon; longer
+ones run interpreted unless ``compiled=True``)."""
 FALLBACKS = ("auto", "chain", "explicit")
 """The values of :attr:`MPCSettings.fallback`."""
 EXPLICIT_FROM_HORIZON = 2

@@ -42,14 +42,14 @@ RESIDUAL_TOL = 1e-5
 """Goal residual a replayed witness must reach (E, L and heading of the last heel strike)."""
 GRID_COMPILE_HORIZON = 1
 """The longest horizon whose coarse feasibility NLPs a membership grid with ``compiled=None``
-compiles to C unless ``compile_horizon`` says otherwise.  The one-step NLP builds in ~4 s and
-makes a one-step grid ~1.6x faster with identical plans (the C code runs the same operations as
-CasADi's virtual machine); two, three and four steps take ~20, ~55 and ~95 s to build here (per
-goal kind and limits of the actuation: the parameters are constants of the code) and solve
-1.6-2.8x faster (2.8x at two steps, with the same statuses, iterations and plans; 1.6x at four,
-where the exact Hessian's share of an iteration is largest):
-worth it for a large grid or one run again (the libraries are cached), not for a small one-off
-grid."""
+compiles to C unless ``compile_horizon`` says otherwise.  The C code runs the same operations as
+CasADi's virtual machine, so the plans are identical.  Built unoptimised (``-O0``), the one-step
+NLP took ~4 s to build and made a one-step grid ~1.6x faster, and the two- to four-step ones
+(~20, ~55 and ~95 s to build) solved 1.6-2.8x faster.  Built at ``-O1`` on the split code
+(:data:`regions.plane.multistep.BUILD_FLAGS`) the builds take ~4x longer (one step ~10 s, two
+~1 min, four ~5 min, per goal kind and limits of the actuation: the parameters are constants of
+the code) and the solves are ~2x faster again (the full heading grid's 4-step rows 2.3x): worth it
+for a large grid or one run again (the libraries are cached), not for a small one-off grid."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -198,8 +198,8 @@ class MultiStepNLP:
         that much, so that a plan from the RK4 model stays feasible on the exact model (MPC).
         ``stage_weight`` adds the goal residual of every intermediate heel strike to the cost (an
         MPC that would otherwise put the return off to its last step, every step).  ``compiled``
-        loads the NLP's functions as C code built by the system compiler (about 2.5x faster
-        solves; the library is cached on disk, see :func:`compiled_library`); ``None``: compiled
+        loads the NLP's functions as C code built by the system compiler (the same plans, several
+        times faster solves; the library is cached on disk, see :func:`compiled_library`); ``None``: compiled
         where a C compiler is found and the build works, interpreted otherwise (with a warning
         that says why).  ``bounds``: the
         NLPs' step-time safeguards (:class:`StepTimeBounds`, default t_c >= 0.1, stances <= 8)."""

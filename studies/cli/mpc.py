@@ -51,7 +51,7 @@ def add(sub: Any) -> None:
     p.add_argument("--heading-nodes", type=_odd("--heading-nodes", 3, 41),
                    help="the explicit controller's heading-error nodes over [-0.6, 0.6] (odd, 3..41; default 7)")
     p.add_argument("--compiled", action=argparse.BooleanOptionalAction, default=None,
-                   help="compile the NLPs to C (~2.5x faster solves; built once, cached); default: compiled when a "
+                   help="compile the NLPs to C (the same plans, faster solves; built once, cached); default: compiled when a "
                    "C compiler is found, interpreted with a warning otherwise; --no-compiled: interpreted")
     p.add_argument("--fallback", choices=gs.mpc.FALLBACKS,
                    help="where the H-step NLP fails: explicit, the explicit controller's action where its table covers "

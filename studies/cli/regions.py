@@ -75,7 +75,7 @@ def add(sub: Any) -> None:
                    "accurate; inf switches it off)")
     p.add_argument("--compiled", action=argparse.BooleanOptionalAction, default=None,
                    help="3D IP: the grid's NLPs as C code (built once, cached; the same grid): default the one-step "
-                   "NLPs where a C compiler is found (~1.6x faster); --compiled every horizon (longer builds); "
+                   "NLPs where a C compiler is found (faster); --compiled every horizon (longer builds); "
                    "--no-compiled: interpreted")
     p.add_argument("--cold-guesses", type=integer("--cold-guesses", low=1, high=len(gs.mpc.GUESS_GAITS)),
                    help=f"3D IP: cold guess gaits a grid state tries per horizon after the neighbour's plan "
