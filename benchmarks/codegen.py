@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 from gaitsynth.models.ip3d import IP3D
 from gaitsynth.regions.plane.ccode import OPTIMISED_FLAGS, split_functions
-from gaitsynth.regions.plane.multistep import MultiStepNLP, find_compiler
+from gaitsynth.regions.plane.multistep import MultiStepNLP, find_compiler, generate_source
 
 from gaitsynth.io import atomic_write_text, dumps
 
@@ -66,13 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     for h in a.horizons:
         nlp = MultiStepNLP(IP3D(), h, a.goal, max_iter=80, compiled=False)
         with tempfile.TemporaryDirectory() as tmp:
-            cwd = os.getcwd()
-            try:
-                os.chdir(tmp)
-                nlp.solver.generate_dependencies("nlp.c")
-            finally:
-                os.chdir(cwd)
-            source = Path(tmp) / "nlp.c"
+            source = generate_source(nlp.solver, tmp, "nlp")
             (Path(tmp) / "split.c").write_text(split_functions(source.read_text()))
             row: dict[str, Any] = {"horizon": h, "source_mb": source.stat().st_size / 1e6}
             results = {}

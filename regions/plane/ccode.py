@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import re
 
-from ...errors import ParameterError
+from ...errors import check_int
 
 __all__ = ["OPTIMISED_FLAGS", "PIECE_STATEMENTS", "split_functions"]
 
@@ -58,8 +58,7 @@ def split_functions(source: str, statements: int = PIECE_STATEMENTS) -> str:
         array ``a`` of the former locals (``a17`` becomes ``a[k]``, k its place in the
         declarations); everything else as it was.
     """
-    if statements < 1:
-        raise ParameterError(f"statements must be >= 1, got {statements!r}", parameter="statements", allowed=">= 1")
+    statements = check_int("statements", statements, 1)
     lines = source.split("\n")
     out: list[str] = []
     i = 0

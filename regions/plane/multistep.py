@@ -46,7 +46,7 @@ from ...results import Result
 from ..status import SolverStatus
 from .ccode import OPTIMISED_FLAGS, PIECE_STATEMENTS, split_functions
 
-__all__ = ["GOAL_KINDS", "Goal", "Plan", "StepTimeBounds", "MultiStepNLP", "multistep_nlp", "replay", "goal_residual",
+__all__ = ["GOAL_KINDS", "generate_source", "Goal", "Plan", "StepTimeBounds", "MultiStepNLP", "multistep_nlp", "replay", "goal_residual",
            "compiled_library", "library_key", "cache_dir", "find_compiler", "BUILD_FLAGS"]
 
 GOAL_KINDS = ("upright", "still", "heading")
@@ -519,17 +519,24 @@ def _build_lock(target: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+def generate_source(solver: ca.Function, folder: Path | str, name: str) -> Path:
+    """Write the C code of ``solver``'s functions (``generate_dependencies``, as CasADi writes
+    it, before :func:`regions.plane.ccode.split_functions`) to ``folder/<name>.c``; returns its path."""
+    with _CODEGEN_LOCK:
+        cwd = os.getcwd()
+        try:
+            os.chdir(folder)
+            solver.generate_dependencies(f"{name}.c")
+        finally:
+            os.chdir(cwd)
+    return Path(folder) / f"{name}.c"
+
+
 def _build(solver: ca.Function, name: str, compiler: str, target: Path) -> None:
     """Generate ``solver``'s C code in a temporary folder, compile it and rename it to ``target``."""
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        with _CODEGEN_LOCK:
-            cwd = os.getcwd()
-            try:
-                os.chdir(tmp)
-                solver.generate_dependencies(f"{name}.c")
-            finally:
-                os.chdir(cwd)
-        built, source = Path(tmp) / f"{name}.so", Path(tmp) / f"{name}.c"
+        source = generate_source(solver, tmp, name)
+        built = Path(tmp) / f"{name}.so"
         source.write_text(split_functions(source.read_text(encoding="utf-8")), encoding="utf-8")
         subprocess.run([compiler, *BUILD_FLAGS, str(source), "-o", str(built)],
                        check=True, capture_output=True)

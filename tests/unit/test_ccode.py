@@ -71,5 +71,6 @@ def test_a_function_of_another_shape_is_left_alone():
 
 
 def test_the_piece_size_is_checked():
-    with pytest.raises(ParameterError, match="statements"):
-        ccode.split_functions("", statements=0)
+    for bad in (0, -3, 1.5, float("nan"), True):
+        with pytest.raises(ParameterError, match="statements"):
+            ccode.split_functions("", statements=bad)
