@@ -22,8 +22,8 @@ from ..models.ip2d import IP2D
 from ..models.ip3d import IP3D
 from ..regions.api import controllable
 from ..regions.plane.counting import family_dimensions
-from ..regions.plane.grid import PlaneGrid, agreement, controllable_plane, start_membership
-from ..regions.plane.multistep import Goal, StepTimeBounds
+from ..regions.plane.grid import PlaneGrid, agreement, controllable_plane, membership_libraries, start_membership
+from ..regions.plane.multistep import Goal, NLPSpec, StepTimeBounds, prebuild_jobs
 from ..synthesis.bands import band_protocol, band_shares, band_table, noise_curve
 from ..synthesis.explicit import ExplicitSettings, explicit_controller
 from ..synthesis.mpc import MPC, EvaluationSettings, MPCEvaluation, MPCSettings, evaluate_controller, start_evaluation
@@ -165,7 +165,7 @@ def start_explicit_against_mpc(model: IP3D, s: Ip3dSettings, executor: Executor 
         explicit_controller, model, EXPLICIT_GOAL, ExplicitSettings(leans=s.explicit_nodes, speeds=s.explicit_nodes))]),
         lambda done: done[0])
     proto = _explicit_protocol(s)
-    mpcs = {h: start_evaluation(model, MPC(model, h, EXPLICIT_GOAL, MPCSettings(compiled=s.mpc_compiled, fallback=s.mpc_fallback)),
+    mpcs = {h: start_evaluation(model, MPC(model, h, EXPLICIT_GOAL, _mpc_settings(s)),
                                 EXPLICIT_GOAL, proto, horizon=h, executor=executor) for h in s.explicit_against}
     return table, mpcs
 
@@ -498,6 +498,46 @@ def _band_figures(results: dict[str, Any], curves: dict[str, Any], figs: Figures
 
 
 # -- the study ---------------------------------------------------------------------------------
+MPC_GOAL = Goal("heading", 0.3, 0.0)
+"""The goal of the MPC study (heading 0: mirror-symmetric)."""
+MPC_HORIZONS = (3, 2, 1)
+"""The MPC study's horizons, in the order their runs are started (the longest first)."""
+
+
+def _mpc_settings(s: Ip3dSettings) -> MPCSettings:
+    return MPCSettings(compiled=s.mpc_compiled, fallback=s.mpc_fallback)
+
+
+def _mpc_protocol(s: Ip3dSettings, horizon: int) -> EvaluationSettings:
+    return EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps, compare=horizon == 3,
+                              compare_compiled=s.grids_compiled, compare_compile_horizon=s.grids_compile_horizon)
+
+
+def study_libraries(s: Ip3dSettings) -> list[NLPSpec]:
+    """Every compiled NLP that :func:`run` loads with settings ``s`` (the region grids' and the
+    MPCs'), for :func:`~gaitsynth.regions.plane.multistep.prebuild_jobs`, listed from the same
+    settings objects :func:`run` uses.  A library missing here would only be built by its first
+    user, as without the prebuild; one listed and never loaded would be built for nothing."""
+    model, limited = IP3D(), IP3D(**LIMITS)
+    grid = functools.partial(membership_libraries, compiled=s.grids_compiled, compile_horizon=s.grids_compile_horizon)
+    specs: list[NLPSpec] = []
+    for h in MPC_HORIZONS:
+        specs += _mpc_settings(s).libraries(model, h, MPC_GOAL.kind) + _mpc_protocol(s, h).libraries(model, MPC_GOAL)
+    for goal in GOALS:
+        specs += grid(model, goal, s.n_max)
+    for goal in GOALS[: s.limited_goals]:
+        specs += grid(limited, goal, min(s.limited_n_max, s.n_max))
+    for h in s.explicit_against:
+        specs += _mpc_settings(s).libraries(model, h, EXPLICIT_GOAL.kind)
+    specs += grid(model, HEADING_BAND_GOAL, s.n_max)
+    for name in BAND_SETS:
+        for h in s.band_horizons:
+            specs += MPCSettings(compiled=s.mpc_compiled).libraries(_band_model(name), h, _band_goal(name).kind)
+    for v_t, f_t in s.c1_targets:
+        specs += grid(model, Goal("heading", v_t, f_t), 1)
+    return list(dict.fromkeys(specs))
+
+
 def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] = lambda _: None,
         executor: Executor | None = None) -> StudyOutput:
     """The study's figures (into ``out_dir``), claims and checks.  ``executor``: where the region
@@ -513,13 +553,12 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
     # one stage to finish before the next); serially each runs when first read, as before.
     # The MPC's closed-loop runs first (the longest jobs: the pool's queue is first in, first out,
     # and a long job started last leaves the other worker idle at the end), the longest horizon first:
-    mpc_goal = Goal("heading", 0.3, 0.0)
-    started_mpc = {h: start_evaluation(model, MPC(model, h, mpc_goal, MPCSettings(compiled=s.mpc_compiled, fallback=s.mpc_fallback)), mpc_goal,
-                                       EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps,
-                                                          compare=h == 3, compare_compiled=s.grids_compiled,
-                                                          compare_compile_horizon=s.grids_compile_horizon),
+    # On an empty cache the compiled NLPs' libraries are built first, two at a time, the longest
+    # first (minutes each; the MPCs made here in the meantime build their own or wait for them):
+    prebuilt = work.start_jobs(executor, prebuild_jobs(study_libraries(s)) if executor is not None else [])
+    started_mpc = {h: start_evaluation(model, MPC(model, h, MPC_GOAL, _mpc_settings(s)), MPC_GOAL, _mpc_protocol(s, h),
                                        horizon=h, executor=executor)
-                   for h in (3, 2, 1)}
+                   for h in MPC_HORIZONS}
     # The boundary NLPs of two goals and the near-planar slices:
     planes = work.start_jobs(executor, [
         *(functools.partial(controllable_plane, model, goal, 2, np.linspace(-0.55, 0.55, s.boundary_slices))
@@ -650,6 +689,7 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         s, {"upright": grids["upright"], "upright-limited": started_limited["upright"].result()},
         figs, progress, executor, started=started_bands)
     claims += band_claims
+    prebuilt.results()   # long done: their CPU counted here, an error (a required build failing) raised
     summary = (f"C_1 areas {min(areas.values()):.3f}..{max(areas.values()):.3f}; μ(C_2)/μ(C_{s.n_max}) "
                + ", ".join(f"{k} {grids[k].area(2) / max(grids[k].area(s.n_max), 1e-12):.3f}" for k in grids)
                + "; MPC success " + ", ".join(f"{100 * ev.success_rate:.0f}%" for ev in evals)

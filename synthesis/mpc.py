@@ -29,8 +29,8 @@ import numpy as np
 from .. import work
 from ..errors import ParameterError, check_int, shown
 from ..models.ip3d import IP3D, next_footstep
-from ..regions.plane.grid import GRID_COMPILE_HORIZON, PlaneGrid, membership_jobs
-from ..regions.plane.multistep import Goal, MultiStepNLP, Plan, multistep_nlp
+from ..regions.plane.grid import GRID_COMPILE_HORIZON, PlaneGrid, membership_jobs, membership_libraries
+from ..regions.plane.multistep import Goal, MultiStepNLP, NLPSpec, Plan
 from ..regions.status import SolverStatus
 from ..results import Result
 
@@ -153,10 +153,20 @@ class MPCSettings:
         """The controller's NLP of one horizon and goal kind (terminal equality, or least squares
         with ``soft``).  A step-time limit t_min > 0 is backed off by the margin too
         (:func:`planning_model`)."""
+        return self.spec(model, horizon, kind, soft=soft).nlp()
+
+    def spec(self, model: IP3D, horizon: int, kind: str, *, soft: bool = False) -> NLPSpec:
+        """The arguments of :meth:`nlp`'s NLP."""
         compiled = self.compiled if self.compiled is not None or horizon <= AUTO_COMPILE_HORIZON else False
-        return multistep_nlp(planning_model(model, self.margin), horizon, kind, soft=soft, max_iter=self.iterations(horizon),
-                            substeps=self.substeps, margin=self.margin, stage_weight=self.stage_weight,
-                            compiled=compiled)
+        return NLPSpec(planning_model(model, self.margin), horizon, kind, soft=soft, max_iter=self.iterations(horizon),
+                       substeps=self.substeps, margin=self.margin, stage_weight=self.stage_weight, compiled=compiled)
+
+    def libraries(self, model: IP3D, horizon: int, kind: str) -> list[NLPSpec]:
+        """The NLPs an :class:`MPC` of ``horizon`` steps builds (the horizon's terminal equality
+        and least squares, then those of every shorter horizon, its fallbacks), those compiled
+        only (for :func:`~gaitsynth.regions.plane.multistep.prebuild_jobs`)."""
+        specs = [self.spec(model, k, kind, soft=soft) for k in range(int(horizon), 0, -1) for soft in (False, True)]
+        return [s for s in specs if s.compiled is not False]
 
 
 def planning_model(model: IP3D, margin: float) -> IP3D:
@@ -550,6 +560,15 @@ class EvaluationSettings:
             raise ParameterError(f"disturbance must be three finite numbers >= 0, got {self.disturbance!r}",
                                  parameter='disturbance', allowed='three finite numbers >= 0')
         object.__setattr__(self, "disturbance", d)
+
+    def libraries(self, model: IP3D, goal: Goal) -> list[NLPSpec]:
+        """The compiled NLPs an evaluation with these settings loads besides its controller's:
+        those of its C_4 comparison grid (``compare``), for
+        :func:`~gaitsynth.regions.plane.multistep.prebuild_jobs`."""
+        if not self.compare:
+            return []
+        return membership_libraries(model, dataclasses.replace(goal, heading=0.0), 4, compiled=self.compare_compiled,
+                                    compile_horizon=self.compare_compile_horizon)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

@@ -28,10 +28,10 @@ from ...errors import ParameterError, check_flags, check_int
 from ...models.ip3d import IP3D
 from ...results import Result
 from ..status import SolverStatus
-from .multistep import GUESS_GAITS, REPLAY_TOL, Goal, MultiStepNLP, Plan, StepTimeBounds, multistep_nlp, replay
+from .multistep import GUESS_GAITS, REPLAY_TOL, Goal, MultiStepNLP, NLPSpec, Plan, StepTimeBounds, multistep_nlp, replay
 
-__all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "membership_jobs", "agreement",
-           "mirror_partners", "solved_rows"]
+__all__ = ["PlaneRegions", "PlaneGrid", "controllable_plane", "membership", "start_membership", "membership_jobs",
+           "membership_libraries", "agreement", "mirror_partners", "solved_rows"]
 
 RESTART_SPEEDS = (0.15, 0.45, 0.75)
 """Initial speeds of the cold restarts of a boundary problem."""
@@ -659,12 +659,27 @@ def _row_solvers(model: IP3D, kind: str, bounds: StepTimeBounds, compiled: bool 
     :func:`multistep_nlp`; the fine ones, hundreds of MB each for long horizons, only here,
     where this cache lets them go).  ``compiled`` and ``compile_horizon`` as in
     :func:`membership`: only coarse ones."""
-    def coarse(k: int) -> MultiStepNLP:
-        c = compiled if compiled is not None else (None if k <= compile_horizon else False)
-        return multistep_nlp(model, k, kind, max_iter=80, bounds=bounds, compiled=c)
-
-    return (_OnDemand(coarse),
+    return (_OnDemand(lambda k: _coarse_spec(model, kind, k, bounds, compiled, compile_horizon).nlp()),
             _OnDemand(lambda k: MultiStepNLP(model, k, kind, max_iter=40, substeps=POLISH_SUBSTEPS, bounds=bounds)))
+
+
+def _coarse_spec(model: IP3D, kind: str, k: int, bounds: StepTimeBounds, compiled: bool | None,
+                 compile_horizon: int) -> NLPSpec:
+    """The k-step coarse feasibility NLP of a grid's rows (compiled as :func:`membership` says)."""
+    c = compiled if compiled is not None else (None if k <= compile_horizon else False)
+    return NLPSpec(model, k, kind, max_iter=80, bounds=bounds, compiled=c)
+
+
+def membership_libraries(model: IP3D, goal: Goal, n_max: int, bounds: StepTimeBounds | None = None, *,
+                         compiled: bool | None = False, compile_horizon: int = GRID_COMPILE_HORIZON
+                         ) -> list[NLPSpec]:
+    """The compiled NLPs the rows of :func:`membership` (same arguments) load: one per horizon
+    1..``n_max`` that is compiled (for :func:`~gaitsynth.regions.plane.multistep.prebuild_jobs`)."""
+    n_max = check_int("n_max", n_max, 1)
+    compile_horizon = GRID_COMPILE_HORIZON if compiled is not None else check_int("compile_horizon", compile_horizon, 0)
+    specs = [_coarse_spec(model, goal.kind, k, bounds or StepTimeBounds(), compiled, compile_horizon)
+             for k in range(1, n_max + 1)]
+    return [s for s in specs if s.compiled is not False]
 
 
 def _replayed(model: IP3D, goal: Goal, state: tuple[float, float], plan: Plan) -> bool:

@@ -47,7 +47,8 @@ from ..status import SolverStatus
 from .ccode import OPTIMISED_FLAGS, PIECE_STATEMENTS, split_functions
 
 __all__ = ["GOAL_KINDS", "generate_source", "Goal", "Plan", "StepTimeBounds", "MultiStepNLP", "multistep_nlp", "replay", "goal_residual",
-           "compiled_library", "library_key", "cache_dir", "find_compiler", "BUILD_FLAGS"]
+           "compiled_library", "library_key", "cache_dir", "find_compiler", "BUILD_FLAGS", "NLPSpec", "prebuild",
+           "prebuild_jobs"]
 
 GOAL_KINDS = ("upright", "still", "heading")
 MPC_SUBSTEPS = 24
@@ -390,6 +391,70 @@ def multistep_nlp(model: IP3D, horizon: int, goal_kind: str = "upright", *, soft
                         bounds=bounds)
 
 
+@dataclasses.dataclass(frozen=True)
+class NLPSpec:
+    """The arguments of one :func:`multistep_nlp` call, so that the NLP's users and the job
+    that builds its library ahead of them (:func:`prebuild_jobs`) name the same NLP."""
+
+    model: IP3D
+    horizon: int
+    goal_kind: str = "upright"
+    soft: bool = False
+    substeps: int = MPC_SUBSTEPS
+    max_iter: int = 150
+    margin: float = 0.0
+    stage_weight: float = 0.0
+    compiled: bool | None = False
+    bounds: StepTimeBounds | None = None
+
+    def nlp(self) -> MultiStepNLP:
+        """The NLP (:func:`multistep_nlp`: built once per process)."""
+        return multistep_nlp(self.model, self.horizon, self.goal_kind, soft=self.soft, substeps=self.substeps,
+                             max_iter=self.max_iter, margin=self.margin, stage_weight=self.stage_weight,
+                             compiled=self.compiled, bounds=self.bounds)
+
+
+def prebuild(spec: NLPSpec) -> str:
+    """Build the compiled library of ``spec``'s NLP where it is missing (a job for an
+    executor, sent before the jobs that use it, see :func:`prebuild_jobs`); the NLP stays in this
+    process's :func:`multistep_nlp` cache for the jobs that come after.  Never waits: a library
+    that another process is building right now is left to it (its users wait for it as they
+    always do).  Returns ``"compiled"``, ``"interpreted"`` (not compiled: ``compiled=False``, no
+    compiler, or a failed build, which warns), or ``"busy"``."""
+    if spec.compiled is False or find_compiler() is None:
+        return "interpreted"
+    _NO_WAIT.on = True
+    try:
+        return "compiled" if spec.nlp().compiled else "interpreted"
+    except _Busy:
+        return "busy"
+    finally:
+        _NO_WAIT.on = False
+
+
+def prebuild_jobs(specs: Any) -> list[work.Labelled[str]]:
+    """:func:`prebuild` jobs for the distinct compiled NLPs among ``specs`` (an iterable of
+    :class:`NLPSpec`), the longest horizon first.
+
+    Sent to a pool before the work that needs them, two different libraries build at once
+    (every worker's first grid row needs the same one, so without them the workers built one
+    library at a time, each waiting on the other's build), and the longest builds, minutes
+    each, start first.  On a warm cache each job only builds its NLP (under a second), which
+    its worker then reuses."""
+    distinct = [s for s in dict.fromkeys(specs) if s.compiled is not False]
+    distinct.sort(key=lambda s: -s.horizon)
+    return [work.Labelled("NLP library builds", functools.partial(prebuild, s)) for s in distinct]
+
+
+class _Busy(Exception):
+    """A library another process is building (:func:`prebuild` does not wait for it)."""
+
+
+_NO_WAIT = threading.local()
+"""``on``: :func:`compiled_library` raises :class:`_Busy` instead of waiting on another
+process's build (set by :func:`prebuild` only)."""
+
+
 def library_key(problem: dict[str, Any], options: dict[str, Any] | None = None) -> str:
     """The cache key of an NLP's compiled library: what its generated C code depends on.
 
@@ -466,7 +531,7 @@ def compiled_library(solver: ca.Function, name: str, key: str) -> Path:
     compiler = find_compiler()
     if compiler is None:
         raise CompilerNotFound("compiled NLPs need a C compiler (cc or gcc, or $CC); compiled=False runs without one")
-    with _build_lock(target):   # the workers of a pool that need the same library build it once
+    with _build_lock(target, wait=not getattr(_NO_WAIT, "on", False)):   # the workers of a pool build it once
         if not library_intact(target):
             _build(solver, name, compiler, target)
     return target
@@ -504,15 +569,19 @@ def library_intact(library: Path) -> bool:
 
 
 @contextlib.contextmanager
-def _build_lock(target: Path) -> Iterator[None]:
-    """An exclusive lock on ``target``'s lock file (POSIX ``flock``; none where there is none)."""
+def _build_lock(target: Path, wait: bool = True) -> Iterator[None]:
+    """An exclusive lock on ``target``'s lock file (POSIX ``flock``; none where there is none);
+    ``wait=False``: raise :class:`_Busy` where another process holds it."""
     try:
         import fcntl
     except ImportError:   # pragma: no cover - not POSIX
         yield
         return
     with open(f"{target}.lock", "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise _Busy(str(target)) from None
         try:
             yield
         finally:

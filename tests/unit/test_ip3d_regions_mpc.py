@@ -480,9 +480,9 @@ def test_a_grid_compiles_its_one_step_nlps_only_by_default(monkeypatch):
     """``compiled=None``: the horizons up to GRID_COMPILE_HORIZON where a compiler is found (None
     passed on), the longer ones interpreted (False)."""
     from gaitsynth.regions.plane import grid as plane
-    from gaitsynth.regions.plane.multistep import StepTimeBounds
+    from gaitsynth.regions.plane.multistep import NLPSpec, StepTimeBounds
     seen = []
-    monkeypatch.setattr(plane, "multistep_nlp", lambda model, k, kind, **kw: seen.append((k, kw["compiled"])))
+    monkeypatch.setattr(NLPSpec, "nlp", lambda spec: seen.append((spec.horizon, spec.compiled)))
     coarse, _ = plane._row_solvers.__wrapped__(MODEL, "upright", StepTimeBounds(), None, plane.GRID_COMPILE_HORIZON)
     for k in range(3):
         coarse[k]
