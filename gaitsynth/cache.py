@@ -9,6 +9,11 @@ gaitsynth, CasADi or build flags) is never loaded again but stays on disk: :func
 removes those unused for a given number of days, or all.  Only files of that naming pattern are
 listed or removed (anything else in the folder is left as it is), and a library whose lock is
 held (a build in progress) is skipped.
+
+On an empty cache a script with a process pool sends :func:`prebuild_jobs` first (the
+:class:`NLPSpec` of each compiled NLP it will load: e.g. ``gs.mpc.membership_libraries`` of a
+grid, ``MPCSettings.libraries`` of an MPC), so that the pool builds two libraries at a time, the
+longest first, instead of every worker waiting on the one its first job needs.
 """
 
 from __future__ import annotations
@@ -24,10 +29,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .errors import ParameterError
-from .regions.plane.multistep import cache_dir, find_compiler, library_record
+from .regions.plane.multistep import NLPSpec, cache_dir, find_compiler, library_record, prebuild, prebuild_jobs
 from .results import Result
 
-__all__ = ["CachedLibrary", "LibraryCache", "library_cache", "prune_libraries", "find_compiler"]
+__all__ = ["CachedLibrary", "LibraryCache", "library_cache", "prune_libraries", "find_compiler", "NLPSpec", "prebuild",
+           "prebuild_jobs"]
 
 _LIBRARY = re.compile(r"[A-Za-z0-9_]+_[0-9a-f]{16}\.so")
 """The file names :func:`regions.plane.multistep.compiled_library` writes."""

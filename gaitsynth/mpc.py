@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from .regions.api import plane_regions
-from .regions.plane.grid import PlaneGrid, PlaneRegions, membership, solved_rows
+from .regions.plane.grid import PlaneGrid, PlaneRegions, membership, membership_libraries, solved_rows
 from .regions.plane.multistep import GUESS_GAITS, Goal, StepTimeBounds
 from .synthesis.bands import BandProtocol, BandTable, NoiseCurve, band_protocol, band_shares, band_table, noise_curve
 from .synthesis.explicit import ExplicitController, ExplicitSettings, explicit_controller
@@ -25,6 +25,6 @@ from .synthesis.mpc import (
 __all__ = ["Goal", "StepTimeBounds", "PlaneGrid", "PlaneRegions", "plane_regions", "MPC", "MPCSettings", "Run",
            "EvaluationSettings", "MPCEvaluation", "run_closed_loop", "evaluate_mpc", "evaluate_controller",
            "start_evaluation", "ExplicitController", "ExplicitSettings", "explicit_controller",
-    "GUESS_GAITS", "solved_rows",
-           "membership", "BandProtocol", "band_protocol", "BandTable", "band_table", "band_shares", "NoiseCurve", "noise_curve",
+           "GUESS_GAITS", "solved_rows", "membership", "membership_libraries",
+           "BandProtocol", "band_protocol", "BandTable", "band_table", "band_shares", "NoiseCurve", "noise_curve",
            "EXPLICIT_FROM_HORIZON", "FALLBACKS"]
