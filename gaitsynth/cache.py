@@ -12,7 +12,7 @@ held (a build in progress) is skipped.
 
 On an empty cache a script with a process pool sends :func:`prebuild_jobs` first (the
 :class:`NLPSpec` of each compiled NLP it will load: e.g. ``gs.mpc.membership_libraries`` of a
-grid, ``MPCSettings.libraries`` of an MPC), so that the pool builds two libraries at a time, the
+grid, ``MPCSettings.libraries`` of an MPC), so that its workers build different libraries at once, the
 longest first, instead of every worker waiting on the one its first job needs.
 """
 

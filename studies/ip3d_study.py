@@ -392,7 +392,7 @@ def band_comparisons(s: Ip3dSettings, grids: dict[str, PlaneGrid], figs: Figures
         proto = band_protocol(all_grids[name], s.band_per_band)
         settings = proto.settings(base)
         progress(f"band protocol: {name}, {len(proto.bands)} states")
-        pending = {h: start_evaluation(model, MPC(model, h, goal, MPCSettings(compiled=s.mpc_compiled)), goal,
+        pending = {h: start_evaluation(model, MPC(model, h, goal, _band_mpc_settings(s)), goal,
                                        settings, horizon=h, executor=executor) for h in s.band_horizons}
         evals = {"explicit": evaluate_controller(model, ctl, goal, settings)}
         evals.update({f"MPC-{h}": pending[h].result() for h in s.band_horizons})
@@ -444,7 +444,7 @@ def band_comparisons(s: Ip3dSettings, grids: dict[str, PlaneGrid], figs: Figures
     for name in ("upright", "heading"):
         model, goal = _band_model(name), _band_goal(name)
         progress(f"success against noise: {name}")
-        ctls = {"explicit": (tables[name], 0), **{f"MPC-{h}": (MPC(model, h, goal, MPCSettings(compiled=s.mpc_compiled)), h)
+        ctls = {"explicit": (tables[name], 0), **{f"MPC-{h}": (MPC(model, h, goal, _band_mpc_settings(s)), h)
                                                    for h in s.band_horizons if h <= 2}}   # MPC-3: bands only (cost)
         curves[name] = noise_curve(model, ctls, goal, s.noise_sigmas, trials=s.noise_trials, steps=s.mpc_steps,
                                    executor=executor)
@@ -508,6 +508,11 @@ def _mpc_settings(s: Ip3dSettings) -> MPCSettings:
     return MPCSettings(compiled=s.mpc_compiled, fallback=s.mpc_fallback)
 
 
+def _band_mpc_settings(s: Ip3dSettings) -> MPCSettings:
+    """The MPCs of the band protocol and the noise curves (the library's default fallback)."""
+    return MPCSettings(compiled=s.mpc_compiled)
+
+
 def _mpc_protocol(s: Ip3dSettings, horizon: int) -> EvaluationSettings:
     return EvaluationSettings(grid=s.mpc_grid, trials=s.mpc_trials, steps=s.mpc_steps, compare=horizon == 3,
                               compare_compiled=s.grids_compiled, compare_compile_horizon=s.grids_compile_horizon)
@@ -532,7 +537,7 @@ def study_libraries(s: Ip3dSettings) -> list[NLPSpec]:
     specs += grid(model, HEADING_BAND_GOAL, s.n_max)
     for name in BAND_SETS:
         for h in s.band_horizons:
-            specs += MPCSettings(compiled=s.mpc_compiled).libraries(_band_model(name), h, _band_goal(name).kind)
+            specs += _band_mpc_settings(s).libraries(_band_model(name), h, _band_goal(name).kind)
     for v_t, f_t in s.c1_targets:
         specs += grid(model, Goal("heading", v_t, f_t), 1)
     return list(dict.fromkeys(specs))
@@ -689,7 +694,8 @@ def run(out_dir: str | Path, quick: bool = False, progress: Callable[[str], None
         s, {"upright": grids["upright"], "upright-limited": started_limited["upright"].result()},
         figs, progress, executor, started=started_bands)
     claims += band_claims
-    prebuilt.results()   # long done: their CPU counted here, an error (a required build failing) raised
+    prebuilt.results()   # long done: their CPU counted here (gcc's, a subprocess, is not), an error
+    # (a required build failing) raised
     summary = (f"C_1 areas {min(areas.values()):.3f}..{max(areas.values()):.3f}; μ(C_2)/μ(C_{s.n_max}) "
                + ", ".join(f"{k} {grids[k].area(2) / max(grids[k].area(s.n_max), 1e-12):.3f}" for k in grids)
                + "; MPC success " + ", ".join(f"{100 * ev.success_rate:.0f}%" for ev in evals)

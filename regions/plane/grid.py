@@ -441,13 +441,9 @@ def membership_jobs(model: IP3D, goal: Goal, n_max: int, gammas: Sequence[float]
     ``mirror``, ``compiled``, ``compile_horizon``, ``cold_guesses`` and ``outer_bound`` as in
     :func:`membership` (a row read from its mirror image has no job)."""
     n_max = check_int("n_max", n_max, 1)
-    compile_horizon = check_int("compile_horizon", compile_horizon, 0)
-    if compiled is not None:   # it acts with compiled=None only: one cache entry of the row solvers
-        compile_horizon = GRID_COMPILE_HORIZON
+    compile_horizon = _compile_horizon(compiled, compile_horizon)
     cold_guesses = check_int("cold_guesses", cold_guesses, 1, len(GUESS_GAITS), note=" (the guess gaits)")
     check_flags(mirror=mirror, outer_bound=outer_bound)
-    if compiled not in (True, False, None):
-        raise ParameterError(f"compiled must be True, False or None, got {compiled!r}", parameter='compiled', allowed='True, False or None')
     g, v = np.asarray(gammas, float), np.asarray(speeds, float)
     limits = ", ".join(f"{f.name} {getattr(model.params, f.name):g}" for f in dataclasses.fields(model.params)
                        if getattr(model.params, f.name) != f.default)
@@ -655,8 +651,8 @@ class _OnDemand:
 def _row_solvers(model: IP3D, kind: str, bounds: StepTimeBounds, compiled: bool | None, compile_horizon: int
                  ) -> tuple[_OnDemand, _OnDemand]:
     """The k-step feasibility solvers (coarse, fine) of a goal kind, built once per process and
-    only when first needed (the coarse ones shared with the boundary slices' seeds through
-    :func:`multistep_nlp`; the fine ones, hundreds of MB each for long horizons, only here,
+    only when first needed (the coarse ones through :func:`multistep_nlp`'s cache, as
+    :class:`NLPSpec` spells them; the fine ones, hundreds of MB each for long horizons, only here,
     where this cache lets them go).  ``compiled`` and ``compile_horizon`` as in
     :func:`membership`: only coarse ones."""
     return (_OnDemand(lambda k: _coarse_spec(model, kind, k, bounds, compiled, compile_horizon).nlp()),
@@ -670,13 +666,25 @@ def _coarse_spec(model: IP3D, kind: str, k: int, bounds: StepTimeBounds, compile
     return NLPSpec(model, k, kind, max_iter=80, bounds=bounds, compiled=c)
 
 
-def membership_libraries(model: IP3D, goal: Goal, n_max: int, bounds: StepTimeBounds | None = None, *,
+def _compile_horizon(compiled: bool | None, compile_horizon: int) -> int:
+    """``compile_horizon`` checked, and the one the row solvers are cached under: it acts with
+    ``compiled=None`` only (one cache entry otherwise); ``compiled`` checked too."""
+    compile_horizon = check_int("compile_horizon", compile_horizon, 0)
+    if compiled not in (True, False, None):
+        raise ParameterError(f"compiled must be True, False or None, got {compiled!r}", parameter='compiled', allowed='True, False or None')
+    return compile_horizon if compiled is None else GRID_COMPILE_HORIZON
+
+
+def membership_libraries(model: IP3D, goal: Goal, n_max: int, *, bounds: StepTimeBounds | None = None,
                          compiled: bool | None = False, compile_horizon: int = GRID_COMPILE_HORIZON
                          ) -> list[NLPSpec]:
-    """The compiled NLPs the rows of :func:`membership` (same arguments) load: one per horizon
-    1..``n_max`` that is compiled (for :func:`~gaitsynth.regions.plane.multistep.prebuild_jobs`)."""
+    """The compiled NLPs the rows of :func:`membership` load, for the arguments of the same
+    names: one per horizon 1..``n_max`` that is compiled (for
+    :func:`~gaitsynth.regions.plane.multistep.prebuild_jobs`).  Rows with ``bounds`` looser than
+    the defaults load the default bounds' NLPs too; those share these libraries (bounds act at
+    run time)."""
     n_max = check_int("n_max", n_max, 1)
-    compile_horizon = GRID_COMPILE_HORIZON if compiled is not None else check_int("compile_horizon", compile_horizon, 0)
+    compile_horizon = _compile_horizon(compiled, compile_horizon)
     specs = [_coarse_spec(model, goal.kind, k, bounds or StepTimeBounds(), compiled, compile_horizon)
              for k in range(1, n_max + 1)]
     return [s for s in specs if s.compiled is not False]

@@ -32,7 +32,7 @@ import tempfile
 import threading
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -414,38 +414,6 @@ class NLPSpec:
                              compiled=self.compiled, bounds=self.bounds)
 
 
-def prebuild(spec: NLPSpec) -> str:
-    """Build the compiled library of ``spec``'s NLP where it is missing (a job for an
-    executor, sent before the jobs that use it, see :func:`prebuild_jobs`); the NLP stays in this
-    process's :func:`multistep_nlp` cache for the jobs that come after.  Never waits: a library
-    that another process is building right now is left to it (its users wait for it as they
-    always do).  Returns ``"compiled"``, ``"interpreted"`` (not compiled: ``compiled=False``, no
-    compiler, or a failed build, which warns), or ``"busy"``."""
-    if spec.compiled is False or find_compiler() is None:
-        return "interpreted"
-    _NO_WAIT.on = True
-    try:
-        return "compiled" if spec.nlp().compiled else "interpreted"
-    except _Busy:
-        return "busy"
-    finally:
-        _NO_WAIT.on = False
-
-
-def prebuild_jobs(specs: Any) -> list[work.Labelled[str]]:
-    """:func:`prebuild` jobs for the distinct compiled NLPs among ``specs`` (an iterable of
-    :class:`NLPSpec`), the longest horizon first.
-
-    Sent to a pool before the work that needs them, two different libraries build at once
-    (every worker's first grid row needs the same one, so without them the workers built one
-    library at a time, each waiting on the other's build), and the longest builds, minutes
-    each, start first.  On a warm cache each job only builds its NLP (under a second), which
-    its worker then reuses."""
-    distinct = [s for s in dict.fromkeys(specs) if s.compiled is not False]
-    distinct.sort(key=lambda s: -s.horizon)
-    return [work.Labelled("NLP library builds", functools.partial(prebuild, s)) for s in distinct]
-
-
 class _Busy(Exception):
     """A library another process is building (:func:`prebuild` does not wait for it)."""
 
@@ -453,6 +421,49 @@ class _Busy(Exception):
 _NO_WAIT = threading.local()
 """``on``: :func:`compiled_library` raises :class:`_Busy` instead of waiting on another
 process's build (set by :func:`prebuild` only)."""
+
+_SHARED_LIBRARY_KIND = {"still": "upright"}
+"""Goal kinds whose NLPs are those of another kind but for a parameter (the goal speed), so
+that they load its library (:class:`MultiStepNLP` labels libraries without the goal kind and
+keys them by the graph)."""
+
+
+def prebuild(spec: NLPSpec) -> str:
+    """Build the compiled library of ``spec``'s NLP where it is missing (a job for an
+    executor, sent before the jobs that use it, see :func:`prebuild_jobs`); the NLP stays in this
+    process's :func:`multistep_nlp` cache, for a later job of this process that needs it.  Never
+    waits: a library that another process is building right now is left to it (its users wait
+    for it as they always do).  Returns ``"compiled"``, ``"interpreted"`` (not compiled:
+    ``compiled=False``, no compiler, or with ``compiled=None`` a failed build, which warns; with
+    ``compiled=True`` a failed build raises, as it would for the NLP's users) or ``"busy"``."""
+    if spec.compiled is False or find_compiler() is None:
+        return "interpreted"
+    before = getattr(_NO_WAIT, "on", False)
+    _NO_WAIT.on = True
+    try:
+        return "compiled" if spec.nlp().compiled else "interpreted"
+    except _Busy:
+        return "busy"
+    finally:
+        _NO_WAIT.on = before
+
+
+def prebuild_jobs(specs: Iterable[NLPSpec]) -> list[work.Labelled[str]]:
+    """:func:`prebuild` jobs for the distinct libraries of the compiled NLPs among ``specs``,
+    the longest horizon first (the jobs build nothing until an executor runs them).
+
+    Sent to a pool before the work that needs them, its workers build different libraries at
+    once (every worker's first grid row needs the same one, so without them the workers built
+    one library at a time, each waiting on the other's build), and the longest builds, minutes
+    each, start first.  A goal kind that shares another's library (the still goal the upright
+    one's) gets no job of its own.  On a warm cache each job only builds its NLP (under a
+    second for four steps)."""
+    by_library: dict[NLPSpec, NLPSpec] = {}
+    for s in specs:
+        if s.compiled is not False:
+            by_library.setdefault(dataclasses.replace(s, goal_kind=_SHARED_LIBRARY_KIND.get(s.goal_kind, s.goal_kind)), s)
+    ordered = sorted(by_library.values(), key=lambda s: -s.horizon)
+    return [work.Labelled("NLP library builds", functools.partial(prebuild, s)) for s in ordered]
 
 
 def library_key(problem: dict[str, Any], options: dict[str, Any] | None = None) -> str:

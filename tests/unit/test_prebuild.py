@@ -3,10 +3,9 @@ in another process left to it (never waited on); the specs named by a grid and a
 ones their rows and constructor load."""
 
 import dataclasses
-import fcntl
 import hashlib
+import threading
 
-import numpy as np
 import pytest
 from gaitsynth.models.ip3d import IP3D
 from gaitsynth.regions.plane import grid, multistep
@@ -14,9 +13,29 @@ from gaitsynth.regions.plane.grid import membership, membership_libraries
 from gaitsynth.regions.plane.multistep import Goal, NLPSpec, prebuild, prebuild_jobs
 from gaitsynth.synthesis.mpc import MPC, MPCSettings
 
+import gaitsynth as gs
 from gaitsynth import work
 
+fcntl = pytest.importorskip("fcntl")
+
 MODEL = IP3D()
+RELEASE_S = 20.0
+"""A lock the tests hold is let go after this long: a regression that waits on it fails
+(a build then runs) instead of hanging."""
+
+
+def _hold(path):
+    """Take the lock file ``path`` on an open file of its own (flock conflicts as another
+    process's would) and let it go after :data:`RELEASE_S`; returns the release."""
+    handle = open(path, "a")
+    fcntl.flock(handle, fcntl.LOCK_EX)
+    timer = threading.Timer(RELEASE_S, handle.close)
+    timer.start()
+
+    def release():
+        timer.cancel()
+        handle.close()
+    return release
 
 
 def test_jobs_are_the_distinct_compiled_nlps_longest_first():
@@ -28,7 +47,20 @@ def test_jobs_are_the_distinct_compiled_nlps_longest_first():
     assert prebuild_jobs([]) == []
 
 
-def test_an_interpreted_nlp_builds_nothing():
+def test_the_still_goal_shares_the_upright_goals_job():
+    """Their NLPs differ only in the goal speed, a parameter: one library, one job."""
+    upright, still = (NLPSpec(MODEL, 2, kind, compiled=None) for kind in ("upright", "still"))
+    assert [job.job.args[0] for job in prebuild_jobs([still, upright])] == [still]
+    assert [job.job.args[0] for job in prebuild_jobs([upright, still])] == [upright]
+    heading = NLPSpec(MODEL, 2, "heading", compiled=None)
+    assert len(prebuild_jobs([upright, still, heading])) == 2
+
+
+def test_an_interpreted_nlp_builds_nothing(monkeypatch):
+    def no_build(*args, **kwargs):
+        raise AssertionError("an interpreted spec built its NLP")
+
+    monkeypatch.setattr(multistep, "multistep_nlp", no_build)
     assert prebuild(NLPSpec(MODEL, 1, compiled=False)) == "interpreted"
 
 
@@ -39,15 +71,13 @@ def test_a_library_another_process_builds_is_left_to_it(tmp_path, monkeypatch):
         pytest.skip("no C compiler")
     monkeypatch.setenv("GAITSYNTH_CACHE", str(tmp_path))
     real = multistep.compiled_library
-    held = []
+    releases = []
     targets = []
 
     def built_elsewhere(solver, name, key):
         target = multistep.cache_dir() / f"{name}_{hashlib.sha256(key.encode()).hexdigest()[:16]}.so"
         target.parent.mkdir(parents=True, exist_ok=True)
-        handle = open(f"{target}.lock", "a")   # another open file: flock conflicts as another process's
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        held.append(handle)
+        releases.append(_hold(f"{target}.lock"))
         targets.append(target)
         return real(solver, name, key)
 
@@ -56,17 +86,20 @@ def test_a_library_another_process_builds_is_left_to_it(tmp_path, monkeypatch):
     try:
         assert prebuild(spec) == "busy"
     finally:
-        for handle in held:
-            handle.close()
+        for release in releases:
+            release()
     assert len(targets) == 1 and not targets[0].exists()
     assert not getattr(multistep._NO_WAIT, "on", False)   # users wait again
 
 
 def test_the_lock_without_waiting_raises_busy_and_is_free_after(tmp_path):
     target = tmp_path / "x.so"
-    with multistep._build_lock(target), pytest.raises(multistep._Busy):
-        with multistep._build_lock(target, wait=False):
+    release = _hold(f"{target}.lock")
+    try:
+        with pytest.raises(multistep._Busy), multistep._build_lock(target, wait=False):
             pass
+    finally:
+        release()
     with multistep._build_lock(target, wait=False):   # free again
         pass
 
@@ -111,4 +144,26 @@ def test_an_mpc_loads_the_libraries_its_settings_name(monkeypatch):
     MPC(MODEL, 2, goal, settings)
     named = settings.libraries(MODEL, 2, "heading")
     assert len(named) == 4 and set(seen) == set(named)
-    assert np.array_equal(sorted(s.horizon for s in named), [1, 1, 2, 2])
+    assert sorted(s.horizon for s in named) == [1, 1, 2, 2]
+
+
+def test_the_quick_study_lists_its_one_step_grids():
+    """The quick study compiles the one-step grids only (no MPC): of the unlimited model's
+    three goals, the limited model's upright goal and the C_1 targets (all heading goals, or
+    standing still at v_t = 0)."""
+    from gaitsynth.studies.ip3d_study import LIMITS, Ip3dSettings, study_libraries
+    specs = study_libraries(Ip3dSettings.quick())
+    assert {(s.model, s.goal_kind, s.horizon) for s in specs} == {
+        (MODEL, "upright", 1), (MODEL, "still", 1), (MODEL, "heading", 1), (IP3D(**LIMITS), "upright", 1)}
+    assert all(s.compiled is None and s.stage_weight == 0 for s in specs)
+    assert len(prebuild_jobs(specs)) == 3   # still shares upright's library
+
+
+def test_membership_libraries_checks_its_arguments():
+    goal = Goal("upright", 0.3)
+    with pytest.raises(gs.GaitsynthError, match="compiled must be True, False or None"):
+        membership_libraries(MODEL, goal, 2, compiled="yes")
+    with pytest.raises(gs.GaitsynthError, match="compile_horizon"):
+        membership_libraries(MODEL, goal, 2, compiled=True, compile_horizon=-1)
+    with pytest.raises(gs.GaitsynthError, match="n_max"):
+        membership_libraries(MODEL, goal, 0)
