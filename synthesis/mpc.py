@@ -49,6 +49,16 @@ AUTO_COMPILE_HORIZON = 3
 """The longest horizon whose NLPs are compiled by default (building C code at ``-O1`` on the split
 code takes ~10 s for one step and ~1 min for two here, growing faster than the horizon; longer
 ones run interpreted unless ``compiled=True``)."""
+COMPARE_N_MAX = 4
+"""The n of the C_n an evaluation's ``compare`` computes on its grid (the regions' estimate of C_∞)."""
+
+
+def _comparison_goal(goal: Goal) -> Goal:
+    """The goal of an evaluation's C_n comparison: ``goal`` with heading 0 (the regions are
+    relative to the initial heading)."""
+    return dataclasses.replace(goal, heading=0.0)
+
+
 FALLBACKS = ("auto", "chain", "explicit")
 """The values of :attr:`MPCSettings.fallback`."""
 EXPLICIT_FROM_HORIZON = 2
@@ -157,6 +167,9 @@ class MPCSettings:
 
     def spec(self, model: IP3D, horizon: int, kind: str, *, soft: bool = False) -> NLPSpec:
         """The arguments of :meth:`nlp`'s NLP."""
+        if not isinstance(model, IP3D):
+            raise ParameterError("the MPC needs the 3D IP (gaitsynth.IP3D)", parameter='model')
+        horizon = check_int("horizon", horizon, 1)
         compiled = self.compiled if self.compiled is not None or horizon <= AUTO_COMPILE_HORIZON else False
         return NLPSpec(planning_model(model, self.margin), horizon, kind, soft=soft, max_iter=self.iterations(horizon),
                        substeps=self.substeps, margin=self.margin, stage_weight=self.stage_weight, compiled=compiled)
@@ -165,7 +178,8 @@ class MPCSettings:
         """The NLPs an :class:`MPC` of ``horizon`` steps builds (the horizon's terminal equality
         and least squares, then those of every shorter horizon, its fallbacks), those compiled
         only (for :func:`~gaitsynth.regions.plane.multistep.prebuild_jobs`)."""
-        specs = [self.spec(model, k, kind, soft=soft) for k in range(int(horizon), 0, -1) for soft in (False, True)]
+        specs = [self.spec(model, k, kind, soft=soft) for k in range(check_int("horizon", horizon, 1), 0, -1)
+                 for soft in (False, True)]
         return [s for s in specs if s.compiled is not False]
 
 
@@ -567,7 +581,7 @@ class EvaluationSettings:
         :func:`~gaitsynth.regions.plane.multistep.prebuild_jobs`."""
         if not self.compare:
             return []
-        return membership_libraries(model, dataclasses.replace(goal, heading=0.0), 4, compiled=self.compare_compiled,
+        return membership_libraries(model, _comparison_goal(goal), COMPARE_N_MAX, compiled=self.compare_compiled,
                                     compile_horizon=self.compare_compile_horizon)
 
 
@@ -827,7 +841,7 @@ def _evaluation_jobs(model: IP3D, ctl: Any, goal: Goal, s: EvaluationSettings, h
                                      for chunk in chunks]
     compare = None
     if s.compare:   # C_4 of the goal on the same grid: its lean rows go with the runs
-        region_jobs, compare = membership_jobs(model, dataclasses.replace(goal, heading=0.0), 4, leans, speeds, None,
+        region_jobs, compare = membership_jobs(model, _comparison_goal(goal), COMPARE_N_MAX, leans, speeds, None,
                                                compiled=s.compare_compiled, compile_horizon=s.compare_compile_horizon)
         # filed under a label of their own: not with the study grid of the same goal kind
         jobs += [work.Labelled(f"{work.label(job)}, the MPC's comparison",
@@ -868,7 +882,7 @@ def _evaluation(ctl: Any, goal: Goal, s: EvaluationSettings, horizon: int, poole
     each = np.array([t for ts in solve_times for t in ts], float) * 1e3
     controllable = outside = None
     if compare is not None:
-        inside = compare(results[n_chunks:]).mask(4)
+        inside = compare(results[n_chunks:]).mask(COMPARE_N_MAX)
         controllable = float(inside.sum() * cell)
         outside = int(np.sum(success & ~inside))
     return MPCEvaluation(

@@ -40,7 +40,7 @@ import casadi as ca
 import numpy as np
 
 from ... import work
-from ...errors import CompilerNotFound, ParameterError, check_int
+from ...errors import CompilerNotFound, ParameterError, check_flags, check_int
 from ...models.ip3d import IP3D
 from ...results import Result
 from ..status import SolverStatus
@@ -407,6 +407,28 @@ class NLPSpec:
     compiled: bool | None = False
     bounds: StepTimeBounds | None = None
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.model, IP3D):
+            raise ParameterError(f"model must be the 3D IP (gaitsynth.IP3D), got {type(self.model).__name__}",
+                                 parameter='model', allowed='a gaitsynth.IP3D')
+        for name in ("horizon", "substeps", "max_iter"):
+            object.__setattr__(self, name, check_int(name, getattr(self, name), 1))
+        if self.goal_kind not in GOAL_KINDS:
+            raise ParameterError(f"goal kind must be one of {', '.join(GOAL_KINDS)}; got {self.goal_kind!r}",
+                                 parameter='goal_kind', allowed=f"one of {', '.join(GOAL_KINDS)}")
+        check_flags(soft=self.soft)
+        if self.compiled not in (True, False, None) or not isinstance(self.compiled, (bool, type(None))):
+            raise ParameterError(f"compiled must be True, False or None, got {self.compiled!r}",
+                                 parameter='compiled', allowed='True, False or None')
+        for name in ("margin", "stage_weight"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 <= value < math.inf):
+                raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}",
+                                     parameter=name, allowed='a finite number >= 0')
+        if self.bounds is not None and not isinstance(self.bounds, StepTimeBounds):
+            raise ParameterError(f"bounds must be None or a StepTimeBounds, got {type(self.bounds).__name__}",
+                                 parameter='bounds', allowed='None or a StepTimeBounds')
+
     def nlp(self) -> MultiStepNLP:
         """The NLP (:func:`multistep_nlp`: built once per process)."""
         return multistep_nlp(self.model, self.horizon, self.goal_kind, soft=self.soft, substeps=self.substeps,
@@ -460,6 +482,9 @@ def prebuild_jobs(specs: Iterable[NLPSpec]) -> list[work.Labelled[str]]:
     second for four steps)."""
     by_library: dict[NLPSpec, NLPSpec] = {}
     for s in specs:
+        if not isinstance(s, NLPSpec):
+            raise ParameterError(f"specs must hold NLPSpec objects, got {type(s).__name__}",
+                                 parameter='specs', allowed='an iterable of NLPSpec')
         if s.compiled is not False:
             by_library.setdefault(dataclasses.replace(s, goal_kind=_SHARED_LIBRARY_KIND.get(s.goal_kind, s.goal_kind)), s)
     ordered = sorted(by_library.values(), key=lambda s: -s.horizon)

@@ -167,3 +167,44 @@ def test_membership_libraries_checks_its_arguments():
         membership_libraries(MODEL, goal, 2, compiled=True, compile_horizon=-1)
     with pytest.raises(gs.GaitsynthError, match="n_max"):
         membership_libraries(MODEL, goal, 0)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"model": "IP3D"}, "model must be the 3D IP"),
+    ({"horizon": 0}, "horizon"),
+    ({"horizon": float("nan")}, "horizon"),
+    ({"horizon": 1.5}, "horizon"),
+    ({"goal_kind": "sideways"}, "goal kind must be one of"),
+    ({"soft": "yes"}, "soft"),
+    ({"compiled": 1}, "compiled must be True, False or None"),
+    ({"compiled": "yes"}, "compiled must be True, False or None"),
+    ({"substeps": 0}, "substeps"),
+    ({"max_iter": -1}, "max_iter"),
+    ({"margin": float("nan")}, "margin must be a finite number"),
+    ({"margin": -0.1}, "margin must be a finite number"),
+    ({"stage_weight": float("inf")}, "stage_weight must be a finite number"),
+    ({"bounds": (0.1, 8.0)}, "bounds must be None or a StepTimeBounds"),
+])
+def test_a_spec_refuses_bad_arguments_by_name(kwargs, message):
+    args = {"model": MODEL, "horizon": 1} | kwargs
+    with pytest.raises(gs.GaitsynthError, match=message):
+        NLPSpec(**args)
+
+
+def test_prebuild_jobs_refuses_what_is_not_a_spec():
+    with pytest.raises(gs.GaitsynthError, match="specs must hold NLPSpec objects"):
+        prebuild_jobs(["ip3d_1step"])
+    with pytest.raises(gs.GaitsynthError, match="specs must hold NLPSpec objects"):
+        prebuild_jobs([NLPSpec(MODEL, 1, compiled=None), None])
+
+
+@pytest.mark.parametrize("horizon", [0, -2, float("nan"), 2.5])
+def test_mpc_libraries_refuse_a_bad_horizon(horizon):
+    with pytest.raises(gs.GaitsynthError, match="horizon"):
+        MPCSettings().libraries(MODEL, horizon, "upright")
+
+
+def test_mpc_libraries_refuse_another_model():
+    from gaitsynth.models.ip2d import IP2D
+    with pytest.raises(gs.GaitsynthError, match="3D IP"):
+        MPCSettings().libraries(IP2D(), 2, "upright")
